@@ -1,0 +1,7 @@
+"""Test-wide environment: no screen, no sound, EGL without a display."""
+import os
+
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+os.environ.setdefault("EGL_PLATFORM", "surfaceless")
+os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
