@@ -1,0 +1,613 @@
+"""The route file: one HDF5 file per recorded route. This module alone owns its schema.
+
+Schema version 1 (see docs/dataset.md for the full table):
+
+    /                 attrs: schema_version, route_id, preset, split, driver, status,
+                      scene_spec, route_spec (JSON strings), hz, n_frames, created,
+                      camera_names
+    /frames/<field>   one row per 10 Hz frame (FRAME_FIELDS below)
+    /sensors/<cam>/{rgb,depth,classes}, /sensors/intrinsics, /sensors/extrinsics,
+    /sensors/bev      present and full when status == "complete"
+
+Lifecycle of a write::
+
+    with RouteWriter(final_path, scene_json, route_json, meta) as w:   # writes <final>.partial
+        for ...: w.add_frame(time=..., pose=..., ...)
+        w.write_sensors(i, rgb=..., depth=..., classes=..., bev=...)   # optional, per frame
+    # on success: flushed, status set, atomically renamed to final_path; on error: discarded
+
+Sensors can be added later to a ``drive_only`` file with :func:`open_for_sensors`, which
+works on a copy (``<final>.rendering``) and replaces the original atomically, so a crash
+never damages the recorded drive. Files ending in ``.partial`` or ``.rendering`` are never
+read as routes.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import shutil
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterator, Mapping
+
+import h5py
+import numpy as np
+
+SCHEMA_VERSION = 1
+HZ = 10
+CAMERA_NAMES = ("front", "left", "right", "rear")
+ROUTE_SUFFIX = ".h5"
+PARTIAL_SUFFIX = ".partial"
+RENDERING_SUFFIX = ".rendering"
+STATUS_COMPLETE = "complete"
+STATUS_DRIVE_ONLY = "drive_only"
+STATUSES = (STATUS_COMPLETE, STATUS_DRIVE_ONLY)
+DEPTH_CLIP_M = 100.0  # depth stored as float16, clipped here (float16 step is 1/16 m at 100 m)
+
+BEV_SIZE = 200  # cells per side
+BEV_RES_M = 0.1  # metres per cell; row 0 = 10 m ahead, column 0 = 10 m to the left
+BEV_CLASSES = ("background", "vehicle", "target_slot")
+
+# name -> (dtype, per-frame shape)
+FRAME_FIELDS: dict[str, tuple[str, tuple[int, ...]]] = {
+    "time": ("f8", ()),  # s since route start
+    "pose": ("f8", (6,)),  # x, y, z, roll, pitch, yaw (world frame, m / rad)
+    "velocity": ("f4", (3,)),  # world frame, m/s
+    "speed_kmh": ("f4", ()),
+    "accel": ("f4", (3,)),  # ego frame m/s^2: x forward, y left, z up
+    "yaw_rate": ("f4", ()),  # rad/s, CCW positive
+    "raw_input": ("f4", (5,)),  # throttle, brake, steer, reverse, hand_brake as the device gave
+    "command": ("f4", (5,)),  # same order, quantised (what the car received)
+    "gear": ("i1", ()),  # +1 forward, -1 reverse
+    "target_world": ("f8", (3,)),  # x, y, yaw of the target slot goal pose
+    "target_ego": ("f4", (3,)),  # the same in the ego frame (x fwd, y left, yaw)
+    "collision": ("bool", ()),
+}
+CAMERA_FIELDS = {"rgb": "u1", "depth": "f2", "classes": "u1"}
+
+# Chosen from bench/bench_codecs.py (docs/benchmarks.md): lzf writes ~4x faster than
+# gzip-1 for ~10-20 % more bytes; the sensor write happens in the collector's loop.
+IMAGE_COMPRESSION: dict[str, Any] = {"compression": "lzf"}
+
+REQUIRED_META = ("route_id", "preset", "split", "driver")
+
+
+class RouteFileError(ValueError):
+    """A route file that does not follow the schema (one line, user-facing)."""
+
+
+def partial_path(final: str | os.PathLike) -> Path:
+    return Path(str(final) + PARTIAL_SUFFIX)
+
+
+def rendering_path(final: str | os.PathLike) -> Path:
+    return Path(str(final) + RENDERING_SUFFIX)
+
+
+def _now_iso() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def _check_json(name: str, text: str) -> str:
+    if not isinstance(text, str):
+        text = json.dumps(text)
+    try:
+        json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise RouteFileError(f"{name} is not valid JSON: {exc}") from None
+    return text
+
+
+# --------------------------------------------------------------------------------------
+# sensor writing, shared by the live writer and the later renderer
+# --------------------------------------------------------------------------------------
+class _SensorSink:
+    """Creates /sensors datasets lazily and writes per-frame or whole-route arrays."""
+
+    def __init__(self, h5: h5py.File, n_frames_hint: int, compression: Mapping[str, Any]):
+        self.h5 = h5
+        self.n_hint = n_frames_hint
+        self.compression = dict(compression)
+        self.written: set[int] = set()
+
+    def _create(self, h: int, w: int, bev_hw: tuple[int, int]) -> None:
+        g = self.h5.require_group("sensors")
+        n = self.n_hint
+        for cam in CAMERA_NAMES:
+            cg = g.require_group(cam)
+            cg.create_dataset("rgb", (n, h, w, 3), "u1", maxshape=(None, h, w, 3),
+                              chunks=(1, h, w, 3), **self.compression)
+            cg.create_dataset("depth", (n, h, w), "f2", maxshape=(None, h, w),
+                              chunks=(1, h, w), **self.compression)
+            cg.create_dataset("classes", (n, h, w), "u1", maxshape=(None, h, w),
+                              chunks=(1, h, w), **self.compression)
+        g.create_dataset("bev", (n, *bev_hw), "u1", maxshape=(None, *bev_hw),
+                         chunks=(1, *bev_hw), **self.compression)
+        g.attrs["depth_clip_m"] = DEPTH_CLIP_M
+        g.attrs["bev_res_m"] = BEV_RES_M
+        g.attrs["bev_classes"] = list(BEV_CLASSES)
+
+    def _ensure(self, n_needed: int) -> None:
+        g = self.h5["sensors"]
+        for ds in [g[c][f] for c in CAMERA_NAMES for f in CAMERA_FIELDS] + [g["bev"]]:
+            if ds.shape[0] < n_needed:
+                ds.resize(n_needed, axis=0)
+
+    def write_camera_params(self, intrinsics: np.ndarray, extrinsics: np.ndarray) -> None:
+        k = np.asarray(intrinsics, dtype="f4")
+        t = np.asarray(extrinsics, dtype="f4")
+        if k.shape != (4, 3, 3) or t.shape != (4, 4, 4):
+            raise RouteFileError(f"intrinsics must be (4,3,3) and extrinsics (4,4,4), got "
+                                 f"{k.shape} and {t.shape}")
+        g = self.h5.require_group("sensors")
+        for name, arr in (("intrinsics", k), ("extrinsics", t)):
+            if name in g:
+                del g[name]
+            g.create_dataset(name, data=arr)
+
+    def write(self, index: int | None, rgb, depth, classes, bev) -> None:
+        rgb = np.asarray(rgb)
+        depth = np.asarray(depth)
+        classes = np.asarray(classes)
+        bev = np.asarray(bev)
+        if index is None:  # whole arrays: rgb (N,4,H,W,3)
+            if rgb.ndim != 5:
+                raise RouteFileError(f"whole-route rgb must be (N,4,H,W,3), got {rgb.shape}")
+            frames = range(rgb.shape[0])
+            sl = slice(0, rgb.shape[0])
+        else:
+            if rgb.ndim != 4:
+                raise RouteFileError(f"per-frame rgb must be (4,H,W,3), got {rgb.shape}")
+            frames = [int(index)]
+            sl = slice(int(index), int(index) + 1)
+            rgb, depth, classes, bev = rgb[None], depth[None], classes[None], bev[None]
+        n, cams, h, w, c = rgb.shape
+        if cams != len(CAMERA_NAMES) or c != 3:
+            raise RouteFileError(f"rgb needs 4 cameras x 3 channels, got {rgb.shape[1:]}")
+        if depth.shape != (n, cams, h, w) or classes.shape != (n, cams, h, w):
+            raise RouteFileError(f"depth/classes must be {(n, cams, h, w)}, got "
+                                 f"{depth.shape} / {classes.shape}")
+        if bev.ndim != 3 or bev.shape[0] != n:
+            raise RouteFileError(f"bev must be (N,H,W), got {bev.shape}")
+        if "sensors" not in self.h5 or "front" not in self.h5["sensors"]:
+            self._create(h, w, bev.shape[1:])
+        g = self.h5["sensors"]
+        if g["front"]["rgb"].shape[1:3] != (h, w):
+            raise RouteFileError(f"image size {h}x{w} differs from the file's "
+                                 f"{g['front']['rgb'].shape[1:3]}")
+        self._ensure(sl.stop)
+        depth16 = np.clip(depth, 0.0, DEPTH_CLIP_M).astype("f2")
+        for ci, cam in enumerate(CAMERA_NAMES):
+            cg = g[cam]
+            cg["rgb"][sl] = rgb[:, ci].astype("u1", copy=False)
+            cg["depth"][sl] = depth16[:, ci]
+            cg["classes"][sl] = classes[:, ci].astype("u1", copy=False)
+        g["bev"][sl] = bev.astype("u1", copy=False)
+        self.written.update(frames)
+
+    def complete_for(self, n_frames: int) -> bool:
+        g = self.h5.get("sensors")
+        return (g is not None and "intrinsics" in g and "extrinsics" in g
+                and self.written >= set(range(n_frames)))
+
+    def trim(self, n_frames: int) -> None:
+        g = self.h5["sensors"]
+        for ds in [g[c][f] for c in CAMERA_NAMES for f in CAMERA_FIELDS] + [g["bev"]]:
+            ds.resize(n_frames, axis=0)
+
+
+# --------------------------------------------------------------------------------------
+# writer
+# --------------------------------------------------------------------------------------
+class RouteWriter:
+    """Records one route into ``<path_final>.partial``; :meth:`finalize` publishes it."""
+
+    def __init__(self, path_final: str | os.PathLike, scene_spec_json: str,
+                 route_spec_json: str, meta: Mapping[str, Any],
+                 compression: Mapping[str, Any] | None = None):
+        missing = [k for k in REQUIRED_META if k not in meta]
+        if missing:
+            raise RouteFileError(f"route meta lacks {', '.join(missing)}")
+        self.path = Path(path_final)
+        if self.path.name.endswith((PARTIAL_SUFFIX, RENDERING_SUFFIX)):
+            raise RouteFileError(f"{self.path}: the final name must not end in .partial")
+        self.partial = partial_path(self.path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.h5 = h5py.File(self.partial, "w")
+        self.n_frames = 0
+        self._done = False
+        a = self.h5.attrs
+        a["schema_version"] = SCHEMA_VERSION
+        for k in REQUIRED_META:
+            a[k] = str(meta[k])
+        for k, v in meta.items():  # extra metadata travels as plain attributes
+            if k not in REQUIRED_META and k not in a:
+                a[k] = v if isinstance(v, (int, float, str, bool)) else json.dumps(v)
+        a["status"] = STATUS_DRIVE_ONLY
+        a["scene_spec"] = _check_json("scene_spec", scene_spec_json)
+        a["route_spec"] = _check_json("route_spec", route_spec_json)
+        a["hz"] = HZ
+        a["n_frames"] = 0
+        a["created"] = _now_iso()
+        a["camera_names"] = list(CAMERA_NAMES)
+        g = self.h5.create_group("frames")
+        for name, (dtype, shape) in FRAME_FIELDS.items():
+            g.create_dataset(name, (0, *shape), dtype, maxshape=(None, *shape),
+                             chunks=(256, *shape))
+        self._sensors = _SensorSink(self.h5, 0, compression or IMAGE_COMPRESSION)
+
+    # -- drive ----------------------------------------------------------------------
+    def add_frame(self, **fields: Any) -> int:
+        """Append one 10 Hz frame; every field of FRAME_FIELDS is required. Returns its index."""
+        missing = FRAME_FIELDS.keys() - fields.keys()
+        extra = fields.keys() - FRAME_FIELDS.keys()
+        if missing or extra:
+            raise RouteFileError(f"add_frame: missing {sorted(missing)}, unknown {sorted(extra)}")
+        rows = {}
+        for name, (dtype, shape) in FRAME_FIELDS.items():
+            v = np.asarray(fields[name], dtype=dtype)
+            if v.shape != shape:
+                raise RouteFileError(f"add_frame: {name} must have shape {shape}, got {v.shape}")
+            rows[name] = v
+        i = self.n_frames
+        g = self.h5["frames"]
+        for name, v in rows.items():
+            ds = g[name]
+            ds.resize(i + 1, axis=0)
+            ds[i] = v
+        self.n_frames = i + 1
+        return i
+
+    # -- sensors --------------------------------------------------------------------
+    def write_camera_params(self, intrinsics, extrinsics) -> None:
+        self._sensors.write_camera_params(intrinsics, extrinsics)
+
+    def write_sensors(self, frame_index: int | None = None, *, rgb, depth, classes, bev) -> None:
+        """One frame (rgb (4,H,W,3), depth/classes (4,H,W), bev (200,200)) or, with
+        ``frame_index=None``, the whole route (the same with a leading N axis)."""
+        self._sensors.write(frame_index, rgb, depth, classes, bev)
+
+    # -- lifecycle ------------------------------------------------------------------
+    def finalize(self) -> Path:
+        """Flush, set n_frames and status, and rename atomically to the final name."""
+        if self._done:
+            return self.path
+        a = self.h5.attrs
+        a["n_frames"] = self.n_frames
+        if self._sensors.written:
+            if self._sensors.complete_for(self.n_frames):
+                self._sensors.trim(self.n_frames)
+                a["status"] = STATUS_COMPLETE
+            else:
+                warnings.warn(f"{self.path.name}: sensors incomplete at finalize; dropped, "
+                              "the route is kept as drive_only", stacklevel=2)
+                del self.h5["sensors"]
+                a["status"] = STATUS_DRIVE_ONLY
+        self.h5.flush()
+        self.h5.close()
+        os.replace(self.partial, self.path)
+        self._done = True
+        return self.path
+
+    def discard(self) -> None:
+        if self._done:
+            return
+        try:
+            self.h5.close()
+        finally:
+            self.partial.unlink(missing_ok=True)
+            self._done = True
+
+    def __enter__(self) -> "RouteWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.finalize()
+        else:
+            self.discard()
+
+
+class SensorWriter:
+    """Adds sensors to a finished drive_only route, on a copy, published atomically."""
+
+    def __init__(self, path: str | os.PathLike, compression: Mapping[str, Any] | None = None):
+        self.path = Path(path)
+        problems = validate_route_file(self.path, require_complete=False)
+        if problems:
+            raise RouteFileError(f"{self.path}: {problems[0]}")
+        self.work = rendering_path(self.path)
+        shutil.copyfile(self.path, self.work)
+        self.h5 = h5py.File(self.work, "r+")
+        if "sensors" in self.h5:  # a half-rendered earlier attempt never reaches here, but
+            del self.h5["sensors"]  # a complete one being re-rendered starts from scratch
+        self.n_frames = int(self.h5.attrs["n_frames"])
+        self.h5.attrs["status"] = STATUS_DRIVE_ONLY
+        self._sensors = _SensorSink(self.h5, self.n_frames, compression or IMAGE_COMPRESSION)
+        self._done = False
+
+    def write_camera_params(self, intrinsics, extrinsics) -> None:
+        self._sensors.write_camera_params(intrinsics, extrinsics)
+
+    def write_sensors(self, frame_index: int | None = None, *, rgb, depth, classes, bev) -> None:
+        if frame_index is not None and not 0 <= frame_index < self.n_frames:
+            raise RouteFileError(f"frame {frame_index} outside 0..{self.n_frames - 1}")
+        if frame_index is None and np.asarray(rgb).shape[0] != self.n_frames:
+            raise RouteFileError(f"whole-route sensors need {self.n_frames} frames")
+        self._sensors.write(frame_index, rgb, depth, classes, bev)
+
+    def finalize(self) -> Path:
+        if self._done:
+            return self.path
+        if not self._sensors.complete_for(self.n_frames):
+            self.discard()
+            raise RouteFileError(f"{self.path.name}: sensors missing for some frames or the "
+                                 "camera parameters; the route stays drive_only")
+        self._sensors.trim(self.n_frames)
+        self.h5.attrs["status"] = STATUS_COMPLETE
+        self.h5.flush()
+        self.h5.close()
+        os.replace(self.work, self.path)
+        self._done = True
+        return self.path
+
+    def discard(self) -> None:
+        if self._done:
+            return
+        try:
+            self.h5.close()
+        finally:
+            self.work.unlink(missing_ok=True)
+            self._done = True
+
+    def __enter__(self) -> "SensorWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.finalize()
+        else:
+            self.discard()
+
+
+def open_for_sensors(path: str | os.PathLike, **kw) -> SensorWriter:
+    """Reopen a finished (drive_only) route to add its sensors; see :class:`SensorWriter`."""
+    return SensorWriter(path, **kw)
+
+
+# --------------------------------------------------------------------------------------
+# reader
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class CameraData:
+    rgb: h5py.Dataset  # (N,H,W,3) u1
+    depth: h5py.Dataset  # (N,H,W) f2 metres
+    classes: h5py.Dataset  # (N,H,W) u1
+
+
+class RouteFile:
+    """Read-only view of one route file. Datasets are lazy (h5py); ``frames`` is a dict."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        if self.path.name.endswith((PARTIAL_SUFFIX, RENDERING_SUFFIX)):
+            raise RouteFileError(f"{self.path}: unfinished file (.partial/.rendering), "
+                                 "not a route")
+        try:
+            self.h5 = h5py.File(self.path, "r")
+        except OSError as exc:
+            raise RouteFileError(f"{self.path}: cannot open as HDF5 ({exc})") from None
+        if int(self.h5.attrs.get("schema_version", -1)) != SCHEMA_VERSION:
+            v = self.h5.attrs.get("schema_version")
+            self.h5.close()
+            raise RouteFileError(f"{self.path}: schema_version {v}, this reader knows "
+                                 f"{SCHEMA_VERSION}")
+
+    @property
+    def attrs(self) -> dict[str, Any]:
+        out = {}
+        for k, v in self.h5.attrs.items():
+            if isinstance(v, bytes):
+                v = v.decode()
+            elif isinstance(v, np.ndarray):
+                v = [x.decode() if isinstance(x, bytes) else x for x in v.tolist()]
+            elif isinstance(v, np.generic):
+                v = v.item()
+            out[k] = v
+        return out
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.h5.attrs["n_frames"])
+
+    @property
+    def status(self) -> str:
+        return str(self.h5.attrs["status"])
+
+    @property
+    def is_complete(self) -> bool:
+        return self.status == STATUS_COMPLETE
+
+    @property
+    def split(self) -> str:
+        return str(self.h5.attrs["split"])
+
+    @property
+    def scene_spec(self) -> dict:
+        return json.loads(self.h5.attrs["scene_spec"])
+
+    @property
+    def route_spec(self) -> dict:
+        return json.loads(self.h5.attrs["route_spec"])
+
+    @property
+    def frames(self) -> dict[str, h5py.Dataset]:
+        g = self.h5["frames"]
+        return {name: g[name] for name in FRAME_FIELDS}
+
+    def load_frames(self) -> dict[str, np.ndarray]:
+        """All per-frame arrays in memory (small: ~300 bytes a frame)."""
+        return {k: v[()] for k, v in self.frames.items()}
+
+    @property
+    def has_sensors(self) -> bool:
+        return "sensors" in self.h5 and "front" in self.h5["sensors"]
+
+    def camera(self, name: str) -> CameraData:
+        g = self.h5["sensors"][name]
+        return CameraData(g["rgb"], g["depth"], g["classes"])
+
+    @property
+    def intrinsics(self) -> np.ndarray:
+        return self.h5["sensors"]["intrinsics"][()]
+
+    @property
+    def extrinsics(self) -> np.ndarray:
+        return self.h5["sensors"]["extrinsics"][()]
+
+    @property
+    def bev(self) -> h5py.Dataset:
+        return self.h5["sensors"]["bev"]
+
+    def close(self) -> None:
+        self.h5.close()
+
+    def __enter__(self) -> "RouteFile":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+# --------------------------------------------------------------------------------------
+# validation and listing
+# --------------------------------------------------------------------------------------
+ROOT_ATTRS = ("schema_version", "route_id", "preset", "split", "driver", "status",
+              "scene_spec", "route_spec", "hz", "n_frames", "created", "camera_names")
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def validate_route_file(path: str | os.PathLike, require_complete: bool = False) -> list[str]:
+    """Problems with a route file, one line each; empty when the file follows the schema."""
+    path = Path(path)
+    if path.name.endswith((PARTIAL_SUFFIX, RENDERING_SUFFIX)):
+        return [f"unfinished file ({path.suffix}), not a route"]
+    if not path.is_file():
+        return ["file does not exist"]
+    try:
+        h5 = h5py.File(path, "r")
+    except OSError as exc:
+        return [f"not a readable HDF5 file ({exc})"]
+    problems: list[str] = []
+    with h5:
+        a = h5.attrs
+        for k in ROOT_ATTRS:
+            if k not in a:
+                problems.append(f"root attribute {k} missing")
+        if problems:
+            return problems
+        if int(a["schema_version"]) != SCHEMA_VERSION:
+            problems.append(f"schema_version {a['schema_version']} != {SCHEMA_VERSION}")
+        status = str(a["status"])
+        if status not in STATUSES:
+            problems.append(f"status {status!r} not one of {STATUSES}")
+        for k in ("scene_spec", "route_spec"):
+            try:
+                json.loads(a[k])
+            except (TypeError, json.JSONDecodeError):
+                problems.append(f"{k} is not JSON")
+        n = int(a["n_frames"])
+        if "frames" not in h5:
+            return problems + ["group /frames missing"]
+        g = h5["frames"]
+        for name, (dtype, shape) in FRAME_FIELDS.items():
+            if name not in g:
+                problems.append(f"/frames/{name} missing")
+                continue
+            ds = g[name]
+            if ds.shape != (n, *shape):
+                problems.append(f"/frames/{name} shape {ds.shape} != {(n, *shape)}")
+            elif np.dtype(ds.dtype) != np.dtype(dtype):
+                problems.append(f"/frames/{name} dtype {ds.dtype} != {dtype}")
+        if problems:
+            return problems
+        if n:
+            t = g["time"][()]
+            if np.any(np.diff(t) <= 0):
+                problems.append("/frames/time is not strictly increasing")
+            for name in FRAME_FIELDS:
+                v = g[name][()]
+                if v.dtype.kind == "f" and not np.all(np.isfinite(v)):
+                    problems.append(f"/frames/{name} holds NaN or inf")
+            pose, tw, te = g["pose"][()], g["target_world"][()], g["target_ego"][()]
+            c, s = np.cos(pose[:, 5]), np.sin(pose[:, 5])
+            dx, dy = tw[:, 0] - pose[:, 0], tw[:, 1] - pose[:, 1]
+            ex, ey = c * dx + s * dy, -s * dx + c * dy
+            eyaw = _wrap(tw[:, 2] - pose[:, 5])
+            err = max(np.abs(ex - te[:, 0]).max(), np.abs(ey - te[:, 1]).max())
+            if err > 0.01 or np.abs(_wrap(eyaw - te[:, 2])).max() > 1e-3:
+                problems.append("/frames/target_ego disagrees with target_world and pose")
+        if status == STATUS_COMPLETE or require_complete:
+            problems += _validate_sensors(h5, n)
+    return problems
+
+
+def _validate_sensors(h5: h5py.File, n: int) -> list[str]:
+    if "sensors" not in h5:
+        return ["/sensors missing for a complete route"]
+    g = h5["sensors"]
+    out = []
+    for name, shape in (("intrinsics", (4, 3, 3)), ("extrinsics", (4, 4, 4))):
+        if name not in g or g[name].shape != shape:
+            out.append(f"/sensors/{name} missing or not {shape}")
+    hw = None
+    for cam in CAMERA_NAMES:
+        if cam not in g:
+            out.append(f"/sensors/{cam} missing")
+            continue
+        for f, dtype in CAMERA_FIELDS.items():
+            if f not in g[cam]:
+                out.append(f"/sensors/{cam}/{f} missing")
+                continue
+            ds = g[cam][f]
+            if ds.shape[0] != n:
+                out.append(f"/sensors/{cam}/{f} has {ds.shape[0]} frames, route has {n}")
+            if np.dtype(ds.dtype) != np.dtype(dtype):
+                out.append(f"/sensors/{cam}/{f} dtype {ds.dtype} != {dtype}")
+            hw = hw or ds.shape[1:3]
+            if ds.shape[1:3] != hw:
+                out.append(f"/sensors/{cam}/{f} image size {ds.shape[1:3]} != {hw}")
+    if "bev" not in g or g["bev"].shape != (n, BEV_SIZE, BEV_SIZE):
+        out.append(f"/sensors/bev missing or not {(n, BEV_SIZE, BEV_SIZE)}")
+    return out
+
+
+def list_routes(directory: str | os.PathLike, include_drive_only: bool = False) -> list[Path]:
+    """Finished route files under ``directory`` (recursive, sorted); complete ones only
+    unless ``include_drive_only``. Unfinished (.partial / .rendering) files are skipped."""
+    out = []
+    for p in sorted(Path(directory).rglob(f"*{ROUTE_SUFFIX}")):
+        if not p.is_file():
+            continue
+        try:
+            with h5py.File(p, "r") as h5:
+                status = str(h5.attrs.get("status", ""))
+                ok = int(h5.attrs.get("schema_version", -1)) == SCHEMA_VERSION
+        except OSError:
+            continue
+        if ok and (status == STATUS_COMPLETE or (include_drive_only
+                                                  and status == STATUS_DRIVE_ONLY)):
+            out.append(p)
+    return out
+
+
+def iter_routes(directory: str | os.PathLike) -> Iterator[RouteFile]:
+    for p in list_routes(directory):
+        with RouteFile(p) as rf:
+            yield rf
