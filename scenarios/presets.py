@@ -1,0 +1,378 @@
+"""The paper's five dataset recipes, the closed-loop test protocol and custom TOML schedules.
+
+Presets are data: each is a tuple of :class:`Recipe` rows (Python constants below), and one
+builder turns any tuple of recipes into a :class:`~scenarios.routes.Schedule`. Custom TOML
+schedules parse into the same recipes. docs/scenarios.md explains every row and how it maps
+onto the paper's tables ("tab:trajectories", "tab:weather_settings").
+
+    >>> from scenarios.presets import get_schedule, test_protocol
+    >>> s = get_schedule("gen2b"); len(s.train), len(s.val)
+    (248, 104)
+    >>> len(test_protocol(epochs=4))
+    384
+"""
+
+from __future__ import annotations
+
+import re
+from collections import Counter
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from scenarios import lot, weather as weather_mod
+from scenarios.routes import (DEFAULT_SPEED_LIMIT_KMH, POSITION_OFFSETS_CARLA, POSITIONS,
+                              START_TOKENS, STYLES, RouteSpec, RouteSpecError, Schedule,
+                              make_route_id, resolve_start,
+                              whole_car_offset_limits)
+
+try:  # Python 3.11+
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    tomllib = None
+
+
+class ScheduleError(ValueError):
+    """A schedule cannot be built: unknown name, bad option, or a bad custom TOML field."""
+
+
+class UnknownScheduleError(ScheduleError):
+    pass
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """One row of a recipe: every seed, on its slot, under one weather, one route per start.
+
+    ``slots`` None binds seed s to ``TRAIN_SLOTS[s % 16]`` (the paper's rule); otherwise
+    each seed is used on each listed slot. ``edge`` lists (seed, position) pairs whose start
+    is replaced by the style's edge start (the route id records which position it replaced).
+    """
+
+    origin: str  # the preset that first records these routes: the route-id prefix
+    style: str  # "gen1" | "gen2"
+    group: str  # the row of the paper's trajectory table these routes count under
+    seeds: tuple[int, ...]
+    weather: int = 0
+    train: tuple[str, ...] = ()  # start tokens (routes.START_TOKENS)
+    val: tuple[str, ...] = ()
+    slots: tuple[str, ...] | None = None
+    edge: tuple[tuple[int, str], ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.style not in STYLES:
+            raise ScheduleError(f"style {self.style!r} unknown: use one of {', '.join(STYLES)}")
+        for t in self.train + self.val:
+            if t not in START_TOKENS:
+                raise ScheduleError(
+                    f"start {t!r} unknown: use one of {', '.join(START_TOKENS)}")
+        for s, pos in self.edge:
+            if s not in self.seeds or pos not in self.train + self.val:
+                raise ScheduleError(f"edge start ({s}, {pos!r}) names no route of {self.group!r}")
+
+    def slots_for(self, seed: int) -> tuple[str, ...]:
+        if self.slots is None:
+            return (lot.TRAIN_SLOTS[seed % len(lot.TRAIN_SLOTS)],)
+        return self.slots
+
+
+def seeds(first: int, last: int) -> tuple[int, ...]:
+    """Seeds first..last inclusive, as the paper writes its ranges."""
+    return tuple(range(first, last + 1))
+
+
+def build_schedule(name: str, recipes: tuple[Recipe, ...],
+                   speed_limit_kmh: float | None = DEFAULT_SPEED_LIMIT_KMH) -> Schedule:
+    """Expand recipes in order: per recipe, per seed, per slot, train starts then val starts."""
+    routes: list[RouteSpec] = []
+    for rec in recipes:
+        edge = set(rec.edge)
+        for seed in rec.seeds:
+            for slot_id in rec.slots_for(seed):
+                used: Counter[str] = Counter()
+                for split, tokens in (("train", rec.train), ("val", rec.val)):
+                    for token in tokens:
+                        is_edge = (seed, token) in edge
+                        id_token = f"edge-{token}" if is_edge else token
+                        used[id_token] += 1
+                        if used[id_token] > 1:  # a start asked for twice: number the repeats
+                            id_token = f"{id_token}-{used[id_token]}"
+                        route_id = make_route_id(rec.origin, seed, slot_id, rec.weather, id_token)
+                        start, pose = resolve_start("edge" if is_edge else token, slot_id,
+                                                    rec.style, key=route_id)
+                        routes.append(RouteSpec(
+                            route_id=route_id, preset=name, split=split, seed=seed,
+                            target_slot=slot_id, weather=rec.weather, start=start,
+                            start_pose=pose, style=rec.style, speed_limit_kmh=speed_limit_kmh,
+                            index=len(routes), origin=rec.origin, group=rec.group))
+    return Schedule(name, tuple(routes))
+
+
+# --- the paper's recipes (REFERENCE section 8) --------------------------------------------
+SIX = POSITIONS  # the training layout: far-left .. far-right
+FLEX2 = ("flexible-left", "flexible-right")  # the validation pair: one per half
+
+# Edge starts. Gen 1 (10 routes, 2-2 and 3-2, the car's centre on the lot edge): the three
+# left-hand training starts of the Gen 1A scenes (seeds 0, 8) and the two outer ones of the
+# Gen 1B scenes (seeds 16, 24). Gen 2 (whole car inside, near the edge): the far-left start of
+# every 2-2 / 3-2 scene that has one (seeds 0, 8 and 16, 24 in gen2a; 32, 40 added in gen2b).
+_GEN1A_EDGE = tuple((s, p) for s in (0, 8) for p in ("far-left", "middle-left", "near-left"))
+_GEN1B_EDGE = tuple((s, p) for s in (16, 24) for p in ("far-left", "middle-left"))
+
+GEN1A = (
+    Recipe("gen1a", "gen1", "seeds 0-15", seeds(0, 15), 0, SIX, FLEX2, edge=_GEN1A_EDGE),
+)
+GEN1B = GEN1A + (
+    Recipe("gen1b", "gen1", "seeds 16-31", seeds(16, 31), 0, SIX, FLEX2, edge=_GEN1B_EDGE),
+)
+GEN1C = GEN1B + (
+    Recipe("gen1c", "gen1", "shadow 3-8", (11, 27), 2, SIX, FLEX2, slots=("3-8",)),
+    Recipe("gen1c", "gen1", "shadow 3-10", (12, 28), 1, SIX, FLEX2, slots=("3-10",)),
+)
+
+# Gen 2A, paper table "tab:weather_settings": one route per seed 16..143.
+_G2A = "seeds 16-143"
+GEN2A_BASE = Recipe("gen2a", "gen2", "seeds 0-15", seeds(0, 15), 0, SIX, FLEX2,
+                    edge=((0, "far-left"), (8, "far-left")))
+GEN2A_W1_FAR_LEFT = Recipe("gen2a", "gen2", _G2A, seeds(16, 31), 1, ("far-left",),
+                           edge=((16, "far-left"), (24, "far-left")))
+GEN2A_W1_MIDDLE_LEFT = Recipe("gen2a", "gen2", _G2A, seeds(32, 47), 1, ("middle-left",))
+GEN2A = (
+    GEN2A_BASE,
+    GEN2A_W1_FAR_LEFT,
+    GEN2A_W1_MIDDLE_LEFT,
+    Recipe("gen2a", "gen2", _G2A, seeds(48, 63), 1, ("near-left",)),
+    Recipe("gen2a", "gen2", _G2A, seeds(64, 79), 1, (), ("flexible",)),
+    Recipe("gen2a", "gen2", _G2A, seeds(80, 95), 2, ("near-right",)),
+    Recipe("gen2a", "gen2", _G2A, seeds(96, 111), 2, ("middle-right",)),
+    Recipe("gen2a", "gen2", _G2A, seeds(112, 127), 2, ("far-right",)),
+    Recipe("gen2a", "gen2", _G2A, seeds(128, 143), 2, (), ("flexible",)),
+)
+
+# Gen 2B keeps 160 gen2a routes (same ids and poses): all of seeds 0-15, the far-left routes
+# of seeds 16-31 and the middle-left routes of seeds 32-47 (moved to validation, as the
+# paper's footnote on seed 44 says). New routes fill the rest under weather 0.
+GEN2B = (
+    GEN2A_BASE,
+    replace(GEN2A_W1_FAR_LEFT, group="seeds 16-31"),
+    Recipe("gen2b", "gen2", "seeds 16-31", seeds(16, 31), 0, SIX[1:], FLEX2),
+    replace(GEN2A_W1_MIDDLE_LEFT, group="seeds 32-47", train=(), val=("middle-left",)),
+    Recipe("gen2b", "gen2", "seeds 32-47", seeds(32, 47), 0, ("far-left", "far-right"),
+           ("middle-right",), edge=((32, "far-left"), (40, "far-left"))),
+    Recipe("gen2b", "gen2", "shadow 3-8", (11, 27), 2, SIX, FLEX2, slots=("3-8",)),
+    Recipe("gen2b", "gen2", "shadow 3-10", (12, 28), 1, SIX, FLEX2, slots=("3-10",)),
+)
+
+PRESETS: dict[str, tuple[Recipe, ...]] = {
+    "gen1a": GEN1A, "gen1b": GEN1B, "gen1c": GEN1C, "gen2a": GEN2A, "gen2b": GEN2B,
+}
+PRESET_NAMES = tuple(PRESETS)
+TEST_NAME = "test"
+SCHEDULE_NAMES = PRESET_NAMES + (TEST_NAME,)
+
+
+# --- the closed-loop test protocol (REFERENCE section 5) ----------------------------------
+def test_protocol(epochs: int = 1, initial_seed: int = 0, slots=None, starts=6, *,
+                  weather: int = 0, style: str = "gen2",
+                  speed_limit_kmh: float | None = DEFAULT_SPEED_LIMIT_KMH,
+                  whole_car_inside: bool = False) -> Schedule:
+    """One task per (epoch, slot, start): slot k of ``slots`` gets seed initial_seed + k.
+
+    Every epoch repeats the same scenes (the paper's 4 epochs = 384 tasks). ``starts`` is
+    a count (the first n of the six positions) or a sequence of position names. Starts are
+    clamped to the lot by the edge rule (centre on the lot edge at worst, as the original);
+    ``whole_car_inside`` instead keeps the whole car inside, Gen 2's reading of its tests.
+    """
+    if not isinstance(epochs, int) or epochs < 1:
+        raise ScheduleError(f"epochs must be a positive integer, got {epochs!r}")
+    if not isinstance(initial_seed, int) or initial_seed < 0:
+        raise ScheduleError(f"initial_seed must be a non-negative integer, got {initial_seed!r}")
+    slot_ids = tuple(lot.TEST_SLOTS if slots is None else slots)
+    try:
+        slot_ids = tuple(lot.slot(s).id for s in slot_ids)
+        weather_mod.weather(weather)
+    except ValueError as e:
+        raise ScheduleError(str(e)) from None
+    if isinstance(starts, int):
+        if not 1 <= starts <= len(POSITIONS):
+            raise ScheduleError(f"starts must be 1..{len(POSITIONS)}, got {starts}")
+        positions = POSITIONS[:starts]
+    else:
+        positions = tuple(starts)
+        bad = [p for p in positions if p not in POSITIONS]
+        if bad or not positions:
+            raise ScheduleError(f"test start {bad[0] if bad else None!r} unknown: use one of "
+                                + ", ".join(POSITIONS))
+    routes = []
+    for epoch in range(epochs):
+        for k, slot_id in enumerate(slot_ids):
+            seed = initial_seed + k
+            for pos in positions:
+                pose = _test_start(slot_id, POSITION_OFFSETS_CARLA[pos], whole_car_inside)
+                routes.append(RouteSpec(
+                    route_id=f"test-e{epoch}-s{seed:03d}-{slot_id}-w{weather}-{pos}",
+                    preset=TEST_NAME, split="test", seed=seed, target_slot=slot_id,
+                    weather=weather, start=pos, start_pose=pose, style=style,
+                    speed_limit_kmh=speed_limit_kmh, index=len(routes), origin=TEST_NAME,
+                    group=f"epoch {epoch}", epoch=epoch))
+    return Schedule(TEST_NAME, tuple(routes))
+
+
+def _test_start(slot_id: str, offset_carla: float, whole_car_inside: bool) -> lot.Pose2D:
+    if whole_car_inside:
+        lo, hi = whole_car_offset_limits(slot_id)
+        offset_carla = min(max(offset_carla, lo), hi)
+    return lot.start_pose(slot_id, offset_carla, edge_rule=True)
+
+
+# --- the public entry point ---------------------------------------------------------------
+def get_schedule(name: str, **opts) -> Schedule:
+    """The schedule of a preset (``speed_limit_kmh`` option) or of ``"test"`` (the options
+    of :func:`test_protocol`). Raises :class:`UnknownScheduleError` for an unknown name."""
+    key = str(name).strip().lower()
+    if key == TEST_NAME:
+        try:
+            return test_protocol(**opts)
+        except TypeError as e:
+            raise ScheduleError(f"test protocol: {e}") from None
+    if key not in PRESETS:
+        raise UnknownScheduleError(
+            f"unknown scenario {name!r}: known scenarios are {', '.join(SCHEDULE_NAMES)}")
+    unknown = sorted(set(opts) - {"speed_limit_kmh"})
+    if unknown:
+        raise ScheduleError(f"preset {key}: unknown option {unknown[0]!r} (only speed_limit_kmh)")
+    limit = opts.get("speed_limit_kmh", DEFAULT_SPEED_LIMIT_KMH)
+    if limit is not None and not (isinstance(limit, (int, float)) and limit > 0):
+        raise ScheduleError(f"speed_limit_kmh must be a positive number or None, got {limit!r}")
+    return build_schedule(key, PRESETS[key], speed_limit_kmh=limit)
+
+
+# --- custom TOML schedules ----------------------------------------------------------------
+_NAME_RE = re.compile(r"^[a-z0-9][a-z0-9_.]*(?:-[a-z0-9_.]+)*$")
+_TOP_KEYS = {"name", "style", "speed_limit_kmh", "block"}
+_BLOCK_KEYS = {"group", "slots", "seeds", "weathers", "train", "val", "style"}
+
+
+def load_custom_schedule(path) -> Schedule:
+    """Build a schedule from a TOML file (format in docs/scenarios.md).
+
+    Raises :class:`ScheduleError` with one line naming the file, the field and the value.
+    """
+    path = Path(path)
+    where = str(path)
+    if tomllib is None:  # pragma: no cover
+        raise ScheduleError("custom schedules need Python 3.11 (tomllib)")
+    try:
+        with path.open("rb") as f:
+            doc = tomllib.load(f)
+    except FileNotFoundError:
+        raise ScheduleError(f"{where}: no such file") from None
+    except OSError as e:
+        raise ScheduleError(f"{where}: cannot read: {e.strerror}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ScheduleError(f"{where}: not valid TOML: {e}") from None
+    return parse_custom_schedule(doc, where=where, default_name=path.stem)
+
+
+def parse_custom_schedule(doc: dict, where: str = "schedule",
+                          default_name: str = "custom") -> Schedule:
+    """The TOML document (already parsed) -> Schedule; see :func:`load_custom_schedule`."""
+    def fail(field: str, msg: str):
+        raise ScheduleError(f"{where}: {field}: {msg}")
+
+    for k in doc:
+        if k not in _TOP_KEYS:
+            fail(k, f"unknown field (known: {', '.join(sorted(_TOP_KEYS))})")
+    name = doc.get("name", default_name)
+    if not isinstance(name, str) or not _NAME_RE.match(name):
+        fail("name", f"{name!r} must be lower-case letters, digits, '-', '_' or '.'")
+    if name in SCHEDULE_NAMES:
+        fail("name", f"{name!r} is a built-in scenario; pick another name")
+    style = doc.get("style", "gen2")
+    if style not in STYLES:
+        fail("style", f"{style!r} unknown: use one of {', '.join(STYLES)}")
+    limit = doc.get("speed_limit_kmh", DEFAULT_SPEED_LIMIT_KMH)
+    if limit is False:
+        limit = None
+    elif isinstance(limit, bool) or not isinstance(limit, (int, float)) or not limit > 0:
+        fail("speed_limit_kmh", f"{limit!r} must be a positive number (km/h) or false")
+    blocks = doc.get("block")
+    if not isinstance(blocks, list) or not blocks:
+        fail("block", "add at least one [[block]] table")
+
+    recipes = []
+    for i, b in enumerate(blocks):
+        at = f"block[{i}]"
+        if not isinstance(b, dict):
+            fail(at, "must be a table")
+        for k in b:
+            if k not in _BLOCK_KEYS:
+                fail(f"{at}.{k}", f"unknown field (known: {', '.join(sorted(_BLOCK_KEYS))})")
+        b_style = b.get("style", style)
+        if b_style not in STYLES:
+            fail(f"{at}.style", f"{b_style!r} unknown: use one of {', '.join(STYLES)}")
+        seed_list = _parse_seeds(b.get("seeds"), f"{at}.seeds", fail)
+        slots = b.get("slots")
+        if slots is not None:
+            if not isinstance(slots, list) or not slots:
+                fail(f"{at}.slots", "must be a non-empty list of slot ids like \"2-4\"")
+            try:
+                slots = tuple(lot.slot(s).id for s in slots)
+            except ValueError as e:
+                fail(f"{at}.slots", str(e))
+        weathers = b.get("weathers", [0])
+        if not isinstance(weathers, list) or not weathers:
+            fail(f"{at}.weathers", "must be a non-empty list of weather ids")
+        for w in weathers:
+            if isinstance(w, bool) or not isinstance(w, int) or w not in weather_mod.WEATHERS:
+                fail(f"{at}.weathers", f"weather {w!r} unknown: known weathers are "
+                     + ", ".join(str(k) for k in weather_mod.WEATHERS))
+        train = _parse_starts(b.get("train", []), f"{at}.train", fail)
+        val = _parse_starts(b.get("val", []), f"{at}.val", fail)
+        if not train and not val:
+            fail(at, "asks for no routes: give train and/or val starts")
+        group = b.get("group", f"block {i}")
+        if not isinstance(group, str):
+            fail(f"{at}.group", "must be a string")
+        for w in weathers:
+            recipes.append(Recipe(name, b_style, group, seed_list, w, train, val, slots=slots))
+    try:
+        return build_schedule(name, tuple(recipes), speed_limit_kmh=limit)
+    except RouteSpecError as e:
+        if "appears twice" in str(e):
+            raise ScheduleError(f"{where}: block: {e} (two blocks ask for the same route)") \
+                from None
+        raise ScheduleError(f"{where}: {e}") from None
+
+
+def _parse_seeds(v, field: str, fail) -> tuple[int, ...]:
+    """A list of seeds, or {first = a, last = b} (inclusive)."""
+    if isinstance(v, dict):
+        if set(v) != {"first", "last"}:
+            fail(field, "a seed range is {first = N, last = M}")
+        a, b = v["first"], v["last"]
+        if not all(isinstance(x, int) and not isinstance(x, bool) for x in (a, b)) or a > b:
+            fail(field, f"range {a!r}..{b!r} must be integers with first <= last")
+        v = list(range(a, b + 1))
+    if not isinstance(v, list) or not v:
+        fail(field, "must be a non-empty list of seeds or {first = N, last = M}")
+    for s in v:
+        if isinstance(s, bool) or not isinstance(s, int) or s < 0:
+            fail(field, f"seed {s!r} must be a non-negative integer")
+    dup = [s for s, n in Counter(v).items() if n > 1]
+    if dup:
+        fail(field, f"seed {dup[0]} is listed twice")
+    return tuple(v)
+
+
+def _parse_starts(v, field: str, fail) -> tuple[str, ...]:
+    """Start names, or an integer n = n flexible starts alternating left and right."""
+    if isinstance(v, int) and not isinstance(v, bool):
+        if v < 0:
+            fail(field, f"count {v} must be >= 0")
+        return tuple(("flexible-left", "flexible-right")[i % 2] for i in range(v))
+    if not isinstance(v, list):
+        fail(field, "must be a list of start names or a count of flexible starts")
+    for t in v:
+        if t not in START_TOKENS:
+            fail(field, f"start {t!r} unknown: use one of {', '.join(START_TOKENS)}")
+    return tuple(v)

@@ -1,0 +1,289 @@
+"""Route specs: one route a driver must collect (or one closed-loop test task), and schedules.
+
+A route is a scene (seed bound to a target slot, under a weather) plus a start pose on the
+main aisle, a parking style and a speed limit. The start layout of the paper, seen from
+above along the aisle (REFERENCE sections 1, 5 and 8), in CARLA-y offsets from the goal:
+
+    far-left -8 | middle-left -4.8 | near-left -1.6 | near-right +1.6 | middle-right +4.8 | far-right +8
+
+"Left" is the column-1 end of the lot, where the lot edge meets the road (world y = 241).
+Left starts head towards the goal along -y (CARLA yaw +90), right starts along +y.
+
+Start names: the six positions above; ``flexible`` (a random offset drawn from the route's
+own seeded RNG, on the left half [-8, -1.6] or the right half [+1.6, +8]); ``edge`` (at the
+column-1 lot edge: in the Gen 1 style the car's centre sits on the edge with half the car
+on the road, in the Gen 2 style the whole car is inside, its rear bumper
+``GEN2_EDGE_MARGIN`` metres from the edge). All poses come from :func:`scenarios.lot.start_pose`.
+
+Route ids are stable strings ``<origin>-s<seed>-<slot>-w<weather>-<start token>``, where the
+origin is the preset that first records the route: a preset that inherits routes from another
+(gen1b from gen1a, gen2b from gen2a) keeps their ids and poses, while its split may differ.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import random
+from collections import Counter
+from dataclasses import asdict, dataclass, field, replace
+
+from scenarios import lot, weather as weather_mod
+from scenarios.vehicle import VehicleParams
+
+POSITIONS = ("far-left", "middle-left", "near-left", "near-right", "middle-right", "far-right")
+POSITION_OFFSETS_CARLA = dict(zip(POSITIONS, lot.START_OFFSETS_CARLA))
+START_NAMES = POSITIONS + ("flexible", "edge")
+# Tokens a recipe may ask for: the names above, and a flexible start pinned to one half.
+START_TOKENS = POSITIONS + ("flexible", "flexible-left", "flexible-right", "edge")
+
+SPLITS = ("train", "val", "test")
+STYLES = ("gen1", "gen2")
+DEFAULT_SPEED_LIMIT_KMH = 7.5  # paper's final setting, both directions
+
+# Flexible starts: |offset| in [FLEX_MIN, FLEX_MAX] metres (CARLA y), the inner and outer
+# positions of the six-position layout.
+FLEX_MIN, FLEX_MAX = abs(lot.START_OFFSETS_CARLA[2]), abs(lot.START_OFFSETS_CARLA[0])
+GEN2_EDGE_MARGIN = 0.2  # m between the rear bumper and the lot edge, Gen 2 edge start
+FLEX_DECIMALS = 3  # flexible offsets rounded to the millimetre, so listings read cleanly
+
+
+class RouteSpecError(ValueError):
+    """A route spec field has a bad value, or a serialised spec is malformed."""
+
+
+@dataclass(frozen=True)
+class RouteSpec:
+    route_id: str  # stable, unique within a schedule
+    preset: str  # the schedule this spec belongs to ("gen2b", "test", a custom name)
+    split: str  # "train" | "val" | "test"
+    seed: int  # scene seed (parked cars)
+    target_slot: str  # slot id "R-C"
+    weather: int  # weather preset id (scenarios.weather.WEATHERS)
+    start: str  # one of START_NAMES
+    start_pose: lot.Pose2D  # world frame: m, m, rad
+    style: str = "gen2"  # parking style, "gen1" | "gen2"
+    speed_limit_kmh: float | None = DEFAULT_SPEED_LIMIT_KMH  # km/h both ways; None = no governor
+    index: int = 0  # position in the schedule
+    origin: str = ""  # the preset that first records this route ("" = same as preset)
+    group: str = ""  # the row of the paper's table (or custom block) it counts under
+    epoch: int = 0  # closed-loop test epoch; 0 for collection routes
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.route_id, str) or not self.route_id:
+            raise RouteSpecError("route_id must be a non-empty string")
+        if self.split not in SPLITS:
+            raise RouteSpecError(f"split {self.split!r} unknown: use one of {', '.join(SPLITS)}")
+        if self.style not in STYLES:
+            raise RouteSpecError(f"style {self.style!r} unknown: use one of {', '.join(STYLES)}")
+        if self.start not in START_NAMES:
+            raise RouteSpecError(
+                f"start {self.start!r} unknown: use one of {', '.join(START_NAMES)}")
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
+            raise RouteSpecError(f"seed must be a non-negative integer, got {self.seed!r}")
+        try:
+            lot.slot(self.target_slot)
+            weather_mod.weather(self.weather)
+        except ValueError as e:
+            raise RouteSpecError(str(e)) from None
+        if self.speed_limit_kmh is not None and not self.speed_limit_kmh > 0:
+            raise RouteSpecError("speed_limit_kmh must be positive or None")
+        if self.index < 0 or self.epoch < 0:
+            raise RouteSpecError("index and epoch must be non-negative")
+        if not isinstance(self.start_pose, lot.Pose2D):
+            raise RouteSpecError("start_pose must be a scenarios.lot.Pose2D")
+
+    @property
+    def slot(self) -> lot.Slot:
+        return lot.slot(self.target_slot)
+
+    @property
+    def start_offset_carla(self) -> float:
+        """Start offset from the goal along CARLA y (m): negative = left of the goal."""
+        return self.slot.y - self.start_pose.y
+
+    # --- serialisation (the collector stores the JSON in HDF5 attributes) ---------------
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["start_pose"] = {"x": self.start_pose.x, "y": self.start_pose.y,
+                           "yaw": self.start_pose.yaw}
+        return d
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "RouteSpec":
+        if not isinstance(d, dict):
+            raise RouteSpecError("a route spec must be a JSON object")
+        names = {f for f in cls.__dataclass_fields__}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise RouteSpecError(f"route spec has unknown field {unknown[0]!r}")
+        missing = [f for f in ("route_id", "preset", "split", "seed", "target_slot",
+                               "weather", "start", "start_pose") if f not in d]
+        if missing:
+            raise RouteSpecError(f"route spec lacks field {missing[0]!r}")
+        p = d["start_pose"]
+        try:
+            pose = lot.Pose2D(float(p["x"]), float(p["y"]), float(p["yaw"]))
+        except (TypeError, KeyError, ValueError):
+            raise RouteSpecError("start_pose must be {x, y, yaw} numbers") from None
+        return cls(**{**d, "start_pose": pose})
+
+    @classmethod
+    def from_json(cls, s: str) -> "RouteSpec":
+        try:
+            d = json.loads(s)
+        except json.JSONDecodeError as e:
+            raise RouteSpecError(f"route spec is not valid JSON: {e}") from None
+        return cls.from_dict(d)
+
+
+# --- start poses --------------------------------------------------------------------------
+def flexible_offset(key: str, side: str | None = None) -> float:
+    """Seeded random offset (CARLA y, m) for a flexible start; ``side`` None draws it too.
+
+    ``random.Random`` seeded with a string is stable across runs and platforms (it hashes
+    the string with SHA-512), so a route id always yields the same pose.
+    """
+    rng = random.Random(f"flexible:{key}")
+    if side is None:
+        side = rng.choice(("left", "right"))
+    if side not in ("left", "right"):
+        raise RouteSpecError(f"flexible side {side!r} must be left or right")
+    magnitude = round(rng.uniform(FLEX_MIN, FLEX_MAX), FLEX_DECIMALS)
+    return -magnitude if side == "left" else magnitude
+
+
+def whole_car_offset_limits(slot_id: str) -> tuple[float, float]:
+    """Offsets (CARLA y, m) between which a car on the aisle lies wholly inside the lot,
+    bumpers ``GEN2_EDGE_MARGIN`` metres from either end edge."""
+    s = lot.slot(slot_id)
+    half = VehicleParams().length / 2 + GEN2_EDGE_MARGIN
+    return lot.LOT_Y_MIN_CARLA + half + s.y, lot.LOT_Y_MAX_CARLA - half + s.y
+
+
+def edge_offset(slot_id: str, style: str) -> float:
+    """Offset (CARLA y, m) from the goal to the style's edge start at the column-1 lot edge.
+
+    Gen 1: the car's centre on the edge (half the car on the road). Gen 2: near the edge
+    with the whole car inside.
+    """
+    if style == "gen1":
+        return lot.LOT_Y_MIN_CARLA + lot.slot(slot_id).y
+    if style == "gen2":
+        return whole_car_offset_limits(slot_id)[0]
+    raise RouteSpecError(f"style {style!r} unknown: use one of {', '.join(STYLES)}")
+
+
+def resolve_start(token: str, slot_id: str, style: str, key: str) -> tuple[str, lot.Pose2D]:
+    """(start name, pose) for a start token; ``key`` seeds a flexible draw."""
+    if token in POSITION_OFFSETS_CARLA:
+        return token, lot.start_pose(slot_id, POSITION_OFFSETS_CARLA[token], edge_rule=True)
+    if token.startswith("flexible"):
+        side = token.removeprefix("flexible").removeprefix("-") or None
+        return "flexible", lot.start_pose(slot_id, flexible_offset(key, side), edge_rule=True)
+    if token == "edge":
+        return "edge", lot.start_pose(slot_id, edge_offset(slot_id, style), edge_rule=True)
+    raise RouteSpecError(f"start {token!r} unknown: use one of {', '.join(START_TOKENS)}")
+
+
+def make_route_id(origin: str, seed: int, slot_id: str, weather: int, token: str) -> str:
+    return f"{origin}-s{seed:03d}-{slot_id}-w{weather}-{token}"
+
+
+def pose_in_lot_along_aisle(p: lot.Pose2D, tol: float = 1e-9) -> bool:
+    """True when a start pose lies inside the lot bounds and heads along the aisle."""
+    inside = (lot.LOT_X_MIN - tol <= p.x <= lot.LOT_X_MAX + tol
+              and lot.LOT_Y_MIN - tol <= p.y <= lot.LOT_Y_MAX + tol)
+    return inside and abs(abs(p.yaw) - math.pi / 2) <= 1e-9
+
+
+# --- schedules ----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Schedule:
+    """An ordered list of routes with a name; ``routes[i].index == i`` for a full schedule."""
+
+    name: str
+    routes: tuple[RouteSpec, ...] = field(default_factory=tuple)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "routes", tuple(self.routes))
+        ids = Counter(r.route_id for r in self.routes)
+        dup = [i for i, n in ids.items() if n > 1]
+        if dup:
+            raise RouteSpecError(f"schedule {self.name!r}: route id {dup[0]!r} appears twice")
+
+    def __len__(self) -> int:
+        return len(self.routes)
+
+    def __iter__(self):
+        return iter(self.routes)
+
+    def split(self, name: str) -> tuple[RouteSpec, ...]:
+        if name not in SPLITS:
+            raise RouteSpecError(f"split {name!r} unknown: use one of {', '.join(SPLITS)}")
+        return tuple(r for r in self.routes if r.split == name)
+
+    @property
+    def train(self) -> tuple[RouteSpec, ...]:
+        return self.split("train")
+
+    @property
+    def val(self) -> tuple[RouteSpec, ...]:
+        return self.split("val")
+
+    @property
+    def test(self) -> tuple[RouteSpec, ...]:
+        return self.split("test")
+
+    def by_id(self, route_id: str) -> RouteSpec:
+        for r in self.routes:
+            if r.route_id == route_id:
+                return r
+        raise KeyError(route_id)
+
+    def shard(self, k: int, n: int) -> "Schedule":
+        """The k-th of n interleaved shares (1-based): routes[i] with i % n == k - 1.
+
+        Shares are disjoint, cover the schedule, and keep each route's index, so n drivers
+        can collect one preset in parallel and the files still name their place.
+        """
+        if not (isinstance(n, int) and isinstance(k, int) and n >= 1 and 1 <= k <= n):
+            raise RouteSpecError(f"shard {k}/{n}: need integers with 1 <= k <= n")
+        return Schedule(self.name, tuple(r for i, r in enumerate(self.routes) if i % n == k - 1))
+
+    def counts_per_slot(self) -> dict[str, dict[str, int]]:
+        """{slot: {split: routes}} in lot order of the slots present."""
+        order = {s: i for i, s in enumerate(lot.ALL_SLOTS)}
+        out: dict[str, dict[str, int]] = {}
+        for r in sorted(self.routes, key=lambda r: order[r.target_slot]):
+            c = out.setdefault(r.target_slot, {s: 0 for s in SPLITS})
+            c[r.split] += 1
+        return out
+
+    def counts_per_group(self) -> dict[str, dict[str, int]]:
+        """{group: {split: routes}} in order of first appearance."""
+        out: dict[str, dict[str, int]] = {}
+        for r in self.routes:
+            c = out.setdefault(r.group, {s: 0 for s in SPLITS})
+            c[r.split] += 1
+        return out
+
+    def totals(self) -> dict[str, int]:
+        c = Counter(r.split for r in self.routes)
+        return {s: c.get(s, 0) for s in SPLITS}
+
+    def reindexed(self) -> "Schedule":
+        return Schedule(self.name, tuple(replace(r, index=i) for i, r in enumerate(self.routes)))
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "routes": [r.to_dict() for r in self.routes]}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Schedule":
+        try:
+            return cls(str(d["name"]), tuple(RouteSpec.from_dict(r) for r in d["routes"]))
+        except (KeyError, TypeError):
+            raise RouteSpecError("a schedule must be {name, routes: [...]}") from None
