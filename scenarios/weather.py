@@ -87,8 +87,46 @@ def _convex_hull(pts: np.ndarray) -> np.ndarray:
     return np.array(lower[:-1] + upper[:-1])
 
 
+def _min_area_rect(hull: np.ndarray) -> tuple[float, float, float, float, float]:
+    """Smallest enclosing rectangle (x, y, yaw, half_length, half_width) of a convex hull."""
+    best = None
+    for i in range(len(hull)):
+        e = hull[(i + 1) % len(hull)] - hull[i]
+        if not e.any():
+            continue
+        yaw = math.atan2(e[1], e[0])
+        c, s = math.cos(yaw), math.sin(yaw)
+        u = hull @ np.array([c, s])
+        v = hull @ np.array([-s, c])
+        area = (u.max() - u.min()) * (v.max() - v.min())
+        if best is None or area < best[0]:
+            uc, vc = (u.max() + u.min()) / 2, (v.max() + v.min()) / 2
+            best = (area, (uc * c - vc * s, uc * s + vc * c, yaw, (u.max() - u.min()) / 2,
+                           (v.max() - v.min()) / 2))
+    return best[1]
+
+
+def shadow_boxes(w: Weather, lights=lot.STREETLIGHTS) -> list[tuple[float, float, float, float, float]]:
+    """Ground shadows as oriented rectangles (x, y, yaw, half_length, half_width).
+
+    Each is the smallest rectangle around the exact projection of a pole or a lamp head;
+    the renderer draws these rectangles, so geometry and images agree exactly.
+    """
+    return [_min_area_rect(p) for p in _shadow_hulls(w, lights)]
+
+
 def shadow_polygons(w: Weather, lights=lot.STREETLIGHTS) -> list[np.ndarray]:
-    """Ground shadow polygons (counter-clockwise (N, 2) arrays) of every streetlight."""
+    """The shadow rectangles of :func:`shadow_boxes` as counter-clockwise corner arrays."""
+    out = []
+    for x, y, yaw, hl, hw in shadow_boxes(w, lights):
+        c, s = math.cos(yaw), math.sin(yaw)
+        local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
+        out.append(local @ np.array([[c, s], [-s, c]]) + np.array([x, y]))
+    return out
+
+
+def _shadow_hulls(w: Weather, lights=lot.STREETLIGHTS) -> list[np.ndarray]:
+    """Exact ground shadow hulls (counter-clockwise (N, 2) arrays) of every streetlight."""
     sun = w.sun_direction
     polys = []
     for s in lights:

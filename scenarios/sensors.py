@@ -1,0 +1,267 @@
+"""Sensors: the four cameras (RGB, metric depth, semantic classes), the BEV ground truth,
+and the lot's top view.
+
+Camera images come from pybullet (EGL when available, else TinyRenderer). Classes come
+from pybullet's segmentation mask (body -> class) plus one geometric rule: ground pixels
+whose back-projected world point lies inside the target slot are ``target_slot``.
+The BEV ground truth (200 x 200, 0.1 m, ego-centred; 0 background, 1 vehicle, 2 target
+slot) is computed from the scene geometry, not rendered.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from scenarios import lot
+from scenarios.cameras import CAMERAS, CameraSpec, ego_to_world_matrix, pybullet_view
+from scenarios.geometry import ego_to_world, points_in_box, world_to_ego
+from scenarios.world import (EGO, GROUND, MARKING, ROAD, SKY, STATIC, TARGET_SLOT,
+                             ParkingWorld)
+
+# Colours of the classes for colourised segmentation images (docs/world.md).
+CLASS_COLOURS = np.array([
+    [70, 130, 180],  # sky
+    [128, 64, 128],  # ground
+    [90, 90, 90],  # road
+    [255, 255, 255],  # marking
+    [0, 0, 142],  # vehicle
+    [0, 200, 255],  # ego
+    [220, 220, 0],  # static
+    [0, 220, 60],  # target slot
+], dtype=np.uint8)
+
+BEV_SIZE = 200  # cells
+BEV_RES = 0.1  # m per cell
+BEV_CLASSES = ("background", "vehicle", "target_slot")
+
+
+@dataclass
+class CameraFrame:
+    rgb: np.ndarray  # (H, W, 3) uint8
+    depth: np.ndarray  # (H, W) float32, metres along the optical axis
+    classes: np.ndarray  # (H, W) uint8, scenarios.world.CLASS_NAMES
+
+
+def _projection_matrix(cam: CameraSpec) -> list[float]:
+    import pybullet as p
+
+    return p.computeProjectionMatrixFOV(cam.vfov_deg, cam.width / cam.height, cam.near, cam.far)
+
+
+LABEL_RES = 0.05  # m per cell of the label maps
+GROUND_Z = 0.03  # m, points below this are on the ground (paint, shadows)
+
+
+class LabelMaps:
+    """Top-down maps of the scene's geometry used to label camera pixels.
+
+    ``ground`` holds the class of the ground surface (ground, road, marking, target slot);
+    ``objects`` the index of the obstacle whose footprint covers a cell (-1 none). A pixel
+    is labelled from its back-projected world point: sky at the far plane, the ego inside
+    the ego's box, a raised point by the footprint it stands in, a ground point by the
+    ground map. This needs no second (segmentation) render pass, and gives the same labels
+    under EGL and TinyRenderer.
+    """
+
+    def __init__(self, world: ParkingWorld) -> None:
+        x0, x1, y0, y1 = TOPVIEW_BOUNDS
+        self.x0, self.y0 = x0 - 8.0, y0 - 8.0
+        self.nx = int((x1 + 8.0 - self.x0) / LABEL_RES)
+        self.ny = int((y1 + 8.0 - self.y0) / LABEL_RES)
+        self.ground = np.full((self.nx, self.ny), GROUND, dtype=np.uint8)
+        self.objects = np.full((self.nx, self.ny), -1, dtype=np.int16)
+        self.object_class = []
+        spec = world.spec
+        self._fill(self.ground, ROAD, ((lot.ROAD_X_MIN + lot.ROAD_X_MAX) / 2,
+                                       (lot.ROAD_Y_MIN + lot.ROAD_Y_MAX) / 2, 0.0,
+                                       (lot.ROAD_X_MAX - lot.ROAD_X_MIN) / 2,
+                                       (lot.ROAD_Y_MAX - lot.ROAD_Y_MIN) / 2))
+        t = lot.slot(spec.target_slot)
+        self._fill(self.ground, TARGET_SLOT, (t.x, t.y, 0.0, lot.SLOT_LENGTH / 2,
+                                              lot.SLOT_WIDTH / 2))
+        for box in world.marking_boxes:
+            self._fill(self.ground, MARKING, box)
+        for i, (body, ob) in enumerate(world.body_obstacle.items()):
+            self.object_class.append(world.body_class[body])
+            m = 0.06 if ob.kind == "vehicle" else 0.02  # wheels stand out a little
+            self._fill(self.objects, i, (ob.x, ob.y, ob.yaw, ob.half_length + m,
+                                         ob.half_width + m))
+            if ob.kind == "pole":
+                light = lot.STREETLIGHTS[int(ob.name.split()[-1])]
+                self._fill(self.objects, i, (ob.x, ob.y, 0.0, light.head_size[0] / 2 + 0.02,
+                                             light.head_size[1] / 2 + 0.02))
+        self.object_class = np.array(self.object_class + [STATIC], dtype=np.uint8)
+        m = world.ego_model
+        self.ego_half = (m.length / 2 + 0.06, m.width / 2 + 0.06, m.height + 0.05)
+
+    def _fill(self, grid: np.ndarray, value: int, box) -> None:
+        x, y, yaw, hl, hw = box
+        r = math.hypot(hl, hw)
+        i0, i1 = self._index(x - r, self.x0, self.nx), self._index(x + r, self.x0, self.nx) + 1
+        j0, j1 = self._index(y - r, self.y0, self.ny), self._index(y + r, self.y0, self.ny) + 1
+        if i1 <= i0 or j1 <= j0:
+            return
+        cx = self.x0 + (np.arange(i0, i1) + 0.5) * LABEL_RES
+        cy = self.y0 + (np.arange(j0, j1) + 0.5) * LABEL_RES
+        gx, gy = np.meshgrid(cx, cy, indexing="ij")
+        inside = points_in_box(gx, gy, x, y, yaw, hl, hw)
+        grid[i0:i1, j0:j1][inside] = value
+
+    @staticmethod
+    def _index(v, origin: float, n: int):
+        return np.clip(((np.asarray(v) - origin) / LABEL_RES).astype(np.int64), 0, n - 1)
+
+    def label(self, pts: np.ndarray, sky: np.ndarray, pose) -> np.ndarray:
+        """Classes of world points (N, 3); ``sky`` marks rays that hit nothing."""
+        i = np.clip(((pts[:, 0] - self.x0) * (1 / LABEL_RES)).astype(np.int32), 0, self.nx - 1)
+        j = np.clip(((pts[:, 1] - self.y0) * (1 / LABEL_RES)).astype(np.int32), 0, self.ny - 1)
+        k = i * self.ny + j
+        out = self.ground.ravel()[k]
+        raised = np.flatnonzero(pts[:, 2] >= GROUND_Z)
+        out[raised] = self.object_class[self.objects.ravel()[k[raised]]]  # -1 -> STATIC
+        rp = pts[raised]
+        ex, ey = world_to_ego(rp[:, 0], rp[:, 1], pose.x, pose.y, pose.yaw)
+        hl, hw, hz = self.ego_half
+        ego = (np.abs(ex) <= hl) & (np.abs(ey) <= hw) & (rp[:, 2] <= hz)
+        out[raised[ego]] = EGO
+        out[sky] = SKY
+        return out
+
+
+class CameraRig:
+    """Renders a set of cameras mounted on the ego of a :class:`ParkingWorld`."""
+
+    def __init__(self, world: ParkingWorld, cameras: tuple[CameraSpec, ...] = CAMERAS) -> None:
+        self.world = world
+        self.cameras = cameras
+        self._proj = {c.name: _projection_matrix(c) for c in cameras}
+        self.labels = LabelMaps(world)
+        self._light = world.weather.sun_direction.tolist()
+        self._rays: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+
+    def render_camera(self, cam: CameraSpec, pose=None) -> CameraFrame:
+        pb = self.world.client
+        pose = pose or self.world.state
+        eye, target, up = pybullet_view(cam, pose)
+        view = pb.computeViewMatrix(eye, target, up)
+        renderer = pb.ER_BULLET_HARDWARE_OPENGL if self.world.use_egl else pb.ER_TINY_RENDERER
+        _, _, rgba, zbuf, _ = pb.getCameraImage(
+            cam.width, cam.height, view, self._proj[cam.name], renderer=renderer,
+            lightDirection=self._light, shadow=0, flags=pb.ER_NO_SEGMENTATION_MASK)
+        rgba = np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)
+        zbuf = np.asarray(zbuf, dtype=np.float32).reshape(cam.height, cam.width)
+        n, f = cam.near, cam.far
+        depth = (f * n / (f - (f - n) * zbuf)).astype(np.float32)
+        sky = zbuf >= 0.99999
+        T = (ego_to_world_matrix(pose.x, pose.y, pose.yaw) @ cam.extrinsics()).astype(np.float32)
+        ru, rv = self._camera_rays(cam)
+        z = depth.ravel()
+        x, y = ru * z, rv * z  # optical-frame coordinates; elementwise beats a (N,3)@(3,3) matmul
+        pts = np.stack([T[i, 0] * x + T[i, 1] * y + T[i, 2] * z + T[i, 3] for i in range(3)],
+                       axis=1)
+        classes = self.labels.label(pts, sky.ravel(), pose).reshape(cam.height, cam.width)
+        return CameraFrame(np.ascontiguousarray(rgba[..., :3]), depth, classes)
+
+    def _camera_rays(self, cam: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
+        """Optical-frame ray slopes (x/z, y/z) through every pixel centre, flattened."""
+        if cam.name not in self._rays:
+            K = cam.intrinsics()
+            u = (np.arange(cam.width) + 0.5 - K[0, 2]) / K[0, 0]
+            v = (np.arange(cam.height) + 0.5 - K[1, 2]) / K[1, 1]
+            uu, vv = np.meshgrid(u.astype(np.float32), v.astype(np.float32))
+            self._rays[cam.name] = (uu.ravel(), vv.ravel())
+        return self._rays[cam.name]
+
+    def render(self, pose=None) -> dict[str, CameraFrame]:
+        return {c.name: self.render_camera(c, pose) for c in self.cameras}
+
+    def intrinsics(self) -> np.ndarray:
+        return np.stack([c.intrinsics() for c in self.cameras]).astype(np.float32)
+
+    def extrinsics(self) -> np.ndarray:
+        return np.stack([c.extrinsics() for c in self.cameras]).astype(np.float32)
+
+
+# --------------------------------------------------------------------------- BEV
+def bev_cell_centres(size: int = BEV_SIZE, res: float = BEV_RES) -> tuple[np.ndarray, np.ndarray]:
+    """Ego-frame (x, y) of every BEV cell: row 0 is farthest ahead, column 0 farthest left."""
+    half = size * res / 2
+    coords = half - (np.arange(size) + 0.5) * res
+    ex, ey = np.meshgrid(coords, coords, indexing="ij")  # ex varies by row, ey by column
+    return ex, ey
+
+
+def bev_ground_truth(spec, pose, size: int = BEV_SIZE, res: float = BEV_RES) -> np.ndarray:
+    """(size, size) uint8: 0 background, 1 vehicle (parked cars), 2 target slot."""
+    ex, ey = bev_cell_centres(size, res)
+    wx, wy = ego_to_world(ex, ey, pose.x, pose.y, pose.yaw)
+    out = np.zeros((size, size), dtype=np.uint8)
+    reach = size * res / 2 * math.sqrt(2) + 3.5
+    t = lot.slot(spec.target_slot)
+    if math.hypot(t.x - pose.x, t.y - pose.y) < reach:
+        out[points_in_box(wx, wy, t.x, t.y, 0.0, lot.SLOT_LENGTH / 2, lot.SLOT_WIDTH / 2)] = 2
+    for car in spec.parked:
+        p = car.pose
+        if math.hypot(p.x - pose.x, p.y - pose.y) > reach:
+            continue
+        m = car.car_model
+        out[points_in_box(wx, wy, p.x, p.y, p.yaw, m.length / 2, m.width / 2)] = 1
+    return out
+
+
+# --------------------------------------------------------------------------- top view
+TOPVIEW_BOUNDS = (lot.LOT_X_MIN - 4.0, lot.LOT_X_MAX + 4.0, lot.LOT_Y_MIN - 4.0,
+                  lot.ROAD_Y_MAX + 1.0)
+
+
+def render_topview(world: ParkingWorld, px_per_m: float = 10.0) -> tuple[np.ndarray, dict]:
+    """An orthographic image of the whole lot from above (world x to the right, y up).
+
+    Returns (rgb, mapping) where mapping holds the bounds and scale to draw on it.
+    """
+    pb = world.client
+    x0, x1, y0, y1 = TOPVIEW_BOUNDS
+    w, h = int((x1 - x0) * px_per_m), int((y1 - y0) * px_per_m)
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    height = 60.0
+    view = pb.computeViewMatrix([cx, cy, height], [cx, cy, 0.0], [0, 1, 0])
+    near, far = 1.0, 80.0
+    # orthographic projection (OpenGL column-major) covering exactly the bounds
+    sx, sy = 2.0 / (x1 - x0), 2.0 / (y1 - y0)
+    proj = [sx, 0, 0, 0, 0, sy, 0, 0, 0, 0, -2.0 / (far - near), 0,
+            0, 0, -(far + near) / (far - near), 1]
+    renderer = pb.ER_BULLET_HARDWARE_OPENGL if world.use_egl else pb.ER_TINY_RENDERER
+    _, _, rgba, _, _ = pb.getCameraImage(w, h, view, proj, renderer=renderer,
+                                         lightDirection=world.weather.sun_direction.tolist(), lightSpecularCoeff=0.0)
+    rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[..., :3].copy()
+    return rgb, {"x0": x0, "y1": y1, "px_per_m": px_per_m, "width": w, "height": h}
+
+
+def world_to_topview(x, y, mapping: dict) -> tuple[np.ndarray, np.ndarray]:
+    """World (x, y) -> top-view pixel (col, row)."""
+    s = mapping["px_per_m"]
+    return (np.asarray(x) - mapping["x0"]) * s, (mapping["y1"] - np.asarray(y)) * s
+
+
+def colourise_classes(classes: np.ndarray) -> np.ndarray:
+    return CLASS_COLOURS[np.clip(classes, 0, len(CLASS_COLOURS) - 1)]
+
+
+def colourise_depth(depth: np.ndarray, max_m: float = 30.0) -> np.ndarray:
+    """Near = bright, far = dark, log-scaled; sky (far plane) black."""
+    d = np.clip(depth, 0.1, max_m)
+    v = 1.0 - np.log(d / 0.1) / math.log(max_m / 0.1)
+    g = (v * 255).astype(np.uint8)
+    return np.stack([g, g, g], axis=-1)
+
+
+def sky_mask(classes: np.ndarray) -> np.ndarray:
+    return classes == SKY
+
+
+__all__ = ["CameraRig", "CameraFrame", "bev_ground_truth", "bev_cell_centres", "render_topview",
+           "world_to_topview", "colourise_classes", "colourise_depth", "CLASS_COLOURS",
+           "MARKING", "BEV_SIZE", "BEV_RES"]

@@ -1,0 +1,313 @@
+"""The pybullet parking world: the lot, one scene's parked cars, shadows, and the ego car.
+
+The ego moves by :func:`scenarios.vehicle.step` (30 Hz); pybullet holds the geometry,
+answers collision queries (which object was hit) and renders the cameras
+(:mod:`scenarios.sensors`). Each world owns its own pybullet client, so several worlds
+can live in one process.
+
+Example::
+
+    from scenarios import ParkingWorld, generate_scene, lot
+    world = ParkingWorld(generate_scene(seed=3, target_slot="2-4"))
+    world.reset(lot.start_pose("2-4", -8.0))
+    result = world.step(throttle=0.3)
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from scenarios import lot
+from scenarios.scene import EGO_COLOUR, EGO_MODEL, CarModel, Obstacle, SceneSpec, obstacles
+from scenarios.vehicle import VehicleParams, VehicleState, step as vehicle_step
+from scenarios.weather import shadow_boxes, weather as get_weather
+
+# Semantic classes of the camera segmentation (docs/world.md).
+CLASS_NAMES = ("sky", "ground", "road", "marking", "vehicle", "ego", "static", "target_slot")
+SKY, GROUND, ROAD, MARKING, VEHICLE, EGO, STATIC, TARGET_SLOT = range(8)
+
+ASPHALT = (0.36, 0.36, 0.37, 1)
+ROAD_ASPHALT = (0.25, 0.25, 0.26, 1)
+GRASS = (0.33, 0.42, 0.27, 1)
+PAINT = (0.93, 0.93, 0.90, 1)
+KERB = (0.70, 0.70, 0.68, 1)
+POLE = (0.45, 0.47, 0.50, 1)
+LAMP = (0.95, 0.92, 0.75, 1)
+SHADOW_FACTOR = 0.45  # shadowed asphalt = asphalt x this
+GLASS = (0.12, 0.16, 0.22, 1)
+TYRE = (0.05, 0.05, 0.05, 1)
+
+EGO_COLLISION_Z = (0.08, 1.45)
+MAX_SHAPES = 16  # pybullet's limit of shapes in one visual shape array (more crashes it)  # m, bottom and top of the ego's collision box
+
+
+@dataclass(frozen=True)
+class Collision:
+    kind: str  # "vehicle", "pole", "kerb"
+    name: str  # e.g. "car 2-5"
+
+
+@dataclass(frozen=True)
+class StepResult:
+    state: VehicleState
+    collisions: tuple[Collision, ...]
+    in_lot: bool
+
+    @property
+    def collided(self) -> bool:
+        return bool(self.collisions)
+
+
+def egl_available() -> bool:
+    """Whether pybullet's EGL renderer plugin can be loaded here (checked in a subprocess
+    would be safest; we try it on the first world and remember)."""
+    return _RendererChoice.egl_ok is not False
+
+
+class _RendererChoice:
+    egl_ok: bool | None = None
+    warned = False
+
+
+def _connect(renderer: str):
+    import pybullet as p
+    import pybullet_utils.bullet_client as bc
+
+    client = bc.BulletClient(connection_mode=p.DIRECT)
+    use_egl = False
+    if renderer in ("auto", "egl") and _RendererChoice.egl_ok is not False:
+        os.environ.setdefault("EGL_PLATFORM", "surfaceless")
+        try:
+            import pkgutil
+
+            loader = pkgutil.get_loader("eglRenderer")
+            plugin = client.loadPlugin(loader.get_filename(), "_eglRendererPlugin") if loader else -1
+            use_egl = plugin >= 0
+        except Exception:  # noqa: BLE001 - any failure means: no EGL here
+            use_egl = False
+        _RendererChoice.egl_ok = use_egl
+    if renderer == "egl" and not use_egl:
+        raise RuntimeError("the EGL renderer was requested but pybullet's eglRenderer plugin "
+                           "did not load (install libegl1 libgl1-mesa-dri)")
+    if renderer == "auto" and not use_egl and not _RendererChoice.warned:
+        warnings.warn("pybullet EGL renderer unavailable; falling back to TinyRenderer "
+                      "(slower; apt-get install libegl1 libgl1-mesa-dri)", RuntimeWarning,
+                      stacklevel=3)
+        _RendererChoice.warned = True
+    return client, use_egl
+
+
+class ParkingWorld:
+    """One scene in its own pybullet client."""
+
+    def __init__(self, spec: SceneSpec, params: VehicleParams | None = None,
+                 renderer: str = "auto") -> None:
+        if renderer not in ("auto", "egl", "tiny"):
+            raise ValueError("renderer must be 'auto', 'egl' or 'tiny'")
+        self.spec = spec
+        self.params = params or VehicleParams()
+        self.weather = get_weather(spec.weather)
+        self.client, self.use_egl = _connect(renderer)
+        self.body_class: dict[int, int] = {}
+        self.marking_boxes: list[tuple[float, float, float, float, float]] = []
+        self.ego_model = EGO_MODEL
+        self.body_obstacle: dict[int, Obstacle] = {}
+        self._build()
+        self.state = VehicleState()
+        self.time = 0.0
+        self._sync_ego()
+
+    # ----------------------------------------------------------------- building
+    def _visual_body(self, shapes: list[dict], pos, yaw: float = 0.0, cls: int = GROUND,
+                     collision: dict | None = None) -> int:
+        pb = self.client
+        assert len(shapes) <= MAX_SHAPES
+        kw: dict = {k: [] for k in ("shapeTypes", "halfExtents", "radii", "lengths",
+                                     "rgbaColors", "visualFramePositions",
+                                     "visualFrameOrientations")}
+        for s in shapes:
+            kw["shapeTypes"].append(s.get("type", pb.GEOM_BOX))
+            kw["halfExtents"].append(s.get("half", [0.1, 0.1, 0.1]))
+            kw["radii"].append(s.get("radius", 0.1))
+            kw["lengths"].append(s.get("length", 0.1))
+            kw["rgbaColors"].append(list(s["rgba"]))
+            kw["visualFramePositions"].append(list(s.get("pos", [0, 0, 0])))
+            kw["visualFrameOrientations"].append(list(s.get("orn", [0, 0, 0, 1])))
+        vis = pb.createVisualShapeArray(**kw)
+        col = -1
+        if collision is not None:
+            col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=collision["half"],
+                                          collisionFramePosition=collision.get("pos", [0, 0, 0]))
+        body = pb.createMultiBody(0, col, vis, list(pos),
+                                  pb.getQuaternionFromEuler([0, 0, yaw]))
+        self.body_class[body] = cls
+        return body
+
+    def _car_shapes(self, m: CarModel, colour) -> list[dict]:
+        pb = self.client
+        rgba = (*colour, 1)
+        body_h = (m.body_height - m.ground_clearance) / 2
+        cab_h = (m.cabin_height - m.body_height) / 2
+        shapes = [
+            {"half": [m.length / 2, m.width / 2, body_h], "rgba": rgba,
+             "pos": [0, 0, m.ground_clearance + body_h]},
+            {"half": [m.length * m.cabin_length / 2, m.width * 0.42, cab_h], "rgba": GLASS,
+             "pos": [m.length * m.cabin_offset, 0, m.body_height + cab_h]},
+            {"half": [m.length * m.cabin_length / 2 - 0.05, m.width * 0.43, 0.04], "rgba": rgba,
+             "pos": [m.length * m.cabin_offset, 0, m.cabin_height - 0.02]},
+        ]
+        r = 0.34
+        wheel_orn = pb.getQuaternionFromEuler([math.pi / 2, 0, 0])
+        for sx in (1, -1):
+            for sy in (1, -1):
+                shapes.append({"type": pb.GEOM_CYLINDER, "radius": r, "length": 0.22,
+                               "rgba": TYRE, "orn": wheel_orn,
+                               "pos": [sx * m.length * 0.31, sy * (m.width / 2 - 0.1), r]})
+        return shapes
+
+    def _build(self) -> None:
+        pb = self.client
+        pb.setGravity(0, 0, 0)
+        cx, cy = (lot.LOT_X_MIN + lot.LOT_X_MAX) / 2, (lot.LOT_Y_MIN + lot.LOT_Y_MAX) / 2
+        # Ground around the lot, the lot's asphalt, the road beside it.
+        self._visual_body([{"half": [120, 120, 0.05], "rgba": GRASS}], [cx, cy, -0.06])
+        self._visual_body([{"half": [(lot.LOT_X_MAX - lot.LOT_X_MIN) / 2,
+                                      (lot.LOT_Y_MAX - lot.LOT_Y_MIN) / 2, 0.005],
+                            "rgba": ASPHALT}], [cx, cy, -0.005])
+        road_c = [(lot.ROAD_X_MIN + lot.ROAD_X_MAX) / 2, (lot.ROAD_Y_MIN + lot.ROAD_Y_MAX) / 2]
+        road_half = [(lot.ROAD_X_MAX - lot.ROAD_X_MIN) / 2, (lot.ROAD_Y_MAX - lot.ROAD_Y_MIN) / 2]
+        dash_x = np.arange(lot.ROAD_X_MIN + 2, lot.ROAD_X_MAX - 2, 6.0)
+        dashes = [{"half": [1.5, 0.08, 0.002], "rgba": PAINT,
+                   "pos": [x - road_c[0], 0, 0.002]} for x in dash_x]
+        self.marking_boxes += [(float(x), road_c[1], 0.0, 1.5, 0.08) for x in dash_x]
+        self._visual_body([{"half": [*road_half, 0.005], "rgba": ROAD_ASPHALT,
+                            "pos": [0, 0, -0.005]}], [*road_c, 0.0], cls=ROAD)
+        self._visual_body(dashes, [*road_c, 0.0], cls=MARKING)
+        # Sun shadows as ground geometry (shadowed asphalt), under the paint.
+        # (pybullet's EGL path cannot load procedural meshes, and the shadows are rectangles)
+        shade = tuple(c * SHADOW_FACTOR for c in ASPHALT[:3]) + (1,)
+        shapes = [{"half": [hl, hw, 0.0015], "rgba": shade, "pos": [x, y, 0.003],
+                   "orn": pb.getQuaternionFromEuler([0, 0, yaw])}
+                  for x, y, yaw, hl, hw in shadow_boxes(self.weather)]
+        for i in range(0, len(shapes), MAX_SHAPES):
+            self._visual_body(shapes[i:i + MAX_SHAPES], [0, 0, 0], cls=GROUND)
+        # Painted slot lines, one body per 16 segments.
+        segs = lot.slot_lines()
+        for i in range(0, len(segs), MAX_SHAPES):
+            shapes = []
+            for x0, y0, x1, y1 in segs[i:i + MAX_SHAPES]:
+                length = math.hypot(x1 - x0, y1 - y0)
+                yaw = math.atan2(y1 - y0, x1 - x0)
+                self.marking_boxes.append(((x0 + x1) / 2, (y0 + y1) / 2, yaw, length / 2 + 0.06,
+                                           0.06))
+                shapes.append({"half": [length / 2 + 0.06, 0.06, 0.002], "rgba": PAINT,
+                               "pos": [(x0 + x1) / 2, (y0 + y1) / 2, 0.006],
+                               "orn": pb.getQuaternionFromEuler([0, 0, yaw])})
+            self._visual_body(shapes, [0, 0, 0], cls=MARKING)
+        # Obstacles: kerbs, streetlights, parked cars (each its own body, for "which was hit").
+        for ob in obstacles(self.spec):
+            if ob.kind == "kerb":
+                half = [ob.half_length, ob.half_width, ob.height / 2]
+                body = self._visual_body([{"half": half, "rgba": KERB}], [ob.x, ob.y, ob.height / 2],
+                                         ob.yaw, STATIC, collision={"half": half})
+            elif ob.kind == "pole":
+                light = lot.STREETLIGHTS[int(ob.name.split()[-1])]
+                hx, hy, hz = (v / 2 for v in light.head_size)
+                shapes = [{"type": pb.GEOM_CYLINDER, "radius": light.pole_radius,
+                           "length": light.height, "rgba": POLE, "pos": [0, 0, light.height / 2]},
+                          {"half": [hx, hy, hz], "rgba": LAMP, "pos": [0, 0, light.height]}]
+                body = self._visual_body(shapes, [ob.x, ob.y, 0], 0.0, STATIC,
+                                         collision={"half": [ob.half_length, ob.half_width,
+                                                             light.height / 2],
+                                                    "pos": [0, 0, light.height / 2]})
+            else:
+                car = next(p for p in self.spec.parked if f"car {p.slot}" == ob.name)
+                m = car.car_model
+                body = self._visual_body(self._car_shapes(m, car.colour), [ob.x, ob.y, 0], ob.yaw,
+                                         VEHICLE, collision={"half": [m.length / 2, m.width / 2,
+                                                                      m.height / 2],
+                                                             "pos": [0, 0, m.height / 2]})
+            self.body_obstacle[body] = ob
+        self._obstacle_bodies = np.array(list(self.body_obstacle), dtype=int)
+        self._obstacle_xy = np.array([[o.x, o.y] for o in self.body_obstacle.values()])
+        self._obstacle_radius = np.array([math.hypot(o.half_length, o.half_width)
+                                          for o in self.body_obstacle.values()])
+        # The ego car.
+        m = EGO_MODEL
+        z0, z1 = EGO_COLLISION_Z
+        self.ego = self._visual_body(self._car_shapes(m, EGO_COLOUR), [0, 0, 0], 0.0, EGO,
+                                     collision={"half": [m.length / 2, m.width / 2, (z1 - z0) / 2],
+                                                "pos": [0, 0, (z0 + z1) / 2]})
+        self._ego_radius = math.hypot(m.length / 2, m.width / 2)
+
+    # ----------------------------------------------------------------- driving
+    def _sync_ego(self) -> None:
+        s = self.state
+        self.client.resetBasePositionAndOrientation(
+            self.ego, [s.x, s.y, 0.0], self.client.getQuaternionFromEuler([0, 0, s.yaw]))
+
+    def reset(self, pose: lot.Pose2D) -> VehicleState:
+        self.state = VehicleState(x=pose.x, y=pose.y, yaw=pose.yaw)
+        self.time = 0.0
+        self._sync_ego()
+        return self.state
+
+    def set_state(self, state: VehicleState) -> None:
+        """Place the ego at a recorded state (re-rendering, tests)."""
+        self.state = state
+        self._sync_ego()
+
+    def step(self, command=None, *, throttle: float = 0.0, brake: float = 0.0,
+             steer: float = 0.0, reverse: bool = False, hand_brake: bool = False) -> StepResult:
+        """One 30 Hz physics tick under a command (any object with the Command fields)."""
+        if command is not None:
+            throttle, brake, steer = command.throttle, command.brake, command.steer
+            reverse, hand_brake = command.reverse, command.hand_brake
+        self.state = vehicle_step(self.params, self.state, throttle, brake, steer, reverse,
+                                  hand_brake)
+        self.time += self.params.dt
+        self._sync_ego()
+        return StepResult(self.state, self.collisions(), self.in_lot())
+
+    def collisions(self) -> tuple[Collision, ...]:
+        """Obstacles the ego's box touches now (pybullet narrow phase on nearby bodies)."""
+        s = self.state
+        d = np.hypot(self._obstacle_xy[:, 0] - s.x, self._obstacle_xy[:, 1] - s.y)
+        near = self._obstacle_bodies[d <= self._obstacle_radius + self._ego_radius + 0.05]
+        hits = []
+        for body in near:
+            if self.client.getClosestPoints(self.ego, int(body), 0.0):
+                ob = self.body_obstacle[int(body)]
+                hits.append(Collision(ob.kind, ob.name))
+        return tuple(hits)
+
+    def in_lot(self) -> bool:
+        return lot.in_lot(self.state.x, self.state.y)
+
+    def ego_measurements(self) -> dict:
+        """The recorded measurements of the ego now (world frame; accel in the ego frame)."""
+        s = self.state
+        return {
+            "pose": np.array([s.x, s.y, 0.0, 0.0, 0.0, s.yaw]),
+            "velocity": np.array([s.v * math.cos(s.yaw), s.v * math.sin(s.yaw), 0.0]),
+            "speed_kmh": s.speed_kmh,
+            "accel": np.array([s.accel, s.lateral_accel, 0.0]),
+            "yaw_rate": s.yaw_rate,
+        }
+
+    def close(self) -> None:
+        try:
+            self.client.disconnect()
+        except Exception:  # noqa: BLE001 - already gone
+            pass
+
+    def __enter__(self) -> "ParkingWorld":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
