@@ -19,7 +19,8 @@ from collections import Counter
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from scenarios import lot, weather as weather_mod
+from scenarios import lot
+from scenarios.weather import WEATHERS, weather as get_weather
 from scenarios.routes import (DEFAULT_SPEED_LIMIT_KMH, POSITION_OFFSETS_CARLA, POSITIONS,
                               START_TOKENS, STYLES, RouteSpec, RouteSpecError, Schedule,
                               make_route_id, resolve_start,
@@ -189,7 +190,7 @@ def test_protocol(epochs: int = 1, initial_seed: int = 0, slots=None, starts=6, 
     slot_ids = tuple(lot.TEST_SLOTS if slots is None else slots)
     try:
         slot_ids = tuple(lot.slot(s).id for s in slot_ids)
-        weather_mod.weather(weather)
+        get_weather(weather)
     except ValueError as e:
         raise ScheduleError(str(e)) from None
     if isinstance(starts, int):
@@ -323,9 +324,9 @@ def parse_custom_schedule(doc: dict, where: str = "schedule",
         if not isinstance(weathers, list) or not weathers:
             fail(f"{at}.weathers", "must be a non-empty list of weather ids")
         for w in weathers:
-            if isinstance(w, bool) or not isinstance(w, int) or w not in weather_mod.WEATHERS:
+            if isinstance(w, bool) or not isinstance(w, int) or w not in WEATHERS:
                 fail(f"{at}.weathers", f"weather {w!r} unknown: known weathers are "
-                     + ", ".join(str(k) for k in weather_mod.WEATHERS))
+                     + ", ".join(str(k) for k in WEATHERS))
         train = _parse_starts(b.get("train", []), f"{at}.train", fail)
         val = _parse_starts(b.get("val", []), f"{at}.val", fail)
         if not train and not val:

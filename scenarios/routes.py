@@ -28,7 +28,8 @@ import random
 from collections import Counter
 from dataclasses import asdict, dataclass, field, replace
 
-from scenarios import lot, weather as weather_mod
+from scenarios import lot
+from scenarios.weather import WEATHERS, weather as get_weather
 from scenarios.vehicle import VehicleParams
 
 POSITIONS = ("far-left", "middle-left", "near-left", "near-right", "middle-right", "far-right")
@@ -83,7 +84,7 @@ class RouteSpec:
             raise RouteSpecError(f"seed must be a non-negative integer, got {self.seed!r}")
         try:
             lot.slot(self.target_slot)
-            weather_mod.weather(self.weather)
+            get_weather(self.weather)
         except ValueError as e:
             raise RouteSpecError(str(e)) from None
         if self.speed_limit_kmh is not None and not self.speed_limit_kmh > 0:
