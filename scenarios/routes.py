@@ -4,7 +4,8 @@ A route is a scene (seed bound to a target slot, under a weather) plus a start p
 main aisle, a parking style and a speed limit. The start layout of the paper, seen from
 above along the aisle (REFERENCE sections 1, 5 and 8), in CARLA-y offsets from the goal:
 
-    far-left -8 | middle-left -4.8 | near-left -1.6 | near-right +1.6 | middle-right +4.8 | far-right +8
+    far-left -8 | middle-left -4.8 | near-left -1.6 | near-right +1.6 | middle-right +4.8
+    | far-right +8
 
 "Left" is the column-1 end of the lot, where the lot edge meets the road (world y = 241).
 Left starts head towards the goal along -y (CARLA yaw +90), right starts along +y.
@@ -29,7 +30,7 @@ from collections import Counter
 from dataclasses import asdict, dataclass, field, replace
 
 from scenarios import lot
-from scenarios.weather import WEATHERS, weather as get_weather
+from scenarios.weather import weather as get_weather
 from scenarios.vehicle import VehicleParams
 
 POSITIONS = ("far-left", "middle-left", "near-left", "near-right", "middle-right", "far-right")

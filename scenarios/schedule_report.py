@@ -51,15 +51,12 @@ def totals_line(schedule: Schedule) -> str:
 def schedule_table(schedule: Schedule) -> str:
     """Per slot: seeds, weathers and route counts per split; then per group; then totals."""
     splits = _splits_present(schedule)
-    per_slot: dict[str, list] = {}
-    for slot_id in schedule.counts_per_slot():
-        rs = [r for r in schedule.routes if r.target_slot == slot_id]
-        per_slot[slot_id] = rs
     rows = []
-    for slot_id, rs in per_slot.items():
-        counts = {s: sum(r.split == s for r in rs) for s in splits}
+    for slot_id, counts in schedule.counts_per_slot().items():
+        rs = [r for r in schedule.routes if r.target_slot == slot_id]
         rows.append([slot_id, compact_ints(r.seed for r in rs),
-                     compact_ints((r.weather for r in rs), min_run=4), *(str(counts[s]) for s in splits)])
+                     compact_ints((r.weather for r in rs), min_run=4),
+                     *(str(counts[s]) for s in splits)])
     n = len(splits)
     lines = [f"scenario {schedule.name}: {len(schedule)} routes", ""]
     lines += _render(["slot", "seeds", "weathers", *splits], rows,
