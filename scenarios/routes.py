@@ -90,8 +90,12 @@ class RouteSpec:
             raise RouteSpecError(str(e)) from None
         if self.speed_limit_kmh is not None and not self.speed_limit_kmh > 0:
             raise RouteSpecError("speed_limit_kmh must be positive or None")
-        if self.index < 0 or self.epoch < 0:
-            raise RouteSpecError("index and epoch must be non-negative")
+        for name in ("index", "epoch"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+                raise RouteSpecError(f"{name} must be a non-negative integer, got {v!r}")
+        if isinstance(self.weather, bool):
+            raise RouteSpecError(f"weather must be an integer id, got {self.weather!r}")
         if not isinstance(self.start_pose, lot.Pose2D):
             raise RouteSpecError("start_pose must be a scenarios.lot.Pose2D")
 

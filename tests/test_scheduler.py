@@ -272,6 +272,7 @@ def test_from_dict_rejects_bad_specs(schedules):
     ("start", "middle", "start 'middle' unknown"), ("target_slot", "5-1", "does not exist"),
     ("weather", 7, "unknown weather 7"), ("seed", -1, "seed"),
     ("speed_limit_kmh", 0.0, "speed_limit_kmh"), ("route_id", "", "route_id"),
+    ("index", "3", "index must be"), ("epoch", -1, "epoch must be"), ("weather", True, "weather"),
 ])
 def test_route_spec_validation(schedules, field, value, msg):
     d = schedules["gen1a"].routes[0].to_dict()
