@@ -1,0 +1,38 @@
+"""The parking world: lot, scenes per seed, weather and shadows, vehicle, sensors, presets.
+
+Importing the package registers the Gymnasium environment ``E2EParking-v0``.
+Heavy modules (pybullet) load lazily: ``from scenarios import ParkingWorld`` imports them.
+"""
+
+from scenarios import lot
+from scenarios.lot import Pose2D, slot, start_pose
+from scenarios.scene import SceneSpec, generate_scene
+from scenarios.weather import WEATHERS
+
+
+def __getattr__(name):
+    if name in ("ParkingWorld", "Collision", "StepResult"):
+        from scenarios import world
+
+        return getattr(world, name)
+    if name in ("CameraRig", "bev_ground_truth"):
+        from scenarios import sensors
+
+        return getattr(sensors, name)
+    raise AttributeError(name)
+
+
+def _register() -> None:
+    try:
+        import gymnasium
+    except ImportError:  # gymnasium is a dependency; tolerate its absence for pure-maths users
+        return
+    if "E2EParking-v0" not in gymnasium.registry:
+        gymnasium.register(id="E2EParking-v0", entry_point="scenarios.env:E2EParkingEnv",
+                           max_episode_steps=None)
+
+
+_register()
+
+__all__ = ["lot", "Pose2D", "slot", "start_pose", "SceneSpec", "generate_scene", "WEATHERS",
+           "ParkingWorld", "CameraRig", "bev_ground_truth"]

@@ -19,7 +19,7 @@ from scenarios import lot
 from scenarios.cameras import CAMERAS, CameraSpec, ego_to_world_matrix, pybullet_view
 from scenarios.geometry import ego_to_world, points_in_box, world_to_ego
 from scenarios.world import (EGO, GROUND, MARKING, ROAD, SKY, STATIC, TARGET_SLOT,
-                             ParkingWorld)
+                             ParkingWorld, quiet_stdout)
 
 # Colours of the classes for colourised segmentation images (docs/world.md).
 CLASS_COLOURS = np.array([
@@ -141,6 +141,8 @@ class CameraRig:
         self.labels = LabelMaps(world)
         self._light = world.weather.sun_direction.tolist()
         self._rays: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        with quiet_stdout():  # the first EGL render prints a banner
+            self.render_camera(cameras[0])
 
     def render_camera(self, cam: CameraSpec, pose=None) -> CameraFrame:
         pb = self.world.client
@@ -226,16 +228,16 @@ def render_topview(world: ParkingWorld, px_per_m: float = 10.0) -> tuple[np.ndar
     x0, x1, y0, y1 = TOPVIEW_BOUNDS
     w, h = int((x1 - x0) * px_per_m), int((y1 - y0) * px_per_m)
     cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
-    height = 60.0
+    # A camera far above with a narrow field: nearly orthographic (a 2 m tall car is drawn
+    # 0.5 % larger than the ground), and both renderers accept it.
+    height = 400.0
     view = pb.computeViewMatrix([cx, cy, height], [cx, cy, 0.0], [0, 1, 0])
-    near, far = 1.0, 80.0
-    # orthographic projection (OpenGL column-major) covering exactly the bounds
-    sx, sy = 2.0 / (x1 - x0), 2.0 / (y1 - y0)
-    proj = [sx, 0, 0, 0, 0, sy, 0, 0, 0, 0, -2.0 / (far - near), 0,
-            0, 0, -(far + near) / (far - near), 1]
+    vfov = math.degrees(2 * math.atan((y1 - y0) / 2 / height))
+    proj = pb.computeProjectionMatrixFOV(vfov, w / h, height - 20.0, height + 5.0)
     renderer = pb.ER_BULLET_HARDWARE_OPENGL if world.use_egl else pb.ER_TINY_RENDERER
     _, _, rgba, _, _ = pb.getCameraImage(w, h, view, proj, renderer=renderer,
-                                         lightDirection=world.weather.sun_direction.tolist(), lightSpecularCoeff=0.0)
+                                         lightDirection=world.weather.sun_direction.tolist(),
+                                         shadow=0, flags=pb.ER_NO_SEGMENTATION_MASK)
     rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[..., :3].copy()
     return rgb, {"x0": x0, "y1": y1, "px_per_m": px_per_m, "width": w, "height": h}
 

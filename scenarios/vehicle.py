@@ -13,7 +13,8 @@ Model (documented in docs/world.md):
 - Drive: ``a_drive = throttle * max_drive_accel`` along the selected gear (forward or
   reverse); braking ``brake * max_brake_decel`` plus ``hand_brake_decel`` and rolling
   resistance ``c_rr * g`` oppose the motion and never reverse it.
-- Governor (optional): |v| never exceeds ``speed_limit_kmh``; drive force is cut at the limit.
+- Governor (optional): |v| never exceeds ``speed_limit_kmh``: the drive force is trimmed to
+  what holds the limit (both directions).
 """
 
 from __future__ import annotations
@@ -104,8 +105,6 @@ def step(p: VehicleParams, s: VehicleState, throttle: float, brake: float, steer
     v = s.v
     limit = None if p.speed_limit_kmh is None else p.speed_limit_kmh / 3.6
     drive = throttle * p.max_drive_accel * direction
-    if limit is not None and v * direction >= limit:
-        drive = 0.0  # governor: cut the drive force at the limit
     v_new = v + drive * dt
     resist = brake * p.max_brake_decel + p.rolling_decel + (p.hand_brake_decel if hand_brake
                                                              else 0.0)
@@ -114,7 +113,7 @@ def step(p: VehicleParams, s: VehicleState, throttle: float, brake: float, steer
         v_new = math.copysign(max(abs(v_new) - dv, 0.0), v_new) if abs(v_new) > dv else 0.0
         if v != 0.0 and v_new * v < 0:
             v_new = 0.0
-    if limit is not None:
+    if limit is not None:  # governor: the drive never pushes |v| past the limit
         v_new = min(max(v_new, -limit), limit)
 
     # Rear-axle kinematic bicycle, integrated at the tick's mean speed.

@@ -15,8 +15,10 @@ Example::
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import sys
 import warnings
 from dataclasses import dataclass
 
@@ -74,7 +76,47 @@ class _RendererChoice:
     warned = False
 
 
+@contextlib.contextmanager
+def _quiet_stdout():
+    """Silence C-level stdout (pybullet and its EGL plugin print banners there)."""
+    try:
+        sys.stdout.flush()
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # no real stdout (captured): nothing to do
+        yield
+        return
+    saved = os.dup(fd)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, fd)
+        yield
+    finally:
+        _libc_fflush()
+        os.dup2(saved, fd)
+        os.close(saved)
+        os.close(devnull)
+
+
+def _libc_fflush() -> None:
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError):
+        pass
+
+
+def quiet_stdout():
+    """Public alias: wrap calls into pybullet that print to the C stdout."""
+    return _quiet_stdout()
+
+
 def _connect(renderer: str):
+    with _quiet_stdout():
+        return _connect_loud(renderer)
+
+
+def _connect_loud(renderer: str):
     import pybullet as p
     import pybullet_utils.bullet_client as bc
 
@@ -88,6 +130,7 @@ def _connect(renderer: str):
             loader = pkgutil.get_loader("eglRenderer")
             plugin = client.loadPlugin(loader.get_filename(), "_eglRendererPlugin") if loader else -1
             use_egl = plugin >= 0
+            client._egl_plugin = plugin
         except Exception:  # noqa: BLE001 - any failure means: no EGL here
             use_egl = False
         _RendererChoice.egl_ok = use_egl
@@ -113,11 +156,20 @@ class ParkingWorld:
         self.params = params or VehicleParams()
         self.weather = get_weather(spec.weather)
         self.client, self.use_egl = _connect(renderer)
+        self._plugin = getattr(self.client, '_egl_plugin', -1)
         self.body_class: dict[int, int] = {}
         self.marking_boxes: list[tuple[float, float, float, float, float]] = []
         self.ego_model = EGO_MODEL
         self.body_obstacle: dict[int, Obstacle] = {}
         self._build()
+        if self.use_egl:
+            # The OpenGL path lights from a point: put it far along the sun direction so the
+            # light is effectively directional (no brightness gradient across the lot).
+            centre = np.array([(lot.LOT_X_MIN + lot.LOT_X_MAX) / 2,
+                               (lot.LOT_Y_MIN + lot.LOT_Y_MAX) / 2, 0.0])
+            light = centre + self.weather.sun_direction * 1.0e4
+            self.client.configureDebugVisualizer(lightPosition=light.tolist())
+            self.client.configureDebugVisualizer(self.client.COV_ENABLE_SHADOWS, 0)
         self.state = VehicleState()
         self.time = 0.0
         self._sync_ego()
@@ -138,7 +190,14 @@ class ParkingWorld:
             kw["rgbaColors"].append(list(s["rgba"]))
             kw["visualFramePositions"].append(list(s.get("pos", [0, 0, 0])))
             kw["visualFrameOrientations"].append(list(s.get("orn", [0, 0, 0, 1])))
-        vis = pb.createVisualShapeArray(**kw)
+        if len(shapes) == 1 and kw["shapeTypes"][0] == pb.GEOM_BOX:
+            # single boxes (ground, paint, shadows) are matte: no specular glare on EGL
+            vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=kw["halfExtents"][0],
+                                       rgbaColor=kw["rgbaColors"][0], specularColor=[0, 0, 0],
+                                       visualFramePosition=kw["visualFramePositions"][0],
+                                       visualFrameOrientation=kw["visualFrameOrientations"][0])
+        else:
+            vis = pb.createVisualShapeArray(**kw)
         col = -1
         if collision is not None:
             col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=collision["half"],
@@ -187,28 +246,25 @@ class ParkingWorld:
         self.marking_boxes += [(float(x), road_c[1], 0.0, 1.5, 0.08) for x in dash_x]
         self._visual_body([{"half": [*road_half, 0.005], "rgba": ROAD_ASPHALT,
                             "pos": [0, 0, -0.005]}], [*road_c, 0.0], cls=ROAD)
-        self._visual_body(dashes, [*road_c, 0.0], cls=MARKING)
+        for d in dashes:
+            self._visual_body([{"half": d["half"], "rgba": PAINT}],
+                              [d["pos"][0] + road_c[0], road_c[1], 0.002], cls=MARKING)
         # Sun shadows as ground geometry (shadowed asphalt), under the paint.
         # (pybullet's EGL path cannot load procedural meshes, and the shadows are rectangles)
         shade = tuple(c * SHADOW_FACTOR for c in ASPHALT[:3]) + (1,)
-        shapes = [{"half": [hl, hw, 0.0015], "rgba": shade, "pos": [x, y, 0.003],
-                   "orn": pb.getQuaternionFromEuler([0, 0, yaw])}
-                  for x, y, yaw, hl, hw in shadow_boxes(self.weather)]
-        for i in range(0, len(shapes), MAX_SHAPES):
-            self._visual_body(shapes[i:i + MAX_SHAPES], [0, 0, 0], cls=GROUND)
+        self.shadow_bodies = [
+            self._visual_body([{"half": [hl, hw, 0.0015], "rgba": shade}], [x, y, 0.003], yaw,
+                              cls=GROUND)
+            for x, y, yaw, hl, hw in shadow_boxes(self.weather)]
         # Painted slot lines, one body per 16 segments.
         segs = lot.slot_lines()
-        for i in range(0, len(segs), MAX_SHAPES):
-            shapes = []
-            for x0, y0, x1, y1 in segs[i:i + MAX_SHAPES]:
-                length = math.hypot(x1 - x0, y1 - y0)
-                yaw = math.atan2(y1 - y0, x1 - x0)
-                self.marking_boxes.append(((x0 + x1) / 2, (y0 + y1) / 2, yaw, length / 2 + 0.06,
-                                           0.06))
-                shapes.append({"half": [length / 2 + 0.06, 0.06, 0.002], "rgba": PAINT,
-                               "pos": [(x0 + x1) / 2, (y0 + y1) / 2, 0.006],
-                               "orn": pb.getQuaternionFromEuler([0, 0, yaw])})
-            self._visual_body(shapes, [0, 0, 0], cls=MARKING)
+        for x0, y0, x1, y1 in segs:
+            length = math.hypot(x1 - x0, y1 - y0)
+            yaw = math.atan2(y1 - y0, x1 - x0)
+            self.marking_boxes.append(((x0 + x1) / 2, (y0 + y1) / 2, yaw, length / 2 + 0.06,
+                                       0.06))
+            self._visual_body([{"half": [length / 2 + 0.06, 0.06, 0.002], "rgba": PAINT}],
+                              [(x0 + x1) / 2, (y0 + y1) / 2, 0.006], yaw, cls=MARKING)
         # Obstacles: kerbs, streetlights, parked cars (each its own body, for "which was hit").
         for ob in obstacles(self.spec):
             if ob.kind == "kerb":
@@ -257,6 +313,13 @@ class ParkingWorld:
         self._sync_ego()
         return self.state
 
+    def set_shadows_visible(self, visible: bool) -> None:
+        """Show or hide the sun shadows (hidden = moved below the ground), for comparisons."""
+        for body, (x, y, yaw, _, _) in zip(self.shadow_bodies, shadow_boxes(self.weather)):
+            self.client.resetBasePositionAndOrientation(
+                body, [x, y, 0.003 if visible else -1.0],
+                self.client.getQuaternionFromEuler([0, 0, yaw]))
+
     def set_state(self, state: VehicleState) -> None:
         """Place the ego at a recorded state (re-rendering, tests)."""
         self.state = state
@@ -302,7 +365,8 @@ class ParkingWorld:
 
     def close(self) -> None:
         try:
-            self.client.disconnect()
+            with _quiet_stdout():
+                self.client.disconnect()
         except Exception:  # noqa: BLE001 - already gone
             pass
 

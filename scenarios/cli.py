@@ -1,0 +1,128 @@
+"""parking-scene: render one scene with the car at its start pose, to look at it.
+
+Examples::
+
+    parking-scene --seed 3 --weather 0 --slot 3-9
+    parking-scene --seed 12 --weather 1 --slot 3-10 --start-offset 4.8 --out scene_3-10
+
+Writes ``scene.json``, ``<camera>_rgb.png``, ``<camera>_depth.png`` (colourised, near =
+bright), ``<camera>_seg.png`` (colourised classes) for front/left/right/rear, ``bev.png``
+(the BEV ground truth) and ``topview.png`` (the whole lot from above, target marked).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    seed: int
+    weather: int
+    slot: str
+    start_offset: float = -8.0  # m, CARLA-frame offset from the goal along the aisle
+    out: Path = Path("scene")
+    renderer: str = "auto"
+
+
+def draw_target(topview: np.ndarray, mapping: dict, slot_id: str, colour=(0, 230, 60)) -> None:
+    from scenarios import lot
+    from scenarios.sensors import world_to_topview
+
+    s = lot.slot(slot_id)
+    cols, rows = world_to_topview([s.x - lot.SLOT_LENGTH / 2, s.x + lot.SLOT_LENGTH / 2],
+                                  [s.y + lot.SLOT_WIDTH / 2, s.y - lot.SLOT_WIDTH / 2], mapping)
+    c0, c1 = (int(round(v)) for v in cols)
+    r0, r1 = (int(round(v)) for v in rows)
+    for t in range(3):  # a 3-pixel frame
+        topview[r0 + t, c0:c1] = colour
+        topview[r1 - 1 - t, c0:c1] = colour
+        topview[r0:r1, c0 + t] = colour
+        topview[r0:r1, c1 - 1 - t] = colour
+
+
+def render_scene(cfg: SceneConfig) -> list[Path]:
+    from PIL import Image
+
+    from scenarios import lot
+    from scenarios.scene import generate_scene
+    from scenarios.sensors import (CameraRig, bev_ground_truth, colourise_classes,
+                                   colourise_depth, render_topview)
+    from scenarios.world import ParkingWorld
+
+    spec = generate_scene(cfg.seed, cfg.slot, cfg.weather)
+    cfg.out.mkdir(parents=True, exist_ok=True)
+    written = []
+    with ParkingWorld(spec, renderer=cfg.renderer) as world:
+        pose = world.reset(lot.start_pose(spec.target_slot, cfg.start_offset))
+        rig = CameraRig(world)
+        doc = {"scene": spec.to_dict(), "start_pose": [pose.x, pose.y, pose.yaw],
+               "renderer": "egl" if world.use_egl else "tiny",
+               "cameras": {c.name: {"intrinsics": c.intrinsics().tolist(),
+                                    "extrinsics_T_ego_from_camera": c.extrinsics().tolist()}
+                           for c in rig.cameras}}
+        path = cfg.out / "scene.json"
+        path.write_text(json.dumps(doc, indent=2))
+        written.append(path)
+        for name, frame in rig.render().items():
+            for kind, img in (("rgb", frame.rgb), ("depth", colourise_depth(frame.depth)),
+                              ("seg", colourise_classes(frame.classes))):
+                path = cfg.out / f"{name}_{kind}.png"
+                Image.fromarray(img).save(path)
+                written.append(path)
+        bev = bev_ground_truth(spec, pose)
+        palette = np.array([[30, 30, 30], [0, 0, 142], [0, 220, 60]], np.uint8)
+        path = cfg.out / "bev.png"
+        Image.fromarray(palette[bev]).save(path)
+        written.append(path)
+        top, mapping = render_topview(world)
+        draw_target(top, mapping, spec.target_slot)
+        path = cfg.out / "topview.png"
+        Image.fromarray(top).save(path)
+        written.append(path)
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="parking-scene", description=__doc__.split("\n")[0])
+    ap.add_argument("--seed", type=int, required=True, help="scene seed (integer)")
+    ap.add_argument("--weather", type=int, default=0, help="weather preset 0, 1 or 2")
+    ap.add_argument("--slot", required=True, help="target slot id R-C, e.g. 3-9")
+    ap.add_argument("--start-offset", type=float, default=-8.0,
+                    help="start offset from the goal along the aisle (m, CARLA frame)")
+    ap.add_argument("--out", type=Path, default=Path("scene"), help="output folder")
+    ap.add_argument("--renderer", choices=("auto", "egl", "tiny"), default="auto")
+    args = ap.parse_args(argv)
+
+    from scenarios.lot import UnknownSlotError, parse_slot_id
+    from scenarios.weather import UnknownWeatherError, weather
+
+    try:
+        parse_slot_id(args.slot)
+        weather(args.weather)
+    except (UnknownSlotError, UnknownWeatherError) as e:
+        print(f"parking-scene: {e}", file=sys.stderr)
+        return 2
+    if args.out.exists() and not args.out.is_dir():
+        print(f"parking-scene: --out {args.out} exists and is not a folder; choose another path",
+              file=sys.stderr)
+        return 2
+    try:
+        written = render_scene(SceneConfig(args.seed, args.weather, args.slot, args.start_offset,
+                                           args.out, args.renderer))
+    except OSError as e:
+        print(f"parking-scene: cannot write to {args.out}: {e.strerror}; choose a writable --out",
+              file=sys.stderr)
+        return 1
+    print(f"wrote {len(written)} files to {args.out}/")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,146 @@
+"""Gymnasium environment ``E2EParking-v0``: park the ego in the target slot from camera images.
+
+Composes the world, cameras and goal check; the physics knows nothing of rewards.
+Decisions at 10 Hz (``physics_per_step`` = 3 ticks of 1/30 s).
+
+Observation (Dict):
+    ``images``   (4, H, W, 3) uint8, cameras front, left, right, rear
+    ``ego``      (6,) float32: speed km/h, signed speed m/s, acc_x, acc_y (ego frame, m/s^2),
+                 yaw rate rad/s, gear (+1 forward / -1 reverse)
+    ``target``   (3,) float32: target slot centre x, y (m) and slot yaw (rad) in the ego frame
+Action (Box(4)): throttle 0..1, brake 0..1, steer -1..1, reverse (> 0.5 selects reverse).
+``terminated``: collision (reward -1) or parked (reward +1: stopped in the success window
+of the target for more than 2 s); ``truncated``: the time limit.
+Reset options: ``target_slot``, ``start_offset`` (CARLA-frame metres, as the test protocol),
+``weather``, ``scene_seed``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from scenarios import goal, lot
+from scenarios.cameras import CAMERAS
+from scenarios.geometry import pose_in_frame
+from scenarios.scene import generate_scene
+from scenarios.sensors import CameraRig
+from scenarios.vehicle import VehicleParams
+from scenarios.world import ParkingWorld
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    time_limit_s: float = 30.0
+    physics_per_step: int = 3  # 30 Hz physics, 10 Hz decisions
+    speed_limit_kmh: float | None = 7.5
+    renderer: str = "auto"
+
+    def __post_init__(self) -> None:
+        if self.time_limit_s <= 0 or self.physics_per_step < 1:
+            raise ValueError("time_limit_s must be > 0 and physics_per_step >= 1")
+
+
+class E2EParkingEnv(gym.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, config: EnvConfig | None = None, render_mode: str | None = None) -> None:
+        self.config = config or EnvConfig()
+        self.render_mode = render_mode
+        cam = CAMERAS[0]
+        self.observation_space = spaces.Dict({
+            "images": spaces.Box(0, 255, (len(CAMERAS), cam.height, cam.width, 3), np.uint8),
+            "ego": spaces.Box(-1e3, 1e3, (6,), np.float32),
+            "target": spaces.Box(-1e3, 1e3, (3,), np.float32),
+        })
+        self.action_space = spaces.Box(np.array([0, 0, -1, 0], np.float32),
+                                       np.array([1, 1, 1, 1], np.float32))
+        self.world: ParkingWorld | None = None
+        self.rig: CameraRig | None = None
+        self._scene_key = None
+        self._reverse = False
+        self._hold = 0.0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = options or {}
+        rng = self.np_random
+        target = options.get("target_slot") or str(rng.choice(lot.TRAIN_SLOTS))
+        offset = float(options.get("start_offset", rng.choice(lot.START_OFFSETS_CARLA)))
+        weather = int(options.get("weather", 0))
+        scene_seed = int(options.get("scene_seed", rng.integers(0, 2**31 - 1)))
+        key = (scene_seed, target, weather)
+        if key != self._scene_key:
+            if self.world is not None:
+                self.world.close()
+            params = VehicleParams(speed_limit_kmh=self.config.speed_limit_kmh)
+            self.world = ParkingWorld(generate_scene(scene_seed, target, weather), params,
+                                      renderer=self.config.renderer)
+            self.rig = CameraRig(self.world)
+            self._scene_key = key
+        self.world.reset(lot.start_pose(target, offset))
+        self._reverse, self._hold = False, 0.0
+        return self._observation(), self._info(collisions=())
+
+    def step(self, action):
+        a = np.clip(np.asarray(action, dtype=np.float64), self.action_space.low,
+                    self.action_space.high)
+        throttle, brake, steer, reverse = float(a[0]), float(a[1]), float(a[2]), a[3] > 0.5
+        self._reverse = bool(reverse)
+        collisions: tuple = ()
+        for _ in range(self.config.physics_per_step):
+            r = self.world.step(throttle=throttle, brake=brake, steer=steer, reverse=reverse)
+            if r.collisions:
+                collisions = r.collisions
+                break
+        s = self.world.state
+        err = goal.parking_error(s.x, s.y, s.yaw, self.world.spec.target_slot)
+        dt = self.config.physics_per_step * self.world.params.dt
+        if (goal.is_stopped(s.speed_kmh, throttle, reverse)
+                and goal.SUCCESS_WINDOW.contains(err)):
+            self._hold += dt
+        else:
+            self._hold = 0.0
+        parked = self._hold > goal.HOLD_TIME_S
+        terminated = bool(collisions) or parked
+        truncated = (not terminated) and self.world.time >= self.config.time_limit_s
+        reward = -1.0 if collisions else (1.0 if parked else -0.001 * err.distance)
+        return self._observation(), reward, terminated, truncated, self._info(collisions, parked)
+
+    def _observation(self) -> dict:
+        s = self.world.state
+        frames = self.rig.render()
+        images = np.stack([frames[c.name].rgb for c in CAMERAS])
+        t = lot.slot(self.world.spec.target_slot)
+        tx, ty, tyaw = pose_in_frame(t.x, t.y, t.goal_yaw, s.x, s.y, s.yaw)
+        ego = np.array([s.speed_kmh, s.v, s.accel, s.lateral_accel, s.yaw_rate,
+                        -1.0 if self._reverse else 1.0], np.float32)
+        return {"images": images, "ego": ego, "target": np.array([tx, ty, tyaw], np.float32)}
+
+    def _info(self, collisions, parked: bool = False) -> dict:
+        s = self.world.state
+        err = goal.parking_error(s.x, s.y, s.yaw, self.world.spec.target_slot)
+        return {"time": self.world.time, "pose": (s.x, s.y, s.yaw), "speed_kmh": s.speed_kmh,
+                "collisions": [c.name for c in collisions], "parked": parked,
+                "in_lot": self.world.in_lot(), "position_error": err.distance,
+                "orientation_error_deg": err.yaw_deg}
+
+    def render(self):
+        if self.render_mode == "rgb_array" and self.rig is not None:
+            return self.rig.render_camera(CAMERAS[0]).rgb
+        return None
+
+    def close(self) -> None:
+        if self.world is not None:
+            self.world.close()
+            self.world = None
+
+
+def make_env(**kwargs) -> E2EParkingEnv:
+    return E2EParkingEnv(**kwargs)
+
+
+__all__ = ["E2EParkingEnv", "EnvConfig", "make_env"]
