@@ -1,0 +1,110 @@
+"""The collector's live status: one snapshot type shared by the drive loop, the pygame
+window's HUD, the textual dashboard and the plain progress lines.
+
+The drive loop owns a :class:`StatusBoard`, updates it, and views read immutable
+:class:`Status` snapshots from it (thread-safe), so no view holds logic of its own.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field, replace
+
+
+@dataclass(frozen=True)
+class RouteStatus:
+    route_id: str = ""
+    split: str = ""
+    seed: int = 0
+    target_slot: str = ""
+    weather: int = 0
+    start: str = ""
+    attempt: int = 1  # 1 = first try; restarts count up
+    discarded: int = 0  # attempts discarded on this route
+    sim_time_s: float = 0.0
+    speed_kmh: float = 0.0
+    gear: int = 1  # +1 forward, -1 reverse
+    throttle: float = 0.0  # quantised command
+    brake: float = 0.0
+    steer: float = 0.0
+    goal_distance_m: float = 0.0
+    goal_angle_deg: float = 0.0
+    in_success_window: bool = False
+    hold_s: float = 0.0  # time held stopped in the success window
+    paused: bool = False
+    controller_lost: bool = False
+    message: str = ""  # what the driver should do next
+    # filled when the route is parked
+    final_position_error_m: float | None = None
+    final_orientation_error_deg: float | None = None
+    final_time_s: float | None = None
+
+
+@dataclass(frozen=True)
+class Status:
+    scenario: str = ""
+    driver: str = ""
+    total: dict = field(default_factory=dict)  # split -> routes in this run's schedule
+    done: dict = field(default_factory=dict)  # split -> completed routes
+    slot_counts: dict = field(default_factory=dict)  # slot id -> (done, total)
+    route: RouteStatus = field(default_factory=RouteStatus)
+    routes_this_run: int = 0
+    discarded_attempts: int = 0
+    render_queue: int = 0  # routes waiting for sensor rendering
+    render_fps: float = 0.0  # camera frames (4 cameras) rendered per second
+    rendered_routes: int = 0
+    disk_bytes: int = 0
+    eta_s: float | None = None
+    elapsed_s: float = 0.0
+    paused: bool = False
+    quit_requested: bool = False
+    finished: bool = False
+    log: tuple[str, ...] = ()  # recent events, newest last
+
+
+class StatusBoard:
+    """Thread-safe holder of the current :class:`Status`."""
+
+    LOG_LINES = 50
+
+    def __init__(self, status: Status | None = None) -> None:
+        self._lock = threading.Lock()
+        self._status = status or Status()
+
+    def get(self) -> Status:
+        with self._lock:
+            return self._status
+
+    def update(self, **changes) -> Status:
+        with self._lock:
+            self._status = replace(self._status, **changes)
+            return self._status
+
+    def update_route(self, **changes) -> Status:
+        with self._lock:
+            self._status = replace(self._status, route=replace(self._status.route, **changes))
+            return self._status
+
+    def log(self, line: str) -> None:
+        with self._lock:
+            log = (self._status.log + (line,))[-self.LOG_LINES:]
+            self._status = replace(self._status, log=log)
+
+
+class Requests:
+    """Requests from a view to the drive loop (dashboard keys): pause, skip, quit."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._pending: list[str] = []
+
+    def post(self, request: str) -> None:
+        if request not in ("pause", "skip", "quit"):
+            raise ValueError(f"unknown request {request!r}")
+        with self._lock:
+            self._pending.append(request)
+
+    def take(self) -> list[str]:
+        with self._lock:
+            out, self._pending = self._pending, []
+            return out
