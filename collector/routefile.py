@@ -68,8 +68,9 @@ FRAME_FIELDS: dict[str, tuple[str, tuple[int, ...]]] = {
 }
 CAMERA_FIELDS = {"rgb": "u1", "depth": "f2", "classes": "u1"}
 
-# Chosen from bench/bench_codecs.py (docs/benchmarks.md): lzf writes ~4x faster than
-# gzip-1 for ~10-20 % more bytes; the sensor write happens in the collector's loop.
+# Chosen from bench/bench_codecs.py (docs/benchmarks.md): on synthetic frames lzf writes
+# 2.7x and reads 4.7x faster than gzip-1 for 12 % more bytes (gzip-4 gains nothing more);
+# the write runs in the collector's loop and the read in the training loader.
 IMAGE_COMPRESSION: dict[str, Any] = {"compression": "lzf"}
 
 REQUIRED_META = ("route_id", "preset", "split", "driver")

@@ -1,0 +1,158 @@
+"""Training samples from route files: one per 10 Hz frame t in range(10, T - 4).
+
+A sample holds the model inputs of frame t (4 images with their intrinsics and
+extrinsics, the target slot in the ego frame, ego motion [speed km/h, acc_x, acc_y]) and
+its labels: the depth-bin target, the BEV class target and the control sequence of
+frames t .. t+3 (the command applied at frame t is the first step), tokenised as
+[BOS, acc, steer, gear] x 4 + [EOS].
+
+Files are opened lazily in whichever process reads them (each DataLoader worker keeps
+its own handles open for its lifetime; h5py handles must not cross a fork).
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+import torch
+from torch.utils.data import Dataset, Sampler
+
+from collector.routefile import CAMERA_NAMES, RouteFile, list_routes
+from scenarios.geometry import pose_in_frame
+from trainer import tokens as tk
+from trainer.config import ModelConfig
+from trainer.observation import bev_target, depth_bins, model_inputs
+
+HISTORY_FRAMES = 10  # first sample frame (REFERENCE section 6)
+FUTURE_FRAMES = tk.N_STEPS
+
+
+def sample_frames(n_frames: int) -> range:
+    return range(HISTORY_FRAMES, max(HISTORY_FRAMES, n_frames - FUTURE_FRAMES))
+
+
+def split_routes(data_dir: str | os.PathLike) -> tuple[list[Path], list[Path]]:
+    """Complete routes under ``data_dir`` grouped by their ``split`` attribute."""
+    train, val = [], []
+    for p in list_routes(data_dir):
+        with RouteFile(p) as rf:
+            (val if rf.split in ("val", "validation") else train).append(p) \
+                if rf.split in ("train", "val", "validation") else None
+    return train, val
+
+
+def target_in_ego(pose: np.ndarray, target_world: np.ndarray) -> np.ndarray:
+    """pose [x, y, z, roll, pitch, yaw], target [x, y, yaw] (world) -> [x, y, yaw] ego."""
+    return np.array(pose_in_frame(float(target_world[0]), float(target_world[1]),
+                                  float(target_world[2]), float(pose[0]), float(pose[1]),
+                                  float(pose[5])), dtype=np.float32)
+
+
+@dataclass(frozen=True)
+class _Route:
+    path: Path
+    commands: np.ndarray  # (N, 4) throttle, brake, steer, reverse
+    ego_motion: np.ndarray  # (N, 3)
+    targets: np.ndarray  # (N, 3) ego frame
+    intrinsics: np.ndarray
+    extrinsics: np.ndarray
+
+
+class RouteDataset(Dataset):
+    """Samples over a list of complete route files. Index with an int, or with
+    ``(index, epoch)`` so that training-time jitter is a pure function of both."""
+
+    def __init__(self, paths: list[Path], cfg: ModelConfig, train: bool = True, seed: int = 0):
+        self.cfg, self.train, self.seed = cfg, train, seed
+        self.routes: list[_Route] = []
+        self.index: list[tuple[int, int]] = []
+        for p in paths:
+            with RouteFile(p) as rf:
+                if not rf.is_complete:
+                    raise ValueError(f"{p}: route has no sensors yet (status {rf.status})")
+                fr = rf.load_frames()
+                n = rf.n_frames
+                targets = np.stack([target_in_ego(fr["pose"][i], fr["target_world"][i])
+                                    for i in range(n)]) if n else np.zeros((0, 3), np.float32)
+                motion = np.concatenate([fr["speed_kmh"][:, None], fr["accel"][:, :2]], axis=1)
+                self.routes.append(_Route(Path(p), fr["command"][:, :4].astype(np.float32),
+                                          motion.astype(np.float32), targets, rf.intrinsics,
+                                          rf.extrinsics))
+            r = len(self.routes) - 1
+            self.index += [(r, t) for t in sample_frames(n)]
+        self._files: dict[int, h5py.File] = {}
+        self._pid = None
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def _file(self, r: int) -> h5py.File:
+        if self._pid != os.getpid():  # fresh process (worker): never reuse inherited handles
+            self._files, self._pid = {}, os.getpid()
+        f = self._files.get(r)
+        if f is None:
+            f = self._files[r] = h5py.File(self.routes[r].path, "r")
+        return f
+
+    def __getitem__(self, item) -> dict[str, torch.Tensor]:
+        i, epoch = item if isinstance(item, tuple) else (item, 0)
+        r, t = self.index[i]
+        route, cfg = self.routes[r], self.cfg
+        h5 = self._file(r)
+        s = h5["sensors"]
+        rgb = np.stack([s[c]["rgb"][t] for c in CAMERA_NAMES])
+        depth = np.stack([s[c]["depth"][t] for c in CAMERA_NAMES])
+        target = route.targets[t].copy()
+        if self.train and cfg.target_jitter:
+            rng = np.random.default_rng([self.seed, epoch, i])
+            target[:2] += rng.integers(-cfg.target_jitter, cfg.target_jitter + 1, 2) * cfg.bev_res
+        sample = model_inputs(rgb, route.intrinsics, route.extrinsics, target,
+                              route.ego_motion[t], cfg)
+        sample["depth"] = torch.from_numpy(depth_bins(depth, cfg))
+        sample["seg"] = torch.from_numpy(bev_target(s["bev"][t], cfg))
+        sample["control_seq"] = torch.from_numpy(tk.control_sequence(route.commands[t:t + 4]))
+        return sample
+
+    def close(self) -> None:
+        for f in self._files.values():
+            f.close()
+        self._files = {}
+
+
+class EpochSampler(Sampler):
+    """Deterministic shuffled shard per (seed, epoch, rank); yields (index, epoch).
+
+    Every rank gets the same number of samples (the permutation is padded by wrapping),
+    so DDP ranks run the same number of steps."""
+
+    def __init__(self, n: int, shuffle: bool, seed: int = 0, rank: int = 0, world: int = 1):
+        self.n, self.shuffle, self.seed, self.rank, self.world = n, shuffle, seed, rank, world
+        self.epoch = 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def __len__(self) -> int:
+        return -(-self.n // self.world)
+
+    def __iter__(self):
+        if self.shuffle:
+            g = torch.Generator().manual_seed(self.seed * 100003 + self.epoch)
+            order = torch.randperm(self.n, generator=g).tolist()
+        else:
+            order = list(range(self.n))
+        total = len(self) * self.world
+        order = (order * (total // max(1, len(order)) + 1))[:total] if order else []
+        for i in order[self.rank::self.world]:
+            yield (i, self.epoch)
+
+
+def warn_if_no_val(val: list[Path], data_dir) -> None:
+    if not val:
+        warnings.warn(f"no validation routes under {data_dir}; training without validation "
+                      "(best-k checkpoints are skipped)", stacklevel=2)

@@ -1,0 +1,109 @@
+"""Observation preprocessing shared by the training dataset and the policy.
+
+Images: centre square crop of side ``min(image_crop, H, W)``, resized to ``image_size``,
+ImageNet mean/std; the intrinsics follow the crop (principal point shift) and the resize
+(scale). Depth: the same crop, nearest resize, then the per-feature-cell minimum non-zero
+depth (REFERENCE section 6) turned into a depth-bin index (-1 = no valid depth).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from trainer.config import ModelConfig
+
+IMAGENET_MEAN = torch.tensor([0.485, 0.456, 0.406]).view(1, 3, 1, 1)
+IMAGENET_STD = torch.tensor([0.229, 0.224, 0.225]).view(1, 3, 1, 1)
+
+
+@dataclass(frozen=True)
+class CropResize:
+    top: int
+    left: int
+    side: int  # px of the original image
+    size: int  # px after resizing
+
+    @property
+    def scale(self) -> float:
+        return self.size / self.side
+
+
+def crop_for(h: int, w: int, cfg: ModelConfig) -> CropResize:
+    side = min(cfg.image_crop, h, w)
+    return CropResize((h - side) // 2, (w - side) // 2, side, cfg.image_size)
+
+
+def adjust_intrinsics(k: np.ndarray, cr: CropResize) -> np.ndarray:
+    """K (..., 3, 3) of the full image -> K of the cropped, resized image."""
+    k = np.array(k, dtype=np.float32, copy=True)
+    k[..., 0, 2] -= cr.left
+    k[..., 1, 2] -= cr.top
+    k[..., :2, :] *= cr.scale
+    return k
+
+
+def preprocess_images(images: np.ndarray, intrinsics: np.ndarray,
+                      cfg: ModelConfig) -> tuple[torch.Tensor, torch.Tensor]:
+    """(4,H,W,3) uint8 + (4,3,3) -> normalised (4,3,S,S) float tensor and adjusted K."""
+    images = np.asarray(images)
+    if images.ndim != 4 or images.shape[-1] != 3:
+        raise ValueError(f"images must be (cameras, H, W, 3), got {images.shape}")
+    cr = crop_for(images.shape[1], images.shape[2], cfg)
+    crop = images[:, cr.top:cr.top + cr.side, cr.left:cr.left + cr.side]
+    x = torch.from_numpy(np.ascontiguousarray(crop, dtype=np.uint8)).permute(0, 3, 1, 2)
+    if cr.side != cr.size:  # uint8 antialiased bilinear: torch's fast path, ~1 ms for 4 images
+        x = F.interpolate(x, size=(cr.size, cr.size), mode="bilinear",
+                          antialias=cr.size < cr.side, align_corners=False)
+    x = x.float()
+    x = (x * (1 / 255.0) - IMAGENET_MEAN) / IMAGENET_STD
+    return x.contiguous(), torch.from_numpy(adjust_intrinsics(intrinsics, cr))
+
+
+def depth_bins(depth: np.ndarray, cfg: ModelConfig) -> np.ndarray:
+    """(4,H,W) metres -> (4, F, F) int64 depth-bin target, -1 where no depth in range."""
+    depth = np.asarray(depth, dtype=np.float32)
+    cr = crop_for(depth.shape[1], depth.shape[2], cfg)
+    idx = cr.top + (np.arange(cr.size) * cr.side) // cr.size  # nearest resize
+    jdx = cr.left + (np.arange(cr.size) * cr.side) // cr.size
+    d = depth[:, idx][:, :, jdx]
+    s = cfg.feature_stride
+    t = torch.from_numpy(np.ascontiguousarray(d))
+    t = torch.where(t > 0, t, torch.full_like(t, float("inf")))
+    dmin = (-F.max_pool2d(-t[:, None], s))[:, 0].numpy()  # minimum non-zero depth per cell
+    b = np.floor((dmin - cfg.depth_min) / cfg.depth_step)
+    valid = np.isfinite(dmin) & (b >= 0) & (b < cfg.n_depth)
+    return np.where(valid, b, -1).astype(np.int64)
+
+
+def bev_target(bev: np.ndarray, cfg: ModelConfig, recorded_res: float = 0.1) -> np.ndarray:
+    """Recorded BEV classes (200x200 at 0.1 m) -> the model's grid, by block maximum
+    (class priority target slot > vehicle > background), both grids ego-centred."""
+    bev = np.asarray(bev)
+    n = bev.shape[-1]
+    if abs(n * recorded_res - cfg.bev_size * cfg.bev_res) > 1e-6:
+        raise ValueError("the model's BEV grid must cover the recorded 20 m x 20 m")
+    if n == cfg.bev_size:
+        return bev.astype(np.int64)
+    f = n // cfg.bev_size
+    if f * cfg.bev_size != n:
+        raise ValueError(f"recorded BEV {n} is not a whole multiple of {cfg.bev_size}")
+    out = bev[..., 0::f, 0::f].copy()
+    for di in range(f):
+        for dj in range(f):
+            np.maximum(out, bev[..., di::f, dj::f], out=out)
+    return out.astype(np.int64)
+
+
+def model_inputs(images: np.ndarray, intrinsics: np.ndarray, extrinsics: np.ndarray,
+                 target_ego, ego_motion, cfg: ModelConfig) -> dict[str, torch.Tensor]:
+    """One observation -> the model's input tensors (no batch axis). The dataset and the
+    policy both call this, so training and inference see identical inputs."""
+    img, k = preprocess_images(images, intrinsics, cfg)
+    return {"images": img, "intrinsics": k,
+            "extrinsics": torch.as_tensor(np.asarray(extrinsics, dtype=np.float32)),
+            "target": torch.as_tensor(np.asarray(target_ego, dtype=np.float32)[:3]),
+            "ego_motion": torch.as_tensor(np.asarray(ego_motion, dtype=np.float32)[:3])}

@@ -1,0 +1,70 @@
+"""Inference: a trained checkpoint as a driving policy (used by the closed-loop evaluator).
+
+    policy = Policy("runs/cpu1/last.pt")
+    commands, bev = policy.predict(observation)
+    # commands (4, 4): [throttle, brake, steer, reverse] for the next 4 steps (0.1 s apart)
+    # bev (n, n) uint8: predicted classes 0 background, 1 vehicle, 2 target slot
+    policy.last_ait_s, policy.mean_ait_s   # wall time of predict() calls (AIT)
+
+The observation dict: images (4,H,W,3) uint8 in camera order front, left, right, rear;
+intrinsics (4,3,3); extrinsics (4,4,4) T_ego_from_camera (OpenCV optical axes);
+target_ego (3,) [x, y, yaw]; ego_motion (3,) [speed km/h, acc_x, acc_y]. It goes through
+the same :func:`trainer.observation.model_inputs` as the training samples.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from trainer import tokens as tk
+from trainer.config import ModelConfig
+from trainer.model import build_model
+from trainer.observation import model_inputs
+
+OBSERVATION_KEYS = ("images", "intrinsics", "extrinsics", "target_ego", "ego_motion")
+
+
+class Policy:
+    def __init__(self, checkpoint: str | Path, device: str = "cpu"):
+        path = Path(checkpoint)
+        if not path.is_file():
+            raise FileNotFoundError(f"checkpoint {path} does not exist")
+        state = torch.load(path, map_location="cpu", weights_only=False)
+        self.cfg = ModelConfig.from_dict(state["model_config"])
+        self.device = torch.device(device)
+        self.model = build_model(self.cfg)
+        self.model.load_state_dict(state["model"])
+        self.model.to(self.device).eval()
+        self.step = int(state.get("step", 0))
+        self.ait_s: list[float] = []
+
+    @property
+    def last_ait_s(self) -> float:
+        return self.ait_s[-1] if self.ait_s else float("nan")
+
+    @property
+    def mean_ait_s(self) -> float:
+        return float(np.mean(self.ait_s)) if self.ait_s else float("nan")
+
+    @torch.inference_mode()
+    def predict(self, observation: dict) -> tuple[np.ndarray, np.ndarray]:
+        missing = [k for k in OBSERVATION_KEYS if k not in observation]
+        if missing:
+            raise KeyError(f"observation lacks {', '.join(missing)}")
+        t0 = time.perf_counter()
+        x = model_inputs(observation["images"], observation["intrinsics"],
+                         observation["extrinsics"], observation["target_ego"],
+                         observation["ego_motion"], self.cfg)
+        batch = {k: v[None].to(self.device) for k, v in x.items()}
+        enc = self.model.encode(batch)
+        seq = self.model.generate(enc["memory"])[0].cpu().numpy()
+        commands = tk.sequence_to_controls(seq).astype(np.float32)
+        bev = enc["seg_logits"][0].argmax(0).to(torch.uint8).cpu().numpy()
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)
+        self.ait_s.append(time.perf_counter() - t0)
+        return commands, bev

@@ -1,0 +1,384 @@
+"""parking-train: train the E2E parking model on a folder of route files.
+
+    parking-train --data data/gen2b --config cpu --epochs 10 --out runs/cpu1
+    parking-train --data data/gen2b --config paper --out runs/paper --weights effnet-b4.pth
+    parking-train --data data/gen2b --out runs/cpu1 --resume        # continue exactly
+    torchrun --nproc_per_node=4 -m trainer.train --data data/gen2b --config paper --out runs/p4
+
+Batch and LR semantics: ``--batch-size`` is per process, so the effective batch is
+batch-size x world size; the LR is used as given (no automatic scaling). The cosine
+schedule runs over epochs x steps-per-epoch optimiser steps. Under torchrun each rank
+reads its own shard of a per-epoch permutation; rank 0 alone writes checkpoints, the CSV,
+TensorBoard events and the console.
+
+Outputs in RUN/: last.pt, best-eEEE-<val>.pt (the best k by validation loss),
+metrics.csv, tb/ (TensorBoard), summary.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import hashlib
+import json
+import math
+import os
+import sys
+import time
+import warnings
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import torch
+import torch.distributed as dist
+from torch.utils.data import DataLoader
+
+from trainer.config import ModelConfig, TrainConfig, get_lr, load_config
+from trainer.data import EpochSampler, RouteDataset, split_routes
+from trainer.model import build_model, compute_loss
+
+LOSS_KEYS = ("loss", "control", "seg", "depth")
+
+
+class TrainingError(RuntimeError):
+    """A failure to report as one line with exit code 1."""
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    data: str
+    out: str
+    config: str = "cpu"
+    weights: str | None = None
+    resume: bool = False
+    device: str = "auto"  # auto | cpu | cuda
+
+
+# --------------------------------------------------------------------------------------
+# distributed helpers
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Dist:
+    rank: int = 0
+    world: int = 1
+    local_rank: int = 0
+
+    @property
+    def main(self) -> bool:
+        return self.rank == 0
+
+
+def setup_dist(device_kind: str) -> Dist:
+    if "WORLD_SIZE" not in os.environ or int(os.environ["WORLD_SIZE"]) <= 1:
+        return Dist()
+    backend = "nccl" if device_kind == "cuda" else "gloo"
+    dist.init_process_group(backend)
+    return Dist(dist.get_rank(), dist.get_world_size(), int(os.environ.get("LOCAL_RANK", 0)))
+
+
+def all_mean(values: torch.Tensor, d: Dist) -> torch.Tensor:
+    if d.world > 1:
+        values = values.clone()
+        dist.all_reduce(values)
+        values /= d.world
+    return values
+
+
+def param_digest(model: torch.nn.Module) -> str:
+    h = hashlib.sha256()
+    for name, p in sorted(model.state_dict(keep_vars=True).items()):
+        if isinstance(p, torch.nn.Parameter):
+            h.update(name.encode())
+            h.update(p.detach().cpu().contiguous().numpy().tobytes())
+    return h.hexdigest()
+
+
+# --------------------------------------------------------------------------------------
+# checkpoints
+# --------------------------------------------------------------------------------------
+def save_atomic(obj: dict, path: Path) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def checkpoint(model, opt, mcfg: ModelConfig, tcfg: TrainConfig, rcfg: RunConfig, step: int,
+               epoch: int, best: list, val_loss: float | None) -> dict:
+    return {"model": model.state_dict(), "optimizer": opt.state_dict(),
+            "model_config": mcfg.to_dict(), "train_config": tcfg.to_dict(),
+            "run_config": asdict(rcfg), "step": step, "epoch": epoch, "best": best,
+            "val_loss": val_loss}
+
+
+# --------------------------------------------------------------------------------------
+# progress
+# --------------------------------------------------------------------------------------
+class Progress:
+    """One-line bar with ETA on a terminal; a plain line every ``every`` steps otherwise."""
+
+    def __init__(self, total_steps: int, start_step: int, every: int, stream=sys.stderr):
+        self.total, self.start, self.every, self.stream = total_steps, start_step, every, stream
+        self.t0 = time.perf_counter()
+        self.tty = stream.isatty()
+
+    def update(self, step: int, epoch: int, epochs: int, loss: float) -> None:
+        done = step - self.start
+        if not self.tty and step % self.every and step != self.total:
+            return
+        rate = done / max(1e-9, time.perf_counter() - self.t0)
+        eta = (self.total - step) / rate if rate > 0 else float("inf")
+        eta_s = time.strftime("%H:%M:%S", time.gmtime(eta)) if math.isfinite(eta) else "?"
+        frac = step / max(1, self.total)
+        bar = "#" * int(24 * frac) + "." * (24 - int(24 * frac))
+        line = (f"epoch {epoch + 1}/{epochs} [{bar}] step {step}/{self.total} "
+                f"loss {loss:.4f} {rate:.2f} it/s eta {eta_s}")
+        self.stream.write(("\r" + line) if self.tty else line + "\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.tty:
+            self.stream.write("\n")
+
+
+# --------------------------------------------------------------------------------------
+# the loop
+# --------------------------------------------------------------------------------------
+def to_device(batch: dict, device: torch.device) -> dict:
+    return {k: v.to(device, non_blocking=True) for k, v in batch.items()}
+
+
+def make_loader(ds, sampler, tcfg: TrainConfig, device: torch.device) -> DataLoader:
+    return DataLoader(ds, batch_size=tcfg.batch_size, sampler=sampler,
+                      num_workers=tcfg.workers, persistent_workers=tcfg.workers > 0,
+                      pin_memory=device.type == "cuda", drop_last=False)
+
+
+@torch.no_grad()
+def evaluate(model, loader, sampler, mcfg, device, d: Dist) -> float:
+    model.eval()
+    sums = torch.zeros(2, dtype=torch.float64)
+    for batch in loader:
+        batch = to_device(batch, device)
+        loss = compute_loss(model(batch), batch, mcfg)["loss"]
+        n = batch["images"].shape[0]
+        sums += torch.tensor([float(loss) * n, n], dtype=torch.float64)
+    if d.world > 1:
+        dist.all_reduce(sums)
+    model.train()
+    return float(sums[0] / max(1.0, float(sums[1])))
+
+
+def train(rcfg: RunConfig, mcfg: ModelConfig, tcfg: TrainConfig, d: Dist) -> dict:
+    out = Path(rcfg.out)
+    ckpt_path = out / "last.pt"
+    state = None
+    if rcfg.resume:
+        if not ckpt_path.is_file():
+            raise TrainingError(f"--resume: no checkpoint {ckpt_path}")
+        state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
+        mcfg = ModelConfig.from_dict(state["model_config"])  # the architecture comes from it
+        tcfg = replace(TrainConfig(**state["train_config"]), epochs=tcfg.epochs)
+    use_cuda = rcfg.device == "cuda" or (rcfg.device == "auto" and torch.cuda.is_available())
+    device = torch.device(f"cuda:{d.local_rank}" if use_cuda else "cpu")
+    if use_cuda:
+        torch.cuda.set_device(device)
+
+    train_paths, val_paths = split_routes(rcfg.data)
+    if not train_paths:
+        raise TrainingError(f"no complete training routes under {rcfg.data}")
+    if not val_paths and d.main:
+        warnings.warn(f"no validation routes under {rcfg.data}: training on without "
+                      "validation (no best-k checkpoints)", stacklevel=1)
+    train_ds = RouteDataset(train_paths, mcfg, train=True, seed=tcfg.seed)
+    if len(train_ds) == 0:
+        raise TrainingError(f"routes under {rcfg.data} are too short for a sample "
+                            "(need more than 14 frames)")
+    val_ds = RouteDataset(val_paths, mcfg, train=False) if val_paths else None
+
+    torch.manual_seed(tcfg.seed)
+    model = build_model(mcfg, rcfg.weights if state is None else None).to(device)
+    opt = torch.optim.Adam(model.parameters(), lr=tcfg.lr, weight_decay=tcfg.weight_decay)
+    step, start_epoch, best = 0, 0, []
+    if state is not None:
+        model.load_state_dict(state["model"])
+        opt.load_state_dict(state["optimizer"])
+        step, start_epoch, best = state["step"], state["epoch"], list(state["best"])
+    net = model
+    if d.world > 1:
+        net = torch.nn.parallel.DistributedDataParallel(
+            model, device_ids=[device.index] if use_cuda else None)
+
+    sampler = EpochSampler(len(train_ds), True, tcfg.seed, d.rank, d.world)
+    loader = make_loader(train_ds, sampler, tcfg, device)
+    val_sampler = EpochSampler(len(val_ds), False, 0, d.rank, d.world) if val_ds else None
+    val_loader = make_loader(val_ds, val_sampler, replace(tcfg, workers=min(tcfg.workers, 1)),
+                             device) if val_ds else None
+    steps_per_epoch = len(loader)
+    total = steps_per_epoch * tcfg.epochs
+
+    writer = csv_file = None
+    if d.main:
+        out.mkdir(parents=True, exist_ok=True)
+        from torch.utils.tensorboard import SummaryWriter
+        writer = SummaryWriter(str(out / "tb"), purge_step=step if step else None)
+        new_csv = not (out / "metrics.csv").exists() or state is None
+        csv_file = open(out / "metrics.csv", "w" if new_csv else "a", newline="")
+        rows = csv.writer(csv_file)
+        if new_csv:
+            rows.writerow(["step", "epoch", "split", *LOSS_KEYS, "lr", "samples_per_s"])
+        (out / "config.json").write_text(json.dumps(
+            {"model": mcfg.to_dict(), "train": tcfg.to_dict(), "run": asdict(rcfg),
+             "world_size": d.world}, indent=1))
+        print(f"parking-train: {len(train_ds)} train / {len(val_ds) if val_ds else 0} val "
+              f"samples, {steps_per_epoch} steps/epoch x {tcfg.epochs} epochs, world "
+              f"{d.world}, device {device}", file=sys.stderr)
+    progress = Progress(total, step, tcfg.log_every) if d.main else None
+    val_loss = None
+    try:
+        for epoch in range(start_epoch, tcfg.epochs):
+            sampler.set_epoch(epoch)
+            torch.manual_seed(tcfg.seed * 7919 + epoch * 104729 + d.rank)  # dropout etc.
+            net.train()
+            t_epoch, sums, count = time.perf_counter(), torch.zeros(len(LOSS_KEYS)), 0
+            t_log, n_log = time.perf_counter(), 0
+            for batch in loader:
+                lr = get_lr(step, total, tcfg)
+                for g in opt.param_groups:
+                    g["lr"] = lr
+                batch = to_device(batch, device)
+                losses = compute_loss(net(batch), batch, mcfg)
+                opt.zero_grad(set_to_none=True)
+                losses["loss"].backward()
+                if tcfg.grad_clip:
+                    torch.nn.utils.clip_grad_norm_(model.parameters(), tcfg.grad_clip)
+                opt.step()
+                step += 1
+                vals = all_mean(torch.stack([losses[k].detach().float().cpu()
+                                             for k in LOSS_KEYS]), d)
+                if not torch.isfinite(vals).all():
+                    raise TrainingError(
+                        f"loss became {vals[0].item()} at step {step} (epoch {epoch + 1}); "
+                        "stopping. Lower --lr or check the data (run parking-data verify)")
+                sums += vals
+                count += 1
+                n_log += batch["images"].shape[0] * d.world
+                if d.main:
+                    progress.update(step, epoch, tcfg.epochs, float(vals[0]))
+                    if step % tcfg.log_every == 0:
+                        sps = n_log / max(1e-9, time.perf_counter() - t_log)
+                        rows.writerow([step, epoch, "train", *[f"{float(v):.6f}" for v in vals],
+                                       f"{lr:.3e}", f"{sps:.1f}"])
+                        for k, v in zip(LOSS_KEYS, vals):
+                            writer.add_scalar(f"train/{k}", float(v), step)
+                        writer.add_scalar("train/lr", lr, step)
+                        writer.add_scalar("train/samples_per_s", sps, step)
+                        t_log, n_log = time.perf_counter(), 0
+            train_mean = (sums / max(1, count)).tolist()
+            val_loss = evaluate(net, val_loader, val_sampler, mcfg, device, d) if val_ds else None
+            if d.main:
+                rows.writerow([step, epoch, "epoch_train", *[f"{v:.6f}" for v in train_mean],
+                               f"{get_lr(step, total, tcfg):.3e}",
+                               f"{count * tcfg.batch_size * d.world / (time.perf_counter() - t_epoch):.1f}"])
+                if val_loss is not None:
+                    rows.writerow([step, epoch, "val", f"{val_loss:.6f}", "", "", "", "", ""])
+                    writer.add_scalar("val/loss", val_loss, step)
+                csv_file.flush()
+                writer.flush()
+                ck = checkpoint(model, opt, mcfg, tcfg, rcfg, step, epoch + 1, best, val_loss)
+                if val_loss is not None and tcfg.keep_best:
+                    best = _update_best(out, ck, best, val_loss, epoch + 1, tcfg.keep_best)
+                    ck["best"] = best
+                save_atomic(ck, ckpt_path)
+        summary = {"step": step, "epochs": tcfg.epochs, "val_loss": val_loss,
+                   "world_size": d.world}
+        digests = [param_digest(model)]
+        if d.world > 1:
+            digests = [None] * d.world
+            dist.all_gather_object(digests, param_digest(model))
+        summary["param_digests"] = digests
+        if d.main:
+            (out / "summary.json").write_text(json.dumps(summary, indent=1))
+        return summary
+    finally:
+        if progress:
+            progress.close()
+        if writer:
+            writer.close()
+        if csv_file:
+            csv_file.close()
+        train_ds.close()
+
+
+def _update_best(out: Path, ck: dict, best: list, val: float, epoch: int, k: int) -> list:
+    """Keep the k lowest validation losses as best-eEEE-<val>.pt files."""
+    name = f"best-e{epoch:03d}-{val:.4f}.pt"
+    best = sorted(best + [[val, name]])
+    if name in [b[1] for b in best[:k]]:
+        save_atomic({**ck, "best": best[:k]}, out / name)
+    for _, old in best[k:]:
+        (out / old).unlink(missing_ok=True)
+    return best[:k]
+
+
+# --------------------------------------------------------------------------------------
+# command line
+# --------------------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="parking-train", description=__doc__.split("\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter,
+                                 epilog=__doc__.split("\n", 2)[2])
+    ap.add_argument("--data", required=True, help="folder of route files (searched recursively)")
+    ap.add_argument("--config", default="cpu", help="cpu, paper or a .toml file (default cpu)")
+    ap.add_argument("--epochs", type=int, help="epochs (default from the config)")
+    ap.add_argument("--out", default=None, help="run folder (default runs/<time>)")
+    ap.add_argument("--resume", action="store_true", help="continue RUN/last.pt exactly")
+    ap.add_argument("--weights", help="local efficientnet-pytorch state dict for the trunk")
+    ap.add_argument("--batch-size", type=int, help="per-process batch (default 16)")
+    ap.add_argument("--lr", type=float, help="initial learning rate")
+    ap.add_argument("--workers", type=int, help="loader worker processes per rank")
+    ap.add_argument("--seed", type=int)
+    ap.add_argument("--log-every", type=int)
+    ap.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        mcfg, tcfg = load_config(args.config)
+        over = {k: v for k, v in (("epochs", args.epochs), ("batch_size", args.batch_size),
+                                  ("lr", args.lr), ("workers", args.workers),
+                                  ("seed", args.seed), ("log_every", args.log_every))
+                if v is not None}
+        tcfg = replace(tcfg, **over)
+    except ValueError as exc:
+        print(f"parking-train: {exc}", file=sys.stderr)
+        return 2
+    if not Path(args.data).is_dir():
+        print(f"parking-train: --data {args.data} is not a folder", file=sys.stderr)
+        return 2
+    if args.weights and not Path(args.weights).is_file():
+        print(f"parking-train: --weights {args.weights} does not exist", file=sys.stderr)
+        return 2
+    if args.device == "cuda" and not torch.cuda.is_available():
+        print("parking-train: --device cuda but no CUDA device is available", file=sys.stderr)
+        return 2
+    out = args.out or time.strftime("runs/%Y%m%d-%H%M%S")
+    rcfg = RunConfig(args.data, out, args.config, args.weights, args.resume, args.device)
+    d = setup_dist("cuda" if args.device != "cpu" and torch.cuda.is_available() else "cpu")
+    try:
+        summary = train(rcfg, mcfg, tcfg, d)
+    except (TrainingError, ValueError) as exc:
+        print(f"parking-train: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        if d.world > 1 and dist.is_initialized():
+            dist.destroy_process_group()
+    if d.main:
+        print(f"parking-train: done, {summary['step']} steps, last checkpoint "
+              f"{Path(out) / 'last.pt'}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
