@@ -1,0 +1,68 @@
+"""The automatic expert driver: plans once, then tracks at 10 Hz with the true ego state."""
+
+from __future__ import annotations
+
+from controls.command import Command
+from controls.expert.planner import Plan, obstacle_array, plan_route
+from controls.expert.styles import ExpertStyle, get_style
+from controls.expert.tracker import Speeds, Tracker, TrackerConfig
+from scenarios import lot
+from scenarios.scene import SceneSpec, obstacles
+from scenarios.vehicle import VehicleParams, VehicleState
+
+SPEED_MARGIN = 0.97  # stay this fraction under the route's speed limit
+
+
+def style_speeds(style: ExpertStyle, speed_limit_kmh: float | None) -> Speeds:
+    cap = float("inf") if speed_limit_kmh is None else speed_limit_kmh * SPEED_MARGIN
+    return Speeds(*(min(v, cap) / 3.6 for v in (style.forward_speed_kmh, style.turn_speed_kmh,
+                                                style.straight_speed_kmh,
+                                                style.creep_speed_kmh)))
+
+
+class Expert:
+    """Parks ``target_slot`` from ``start_pose`` reversing in, nose to the aisle.
+
+    ``act(state, t)`` must be called every 0.1 s with the true ego state; it returns a command
+    already on the paper's grid. ``done`` turns True once the car stands in the slot; from
+    then on it holds the brake in reverse gear. Same inputs -> same commands (no clock, no RNG:
+    ``t`` is accepted for the driver interface and not used).
+    """
+
+    def __init__(self, scene_spec: SceneSpec, target_slot: str, start_pose: lot.Pose2D,
+                 style: str = "gen2", speed_limit_kmh: float | None = 7.5,
+                 params: VehicleParams = VehicleParams(), config: TrackerConfig = TrackerConfig()):
+        if speed_limit_kmh is not None and speed_limit_kmh <= 0:
+            raise ValueError("speed_limit_kmh must be positive or None")
+        self.scene = scene_spec
+        self.slot = lot.slot(target_slot)
+        self.start = start_pose
+        self.style = get_style(style)
+        self.speed_limit_kmh = speed_limit_kmh
+        self.params = params
+        self.config = config
+        self.speeds = style_speeds(self.style, speed_limit_kmh)
+        self._plan: Plan | None = None
+        self._tracker: Tracker | None = None
+
+    def plan(self) -> Plan:
+        """The checked manoeuvre (computed once). Raises PlanningError if none fits."""
+        if self._plan is None:
+            self._plan = plan_route(obstacle_array(obstacles(self.scene)), self.start,
+                                    self.slot.goal, self.style, self.params, self.speeds,
+                                    self.config)
+        return self._plan
+
+    def act(self, state: VehicleState, t: float = 0.0) -> Command:
+        if self._tracker is None:
+            self._tracker = Tracker(list(self.plan().legs), self.params, self.speeds,
+                                    self.config)
+        return self._tracker.command(state)
+
+    @property
+    def done(self) -> bool:
+        return self._tracker is not None and self._tracker.done
+
+    def reset(self) -> None:
+        """Back to the start of the route (the plan is kept)."""
+        self._tracker = None
