@@ -1,0 +1,233 @@
+"""The collector's textual dashboard: progress, slot grid, current route, render queue, log.
+
+    result = run_dashboard(board, requests, lambda: collect(config, board, requests))
+
+The dashboard only reads :class:`~collector.status.Status` snapshots from a
+:class:`~collector.status.StatusBoard` (on a 0.2 s timer) and posts requests
+(``p`` pause, ``s`` skip route, ``q`` quit after the route). The collection itself runs
+in a thread worker; when it returns the dashboard shows "finished" and exits, and
+:func:`run_dashboard` returns its result (or re-raises its exception). All text comes from
+the pure helpers below and in :mod:`collector.viewfmt`.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Callable
+
+from rich.table import Table
+from rich.text import Text
+from textual.app import App, ComposeResult
+from textual.containers import Horizontal, Vertical
+from textual.widgets import Footer, Header, Log, ProgressBar, Static
+
+from collector import viewfmt
+from collector.status import Requests, Status, StatusBoard
+from scenarios import lot
+
+GRID_ROWS = (2, 3)  # the rows that hold target slots, as the lot lays them out
+
+
+# ---------------------------------------------------------------- pure helpers
+def slot_grid(slot_counts: dict, rows=GRID_ROWS, columns=lot.COLUMNS) -> list[list[str]]:
+    """Cells "done/total" (or "-") for each row of the lot, columns 1..16 left to right."""
+    return [[viewfmt.slot_cell(slot_counts.get(f"{r}-{c}")) for c in columns] for r in rows]
+
+
+def slot_style(counts: tuple[int, int] | None) -> str:
+    """Rich style of a slot cell: complete green, started yellow, untouched plain, unused dim."""
+    if not counts or counts[1] <= 0:
+        return "dim"
+    done, total = counts
+    if done >= total:
+        return "bold green"
+    return "yellow" if done > 0 else ""
+
+
+def slot_table(slot_counts: dict) -> Table:
+    table = Table(box=None, pad_edge=False, expand=True, show_edge=False)
+    table.add_column("row", justify="right", style="bold")
+    for c in lot.COLUMNS:
+        table.add_column(str(c), justify="center")
+    for r, cells in zip(GRID_ROWS, slot_grid(slot_counts)):
+        styled = [Text(cell, style=slot_style(slot_counts.get(f"{r}-{c}")))
+                  for c, cell in zip(lot.COLUMNS, cells)]
+        table.add_row(str(r), *styled)
+    return table
+
+
+def stats_text(status: Status) -> str:
+    rows = (("routes this run", str(status.routes_this_run)),
+            ("attempts discarded", str(status.discarded_attempts)),
+            ("render", viewfmt.render_line(status)),
+            ("disk", viewfmt.format_bytes(status.disk_bytes)),
+            ("elapsed", viewfmt.format_duration(status.elapsed_s)),
+            ("ETA", viewfmt.format_duration(status.eta_s)))
+    return "\n".join(f"{k:<19}{v}" for k, v in rows)
+
+
+def route_text(status: Status) -> str:
+    r = status.route
+    lines = [viewfmt.route_title(r),
+             f"seed {r.seed}   weather {viewfmt.weather_label(r.weather)}",
+             f"start {r.start or '-'}   attempt {r.attempt}",
+             f"discarded on this route {r.discarded}   route time {r.sim_time_s:.1f} s",
+             viewfmt.command_line(r), viewfmt.goal_line(r)]
+    parked = viewfmt.parked_line(r)
+    if parked:
+        lines.append(parked)
+    if r.message:
+        lines.append(f"> {r.message}")
+    return "\n".join(lines)
+
+
+def header_text(status: Status) -> str:
+    scenario = status.scenario or "-"
+    driver = status.driver or "-"
+    return f"scenario {scenario}   driver {driver}   {viewfmt.state_label(status)}"
+
+
+# ---------------------------------------------------------------- the app
+class _Outcome:
+    """What the worker returned or raised, kept outside textual's worker bookkeeping."""
+
+    def __init__(self) -> None:
+        self.done = threading.Event()
+        self.result: object = None
+        self.error: BaseException | None = None
+
+
+class CollectorDashboard(App):
+    """Live view of a collection run; keys post requests to the drive loop."""
+
+    CSS_PATH = "dashboard.tcss"
+    TITLE = "parking-collect"
+    BINDINGS = [
+        ("p", "request_pause", "Pause / resume"),
+        ("s", "request_skip", "Skip route"),
+        ("q", "request_quit", "Quit after route"),
+    ]
+
+    def __init__(self, board: StatusBoard, requests: Requests,
+                 worker: Callable[[], object] | None = None, refresh_s: float = 0.2,
+                 finish_delay_s: float = 1.0) -> None:
+        super().__init__()
+        self.board = board
+        self.requests = requests
+        self.refresh_s = refresh_s
+        self.finish_delay_s = finish_delay_s
+        self._work = worker
+        self.outcome = _Outcome()
+        self._shown: Status | None = None
+        self._bars: dict[str, tuple[Static, ProgressBar]] = {}
+        self._log_lines: tuple[str, ...] = ()
+        self.finished_text = ""
+
+    def compose(self) -> ComposeResult:
+        yield Header()
+        yield Static("", id="state")
+        with Horizontal(id="top"):
+            with Vertical(id="progress", classes="panel"):
+                yield Static("Schedule", classes="title")
+                yield Vertical(id="bars")
+                yield Static("", id="stats")
+            with Vertical(id="route", classes="panel"):
+                yield Static("Current route", classes="title")
+                yield Static("", id="route-text")
+        with Vertical(id="slots", classes="panel"):
+            yield Static("Slots (done / total)", classes="title")
+            yield Static("", id="slot-grid")
+        yield Log(id="log", classes="panel", max_lines=200)
+        yield Footer()
+
+    def on_mount(self) -> None:
+        self.query_one("#log", Log).border_title = "Log"
+        self.refresh_status()
+        self.set_interval(self.refresh_s, self.refresh_status)
+        if self._work is not None:
+            self.run_worker(self._run_work, thread=True, exit_on_error=False, name="collector")
+
+    def on_unmount(self) -> None:
+        if self._work is not None and not self.outcome.done.is_set():
+            # Closed (ctrl+q) while collecting: the loop stops after the route in progress.
+            self.requests.post("quit")
+
+    # -------------------------------------------------------------- the worker
+    def _run_work(self) -> None:
+        try:
+            self.outcome.result = self._work()
+        except BaseException as error:  # noqa: BLE001 - handed to run_dashboard
+            self.outcome.error = error
+        finally:
+            self.outcome.done.set()
+            try:
+                self.call_from_thread(self._work_done)
+            except RuntimeError:  # the app already closed
+                pass
+
+    def _work_done(self) -> None:
+        self.refresh_status()
+        if self.outcome.error is None:
+            self.finished_text = "finished"
+        else:
+            self.finished_text = f"failed: {self.outcome.error}"
+        self.query_one("#state", Static).update(self.finished_text)
+        self.set_timer(self.finish_delay_s, self.exit) if self.finish_delay_s > 0 else self.exit()
+
+    # -------------------------------------------------------------- keys
+    def action_request_pause(self) -> None:
+        self.requests.post("pause")
+        self.notify("pause / resume requested", timeout=2)
+
+    def action_request_skip(self) -> None:
+        self.requests.post("skip")
+        self.notify("skipping this route", timeout=2)
+
+    def action_request_quit(self) -> None:
+        self.requests.post("quit")
+        self.notify("quitting after this route", timeout=3)
+
+    # -------------------------------------------------------------- refresh
+    def refresh_status(self) -> None:
+        status = self.board.get()
+        if status is self._shown:  # snapshots are immutable: same object, nothing new
+            return
+        self._shown = status
+        if not self.finished_text:
+            self.query_one("#state", Static).update(header_text(status))
+        self._update_bars(status)
+        self.query_one("#stats", Static).update(stats_text(status))
+        self.query_one("#route-text", Static).update(route_text(status))
+        self.query_one("#slot-grid", Static).update(slot_table(status.slot_counts))
+        if status.log != self._log_lines:
+            log = self.query_one("#log", Log)
+            log.clear()
+            log.write_lines(status.log)
+            self._log_lines = status.log
+
+    def _update_bars(self, status: Status) -> None:
+        holder = self.query_one("#bars", Vertical)
+        for split, done, total in viewfmt.split_progress(status):
+            if split not in self._bars:
+                label = Static("", classes="split-label")
+                bar = ProgressBar(total=max(total, 1), show_eta=False, id=f"bar-{split}")
+                holder.mount(Horizontal(label, bar, classes="split"))
+                self._bars[split] = (label, bar)
+            label, bar = self._bars[split]
+            label.update(f"{split:<6} {done:>4} / {total:<4}")
+            bar.update(total=max(total, 1), progress=min(done, max(total, 1)))
+
+
+def run_dashboard(board: StatusBoard, requests: Requests, worker: Callable[[], object],
+                  finish_delay_s: float = 1.0) -> object:
+    """Run the dashboard in this thread and ``worker`` in a thread; return its result.
+
+    If the dashboard is closed first (ctrl+q), the loop is asked to quit after the route
+    and this waits for it. The worker's exception, if any, is re-raised here.
+    """
+    app = CollectorDashboard(board, requests, worker, finish_delay_s=finish_delay_s)
+    app.run()
+    app.outcome.done.wait()
+    if app.outcome.error is not None:
+        raise app.outcome.error
+    return app.outcome.result

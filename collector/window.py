@@ -1,0 +1,470 @@
+"""The driver's pygame window: a driver's view, a top-down map of the lot and a HUD.
+
+    window = DriverWindow(size=(1280, 720), view="chase")
+    window.open()
+    for each tick:
+        requests = window.handle_window_events(events)   # ["quit"] on window close
+        window.draw(world, board.get())
+    window.close()
+
+The window holds no collection logic: it draws a :class:`~collector.status.Status` and
+the ego of a :class:`~scenarios.world.ParkingWorld`, and turns window events into the
+same request names the dashboard posts. The driver's view is rendered by pybullet (the
+expensive part: tens of ms with a software renderer), so it is rendered at a reduced
+size and at most ``view_hz`` times a second; between renders the last image is reused.
+The map is drawn with pygame primitives from the lot geometry and cached per scene.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from collector import viewfmt
+from collector.status import Status
+from scenarios import lot
+from scenarios.cameras import CAMERAS, CameraSpec, project_points, pybullet_view
+from scenarios.goal import HOLD_TIME_S
+from scenarios.weather import shadow_polygons
+
+VIEWS = ("chase", "front")
+
+# A chase camera behind and above the ego (ego frame: x forward, z up; pitch + looks down).
+# High enough (5 m) to look over vans, so it never sits inside a parked car.
+CHASE_CAMERA = CameraSpec("chase", x=-6.5, y=0.0, z=5.0, pitch_deg=30.0, yaw_deg=0.0,
+                          width=480, height=360, hfov_deg=75.0, near=0.1, far=80.0)
+# The recorded front camera's mount at the window's reduced size.
+FRONT_CAMERA = CameraSpec("front-view", CAMERAS[0].x, CAMERAS[0].y, CAMERAS[0].z,
+                          CAMERAS[0].pitch_deg, CAMERAS[0].yaw_deg, width=480, height=360,
+                          hfov_deg=CAMERAS[0].hfov_deg, near=0.1, far=80.0)
+
+# Map extent (world frame, m): the lot, its kerbs and the road beyond column 1.
+MAP_X = (lot.LOT_X_MIN - 2.0, lot.LOT_X_MAX + 2.0)
+MAP_Y = (lot.LOT_Y_MIN - 2.0, lot.ROAD_Y_MAX + 1.0)
+
+# Colours (RGB).
+BG = (24, 26, 30)
+PANEL = (34, 37, 43)
+TEXT = (232, 234, 238)
+DIM = (150, 156, 166)
+ACCENT = (90, 180, 255)
+GREEN = (60, 200, 110)
+RED = (225, 60, 60)
+AMBER = (240, 180, 40)
+GRASS = (70, 92, 58)
+ASPHALT = (88, 90, 94)
+ROAD = (62, 63, 66)
+PAINT = (236, 236, 230)
+KERB = (175, 175, 170)
+SHADOW = (52, 53, 56)
+TARGET = (40, 190, 90)
+EGO = (40, 140, 220)
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Screen rectangles (x, y, w, h) in pixels, derived from the window size."""
+
+    view: tuple[int, int, int, int]
+    hud: tuple[int, int, int, int]
+    side: tuple[int, int, int, int]
+    map: tuple[int, int, int, int]
+    px_per_m: float
+
+
+def make_layout(size: tuple[int, int]) -> Layout:
+    """The driver's view on the left (4:3) above the HUD strip; the map and text on the right."""
+    w, h = size
+    if w < 640 or h < 400:
+        raise ValueError(f"window size {w}x{h} is too small: use at least 640x400")
+    hud_h = max(110, h // 6)
+    view_h = h - hud_h
+    view_w = min(int(w * 0.62), view_h * 4 // 3)
+    view_h = view_w * 3 // 4
+    hud_h = h - view_h
+    side_w = w - view_w
+    pad = 12
+    px = min((side_w - 2 * pad) / (MAP_Y[1] - MAP_Y[0]), (h * 0.45) / (MAP_X[1] - MAP_X[0]))
+    map_w = int((MAP_Y[1] - MAP_Y[0]) * px)
+    map_h = int((MAP_X[1] - MAP_X[0]) * px)
+    map_rect = (view_w + (side_w - map_w) // 2, 86, map_w, map_h)
+    return Layout((0, 0, view_w, view_h), (0, view_h, view_w, hud_h), (view_w, 0, side_w, h),
+                  map_rect, px)
+
+
+def world_to_map(x: float, y: float, px_per_m: float) -> tuple[float, float]:
+    """World (x, y) -> map pixel (col, row), relative to the map's top-left corner.
+
+    The map is the lot seen from above turned so its aisle runs across the screen:
+    screen right = world -y (column 1 on the left, column 16 on the right), screen up =
+    world +x (row 1 at the top, row 4 at the bottom). A rotation, not a mirror.
+    """
+    return (MAP_Y[1] - y) * px_per_m, (MAP_X[1] - x) * px_per_m
+
+
+def box_polygon(x: float, y: float, yaw: float, half_length: float, half_width: float,
+                px_per_m: float) -> list[tuple[float, float]]:
+    """Map-pixel corners of an oriented box (front-left, front-right, rear-right, rear-left)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    pts = []
+    for lx, ly in ((half_length, half_width), (half_length, -half_width),
+                   (-half_length, -half_width), (-half_length, half_width)):
+        pts.append(world_to_map(x + c * lx - s * ly, y + s * lx + c * ly, px_per_m))
+    return pts
+
+
+def box_corners_world(x: float, y: float, yaw: float, half_length: float,
+                      half_width: float) -> np.ndarray:
+    """(4, 2) world corners of an oriented box, in the order of :func:`box_polygon`."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    local = np.array([[half_length, half_width], [half_length, -half_width],
+                      [-half_length, -half_width], [-half_length, half_width]])
+    return local @ np.array([[c, s], [-s, c]]) + np.array([x, y])
+
+
+def driver_view_rgb(world, cam: CameraSpec, pose=None) -> np.ndarray:
+    """RGB (H, W, 3) uint8 of one camera on the ego, rendered by the world's pybullet client.
+
+    Only the colour image: no depth conversion or class labels (those are for recording).
+    """
+    pb = world.client
+    pose = pose or world.state
+    eye, target, up = pybullet_view(cam, pose)
+    view = pb.computeViewMatrix(eye, target, up)
+    proj = pb.computeProjectionMatrixFOV(cam.vfov_deg, cam.width / cam.height, cam.near, cam.far)
+    renderer = pb.ER_BULLET_HARDWARE_OPENGL if world.use_egl else pb.ER_TINY_RENDERER
+    _, _, rgba, _, _ = pb.getCameraImage(
+        cam.width, cam.height, view, proj, renderer=renderer,
+        lightDirection=world.weather.sun_direction.tolist(), shadow=0,
+        flags=pb.ER_NO_SEGMENTATION_MASK)
+    rgba = np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)
+    return np.ascontiguousarray(rgba[..., :3])
+
+
+class DriverWindow:
+    """The pygame window the human driver looks at."""
+
+    def __init__(self, size: tuple[int, int] = (1280, 720), view: str = "chase",
+                 view_hz: float = 10.0, title: str = "parking-collect") -> None:
+        if view not in VIEWS:
+            raise ValueError(f"unknown view {view!r}: choose one of {', '.join(VIEWS)}")
+        if view_hz <= 0:
+            raise ValueError("view_hz must be positive")
+        self.size = (int(size[0]), int(size[1]))
+        self.layout = make_layout(self.size)
+        self.view = view
+        self.camera = CHASE_CAMERA if view == "chase" else FRONT_CAMERA
+        self.view_period = 1.0 / view_hz  # s between driver-view renders
+        self.title = title
+        self.screen = None
+        self._fonts: dict[int, object] = {}
+        self._text_cache: dict[tuple, object] = {}
+        self._map_cache: tuple[object, object] | None = None  # (scene spec, surface)
+        self._view_surface = None
+        self._view_time = -math.inf
+        self._view_pose = None
+        self.view_renders = 0  # driver-view renders so far (for benchmarks and tests)
+
+    # ------------------------------------------------------------------ lifecycle
+    def open(self) -> "DriverWindow":
+        import pygame
+
+        pygame.display.init()
+        pygame.font.init()
+        pygame.display.set_caption(self.title)
+        self.screen = pygame.display.set_mode(self.size)
+        return self
+
+    def close(self) -> None:
+        import pygame
+
+        if self.screen is not None:
+            self.screen = None
+            pygame.display.quit()
+        self._text_cache.clear()
+        self._fonts.clear()
+        self._map_cache = None
+        self._view_surface = None
+
+    def __enter__(self) -> "DriverWindow":
+        return self.open()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    @staticmethod
+    def handle_window_events(events) -> list[str]:
+        """Requests from window events: closing the window asks to quit."""
+        import pygame
+
+        return ["quit" for e in events if e.type == pygame.QUIT]
+
+    def screenshot(self, path) -> None:
+        import pygame
+
+        if self.screen is None:
+            raise RuntimeError("the window is not open")
+        pygame.image.save(self.screen, str(path))
+
+    # ------------------------------------------------------------------ drawing
+    def draw(self, world, status: Status, frame: np.ndarray | None = None) -> None:
+        """Draw one frame: driver's view (``frame`` if given, else rendered), map, HUD."""
+        import pygame
+
+        if self.screen is None:
+            raise RuntimeError("open() the window before draw()")
+        screen = self.screen
+        screen.fill(BG)
+        self._draw_view(world, frame)
+        self._draw_banners(status)
+        self._draw_hud(status)
+        self._draw_side(world, status)
+        pygame.display.flip()
+
+    def _font(self, size: int):
+        import pygame
+
+        if size not in self._fonts:
+            self._fonts[size] = pygame.font.Font(None, size)
+        return self._fonts[size]
+
+    def _text(self, text: str, size: int, colour=TEXT):
+        key = (text, size, colour)
+        surf = self._text_cache.get(key)
+        if surf is None:
+            if len(self._text_cache) > 512:  # numbers change every frame: keep it bounded
+                self._text_cache.clear()
+            surf = self._font(size).render(text, True, colour)
+            self._text_cache[key] = surf
+        return surf
+
+    def _blit_text(self, text: str, pos, size: int = 24, colour=TEXT, anchor: str = "topleft"):
+        surf = self._text(text, size, colour)
+        rect = surf.get_rect(**{anchor: pos})
+        self.screen.blit(surf, rect)
+        return rect
+
+    def _draw_view(self, world, frame) -> None:
+        import pygame
+
+        x, y, w, h = self.layout.view
+        now = time.perf_counter()
+        if frame is not None:
+            self._view_surface = self._to_surface(frame, (w, h))
+        else:
+            pose = (world.state.x, world.state.y, world.state.yaw)
+            stale = now - self._view_time >= self.view_period
+            if self._view_surface is None or (stale and pose != self._view_pose):
+                rgb = driver_view_rgb(world, self.camera)
+                self._view_surface = self._to_surface(rgb, (w, h))
+                self._outline_target(world, (w, h))
+                self._view_time, self._view_pose = now, pose
+                self.view_renders += 1
+        self.screen.blit(self._view_surface, (x, y))
+        label = "chase camera" if self.view == "chase" else "front camera"
+        self._overlay((x, y, 120, 26), (0, 0, 0), 140)
+        self._blit_text(label, (x + 10, y + 6), 22, TEXT)
+        pygame.draw.rect(self.screen, PANEL, (x, y, w, h), 1)
+
+    def _outline_target(self, world, size: tuple[int, int]) -> None:
+        """Outline the target slot on the driver's view (drawn over, so seen through cars)."""
+        import pygame
+
+        t = lot.slot(world.spec.target_slot)
+        corners = box_corners_world(t.x, t.y, 0.0, lot.SLOT_LENGTH / 2, lot.SLOT_WIDTH / 2)
+        pts = np.c_[corners, np.full(4, 0.02)]
+        uvz = project_points(pts, self.camera, world.state)
+        if (uvz[:, 2] < self.camera.near).any():
+            return  # partly behind the camera: nothing sensible to draw
+        scale = size[0] / self.camera.width
+        poly = [(float(u * scale), float(v * scale)) for u, v, _ in uvz]
+        pygame.draw.polygon(self._view_surface, TARGET, poly, 3)
+
+    @staticmethod
+    def _to_surface(rgb: np.ndarray, size: tuple[int, int]):
+        import pygame
+
+        rgb = np.ascontiguousarray(rgb, dtype=np.uint8)
+        surf = pygame.image.frombuffer(rgb.tobytes(), (rgb.shape[1], rgb.shape[0]), "RGB")
+        return pygame.transform.scale(surf, size)
+
+    def _overlay(self, rect, colour, alpha: int = 200) -> None:
+        import pygame
+
+        surf = pygame.Surface(rect[2:], pygame.SRCALPHA)
+        surf.fill((*colour, alpha))
+        self.screen.blit(surf, rect[:2])
+
+    def _draw_banners(self, status: Status) -> None:
+        x, y, w, h = self.layout.view
+        r = status.route
+        message = r.message or ("Finished: all routes done" if status.finished else "")
+        if message:
+            self._overlay((x, y + h - 44, w, 44), (0, 0, 0), 170)
+            self._blit_text(message, (x + w // 2, y + h - 22), 30, TEXT, "center")
+        text = viewfmt.banner(status)
+        if text:
+            colour = RED if r.controller_lost else AMBER
+            bh = 96
+            self._overlay((x, y + h // 2 - bh // 2, w, bh), colour, 225)
+            head, _, tail = text.partition(" - ")
+            self._blit_text(head, (x + w // 2, y + h // 2 - 18), 48, (255, 255, 255), "center")
+            if tail:
+                self._blit_text(tail, (x + w // 2, y + h // 2 + 24), 28, (255, 255, 255),
+                                "center")
+        parked = viewfmt.parked_line(r)
+        if parked:
+            self._overlay((x + 20, y + 40, w - 40, 74), GREEN, 220)
+            head, _, tail = parked.partition(": ")
+            self._blit_text(head, (x + w // 2, y + 60), 40, (255, 255, 255), "center")
+            self._blit_text(tail, (x + w // 2, y + 94), 28, (255, 255, 255), "center")
+
+    def _bar(self, rect, value: float, lo: float, hi: float, colour, centred: bool = False):
+        import pygame
+
+        x, y, w, h = rect
+        pygame.draw.rect(self.screen, PANEL, rect)
+        f = (min(max(value, lo), hi) - lo) / (hi - lo)
+        if centred:
+            mid = x + w // 2
+            end = x + int(f * w)
+            pygame.draw.rect(self.screen, colour, (min(mid, end), y, abs(end - mid), h))
+            pygame.draw.line(self.screen, DIM, (mid, y - 3), (mid, y + h + 2), 2)
+        else:
+            pygame.draw.rect(self.screen, colour, (x, y, int(f * w), h))
+        pygame.draw.rect(self.screen, DIM, rect, 1)
+
+    def _draw_hud(self, status: Status) -> None:
+        x, y, w, h = self.layout.hud
+        r = status.route
+        # speed and gear
+        self._blit_text(f"{r.speed_kmh:4.1f}", (x + 130, y + h // 2 + 4), 84, TEXT, "midright")
+        self._blit_text("km/h", (x + 136, y + h // 2 + 16), 26, DIM, "midleft")
+        gear = viewfmt.gear_label(r.gear)
+        gear_colour = AMBER if r.gear < 0 else GREEN
+        self._blit_text(gear, (x + 225, y + h // 2 + 4), 84, gear_colour, "center")
+        self._blit_text("gear", (x + 225, y + h // 2 + 40), 22, DIM, "center")
+        # pedal and steer bars
+        bx = x + 290
+        bw = w - bx - 20
+        rows = ((f"throttle {r.throttle:.1f}", r.throttle, 0.0, 0.5, GREEN, False),
+                (f"brake {r.brake:.1f}", r.brake, 0.0, 1.0, RED, False),
+                (f"steer {r.steer:+.1f}", r.steer, -0.7, 0.7, ACCENT, True))
+        step = (h - 20) // 3
+        for i, (label, value, lo, hi, colour, centred) in enumerate(rows):
+            ry = y + 12 + i * step
+            self._blit_text(label, (bx, ry + 2), 24, TEXT)
+            self._bar((bx + 120, ry + 2, bw - 120, step - 14), value, lo, hi, colour, centred)
+
+    def _map_surface(self, spec):
+        if self._map_cache is None or self._map_cache[0] != spec:
+            self._map_cache = (spec, self._build_map(spec))
+        return self._map_cache[1]
+
+    def _build_map(self, spec):
+        """The static lot: grass, road, asphalt, shadows, paint, kerbs, poles, parked cars."""
+        import pygame
+
+        _, _, w, h = self.layout.map
+        s = self.layout.px_per_m
+        surf = pygame.Surface((w, h))
+        surf.fill(GRASS)
+
+        def rect_world(x0, x1, y0, y1, colour):
+            c0, r0 = world_to_map(x1, y1, s)
+            c1, r1 = world_to_map(x0, y0, s)
+            pygame.draw.rect(surf, colour, (c0, r0, c1 - c0 + 1, r1 - r0 + 1))
+
+        rect_world(lot.ROAD_X_MIN, lot.ROAD_X_MAX, lot.ROAD_Y_MIN, lot.ROAD_Y_MAX, ROAD)
+        rect_world(lot.LOT_X_MIN, lot.LOT_X_MAX, lot.LOT_Y_MIN, lot.LOT_Y_MAX, ASPHALT)
+        from scenarios.weather import weather as get_weather
+
+        for poly in shadow_polygons(get_weather(spec.weather)):
+            pygame.draw.polygon(surf, SHADOW, [world_to_map(px, py, s) for px, py in poly])
+        target = lot.slot(spec.target_slot)
+        pygame.draw.polygon(surf, TARGET, box_polygon(target.x, target.y, 0.0,
+                                                      lot.SLOT_LENGTH / 2, lot.SLOT_WIDTH / 2, s))
+        for x0, y0, x1, y1 in lot.slot_lines():
+            pygame.draw.line(surf, PAINT, world_to_map(x0, y0, s), world_to_map(x1, y1, s), 1)
+        for x0, y0, x1, y1 in lot.kerb_segments():
+            pygame.draw.line(surf, KERB, world_to_map(x0, y0, s), world_to_map(x1, y1, s), 2)
+        for light in lot.STREETLIGHTS:
+            pygame.draw.circle(surf, KERB, world_to_map(light.x, light.y, s), max(2, s * 0.4))
+        for car in spec.parked:
+            p, m = car.pose, car.car_model
+            colour = tuple(int(255 * c) for c in car.colour)
+            pts = box_polygon(p.x, p.y, p.yaw, m.length / 2, m.width / 2, s)
+            pygame.draw.polygon(surf, colour, pts)
+            pygame.draw.polygon(surf, (20, 20, 20), pts, 1)
+        # row labels at the lot's column-16 end, column numbers along rows 2 and 3
+        font = self._font(16)
+        for row, rx in lot.ROW_X.items():
+            c, r = world_to_map(rx, lot.LOT_Y_MIN - 1.0, s)
+            label = font.render(str(row), True, DIM)
+            surf.blit(label, label.get_rect(center=(min(c, w - 6), r)))
+        for col in (1, 4, 8, 12, 16):
+            c, r = world_to_map(lot.AISLE_X, lot.COL_Y[col - 1], s)
+            label = font.render(str(col), True, DIM)
+            surf.blit(label, label.get_rect(center=(c, r)))
+        return surf.convert() if self.screen is not None else surf
+
+    def _draw_side(self, world, status: Status) -> None:
+        import pygame
+
+        sx, sy, sw, sh = self.layout.side
+        r = status.route
+        pygame.draw.rect(self.screen, PANEL, (sx, sy, sw, sh))
+        x = sx + 16
+        self._blit_text(viewfmt.route_title(r), (x, 12), 30, TEXT)
+        self._blit_text(viewfmt.route_details(r), (x, 42), 22, DIM)
+        extra = f"scenario {status.scenario or '-'}  driver {status.driver or '-'}"
+        if r.discarded:
+            extra += f"  discarded {r.discarded}"
+        self._blit_text(extra, (x, 62), 22, DIM)
+        # the map with the ego on it
+        mx, my, mw, mh = self.layout.map
+        self.screen.blit(self._map_surface(world.spec), (mx, my))
+        s = self.layout.px_per_m
+        st = world.state
+        m = world.ego_model
+        target = lot.slot(world.spec.target_slot)
+        off = lambda pts: [(px + mx, py + my) for px, py in pts]  # noqa: E731
+        ego_pts = off(box_polygon(st.x, st.y, st.yaw, m.length / 2, m.width / 2, s))
+        tc, tr = world_to_map(target.x, target.y, s)
+        ec, er = world_to_map(st.x, st.y, s)
+        pygame.draw.line(self.screen, AMBER, (ec + mx, er + my), (tc + mx, tr + my), 1)
+        pygame.draw.polygon(self.screen, EGO, ego_pts)
+        pygame.draw.polygon(self.screen, (255, 255, 255), ego_pts, 2)
+        nose = off(box_polygon(st.x + math.cos(st.yaw) * m.length * 0.35,
+                               st.y + math.sin(st.yaw) * m.length * 0.35, st.yaw,
+                               m.length * 0.12, m.width * 0.45, s))
+        pygame.draw.polygon(self.screen, (255, 255, 255), nose)
+        pygame.draw.rect(self.screen, DIM, (mx - 1, my - 1, mw + 2, mh + 2), 1)
+        # goal and progress text under the map
+        y = my + mh + 14
+        self._blit_text(viewfmt.goal_line(r), (x, y), 34, TEXT)
+        y += 34
+        if r.in_success_window:
+            hold = min(r.hold_s, HOLD_TIME_S)
+            self._blit_text(f"in the slot: hold still {hold:.1f} / {HOLD_TIME_S:.0f} s", (x, y),
+                            24, GREEN)
+            self._bar((x + 300, y + 2, sw - 332, 16), hold, 0.0, HOLD_TIME_S, GREEN)
+        else:
+            self._blit_text(f"route time {r.sim_time_s:.1f} s", (x, y), 24, DIM)
+        y += 30
+        for split, done, total in viewfmt.split_progress(status):
+            self._blit_text(f"{split} {done}/{total}", (x, y), 24, TEXT)
+            self._bar((x + 130, y + 3, sw - 162, 14), viewfmt.fraction(done, total), 0.0, 1.0,
+                      ACCENT)
+            y += 24
+        y += 6
+        self._blit_text(f"routes this run {status.routes_this_run}   discarded attempts "
+                        f"{status.discarded_attempts}", (x, y), 22, DIM)
+        self._blit_text(f"render {viewfmt.render_line(status)}", (x, y + 22), 22, DIM)
+        state = viewfmt.state_label(status)
+        self._blit_text(f"{state}   elapsed {viewfmt.format_duration(status.elapsed_s)}   "
+                        f"ETA {viewfmt.format_duration(status.eta_s)}",
+                        (x, sh - 30), 22, DIM)
