@@ -56,3 +56,72 @@ def closest_free_slot(x: float, y: float, free_slots) -> str:
 def is_stopped(speed_kmh: float, throttle: float, reverse: bool) -> bool:
     """The paper's 'stopped' test for goal checks: no throttle, ~zero speed, reverse gear."""
     return throttle == 0.0 and speed_kmh < STOPPED_SPEED_KMH and bool(reverse)
+
+
+# --------------------------------------------------------------------------- episode judge
+OUTCOMES = ("TSR", "TFR", "NTSR", "NTFR", "CR", "OR", "TR")
+EPISODE_TIME_LIMIT_S = 30.0
+OUT_OF_LOT_LIMIT_S = 10.0
+
+
+@dataclass(frozen=True)
+class Verdict:
+    outcome: str  # one of OUTCOMES
+    time_s: float  # episode time when decided
+    slot: str = ""  # the slot judged (goal outcomes)
+    error: ParkingError | None = None
+    settled_s: float | None = None  # when the car came to rest in the window (start of hold)
+    collided_with: str = ""
+
+
+class EpisodeJudge:
+    """The closed-loop test's termination rules (REFERENCE section 5), fed once per tick.
+
+    Checked in this order: collision -> CR; time > limit -> TR; centre outside the lot for
+    more than 10 s -> OR; then, only while stopped (no throttle, ~0 speed, reverse gear),
+    against the closest free slot: success window held > 2 s -> TSR (target) / NTSR, else
+    failure window (and not success) held > 2 s -> TFR / NTFR.
+    """
+
+    def __init__(self, target_slot: str, free_slots, time_limit_s: float = EPISODE_TIME_LIMIT_S,
+                 out_of_lot_s: float = OUT_OF_LOT_LIMIT_S) -> None:
+        self.target = lot.slot(target_slot).id
+        self.free = [lot.slot(s).id for s in free_slots]
+        self.time_limit_s = time_limit_s
+        self.out_of_lot_s = out_of_lot_s
+        self._outside_since: float | None = None
+        self._hold: tuple[str, str, float] | None = None  # (kind, slot, since)
+
+    def update(self, t: float, x: float, y: float, yaw: float, speed_kmh: float,
+               throttle: float, reverse: bool, collisions=(), in_lot: bool = True
+               ) -> Verdict | None:
+        if collisions:
+            first = collisions[0]
+            return Verdict("CR", t, collided_with=getattr(first, "name", str(first)))
+        if t > self.time_limit_s:
+            return Verdict("TR", t)
+        if not in_lot:
+            self._outside_since = t if self._outside_since is None else self._outside_since
+            if t - self._outside_since > self.out_of_lot_s:
+                return Verdict("OR", t)
+        else:
+            self._outside_since = None
+        if not is_stopped(speed_kmh, throttle, reverse):
+            self._hold = None
+            return None
+        sid = closest_free_slot(x, y, self.free)
+        err = parking_error(x, y, yaw, sid)
+        kind = ("success" if SUCCESS_WINDOW.contains(err)
+                else "failure" if FAILURE_WINDOW.contains(err) else None)
+        if kind is None:
+            self._hold = None
+            return None
+        if self._hold is None or self._hold[:2] != (kind, sid):
+            self._hold = (kind, sid, t)
+        since = self._hold[2]
+        if t - since > HOLD_TIME_S:
+            on_target = sid == self.target
+            outcome = {("success", True): "TSR", ("success", False): "NTSR",
+                       ("failure", True): "TFR", ("failure", False): "NTFR"}[(kind, on_target)]
+            return Verdict(outcome, t, sid, err, since)
+        return None
