@@ -219,14 +219,14 @@ class CollectorDashboard(App):
 
 
 def run_dashboard(board: StatusBoard, requests: Requests, worker: Callable[[], object],
-                  finish_delay_s: float = 1.0) -> object:
+                  finish_delay_s: float = 1.0, headless: bool = False) -> object:
     """Run the dashboard in this thread and ``worker`` in a thread; return its result.
 
     If the dashboard is closed first (ctrl+q), the loop is asked to quit after the route
     and this waits for it. The worker's exception, if any, is re-raised here.
     """
     app = CollectorDashboard(board, requests, worker, finish_delay_s=finish_delay_s)
-    app.run()
+    app.run(headless=headless)
     app.outcome.done.wait()
     if app.outcome.error is not None:
         raise app.outcome.error

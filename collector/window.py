@@ -82,7 +82,7 @@ def make_layout(size: tuple[int, int]) -> Layout:
         raise ValueError(f"window size {w}x{h} is too small: use at least 640x400")
     hud_h = max(110, h // 6)
     view_h = h - hud_h
-    view_w = min(int(w * 0.62), view_h * 4 // 3)
+    view_w = min(int(w * 0.62), view_h * 4 // 3) // 4 * 4  # exactly 4:3
     view_h = view_w * 3 // 4
     hud_h = h - view_h
     side_w = w - view_w
