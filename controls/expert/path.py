@@ -74,25 +74,24 @@ def turn_profile(kappa: float, pre: float, ramp_in: float, arc: float, ramp_out:
     return np.concatenate(parts)
 
 
-def lane_change_profile(shift: float, length: float, blend: float) -> tuple[np.ndarray, float]:
-    """Lateral offset (m, + = left of travel) along a straight of ``length``: a smooth step
-    of ``shift`` over the first ``blend`` metres. Returns (offsets, used blend length)."""
-    n = samples(length) + 1
-    s = np.arange(n) * DS
+def lane_change_profile(shift: float, length: float, blend: float) -> tuple[np.ndarray, np.ndarray]:
+    """Arc lengths and lateral offsets (m, + = left of travel) along a straight of exactly
+    ``length``: a smooth step of ``shift`` over the first ``blend`` metres."""
+    n = max(int(math.ceil(length / DS)), 1) + 1
+    s = np.linspace(0.0, length, n)
     b = min(blend, length)
     u = np.clip(s / b, 0, 1) if b > 0 else np.ones(n)
-    return shift * (u * u * (3 - 2 * u)), b
+    return s, shift * (u * u * (3 - 2 * u))
 
 
-def offset_line_leg(direction: int, x: float, y: float, heading: float, length: float,
+def offset_line_leg(direction: int, x: float, y: float, heading: float, s: np.ndarray,
                     offsets: np.ndarray) -> Leg:
     """A leg along a straight line with a lateral offset profile (heading, curvature numeric)."""
-    n = len(offsets)
-    s = np.arange(n) * DS
     ux, uy = math.cos(heading), math.sin(heading)
     xy = np.stack([x + s * ux - offsets * uy, y + s * uy + offsets * ux], axis=1)
-    d = np.gradient(offsets, DS)
-    dd = np.gradient(d, DS)
+    d = np.gradient(offsets, s, edge_order=2)
+    dd = np.gradient(d, s, edge_order=2)
     h = heading + np.arctan(d)
     k = dd / (1 + d * d) ** 1.5
-    return Leg(int(direction), xy, h, k, s)
+    seg = np.hypot(*np.diff(xy, axis=0).T)
+    return Leg(int(direction), xy, h, k, np.concatenate([[0.0], np.cumsum(seg)]))

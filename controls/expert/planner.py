@@ -127,8 +127,8 @@ def build_legs(start: lot.Pose2D, goal: lot.Pose2D, shape: TurnShape,
         if shape.lane_shift != 0 and t < MIN_LANE_CHANGE:
             return None
         shift_offset = float((-shape.lane_shift * ug) @ np.array([-h[1], h[0]]))
-        offsets, _ = lane_change_profile(shift_offset, t, min(4.0, t - 0.4))
-        fwd = offset_line_leg(+1, float(p_s[0]), float(p_s[1]), lane_heading, t, offsets)
+        s_fwd, offsets = lane_change_profile(shift_offset, t, min(4.0, t - 0.4))
+        fwd = offset_line_leg(+1, float(p_s[0]), float(p_s[1]), lane_heading, s_fwd, offsets)
         legs.append(fwd)
         # the reverse leg starts where the geometry wants it (exact, not the sampled end)
         rev_start = p_lane + t * h
