@@ -189,7 +189,7 @@ def run_episode(task: RouteSpec, agent: Agent, world: ParkingWorld | None = None
             t = tick * world.params.dt
             if tick % TICKS_PER_DECISION == 0:
                 s = world.state
-                traj.append([round(t, 3), s.x, s.y, s.yaw, s.speed_kmh])
+                traj.append(_traj_point(t, s))
                 if t < HOLD_START_S - 1e-9:
                     cmd = Command()
                 else:
@@ -200,7 +200,7 @@ def run_episode(task: RouteSpec, agent: Agent, world: ParkingWorld | None = None
             verdict = judge.update(tick * world.params.dt, s.x, s.y, s.yaw, s.speed_kmh,
                                    cmd.throttle, cmd.reverse, r.collisions, r.in_lot)
         s = world.state
-        traj.append([round(verdict.time_s, 3), s.x, s.y, s.yaw, s.speed_kmh])
+        traj.append(_traj_point(verdict.time_s, s))
         res = EpisodeResult(task.route_id, task.epoch, task.target_slot, task.start, task.seed,
                             verdict.outcome, verdict.time_s, judged_slot=verdict.slot,
                             collided_with=verdict.collided_with, trajectory=traj,
@@ -213,6 +213,11 @@ def run_episode(task: RouteSpec, agent: Agent, world: ParkingWorld | None = None
     finally:
         if own:
             world.close()
+
+
+def _traj_point(t: float, s) -> list[float]:
+    """[t s, x m, y m, yaw rad, speed km/h], rounded to what a plot or a check needs."""
+    return [round(t, 3), round(s.x, 4), round(s.y, 4), round(s.yaw, 5), round(s.speed_kmh, 3)]
 
 
 def make_world(task: RouteSpec) -> ParkingWorld:
