@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from collector.dashboard import CollectorDashboard  # noqa: E402
 from collector.status import Requests, RouteStatus, Status, StatusBoard  # noqa: E402
-from collector.window import DriverWindow  # noqa: E402
+from collector.window import DriverWindow, driver_view_rgb  # noqa: E402
 from scenarios import lot  # noqa: E402
 from scenarios.cameras import CAMERAS  # noqa: E402
 from scenarios.scene import generate_scene  # noqa: E402
@@ -83,9 +83,8 @@ def bench_window(world, n: int, shots: Path | None) -> dict:
             win.draw(world, status)
 
         out["draw_map_rebuilt"] = timed(rebuild, n)
-        out["view_render"] = timed(lambda: win._to_surface(
-            __import__("collector.window", fromlist=["x"]).driver_view_rgb(world, win.camera),
-            win.layout.view[2:]), max(3, n // 4))
+        out["view_render"] = timed(lambda: win._to_surface(driver_view_rgb(world, win.camera),
+                                                           win.layout.view[2:]), max(3, n // 4))
         with quiet_stdout():
             rig = CameraRig(world)
         out["front_camera_recorded"] = timed(lambda: rig.render_camera(CAMERAS[0]),
@@ -100,7 +99,6 @@ def bench_window(world, n: int, shots: Path | None) -> dict:
             win.draw(world, status)
             time.sleep(max(0.0, t0 + (i + 1) / 30 - time.perf_counter()))
         renders0 = win.view_renders
-        out["draw_30hz_mean"] = None
         t0 = time.perf_counter()
         busy = 0.0
         for i in range(ticks):

@@ -172,7 +172,10 @@ class CollectorDashboard(App):
         else:
             self.finished_text = f"failed: {self.outcome.error}"
         self.query_one("#state", Static).update(self.finished_text)
-        self.set_timer(self.finish_delay_s, self.exit) if self.finish_delay_s > 0 else self.exit()
+        if self.finish_delay_s > 0:
+            self.set_timer(self.finish_delay_s, self.exit)
+        else:
+            self.exit()
 
     # -------------------------------------------------------------- keys
     def action_request_pause(self) -> None:

@@ -29,6 +29,7 @@ from scenarios import lot
 from scenarios.cameras import CAMERAS, CameraSpec, project_points, pybullet_view
 from scenarios.goal import HOLD_TIME_S
 from scenarios.weather import shadow_polygons
+from scenarios.weather import weather as get_weather
 
 VIEWS = ("chase", "front")
 
@@ -380,8 +381,6 @@ class DriverWindow:
 
         rect_world(lot.ROAD_X_MIN, lot.ROAD_X_MAX, lot.ROAD_Y_MIN, lot.ROAD_Y_MAX, ROAD)
         rect_world(lot.LOT_X_MIN, lot.LOT_X_MAX, lot.LOT_Y_MIN, lot.LOT_Y_MAX, ASPHALT)
-        from scenarios.weather import weather as get_weather
-
         for poly in shadow_polygons(get_weather(spec.weather)):
             pygame.draw.polygon(surf, SHADOW, [world_to_map(px, py, s) for px, py in poly])
         target = lot.slot(spec.target_slot)
