@@ -136,3 +136,32 @@ def make_dataset(root: Path, n_train: int = 2, n_val: int = 1, n_frames: int = 3
         make_route(root / "val" / f"route_{100 + i:03d}.h5", n_frames, seed=100 + i,
                    split="val", **kw)
     return root
+
+
+# The cpu preset's code path at test scale (64 px images, 3x3 tokens): seconds, not minutes.
+TINY_TOML = """base = "cpu"
+[model]
+image_size = 64
+aspp_channels = 32
+feat_channels = 8
+bev_input_size = 48
+resnet_widths = [16, 32, 62]
+motion_hidden = [16, 32]
+heads = 4
+encoder_layers = 1
+decoder_layers = 1
+ffn_dim = 128
+[train]
+batch_size = 4
+workers = 0
+log_every = 1
+"""
+
+
+def write_tiny_config(folder: Path, model: str = "", train: str = "") -> Path:
+    """The tiny config, with extra TOML lines appended to its [model] / [train] tables
+    (later keys must not repeat earlier ones: write overrides with ``replace_keys``)."""
+    text = TINY_TOML.replace("[train]\n", model + "[train]\n") + train
+    p = Path(folder) / "tiny.toml"
+    p.write_text(text)
+    return p
