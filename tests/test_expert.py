@@ -145,7 +145,7 @@ def test_planner_check_sweep_is_the_driven_sweep():
     plan = ex.plan()
     poses, done = drive(list(plan.legs), start, P, ex.speeds)
     assert done and np.array_equal(poses, plan.trajectory)
-    margin = plan.min_clearance_ok
+    margin = plan.margin
     assert not boxes_overlap_many(poses, P.length / 2 + margin, P.width / 2 + margin,
                                   obstacle_array(obstacles(spec))).any()
 

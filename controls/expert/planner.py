@@ -10,8 +10,10 @@ drive must stop. If the goal is behind the car the manoeuvre starts in reverse.
 Each candidate is checked the way it will be driven: the tracker drives it in the kinematic
 model (same 30 Hz physics, 10 Hz quantised commands) and every tick's footprint, grown by a
 safety margin, is tested against the scene's obstacle boxes. The first collision-free
-candidate of the style's list wins; a three-point turn (forward into the far side of the
-aisle first, then the reverse turn) is the fallback when no direct turn fits.
+candidate of the style's list wins. The fallback when none fits is a wider approach: the
+forward drive swerves farther towards the far row (``WIDE_LANE_REACH``) before the reverse
+turn. (A true three-point turn is not implemented: no route of the test protocol, gen2b or
+gen1c needs even the wide fallback, see docs/expert.md.)
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ MIN_LANE_CHANGE = 2.5  # m of forward drive needed to drift sideways
 MAX_START_SKEW = math.radians(30.0)  # start heading must be this close to the aisle
 SAFETY_MARGIN = 0.2  # m added around the ego footprint in the check
 MAX_DRIVE_TIME = 40.0  # s, a candidate that has not parked by then is dropped
-THREE_POINT_REACH = (1.0, 1.6)  # m, forward steps towards the far row for the fallback
+WIDE_LANE_REACH = (1.0, 1.6)  # m, extra lane shifts towards the far row for the fallback
 
 
 class PlanningError(RuntimeError):
@@ -47,7 +49,7 @@ class Plan:
     shape: TurnShape
     candidate: int  # index in the list of tried candidates (0 = the style's first choice)
     trajectory: np.ndarray  # (T, 3) footprint poses of the closed-loop check, 30 Hz
-    min_clearance_ok: float  # the margin the check passed with, m
+    margin: float  # m, the safety margin the sweep check passed with
 
     @property
     def directions(self) -> tuple[int, ...]:
@@ -141,16 +143,6 @@ def build_legs(start: lot.Pose2D, goal: lot.Pose2D, shape: TurnShape,
     return legs
 
 
-def three_point_legs(start: lot.Pose2D, goal: lot.Pose2D, shape: TurnShape,
-                     params: VehicleParams, reach: float) -> list[Leg] | None:
-    """Fallback: reverse straight to make room is not needed in an aisle; instead the
-    forward drive ends with a swerve of ``reach`` metres towards the far row, so the reverse
-    turn starts farther from the target row (more lateral room for the turn)."""
-    shifted = TurnShape(shape.steer, shape.pre_straight, shape.ramp_in, shape.ramp_out,
-                        lane_shift=shape.lane_shift + reach)
-    return build_legs(start, goal, shifted, params)
-
-
 def obstacle_array(obstacles) -> np.ndarray:
     return np.array([[o.x, o.y, o.yaw, o.half_length, o.half_width] for o in obstacles],
                     dtype=float).reshape(-1, 5)
@@ -178,25 +170,24 @@ def drive(legs: list[Leg], start: lot.Pose2D, params: VehicleParams, speeds: Spe
 
 
 def candidates(style: ExpertStyle):
-    for shape in style.shapes:
-        yield shape, 0.0
-    for reach in THREE_POINT_REACH:
-        yield style.shapes[-1 if len(style.shapes) == 1 else 0], reach
+    """The style's shapes in order, then its first shape on wider lanes (the fallback)."""
+    yield from style.shapes
+    base = style.shapes[0]
+    for reach in WIDE_LANE_REACH:
+        yield TurnShape(base.steer, base.pre_straight, base.ramp_in, base.ramp_out,
+                        lane_shift=base.lane_shift + reach)
 
 
 def plan_route(obstacles: np.ndarray, start: lot.Pose2D, goal: lot.Pose2D, style: ExpertStyle,
                params: VehicleParams, speeds: Speeds, config: TrackerConfig = TrackerConfig(),
                margin: float = SAFETY_MARGIN) -> Plan:
     hl, hw = params.length / 2 + margin, params.width / 2 + margin
-    tried = 0
     reasons = []
-    for i, (shape, reach) in enumerate(candidates(style)):
-        legs = (build_legs(start, goal, shape, params) if reach == 0 else
-                three_point_legs(start, goal, shape, params, reach))
+    for i, shape in enumerate(candidates(style)):
+        legs = build_legs(start, goal, shape, params)
         if legs is None:
             reasons.append("geometry")
             continue
-        tried += 1
         poses, done = drive(legs, start, params, speeds, config)
         if not done:
             reasons.append("not parked")
@@ -204,11 +195,7 @@ def plan_route(obstacles: np.ndarray, start: lot.Pose2D, goal: lot.Pose2D, style
         if boxes_overlap_many(poses, hl, hw, obstacles).any():
             reasons.append("collision")
             continue
-        final = legs[-1]
-        used = shape if reach == 0 else TurnShape(shape.steer, shape.pre_straight, shape.ramp_in,
-                                                  shape.ramp_out, shape.lane_shift + reach)
-        del final
-        return Plan(tuple(legs), used, i, poses, margin)
+        return Plan(tuple(legs), shape, i, poses, margin)
     raise PlanningError(
         f"no collision-free manoeuvre from ({start.x:.2f}, {start.y:.2f}, "
         f"{math.degrees(start.yaw):.0f} deg) into ({goal.x:.2f}, {goal.y:.2f}): tried "

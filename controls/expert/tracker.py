@@ -109,8 +109,8 @@ class Tracker:
 
         if self._stopping:
             if speed > 1e-6:
-                return quantise(Command(brake=1.0, steer=self._hold_steer(st, leg), reverse=reverse),
-                                self.grid)
+                # wheels straight while braking: no heading change at the stop
+                return quantise(Command(brake=1.0, steer=0.0, reverse=reverse), self.grid)
             self._stopping = False
             if self.leg_index + 1 < len(self.legs):
                 self.leg_index += 1
@@ -158,10 +158,6 @@ class Tracker:
             brake = max(brake, self.grid.brake_step)
         return quantise(Command(throttle=throttle, brake=brake, steer=steer, reverse=reverse),
                         self.grid)
-
-    def _hold_steer(self, st: VehicleState, leg: Leg) -> float:
-        """While braking to a stop the wheels go straight (no heading change in the slot)."""
-        return 0.0
 
     def _steer(self, st: VehicleState, leg: Leg, s_now: float, e_y: float, e_psi: float,
                remaining: float) -> float:
