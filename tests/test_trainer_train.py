@@ -68,11 +68,11 @@ def test_one_epoch_writes_checkpoint_metrics_and_events(data, tmp_path):
 
 def test_overfitting_one_route_drives_loss_down_5x(tmp_path):
     d = tmp_path / "one"
-    make_route(d / "r.h5", n_frames=22, h=60, w=80)
+    make_route(d / "r.h5", n_frames=20, h=60, w=80)  # 6 samples, one step an epoch
     cfg = write_tiny_config(tmp_path, model="target_jitter = 0\ndropout = 0.0\n")
     run = tmp_path / "run"
     with pytest.warns(UserWarning, match="no validation"):
-        rc = main(["--data", str(d), "--config", str(cfg), "--epochs", "60", "--out", str(run),
+        rc = main(["--data", str(d), "--config", str(cfg), "--epochs", "70", "--out", str(run),
                    "--lr", "2e-3", "--batch-size", "8"])
     assert rc == 0
     r = rows(run, "train")
