@@ -1,0 +1,200 @@
+"""parking-data: the tools for a dataset once it exists, and the bridge to the CARLA data.
+
+Examples::
+
+    parking-data inspect data/gen2b                 # routes, lengths, commands, precision
+    parking-data inspect data/gen2b --json          # the same as one JSON object
+    parking-data verify data/gen2b                  # exit 0 only when every file holds
+    parking-data plot data/gen2b --out plots/       # top view of the routes + contact sheet
+    parking-data render data/gen2b --cameras cams.toml --out data/gen2b_cams
+    parking-data render data/gen2b --cameras cams.toml --in-place
+    parking-data import-carla ~/e2e_parking/dataset data/carla   # original layout -> HDF5
+    parking-data export-carla data/gen2b ~/e2e_parking/ours      # HDF5 -> original layout
+
+Exit codes: 0 success, 1 a check or conversion failed, 2 usage (bad path, bad option).
+See docs/data-tools.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+PROG = "parking-data"
+
+
+class UsageError(Exception):
+    """A command-line mistake: one line, exit code 2."""
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    verb: str  # inspect | verify | plot | render | import-carla | export-carla
+    src: str  # dataset folder or one route file (CARLA root for import-carla)
+    dst: str | None = None  # output folder (import/export; render --out; plot --out)
+    as_json: bool = False  # inspect: one JSON object
+    quick: bool = False  # verify: skip reading sensor values
+    frame: int | None = None  # plot: contact-sheet frame (None = middle)
+    cameras: str | None = None  # render: camera TOML
+    in_place: bool = False  # render: rewrite the files
+    hfov_deg: float = 100.0  # import-carla: the images' horizontal FOV, deg
+    overwrite: bool = False  # import-carla: replace existing route files
+
+
+def _json_safe(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {str(k): _json_safe(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_json_safe(x) for x in v]
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter,
+                                 epilog=__doc__.split("\n\n", 1)[1])
+    sub = ap.add_subparsers(dest="verb", required=True, metavar="VERB")
+    p = sub.add_parser("inspect", help="summary of a dataset (or one route file)")
+    p.add_argument("path")
+    p.add_argument("--json", action="store_true", dest="as_json", help="one JSON object")
+    p = sub.add_parser("verify", help="check every route file; exit 0 only if all hold")
+    p.add_argument("path")
+    p.add_argument("--quick", action="store_true",
+                   help="schema, frames and sensor presence only (no sensor values read)")
+    p = sub.add_parser("plot", help="top-view PNG of the trajectories + a contact sheet")
+    p.add_argument("path")
+    p.add_argument("--out", default="plots", help="output folder (default ./plots)")
+    p.add_argument("--frame", type=int, default=None, help="contact-sheet frame (default: middle)")
+    p = sub.add_parser("render", help="re-render the sensors at another camera config")
+    p.add_argument("path")
+    p.add_argument("--cameras", required=True, help="camera TOML (docs/data-tools.md)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--out", default=None, help="new output folder (default PATH_rendered)")
+    g.add_argument("--in-place", action="store_true", help="rewrite the files atomically")
+    p = sub.add_parser("import-carla", help="original CARLA layout -> HDF5 route files")
+    p.add_argument("src")
+    p.add_argument("dst")
+    p.add_argument("--hfov", type=float, default=100.0, dest="hfov_deg",
+                   help="horizontal FOV of the source cameras, deg (default 100)")
+    p.add_argument("--overwrite", action="store_true", help="replace existing route files")
+    p = sub.add_parser("export-carla", help="HDF5 route files -> original CARLA layout")
+    p.add_argument("src")
+    p.add_argument("dst")
+    return ap
+
+
+def config_from_args(ns: argparse.Namespace) -> DataConfig:
+    src = getattr(ns, "path", None) or ns.src
+    return DataConfig(verb=ns.verb, src=src, dst=getattr(ns, "dst", None) or getattr(ns, "out", None),
+                      as_json=getattr(ns, "as_json", False), quick=getattr(ns, "quick", False),
+                      frame=getattr(ns, "frame", None), cameras=getattr(ns, "cameras", None),
+                      in_place=getattr(ns, "in_place", False),
+                      hfov_deg=getattr(ns, "hfov_deg", 100.0),
+                      overwrite=getattr(ns, "overwrite", False))
+
+
+def _need_path(path: str, what: str = "dataset") -> Path:
+    p = Path(path)
+    if not p.exists():
+        raise UsageError(f"{path}: no such file or folder (give a {what} folder or a route file)")
+    return p
+
+
+def _report_conversion(res, verb: str, seconds: float) -> int:
+    for src, why in res.failed:
+        print(f"FAIL  {src}: {why}", file=sys.stderr)
+    rate = res.n_frames / seconds if seconds > 0 else 0.0
+    print(f"{verb}: {len(res.written)} written, {len(res.failed)} failed, {res.n_frames} frames "
+          f"in {seconds:.1f} s ({rate:.1f} frames/s)")
+    return 1 if res.failed or not res.written else 0
+
+
+def run(cfg: DataConfig) -> int:
+    if cfg.verb == "inspect":
+        from collector.dataset_inspect import format_summary, inspect_dataset
+
+        summary = inspect_dataset(_need_path(cfg.src))
+        if cfg.as_json:
+            print(json.dumps(_json_safe(summary), indent=1))
+        else:
+            print(format_summary(summary))
+        return 0 if summary["routes"] and not summary["unreadable"] else 1
+    if cfg.verb == "verify":
+        from collector.verify import format_report, verify_dataset
+
+        rep = verify_dataset(_need_path(cfg.src), quick=cfg.quick)
+        print(format_report(rep))
+        if not rep.files:
+            print(f"{cfg.src}: no route files (*.h5) found", file=sys.stderr)
+            return 1
+        return 0 if rep.ok else 1
+    if cfg.verb == "plot":
+        from collector.plot import plot_dataset
+
+        try:
+            for p in plot_dataset(_need_path(cfg.src), cfg.dst or "plots", cfg.frame):
+                print(f"wrote {p}")
+        except ValueError as exc:
+            print(f"{PROG} plot: {exc}", file=sys.stderr)
+            return 1
+        return 0
+    if cfg.verb == "render":
+        from collector.rerender import CameraConfigError, load_cameras, render_dataset
+
+        src = _need_path(cfg.src)
+        try:
+            cams = load_cameras(cfg.cameras)
+        except CameraConfigError as exc:
+            raise UsageError(str(exc)) from None
+        out = None if cfg.in_place else (cfg.dst or str(src).rstrip("/") + "_rendered")
+        if out is not None and Path(out).resolve() == src.resolve():
+            raise UsageError("--out is the source itself: use --in-place to rewrite it")
+        t0 = time.perf_counter()
+        res = render_dataset(src, cams, out=out, in_place=cfg.in_place, progress=print)
+        return _report_conversion(res, "render", time.perf_counter() - t0)
+    if cfg.verb == "import-carla":
+        from collector.carla_io import CarlaFormatError, import_carla
+
+        src = _need_path(cfg.src, "CARLA dataset")
+        t0 = time.perf_counter()
+        try:
+            res = import_carla(src, cfg.dst, cfg.hfov_deg, cfg.overwrite)
+        except CarlaFormatError as exc:
+            raise UsageError(str(exc)) from None
+        return _report_conversion(res, "import-carla", time.perf_counter() - t0)
+    if cfg.verb == "export-carla":
+        from collector.carla_io import CarlaFormatError, export_carla
+
+        src = _need_path(cfg.src)
+        t0 = time.perf_counter()
+        try:
+            res = export_carla(src, cfg.dst)
+        except CarlaFormatError as exc:
+            raise UsageError(str(exc)) from None
+        return _report_conversion(res, "export-carla", time.perf_counter() - t0)
+    raise UsageError(f"unknown verb {cfg.verb!r}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = build_parser()
+    try:
+        ns = ap.parse_args(argv)
+    except SystemExit as exc:  # argparse already printed its one-line usage error
+        return int(exc.code or 0)
+    try:
+        return run(config_from_args(ns))
+    except UsageError as exc:
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

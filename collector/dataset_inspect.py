@@ -1,0 +1,215 @@
+"""``parking-data inspect``: what a dataset holds, and how precisely its driver parked.
+
+Named ``dataset_inspect`` so it never shadows the standard library's ``inspect``.
+
+Per route: id, split, preset, driver, status, frames, duration, size on disk, sensor image
+size, and the driver's own precision as in the paper's expert rows, measured on the last
+frame against the recorded target (``target_world``):
+
+- position error (m): distance from the footprint centre to the target (APE);
+- orientation error (deg): axis angle between the car and the slot (AOE, either
+  direction along the slot counts, :func:`scenarios.lot.axis_angle_error`);
+- parking time (s): the time the car came to rest for good (last frame moving faster than
+  :data:`scenarios.goal.STOPPED_SPEED_KMH`, plus one frame), the APT of the paper;
+- parked: the final pose inside the success window (:data:`scenarios.goal.SUCCESS_WINDOW`).
+
+The dataset summary averages these over routes, next to frame counts and lengths, splits,
+presets, drivers, command ranges and histograms on the paper's grid, and disk size.
+
+    parking-data inspect data/gen2b
+    parking-data inspect data/gen2b --json > summary.json
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections import Counter
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from collector.routefile import RouteFile, RouteFileError, list_routes
+from controls.command import PAPER_GRID
+from scenarios import goal, lot
+
+COMMAND_CHANNELS = ("throttle", "brake", "steer")
+
+
+@dataclass(frozen=True)
+class RouteSummary:
+    path: str
+    route_id: str
+    split: str
+    preset: str
+    driver: str
+    status: str
+    n_frames: int
+    duration_s: float
+    size_bytes: int
+    image_hw: tuple[int, int] | None
+    position_error_m: float  # last frame to the target, m
+    orientation_error_deg: float
+    parking_time_s: float  # nan when the car never came to rest
+    parked: bool  # final pose inside the success window
+    error: str = ""  # why the file could not be read ("" = fine)
+
+
+def grid_values(channel: str) -> np.ndarray:
+    g = PAPER_GRID
+    top, step = {"throttle": (g.throttle_max, g.throttle_step),
+                 "brake": (g.brake_max, g.brake_step),
+                 "steer": (g.steer_max, g.steer_step)}[channel]
+    lo = -top if channel == "steer" else 0.0
+    n = int(round((top - lo) / step))
+    return np.round(lo + step * np.arange(n + 1), 6)
+
+
+def precision(pose: np.ndarray, target: np.ndarray, speed_kmh: np.ndarray,
+              time: np.ndarray) -> tuple[float, float, float, bool]:
+    """(position error m, orientation error deg, parking time s, parked) of one route."""
+    if len(pose) == 0:
+        return math.nan, math.nan, math.nan, False
+    x, y, yaw = float(pose[-1, 0]), float(pose[-1, 1]), float(pose[-1, 5])
+    tx, ty, tyaw = (float(v) for v in target[-1])
+    dist = math.hypot(x - tx, y - ty)
+    aoe = math.degrees(lot.axis_angle_error(yaw, tyaw))
+    # errors along / across the slot's long axis (the target yaw's axis)
+    c, s = math.cos(tyaw), math.sin(tyaw)
+    err = goal.ParkingError(abs(c * (x - tx) + s * (y - ty)), abs(-s * (x - tx) + c * (y - ty)),
+                            math.radians(aoe), dist)
+    moving = np.flatnonzero(speed_kmh >= goal.STOPPED_SPEED_KMH)
+    if moving.size == 0:
+        apt = math.nan
+    elif moving[-1] + 1 < len(time):
+        apt = float(time[moving[-1] + 1] - time[0])
+    else:
+        apt = math.nan  # still moving at the end
+    return dist, aoe, apt, goal.SUCCESS_WINDOW.contains(err)
+
+
+def summarise_route(path: Path) -> tuple[RouteSummary, dict[str, np.ndarray] | None]:
+    size = path.stat().st_size if path.exists() else 0
+    try:
+        with RouteFile(path) as rf:
+            a = rf.attrs
+            fr = rf.load_frames()
+            hw = tuple(rf.camera("front").rgb.shape[1:3]) if rf.has_sensors else None
+            n = rf.n_frames
+    except (RouteFileError, OSError, KeyError) as exc:
+        return RouteSummary(str(path), "", "", "", "", "unreadable", 0, 0.0, size, None,
+                            math.nan, math.nan, math.nan, False, str(exc)), None
+    dur = float(fr["time"][-1] - fr["time"][0]) + 0.1 if n else 0.0
+    ape, aoe, apt, parked = precision(fr["pose"], fr["target_world"], fr["speed_kmh"],
+                                      fr["time"])
+    return RouteSummary(str(path), str(a.get("route_id", "")), str(a.get("split", "")),
+                        str(a.get("preset", "")), str(a.get("driver", "")),
+                        str(a.get("status", "")), n, dur, size, hw, ape, aoe, apt,
+                        parked), fr
+
+
+def _stats(v: list[float]) -> dict[str, float]:
+    a = np.asarray([x for x in v if not math.isnan(x)], dtype=float)
+    if a.size == 0:
+        return {"mean": math.nan, "min": math.nan, "max": math.nan, "n": 0}
+    return {"mean": float(a.mean()), "min": float(a.min()), "max": float(a.max()),
+            "n": int(a.size)}
+
+
+def inspect_dataset(root: str | os.PathLike) -> dict:
+    """The whole summary as plain data (what ``--json`` prints)."""
+    root = Path(root)
+    paths = [root] if root.is_file() else list_routes(root, include_drive_only=True)
+    routes, commands = [], []
+    for p in paths:
+        s, fr = summarise_route(p)
+        routes.append(s)
+        if fr is not None and len(fr["command"]):
+            commands.append(fr["command"])
+    ok = [r for r in routes if not r.error]
+    cmd = np.concatenate(commands) if commands else np.zeros((0, 5), np.float32)
+    cmd_summary = {}
+    for i, ch in enumerate(COMMAND_CHANNELS):
+        vals = grid_values(ch)
+        col = np.round(cmd[:, i].astype(float), 6)
+        hist = {f"{v:g}": int(np.sum(np.isclose(col, v, atol=1e-4))) for v in vals}
+        hist["off_grid"] = int(len(col) - sum(hist.values()))
+        cmd_summary[ch] = {"min": float(col.min()) if len(col) else math.nan,
+                           "max": float(col.max()) if len(col) else math.nan,
+                           "histogram": hist}
+    cmd_summary["reverse_fraction"] = float(cmd[:, 3].mean()) if len(cmd) else math.nan
+    parked = [r for r in ok if r.parked]
+    return {
+        "root": str(root),
+        "routes": len(routes),
+        "unreadable": len(routes) - len(ok),
+        "frames": int(sum(r.n_frames for r in ok)),
+        "length_frames": _stats([float(r.n_frames) for r in ok]),
+        "length_s": _stats([r.duration_s for r in ok]),
+        "splits": dict(Counter(r.split for r in ok)),
+        "presets": dict(Counter(r.preset for r in ok)),
+        "drivers": dict(Counter(r.driver for r in ok)),
+        "statuses": dict(Counter(r.status for r in routes)),
+        "image_sizes": dict(Counter(f"{r.image_hw[1]}x{r.image_hw[0]}" for r in ok
+                                    if r.image_hw)),
+        "disk_bytes": int(sum(r.size_bytes for r in routes)),
+        "commands": cmd_summary,
+        "precision": {
+            "parked": len(parked),
+            "position_error_m": _stats([r.position_error_m for r in ok]),
+            "orientation_error_deg": _stats([r.orientation_error_deg for r in ok]),
+            "parking_time_s": _stats([r.parking_time_s for r in ok]),
+            "parked_only": {
+                "position_error_m": _stats([r.position_error_m for r in parked]),
+                "orientation_error_deg": _stats([r.orientation_error_deg for r in parked]),
+                "parking_time_s": _stats([r.parking_time_s for r in parked]),
+            },
+        },
+        "per_route": [asdict(r) for r in routes],
+    }
+
+
+def _num(v: float, fmt: str = ".3f") -> str:
+    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, fmt)
+
+
+def _size(n: int) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if n < 1024 or unit == "GiB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1024
+    return str(n)
+
+
+def format_summary(s: dict) -> str:
+    lf, ls = s["length_frames"], s["length_s"]
+    out = [f"dataset {s['root']}: {s['routes']} routes ({s['unreadable']} unreadable), "
+           f"{s['frames']} frames, {_size(s['disk_bytes'])}",
+           f"  length: mean {_num(lf['mean'], '.1f')} frames / {_num(ls['mean'], '.1f')} s, "
+           f"min {_num(lf['min'], '.0f')}, max {_num(lf['max'], '.0f')} frames",
+           f"  splits {s['splits']}  presets {s['presets']}  drivers {s['drivers']}",
+           f"  status {s['statuses']}  images {s['image_sizes'] or '-'}"]
+    c = s["commands"]
+    for ch in COMMAND_CHANNELS:
+        h = c[ch]["histogram"]
+        bars = " ".join(f"{k}:{v}" for k, v in h.items() if v)
+        out.append(f"  {ch:8s} [{_num(c[ch]['min'], '.2f')}, {_num(c[ch]['max'], '.2f')}]  {bars}")
+    out.append(f"  reverse  {_num(c['reverse_fraction'] * 100, '.1f')} % of frames")
+    p = s["precision"]
+    po = p["parked_only"]
+    out.append(f"  precision (parked routes, {p['parked']} of {s['routes'] - s['unreadable']}): "
+               f"APE {_num(po['position_error_m']['mean'])} m, "
+               f"AOE {_num(po['orientation_error_deg']['mean'])} deg, "
+               f"APT {_num(po['parking_time_s']['mean'], '.2f')} s")
+    out.append(f"  {'route':32s} {'split':5s} {'driver':8s} {'status':10s} {'frames':>6s} "
+               f"{'APE m':>7s} {'AOE deg':>7s} {'APT s':>6s} parked")
+    for r in s["per_route"]:
+        if r["error"]:
+            out.append(f"  {Path(r['path']).name:32s} unreadable: {r['error']}")
+            continue
+        out.append(f"  {r['route_id'][:32]:32s} {r['split']:5s} {r['driver'][:8]:8s} "
+                   f"{r['status']:10s} {r['n_frames']:6d} {_num(r['position_error_m']):>7s} "
+                   f"{_num(r['orientation_error_deg'], '.2f'):>7s} "
+                   f"{_num(r['parking_time_s'], '.1f'):>6s} {'yes' if r['parked'] else 'no'}")
+    return "\n".join(out)

@@ -1,0 +1,180 @@
+"""``parking-data render``: re-render a dataset's sensors at another camera configuration.
+
+The recorded poses are replayed in the route's own scene (rebuilt from its ``scene_spec``),
+so nothing is re-driven: only /sensors (four cameras' RGB, depth, classes, their
+intrinsics and extrinsics, and the BEV ground truth) is replaced. By default the result is
+a copy of the dataset in a new folder; ``--in-place`` rewrites the files through
+:func:`collector.routefile.open_for_sensors` (work on a copy, atomic replace).
+
+Camera TOML (every key optional; units as in :class:`scenarios.cameras.CameraSpec`,
+ego frame x forward, y left, z up; pitch positive looks down, yaw positive looks left)::
+
+    [defaults]            # applied to all four cameras
+    width = 200           # px
+    height = 150          # px
+    hfov_deg = 100.0      # horizontal field of view, deg
+
+    [cameras.rear]        # per camera, over the defaults: front, left, right, rear
+    x = -2.4              # m
+    z = 1.2               # m
+    pitch_deg = 25.0
+
+Cameras not named keep the standard rig (REFERENCE section 3) with the defaults applied.
+
+    parking-data render data/gen2b --cameras cams_200.toml --out data/gen2b_200
+    parking-data render data/gen2b --cameras cams_200.toml --in-place
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import shutil
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from collector.routefile import CAMERA_NAMES, RouteFile, list_routes, open_for_sensors
+from scenarios.cameras import CAMERAS, CameraSpec
+
+CAMERA_KEYS = ("x", "y", "z", "pitch_deg", "yaw_deg", "width", "height", "hfov_deg",
+               "near", "far")
+INT_KEYS = ("width", "height")
+
+
+class CameraConfigError(ValueError):
+    """A camera TOML that cannot be used (one line, user-facing)."""
+
+
+class RerenderError(ValueError):
+    """A route that cannot be re-rendered (one line, user-facing)."""
+
+
+def _apply(cam: CameraSpec, table: dict, where: str) -> CameraSpec:
+    unknown = sorted(set(table) - set(CAMERA_KEYS))
+    if unknown:
+        raise CameraConfigError(f"{where}: unknown key {unknown[0]!r} (known: "
+                                f"{', '.join(CAMERA_KEYS)})")
+    kw = {}
+    for k, v in table.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise CameraConfigError(f"{where}.{k} must be a number, got {v!r}")
+        if k in INT_KEYS and (not isinstance(v, int) or v <= 0):
+            raise CameraConfigError(f"{where}.{k} must be a positive integer, got {v!r}")
+        kw[k] = v if k in INT_KEYS else float(v)
+    try:
+        return dataclasses.replace(cam, **kw)
+    except ValueError as exc:
+        raise CameraConfigError(f"{where}: {exc}") from None
+
+
+def parse_cameras(text: str) -> tuple[CameraSpec, ...]:
+    """The four cameras described by a camera TOML (see the module docstring)."""
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise CameraConfigError(f"not valid TOML: {exc}") from None
+    unknown = sorted(set(doc) - {"defaults", "cameras"})
+    if unknown:
+        raise CameraConfigError(f"unknown table [{unknown[0]}] (use [defaults] and "
+                                "[cameras.<name>])")
+    defaults = doc.get("defaults", {})
+    per_cam = doc.get("cameras", {})
+    if not isinstance(defaults, dict) or not isinstance(per_cam, dict):
+        raise CameraConfigError("[defaults] and [cameras] must be tables")
+    bad = sorted(set(per_cam) - set(CAMERA_NAMES))
+    if bad:
+        raise CameraConfigError(f"camera {bad[0]!r} unknown: the route file holds "
+                                f"{', '.join(CAMERA_NAMES)}")
+    out = []
+    for cam in CAMERAS:
+        c = _apply(cam, defaults, "defaults")
+        c = _apply(c, per_cam.get(cam.name, {}), f"cameras.{cam.name}")
+        out.append(c)
+    if len({(c.width, c.height) for c in out}) != 1:
+        raise CameraConfigError("all four cameras need the same width and height "
+                                "(one image size per route file)")
+    return tuple(out)
+
+
+def load_cameras(path: str | os.PathLike) -> tuple[CameraSpec, ...]:
+    try:
+        text = Path(path).read_text()
+    except OSError as exc:
+        raise CameraConfigError(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        return parse_cameras(text)
+    except CameraConfigError as exc:
+        raise CameraConfigError(f"{path}: {exc}") from None
+
+
+def render_route(path: Path, cameras: tuple[CameraSpec, ...],
+                 progress: Callable[[int, int], None] | None = None) -> Path:
+    """Replace the sensors of the route file at ``path`` (atomically) for ``cameras``."""
+    from scenarios.scene import SceneSpec
+    from scenarios.sensors import CameraRig, bev_ground_truth
+    from scenarios.vehicle import VehicleState
+    from scenarios.world import ParkingWorld
+
+    with RouteFile(path) as rf:
+        try:
+            spec = SceneSpec.from_dict(rf.scene_spec)
+        except (KeyError, TypeError, ValueError):
+            raise RerenderError(f"{path.name}: its scene_spec is not a pybullet scene "
+                                "(imported from CARLA?): nothing to render from") from None
+        pose = rf.frames["pose"][()]
+    n = len(pose)
+    with ParkingWorld(spec) as world, open_for_sensors(path) as sw:
+        rig = CameraRig(world, cameras)
+        for i in range(n):
+            state = VehicleState(x=float(pose[i, 0]), y=float(pose[i, 1]), yaw=float(pose[i, 5]))
+            world.set_state(state)  # the ego body shows in the side and rear cameras
+            views = rig.render(state)
+            sw.write_sensors(i, rgb=np.stack([views[c].rgb for c in CAMERA_NAMES]),
+                             depth=np.stack([views[c].depth for c in CAMERA_NAMES]),
+                             classes=np.stack([views[c].classes for c in CAMERA_NAMES]),
+                             bev=bev_ground_truth(spec, state))
+            if progress:
+                progress(i + 1, n)
+        sw.write_camera_params(rig.intrinsics(), rig.extrinsics())
+    return path
+
+
+@dataclass
+class RenderResult:
+    written: list[Path]
+    failed: list[tuple[str, str]]
+    n_frames: int = 0
+
+
+def render_dataset(src: str | os.PathLike, cameras: tuple[CameraSpec, ...],
+                   out: str | os.PathLike | None = None, in_place: bool = False,
+                   progress: Callable[[str], None] | None = None) -> RenderResult:
+    """Re-render every finished route under ``src`` into ``out`` (a new folder) or in place."""
+    src = Path(src)
+    if in_place == (out is not None):
+        raise ValueError("give exactly one of out and in_place")
+    paths = [src] if src.is_file() else list_routes(src, include_drive_only=True)
+    res = RenderResult([], [])
+    for p in paths:
+        target = p
+        if not in_place:
+            rel = p.name if src.is_file() else p.relative_to(src)
+            target = Path(out) / rel
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(p, target)
+        try:
+            render_route(target, cameras)
+            with RouteFile(target) as rf:
+                res.n_frames += rf.n_frames
+            res.written.append(target)
+            if progress:
+                progress(f"rendered {target}")
+        except (RerenderError, ValueError, OSError) as exc:
+            if not in_place:
+                target.unlink(missing_ok=True)
+            res.failed.append((str(p), str(exc)))
+    return res

@@ -1,0 +1,264 @@
+"""``parking-data verify``: check every route file of a dataset, one report per file.
+
+On top of the schema check of :func:`collector.routefile.validate_route_file` (schema
+version, root attributes, datasets, shapes, dtypes, NaN / inf, strictly increasing time,
+target_ego consistent with pose) this reads every frame and checks
+
+- commands in range and on the paper's grid (``controls.command.PAPER_GRID``), reverse and
+  hand brake 0/1, gear +1/-1 agreeing with reverse;
+- sensors present for every frame: each per-frame chunk of every camera dataset and of
+  the BEV was written (a chunk never written reads back as zeros, so it is checked in the
+  file's chunk index, not by value); depth finite and within [0, clip], BEV classes 0..2;
+- the folder's ``manifest.json`` (when there is one) agreeing with the files: every route
+  listed exists with the listed status, split and frame count, and every file is listed.
+
+    parking-data verify data/gen2b            # exit 0 only when every file holds
+    parking-data verify data/gen2b/train/r.h5 --quick   # schema and frames only
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from collector.routefile import (BEV_CLASSES, CAMERA_FIELDS, CAMERA_NAMES, DEPTH_CLIP_M,
+                                 PARTIAL_SUFFIX, RENDERING_SUFFIX, ROUTE_SUFFIX,
+                                 STATUS_COMPLETE, validate_route_file)
+from controls.command import PAPER_GRID, QuantGrid
+
+UNLABELLED = 255  # camera classes of imported data that had no semantic camera
+GRID_TOL = 1e-4  # commands are stored as float32: 0.1 is 0.100000001
+
+
+@dataclass
+class FileReport:
+    path: Path
+    problems: list[str] = field(default_factory=list)
+    n_frames: int = 0
+    status: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+
+@dataclass
+class VerifyReport:
+    files: list[FileReport] = field(default_factory=list)
+    dataset_problems: list[str] = field(default_factory=list)  # manifest, leftovers
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.dataset_problems and all(f.ok for f in self.files)
+
+    @property
+    def n_frames(self) -> int:
+        return sum(f.n_frames for f in self.files)
+
+
+# ------------------------------------------------------------------------- pure checks
+def _off_grid(v: np.ndarray, lo: float, hi: float, step: float) -> np.ndarray:
+    """Mask of values outside [lo, hi] or not a whole number of ``step``s."""
+    out_of_range = (v < lo - GRID_TOL) | (v > hi + GRID_TOL)
+    off = np.abs(v / step - np.round(v / step)) * step > GRID_TOL
+    return out_of_range | off
+
+
+def command_problems(command: np.ndarray, gear: np.ndarray,
+                     grid: QuantGrid = PAPER_GRID) -> list[str]:
+    """Problems of an (N, 5) command array [throttle, brake, steer, reverse, hand_brake]."""
+    out = []
+    if command.size == 0:
+        return out
+    channels = (("throttle", 0, 0.0, grid.throttle_max, grid.throttle_step),
+                ("brake", 1, 0.0, grid.brake_max, grid.brake_step),
+                ("steer", 2, -grid.steer_max, grid.steer_max, grid.steer_step))
+    for name, i, lo, hi, step in channels:
+        bad = np.flatnonzero(_off_grid(command[:, i].astype(np.float64), lo, hi, step))
+        if bad.size:
+            k = int(bad[0])
+            out.append(f"/frames/command {name} off the grid [{lo:g}, {hi:g}] step {step:g} "
+                       f"at {bad.size} frame(s), first frame {k}: {float(command[k, i]):.4g}")
+    for name, i in (("reverse", 3), ("hand_brake", 4)):
+        bad = np.flatnonzero((command[:, i] != 0) & (command[:, i] != 1))
+        if bad.size:
+            out.append(f"/frames/command {name} not 0/1 at {bad.size} frame(s), first frame "
+                       f"{int(bad[0])}: {float(command[bad[0], i]):.4g}")
+    both = np.flatnonzero((command[:, 0] > GRID_TOL) & (command[:, 1] > GRID_TOL))
+    if both.size:
+        out.append(f"/frames/command has throttle and brake together at {both.size} frame(s), "
+                   f"first frame {int(both[0])}")
+    want = np.where(command[:, 3] >= 0.5, -1, 1)
+    bad = np.flatnonzero(gear != want)
+    if bad.size:
+        out.append(f"/frames/gear disagrees with command reverse at {bad.size} frame(s), first "
+                   f"frame {int(bad[0])}: gear {int(gear[bad[0]])}")
+    return out
+
+
+def _missing_chunks(ds: h5py.Dataset, n: int) -> list[int]:
+    """Frame indices whose chunk was never written."""
+    step = ds.chunks[0] if ds.chunks else n
+    missing = []
+    zeros = (0,) * (ds.ndim - 1)
+    for start in range(0, n, step):
+        info = ds.id.get_chunk_info_by_coord((start, *zeros))
+        if info.byte_offset is None:
+            missing.extend(range(start, min(start + step, n)))
+    return missing
+
+
+def _frames_text(frames: list[int]) -> str:
+    head = ", ".join(str(i) for i in frames[:5])
+    return head + (f" ... ({len(frames)} frames)" if len(frames) > 5 else "")
+
+
+def sensor_problems(h5: h5py.File, n: int, read_values: bool = True) -> list[str]:
+    """Per-frame presence (and, with ``read_values``, value ranges) of /sensors."""
+    out = []
+    g = h5["sensors"]
+    datasets = [(f"/sensors/{c}/{f}", g[c][f]) for c in CAMERA_NAMES for f in CAMERA_FIELDS]
+    datasets.append(("/sensors/bev", g["bev"]))
+    for name, ds in datasets:
+        if ds.shape[0] < n:
+            continue  # already reported by the schema check
+        if ds.chunks is not None:
+            missing = _missing_chunks(ds, n)
+            if missing:
+                out.append(f"{name}: sensor frame missing (never written) at frame(s) "
+                           f"{_frames_text(missing)}")
+                continue
+        if not read_values:
+            continue
+        try:
+            if name.endswith("/depth"):
+                bad_frames = []
+                for i in range(n):
+                    d = ds[i]
+                    if not np.all(np.isfinite(d)) or d.min() < 0 or d.max() > DEPTH_CLIP_M:
+                        bad_frames.append(i)
+                if bad_frames:
+                    out.append(f"{name}: NaN, inf or outside [0, {DEPTH_CLIP_M:g}] m at "
+                               f"frame(s) {_frames_text(bad_frames)}")
+            elif name == "/sensors/bev":
+                top = max(int(ds[i].max()) for i in range(n)) if n else 0
+                if top >= len(BEV_CLASSES):
+                    out.append(f"{name}: class value {top} (classes are 0..{len(BEV_CLASSES) - 1})")
+            elif name.endswith("/classes"):
+                from scenarios.world import CLASS_NAMES
+
+                vals = np.unique(np.concatenate([np.unique(ds[i]) for i in range(n)])) \
+                    if n else np.zeros(0)
+                bad = [int(v) for v in vals if v >= len(CLASS_NAMES) and v != UNLABELLED]
+                if bad:
+                    out.append(f"{name}: class value(s) {bad} unknown")
+            else:
+                for i in range(n):
+                    ds[i]  # decompress every chunk: a damaged one raises here
+        except OSError as exc:
+            out.append(f"{name}: unreadable data ({exc})")
+    return out
+
+
+# ------------------------------------------------------------------------- per file
+def verify_file(path: str | os.PathLike, quick: bool = False) -> FileReport:
+    """Everything wrong with one route file (empty problems when it holds)."""
+    path = Path(path)
+    rep = FileReport(path)
+    problems = validate_route_file(path)
+    if problems and problems[0].startswith("not a readable HDF5 file"):
+        rep.problems.append("cannot be opened as HDF5: the file is truncated or corrupt "
+                            f"({problems[0].split('(', 1)[-1].rstrip(')')})")
+        return rep
+    rep.problems += problems
+    try:
+        with h5py.File(path, "r") as h5:
+            rep.status = str(h5.attrs.get("status", ""))
+            rep.n_frames = int(h5.attrs.get("n_frames", 0))
+            if problems:  # shapes or dtypes already wrong: value checks would mislead
+                return rep
+            fr = h5["frames"]
+            rep.problems += command_problems(fr["command"][()], fr["gear"][()])
+            if rep.status == STATUS_COMPLETE:
+                rep.problems += sensor_problems(h5, rep.n_frames, read_values=not quick)
+    except OSError as exc:
+        rep.problems.append(f"read error: {exc}")
+    return rep
+
+
+# ------------------------------------------------------------------------- dataset
+def route_candidates(root: Path) -> list[Path]:
+    """Every ``*.h5`` file under ``root`` (also those ``list_routes`` would skip)."""
+    if root.is_file():
+        return [root]
+    return sorted(p for p in root.rglob(f"*{ROUTE_SUFFIX}") if p.is_file())
+
+
+def manifest_problems(folder: Path, reports: list[FileReport]) -> list[str]:
+    """Disagreements between ``folder/manifest.json`` and the route files under it."""
+    mpath = folder / "manifest.json"
+    try:
+        data = json.loads(mpath.read_text())
+        routes = data["routes"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        return [f"{mpath}: unreadable manifest ({exc})"]
+    by_id = {}
+    for r in reports:
+        if r.path.parent != folder and folder not in r.path.parents:
+            continue
+        try:
+            with h5py.File(r.path, "r") as h5:
+                by_id[str(h5.attrs["route_id"])] = (r, str(h5.attrs["split"]))
+        except (OSError, KeyError):
+            continue
+    out = []
+    for rid, entry in routes.items():
+        if rid not in by_id:
+            out.append(f"{mpath}: route {rid} listed but no file holds it")
+            continue
+        rep, split = by_id[rid]
+        for key, have in (("status", rep.status), ("split", split), ("n_frames", rep.n_frames)):
+            if key in entry and entry[key] != have:
+                out.append(f"{mpath}: route {rid} {key} is {entry[key]!r} in the manifest, "
+                           f"{have!r} in {rep.path.name}")
+    for rid, (rep, _) in by_id.items():
+        if rid not in routes:
+            out.append(f"{mpath}: {rep.path.name} (route {rid}) is not in the manifest")
+    return out
+
+
+def verify_dataset(root: str | os.PathLike, quick: bool = False) -> VerifyReport:
+    root = Path(root)
+    rep = VerifyReport([verify_file(p, quick) for p in route_candidates(root)])
+    if root.is_dir():
+        for m in sorted(root.rglob("manifest.json")):
+            rep.dataset_problems += manifest_problems(m.parent, rep.files)
+        for p in sorted(root.rglob("*")):
+            if p.name.endswith((PARTIAL_SUFFIX, RENDERING_SUFFIX)):
+                rep.warnings.append(f"{p}: unfinished file left by an interrupted run "
+                                    "(ignored by readers; delete it or rerun)")
+    return rep
+
+
+def format_report(rep: VerifyReport) -> str:
+    lines = []
+    for f in rep.files:
+        if f.ok:
+            lines.append(f"OK    {f.path}  ({f.n_frames} frames, {f.status})")
+        else:
+            lines.append(f"FAIL  {f.path}")
+            lines += [f"      - {p}" for p in f.problems]
+    lines += [f"FAIL  {p}" for p in rep.dataset_problems]
+    lines += [f"warn  {w}" for w in rep.warnings]
+    bad = sum(not f.ok for f in rep.files)
+    lines.append(f"{len(rep.files)} file(s), {rep.n_frames} frames: "
+                 + ("all good" if rep.ok else f"{bad} file(s) failed"
+                    + (f", {len(rep.dataset_problems)} dataset problem(s)"
+                       if rep.dataset_problems else "")))
+    return "\n".join(lines)
