@@ -119,6 +119,39 @@ def _frames_text(frames: list[int]) -> str:
     return head + (f" ... ({len(frames)} frames)" if len(frames) > 5 else "")
 
 
+BLOCK = 16  # frames read at once by the value checks
+
+
+def _value_problems(name: str, ds: h5py.Dataset, n: int) -> list[str]:
+    """Range checks of one sensor dataset, read in blocks (decompresses every chunk)."""
+    from scenarios.world import CLASS_NAMES
+
+    bad_frames: list[int] = []
+    bad_values: set[int] = set()
+    n_classes = len(BEV_CLASSES) if name == "/sensors/bev" else len(CLASS_NAMES)
+    for a in range(0, n, BLOCK):
+        block = ds[a:min(a + BLOCK, n)]
+        if name.endswith("/depth"):
+            f = block.reshape(len(block), -1).astype(np.float32)  # float16 maths is slow
+            lo, hi = f.min(1), f.max(1)  # NaN propagates into both
+            bad = ~(np.isfinite(lo) & np.isfinite(hi) & (lo >= 0) & (hi <= DEPTH_CLIP_M))
+            bad_frames += [a + int(i) for i in np.flatnonzero(bad)]
+        elif name.endswith("/classes") or name == "/sensors/bev":
+            if int(block.max()) >= n_classes:
+                wrong = block >= n_classes
+                if name != "/sensors/bev":
+                    wrong &= block != UNLABELLED
+                bad_values.update(int(v) for v in np.unique(block[wrong]))
+        # rgb: reading it is the check (a damaged chunk raises OSError)
+    if bad_frames:
+        return [f"{name}: NaN, inf or outside [0, {DEPTH_CLIP_M:g}] m at frame(s) "
+                f"{_frames_text(bad_frames)}"]
+    if bad_values:
+        return [f"{name}: class value(s) {sorted(bad_values)} unknown (classes are "
+                f"0..{n_classes - 1})"]
+    return []
+
+
 def sensor_problems(h5: h5py.File, n: int, read_values: bool = True) -> list[str]:
     """Per-frame presence (and, with ``read_values``, value ranges) of /sensors."""
     out = []
@@ -137,30 +170,7 @@ def sensor_problems(h5: h5py.File, n: int, read_values: bool = True) -> list[str
         if not read_values:
             continue
         try:
-            if name.endswith("/depth"):
-                bad_frames = []
-                for i in range(n):
-                    d = ds[i]
-                    if not np.all(np.isfinite(d)) or d.min() < 0 or d.max() > DEPTH_CLIP_M:
-                        bad_frames.append(i)
-                if bad_frames:
-                    out.append(f"{name}: NaN, inf or outside [0, {DEPTH_CLIP_M:g}] m at "
-                               f"frame(s) {_frames_text(bad_frames)}")
-            elif name == "/sensors/bev":
-                top = max(int(ds[i].max()) for i in range(n)) if n else 0
-                if top >= len(BEV_CLASSES):
-                    out.append(f"{name}: class value {top} (classes are 0..{len(BEV_CLASSES) - 1})")
-            elif name.endswith("/classes"):
-                from scenarios.world import CLASS_NAMES
-
-                vals = np.unique(np.concatenate([np.unique(ds[i]) for i in range(n)])) \
-                    if n else np.zeros(0)
-                bad = [int(v) for v in vals if v >= len(CLASS_NAMES) and v != UNLABELLED]
-                if bad:
-                    out.append(f"{name}: class value(s) {bad} unknown")
-            else:
-                for i in range(n):
-                    ds[i]  # decompress every chunk: a damaged one raises here
+            out += _value_problems(name, ds, n)
         except OSError as exc:
             out.append(f"{name}: unreadable data ({exc})")
     return out

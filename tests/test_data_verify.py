@@ -138,3 +138,16 @@ def test_command_problems_pure():
     assert any("throttle off the grid" in m for m in msgs)
     assert any("brake off the grid" in m for m in msgs)
     assert any("gear disagrees" in m for m in msgs)
+
+
+def test_sensor_values(copy, capsys):
+    with h5py.File(copy, "r+") as h5:
+        h5["sensors/front/depth"][2, 3, 4] = np.nan
+        h5["sensors/bev"][7, 0, 0] = 9
+        h5["sensors/right/classes"][1, 0, 0] = 42
+    rc, out = run_verify(copy, capsys)
+    assert rc == 1
+    assert "/sensors/front/depth: NaN, inf or outside [0, 100] m at frame(s) 2" in out
+    assert "/sensors/bev: class value(s) [9] unknown" in out
+    assert "/sensors/right/classes: class value(s) [42] unknown" in out
+    assert main(["verify", str(copy), "--quick"]) == 0  # --quick reads no sensor values
