@@ -62,9 +62,12 @@ def test_train_jitter_is_deterministic_and_bounded(tmp_path):
 
 def test_crop_adjusts_intrinsics():
     k = np.array([[167.8, 0, 200], [0, 167.8, 150], [0, 0, 1]], np.float32)[None]
-    cr = crop_for(300, 400, CPU)  # 256 px crop -> 128 px
+    cr = crop_for(300, 400, CPU)  # 256 px crop at (22, 72) -> image_size px
+    assert (cr.top, cr.left, cr.side) == (22, 72, 256)
+    s = CPU.image_size / 256
     k2 = adjust_intrinsics(k, cr)[0]
-    np.testing.assert_allclose(k2, [[83.9, 0, 64], [0, 83.9, 64], [0, 0, 1]], atol=1e-4)
+    np.testing.assert_allclose(k2, [[167.8 * s, 0, 128 * s], [0, 167.8 * s, 128 * s], [0, 0, 1]],
+                               atol=1e-4)
     cr = crop_for(300, 400, PAPER)
     np.testing.assert_allclose(adjust_intrinsics(k, cr)[0, :2, 2], [128, 128])
 

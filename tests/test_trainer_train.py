@@ -11,11 +11,14 @@ import time
 from pathlib import Path
 
 import h5py
+import numpy as np
 import pytest
 import torch
 
+from trainer.predict import Policy
 from trainer.train import main
-from synthroutes import make_dataset, make_route, write_tiny_config
+from synthroutes import (extrinsics, intrinsics, make_dataset, make_route,
+                         write_tiny_config)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -54,13 +57,10 @@ def test_one_epoch_writes_checkpoint_metrics_and_events(data, tmp_path):
     assert len(rows(run, "train")) == 3 and len(rows(run, "val")) == 1
     assert list(run.glob("best-e001-*.pt"))
     assert list((run / "tb").glob("events.out.tfevents.*"))
-    from trainer.predict import Policy
-    import numpy as np
     pol = Policy(run / "last.pt")
-    obs = {"images": np.zeros((4, 300, 400, 3), np.uint8),
-           "intrinsics": ck and __import__("synthroutes").intrinsics(300, 400),
-           "extrinsics": __import__("synthroutes").extrinsics(),
-           "target_ego": np.array([4.0, -2.0, 1.57]), "ego_motion": np.zeros(3)}
+    obs = {"images": np.zeros((4, 300, 400, 3), np.uint8), "intrinsics": intrinsics(300, 400),
+           "extrinsics": extrinsics(), "target_ego": np.array([4.0, -2.0, 1.57]),
+           "ego_motion": np.zeros(3)}
     cmds, bev = pol.predict(obs)
     assert cmds.shape == (4, 4) and bev.shape == (100, 100) and bev.dtype == np.uint8
     assert ((cmds[:, 0] >= 0) & (cmds[:, 0] <= 1)).all() and pol.last_ait_s > 0
@@ -111,6 +111,8 @@ def test_resume_after_kill_matches_uninterrupted_run(data, tmp_path):
     assert a["step"] == b["step"] == 12
     for k, v in a["model"].items():
         assert torch.equal(v, b["model"][k]), k
+    steps = [int(r["step"]) for r in rows(run, "train")]
+    assert steps == sorted(steps) == list(range(1, 13))  # no rows left over from the kill
     sa, sb = (json.loads((r / "summary.json").read_text()) for r in (full, run))
     assert sa["param_digests"] == sb["param_digests"]
 

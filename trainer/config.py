@@ -113,7 +113,7 @@ class ModelConfig:
 PAPER = ModelConfig()
 CPU = ModelConfig(
     trunk="efficientnet-b0", trunk_width=0.5, trunk_depth=0.5,
-    image_crop=256, image_size=128, aspp_channels=64, aspp_rates=(2, 4, 6), feat_channels=16,
+    image_crop=256, image_size=112, aspp_channels=64, aspp_rates=(2, 4, 6), feat_channels=16,
     depth_step=0.5, bev_size=100, bev_res=0.2, target_square=4, target_jitter=2,
     bev_input_size=96, resnet_widths=(32, 64, 126), motion_hidden=(32, 64),
     heads=4, encoder_layers=2, decoder_layers=2, ffn_dim=256)

@@ -13,7 +13,6 @@ its own handles open for its lifetime; h5py handles must not cross a fork).
 from __future__ import annotations
 
 import os
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,8 +40,11 @@ def split_routes(data_dir: str | os.PathLike) -> tuple[list[Path], list[Path]]:
     train, val = [], []
     for p in list_routes(data_dir):
         with RouteFile(p) as rf:
-            (val if rf.split in ("val", "validation") else train).append(p) \
-                if rf.split in ("train", "val", "validation") else None
+            split = rf.split
+        if split == "train":
+            train.append(p)
+        elif split in ("val", "validation"):
+            val.append(p)
     return train, val
 
 
@@ -152,7 +154,3 @@ class EpochSampler(Sampler):
             yield (i, self.epoch)
 
 
-def warn_if_no_val(val: list[Path], data_dir) -> None:
-    if not val:
-        warnings.warn(f"no validation routes under {data_dir}; training without validation "
-                      "(best-k checkpoints are skipped)", stacklevel=2)

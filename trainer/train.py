@@ -222,6 +222,8 @@ def train(rcfg: RunConfig, mcfg: ModelConfig, tcfg: TrainConfig, d: Dist) -> dic
         from torch.utils.tensorboard import SummaryWriter
         writer = SummaryWriter(str(out / "tb"), purge_step=step if step else None)
         new_csv = not (out / "metrics.csv").exists() or state is None
+        if not new_csv:  # drop rows a killed run logged after its last checkpoint
+            _truncate_csv(out / "metrics.csv", step)
         csv_file = open(out / "metrics.csv", "w" if new_csv else "a", newline="")
         rows = csv.writer(csv_file)
         if new_csv:
@@ -307,6 +309,13 @@ def train(rcfg: RunConfig, mcfg: ModelConfig, tcfg: TrainConfig, d: Dist) -> dic
         if csv_file:
             csv_file.close()
         train_ds.close()
+
+
+def _truncate_csv(path: Path, step: int) -> None:
+    with open(path, newline="") as f:
+        kept = [r for i, r in enumerate(csv.reader(f)) if i == 0 or (r and int(r[0]) <= step)]
+    with open(path, "w", newline="") as f:
+        csv.writer(f).writerows(kept)
 
 
 def _update_best(out: Path, ck: dict, best: list, val: float, epoch: int, k: int) -> list:
