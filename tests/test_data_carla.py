@@ -188,3 +188,17 @@ def test_measurement_mapping_round_trip(x, y, yaw, pitch, roll, speed, thr, stee
 def test_depth_code_round_trip(values):
     d = np.asarray(values)
     assert np.allclose(decode_depth(encode_depth(d)), d, atol=1000 / (2 ** 24 - 1))
+
+
+def test_imported_dataset_trains(tmp_path):
+    """The point of the importer: the original layout trains with parking-train."""
+    from tests.synthroutes import write_tiny_config
+    from trainer.train import main as train_main
+
+    write_carla_sample(tmp_path / "src", n_frames=16, h=96, w=128)
+    assert main(["import-carla", str(tmp_path / "src"), str(tmp_path / "routes")]) == 0
+    cfg = write_tiny_config(tmp_path)
+    rc = train_main(["--data", str(tmp_path / "routes"), "--config", str(cfg), "--epochs", "1",
+                     "--out", str(tmp_path / "run"), "--device", "cpu"])
+    assert rc in (0, None)
+    assert (tmp_path / "run" / "last.pt").is_file()
