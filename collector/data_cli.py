@@ -122,6 +122,9 @@ def run(cfg: DataConfig) -> int:
         from collector.dataset_inspect import format_summary, inspect_dataset
 
         summary = inspect_dataset(_need_path(cfg.src))
+        if not summary["routes"]:
+            print(f"{cfg.src}: no finished route files (*.h5) found", file=sys.stderr)
+            return 1
         if cfg.as_json:
             print(json.dumps(_json_safe(summary), indent=1))
         else:
@@ -194,6 +197,9 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # `parking-data inspect ... | head`
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":
