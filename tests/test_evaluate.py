@@ -158,3 +158,35 @@ def test_bad_input(tmp_path, capsys):
     f = tmp_path / "file"
     f.write_text("x")
     assert main(["--driver", "expert", "--out", str(f)]) == 2
+
+
+def test_cpu_checkpoint_runs_the_protocol_and_writes_every_report(tmp_path):
+    """A checkpoint made by parking-train drives one slot closed-loop (no success needed)."""
+    import torch
+
+    from synthroutes import make_dataset
+    from trainer.evaluate import main as eval_main
+    from trainer.train import main as train_main
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        data = make_dataset(tmp_path / "data", n_train=1, n_val=1, n_frames=20, h=60, w=80)
+        run = tmp_path / "run"
+        assert train_main(["--data", str(data), "--config", "cpu", "--epochs", "1",
+                           "--out", str(run)]) == 0
+        out = tmp_path / "ev"
+        assert eval_main(["--checkpoint", str(run / "last.pt"), "--slots", "3-9",
+                          "--starts", "1", "--time-limit", "2.5", "--out", str(out)]) == 0
+    finally:
+        torch.set_num_threads(threads)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["run"]["tasks"] == 1 and summary["run"]["driver"] == "model"
+    assert summary["AIT"] > 0
+    rates = sum(summary[k] for k in ("TSR", "TFR", "NTSR", "NTFR", "CR", "OR", "TR"))
+    assert rates == pytest.approx(100.0)
+    for name in ("epoch_0.csv", "mean.csv", "std.csv", "report.md", "tasks.jsonl",
+                 "trajectories.png"):
+        assert (out / name).stat().st_size > 0
+    task = json.loads((out / "tasks.jsonl").read_text())
+    assert len(task["trajectory"]) >= 20  # 10 Hz samples over 2.5 s

@@ -58,6 +58,8 @@ class EvalConfig:
             raise ValueError("--epochs and --workers must be >= 1, --starts 1..6")
         if self.speed_limit_kmh is not None and self.speed_limit_kmh <= 0:
             raise ValueError("--speed-limit must be positive (or 0 for none)")
+        if not self.time_limit_s > 0:
+            raise ValueError("--time-limit must be positive")
 
 
 # ------------------------------------------------------------------ running tasks
@@ -202,6 +204,8 @@ def parse_config(argv=None) -> EvalConfig:
                     help="model: ground-truth target every step instead of online tracking")
     ap.add_argument("--style", choices=("gen1", "gen2"), default="gen2",
                     help="expert parking style")
+    ap.add_argument("--time-limit", type=float, default=30.0, dest="time_limit_s",
+                    help="s per episode before a timeout (TR); the paper's is 30")
     a = ap.parse_args(argv)
     slots = None
     if a.slots:
@@ -213,7 +217,7 @@ def parse_config(argv=None) -> EvalConfig:
             raise ValueError(str(e)) from None
     return EvalConfig(a.checkpoint, a.driver, a.epochs, slots, a.starts,
                       a.speed_limit_kmh or None, a.workers, a.out, a.initial_seed,
-                      not a.gt_target, style=a.style)
+                      not a.gt_target, a.time_limit_s, style=a.style)
 
 
 def main(argv=None) -> int:
