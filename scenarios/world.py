@@ -44,8 +44,8 @@ SHADOW_FACTOR = 0.45  # shadowed asphalt = asphalt x this
 GLASS = (0.12, 0.16, 0.22, 1)
 TYRE = (0.05, 0.05, 0.05, 1)
 
-EGO_COLLISION_Z = (0.08, 1.45)
-MAX_SHAPES = 16  # pybullet's limit of shapes in one visual shape array (more crashes it)  # m, bottom and top of the ego's collision box
+EGO_COLLISION_Z = (0.08, 1.45)  # m, bottom and top of the ego's collision box
+MAX_SHAPES = 16  # pybullet's limit of shapes in one visual shape array (more crashes it)
 
 
 @dataclass(frozen=True)
@@ -65,13 +65,9 @@ class StepResult:
         return bool(self.collisions)
 
 
-def egl_available() -> bool:
-    """Whether pybullet's EGL renderer plugin can be loaded here (checked in a subprocess
-    would be safest; we try it on the first world and remember)."""
-    return _RendererChoice.egl_ok is not False
-
-
 class _RendererChoice:
+    """Process-wide memory of whether EGL loaded (tried once) and whether we warned."""
+
     egl_ok: bool | None = None
     warned = False
 
@@ -178,7 +174,8 @@ class ParkingWorld:
     def _visual_body(self, shapes: list[dict], pos, yaw: float = 0.0, cls: int = GROUND,
                      collision: dict | None = None) -> int:
         pb = self.client
-        assert len(shapes) <= MAX_SHAPES
+        if len(shapes) > MAX_SHAPES:
+            raise ValueError(f"at most {MAX_SHAPES} shapes per body (got {len(shapes)})")
         kw: dict = {k: [] for k in ("shapeTypes", "halfExtents", "radii", "lengths",
                                      "rgbaColors", "visualFramePositions",
                                      "visualFrameOrientations")}
