@@ -1,14 +1,19 @@
 """parking-collect: collect the routes of a scenario (a dataset preset, the test protocol,
-or a custom TOML schedule).
-
-So far this lists a schedule; the collection loop lands here next.
+or a custom TOML schedule) into HDF5 route files, resuming where an earlier run stopped.
 
 Examples::
 
-    parking-collect --scenario gen2b --list            # per-slot table and totals
-    parking-collect --scenario gen1c --list --json     # one JSON object, every route
-    parking-collect --scenario test --list             # the closed-loop test protocol
-    parking-collect --schedule my_routes.toml --list   # a custom schedule (docs/scenarios.md)
+    parking-collect --scenario gen2b                                 # gamepad (or keyboard), window + dashboard
+    parking-collect --scenario gen2b --driver auto --headless --no-tui --limit 2
+    parking-collect --scenario gen2b --driver keyboard --split val   # only validation routes
+    parking-collect --scenario gen2b --driver auto --shard 3/8       # machine 3 of 8
+    parking-collect --schedule my_routes.toml --driver virtual --script drive.toml --fast
+    parking-collect --scenario gen2b --list                          # per-slot table and totals
+    parking-collect --scenario gen1c --list --json                   # one JSON object, every route
+    parking-collect --scenario test --list                           # the closed-loop test protocol
+
+Files go to OUT/<scenario>/ (default ./data/<scenario>/): one <route id>.h5 per route and a
+manifest.json. Run the same command again to resume (docs/collecting.md).
 """
 
 from __future__ import annotations
@@ -35,12 +40,65 @@ class CollectConfig:
     schedule_file: str | None = None  # a custom TOML schedule instead of a scenario
     list_only: bool = False  # print the schedule and exit
     as_json: bool = False  # with list_only: JSON instead of the table
+    driver: str | None = None  # gamepad | keyboard | virtual | auto; None = gamepad if one
+    #                            is connected, else keyboard (needs the window)
+    script: str | None = None  # virtual driver's script file
+    out: str = "data"  # dataset root; files go to out/<scenario>/
+    limit: int | None = None  # routes driven in this run
+    split: str | None = None  # only this split
+    shard: str = "1/1"  # K/N: the K-th of N interleaved shares of the schedule
+    headless: bool = False  # no pygame window
+    no_tui: bool = False  # plain progress lines instead of the textual dashboard
+    fast: bool = False  # human-style drivers unpaced (scripted runs, tests)
+    realtime: bool = False  # the expert paced to real time (to watch it)
+    render_workers: int = 1  # sensor-rendering processes; 0 = inline after each route
+    time_limit: float = 60.0  # s of sim time per attempt before it restarts
+    max_attempts: int | None = None  # attempts per route before it is given up; 0 = no
+    #                                  bound; None = 3 for the expert, no bound for humans
+    image_size: str = "400x300"  # px of every recorded camera
+    view: str = "chase"  # window's driver view: chase | front
+    renderer: str = "auto"  # pybullet renderer of the sensors: auto | egl | tiny
 
     def __post_init__(self) -> None:
         if (self.scenario is None) == (self.schedule_file is None):
             raise UsageError("give exactly one of --scenario NAME or --schedule FILE.toml")
         if self.as_json and not self.list_only:
             raise UsageError("--json only applies to --list")
+        if self.limit is not None and self.limit < 0:
+            raise UsageError("--limit must be >= 0")
+        if self.render_workers < 0:
+            raise UsageError("--render-workers must be >= 0")
+        if not self.time_limit > 0:
+            raise UsageError("--time-limit must be a positive number of seconds")
+        if self.max_attempts is not None and self.max_attempts < 0:
+            raise UsageError("--max-attempts must be >= 0 (0 = no bound)")
+        if self.fast and self.realtime:
+            raise UsageError("--fast and --realtime exclude each other")
+        if (self.driver == "virtual") != (self.script is not None):
+            raise UsageError("--driver virtual needs --script FILE (and --script needs it)")
+        if self.driver == "keyboard" and self.headless:
+            raise UsageError("--driver keyboard reads the window's keys; drop --headless")
+        self.shard_pair  # validates
+        self.image_wh
+
+    @property
+    def shard_pair(self) -> tuple[int, int]:
+        try:
+            k, n = (int(v) for v in self.shard.split("/"))
+        except ValueError:
+            raise UsageError(f"--shard {self.shard!r} must look like K/N, e.g. 2/4") from None
+        if not (n >= 1 and 1 <= k <= n):
+            raise UsageError(f"--shard {self.shard}: need 1 <= K <= N")
+        return k, n
+
+    @property
+    def image_wh(self) -> tuple[int, int]:
+        from collector.render_queue import parse_image_size
+
+        try:
+            return parse_image_size(self.image_size)
+        except ValueError as e:
+            raise UsageError(f"--image-size: {e}") from None
 
 
 def load_schedule(cfg: CollectConfig) -> Schedule:
@@ -58,7 +116,18 @@ def list_schedule(schedule: Schedule, as_json: bool = False, out=None) -> None:
         out.write(schedule_table(schedule) + "\n")
 
 
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    return v
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from collector.drivers import DRIVERS
+    from scenarios.routes import SPLITS
+
     ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter,
                                  epilog=__doc__.split("\n\n", 2)[2])
@@ -70,6 +139,37 @@ def build_parser() -> argparse.ArgumentParser:
                     help="print the schedule (per-slot table and totals) and exit")
     ap.add_argument("--json", action="store_true", dest="as_json",
                     help="with --list: print one JSON object with every route")
+    g = ap.add_argument_group("collecting")
+    g.add_argument("--driver", choices=DRIVERS,
+                   help="who drives (default: gamepad when one is connected, else keyboard)")
+    g.add_argument("--script", metavar="FILE.toml", help="the virtual driver's script")
+    g.add_argument("--out", metavar="DIR", default="data",
+                   help="dataset root (default ./data); files go to DIR/<scenario>/")
+    g.add_argument("--limit", type=_positive_int, metavar="N",
+                   help="drive at most N new routes in this run")
+    g.add_argument("--split", choices=SPLITS, help="collect only this split")
+    g.add_argument("--shard", default="1/1", metavar="K/N",
+                   help="take the K-th of N interleaved shares of the schedule")
+    g.add_argument("--headless", action="store_true", help="no pygame window")
+    g.add_argument("--no-tui", action="store_true",
+                   help="plain progress lines instead of the dashboard (logs, CI)")
+    g.add_argument("--fast", action="store_true",
+                   help="do not pace a virtual/human driver to real time")
+    g.add_argument("--realtime", action="store_true",
+                   help="pace the expert (--driver auto) to real time")
+    g.add_argument("--render-workers", type=_positive_int, default=1, metavar="N",
+                   help="sensor-rendering processes (default 1; 0 = inline after each route)")
+    g.add_argument("--time-limit", type=float, default=60.0, metavar="S",
+                   help="seconds per attempt before it restarts (default 60)")
+    g.add_argument("--max-attempts", type=_positive_int, metavar="N",
+                   help="attempts before a route is given up (0 = no bound; default: "
+                        "3 for auto, no bound for humans)")
+    g.add_argument("--image-size", default="400x300", metavar="WxH",
+                   help="recorded camera resolution (default 400x300, the paper's)")
+    g.add_argument("--view", choices=("chase", "front"), default="chase",
+                   help="the window's driver view")
+    g.add_argument("--renderer", choices=("auto", "egl", "tiny"), default="auto",
+                   help="pybullet renderer for the sensors (auto = EGL when it loads)")
     return ap
 
 
@@ -78,17 +178,94 @@ def parse_config(argv: list[str] | None = None) -> CollectConfig:
     return CollectConfig(**vars(args))
 
 
+def _choose_driver(cfg: CollectConfig) -> str:
+    if cfg.driver is not None:
+        return cfg.driver
+    from collector.drivers import gamepad_connected
+
+    if gamepad_connected():
+        return "gamepad"
+    if cfg.headless:
+        raise UsageError("no game controller found and --headless leaves no keyboard: plug a "
+                         "controller in, or pass --driver auto / --driver virtual")
+    return "keyboard"
+
+
+def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int:
+    """The collection run of a parsed config (after --list handling). Returns the exit code."""
+    from collector.collect import Collection, CollectError, RunConfig
+    from collector.drivers import DriverConfig, DriverError, make_driver
+    from collector.session import RouteRules
+    from collector.status import Requests, StatusBoard
+    from controls.device import DeviceError
+
+    err = err or (lambda line: print(f"{PROG}: {line}", file=sys.stderr))
+    kind = _choose_driver(cfg)
+    human = kind != "auto"
+    max_attempts = cfg.max_attempts if cfg.max_attempts is not None else (0 if human else 3)
+    run_cfg = RunConfig(out=cfg.out, driver_name=kind,
+                        paced=(human and not cfg.fast) or cfg.realtime, limit=cfg.limit,
+                        split=cfg.split, shard=cfg.shard_pair,
+                        rules=RouteRules(time_limit_s=cfg.time_limit, max_attempts=max_attempts),
+                        render_workers=cfg.render_workers, image_size=cfg.image_wh,
+                        renderer=cfg.renderer)
+    board, requests = StatusBoard(), Requests()
+    use_tui = not cfg.no_tui and sys.stdout.isatty()
+    collection = Collection(schedule, run_cfg, board, requests,
+                            echo=None if use_tui else echo)
+    try:
+        collection.prepare()
+        driver = make_driver(DriverConfig(kind, cfg.script))
+    except (CollectError, DriverError) as e:
+        err(str(e))
+        return 1
+
+    def work():
+        window = None
+        if not cfg.headless:
+            from collector.window import DriverWindow
+
+            window = DriverWindow(view=cfg.view).open()
+        collection.window = window
+        try:
+            return collection.run(driver)
+        finally:
+            if window is not None:
+                window.close()
+
+    try:
+        if use_tui:
+            from collector.dashboard import run_dashboard
+
+            summary = run_dashboard(board, requests, work)
+        else:
+            summary = work()
+    except (DeviceError, CollectError) as e:
+        err(str(e))
+        return 1
+    except KeyboardInterrupt:
+        err("interrupted: the current attempt was dropped; run the same command to resume")
+        return 130
+    for line in summary.lines():
+        echo(line)
+    return 1 if summary.render_failures else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         cfg = parse_config(argv)
-        if not cfg.list_only:
-            raise UsageError("collection is not available yet in this build; use --list")
         schedule = load_schedule(cfg)
     except (UsageError, ScheduleError) as e:  # bad arguments or a bad schedule file
         print(f"{PROG}: {e}", file=sys.stderr)
         return 2
-    list_schedule(schedule, as_json=cfg.as_json)
-    return 0
+    if cfg.list_only:
+        list_schedule(schedule, as_json=cfg.as_json)
+        return 0
+    try:
+        return collect(cfg, schedule)
+    except UsageError as e:
+        print(f"{PROG}: {e}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

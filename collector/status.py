@@ -34,6 +34,7 @@ class RouteStatus:
     paused: bool = False
     controller_lost: bool = False
     message: str = ""  # what the driver should do next
+    frames: int = 0  # 10 Hz frames recorded in this attempt
     # filled when the route is parked
     final_position_error_m: float | None = None
     final_orientation_error_deg: float | None = None
@@ -60,6 +61,8 @@ class Status:
     quit_requested: bool = False
     finished: bool = False
     log: tuple[str, ...] = ()  # recent events, newest last
+    frames_this_run: int = 0  # 10 Hz frames of the routes parked in this run
+    loop_overruns: int = 0  # paced physics ticks that ended after their deadline
 
 
 class StatusBoard:

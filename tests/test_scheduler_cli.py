@@ -72,7 +72,7 @@ def test_unknown_scenario_lists_the_known_ones(capsys):
 
 @pytest.mark.parametrize("argv", [["--list"], ["--scenario", "gen1a", "--schedule", "x.toml",
                                                 "--list"], ["--scenario", "gen1a", "--json"],
-                                  ["--scenario", "gen1a"]])
+                                  ["--scenario", "gen1a", "--driver", "keyboard", "--headless"]])
 def test_usage_errors(capsys, argv):
     rc, out, err = run(capsys, *argv)
     assert rc == 2 and out == "" and err.count("\n") == 1

@@ -1,0 +1,282 @@
+"""A collection run: the schedule's share for this run, resume from the folder, drive route
+after route, render sensors in the background, keep the manifest, print a summary.
+
+Folder: ``<out>/<scenario>/``, one ``<route id>.h5`` per route plus ``manifest.json``.
+Resume rules (the files are the truth): ``.partial`` / ``.rendering`` leftovers are
+dropped; ``complete`` routes are skipped; ``drive_only`` routes are queued for rendering
+(they are never driven again); a file that does not validate stops the run before anything
+is written (move it away). ``limit`` counts the routes *driven* in this run.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from collector.drivers import Driver
+from collector.loop import LoopConfig, LoopStats
+from collector.manifest import Manifest, ManifestError, RouteEntry, check_compatible
+from collector.render_queue import RenderQueue, RenderResult, remove_unfinished
+from collector.routefile import (ROUTE_SUFFIX, STATUS_COMPLETE, STATUS_DRIVE_ONLY, RouteFile,
+                                 validate_route_file)
+from collector.session import PHYSICS_HZ, Outcome, RouteRules, RouteSession
+from collector.status import Requests, Status, StatusBoard
+from scenarios.routes import RouteSpec, Schedule
+from scenarios.scene import generate_scene
+
+
+class CollectError(RuntimeError):
+    """A run cannot start or go on (one line for the user, exit code 1)."""
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    out: Path  # the dataset root; files go to out / schedule name
+    driver_name: str  # recorded in every file
+    paced: bool  # real time (humans) or flat out (expert)
+    limit: int | None = None  # routes driven in this run; None = all
+    split: str | None = None  # "train" | "val" | None = both
+    shard: tuple[int, int] = (1, 1)  # K of N
+    rules: RouteRules = RouteRules()
+    render_workers: int = 1  # 0 = render inline after each route
+    image_size: tuple[int, int] = (400, 300)  # px of every recorded camera
+    renderer: str = "auto"  # pybullet renderer of the sensor workers
+
+    def __post_init__(self) -> None:
+        if self.limit is not None and self.limit < 0:
+            raise ValueError("--limit must be >= 0")
+        if self.render_workers < 0:
+            raise ValueError("--render-workers must be >= 0")
+
+
+@dataclass
+class Summary:
+    folder: Path
+    done: dict[str, int] = field(default_factory=dict)  # split -> complete routes (all runs)
+    total: dict[str, int] = field(default_factory=dict)  # split -> routes in this share
+    driven: int = 0  # routes parked in this run
+    rendered: int = 0
+    discarded: int = 0
+    gave_up: list[str] = field(default_factory=list)
+    frames: int = 0
+    dropped_leftovers: int = 0
+    seconds: float = 0.0
+    disk_bytes: int = 0
+    render_failures: list[tuple[str, str]] = field(default_factory=list)
+    loop: LoopStats = field(default_factory=LoopStats)
+    stopped_early: bool = False
+
+    def lines(self) -> list[str]:
+        splits = ", ".join(f"{s} {self.done.get(s, 0)}/{n}" for s, n in self.total.items())
+        out = [f"routes complete: {splits or 'none scheduled'}",
+               f"this run: {self.driven} driven, {self.rendered} rendered, {self.discarded} "
+               f"attempts discarded, {self.frames} frames, {self.seconds:.1f} s"
+               + (f", {self.loop.overruns} late ticks (worst {self.loop.max_lag_s * 1e3:.0f} ms)"
+                  if self.loop.overruns else "")]
+        if self.dropped_leftovers:
+            out.append(f"dropped {self.dropped_leftovers} unfinished file(s) of an earlier run")
+        if self.gave_up:
+            out.append(f"given up (not recorded): {', '.join(self.gave_up)}")
+        for path, msg in self.render_failures:
+            out.append(f"render failed, route kept as drive_only: {Path(path).name}: {msg}")
+        out.append(f"files: {self.folder} ({self.disk_bytes / 1e6:.1f} MB)")
+        return out
+
+
+def disk_bytes(folder: Path) -> int:
+    return sum(p.stat().st_size for p in folder.iterdir() if p.is_file())
+
+
+def route_path(folder: Path, spec: RouteSpec) -> Path:
+    return folder / f"{spec.route_id}{ROUTE_SUFFIX}"
+
+
+class Collection:
+    """One run over ``schedule`` (see the module docstring). ``prepare()`` checks and cleans
+    the folder; ``run(driver)`` collects; both raise :class:`CollectError`."""
+
+    def __init__(self, schedule: Schedule, cfg: RunConfig, board: StatusBoard | None = None,
+                 requests: Requests | None = None, window=None, echo=None) -> None:
+        self.schedule = schedule
+        self.cfg = cfg
+        self.folder = Path(cfg.out) / schedule.name
+        self.board = board or StatusBoard()
+        self.requests = requests or Requests()
+        self.window = window
+        self.echo = echo  # callable(line) for plain progress lines, or None
+        share = schedule.shard(*cfg.shard)
+        self.routes = [r for r in share if cfg.split is None or r.split == cfg.split]
+        self.manifest = Manifest(schedule.name)
+        self.summary = Summary(self.folder)
+        self._t0 = time.perf_counter()
+
+    # ------------------------------------------------------------------ events
+    def emit(self, line: str) -> None:
+        self.board.log(line)
+        if self.echo is not None:
+            self.echo(line)
+
+    # ------------------------------------------------------------------ prepare
+    def prepare(self) -> None:
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            probe = self.folder / ".write-test"
+            probe.write_bytes(b"")
+            probe.unlink()
+        except OSError as e:
+            raise CollectError(f"cannot write to --out {self.cfg.out}: "
+                               f"{e.strerror or e}") from None
+        try:
+            check_compatible(self.folder, self.schedule.name)
+        except ManifestError as e:
+            raise CollectError(str(e)) from None
+        files = sorted(self.folder.glob(f"*{ROUTE_SUFFIX}"))
+        for p in files:  # every check before anything is changed
+            problems = validate_route_file(p)
+            if problems:
+                raise CollectError(f"{p}: corrupt route file ({problems[0]}); move it away "
+                                   "or delete it, then run again")
+            with RouteFile(p) as rf:
+                preset = str(rf.attrs["preset"])
+                if preset != self.schedule.name:
+                    raise CollectError(f"{p}: a route of preset {preset!r}, not "
+                                       f"{self.schedule.name!r}; choose another --out")
+        self.summary.dropped_leftovers = len(remove_unfinished(self.folder))
+        for p in files:
+            with RouteFile(p) as rf:
+                a = rf.attrs
+                self.manifest.routes[str(a["route_id"])] = RouteEntry(
+                    rf.status, rf.split, rf.n_frames, int(a.get("discarded_attempts", 0)),
+                    str(a["driver"]))
+        self.manifest.save(self.folder)
+        self._publish()
+
+    # ------------------------------------------------------------------ status
+    def _done_counts(self) -> tuple[dict, dict, dict]:
+        total: dict[str, int] = {}
+        done: dict[str, int] = {}
+        slots: dict[str, tuple[int, int]] = {}
+        for r in self.routes:
+            total[r.split] = total.get(r.split, 0) + 1
+            e = self.manifest.routes.get(r.route_id)
+            ok = e is not None and e.status == STATUS_COMPLETE
+            done[r.split] = done.get(r.split, 0) + int(ok)
+            d, t = slots.get(r.target_slot, (0, 0))
+            slots[r.target_slot] = (d + int(ok), t + 1)
+        return total, done, slots
+
+    def _publish(self, **extra) -> Status:
+        total, done, slots = self._done_counts()
+        self.summary.total, self.summary.done = total, done
+        elapsed = time.perf_counter() - self._t0
+        remaining = sum(total.values()) - sum(done.values())
+        eta = None
+        if self.summary.driven and remaining:
+            eta = elapsed / self.summary.driven * remaining
+        return self.board.update(total=total, done=done, slot_counts=slots,
+                                 disk_bytes=disk_bytes(self.folder), elapsed_s=elapsed,
+                                 eta_s=eta, routes_this_run=self.summary.driven,
+                                 frames_this_run=self.summary.frames,
+                                 loop_overruns=self.summary.loop.overruns, **extra)
+
+    # ------------------------------------------------------------------ rendering
+    def _rendered(self, r: RenderResult) -> None:
+        old = self.manifest.routes[r.route_id]
+        self.manifest.routes[r.route_id] = RouteEntry(STATUS_COMPLETE, old.split, old.n_frames,
+                                                      old.discarded_attempts, old.driver)
+        self.manifest.save(self.folder)
+        self.summary.rendered += 1
+        self.emit(f"{r.route_id}: sensors rendered ({r.frames} frames, "
+                  f"{r.frames / max(r.seconds, 1e-9):.1f} frames/s)")
+
+    def _render_failed(self, path: str, exc: BaseException) -> None:
+        self.emit(f"{Path(path).name}: render failed ({type(exc).__name__}: {exc}); "
+                  "it stays drive_only and is rendered again on the next run")
+
+    def _poll_render(self, queue: RenderQueue) -> None:
+        queue.poll()
+        self.board.update(render_queue=len(queue), render_fps=queue.fps,
+                          rendered_routes=queue.routes_done)
+
+    # ------------------------------------------------------------------ run
+    def run(self, driver: Driver) -> Summary:
+        cfg = self.cfg
+        queue = RenderQueue(cfg.render_workers, cfg.renderer, on_done=self._rendered,
+                            on_error=self._render_failed)
+        loop = LoopConfig(PHYSICS_HZ, cfg.paced)
+        self.board.update(scenario=self.schedule.name, driver=cfg.driver_name)
+        try:
+            for r in self.routes:  # drives done before an earlier crash: sensors first
+                e = self.manifest.routes.get(r.route_id)
+                if e is not None and e.status == STATUS_DRIVE_ONLY:
+                    self.emit(f"{r.route_id}: drive recorded earlier, rendering its sensors")
+                    queue.submit(route_path(self.folder, r))
+            todo = [r for r in self.routes if r.route_id not in self.manifest.routes]
+            if cfg.limit is not None:
+                todo = todo[:cfg.limit]
+            driver.connect()
+            n_all = len(self.routes)
+            position = {r.route_id: i for i, r in enumerate(self.routes, start=1)}
+            for r in todo:
+                self._poll_render(queue)
+                self.emit(f"[{position[r.route_id]}/{n_all}] {r.route_id} ({r.split}, slot "
+                          f"{r.target_slot}, seed {r.seed}, weather {r.weather}, {r.start})")
+                result = self._drive(r, driver, loop, queue)
+                if result.outcome is Outcome.QUIT or result.quit_after:
+                    self.summary.stopped_early = True
+                    self.emit("stopping as asked")
+                    break
+            if len(queue):
+                self.emit(f"waiting for {len(queue)} route(s) to render")
+            queue.drain(on_wait=lambda: self._poll_render(queue))
+            self._poll_render(queue)
+        finally:
+            try:
+                driver.close()
+            finally:
+                queue.close(wait=True)
+                self.summary.render_failures = list(queue.failed)
+                self.summary.seconds = time.perf_counter() - self._t0
+                self.summary.disk_bytes = disk_bytes(self.folder)
+                self.manifest.save(self.folder)
+                self._publish(finished=True)
+        return self.summary
+
+    def _drive(self, r: RouteSpec, driver: Driver, loop: LoopConfig, queue: RenderQueue):
+        scene = generate_scene(r.seed, r.target_slot, r.weather)
+        path = route_path(self.folder, r)
+        self.board.update_route(route_id=r.route_id, split=r.split, seed=r.seed,
+                                target_slot=r.target_slot, weather=r.weather, start=r.start,
+                                attempt=1, discarded=0)
+        meta = {"route_id": r.route_id, "preset": self.schedule.name, "split": r.split,
+                "driver": self.cfg.driver_name,
+                "image_size": "x".join(map(str, self.cfg.image_size)),
+                "shard": f"{self.cfg.shard[0]}/{self.cfg.shard[1]}"}
+        session = RouteSession(r, scene, path, driver, rules=self.cfg.rules, loop=loop,
+                               board=self.board, requests=self.requests, meta=meta,
+                               window=self.window, on_event=self.emit)
+        result = session.run()
+        self.summary.discarded += result.discarded
+        self.summary.loop.merge(result.loop)
+        if result.outcome is Outcome.PARKED:
+            self.summary.driven += 1
+            self.summary.frames += result.n_frames
+            self.manifest.routes[r.route_id] = RouteEntry(STATUS_DRIVE_ONLY, r.split,
+                                                          result.n_frames, result.discarded,
+                                                          self.cfg.driver_name)
+            self.manifest.save(self.folder)
+            self.emit(f"{r.route_id}: parked in {result.park_time_s:.1f} s, position error "
+                      f"{result.position_error_m:.2f} m, orientation error "
+                      f"{result.orientation_error_deg:.1f} deg, {result.n_frames} frames, "
+                      f"{result.attempts} attempt(s)")
+            queue.submit(path)
+        elif result.outcome is Outcome.GAVE_UP:
+            self.summary.gave_up.append(r.route_id)
+            self.emit(f"{r.route_id}: given up after {result.attempts} attempt(s) "
+                      f"({'; '.join(result.reasons[-1:])})")
+        elif result.outcome is Outcome.SKIPPED:
+            self.emit(f"{r.route_id}: skipped")
+        self._publish()
+        return result

@@ -1,0 +1,113 @@
+"""The dataset manifest: ``<out>/<scenario>/manifest.json``, one per dataset folder.
+
+The route files are the truth; the manifest is their index (schema version, preset, one
+entry per route with its status), rewritten atomically (temp file + ``os.replace``) after
+every route event, so a reader never sees half a manifest. On a rerun the collector
+rebuilds it from the files, so folders of several shards merge by copying: the next run
+in the merged folder (``parking-collect ... --limit 0``) rewrites the manifest.
+
+Format::
+
+    {"manifest_version": 1, "schema_version": 1, "preset": "gen2b", "updated": "...",
+     "routes": {"<route id>": {"status": "complete", "split": "train", "n_frames": 143,
+                               "discarded_attempts": 1, "driver": "auto"}, ...},
+     "totals": {"complete": {"train": 2, "val": 0}, "drive_only": {...}}}
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from collector.routefile import SCHEMA_VERSION, STATUSES
+
+MANIFEST_NAME = "manifest.json"
+MANIFEST_VERSION = 1
+
+
+class ManifestError(ValueError):
+    """The folder holds a dataset this run must not touch (one line, user-facing)."""
+
+
+@dataclass(frozen=True)
+class RouteEntry:
+    status: str  # routefile.STATUS_COMPLETE | STATUS_DRIVE_ONLY
+    split: str
+    n_frames: int
+    discarded_attempts: int = 0
+    driver: str = ""
+
+    def __post_init__(self) -> None:
+        if self.status not in STATUSES:
+            raise ValueError(f"route status {self.status!r} not one of {STATUSES}")
+
+
+@dataclass
+class Manifest:
+    preset: str
+    schema_version: int = SCHEMA_VERSION
+    routes: dict[str, RouteEntry] = field(default_factory=dict)
+
+    def totals(self) -> dict[str, dict[str, int]]:
+        out: dict[str, dict[str, int]] = {s: {} for s in STATUSES}
+        for e in self.routes.values():
+            out[e.status][e.split] = out[e.status].get(e.split, 0) + 1
+        return out
+
+    def to_json(self) -> str:
+        doc = {
+            "manifest_version": MANIFEST_VERSION,
+            "schema_version": self.schema_version,
+            "preset": self.preset,
+            "updated": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            "routes": {rid: vars(e) for rid, e in sorted(self.routes.items())},
+            "totals": self.totals(),
+        }
+        return json.dumps(doc, indent=1)
+
+    def save(self, folder: str | os.PathLike) -> Path:
+        """Write ``folder/manifest.json`` atomically."""
+        folder = Path(folder)
+        fd, tmp = tempfile.mkstemp(prefix=".manifest-", suffix=".tmp", dir=folder)
+        try:
+            with os.fdopen(fd, "w") as f:
+                f.write(self.to_json())
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, folder / MANIFEST_NAME)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return folder / MANIFEST_NAME
+
+
+def read_manifest_header(folder: str | os.PathLike) -> dict | None:
+    """The manifest's preset and schema version, or None when the folder has none.
+    Raises ManifestError when the file exists but is not a manifest."""
+    p = Path(folder) / MANIFEST_NAME
+    if not p.exists():
+        return None
+    try:
+        doc = json.loads(p.read_text())
+        return {"preset": str(doc["preset"]), "schema_version": int(doc["schema_version"])}
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ManifestError(f"{p}: not a readable dataset manifest ({type(e).__name__}); "
+                            "move it away or choose another --out") from None
+
+
+def check_compatible(folder: str | os.PathLike, preset: str) -> None:
+    """Refuse a folder whose manifest names another preset or schema version."""
+    head = read_manifest_header(folder)
+    if head is None:
+        return
+    if head["schema_version"] != SCHEMA_VERSION:
+        raise ManifestError(f"{folder} holds a dataset of schema version "
+                            f"{head['schema_version']}, this collector writes {SCHEMA_VERSION}; "
+                            "choose another --out")
+    if head["preset"] != preset:
+        raise ManifestError(f"{folder} holds a dataset of preset {head['preset']!r}, not "
+                            f"{preset!r}; choose another --out")

@@ -1,0 +1,200 @@
+"""Sensor rendering after the drive: the scene is static, so every camera frame is a function
+of the recorded pose. :func:`render_route` rebuilds the route's world, puts the ego at each
+recorded pose (``world.set_state``), renders the four cameras and the BEV ground truth and
+writes them through :func:`collector.routefile.open_for_sensors` (a ``.rendering`` copy,
+published atomically), turning a ``drive_only`` file into a ``complete`` one.
+
+:class:`RenderQueue` runs it in worker processes (``spawn``: no pygame, no parent pybullet
+state) while the driver drives the next route; with 0 workers it renders inline. Workers
+die with the collector (Linux ``PR_SET_PDEATHSIG``), so a killed run leaves at most a
+``.rendering`` file, which the next run drops before it renders the route again.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+import time
+from concurrent.futures import Future, ProcessPoolExecutor
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from collector.routefile import CAMERA_NAMES, RouteFile, open_for_sensors
+from scenarios.cameras import CAMERAS
+from scenarios.scene import SceneSpec
+from scenarios.vehicle import VehicleState
+
+DEFAULT_IMAGE_SIZE = (CAMERAS[0].width, CAMERAS[0].height)  # px (400 x 300)
+
+
+def parse_image_size(text: str) -> tuple[int, int]:
+    """'400x300' -> (400, 300). Raises ValueError."""
+    try:
+        w, h = (int(v) for v in str(text).lower().split("x"))
+    except ValueError:
+        raise ValueError(f"image size {text!r} must look like 400x300") from None
+    if not (16 <= w <= 4096 and 16 <= h <= 4096):
+        raise ValueError(f"image size {text!r}: width and height must be 16..4096 px")
+    return w, h
+
+
+def cameras_at(size: tuple[int, int]):
+    """The recorded cameras at another resolution (same mounts and field of view)."""
+    w, h = size
+    return tuple(replace(c, width=w, height=h) for c in CAMERAS)
+
+
+@dataclass(frozen=True)
+class RenderResult:
+    route_id: str
+    path: str
+    frames: int
+    seconds: float
+
+
+def render_route(path: str | os.PathLike, renderer: str = "auto") -> RenderResult:
+    """Render the sensors of one drive_only route file (see the module docstring)."""
+    from scenarios.sensors import CameraRig, bev_ground_truth
+    from scenarios.world import ParkingWorld
+
+    t0 = time.perf_counter()
+    with RouteFile(path) as rf:
+        attrs = rf.attrs
+        scene = SceneSpec.from_json(attrs["scene_spec"])
+        poses = rf.frames["pose"][()]
+    size = parse_image_size(attrs.get("image_size", "x".join(map(str, DEFAULT_IMAGE_SIZE))))
+    with ParkingWorld(scene, renderer=renderer) as world:
+        rig = CameraRig(world, cameras_at(size))
+        with open_for_sensors(path) as sw:
+            sw.write_camera_params(rig.intrinsics(), rig.extrinsics())
+            for i, (x, y, _z, _roll, _pitch, yaw) in enumerate(poses):
+                state = VehicleState(float(x), float(y), float(yaw))
+                world.set_state(state)
+                frames = rig.render(state)
+                cams = [frames[name] for name in CAMERA_NAMES]
+                sw.write_sensors(i, rgb=np.stack([c.rgb for c in cams]),
+                                 depth=np.stack([c.depth for c in cams]),
+                                 classes=np.stack([c.classes for c in cams]),
+                                 bev=bev_ground_truth(scene, state))
+    return RenderResult(str(attrs["route_id"]), str(path), len(poses),
+                        time.perf_counter() - t0)
+
+
+def _worker_init() -> None:
+    """In a worker: die with the parent, ignore the terminal's ctrl-c (the parent decides)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        import ctypes
+
+        PR_SET_PDEATHSIG = 1
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    except (OSError, AttributeError):  # not Linux: orphans finish their route and exit
+        pass
+
+
+class RenderQueue:
+    """Routes waiting for their sensors, rendered by ``workers`` processes (0 = inline)."""
+
+    def __init__(self, workers: int = 1, renderer: str = "auto", on_done=None,
+                 on_error=None) -> None:
+        if workers < 0:
+            raise ValueError("render workers must be >= 0")
+        self.workers = workers
+        self.renderer = renderer
+        self.on_done = on_done or (lambda r: None)
+        self.on_error = on_error or (lambda path, exc: None)
+        self._pool: ProcessPoolExecutor | None = None
+        self._pending: dict[str, Future] = {}
+        self._inline: list[str] = []
+        self.frames_done = 0
+        self.routes_done = 0
+        self.failed: list[tuple[str, str]] = []
+        self._t_first: float | None = None
+        self._t_last: float | None = None
+
+    def submit(self, path: str | os.PathLike) -> None:
+        path = str(path)
+        if self._t_first is None:
+            self._t_first = time.perf_counter()
+        if self.workers == 0:
+            self._inline.append(path)
+            return
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(self.workers,
+                                             mp_context=multiprocessing.get_context("spawn"),
+                                             initializer=_worker_init)
+        self._pending[path] = self._pool.submit(render_route, path, self.renderer)
+
+    def __len__(self) -> int:
+        return len(self._pending) + len(self._inline)
+
+    @property
+    def fps(self) -> float:
+        """Recorded frames (4 cameras + BEV each) rendered per second of queue time."""
+        if not self.frames_done or self._t_first is None:
+            return 0.0
+        return self.frames_done / max((self._t_last or time.perf_counter()) - self._t_first,
+                                      1e-9)
+
+    def _finished(self, path: str, result: RenderResult | None, exc: BaseException | None):
+        self._t_last = time.perf_counter()
+        if exc is not None:
+            self.failed.append((path, f"{type(exc).__name__}: {exc}"))
+            self.on_error(path, exc)
+            return
+        self.frames_done += result.frames
+        self.routes_done += 1
+        self.on_done(result)
+
+    def poll(self) -> None:
+        """Collect finished renders (call often; cheap). Inline work runs here."""
+        while self._inline:
+            path = self._inline.pop(0)
+            try:
+                res = render_route(path, self.renderer)
+            except Exception as e:  # noqa: BLE001 - reported; the route stays drive_only
+                self._finished(path, None, e)
+            else:
+                self._finished(path, res, None)
+        for path, fut in list(self._pending.items()):
+            if fut.done():
+                del self._pending[path]
+                exc = fut.exception()
+                self._finished(path, None if exc else fut.result(), exc)
+
+    def drain(self, on_wait=None) -> None:
+        """Wait for every queued route."""
+        while len(self):
+            self.poll()
+            if len(self):
+                if on_wait:
+                    on_wait()
+                time.sleep(0.05)
+
+    def close(self, wait: bool = True) -> None:
+        if self._pool is not None:
+            if not wait:
+                for fut in self._pending.values():
+                    fut.cancel()
+            self._pool.shutdown(wait=wait, cancel_futures=not wait)
+            self._pool = None
+
+
+def fps_of(results: list[RenderResult]) -> float:
+    seconds = sum(r.seconds for r in results)
+    return sum(r.frames for r in results) / seconds if seconds else 0.0
+
+
+def remove_unfinished(folder: Path) -> list[Path]:
+    """Drop ``.partial`` and ``.rendering`` leftovers of a killed run; return them."""
+    from collector.routefile import PARTIAL_SUFFIX, RENDERING_SUFFIX
+
+    out = []
+    for suffix in (PARTIAL_SUFFIX, RENDERING_SUFFIX):
+        for p in sorted(folder.glob(f"*{suffix}")):
+            p.unlink(missing_ok=True)
+            out.append(p)
+    return out
