@@ -93,6 +93,7 @@ class _Attempt:
         self.hold_since: float | None = None
         self.user_paused = False
         self.lost = False
+        self.just_back = False
         self.reading: DeviceReading | None = None
         self.error: goal.ParkingError | None = None
 
@@ -205,10 +206,15 @@ class RouteSession:
                     self.on_event(f"{spec.route_id}: controller lost, braking; plug it back in")
                 elif ev is ControlEvent.CONTROLLER_BACK:
                     att.lost = False
+                    att.just_back = True
                     self.on_event(f"{spec.route_id}: controller back, driving on")
             if att.end:
                 return False
-            frozen = att.user_paused or (att.lost and state.speed_kmh < goal.STOPPED_SPEED_KMH)
+            # a reconnected pad reads "at rest" until its first input: resume a tick later,
+            # with the first command read from the pad's fresh state
+            frozen = (att.user_paused or att.just_back
+                      or (att.lost and state.speed_kmh < goal.STOPPED_SPEED_KMH))
+            att.just_back = False
             if not frozen:
                 cmd = reading.command
                 if att.physics_ticks % RECORD_EVERY == 0:
