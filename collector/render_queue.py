@@ -83,16 +83,18 @@ def render_route(path: str | os.PathLike, renderer: str = "auto") -> RenderResul
                         time.perf_counter() - t0)
 
 
-def _worker_init() -> None:
+def _worker_init(parent_pid: int) -> None:
     """In a worker: die with the parent, ignore the terminal's ctrl-c (the parent decides)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         import ctypes
 
         PR_SET_PDEATHSIG = 1
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL))
     except (OSError, AttributeError):  # not Linux: orphans finish their route and exit
         pass
+    if os.getppid() != parent_pid:  # the parent died while this worker was starting
+        os._exit(0)
 
 
 class RenderQueue:
@@ -125,7 +127,8 @@ class RenderQueue:
         if self._pool is None:
             self._pool = ProcessPoolExecutor(self.workers,
                                              mp_context=multiprocessing.get_context("spawn"),
-                                             initializer=_worker_init)
+                                             initializer=_worker_init,
+                                             initargs=(os.getpid(),))
         self._pending[path] = self._pool.submit(render_route, path, self.renderer)
 
     def __len__(self) -> int:

@@ -59,7 +59,7 @@ def test_sigkill_mid_render_and_mid_route_then_resume(tmp_path):
     # 3. the same command again runs to the end
     p = start(tmp_path, "--render-workers", "0")
     out, err = p.communicate(timeout=300)
-    assert p.returncode == 0, err
+    assert p.returncode == 0, out + err
     assert "dropped" in out and "unfinished file" in out
     assert f"{r0.route_id}: drive recorded earlier" in out or "dropped" in out
     driven = [ln.split()[1] for ln in out.splitlines() if ln.startswith("[")]
