@@ -268,8 +268,8 @@ class Collection:
                                                           self.cfg.driver_name)
             self.manifest.save(self.folder)
             self.emit(f"{r.route_id}: parked in {result.park_time_s:.1f} s, position error "
-                      f"{result.position_error_m:.2f} m, orientation error "
-                      f"{result.orientation_error_deg:.1f} deg, {result.n_frames} frames, "
+                      f"{result.position_error_m:.3f} m, orientation error "
+                      f"{result.orientation_error_deg:.2f} deg, {result.n_frames} frames, "
                       f"{result.attempts} attempt(s)")
             queue.submit(path)
         elif result.outcome is Outcome.GAVE_UP:

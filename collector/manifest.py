@@ -78,6 +78,9 @@ class Manifest:
                 f.write(self.to_json())
                 f.flush()
                 os.fsync(f.fileno())
+            umask = os.umask(0)  # mkstemp makes 0600 files; give the manifest normal modes
+            os.umask(umask)
+            os.chmod(tmp, 0o666 & ~umask)
             os.replace(tmp, folder / MANIFEST_NAME)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
