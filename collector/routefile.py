@@ -203,7 +203,38 @@ class _SensorSink:
 # --------------------------------------------------------------------------------------
 # writer
 # --------------------------------------------------------------------------------------
-class RouteWriter:
+class _StagedFile:
+    """An HDF5 file written under a staging name (``self.work``) and published by
+    ``os.replace`` in the subclass's ``finalize``; ``discard`` drops the staging file.
+    As a context manager it publishes on success and discards on an exception."""
+
+    work: Path
+    h5: h5py.File
+    _done: bool
+
+    def finalize(self) -> Path:  # pragma: no cover - defined by subclasses
+        raise NotImplementedError
+
+    def discard(self) -> None:
+        if self._done:
+            return
+        try:
+            self.h5.close()
+        finally:
+            self.work.unlink(missing_ok=True)
+            self._done = True
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.finalize()
+        else:
+            self.discard()
+
+
+class RouteWriter(_StagedFile):
     """Records one route into ``<path_final>.partial``; :meth:`finalize` publishes it."""
 
     def __init__(self, path_final: str | os.PathLike, scene_spec_json: str,
@@ -215,7 +246,7 @@ class RouteWriter:
         self.path = Path(path_final)
         if self.path.name.endswith((PARTIAL_SUFFIX, RENDERING_SUFFIX)):
             raise RouteFileError(f"{self.path}: the final name must not end in .partial")
-        self.partial = partial_path(self.path)
+        self.partial = self.work = partial_path(self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.h5 = h5py.File(self.partial, "w")
         self.n_frames = 0
@@ -293,26 +324,8 @@ class RouteWriter:
         self._done = True
         return self.path
 
-    def discard(self) -> None:
-        if self._done:
-            return
-        try:
-            self.h5.close()
-        finally:
-            self.partial.unlink(missing_ok=True)
-            self._done = True
 
-    def __enter__(self) -> "RouteWriter":
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is None:
-            self.finalize()
-        else:
-            self.discard()
-
-
-class SensorWriter:
+class SensorWriter(_StagedFile):
     """Adds sensors to a finished drive_only route, on a copy, published atomically."""
 
     def __init__(self, path: str | os.PathLike, compression: Mapping[str, Any] | None = None):
@@ -354,24 +367,6 @@ class SensorWriter:
         os.replace(self.work, self.path)
         self._done = True
         return self.path
-
-    def discard(self) -> None:
-        if self._done:
-            return
-        try:
-            self.h5.close()
-        finally:
-            self.work.unlink(missing_ok=True)
-            self._done = True
-
-    def __enter__(self) -> "SensorWriter":
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is None:
-            self.finalize()
-        else:
-            self.discard()
 
 
 def open_for_sensors(path: str | os.PathLike, **kw) -> SensorWriter:
