@@ -235,7 +235,15 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
 
     try:
         if use_tui:
+            from multiprocessing import resource_tracker
+
             from collector.dashboard import run_dashboard
+
+            # Render workers need multiprocessing's resource tracker, which starts by passing
+            # sys.stderr's descriptor on; inside the TUI sys.stderr is textual's capture
+            # object, so start the tracker now, while it is still the real stream.
+            resource_tracker.ensure_running()
+            import pybullet  # noqa: F401 - its banner prints now, not over the dashboard
 
             summary = run_dashboard(board, requests, work)
         else:

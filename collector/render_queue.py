@@ -95,6 +95,12 @@ def _worker_init(parent_pid: int) -> None:
         pass
     if os.getppid() != parent_pid:  # the parent died while this worker was starting
         os._exit(0)
+    # pybullet and its EGL plugin print banners on the C stdout and stderr; the parent's
+    # terminal may hold the dashboard, and a worker's failures come back through its futures.
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    os.dup2(devnull, 2)
+    os.close(devnull)
 
 
 class RenderQueue:

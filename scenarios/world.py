@@ -74,21 +74,27 @@ class _RendererChoice:
 
 @contextlib.contextmanager
 def _quiet_stdout():
-    """Silence C-level stdout (pybullet and its EGL plugin print banners there)."""
+    """Silence C-level stdout (pybullet and its EGL plugin print banners on fd 1).
+
+    Works on file descriptor 1 itself, not on ``sys.stdout`` (which a TUI or a test
+    runner may have replaced); where fd 1 cannot be duplicated it silences nothing.
+    """
     try:
         sys.stdout.flush()
-        fd = sys.stdout.fileno()
-    except (AttributeError, OSError, ValueError):  # no real stdout (captured): nothing to do
+    except (AttributeError, OSError, ValueError):
+        pass
+    try:
+        saved = os.dup(1)
+    except OSError:
         yield
         return
-    saved = os.dup(fd)
     devnull = os.open(os.devnull, os.O_WRONLY)
     try:
-        os.dup2(devnull, fd)
+        os.dup2(devnull, 1)
         yield
     finally:
         _libc_fflush()
-        os.dup2(saved, fd)
+        os.dup2(saved, 1)
         os.close(saved)
         os.close(devnull)
 
