@@ -161,6 +161,7 @@ class VirtualController:
         self.script = script if isinstance(script, Script) else load_script(script)
         self.instance_id = instance_id
         self._next = 0
+        self._seq = 0  # posting order, stamped on every event (see tick)
         # codes resolved once; the script only names things
         self._axis_codes = {n: axis_code(n) for n in AXES}
         self._button_codes = {n: button_code(n) for n in BUTTONS}
@@ -187,6 +188,10 @@ class VirtualController:
             posted += self._events(steps[self._next])
             self._next += 1
         for ev in posted:
+            # pygame.event.get(types) returns events grouped by type, not in queue order;
+            # a sequence number lets a reader restore the order they were posted in
+            ev.virtual_seq = self._seq
+            self._seq += 1
             self._pg.event.post(ev)
         return posted
 
@@ -244,6 +249,7 @@ class VirtualGamepad(Gamepad):
         self.virtual.tick(t)
         # what we just posted, and any pad events that arrived since the caller's get()
         own = self._pg.event.get(self.event_types)
+        own.sort(key=lambda ev: getattr(ev, "virtual_seq", -1))  # back into posting order
         reading = super().read([*(events or ()), *own], frame_ms=frame_ms)
         self.clock = t + frame_ms / 1000.0
         return reading

@@ -134,6 +134,20 @@ def test_unplug_and_plug_in_a_script():
     assert rs[3].command.brake == 1.0
 
 
+def test_plug_and_axes_in_one_step_keep_posting_order():
+    """pygame.event.get(types) groups events by type; the pad must still see the plug-in
+    before the trigger that follows it in the same step (not the trigger reset by it)."""
+    script = parse_script({"step": [
+        {"t": 0.0, "unplug": True},
+        {"t": 0.1, "plug": True, "righttrigger": 1.0}]})
+    with VirtualGamepad(script) as vg:
+        lost = vg.read(frame_ms=100)
+        back = vg.read(frame_ms=100)
+    assert lost.events == (ControlEvent.CONTROLLER_LOST,)
+    assert back.events == (ControlEvent.CONTROLLER_BACK,)
+    assert back.command.throttle == 0.5
+
+
 @pytest.mark.parametrize("text, words", [
     ('[[step]]\nt = 1.0\n[[step]]\nt = 0.5\n', ["step 2", "back in time"]),
     ('[[step]]\nt = 0\nleft_x = 0.3\n', ["step 1", "left_x"]),
