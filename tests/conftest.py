@@ -5,3 +5,16 @@ os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 os.environ.setdefault("EGL_PLATFORM", "surfaceless")
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture
+def pygame_queue():
+    """A clean, real pygame event queue (dummy video driver) around a test."""
+    import pygame
+
+    pygame.display.init()
+    pygame.event.clear()
+    yield pygame
+    pygame.event.clear()

@@ -29,12 +29,7 @@ class FakeOpener:
         return PadHandle(self.next_id - 1, self.name, "guid-1", self.kind)
 
 
-@pytest.fixture(autouse=True)
-def queue():
-    pygame.display.init()
-    pygame.event.clear()
-    yield
-    pygame.event.clear()
+pytestmark = pytest.mark.usefixtures("pygame_queue")  # tests/conftest.py
 
 
 def post(type_, **attrs):

@@ -10,12 +10,7 @@ from controls.virtual import SCRIPTS_DIR, axis_value, parse_script
 DT_MS = 1000 / 30
 
 
-@pytest.fixture(autouse=True)
-def queue():
-    pygame.display.init()
-    pygame.event.clear()
-    yield
-    pygame.event.clear()
+pytestmark = pytest.mark.usefixtures("pygame_queue")  # tests/conftest.py
 
 
 def throttle_for(travel, cfg=GamepadConfig()):
