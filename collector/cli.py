@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from dataclasses import dataclass
 
@@ -191,8 +192,21 @@ def _choose_driver(cfg: CollectConfig) -> str:
     return "keyboard"
 
 
+def no_display_reason() -> str | None:
+    """Why a pygame window cannot be shown here, or None (Linux: X11 / Wayland / a forced
+    SDL video driver such as ``dummy``)."""
+    if not sys.platform.startswith("linux"):
+        return None
+    if any(os.environ.get(k) for k in ("DISPLAY", "WAYLAND_DISPLAY", "SDL_VIDEODRIVER")):
+        return None
+    return "no display for the pygame window (DISPLAY is not set)"
+
+
 def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int:
     """The collection run of a parsed config (after --list handling). Returns the exit code."""
+    if not cfg.headless and (reason := no_display_reason()):
+        raise UsageError(f"{reason}: run it on a desktop, or collect without a window with "
+                         "--driver auto --headless")
     from collector.collect import Collection, CollectError, RunConfig
     from collector.drivers import DriverConfig, DriverError, make_driver
     from collector.session import RouteRules

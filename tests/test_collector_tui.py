@@ -23,3 +23,17 @@ def test_world_and_render_pool_start_inside_the_dashboard(tmp_path):
 
     assert run_dashboard(StatusBoard(), Requests(), work, finish_delay_s=0,
                          headless=True) == "ok"
+
+
+def test_window_without_a_display_is_one_clear_line(tmp_path, monkeypatch, capsys):
+    from collector.cli import main
+    from collector_helpers import write_schedule
+
+    for var in ("DISPLAY", "WAYLAND_DISPLAY", "SDL_VIDEODRIVER"):
+        monkeypatch.delenv(var, raising=False)
+    out = tmp_path / "out"
+    rc = main(["--schedule", str(write_schedule(tmp_path)), "--driver", "keyboard",
+               "--no-tui", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "no display" in err and "--headless" in err
+    assert not out.exists()  # nothing written
