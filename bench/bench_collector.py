@@ -22,7 +22,6 @@ os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import h5py  # noqa: E402
-import numpy as np  # noqa: E402
 
 from collector.drivers import ExpertDriver  # noqa: E402
 from collector.loop import LoopConfig  # noqa: E402

@@ -10,7 +10,6 @@ is written (move it away). ``limit`` counts the routes *driven* in this run.
 
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path

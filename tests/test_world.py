@@ -10,7 +10,7 @@ from scenarios.cameras import CAMERAS, project_points
 from scenarios.scene import SceneSpec, generate_scene
 from scenarios.sensors import CameraRig, bev_ground_truth, render_topview, world_to_topview
 from scenarios.vehicle import VehicleParams, VehicleState, step
-from scenarios.world import GROUND, MARKING, STATIC, TARGET_SLOT, VEHICLE, ParkingWorld
+from scenarios.world import GROUND, MARKING, TARGET_SLOT, VEHICLE, ParkingWorld
 
 
 @pytest.fixture(scope="module")
