@@ -1,10 +1,11 @@
 """Drive the expert through one route in the kinematic model, with the paper's episode rules.
 
-The same checks the closed-loop test applies (REFERENCE section 5, :mod:`scenarios.goal`),
-every 30 Hz tick, in this order: collision with any obstacle box (margin 0) -> "collision";
-time > ``max_time`` -> "timeout"; centre outside the lot for > 10 s -> "out_of_lot"; then,
-only while stopped (no throttle, ~0 speed, reverse gear), the closest free slot's success
-window held for more than 2 s -> "success" (target slot) or "wrong_slot".
+The closed-loop test's own judge (:class:`scenarios.goal.EpisodeJudge`, REFERENCE section 5)
+decides, every 30 Hz tick, in this order: collision with any obstacle box (margin 0) ->
+"collision"; time > ``max_time`` -> "timeout"; centre outside the lot for > 10 s ->
+"out_of_lot"; then, only while stopped (no throttle, ~0 speed, reverse gear), the closest
+free slot's success window held for more than 2 s -> "success" (target slot) or
+"wrong_slot", else its failure window held for more than 2 s -> "failure".
 
 Times: ``apt`` is the time from the start (t = 0, first command) to the moment the car stands
 still in the slot, i.e. the start of the 2 s hold; ``episode_time`` adds the hold.
@@ -27,7 +28,11 @@ from scenarios.scene import SceneSpec, obstacles
 from scenarios.vehicle import VehicleParams, VehicleState, step
 
 OUT_OF_LOT_S = 10.0
-OUTCOMES = ("success", "wrong_slot", "collision", "timeout", "out_of_lot", "no_plan")
+OUTCOMES = ("success", "wrong_slot", "failure", "collision", "timeout", "out_of_lot",
+            "no_plan")
+# the closed-loop test's verdicts (scenarios.goal.EpisodeJudge) in this module's words
+JUDGE_OUTCOMES = {"TSR": "success", "NTSR": "wrong_slot", "TFR": "failure", "NTFR": "failure",
+                  "CR": "collision", "TR": "timeout", "OR": "out_of_lot"}
 
 
 @dataclass
@@ -70,56 +75,35 @@ def simulate_route(scene_spec: SceneSpec, target_slot: str, start_pose: lot.Pose
     obs = obstacles(scene_spec)
     obs_arr = obstacle_array(obs)
     hl, hw = params.length / 2, params.width / 2
-    free = scene_spec.free_slots()
-    target = lot.slot(target_slot).id
+    judge = goal.EpisodeJudge(target_slot, scene_spec.free_slots(), time_limit_s=max_time,
+                              out_of_lot_s=OUT_OF_LOT_S)
     ticks_per_decision = max(int(round(DECISION_DT / params.dt)), 1)
-    n_ticks = int(round(max_time / params.dt))
     commands: list[Command] = []
     cmd = Command()
-    hold_since = None
-    outside_since = None
     max_speed = 0.0
-    result = None
-    for k in range(n_ticks):
-        t = k * params.dt
+    verdict = None
+    k = 0
+    while verdict is None:
         if k % ticks_per_decision == 0:
-            cmd = expert.act(st, t)
+            cmd = expert.act(st, k * params.dt)
             commands.append(cmd)
         st = step(params, st, cmd.throttle, cmd.brake, cmd.steer, cmd.reverse, cmd.hand_brake)
-        t = (k + 1) * params.dt
+        k += 1
+        t = k * params.dt
         traj.append((t, st.x, st.y, st.yaw, st.v))
         max_speed = max(max_speed, st.speed_kmh)
-        hit = boxes_overlap_many(np.array([[st.x, st.y, st.yaw]]), hl, hw, obs_arr)
-        if hit[0]:
-            names = [o.name for o, row in zip(obs, obs_arr)
-                     if boxes_overlap_many(np.array([[st.x, st.y, st.yaw]]), hl, hw,
-                                           row[None])[0]]
-            result = RouteResult("collision", np.array(traj), commands, collided_with=names[0])
-            break
-        if not lot.in_lot(st.x, st.y):
-            outside_since = t if outside_since is None else outside_since
-            if t - outside_since > OUT_OF_LOT_S:
-                result = RouteResult("out_of_lot", np.array(traj), commands)
-                break
-        else:
-            outside_since = None
-        if goal.is_stopped(st.speed_kmh, cmd.throttle, cmd.reverse):
-            sid = goal.closest_free_slot(st.x, st.y, free)
-            err = goal.parking_error(st.x, st.y, st.yaw, sid)
-            if goal.SUCCESS_WINDOW.contains(err):
-                hold_since = t if hold_since is None else hold_since
-                if t - hold_since > goal.HOLD_TIME_S:
-                    outcome = "success" if sid == target else "wrong_slot"
-                    result = RouteResult(outcome, np.array(traj), commands, apt=hold_since,
-                                         episode_time=t, ape=err.distance,
-                                         aoe_deg=err.yaw_deg)
-                    break
-            else:
-                hold_since = None
-        else:
-            hold_since = None
-    if result is None:
-        result = RouteResult("timeout", np.array(traj), commands)
+        pose = np.array([[st.x, st.y, st.yaw]])
+        hits = ()
+        if boxes_overlap_many(pose, hl, hw, obs_arr)[0]:
+            hits = tuple(o.name for o, row in zip(obs, obs_arr)
+                         if boxes_overlap_many(pose, hl, hw, row[None])[0])
+        verdict = judge.update(t, st.x, st.y, st.yaw, st.speed_kmh, cmd.throttle, cmd.reverse,
+                               hits, lot.in_lot(st.x, st.y))
+    outcome = JUDGE_OUTCOMES[verdict.outcome]
+    result = RouteResult(outcome, np.array(traj), commands, collided_with=verdict.collided_with)
+    if outcome == "success" or outcome == "wrong_slot":
+        result.apt, result.episode_time = verdict.settled_s, verdict.time_s
+        result.ape, result.aoe_deg = verdict.error.distance, verdict.error.yaw_deg
     result.max_speed_kmh = max_speed
     result.shape_index = plan.candidate
     return result
