@@ -19,6 +19,7 @@ manifest.json. Run the same command again to resume (docs/collecting.md).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -202,6 +203,35 @@ def no_display_reason() -> str | None:
     return "no display for the pygame window (DISPLAY is not set)"
 
 
+class RendererError(RuntimeError):
+    """No renderer that was asked for can run here."""
+
+
+def choose_renderer(asked: str, window: bool, warn) -> str:
+    """The renderer to use: "egl" or "tiny", probed in a child process first.
+
+    pybullet's EGL plugin ends the whole process from C when it cannot make its context
+    current, so it is tried in a child (beside a hidden window when the driver's window
+    will open) before this process relies on it. "auto" falls back to TinyRenderer with
+    one warning line; "egl" that cannot run is a :class:`RendererError`.
+    """
+    if asked == "tiny":
+        return "tiny"
+    from scenarios.glprobe import probe_egl
+
+    ok, why = probe_egl()  # headless: the render workers (the answer is inherited)
+    if ok and window:
+        ok, why = probe_egl(window=True)
+        why = f"beside the window: {why}" if not ok else why
+    if ok:
+        return "egl"
+    if asked == "egl":
+        raise RendererError(f"the EGL renderer cannot render here ({why}); install libegl1 "
+                            "libgl1-mesa-dri, or pass --renderer tiny")
+    warn(f"warning: EGL renderer unavailable ({why}); using TinyRenderer (slower)")
+    return "tiny"
+
+
 def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int:
     """The collection run of a parsed config (after --list handling). Returns the exit code."""
     if not cfg.headless and (reason := no_display_reason()):
@@ -214,6 +244,12 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
     from controls.device import DeviceError
 
     err = err or (lambda line: print(f"{PROG}: {line}", file=sys.stderr))
+    try:
+        renderer = choose_renderer(cfg.renderer, window=not cfg.headless, warn=err)
+    except RendererError as e:
+        err(str(e))
+        return 1
+    cfg = dataclasses.replace(cfg, renderer=renderer)
     kind = _choose_driver(cfg)
     human = kind != "auto"
     max_attempts = cfg.max_attempts if cfg.max_attempts is not None else (0 if human else 3)

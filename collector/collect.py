@@ -255,7 +255,8 @@ class Collection:
                 "shard": f"{self.cfg.shard[0]}/{self.cfg.shard[1]}"}
         session = RouteSession(r, scene, path, driver, rules=self.cfg.rules, loop=loop,
                                board=self.board, requests=self.requests, meta=meta,
-                               window=self.window, on_event=self.emit)
+                               window=self.window, on_event=self.emit,
+                               renderer=self.cfg.renderer)
         result = session.run()
         self.summary.discarded += result.discarded
         self.summary.loop.merge(result.loop)

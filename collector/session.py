@@ -104,7 +104,7 @@ class RouteSession:
     def __init__(self, spec: RouteSpec, scene: SceneSpec, path: Path, driver: Driver, *,
                  rules: RouteRules, loop: LoopConfig, board: StatusBoard, requests: Requests,
                  meta: dict[str, Any], window=None, pump_events: bool = False,
-                 on_event=None, on_frame=None) -> None:
+                 on_event=None, on_frame=None, renderer: str = "auto") -> None:
         self.spec = spec
         self.scene = scene
         self.path = Path(path)
@@ -118,6 +118,7 @@ class RouteSession:
         self.pump_events = pump_events or driver.uses_pygame or window is not None
         self.on_event = on_event or (lambda line: None)
         self.on_frame = on_frame  # callable(dict of the recorded fields), for tests and tools
+        self.renderer = renderer  # the driver's view's renderer (the window's world)
         self.params = VehicleParams(speed_limit_kmh=spec.speed_limit_kmh)
         self.dt = self.params.dt
         self.quit_after = False
@@ -127,7 +128,7 @@ class RouteSession:
     # -------------------------------------------------------------- the route
     def run(self) -> RouteResult:
         result = RouteResult(Outcome.GAVE_UP)
-        renderer = "auto" if self.window is not None else "tiny"  # no camera renders headless
+        renderer = self.renderer if self.window is not None else "tiny"  # headless: no renders
         with ParkingWorld(self.scene, self.params, renderer=renderer) as world:
             while True:
                 result.attempts += 1

@@ -27,8 +27,10 @@ from collector import viewfmt
 from collector.status import Status
 from scenarios import lot
 from scenarios.cameras import CAMERAS, CameraSpec, project_points, pybullet_view
+from scenarios.glprobe import apply_sdl_hints
 from scenarios.goal import HOLD_TIME_S
 from scenarios.weather import shadow_polygons
+from scenarios.world import quiet_stdout
 from scenarios.weather import weather as get_weather
 
 VIEWS = ("chase", "front")
@@ -137,10 +139,11 @@ def driver_view_rgb(world, cam: CameraSpec, pose=None) -> np.ndarray:
     view = pb.computeViewMatrix(eye, target, up)
     proj = pb.computeProjectionMatrixFOV(cam.vfov_deg, cam.width / cam.height, cam.near, cam.far)
     renderer = pb.ER_BULLET_HARDWARE_OPENGL if world.use_egl else pb.ER_TINY_RENDERER
-    _, _, rgba, _, _ = pb.getCameraImage(
-        cam.width, cam.height, view, proj, renderer=renderer,
-        lightDirection=world.weather.sun_direction.tolist(), shadow=0,
-        flags=pb.ER_NO_SEGMENTATION_MASK)
+    with quiet_stdout():  # the first EGL render prints its banner on fd 1
+        _, _, rgba, _, _ = pb.getCameraImage(
+            cam.width, cam.height, view, proj, renderer=renderer,
+            lightDirection=world.weather.sun_direction.tolist(), shadow=0,
+            flags=pb.ER_NO_SEGMENTATION_MASK)
     rgba = np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)
     return np.ascontiguousarray(rgba[..., :3])
 
@@ -173,6 +176,7 @@ class DriverWindow:
     def open(self) -> "DriverWindow":
         import pygame
 
+        apply_sdl_hints()  # no GL context of SDL's own beside the EGL renderer (glprobe)
         pygame.display.init()
         pygame.font.init()
         pygame.display.set_caption(self.title)

@@ -14,7 +14,11 @@ Start names: the six positions above; ``flexible`` (a random offset drawn from t
 own seeded RNG, on the left half [-8, -1.6] or the right half [+1.6, +8]); ``edge`` (at the
 column-1 lot edge: in the Gen 1 style the car's centre sits on the edge with half the car
 on the road, in the Gen 2 style the whole car is inside, its rear bumper
-``GEN2_EDGE_MARGIN`` metres from the edge). All poses come from :func:`scenarios.lot.start_pose`.
+``GEN2_EDGE_MARGIN`` metres from the edge). All these poses come from
+:func:`scenarios.lot.start_pose`. One more start is not on the aisle line: ``aligned``, the
+car in front of its slot, aligned with it, ``ALIGNED_DISTANCE_M`` from the goal, so a
+straight reverse parks (practice of the last manoeuvre, and the window's keyboard test;
+the expert plans only from aisle starts and gives such a route up).
 
 Route ids are stable strings ``<origin>-s<seed>-<slot>-w<weather>-<start token>``, where the
 origin is the preset that first records the route: a preset that inherits routes from another
@@ -35,9 +39,10 @@ from scenarios.vehicle import VehicleParams
 
 POSITIONS = ("far-left", "middle-left", "near-left", "near-right", "middle-right", "far-right")
 POSITION_OFFSETS_CARLA = dict(zip(POSITIONS, lot.START_OFFSETS_CARLA))
-START_NAMES = POSITIONS + ("flexible", "edge")
+START_NAMES = POSITIONS + ("flexible", "edge", "aligned")
 # Tokens a recipe may ask for: the names above, and a flexible start pinned to one half.
-START_TOKENS = POSITIONS + ("flexible", "flexible-left", "flexible-right", "edge")
+START_TOKENS = POSITIONS + ("flexible", "flexible-left", "flexible-right", "edge", "aligned")
+ALIGNED_DISTANCE_M = 3.5  # m from the goal along the slot's axis, towards the aisle
 
 SPLITS = ("train", "val", "test")
 STYLES = ("gen1", "gen2")
@@ -192,6 +197,10 @@ def resolve_start(token: str, slot_id: str, style: str, key: str) -> tuple[str, 
         return "flexible", lot.start_pose(slot_id, flexible_offset(key, side), edge_rule=True)
     if token == "edge":
         return "edge", lot.start_pose(slot_id, edge_offset(slot_id, style), edge_rule=True)
+    if token == "aligned":
+        g = lot.slot(slot_id).goal
+        d = ALIGNED_DISTANCE_M
+        return "aligned", lot.Pose2D(g.x + d * math.cos(g.yaw), g.y + d * math.sin(g.yaw), g.yaw)
     raise RouteSpecError(f"start {token!r} unknown: use one of {', '.join(START_TOKENS)}")
 
 

@@ -118,31 +118,49 @@ def _connect(renderer: str):
         return _connect_loud(renderer)
 
 
+def _pygame_window_open() -> bool:
+    """True when this process shows a pygame window (the EGL probe must then open one too)."""
+    pg = sys.modules.get("pygame")
+    try:
+        return pg is not None and pg.display.get_init() and pg.display.get_surface() is not None
+    except Exception:  # noqa: BLE001 - a half-initialised pygame: treat as no window
+        return False
+
+
 def _connect_loud(renderer: str):
     import pybullet as p
     import pybullet_utils.bullet_client as bc
 
+    from scenarios.glprobe import probe_egl
+
     client = bc.BulletClient(connection_mode=p.DIRECT)
     use_egl = False
-    if renderer in ("auto", "egl") and _RendererChoice.egl_ok is not False:
+    reason = ""
+    if renderer in ("auto", "egl"):
         os.environ.setdefault("EGL_PLATFORM", "surfaceless")
-        try:
-            import pkgutil
+        # The plugin fails only at its first render, with exit() from C: ask a child first.
+        ok, reason = probe_egl(window=_pygame_window_open())
+        if ok and _RendererChoice.egl_ok is not False:
+            try:
+                import pkgutil
 
-            loader = pkgutil.get_loader("eglRenderer")
-            plugin = client.loadPlugin(loader.get_filename(), "_eglRendererPlugin") if loader else -1
-            use_egl = plugin >= 0
-            client._egl_plugin = plugin
-        except Exception:  # noqa: BLE001 - any failure means: no EGL here
-            use_egl = False
-        _RendererChoice.egl_ok = use_egl
+                loader = pkgutil.get_loader("eglRenderer")
+                plugin = (client.loadPlugin(loader.get_filename(), "_eglRendererPlugin")
+                          if loader else -1)
+                use_egl = plugin >= 0
+                client._egl_plugin = plugin
+            except Exception:  # noqa: BLE001 - any failure means: no EGL here
+                use_egl = False
+            _RendererChoice.egl_ok = use_egl
+            reason = "" if use_egl else "pybullet's eglRenderer plugin did not load"
     if renderer == "egl" and not use_egl:
-        raise RuntimeError("the EGL renderer was requested but pybullet's eglRenderer plugin "
-                           "did not load (install libegl1 libgl1-mesa-dri)")
+        client.disconnect()
+        raise RuntimeError(f"the EGL renderer was requested but cannot render here ({reason}); "
+                           "install libegl1 libgl1-mesa-dri, or use --renderer tiny")
     if renderer == "auto" and not use_egl and not _RendererChoice.warned:
-        warnings.warn("pybullet EGL renderer unavailable; falling back to TinyRenderer "
-                      "(slower; apt-get install libegl1 libgl1-mesa-dri)", RuntimeWarning,
-                      stacklevel=3)
+        warnings.warn(f"pybullet EGL renderer unavailable ({reason}); falling back to "
+                      "TinyRenderer (slower; apt-get install libegl1 libgl1-mesa-dri)",
+                      RuntimeWarning, stacklevel=3)
         _RendererChoice.warned = True
     return client, use_egl
 

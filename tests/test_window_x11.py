@@ -1,0 +1,139 @@
+"""The driver's window on a real X server (Xvfb + Mesa), as a driver at a desktop sees it.
+
+SDL's dummy video driver (the rest of the suite) opens no GL of its own and so hides the
+clash between the window and pybullet's EGL renderer; these tests run ``parking-collect``
+itself, as a separate process, under ``SDL_VIDEODRIVER=x11`` with key events from the X
+server. See docs/views.md ("On a real X display").
+"""
+
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pytest
+
+from collector.window import make_layout
+from tests.xdisplay import XServer, require_tools
+
+TITLE = "parking-collect"
+COLLECT = [sys.executable, "-m", "collector.cli"]
+VIRTUAL = ["--scenario", "gen2b", "--driver", "virtual", "--script", "forward_then_reverse",
+           "--no-tui", "--limit", "1", "--max-attempts", "1", "--fast"]
+ALIGNED_SCHEDULE = """name = "practice"
+[[block]]
+slots = ["2-2"]
+seeds = [0]
+train = ["aligned"]
+"""
+
+
+@pytest.fixture(scope="module")
+def xserver():
+    require_tools()
+    x = XServer()
+    yield x
+    x.close()
+
+
+def start(xserver, args, **env):
+    return subprocess.Popen(COLLECT + args, env=xserver.env(**env), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+
+
+def finish(proc, timeout=120):
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+        pytest.fail(f"parking-collect did not end in {timeout} s:\n{out}\n{err}")
+    return proc.returncode, out, err
+
+
+def view_pixels(shot: np.ndarray) -> np.ndarray:
+    x, y, w, h = make_layout((shot.shape[1], shot.shape[0])).view
+    return shot[y:y + h, x:x + w]
+
+
+def test_issue_command_opens_the_window_drives_and_exits_0(xserver, tmp_path):
+    proc = start(xserver, VIRTUAL + ["--time-limit", "20", "--out", str(tmp_path)])
+    wid = xserver.find_window(TITLE, proc)
+    shot = xserver.screenshot(wid)
+    rc, out, err = finish(proc)
+    assert rc == 0, err
+    assert shot.shape == (720, 1280, 3)
+    assert "warning" not in err and "Failed" not in out + err
+    assert "given up after 1 attempt(s) (time limit 20 s)" in out
+
+
+@pytest.mark.parametrize("renderer", ["egl", "tiny"])
+def test_window_shows_the_driver_view_with_each_renderer(xserver, tmp_path, renderer):
+    paced = [a for a in VIRTUAL if a != "--fast"]  # real time: the window stays up 5 s
+    proc = start(xserver, paced + ["--time-limit", "5", "--renderer", renderer,
+                                   "--out", str(tmp_path)])
+    wid = xserver.find_window(TITLE, proc)
+    views = []
+    while proc.poll() is None and len(views) < 20:
+        try:
+            views.append(view_pixels(xserver.screenshot(wid)).astype(float))
+        except subprocess.CalledProcessError:  # the window closed: the run is over
+            break
+    rc, out, err = finish(proc)
+    assert rc == 0, err
+    assert views, "no screenshot of the window"
+    best = max(views, key=lambda v: v.std())
+    assert best.std() > 20  # a rendered lot, not a flat panel
+    # sky at the top of the chase view, asphalt in the lower half
+    assert best[:10].mean(axis=(0, 1))[2] > best[-100:].mean(axis=(0, 1))[2]
+
+
+def test_keyboard_driven_by_x_key_events_records_a_route(xserver, tmp_path):
+    sched = tmp_path / "practice.toml"
+    sched.write_text(ALIGNED_SCHEDULE)
+    out_dir = tmp_path / "data"
+    proc = start(xserver, ["--schedule", str(sched), "--driver", "keyboard", "--no-tui",
+                           "--limit", "1", "--time-limit", "30", "--max-attempts", "2",
+                           "--out", str(out_dir)])
+    wid = xserver.find_window(TITLE, proc)
+    # the car stands 3.5 m in front of slot 2-2, aligned: reverse gear, back up, brake, wait
+    xserver.keys(wid, ("sleep", 1.0), ("key", "q"), ("sleep", 0.3), ("down", "w"),
+                 ("sleep", 2.2), ("up", "w"), ("down", "s"), ("sleep", 1.2), ("up", "s"))
+    rc, out, err = finish(proc)
+    assert rc == 0, err
+    assert "practice-s000-2-2-w0-aligned: parked" in out
+    path = out_dir / "practice" / "practice-s000-2-2-w0-aligned.h5"
+    with h5py.File(path, "r") as f:
+        assert f.attrs["status"] == "complete"
+        gear = f["frames/gear"][()]
+        cmd = f["frames/command"][()]
+        n = len(gear)
+        assert n > 20 and f["sensors/front/rgb"].shape[0] == n
+    assert (gear == -1).sum() > n // 2  # the driver put it in reverse and backed in
+    assert cmd[:, 0].max() > 0.3  # throttle from the held W key
+    assert cmd[:, 1].max() > 0.5  # brake from the held S key
+    v = subprocess.run([sys.executable, "-m", "collector.data_cli", "verify", str(path)],
+                       capture_output=True, text=True)
+    assert v.returncode == 0, v.stdout + v.stderr
+
+
+def test_egl_that_fails_beside_the_window_falls_back_with_one_line(xserver, tmp_path):
+    # SDL's GL-texture window surface (its default on X11) is what broke EGL: force it back.
+    bad = {"SDL_FRAMEBUFFER_ACCELERATION": "1"}
+    probe = subprocess.run([sys.executable, "-m", "scenarios.glprobe", "--window"],
+                           env=xserver.env(**bad), capture_output=True, text=True)
+    if probe.returncode == 0:
+        pytest.skip("this display's GL runs EGL beside SDL's GL window surface")
+    proc = start(xserver, VIRTUAL + ["--time-limit", "4", "--out", str(tmp_path / "a")], **bad)
+    rc, out, err = finish(proc)
+    assert rc == 0, err
+    warnings = [ln for ln in err.splitlines() if "warning" in ln]
+    assert len(warnings) == 1 and "using TinyRenderer" in warnings[0], err
+    assert "beside the window" in warnings[0]
+
+    proc = start(xserver, VIRTUAL + ["--renderer", "egl", "--out", str(tmp_path / "b")], **bad)
+    rc, out, err = finish(proc)
+    assert rc == 1
+    lines = [ln for ln in err.splitlines() if ln.startswith("parking-collect:")]
+    assert len(lines) == 1 and "--renderer tiny" in lines[0], err
+    assert "Traceback" not in err
