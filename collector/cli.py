@@ -127,7 +127,7 @@ def _positive_int(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from collector.drivers import DRIVERS
+    from controls.drivers import DRIVERS
     from scenarios.routes import SPLITS
 
     ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
@@ -183,7 +183,7 @@ def parse_config(argv: list[str] | None = None) -> CollectConfig:
 def _choose_driver(cfg: CollectConfig) -> str:
     if cfg.driver is not None:
         return cfg.driver
-    from collector.drivers import gamepad_connected
+    from controls.drivers import gamepad_connected
 
     if gamepad_connected():
         return "gamepad"
@@ -238,7 +238,7 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
         raise UsageError(f"{reason}: run it on a desktop, or collect without a window with "
                          "--driver auto --headless")
     from collector.collect import Collection, CollectError, RunConfig
-    from collector.drivers import DriverConfig, DriverError, make_driver
+    from controls.drivers import DriverConfig, DriverError, make_driver
     from collector.session import RouteRules
     from collector.status import Requests, StatusBoard
     from controls.device import DeviceError

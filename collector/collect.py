@@ -14,14 +14,14 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from collector.drivers import Driver
 from collector.loop import LoopConfig, LoopStats
 from collector.manifest import Manifest, ManifestError, RouteEntry, check_compatible
 from collector.render_queue import RenderQueue, RenderResult, remove_unfinished
 from collector.routefile import (ROUTE_SUFFIX, STATUS_COMPLETE, STATUS_DRIVE_ONLY, RouteFile,
                                  validate_route_file)
-from collector.session import PHYSICS_HZ, Outcome, RouteRules, RouteSession
+from collector.session import Outcome, RouteRules, RouteSession
 from collector.status import Requests, Status, StatusBoard
+from scenarios.clock import PHYSICS_HZ
 from scenarios.routes import RouteSpec, Schedule
 from scenarios.scene import generate_scene
 
@@ -200,7 +200,7 @@ class Collection:
                           rendered_routes=queue.routes_done)
 
     # ------------------------------------------------------------------ run
-    def run(self, driver: Driver) -> Summary:
+    def run(self, driver) -> Summary:
         cfg = self.cfg
         queue = RenderQueue(cfg.render_workers, cfg.renderer, on_done=self._rendered,
                             on_error=self._render_failed)
@@ -243,7 +243,7 @@ class Collection:
                 self._publish(finished=True)
         return self.summary
 
-    def _drive(self, r: RouteSpec, driver: Driver, loop: LoopConfig, queue: RenderQueue):
+    def _drive(self, r: RouteSpec, driver, loop: LoopConfig, queue: RenderQueue):
         scene = generate_scene(r.seed, r.target_slot, r.weather)
         path = route_path(self.folder, r)
         self.board.update_route(route_id=r.route_id, split=r.split, seed=r.seed,

@@ -16,10 +16,12 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from scenarios.clock import PHYSICS_HZ
+
 
 @dataclass(frozen=True)
 class LoopConfig:
-    hz: float = 30.0  # ticks per second
+    hz: float = PHYSICS_HZ  # ticks per second (scenarios.clock)
     paced: bool = True  # sleep to real time (human drivers) or run flat out (expert)
 
     def __post_init__(self) -> None:

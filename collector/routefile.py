@@ -36,8 +36,10 @@ from typing import Any, Iterator, Mapping
 import h5py
 import numpy as np
 
+from scenarios.clock import CONTROL_HZ
+
 SCHEMA_VERSION = 1
-HZ = 10
+HZ = CONTROL_HZ
 CAMERA_NAMES = ("front", "left", "right", "rear")
 ROUTE_SUFFIX = ".h5"
 PARTIAL_SUFFIX = ".partial"

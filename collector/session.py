@@ -1,14 +1,18 @@
 """One route's life cycle: attempts from the start pose until the car is parked.
 
-An attempt records every third physics tick (10 Hz) into a :class:`RouteWriter`
-(``<route>.h5.partial``). It ends
+Each attempt is one episode of :class:`scenarios.episode.EpisodeRunner` (the loop every
+driver shares), paced by :func:`collector.loop.run_fixed_rate`. A runner hook records
+every control tick (10 Hz) into a :class:`RouteWriter` (``<route>.h5.partial``). The
+episode judge (:class:`scenarios.goal.EpisodeJudge`, the closed-loop test's own) ends it:
 
-- **parked**: stopped (:func:`scenarios.goal.is_stopped`: no throttle, ~0 speed, reverse
-  gear) inside the target slot's success window for more than ``HOLD_TIME_S`` -> the file
-  is finalised (atomic rename, status ``drive_only`` until its sensors are rendered);
-- **restarted**: collision, the driver's restart button, or the attempt's time limit -> the
-  partial file is removed, the attempt counted as discarded, and the car goes back to the
-  start pose (``max_attempts`` bounds the tries; 0 = no bound);
+- **parked** (TSR: stopped, in reverse, in the target slot's success window for more than
+  ``hold_s``) -> the file is finalised (atomic rename, status ``drive_only`` until its
+  sensors are rendered);
+- **restarted**: a collision, the attempt's time limit, out of the lot for 10 s, parked
+  in a wrong slot, or the driver's restart button -> the partial file is removed, the
+  attempt counted as discarded, and the car goes back to the start pose (``max_attempts``
+  bounds the tries; 0 = no bound). A stop in a failure window does not end an attempt
+  here (the driver corrects and goes on); in the closed-loop test it does.
 - **skipped** (dashboard key) or **quit** (window closed): discarded, the run moves on or ends.
 
 Pauses: the pause key or request freezes the world (no physics, no frames). A lost
@@ -20,25 +24,22 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from collector.drivers import Driver, ExpertDriver
 from collector.loop import LoopConfig, LoopStats, run_fixed_rate
 from collector.routefile import RouteWriter
 from collector.status import Requests, StatusBoard
 from controls.command import ControlEvent
-from controls.device import DeviceReading
 from scenarios import goal, lot
+from scenarios.clock import TICKS_PER_CONTROL
+from scenarios.episode import CannotDrive, Decision, EndedBy, EpisodeRules, EpisodeRunner
 from scenarios.geometry import pose_in_frame
 from scenarios.routes import RouteSpec
 from scenarios.scene import SceneSpec
 from scenarios.vehicle import VehicleParams
 from scenarios.world import ParkingWorld
-
-PHYSICS_HZ = 30
-RECORD_EVERY = 3  # physics ticks per recorded frame (10 Hz)
 
 
 @dataclass(frozen=True)
@@ -84,24 +85,86 @@ def target_frames(spec: RouteSpec, x: float, y: float, yaw: float):
     return (g.x, g.y, g.yaw), pose_in_frame(g.x, g.y, g.yaw, x, y, yaw)
 
 
-class _Attempt:
-    """Mutable per-attempt state of the tick function."""
+class _Seat:
+    """The collector's side of the driver's seat: pause (the driver's button or the
+    dashboard), quit-after-route and the controller lost / back lines, around any driver."""
 
-    def __init__(self) -> None:
-        self.physics_ticks = 0
-        self.end: str | None = None  # "parked" | "collision ..." | "restart" | ...
-        self.hold_since: float | None = None
-        self.user_paused = False
+    def __init__(self, session: "RouteSession", driver) -> None:
+        self.session = session
+        self.driver = driver
+        self.name = driver.name
+        self.ticks_per_act = driver.ticks_per_act
+        self.paused = False
         self.lost = False
-        self.just_back = False
-        self.reading: DeviceReading | None = None
-        self.error: goal.ParkingError | None = None
+        self.decision: Decision | None = None
+
+    def reset(self, task, world) -> None:
+        self.driver.reset(task, world)
+
+    def act(self, obs):
+        d = self.driver.act(obs)
+        route_id = self.session.spec.route_id
+        for ev in d.events:
+            if ev is ControlEvent.PAUSE:
+                self.paused = not self.paused
+            elif ev is ControlEvent.QUIT_AFTER_ROUTE:
+                self.session.quit_after = True
+            elif ev is ControlEvent.CONTROLLER_LOST:
+                self.lost = True
+                self.session.on_event(f"{route_id}: controller lost, braking; plug it back in")
+            elif ev is ControlEvent.CONTROLLER_BACK:
+                self.lost = False
+                self.session.on_event(f"{route_id}: controller back, driving on")
+        if self.paused and not d.end:
+            d = replace(d, freeze=True)
+        self.decision = d
+        return d
+
+
+class _Recorder:
+    """Runner hook: one route-file frame at every control tick (10 Hz), before the step."""
+
+    def __init__(self, writer: RouteWriter, spec: RouteSpec, on_frame=None) -> None:
+        self.writer = writer
+        self.spec = spec
+        self.on_frame = on_frame
+
+    def on_control(self, runner: EpisodeRunner, d: Decision) -> None:
+        world = runner.world
+        s = world.state
+        m = world.ego_measurements()
+        tw, te = target_frames(self.spec, s.x, s.y, s.yaw)
+        cmd = d.command
+        raw = d.raw if d.raw is not None else cmd
+        frame = dict(time=world.time, pose=m["pose"], velocity=m["velocity"],
+                     speed_kmh=m["speed_kmh"], accel=m["accel"], yaw_rate=m["yaw_rate"],
+                     raw_input=raw.as_tuple(), command=cmd.as_tuple(),
+                     gear=-1 if cmd.reverse else 1, target_world=tw,
+                     target_ego=te, collision=False)
+        self.writer.add_frame(**frame)
+        if self.on_frame is not None:
+            self.on_frame(frame)
+
+
+def end_reason(verdict, rules: RouteRules) -> str:
+    """The attempt's end in the collector's words ("parked", "collision with ...")."""
+    if isinstance(verdict, EndedBy):
+        return verdict.reason
+    if verdict.outcome == "TSR":
+        return "parked"
+    if verdict.outcome == "CR":
+        return f"collision with {verdict.collided_with}"
+    if verdict.outcome == "TR":
+        return f"time limit {rules.time_limit_s:g} s"
+    if verdict.outcome == "NTSR":
+        return f"parked in the wrong slot {verdict.slot}"
+    return goal.OUTCOME_WORDS[verdict.outcome]
 
 
 class RouteSession:
     """Drives one route until it is parked, skipped, given up or quit."""
 
-    def __init__(self, spec: RouteSpec, scene: SceneSpec, path: Path, driver: Driver, *,
+    def __init__(self, spec: RouteSpec, scene: SceneSpec, path: Path, driver, *,
                  rules: RouteRules, loop: LoopConfig, board: StatusBoard, requests: Requests,
                  meta: dict[str, Any], window=None, pump_events: bool = False,
                  on_event=None, on_frame=None, renderer: str = "auto") -> None:
@@ -124,6 +187,7 @@ class RouteSession:
         self.quit_after = False
         self.quit_now = False
         self.skip = False
+        self.seat = _Seat(self, driver)
 
     # -------------------------------------------------------------- the route
     def run(self) -> RouteResult:
@@ -132,30 +196,28 @@ class RouteSession:
         with ParkingWorld(self.scene, self.params, renderer=renderer) as world:
             while True:
                 result.attempts += 1
-                self.driver.begin_attempt(self.spec, self.scene, self.params)
-                if isinstance(self.driver, ExpertDriver):
-                    problem = self.driver.plan_problem()
-                    if problem:
-                        result.reasons.append(f"no plan: {problem}")
-                        result.discarded += 1
-                        break
                 self.board.update_route(attempt=result.attempts, discarded=result.discarded,
                                         paused=False, controller_lost=False, message="drive",
                                         final_position_error_m=None,
                                         final_orientation_error_deg=None, final_time_s=None)
-                end, writer_frames, att, stats = self._attempt(world, result.attempts)
+                try:
+                    end, writer_frames, verdict, stats = self._attempt(world, result.attempts)
+                except CannotDrive as e:
+                    result.reasons.append(f"no plan: {e}")
+                    result.discarded += 1
+                    break
                 result.loop.merge(stats)
                 if end == "parked":
                     result.outcome = Outcome.PARKED
                     result.path = self.path
                     result.n_frames = writer_frames
-                    e = att.error
+                    e = verdict.error
                     result.position_error_m = e.distance
                     result.orientation_error_deg = e.yaw_deg
-                    result.park_time_s = att.hold_since
+                    result.park_time_s = verdict.settled_s
                     self.board.update_route(final_position_error_m=e.distance,
                                             final_orientation_error_deg=e.yaw_deg,
-                                            final_time_s=att.hold_since, message="parked")
+                                            final_time_s=verdict.settled_s, message="parked")
                     break
                 result.discarded += 1
                 result.reasons.append(end)
@@ -175,116 +237,70 @@ class RouteSession:
     # -------------------------------------------------------------- one attempt
     def _attempt(self, world: ParkingWorld, attempt: int):
         spec, rules = self.spec, self.rules
-        world.reset(spec.start_pose)
-        att = _Attempt()
+        runner_rules = EpisodeRules(time_limit_s=rules.time_limit_s, hold_s=rules.hold_s,
+                                    failure_window=False)
+        self.seat.paused = self.seat.lost = False
         meta = {**self.meta, "attempt": attempt, "discarded_attempts": attempt - 1}
-        writer = RouteWriter(self.path, self.scene.to_json(), spec.to_json(), meta)
-        pg = None
-        if self.pump_events:
-            import pygame as pg
-
-        def tick(k: int) -> bool:
-            events = pg.event.get() if pg is not None else []
-            if self.window is not None and self.window.handle_window_events(events):
-                att.end = "quit"
-                self.quit_now = True
-                return False
-            self._take_requests(att)
-            if att.end:
-                return False
-            state = world.state
-            reading = self.driver.read(events, att.physics_ticks, k * self.dt, state)
-            att.reading = reading
-            for ev in reading.events:
-                if ev is ControlEvent.RESTART_ROUTE:
-                    att.end = "restart"
-                elif ev is ControlEvent.PAUSE:
-                    att.user_paused = not att.user_paused
-                elif ev is ControlEvent.QUIT_AFTER_ROUTE:
-                    self.quit_after = True
-                elif ev is ControlEvent.CONTROLLER_LOST:
-                    att.lost = True
-                    self.on_event(f"{spec.route_id}: controller lost, braking; plug it back in")
-                elif ev is ControlEvent.CONTROLLER_BACK:
-                    att.lost = False
-                    att.just_back = True
-                    self.on_event(f"{spec.route_id}: controller back, driving on")
-            if att.end:
-                return False
-            # a reconnected pad reads "at rest" until its first input: resume a tick later,
-            # with the first command read from the pad's fresh state
-            frozen = (att.user_paused or att.just_back
-                      or (att.lost and state.speed_kmh < goal.STOPPED_SPEED_KMH))
-            att.just_back = False
-            if not frozen:
-                cmd = reading.command
-                if att.physics_ticks % RECORD_EVERY == 0:
-                    self._record(writer, world, reading)
-                res = world.step(cmd)
-                att.physics_ticks += 1
-                s = res.state
-                if res.collided:
-                    att.end = f"collision with {res.collisions[0].name}"
-                    return False
-                err = goal.parking_error(s.x, s.y, s.yaw, spec.target_slot)
-                if (goal.is_stopped(s.speed_kmh, cmd.throttle, cmd.reverse)
-                        and goal.SUCCESS_WINDOW.contains(err)):
-                    if att.hold_since is None:
-                        att.hold_since = world.time
-                    att.error = err
-                    if world.time - att.hold_since > rules.hold_s:
-                        att.end = "parked"
-                else:
-                    att.hold_since = None
-                if att.end is None and world.time >= rules.time_limit_s:
-                    att.end = f"time limit {rules.time_limit_s:g} s"
-            if k % RECORD_EVERY == 0 or att.end:
-                self._show(world, att, frozen, writer.n_frames)
-            return att.end is None
-
+        writer = None
         try:
+            runner = EpisodeRunner(world, spec, self.seat, runner_rules)  # CannotDrive
+            writer = RouteWriter(self.path, self.scene.to_json(), spec.to_json(), meta)
+            runner.hooks.append(_Recorder(writer, spec, self.on_frame))
+            pg = None
+            if self.pump_events:
+                import pygame as pg
+            feed = getattr(self.driver, "feed", None)
+
+            def tick(k: int) -> bool:
+                events = pg.event.get() if pg is not None else []
+                if self.window is not None and self.window.handle_window_events(events):
+                    runner.stop("quit")
+                    self.quit_now = True
+                    return False
+                self._take_requests(runner)
+                if runner.done:
+                    return False
+                if feed is not None:
+                    feed(events)
+                going = runner.tick()
+                if k % TICKS_PER_CONTROL == 0 or not going:
+                    self._show(world, runner, writer.n_frames)
+                return going
+
             stats = run_fixed_rate(tick, self.loop)
-            if att.end == "parked" and writer.n_frames > 0:
+            end = end_reason(runner.verdict, rules) if runner.verdict else "stopped"
+            if end == "parked" and writer.n_frames > 0:
                 writer.finalize()
-                return "parked", writer.n_frames, att, stats
+                return "parked", writer.n_frames, runner.verdict, stats
             writer.discard()
-            return att.end or "stopped", 0, att, stats
+            return end, 0, runner.verdict, stats
         except BaseException:
-            writer.discard()
+            if writer is not None:
+                writer.discard()
             raise
 
-    def _take_requests(self, att: _Attempt) -> None:
+    def _take_requests(self, runner: EpisodeRunner) -> None:
         for req in self.requests.take():
             if req == "pause":
-                att.user_paused = not att.user_paused
-                self.board.update(paused=att.user_paused)
+                self.seat.paused = not self.seat.paused
+                self.board.update(paused=self.seat.paused)
             elif req == "skip":
-                att.end = "skip"
+                runner.stop("skip")
             elif req == "quit":
                 self.quit_after = True
                 self.board.update(quit_requested=True)
 
-    def _record(self, writer: RouteWriter, world: ParkingWorld, reading: DeviceReading) -> None:
+    def _show(self, world: ParkingWorld, runner: EpisodeRunner, n_frames: int) -> None:
         s = world.state
-        m = world.ego_measurements()
-        tw, te = target_frames(self.spec, s.x, s.y, s.yaw)
-        frame = dict(time=world.time, pose=m["pose"], velocity=m["velocity"],
-                     speed_kmh=m["speed_kmh"], accel=m["accel"], yaw_rate=m["yaw_rate"],
-                     raw_input=reading.raw.as_tuple(), command=reading.command.as_tuple(),
-                     gear=-1 if reading.command.reverse else 1, target_world=tw,
-                     target_ego=te, collision=False)
-        writer.add_frame(**frame)
-        if self.on_frame is not None:
-            self.on_frame(frame)
-
-    def _show(self, world: ParkingWorld, att: _Attempt, frozen: bool, n_frames: int) -> None:
-        s = world.state
-        cmd = att.reading.command if att.reading is not None else None
+        d = self.seat.decision
+        cmd = d.command if d is not None else None
         g = lot.slot(self.spec.target_slot).goal
-        _, (ex, ey, eyaw) = target_frames(self.spec, s.x, s.y, s.yaw)
-        message = ("controller lost: plug it back in" if att.lost else
-                   "paused" if att.user_paused else
-                   "hold still" if att.hold_since is not None else "drive")
+        holding = runner.judge.holding
+        in_window = holding is not None and holding[0] == "success"
+        frozen = d is not None and d.freeze
+        message = ("controller lost: plug it back in" if self.seat.lost else
+                   "paused" if self.seat.paused else
+                   "hold still" if in_window else "drive")
         status = self.board.update_route(
             sim_time_s=world.time, speed_kmh=s.speed_kmh,
             gear=-1 if (cmd is not None and cmd.reverse) else 1,
@@ -292,8 +308,8 @@ class RouteSession:
             steer=cmd.steer if cmd else 0.0,
             goal_distance_m=math.hypot(g.x - s.x, g.y - s.y),
             goal_angle_deg=math.degrees(lot.wrap_angle(s.yaw - g.yaw)),
-            in_success_window=att.hold_since is not None,
-            hold_s=(world.time - att.hold_since) if att.hold_since is not None else 0.0,
-            paused=frozen, controller_lost=att.lost, message=message, frames=n_frames)
+            in_success_window=in_window,
+            hold_s=(world.time - holding[2]) if in_window else 0.0,
+            paused=frozen, controller_lost=self.seat.lost, message=message, frames=n_frames)
         if self.window is not None:
             self.window.draw(world, status)

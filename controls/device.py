@@ -22,8 +22,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from controls.command import PAPER_GRID, Command, ControlEvent, QuantGrid, quantise
+from scenarios.clock import FRAME_MS
 
-DEFAULT_FRAME_MS = 1000.0 / 30.0  # one physics tick (REFERENCE section 3)
+DEFAULT_FRAME_MS = FRAME_MS  # one physics tick (scenarios.clock)
 
 
 class DeviceError(RuntimeError):

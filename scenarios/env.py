@@ -9,8 +9,13 @@ Observation (Dict):
                  yaw rate rad/s, gear (+1 forward / -1 reverse)
     ``target``   (3,) float32: target slot centre x, y (m) and slot yaw (rad) in the ego frame
 Action (Box(4)): throttle 0..1, brake 0..1, steer -1..1, reverse (> 0.5 selects reverse).
-``terminated``: collision (reward -1) or parked (reward +1: stopped in the success window
-of the target for more than 2 s); ``truncated``: the time limit.
+Each episode is a :class:`scenarios.episode.EpisodeRunner` episode, judged by
+:class:`scenarios.goal.EpisodeJudge` exactly as the closed-loop test and the collector are:
+``terminated`` on its verdicts CR (collision, reward -1), OR (out of the lot > 10 s,
+reward -1), TSR (parked in the target: stopped in its success window for more than 2 s,
+reward +1), NTSR / TFR / NTFR (a wrong slot or a failure window, reward 0);
+``truncated`` on TR (the time limit). Otherwise the reward is -0.001 x the distance to the
+goal. ``info["outcome"]`` names the verdict ("" while the episode runs).
 Reset options: ``target_slot``, ``start_offset`` (CARLA-frame metres, as the test protocol),
 ``weather``, ``scene_seed``.
 """
@@ -25,6 +30,9 @@ from gymnasium import spaces
 
 from scenarios import goal, lot
 from scenarios.cameras import CAMERAS
+from scenarios.clock import CONTROL_HZ, TICKS_PER_CONTROL
+from scenarios.episode import Decision, EpisodeRules, EpisodeRunner, Stop
+from scenarios.routes import RouteSpec
 from scenarios.geometry import pose_in_frame
 from scenarios.scene import generate_scene
 from scenarios.sensors import CameraRig
@@ -32,10 +40,29 @@ from scenarios.vehicle import VehicleParams
 from scenarios.world import ParkingWorld
 
 
+REWARDS = {"TSR": 1.0, "CR": -1.0, "OR": -1.0}  # other verdicts: 0
+
+
+class _ActionDriver:
+    """The env's action as the runner's driver: held for one env step."""
+
+    name = "env"
+
+    def __init__(self, ticks_per_act: int) -> None:
+        self.ticks_per_act = ticks_per_act
+        self.command = Stop()
+
+    def reset(self, task, world) -> None:
+        self.command = Stop()
+
+    def act(self, obs) -> Decision:
+        return Decision(self.command)
+
+
 @dataclass(frozen=True)
 class EnvConfig:
     time_limit_s: float = 30.0
-    physics_per_step: int = 3  # 30 Hz physics, 10 Hz decisions
+    physics_per_step: int = TICKS_PER_CONTROL  # 30 Hz physics, 10 Hz decisions
     speed_limit_kmh: float | None = 7.5
     renderer: str = "auto"
 
@@ -45,7 +72,7 @@ class EnvConfig:
 
 
 class E2EParkingEnv(gym.Env):
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": CONTROL_HZ}
 
     def __init__(self, config: EnvConfig | None = None, render_mode: str | None = None) -> None:
         self.config = config or EnvConfig()
@@ -62,7 +89,8 @@ class E2EParkingEnv(gym.Env):
         self.rig: CameraRig | None = None
         self._scene_key = None
         self._reverse = False
-        self._hold = 0.0
+        self._driver = _ActionDriver(self.config.physics_per_step)
+        self.runner: EpisodeRunner | None = None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -81,8 +109,12 @@ class E2EParkingEnv(gym.Env):
                                       renderer=self.config.renderer)
             self.rig = CameraRig(self.world)
             self._scene_key = key
-        self.world.reset(lot.start_pose(target, offset))
-        self._reverse, self._hold = False, 0.0
+        task = RouteSpec("env", "env", "test", scene_seed, target, weather, "flexible",
+                         lot.start_pose(target, offset),
+                         speed_limit_kmh=self.config.speed_limit_kmh)
+        self.runner = EpisodeRunner(self.world, task, self._driver,
+                                    EpisodeRules(time_limit_s=self.config.time_limit_s))
+        self._reverse = False
         return self._observation(), self._info(collisions=())
 
     def step(self, action):
@@ -90,25 +122,24 @@ class E2EParkingEnv(gym.Env):
                     self.action_space.high)
         throttle, brake, steer, reverse = float(a[0]), float(a[1]), float(a[2]), a[3] > 0.5
         self._reverse = bool(reverse)
+        self._driver.command = Stop(throttle, brake, steer, bool(reverse))
+        runner = self.runner
         collisions: tuple = ()
         for _ in range(self.config.physics_per_step):
-            r = self.world.step(throttle=throttle, brake=brake, steer=steer, reverse=reverse)
-            if r.collisions:
-                collisions = r.collisions
+            if not runner.tick():
                 break
+        v = runner.verdict
+        outcome = getattr(v, "outcome", "") if v is not None else ""
+        if outcome == "CR":
+            collisions = self.world.collisions()
         s = self.world.state
         err = goal.parking_error(s.x, s.y, s.yaw, self.world.spec.target_slot)
-        dt = self.config.physics_per_step * self.world.params.dt
-        if (goal.is_stopped(s.speed_kmh, throttle, reverse)
-                and goal.SUCCESS_WINDOW.contains(err)):
-            self._hold += dt
-        else:
-            self._hold = 0.0
-        parked = self._hold > goal.HOLD_TIME_S
-        terminated = bool(collisions) or parked
-        truncated = (not terminated) and self.world.time >= self.config.time_limit_s
-        reward = -1.0 if collisions else (1.0 if parked else -0.001 * err.distance)
-        return self._observation(), reward, terminated, truncated, self._info(collisions, parked)
+        terminated = outcome not in ("", "TR")
+        truncated = outcome == "TR"
+        reward = REWARDS.get(outcome, 0.0) if terminated else -0.001 * err.distance
+        info = self._info(collisions, outcome == "TSR")
+        info["outcome"] = outcome
+        return self._observation(), reward, terminated, truncated, info
 
     def _observation(self) -> dict:
         s = self.world.state

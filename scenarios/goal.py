@@ -60,6 +60,9 @@ def is_stopped(speed_kmh: float, throttle: float, reverse: bool) -> bool:
 
 # --------------------------------------------------------------------------- episode judge
 OUTCOMES = ("TSR", "TFR", "NTSR", "NTFR", "CR", "OR", "TR")
+OUTCOME_WORDS = {"TSR": "parked", "TFR": "stopped in the target's failure window",
+                 "NTSR": "parked in the wrong slot", "NTFR": "stopped near the wrong slot",
+                 "CR": "collision", "OR": "out of the lot", "TR": "time limit"}
 EPISODE_TIME_LIMIT_S = 30.0
 OUT_OF_LOT_LIMIT_S = 10.0
 
@@ -84,13 +87,25 @@ class EpisodeJudge:
     """
 
     def __init__(self, target_slot: str, free_slots, time_limit_s: float = EPISODE_TIME_LIMIT_S,
-                 out_of_lot_s: float = OUT_OF_LOT_LIMIT_S) -> None:
+                 out_of_lot_s: float = OUT_OF_LOT_LIMIT_S, hold_s: float = HOLD_TIME_S,
+                 failure_window: bool = True) -> None:
         self.target = lot.slot(target_slot).id
         self.free = [lot.slot(s).id for s in free_slots]
+        if self.target not in self.free:
+            self.free.append(self.target)
         self.time_limit_s = time_limit_s
         self.out_of_lot_s = out_of_lot_s
+        self.hold_s = hold_s
+        # False: a stop in the failure window does not end the episode (a human driver
+        # collecting data corrects and goes on; the closed-loop test keeps True)
+        self.failure_window = failure_window
         self._outside_since: float | None = None
         self._hold: tuple[str, str, float] | None = None  # (kind, slot, since)
+
+    @property
+    def holding(self) -> tuple[str, str, float] | None:
+        """(window kind "success" | "failure", slot, since s) while a hold runs, else None."""
+        return self._hold
 
     def update(self, t: float, x: float, y: float, yaw: float, speed_kmh: float,
                throttle: float, reverse: bool, collisions=(), in_lot: bool = True
@@ -112,14 +127,15 @@ class EpisodeJudge:
         sid = closest_free_slot(x, y, self.free)
         err = parking_error(x, y, yaw, sid)
         kind = ("success" if SUCCESS_WINDOW.contains(err)
-                else "failure" if FAILURE_WINDOW.contains(err) else None)
+                else "failure" if self.failure_window and FAILURE_WINDOW.contains(err)
+                else None)
         if kind is None:
             self._hold = None
             return None
         if self._hold is None or self._hold[:2] != (kind, sid):
             self._hold = (kind, sid, t)
         since = self._hold[2]
-        if t - since > HOLD_TIME_S:
+        if t - since > self.hold_s:
             on_target = sid == self.target
             outcome = {("success", True): "TSR", ("success", False): "NTSR",
                        ("failure", True): "TFR", ("failure", False): "NTFR"}[(kind, on_target)]

@@ -22,6 +22,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+from scenarios.clock import PHYSICS_DT
+
 G = 9.81
 
 
@@ -37,7 +39,7 @@ class VehicleParams:
     max_brake_decel: float = 8.0  # m/s^2 at brake 1
     hand_brake_decel: float = 4.0  # m/s^2
     c_rr: float = 0.015  # rolling-resistance coefficient
-    dt: float = 1.0 / 30.0  # s, physics tick
+    dt: float = PHYSICS_DT  # s, physics tick (scenarios.clock)
     speed_limit_kmh: float | None = None  # governor, both directions
 
     def __post_init__(self) -> None:

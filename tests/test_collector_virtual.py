@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from collector.cli import main
-from collector.drivers import DriverConfig, make_driver
+from controls.drivers import DriverConfig, make_driver
 from collector.loop import LoopConfig
 from collector.routefile import RouteFile, list_routes, validate_route_file
 from collector.session import Outcome, RouteRules, RouteSession

@@ -7,7 +7,7 @@ import math
 import pytest
 
 from scenarios import goal, lot
-from trainer.episode import StallBoost
+from scenarios.episode import StallBoost
 from trainer.metrics import TaskResult, epoch_tables, format_csv, mean_std, non_target_rate, \
     slot_table
 from controls.command import Command

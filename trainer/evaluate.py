@@ -63,28 +63,30 @@ class EvalConfig:
 
 
 # ------------------------------------------------------------------ running tasks
-def _make_agent(cfg: EvalConfig):
-    from trainer.episode import ExpertAgent, ModelAgent
-
+def _make_driver(cfg: EvalConfig):
     if cfg.driver == "expert":
-        return ExpertAgent(cfg.style)
-    return ModelAgent(cfg.checkpoint, track_target=cfg.track_target)
+        from controls.drivers import ExpertDriver
+
+        return ExpertDriver(cfg.style)
+    import torch
+
+    torch.set_num_threads(1)  # deterministic and fair when several workers share cores
+    from trainer.episode import ModelDriver
+
+    return ModelDriver(cfg.checkpoint, track_target=cfg.track_target)
 
 
 def _run_group(args) -> list[dict]:
     """Worker: all tasks of one scene (one slot and epoch), reusing the world."""
     cfg, tasks_json = args
-    import torch
-
-    torch.set_num_threads(1)  # deterministic and fair when several workers share cores
     from scenarios.routes import RouteSpec
     from trainer.episode import make_world, run_episode
 
     tasks = [RouteSpec.from_json(t) for t in tasks_json]
-    agent = _make_agent(cfg)
+    driver = _make_driver(cfg)
     world = make_world(tasks[0])
     try:
-        return [run_episode(t, agent, world, cfg.time_limit_s).to_dict() for t in tasks]
+        return [run_episode(t, driver, world, cfg.time_limit_s).to_dict() for t in tasks]
     finally:
         world.close()
 

@@ -1,7 +1,8 @@
 """Drive the expert through one route in the kinematic model, with the paper's episode rules.
 
-The closed-loop test's own judge (:class:`scenarios.goal.EpisodeJudge`, REFERENCE section 5)
-decides, every 30 Hz tick, in this order: collision with any obstacle box (margin 0) ->
+The loop is :class:`scenarios.episode.EpisodeRunner` in a
+:class:`scenarios.kinematic.KinematicWorld` (no pybullet); the closed-loop test's own judge
+(:class:`scenarios.goal.EpisodeJudge`) decides, every 30 Hz tick, in this order: collision with any obstacle box (margin 0) ->
 "collision"; time > ``max_time`` -> "timeout"; centre outside the lot for > 10 s ->
 "out_of_lot"; then, only while stopped (no throttle, ~0 speed, reverse gear), the closest
 free slot's success window held for more than 2 s -> "success" (target slot) or
@@ -19,13 +20,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from controls.command import Command
+from controls.drivers import ExpertDriver
 from controls.expert.driver import Expert
-from controls.expert.planner import PlanningError, obstacle_array
-from controls.expert.tracker import DECISION_DT
-from scenarios import goal, lot
-from scenarios.geometry import boxes_overlap_many
-from scenarios.scene import SceneSpec, obstacles
-from scenarios.vehicle import VehicleParams, VehicleState, step
+from scenarios import lot
+from scenarios.episode import CannotDrive, Decision, EpisodeRules, EpisodeRunner
+from scenarios.kinematic import KinematicWorld
+from scenarios.scene import SceneSpec
+from scenarios.vehicle import VehicleParams
 
 OUT_OF_LOT_S = 10.0
 OUTCOMES = ("success", "wrong_slot", "failure", "collision", "timeout", "out_of_lot",
@@ -59,6 +60,23 @@ class RouteResult:
                 "collided_with": self.collided_with, "shape_index": self.shape_index}
 
 
+class _Record:
+    """Runner hook: the trajectory at every physics tick, the 10 Hz commands, the top speed."""
+
+    def __init__(self, start) -> None:
+        self.traj = [(0.0, start.x, start.y, start.yaw, start.v)]
+        self.commands: list[Command] = []
+        self.max_speed = 0.0
+
+    def on_control(self, runner: EpisodeRunner, d: Decision) -> None:
+        self.commands.append(d.command)
+
+    def on_tick(self, runner: EpisodeRunner, step) -> None:
+        st = step.state
+        self.traj.append((runner.time, st.x, st.y, st.yaw, st.v))
+        self.max_speed = max(self.max_speed, st.speed_kmh)
+
+
 def simulate_route(scene_spec: SceneSpec, target_slot: str, start_pose: lot.Pose2D,
                    style: str = "gen2", speed_limit_kmh: float | None = 7.5,
                    params: VehicleParams = VehicleParams(), max_time: float = 30.0,
@@ -66,44 +84,32 @@ def simulate_route(scene_spec: SceneSpec, target_slot: str, start_pose: lot.Pose
     """Run one route with the expert (built here unless given) and score it."""
     if expert is None:
         expert = Expert(scene_spec, target_slot, start_pose, style, speed_limit_kmh, params)
-    st = VehicleState(start_pose.x, start_pose.y, start_pose.yaw)
-    traj = [(0.0, st.x, st.y, st.yaw, st.v)]
+    task = _Task(target_slot, start_pose, style, speed_limit_kmh)
+    world = KinematicWorld(scene_spec, params)
+    rules = EpisodeRules(time_limit_s=max_time, out_of_lot_s=OUT_OF_LOT_S)
+    world.reset(start_pose)
+    rec = _Record(world.state)
     try:
-        plan = expert.plan()
-    except PlanningError as e:
-        return RouteResult("no_plan", np.array(traj), message=str(e))
-    obs = obstacles(scene_spec)
-    obs_arr = obstacle_array(obs)
-    hl, hw = params.length / 2, params.width / 2
-    judge = goal.EpisodeJudge(target_slot, scene_spec.free_slots(), time_limit_s=max_time,
-                              out_of_lot_s=OUT_OF_LOT_S)
-    ticks_per_decision = max(int(round(DECISION_DT / params.dt)), 1)
-    commands: list[Command] = []
-    cmd = Command()
-    max_speed = 0.0
-    verdict = None
-    k = 0
-    while verdict is None:
-        if k % ticks_per_decision == 0:
-            cmd = expert.act(st, k * params.dt)
-            commands.append(cmd)
-        st = step(params, st, cmd.throttle, cmd.brake, cmd.steer, cmd.reverse, cmd.hand_brake)
-        k += 1
-        t = k * params.dt
-        traj.append((t, st.x, st.y, st.yaw, st.v))
-        max_speed = max(max_speed, st.speed_kmh)
-        pose = np.array([[st.x, st.y, st.yaw]])
-        hits = ()
-        if boxes_overlap_many(pose, hl, hw, obs_arr)[0]:
-            hits = tuple(o.name for o, row in zip(obs, obs_arr)
-                         if boxes_overlap_many(pose, hl, hw, row[None])[0])
-        verdict = judge.update(t, st.x, st.y, st.yaw, st.speed_kmh, cmd.throttle, cmd.reverse,
-                               hits, lot.in_lot(st.x, st.y))
+        runner = EpisodeRunner(world, task, ExpertDriver(expert=expert), rules, hooks=[rec])
+    except CannotDrive as e:
+        return RouteResult("no_plan", np.array(rec.traj), message=str(e))
+    verdict = runner.run()
     outcome = JUDGE_OUTCOMES[verdict.outcome]
-    result = RouteResult(outcome, np.array(traj), commands, collided_with=verdict.collided_with)
+    result = RouteResult(outcome, np.array(rec.traj), rec.commands,
+                         collided_with=verdict.collided_with)
     if outcome == "success" or outcome == "wrong_slot":
         result.apt, result.episode_time = verdict.settled_s, verdict.time_s
         result.ape, result.aoe_deg = verdict.error.distance, verdict.error.yaw_deg
-    result.max_speed_kmh = max_speed
-    result.shape_index = plan.candidate
+    result.max_speed_kmh = rec.max_speed
+    result.shape_index = expert.plan().candidate
     return result
+
+
+@dataclass(frozen=True)
+class _Task:
+    """The fields of a route spec the runner and the expert's driver read."""
+
+    target_slot: str
+    start_pose: lot.Pose2D
+    style: str
+    speed_limit_kmh: float | None

@@ -1,0 +1,76 @@
+"""The world without pybullet: the vehicle model and box collisions, for fast route checks.
+
+Same interface as :class:`scenarios.world.ParkingWorld` for the episode runner (``reset``,
+``step``, ``state``, ``time``, ``params``, ``spec``), but collisions are the footprint box
+against the scene's obstacle boxes (margin 0) and nothing renders. The expert's route
+check (:func:`controls.expert.simulate.simulate_route`) drives in it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from scenarios import lot
+from scenarios.geometry import boxes_overlap_many
+from scenarios.scene import SceneSpec, obstacles
+from scenarios.vehicle import VehicleParams, VehicleState, step as vehicle_step
+
+
+def obstacle_array(obs) -> np.ndarray:
+    """(N, 5) [x, y, yaw, half_length, half_width] of obstacle boxes."""
+    return np.array([[o.x, o.y, o.yaw, o.half_length, o.half_width] for o in obs],
+                    dtype=float).reshape(-1, 5)
+
+
+@dataclass(frozen=True)
+class KinematicStep:
+    state: VehicleState
+    collisions: tuple[str, ...]  # names of the obstacles the footprint overlaps
+    in_lot: bool
+
+    @property
+    def collided(self) -> bool:
+        return bool(self.collisions)
+
+
+class KinematicWorld:
+    def __init__(self, spec: SceneSpec, params: VehicleParams | None = None) -> None:
+        self.spec = spec
+        self.params = params or VehicleParams()
+        self.obstacles = obstacles(spec)
+        self.boxes = obstacle_array(self.obstacles)
+        self.state = VehicleState()
+        self.time = 0.0
+
+    def reset(self, pose: lot.Pose2D) -> VehicleState:
+        self.state = VehicleState(pose.x, pose.y, pose.yaw)
+        self.time = 0.0
+        return self.state
+
+    def step(self, command) -> KinematicStep:
+        c = command
+        self.state = vehicle_step(self.params, self.state, c.throttle, c.brake, c.steer,
+                                  c.reverse, c.hand_brake)
+        self.time += self.params.dt
+        return KinematicStep(self.state, self.collisions(), lot.in_lot(self.state.x,
+                                                                      self.state.y))
+
+    def collisions(self) -> tuple[str, ...]:
+        s = self.state
+        pose = np.array([[s.x, s.y, s.yaw]])
+        hl, hw = self.params.length / 2, self.params.width / 2
+        if not boxes_overlap_many(pose, hl, hw, self.boxes)[0]:
+            return ()
+        return tuple(o.name for o, row in zip(self.obstacles, self.boxes)
+                     if boxes_overlap_many(pose, hl, hw, row[None])[0])
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self) -> "KinematicWorld":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
