@@ -1,9 +1,11 @@
 """Sensors: the four cameras (RGB, metric depth, semantic classes), the BEV ground truth,
 and the lot's top view.
 
-Camera images come from pybullet (EGL when available, else TinyRenderer). Classes come
-from pybullet's segmentation mask (body -> class) plus one geometric rule: ground pixels
-whose back-projected world point lies inside the target slot are ``target_slot``.
+Camera images come from moderngl (:mod:`scenarios.glrender`: all cameras, RGB + depth +
+classes, in one pass) where a GL context can be made, else from pybullet (EGL when
+available, else TinyRenderer), with one warning. On pybullet's path the classes come from
+back-projecting each pixel's depth into top-down label maps of the scene (:class:`LabelMaps`);
+the GL path draws the same classes straight from the surfaces.
 The BEV ground truth (200 x 200, 0.1 m, ego-centred; 0 background, 1 vehicle, 2 target
 slot) is computed from the scene geometry, not rendered.
 """
@@ -131,20 +133,62 @@ class LabelMaps:
         return out
 
 
-class CameraRig:
-    """Renders a set of cameras mounted on the ego of a :class:`ParkingWorld`."""
+def choose_camera_renderer(world: ParkingWorld, renderer: str | None = None) -> str:
+    """'gl', 'egl' or 'tiny': what draws the cameras of ``world``.
 
-    def __init__(self, world: ParkingWorld, cameras: tuple[CameraSpec, ...] = CAMERAS) -> None:
+    ``renderer`` (default: the world's own option) 'auto' takes GL where a context can be
+    made, else pybullet's renderer with one warning; 'gl' requires GL; 'egl' / 'tiny' never
+    touch GL.
+    """
+    renderer = renderer or getattr(world, "renderer", "auto")
+    if renderer in ("auto", "gl"):
+        from scenarios import glrender
+
+        if glrender.gl_available():
+            return "gl"
+        if renderer == "gl":
+            raise RuntimeError(f"the GL renderer was requested but {glrender.gl_error()}")
+        glrender.warn_fallback(glrender.gl_error() or "no context")
+    return "egl" if world.use_egl else "tiny"
+
+
+class CameraRig:
+    """Renders a set of cameras mounted on the ego of a :class:`ParkingWorld`.
+
+    ``renderer``: None follows the world's option (see :func:`choose_camera_renderer`).
+    ``sun_shadows``: shadow-mapped sun shadows on the GL path (the geometry shadows of the
+    streetlights are drawn on every path).
+    """
+
+    def __init__(self, world: ParkingWorld, cameras: tuple[CameraSpec, ...] = CAMERAS,
+                 renderer: str | None = None, sun_shadows: bool = True) -> None:
         self.world = world
         self.cameras = cameras
+        self.sun_shadows = sun_shadows
+        self.renderer = choose_camera_renderer(world, renderer)
+        world.camera_renderer = self.renderer
         self._proj = {c.name: _projection_matrix(c) for c in cameras}
-        self.labels = LabelMaps(world)
-        self._light = world.weather.sun_direction.tolist()
         self._rays: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self._light = world.weather.sun_direction.tolist()
+        if self.renderer == "gl":
+            from scenarios import glrender
+
+            self._gl = glrender.scene_for(world)
+            self.labels = None
+            return
+        self._gl = None
+        self.labels = LabelMaps(world)
         with quiet_stdout():  # the first EGL render prints a banner
             self.render_camera(cameras[0])
 
     def render_camera(self, cam: CameraSpec, pose=None) -> CameraFrame:
+        if self._gl is not None:
+            rgb, depth, classes = self._gl.render_cameras((cam,), pose or self.world.state,
+                                                          self.sun_shadows)[0]
+            return CameraFrame(rgb, depth, classes)
+        return self._render_pybullet(cam, pose)
+
+    def _render_pybullet(self, cam: CameraSpec, pose=None) -> CameraFrame:
         pb = self.world.client
         pose = pose or self.world.state
         eye, target, up = pybullet_view(cam, pose)
@@ -178,6 +222,10 @@ class CameraRig:
         return self._rays[cam.name]
 
     def render(self, pose=None) -> dict[str, CameraFrame]:
+        if self._gl is not None:  # every camera in one pass
+            frames = self._gl.render_cameras(self.cameras, pose or self.world.state,
+                                             self.sun_shadows)
+            return {c.name: CameraFrame(*f) for c, f in zip(self.cameras, frames)}
         return {c.name: self.render_camera(c, pose) for c in self.cameras}
 
     def intrinsics(self) -> np.ndarray:
@@ -266,4 +314,4 @@ def sky_mask(classes: np.ndarray) -> np.ndarray:
 
 __all__ = ["CameraRig", "CameraFrame", "bev_ground_truth", "bev_cell_centres", "render_topview",
            "world_to_topview", "colourise_classes", "colourise_depth", "CLASS_COLOURS",
-           "MARKING", "BEV_SIZE", "BEV_RES"]
+           "MARKING", "BEV_SIZE", "BEV_RES", "choose_camera_renderer"]

@@ -45,6 +45,9 @@ GLASS = (0.12, 0.16, 0.22, 1)
 TYRE = (0.05, 0.05, 0.05, 1)
 
 EGO_COLLISION_Z = (0.08, 1.45)  # m, bottom and top of the ego's collision box
+# Renderers: auto (GL cameras where a context can be made, else pybullet's), gl (moderngl
+# cameras, required), egl / tiny (pybullet's EGL plugin or TinyRenderer for everything).
+RENDERERS = ("auto", "gl", "egl", "tiny")
 MAX_SHAPES = 16  # pybullet's limit of shapes in one visual shape array (more crashes it)
 
 
@@ -152,17 +155,26 @@ class ParkingWorld:
 
     def __init__(self, spec: SceneSpec, params: VehicleParams | None = None,
                  renderer: str = "auto") -> None:
-        if renderer not in ("auto", "egl", "tiny"):
-            raise ValueError("renderer must be 'auto', 'egl' or 'tiny'")
+        if renderer not in RENDERERS:
+            raise ValueError("renderer must be 'auto', 'gl', 'egl' or 'tiny'")
         self.spec = spec
         self.params = params or VehicleParams()
         self.weather = get_weather(spec.weather)
-        self.client, self.use_egl = _connect(renderer)
+        # 'gl' draws the cameras with moderngl (scenarios.glrender) and keeps pybullet's EGL
+        # plugin for the other views; 'auto' is 'gl' where a GL context can be made.
+        self.client, self.use_egl = _connect("auto" if renderer == "gl" else renderer)
         self._plugin = getattr(self.client, '_egl_plugin', -1)
         self.body_class: dict[int, int] = {}
         self.marking_boxes: list[tuple[float, float, float, float, float]] = []
         self.ego_model = EGO_MODEL
         self.body_obstacle: dict[int, Obstacle] = {}
+        # (body, shapes, base position, yaw, class) of every body: scenarios.glrender
+        # builds its meshes from exactly these shapes
+        self.visual_bodies: list[tuple[int, list[dict], tuple, float, int]] = []
+        self.shadows_visible = True
+        self.camera_renderer = "egl" if self.use_egl else "tiny"  # set by CameraRig
+        self.renderer = renderer
+        self._gl_scene = None
         self._build()
         if self.use_egl:
             # The OpenGL path lights from a point: put it far along the sun direction so the
@@ -208,6 +220,7 @@ class ParkingWorld:
         body = pb.createMultiBody(0, col, vis, list(pos),
                                   pb.getQuaternionFromEuler([0, 0, yaw]))
         self.body_class[body] = cls
+        self.visual_bodies.append((body, shapes, tuple(pos), float(yaw), cls))  # GL meshes
         return body
 
     def _car_shapes(self, m: CarModel, colour) -> list[dict]:
@@ -318,6 +331,7 @@ class ParkingWorld:
 
     def set_shadows_visible(self, visible: bool) -> None:
         """Show or hide the sun shadows (hidden = moved below the ground), for comparisons."""
+        self.shadows_visible = bool(visible)
         for body, (x, y, yaw, _, _) in zip(self.shadow_bodies, shadow_boxes(self.weather)):
             self.client.resetBasePositionAndOrientation(
                 body, [x, y, 0.003 if visible else -1.0],
@@ -367,6 +381,9 @@ class ParkingWorld:
         }
 
     def close(self) -> None:
+        if self._gl_scene is not None:
+            self._gl_scene.release()
+            self._gl_scene = None
         try:
             with _quiet_stdout():
                 self.client.disconnect()

@@ -1,0 +1,677 @@
+"""The cameras drawn with moderngl: RGB, metric planar depth and the 8 classes in one pass.
+
+pybullet keeps the vehicle, the collisions and ``in_lot``; this module only draws. The
+scene's meshes are built once per world from the very shapes pybullet's bodies were made
+of (``ParkingWorld.visual_bodies``: the lot, the road, paint, the geometry shadows, kerbs,
+poles, lamp heads, parked cars and the ego), baked into world-space vertex buffers.
+
+One render of a camera set draws every camera into its own rows of one framebuffer with
+two colour attachments:
+
+- attachment 0, RGBA8: the shaded colour in RGB and the class id in A (no blending), so one
+  read-back gives both;
+- attachment 1, R32F: the planar depth (the optical-frame z, metres), written by the
+  fragment shader, cleared to the far plane for the sky.
+
+The projection is built from the documented ``K`` and ``T_ego_from_camera``
+(:mod:`scenarios.cameras`) unchanged; the clip-space y axis is flipped so the framebuffer's
+first row is the image's top row.
+
+Lighting: ambient + Lambert diffuse from the weather's sun direction; sun shadows of the
+cars (parked and ego), poles, lamp heads and kerbs by shadow mapping (one orthographic map
+of the static scene per world, one small map around the ego per render). The streetlights'
+ground shadows remain the geometry boxes of :func:`scenarios.weather.shadow_boxes` (they are
+the specification), which do not take the map's shadow again.
+
+Classes, per pixel, from the surface drawn: every body's class, and ground or road points
+(below 3 cm) inside the target slot are ``target_slot``, as the label maps of
+:class:`scenarios.sensors.LabelMaps` define them.
+
+One EGL context serves the process (``EGL_PLATFORM=surfaceless``: Mesa llvmpipe here). It
+coexists with pybullet's eglRenderer plugin: pybullet's plugin expects its own context to
+stay current, so every render here makes the moderngl context current and puts back
+whatever EGL context was current before (see :func:`_context`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import math
+import os
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from scenarios import lot
+from scenarios.cameras import CameraSpec, ego_to_world_matrix
+
+SKY_RGB = (0.70, 0.78, 0.88)
+AMBIENT = 0.42
+DIFFUSE = 0.62
+SHADOW_MAP = 4096  # texels of the static sun-shadow map (square)
+EGO_SHADOW_MAP = 512
+EGO_SHADOW_HALF = 5.0  # m, half side of the ego's shadow map
+CYLINDER_SEGMENTS = 12
+TARGET_Z = 0.03  # m, ground points below this inside the target slot are target_slot
+
+GROUND, ROAD, TARGET_SLOT = 1, 2, 7
+
+
+class GLUnavailable(RuntimeError):
+    """No OpenGL 3.3 context could be made (no EGL, no Mesa, no moderngl)."""
+
+
+# --------------------------------------------------------------------------- context
+class _EGL:
+    """ctypes access to the EGL current-context calls (to share the thread with pybullet)."""
+
+    def __init__(self) -> None:
+        lib = ctypes.CDLL("libEGL.so.1")
+        for name in ("eglGetCurrentContext", "eglGetCurrentDisplay"):
+            getattr(lib, name).restype = ctypes.c_void_p
+        lib.eglGetCurrentSurface.restype = ctypes.c_void_p
+        lib.eglGetCurrentSurface.argtypes = [ctypes.c_int]
+        lib.eglMakeCurrent.argtypes = [ctypes.c_void_p] * 4
+        lib.eglMakeCurrent.restype = ctypes.c_uint
+        self.lib = lib
+
+    def current(self) -> tuple:
+        g = self.lib
+        return (g.eglGetCurrentDisplay(), g.eglGetCurrentSurface(0x3059),  # EGL_DRAW
+                g.eglGetCurrentSurface(0x305A), g.eglGetCurrentContext())  # EGL_READ
+
+    def make_current(self, handles: tuple) -> None:
+        if handles[0] and handles[3]:
+            self.lib.eglMakeCurrent(*handles)
+
+
+class _Shared:
+    ctx = None
+    egl: _EGL | None = None
+    mine: tuple | None = None  # our (display, draw, read, context)
+    error: str | None = None
+    warned = False
+    programs: dict = {}
+
+
+def _create_context():
+    if _Shared.ctx is not None:
+        return _Shared.ctx
+    if _Shared.error is not None:
+        raise GLUnavailable(_Shared.error)
+    os.environ.setdefault("EGL_PLATFORM", "surfaceless")
+    try:
+        import moderngl
+
+        egl = _EGL()
+        before = egl.current()
+        ctx = moderngl.create_standalone_context(backend="egl", require=330)
+        ctx.__enter__()  # make it current, then remember its handles
+        mine = egl.current()
+        egl.make_current(before)
+        ctx.gc_mode = "auto"
+    except Exception as e:  # noqa: BLE001 - any failure: no GL here
+        _Shared.error = f"no OpenGL 3.3 context ({type(e).__name__}: {e})".strip()
+        raise GLUnavailable(_Shared.error) from None
+    _Shared.ctx, _Shared.egl, _Shared.mine = ctx, egl, mine
+    return ctx
+
+
+def gl_available() -> bool:
+    """Whether a headless GL context can be made in this process (tried once)."""
+    try:
+        _create_context()
+        return True
+    except GLUnavailable:
+        return False
+
+
+def gl_error() -> str | None:
+    return _Shared.error
+
+
+@contextlib.contextmanager
+def _context():
+    """Make the moderngl context current; restore the previously current one afterwards."""
+    ctx = _create_context()
+    egl = _Shared.egl
+    before = egl.current()
+    if before[3] != _Shared.mine[3]:
+        egl.make_current(_Shared.mine)
+    try:
+        yield ctx
+    finally:
+        if before[3] and before[3] != _Shared.mine[3]:
+            egl.make_current(before)
+
+
+# --------------------------------------------------------------------------- shaders
+_VS = """
+#version 330
+uniform mat4 view_proj;
+uniform mat4 model;
+uniform mat4 view;
+in vec3 in_pos;
+in vec3 in_nrm;
+in vec3 in_col;
+in vec2 in_mat;
+out vec3 v_world;
+out vec3 v_nrm;
+out vec3 v_col;
+flat out vec2 v_mat;
+out float v_z;
+void main() {
+    vec4 w = model * vec4(in_pos, 1.0);
+    v_world = w.xyz;
+    v_nrm = mat3(model) * in_nrm;
+    v_col = in_col;
+    v_mat = in_mat;
+    v_z = (view * w).z;
+    gl_Position = view_proj * w;
+}
+"""
+
+_FS = """
+#version 330
+uniform vec3 sun;
+uniform vec4 target;       // centre x, y, half length (x), half width (y)
+uniform float ambient;
+uniform float diffuse;
+uniform mat4 light_static;  // world -> static shadow map [0,1]^3
+uniform mat4 light_ego;     // world -> ego shadow map [0,1]^3
+uniform sampler2DShadow shadow_static;
+uniform sampler2DShadow shadow_ego;
+uniform float use_shadows;
+in vec3 v_world;
+in vec3 v_nrm;
+in vec3 v_col;
+flat in vec2 v_mat;
+in float v_z;
+layout(location = 0) out vec4 out_rgbc;
+layout(location = 1) out float out_depth;
+
+float lit_by(sampler2DShadow map, mat4 m, float bias) {
+    vec4 p = m * vec4(v_world, 1.0);
+    if (p.x <= 0.0 || p.x >= 1.0 || p.y <= 0.0 || p.y >= 1.0 || p.z >= 1.0) return 1.0;
+    return texture(map, vec3(p.xy, p.z - bias));
+}
+
+void main() {
+    float cls = v_mat.x;
+    if ((cls == 1.0 || cls == 2.0) && v_world.z < 0.03
+        && abs(v_world.x - target.x) <= target.z && abs(v_world.y - target.y) <= target.w)
+        cls = 7.0;
+    vec3 n = normalize(v_nrm);
+    float d = max(dot(n, sun), 0.0);
+    float lit = 1.0;
+    if (use_shadows > 0.5 && v_mat.y > 0.5 && d > 0.0) {
+        float slope = clamp(1.0 - d, 0.0, 1.0);
+        lit = min(lit_by(shadow_static, light_static, 0.0008 + 0.002 * slope),
+                  lit_by(shadow_ego, light_ego, 0.002 + 0.004 * slope));
+    }
+    out_rgbc = vec4(v_col * (ambient + diffuse * d * lit), cls / 255.0);
+    out_depth = v_z;
+}
+"""
+
+_SHADOW_VS = """
+#version 330
+uniform mat4 light;
+uniform mat4 model;
+in vec3 in_pos;
+void main() { gl_Position = light * model * vec4(in_pos, 1.0); }
+"""
+
+_SHADOW_FS = """
+#version 330
+void main() { }
+"""
+
+
+def _programs(ctx) -> tuple:
+    if "scene" not in _Shared.programs:
+        _Shared.programs["scene"] = ctx.program(vertex_shader=_VS, fragment_shader=_FS)
+        _Shared.programs["shadow"] = ctx.program(vertex_shader=_SHADOW_VS,
+                                                 fragment_shader=_SHADOW_FS)
+    return _Shared.programs["scene"], _Shared.programs["shadow"]
+
+
+# --------------------------------------------------------------------------- meshes
+_BOX_FACES = (  # (normal axis, sign) -> four corner sign patterns, counter-clockwise
+    ((0, 1), ((1, -1, -1), (1, 1, -1), (1, 1, 1), (1, -1, 1))),
+    ((0, -1), ((-1, 1, -1), (-1, -1, -1), (-1, -1, 1), (-1, 1, 1))),
+    ((1, 1), ((1, 1, -1), (-1, 1, -1), (-1, 1, 1), (1, 1, 1))),
+    ((1, -1), ((-1, -1, -1), (1, -1, -1), (1, -1, 1), (-1, -1, 1))),
+    ((2, 1), ((-1, -1, 1), (1, -1, 1), (1, 1, 1), (-1, 1, 1))),
+    ((2, -1), ((-1, 1, -1), (1, 1, -1), (1, -1, -1), (-1, -1, -1))),
+)
+
+
+def _box(half, top_only: bool = False, bottom: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Triangles (N, 3) and flat normals (N, 3) of an axis-aligned box at the origin."""
+    h = np.asarray(half, dtype=np.float64)
+    pos, nrm = [], []
+    for (axis, sign), corners in _BOX_FACES:
+        if (top_only and (axis, sign) != (2, 1)) or (not bottom and (axis, sign) == (2, -1)):
+            continue
+        c = np.array(corners, dtype=np.float64) * h
+        n = np.zeros(3)
+        n[axis] = sign
+        for i in (0, 1, 2, 0, 2, 3):
+            pos.append(c[i])
+            nrm.append(n)
+    return np.array(pos), np.array(nrm)
+
+
+def _cylinder(radius: float, length: float, n: int = CYLINDER_SEGMENTS):
+    """Triangles and normals of a cylinder along z, centred at the origin."""
+    a = np.linspace(0, 2 * math.pi, n + 1)
+    ring = np.stack([np.cos(a), np.sin(a)], axis=1)
+    h = length / 2
+    pos, nrm = [], []
+    for i in range(n):
+        (x0, y0), (x1, y1) = ring[i] * radius, ring[i + 1] * radius
+        n0, n1 = np.r_[ring[i], 0.0], np.r_[ring[i + 1], 0.0]
+        quad = [((x0, y0, -h), n0), ((x1, y1, -h), n1), ((x1, y1, h), n1),
+                ((x0, y0, -h), n0), ((x1, y1, h), n1), ((x0, y0, h), n0)]
+        for p, q in quad:
+            pos.append(p)
+            nrm.append(q)
+        for z, s in ((h, 1.0), (-h, -1.0)):
+            tri = [(0.0, 0.0, z), (x0, y0, z), (x1, y1, z)] if s > 0 else \
+                [(0.0, 0.0, z), (x1, y1, z), (x0, y0, z)]
+            for p in tri:
+                pos.append(p)
+                nrm.append((0.0, 0.0, s))
+    return np.array(pos, dtype=np.float64), np.array(nrm, dtype=np.float64)
+
+
+def _quat_matrix(q) -> np.ndarray:
+    x, y, z, w = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def _yaw_matrix(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def indexed(verts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unique vertices and triangle indices of a triangle soup."""
+    unique, inverse = np.unique(verts, axis=0, return_inverse=True)
+    return unique, inverse.reshape(-1).astype(np.uint32)
+
+
+def body_mesh(shapes: list[dict], pos, yaw: float, cls: int, receives: bool = True,
+              world_frame: bool = True) -> np.ndarray:
+    """Interleaved vertices (N, 11) float32 of one pybullet body's visual shapes.
+
+    Columns: position (3), normal (3), colour (3), class, receives-map-shadow. With
+    ``world_frame`` the body's base pose is applied, else the vertices stay in the body frame.
+    """
+    import pybullet as pb
+
+    out = []
+    R = _yaw_matrix(yaw) if world_frame else np.eye(3)
+    t = np.asarray(pos, dtype=np.float64) if world_frame else np.zeros(3)
+    for s in shapes:
+        kind = s.get("type", pb.GEOM_BOX)
+        if kind == pb.GEOM_BOX:
+            # Faces no camera can see are left out: the sides of paint, shadow and ground
+            # slabs (a few mm thick) and the undersides of boxes near the ground.
+            half = s.get("half", [0.1, 0.1, 0.1])
+            z = s.get("pos", [0, 0, 0])[2] + (pos[2] if world_frame else 0.0)
+            p, n = _box(half, top_only=half[2] <= 0.01, bottom=z - half[2] > 0.5)
+        elif kind == pb.GEOM_CYLINDER:
+            p, n = _cylinder(s.get("radius", 0.1), s.get("length", 0.1))
+        else:
+            raise ValueError(f"shape type {kind} is not drawn by the GL renderer")
+        Rs = _quat_matrix(s.get("orn", [0, 0, 0, 1]))
+        p = p @ Rs.T + np.asarray(s.get("pos", [0, 0, 0]), dtype=np.float64)
+        n = n @ Rs.T
+        p, n = p @ R.T + t, n @ R.T
+        rgb = np.broadcast_to(np.asarray(s["rgba"][:3], dtype=np.float64), p.shape)
+        mat = np.broadcast_to(np.array([cls, 1.0 if receives else 0.0]), (len(p), 2))
+        out.append(np.hstack([p, n, rgb, mat]))
+    return np.vstack(out).astype(np.float32)
+
+
+# --------------------------------------------------------------------------- matrices
+def _gl_projection(K: np.ndarray, width: int, height: int, near: float, far: float
+                   ) -> np.ndarray:
+    """Clip matrix of optical-frame points (x right, y down, z forward) for a pinhole K.
+
+    NDC x = 2u/W - 1 and NDC y = 2v/H - 1 (flipped, so framebuffer row 0 = image row 0);
+    w = z, depth the standard perspective mapping of [near, far].
+    """
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    return np.array([
+        [2 * fx / width, 0.0, 2 * cx / width - 1, 0.0],
+        [0.0, 2 * fy / height, 2 * cy / height - 1, 0.0],
+        [0.0, 0.0, (far + near) / (far - near), -2 * far * near / (far - near)],
+        [0.0, 0.0, 1.0, 0.0]])
+
+
+def _look_at(eye, target, up) -> np.ndarray:
+    """World -> optical frame (x right, y down, z forward) of a camera at eye."""
+    eye, target, up = (np.asarray(v, dtype=np.float64) for v in (eye, target, up))
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, up)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    M = np.eye(4)
+    M[0, :3], M[1, :3], M[2, :3] = x, y, z
+    M[:3, 3] = -M[:3, :3] @ eye
+    return M
+
+
+def _ortho_light(sun: np.ndarray, centre: np.ndarray, half_x: float, half_y: float,
+                 depth: float = 80.0) -> np.ndarray:
+    """World -> [0,1]^3 texture space of an orthographic sun view (x, y, depth)."""
+    up = np.array([0.0, 1.0, 0.0]) if abs(sun[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    V = _look_at(centre + sun * depth / 2, centre, up)  # z along -sun, distance from the eye
+    S = np.diag([0.5 / half_x, 0.5 / half_y, 1.0 / depth, 1.0])
+    S[:3, 3] = (0.5, 0.5, 0.0)
+    return S @ V
+
+
+def _tex_to_clip(M: np.ndarray) -> np.ndarray:
+    """[0,1]^3 texture-space matrix -> the clip matrix that rasterises into it."""
+    C = np.diag([2.0, 2.0, 2.0, 1.0])
+    C[:3, 3] = -1.0
+    return C @ M
+
+
+def _mat(M: np.ndarray) -> bytes:
+    return np.asarray(M, dtype=np.float32).T.tobytes()  # GLSL matrices are column-major
+
+
+# --------------------------------------------------------------------------- scene
+class GLScene:
+    """One world's meshes and shadow maps in the shared GL context."""
+
+    def __init__(self, world) -> None:
+        self.world = world
+        ctx = _create_context()
+        with _context():
+            self.prog, self.shadow_prog = _programs(ctx)
+            self.ctx = ctx
+            # Drawn front to back (the ego, obstacles, paint, shadows, ground) so the depth
+            # test rejects hidden ground fragments early: llvmpipe is fill-rate bound here.
+            objects, paint, shadows, ground = [], [], [], []
+            self.ego_verts = None
+            shadow_ids = {int(b) for b in getattr(world, "shadow_bodies", [])}
+            for body, shapes, pos, yaw, cls in world.visual_bodies:
+                if body == world.ego:
+                    self.ego_verts = body_mesh(shapes, pos, yaw, cls, world_frame=False)
+                elif body in shadow_ids:
+                    shadows.append(body_mesh(shapes, pos, yaw, cls, receives=False))
+                elif body in world.body_obstacle:
+                    objects.append(body_mesh(shapes, pos, yaw, cls))
+                else:
+                    (paint if pos[2] > 0.001 else ground).append(
+                        (-pos[2], body_mesh(shapes, pos, yaw, cls)))
+            paint = [v for _, v in sorted(paint, key=lambda t: t[0])]
+            ground = [v for _, v in sorted(ground, key=lambda t: t[0])]
+            self._buffers = []
+            # One buffer in drawing order; each body is a chunk (first vertex, count,
+            # bounding sphere) so every camera draws only the bodies in its frustum.
+            parts = [(v, False) for v in objects + paint] + [(v, True) for v in shadows] + \
+                [(v, False) for v in ground]
+            chunks, verts, index, first, base = [], [], [], 0, 0
+            for v, is_shadow in parts:
+                lo, hi = v[:, :3].min(axis=0), v[:, :3].max(axis=0)
+                c = (lo + hi) / 2
+                u, i = indexed(v)
+                verts.append(u)
+                index.append(i + base)
+                chunks.append((first, len(i), *c, float(np.linalg.norm(hi - lo) / 2),
+                               float(is_shadow)))
+                first += len(i)
+                base += len(u)
+            self.chunks = np.array(chunks, dtype=np.float64)
+            self.static = self._vao(np.vstack(verts), np.concatenate(index))
+            self.n_static_vertices, self.n_static_triangles = base, first // 3
+            self.ego = self._vao(*indexed(self.ego_verts))
+            self.static_casters = self._vao(*indexed(np.vstack(objects)), shadow=True) \
+                if objects else None
+            self.ego_caster = self._vao(*indexed(self.ego_verts), shadow=True)
+            sun = np.asarray(world.weather.sun_direction, dtype=np.float64)
+            self.sun = sun
+            cx, cy = (lot.LOT_X_MIN + lot.LOT_X_MAX) / 2, (lot.LOT_Y_MIN + lot.LOT_Y_MAX) / 2 + 3
+            self.light_static = _ortho_light(sun, np.array([cx, cy, 0.0]), 42.0, 42.0, 120.0)
+            self.map_static = ctx.depth_texture((SHADOW_MAP, SHADOW_MAP))
+            self.map_ego = ctx.depth_texture((EGO_SHADOW_MAP, EGO_SHADOW_MAP))
+            for t in (self.map_static, self.map_ego):
+                t.compare_func = "<="
+                t.repeat_x = t.repeat_y = False
+            self.fbo_static = ctx.framebuffer(depth_attachment=self.map_static)
+            self.fbo_ego = ctx.framebuffer(depth_attachment=self.map_ego)
+            self.fbo_static.use()
+            self.fbo_static.clear(depth=1.0)
+            ctx.enable(ctx.DEPTH_TEST)
+            if self.static_casters is not None:
+                self.shadow_prog["light"].write(_mat(_tex_to_clip(self.light_static)))
+                self.shadow_prog["model"].write(_mat(np.eye(4)))
+                self.static_casters.render()
+            self._targets: dict = {}
+            self._ego_light_pose = None
+            self.light_ego = np.eye(4)
+        t = lot.slot(world.spec.target_slot)
+        self.target = (t.x, t.y, lot.SLOT_LENGTH / 2, lot.SLOT_WIDTH / 2)
+
+    def _vao(self, verts: np.ndarray, index: np.ndarray, shadow: bool = False):
+        buf = self.ctx.buffer(np.ascontiguousarray(verts, dtype=np.float32).tobytes())
+        ib = self.ctx.buffer(np.ascontiguousarray(index, dtype=np.uint32).tobytes())
+        self._buffers += [buf, ib]
+        if shadow:
+            return self.ctx.vertex_array(self.shadow_prog, [(buf, "3f 32x", "in_pos")], ib, 4)
+        return self.ctx.vertex_array(self.prog, [(buf, "3f 3f 3f 2f", "in_pos", "in_nrm",
+                                                  "in_col", "in_mat")], ib, 4)
+
+    # ------------------------------------------------------------- per-render state
+    def _ego_model(self, pose) -> np.ndarray:
+        return ego_to_world_matrix(pose.x, pose.y, pose.yaw)
+
+    def _update_ego_shadow(self, pose) -> None:
+        key = (pose.x, pose.y, pose.yaw)
+        if key == self._ego_light_pose:
+            return
+        self.light_ego = _ortho_light(self.sun, np.array([pose.x, pose.y, 0.0]),
+                                      EGO_SHADOW_HALF, EGO_SHADOW_HALF, 20.0)
+        self.fbo_ego.use()
+        self.fbo_ego.clear(depth=1.0)
+        self.shadow_prog["light"].write(_mat(_tex_to_clip(self.light_ego)))
+        self.shadow_prog["model"].write(_mat(self._ego_model(pose)))
+        self.ego_caster.render()
+        self._ego_light_pose = key
+
+    def _target(self, width: int, height: int):
+        key = (width, height)
+        if key not in self._targets:
+            ctx = self.ctx
+            colour = ctx.renderbuffer((width, height), components=4)
+            depth_m = ctx.renderbuffer((width, height), components=1, dtype="f4")
+            zbuf = ctx.depth_renderbuffer((width, height))
+            self._targets[key] = ctx.framebuffer([colour, depth_m], zbuf)
+        return self._targets[key]
+
+    def _draw(self, view: np.ndarray, proj: np.ndarray, pose, shadows: bool) -> None:
+        prog = self.prog
+        prog["view_proj"].write(_mat(proj @ view))
+        prog["view"].write(_mat(view))
+        if pose is not None:
+            prog["model"].write(_mat(self._ego_model(pose)))
+            self.ego.render()
+        prog["model"].write(_mat(np.eye(4)))
+        for first, count in self._visible_ranges(proj @ view):
+            self.static.render(first=first, vertices=count)
+
+    def _visible_ranges(self, clip: np.ndarray) -> list[tuple[int, int]]:
+        """Contiguous vertex ranges of the chunks whose bounding spheres meet the frustum."""
+        ch = self.chunks
+        planes = np.stack([clip[3] + clip[0], clip[3] - clip[0], clip[3] + clip[1],
+                           clip[3] - clip[1], clip[3] + clip[2], clip[3] - clip[2]])
+        norms = np.linalg.norm(planes[:, :3], axis=1)
+        dist = ch[:, 2:5] @ planes[:, :3].T + planes[:, 3]
+        visible = (dist >= -ch[:, 5:6] * norms).all(axis=1)
+        if not getattr(self.world, "shadows_visible", True):
+            visible &= ch[:, 6] < 0.5
+        idx = np.flatnonzero(visible)
+        if len(idx) == 0:
+            return []
+        firsts, counts = ch[idx, 0].astype(np.int64), ch[idx, 1].astype(np.int64)
+        breaks = np.flatnonzero(firsts[1:] != firsts[:-1] + counts[:-1]) + 1
+        starts = np.r_[0, breaks]
+        ends = np.r_[breaks, len(idx)]
+        return [(int(firsts[a]), int(firsts[b - 1] + counts[b - 1] - firsts[a]))
+                for a, b in zip(starts, ends)]
+
+    def _frame_uniforms(self, shadows: bool) -> None:
+        values = {"sun": tuple(float(v) for v in self.sun),
+                  "target": tuple(float(v) for v in self.target), "ambient": AMBIENT,
+                  "diffuse": DIFFUSE, "use_shadows": 1.0 if shadows else 0.0,
+                  "shadow_static": 0, "shadow_ego": 1}
+        for name, value in values.items():
+            if name in self.prog:
+                self.prog[name].value = value
+        for name, M in (("light_static", self.light_static), ("light_ego", self.light_ego)):
+            if name in self.prog:
+                self.prog[name].write(_mat(M))
+        self.map_static.use(location=0)
+        self.map_ego.use(location=1)
+
+    # ------------------------------------------------------------- public
+    def render_cameras(self, cameras: tuple[CameraSpec, ...], pose, shadows: bool = True) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """(rgb, depth, classes) of every camera on the ego at ``pose``, drawn in one pass."""
+        width = max(c.width for c in cameras)
+        height = sum(c.height for c in cameras)
+        T_we = ego_to_world_matrix(pose.x, pose.y, pose.yaw)
+        with _context() as ctx:
+            if shadows:
+                self._update_ego_shadow(pose)
+            fbo = self._target(width, height)
+            fbo.use()
+            ctx.enable(ctx.DEPTH_TEST)
+            ctx.disable(ctx.CULL_FACE | ctx.BLEND)
+            fbo.clear(*SKY_RGB, 0.0, depth=1.0)
+            # attachment 1 must start at the far plane (sky): cleared on its own
+            self._clear_depth_attachment(fbo, cameras[0].far)
+            self._frame_uniforms(shadows)
+            y = 0
+            for cam in cameras:
+                view = np.linalg.inv(T_we @ cam.extrinsics())
+                proj = _gl_projection(cam.intrinsics(), cam.width, cam.height, cam.near, cam.far)
+                fbo.viewport = (0, y, cam.width, cam.height)
+                self._draw(view, proj, pose, shadows)
+                y += cam.height
+            fbo.viewport = (0, 0, width, height)
+            rgba = np.frombuffer(fbo.read(components=4, attachment=0), np.uint8
+                                 ).reshape(height, width, 4)
+            depth = np.frombuffer(fbo.read(components=1, attachment=1, dtype="f4"),
+                                  np.float32).reshape(height, width)
+        out, y = [], 0
+        for cam in cameras:
+            block = rgba[y:y + cam.height, :cam.width]
+            out.append((np.ascontiguousarray(block[..., :3]),
+                        depth[y:y + cam.height, :cam.width].copy(),
+                        np.ascontiguousarray(block[..., 3])))
+            y += cam.height
+        return out
+
+    def _clear_depth_attachment(self, fbo, far: float) -> None:
+        # ctx.clear clears every colour attachment to the same value, so clear the metric
+        # depth attachment through a framebuffer of its own.
+        key = ("clear", id(fbo))
+        if key not in self._targets:
+            self._targets[key] = self.ctx.framebuffer([fbo.color_attachments[1]])
+        f = self._targets[key]
+        f.use()
+        f.clear(far, 0.0, 0.0, 0.0)
+        fbo.use()
+
+    def render_view(self, eye, target, up, width: int, height: int, vfov_deg: float,
+                    pose=None, near: float = 0.05, far: float = 200.0,
+                    shadows: bool = True) -> np.ndarray:
+        """RGB (H, W, 3) of a free camera (e.g. the driver's chase view); ego at ``pose``."""
+        pose = pose if pose is not None else self.world.state
+        f = height / (2 * math.tan(math.radians(vfov_deg) / 2))
+        K = np.array([[f, 0, width / 2], [0, f, height / 2], [0, 0, 1]])
+        with _context() as ctx:
+            if shadows:
+                self._update_ego_shadow(pose)
+            fbo = self._target(width, height)
+            fbo.use()
+            ctx.enable(ctx.DEPTH_TEST)
+            fbo.clear(*SKY_RGB, 0.0, depth=1.0)
+            self._frame_uniforms(shadows)
+            fbo.viewport = (0, 0, width, height)
+            self._draw(_look_at(eye, target, up), _gl_projection(K, width, height, near, far),
+                       pose, shadows)
+            rgba = np.frombuffer(fbo.read(components=4, attachment=0), np.uint8
+                                 ).reshape(height, width, 4)
+        return np.ascontiguousarray(rgba[..., :3])
+
+    def release(self) -> None:
+        if self.ctx is None:
+            return
+        with _context():
+            for fbo in self._targets.values():
+                fbo.release()
+            for obj in (self.fbo_static, self.fbo_ego, self.map_static, self.map_ego):
+                obj.release()
+            for vao in (self.static, self.ego, self.static_casters, self.ego_caster):
+                if vao is not None:
+                    vao.release()
+            for b in self._buffers:
+                b.release()
+        self._targets, self._buffers, self.ctx = {}, [], None
+
+
+def scene_for(world) -> GLScene:
+    """The world's GL scene, built on first use (released by ``ParkingWorld.close``)."""
+    scene = getattr(world, "_gl_scene", None)
+    if scene is None:
+        scene = GLScene(world)
+        world._gl_scene = scene
+    return scene
+
+
+def driver_view_rgb(world, cam: CameraSpec, pose=None) -> np.ndarray:
+    """RGB (H, W, 3) uint8 of one camera mounted on the ego (e.g. the window's chase view).
+
+    The drop-in twin of ``collector.window.driver_view_rgb`` on the GL renderer.
+    """
+    pose = pose if pose is not None else world.state
+    return scene_for(world).render_cameras((cam,), pose)[0][0]
+
+
+def render_view(world, eye, target, up, width: int, height: int, vfov_deg: float,
+                pose=None) -> np.ndarray:
+    """RGB (H, W, 3) uint8 of a free camera at ``eye`` looking at ``target``."""
+    return scene_for(world).render_view(eye, target, up, width, height, vfov_deg, pose)
+
+
+def warn_fallback(reason: str) -> None:
+    if not _Shared.warned:
+        warnings.warn(f"GL camera renderer unavailable ({reason}); falling back to pybullet's "
+                      "renderer (slower)", RuntimeWarning, stacklevel=3)
+        _Shared.warned = True
+
+
+@dataclass
+class RenderInfo:
+    renderer: str
+    gl_renderer: str | None
+
+
+def info() -> RenderInfo:
+    if not gl_available():
+        return RenderInfo("pybullet", None)
+    return RenderInfo("gl", _Shared.ctx.info.get("GL_RENDERER"))
