@@ -58,7 +58,7 @@ class CollectConfig:
     #                                  bound; None = 3 for the expert, no bound for humans
     image_size: str = "400x300"  # px of every recorded camera
     view: str = "chase"  # window's driver view: chase | front
-    renderer: str = "auto"  # pybullet renderer of the sensors: auto | egl | tiny
+    renderer: str = "auto"  # camera renderer of the sensors: auto | gl | egl | tiny
 
     def __post_init__(self) -> None:
         if (self.scenario is None) == (self.schedule_file is None):
@@ -169,8 +169,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="recorded camera resolution (default 400x300, the paper's)")
     g.add_argument("--view", choices=("chase", "front"), default="chase",
                    help="the window's driver view")
-    g.add_argument("--renderer", choices=("auto", "egl", "tiny"), default="auto",
-                   help="pybullet renderer for the sensors (auto = EGL when it loads)")
+    g.add_argument("--renderer", choices=("auto", "gl", "egl", "tiny"), default="auto",
+                   help="camera renderer for the sensors (auto = moderngl where a GL context "
+                        "can be made, else pybullet's EGL when it loads, else TinyRenderer)")
     return ap
 
 

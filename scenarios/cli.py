@@ -63,7 +63,7 @@ def render_scene(cfg: SceneConfig) -> list[Path]:
         pose = world.reset(lot.start_pose(spec.target_slot, cfg.start_offset))
         rig = CameraRig(world)
         doc = {"scene": spec.to_dict(), "start_pose": [pose.x, pose.y, pose.yaw],
-               "renderer": "egl" if world.use_egl else "tiny",
+               "renderer": rig.renderer,
                "cameras": {c.name: {"intrinsics": c.intrinsics().tolist(),
                                     "extrinsics_T_ego_from_camera": c.extrinsics().tolist()}
                            for c in rig.cameras}}
@@ -97,7 +97,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--start-offset", type=float, default=-8.0,
                     help="start offset from the goal along the aisle (m, CARLA frame)")
     ap.add_argument("--out", type=Path, default=Path("scene"), help="output folder")
-    ap.add_argument("--renderer", choices=("auto", "egl", "tiny"), default="auto")
+    ap.add_argument("--renderer", choices=("auto", "gl", "egl", "tiny"), default="auto",
+                    help="camera renderer: auto = moderngl (gl) where a GL context can be "
+                         "made, else pybullet's EGL or TinyRenderer")
     args = ap.parse_args(argv)
 
     from scenarios.lot import UnknownSlotError, parse_slot_id

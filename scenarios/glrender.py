@@ -18,10 +18,12 @@ The projection is built from the documented ``K`` and ``T_ego_from_camera``
 first row is the image's top row.
 
 Lighting: ambient + Lambert diffuse from the weather's sun direction; sun shadows of the
-cars (parked and ego), poles, lamp heads and kerbs by shadow mapping (one orthographic map
-of the static scene per world, one small map around the ego per render). The streetlights'
-ground shadows remain the geometry boxes of :func:`scenarios.weather.shadow_boxes` (they are
-the specification), which do not take the map's shadow again.
+parked cars, the ego and the kerbs by shadow mapping (one orthographic 2048 x 2048 map of
+the static scene per world, one 512 x 512 map around the ego per render, 2 x 2
+percentage-closer filtering). The streetlights' (poles' and lamp heads') shadows remain the
+geometry boxes of :func:`scenarios.weather.shadow_boxes`: they are the specification the
+weather presets and the tests hold to, and ``set_shadows_visible(False)`` still removes
+them completely.
 
 Classes, per pixel, from the surface drawn: every body's class, and ground or road points
 (below 3 cm) inside the target slot are ``target_slot``, as the label maps of
@@ -50,7 +52,7 @@ from scenarios.cameras import CameraSpec, ego_to_world_matrix
 SKY_RGB = (0.70, 0.78, 0.88)
 AMBIENT = 0.42
 DIFFUSE = 0.62
-SHADOW_MAP = 4096  # texels of the static sun-shadow map (square)
+SHADOW_MAP = 2048  # texels of the static sun-shadow map (square)
 EGO_SHADOW_MAP = 512
 EGO_SHADOW_HALF = 5.0  # m, half side of the ego's shadow map
 CYLINDER_SEGMENTS = 12
@@ -179,39 +181,48 @@ uniform vec3 sun;
 uniform vec4 target;       // centre x, y, half length (x), half width (y)
 uniform float ambient;
 uniform float diffuse;
+#ifdef SHADOWS
 uniform mat4 light_static;  // world -> static shadow map [0,1]^3
 uniform mat4 light_ego;     // world -> ego shadow map [0,1]^3
 uniform sampler2DShadow shadow_static;
 uniform sampler2DShadow shadow_ego;
-uniform float use_shadows;
+uniform vec3 ego_xyr;       // ego centre and the radius its shadow can reach
+#endif
 in vec3 v_world;
 in vec3 v_nrm;
 in vec3 v_col;
 flat in vec2 v_mat;
 in float v_z;
-layout(location = 0) out vec4 out_rgbc;
-layout(location = 1) out float out_depth;
+layout(location = 0) out vec3 out_rgb;
+layout(location = 1) out float out_class;
+layout(location = 2) out float out_depth;
 
+#ifdef SHADOWS
 float lit_by(sampler2DShadow map, mat4 m, float bias) {
     vec4 p = m * vec4(v_world, 1.0);
     if (p.x <= 0.0 || p.x >= 1.0 || p.y <= 0.0 || p.y >= 1.0 || p.z >= 1.0) return 1.0;
     return texture(map, vec3(p.xy, p.z - bias));
 }
+#endif
 
 void main() {
     float cls = v_mat.x;
     if ((cls == 1.0 || cls == 2.0) && v_world.z < 0.03
         && abs(v_world.x - target.x) <= target.z && abs(v_world.y - target.y) <= target.w)
         cls = 7.0;
-    vec3 n = normalize(v_nrm);
-    float d = max(dot(n, sun), 0.0);
-    float lit = 1.0;
-    if (use_shadows > 0.5 && v_mat.y > 0.5 && d > 0.0) {
-        float slope = clamp(1.0 - d, 0.0, 1.0);
-        lit = min(lit_by(shadow_static, light_static, 0.0008 + 0.002 * slope),
-                  lit_by(shadow_ego, light_ego, 0.002 + 0.004 * slope));
+    float d = max(dot(normalize(v_nrm), sun), 0.0);
+#ifdef SHADOWS
+    if (v_mat.y > 0.5 && d > 0.0) {
+        float slope = 1.0 - d;
+        float lit = lit_by(shadow_static, light_static, 0.0008 + 0.002 * slope);
+        vec2 e = v_world.xy - ego_xyr.xy;
+        if (dot(e, e) < ego_xyr.z * ego_xyr.z)
+            lit = min(lit, lit_by(shadow_ego, light_ego, 0.002 + 0.004 * slope));
+        d *= lit;
     }
-    out_rgbc = vec4(v_col * (ambient + diffuse * d * lit), cls / 255.0);
+#endif
+    out_rgb = v_col * (ambient + diffuse * d);
+    out_class = cls / 255.0;
     out_depth = v_z;
 }
 """
@@ -230,12 +241,17 @@ void main() { }
 """
 
 
-def _programs(ctx) -> tuple:
-    if "scene" not in _Shared.programs:
-        _Shared.programs["scene"] = ctx.program(vertex_shader=_VS, fragment_shader=_FS)
-        _Shared.programs["shadow"] = ctx.program(vertex_shader=_SHADOW_VS,
-                                                 fragment_shader=_SHADOW_FS)
-    return _Shared.programs["scene"], _Shared.programs["shadow"]
+def _program(ctx, kind: str):
+    """'lit' (sun shadows), 'flat' (diffuse only) or 'shadow' (the depth-only map pass)."""
+    if kind not in _Shared.programs:
+        if kind == "shadow":
+            prog = ctx.program(vertex_shader=_SHADOW_VS, fragment_shader=_SHADOW_FS)
+        else:
+            fs = _FS.replace("#version 330", "#version 330\n#define SHADOWS", 1) \
+                if kind == "lit" else _FS
+            prog = ctx.program(vertex_shader=_VS, fragment_shader=fs)
+        _Shared.programs[kind] = prog
+    return _Shared.programs[kind]
 
 
 # --------------------------------------------------------------------------- meshes
@@ -400,11 +416,12 @@ class GLScene:
         self.world = world
         ctx = _create_context()
         with _context():
-            self.prog, self.shadow_prog = _programs(ctx)
+            self.shadow_prog = _program(ctx, "shadow")
             self.ctx = ctx
+            self._vaos: dict = {}
             # Drawn front to back (the ego, obstacles, paint, shadows, ground) so the depth
             # test rejects hidden ground fragments early: llvmpipe is fill-rate bound here.
-            objects, paint, shadows, ground = [], [], [], []
+            objects, paint, shadows, ground, casters = [], [], [], [], []
             self.ego_verts = None
             shadow_ids = {int(b) for b in getattr(world, "shadow_bodies", [])}
             for body, shapes, pos, yaw, cls in world.visual_bodies:
@@ -414,6 +431,8 @@ class GLScene:
                     shadows.append(body_mesh(shapes, pos, yaw, cls, receives=False))
                 elif body in world.body_obstacle:
                     objects.append(body_mesh(shapes, pos, yaw, cls))
+                    if world.body_obstacle[body].kind != "pole":
+                        casters.append(objects[-1])
                 else:
                     (paint if pos[2] > 0.001 else ground).append(
                         (-pos[2], body_mesh(shapes, pos, yaw, cls)))
@@ -436,11 +455,11 @@ class GLScene:
                 first += len(i)
                 base += len(u)
             self.chunks = np.array(chunks, dtype=np.float64)
-            self.static = self._vao(np.vstack(verts), np.concatenate(index))
+            self._static_data = self._upload(np.vstack(verts), np.concatenate(index))
             self.n_static_vertices, self.n_static_triangles = base, first // 3
-            self.ego = self._vao(*indexed(self.ego_verts))
-            self.static_casters = self._vao(*indexed(np.vstack(objects)), shadow=True) \
-                if objects else None
+            self._ego_data = self._upload(*indexed(self.ego_verts))
+            self.static_casters = self._vao(*indexed(np.vstack(casters)), shadow=True) \
+                if casters else None
             self.ego_caster = self._vao(*indexed(self.ego_verts), shadow=True)
             sun = np.asarray(world.weather.sun_direction, dtype=np.float64)
             self.sun = sun
@@ -451,6 +470,7 @@ class GLScene:
             for t in (self.map_static, self.map_ego):
                 t.compare_func = "<="
                 t.repeat_x = t.repeat_y = False
+                t.filter = (ctx.LINEAR, ctx.LINEAR)  # 2 x 2 percentage-closer filtering
             self.fbo_static = ctx.framebuffer(depth_attachment=self.map_static)
             self.fbo_ego = ctx.framebuffer(depth_attachment=self.map_ego)
             self.fbo_static.use()
@@ -466,14 +486,25 @@ class GLScene:
         t = lot.slot(world.spec.target_slot)
         self.target = (t.x, t.y, lot.SLOT_LENGTH / 2, lot.SLOT_WIDTH / 2)
 
-    def _vao(self, verts: np.ndarray, index: np.ndarray, shadow: bool = False):
+    def _upload(self, verts: np.ndarray, index: np.ndarray) -> tuple:
         buf = self.ctx.buffer(np.ascontiguousarray(verts, dtype=np.float32).tobytes())
         ib = self.ctx.buffer(np.ascontiguousarray(index, dtype=np.uint32).tobytes())
         self._buffers += [buf, ib]
-        if shadow:
-            return self.ctx.vertex_array(self.shadow_prog, [(buf, "3f 32x", "in_pos")], ib, 4)
-        return self.ctx.vertex_array(self.prog, [(buf, "3f 3f 3f 2f", "in_pos", "in_nrm",
-                                                  "in_col", "in_mat")], ib, 4)
+        return buf, ib
+
+    def _vao(self, verts: np.ndarray, index: np.ndarray, shadow: bool = False):
+        buf, ib = self._upload(verts, index)
+        return self.ctx.vertex_array(self.shadow_prog, [(buf, "3f 32x", "in_pos")], ib, 4)
+
+    def _use_program(self, shadows: bool):
+        """Select the lit or flat program and its vertex arrays (made on first use)."""
+        kind = "lit" if shadows else "flat"
+        if kind not in self._vaos:
+            prog = _program(self.ctx, kind)
+            fmt = (["3f 3f 3f 2f", "in_pos", "in_nrm", "in_col", "in_mat"])
+            self._vaos[kind] = (prog, *(self.ctx.vertex_array(prog, [(buf, *fmt)], ib, 4)
+                                        for buf, ib in (self._static_data, self._ego_data)))
+        self.prog, self.static, self.ego = self._vaos[kind]
 
     # ------------------------------------------------------------- per-render state
     def _ego_model(self, pose) -> np.ndarray:
@@ -492,17 +523,7 @@ class GLScene:
         self.ego_caster.render()
         self._ego_light_pose = key
 
-    def _target(self, width: int, height: int):
-        key = (width, height)
-        if key not in self._targets:
-            ctx = self.ctx
-            colour = ctx.renderbuffer((width, height), components=4)
-            depth_m = ctx.renderbuffer((width, height), components=1, dtype="f4")
-            zbuf = ctx.depth_renderbuffer((width, height))
-            self._targets[key] = ctx.framebuffer([colour, depth_m], zbuf)
-        return self._targets[key]
-
-    def _draw(self, view: np.ndarray, proj: np.ndarray, pose, shadows: bool) -> None:
+    def _draw(self, view: np.ndarray, proj: np.ndarray, pose) -> None:
         prog = self.prog
         prog["view_proj"].write(_mat(proj @ view))
         prog["view"].write(_mat(view))
@@ -534,10 +555,12 @@ class GLScene:
                 for a, b in zip(starts, ends)]
 
     def _frame_uniforms(self, shadows: bool) -> None:
+        self._use_program(shadows)
+        ex, ey = self._ego_light_pose[:2] if self._ego_light_pose else (0.0, 0.0)
         values = {"sun": tuple(float(v) for v in self.sun),
+                  "ego_xyr": (float(ex), float(ey), EGO_SHADOW_HALF),
                   "target": tuple(float(v) for v in self.target), "ambient": AMBIENT,
-                  "diffuse": DIFFUSE, "use_shadows": 1.0 if shadows else 0.0,
-                  "shadow_static": 0, "shadow_ego": 1}
+                  "diffuse": DIFFUSE, "shadow_static": 0, "shadow_ego": 1}
         for name, value in values.items():
             if name in self.prog:
                 self.prog[name].value = value
@@ -548,53 +571,68 @@ class GLScene:
         self.map_ego.use(location=1)
 
     # ------------------------------------------------------------- public
-    def render_cameras(self, cameras: tuple[CameraSpec, ...], pose, shadows: bool = True) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    def render_cameras(self, cameras: tuple[CameraSpec, ...], pose, shadows: bool = True
+                       ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """(rgb, depth, classes) of every camera on the ego at ``pose``, drawn in one pass."""
         width = max(c.width for c in cameras)
         height = sum(c.height for c in cameras)
         T_we = ego_to_world_matrix(pose.x, pose.y, pose.yaw)
+        rgb = np.empty((height, width, 3), np.uint8)
+        classes = np.empty((height, width), np.uint8)
+        depth = np.empty((height, width), np.float32)
         with _context() as ctx:
             if shadows:
                 self._update_ego_shadow(pose)
-            fbo = self._target(width, height)
-            fbo.use()
-            ctx.enable(ctx.DEPTH_TEST)
-            ctx.disable(ctx.CULL_FACE | ctx.BLEND)
-            fbo.clear(*SKY_RGB, 0.0, depth=1.0)
-            # attachment 1 must start at the far plane (sky): cleared on its own
-            self._clear_depth_attachment(fbo, cameras[0].far)
+            fbo = self._clear(width, height, cameras[0].far)
             self._frame_uniforms(shadows)
             y = 0
             for cam in cameras:
                 view = np.linalg.inv(T_we @ cam.extrinsics())
                 proj = _gl_projection(cam.intrinsics(), cam.width, cam.height, cam.near, cam.far)
                 fbo.viewport = (0, y, cam.width, cam.height)
-                self._draw(view, proj, pose, shadows)
+                self._draw(view, proj, pose)
                 y += cam.height
             fbo.viewport = (0, 0, width, height)
-            rgba = np.frombuffer(fbo.read(components=4, attachment=0), np.uint8
-                                 ).reshape(height, width, 4)
-            depth = np.frombuffer(fbo.read(components=1, attachment=1, dtype="f4"),
-                                  np.float32).reshape(height, width)
+            fbo.read_into(rgb, components=3, attachment=0)
+            fbo.read_into(classes, components=1, attachment=1)
+            fbo.read_into(depth, components=1, attachment=2, dtype="f4")
         out, y = [], 0
         for cam in cameras:
-            block = rgba[y:y + cam.height, :cam.width]
-            out.append((np.ascontiguousarray(block[..., :3]),
-                        depth[y:y + cam.height, :cam.width].copy(),
-                        np.ascontiguousarray(block[..., 3])))
+            rows = slice(y, y + cam.height)
+            frame = (rgb[rows], depth[rows], classes[rows])
+            if cam.width != width:
+                frame = tuple(np.ascontiguousarray(a[:, :cam.width]) for a in frame)
+            out.append(frame)
             y += cam.height
         return out
 
-    def _clear_depth_attachment(self, fbo, far: float) -> None:
-        # ctx.clear clears every colour attachment to the same value, so clear the metric
-        # depth attachment through a framebuffer of its own.
-        key = ("clear", id(fbo))
+    def _clear(self, width: int, height: int, far: float):
+        """The (width, height) target, cleared: sky colour, class 0 (sky), depth ``far``.
+
+        A framebuffer clear writes one value to every colour attachment, so each attachment
+        is cleared through a framebuffer of its own.
+        """
+        key = (width, height)
         if key not in self._targets:
-            self._targets[key] = self.ctx.framebuffer([fbo.color_attachments[1]])
-        f = self._targets[key]
-        f.use()
-        f.clear(far, 0.0, 0.0, 0.0)
+            ctx = self.ctx
+            rgb = ctx.renderbuffer((width, height), components=3)
+            cls = ctx.renderbuffer((width, height), components=1)
+            depth_m = ctx.renderbuffer((width, height), components=1, dtype="f4")
+            zbuf = ctx.depth_renderbuffer((width, height))
+            self._targets[key] = (ctx.framebuffer([rgb, cls, depth_m], zbuf),
+                                  ctx.framebuffer([rgb], zbuf), ctx.framebuffer([cls]),
+                                  ctx.framebuffer([depth_m]))
+        fbo, f_rgb, f_cls, f_depth = self._targets[key]
+        f_rgb.use()
+        f_rgb.clear(*SKY_RGB, 1.0, depth=1.0)
+        f_cls.use()
+        f_cls.clear(0.0, 0.0, 0.0, 0.0)
+        f_depth.use()
+        f_depth.clear(far, 0.0, 0.0, 0.0)
         fbo.use()
+        self.ctx.enable(self.ctx.DEPTH_TEST)
+        self.ctx.disable(self.ctx.CULL_FACE | self.ctx.BLEND)
+        return fbo
 
     def render_view(self, eye, target, up, width: int, height: int, vfov_deg: float,
                     pose=None, near: float = 0.05, far: float = 200.0,
@@ -606,27 +644,26 @@ class GLScene:
         with _context() as ctx:
             if shadows:
                 self._update_ego_shadow(pose)
-            fbo = self._target(width, height)
-            fbo.use()
-            ctx.enable(ctx.DEPTH_TEST)
-            fbo.clear(*SKY_RGB, 0.0, depth=1.0)
+            fbo = self._clear(width, height, far)
             self._frame_uniforms(shadows)
             fbo.viewport = (0, 0, width, height)
             self._draw(_look_at(eye, target, up), _gl_projection(K, width, height, near, far),
-                       pose, shadows)
-            rgba = np.frombuffer(fbo.read(components=4, attachment=0), np.uint8
-                                 ).reshape(height, width, 4)
-        return np.ascontiguousarray(rgba[..., :3])
+                       pose)
+            rgb = np.empty((height, width, 3), np.uint8)
+            fbo.read_into(rgb, components=3, attachment=0)
+        return rgb
 
     def release(self) -> None:
         if self.ctx is None:
             return
         with _context():
-            for fbo in self._targets.values():
-                fbo.release()
+            for fbos in self._targets.values():
+                for fbo in fbos:
+                    fbo.release()
             for obj in (self.fbo_static, self.fbo_ego, self.map_static, self.map_ego):
                 obj.release()
-            for vao in (self.static, self.ego, self.static_casters, self.ego_caster):
+            vaos = [v for _, *pair in self._vaos.values() for v in pair]
+            for vao in vaos + [self.static_casters, self.ego_caster]:
                 if vao is not None:
                     vao.release()
             for b in self._buffers:
