@@ -98,6 +98,16 @@ class _Shared:
     programs: dict = {}
 
 
+def _forget_after_fork() -> None:
+    """A forked child cannot use its parent's context: it makes its own on first use."""
+    _Shared.ctx = _Shared.egl = _Shared.mine = None
+    _Shared.programs = {}
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_after_fork)
+
+
 def _create_context():
     if _Shared.ctx is not None:
         return _Shared.ctx
