@@ -23,6 +23,7 @@ import dataclasses
 import json
 import os
 import sys
+import warnings
 from dataclasses import dataclass
 
 from scenarios.presets import SCHEDULE_NAMES, ScheduleError, get_schedule, load_custom_schedule
@@ -209,12 +210,13 @@ class RendererError(RuntimeError):
 
 
 def choose_renderer(asked: str, window: bool, warn) -> str:
-    """The renderer to use: "egl" or "tiny", probed in a child process first.
+    """The renderer option to run with, after pybullet's EGL is probed in a child process.
 
     pybullet's EGL plugin ends the whole process from C when it cannot make its context
     current, so it is tried in a child (beside a hidden window when the driver's window
-    will open) before this process relies on it. "auto" falls back to TinyRenderer with
-    one warning line; "egl" that cannot run is a :class:`RendererError`.
+    will open) before this process relies on it. "egl" that cannot run is a
+    :class:`RendererError`; "auto" and "gl" (moderngl cameras) go on, with one warning line,
+    and pybullet's own views (the window's, a fallback camera) use TinyRenderer.
     """
     if asked == "tiny":
         return "tiny"
@@ -225,12 +227,14 @@ def choose_renderer(asked: str, window: bool, warn) -> str:
         ok, why = probe_egl(window=True)
         why = f"beside the window: {why}" if not ok else why
     if ok:
-        return "egl"
+        return asked
     if asked == "egl":
         raise RendererError(f"the EGL renderer cannot render here ({why}); install libegl1 "
                             "libgl1-mesa-dri, or pass --renderer tiny")
-    warn(f"warning: EGL renderer unavailable ({why}); using TinyRenderer (slower)")
-    return "tiny"
+    warn(f"warning: EGL renderer unavailable ({why}); using TinyRenderer (slower) for "
+         "pybullet's views")
+    warnings.filterwarnings("ignore", message="pybullet EGL renderer unavailable")
+    return asked
 
 
 def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int:
