@@ -4,7 +4,7 @@
 
 Writes the same frames (4 cameras 300x400: RGB, float16 depth, class ids; a 200x200 BEV)
 with no compression (the baseline), gzip 1, gzip 4 and lzf, chunked one frame per chunk
-exactly as collector.routefile does, and prints ratios against the baseline. The images are
+exactly as collector.dataset.routefile does, and prints ratios against the baseline. The images are
 synthetic (smooth gradients + edges + sensor noise); re-run on rendered frames for the
 final choice.
 """

@@ -29,9 +29,9 @@ from PIL import Image
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from collector.carla_io import find_tasks, import_carla  # noqa: E402
-from collector.routefile import list_routes  # noqa: E402
-from collector.verify import verify_dataset  # noqa: E402
+from collector.dataset.carla import find_tasks, import_carla  # noqa: E402
+from collector.dataset.routefile import list_routes  # noqa: E402
+from collector.dataset.verify import verify_dataset  # noqa: E402
 from tests.carla_sample import CAMS, write_task  # noqa: E402
 
 

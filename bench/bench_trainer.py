@@ -3,7 +3,7 @@
     python bench/bench_trainer.py [--threads 2] [--skip-paper] [--device cpu|cuda]
 
 Data: synthetic complete routes at the world's camera size (4 x 300x400, lzf chunks,
-written through collector.routefile). Baselines in the same run: the 0-worker loader for
+written through collector.dataset.routefile). Baselines in the same run: the 0-worker loader for
 the 2-worker one; the `cpu` config's step and AIT for the `paper` config's. Targets from
 issue 7: `cpu` AIT <= 30 ms on this machine, loader >= 500 samples/s.
 """

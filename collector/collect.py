@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from collector.loop import LoopConfig, LoopStats
-from collector.manifest import Manifest, ManifestError, RouteEntry, check_compatible
+from collector.dataset.manifest import Manifest, ManifestError, RouteEntry, check_compatible
 from collector.render_queue import RenderQueue, RenderResult, remove_unfinished
-from collector.routefile import (ROUTE_SUFFIX, STATUS_COMPLETE, STATUS_DRIVE_ONLY, RouteFile,
+from collector.dataset.routefile import (ROUTE_SUFFIX, STATUS_COMPLETE, STATUS_DRIVE_ONLY, RouteFile,
                                  validate_route_file)
 from collector.session import Outcome, RouteRules, RouteSession
 from collector.status import Requests, Status, StatusBoard

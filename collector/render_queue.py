@@ -1,7 +1,7 @@
 """Sensor rendering after the drive: the scene is static, so every camera frame is a function
 of the recorded pose. :func:`render_route` rebuilds the route's world, puts the ego at each
 recorded pose (``world.set_state``), renders the four cameras and the BEV ground truth and
-writes them through :func:`collector.routefile.open_for_sensors` (a ``.rendering`` copy,
+writes them through :func:`collector.dataset.routefile.open_for_sensors` (a ``.rendering`` copy,
 published atomically), turning a ``drive_only`` file into a ``complete`` one.
 
 :class:`RenderQueue` runs it in worker processes (``spawn``: no pygame, no parent pybullet
@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from collector.routefile import CAMERA_NAMES, RouteFile, open_for_sensors
+from collector.dataset.routefile import CAMERA_NAMES, RouteFile, open_for_sensors
 from scenarios.cameras import CAMERAS
 from scenarios.scene import SceneSpec
 from scenarios.vehicle import VehicleState
@@ -199,7 +199,7 @@ def fps_of(results: list[RenderResult]) -> float:
 
 def remove_unfinished(folder: Path) -> list[Path]:
     """Drop ``.partial`` and ``.rendering`` leftovers of a killed run; return them."""
-    from collector.routefile import PARTIAL_SUFFIX, RENDERING_SUFFIX
+    from collector.dataset.routefile import PARTIAL_SUFFIX, RENDERING_SUFFIX
 
     out = []
     for suffix in (PARTIAL_SUFFIX, RENDERING_SUFFIX):

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from collector.loop import LoopConfig, LoopStats, run_fixed_rate
-from collector.routefile import RouteWriter
+from collector.dataset.routefile import RouteWriter
 from collector.status import Requests, StatusBoard
 from controls.command import ControlEvent
 from scenarios import goal, lot

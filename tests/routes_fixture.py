@@ -1,7 +1,7 @@
 """Real route files for the data-tool tests, driven in the real pybullet world.
 
 Until the collector's loop lands, this drives :class:`scenarios.world.ParkingWorld` itself:
-30 Hz physics, every 3rd tick recorded through :class:`collector.routefile.RouteWriter`,
+30 Hz physics, every 3rd tick recorded through :class:`collector.dataset.routefile.RouteWriter`,
 the four cameras rendered with :class:`scenarios.sensors.CameraRig` (small images by
 default: the schema allows any H x W) and the BEV from :func:`bev_ground_truth`.
 The driver is the automatic expert when it can plan the route (so the route really
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from collector.routefile import CAMERA_NAMES, RouteWriter
+from collector.dataset.routefile import CAMERA_NAMES, RouteWriter
 from controls.command import Command, quantise
 from scenarios import lot
 from scenarios.cameras import CAMERAS, CameraSpec

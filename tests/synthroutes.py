@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from collector.routefile import BEV_RES_M, BEV_SIZE, CAMERA_NAMES, RouteWriter
+from collector.dataset.routefile import BEV_RES_M, BEV_SIZE, CAMERA_NAMES, RouteWriter
 from scenarios import lot
 from scenarios.geometry import pose_in_frame
 

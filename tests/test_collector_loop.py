@@ -5,8 +5,8 @@ import json
 import pytest
 
 from collector.loop import LoopConfig, run_fixed_rate
-from collector.manifest import Manifest, ManifestError, RouteEntry, check_compatible
-from collector.routefile import SCHEMA_VERSION
+from collector.dataset.manifest import Manifest, ManifestError, RouteEntry, check_compatible
+from collector.dataset.routefile import SCHEMA_VERSION
 
 
 class FakeClock:

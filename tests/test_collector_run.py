@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from collector.cli import main
-from collector.routefile import RouteFile, list_routes, validate_route_file
+from collector.dataset.routefile import RouteFile, list_routes, validate_route_file
 from controls.command import PAPER_GRID
 from scenarios import goal
 from scenarios.presets import load_custom_schedule

@@ -9,7 +9,7 @@ import pytest
 from collector.cli import main
 from controls.drivers import DriverConfig, make_driver
 from collector.loop import LoopConfig
-from collector.routefile import RouteFile, list_routes, validate_route_file
+from collector.dataset.routefile import RouteFile, list_routes, validate_route_file
 from collector.session import Outcome, RouteRules, RouteSession
 from collector.status import Requests, StatusBoard
 from controls.command import FULL_BRAKE

@@ -11,11 +11,11 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from PIL import Image
 
-from collector.carla_io import (decode_depth, encode_depth, frame_to_measurement,
+from collector.dataset.carla import (decode_depth, encode_depth, frame_to_measurement,
                                 measurement_to_frame)
-from collector.data_cli import main
-from collector.routefile import CAMERA_NAMES, FRAME_FIELDS, RouteFile, list_routes
-from collector.verify import verify_dataset
+from collector.dataset.cli import main
+from collector.dataset.routefile import CAMERA_NAMES, FRAME_FIELDS, RouteFile, list_routes
+from collector.dataset.verify import verify_dataset
 from tests.carla_sample import GOAL, write_carla_sample
 
 

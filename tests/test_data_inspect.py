@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from collector.data_cli import main
-from collector.dataset_inspect import grid_values, precision
-from collector.routefile import RouteFile
+from collector.dataset.cli import main
+from collector.dataset.inspect import grid_values, precision
+from collector.dataset.routefile import RouteFile
 from tests.routes_fixture import drive_route
 
 

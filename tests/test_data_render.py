@@ -8,10 +8,10 @@ import shutil
 import numpy as np
 import pytest
 
-from collector.data_cli import main
-from collector.rerender import CameraConfigError, parse_cameras
-from collector.routefile import RouteFile
-from collector.verify import verify_dataset
+from collector.dataset.cli import main
+from collector.dataset.rerender import CameraConfigError, parse_cameras
+from collector.dataset.routefile import RouteFile
+from collector.dataset.verify import verify_dataset
 from scenarios.cameras import CAMERAS
 from tests.routes_fixture import drive_route
 

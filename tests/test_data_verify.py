@@ -8,8 +8,8 @@ import h5py
 import numpy as np
 import pytest
 
-from collector.data_cli import main
-from collector.verify import command_problems, verify_dataset, verify_file
+from collector.dataset.cli import main
+from collector.dataset.verify import command_problems, verify_dataset, verify_file
 from tests.routes_fixture import drive_route
 
 

@@ -6,8 +6,8 @@ import h5py
 import numpy as np
 import pytest
 
-from collector import routefile as rfm
-from collector.routefile import (RouteFile, RouteFileError, RouteWriter, list_routes,
+from collector.dataset import routefile as rfm
+from collector.dataset.routefile import (RouteFile, RouteFileError, RouteWriter, list_routes,
                                  open_for_sensors, validate_route_file)
 from synthroutes import bev_label, drive_frames, extrinsics, intrinsics, make_route
 

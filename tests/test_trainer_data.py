@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from collector.routefile import RouteFile
+from collector.dataset.routefile import RouteFile
 from trainer import tokens as tk
 from trainer.config import CPU, PAPER
 from trainer.data import EpochSampler, RouteDataset, split_routes, target_in_ego

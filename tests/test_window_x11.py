@@ -112,7 +112,7 @@ def test_keyboard_driven_by_x_key_events_records_a_route(xserver, tmp_path):
     assert (gear == -1).sum() > n // 2  # the driver put it in reverse and backed in
     assert cmd[:, 0].max() > 0.3  # throttle from the held W key
     assert cmd[:, 1].max() > 0.5  # brake from the held S key
-    v = subprocess.run([sys.executable, "-m", "collector.data_cli", "verify", str(path)],
+    v = subprocess.run([sys.executable, "-m", "collector.dataset.cli", "verify", str(path)],
                        capture_output=True, text=True)
     assert v.returncode == 0, v.stdout + v.stderr
 

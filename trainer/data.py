@@ -21,7 +21,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset, Sampler
 
-from collector.routefile import CAMERA_NAMES, RouteFile, list_routes
+from collector.dataset.routefile import CAMERA_NAMES, RouteFile, list_routes
 from scenarios.geometry import pose_in_frame
 from trainer import tokens as tk
 from trainer.config import ModelConfig

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from collector.routefile import RouteFile, RouteFileError, list_routes
+from collector.dataset.routefile import RouteFile, RouteFileError, list_routes
 from controls.command import PAPER_GRID
 from scenarios import goal, lot
 

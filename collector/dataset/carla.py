@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 from PIL import Image
 
-from collector.routefile import (CAMERA_NAMES, DEPTH_CLIP_M, RouteFile, RouteWriter,
+from collector.dataset.routefile import (CAMERA_NAMES, DEPTH_CLIP_M, RouteFile, RouteWriter,
                                  list_routes)
 from scenarios import lot
 from scenarios.cameras import CAMERAS

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from collector.routefile import CAMERA_NAMES, RouteFile, list_routes
+from collector.dataset.routefile import CAMERA_NAMES, RouteFile, list_routes
 from scenarios import lot
 from scenarios.geometry import box_corners
 

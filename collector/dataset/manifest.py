@@ -23,7 +23,7 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from collector.routefile import SCHEMA_VERSION, STATUSES
+from collector.dataset.routefile import SCHEMA_VERSION, STATUSES
 
 MANIFEST_NAME = "manifest.json"
 MANIFEST_VERSION = 1

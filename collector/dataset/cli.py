@@ -119,7 +119,7 @@ def _report_conversion(res, verb: str, seconds: float) -> int:
 
 def run(cfg: DataConfig) -> int:
     if cfg.verb == "inspect":
-        from collector.dataset_inspect import format_summary, inspect_dataset
+        from collector.dataset.inspect import format_summary, inspect_dataset
 
         summary = inspect_dataset(_need_path(cfg.src))
         if not summary["routes"]:
@@ -131,7 +131,7 @@ def run(cfg: DataConfig) -> int:
             print(format_summary(summary))
         return 0 if summary["routes"] and not summary["unreadable"] else 1
     if cfg.verb == "verify":
-        from collector.verify import format_report, verify_dataset
+        from collector.dataset.verify import format_report, verify_dataset
 
         rep = verify_dataset(_need_path(cfg.src), quick=cfg.quick)
         print(format_report(rep))
@@ -140,7 +140,7 @@ def run(cfg: DataConfig) -> int:
             return 1
         return 0 if rep.ok else 1
     if cfg.verb == "plot":
-        from collector.plot import plot_dataset
+        from collector.dataset.plot import plot_dataset
 
         try:
             for p in plot_dataset(_need_path(cfg.src), cfg.dst or "plots", cfg.frame):
@@ -150,7 +150,7 @@ def run(cfg: DataConfig) -> int:
             return 1
         return 0
     if cfg.verb == "render":
-        from collector.rerender import CameraConfigError, load_cameras, render_dataset
+        from collector.dataset.rerender import CameraConfigError, load_cameras, render_dataset
 
         src = _need_path(cfg.src)
         try:
@@ -164,7 +164,7 @@ def run(cfg: DataConfig) -> int:
         res = render_dataset(src, cams, out=out, in_place=cfg.in_place, progress=print)
         return _report_conversion(res, "render", time.perf_counter() - t0)
     if cfg.verb == "import-carla":
-        from collector.carla_io import CarlaFormatError, import_carla
+        from collector.dataset.carla import CarlaFormatError, import_carla
 
         src = _need_path(cfg.src, "CARLA dataset")
         t0 = time.perf_counter()
@@ -174,7 +174,7 @@ def run(cfg: DataConfig) -> int:
             raise UsageError(str(exc)) from None
         return _report_conversion(res, "import-carla", time.perf_counter() - t0)
     if cfg.verb == "export-carla":
-        from collector.carla_io import CarlaFormatError, export_carla
+        from collector.dataset.carla import CarlaFormatError, export_carla
 
         src = _need_path(cfg.src)
         t0 = time.perf_counter()

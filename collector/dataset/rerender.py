@@ -4,7 +4,7 @@ The recorded poses are replayed in the route's own scene (rebuilt from its ``sce
 so nothing is re-driven: only /sensors (four cameras' RGB, depth, classes, their
 intrinsics and extrinsics, and the BEV ground truth) is replaced. By default the result is
 a copy of the dataset in a new folder; ``--in-place`` rewrites the files through
-:func:`collector.routefile.open_for_sensors` (work on a copy, atomic replace).
+:func:`collector.dataset.routefile.open_for_sensors` (work on a copy, atomic replace).
 
 Camera TOML (every key optional; units as in :class:`scenarios.cameras.CameraSpec`,
 ego frame x forward, y left, z up; pitch positive looks down, yaw positive looks left)::
@@ -37,7 +37,7 @@ from typing import Callable
 
 import numpy as np
 
-from collector.routefile import CAMERA_NAMES, RouteFile, list_routes, open_for_sensors
+from collector.dataset.routefile import CAMERA_NAMES, RouteFile, list_routes, open_for_sensors
 from scenarios.cameras import CAMERAS, CameraSpec
 
 CAMERA_KEYS = ("x", "y", "z", "pitch_deg", "yaw_deg", "width", "height", "hfov_deg",
