@@ -178,7 +178,8 @@ class RouteSession:
         self.requests = requests
         self.meta = meta
         self.window = window
-        self.pump_events = pump_events or driver.uses_pygame or window is not None
+        self.pump_events = (pump_events or getattr(driver, "uses_pygame", False)
+                            or window is not None)
         self.on_event = on_event or (lambda line: None)
         self.on_frame = on_frame  # callable(dict of the recorded fields), for tests and tools
         self.renderer = renderer  # the driver's view's renderer (the window's world)

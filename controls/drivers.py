@@ -140,6 +140,32 @@ class ExpertDriver:
         return Decision(cmd, cmd)  # the expert's command is already on the grid
 
 
+class ReplayDriver:
+    """Replays a list of commands at 10 Hz (a recorded route's ``frames/command``), then
+    holds the brake: for re-driving a route in another world or under another judge."""
+
+    name = "replay"
+    ticks_per_act = TICKS_PER_CONTROL
+
+    def __init__(self, commands) -> None:
+        self.commands = [c if isinstance(c, Command) else
+                         Command(float(c[0]), float(c[1]), float(c[2]), bool(c[3]),
+                                 bool(c[4]) if len(c) > 4 else False) for c in commands]
+        self._i = 0
+
+    def reset(self, task, world) -> None:
+        self._i = 0
+
+    def act(self, obs: Observation) -> Decision:
+        if self._i < len(self.commands):
+            cmd = self.commands[self._i]
+            self._i += 1
+        else:
+            last = self.commands[-1] if self.commands else Command()
+            cmd = Command(0.0, 1.0, 0.0, last.reverse)
+        return Decision(cmd, cmd)
+
+
 def make_driver(cfg: DriverConfig):
     """Build (not connect) the driver a config names. Raises DriverError."""
     if cfg.kind == "auto":
@@ -170,5 +196,5 @@ def gamepad_connected() -> bool:
     return pygame.joystick.get_count() > 0
 
 
-__all__ = ["DRIVERS", "DriverConfig", "DriverError", "DeviceDriver", "ExpertDriver",
+__all__ = ["DRIVERS", "DriverConfig", "DriverError", "DeviceDriver", "ExpertDriver", "ReplayDriver",
            "make_driver", "gamepad_connected", "Command"]
