@@ -19,9 +19,11 @@ manifest.json. Run the same command again to resume (docs/collecting.md).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import os
+import signal
 import sys
 import warnings
 from dataclasses import dataclass
@@ -272,7 +274,13 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
         collection.prepare()
         driver = make_driver(DriverConfig(kind, cfg.script))
     except (CollectError, DriverError) as e:
+        collection.close()
         err(str(e))
+        return 1
+    except OSError as e:
+        collection.close()
+        err(f"cannot write the dataset ({_os_error(e)}); nothing was changed: free space (or "
+            "fix the disk) and run the same command again")
         return 1
 
     def work():
@@ -302,16 +310,55 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
 
             summary = run_dashboard(board, requests, work)
         else:
-            summary = work()
+            with _ctrl_c(lambda: err(collection.interrupt(human))):
+                summary = work()
     except (DeviceError, CollectError) as e:
         err(str(e))
         return 1
     except KeyboardInterrupt:
-        err("interrupted: the current attempt was dropped; run the same command to resume")
+        err("interrupted: the current attempt was dropped; complete routes are kept, and "
+            "the same command resumes (renders what is left first)")
         return 130
+    except OSError as e:  # a full disk or an I/O error while writing a route
+        err(f"cannot write the dataset ({_os_error(e)}): the route in progress was "
+            "dropped, earlier routes are intact; free space (or fix the disk) and run the "
+            "same command again")
+        return 1
+    finally:
+        collection.close()
     for line in summary.lines():
         echo(line)
+    if summary.interrupted:
+        return 130
     return 1 if summary.render_failures else 0
+
+
+def _os_error(e: OSError) -> str:
+    return os.strerror(e.errno) if e.errno else str(e).splitlines()[0][:120]
+
+
+@contextlib.contextmanager
+def _ctrl_c(first):
+    """SIGINT: the first press calls ``first()`` (a graceful stop); the second raises
+    KeyboardInterrupt (stop at once). The previous handler comes back afterwards."""
+    presses = []
+
+    def handler(signum, frame):
+        presses.append(1)
+        if len(presses) == 1:
+            first()
+        else:
+            raise KeyboardInterrupt
+
+    try:
+        old = signal.signal(signal.SIGINT, handler)
+    except ValueError:  # not the main thread: leave Ctrl-C as it is
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 def main(argv: list[str] | None = None) -> int:

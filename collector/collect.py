@@ -14,11 +14,27 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from collector.dataset.lock import FolderLock, LockedError
+from collector.dataset.manifest import (
+    MANIFEST_NAME,
+    Manifest,
+    ManifestError,
+    RouteEntry,
+    UnreadableManifest,
+    back_up_damaged,
+    check_compatible,
+    entries_from_files,
+    save_merged,
+)
+from collector.dataset.routefile import (
+    ROUTE_SUFFIX,
+    STATUS_COMPLETE,
+    STATUS_DRIVE_ONLY,
+    RouteFile,
+    validate_route_file,
+)
 from collector.loop import LoopConfig, LoopStats
-from collector.dataset.manifest import Manifest, ManifestError, RouteEntry, check_compatible
 from collector.render_queue import RenderQueue, RenderResult, remove_unfinished
-from collector.dataset.routefile import (ROUTE_SUFFIX, STATUS_COMPLETE, STATUS_DRIVE_ONLY, RouteFile,
-                                 validate_route_file)
 from collector.session import Outcome, RouteRules, RouteSession
 from collector.status import Requests, Status, StatusBoard
 from scenarios.clock import PHYSICS_HZ
@@ -66,6 +82,7 @@ class Summary:
     render_failures: list[tuple[str, str]] = field(default_factory=list)
     loop: LoopStats = field(default_factory=LoopStats)
     stopped_early: bool = False
+    interrupted: bool = False  # Ctrl-C (exit code 130)
 
     def lines(self) -> list[str]:
         splits = ", ".join(f"{s} {self.done.get(s, 0)}/{n}" for s, n in self.total.items())
@@ -92,6 +109,10 @@ def route_path(folder: Path, spec: RouteSpec) -> Path:
     return folder / f"{spec.route_id}{ROUTE_SUFFIX}"
 
 
+class _StopRendering(Exception):
+    """Ctrl-C while waiting for renders: stop waiting."""
+
+
 class Collection:
     """One run over ``schedule`` (see the module docstring). ``prepare()`` checks and cleans
     the folder; ``run(driver)`` collects; both raise :class:`CollectError`."""
@@ -108,6 +129,9 @@ class Collection:
         share = schedule.shard(*cfg.shard)
         self.routes = [r for r in share if cfg.split is None or r.split == cfg.split]
         self.manifest = Manifest(schedule.name)
+        self.owned = {r.route_id for r in share}  # this run's manifest entries
+        self.lock: FolderLock | None = None
+        self.interrupted = False
         self.summary = Summary(self.folder)
         self._t0 = time.perf_counter()
 
@@ -127,8 +151,24 @@ class Collection:
         except OSError as e:
             raise CollectError(f"cannot write to --out {self.cfg.out}: "
                                f"{e.strerror or e}") from None
+        try:  # one writer per dataset (shards share it), held until close()
+            self.lock = FolderLock(self.folder, "parking-collect", self.cfg.shard).acquire()
+        except LockedError as e:
+            raise CollectError(str(e)) from None
+        try:
+            self._prepare_locked()
+        except BaseException:
+            self.close()
+            raise
+
+    def _prepare_locked(self) -> None:
         try:
             check_compatible(self.folder, self.schedule.name)
+        except UnreadableManifest:
+            # the manifest is derived state: the route files are rebuilt into a new one
+            dest = back_up_damaged(self.folder)
+            self.emit(f"warning: {self.folder / MANIFEST_NAME} was unreadable; moved to "
+                      f"{dest.name} and rebuilt from the route files")
         except ManifestError as e:
             raise CollectError(str(e)) from None
         files = sorted(self.folder.glob(f"*{ROUTE_SUFFIX}"))
@@ -142,15 +182,24 @@ class Collection:
                 if preset != self.schedule.name:
                     raise CollectError(f"{p}: a route of preset {preset!r}, not "
                                        f"{self.schedule.name!r}; choose another --out")
-        self.summary.dropped_leftovers = len(remove_unfinished(self.folder))
-        for p in files:
-            with RouteFile(p) as rf:
-                a = rf.attrs
-                self.manifest.routes[str(a["route_id"])] = RouteEntry(
-                    rf.status, rf.split, rf.n_frames, int(a.get("discarded_attempts", 0)),
-                    str(a["driver"]))
-        self.manifest.save(self.folder)
+        # leftovers of a killed run: only this run's own routes (another shard may be
+        # writing its own right now; the lock says no one else writes ours)
+        mine = None if self.lock.shard is None else {
+            route_path(self.folder, r).name for r in self.schedule.shard(*self.cfg.shard)}
+        self.summary.dropped_leftovers = len(remove_unfinished(self.folder, mine))
+        self.manifest.routes.update(entries_from_files(files))
+        self._save_manifest()
         self._publish()
+
+    def _save_manifest(self) -> None:
+        save_merged(self.folder, self.schedule.name, self.manifest.routes, self.owned)
+
+    def close(self) -> None:
+        """Release the dataset lock (idempotent)."""
+        lock = getattr(self, "lock", None)
+        if lock is not None:
+            lock.release()
+            self.lock = None
 
     # ------------------------------------------------------------------ status
     def _done_counts(self) -> tuple[dict, dict, dict]:
@@ -185,7 +234,7 @@ class Collection:
         old = self.manifest.routes[r.route_id]
         self.manifest.routes[r.route_id] = RouteEntry(STATUS_COMPLETE, old.split, old.n_frames,
                                                       old.discarded_attempts, old.driver)
-        self.manifest.save(self.folder)
+        self._save_manifest()
         self.summary.rendered += 1
         self.emit(f"{r.route_id}: sensors rendered ({r.frames} frames, "
                   f"{r.frames / max(r.seconds, 1e-9):.1f} frames/s)")
@@ -200,12 +249,24 @@ class Collection:
                           rendered_routes=queue.routes_done)
 
     # ------------------------------------------------------------------ run
+    def interrupt(self, human: bool) -> str:
+        """The first Ctrl-C: a human's route ends normally, the expert's now; pending
+        renders are left to the next run. Returns the line to show."""
+        self.interrupted = True
+        self.requests.post("quit" if human else "stop")
+        later = "routes waiting for their sensors are rendered on the next run"
+        if human:
+            return f"Ctrl-C: stopping after this route (Ctrl-C again: stop now); {later}"
+        return (f"Ctrl-C: stopping now, the route in progress is dropped (Ctrl-C again: "
+                f"stop at once); {later}")
+
     def run(self, driver) -> Summary:
         cfg = self.cfg
         queue = RenderQueue(cfg.render_workers, cfg.renderer, on_done=self._rendered,
                             on_error=self._render_failed)
         loop = LoopConfig(PHYSICS_HZ, cfg.paced)
         self.board.update(scenario=self.schedule.name, driver=cfg.driver_name)
+        aborted = False
         try:
             for r in self.routes:  # drives done before an earlier crash: sensors first
                 e = self.manifest.routes.get(r.route_id)
@@ -219,6 +280,8 @@ class Collection:
             n_all = len(self.routes)
             position = {r.route_id: i for i, r in enumerate(self.routes, start=1)}
             for r in todo:
+                if self.interrupted:
+                    break
                 self._poll_render(queue)
                 self.emit(f"[{position[r.route_id]}/{n_all}] {r.route_id} ({r.split}, slot "
                           f"{r.target_slot}, seed {r.seed}, weather {r.weather}, {r.start})")
@@ -227,21 +290,39 @@ class Collection:
                     self.summary.stopped_early = True
                     self.emit("stopping as asked")
                     break
-            if len(queue):
+            if len(queue) and not self.interrupted:
                 self.emit(f"waiting for {len(queue)} route(s) to render")
-            queue.drain(on_wait=lambda: self._poll_render(queue))
+            queue.drain(on_wait=lambda: self._wait_render(queue))
             self._poll_render(queue)
+        except _StopRendering:
+            aborted = True
+        except BaseException:
+            aborted = True
+            raise
         finally:
             try:
                 driver.close()
             finally:
-                queue.close(wait=True)
+                if aborted or self.interrupted:
+                    left = queue.abort()
+                    if left:
+                        self.emit(f"stopped: {left} route(s) still to render; the next run "
+                                  "renders them")
+                else:
+                    queue.close(wait=True)
+                self.summary.interrupted = self.interrupted
                 self.summary.render_failures = list(queue.failed)
                 self.summary.seconds = time.perf_counter() - self._t0
                 self.summary.disk_bytes = disk_bytes(self.folder)
-                self.manifest.save(self.folder)
+                self._save_manifest()
                 self._publish(finished=True)
+                self.close()
         return self.summary
+
+    def _wait_render(self, queue: RenderQueue) -> None:
+        if self.interrupted:
+            raise _StopRendering
+        self._poll_render(queue)
 
     def _drive(self, r: RouteSpec, driver, loop: LoopConfig, queue: RenderQueue):
         scene = generate_scene(r.seed, r.target_slot, r.weather)
@@ -266,7 +347,7 @@ class Collection:
             self.manifest.routes[r.route_id] = RouteEntry(STATUS_DRIVE_ONLY, r.split,
                                                           result.n_frames, result.discarded,
                                                           self.cfg.driver_name)
-            self.manifest.save(self.folder)
+            self._save_manifest()
             self.emit(f"{r.route_id}: parked in {result.park_time_s:.1f} s, position error "
                       f"{result.position_error_m:.3f} m, orientation error "
                       f"{result.orientation_error_deg:.2f} deg, {result.n_frames} frames, "

@@ -183,6 +183,21 @@ class RenderQueue:
                     on_wait()
                 time.sleep(0.05)
 
+    def abort(self) -> int:
+        """Stop now: cancel queued renders and end the workers (their routes stay
+        drive_only; the next run renders them). Returns how many routes were left."""
+        left = len(self)
+        self._inline.clear()
+        if self._pool is not None:
+            for fut in self._pending.values():
+                fut.cancel()
+            for proc in list(getattr(self._pool, "_processes", {}).values()):
+                proc.terminate()
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+        self._pending.clear()
+        return left
+
     def close(self, wait: bool = True) -> None:
         if self._pool is not None:
             if not wait:
@@ -197,13 +212,18 @@ def fps_of(results: list[RenderResult]) -> float:
     return sum(r.frames for r in results) / seconds if seconds else 0.0
 
 
-def remove_unfinished(folder: Path) -> list[Path]:
-    """Drop ``.partial`` and ``.rendering`` leftovers of a killed run; return them."""
+def remove_unfinished(folder: Path, only: set[str] | None = None) -> list[Path]:
+    """Drop ``.partial`` and ``.rendering`` leftovers of a killed run; return them.
+
+    ``only``: route file names (``<id>.h5``) whose leftovers may go (a shard's own);
+    None = all. Call it only while holding the dataset lock."""
     from collector.dataset.routefile import PARTIAL_SUFFIX, RENDERING_SUFFIX
 
     out = []
     for suffix in (PARTIAL_SUFFIX, RENDERING_SUFFIX):
         for p in sorted(folder.glob(f"*{suffix}")):
+            if only is not None and p.name.removesuffix(suffix) not in only:
+                continue
             p.unlink(missing_ok=True)
             out.append(p)
     return out

@@ -290,6 +290,9 @@ class RouteSession:
             elif req == "quit":
                 self.quit_after = True
                 self.board.update(quit_requested=True)
+            elif req == "stop":  # end this attempt now (dropped) and the run
+                runner.stop("quit")
+                self.quit_now = True
 
     def _show(self, world: ParkingWorld, runner: EpisodeRunner, n_frames: int) -> None:
         s = world.state

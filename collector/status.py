@@ -102,7 +102,8 @@ class Requests:
         self._pending: list[str] = []
 
     def post(self, request: str) -> None:
-        if request not in ("pause", "skip", "quit"):
+        # stop: end the attempt now (dropped) and stop the run (the first Ctrl-C, expert)
+        if request not in ("pause", "skip", "quit", "stop"):
             raise ValueError(f"unknown request {request!r}")
         with self._lock:
             self._pending.append(request)

@@ -131,7 +131,7 @@ def test_dataset_of_another_preset_or_schema(capsys, tmp_path, change, msg):
     rc, out, err = collect(capsys, tmp_path)
     assert rc == 1 and err.count("\n") == 1 and msg in err
     assert (folder / "manifest.json").read_text() == text
-    assert [p.name for p in folder.iterdir()] == ["manifest.json"]
+    assert [p.name for p in folder.iterdir() if p.name != ".lock"] == ["manifest.json"]
 
 
 def test_corrupt_route_file(capsys, tmp_path):
@@ -145,4 +145,5 @@ def test_corrupt_route_file(capsys, tmp_path):
     assert rc == 1 and err.count("\n") == 1
     assert "corrupt route file" in err and bad.name in err
     assert bad.read_bytes() == b"not an hdf5 file" and leftover.exists()  # nothing touched
-    assert sorted(p.name for p in folder.iterdir()) == sorted([bad.name, leftover.name])
+    assert sorted(p.name for p in folder.iterdir() if p.name != ".lock") == sorted(
+        [bad.name, leftover.name])

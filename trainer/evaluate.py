@@ -244,6 +244,20 @@ def main(argv=None) -> int:
     except OSError as e:
         print(f"{PROG}: cannot write to --out {out}: {e.strerror}", file=sys.stderr)
         return 1
+    from collector.dataset.lock import FolderLock, LockedError
+
+    try:  # one test per --out
+        lock = FolderLock(out, PROG).acquire()
+    except LockedError as e:
+        print(f"{PROG}: {e}", file=sys.stderr)
+        return 1
+    try:
+        return _evaluate(cfg, out)
+    finally:
+        lock.release()
+
+
+def _evaluate(cfg: EvalConfig, out: Path) -> int:
     t0 = time.perf_counter()
 
     def progress(done, total):

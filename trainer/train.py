@@ -375,6 +375,15 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or time.strftime("runs/%Y%m%d-%H%M%S")
     rcfg = RunConfig(args.data, out, args.config, args.weights, args.resume, args.device)
     d = setup_dist("cuda" if args.device != "cpu" and torch.cuda.is_available() else "cpu")
+    lock = None
+    if d.main:  # one training per --out (rank 0 holds it for all ranks)
+        from collector.dataset.lock import FolderLock, LockedError
+
+        try:
+            lock = FolderLock(out, "parking-train").acquire()
+        except LockedError as exc:
+            print(f"parking-train: {exc}", file=sys.stderr)
+            return 1
     try:
         summary = train(rcfg, mcfg, tcfg, d)
     except (TrainingError, ValueError) as exc:
@@ -383,6 +392,8 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if d.world > 1 and dist.is_initialized():
             dist.destroy_process_group()
+        if lock is not None:
+            lock.release()
     if d.main:
         print(f"parking-train: done, {summary['step']} steps, last checkpoint "
               f"{Path(out) / 'last.pt'}", file=sys.stderr)

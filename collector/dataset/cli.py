@@ -5,6 +5,7 @@ Examples::
     parking-data inspect data/gen2b                 # routes, lengths, commands, precision
     parking-data inspect data/gen2b --json          # the same as one JSON object
     parking-data verify data/gen2b                  # exit 0 only when every file holds
+    parking-data repair data/gen2b                  # rebuild manifest.json from the files
     parking-data plot data/gen2b --out plots/       # top view of the routes + contact sheet
     parking-data render data/gen2b --cameras cams.toml --out data/gen2b_cams
     parking-data render data/gen2b --cameras cams.toml --in-place
@@ -69,6 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("path")
     p.add_argument("--quick", action="store_true",
                    help="schema, frames and sensor presence only (no sensor values read)")
+    p = sub.add_parser("repair", help="rebuild a dataset's manifest from its route files")
+    p.add_argument("path")
     p = sub.add_parser("plot", help="top-view PNG of the trajectories + a contact sheet")
     p.add_argument("path")
     p.add_argument("--out", default="plots", help="output folder (default ./plots)")
@@ -139,6 +142,20 @@ def run(cfg: DataConfig) -> int:
             print(f"{cfg.src}: no route files (*.h5) found", file=sys.stderr)
             return 1
         return 0 if rep.ok else 1
+    if cfg.verb == "repair":
+        from collector.dataset.lock import LockedError
+        from collector.dataset.repair import RepairError, repair_dataset
+
+        try:
+            res = repair_dataset(_need_path(cfg.src))
+        except (RepairError, LockedError) as exc:
+            print(f"{PROG} repair: {exc}", file=sys.stderr)
+            return 1
+        for p, why in res.skipped:
+            print(f"skipped {p}: {why}", file=sys.stderr)
+        kept = f"; the old one is {res.backup.name}" if res.backup else ""
+        print(f"wrote {res.manifest} from {res.routes} route file(s){kept}")
+        return 1 if res.skipped else 0
     if cfg.verb == "plot":
         from collector.dataset.plot import plot_dataset
 

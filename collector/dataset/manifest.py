@@ -33,6 +33,10 @@ class ManifestError(ValueError):
     """The folder holds a dataset this run must not touch (one line, user-facing)."""
 
 
+class UnreadableManifest(ManifestError):
+    """``manifest.json`` exists but cannot be read: rebuild it from the route files."""
+
+
 @dataclass(frozen=True)
 class RouteEntry:
     status: str  # routefile.STATUS_COMPLETE | STATUS_DRIVE_ONLY
@@ -98,8 +102,8 @@ def read_manifest_header(folder: str | os.PathLike) -> dict | None:
         doc = json.loads(p.read_text())
         return {"preset": str(doc["preset"]), "schema_version": int(doc["schema_version"])}
     except (OSError, ValueError, KeyError, TypeError) as e:
-        raise ManifestError(f"{p}: not a readable dataset manifest ({type(e).__name__}); "
-                            "move it away or choose another --out") from None
+        raise UnreadableManifest(f"{p}: not a readable dataset manifest ({type(e).__name__}); "
+                                 "run `parking-data repair` on the folder") from None
 
 
 def check_compatible(folder: str | os.PathLike, preset: str) -> None:
@@ -114,3 +118,54 @@ def check_compatible(folder: str | os.PathLike, preset: str) -> None:
     if head["preset"] != preset:
         raise ManifestError(f"{folder} holds a dataset of preset {head['preset']!r}, not "
                             f"{preset!r}; choose another --out")
+
+
+def read_entries(folder: str | os.PathLike) -> dict[str, RouteEntry]:
+    """The route entries of ``folder/manifest.json``; {} when it is missing or unreadable."""
+    p = Path(folder) / MANIFEST_NAME
+    try:
+        doc = json.loads(p.read_text())
+        return {str(rid): RouteEntry(**e) for rid, e in doc["routes"].items()}
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
+
+
+def back_up_damaged(folder: str | os.PathLike) -> Path:
+    """Move an unreadable manifest aside (``manifest.json.damaged-<time>``); return where."""
+    p = Path(folder) / MANIFEST_NAME
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    dest = p.with_name(f"{MANIFEST_NAME}.damaged-{stamp}")
+    n = 1
+    while dest.exists():
+        n += 1
+        dest = p.with_name(f"{MANIFEST_NAME}.damaged-{stamp}-{n}")
+    os.replace(p, dest)
+    return dest
+
+
+def entries_from_files(files) -> dict[str, RouteEntry]:
+    """Manifest entries derived from route files (the truth)."""
+    from collector.dataset.routefile import RouteFile
+
+    out = {}
+    for p in files:
+        with RouteFile(p) as rf:
+            a = rf.attrs
+            out[str(a["route_id"])] = RouteEntry(rf.status, rf.split, rf.n_frames,
+                                                 int(a.get("discarded_attempts", 0)),
+                                                 str(a["driver"]))
+    return out
+
+
+def save_merged(folder: str | os.PathLike, preset: str, mine: dict[str, RouteEntry],
+                owned: set[str]) -> Path:
+    """Write the manifest: this run's entries for the routes it ``owned``, the entries on
+    disk (written by other shards) for the rest. Serialised by the manifest lock."""
+    from collector.dataset.lock import manifest_lock
+
+    with manifest_lock(folder):
+        merged = {rid: e for rid, e in read_entries(folder).items() if rid not in owned}
+        for rid, e in mine.items():
+            if rid in owned or rid not in merged:
+                merged[rid] = e
+        return Manifest(preset, routes=merged).save(folder)

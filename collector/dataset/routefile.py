@@ -25,6 +25,7 @@ read as routes.
 from __future__ import annotations
 
 import datetime as _dt
+import errno
 import json
 import os
 import shutil
@@ -107,6 +108,24 @@ def _check_json(name: str, text: str) -> str:
 # --------------------------------------------------------------------------------------
 # sensor writing, shared by the live writer and the later renderer
 # --------------------------------------------------------------------------------------
+# Free space kept in reserve: HDF5 cannot recover from a write that fails halfway (ENOSPC
+# mid-flush leaves the library in a state that crashes the process at the next close), so
+# the writers stop with a clean ENOSPC while the file is still consistent.
+DRIVE_RESERVE_BYTES = 256 * 1024
+SENSOR_RESERVE_FRAMES = 8  # raw frames of sensors kept free on top of DRIVE_RESERVE_BYTES
+
+
+def ensure_space(path: str | os.PathLike, need_bytes: int) -> None:
+    """Raise ``OSError(ENOSPC)`` when the file system of ``path`` has less than
+    ``need_bytes`` free (checked before a write, so the HDF5 file stays valid)."""
+    st = os.statvfs(Path(path).parent)
+    free = st.f_bavail * st.f_frsize
+    if free < need_bytes:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC),
+                      f"{Path(path).parent} ({free // 1024} kB free, {need_bytes // 1024} kB "
+                      "needed to go on)")
+
+
 class _SensorSink:
     """Creates /sensors datasets lazily and writes per-frame or whole-route arrays."""
 
@@ -181,6 +200,9 @@ class _SensorSink:
         if g["front"]["rgb"].shape[1:3] != (h, w):
             raise RouteFileError(f"image size {h}x{w} differs from the file's "
                                  f"{g['front']['rgb'].shape[1:3]}")
+        frame_bytes = len(CAMERA_NAMES) * h * w * 6 + int(np.prod(bev.shape[1:]))
+        ensure_space(self.h5.filename, DRIVE_RESERVE_BYTES + n * frame_bytes
+                     + SENSOR_RESERVE_FRAMES * frame_bytes)
         self._ensure(sl.stop)
         depth16 = np.clip(depth, 0.0, DEPTH_CLIP_M).astype("f2")
         for ci, cam in enumerate(CAMERA_NAMES):
@@ -222,6 +244,8 @@ class _StagedFile:
             return
         try:
             self.h5.close()
+        except (RuntimeError, OSError):  # after a failed write: the file goes anyway
+            pass
         finally:
             self.work.unlink(missing_ok=True)
             self._done = True
@@ -250,6 +274,7 @@ class RouteWriter(_StagedFile):
             raise RouteFileError(f"{self.path}: the final name must not end in .partial")
         self.partial = self.work = partial_path(self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        ensure_space(self.partial, DRIVE_RESERVE_BYTES)
         self.h5 = h5py.File(self.partial, "w")
         self.n_frames = 0
         self._done = False
@@ -287,6 +312,7 @@ class RouteWriter(_StagedFile):
                 raise RouteFileError(f"add_frame: {name} must have shape {shape}, got {v.shape}")
             rows[name] = v
         i = self.n_frames
+        ensure_space(self.partial, DRIVE_RESERVE_BYTES)
         g = self.h5["frames"]
         for name, v in rows.items():
             ds = g[name]
@@ -336,6 +362,7 @@ class SensorWriter(_StagedFile):
         if problems:
             raise RouteFileError(f"{self.path}: {problems[0]}")
         self.work = rendering_path(self.path)
+        ensure_space(self.work, DRIVE_RESERVE_BYTES + self.path.stat().st_size)
         shutil.copyfile(self.path, self.work)
         self.h5 = h5py.File(self.work, "r+")
         if "sensors" in self.h5:  # a half-rendered earlier attempt never reaches here, but
