@@ -44,6 +44,7 @@ class Expert:
         self.speeds = style_speeds(self.style, speed_limit_kmh)
         self._plan: Plan | None = None
         self._tracker: Tracker | None = None
+        self._labeller = None
 
     def plan(self) -> Plan:
         """The checked manoeuvre (computed once). Raises PlanningError if none fits."""
@@ -59,6 +60,24 @@ class Expert:
                                     self.config)
         return self._tracker.command(state)
 
+    def label(self, state: VehicleState) -> Command:
+        """The command the expert would give now from ``state`` (any pose, any driver).
+
+        Keeps its own plan and tracker (``act`` is not disturbed); re-plans once the state has
+        left the plan's tube (see controls/expert/label.py for the tolerances). Call it every
+        0.1 s. On the expert's own route it equals ``act``.
+        """
+        if self._labeller is None:
+            from controls.expert.label import Labeller
+
+            self._labeller = Labeller(self)
+        return self._labeller.label(state)
+
+    @property
+    def replans(self) -> list:
+        """The label's re-plans so far (controls.expert.label.Replan: time, source, pose)."""
+        return [] if self._labeller is None else list(self._labeller.replans)
+
     @property
     def done(self) -> bool:
         return self._tracker is not None and self._tracker.done
@@ -66,3 +85,4 @@ class Expert:
     def reset(self) -> None:
         """Back to the start of the route (the plan is kept)."""
         self._tracker = None
+        self._labeller = None

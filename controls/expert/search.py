@@ -1,0 +1,512 @@
+"""Re-planning from any pose: hybrid A* over the kinematic model with Reeds-Shepp expansions.
+
+Used by :meth:`controls.expert.Expert.label` when the car has left its plan. From a pose at
+rest (any heading, in the aisle, half in a slot, past it, close to a kerb or a neighbour):
+
+1. **Fast path**: if the car heads along the aisle (+-30 deg), today's manoeuvres
+   (:func:`controls.expert.planner.build_legs`, the style's candidates in order) from the
+   current pose.
+2. **Search** otherwise, or when none of those passes the check: hybrid A* on the rear axle
+   (x, y, yaw) with arcs of 0.75 m in both gears at five curvatures up to the one of steer
+   0.6 (turning radius 3.2 m; the tracker keeps 0.1 of steer in reserve), cost = length
+   (reverse x 1.2) + 3 m per gear change + steering effort. Every few expansions a
+   Reeds-Shepp path (:mod:`controls.expert.reeds_shepp`) is tried from the node to the
+   *pre-goal*: the goal pose 1.6 m out of the slot along its axis, from which a straight
+   reverse leg ends exactly on the goal. Gear changes make the multi-point turns.
+   Candidate poses are tested first on a conservative raster (12 circles covering the
+   footprint grown by the margin, on a 0.1 m grid of the obstacles, built once per expert);
+   only poses the raster flags get the exact box test. Deterministic: no clock, no RNG,
+   expansion limits instead of time limits.
+3. **The check**, for both: the legs are driven the way they will be driven (a fresh
+   :class:`~controls.expert.tracker.Tracker` in ``scenarios.vehicle.step`` from the true
+   state) and every tick's footprint is tested against the obstacle boxes with
+   ``boxes_overlap_many`` and the planner's 0.2 m margin, as ``plan_route`` does. The one
+   exception is a start closer than that to an obstacle: then the margin grows from the
+   start's own clearance by 0.5 m per metre driven up to 0.2 m. The car must end parked
+   (|dx| <= 0.25 m, |dy| <= 0.15 m, yaw <= 3 deg). A search path that fails is searched
+   again with a larger margin (0.3 m, then 0.45 m).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from controls.expert import reeds_shepp as rs
+from controls.expert.path import DS, Leg
+from controls.expert.planner import (SAFETY_MARGIN, PlanningError, build_legs, candidates,
+                                     rear_axle)
+from controls.expert.styles import ExpertStyle
+from controls.expert.tracker import DECISION_DT, Speeds, Tracker, TrackerConfig
+from scenarios import goal as goal_rules
+from scenarios import lot
+from scenarios.geometry import boxes_overlap_many
+from scenarios.vehicle import VehicleParams, VehicleState, step
+
+SEARCH_STEER = 0.6  # largest |steer| the search plans with (the grid allows 0.7)
+STEP = 0.75  # m, arc length of one expansion
+SAMPLES_PER_STEP = 4
+XY_RES = 0.4  # m, closed-set cells
+YAW_BINS = 36  # 10 deg
+REVERSE_WEIGHT = 1.2
+SWITCH_COST = 3.0  # m-equivalent per gear change (stop, change gear, start)
+STEER_WEIGHT = 0.15
+STEER_CHANGE_WEIGHT = 0.3
+HEURISTIC_WEIGHT = 1.5
+YAW_HEURISTIC = 1.0  # m per rad of heading error to the pre-goal
+PRE_GOAL = 1.6  # m of straight reverse into the slot at the end
+RS_EVERY = 3  # try an analytic expansion every n expansions (and at the start)
+RS_RANGE = 14.0  # m, only this close to the pre-goal
+RS_TRIES = 4  # shortest Reeds-Shepp words collision-tested per analytic expansion
+MAX_EXPANSIONS = 6000
+MARGINS = (SAFETY_MARGIN, 0.3, 0.45)  # search margins, retried in order
+MARGIN_GROWTH = 0.5  # m of margin per m driven, from a start that is closer than the margin
+RASTER_RES = 0.1  # m
+PARK_TOL = (0.25, 0.15, math.radians(3.0))  # |dx|, |dy|, yaw of a checked end pose
+MAX_CHECK_TIME = 60.0  # s of driving in the check
+BOUNDS = (lot.LOT_X_MIN - 1.0, lot.LOT_X_MAX + 1.0, lot.LOT_Y_MIN - 3.0, lot.ROAD_Y_MAX)
+
+
+@dataclass(frozen=True)
+class Route:
+    """A checked recovery manoeuvre."""
+
+    legs: tuple[Leg, ...]
+    source: str  # "fast" (today's planner) or "search"
+    trajectory: np.ndarray  # (T, 3) footprint poses of the check, 30 Hz
+    margin: float  # m, the margin the check passed with (away from a close start)
+    expansions: int = 0  # search nodes expanded (0 for the fast path)
+
+    @property
+    def directions(self) -> tuple[int, ...]:
+        return tuple(leg.direction for leg in self.legs)
+
+    @property
+    def gear_changes(self) -> int:
+        return len(self.legs) - 1
+
+
+# --------------------------------------------------------------------------- geometry helpers
+def clearance(pose, obstacles: np.ndarray, params: VehicleParams, cap: float = 1.0) -> float:
+    """Largest margin (<= cap, to 1 mm) by which the footprint at ``pose`` can grow without
+    touching an obstacle; negative (-1) if it already overlaps one."""
+    p = np.asarray(pose, dtype=float)[None]
+    hl, hw = params.length / 2, params.width / 2
+    if boxes_overlap_many(p, hl, hw, obstacles)[0]:
+        return -1.0
+    if not boxes_overlap_many(p, hl + cap, hw + cap, obstacles)[0]:
+        return cap
+    lo, hi = 0.0, cap
+    while hi - lo > 1e-3:
+        mid = (lo + hi) / 2
+        if boxes_overlap_many(p, hl + mid, hw + mid, obstacles)[0]:
+            hi = mid
+        else:
+            lo = mid
+    return lo
+
+
+def _box_distance(px, py, box) -> np.ndarray:
+    x, y, yaw, hl, hw = box
+    c, s = math.cos(yaw), math.sin(yaw)
+    dx, dy = px - x, py - y
+    lx, ly = np.abs(c * dx + s * dy) - hl, np.abs(-s * dx + c * dy) - hw
+    return np.hypot(np.maximum(lx, 0.0), np.maximum(ly, 0.0))
+
+
+class Raster:
+    """Cells whose centre lies within ``radius`` of an obstacle box (or outside BOUNDS)."""
+
+    def __init__(self, obstacles: np.ndarray, radius: float, res: float = RASTER_RES):
+        x0, x1, y0, y1 = BOUNDS
+        self.x0, self.y0, self.res = x0, y0, res
+        nx, ny = int(math.ceil((x1 - x0) / res)), int(math.ceil((y1 - y0) / res))
+        self.blocked = np.zeros((nx, ny), dtype=bool)
+        for box in obstacles:
+            x, y, yaw, hl, hw = box
+            ext = abs(hl * math.cos(yaw)) + abs(hw * math.sin(yaw)) + radius
+            eyt = abs(hl * math.sin(yaw)) + abs(hw * math.cos(yaw)) + radius
+            i0, i1 = max(int((x - ext - x0) / res), 0), min(int((x + ext - x0) / res) + 2, nx)
+            j0, j1 = max(int((y - eyt - y0) / res), 0), min(int((y + eyt - y0) / res) + 2, ny)
+            if i0 >= i1 or j0 >= j1:
+                continue
+            cx = x0 + (np.arange(i0, i1) + 0.5) * res
+            cy = y0 + (np.arange(j0, j1) + 0.5) * res
+            d = _box_distance(cx[:, None], cy[None, :], box)
+            self.blocked[i0:i1, j0:j1] |= d <= radius
+
+    def hits(self, px: np.ndarray, py: np.ndarray) -> np.ndarray:
+        i = np.floor((px - self.x0) / self.res).astype(np.int64)
+        j = np.floor((py - self.y0) / self.res).astype(np.int64)
+        nx, ny = self.blocked.shape
+        inside = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
+        out = ~inside
+        out[inside] = self.blocked[i[inside], j[inside]]
+        return out
+
+
+class Footprint:
+    """Collision test of rear-axle poses: raster of circles first, exact boxes for the rest."""
+
+    ROWS, COLS = 2, 6
+
+    def __init__(self, obstacles: np.ndarray, params: VehicleParams, margin: float):
+        self.obs = obstacles
+        self.params = params
+        self.margin = margin
+        a, b = params.length / (2 * self.COLS), params.width / (2 * self.ROWS)
+        r = math.hypot(a, b)
+        along = -params.length / 2 + a * (1 + 2 * np.arange(self.COLS)) + params.rear_axle_offset
+        across = -params.width / 2 + b * (1 + 2 * np.arange(self.ROWS))
+        self.ox = np.repeat(along, self.ROWS)
+        self.oy = np.tile(across, self.COLS)
+        # a point anywhere in a cell is within res / sqrt(2) of the cell centre
+        self.raster = Raster(obstacles, r + margin + RASTER_RES / math.sqrt(2))
+
+    def centres(self, poses: np.ndarray) -> np.ndarray:
+        off = self.params.rear_axle_offset
+        return np.stack([poses[:, 0] + off * np.cos(poses[:, 2]),
+                         poses[:, 1] + off * np.sin(poses[:, 2]), poses[:, 2]], axis=1)
+
+    def collides(self, poses: np.ndarray, margin: float | None = None) -> np.ndarray:
+        """(N,) bool for rear-axle poses (N, 3), footprint grown by ``margin``."""
+        margin = self.margin if margin is None else margin
+        c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
+        px = poses[:, 0:1] + c * self.ox - s * self.oy
+        py = poses[:, 1:2] + s * self.ox + c * self.oy
+        flagged = self.raster.hits(px.ravel(), py.ravel()).reshape(px.shape).any(axis=1)
+        if margin > self.margin + 1e-12:
+            flagged[:] = True  # the raster only vouches for its own margin
+        out = np.zeros(len(poses), dtype=bool)
+        if flagged.any():
+            p = self.params
+            idx = np.flatnonzero(flagged)
+            out[idx] = boxes_overlap_many(self.centres(poses[idx]), p.length / 2 + margin,
+                                          p.width / 2 + margin, self.obs)
+        return out
+
+
+# --------------------------------------------------------------------------- path -> legs
+def _arc(x, y, th, d, c, s):
+    """Rear-axle poses after travelling ``s`` (array) in gear ``d`` at steering curvature c."""
+    if abs(c) < 1e-12:
+        return x + d * s * math.cos(th), y + d * s * math.sin(th), np.full_like(s, th)
+    dth = d * c * s
+    lx, ly = np.sin(dth) / c, (1 - np.cos(dth)) / c
+    ct, st = math.cos(th), math.sin(th)
+    return x + ct * lx - st * ly, y + st * lx + ct * ly, th + dth
+
+
+def sample_segments(start: tuple[float, float, float], segments, spacing: float) -> np.ndarray:
+    """Rear-axle poses (N, 3) every <= ``spacing`` m along segments (the start excluded)."""
+    x, y, th = start
+    out = []
+    for d, c, length in segments:
+        n = max(int(math.ceil(length / spacing)), 1)
+        ax, ay, ath = _arc(x, y, th, d, c, np.linspace(length / n, length, n))
+        out.append(np.stack([ax, ay, ath], axis=1))
+        x, y, th = float(ax[-1]), float(ay[-1]), float(ath[-1])
+    return np.concatenate(out) if out else np.zeros((0, 3))
+
+
+def segments_to_legs(start: tuple[float, float, float],
+                     segments: list[tuple[int, float, float]]) -> list[Leg]:
+    """Segments (gear, steering curvature, length) from a rear-axle pose -> one Leg per gear,
+    sampled exactly every <= DS (travel heading and travel curvature)."""
+    legs: list[Leg] = []
+    x, y, th = start
+    cur: dict | None = None
+    for d, c, length in segments:
+        if length <= 1e-9:
+            continue
+        n = max(int(math.ceil(length / DS)), 1)
+        s = np.linspace(0.0, length, n + 1)
+        ax, ay, ath = _arc(x, y, th, d, c, s)
+        if cur is None or cur["d"] != d:
+            if cur is not None:
+                legs.append(_make(cur))
+            cur = {"d": d, "x": [ax[:1]], "y": [ay[:1]], "th": [ath[:1]], "k": [[d * c]],
+                   "s": [np.zeros(1)], "s0": 0.0}
+        cur["x"].append(ax[1:])
+        cur["y"].append(ay[1:])
+        cur["th"].append(ath[1:])
+        cur["k"].append(np.full(n, d * c))
+        cur["s"].append(cur["s0"] + s[1:])
+        cur["s0"] += length
+        x, y, th = float(ax[-1]), float(ay[-1]), float(ath[-1])
+    if cur is not None:
+        legs.append(_make(cur))
+    return legs
+
+
+def _make(cur: dict) -> Leg:
+    d = cur["d"]
+    th = np.concatenate(cur["th"])
+    heading = th if d > 0 else th + math.pi
+    heading = np.arctan2(np.sin(heading), np.cos(heading))
+    k = np.concatenate(cur["k"])
+    k[0] = k[1] if len(k) > 1 else k[0]
+    return Leg(d, np.stack([np.concatenate(cur["x"]), np.concatenate(cur["y"])], axis=1),
+               np.unwrap(heading), k, np.concatenate(cur["s"]))
+
+
+# --------------------------------------------------------------------------- the check
+def check_drive(legs: list[Leg], state: VehicleState, goal: lot.Pose2D, obstacles: np.ndarray,
+                params: VehicleParams, speeds: Speeds, config: TrackerConfig,
+                margin: float = SAFETY_MARGIN, start_clearance: float | None = None
+                ) -> tuple[np.ndarray | None, str]:
+    """Drive ``legs`` from ``state`` with a fresh tracker; (poses, "") when parked without
+    touching the margin, else (None, reason)."""
+    tracker = Tracker(list(legs), params, speeds, config)
+    st = state
+    ticks = max(int(round(DECISION_DT / params.dt)), 1)
+    poses = [(st.x, st.y, st.yaw)]
+    for _ in range(int(MAX_CHECK_TIME / DECISION_DT)):
+        cmd = tracker.command(st)
+        if tracker.done:
+            break
+        for _ in range(ticks):
+            st = step(params, st, cmd.throttle, cmd.brake, cmd.steer, cmd.reverse,
+                      cmd.hand_brake)
+            poses.append((st.x, st.y, st.yaw))
+    if not tracker.done:
+        return None, "not parked"
+    arr = np.array(poses)
+    err = goal_rules.parking_error(st.x, st.y, st.yaw, _slot_of(goal))
+    if not (err.longitudinal <= PARK_TOL[0] and err.lateral <= PARK_TOL[1]
+            and err.yaw <= PARK_TOL[2]):
+        return None, "off the goal"
+    hl, hw = params.length / 2, params.width / 2
+    c0 = margin if start_clearance is None else min(margin, max(start_clearance - 1e-3, 0.0))
+    if c0 >= margin:
+        hit = boxes_overlap_many(arr, hl + margin, hw + margin, obstacles).any()
+    else:
+        travelled = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(arr[:, :2], axis=0).T))])
+        need = np.minimum(margin, c0 + MARGIN_GROWTH * travelled)
+        hit = False
+        # margins in 1 cm buckets (each bucket tested at its lower edge's value, rounded down)
+        levels = np.floor(need * 100 + 1e-9) / 100
+        for m in np.unique(levels):
+            sel = levels == m
+            if boxes_overlap_many(arr[sel], hl + m, hw + m, obstacles).any():
+                hit = True
+                break
+    if hit:
+        return None, "collision"
+    return arr, ""
+
+
+_SLOT_BY_GOAL: dict = {}
+
+
+def _slot_of(goal: lot.Pose2D) -> str:
+    key = (round(goal.x, 3), round(goal.y, 3))
+    if key not in _SLOT_BY_GOAL:
+        _SLOT_BY_GOAL[key] = lot.closest_slot(goal.x, goal.y).id
+    return _SLOT_BY_GOAL[key]
+
+
+# --------------------------------------------------------------------------- hybrid A*
+class HybridAStar:
+    """The search for one goal among fixed obstacles (rasters are built per margin, lazily)."""
+
+    def __init__(self, obstacles: np.ndarray, goal: lot.Pose2D, params: VehicleParams):
+        self.obs = obstacles
+        self.goal = goal
+        self.params = params
+        self.kmax = math.tan(SEARCH_STEER * params.max_steer_angle) / params.wheelbase
+        self.radius = 1.0 / self.kmax
+        gx, gy = rear_axle(goal.x, goal.y, goal.yaw, params)
+        self.goal_axle = (float(gx), float(gy), goal.yaw)
+        # pre-goal: out of the slot along its axis, i.e. along the parked car's heading
+        self.pre_goal = (float(gx + PRE_GOAL * math.cos(goal.yaw)),
+                         float(gy + PRE_GOAL * math.sin(goal.yaw)), goal.yaw)
+        self._footprints: dict[float, Footprint] = {}
+        ks = (-self.kmax, -self.kmax / 2, 0.0, self.kmax / 2, self.kmax)
+        self.prims = [(d, c) for d in (1, -1) for c in ks]
+        s = STEP * np.arange(1, SAMPLES_PER_STEP + 1) / SAMPLES_PER_STEP
+        local = [np.stack(_arc(0.0, 0.0, 0.0, d, c, s), axis=1) for d, c in self.prims]
+        self.local = np.stack(local)  # (P, S, 3)
+
+    def footprint(self, margin: float) -> Footprint:
+        if margin not in self._footprints:
+            self._footprints[margin] = Footprint(self.obs, self.params, margin)
+        return self._footprints[margin]
+
+    def _key(self, x, y, th):
+        return (int(math.floor(x / XY_RES)), int(math.floor(y / XY_RES)),
+                int(math.floor((th % (2 * math.pi)) / (2 * math.pi) * YAW_BINS)) % YAW_BINS)
+
+    def _h(self, x, y, th):
+        px, py, pth = self.pre_goal
+        return math.hypot(px - x, py - y) + YAW_HEURISTIC * abs(rs.mod2pi(pth - th))
+
+    def _rs_cost(self, path, last_gear):
+        cost, gear = 0.0, last_gear
+        for seg in path:
+            g = 1 if seg.length > 0 else -1
+            cost += abs(seg.length) * self.radius * (1.0 if g > 0 else REVERSE_WEIGHT)
+            if gear is not None and g != gear:
+                cost += SWITCH_COST
+            if seg.kind != "S":
+                cost += STEER_WEIGHT * abs(seg.length) * self.radius
+            gear = g
+        if gear is not None and gear != -1:
+            cost += SWITCH_COST  # the final straight is driven in reverse
+        return cost
+
+    def _analytic(self, node, fp: Footprint):
+        x, y, th, gear = node
+        paths = rs.paths_between((x, y, th), self.pre_goal, self.radius)
+        if not paths:
+            return None
+        paths.sort(key=lambda p: self._rs_cost(p, gear))
+        for path in paths[:RS_TRIES]:
+            segs = [(1 if sg.length > 0 else -1,
+                     {"L": self.kmax, "R": -self.kmax, "S": 0.0}[sg.kind],
+                     abs(sg.length) * self.radius) for sg in path]
+            if not fp.collides(sample_segments((x, y, th), segs, STEP / SAMPLES_PER_STEP)).any():
+                return segs
+        return None
+
+    def search(self, start: tuple[float, float, float], margin: float,
+               start_clearance: float) -> tuple[list[tuple[int, float, float]], int]:
+        """Segments (gear, steering curvature, length) from the rear-axle pose ``start`` to
+        the goal (the final reverse straight included) and the expansions used."""
+        fp = self.footprint(margin)
+        final = [(-1, 0.0, PRE_GOAL)]
+        gx, gy, gth = self.pre_goal
+        fin = np.stack(_arc(gx, gy, gth, -1, 0.0, np.linspace(0, PRE_GOAL, 9)), axis=1)
+        if fp.collides(fin).any():
+            raise PlanningError("the straight into the slot is blocked")
+        # close to an obstacle: the first metres may use a smaller margin (see check_drive)
+        free_after = max(margin - start_clearance, 0.0) / MARGIN_GROWTH  # m driven
+        x0, y0, th0 = start
+        nodes = [(x0, y0, th0, None, 0.0, -1, None, 0.0)]  # x, y, th, gear, g, parent, prim, s
+        heap = [(HEURISTIC_WEIGHT * self._h(x0, y0, th0), 0, 0)]
+        closed: set = set()
+        best_g: dict = {self._key(x0, y0, th0): 0.0}
+        counter = 1
+        expansions = 0
+        lx, ly, lth = self.local[:, :, 0], self.local[:, :, 1], self.local[:, :, 2]
+        n_prims = len(self.prims)
+        while heap and expansions < MAX_EXPANSIONS:
+            _, _, ni = heapq.heappop(heap)
+            x, y, th, gear, g, parent, prim, travelled = nodes[ni]
+            key = self._key(x, y, th)
+            if key in closed:
+                continue
+            closed.add(key)
+            expansions += 1
+            if (travelled >= free_after and math.hypot(gx - x, gy - y) < RS_RANGE
+                    and expansions % RS_EVERY == 1):
+                tail = self._analytic((x, y, th, gear), fp)
+                if tail is not None:
+                    return self._segments(nodes, ni) + tail + final, expansions
+            # children: every primitive from this node, tested in one batch
+            c, s = math.cos(th), math.sin(th)
+            wx, wy = x + c * lx - s * ly, y + s * lx + c * ly
+            wth = th + lth
+            poses = np.stack([wx, wy, wth], axis=2).reshape(-1, 3)
+            if travelled >= free_after:
+                hit = fp.collides(poses)
+            else:  # the margin grows from the start's clearance (1 cm steps, rounded down)
+                m = math.floor((start_clearance + MARGIN_GROWTH * travelled) * 100) / 100
+                hit = self._collides_exact(poses, max(m - 0.01, 0.0))
+            hit = hit.reshape(n_prims, -1).any(axis=1)
+            for k, (d, cv) in enumerate(self.prims):
+                if hit[k]:
+                    continue
+                nx_, ny_, nth = (float(wx[k, -1]), float(wy[k, -1]), float(wth[k, -1]))
+                if not (BOUNDS[0] < nx_ < BOUNDS[1] and BOUNDS[2] < ny_ < BOUNDS[3]):
+                    continue
+                cost = STEP * (1.0 if d > 0 else REVERSE_WEIGHT)
+                cost += STEER_WEIGHT * abs(cv) / self.kmax * STEP
+                if gear is not None and d != gear:
+                    cost += SWITCH_COST
+                if prim is not None and d == prim[0]:
+                    cost += STEER_CHANGE_WEIGHT * abs(cv - prim[1]) / self.kmax
+                ng = g + cost
+                nkey = self._key(nx_, ny_, nth)
+                if nkey in closed or best_g.get(nkey, math.inf) <= ng:
+                    continue
+                best_g[nkey] = ng
+                nodes.append((nx_, ny_, nth, d, ng, ni, (d, cv), travelled + STEP))
+                heapq.heappush(heap, (ng + HEURISTIC_WEIGHT * self._h(nx_, ny_, nth),
+                                      counter, len(nodes) - 1))
+                counter += 1
+        raise PlanningError(f"search found no path ({expansions} expansions)")
+
+    def _collides_exact(self, poses: np.ndarray, margin: float) -> np.ndarray:
+        p = self.params
+        fp = self.footprint(MARGINS[0])
+        return boxes_overlap_many(fp.centres(poses), p.length / 2 + margin,
+                                  p.width / 2 + margin, self.obs)
+
+    @staticmethod
+    def _segments(nodes, ni) -> list[tuple[int, float, float]]:
+        segs = []
+        while nodes[ni][5] >= 0:
+            d, cv = nodes[ni][6]
+            segs.append((d, cv, STEP))
+            ni = nodes[ni][5]
+        return segs[::-1]
+
+
+# --------------------------------------------------------------------------- the replanner
+class Replanner:
+    """Plans from a state at rest to ``goal``; keeps its rasters between calls."""
+
+    def __init__(self, obstacles: np.ndarray, goal: lot.Pose2D, style: ExpertStyle,
+                 params: VehicleParams, speeds: Speeds, config: TrackerConfig = TrackerConfig()):
+        self.obs = obstacles
+        self.goal = goal
+        self.style = style
+        self.params = params
+        self.speeds = speeds
+        self.config = config
+        self.search = HybridAStar(obstacles, goal, params)
+
+    def plan(self, state: VehicleState, fast_path: bool = True) -> Route:
+        p = self.params
+        pose = (state.x, state.y, state.yaw)
+        c0 = clearance(pose, self.obs, p)
+        if c0 < 0:
+            raise PlanningError(f"the car at ({state.x:.2f}, {state.y:.2f}) overlaps an obstacle")
+        reasons = []
+        if fast_path and abs(math.cos(state.yaw)) <= math.sin(math.radians(30.0)):
+            start = lot.Pose2D(state.x, state.y, state.yaw)
+            for shape in candidates(self.style):
+                try:
+                    legs = build_legs(start, self.goal, shape, p)
+                except PlanningError:
+                    legs = None
+                if legs is None:
+                    continue
+                poses, why = check_drive(legs, state, self.goal, self.obs, p, self.speeds,
+                                         self.config, SAFETY_MARGIN, c0)
+                if poses is not None:
+                    return Route(tuple(legs), "fast", poses, SAFETY_MARGIN)
+                reasons.append(why)
+        ax = rear_axle(state.x, state.y, state.yaw, p)
+        start_axle = (float(ax[0]), float(ax[1]), state.yaw)
+        total = 0
+        for margin in MARGINS:
+            try:
+                segs, n = self.search.search(start_axle, margin, c0)
+            except PlanningError as e:
+                reasons.append(str(e))
+                continue
+            total += n
+            legs = segments_to_legs(start_axle, segs)
+            poses, why = check_drive(legs, state, self.goal, self.obs, p, self.speeds,
+                                     self.config, SAFETY_MARGIN, c0)
+            if poses is not None:
+                return Route(tuple(legs), "search", poses, SAFETY_MARGIN, total)
+            reasons.append(f"search path at margin {margin}: {why}")
+        raise PlanningError(
+            f"no recovery from ({state.x:.2f}, {state.y:.2f}, {math.degrees(state.yaw):.0f} deg)"
+            f" into ({self.goal.x:.2f}, {self.goal.y:.2f}): {'; '.join(reasons) or 'nothing'}")
