@@ -5,12 +5,13 @@ The labeller keeps its own plan and its own :class:`~controls.expert.tracker.Tra
 
 1. On the first call it takes the expert's own plan (``Expert.plan()``, today's planner from
    the route's start) if there is one.
-2. **Tube test** against the leg the tracker is on (rear axle, travel frame): the car has left
-   the plan when its lateral distance from the leg exceeds ``TUBE_LATERAL`` (0.3 m), its travel
-   heading differs from the leg's by more than ``TUBE_HEADING`` (10 deg), it is more than
-   ``TUBE_ALONG`` (0.5 m) before the leg's start or past its end, it has slid back along the
-   leg by more than that from where the tracker was, or it rolls against the leg's gear
-   faster than ``TUBE_AGAINST`` (0.3 m/s).
+2. **Tube test** against the trajectory the plan's check predicted (30 Hz footprint poses;
+   in the kinematic model, and in the world, which moves the ego with the same model, an
+   undisturbed car drives exactly that): the car has left the plan when its footprint centre
+   is more than ``TUBE_POSITION`` (0.3 m) from the nearest predicted pose (searched from 1 s
+   behind to 3 s ahead of its progress so far), its yaw differs from that pose's by more
+   than ``TUBE_HEADING`` (10 deg), or it rolls against the current leg's gear faster than
+   ``TUBE_AGAINST`` (0.3 m/s).
 3. Out of the tube **while moving** (|v| > 0.05 m/s): the label is a full stop (brake 1,
    wheels straight, the gear it rolls in). The expert re-plans only from a standing car: at
    parking speed that costs at most ~0.3 m (2 m/s stops in 0.25 m) and keeps the label cheap
@@ -41,10 +42,10 @@ from scenarios.lot import wrap_angle
 from scenarios.scene import obstacles
 from scenarios.vehicle import VehicleState
 
-TUBE_LATERAL = 0.3  # m
-TUBE_HEADING = math.radians(10.0)
-TUBE_ALONG = 0.5  # m
-TUBE_AGAINST = 0.3  # m/s
+TUBE_POSITION = 0.3  # m, footprint centre from the nearest predicted pose
+TUBE_HEADING = math.radians(10.0)  # from that pose's yaw
+TUBE_BACK, TUBE_AHEAD = 30, 90  # predicted ticks (30 Hz) searched behind / ahead of progress
+TUBE_AGAINST = 0.3  # m/s rolling against the current leg's gear
 MOVING = 0.05  # m/s, above this a car off its plan is stopped before re-planning
 
 
@@ -62,46 +63,46 @@ class Labeller:
     def __init__(self, expert) -> None:
         self.expert = expert
         self.tracker: Tracker | None = None
+        self.predicted: np.ndarray | None = None  # (T, 3) poses the check predicted, 30 Hz
+        self._j = 0
         self.replanner = None
         self.replans: list[Replan] = []
+        self.initial_plan_s = 0.0  # wall time of Expert.plan() on the first call
         self._first = True
         self._failed_at: tuple[float, float, float] | None = None
 
     # ------------------------------------------------------------------ the tube
     def in_tube(self, st: VehicleState) -> bool:
-        tr = self.tracker
-        if tr is None:
+        tr, pred = self.tracker, self.predicted
+        if tr is None or pred is None:
             return False
-        p = self.expert.params
+        lo = max(self._j - TUBE_BACK, 0)
+        hi = min(self._j + TUBE_AHEAD, len(pred))
+        d2 = (pred[lo:hi, 0] - st.x) ** 2 + (pred[lo:hi, 1] - st.y) ** 2
+        k = int(np.argmin(d2))
+        if d2[k] > TUBE_POSITION ** 2:
+            return False
+        if abs(wrap_angle(st.yaw - pred[lo + k, 2])) > TUBE_HEADING:
+            return False
         leg = tr.legs[tr.leg_index]
-        rx = st.x - p.rear_axle_offset * math.cos(st.yaw)
-        ry = st.y - p.rear_axle_offset * math.sin(st.yaw)
-        d2 = (leg.xy[:, 0] - rx) ** 2 + (leg.xy[:, 1] - ry) ** 2
-        i = int(np.argmin(d2))
-        h = leg.heading[i]
-        dx, dy = rx - leg.xy[i, 0], ry - leg.xy[i, 1]
-        along = dx * math.cos(h) + dy * math.sin(h)
-        lateral = -dx * math.sin(h) + dy * math.cos(h)
-        if abs(lateral) > TUBE_LATERAL:
+        if st.v * leg.direction < -TUBE_AGAINST:
             return False
-        if (i == 0 and along < -TUBE_ALONG) or (i == len(leg.s) - 1 and along > TUBE_ALONG):
-            return False
-        if leg.s[i] + along < leg.s[min(tr._idx, len(leg.s) - 1)] - TUBE_ALONG:
-            return False
-        travel_yaw = st.yaw if leg.direction > 0 else st.yaw + math.pi
-        if abs(wrap_angle(travel_yaw - h)) > TUBE_HEADING:
-            return False
-        return st.v * leg.direction >= -TUBE_AGAINST
+        self._j = lo + k
+        return True
 
     # ------------------------------------------------------------------ the label
     def label(self, st: VehicleState) -> Command:
         ex = self.expert
         if self._first:
             self._first = False
+            t0 = time.perf_counter()
             try:
-                self.tracker = Tracker(list(ex.plan().legs), ex.params, ex.speeds, ex.config)
+                plan = ex.plan()
             except PlanningError:
-                self.tracker = None
+                plan = None
+            self.initial_plan_s = time.perf_counter() - t0
+            if plan is not None:
+                self._follow(plan.legs, plan.trajectory)
         if not self.in_tube(st):
             if abs(st.v) > MOVING:
                 return quantise(Command(brake=1.0, steer=0.0, reverse=st.v < 0))
@@ -125,15 +126,20 @@ class Labeller:
         try:
             route = self.replanner.plan(st)
         except PlanningError:
-            self.tracker = None
+            self.tracker = self.predicted = None
             self._failed_at = pose
             self.replans.append(Replan(time.perf_counter() - t0, "failed", 0, *pose))
             return
         self._failed_at = None
-        self.tracker = Tracker(list(route.legs), ex.params, ex.speeds, ex.config)
-        self.route = route
+        self._follow(route.legs, route.trajectory)
         self.replans.append(Replan(time.perf_counter() - t0, route.source, route.gear_changes,
                                    *pose))
+
+    def _follow(self, legs, predicted: np.ndarray) -> None:
+        ex = self.expert
+        self.tracker = Tracker(list(legs), ex.params, ex.speeds, ex.config)
+        self.predicted = np.asarray(predicted)
+        self._j = 0
 
     @property
     def done(self) -> bool:

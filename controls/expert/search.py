@@ -63,7 +63,12 @@ RS_RANGE = 14.0  # m, only this close to the pre-goal
 RS_TRIES = 4  # shortest Reeds-Shepp words collision-tested per analytic expansion
 MAX_EXPANSIONS = 6000
 MARGINS = (SAFETY_MARGIN, 0.3, 0.45)  # search margins, retried in order
-MARGIN_GROWTH = 0.5  # m of margin per m driven, from a start that is closer than the margin
+# A start closer to an obstacle than the margin: the margin grows from the start's clearance
+# with the rear axle's distance driven; the search asks more than the check (room for the
+# tracker's errors) and the check lets the start's clearance shrink to half first.
+SEARCH_GROWTH = 0.1  # m of margin per m driven, search
+CHECK_GROWTH = 0.05  # m of margin per m driven, check
+START_SLACK = 0.5
 RASTER_RES = 0.1  # m
 PARK_TOL = (0.25, 0.15, math.radians(3.0))  # |dx|, |dy|, yaw of a checked end pose
 MAX_CHECK_TIME = 60.0  # s of driving in the check
@@ -280,12 +285,15 @@ def check_drive(legs: list[Leg], state: VehicleState, goal: lot.Pose2D, obstacle
             and err.yaw <= PARK_TOL[2]):
         return None, "off the goal"
     hl, hw = params.length / 2, params.width / 2
-    c0 = margin if start_clearance is None else min(margin, max(start_clearance - 1e-3, 0.0))
+    c0 = margin if start_clearance is None else min(margin, START_SLACK * start_clearance)
     if c0 >= margin:
         hit = boxes_overlap_many(arr, hl + margin, hw + margin, obstacles).any()
     else:
-        travelled = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(arr[:, :2], axis=0).T))])
-        need = np.minimum(margin, c0 + MARGIN_GROWTH * travelled)
+        off = params.rear_axle_offset
+        ax = arr[:, 0] - off * np.cos(arr[:, 2])
+        ay = arr[:, 1] - off * np.sin(arr[:, 2])
+        travelled = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(ax), np.diff(ay)))])
+        need = np.minimum(margin, c0 + CHECK_GROWTH * travelled)
         hit = False
         # margins in 1 cm buckets (each bucket tested at its lower edge's value, rounded down)
         levels = np.floor(need * 100 + 1e-9) / 100
@@ -328,6 +336,7 @@ class HybridAStar:
         ks = (-self.kmax, -self.kmax / 2, 0.0, self.kmax / 2, self.kmax)
         self.prims = [(d, c) for d in (1, -1) for c in ks]
         s = STEP * np.arange(1, SAMPLES_PER_STEP + 1) / SAMPLES_PER_STEP
+        self.sample_s = s
         local = [np.stack(_arc(0.0, 0.0, 0.0, d, c, s), axis=1) for d, c in self.prims]
         self.local = np.stack(local)  # (P, S, 3)
 
@@ -383,7 +392,7 @@ class HybridAStar:
         if fp.collides(fin).any():
             raise PlanningError("the straight into the slot is blocked")
         # close to an obstacle: the first metres may use a smaller margin (see check_drive)
-        free_after = max(margin - start_clearance, 0.0) / MARGIN_GROWTH  # m driven
+        free_after = max(margin - start_clearance, 0.0) / SEARCH_GROWTH  # m driven
         x0, y0, th0 = start
         nodes = [(x0, y0, th0, None, 0.0, -1, None, 0.0)]  # x, y, th, gear, g, parent, prim, s
         heap = [(HEURISTIC_WEIGHT * self._h(x0, y0, th0), 0, 0)]
@@ -413,9 +422,12 @@ class HybridAStar:
             poses = np.stack([wx, wy, wth], axis=2).reshape(-1, 3)
             if travelled >= free_after:
                 hit = fp.collides(poses)
-            else:  # the margin grows from the start's clearance (1 cm steps, rounded down)
-                m = math.floor((start_clearance + MARGIN_GROWTH * travelled) * 100) / 100
-                hit = self._collides_exact(poses, max(m - 0.01, 0.0))
+            else:  # the margin grows from the start's clearance with the distance driven
+                hit = np.zeros((n_prims, SAMPLES_PER_STEP), dtype=bool)
+                grid = poses.reshape(n_prims, SAMPLES_PER_STEP, 3)
+                for j in range(SAMPLES_PER_STEP):
+                    m = start_clearance + SEARCH_GROWTH * (travelled + self.sample_s[j])
+                    hit[:, j] = self._collides_exact(grid[:, j], min(m, margin))
             hit = hit.reshape(n_prims, -1).any(axis=1)
             for k, (d, cv) in enumerate(self.prims):
                 if hit[k]:
