@@ -17,9 +17,11 @@ centre is in the lot, it is not already parked (success window) and, when rollin
 stop from it is collision free (otherwise no driver could avoid the collision).
 
 Each state is driven twice in the kinematic model and judged by the closed-loop test's
-EpisodeJudge (45 s limit): with ``Expert.label`` (re-plans from wherever the car is) and,
-as the baseline, today's ``Expert.act`` (one plan from the state as its start pose).
-Plan times: the label's first re-plan and the baseline's ``Expert.plan()``, same run.
+EpisodeJudge (45 s limit): with ``Expert.label`` of the route's own expert (planned from the
+route's start; it re-plans once the car is off that plan) and, as the baseline, today's
+``Expert.act`` of an expert whose start pose is the state (today's planner, one plan, made as
+if the car stood there). Plan times: the label's first re-plan and the baseline's
+``Expert.plan()``, same run.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ import time
 
 import numpy as np
 
-from controls.expert import simulate_route
+from controls.expert import Expert, simulate_route
 from controls.expert.planner import obstacle_array
 from controls.expert.recovery import simulate_from_state
 from controls.expert.search import clearance
@@ -73,7 +75,7 @@ def _stop_is_free(st: VehicleState, obs: np.ndarray, params: VehicleParams) -> b
 
 
 def draw_state(i: int, cache: dict, params: VehicleParams):
-    """(spec, slot, kind, state) of start state i (deterministic)."""
+    """(spec, slot, kind, state, clearance, route start) of start state i (deterministic)."""
     slot_id = lot.TEST_SLOTS[i % 16]
     weather = (i // 16) % 3
     pos = POSITIONS[(i // 48) % 6]
@@ -82,6 +84,7 @@ def draw_state(i: int, cache: dict, params: VehicleParams):
     spec = generate_scene(lot.TEST_SLOTS.index(slot_id), slot_id, weather)
     obs = obstacle_array(obstacles(spec))
     tr = _route(cache, slot_id, pos, params)
+    route_start = lot.start_pose(slot_id, POSITION_OFFSETS_CARLA[pos])
     s = lot.slot(slot_id)
     along = np.abs(tr[:, 1] - s.x)
     if kind == "in_slot":
@@ -114,11 +117,11 @@ def draw_state(i: int, cache: dict, params: VehicleParams):
             continue
         if kind == "near":
             if c < NEAR:
-                return spec, slot_id, kind, st, c
+                return spec, slot_id, kind, st, c, route_start
             if best is None or c < best[4]:
-                best = (spec, slot_id, kind, st, c)
+                best = (spec, slot_id, kind, st, c, route_start)
             continue
-        return spec, slot_id, kind, st, c
+        return spec, slot_id, kind, st, c, route_start
     if best is None:
         raise RuntimeError(f"state {i}: no valid draw")
     return best
@@ -142,8 +145,10 @@ def main(argv=None) -> int:
     t_all = time.perf_counter()
     rows = []
     for i in range(a.n):
-        spec, slot_id, kind, st, c = draw_state(i, cache, params)
-        res, ex, plan_s = simulate_from_state(spec, slot_id, st, driver="label", params=params)
+        spec, slot_id, kind, st, c, route_start = draw_state(i, cache, params)
+        ex = Expert(spec, slot_id, route_start, "gen2", 7.5, params)  # the route's own expert
+        res, ex, plan_s = simulate_from_state(spec, slot_id, st, driver="label", params=params,
+                                              expert=ex)
         rp = ex.replans
         label_calls = len(res.commands)
         row = {"i": i, "kind": kind, "moving": st.v != 0.0, "clearance": c,
@@ -169,7 +174,7 @@ def main(argv=None) -> int:
     outcomes: dict[str, int] = {}
     for r in rows:
         outcomes[r["outcome"]] = outcomes.get(r["outcome"], 0) + 1
-    first = [r["plan_s"] for r in rows]
+    first = [r["plan_s"] for r in rows if r["replan_s"]]
     every = [s for r in rows for s in r["replan_s"]]
     sources: dict[str, int] = {}
     for r in rows:
@@ -189,8 +194,9 @@ def main(argv=None) -> int:
     near = [r for r in rows if r["clearance"] < NEAR]
     print(f"  within {NEAR} m of an obstacle: {sum(r['outcome'] == 'success' for r in near)}"
           f"/{len(near)}")
-    print(f"plan time per state (today's plan from the state + the first re-plan): median "
-          f"{pct(first, 50):.1f} ms, p95 {pct(first, 95):.1f} ms, max {pct(first, 100):.1f} ms")
+    print(f"first re-plan from the state: median {pct(first, 50):.1f} ms, p95 "
+          f"{pct(first, 95):.1f} ms, max {pct(first, 100):.1f} ms ({len(first)} states; the "
+          f"others stayed in the route's own plan)")
     print(f"every re-plan: median {pct(every, 50):.1f} ms, p95 {pct(every, 95):.1f} ms "
           f"({len(every)}, by source {sources})")
     gears: dict[int, int] = {}

@@ -32,8 +32,9 @@ def simulate_from_state(scene_spec: SceneSpec, target_slot: str, state: VehicleS
                         expert: Expert | None = None) -> tuple[RouteResult, Expert, float]:
     """Run one episode from ``state``; returns (result, expert, plan seconds).
 
-    Plan seconds: ``label``: today's ``Expert.plan()`` from the state (its first call) plus
-    the first re-plan if the car was not in that plan's tube; ``act``: ``Expert.plan()``.
+    ``expert`` defaults to one whose route starts at ``state``'s pose. Plan seconds:
+    ``label``: its first re-plan (0 if the car never left the expert's own plan);
+    ``act``: ``Expert.plan()``.
     """
     if driver not in ("label", "act"):
         raise ValueError(f"driver must be 'label' or 'act', got {driver!r}")
@@ -84,8 +85,7 @@ def simulate_from_state(scene_spec: SceneSpec, target_slot: str, state: VehicleS
         result.apt, result.episode_time = verdict.settled_s, verdict.time_s
         result.ape, result.aoe_deg = verdict.error.distance, verdict.error.yaw_deg
     result.max_speed_kmh = max_speed
-    if driver == "label":
-        plan_s = expert._labeller.initial_plan_s
-        plan_s += expert.replans[0].seconds if expert.replans else 0.0
+    if driver == "label" and expert.replans:
+        plan_s = expert.replans[0].seconds
     return result, expert, plan_s
 

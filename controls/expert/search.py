@@ -55,14 +55,16 @@ REVERSE_WEIGHT = 1.2
 SWITCH_COST = 3.0  # m-equivalent per gear change (stop, change gear, start)
 STEER_WEIGHT = 0.15
 STEER_CHANGE_WEIGHT = 0.3
-HEURISTIC_WEIGHT = 1.5
+HEURISTIC_WEIGHT = 2.0
 YAW_HEURISTIC = 1.0  # m per rad of heading error to the pre-goal
 PRE_GOAL = 1.6  # m of straight reverse into the slot at the end
 RS_EVERY = 3  # try an analytic expansion every n expansions (and at the start)
 RS_RANGE = 14.0  # m, only this close to the pre-goal
 RS_TRIES = 4  # shortest Reeds-Shepp words collision-tested per analytic expansion
+RS_FIRST_TRIES = 12  # from the start itself
+RS_EARLY = 10  # analytic expansions at each of the first n expansions
 MAX_EXPANSIONS = 6000
-MARGINS = (SAFETY_MARGIN, 0.3, 0.45)  # search margins, retried in order
+MARGINS = (0.3, SAFETY_MARGIN, 0.45)  # search margins, retried in order
 # A start closer to an obstacle than the margin: the margin grows from the start's clearance
 # with the rear axle's distance driven; the search asks more than the check (room for the
 # tracker's errors) and the check lets the start's clearance shrink to half first.
@@ -70,9 +72,12 @@ SEARCH_GROWTH = 0.1  # m of margin per m driven, search
 CHECK_GROWTH = 0.05  # m of margin per m driven, check
 START_SLACK = 0.5
 RASTER_RES = 0.1  # m
+SCREEN_MARGIN = 0.1  # m, reference footprints of today's manoeuvres, before their check
 PARK_TOL = (0.25, 0.15, math.radians(3.0))  # |dx|, |dy|, yaw of a checked end pose
 MAX_CHECK_TIME = 60.0  # s of driving in the check
 BOUNDS = (lot.LOT_X_MIN - 1.0, lot.LOT_X_MAX + 1.0, lot.LOT_Y_MIN - 3.0, lot.ROAD_Y_MAX)
+REGION_GOAL, REGION_START = 22.0, 10.0  # m along the aisle around the goal / the start
+FIELD_REACH = 1.3  # m, covers the largest raster radius (circle + 0.45 m + cell slack)
 
 
 @dataclass(frozen=True)
@@ -122,18 +127,21 @@ def _box_distance(px, py, box) -> np.ndarray:
     return np.hypot(np.maximum(lx, 0.0), np.maximum(ly, 0.0))
 
 
-class Raster:
-    """Cells whose centre lies within ``radius`` of an obstacle box (or outside BOUNDS)."""
+class DistanceField:
+    """Distance (m) from each 0.1 m cell centre to the nearest obstacle box, exact up to
+    ``reach`` (farther cells hold ``inf``), over ``region`` (x0, x1, y0, y1) of the lot."""
 
-    def __init__(self, obstacles: np.ndarray, radius: float, res: float = RASTER_RES):
-        x0, x1, y0, y1 = BOUNDS
+    def __init__(self, obstacles: np.ndarray, region: tuple[float, float, float, float],
+                 reach: float, res: float = RASTER_RES):
+        x0, x1, y0, y1 = region
+        self.region = region
         self.x0, self.y0, self.res = x0, y0, res
         nx, ny = int(math.ceil((x1 - x0) / res)), int(math.ceil((y1 - y0) / res))
-        self.blocked = np.zeros((nx, ny), dtype=bool)
+        self.dist = np.full((nx, ny), np.inf, dtype=np.float32)
         for box in obstacles:
             x, y, yaw, hl, hw = box
-            ext = abs(hl * math.cos(yaw)) + abs(hw * math.sin(yaw)) + radius
-            eyt = abs(hl * math.sin(yaw)) + abs(hw * math.cos(yaw)) + radius
+            ext = abs(hl * math.cos(yaw)) + abs(hw * math.sin(yaw)) + reach
+            eyt = abs(hl * math.sin(yaw)) + abs(hw * math.cos(yaw)) + reach
             i0, i1 = max(int((x - ext - x0) / res), 0), min(int((x + ext - x0) / res) + 2, nx)
             j0, j1 = max(int((y - eyt - y0) / res), 0), min(int((y + eyt - y0) / res) + 2, ny)
             if i0 >= i1 or j0 >= j1:
@@ -141,7 +149,16 @@ class Raster:
             cx = x0 + (np.arange(i0, i1) + 0.5) * res
             cy = y0 + (np.arange(j0, j1) + 0.5) * res
             d = _box_distance(cx[:, None], cy[None, :], box)
-            self.blocked[i0:i1, j0:j1] |= d <= radius
+            np.minimum(self.dist[i0:i1, j0:j1], d, out=self.dist[i0:i1, j0:j1])
+
+
+class Raster:
+    """Cells whose centre lies within ``radius`` of an obstacle box; outside the field's
+    region counts as blocked."""
+
+    def __init__(self, field: DistanceField, radius: float):
+        self.x0, self.y0, self.res = field.x0, field.y0, field.res
+        self.blocked = field.dist <= radius
 
     def hits(self, px: np.ndarray, py: np.ndarray) -> np.ndarray:
         i = np.floor((px - self.x0) / self.res).astype(np.int64)
@@ -154,22 +171,36 @@ class Raster:
 
 
 class Footprint:
-    """Collision test of rear-axle poses: raster of circles first, exact boxes for the rest."""
+    """Collision test of rear-axle poses on two rasters, exact boxes only where they disagree.
+
+    Certainly free: none of 12 circles covering the footprint (grown by the margin) has an
+    obstacle within its radius. Certainly hit: a point of the centre line at least half a
+    width from the ends has an obstacle within half a width plus the margin (that disc lies
+    inside the grown footprint). Both rasters allow for a point's offset inside its cell.
+    """
 
     ROWS, COLS = 2, 6
+    SPINE = 5
 
-    def __init__(self, obstacles: np.ndarray, params: VehicleParams, margin: float):
+    def __init__(self, obstacles: np.ndarray, field: DistanceField, params: VehicleParams,
+                 margin: float):
         self.obs = obstacles
         self.params = params
         self.margin = margin
         a, b = params.length / (2 * self.COLS), params.width / (2 * self.ROWS)
         r = math.hypot(a, b)
-        along = -params.length / 2 + a * (1 + 2 * np.arange(self.COLS)) + params.rear_axle_offset
+        off = params.rear_axle_offset
+        along = -params.length / 2 + a * (1 + 2 * np.arange(self.COLS)) + off
         across = -params.width / 2 + b * (1 + 2 * np.arange(self.ROWS))
         self.ox = np.repeat(along, self.ROWS)
         self.oy = np.tile(across, self.COLS)
-        # a point anywhere in a cell is within res / sqrt(2) of the cell centre
-        self.raster = Raster(obstacles, r + margin + RASTER_RES / math.sqrt(2))
+        half = params.width / 2
+        self.spine = np.linspace(-params.length / 2 + half, params.length / 2 - half,
+                                 self.SPINE) + off
+        slack = RASTER_RES / math.sqrt(2)  # a point is within this of its cell's centre
+        self.raster = Raster(field, r + margin + slack)
+        self.inner = Raster(field, max(half + margin - slack, 0.0))
+        self.reach = math.hypot(params.length / 2, params.width / 2) + margin
 
     def centres(self, poses: np.ndarray) -> np.ndarray:
         off = self.params.rear_axle_offset
@@ -180,17 +211,25 @@ class Footprint:
         """(N,) bool for rear-axle poses (N, 3), footprint grown by ``margin``."""
         margin = self.margin if margin is None else margin
         c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
-        px = poses[:, 0:1] + c * self.ox - s * self.oy
-        py = poses[:, 1:2] + s * self.ox + c * self.oy
-        flagged = self.raster.hits(px.ravel(), py.ravel()).reshape(px.shape).any(axis=1)
-        if margin > self.margin + 1e-12:
-            flagged[:] = True  # the raster only vouches for its own margin
         out = np.zeros(len(poses), dtype=bool)
+        if margin > self.margin + 1e-12:
+            flagged = np.ones(len(poses), dtype=bool)  # the rasters only vouch for their own
+        else:
+            px = poses[:, 0:1] + c * self.ox - s * self.oy
+            py = poses[:, 1:2] + s * self.ox + c * self.oy
+            flagged = self.raster.hits(px.ravel(), py.ravel()).reshape(px.shape).any(axis=1)
+            if margin == self.margin and flagged.any():
+                sure = self.inner.hits((poses[:, 0:1] + c * self.spine).ravel(),
+                                       (poses[:, 1:2] + s * self.spine).ravel())
+                sure = sure.reshape(len(poses), -1).any(axis=1) & flagged
+                out |= sure
+                flagged &= ~sure
         if flagged.any():
             p = self.params
             idx = np.flatnonzero(flagged)
-            out[idx] = boxes_overlap_many(self.centres(poses[idx]), p.length / 2 + margin,
-                                          p.width / 2 + margin, self.obs)
+            cen = self.centres(poses[idx])
+            near = _near(self.obs, cen, self.reach + max(margin - self.margin, 0.0))
+            out[idx] = boxes_overlap_many(cen, p.length / 2 + margin, p.width / 2 + margin, near)
         return out
 
 
@@ -259,52 +298,89 @@ def _make(cur: dict) -> Leg:
 
 
 # --------------------------------------------------------------------------- the check
+def _near(obstacles: np.ndarray, poses: np.ndarray, reach: float) -> np.ndarray:
+    """The obstacle rows that can touch a footprint at ``poses`` grown by ``reach``."""
+    if len(obstacles) == 0:
+        return obstacles
+    lo, hi = poses[:, :2].min(axis=0), poses[:, :2].max(axis=0)
+    dx = np.maximum(np.maximum(lo[0] - obstacles[:, 0], obstacles[:, 0] - hi[0]), 0.0)
+    dy = np.maximum(np.maximum(lo[1] - obstacles[:, 1], obstacles[:, 1] - hi[1]), 0.0)
+    return obstacles[np.hypot(dx, dy) <= np.hypot(obstacles[:, 3], obstacles[:, 4]) + reach]
+
+
 def check_drive(legs: list[Leg], state: VehicleState, goal: lot.Pose2D, obstacles: np.ndarray,
                 params: VehicleParams, speeds: Speeds, config: TrackerConfig,
                 margin: float = SAFETY_MARGIN, start_clearance: float | None = None
                 ) -> tuple[np.ndarray | None, str]:
     """Drive ``legs`` from ``state`` with a fresh tracker; (poses, "") when parked without
-    touching the margin, else (None, reason)."""
+    touching the margin, else (None, reason). The sweep is tested every second of driving,
+    so a colliding candidate is dropped early."""
     tracker = Tracker(list(legs), params, speeds, config)
     st = state
     ticks = max(int(round(DECISION_DT / params.dt)), 1)
+    hl, hw = params.length / 2, params.width / 2
+    c0 = margin if start_clearance is None else min(margin, START_SLACK * start_clearance)
+    reach = math.hypot(hl, hw) + margin
+    off = params.rear_axle_offset
     poses = [(st.x, st.y, st.yaw)]
-    for _ in range(int(MAX_CHECK_TIME / DECISION_DT)):
-        cmd = tracker.command(st)
-        if tracker.done:
+    checked = 0
+    travelled = 0.0
+    prev_axle = (st.x - off * math.cos(st.yaw), st.y - off * math.sin(st.yaw))
+    n_dec = int(MAX_CHECK_TIME / DECISION_DT)
+    for k in range(n_dec + 1):
+        done = k == n_dec
+        if not done:
+            cmd = tracker.command(st)
+            done = tracker.done
+            if not done:
+                for _ in range(ticks):
+                    st = step(params, st, cmd.throttle, cmd.brake, cmd.steer, cmd.reverse,
+                              cmd.hand_brake)
+                    poses.append((st.x, st.y, st.yaw))
+        if len(poses) > checked and (done or len(poses) - checked >= 30):
+            chunk = np.array(poses[checked:])
+            ax = chunk[:, 0] - off * np.cos(chunk[:, 2])
+            ay = chunk[:, 1] - off * np.sin(chunk[:, 2])
+            seg = np.hypot(np.diff(np.concatenate([[prev_axle[0]], ax])),
+                           np.diff(np.concatenate([[prev_axle[1]], ay])))
+            trav = travelled + np.cumsum(seg)
+            travelled, prev_axle = float(trav[-1]), (float(ax[-1]), float(ay[-1]))
+            near = _near(obstacles, chunk, reach)
+            if c0 >= margin or trav[0] >= (margin - c0) / CHECK_GROWTH:
+                hit = boxes_overlap_many(chunk, hl + margin, hw + margin, near).any()
+            else:
+                # the margin grows from a close start (1 cm buckets, rounded down)
+                levels = np.floor(np.minimum(margin, c0 + CHECK_GROWTH * trav) * 100 + 1e-9) / 100
+                hit = any(boxes_overlap_many(chunk[levels == m], hl + m, hw + m, near).any()
+                          for m in np.unique(levels))
+            if hit:
+                return None, "collision"
+            checked = len(poses)
+        if done:
             break
-        for _ in range(ticks):
-            st = step(params, st, cmd.throttle, cmd.brake, cmd.steer, cmd.reverse,
-                      cmd.hand_brake)
-            poses.append((st.x, st.y, st.yaw))
     if not tracker.done:
         return None, "not parked"
-    arr = np.array(poses)
     err = goal_rules.parking_error(st.x, st.y, st.yaw, _slot_of(goal))
     if not (err.longitudinal <= PARK_TOL[0] and err.lateral <= PARK_TOL[1]
             and err.yaw <= PARK_TOL[2]):
         return None, "off the goal"
-    hl, hw = params.length / 2, params.width / 2
-    c0 = margin if start_clearance is None else min(margin, START_SLACK * start_clearance)
-    if c0 >= margin:
-        hit = boxes_overlap_many(arr, hl + margin, hw + margin, obstacles).any()
-    else:
-        off = params.rear_axle_offset
-        ax = arr[:, 0] - off * np.cos(arr[:, 2])
-        ay = arr[:, 1] - off * np.sin(arr[:, 2])
-        travelled = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(ax), np.diff(ay)))])
-        need = np.minimum(margin, c0 + CHECK_GROWTH * travelled)
-        hit = False
-        # margins in 1 cm buckets (each bucket tested at its lower edge's value, rounded down)
-        levels = np.floor(need * 100 + 1e-9) / 100
-        for m in np.unique(levels):
-            sel = levels == m
-            if boxes_overlap_many(arr[sel], hl + m, hw + m, obstacles).any():
-                hit = True
-                break
-    if hit:
-        return None, "collision"
-    return arr, ""
+    return np.array(poses), ""
+
+
+def reference_collides(legs: list[Leg], obstacles: np.ndarray, params: VehicleParams,
+                       margin: float, skip: float = 1.0) -> bool:
+    """Cheap screen before a check: the reference footprints (every ~0.2 m, from ``skip`` m
+    on, where a close start's own margin rule no longer matters) against the boxes."""
+    poses = []
+    for leg in legs:
+        poses.append(leg.car_poses(params)[::10])
+    arr = np.concatenate(poses)
+    travelled = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(arr[:, :2], axis=0).T))])
+    arr = arr[travelled >= skip]
+    if len(arr) == 0:
+        return False
+    return bool(boxes_overlap_many(arr, params.length / 2 + margin, params.width / 2 + margin,
+                                   obstacles).any())
 
 
 _SLOT_BY_GOAL: dict = {}
@@ -325,6 +401,7 @@ class HybridAStar:
         self.obs = obstacles
         self.goal = goal
         self.params = params
+        self.field: DistanceField | None = None
         self.kmax = math.tan(SEARCH_STEER * params.max_steer_angle) / params.wheelbase
         self.radius = 1.0 / self.kmax
         gx, gy = rear_axle(goal.x, goal.y, goal.yaw, params)
@@ -340,9 +417,20 @@ class HybridAStar:
         local = [np.stack(_arc(0.0, 0.0, 0.0, d, c, s), axis=1) for d, c in self.prims]
         self.local = np.stack(local)  # (P, S, 3)
 
+    def prepare(self, start_y: float) -> None:
+        """Distance field over the goal's part of the lot, grown to hold the start."""
+        y0 = max(min(self.goal.y - REGION_GOAL, start_y - REGION_START), BOUNDS[2])
+        y1 = min(max(self.goal.y + REGION_GOAL, start_y + REGION_START), BOUNDS[3])
+        f = self.field
+        if f is None or f.region[2] > y0 or f.region[3] < y1:
+            self.field = DistanceField(self.obs, (BOUNDS[0], BOUNDS[1], y0, y1), FIELD_REACH)
+            self._footprints = {}
+
     def footprint(self, margin: float) -> Footprint:
+        if self.field is None:
+            self.prepare(self.goal.y)
         if margin not in self._footprints:
-            self._footprints[margin] = Footprint(self.obs, self.params, margin)
+            self._footprints[margin] = Footprint(self.obs, self.field, self.params, margin)
         return self._footprints[margin]
 
     def _key(self, x, y, th):
@@ -367,13 +455,13 @@ class HybridAStar:
             cost += SWITCH_COST  # the final straight is driven in reverse
         return cost
 
-    def _analytic(self, node, fp: Footprint):
+    def _analytic(self, node, fp: Footprint, tries: int):
         x, y, th, gear = node
         paths = rs.paths_between((x, y, th), self.pre_goal, self.radius)
         if not paths:
             return None
         paths.sort(key=lambda p: self._rs_cost(p, gear))
-        for path in paths[:RS_TRIES]:
+        for path in paths[:tries]:
             segs = [(1 if sg.length > 0 else -1,
                      {"L": self.kmax, "R": -self.kmax, "S": 0.0}[sg.kind],
                      abs(sg.length) * self.radius) for sg in path]
@@ -385,6 +473,7 @@ class HybridAStar:
                start_clearance: float) -> tuple[list[tuple[int, float, float]], int]:
         """Segments (gear, steering curvature, length) from the rear-axle pose ``start`` to
         the goal (the final reverse straight included) and the expansions used."""
+        self.prepare(start[1])
         fp = self.footprint(margin)
         final = [(-1, 0.0, PRE_GOAL)]
         gx, gy, gth = self.pre_goal
@@ -411,8 +500,9 @@ class HybridAStar:
             closed.add(key)
             expansions += 1
             if (travelled >= free_after and math.hypot(gx - x, gy - y) < RS_RANGE
-                    and expansions % RS_EVERY == 1):
-                tail = self._analytic((x, y, th, gear), fp)
+                    and (expansions <= RS_EARLY or expansions % RS_EVERY == 1)):
+                tail = self._analytic((x, y, th, gear), fp,
+                                      RS_FIRST_TRIES if expansions == 1 else RS_TRIES)
                 if tail is not None:
                     return self._segments(nodes, ni) + tail + final, expansions
             # children: every primitive from this node, tested in one batch
@@ -433,8 +523,6 @@ class HybridAStar:
                 if hit[k]:
                     continue
                 nx_, ny_, nth = (float(wx[k, -1]), float(wy[k, -1]), float(wth[k, -1]))
-                if not (BOUNDS[0] < nx_ < BOUNDS[1] and BOUNDS[2] < ny_ < BOUNDS[3]):
-                    continue
                 cost = STEP * (1.0 if d > 0 else REVERSE_WEIGHT)
                 cost += STEER_WEIGHT * abs(cv) / self.kmax * STEP
                 if gear is not None and d != gear:
@@ -454,9 +542,9 @@ class HybridAStar:
 
     def _collides_exact(self, poses: np.ndarray, margin: float) -> np.ndarray:
         p = self.params
-        fp = self.footprint(MARGINS[0])
-        return boxes_overlap_many(fp.centres(poses), p.length / 2 + margin,
-                                  p.width / 2 + margin, self.obs)
+        cen = self.footprint(MARGINS[0]).centres(poses)
+        near = _near(self.obs, cen, math.hypot(p.length / 2, p.width / 2) + margin)
+        return boxes_overlap_many(cen, p.length / 2 + margin, p.width / 2 + margin, near)
 
     @staticmethod
     def _segments(nodes, ni) -> list[tuple[int, float, float]]:
@@ -497,6 +585,9 @@ class Replanner:
                 except PlanningError:
                     legs = None
                 if legs is None:
+                    continue
+                if reference_collides(legs, self.obs, p, SCREEN_MARGIN):
+                    reasons.append("collision")
                     continue
                 poses, why = check_drive(legs, state, self.goal, self.obs, p, self.speeds,
                                          self.config, SAFETY_MARGIN, c0)
