@@ -164,9 +164,11 @@ def _variants(word_fn, kinds: str, lengths, x, y, phi, out: list, backwards: boo
         out.append(tuple(Segment(k, float(v)) for k, v in zip(ks, ls)))
 
 
-def candidates(x: float, y: float, phi: float) -> list[tuple[Segment, ...]]:
+def candidates(x: float, y: float, phi: float, verify: bool = True
+               ) -> list[tuple[Segment, ...]]:
     """All Reeds-Shepp words from the origin (heading 0) to (x, y, phi), normalised units,
-    each verified by integration. Unsorted."""
+    each verified by integration (unless ``verify`` is False: then only as a distance
+    estimate, e.g. a search heuristic). Unsorted."""
     out: list = []
     # CSC
     _variants(_lp_sp_lp, "LSL", lambda t, u, v: (t, u, v), x, y, phi, out)
@@ -187,6 +189,8 @@ def candidates(x: float, y: float, phi: float) -> list[tuple[Segment, ...]]:
     # CCSCC
     _variants(_lp_rm_s_lm_rp, "LRSLR", lambda t, u, v: (t, -HALF_PI, u, -HALF_PI, v),
               x, y, phi, out)
+    if not verify:
+        return out
     good = []
     for path in out:
         path = tuple(s for s in path if abs(s.length) > ZERO)
@@ -216,6 +220,11 @@ def end_pose(path) -> tuple[float, float, float]:
 
 def length(path) -> float:
     return sum(abs(s.length) for s in path)
+
+
+def shortest_length(x: float, y: float, phi: float) -> float:
+    """Length (normalised) of the shortest word, unverified: a distance estimate."""
+    return min((length(p) for p in candidates(x, y, phi, verify=False)), default=math.inf)
 
 
 def paths_between(start: tuple[float, float, float], goal: tuple[float, float, float],

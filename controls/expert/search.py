@@ -48,9 +48,12 @@ from scenarios.vehicle import VehicleParams, VehicleState, step
 
 SEARCH_STEER = 0.6  # largest |steer| the search plans with (the grid allows 0.7)
 STEP = 0.75  # m, arc length of one expansion
+SHORT_STEP = 0.3  # m, where a long arc hits
 SAMPLES_PER_STEP = 4
-XY_RES = 0.4  # m, closed-set cells
+XY_RES = 0.4  # m, closed-set cells of the nodes reached by a long arc
 YAW_BINS = 36  # 10 deg
+FINE_XY_RES = 0.2  # m, cells of the nodes reached by a short arc
+FINE_YAW_BINS = 72  # 5 deg
 REVERSE_WEIGHT = 1.2
 SWITCH_COST = 3.0  # m-equivalent per gear change (stop, change gear, start)
 STEER_WEIGHT = 0.15
@@ -411,10 +414,13 @@ class HybridAStar:
                          float(gy + PRE_GOAL * math.sin(goal.yaw)), goal.yaw)
         self._footprints: dict[float, Footprint] = {}
         ks = (-self.kmax, -self.kmax / 2, 0.0, self.kmax / 2, self.kmax)
-        self.prims = [(d, c) for d in (1, -1) for c in ks]
-        s = STEP * np.arange(1, SAMPLES_PER_STEP + 1) / SAMPLES_PER_STEP
-        self.sample_s = s
-        local = [np.stack(_arc(0.0, 0.0, 0.0, d, c, s), axis=1) for d, c in self.prims]
+        # long arcs, then short ones (tried where the long one of the same gear and curvature
+        # hits: the shuffles of a many-point turn in a tight spot)
+        self.prims = [(d, c, ln) for ln in (STEP, SHORT_STEP) for d in (1, -1) for c in ks]
+        frac = np.arange(1, SAMPLES_PER_STEP + 1) / SAMPLES_PER_STEP
+        self.sample_s = np.array([ln * frac for _, _, ln in self.prims])  # (P, S)
+        local = [np.stack(_arc(0.0, 0.0, 0.0, d, c, ln * frac), axis=1)
+                 for d, c, ln in self.prims]
         self.local = np.stack(local)  # (P, S, 3)
 
     def prepare(self, start_y: float) -> None:
@@ -433,13 +439,23 @@ class HybridAStar:
             self._footprints[margin] = Footprint(self.obs, self.field, self.params, margin)
         return self._footprints[margin]
 
-    def _key(self, x, y, th):
-        return (int(math.floor(x / XY_RES)), int(math.floor(y / XY_RES)),
-                int(math.floor((th % (2 * math.pi)) / (2 * math.pi) * YAW_BINS)) % YAW_BINS)
+    @staticmethod
+    def _key(x, y, th, fine: bool = False):
+        res, bins = (FINE_XY_RES, FINE_YAW_BINS) if fine else (XY_RES, YAW_BINS)
+        return (fine, int(math.floor(x / res)), int(math.floor(y / res)),
+                int(math.floor((th % (2 * math.pi)) / (2 * math.pi) * bins)) % bins)
 
     def _h(self, x, y, th):
         px, py, pth = self.pre_goal
         return math.hypot(px - x, py - y) + YAW_HEURISTIC * abs(rs.mod2pi(pth - th))
+
+    def _h_rs(self, x, y, th):
+        """Obstacle-free Reeds-Shepp distance to the pre-goal (m)."""
+        px, py, pth = self.pre_goal
+        c, s = math.cos(th), math.sin(th)
+        dx, dy = (px - x) / self.radius, (py - y) / self.radius
+        return self.radius * rs.shortest_length(c * dx + s * dy, -s * dx + c * dy,
+                                                rs.mod2pi(pth - th))
 
     def _rs_cost(self, path, last_gear):
         cost, gear = 0.0, last_gear
@@ -484,19 +500,26 @@ class HybridAStar:
         free_after = max(margin - start_clearance, 0.0) / SEARCH_GROWTH  # m driven
         x0, y0, th0 = start
         nodes = [(x0, y0, th0, None, 0.0, -1, None, 0.0)]  # x, y, th, gear, g, parent, prim, s
-        heap = [(HEURISTIC_WEIGHT * self._h(x0, y0, th0), 0, 0)]
+        heap = [(HEURISTIC_WEIGHT * self._h(x0, y0, th0), 0, 0, False)]
         closed: set = set()
         best_g: dict = {self._key(x0, y0, th0): 0.0}
         counter = 1
         expansions = 0
         lx, ly, lth = self.local[:, :, 0], self.local[:, :, 1], self.local[:, :, 2]
         n_prims = len(self.prims)
+        self._m = np.zeros(n_prims)
         while heap and expansions < MAX_EXPANSIONS:
-            _, _, ni = heapq.heappop(heap)
+            f, _, ni, exact_h = heapq.heappop(heap)
             x, y, th, gear, g, parent, prim, travelled = nodes[ni]
-            key = self._key(x, y, th)
+            key = self._key(x, y, th, prim is not None and prim[2] < STEP)
             if key in closed:
                 continue
+            if not exact_h:  # lazy: the Reeds-Shepp distance only for nodes that get popped
+                f2 = g + HEURISTIC_WEIGHT * max(self._h(x, y, th), self._h_rs(x, y, th))
+                if f2 > f + 1e-9:
+                    heapq.heappush(heap, (f2, counter, ni, True))
+                    counter += 1
+                    continue
             closed.add(key)
             expansions += 1
             if (travelled >= free_after and math.hypot(gx - x, gy - y) < RS_RANGE
@@ -516,27 +539,34 @@ class HybridAStar:
                 hit = np.zeros((n_prims, SAMPLES_PER_STEP), dtype=bool)
                 grid = poses.reshape(n_prims, SAMPLES_PER_STEP, 3)
                 for j in range(SAMPLES_PER_STEP):
-                    m = start_clearance + SEARCH_GROWTH * (travelled + self.sample_s[j])
-                    hit[:, j] = self._collides_exact(grid[:, j], min(m, margin))
+                    for k in range(n_prims):
+                        m = start_clearance + SEARCH_GROWTH * (travelled + self.sample_s[k, j])
+                        self._m[k] = min(m, margin)
+                    # one exact test per distinct margin (1 cm buckets, rounded down)
+                    lv = np.floor(self._m * 100 + 1e-9) / 100
+                    for m in np.unique(lv):
+                        sel = lv == m
+                        hit[sel, j] = self._collides_exact(grid[sel, j], float(m))
             hit = hit.reshape(n_prims, -1).any(axis=1)
-            for k, (d, cv) in enumerate(self.prims):
-                if hit[k]:
+            n_long = n_prims // 2
+            for k, (d, cv, ln) in enumerate(self.prims):
+                if hit[k] or (k >= n_long and not hit[k - n_long]):
                     continue
                 nx_, ny_, nth = (float(wx[k, -1]), float(wy[k, -1]), float(wth[k, -1]))
-                cost = STEP * (1.0 if d > 0 else REVERSE_WEIGHT)
-                cost += STEER_WEIGHT * abs(cv) / self.kmax * STEP
+                cost = ln * (1.0 if d > 0 else REVERSE_WEIGHT)
+                cost += STEER_WEIGHT * abs(cv) / self.kmax * ln
                 if gear is not None and d != gear:
                     cost += SWITCH_COST
                 if prim is not None and d == prim[0]:
                     cost += STEER_CHANGE_WEIGHT * abs(cv - prim[1]) / self.kmax
                 ng = g + cost
-                nkey = self._key(nx_, ny_, nth)
+                nkey = self._key(nx_, ny_, nth, k >= n_long)
                 if nkey in closed or best_g.get(nkey, math.inf) <= ng:
                     continue
                 best_g[nkey] = ng
-                nodes.append((nx_, ny_, nth, d, ng, ni, (d, cv), travelled + STEP))
+                nodes.append((nx_, ny_, nth, d, ng, ni, (d, cv, ln), travelled + ln))
                 heapq.heappush(heap, (ng + HEURISTIC_WEIGHT * self._h(nx_, ny_, nth),
-                                      counter, len(nodes) - 1))
+                                      counter, len(nodes) - 1, False))
                 counter += 1
         raise PlanningError(f"search found no path ({expansions} expansions)")
 
@@ -550,8 +580,7 @@ class HybridAStar:
     def _segments(nodes, ni) -> list[tuple[int, float, float]]:
         segs = []
         while nodes[ni][5] >= 0:
-            d, cv = nodes[ni][6]
-            segs.append((d, cv, STEP))
+            segs.append(nodes[ni][6])
             ni = nodes[ni][5]
         return segs[::-1]
 
