@@ -68,9 +68,10 @@ RS_FIRST_TRIES = 12  # from the start itself
 RS_EARLY = 10  # analytic expansions at each of the first n expansions
 MAX_EXPANSIONS = 6000
 MARGINS = (0.3, SAFETY_MARGIN, 0.45)  # search margins, retried in order
-# A start closer to an obstacle than the margin: the margin grows from the start's clearance
-# with the rear axle's distance driven; the search asks more than the check (room for the
-# tracker's errors) and the check lets the start's clearance shrink to half first.
+# A start closer to an obstacle than the margin: for the first PLATEAU metres the rear axle
+# drives, the car must keep the start's clearance (the search) or half of it (the check: room
+# for the tracker's errors); then the margin grows with the distance up to the full one.
+PLATEAU = 3.0  # m
 SEARCH_GROWTH = 0.1  # m of margin per m driven, search
 CHECK_GROWTH = 0.05  # m of margin per m driven, check
 START_SLACK = 0.5
@@ -301,6 +302,28 @@ def _make(cur: dict) -> Leg:
 
 
 # --------------------------------------------------------------------------- the check
+def overlap_grown(centres: np.ndarray, grow: np.ndarray, params: VehicleParams,
+                  obstacles: np.ndarray) -> np.ndarray:
+    """``boxes_overlap_many`` with the footprint at each pose grown by its own ``grow`` (N,)
+    (the same separating-axis test, margins per pose instead of one)."""
+    poses = np.atleast_2d(centres)
+    if len(obstacles) == 0 or len(poses) == 0:
+        return np.zeros(len(poses), dtype=bool)
+    hl = (params.length / 2 + np.asarray(grow, dtype=float))[:, None]
+    hw = (params.width / 2 + np.asarray(grow, dtype=float))[:, None]
+    px, py, pyaw = poses[:, 0:1], poses[:, 1:2], poses[:, 2:3]
+    ox, oy, oyaw, ohl, ohw = (obstacles[None, :, i] for i in range(5))
+    dx, dy = ox - px, oy - py
+    pc, ps = np.cos(pyaw), np.sin(pyaw)
+    oc, os_ = np.cos(oyaw), np.sin(oyaw)
+    sep = np.zeros(dx.shape, dtype=bool)
+    for nx, ny in ((pc, ps), (-ps, pc), (oc, os_), (-os_, oc)):
+        ra = hl * np.abs(pc * nx + ps * ny) + hw * np.abs(-ps * nx + pc * ny)
+        rb = ohl * np.abs(oc * nx + os_ * ny) + ohw * np.abs(-os_ * nx + oc * ny)
+        sep |= np.abs(dx * nx + dy * ny) > ra + rb
+    return (~sep).any(axis=1)
+
+
 def _near(obstacles: np.ndarray, poses: np.ndarray, reach: float) -> np.ndarray:
     """The obstacle rows that can touch a footprint at ``poses`` grown by ``reach``."""
     if len(obstacles) == 0:
@@ -349,13 +372,11 @@ def check_drive(legs: list[Leg], state: VehicleState, goal: lot.Pose2D, obstacle
             trav = travelled + np.cumsum(seg)
             travelled, prev_axle = float(trav[-1]), (float(ax[-1]), float(ay[-1]))
             near = _near(obstacles, chunk, reach)
-            if c0 >= margin or trav[0] >= (margin - c0) / CHECK_GROWTH:
+            if c0 >= margin or trav[0] >= PLATEAU + (margin - c0) / CHECK_GROWTH:
                 hit = boxes_overlap_many(chunk, hl + margin, hw + margin, near).any()
-            else:
-                # the margin grows from a close start (1 cm buckets, rounded down)
-                levels = np.floor(np.minimum(margin, c0 + CHECK_GROWTH * trav) * 100 + 1e-9) / 100
-                hit = any(boxes_overlap_many(chunk[levels == m], hl + m, hw + m, near).any()
-                          for m in np.unique(levels))
+            else:  # the margin grows from a close start
+                need = np.minimum(margin, c0 + CHECK_GROWTH * np.maximum(trav - PLATEAU, 0.0))
+                hit = overlap_grown(chunk, need, params, near).any()
             if hit:
                 return None, "collision"
             checked = len(poses)
@@ -471,7 +492,7 @@ class HybridAStar:
             cost += SWITCH_COST  # the final straight is driven in reverse
         return cost
 
-    def _analytic(self, node, fp: Footprint, tries: int):
+    def _analytic(self, node, fp: Footprint, tries: int, near_start=None):
         x, y, th, gear = node
         paths = rs.paths_between((x, y, th), self.pre_goal, self.radius)
         if not paths:
@@ -481,7 +502,14 @@ class HybridAStar:
             segs = [(1 if sg.length > 0 else -1,
                      {"L": self.kmax, "R": -self.kmax, "S": 0.0}[sg.kind],
                      abs(sg.length) * self.radius) for sg in path]
-            if not fp.collides(sample_segments((x, y, th), segs, STEP / SAMPLES_PER_STEP)).any():
+            poses = sample_segments((x, y, th), segs, STEP / SAMPLES_PER_STEP)
+            if near_start is None:
+                hit = fp.collides(poses).any()
+            else:
+                step_len = np.hypot(*np.diff(np.vstack([[x, y], poses[:, :2]]), axis=0).T)
+                dist = near_start[0] + np.cumsum(step_len)
+                hit = self._collides_near_start(poses, dist, fp, near_start[1]).any()
+            if not hit:
                 return segs
         return None
 
@@ -497,7 +525,8 @@ class HybridAStar:
         if fp.collides(fin).any():
             raise PlanningError("the straight into the slot is blocked")
         # close to an obstacle: the first metres may use a smaller margin (see check_drive)
-        free_after = max(margin - start_clearance, 0.0) / SEARCH_GROWTH  # m driven
+        free_after = 0.0 if start_clearance >= margin else (
+            PLATEAU + (margin - start_clearance) / SEARCH_GROWTH)  # m driven
         x0, y0, th0 = start
         nodes = [(x0, y0, th0, None, 0.0, -1, None, 0.0)]  # x, y, th, gear, g, parent, prim, s
         heap = [(HEURISTIC_WEIGHT * self._h(x0, y0, th0), 0, 0, False)]
@@ -507,7 +536,6 @@ class HybridAStar:
         expansions = 0
         lx, ly, lth = self.local[:, :, 0], self.local[:, :, 1], self.local[:, :, 2]
         n_prims = len(self.prims)
-        self._m = np.zeros(n_prims)
         while heap and expansions < MAX_EXPANSIONS:
             f, _, ni, exact_h = heapq.heappop(heap)
             x, y, th, gear, g, parent, prim, travelled = nodes[ni]
@@ -522,10 +550,11 @@ class HybridAStar:
                     continue
             closed.add(key)
             expansions += 1
-            if (travelled >= free_after and math.hypot(gx - x, gy - y) < RS_RANGE
+            if (math.hypot(gx - x, gy - y) < RS_RANGE
                     and (expansions <= RS_EARLY or expansions % RS_EVERY == 1)):
+                near = None if travelled >= free_after else (travelled, start_clearance)
                 tail = self._analytic((x, y, th, gear), fp,
-                                      RS_FIRST_TRIES if expansions == 1 else RS_TRIES)
+                                      RS_FIRST_TRIES if expansions == 1 else RS_TRIES, near)
                 if tail is not None:
                     return self._segments(nodes, ni) + tail + final, expansions
             # children: every primitive from this node, tested in one batch
@@ -535,18 +564,9 @@ class HybridAStar:
             poses = np.stack([wx, wy, wth], axis=2).reshape(-1, 3)
             if travelled >= free_after:
                 hit = fp.collides(poses)
-            else:  # the margin grows from the start's clearance with the distance driven
-                hit = np.zeros((n_prims, SAMPLES_PER_STEP), dtype=bool)
-                grid = poses.reshape(n_prims, SAMPLES_PER_STEP, 3)
-                for j in range(SAMPLES_PER_STEP):
-                    for k in range(n_prims):
-                        m = start_clearance + SEARCH_GROWTH * (travelled + self.sample_s[k, j])
-                        self._m[k] = min(m, margin)
-                    # one exact test per distinct margin (1 cm buckets, rounded down)
-                    lv = np.floor(self._m * 100 + 1e-9) / 100
-                    for m in np.unique(lv):
-                        sel = lv == m
-                        hit[sel, j] = self._collides_exact(grid[sel, j], float(m))
+            else:  # close start: the margin grows from its clearance with the distance driven
+                hit = self._collides_near_start(poses, (travelled + self.sample_s).ravel(), fp,
+                                                start_clearance)
             hit = hit.reshape(n_prims, -1).any(axis=1)
             n_long = n_prims // 2
             for k, (d, cv, ln) in enumerate(self.prims):
@@ -569,6 +589,23 @@ class HybridAStar:
                                       counter, len(nodes) - 1, False))
                 counter += 1
         raise PlanningError(f"search found no path ({expansions} expansions)")
+
+    def _collides_near_start(self, poses: np.ndarray, dist: np.ndarray, fp: Footprint,
+                             c0: float) -> np.ndarray:
+        """Collision of poses whose rear axle has driven ``dist`` m from a close start: the
+        margin is the start's clearance for PLATEAU m, then grows; past the zone, the
+        footprint's own test."""
+        need = np.minimum(fp.margin, c0 + SEARCH_GROWTH * np.maximum(dist - PLATEAU, 0.0))
+        out = np.zeros(len(poses), dtype=bool)
+        full = need >= fp.margin
+        if full.any():
+            out[full] = fp.collides(poses[full])
+        part = ~full
+        if part.any():
+            cen = fp.centres(poses[part])
+            near = _near(self.obs, cen, fp.reach)
+            out[part] = overlap_grown(cen, need[part], self.params, near)
+        return out
 
     def _collides_exact(self, poses: np.ndarray, margin: float) -> np.ndarray:
         p = self.params
