@@ -97,7 +97,7 @@ def draw_state(i: int, cache: dict, params: VehicleParams):
         pool = np.arange(len(tr))
     best = None
     for _ in range(300):
-        t, x, y, yaw, _v = tr[int(rng.choice(pool))]
+        _t, x, y, yaw, _v = tr[int(rng.choice(pool))]
         if kind == "past":
             y += math.copysign(rng.uniform(0.5, 3.0), math.sin(yaw))
         x += rng.uniform(-POS_RANGE, POS_RANGE)

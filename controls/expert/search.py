@@ -1,30 +1,38 @@
 """Re-planning from any pose: hybrid A* over the kinematic model with Reeds-Shepp expansions.
 
-Used by :meth:`controls.expert.Expert.label` when the car has left its plan. From a pose at
+Used by :meth:`controls.expert.Expert.label` when the car has left its plan. From a car at
 rest (any heading, in the aisle, half in a slot, past it, close to a kerb or a neighbour):
 
 1. **Fast path**: if the car heads along the aisle (+-30 deg), today's manoeuvres
    (:func:`controls.expert.planner.build_legs`, the style's candidates in order) from the
-   current pose.
+   current pose; a candidate whose reference footprints hit an obstacle (0.1 m margin) is
+   dropped before its check.
 2. **Search** otherwise, or when none of those passes the check: hybrid A* on the rear axle
-   (x, y, yaw) with arcs of 0.75 m in both gears at five curvatures up to the one of steer
-   0.6 (turning radius 3.2 m; the tracker keeps 0.1 of steer in reserve), cost = length
-   (reverse x 1.2) + 3 m per gear change + steering effort. Every few expansions a
-   Reeds-Shepp path (:mod:`controls.expert.reeds_shepp`) is tried from the node to the
+   (x, y, yaw). Expansions: arcs of 0.75 m in both gears at five curvatures up to the one
+   of steer 0.6 (turning radius 3.2 m; the tracker keeps 0.1 of steer in reserve), and
+   where such an arc hits, the same arc 0.3 m long (the shuffles of a many-point turn,
+   on finer cells: 0.2 m / 5 deg instead of 0.4 m / 10 deg). Cost = length (reverse x 1.2)
+   + 3 m per gear change + steering effort; heuristic (x 2) = the larger of the distance
+   plus 1 m per radian of heading to the pre-goal and the obstacle-free Reeds-Shepp
+   distance (computed lazily, only for nodes that are popped). Every expansion among the
+   first ten, then every third, a Reeds-Shepp path (:mod:`controls.expert.reeds_shepp`;
+   the 12 shortest words from the start, 4 later) is tried from the node to the
    *pre-goal*: the goal pose 1.6 m out of the slot along its axis, from which a straight
    reverse leg ends exactly on the goal. Gear changes make the multi-point turns.
-   Candidate poses are tested first on a conservative raster (12 circles covering the
-   footprint grown by the margin, on a 0.1 m grid of the obstacles, built once per expert);
-   only poses the raster flags get the exact box test. Deterministic: no clock, no RNG,
-   expansion limits instead of time limits.
+   Poses are tested on two rasters of one distance field (0.1 m cells over the goal's
+   part of the lot, built once per expert): certainly free (12 circles covering the grown
+   footprint) or certainly hit (discs on the centre line inside it); only the poses in
+   between get the exact box test. Deterministic: no clock, no RNG, expansion limits.
 3. **The check**, for both: the legs are driven the way they will be driven (a fresh
    :class:`~controls.expert.tracker.Tracker` in ``scenarios.vehicle.step`` from the true
-   state) and every tick's footprint is tested against the obstacle boxes with
-   ``boxes_overlap_many`` and the planner's 0.2 m margin, as ``plan_route`` does. The one
-   exception is a start closer than that to an obstacle: then the margin grows from the
-   start's own clearance by 0.5 m per metre driven up to 0.2 m. The car must end parked
-   (|dx| <= 0.25 m, |dy| <= 0.15 m, yaw <= 3 deg). A search path that fails is searched
-   again with a larger margin (0.3 m, then 0.45 m).
+   state) and every tick's footprint is tested against the obstacle boxes with the
+   planner's separating-axis test and its 0.2 m margin, as ``plan_route`` does. The one
+   exception is a start closer than that to an obstacle: for the first 3 m the rear axle
+   drives the footprint must keep a quarter of the start's clearance (the search keeps all
+   of it), then the margin grows by 0.05 m per metre (search 0.1) up to the full one. The
+   car must end parked (|dx| <= 0.25 m, |dy| <= 0.15 m, yaw <= 3 deg). The search runs
+   with a 0.3 m margin first; a path that fails its check is searched again at 0.2 m,
+   then 0.45 m.
 """
 
 from __future__ import annotations
@@ -69,12 +77,12 @@ RS_EARLY = 10  # analytic expansions at each of the first n expansions
 MAX_EXPANSIONS = 6000
 MARGINS = (0.3, SAFETY_MARGIN, 0.45)  # search margins, retried in order
 # A start closer to an obstacle than the margin: for the first PLATEAU metres the rear axle
-# drives, the car must keep the start's clearance (the search) or half of it (the check: room
+# drives, the car must keep the start's clearance (the search) or a quarter of it (the check: room
 # for the tracker's errors); then the margin grows with the distance up to the full one.
 PLATEAU = 3.0  # m
 SEARCH_GROWTH = 0.1  # m of margin per m driven, search
 CHECK_GROWTH = 0.05  # m of margin per m driven, check
-START_SLACK = 0.5
+START_SLACK = 0.25
 RASTER_RES = 0.1  # m
 SCREEN_MARGIN = 0.1  # m, reference footprints of today's manoeuvres, before their check
 PARK_TOL = (0.25, 0.15, math.radians(3.0))  # |dx|, |dy|, yaw of a checked end pose
@@ -538,7 +546,7 @@ class HybridAStar:
         n_prims = len(self.prims)
         while heap and expansions < MAX_EXPANSIONS:
             f, _, ni, exact_h = heapq.heappop(heap)
-            x, y, th, gear, g, parent, prim, travelled = nodes[ni]
+            x, y, th, gear, g, _parent, prim, travelled = nodes[ni]
             key = self._key(x, y, th, prim is not None and prim[2] < STEP)
             if key in closed:
                 continue
