@@ -18,8 +18,10 @@ The labeller keeps its own plan and its own :class:`~controls.expert.tracker.Tra
    while somebody else drives off the plan.
 4. Out of the tube **standing**: re-plan from the state
    (:class:`~controls.expert.search.Replanner`: today's manoeuvres where they apply, else
-   the hybrid A* search) and track the new plan. If nothing is found the label holds the
-   brake; the same pose is not searched twice.
+   the hybrid A* search) and track the new plan. A car standing with its wheels more than
+   5 deg off the plan's first steer gets them turned first (brake held, one or two
+   decisions, part of the checked plan). If nothing is found the label holds the brake;
+   the same pose is not searched twice.
 5. Otherwise: the tracker's command for the state.
 
 On the expert's own route the car never leaves the tube, so the labels are the commands
@@ -65,6 +67,7 @@ class Labeller:
         self.tracker: Tracker | None = None
         self.predicted: np.ndarray | None = None  # (T, 3) poses the check predicted, 30 Hz
         self._j = 0
+        self._presteer: list[Command] = []
         self.replanner = None
         self.replans: list[Replan] = []
         self.initial_plan_s = 0.0  # wall time of Expert.plan() on the first call
@@ -109,6 +112,8 @@ class Labeller:
             self._replan(st)
             if self.tracker is None:
                 return quantise(Command(brake=1.0, reverse=True))
+        if self._presteer:
+            return self._presteer.pop(0)
         return self.tracker.command(st)
 
     def _replan(self, st: VehicleState) -> None:
@@ -132,6 +137,7 @@ class Labeller:
             return
         self._failed_at = None
         self._follow(route.legs, route.trajectory)
+        self._presteer = list(route.presteer)
         self.replans.append(Replan(time.perf_counter() - t0, route.source, route.gear_changes,
                                    *pose))
 
@@ -140,6 +146,7 @@ class Labeller:
         self.tracker = Tracker(list(legs), ex.params, ex.speeds, ex.config)
         self.predicted = np.asarray(predicted)
         self._j = 0
+        self._presteer: list[Command] = []
 
     @property
     def done(self) -> bool:

@@ -32,7 +32,9 @@ rest (any heading, in the aisle, half in a slot, past it, close to a kerb or a n
    of it), then the margin grows by 0.05 m per metre (search 0.1) up to the full one. The
    car must end parked (|dx| <= 0.25 m, |dy| <= 0.15 m, yaw <= 3 deg). The search runs
    with a 0.3 m margin first; a path that fails its check is searched again at 0.2 m,
-   then 0.45 m.
+   then 0.45 m, then with smoother steering (``ATTEMPTS``). A standing car whose wheels
+   are more than 5 deg off the first leg's steer turns them first, brake held
+   (:func:`presteer`, part of the check).
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from controls.command import PAPER_GRID, Command, QuantGrid, quantise
 from controls.expert import reeds_shepp as rs
 from controls.expert.path import DS, Leg
 from controls.expert.planner import (SAFETY_MARGIN, PlanningError, build_legs, candidates,
@@ -75,7 +78,11 @@ RS_TRIES = 4  # shortest Reeds-Shepp words collision-tested per analytic expansi
 RS_FIRST_TRIES = 12  # from the start itself
 RS_EARLY = 10  # analytic expansions at each of the first n expansions
 MAX_EXPANSIONS = 6000
-MARGINS = (0.3, SAFETY_MARGIN, 0.45)  # search margins, retried in order
+# (margin, steer-change weight) of the searches, tried in order while the check fails: a
+# wider berth first, then smoother steering (the tracker lags on a full-lock reversal)
+ATTEMPTS = ((0.3, STEER_CHANGE_WEIGHT), (SAFETY_MARGIN, STEER_CHANGE_WEIGHT),
+            (0.45, STEER_CHANGE_WEIGHT), (SAFETY_MARGIN, 3.0), (0.3, 3.0))
+MARGINS = tuple(sorted({m for m, _ in ATTEMPTS}))
 # A start closer to an obstacle than the margin: for the first PLATEAU metres the rear axle
 # drives, the car must keep the start's clearance (the search) or a quarter of it (the check: room
 # for the tracker's errors); then the margin grows with the distance up to the full one.
@@ -85,6 +92,7 @@ CHECK_GROWTH = 0.05  # m of margin per m driven, check
 START_SLACK = 0.25
 RASTER_RES = 0.1  # m
 SCREEN_MARGIN = 0.1  # m, reference footprints of today's manoeuvres, before their check
+PRESTEER_DEG = 5.0  # wheel-angle error of a standing start that is steered out first
 PARK_TOL = (0.25, 0.15, math.radians(3.0))  # |dx|, |dy|, yaw of a checked end pose
 MAX_CHECK_TIME = 60.0  # s of driving in the check
 BOUNDS = (lot.LOT_X_MIN - 1.0, lot.LOT_X_MAX + 1.0, lot.LOT_Y_MIN - 3.0, lot.ROAD_Y_MAX)
@@ -101,6 +109,7 @@ class Route:
     trajectory: np.ndarray  # (T, 3) footprint poses of the check, 30 Hz
     margin: float  # m, the margin the check passed with (away from a close start)
     expansions: int = 0  # search nodes expanded (0 for the fast path)
+    presteer: tuple[Command, ...] = ()  # standing, wheels to the first leg's angle, first
 
     @property
     def directions(self) -> tuple[int, ...]:
@@ -342,13 +351,30 @@ def _near(obstacles: np.ndarray, poses: np.ndarray, reach: float) -> np.ndarray:
     return obstacles[np.hypot(dx, dy) <= np.hypot(obstacles[:, 3], obstacles[:, 4]) + reach]
 
 
+def presteer(legs: list[Leg], state: VehicleState, params: VehicleParams,
+             grid: QuantGrid = PAPER_GRID) -> tuple[Command, ...]:
+    """Commands that turn the wheels of a standing car to the first leg's starting angle
+    (brake held), when they are more than PRESTEER_DEG off: a car that stopped with the
+    wheels turned would otherwise start on the wrong curve, close to whatever it stands by."""
+    leg = legs[0]
+    k0 = float(leg.curvature[min(5, len(leg.curvature) - 1)])
+    wheel = math.atan(leg.direction * params.wheelbase * k0)
+    q = quantise(Command(steer=max(min(wheel / params.max_steer_angle, grid.steer_max),
+                                   -grid.steer_max)), grid).steer
+    off = abs(state.wheel_angle - q * params.max_steer_angle)
+    if off < math.radians(PRESTEER_DEG):
+        return ()
+    n = int(math.ceil(off / (params.steer_rate * DECISION_DT)))
+    return (quantise(Command(brake=1.0, steer=q, reverse=leg.direction < 0), grid),) * n
+
+
 def check_drive(legs: list[Leg], state: VehicleState, goal: lot.Pose2D, obstacles: np.ndarray,
                 params: VehicleParams, speeds: Speeds, config: TrackerConfig,
-                margin: float = SAFETY_MARGIN, start_clearance: float | None = None
-                ) -> tuple[np.ndarray | None, str]:
-    """Drive ``legs`` from ``state`` with a fresh tracker; (poses, "") when parked without
-    touching the margin, else (None, reason). The sweep is tested every second of driving,
-    so a colliding candidate is dropped early."""
+                margin: float = SAFETY_MARGIN, start_clearance: float | None = None,
+                pre: tuple[Command, ...] = ()) -> tuple[np.ndarray | None, str]:
+    """Drive ``pre`` then ``legs`` from ``state`` with a fresh tracker; (poses, "") when
+    parked without touching the margin, else (None, reason). The sweep is tested every
+    second of driving, so a colliding candidate is dropped early."""
     tracker = Tracker(list(legs), params, speeds, config)
     st = state
     ticks = max(int(round(DECISION_DT / params.dt)), 1)
@@ -357,6 +383,11 @@ def check_drive(legs: list[Leg], state: VehicleState, goal: lot.Pose2D, obstacle
     reach = math.hypot(hl, hw) + margin
     off = params.rear_axle_offset
     poses = [(st.x, st.y, st.yaw)]
+    for cmd in pre:
+        for _ in range(ticks):
+            st = step(params, st, cmd.throttle, cmd.brake, cmd.steer, cmd.reverse,
+                      cmd.hand_brake)
+            poses.append((st.x, st.y, st.yaw))
     checked = 0
     travelled = 0.0
     prev_axle = (st.x - off * math.cos(st.yaw), st.y - off * math.sin(st.yaw))
@@ -522,7 +553,8 @@ class HybridAStar:
         return None
 
     def search(self, start: tuple[float, float, float], margin: float,
-               start_clearance: float) -> tuple[list[tuple[int, float, float]], int]:
+               start_clearance: float, steer_change: float = STEER_CHANGE_WEIGHT
+               ) -> tuple[list[tuple[int, float, float]], int]:
         """Segments (gear, steering curvature, length) from the rear-axle pose ``start`` to
         the goal (the final reverse straight included) and the expansions used."""
         self.prepare(start[1])
@@ -586,7 +618,7 @@ class HybridAStar:
                 if gear is not None and d != gear:
                     cost += SWITCH_COST
                 if prim is not None and d == prim[0]:
-                    cost += STEER_CHANGE_WEIGHT * abs(cv - prim[1]) / self.kmax
+                    cost += steer_change * abs(cv - prim[1]) / self.kmax
                 ng = g + cost
                 nkey = self._key(nx_, ny_, nth, k >= n_long)
                 if nkey in closed or best_g.get(nkey, math.inf) <= ng:
@@ -663,27 +695,29 @@ class Replanner:
                 if reference_collides(legs, self.obs, p, SCREEN_MARGIN):
                     reasons.append("collision")
                     continue
+                pre = presteer(legs, state, p)
                 poses, why = check_drive(legs, state, self.goal, self.obs, p, self.speeds,
-                                         self.config, SAFETY_MARGIN, c0)
+                                         self.config, SAFETY_MARGIN, c0, pre)
                 if poses is not None:
-                    return Route(tuple(legs), "fast", poses, SAFETY_MARGIN)
+                    return Route(tuple(legs), "fast", poses, SAFETY_MARGIN, 0, pre)
                 reasons.append(why)
         ax = rear_axle(state.x, state.y, state.yaw, p)
         start_axle = (float(ax[0]), float(ax[1]), state.yaw)
         total = 0
-        for margin in MARGINS:
+        for margin, steer_change in ATTEMPTS:
             try:
-                segs, n = self.search.search(start_axle, margin, c0)
+                segs, n = self.search.search(start_axle, margin, c0, steer_change)
             except PlanningError as e:
                 reasons.append(str(e))
                 continue
             total += n
             legs = segments_to_legs(start_axle, segs)
+            pre = presteer(legs, state, p)
             poses, why = check_drive(legs, state, self.goal, self.obs, p, self.speeds,
-                                     self.config, SAFETY_MARGIN, c0)
+                                     self.config, SAFETY_MARGIN, c0, pre)
             if poses is not None:
-                return Route(tuple(legs), "search", poses, SAFETY_MARGIN, total)
-            reasons.append(f"search path at margin {margin}: {why}")
+                return Route(tuple(legs), "search", poses, SAFETY_MARGIN, total, pre)
+            reasons.append(f"search path at margin {margin}, steer change {steer_change}: {why}")
         raise PlanningError(
             f"no recovery from ({state.x:.2f}, {state.y:.2f}, {math.degrees(state.yaw):.0f} deg)"
             f" into ({self.goal.x:.2f}, {self.goal.y:.2f}): {'; '.join(reasons) or 'nothing'}")
