@@ -12,8 +12,9 @@ model (same 30 Hz physics, 10 Hz quantised commands) and every tick's footprint,
 safety margin, is tested against the scene's obstacle boxes. The first collision-free
 candidate of the style's list wins. The fallback when none fits is a wider approach: the
 forward drive swerves farther towards the far row (``WIDE_LANE_REACH``) before the reverse
-turn. (A true three-point turn is not implemented: no route of the test protocol, gen2b or
-gen1c needs even the wide fallback, see docs/expert.md.)
+turn. (This planner makes no three-point turn: no route of the test protocol, gen2b or
+gen1c needs even the wide fallback. Re-planning from other poses, multi-point turns
+included, is controls/expert/search.py, used by ``Expert.label``; see docs/expert.md.)
 """
 
 from __future__ import annotations
