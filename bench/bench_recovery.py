@@ -127,6 +127,33 @@ def draw_state(i: int, cache: dict, params: VehicleParams):
     return best
 
 
+def label_cost(cache: dict, params: VehicleParams) -> tuple[float, float, int]:
+    """Mean seconds per call of ``label`` and of ``act`` on the unperturbed routes (the
+    16 test slots, first start each), both fed the same states; and the calls compared."""
+    t_label = t_act = 0.0
+    n = 0
+    for slot_id in lot.TEST_SLOTS:
+        spec = generate_scene(lot.TEST_SLOTS.index(slot_id), slot_id, 0)
+        start = lot.start_pose(slot_id, POSITION_OFFSETS_CARLA[POSITIONS[0]])
+        res = simulate_route(spec, slot_id, start, "gen2", 7.5, params)
+        a = Expert(spec, slot_id, start, "gen2", 7.5, params)
+        b = Expert(spec, slot_id, start, "gen2", 7.5, params)
+        a.plan()
+        b.plan()
+        st = VehicleState(start.x, start.y, start.yaw)
+        for cmd in res.commands:
+            t0 = time.perf_counter()
+            a.act(st)
+            t1 = time.perf_counter()
+            b.label(st)
+            t_act += t1 - t0
+            t_label += time.perf_counter() - t1
+            n += 1
+            for _ in range(3):
+                st = step(params, st, cmd.throttle, cmd.brake, cmd.steer, cmd.reverse)
+    return t_label / n, t_act / n, n
+
+
 def pct(xs, q):
     return float(np.percentile(np.asarray(xs) * 1000, q)) if xs else math.nan
 
@@ -167,6 +194,7 @@ def main(argv=None) -> int:
         if (i + 1) % 100 == 0:
             print(f"  {i + 1}/{a.n} states, {time.perf_counter() - t_all:.0f} s", flush=True)
     wall = time.perf_counter() - t_all
+    per_label, per_act, n_calls = label_cost(cache, params)
 
     n = len(rows)
     ok = sum(r["outcome"] == "success" for r in rows)
@@ -204,6 +232,8 @@ def main(argv=None) -> int:
         if r["sources"] and r["sources"][-1] != "failed":
             gears[r["gears"]] = gears.get(r["gears"], 0) + 1
     print(f"gear changes of the last plan: {dict(sorted(gears.items()))}")
+    print(f"label per call on the unperturbed routes: {per_label * 1e6:.0f} us, act "
+          f"{per_act * 1e6:.0f} us (ratio {per_label / per_act:.2f}x, {n_calls} calls)")
     apts = [r["apt"] for r in rows if r["outcome"] == "success"]
     if apts:
         print(f"time to park: median {statistics.median(apts):.1f} s, "

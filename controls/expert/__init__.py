@@ -3,6 +3,7 @@
     from controls.expert import Expert, simulate_route
     expert = Expert(spec, "2-3", lot.start_pose("2-3", -8.0), style="gen2")
     cmd = expert.act(state, t)       # 10 Hz, true ego state -> quantised Command
+    label = expert.label(state)      # 10 Hz, any state: what the expert would command now
     result = simulate_route(spec, "2-3", start, style="gen1")   # kinematic dry run
 
 See docs/expert.md.
