@@ -71,8 +71,8 @@ def plot_recovery(path: str, slot_id: str = "2-5", dx: float = 0.0, dy: float = 
     ax.set_ylabel("y (m)")
     title = f"Recovery into {s.id} (seed {seed}): {res.outcome}, parked after {res.apt:.1f} s"
     if rp is not None:
-        title += (f"\nre-plan: {rp.source}, {rp.gear_changes} gear changes, "
-                  f"{rp.seconds * 1000:.0f} ms; outlines at the start (bold) and each stop")
+        title += (f"\nre-plan: {rp.source}, {rp.gear_changes} gear changes; "
+                  "outlines: start (bold) and each stop; triangle = nose")
     ax.set_title(title, fontsize=9)
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
