@@ -1,0 +1,723 @@
+"""Re-planning from any pose: hybrid A* over the kinematic model with Reeds-Shepp expansions.
+
+Used by :meth:`controls.expert.Expert.label` when the car has left its plan. From a car at
+rest (any heading, in the aisle, half in a slot, past it, close to a kerb or a neighbour):
+
+1. **Fast path**: if the car heads along the aisle (+-30 deg), today's manoeuvres
+   (:func:`controls.expert.planner.build_legs`, the style's candidates in order) from the
+   current pose; a candidate whose reference footprints hit an obstacle (0.1 m margin) is
+   dropped before its check.
+2. **Search** otherwise, or when none of those passes the check: hybrid A* on the rear axle
+   (x, y, yaw). Expansions: arcs of 0.75 m in both gears at five curvatures up to the one
+   of steer 0.6 (turning radius 3.2 m; the tracker keeps 0.1 of steer in reserve), and
+   where such an arc hits, the same arc 0.3 m long (the shuffles of a many-point turn,
+   on finer cells: 0.2 m / 5 deg instead of 0.4 m / 10 deg). Cost = length (reverse x 1.2)
+   + 3 m per gear change + steering effort; heuristic (x 2) = the larger of the distance
+   plus 1 m per radian of heading to the pre-goal and the obstacle-free Reeds-Shepp
+   distance (computed lazily, only for nodes that are popped). Every expansion among the
+   first ten, then every third, a Reeds-Shepp path (:mod:`controls.expert.reeds_shepp`;
+   the 12 shortest words from the start, 4 later) is tried from the node to the
+   *pre-goal*: the goal pose 1.6 m out of the slot along its axis, from which a straight
+   reverse leg ends exactly on the goal. Gear changes make the multi-point turns.
+   Poses are tested on two rasters of one distance field (0.1 m cells over the goal's
+   part of the lot, built once per expert): certainly free (12 circles covering the grown
+   footprint) or certainly hit (discs on the centre line inside it); only the poses in
+   between get the exact box test. Deterministic: no clock, no RNG, expansion limits.
+3. **The check**, for both: the legs are driven the way they will be driven (a fresh
+   :class:`~controls.expert.tracker.Tracker` in ``scenarios.vehicle.step`` from the true
+   state) and every tick's footprint is tested against the obstacle boxes with the
+   planner's separating-axis test and its 0.2 m margin, as ``plan_route`` does. The one
+   exception is a start closer than that to an obstacle: for the first 3 m the rear axle
+   drives the footprint must keep a quarter of the start's clearance (the search keeps all
+   of it), then the margin grows by 0.05 m per metre (search 0.1) up to the full one. The
+   car must end parked (|dx| <= 0.25 m, |dy| <= 0.15 m, yaw <= 3 deg). The search runs
+   with a 0.3 m margin first; a path that fails its check is searched again at 0.2 m,
+   then 0.45 m, then with smoother steering (``ATTEMPTS``). A standing car whose wheels
+   are more than 5 deg off the first leg's steer turns them first, brake held
+   (:func:`presteer`, part of the check).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from controls.command import PAPER_GRID, Command, QuantGrid, quantise
+from controls.expert import reeds_shepp as rs
+from controls.expert.path import DS, Leg
+from controls.expert.planner import (SAFETY_MARGIN, PlanningError, build_legs, candidates,
+                                     rear_axle)
+from controls.expert.styles import ExpertStyle
+from controls.expert.tracker import DECISION_DT, Speeds, Tracker, TrackerConfig
+from scenarios import goal as goal_rules
+from scenarios import lot
+from scenarios.geometry import boxes_overlap_many
+from scenarios.vehicle import VehicleParams, VehicleState, step
+
+SEARCH_STEER = 0.6  # largest |steer| the search plans with (the grid allows 0.7)
+STEP = 0.75  # m, arc length of one expansion
+SHORT_STEP = 0.3  # m, where a long arc hits
+SAMPLES_PER_STEP = 4
+XY_RES = 0.4  # m, closed-set cells of the nodes reached by a long arc
+YAW_BINS = 36  # 10 deg
+FINE_XY_RES = 0.2  # m, cells of the nodes reached by a short arc
+FINE_YAW_BINS = 72  # 5 deg
+REVERSE_WEIGHT = 1.2
+SWITCH_COST = 3.0  # m-equivalent per gear change (stop, change gear, start)
+STEER_WEIGHT = 0.15
+STEER_CHANGE_WEIGHT = 0.3
+HEURISTIC_WEIGHT = 2.0
+YAW_HEURISTIC = 1.0  # m per rad of heading error to the pre-goal
+PRE_GOAL = 1.6  # m of straight reverse into the slot at the end
+RS_EVERY = 3  # try an analytic expansion every n expansions (and at the start)
+RS_RANGE = 14.0  # m, only this close to the pre-goal
+RS_TRIES = 4  # shortest Reeds-Shepp words collision-tested per analytic expansion
+RS_FIRST_TRIES = 12  # from the start itself
+RS_EARLY = 10  # analytic expansions at each of the first n expansions
+MAX_EXPANSIONS = 6000
+# (margin, steer-change weight) of the searches, tried in order while the check fails: a
+# wider berth first, then smoother steering (the tracker lags on a full-lock reversal)
+ATTEMPTS = ((0.3, STEER_CHANGE_WEIGHT), (SAFETY_MARGIN, STEER_CHANGE_WEIGHT),
+            (0.45, STEER_CHANGE_WEIGHT), (SAFETY_MARGIN, 3.0), (0.3, 3.0))
+MARGINS = tuple(sorted({m for m, _ in ATTEMPTS}))
+# A start closer to an obstacle than the margin: for the first PLATEAU metres the rear axle
+# drives, the car must keep the start's clearance (the search) or a quarter of it (the check: room
+# for the tracker's errors); then the margin grows with the distance up to the full one.
+PLATEAU = 3.0  # m
+SEARCH_GROWTH = 0.1  # m of margin per m driven, search
+CHECK_GROWTH = 0.05  # m of margin per m driven, check
+START_SLACK = 0.25
+RASTER_RES = 0.1  # m
+SCREEN_MARGIN = 0.1  # m, reference footprints of today's manoeuvres, before their check
+PRESTEER_DEG = 5.0  # wheel-angle error of a standing start that is steered out first
+PARK_TOL = (0.25, 0.15, math.radians(3.0))  # |dx|, |dy|, yaw of a checked end pose
+MAX_CHECK_TIME = 60.0  # s of driving in the check
+BOUNDS = (lot.LOT_X_MIN - 1.0, lot.LOT_X_MAX + 1.0, lot.LOT_Y_MIN - 3.0, lot.ROAD_Y_MAX)
+REGION_GOAL, REGION_START = 22.0, 10.0  # m along the aisle around the goal / the start
+FIELD_REACH = 1.3  # m, covers the largest raster radius (circle + 0.45 m + cell slack)
+
+
+@dataclass(frozen=True)
+class Route:
+    """A checked recovery manoeuvre."""
+
+    legs: tuple[Leg, ...]
+    source: str  # "fast" (today's planner) or "search"
+    trajectory: np.ndarray  # (T, 3) footprint poses of the check, 30 Hz
+    margin: float  # m, the margin the check passed with (away from a close start)
+    expansions: int = 0  # search nodes expanded (0 for the fast path)
+    presteer: tuple[Command, ...] = ()  # standing, wheels to the first leg's angle, first
+
+    @property
+    def directions(self) -> tuple[int, ...]:
+        return tuple(leg.direction for leg in self.legs)
+
+    @property
+    def gear_changes(self) -> int:
+        return len(self.legs) - 1
+
+
+# --------------------------------------------------------------------------- geometry helpers
+def clearance(pose, obstacles: np.ndarray, params: VehicleParams, cap: float = 1.0) -> float:
+    """Largest margin (<= cap, to 1 mm) by which the footprint at ``pose`` can grow without
+    touching an obstacle; negative (-1) if it already overlaps one."""
+    p = np.asarray(pose, dtype=float)[None]
+    hl, hw = params.length / 2, params.width / 2
+    if boxes_overlap_many(p, hl, hw, obstacles)[0]:
+        return -1.0
+    if not boxes_overlap_many(p, hl + cap, hw + cap, obstacles)[0]:
+        return cap
+    lo, hi = 0.0, cap
+    while hi - lo > 1e-3:
+        mid = (lo + hi) / 2
+        if boxes_overlap_many(p, hl + mid, hw + mid, obstacles)[0]:
+            hi = mid
+        else:
+            lo = mid
+    return lo
+
+
+def _box_distance(px, py, box) -> np.ndarray:
+    x, y, yaw, hl, hw = box
+    c, s = math.cos(yaw), math.sin(yaw)
+    dx, dy = px - x, py - y
+    lx, ly = np.abs(c * dx + s * dy) - hl, np.abs(-s * dx + c * dy) - hw
+    return np.hypot(np.maximum(lx, 0.0), np.maximum(ly, 0.0))
+
+
+class DistanceField:
+    """Distance (m) from each 0.1 m cell centre to the nearest obstacle box, exact up to
+    ``reach`` (farther cells hold ``inf``), over ``region`` (x0, x1, y0, y1) of the lot."""
+
+    def __init__(self, obstacles: np.ndarray, region: tuple[float, float, float, float],
+                 reach: float, res: float = RASTER_RES):
+        x0, x1, y0, y1 = region
+        self.region = region
+        self.x0, self.y0, self.res = x0, y0, res
+        nx, ny = int(math.ceil((x1 - x0) / res)), int(math.ceil((y1 - y0) / res))
+        self.dist = np.full((nx, ny), np.inf, dtype=np.float32)
+        for box in obstacles:
+            x, y, yaw, hl, hw = box
+            ext = abs(hl * math.cos(yaw)) + abs(hw * math.sin(yaw)) + reach
+            eyt = abs(hl * math.sin(yaw)) + abs(hw * math.cos(yaw)) + reach
+            i0, i1 = max(int((x - ext - x0) / res), 0), min(int((x + ext - x0) / res) + 2, nx)
+            j0, j1 = max(int((y - eyt - y0) / res), 0), min(int((y + eyt - y0) / res) + 2, ny)
+            if i0 >= i1 or j0 >= j1:
+                continue
+            cx = x0 + (np.arange(i0, i1) + 0.5) * res
+            cy = y0 + (np.arange(j0, j1) + 0.5) * res
+            d = _box_distance(cx[:, None], cy[None, :], box)
+            np.minimum(self.dist[i0:i1, j0:j1], d, out=self.dist[i0:i1, j0:j1])
+
+
+class Raster:
+    """Cells whose centre lies within ``radius`` of an obstacle box; outside the field's
+    region counts as blocked."""
+
+    def __init__(self, field: DistanceField, radius: float):
+        self.x0, self.y0, self.res = field.x0, field.y0, field.res
+        self.blocked = field.dist <= radius
+
+    def hits(self, px: np.ndarray, py: np.ndarray) -> np.ndarray:
+        i = np.floor((px - self.x0) / self.res).astype(np.int64)
+        j = np.floor((py - self.y0) / self.res).astype(np.int64)
+        nx, ny = self.blocked.shape
+        inside = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
+        out = ~inside
+        out[inside] = self.blocked[i[inside], j[inside]]
+        return out
+
+
+class Footprint:
+    """Collision test of rear-axle poses on two rasters, exact boxes only where they disagree.
+
+    Certainly free: none of 12 circles covering the footprint (grown by the margin) has an
+    obstacle within its radius. Certainly hit: a point of the centre line at least half a
+    width from the ends has an obstacle within half a width plus the margin (that disc lies
+    inside the grown footprint). Both rasters allow for a point's offset inside its cell.
+    """
+
+    ROWS, COLS = 2, 6
+    SPINE = 5
+
+    def __init__(self, obstacles: np.ndarray, field: DistanceField, params: VehicleParams,
+                 margin: float):
+        self.obs = obstacles
+        self.params = params
+        self.margin = margin
+        a, b = params.length / (2 * self.COLS), params.width / (2 * self.ROWS)
+        r = math.hypot(a, b)
+        off = params.rear_axle_offset
+        along = -params.length / 2 + a * (1 + 2 * np.arange(self.COLS)) + off
+        across = -params.width / 2 + b * (1 + 2 * np.arange(self.ROWS))
+        self.ox = np.repeat(along, self.ROWS)
+        self.oy = np.tile(across, self.COLS)
+        half = params.width / 2
+        self.spine = np.linspace(-params.length / 2 + half, params.length / 2 - half,
+                                 self.SPINE) + off
+        slack = RASTER_RES / math.sqrt(2)  # a point is within this of its cell's centre
+        self.raster = Raster(field, r + margin + slack)
+        self.inner = Raster(field, max(half + margin - slack, 0.0))
+        self.reach = math.hypot(params.length / 2, params.width / 2) + margin
+
+    def centres(self, poses: np.ndarray) -> np.ndarray:
+        off = self.params.rear_axle_offset
+        return np.stack([poses[:, 0] + off * np.cos(poses[:, 2]),
+                         poses[:, 1] + off * np.sin(poses[:, 2]), poses[:, 2]], axis=1)
+
+    def collides(self, poses: np.ndarray, margin: float | None = None) -> np.ndarray:
+        """(N,) bool for rear-axle poses (N, 3), footprint grown by ``margin``."""
+        margin = self.margin if margin is None else margin
+        c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
+        out = np.zeros(len(poses), dtype=bool)
+        if margin > self.margin + 1e-12:
+            flagged = np.ones(len(poses), dtype=bool)  # the rasters only vouch for their own
+        else:
+            px = poses[:, 0:1] + c * self.ox - s * self.oy
+            py = poses[:, 1:2] + s * self.ox + c * self.oy
+            flagged = self.raster.hits(px.ravel(), py.ravel()).reshape(px.shape).any(axis=1)
+            if margin == self.margin and flagged.any():
+                sure = self.inner.hits((poses[:, 0:1] + c * self.spine).ravel(),
+                                       (poses[:, 1:2] + s * self.spine).ravel())
+                sure = sure.reshape(len(poses), -1).any(axis=1) & flagged
+                out |= sure
+                flagged &= ~sure
+        if flagged.any():
+            p = self.params
+            idx = np.flatnonzero(flagged)
+            cen = self.centres(poses[idx])
+            near = _near(self.obs, cen, self.reach + max(margin - self.margin, 0.0))
+            out[idx] = boxes_overlap_many(cen, p.length / 2 + margin, p.width / 2 + margin, near)
+        return out
+
+
+# --------------------------------------------------------------------------- path -> legs
+def _arc(x, y, th, d, c, s):
+    """Rear-axle poses after travelling ``s`` (array) in gear ``d`` at steering curvature c."""
+    if abs(c) < 1e-12:
+        return x + d * s * math.cos(th), y + d * s * math.sin(th), np.full_like(s, th)
+    dth = d * c * s
+    lx, ly = np.sin(dth) / c, (1 - np.cos(dth)) / c
+    ct, st = math.cos(th), math.sin(th)
+    return x + ct * lx - st * ly, y + st * lx + ct * ly, th + dth
+
+
+def sample_segments(start: tuple[float, float, float], segments, spacing: float) -> np.ndarray:
+    """Rear-axle poses (N, 3) every <= ``spacing`` m along segments (the start excluded)."""
+    x, y, th = start
+    out = []
+    for d, c, length in segments:
+        n = max(int(math.ceil(length / spacing)), 1)
+        ax, ay, ath = _arc(x, y, th, d, c, np.linspace(length / n, length, n))
+        out.append(np.stack([ax, ay, ath], axis=1))
+        x, y, th = float(ax[-1]), float(ay[-1]), float(ath[-1])
+    return np.concatenate(out) if out else np.zeros((0, 3))
+
+
+def segments_to_legs(start: tuple[float, float, float],
+                     segments: list[tuple[int, float, float]]) -> list[Leg]:
+    """Segments (gear, steering curvature, length) from a rear-axle pose -> one Leg per gear,
+    sampled exactly every <= DS (travel heading and travel curvature)."""
+    legs: list[Leg] = []
+    x, y, th = start
+    cur: dict | None = None
+    for d, c, length in segments:
+        if length <= 1e-9:
+            continue
+        n = max(int(math.ceil(length / DS)), 1)
+        s = np.linspace(0.0, length, n + 1)
+        ax, ay, ath = _arc(x, y, th, d, c, s)
+        if cur is None or cur["d"] != d:
+            if cur is not None:
+                legs.append(_make(cur))
+            cur = {"d": d, "x": [ax[:1]], "y": [ay[:1]], "th": [ath[:1]], "k": [[d * c]],
+                   "s": [np.zeros(1)], "s0": 0.0}
+        cur["x"].append(ax[1:])
+        cur["y"].append(ay[1:])
+        cur["th"].append(ath[1:])
+        cur["k"].append(np.full(n, d * c))
+        cur["s"].append(cur["s0"] + s[1:])
+        cur["s0"] += length
+        x, y, th = float(ax[-1]), float(ay[-1]), float(ath[-1])
+    if cur is not None:
+        legs.append(_make(cur))
+    return legs
+
+
+def _make(cur: dict) -> Leg:
+    d = cur["d"]
+    th = np.concatenate(cur["th"])
+    heading = th if d > 0 else th + math.pi
+    heading = np.arctan2(np.sin(heading), np.cos(heading))
+    k = np.concatenate(cur["k"])
+    k[0] = k[1] if len(k) > 1 else k[0]
+    return Leg(d, np.stack([np.concatenate(cur["x"]), np.concatenate(cur["y"])], axis=1),
+               np.unwrap(heading), k, np.concatenate(cur["s"]))
+
+
+# --------------------------------------------------------------------------- the check
+def overlap_grown(centres: np.ndarray, grow: np.ndarray, params: VehicleParams,
+                  obstacles: np.ndarray) -> np.ndarray:
+    """``boxes_overlap_many`` with the footprint at each pose grown by its own ``grow`` (N,)
+    (the same separating-axis test, margins per pose instead of one)."""
+    poses = np.atleast_2d(centres)
+    if len(obstacles) == 0 or len(poses) == 0:
+        return np.zeros(len(poses), dtype=bool)
+    hl = (params.length / 2 + np.asarray(grow, dtype=float))[:, None]
+    hw = (params.width / 2 + np.asarray(grow, dtype=float))[:, None]
+    px, py, pyaw = poses[:, 0:1], poses[:, 1:2], poses[:, 2:3]
+    ox, oy, oyaw, ohl, ohw = (obstacles[None, :, i] for i in range(5))
+    dx, dy = ox - px, oy - py
+    pc, ps = np.cos(pyaw), np.sin(pyaw)
+    oc, os_ = np.cos(oyaw), np.sin(oyaw)
+    sep = np.zeros(dx.shape, dtype=bool)
+    for nx, ny in ((pc, ps), (-ps, pc), (oc, os_), (-os_, oc)):
+        ra = hl * np.abs(pc * nx + ps * ny) + hw * np.abs(-ps * nx + pc * ny)
+        rb = ohl * np.abs(oc * nx + os_ * ny) + ohw * np.abs(-os_ * nx + oc * ny)
+        sep |= np.abs(dx * nx + dy * ny) > ra + rb
+    return (~sep).any(axis=1)
+
+
+def _near(obstacles: np.ndarray, poses: np.ndarray, reach: float) -> np.ndarray:
+    """The obstacle rows that can touch a footprint at ``poses`` grown by ``reach``."""
+    if len(obstacles) == 0:
+        return obstacles
+    lo, hi = poses[:, :2].min(axis=0), poses[:, :2].max(axis=0)
+    dx = np.maximum(np.maximum(lo[0] - obstacles[:, 0], obstacles[:, 0] - hi[0]), 0.0)
+    dy = np.maximum(np.maximum(lo[1] - obstacles[:, 1], obstacles[:, 1] - hi[1]), 0.0)
+    return obstacles[np.hypot(dx, dy) <= np.hypot(obstacles[:, 3], obstacles[:, 4]) + reach]
+
+
+def presteer(legs: list[Leg], state: VehicleState, params: VehicleParams,
+             grid: QuantGrid = PAPER_GRID) -> tuple[Command, ...]:
+    """Commands that turn the wheels of a standing car to the first leg's starting angle
+    (brake held), when they are more than PRESTEER_DEG off: a car that stopped with the
+    wheels turned would otherwise start on the wrong curve, close to whatever it stands by."""
+    leg = legs[0]
+    k0 = float(leg.curvature[min(5, len(leg.curvature) - 1)])
+    wheel = math.atan(leg.direction * params.wheelbase * k0)
+    q = quantise(Command(steer=max(min(wheel / params.max_steer_angle, grid.steer_max),
+                                   -grid.steer_max)), grid).steer
+    off = abs(state.wheel_angle - q * params.max_steer_angle)
+    if off < math.radians(PRESTEER_DEG):
+        return ()
+    n = int(math.ceil(off / (params.steer_rate * DECISION_DT)))
+    return (quantise(Command(brake=1.0, steer=q, reverse=leg.direction < 0), grid),) * n
+
+
+def check_drive(legs: list[Leg], state: VehicleState, goal: lot.Pose2D, obstacles: np.ndarray,
+                params: VehicleParams, speeds: Speeds, config: TrackerConfig,
+                margin: float = SAFETY_MARGIN, start_clearance: float | None = None,
+                pre: tuple[Command, ...] = ()) -> tuple[np.ndarray | None, str]:
+    """Drive ``pre`` then ``legs`` from ``state`` with a fresh tracker; (poses, "") when
+    parked without touching the margin, else (None, reason). The sweep is tested every
+    second of driving, so a colliding candidate is dropped early."""
+    tracker = Tracker(list(legs), params, speeds, config)
+    st = state
+    ticks = max(int(round(DECISION_DT / params.dt)), 1)
+    hl, hw = params.length / 2, params.width / 2
+    c0 = margin if start_clearance is None else min(margin, START_SLACK * start_clearance)
+    reach = math.hypot(hl, hw) + margin
+    off = params.rear_axle_offset
+    poses = [(st.x, st.y, st.yaw)]
+    for cmd in pre:
+        for _ in range(ticks):
+            st = step(params, st, cmd.throttle, cmd.brake, cmd.steer, cmd.reverse,
+                      cmd.hand_brake)
+            poses.append((st.x, st.y, st.yaw))
+    checked = 0
+    travelled = 0.0
+    prev_axle = (st.x - off * math.cos(st.yaw), st.y - off * math.sin(st.yaw))
+    n_dec = int(MAX_CHECK_TIME / DECISION_DT)
+    for k in range(n_dec + 1):
+        done = k == n_dec
+        if not done:
+            cmd = tracker.command(st)
+            done = tracker.done
+            if not done:
+                for _ in range(ticks):
+                    st = step(params, st, cmd.throttle, cmd.brake, cmd.steer, cmd.reverse,
+                              cmd.hand_brake)
+                    poses.append((st.x, st.y, st.yaw))
+        if len(poses) > checked and (done or len(poses) - checked >= 30):
+            chunk = np.array(poses[checked:])
+            ax = chunk[:, 0] - off * np.cos(chunk[:, 2])
+            ay = chunk[:, 1] - off * np.sin(chunk[:, 2])
+            seg = np.hypot(np.diff(np.concatenate([[prev_axle[0]], ax])),
+                           np.diff(np.concatenate([[prev_axle[1]], ay])))
+            trav = travelled + np.cumsum(seg)
+            travelled, prev_axle = float(trav[-1]), (float(ax[-1]), float(ay[-1]))
+            near = _near(obstacles, chunk, reach)
+            if c0 >= margin or trav[0] >= PLATEAU + (margin - c0) / CHECK_GROWTH:
+                hit = boxes_overlap_many(chunk, hl + margin, hw + margin, near).any()
+            else:  # the margin grows from a close start
+                need = np.minimum(margin, c0 + CHECK_GROWTH * np.maximum(trav - PLATEAU, 0.0))
+                hit = overlap_grown(chunk, need, params, near).any()
+            if hit:
+                return None, "collision"
+            checked = len(poses)
+        if done:
+            break
+    if not tracker.done:
+        return None, "not parked"
+    err = goal_rules.parking_error(st.x, st.y, st.yaw, _slot_of(goal))
+    if not (err.longitudinal <= PARK_TOL[0] and err.lateral <= PARK_TOL[1]
+            and err.yaw <= PARK_TOL[2]):
+        return None, "off the goal"
+    return np.array(poses), ""
+
+
+def reference_collides(legs: list[Leg], obstacles: np.ndarray, params: VehicleParams,
+                       margin: float, skip: float = 1.0) -> bool:
+    """Cheap screen before a check: the reference footprints (every ~0.2 m, from ``skip`` m
+    on, where a close start's own margin rule no longer matters) against the boxes."""
+    poses = []
+    for leg in legs:
+        poses.append(leg.car_poses(params)[::10])
+    arr = np.concatenate(poses)
+    travelled = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(arr[:, :2], axis=0).T))])
+    arr = arr[travelled >= skip]
+    if len(arr) == 0:
+        return False
+    return bool(boxes_overlap_many(arr, params.length / 2 + margin, params.width / 2 + margin,
+                                   obstacles).any())
+
+
+_SLOT_BY_GOAL: dict = {}
+
+
+def _slot_of(goal: lot.Pose2D) -> str:
+    key = (round(goal.x, 3), round(goal.y, 3))
+    if key not in _SLOT_BY_GOAL:
+        _SLOT_BY_GOAL[key] = lot.closest_slot(goal.x, goal.y).id
+    return _SLOT_BY_GOAL[key]
+
+
+# --------------------------------------------------------------------------- hybrid A*
+class HybridAStar:
+    """The search for one goal among fixed obstacles (rasters are built per margin, lazily)."""
+
+    def __init__(self, obstacles: np.ndarray, goal: lot.Pose2D, params: VehicleParams):
+        self.obs = obstacles
+        self.goal = goal
+        self.params = params
+        self.field: DistanceField | None = None
+        self.kmax = math.tan(SEARCH_STEER * params.max_steer_angle) / params.wheelbase
+        self.radius = 1.0 / self.kmax
+        gx, gy = rear_axle(goal.x, goal.y, goal.yaw, params)
+        self.goal_axle = (float(gx), float(gy), goal.yaw)
+        # pre-goal: out of the slot along its axis, i.e. along the parked car's heading
+        self.pre_goal = (float(gx + PRE_GOAL * math.cos(goal.yaw)),
+                         float(gy + PRE_GOAL * math.sin(goal.yaw)), goal.yaw)
+        self._footprints: dict[float, Footprint] = {}
+        ks = (-self.kmax, -self.kmax / 2, 0.0, self.kmax / 2, self.kmax)
+        # long arcs, then short ones (tried where the long one of the same gear and curvature
+        # hits: the shuffles of a many-point turn in a tight spot)
+        self.prims = [(d, c, ln) for ln in (STEP, SHORT_STEP) for d in (1, -1) for c in ks]
+        frac = np.arange(1, SAMPLES_PER_STEP + 1) / SAMPLES_PER_STEP
+        self.sample_s = np.array([ln * frac for _, _, ln in self.prims])  # (P, S)
+        local = [np.stack(_arc(0.0, 0.0, 0.0, d, c, ln * frac), axis=1)
+                 for d, c, ln in self.prims]
+        self.local = np.stack(local)  # (P, S, 3)
+
+    def prepare(self, start_y: float) -> None:
+        """Distance field over the goal's part of the lot, grown to hold the start."""
+        y0 = max(min(self.goal.y - REGION_GOAL, start_y - REGION_START), BOUNDS[2])
+        y1 = min(max(self.goal.y + REGION_GOAL, start_y + REGION_START), BOUNDS[3])
+        f = self.field
+        if f is None or f.region[2] > y0 or f.region[3] < y1:
+            self.field = DistanceField(self.obs, (BOUNDS[0], BOUNDS[1], y0, y1), FIELD_REACH)
+            self._footprints = {}
+
+    def footprint(self, margin: float) -> Footprint:
+        if self.field is None:
+            self.prepare(self.goal.y)
+        if margin not in self._footprints:
+            self._footprints[margin] = Footprint(self.obs, self.field, self.params, margin)
+        return self._footprints[margin]
+
+    @staticmethod
+    def _key(x, y, th, fine: bool = False):
+        res, bins = (FINE_XY_RES, FINE_YAW_BINS) if fine else (XY_RES, YAW_BINS)
+        return (fine, int(math.floor(x / res)), int(math.floor(y / res)),
+                int(math.floor((th % (2 * math.pi)) / (2 * math.pi) * bins)) % bins)
+
+    def _h(self, x, y, th):
+        px, py, pth = self.pre_goal
+        return math.hypot(px - x, py - y) + YAW_HEURISTIC * abs(rs.mod2pi(pth - th))
+
+    def _h_rs(self, x, y, th):
+        """Obstacle-free Reeds-Shepp distance to the pre-goal (m)."""
+        px, py, pth = self.pre_goal
+        c, s = math.cos(th), math.sin(th)
+        dx, dy = (px - x) / self.radius, (py - y) / self.radius
+        return self.radius * rs.shortest_length(c * dx + s * dy, -s * dx + c * dy,
+                                                rs.mod2pi(pth - th))
+
+    def _rs_cost(self, path, last_gear):
+        cost, gear = 0.0, last_gear
+        for seg in path:
+            g = 1 if seg.length > 0 else -1
+            cost += abs(seg.length) * self.radius * (1.0 if g > 0 else REVERSE_WEIGHT)
+            if gear is not None and g != gear:
+                cost += SWITCH_COST
+            if seg.kind != "S":
+                cost += STEER_WEIGHT * abs(seg.length) * self.radius
+            gear = g
+        if gear is not None and gear != -1:
+            cost += SWITCH_COST  # the final straight is driven in reverse
+        return cost
+
+    def _analytic(self, node, fp: Footprint, tries: int, near_start=None):
+        x, y, th, gear = node
+        paths = rs.paths_between((x, y, th), self.pre_goal, self.radius)
+        if not paths:
+            return None
+        paths.sort(key=lambda p: self._rs_cost(p, gear))
+        for path in paths[:tries]:
+            segs = [(1 if sg.length > 0 else -1,
+                     {"L": self.kmax, "R": -self.kmax, "S": 0.0}[sg.kind],
+                     abs(sg.length) * self.radius) for sg in path]
+            poses = sample_segments((x, y, th), segs, STEP / SAMPLES_PER_STEP)
+            if near_start is None:
+                hit = fp.collides(poses).any()
+            else:
+                step_len = np.hypot(*np.diff(np.vstack([[x, y], poses[:, :2]]), axis=0).T)
+                dist = near_start[0] + np.cumsum(step_len)
+                hit = self._collides_near_start(poses, dist, fp, near_start[1]).any()
+            if not hit:
+                return segs
+        return None
+
+    def search(self, start: tuple[float, float, float], margin: float,
+               start_clearance: float, steer_change: float = STEER_CHANGE_WEIGHT
+               ) -> tuple[list[tuple[int, float, float]], int]:
+        """Segments (gear, steering curvature, length) from the rear-axle pose ``start`` to
+        the goal (the final reverse straight included) and the expansions used."""
+        self.prepare(start[1])
+        fp = self.footprint(margin)
+        final = [(-1, 0.0, PRE_GOAL)]
+        gx, gy, gth = self.pre_goal
+        fin = np.stack(_arc(gx, gy, gth, -1, 0.0, np.linspace(0, PRE_GOAL, 9)), axis=1)
+        if fp.collides(fin).any():
+            raise PlanningError("the straight into the slot is blocked")
+        # close to an obstacle: the first metres may use a smaller margin (see check_drive)
+        free_after = 0.0 if start_clearance >= margin else (
+            PLATEAU + (margin - start_clearance) / SEARCH_GROWTH)  # m driven
+        x0, y0, th0 = start
+        nodes = [(x0, y0, th0, None, 0.0, -1, None, 0.0)]  # x, y, th, gear, g, parent, prim, s
+        heap = [(HEURISTIC_WEIGHT * self._h(x0, y0, th0), 0, 0, False)]
+        closed: set = set()
+        best_g: dict = {self._key(x0, y0, th0): 0.0}
+        counter = 1
+        expansions = 0
+        lx, ly, lth = self.local[:, :, 0], self.local[:, :, 1], self.local[:, :, 2]
+        n_prims = len(self.prims)
+        while heap and expansions < MAX_EXPANSIONS:
+            f, _, ni, exact_h = heapq.heappop(heap)
+            x, y, th, gear, g, _parent, prim, travelled = nodes[ni]
+            key = self._key(x, y, th, prim is not None and prim[2] < STEP)
+            if key in closed:
+                continue
+            if not exact_h:  # lazy: the Reeds-Shepp distance only for nodes that get popped
+                f2 = g + HEURISTIC_WEIGHT * max(self._h(x, y, th), self._h_rs(x, y, th))
+                if f2 > f + 1e-9:
+                    heapq.heappush(heap, (f2, counter, ni, True))
+                    counter += 1
+                    continue
+            closed.add(key)
+            expansions += 1
+            if (math.hypot(gx - x, gy - y) < RS_RANGE
+                    and (expansions <= RS_EARLY or expansions % RS_EVERY == 1)):
+                near = None if travelled >= free_after else (travelled, start_clearance)
+                tail = self._analytic((x, y, th, gear), fp,
+                                      RS_FIRST_TRIES if expansions == 1 else RS_TRIES, near)
+                if tail is not None:
+                    return self._segments(nodes, ni) + tail + final, expansions
+            # children: every primitive from this node, tested in one batch
+            c, s = math.cos(th), math.sin(th)
+            wx, wy = x + c * lx - s * ly, y + s * lx + c * ly
+            wth = th + lth
+            poses = np.stack([wx, wy, wth], axis=2).reshape(-1, 3)
+            if travelled >= free_after:
+                hit = fp.collides(poses)
+            else:  # close start: the margin grows from its clearance with the distance driven
+                hit = self._collides_near_start(poses, (travelled + self.sample_s).ravel(), fp,
+                                                start_clearance)
+            hit = hit.reshape(n_prims, -1).any(axis=1)
+            n_long = n_prims // 2
+            for k, (d, cv, ln) in enumerate(self.prims):
+                if hit[k] or (k >= n_long and not hit[k - n_long]):
+                    continue
+                nx_, ny_, nth = (float(wx[k, -1]), float(wy[k, -1]), float(wth[k, -1]))
+                cost = ln * (1.0 if d > 0 else REVERSE_WEIGHT)
+                cost += STEER_WEIGHT * abs(cv) / self.kmax * ln
+                if gear is not None and d != gear:
+                    cost += SWITCH_COST
+                if prim is not None and d == prim[0]:
+                    cost += steer_change * abs(cv - prim[1]) / self.kmax
+                ng = g + cost
+                nkey = self._key(nx_, ny_, nth, k >= n_long)
+                if nkey in closed or best_g.get(nkey, math.inf) <= ng:
+                    continue
+                best_g[nkey] = ng
+                nodes.append((nx_, ny_, nth, d, ng, ni, (d, cv, ln), travelled + ln))
+                heapq.heappush(heap, (ng + HEURISTIC_WEIGHT * self._h(nx_, ny_, nth),
+                                      counter, len(nodes) - 1, False))
+                counter += 1
+        raise PlanningError(f"search found no path ({expansions} expansions)")
+
+    def _collides_near_start(self, poses: np.ndarray, dist: np.ndarray, fp: Footprint,
+                             c0: float) -> np.ndarray:
+        """Collision of poses whose rear axle has driven ``dist`` m from a close start: the
+        margin is the start's clearance for PLATEAU m, then grows; past the zone, the
+        footprint's own test."""
+        need = np.minimum(fp.margin, c0 + SEARCH_GROWTH * np.maximum(dist - PLATEAU, 0.0))
+        out = np.zeros(len(poses), dtype=bool)
+        full = need >= fp.margin
+        if full.any():
+            out[full] = fp.collides(poses[full])
+        part = ~full
+        if part.any():
+            cen = fp.centres(poses[part])
+            near = _near(self.obs, cen, fp.reach)
+            out[part] = overlap_grown(cen, need[part], self.params, near)
+        return out
+
+    def _collides_exact(self, poses: np.ndarray, margin: float) -> np.ndarray:
+        p = self.params
+        cen = self.footprint(MARGINS[0]).centres(poses)
+        near = _near(self.obs, cen, math.hypot(p.length / 2, p.width / 2) + margin)
+        return boxes_overlap_many(cen, p.length / 2 + margin, p.width / 2 + margin, near)
+
+    @staticmethod
+    def _segments(nodes, ni) -> list[tuple[int, float, float]]:
+        segs = []
+        while nodes[ni][5] >= 0:
+            segs.append(nodes[ni][6])
+            ni = nodes[ni][5]
+        return segs[::-1]
+
+
+# --------------------------------------------------------------------------- the replanner
+class Replanner:
+    """Plans from a state at rest to ``goal``; keeps its rasters between calls."""
+
+    def __init__(self, obstacles: np.ndarray, goal: lot.Pose2D, style: ExpertStyle,
+                 params: VehicleParams, speeds: Speeds, config: TrackerConfig = TrackerConfig()):
+        self.obs = obstacles
+        self.goal = goal
+        self.style = style
+        self.params = params
+        self.speeds = speeds
+        self.config = config
+        self.search = HybridAStar(obstacles, goal, params)
+
+    def plan(self, state: VehicleState, fast_path: bool = True) -> Route:
+        p = self.params
+        pose = (state.x, state.y, state.yaw)
+        c0 = clearance(pose, self.obs, p)
+        if c0 < 0:
+            raise PlanningError(f"the car at ({state.x:.2f}, {state.y:.2f}) overlaps an obstacle")
+        reasons = []
+        if fast_path and abs(math.cos(state.yaw)) <= math.sin(math.radians(30.0)):
+            start = lot.Pose2D(state.x, state.y, state.yaw)
+            for shape in candidates(self.style):
+                try:
+                    legs = build_legs(start, self.goal, shape, p)
+                except PlanningError:
+                    legs = None
+                if legs is None:
+                    continue
+                if reference_collides(legs, self.obs, p, SCREEN_MARGIN):
+                    reasons.append("collision")
+                    continue
+                pre = presteer(legs, state, p)
+                poses, why = check_drive(legs, state, self.goal, self.obs, p, self.speeds,
+                                         self.config, SAFETY_MARGIN, c0, pre)
+                if poses is not None:
+                    return Route(tuple(legs), "fast", poses, SAFETY_MARGIN, 0, pre)
+                reasons.append(why)
+        ax = rear_axle(state.x, state.y, state.yaw, p)
+        start_axle = (float(ax[0]), float(ax[1]), state.yaw)
+        total = 0
+        for margin, steer_change in ATTEMPTS:
+            try:
+                segs, n = self.search.search(start_axle, margin, c0, steer_change)
+            except PlanningError as e:
+                reasons.append(str(e))
+                continue
+            total += n
+            legs = segments_to_legs(start_axle, segs)
+            pre = presteer(legs, state, p)
+            poses, why = check_drive(legs, state, self.goal, self.obs, p, self.speeds,
+                                     self.config, SAFETY_MARGIN, c0, pre)
+            if poses is not None:
+                return Route(tuple(legs), "search", poses, SAFETY_MARGIN, total, pre)
+            reasons.append(f"search path at margin {margin}, steer change {steer_change}: {why}")
+        raise PlanningError(
+            f"no recovery from ({state.x:.2f}, {state.y:.2f}, {math.degrees(state.yaw):.0f} deg)"
+            f" into ({self.goal.x:.2f}, {self.goal.y:.2f}): {'; '.join(reasons) or 'nothing'}")
