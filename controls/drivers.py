@@ -111,10 +111,13 @@ class ExpertDriver:
     ticks_per_act = TICKS_PER_CONTROL
     uses_pygame = False
 
-    def __init__(self, style: str | None = None, expert=None) -> None:
+    def __init__(self, style: str | None = None, expert=None, label: bool = False) -> None:
         self.style = style  # None: the route's own style
         self.expert = expert  # a prebuilt Expert (kept across resets), or None
         self._prebuilt = expert is not None
+        # label: drive by Expert.label (re-plans from wherever the car is) instead of act
+        # (tracks the plan made at the start pose)
+        self.label = label
 
     def connect(self) -> None: ...
 
@@ -128,6 +131,8 @@ class ExpertDriver:
                                  style=self.style or task.style,
                                  speed_limit_kmh=task.speed_limit_kmh, params=world.params)
 
+        if self.label:
+            return  # label plans from the state it is asked about
         from controls.expert import PlanningError
 
         try:
@@ -136,7 +141,10 @@ class ExpertDriver:
             raise CannotDrive(str(e)) from None
 
     def act(self, obs: Observation) -> Decision:
-        cmd = self.expert.act(obs.state, obs.t)
+        if self.label:
+            cmd = self.expert.label(obs.state)
+        else:
+            cmd = self.expert.act(obs.state, obs.t)
         return Decision(cmd, cmd)  # the expert's command is already on the grid
 
 
