@@ -2,9 +2,9 @@
 
 A :class:`Command` is CARLA-style: throttle 0..1, brake 0..1, steer -1..1 (positive = left,
 counter-clockwise in the world frame), reverse gear, hand brake. Devices produce a raw
-command; :func:`quantise` maps it onto the paper's grid (REFERENCE section 4) so that human
-and expert data share one resolution. Events (reverse toggle, restart, pause, ...) travel
-on their own channel, never inside a command.
+command; :func:`quantise` maps it onto the paper's grid (docs/original-pipeline.md, "Controls")
+so that human and expert data share one resolution. Events (reverse toggle, restart, pause,
+...) travel on their own channel, never inside a command.
 """
 
 from __future__ import annotations

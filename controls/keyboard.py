@@ -1,4 +1,5 @@
-"""Keyboard driving with the original pipeline's semantics (REFERENCE section 4).
+"""Keyboard driving with the original pipeline's semantics (docs/original-pipeline.md,
+"Controls").
 
 Per frame (one ``read``):
 

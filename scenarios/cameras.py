@@ -73,7 +73,7 @@ def _from_carla_mount(name, x, y, z, pitch, yaw) -> CameraSpec:
     return CameraSpec(name, cx, cy, cz, math.degrees(cpitch), math.degrees(cyaw))
 
 
-# REFERENCE section 3 (CARLA vehicle frame), converted once.
+# docs/original-pipeline.md, "Cameras", (CARLA vehicle frame), converted once.
 CAMERAS = (
     _from_carla_mount("front", 1.5, 0.0, 1.5, 0.0, 0.0),
     _from_carla_mount("left", 0.0, -0.8, 1.5, -40.0, -90.0),

@@ -1,4 +1,5 @@
-"""The one goal-distance function and the success / failure windows (REFERENCE section 5).
+"""The one goal-distance function and the success / failure windows (docs/original-pipeline.md,
+"Closed-loop test").
 
 The collector's recording rule, the expert's stop test, the env's termination and the
 evaluator's metrics all use these, so "parked" means the same everywhere.
@@ -78,7 +79,8 @@ class Verdict:
 
 
 class EpisodeJudge:
-    """The closed-loop test's termination rules (REFERENCE section 5), fed once per tick.
+    """The closed-loop test's termination rules (docs/original-pipeline.md, "Closed-loop
+    test"), fed once per tick.
 
     Checked in this order: collision -> CR; time > limit -> TR; centre outside the lot for
     more than 10 s -> OR; then, only while stopped (no throttle, ~0 speed, reverse gear),

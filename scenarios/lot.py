@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-# --- original coordinates (CARLA frame), REFERENCE section 1 -----------------------------
+# --- original coordinates (CARLA frame), docs/original-pipeline.md, "Parking lot" ---------
 ROW_X = {1: 298.5, 2: 290.9, 3: 280.0, 4: 272.5}
 COL_Y_CARLA = (
     -235.73, -232.73, -229.53, -226.43, -223.43, -220.23, -217.23, -214.03,
@@ -148,7 +148,7 @@ def to_carla(x: float, y: float, z: float = 0.0, roll: float = 0.0, pitch: float
             -math.degrees(yaw))
 
 
-# --- start poses (REFERENCE section 5) ----------------------------------------------------
+# --- start poses (docs/original-pipeline.md, "Closed-loop test") --------------------------
 # Offsets of the start from the goal along the aisle, in the CARLA frame, as the original
 # protocol writes them: negative offsets start with heading +90 (CARLA), positive with -90.
 START_OFFSETS_CARLA = (-8.0, -4.8, -1.6, 1.6, 4.8, 8.0)

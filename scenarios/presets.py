@@ -108,7 +108,7 @@ def build_schedule(name: str, recipes: tuple[Recipe, ...],
     return Schedule(name, tuple(routes))
 
 
-# --- the paper's recipes (REFERENCE section 8) --------------------------------------------
+# --- the paper's recipes (docs/original-pipeline.md, "Dataset recipes") -------------------
 SIX = POSITIONS  # the training layout: far-left .. far-right
 FLEX2 = ("flexible-left", "flexible-right")  # the validation pair: one per half
 
@@ -171,7 +171,7 @@ TEST_NAME = "test"
 SCHEDULE_NAMES = PRESET_NAMES + (TEST_NAME,)
 
 
-# --- the closed-loop test protocol (REFERENCE section 5) ----------------------------------
+# --- the closed-loop test protocol (docs/original-pipeline.md, "Closed-loop test") --------
 def test_protocol(epochs: int = 1, initial_seed: int = 0, slots=None, starts=6, *,
                   weather: int = 0, style: str = "gen2",
                   speed_limit_kmh: float | None = DEFAULT_SPEED_LIMIT_KMH,

@@ -2,7 +2,8 @@
 
 A route is a scene (seed bound to a target slot, under a weather) plus a start pose on the
 main aisle, a parking style and a speed limit. The start layout of the paper, seen from
-above along the aisle (REFERENCE sections 1, 5 and 8), in CARLA-y offsets from the goal:
+above along the aisle (docs/original-pipeline.md, "Parking lot", "Closed-loop test"
+and "Dataset recipes"), in CARLA-y offsets from the goal:
 
     far-left -8 | middle-left -4.8 | near-left -1.6 | near-right +1.6 | middle-right +4.8
     | far-right +8

@@ -2,7 +2,8 @@
 
 A scene is fully described by a small, serialisable :class:`SceneSpec`; the pybullet
 world is built from it and nothing else. The same seed and target always give the same
-spec (one ``random.Random`` per scene, REFERENCE section 2; the original's bug of ignoring
+spec (one ``random.Random`` per scene, docs/original-pipeline.md, "Scene"; the original's bug
+of ignoring
 the seed is not reproduced).
 """
 
@@ -45,7 +46,7 @@ CAR_MODELS = (
 )
 CAR_MODEL_BY_NAME = {m.name: m for m in CAR_MODELS}
 
-# Ego: Tesla Model 3 size (REFERENCE section 2).
+# Ego: Tesla Model 3 size (docs/original-pipeline.md, "Scene").
 EGO_MODEL = CarModel("model3", 4.69, 1.85, 0.95, 1.44, 0.48, -0.05)
 
 CAR_COLOURS = (

@@ -1,5 +1,6 @@
 """A small dataset in the original E2E Parking (CARLA) layout, written with the original key
-names and encodings (REFERENCE section 7), independently of collector.dataset.carla.
+names and encodings (docs/original-pipeline.md, "CARLA dataset layout"), independently of
+collector.dataset.carla.
 
     write_carla_sample(root)   # root/Town04_Opt/<date>/task{0,1}, root/Town04_Opt_Val/<date>/task0
 """

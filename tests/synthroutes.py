@@ -17,7 +17,7 @@ from collector.dataset.routefile import BEV_RES_M, BEV_SIZE, CAMERA_NAMES, Route
 from scenarios import lot
 from scenarios.geometry import pose_in_frame
 
-# REFERENCE section 3, CARLA vehicle frame: x, y, z, pitch, yaw (deg)
+# docs/original-pipeline.md, "Cameras", CARLA vehicle frame: x, y, z, pitch, yaw (deg)
 CARLA_RIG = {"front": (1.5, 0.0, 1.5, 0.0, 0.0), "left": (0.0, -0.8, 1.5, -40.0, -90.0),
              "right": (0.0, 0.8, 1.5, -40.0, 90.0), "rear": (-2.2, 0.0, 1.5, -30.0, 180.0)}
 # body (x fwd, y left, z up) <- OpenCV optical (x right, y down, z forward)

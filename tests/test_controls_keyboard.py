@@ -1,5 +1,6 @@
 """Keyboard through the real pygame event queue (SDL dummy video driver): the original
-pipeline's ramps, clamps and rounding (REFERENCE section 4), plus the event keys."""
+pipeline's ramps, clamps and rounding (docs/original-pipeline.md, "Controls"), plus the event
+keys."""
 import pygame
 import pytest
 

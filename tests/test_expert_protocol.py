@@ -1,4 +1,5 @@
-"""The expert on whole schedules, scored with the paper's success rule (REFERENCE section 5).
+"""The expert on whole schedules, scored with the paper's success rule
+(docs/original-pipeline.md, "Closed-loop test").
 
 The test protocol (16 test slots x 6 starts, seed = slot index) must give TSR 100 %, no
 collision, APE <= 0.10 m, AOE <= 0.05 deg and APT <= 15 s on every task. The full gen2b /

@@ -1,4 +1,5 @@
-"""The closed-loop test protocol as a schedule (REFERENCE section 5)."""
+"""The closed-loop test protocol as a schedule (docs/original-pipeline.md, "Closed-loop
+test")."""
 
 import math
 

@@ -1,4 +1,5 @@
-"""Tokeniser of REFERENCE section 6, checked on every value of the paper's control grid."""
+"""Tokeniser of docs/original-pipeline.md, "Tokenisation", checked on every value of the
+paper's control grid."""
 
 from fractions import Fraction
 

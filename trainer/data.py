@@ -27,7 +27,7 @@ from trainer import tokens as tk
 from trainer.config import ModelConfig
 from trainer.observation import bev_target, depth_bins, model_inputs
 
-HISTORY_FRAMES = 10  # first sample frame (REFERENCE section 6)
+HISTORY_FRAMES = 10  # first sample frame (docs/original-pipeline.md, "Training recipe")
 FUTURE_FRAMES = tk.N_STEPS
 
 

@@ -1,4 +1,5 @@
-"""The closed-loop test's metrics (REFERENCE section 5), pure functions over task results.
+"""The closed-loop test's metrics (docs/original-pipeline.md, "Closed-loop test"), pure
+functions over task results.
 
 Per slot: the rates TSR, TFR, NTSR, NTFR, CR, OR, TR in % of the slot's tasks (they sum to
 100); APE (m), AOE (deg) and APT (s) averaged over the slot's target successes only (NaN

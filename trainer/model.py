@@ -1,4 +1,5 @@
-"""The E2E parking model (REFERENCE section 6), built only from a :class:`ModelConfig`.
+"""The E2E parking model (docs/original-pipeline.md, "Model"), built only from a
+:class:`ModelConfig`.
 
     images (B,4,3,S,S) -> EfficientNet trunk (stride 8 + 16) -> ASPP + upsample-concat
       -> per camera: D depth logits + C features at F x F

@@ -3,7 +3,7 @@
 Images: centre square crop of side ``min(image_crop, H, W)``, resized to ``image_size``,
 ImageNet mean/std; the intrinsics follow the crop (principal point shift) and the resize
 (scale). Depth: the same crop, nearest resize, then the per-feature-cell minimum non-zero
-depth (REFERENCE section 6) turned into a depth-bin index (-1 = no valid depth).
+depth (docs/original-pipeline.md, "Model") turned into a depth-bin index (-1 = no valid depth).
 """
 
 from __future__ import annotations

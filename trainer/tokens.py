@@ -1,4 +1,5 @@
-"""Control tokenisation of REFERENCE section 6: 4 future steps x (acc, steer, gear) tokens.
+"""Control tokenisation of docs/original-pipeline.md, "Tokenisation": 4 future steps x (acc,
+steer, gear) tokens.
 
 Values are tokens 0..200; BOS 201, EOS 202, PAD 203 (vocabulary 204). Per step:
     acc   = 100 (1 - brake)     if brake > 0 else 100 (throttle + 1)

@@ -1,6 +1,7 @@
 """The bridge to the original E2E Parking (CARLA) dataset layout, both ways.
 
-Layout (REFERENCE section 7; the paper's released Gen 2B data uses it)::
+Layout (docs/original-pipeline.md, "CARLA dataset layout"; the paper's released Gen 2B data
+uses it)::
 
     <root>/<map>/<date>/task<N>/
         rgb_{front,left,right,rear}/%04d.png      8-bit RGB
@@ -42,7 +43,7 @@ from scenarios.sensors import BEV_RES, BEV_SIZE, bev_cell_centres
 G = 9.81  # m/s^2: CARLA's accelerometer includes gravity on z, our accel does not
 DEPTH_CODE_MAX = 2 ** 24 - 1
 DEPTH_CODE_RANGE_M = 1000.0
-TOPDOWN_VEHICLE_GREY = 75  # REFERENCE section 7
+TOPDOWN_VEHICLE_GREY = 75  # docs/original-pipeline.md, "CARLA dataset layout"
 TOPDOWN_TARGET_GREY = 150  # what the exporter paints the target slot with (importer derives it)
 UNLABELLED = 255  # our camera classes for data that had no semantic camera
 TRAIN_MAP, VAL_MAP = "Town04_Opt", "Town04_Opt_Val"
@@ -102,7 +103,8 @@ def _geo(x_carla: float, y_carla: float) -> tuple[float, float]:
 
 
 def frame_to_measurement(fr: dict[str, Any]) -> dict[str, Any]:
-    """Our per-frame fields -> one CARLA measurement dict (the keys of REFERENCE section 3)."""
+    """Our per-frame fields -> one CARLA measurement dict (the keys of
+    docs/original-pipeline.md, "Measurements")."""
     pose = [float(v) for v in fr["pose"]]
     x, y, z, roll, pitch, yaw = lot.to_carla(pose[0], pose[1], pose[2], pose[3], pose[4],
                                              pose[5])
@@ -161,7 +163,7 @@ def bev_to_topdown(bev: np.ndarray) -> np.ndarray:
 
 
 def rig_for(width: int, height: int, hfov_deg: float = 100.0):
-    """The original rig (REFERENCE section 3) at the images' resolution."""
+    """The original rig (docs/original-pipeline.md, "Cameras") at the images' resolution."""
     return tuple(replace(c, width=width, height=height, hfov_deg=hfov_deg) for c in CAMERAS)
 
 

@@ -19,7 +19,8 @@ ego frame x forward, y left, z up; pitch positive looks down, yaw positive looks
     z = 1.2               # m
     pitch_deg = 25.0
 
-Cameras not named keep the standard rig (REFERENCE section 3) with the defaults applied.
+Cameras not named keep the standard rig (docs/original-pipeline.md, "Cameras") with the
+defaults applied.
 
     parking-data render data/gen2b --cameras cams_200.toml --out data/gen2b_200
     parking-data render data/gen2b --cameras cams_200.toml --in-place

@@ -1,4 +1,5 @@
-"""The paper's two parking styles as data (REFERENCE section 8, paper section "Gen 1" / "Gen 2").
+"""The paper's two parking styles as data (docs/original-pipeline.md, "Dataset recipes", paper
+section "Gen 1" / "Gen 2").
 
 Gen 1: after the straight drive the car stops a little farther past the slot, then steer
 builds up gradually while reversing, reaches full lock once the rear wheels cross the
