@@ -25,7 +25,8 @@ import h5py  # noqa: E402
 
 from controls.drivers import ExpertDriver  # noqa: E402
 from collector.loop import LoopConfig  # noqa: E402
-from collector.render_queue import RenderQueue, parse_image_size  # noqa: E402
+from collector.dataset.rerender import parse_image_size  # noqa: E402
+from collector.render_queue import RenderQueue  # noqa: E402
 from collector.dataset.routefile import RouteFile  # noqa: E402
 from collector.session import RouteRules, RouteSession  # noqa: E402
 from collector.status import Requests, StatusBoard  # noqa: E402

@@ -96,7 +96,7 @@ class CollectConfig:
 
     @property
     def image_wh(self) -> tuple[int, int]:
-        from collector.render_queue import parse_image_size
+        from collector.dataset.rerender import parse_image_size
 
         try:
             return parse_image_size(self.image_size)

@@ -16,7 +16,8 @@ from pathlib import Path
 
 from collector.loop import LoopConfig, LoopStats
 from collector.dataset.manifest import Manifest, ManifestError, RouteEntry, check_compatible
-from collector.render_queue import RenderQueue, RenderResult, remove_unfinished
+from collector.dataset.rerender import RenderResult
+from collector.render_queue import RenderQueue, remove_unfinished
 from collector.dataset.routefile import (ROUTE_SUFFIX, STATUS_COMPLETE, STATUS_DRIVE_ONLY, RouteFile,
                                  validate_route_file)
 from collector.session import Outcome, RouteRules, RouteSession

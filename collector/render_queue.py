@@ -1,7 +1,7 @@
 """Sensor rendering after the drive: the scene is static, so every camera frame is a function
-of the recorded pose. :func:`render_route` rebuilds the route's world, puts the ego at each
-recorded pose (``world.set_state``), renders the four cameras and the BEV ground truth and
-writes them through :func:`collector.dataset.routefile.open_for_sensors` (a ``.rendering`` copy,
+of the recorded pose. :func:`collector.dataset.rerender.render_route` rebuilds the route's
+world, puts the ego at each recorded pose (``world.set_state``), renders the four cameras and
+the BEV ground truth and writes them through :func:`collector.dataset.routefile.open_for_sensors` (a ``.rendering`` copy,
 published atomically), turning a ``drive_only`` file into a ``complete`` one.
 
 :class:`RenderQueue` runs it in worker processes (``spawn``: no pygame, no parent pybullet
@@ -17,70 +17,9 @@ import os
 import signal
 import time
 from concurrent.futures import Future, ProcessPoolExecutor
-from dataclasses import dataclass, replace
 from pathlib import Path
 
-import numpy as np
-
-from collector.dataset.routefile import CAMERA_NAMES, RouteFile, open_for_sensors
-from scenarios.cameras import CAMERAS
-from scenarios.scene import SceneSpec
-from scenarios.vehicle import VehicleState
-
-DEFAULT_IMAGE_SIZE = (CAMERAS[0].width, CAMERAS[0].height)  # px (400 x 300)
-
-
-def parse_image_size(text: str) -> tuple[int, int]:
-    """'400x300' -> (400, 300). Raises ValueError."""
-    try:
-        w, h = (int(v) for v in str(text).lower().split("x"))
-    except ValueError:
-        raise ValueError(f"image size {text!r} must look like 400x300") from None
-    if not (16 <= w <= 4096 and 16 <= h <= 4096):
-        raise ValueError(f"image size {text!r}: width and height must be 16..4096 px")
-    return w, h
-
-
-def cameras_at(size: tuple[int, int]):
-    """The recorded cameras at another resolution (same mounts and field of view)."""
-    w, h = size
-    return tuple(replace(c, width=w, height=h) for c in CAMERAS)
-
-
-@dataclass(frozen=True)
-class RenderResult:
-    route_id: str
-    path: str
-    frames: int
-    seconds: float
-
-
-def render_route(path: str | os.PathLike, renderer: str = "auto") -> RenderResult:
-    """Render the sensors of one drive_only route file (see the module docstring)."""
-    from scenarios.sensors import CameraRig, bev_ground_truth
-    from scenarios.world import ParkingWorld
-
-    t0 = time.perf_counter()
-    with RouteFile(path) as rf:
-        attrs = rf.attrs
-        scene = SceneSpec.from_json(attrs["scene_spec"])
-        poses = rf.frames["pose"][()]
-    size = parse_image_size(attrs.get("image_size", "x".join(map(str, DEFAULT_IMAGE_SIZE))))
-    with ParkingWorld(scene, renderer=renderer) as world:
-        rig = CameraRig(world, cameras_at(size))
-        with open_for_sensors(path) as sw:
-            sw.write_camera_params(rig.intrinsics(), rig.extrinsics())
-            for i, (x, y, _z, _roll, _pitch, yaw) in enumerate(poses):
-                state = VehicleState(float(x), float(y), float(yaw))
-                world.set_state(state)
-                frames = rig.render(state)
-                cams = [frames[name] for name in CAMERA_NAMES]
-                sw.write_sensors(i, rgb=np.stack([c.rgb for c in cams]),
-                                 depth=np.stack([c.depth for c in cams]),
-                                 classes=np.stack([c.classes for c in cams]),
-                                 bev=bev_ground_truth(scene, state))
-    return RenderResult(str(attrs["route_id"]), str(path), len(poses),
-                        time.perf_counter() - t0)
+from collector.dataset.rerender import RenderResult, render_route
 
 
 def _worker_init(parent_pid: int) -> None:
@@ -135,7 +74,7 @@ class RenderQueue:
                                              mp_context=multiprocessing.get_context("spawn"),
                                              initializer=_worker_init,
                                              initargs=(os.getpid(),))
-        self._pending[path] = self._pool.submit(render_route, path, self.renderer)
+        self._pending[path] = self._pool.submit(render_route, path, renderer=self.renderer)
 
     def __len__(self) -> int:
         return len(self._pending) + len(self._inline)
@@ -163,7 +102,7 @@ class RenderQueue:
         while self._inline:
             path = self._inline.pop(0)
             try:
-                res = render_route(path, self.renderer)
+                res = render_route(path, renderer=self.renderer)
             except Exception as e:  # noqa: BLE001 - reported; the route stays drive_only
                 self._finished(path, None, e)
             else:

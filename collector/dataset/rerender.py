@@ -31,6 +31,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import shutil
+import time
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -112,24 +113,67 @@ def load_cameras(path: str | os.PathLike) -> tuple[CameraSpec, ...]:
         raise CameraConfigError(f"{path}: {exc}") from None
 
 
-def render_route(path: Path, cameras: tuple[CameraSpec, ...],
-                 progress: Callable[[int, int], None] | None = None) -> Path:
-    """Replace the sensors of the route file at ``path`` (atomically) for ``cameras``."""
+DEFAULT_IMAGE_SIZE = (CAMERAS[0].width, CAMERAS[0].height)  # px (400 x 300)
+
+
+def parse_image_size(text: str) -> tuple[int, int]:
+    """'400x300' -> (400, 300). Raises ValueError."""
+    try:
+        w, h = (int(v) for v in str(text).lower().split("x"))
+    except ValueError:
+        raise ValueError(f"image size {text!r} must look like 400x300") from None
+    if not (16 <= w <= 4096 and 16 <= h <= 4096):
+        raise ValueError(f"image size {text!r}: width and height must be 16..4096 px")
+    return w, h
+
+
+def cameras_at(size: tuple[int, int]) -> tuple[CameraSpec, ...]:
+    """The standard rig at another resolution (same mounts and field of view)."""
+    w, h = size
+    return tuple(dataclasses.replace(c, width=w, height=h) for c in CAMERAS)
+
+
+@dataclass(frozen=True)
+class RenderResult:
+    """One route file whose sensors were rendered."""
+    route_id: str
+    path: str
+    frames: int
+    seconds: float
+
+
+def render_route(path: str | os.PathLike, cameras: tuple[CameraSpec, ...] | None = None,
+                 renderer: str = "auto",
+                 progress: Callable[[int, int], None] | None = None) -> RenderResult:
+    """Write the sensors of the route file at ``path`` (atomically, through
+    :func:`open_for_sensors`): its recorded poses replayed in its own scene, seen by
+    ``cameras`` (default: the standard rig at the file's ``image_size``).
+
+    Used by the collector (a ``drive_only`` file becomes ``complete``) and by
+    ``parking-data render`` (another camera configuration).
+    """
     from scenarios.scene import SceneSpec
     from scenarios.sensors import CameraRig, bev_ground_truth
     from scenarios.vehicle import VehicleState
     from scenarios.world import ParkingWorld
 
+    t0 = time.perf_counter()
+    path = Path(path)
     with RouteFile(path) as rf:
+        attrs = rf.attrs
         try:
             spec = SceneSpec.from_dict(rf.scene_spec)
         except (KeyError, TypeError, ValueError):
             raise RerenderError(f"{path.name}: its scene_spec is not a pybullet scene "
                                 "(imported from CARLA?): nothing to render from") from None
         pose = rf.frames["pose"][()]
+    if cameras is None:
+        default = "x".join(map(str, DEFAULT_IMAGE_SIZE))
+        cameras = cameras_at(parse_image_size(attrs.get("image_size", default)))
     n = len(pose)
-    with ParkingWorld(spec) as world, open_for_sensors(path) as sw:
+    with ParkingWorld(spec, renderer=renderer) as world, open_for_sensors(path) as sw:
         rig = CameraRig(world, cameras)
+        sw.write_camera_params(rig.intrinsics(), rig.extrinsics())
         for i in range(n):
             state = VehicleState(x=float(pose[i, 0]), y=float(pose[i, 1]), yaw=float(pose[i, 5]))
             world.set_state(state)  # the ego body shows in the side and rear cameras
@@ -140,12 +184,12 @@ def render_route(path: Path, cameras: tuple[CameraSpec, ...],
                              bev=bev_ground_truth(spec, state))
             if progress:
                 progress(i + 1, n)
-        sw.write_camera_params(rig.intrinsics(), rig.extrinsics())
-    return path
+    return RenderResult(str(attrs["route_id"]), str(path), n, time.perf_counter() - t0)
 
 
 @dataclass
-class RenderResult:
+class RenderSummary:
+    """What ``parking-data render`` did to a dataset."""
     written: list[Path]
     failed: list[tuple[str, str]]
     n_frames: int = 0
@@ -153,13 +197,13 @@ class RenderResult:
 
 def render_dataset(src: str | os.PathLike, cameras: tuple[CameraSpec, ...],
                    out: str | os.PathLike | None = None, in_place: bool = False,
-                   progress: Callable[[str], None] | None = None) -> RenderResult:
+                   progress: Callable[[str], None] | None = None) -> RenderSummary:
     """Re-render every finished route under ``src`` into ``out`` (a new folder) or in place."""
     src = Path(src)
     if in_place == (out is not None):
         raise ValueError("give exactly one of out and in_place")
     paths = [src] if src.is_file() else list_routes(src, include_drive_only=True)
-    res = RenderResult([], [])
+    res = RenderSummary([], [])
     for p in paths:
         target = p
         if not in_place:
@@ -168,9 +212,7 @@ def render_dataset(src: str | os.PathLike, cameras: tuple[CameraSpec, ...],
             target.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(p, target)
         try:
-            render_route(target, cameras)
-            with RouteFile(target) as rf:
-                res.n_frames += rf.n_frames
+            res.n_frames += render_route(target, cameras).frames
             res.written.append(target)
             if progress:
                 progress(f"rendered {target}")
