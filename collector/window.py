@@ -28,6 +28,7 @@ from collector.status import Status
 from scenarios import lot
 from scenarios.cameras import CAMERAS, CameraSpec, project_points, pybullet_view
 from scenarios.glprobe import apply_sdl_hints
+from scenarios.geometry import box_corners
 from scenarios.goal import HOLD_TIME_S
 from scenarios.weather import shadow_polygons
 from scenarios.world import quiet_stdout
@@ -108,24 +109,22 @@ def world_to_map(x: float, y: float, px_per_m: float) -> tuple[float, float]:
     return (MAP_Y[1] - y) * px_per_m, (MAP_X[1] - x) * px_per_m
 
 
+# Corner order of the map's polygons: front-left, front-right, rear-right, rear-left
+# (scenarios.geometry.box_corners goes front-left, rear-left, rear-right, front-right).
+_MAP_ORDER = [0, 3, 2, 1]
+
+
 def box_polygon(x: float, y: float, yaw: float, half_length: float, half_width: float,
                 px_per_m: float) -> list[tuple[float, float]]:
     """Map-pixel corners of an oriented box (front-left, front-right, rear-right, rear-left)."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    pts = []
-    for lx, ly in ((half_length, half_width), (half_length, -half_width),
-                   (-half_length, -half_width), (-half_length, half_width)):
-        pts.append(world_to_map(x + c * lx - s * ly, y + s * lx + c * ly, px_per_m))
-    return pts
+    return [world_to_map(float(cx), float(cy), px_per_m)
+            for cx, cy in box_corners_world(x, y, yaw, half_length, half_width)]
 
 
 def box_corners_world(x: float, y: float, yaw: float, half_length: float,
                       half_width: float) -> np.ndarray:
     """(4, 2) world corners of an oriented box, in the order of :func:`box_polygon`."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    local = np.array([[half_length, half_width], [half_length, -half_width],
-                      [-half_length, -half_width], [-half_length, half_width]])
-    return local @ np.array([[c, s], [-s, c]]) + np.array([x, y])
+    return box_corners(x, y, yaw, half_length, half_width)[_MAP_ORDER]
 
 
 def driver_view_rgb(world, cam: CameraSpec, pose=None) -> np.ndarray:
@@ -133,18 +132,11 @@ def driver_view_rgb(world, cam: CameraSpec, pose=None) -> np.ndarray:
 
     Only the colour image: no depth conversion or class labels (those are for recording).
     """
-    pb = world.client
     pose = pose or world.state
-    eye, target, up = pybullet_view(cam, pose)
-    view = pb.computeViewMatrix(eye, target, up)
-    proj = pb.computeProjectionMatrixFOV(cam.vfov_deg, cam.width / cam.height, cam.near, cam.far)
-    renderer = pb.ER_BULLET_HARDWARE_OPENGL if world.use_egl else pb.ER_TINY_RENDERER
+    view = world.view_matrix(*pybullet_view(cam, pose))
+    proj = world.projection_matrix(cam.vfov_deg, cam.width / cam.height, cam.near, cam.far)
     with quiet_stdout():  # the first EGL render prints its banner on fd 1
-        _, _, rgba, _, _ = pb.getCameraImage(
-            cam.width, cam.height, view, proj, renderer=renderer,
-            lightDirection=world.weather.sun_direction.tolist(), shadow=0,
-            flags=pb.ER_NO_SEGMENTATION_MASK)
-    rgba = np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)
+        rgba, _ = world.camera_image(cam.width, cam.height, view, proj)
     return np.ascontiguousarray(rgba[..., :3])
 
 

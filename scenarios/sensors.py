@@ -48,9 +48,8 @@ class CameraFrame:
 
 
 def _projection_matrix(cam: CameraSpec) -> list[float]:
-    import pybullet as p
-
-    return p.computeProjectionMatrixFOV(cam.vfov_deg, cam.width / cam.height, cam.near, cam.far)
+    return ParkingWorld.projection_matrix(cam.vfov_deg, cam.width / cam.height, cam.near,
+                                          cam.far)
 
 
 LABEL_RES = 0.05  # m per cell of the label maps
@@ -189,16 +188,10 @@ class CameraRig:
         return self._render_pybullet(cam, pose)
 
     def _render_pybullet(self, cam: CameraSpec, pose=None) -> CameraFrame:
-        pb = self.world.client
         pose = pose or self.world.state
-        eye, target, up = pybullet_view(cam, pose)
-        view = pb.computeViewMatrix(eye, target, up)
-        renderer = pb.ER_BULLET_HARDWARE_OPENGL if self.world.use_egl else pb.ER_TINY_RENDERER
-        _, _, rgba, zbuf, _ = pb.getCameraImage(
-            cam.width, cam.height, view, self._proj[cam.name], renderer=renderer,
-            lightDirection=self._light, shadow=0, flags=pb.ER_NO_SEGMENTATION_MASK)
-        rgba = np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)
-        zbuf = np.asarray(zbuf, dtype=np.float32).reshape(cam.height, cam.width)
+        view = self.world.view_matrix(*pybullet_view(cam, pose))
+        rgba, zbuf = self.world.camera_image(cam.width, cam.height, view, self._proj[cam.name],
+                                             self._light)
         n, f = cam.near, cam.far
         depth = (f * n / (f - (f - n) * zbuf)).astype(np.float32)
         sky = zbuf >= 0.99999
@@ -272,21 +265,17 @@ def render_topview(world: ParkingWorld, px_per_m: float = 10.0) -> tuple[np.ndar
 
     Returns (rgb, mapping) where mapping holds the bounds and scale to draw on it.
     """
-    pb = world.client
     x0, x1, y0, y1 = TOPVIEW_BOUNDS
     w, h = int((x1 - x0) * px_per_m), int((y1 - y0) * px_per_m)
     cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
     # A camera far above with a narrow field: nearly orthographic (a 2 m tall car is drawn
     # 0.5 % larger than the ground), and both renderers accept it.
     height = 400.0
-    view = pb.computeViewMatrix([cx, cy, height], [cx, cy, 0.0], [0, 1, 0])
+    view = world.view_matrix([cx, cy, height], [cx, cy, 0.0], [0, 1, 0])
     vfov = math.degrees(2 * math.atan((y1 - y0) / 2 / height))
-    proj = pb.computeProjectionMatrixFOV(vfov, w / h, height - 20.0, height + 5.0)
-    renderer = pb.ER_BULLET_HARDWARE_OPENGL if world.use_egl else pb.ER_TINY_RENDERER
-    _, _, rgba, _, _ = pb.getCameraImage(w, h, view, proj, renderer=renderer,
-                                         lightDirection=world.weather.sun_direction.tolist(),
-                                         shadow=0, flags=pb.ER_NO_SEGMENTATION_MASK)
-    rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[..., :3].copy()
+    proj = world.projection_matrix(vfov, w / h, height - 20.0, height + 5.0)
+    rgba, _ = world.camera_image(w, h, view, proj)
+    rgb = rgba[..., :3].copy()
     return rgb, {"x0": x0, "y1": y1, "px_per_m": px_per_m, "width": w, "height": h}
 
 

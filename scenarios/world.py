@@ -387,6 +387,34 @@ class ParkingWorld:
     def in_lot(self) -> bool:
         return lot.in_lot(self.state.x, self.state.y)
 
+    def view_matrix(self, eye, target, up) -> list[float]:
+        """pybullet's view matrix of a camera at ``eye`` looking at ``target`` (world frame)."""
+        return self.client.computeViewMatrix(eye, target, up)
+
+    @staticmethod
+    def projection_matrix(vfov_deg: float, aspect: float, near: float, far: float) -> list[float]:
+        """pybullet's perspective projection matrix (vertical field of view in degrees)."""
+        import pybullet as p
+
+        return p.computeProjectionMatrixFOV(vfov_deg, aspect, near, far)
+
+    def camera_image(self, width: int, height: int, view, proj,
+                     light_direction=None) -> tuple[np.ndarray, np.ndarray]:
+        """One pybullet render (EGL when loaded, else the Tiny renderer), no shadows, no
+        segmentation mask: RGBA (H, W, 4) uint8 and the z-buffer (H, W) float32 in [0, 1].
+
+        ``light_direction`` defaults to the weather's sun direction.
+        """
+        pb = self.client
+        if light_direction is None:
+            light_direction = self.weather.sun_direction.tolist()
+        renderer = pb.ER_BULLET_HARDWARE_OPENGL if self.use_egl else pb.ER_TINY_RENDERER
+        _, _, rgba, zbuf, _ = pb.getCameraImage(
+            width, height, view, proj, renderer=renderer, lightDirection=light_direction,
+            shadow=0, flags=pb.ER_NO_SEGMENTATION_MASK)
+        return (np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4),
+                np.asarray(zbuf, dtype=np.float32).reshape(height, width))
+
     def ego_measurements(self) -> dict:
         """The recorded measurements of the ego now (world frame; accel in the ego frame)."""
         s = self.state
