@@ -158,32 +158,25 @@ def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
 
 
 def plot_trajectories(results: list[dict], path: Path) -> None:
-    """Every task's path on the top view of the empty lot, coloured by outcome."""
-    from PIL import Image, ImageDraw
+    """Every task's path on the top view of the lot, coloured by outcome (end: open dot)."""
+    from matplotlib.lines import Line2D
 
-    from scenarios.scene import SceneSpec
-    from scenarios.sensors import render_topview, world_to_topview
-    from scenarios.world import ParkingWorld
+    from scenarios import lot
+    from scenarios.plot import draw_lot, draw_trajectory, finish, pyplot
 
-    with ParkingWorld(SceneSpec(0, 0, results[0]["slot"] if results else "2-1")) as w:
-        top, mapping = render_topview(w, px_per_m=12.0)
-    img = Image.fromarray(top)
-    draw = ImageDraw.Draw(img)
+    fig, ax = pyplot().subplots(figsize=(8, 11))
+    draw_lot(ax)
+    colours = {k: tuple(c / 255 for c in rgb) for k, rgb in OUTCOME_COLOURS.items()}
     for r in results:
-        pts = [tuple(float(v) for v in p) for p in
-               zip(*world_to_topview([q[1] for q in r["trajectory"]],
-                                     [q[2] for q in r["trajectory"]], mapping))]
-        if len(pts) > 1:
-            draw.line(pts, fill=OUTCOME_COLOURS[r["outcome"]], width=2)
-        x, y = pts[-1]
-        draw.ellipse([x - 3, y - 3, x + 3, y + 3], outline=OUTCOME_COLOURS[r["outcome"]])
-    y = 8
-    for k, colour in OUTCOME_COLOURS.items():
-        n = sum(r["outcome"] == k for r in results)
-        draw.rectangle([8, y, 20, y + 10], fill=colour)
-        draw.text((26, y - 1), f"{k} ({n})", fill=(255, 255, 255))
-        y += 15
-    img.save(path)
+        tr = r["trajectory"]
+        draw_trajectory(ax, [q[1] for q in tr], [q[2] for q in tr], colours[r["outcome"]],
+                        end_dot=True)
+    handles = [Line2D([], [], color=colours[k], lw=4,
+                      label=f"{k} ({sum(r['outcome'] == k for r in results)})")
+               for k in OUTCOME_COLOURS]
+    finish(fig, ax, path, title=f"{len(results)} task(s) by outcome",
+           xlim=(lot.LOT_X_MIN - 3, lot.LOT_X_MAX + 3), ylim=(lot.LOT_Y_MIN - 3, lot.LOT_Y_MAX + 3),
+           legend={"handles": handles, "fontsize": 7, "loc": "upper right"})
 
 
 # ------------------------------------------------------------------ CLI

@@ -19,45 +19,15 @@ import numpy as np
 
 from collector.dataset.routefile import CAMERA_NAMES, RouteFile, list_routes
 from scenarios import lot
-from scenarios.geometry import box_corners
+from scenarios.plot import draw_box, draw_lot, draw_trajectory, finish, pyplot
 
 BEV_COLOURS = np.array([[40, 40, 40], [0, 0, 142], [0, 220, 60]], np.uint8)
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _draw_lot(ax) -> None:
-    ax.add_patch(_rect(lot.LOT_X_MIN, lot.LOT_Y_MIN, lot.LOT_X_MAX - lot.LOT_X_MIN,
-                       lot.LOT_Y_MAX - lot.LOT_Y_MIN, fc="#d9d9d9", ec="none"))
-    for x0, y0, x1, y1 in lot.slot_lines():
-        ax.plot([x0, x1], [y0, y1], color="white", lw=0.8, zorder=1)
-    for x0, y0, x1, y1 in lot.kerb_segments():
-        ax.plot([x0, x1], [y0, y1], color="#666666", lw=1.5, zorder=1)
-
-
-def _rect(x, y, w, h, **kw):
-    from matplotlib.patches import Rectangle
-
-    return Rectangle((x, y), w, h, **kw)
-
-
-def _poly(corners, **kw):
-    from matplotlib.patches import Polygon
-
-    return Polygon(corners, closed=True, **kw)
-
-
 def plot_trajectories(paths: list[Path], out_png: Path) -> Path:
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 11))
-    _draw_lot(ax)
+    draw_lot(ax)
     scene_drawn = False
     cmap = plt.get_cmap("tab10")
     for k, p in enumerate(paths):
@@ -73,41 +43,32 @@ def plot_trajectories(paths: list[Path], out_png: Path) -> Path:
             try:
                 for car in SceneSpec.from_dict(scene).parked:
                     m, ps = car.car_model, car.pose
-                    ax.add_patch(_poly(box_corners(ps.x, ps.y, ps.yaw, m.length / 2,
-                                                   m.width / 2), fc="#8899aa", ec="none",
-                                       zorder=2))
+                    draw_box(ax, ps.x, ps.y, ps.yaw, m.length / 2, m.width / 2, fc="#8899aa",
+                             ec="none", zorder=2)
                 scene_drawn = True
             except (KeyError, TypeError, ValueError):
                 pass
         colour = cmap(k % 10)
         xy = fr["pose"][:, :2]
         tx, ty, tyaw = fr["target_world"][-1]
-        ax.add_patch(_poly(box_corners(tx, ty, tyaw, lot.SLOT_LENGTH / 2, lot.SLOT_WIDTH / 2),
-                           fc="none", ec=colour, lw=1.2, ls="--", zorder=3))
-        ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=1.2, zorder=4,
-                label=rid if len(paths) <= 12 else None)
-        ax.plot(xy[0, 0], xy[0, 1], "o", color=colour, ms=4, zorder=5)
+        draw_box(ax, tx, ty, tyaw, lot.SLOT_LENGTH / 2, lot.SLOT_WIDTH / 2, fc="none",
+                 ec=colour, lw=1.2, ls="--", zorder=3)
+        draw_trajectory(ax, xy[:, 0], xy[:, 1], colour,
+                        label=rid if len(paths) <= 12 else None, start_dot=True)
         x, y, yaw = fr["pose"][-1, 0], fr["pose"][-1, 1], fr["pose"][-1, 5]
-        ax.add_patch(_poly(box_corners(x, y, yaw, 4.69 / 2, 1.85 / 2), fc=colour, alpha=0.5,
-                           ec=colour, zorder=5))
-    ax.set_xlim(lot.LOT_X_MIN - 3, lot.LOT_X_MAX + 3)
-    ax.set_ylim(lot.LOT_Y_MIN - 3, lot.LOT_Y_MAX + 3)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m, world)")
-    ax.set_ylabel("y (m, world)")
-    ax.set_title(f"{len(paths)} route(s): start dot, final footprint, target slot dashed")
-    if 0 < len(paths) <= 12:
-        ax.legend(fontsize=6, loc="upper right")
+        draw_box(ax, x, y, yaw, 4.69 / 2, 1.85 / 2, fc=colour, alpha=0.5, ec=colour, zorder=5)
     out_png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_png, dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    finish(fig, ax, out_png,
+           title=f"{len(paths)} route(s): start dot, final footprint, target slot dashed",
+           xlim=(lot.LOT_X_MIN - 3, lot.LOT_X_MAX + 3), ylim=(lot.LOT_Y_MIN - 3, lot.LOT_Y_MAX + 3),
+           legend={"fontsize": 6, "loc": "upper right"} if 0 < len(paths) <= 12 else None)
     return out_png
 
 
 def plot_contact_sheet(path: Path, out_png: Path, frame: int | None = None) -> Path:
     from scenarios.sensors import colourise_classes, colourise_depth
 
-    plt = _pyplot()
+    plt = pyplot()
     with RouteFile(path) as rf:
         if not rf.has_sensors:
             raise ValueError(f"{path.name}: no sensors (status {rf.status})")

@@ -13,6 +13,7 @@ import numpy as np
 from controls.expert.simulate import simulate_route
 from scenarios import lot
 from scenarios.geometry import box_corners
+from scenarios.plot import draw_lot, draw_outline, draw_trajectory, finish, pyplot
 from scenarios.scene import generate_scene, obstacles
 from scenarios.vehicle import VehicleParams
 
@@ -21,18 +22,14 @@ STYLE_COLOURS = {"gen1": "tab:orange", "gen2": "tab:blue"}
 
 def plot_styles(path: str, slot_id: str = "2-7", offset: float = -8.0, seed: int | None = None,
                 weather: int = 0) -> dict:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     s = lot.slot(slot_id)
     seed = lot.TEST_SLOTS.index(s.id) if seed is None and s.id in lot.TEST_SLOTS else (seed or 0)
     spec = generate_scene(seed, s.id, weather)
     start = lot.start_pose(s.id, offset)
     p = VehicleParams()
     fig, ax = plt.subplots(figsize=(7, 8))
-    for x0, y0, x1, y1 in lot.slot_lines():
-        ax.plot([x0, x1], [y0, y1], color="0.75", lw=0.8)
+    draw_lot(ax, surface=False, line_colour="0.75", kerbs=False, zorder=2)
     for o in obstacles(spec):
         c = box_corners(o.x, o.y, o.yaw, o.half_length, o.half_width)
         colour = {"vehicle": "0.45", "pole": "k", "kerb": "0.2"}[o.kind]
@@ -44,26 +41,22 @@ def plot_styles(path: str, slot_id: str = "2-7", offset: float = -8.0, seed: int
         res = simulate_route(spec, s.id, start, style)
         results[style] = res
         tr = res.trajectory
-        ax.plot(tr[:, 1], tr[:, 2], color=colour, lw=1.8,
-                label=f"{style}: {res.outcome}, APT {res.apt:.1f} s, APE {res.ape * 100:.1f} cm")
+        draw_trajectory(ax, tr[:, 1], tr[:, 2], colour, lw=1.8, zorder=2,
+                        label=f"{style}: {res.outcome}, APT {res.apt:.1f} s, "
+                              f"APE {res.ape * 100:.1f} cm")
         stops = np.flatnonzero((np.abs(tr[1:-1, 4]) < 1e-9) & (np.abs(tr[:-2, 4]) > 1e-9))
         for k in list(stops) + list(range(0, len(tr), 45)):
-            c = box_corners(tr[k, 1], tr[k, 2], tr[k, 3], p.length / 2, p.width / 2)
-            ax.plot(*np.vstack([c, c[:1]]).T, color=colour, lw=0.6, alpha=0.7)
+            draw_outline(ax, tr[k, 1], tr[k, 2], tr[k, 3], p.length / 2, p.width / 2,
+                         color=colour, lw=0.6, alpha=0.7)
         for k in stops:
             ax.plot(tr[k, 1], tr[k, 2], "o", color=colour, ms=5)
-    ax.set_xlim(lot.ROW_X[3] - 6, lot.ROW_X[2] + 6)
-    ax.set_ylim(s.y - 9, s.y + 12)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m, world frame)")
-    ax.set_ylabel("y (m)")
-    ax.set_title(f"Expert styles, slot {s.id}, seed {seed}, "
-                 f"start offset {offset:+.1f} m (CARLA y)\n"
-                 "footprint centre path, outlines every 1.5 s, dots = direction changes")
-    ax.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    finish(fig, ax, path,
+           title=f"Expert styles, slot {s.id}, seed {seed}, start offset {offset:+.1f} m "
+                 "(CARLA y)\nfootprint centre path, outlines every 1.5 s, dots = direction "
+                 "changes",
+           xlim=(lot.ROW_X[3] - 6, lot.ROW_X[2] + 6), ylim=(s.y - 9, s.y + 12),
+           legend={"loc": "upper right", "fontsize": 8}, xlabel="x (m, world frame)",
+           ylabel="y (m)", tight=False)
     return results
 
 

@@ -1,0 +1,83 @@
+"""One way to draw the lot and trajectories on a top view (matplotlib, world frame, metres).
+
+Used by ``parking-data plot`` (recorded routes), the expert's style plot and the closed-loop
+report's ``trajectories.png``. matplotlib is imported only when a figure is made.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from scenarios import lot
+from scenarios.geometry import box_corners
+
+
+def pyplot():
+    """matplotlib.pyplot on the non-interactive Agg backend."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def draw_lot(ax, *, surface: bool = True, line_colour="white", kerbs: bool = True,
+             zorder: int = 1) -> None:
+    """The lot's surface (grey rectangle), slot lines and kerbs."""
+    if surface:
+        from matplotlib.patches import Rectangle
+
+        ax.add_patch(Rectangle((lot.LOT_X_MIN, lot.LOT_Y_MIN), lot.LOT_X_MAX - lot.LOT_X_MIN,
+                               lot.LOT_Y_MAX - lot.LOT_Y_MIN, fc="#d9d9d9", ec="none"))
+    for x0, y0, x1, y1 in lot.slot_lines():
+        ax.plot([x0, x1], [y0, y1], color=line_colour, lw=0.8, zorder=zorder)
+    if kerbs:
+        for x0, y0, x1, y1 in lot.kerb_segments():
+            ax.plot([x0, x1], [y0, y1], color="#666666", lw=1.5, zorder=zorder)
+
+
+def draw_box(ax, x: float, y: float, yaw: float, half_length: float, half_width: float,
+             **kw):
+    """An oriented box (a car, a slot) as a filled polygon patch; ``kw`` go to the patch."""
+    from matplotlib.patches import Polygon
+
+    return ax.add_patch(Polygon(box_corners(x, y, yaw, half_length, half_width), closed=True,
+                                **kw))
+
+
+def draw_outline(ax, x: float, y: float, yaw: float, half_length: float, half_width: float,
+                 **kw) -> None:
+    """An oriented box as a closed line (``kw`` go to ``ax.plot``)."""
+    c = box_corners(x, y, yaw, half_length, half_width)
+    ax.plot(*np.vstack([c, c[:1]]).T, **kw)
+
+
+def draw_trajectory(ax, x, y, colour, *, label=None, lw: float = 1.2, start_dot: bool = False,
+                    end_dot: bool = False, zorder: int = 4) -> None:
+    """A path of the footprint centre; optional dots at its start and its end."""
+    ax.plot(x, y, color=colour, lw=lw, zorder=zorder, label=label)
+    if start_dot:
+        ax.plot(x[0], y[0], "o", color=colour, ms=4, zorder=zorder + 1)
+    if end_dot:
+        ax.plot(x[-1], y[-1], "o", color=colour, ms=4, mfc="none", zorder=zorder + 1)
+
+
+def finish(fig, ax, path, *, title: str, xlim, ylim, legend: dict | None = None,
+           xlabel: str = "x (m, world)", ylabel: str = "y (m, world)", tight: bool = True,
+           dpi: int = 110) -> None:
+    """Equal axes, labels, title, optional legend, save to ``path`` and close the figure."""
+    ax.set_xlim(*xlim)
+    ax.set_ylim(*ylim)
+    ax.set_aspect("equal")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    if legend is not None:
+        ax.legend(**legend)
+    if tight:
+        fig.savefig(path, dpi=dpi, bbox_inches="tight")
+    else:
+        fig.tight_layout()
+        fig.savefig(path, dpi=dpi)
+    pyplot().close(fig)
