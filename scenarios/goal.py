@@ -44,9 +44,17 @@ STOPPED_SPEED_KMH = 0.1
 
 def parking_error(x: float, y: float, yaw: float, slot_id: str) -> ParkingError:
     s = lot.slot(slot_id)
-    dx, dy = x - s.x, y - s.y
-    # slots' long axis is the world x axis
-    return ParkingError(abs(dx), abs(dy), lot.axis_angle_error(yaw, 0.0), math.hypot(dx, dy))
+    # slots' long axis is the world x axis (yaw 0: the errors below are exactly |dx|, |dy|)
+    return pose_error(x, y, yaw, s.x, s.y, 0.0)
+
+
+def pose_error(x: float, y: float, yaw: float, tx: float, ty: float,
+               tyaw: float) -> ParkingError:
+    """The ego's error to a target pose, along / across the target's axis (yaw: either way)."""
+    dx, dy = x - tx, y - ty
+    c, s = math.cos(tyaw), math.sin(tyaw)
+    return ParkingError(abs(c * dx + s * dy), abs(-s * dx + c * dy),
+                        lot.axis_angle_error(yaw, tyaw), math.hypot(dx, dy))
 
 
 def closest_free_slot(x: float, y: float, free_slots) -> str:

@@ -32,7 +32,7 @@ import numpy as np
 
 from collector.dataset.routefile import RouteFile, RouteFileError, list_routes
 from controls.command import PAPER_GRID
-from scenarios import goal, lot
+from scenarios import goal
 
 COMMAND_CHANNELS = ("throttle", "brake", "steer")
 
@@ -71,14 +71,10 @@ def precision(pose: np.ndarray, target: np.ndarray, speed_kmh: np.ndarray,
     """(position error m, orientation error deg, parking time s, parked) of one route."""
     if len(pose) == 0:
         return math.nan, math.nan, math.nan, False
-    x, y, yaw = float(pose[-1, 0]), float(pose[-1, 1]), float(pose[-1, 5])
     tx, ty, tyaw = (float(v) for v in target[-1])
-    dist = math.hypot(x - tx, y - ty)
-    aoe = math.degrees(lot.axis_angle_error(yaw, tyaw))
-    # errors along / across the slot's long axis (the target yaw's axis)
-    c, s = math.cos(tyaw), math.sin(tyaw)
-    err = goal.ParkingError(abs(c * (x - tx) + s * (y - ty)), abs(-s * (x - tx) + c * (y - ty)),
-                            math.radians(aoe), dist)
+    err = goal.pose_error(float(pose[-1, 0]), float(pose[-1, 1]), float(pose[-1, 5]), tx, ty,
+                          tyaw)
+    dist, aoe = err.distance, err.yaw_deg
     moving = np.flatnonzero(speed_kmh >= goal.STOPPED_SPEED_KMH)
     if moving.size == 0:
         apt = math.nan
