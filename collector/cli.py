@@ -67,10 +67,12 @@ class CollectConfig:
             raise UsageError("give exactly one of --scenario NAME or --schedule FILE.toml")
         if self.as_json and not self.list_only:
             raise UsageError("--json only applies to --list")
-        if self.limit is not None and self.limit < 0:
-            raise UsageError("--limit must be >= 0")
-        if self.render_workers < 0:
-            raise UsageError("--render-workers must be >= 0")
+        from collector.collect import check_counts
+
+        try:
+            check_counts(self.limit, self.render_workers)
+        except ValueError as e:
+            raise UsageError(str(e)) from None
         if not self.time_limit > 0:
             raise UsageError("--time-limit must be a positive number of seconds")
         if self.max_attempts is not None and self.max_attempts < 0:
@@ -119,11 +121,14 @@ def list_schedule(schedule: Schedule, as_json: bool = False, out=None) -> None:
         out.write(schedule_table(schedule) + "\n")
 
 
-def _positive_int(text: str) -> int:
+def _non_negative_int(text: str) -> int:
+    """argparse type of a count where 0 means something (none, inline, no bound)."""
     try:
         v = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} is negative: give 0 or more")
     return v
 
 
@@ -148,7 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--script", metavar="FILE.toml", help="the virtual driver's script")
     g.add_argument("--out", metavar="DIR", default="data",
                    help="dataset root (default ./data); files go to DIR/<scenario>/")
-    g.add_argument("--limit", type=_positive_int, metavar="N",
+    g.add_argument("--limit", type=_non_negative_int, metavar="N",
                    help="drive at most N new routes in this run")
     g.add_argument("--split", choices=SPLITS, help="collect only this split")
     g.add_argument("--shard", default="1/1", metavar="K/N",
@@ -160,11 +165,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="do not pace a virtual/human driver to real time")
     g.add_argument("--realtime", action="store_true",
                    help="pace the expert (--driver auto) to real time")
-    g.add_argument("--render-workers", type=_positive_int, default=1, metavar="N",
+    g.add_argument("--render-workers", type=_non_negative_int, default=1, metavar="N",
                    help="sensor-rendering processes (default 1; 0 = inline after each route)")
     g.add_argument("--time-limit", type=float, default=60.0, metavar="S",
                    help="seconds per attempt before it restarts (default 60)")
-    g.add_argument("--max-attempts", type=_positive_int, metavar="N",
+    g.add_argument("--max-attempts", type=_non_negative_int, metavar="N",
                    help="attempts before a route is given up (0 = no bound; default: "
                         "3 for auto, no bound for humans)")
     g.add_argument("--image-size", default="400x300", metavar="WxH",
@@ -242,7 +247,7 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
     if not cfg.headless and (reason := no_display_reason()):
         raise UsageError(f"{reason}: run it on a desktop, or collect without a window with "
                          "--driver auto --headless")
-    from collector.collect import Collection, CollectError, RunConfig
+    from collector.collect import Collection, CollectError, CollectionConfig
     from controls.drivers import DriverConfig, DriverError, make_driver
     from collector.session import RouteRules
     from collector.status import Requests, StatusBoard
@@ -258,7 +263,7 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
     kind = _choose_driver(cfg)
     human = kind != "auto"
     max_attempts = cfg.max_attempts if cfg.max_attempts is not None else (0 if human else 3)
-    run_cfg = RunConfig(out=cfg.out, driver_name=kind,
+    run_cfg = CollectionConfig(out=cfg.out, driver_name=kind,
                         paced=(human and not cfg.fast) or cfg.realtime, limit=cfg.limit,
                         split=cfg.split, shard=cfg.shard_pair,
                         rules=RouteRules(time_limit_s=cfg.time_limit, max_attempts=max_attempts),

@@ -31,8 +31,16 @@ class CollectError(RuntimeError):
     """A run cannot start or go on (one line for the user, exit code 1)."""
 
 
+def check_counts(limit: int | None, render_workers: int) -> None:
+    """The checks of the run's counts, shared by the CLI's config: ValueError, one line."""
+    if limit is not None and limit < 0:
+        raise ValueError("--limit must be >= 0")
+    if render_workers < 0:
+        raise ValueError("--render-workers must be >= 0")
+
+
 @dataclass(frozen=True)
-class RunConfig:
+class CollectionConfig:
     out: Path  # the dataset root; files go to out / schedule name
     driver_name: str  # recorded in every file
     paced: bool  # real time (humans) or flat out (expert)
@@ -45,10 +53,7 @@ class RunConfig:
     renderer: str = "auto"  # pybullet renderer of the sensor workers
 
     def __post_init__(self) -> None:
-        if self.limit is not None and self.limit < 0:
-            raise ValueError("--limit must be >= 0")
-        if self.render_workers < 0:
-            raise ValueError("--render-workers must be >= 0")
+        check_counts(self.limit, self.render_workers)
 
 
 @dataclass
@@ -97,7 +102,7 @@ class Collection:
     """One run over ``schedule`` (see the module docstring). ``prepare()`` checks and cleans
     the folder; ``run(driver)`` collects; both raise :class:`CollectError`."""
 
-    def __init__(self, schedule: Schedule, cfg: RunConfig, board: StatusBoard | None = None,
+    def __init__(self, schedule: Schedule, cfg: CollectionConfig, board: StatusBoard | None = None,
                  requests: Requests | None = None, window=None, echo=None) -> None:
         self.schedule = schedule
         self.cfg = cfg

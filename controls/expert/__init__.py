@@ -10,8 +10,8 @@ See docs/expert.md.
 
 from controls.expert.driver import Expert, style_speeds
 from controls.expert.planner import Plan, PlanningError
-from controls.expert.simulate import RouteResult, simulate_route
+from controls.expert.simulate import SimulatedRoute, simulate_route
 from controls.expert.styles import STYLES, ExpertStyle, TurnShape, UnknownStyleError, get_style
 
-__all__ = ["Expert", "Plan", "PlanningError", "RouteResult", "simulate_route", "STYLES",
+__all__ = ["Expert", "Plan", "PlanningError", "SimulatedRoute", "simulate_route", "STYLES",
            "ExpertStyle", "TurnShape", "UnknownStyleError", "get_style", "style_speeds"]

@@ -37,7 +37,7 @@ JUDGE_OUTCOMES = {"TSR": "success", "NTSR": "wrong_slot", "TFR": "failure", "NTF
 
 
 @dataclass
-class RouteResult:
+class SimulatedRoute:
     outcome: str  # one of OUTCOMES
     trajectory: np.ndarray  # (T, 5): t s, x m, y m, yaw rad, v m/s at every physics tick
     commands: list[Command] = field(default_factory=list)  # 10 Hz, as applied
@@ -80,7 +80,7 @@ class _Record:
 def simulate_route(scene_spec: SceneSpec, target_slot: str, start_pose: lot.Pose2D,
                    style: str = "gen2", speed_limit_kmh: float | None = 7.5,
                    params: VehicleParams = VehicleParams(), max_time: float = 30.0,
-                   expert: Expert | None = None) -> RouteResult:
+                   expert: Expert | None = None) -> SimulatedRoute:
     """Run one route with the expert (built here unless given) and score it."""
     if expert is None:
         expert = Expert(scene_spec, target_slot, start_pose, style, speed_limit_kmh, params)
@@ -92,10 +92,10 @@ def simulate_route(scene_spec: SceneSpec, target_slot: str, start_pose: lot.Pose
     try:
         runner = EpisodeRunner(world, task, ExpertDriver(expert=expert), rules, hooks=[rec])
     except CannotDrive as e:
-        return RouteResult("no_plan", np.array(rec.traj), message=str(e))
+        return SimulatedRoute("no_plan", np.array(rec.traj), message=str(e))
     verdict = runner.run()
     outcome = JUDGE_OUTCOMES[verdict.outcome]
-    result = RouteResult(outcome, np.array(rec.traj), rec.commands,
+    result = SimulatedRoute(outcome, np.array(rec.traj), rec.commands,
                          collided_with=verdict.collided_with)
     if outcome == "success" or outcome == "wrong_slot":
         result.apt, result.episode_time = verdict.settled_s, verdict.time_s
