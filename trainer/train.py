@@ -33,7 +33,8 @@ import torch
 import torch.distributed as dist
 from torch.utils.data import DataLoader
 
-from trainer.config import ModelConfig, TrainConfig, get_lr, load_config
+from trainer.config import ModelConfig, TrainConfig, load_config
+from trainer.config import get_lr as config_lr
 from trainer.data import EpochSampler, RouteDataset, split_routes
 from trainer.model import build_model, compute_loss
 
@@ -45,7 +46,7 @@ class TrainingError(RuntimeError):
 
 
 @dataclass(frozen=True)
-class RunConfig:
+class TrainRunConfig:
     data: str
     out: str
     config: str = "cpu"
@@ -102,8 +103,8 @@ def save_atomic(obj: dict, path: Path) -> None:
     os.replace(tmp, path)
 
 
-def checkpoint(model, opt, mcfg: ModelConfig, tcfg: TrainConfig, rcfg: RunConfig, step: int,
-               epoch: int, best: list, val_loss: float | None) -> dict:
+def checkpoint(model, opt, mcfg: ModelConfig, tcfg: TrainConfig, rcfg: TrainRunConfig,
+               step: int, epoch: int, best: list, val_loss: float | None) -> dict:
     return {"model": model.state_dict(), "optimizer": opt.state_dict(),
             "model_config": mcfg.to_dict(), "train_config": tcfg.to_dict(),
             "run_config": asdict(rcfg), "step": step, "epoch": epoch, "best": best,
@@ -154,7 +155,8 @@ def make_loader(ds, sampler, tcfg: TrainConfig, device: torch.device) -> DataLoa
 
 
 @torch.no_grad()
-def evaluate(model, loader, sampler, mcfg, device, d: Dist) -> float:
+def validation_loss(model, loader, mcfg, device, d: Dist) -> float:
+    """Mean loss per sample over the validation loader (all ranks together)."""
     model.eval()
     sums = torch.zeros(2, dtype=torch.float64)
     for batch in loader:
@@ -168,33 +170,12 @@ def evaluate(model, loader, sampler, mcfg, device, d: Dist) -> float:
     return float(sums[0] / max(1.0, float(sums[1])))
 
 
-def train(rcfg: RunConfig, mcfg: ModelConfig, tcfg: TrainConfig, d: Dist) -> dict:
-    out = Path(rcfg.out)
-    ckpt_path = out / "last.pt"
-    state = None
-    if rcfg.resume:
-        if not ckpt_path.is_file():
-            raise TrainingError(f"--resume: no checkpoint {ckpt_path}")
-        state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
-        mcfg = ModelConfig.from_dict(state["model_config"])  # the architecture comes from it
-        tcfg = replace(TrainConfig(**state["train_config"]), epochs=tcfg.epochs)
-    use_cuda = rcfg.device == "cuda" or (rcfg.device == "auto" and torch.cuda.is_available())
-    device = torch.device(f"cuda:{d.local_rank}" if use_cuda else "cpu")
-    if use_cuda:
-        torch.cuda.set_device(device)
-
-    train_paths, val_paths = split_routes(rcfg.data)
-    if not train_paths:
-        raise TrainingError(f"no complete training routes under {rcfg.data}")
-    if not val_paths and d.main:
-        warnings.warn(f"no validation routes under {rcfg.data}: training on without "
-                      "validation (no best-k checkpoints)", stacklevel=1)
-    train_ds = RouteDataset(train_paths, mcfg, train=True, seed=tcfg.seed)
-    if len(train_ds) == 0:
-        raise TrainingError(f"routes under {rcfg.data} are too short for a sample "
-                            "(need more than 14 frames)")
-    val_ds = RouteDataset(val_paths, mcfg, train=False) if val_paths else None
-
+def train(rcfg: TrainRunConfig, mcfg: ModelConfig, tcfg: TrainConfig, d: Dist) -> dict:
+    """Train for ``tcfg.epochs`` epochs (from the checkpoint with ``rcfg.resume``)."""
+    # --- setup: configs, device, data, model, optimiser (resumed), DDP, logging
+    state, mcfg, tcfg = load_resume(rcfg, mcfg, tcfg)
+    device = pick_device(rcfg.device, d)
+    data = TrainData(rcfg.data, mcfg, tcfg, d)
     torch.manual_seed(tcfg.seed)
     model = build_model(mcfg, rcfg.weights if state is None else None).to(device)
     opt = torch.optim.Adam(model.parameters(), lr=tcfg.lr, weight_decay=tcfg.weight_decay)
@@ -203,48 +184,24 @@ def train(rcfg: RunConfig, mcfg: ModelConfig, tcfg: TrainConfig, d: Dist) -> dic
         model.load_state_dict(state["model"])
         opt.load_state_dict(state["optimizer"])
         step, start_epoch, best = state["step"], state["epoch"], list(state["best"])
-    net = model
-    if d.world > 1:
-        net = torch.nn.parallel.DistributedDataParallel(
-            model, device_ids=[device.index] if use_cuda else None)
+    net = wrap_ddp(model, device, d)
+    data.make_loaders(tcfg, device)
+    total = len(data.loader) * tcfg.epochs
 
-    sampler = EpochSampler(len(train_ds), True, tcfg.seed, d.rank, d.world)
-    loader = make_loader(train_ds, sampler, tcfg, device)
-    val_sampler = EpochSampler(len(val_ds), False, 0, d.rank, d.world) if val_ds else None
-    val_loader = make_loader(val_ds, val_sampler, replace(tcfg, workers=min(tcfg.workers, 1)),
-                             device) if val_ds else None
-    steps_per_epoch = len(loader)
-    total = steps_per_epoch * tcfg.epochs
+    def get_lr(step: int) -> float:  # the cosine schedule over all optimiser steps
+        return config_lr(step, total, tcfg)
 
-    writer = csv_file = None
-    if d.main:
-        out.mkdir(parents=True, exist_ok=True)
-        from torch.utils.tensorboard import SummaryWriter
-        writer = SummaryWriter(str(out / "tb"), purge_step=step if step else None)
-        new_csv = not (out / "metrics.csv").exists() or state is None
-        if not new_csv:  # drop rows a killed run logged after its last checkpoint
-            _truncate_csv(out / "metrics.csv", step)
-        csv_file = open(out / "metrics.csv", "w" if new_csv else "a", newline="")
-        rows = csv.writer(csv_file)
-        if new_csv:
-            rows.writerow(["step", "epoch", "split", *LOSS_KEYS, "lr", "samples_per_s"])
-        (out / "config.json").write_text(json.dumps(
-            {"model": mcfg.to_dict(), "train": tcfg.to_dict(), "run": asdict(rcfg),
-             "world_size": d.world}, indent=1))
-        print(f"parking-train: {len(train_ds)} train / {len(val_ds) if val_ds else 0} val "
-              f"samples, {steps_per_epoch} steps/epoch x {tcfg.epochs} epochs, world "
-              f"{d.world}, device {device}", file=sys.stderr)
-    progress = Progress(total, step, tcfg.log_every) if d.main else None
+    log = RunLog(Path(rcfg.out), d, tcfg, step, resumed=state is not None)
+    log.start(mcfg, rcfg, data, device)
     val_loss = None
     try:
         for epoch in range(start_epoch, tcfg.epochs):
-            sampler.set_epoch(epoch)
+            data.sampler.set_epoch(epoch)
             torch.manual_seed(tcfg.seed * 7919 + epoch * 104729 + d.rank)  # dropout etc.
             net.train()
-            t_epoch, sums, count = time.perf_counter(), torch.zeros(len(LOSS_KEYS)), 0
-            t_log, n_log = time.perf_counter(), 0
-            for batch in loader:
-                lr = get_lr(step, total, tcfg)
+            log.start_epoch()
+            for batch in data.loader:
+                lr = get_lr(step)
                 for g in opt.param_groups:
                     g["lr"] = lr
                 batch = to_device(batch, device)
@@ -257,58 +214,189 @@ def train(rcfg: RunConfig, mcfg: ModelConfig, tcfg: TrainConfig, d: Dist) -> dic
                 step += 1
                 vals = all_mean(torch.stack([losses[k].detach().float().cpu()
                                              for k in LOSS_KEYS]), d)
-                if not torch.isfinite(vals).all():
-                    raise TrainingError(
-                        f"loss became {vals[0].item()} at step {step} (epoch {epoch + 1}); "
-                        "stopping. Lower --lr or check the data (run parking-data verify)")
-                sums += vals
-                count += 1
-                n_log += batch["images"].shape[0] * d.world
-                if d.main:
-                    progress.update(step, epoch, tcfg.epochs, float(vals[0]))
-                    if step % tcfg.log_every == 0:
-                        sps = n_log / max(1e-9, time.perf_counter() - t_log)
-                        rows.writerow([step, epoch, "train", *[f"{float(v):.6f}" for v in vals],
-                                       f"{lr:.3e}", f"{sps:.1f}"])
-                        for k, v in zip(LOSS_KEYS, vals):
-                            writer.add_scalar(f"train/{k}", float(v), step)
-                        writer.add_scalar("train/lr", lr, step)
-                        writer.add_scalar("train/samples_per_s", sps, step)
-                        t_log, n_log = time.perf_counter(), 0
-            train_mean = (sums / max(1, count)).tolist()
-            val_loss = evaluate(net, val_loader, val_sampler, mcfg, device, d) if val_ds else None
+                check_finite(vals, step, epoch)
+                log.train_step(step, epoch, vals, lr, batch["images"].shape[0] * d.world)
+            val_loss = (validation_loss(net, data.val_loader, mcfg, device, d)
+                        if data.val_ds else None)
+            log.end_epoch(step, epoch, get_lr(step), val_loss)
             if d.main:
-                rows.writerow([step, epoch, "epoch_train", *[f"{v:.6f}" for v in train_mean],
-                               f"{get_lr(step, total, tcfg):.3e}",
-                               f"{count * tcfg.batch_size * d.world / (time.perf_counter() - t_epoch):.1f}"])
-                if val_loss is not None:
-                    rows.writerow([step, epoch, "val", f"{val_loss:.6f}", "", "", "", "", ""])
-                    writer.add_scalar("val/loss", val_loss, step)
-                csv_file.flush()
-                writer.flush()
-                ck = checkpoint(model, opt, mcfg, tcfg, rcfg, step, epoch + 1, best, val_loss)
-                if val_loss is not None and tcfg.keep_best:
-                    best = _update_best(out, ck, best, val_loss, epoch + 1, tcfg.keep_best)
-                    ck["best"] = best
-                save_atomic(ck, ckpt_path)
-        summary = {"step": step, "epochs": tcfg.epochs, "val_loss": val_loss,
-                   "world_size": d.world}
-        digests = [param_digest(model)]
-        if d.world > 1:
-            digests = [None] * d.world
-            dist.all_gather_object(digests, param_digest(model))
-        summary["param_digests"] = digests
-        if d.main:
-            (out / "summary.json").write_text(json.dumps(summary, indent=1))
-        return summary
+                best = save_checkpoints(Path(rcfg.out), model, opt, mcfg, tcfg, rcfg, step,
+                                        epoch, best, val_loss)
+        return write_summary(Path(rcfg.out), model, step, tcfg, val_loss, d)
     finally:
-        if progress:
-            progress.close()
-        if writer:
-            writer.close()
-        if csv_file:
-            csv_file.close()
-        train_ds.close()
+        log.close()
+        data.train_ds.close()
+
+
+# --------------------------------------------------------------------------------------
+# the helpers of train(), in the order it calls them
+# --------------------------------------------------------------------------------------
+def load_resume(rcfg: TrainRunConfig, mcfg: ModelConfig, tcfg: TrainConfig):
+    """(checkpoint state or None, model config, train config): a resumed run takes both
+    configs from RUN/last.pt (only the number of epochs from the command line)."""
+    if not rcfg.resume:
+        return None, mcfg, tcfg
+    ckpt_path = Path(rcfg.out) / "last.pt"
+    if not ckpt_path.is_file():
+        raise TrainingError(f"--resume: no checkpoint {ckpt_path}")
+    state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
+    mcfg = ModelConfig.from_dict(state["model_config"])  # the architecture comes from it
+    tcfg = replace(TrainConfig(**state["train_config"]), epochs=tcfg.epochs)
+    return state, mcfg, tcfg
+
+
+def pick_device(kind: str, d: Dist) -> torch.device:
+    use_cuda = kind == "cuda" or (kind == "auto" and torch.cuda.is_available())
+    device = torch.device(f"cuda:{d.local_rank}" if use_cuda else "cpu")
+    if use_cuda:
+        torch.cuda.set_device(device)
+    return device
+
+
+class TrainData:
+    """The training and validation datasets, this rank's samplers and their loaders."""
+
+    def __init__(self, root: str, mcfg: ModelConfig, tcfg: TrainConfig, d: Dist) -> None:
+        train_paths, val_paths = split_routes(root)
+        if not train_paths:
+            raise TrainingError(f"no complete training routes under {root}")
+        if not val_paths and d.main:
+            warnings.warn(f"no validation routes under {root}: training on without "
+                          "validation (no best-k checkpoints)", stacklevel=1)
+        self.train_ds = RouteDataset(train_paths, mcfg, train=True, seed=tcfg.seed)
+        if len(self.train_ds) == 0:
+            raise TrainingError(f"routes under {root} are too short for a sample "
+                                "(need more than 14 frames)")
+        self.val_ds = RouteDataset(val_paths, mcfg, train=False) if val_paths else None
+        self.sampler = EpochSampler(len(self.train_ds), True, tcfg.seed, d.rank, d.world)
+        self.val_sampler = (EpochSampler(len(self.val_ds), False, 0, d.rank, d.world)
+                            if self.val_ds else None)
+        self.loader = self.val_loader = None
+
+    def make_loaders(self, tcfg: TrainConfig, device: torch.device) -> None:
+        self.loader = make_loader(self.train_ds, self.sampler, tcfg, device)
+        if self.val_ds:
+            self.val_loader = make_loader(self.val_ds, self.val_sampler,
+                                          replace(tcfg, workers=min(tcfg.workers, 1)), device)
+
+
+def wrap_ddp(model, device: torch.device, d: Dist):
+    """The module the loop calls: DistributedDataParallel under torchrun, else the model."""
+    if d.world <= 1:
+        return model
+    return torch.nn.parallel.DistributedDataParallel(
+        model, device_ids=[device.index] if device.type == "cuda" else None)
+
+
+def check_finite(vals: torch.Tensor, step: int, epoch: int) -> None:
+    if not torch.isfinite(vals).all():
+        raise TrainingError(
+            f"loss became {vals[0].item()} at step {step} (epoch {epoch + 1}); "
+            "stopping. Lower --lr or check the data (run parking-data verify)")
+
+
+class RunLog:
+    """Rank 0's console line, metrics.csv and TensorBoard; the other ranks' calls do nothing."""
+
+    def __init__(self, out: Path, d: Dist, tcfg: TrainConfig, step: int, resumed: bool):
+        self.out, self.d, self.tcfg, self.step0, self.resumed = out, d, tcfg, step, resumed
+        self.writer = self.csv_file = self.rows = self.progress = None
+        self.sums, self.count = torch.zeros(len(LOSS_KEYS)), 0
+
+    def start(self, mcfg: ModelConfig, rcfg: TrainRunConfig, data: TrainData,
+              device: torch.device) -> None:
+        d, tcfg, out, step = self.d, self.tcfg, self.out, self.step0
+        steps_per_epoch = len(data.loader)
+        if d.main:
+            out.mkdir(parents=True, exist_ok=True)
+            from torch.utils.tensorboard import SummaryWriter
+            self.writer = SummaryWriter(str(out / "tb"), purge_step=step if step else None)
+            new_csv = not (out / "metrics.csv").exists() or not self.resumed
+            if not new_csv:  # drop rows a killed run logged after its last checkpoint
+                _truncate_csv(out / "metrics.csv", step)
+            self.csv_file = open(out / "metrics.csv", "w" if new_csv else "a", newline="")
+            self.rows = csv.writer(self.csv_file)
+            if new_csv:
+                self.rows.writerow(["step", "epoch", "split", *LOSS_KEYS, "lr", "samples_per_s"])
+            (out / "config.json").write_text(json.dumps(
+                {"model": mcfg.to_dict(), "train": tcfg.to_dict(), "run": asdict(rcfg),
+                 "world_size": d.world}, indent=1))
+            print(f"parking-train: {len(data.train_ds)} train / "
+                  f"{len(data.val_ds) if data.val_ds else 0} val "
+                  f"samples, {steps_per_epoch} steps/epoch x {tcfg.epochs} epochs, world "
+                  f"{d.world}, device {device}", file=sys.stderr)
+            self.progress = Progress(steps_per_epoch * tcfg.epochs, step, tcfg.log_every)
+
+    def start_epoch(self) -> None:
+        self.t_epoch, self.sums, self.count = time.perf_counter(), torch.zeros(len(LOSS_KEYS)), 0
+        self.t_log, self.n_log = time.perf_counter(), 0
+
+    def train_step(self, step: int, epoch: int, vals: torch.Tensor, lr: float,
+                   samples: int) -> None:
+        self.sums += vals
+        self.count += 1
+        self.n_log += samples
+        if not self.d.main:
+            return
+        self.progress.update(step, epoch, self.tcfg.epochs, float(vals[0]))
+        if step % self.tcfg.log_every == 0:
+            sps = self.n_log / max(1e-9, time.perf_counter() - self.t_log)
+            self.rows.writerow([step, epoch, "train", *[f"{float(v):.6f}" for v in vals],
+                                f"{lr:.3e}", f"{sps:.1f}"])
+            for k, v in zip(LOSS_KEYS, vals):
+                self.writer.add_scalar(f"train/{k}", float(v), step)
+            self.writer.add_scalar("train/lr", lr, step)
+            self.writer.add_scalar("train/samples_per_s", sps, step)
+            self.t_log, self.n_log = time.perf_counter(), 0
+
+    def end_epoch(self, step: int, epoch: int, lr: float, val_loss: float | None) -> None:
+        if not self.d.main:
+            return
+        train_mean = (self.sums / max(1, self.count)).tolist()
+        sps = self.count * self.tcfg.batch_size * self.d.world / (time.perf_counter()
+                                                                  - self.t_epoch)
+        self.rows.writerow([step, epoch, "epoch_train", *[f"{v:.6f}" for v in train_mean],
+                            f"{lr:.3e}", f"{sps:.1f}"])
+        if val_loss is not None:
+            self.rows.writerow([step, epoch, "val", f"{val_loss:.6f}", "", "", "", "", ""])
+            self.writer.add_scalar("val/loss", val_loss, step)
+        self.csv_file.flush()
+        self.writer.flush()
+
+    def close(self) -> None:
+        if self.progress:
+            self.progress.close()
+        if self.writer:
+            self.writer.close()
+        if self.csv_file:
+            self.csv_file.close()
+
+
+def save_checkpoints(out: Path, model, opt, mcfg: ModelConfig, tcfg: TrainConfig,
+                     rcfg: TrainRunConfig, step: int, epoch: int, best: list,
+                     val_loss: float | None) -> list:
+    """RUN/last.pt after every epoch, and the best-k files; returns the new best list."""
+    ck = checkpoint(model, opt, mcfg, tcfg, rcfg, step, epoch + 1, best, val_loss)
+    if val_loss is not None and tcfg.keep_best:
+        best = _update_best(out, ck, best, val_loss, epoch + 1, tcfg.keep_best)
+        ck["best"] = best
+    save_atomic(ck, out / "last.pt")
+    return best
+
+
+def write_summary(out: Path, model, step: int, tcfg: TrainConfig, val_loss: float | None,
+                  d: Dist) -> dict:
+    """The run's summary with every rank's parameter digest (RUN/summary.json on rank 0)."""
+    summary = {"step": step, "epochs": tcfg.epochs, "val_loss": val_loss,
+               "world_size": d.world}
+    digests = [param_digest(model)]
+    if d.world > 1:
+        digests = [None] * d.world
+        dist.all_gather_object(digests, param_digest(model))
+    summary["param_digests"] = digests
+    if d.main:
+        (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    return summary
 
 
 def _truncate_csv(path: Path, step: int) -> None:
@@ -373,7 +461,7 @@ def main(argv: list[str] | None = None) -> int:
         print("parking-train: --device cuda but no CUDA device is available", file=sys.stderr)
         return 2
     out = args.out or time.strftime("runs/%Y%m%d-%H%M%S")
-    rcfg = RunConfig(args.data, out, args.config, args.weights, args.resume, args.device)
+    rcfg = TrainRunConfig(args.data, out, args.config, args.weights, args.resume, args.device)
     d = setup_dist("cuda" if args.device != "cpu" and torch.cuda.is_available() else "cpu")
     try:
         summary = train(rcfg, mcfg, tcfg, d)
