@@ -590,7 +590,7 @@ class GLScene:
         rgb = np.empty((height, width, 3), np.uint8)
         classes = np.empty((height, width), np.uint8)
         depth = np.empty((height, width), np.float32)
-        with _context() as ctx:
+        with _context():
             if shadows:
                 self._update_ego_shadow(pose)
             fbo = self._clear(width, height, cameras[0].far)
@@ -651,7 +651,7 @@ class GLScene:
         pose = pose if pose is not None else self.world.state
         f = height / (2 * math.tan(math.radians(vfov_deg) / 2))
         K = np.array([[f, 0, width / 2], [0, f, height / 2], [0, 0, 1]])
-        with _context() as ctx:
+        with _context():
             if shadows:
                 self._update_ego_shadow(pose)
             fbo = self._clear(width, height, far)

@@ -1,4 +1,5 @@
-"""The paper's two parking styles as data (REFERENCE section 8, paper section "Gen 1" / "Gen 2").
+"""The paper's two parking styles as data (docs/original-pipeline.md, "Dataset recipes", paper
+section "Gen 1" / "Gen 2").
 
 Gen 1: after the straight drive the car stops a little farther past the slot, then steer
 builds up gradually while reversing, reaches full lock once the rear wheels cross the
@@ -13,6 +14,8 @@ the first whose closed-loop sweep is collision free.
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+from scenarios.routes import STYLES as STYLE_NAMES  # the one list of style names
 
 STEER_LOCK = 0.7  # the paper grid's largest |steer| (49 deg of wheel)
 
@@ -82,6 +85,9 @@ GEN2 = ExpertStyle(
 )
 
 STYLES = {s.name: s for s in (GEN1, GEN2)}
+if tuple(STYLES) != STYLE_NAMES:  # a style named in scenarios.routes must be defined here
+    raise ImportError(f"expert styles {tuple(STYLES)} differ from scenarios.routes.STYLES "
+                      f"{STYLE_NAMES}")
 
 
 class UnknownStyleError(ValueError):
