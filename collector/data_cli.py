@@ -45,6 +45,8 @@ class DataConfig:
     in_place: bool = False  # render: rewrite the files
     hfov_deg: float = 100.0  # import-carla: the images' horizontal FOV, deg
     overwrite: bool = False  # import-carla: replace existing route files
+    workers: int = 1  # import-carla: processes converting tasks in parallel
+    topdown_ppm: float | None = None  # import-carla: top-down px/m (None: from its size)
 
 
 def _json_safe(v: Any) -> Any:
@@ -85,6 +87,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--hfov", type=float, default=100.0, dest="hfov_deg",
                    help="horizontal FOV of the source cameras, deg (default 100)")
     p.add_argument("--overwrite", action="store_true", help="replace existing route files")
+    p.add_argument("--workers", type=int, default=1,
+                   help="processes converting tasks in parallel (default 1; 2 on 2 cores)")
+    p.add_argument("--topdown-ppm", type=float, default=None, dest="topdown_ppm",
+                   help="top-down raster px per metre (default: from its size; the original "
+                        "writes 500x500 at 5)")
     p = sub.add_parser("export-carla", help="HDF5 route files -> original CARLA layout")
     p.add_argument("src")
     p.add_argument("dst")
@@ -98,7 +105,9 @@ def config_from_args(ns: argparse.Namespace) -> DataConfig:
                       frame=getattr(ns, "frame", None), cameras=getattr(ns, "cameras", None),
                       in_place=getattr(ns, "in_place", False),
                       hfov_deg=getattr(ns, "hfov_deg", 100.0),
-                      overwrite=getattr(ns, "overwrite", False))
+                      overwrite=getattr(ns, "overwrite", False),
+                      workers=getattr(ns, "workers", 1),
+                      topdown_ppm=getattr(ns, "topdown_ppm", None))
 
 
 def _need_path(path: str, what: str = "dataset") -> Path:
@@ -169,7 +178,8 @@ def run(cfg: DataConfig) -> int:
         src = _need_path(cfg.src, "CARLA dataset")
         t0 = time.perf_counter()
         try:
-            res = import_carla(src, cfg.dst, cfg.hfov_deg, cfg.overwrite)
+            res = import_carla(src, cfg.dst, cfg.hfov_deg, cfg.overwrite, workers=cfg.workers,
+                               topdown_ppm=cfg.topdown_ppm)
         except CarlaFormatError as exc:
             raise UsageError(str(exc)) from None
         return _report_conversion(res, "import-carla", time.perf_counter() - t0)
