@@ -33,7 +33,7 @@ import math
 import multiprocessing as mp
 import os
 import re
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -191,19 +191,28 @@ def _raster_index(n_px: int, ppm: float) -> np.ndarray:
     return np.floor(n_px / 2 + offset_m * ppm).astype(np.intp)
 
 
-def topdown_to_bev(grey: np.ndarray, target_ego: np.ndarray, ppm: float | None = None
-                   ) -> np.ndarray:
-    """Top-down raster (PIL greyscale, any size) -> our BEV classes (0 / 1 vehicle / 2 target).
+def topdown_grey_cells(bgr: np.ndarray, ppm: float | None = None) -> np.ndarray:
+    """Top-down raster as cv2 reads it (any size) -> PIL greyscale at our 200 x 200 cells."""
+    h, w = bgr.shape[:2]
+    ppm = topdown_ppm(w, h, ppm)
+    return pil_grey(bgr[np.ix_(_raster_index(h, ppm), _raster_index(w, ppm))])
+
+
+def cells_to_bev(grey_cells: np.ndarray, target_ego: np.ndarray) -> np.ndarray:
+    """Greyscale at our cells -> BEV classes (0 / 1 vehicle / 2 target).
 
     Vehicles are grey 75, the loader's rule; the target slot is drawn from the goal, as the
     loader does, but as our ground truth does it: the 5.5 x 3.1 m box, vehicles over it."""
-    h, w = grey.shape
-    ppm = topdown_ppm(w, h, ppm)
-    crop = grey[np.ix_(_raster_index(h, ppm), _raster_index(w, ppm))]
-    bev = np.zeros(crop.shape, np.uint8)
+    bev = np.zeros(grey_cells.shape, np.uint8)
     bev[target_mask(target_ego)] = 2
-    bev[crop == TOPDOWN_VEHICLE_GREY] = 1
+    bev[grey_cells == TOPDOWN_VEHICLE_GREY] = 1
     return bev
+
+
+def topdown_to_bev(bgr: np.ndarray, target_ego: np.ndarray, ppm: float | None = None
+                   ) -> np.ndarray:
+    """Top-down raster (BGR as cv2 reads it) -> our BEV classes."""
+    return cells_to_bev(topdown_grey_cells(bgr, ppm), target_ego)
 
 
 def vehicles_to_topdown(vehicle: np.ndarray) -> np.ndarray:
@@ -298,9 +307,48 @@ def _task_frames(p: Path) -> list[tuple[int, Path]]:
     return frames
 
 
+def _decode_frame(p: Path, k: int, ppm: float | None):
+    """The PNGs of frame ``k``: rgb (4, H, W, 3), depth metres (4, H, W), and the top-down
+    raster's greyscale at our BEV cells (200, 200). Runs in a decode thread: cv2 and numpy
+    release the GIL, so it overlaps the HDF5 write of the previous frame."""
+    rgb = depth = hw = None
+    for ci, c in enumerate(CAMERA_NAMES):
+        bgr = _read_bgr(p / f"rgb_{c}" / f"{k:04d}.png")
+        dbgr = _read_bgr(p / f"depth_{c}" / f"{k:04d}.png")
+        if rgb is None:
+            hw = bgr.shape[:2]
+            rgb = np.empty((len(CAMERA_NAMES), *hw, 3), np.uint8)
+            depth = np.empty((len(CAMERA_NAMES), *hw), np.float32)
+        if bgr.shape[:2] != hw or dbgr.shape[:2] != hw:
+            raise CarlaFormatError(
+                f"{p} frame {k}: rgb_{c} {bgr.shape[1]}x{bgr.shape[0]} and depth_{c} "
+                f"{dbgr.shape[1]}x{dbgr.shape[0]}, expected {hw[1]}x{hw[0]}")
+        cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB, dst=rgb[ci])
+        depth[ci] = decode_depth_bgr(dbgr)
+    tpath = p / "topdown" / f"encoded_{k:04d}.png"
+    top = _read_bgr(tpath)
+    try:
+        grey = topdown_grey_cells(top, ppm)
+    except CarlaFormatError as exc:
+        raise CarlaFormatError(f"{tpath}: {exc}") from None
+    return rgb, depth, grey
+
+
+class _Done:
+    """An already computed result with a future's ``result()``."""
+
+    def __init__(self, value):
+        self.value = value
+
+    def result(self):
+        return self.value
+
+
 def import_task(task: TaskFolder, dst_file: Path, hfov_deg: float = 100.0,
-                hz: float = 10.0, topdown_ppm_: float | None = None) -> Path:
-    """Convert one task folder into one complete route file."""
+                hz: float = 10.0, topdown_ppm_: float | None = None,
+                decode_ahead: int = 2) -> Path:
+    """Convert one task folder into one complete route file. One thread decodes up to
+    ``decode_ahead`` frames ahead of the writer (0: decode inline, as before)."""
     p = task.path
     frames = _task_frames(p)
     g = _read_json(p / "parking_goal" / "0001.json")
@@ -316,10 +364,16 @@ def import_task(task: TaskFolder, dst_file: Path, hfov_deg: float = 100.0,
             "split": split_of_map(task.map_name), "driver": "carla", "source": "carla",
             "carla_map": task.map_name, "carla_date": task.date, "carla_task": task.task}
     first = frames[0][0]
-    ncam = len(CAMERA_NAMES)
-    with RouteWriter(dst_file, json.dumps(scene), json.dumps(route), meta) as wr:
-        hw = None
-        rgb = depth = classes = None
+    with RouteWriter(dst_file, json.dumps(scene), json.dumps(route), meta) as wr, \
+            ThreadPoolExecutor(1) as decoder:
+        def decode(k: int):
+            if decode_ahead <= 0:
+                return _Done(_decode_frame(p, k, topdown_ppm_))
+            return decoder.submit(_decode_frame, p, k, topdown_ppm_)
+
+        n_ahead = max(decode_ahead, 1)
+        ahead = [decode(k) for k, _ in frames[:n_ahead]]
+        classes = None
         for i, (k, mpath) in enumerate(frames):
             try:
                 fr = measurement_to_frame(_read_json(mpath))
@@ -327,27 +381,16 @@ def import_task(task: TaskFolder, dst_file: Path, hfov_deg: float = 100.0,
                 raise CarlaFormatError(f"{mpath}: {exc}") from None
             te = pose_in_frame(gx, gy, gyaw, fr["pose"][0], fr["pose"][1], fr["pose"][5])
             wr.add_frame(time=(k - first) / hz, target_world=target, target_ego=te, **fr)
-            for ci, c in enumerate(CAMERA_NAMES):
-                bgr = _read_bgr(p / f"rgb_{c}" / f"{k:04d}.png")
-                dbgr = _read_bgr(p / f"depth_{c}" / f"{k:04d}.png")
-                if rgb is None:
-                    hw = bgr.shape[:2]
-                    rgb = np.empty((ncam, *hw, 3), np.uint8)
-                    depth = np.empty((ncam, *hw), np.float32)
-                    classes = np.full((ncam, *hw), UNLABELLED, np.uint8)
-                if bgr.shape[:2] != hw or dbgr.shape[:2] != hw:
-                    raise CarlaFormatError(
-                        f"{p} frame {k}: rgb_{c} {bgr.shape[1]}x{bgr.shape[0]} and depth_{c} "
-                        f"{dbgr.shape[1]}x{dbgr.shape[0]}, expected {hw[1]}x{hw[0]}")
-                cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB, dst=rgb[ci])
-                depth[ci] = decode_depth_bgr(dbgr)
-            tpath = p / "topdown" / f"encoded_{k:04d}.png"
-            try:
-                bev = topdown_to_bev(pil_grey(_read_bgr(tpath)), np.asarray(te), topdown_ppm_)
-            except CarlaFormatError as exc:
-                raise CarlaFormatError(f"{tpath}: {exc}") from None
+            rgb, depth, grey = ahead[i].result()
+            if i + n_ahead < len(frames):  # keep decode_ahead frames in flight
+                ahead.append(decode(frames[i + n_ahead][0]))
+            ahead[i] = None
+            if classes is None:
+                classes = np.full(depth.shape, UNLABELLED, np.uint8)
+            bev = cells_to_bev(grey, np.asarray(te))
             # the writer clips depth to DEPTH_CLIP_M (the far plane, sky, reads 100 m)
             wr.write_sensors(i, rgb=rgb, depth=depth, classes=classes, bev=bev)
+        hw = classes.shape[1:]
         cams = rig_for(hw[1], hw[0], hfov_deg)
         wr.write_camera_params(np.stack([c.intrinsics() for c in cams]),
                                np.stack([c.extrinsics() for c in cams]))
