@@ -41,7 +41,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from collector.routefile import (CAMERA_NAMES, DEPTH_CLIP_M, RouteFile, RouteWriter,
+from collector.routefile import (CAMERA_NAMES, RouteFile, RouteWriter,
                                  list_routes)
 from scenarios import lot
 from scenarios.cameras import CAMERAS
@@ -63,7 +63,7 @@ TOPDOWN_VEHICLE_GREEN = 128
 UNLABELLED = 255  # our camera classes for data that had no semantic camera
 TRAIN_MAP, VAL_MAP = "Town04_Opt", "Town04_Opt_Val"
 IMPORT_PRESET = "carla-import"
-DATE_FORMAT = "%Y_%m_%d_%H_%M_%S"
+DATE_FORMAT = "%m_%d_%H_%M_%S"  # data_generator.py: month, day, hour, minute, second
 
 MEASUREMENT_KEYS = ("x", "y", "z", "pitch", "yaw", "roll", "speed", "Throttle", "Steer",
                     "Brake", "Reverse", "Hand brake", "Manual", "Gear", "acc_x", "acc_y",
