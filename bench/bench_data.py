@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import resource
 import sys
 import tempfile
 import time
@@ -133,10 +134,44 @@ def read_all(root: Path) -> int:
     return n
 
 
+def _cpu() -> float:
+    """CPU seconds of this process (all threads) and its finished children."""
+    return sum(r.ru_utime + r.ru_stime for r in (resource.getrusage(resource.RUSAGE_SELF),
+                                                   resource.getrusage(resource.RUSAGE_CHILDREN)))
+
+
+CPU: dict[str, float] = {}  # best-run CPU seconds of the repeated rows
+
+
 def timed(fn, *a, **kw):
-    t = time.perf_counter()
+    t, c = time.perf_counter(), _cpu()
     out = fn(*a, **kw)
+    timed.cpu = _cpu() - c
     return out, time.perf_counter() - t
+
+
+def _spin(n: int) -> int:
+    s = 0
+    for i in range(n):
+        s += i
+    return s
+
+
+def headroom(workers: int, n: int = 3_000_000) -> float:
+    """How much faster ``workers`` processes finish ``workers`` pure-CPU jobs than one
+    process does them in turn, right now: the parallel speed-up the machine has to give."""
+    import multiprocessing as mp
+
+    t0 = time.perf_counter()
+    for _ in range(workers):
+        _spin(n)
+    t1 = time.perf_counter()
+    with mp.get_context("spawn").Pool(workers) as pool:
+        pool.map(_spin, [10] * workers)  # start-up, not timed
+        t2 = time.perf_counter()
+        pool.map(_spin, [n] * workers)
+        t3 = time.perf_counter()
+    return (t1 - t0) / (t3 - t2)
 
 
 def main() -> None:
@@ -155,15 +190,18 @@ def main() -> None:
         dst = Path(tmp) / "routes"
         best = {k: float("inf") for k in ("dpil", "dcv", "ipil", "icv", "iw")}
         for r in range(args.repeat):
-            n, t = timed(decode_pil, src)
-            best["dpil"] = min(best["dpil"], t)
-            best["dcv"] = min(best["dcv"], timed(decode_cv2, src)[1])
+            for key, fn in (("dpil", decode_pil), ("dcv", decode_cv2)):
+                n, t = timed(fn, src)
+                if t < best[key]:
+                    best[key], CPU[key] = t, timed.cpu
             for key, fn, kw in (("ipil", import_pil, {}), ("icv", import_carla, {"workers": 1}),
                                 ("iw", import_carla, {"workers": args.workers})):
                 out = dst if (key == "iw" and r == 0) else Path(tmp) / f"{key}{r}"
                 res, t = timed(fn, src, out, **kw)
                 assert not res.failed, res.failed
-                best[key] = min(best[key], t)
+                if t < best[key]:
+                    best[key], CPU[key] = t, timed.cpu
+        head = headroom(args.workers)
         t_dpil, t_dcv, t_ipil, t_icv, t_iw = (best[k] for k in ("dpil", "dcv", "ipil", "icv",
                                                                 "iw"))
         (_, t_epil) = encode(dst, Path(tmp) / "enc_pil", False)
@@ -174,11 +212,11 @@ def main() -> None:
         rep, t_ver = timed(verify_dataset, dst)
         assert rep.ok
         _, t_quick = timed(verify_dataset, dst, True)
-    rows = [("decode JSON + PNG, PIL (baseline)", t_dpil, None),
-            ("decode JSON + PNG, OpenCV", t_dcv, t_dpil),
-            ("import-carla, PIL, 1 worker (before)", t_ipil, t_dpil),
-            ("import-carla, OpenCV + decode thread, 1 worker", t_icv, t_dpil),
-            (f"import-carla, OpenCV, {args.workers} workers (after)", t_iw, t_dpil),
+    rows = [("decode JSON + PNG, PIL (baseline)", t_dpil, None, "dpil"),
+            ("decode JSON + PNG, OpenCV", t_dcv, t_dpil, "dcv"),
+            ("import-carla, PIL, 1 worker (before)", t_ipil, t_dpil, "ipil"),
+            ("import-carla, OpenCV + decode thread, 1 worker", t_icv, t_dpil, "icv"),
+            (f"import-carla, OpenCV, {args.workers} workers (after)", t_iw, t_dpil, "iw"),
             ("encode 8 camera PNGs, PIL (baseline)", t_epil, None),
             ("encode 8 camera PNGs, OpenCV", t_ecv, t_epil),
             ("export-carla (OpenCV)", t_exp, t_epil),
@@ -188,11 +226,17 @@ def main() -> None:
     kind = "smooth" if args.smooth else "noise"
     print(f"{n} frames of 4 x 400x300 cameras ({kind}) + 500x500 top-down, {args.tasks} tasks, "
           f"best of {args.repeat}")
-    for name, t, base in rows:
+    rows = [r if len(r) == 4 else (*r, None) for r in rows]
+    for name, t, base, key in rows:
         ratio = f"  x{t / base:.2f} of its baseline's time" if base else ""
-        print(f"{name:46s} {n / t:8.1f} frames/s{ratio}")
+        # (the workers' CPU is not counted: they are children of the fork server)
+        cpu = f"  ({n / CPU[key]:.1f} frames per CPU-s)" if key in CPU and key != "iw" else ""
+        print(f"{name:46s} {n / t:8.1f} frames/s{ratio}{cpu}")
     print(f"import after / before: x{t_ipil / t_iw:.2f} frames/s "
-          f"(1 worker, OpenCV + decode thread: x{t_ipil / t_icv:.2f})")
+          f"(1 worker, OpenCV + decode thread: x{t_ipil / t_icv:.2f}); "
+          f"{args.workers} workers / 1: x{t_icv / t_iw:.2f}")
+    print(f"parallel headroom of this machine now: {args.workers} processes run pure-CPU "
+          f"jobs x{head:.2f} as fast as 1 (x{args.workers} on idle cores)")
 
 
 if __name__ == "__main__":

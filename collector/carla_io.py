@@ -417,8 +417,14 @@ def _import_one(t: TaskFolder, out: Path, hfov_deg: float, ppm: float | None
 
 
 def _pool_context():
-    # fork is cheap and safe here: the parent holds no HDF5 file and no OpenCV threads
-    return mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+    """Workers from a fork server that imported this module before any thread existed:
+    cheap to start (no re-import per worker) and safe, unlike a plain fork of a parent
+    whose OpenCV or decode threads may hold locks (a forked child then deadlocks)."""
+    if "forkserver" in mp.get_all_start_methods():
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(["collector.carla_io"])
+        return ctx
+    return mp.get_context("spawn")
 
 
 def import_carla(src: str | os.PathLike, dst: str | os.PathLike, hfov_deg: float = 100.0,
