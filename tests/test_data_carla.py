@@ -57,7 +57,7 @@ def test_import_layout_splits_and_verify(imported):
 
 def test_import_converts_frames_units_and_encodings(sample, imported):
     task = sample.joinpath(*TASK1)
-    fr, sensors, bev, k, t, _, _ = load(imported.joinpath(*TASK1[:2], "task1.h5"))
+    fr, sensors, _, k, _, _, _ = load(imported.joinpath(*TASK1[:2], "task1.h5"))
     m = json.loads((task / "measurements" / "0003.json").read_text())
     i = 3
     assert fr["time"][i] == pytest.approx(0.3)
