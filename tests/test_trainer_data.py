@@ -1,6 +1,7 @@
 """Dataset over route files: sample range, shapes, target transform, labels, preprocessing."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -88,8 +89,10 @@ def test_bev_target_block_max_keeps_classes():
     bev = np.zeros((200, 200), np.uint8)
     bev[0, 1] = 1
     bev[101, 100] = 2
-    out = bev_target(bev, CPU)
+    out = bev_target(bev, replace(CPU, bev_size=100, bev_res=0.2))
     assert out.shape == (100, 100) and out[0, 0] == 1 and out[50, 50] == 2
+    out = bev_target(bev, CPU)  # 50 x 50 cells of 0.4 m: 4 x 4 blocks
+    assert out.shape == (50, 50) and out[0, 0] == 1 and out[25, 25] == 2
     np.testing.assert_array_equal(bev_target(bev, PAPER), bev)
 
 

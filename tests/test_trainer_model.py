@@ -1,6 +1,7 @@
 """Model geometry (camera conventions, lift-splat, target channel) and shapes."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -55,8 +56,12 @@ def test_pixel_to_ego_inverts_projection():
         np.testing.assert_allclose(back, pts[vis], atol=1e-4)
 
 
+# the geometry these tests were written for: 112 px images (14 x 14 cells), 100 x 100 BEV
+GEOM = replace(CPU, image_size=112, bev_size=100, bev_res=0.2, target_square=4)
+
+
 def test_lift_splat_puts_mass_where_the_pixel_looks():
-    cfg = CPU
+    cfg = GEOM
     ls = LiftSplat(cfg)
     f, d = cfg.feature_size, cfg.n_depth
     k = torch.from_numpy(intrinsics(128, 128))[None]
@@ -80,7 +85,7 @@ def test_lift_splat_puts_mass_where_the_pixel_looks():
 
 
 def test_target_channel_square_position():
-    cfg = CPU  # 100 cells of 0.2 m, square of 4 cells
+    cfg = GEOM  # 100 cells of 0.2 m, square of 4 cells
     ch = target_channel(torch.tensor([[5.0, 3.0, 0.0], [0.0, 0.0, 0.0]]), cfg)
     assert ch.shape == (2, 1, 100, 100)
     rows, cols = torch.nonzero(ch[0, 0], as_tuple=True)

@@ -55,6 +55,27 @@ def target_in_ego(pose: np.ndarray, target_world: np.ndarray) -> np.ndarray:
                                   float(pose[5])), dtype=np.float32)
 
 
+def jitter_target(target: np.ndarray, cfg: ModelConfig, seed: int, epoch: int,
+                  i: int) -> np.ndarray:
+    """Training-time target jitter: +/- target_jitter whole cells, a pure function of
+    (seed, epoch, sample index) so that every loader gives the same sample."""
+    target = np.array(target, dtype=np.float32, copy=True)
+    if cfg.target_jitter:
+        span = 2 * cfg.target_jitter + 1
+        h = _mix64(_mix64(_mix64(seed) ^ epoch) ^ i)  # cheaper than a seeded Generator
+        target[0] += ((h & 0xFFFFFFFF) % span - cfg.target_jitter) * cfg.bev_res
+        target[1] += ((h >> 32) % span - cfg.target_jitter) * cfg.bev_res
+    return target
+
+
+def _mix64(x: int) -> int:
+    """splitmix64 finaliser: a well-mixed 64-bit hash of an integer."""
+    x = (x + 0x9E3779B97F4A7C15) & 0xFFFFFFFFFFFFFFFF
+    x = ((x ^ (x >> 30)) * 0xBF58476D1CE4E5B9) & 0xFFFFFFFFFFFFFFFF
+    x = ((x ^ (x >> 27)) * 0x94D049BB133111EB) & 0xFFFFFFFFFFFFFFFF
+    return x ^ (x >> 31)
+
+
 @dataclass(frozen=True)
 class _Route:
     path: Path
@@ -109,10 +130,8 @@ class RouteDataset(Dataset):
         s = h5["sensors"]
         rgb = np.stack([s[c]["rgb"][t] for c in CAMERA_NAMES])
         depth = np.stack([s[c]["depth"][t] for c in CAMERA_NAMES])
-        target = route.targets[t].copy()
-        if self.train and cfg.target_jitter:
-            rng = np.random.default_rng([self.seed, epoch, i])
-            target[:2] += rng.integers(-cfg.target_jitter, cfg.target_jitter + 1, 2) * cfg.bev_res
+        target = jitter_target(route.targets[t], cfg, self.seed, epoch, i) if self.train \
+            else route.targets[t].copy()
         sample = model_inputs(rgb, route.intrinsics, route.extrinsics, target,
                               route.ego_motion[t], cfg)
         sample["depth"] = torch.from_numpy(depth_bins(depth, cfg))

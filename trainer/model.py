@@ -111,8 +111,13 @@ class EfficientTrunk(nn.Module):
             raise ValueError(f"{cfg.trunk}: no stride-8/16 blocks found")
         self.n_blocks_full = len(net._blocks)
         self.drop_connect = net._global_params.drop_connect_rate or 0.0
-        self.conv_stem, self.bn0, self.swish = net._conv_stem, net._bn0, net._swish
+        self.conv_stem, self.bn0 = net._conv_stem, net._bn0
         self.blocks = net._blocks[: self.idx16 + 1]
+        # x * sigmoid(x) as torch's fused SiLU: the same function (no parameters) as
+        # efficientnet-pytorch's custom-autograd swish, about 20 % faster on the CPU
+        self.swish = nn.SiLU()
+        for b in self.blocks:
+            b._swish = nn.SiLU()
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         x = self.swish(self.bn0(self.conv_stem(x)))
@@ -167,10 +172,13 @@ class CameraEncoder(nn.Module):
                                   nn.Conv2d(cfg.aspp_channels, cfg.n_depth + cfg.feat_channels, 1))
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        # channels-last: depthwise convolutions (and their backward) run about twice as
+        # fast in that layout on the CPU; build_model stores the weights the same way
+        x = x.contiguous(memory_format=torch.channels_last)
         f8, f16 = self.trunk(x)
         y = F.interpolate(self.aspp(f16), size=f8.shape[-2:], mode="bilinear",
                           align_corners=False)
-        y = self.fuse(torch.cat([y, f8], dim=1))
+        y = self.fuse(torch.cat([y, f8], dim=1)).contiguous()
         return y[:, : self.cfg.n_depth], y[:, self.cfg.n_depth:]
 
 
@@ -298,7 +306,7 @@ class ParkingModel(nn.Module):
         if cfg.bev_size != cfg.bev_input_size:
             bev = F.interpolate(bev, size=(cfg.bev_input_size,) * 2, mode="bilinear",
                                 align_corners=False)
-        grid = self.bev(bev)  # (B, Cb, s, s)
+        grid = self.bev(bev.contiguous(memory_format=torch.channels_last))  # (B, Cb, s, s)
         tokens = grid.flatten(2).transpose(1, 2)  # (B, T, Cb)
         motion = self.motion(batch["ego_motion"]).unsqueeze(-1).expand(-1, -1, 2)
         fused = self.encoder(torch.cat([tokens, motion], dim=-1) + self.enc_pos)
@@ -356,6 +364,8 @@ def build_model(cfg: ModelConfig, weights: str | None = None) -> ParkingModel:
     model = ParkingModel(cfg)
     if weights:
         model.camera.trunk.load_pretrained(weights)
+    model.camera.to(memory_format=torch.channels_last)
+    model.bev.to(memory_format=torch.channels_last)
     return model
 
 

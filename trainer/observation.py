@@ -46,34 +46,59 @@ def adjust_intrinsics(k: np.ndarray, cr: CropResize) -> np.ndarray:
     return k
 
 
+def resize_images(images: np.ndarray, cfg: ModelConfig) -> tuple[torch.Tensor, CropResize]:
+    """(..., H, W, 3) uint8 -> (..., 3, S, S) uint8 tensor: the centre crop, resized.
+
+    The training cache stores exactly this, so cached and freshly read samples agree."""
+    images = np.asarray(images)
+    if images.ndim < 3 or images.shape[-1] != 3:
+        raise ValueError(f"images must be (..., H, W, 3), got {images.shape}")
+    lead, (h, w) = images.shape[:-3], images.shape[-3:-1]
+    cr = crop_for(h, w, cfg)
+    crop = images[..., cr.top:cr.top + cr.side, cr.left:cr.left + cr.side, :]
+    x = torch.from_numpy(np.ascontiguousarray(crop, dtype=np.uint8)).reshape(
+        -1, cr.side, cr.side, 3).permute(0, 3, 1, 2)
+    if cr.side != cr.size:  # uint8 antialiased bilinear: torch's fast path (faster than
+        # cv2.INTER_AREA and PIL here: bench/bench_trainer.py measures all three)
+        x = F.interpolate(x, size=(cr.size, cr.size), mode="bilinear",
+                          antialias=cr.size < cr.side, align_corners=False)
+    return x.contiguous().reshape(*lead, 3, cr.size, cr.size), cr
+
+
+_NORM_SCALE = (1 / (255.0 * IMAGENET_STD)).view(3, 1, 1)
+_NORM_SHIFT = (-IMAGENET_MEAN / IMAGENET_STD).view(3, 1, 1)
+
+
+def normalise_images(x: torch.Tensor) -> torch.Tensor:
+    """uint8 (..., 3, S, S) -> float32 ImageNet-normalised (x / 255 - mean) / std, same
+    shape, as one multiply-add per value."""
+    return torch.addcmul(_NORM_SHIFT, x.float(), _NORM_SCALE).contiguous()
+
+
 def preprocess_images(images: np.ndarray, intrinsics: np.ndarray,
                       cfg: ModelConfig) -> tuple[torch.Tensor, torch.Tensor]:
     """(4,H,W,3) uint8 + (4,3,3) -> normalised (4,3,S,S) float tensor and adjusted K."""
     images = np.asarray(images)
     if images.ndim != 4 or images.shape[-1] != 3:
         raise ValueError(f"images must be (cameras, H, W, 3), got {images.shape}")
-    cr = crop_for(images.shape[1], images.shape[2], cfg)
-    crop = images[:, cr.top:cr.top + cr.side, cr.left:cr.left + cr.side]
-    x = torch.from_numpy(np.ascontiguousarray(crop, dtype=np.uint8)).permute(0, 3, 1, 2)
-    if cr.side != cr.size:  # uint8 antialiased bilinear: torch's fast path, ~1 ms for 4 images
-        x = F.interpolate(x, size=(cr.size, cr.size), mode="bilinear",
-                          antialias=cr.size < cr.side, align_corners=False)
-    x = x.float()
-    x = (x * (1 / 255.0) - IMAGENET_MEAN) / IMAGENET_STD
-    return x.contiguous(), torch.from_numpy(adjust_intrinsics(intrinsics, cr))
+    x, cr = resize_images(images, cfg)
+    return normalise_images(x), torch.from_numpy(adjust_intrinsics(intrinsics, cr))
 
 
 def depth_bins(depth: np.ndarray, cfg: ModelConfig) -> np.ndarray:
-    """(4,H,W) metres -> (4, F, F) int64 depth-bin target, -1 where no depth in range."""
-    depth = np.asarray(depth, dtype=np.float32)
-    cr = crop_for(depth.shape[1], depth.shape[2], cfg)
+    """(..., H, W) metres -> (..., F, F) int64 depth-bin target, -1 where no depth in range
+    (one (4,H,W) frame, or many frames at once)."""
+    depth = np.asarray(depth)
+    lead, (h, w) = depth.shape[:-2], depth.shape[-2:]
+    cr = crop_for(h, w, cfg)
     idx = cr.top + (np.arange(cr.size) * cr.side) // cr.size  # nearest resize
     jdx = cr.left + (np.arange(cr.size) * cr.side) // cr.size
-    d = depth[:, idx][:, :, jdx]
+    d = depth.reshape(-1, h, w)[:, idx][:, :, jdx].astype(np.float32)
     s = cfg.feature_stride
     t = torch.from_numpy(np.ascontiguousarray(d))
     t = torch.where(t > 0, t, torch.full_like(t, float("inf")))
-    dmin = (-F.max_pool2d(-t[:, None], s))[:, 0].numpy()  # minimum non-zero depth per cell
+    dmin = (-F.max_pool2d(-t[:, None], s))[:, 0].numpy().reshape(*lead, cr.size // s,
+                                                                   cr.size // s)
     b = np.floor((dmin - cfg.depth_min) / cfg.depth_step)
     valid = np.isfinite(dmin) & (b >= 0) & (b < cfg.n_depth)
     return np.where(valid, b, -1).astype(np.int64)

@@ -1,0 +1,272 @@
+"""Training cache: route files converted once into the model's inputs at a config's
+resolution, so that reading a training sample is a memory copy.
+
+One cache entry per (route file content, config shape), a folder of uncompressed ``.npy``
+arrays read through ``numpy`` memory maps::
+
+    CACHE/<route sha256[:20]>-<config key>/
+        images.npy   (M, 4, 3, S, S) uint8  crop + resize of trainer.observation.resize_images
+        depth.npy    (M, 4, F, F)    int8   depth-bin labels (-1 = none), depth_bins
+        seg.npy      (M, n, n)       uint8  BEV class labels, bev_target
+        tokens.npy   (M, 14)         int64  [BOS, acc, steer, gear] x 4 + [EOS]
+        motion.npy   (M, 3)          f32    ego motion [speed km/h, acc_x, acc_y]
+        target.npy   (M, 3)          f32    target slot in the ego frame (before jitter)
+        intrinsics.npy (4, 3, 3) f32 (after crop + resize), extrinsics.npy (4, 4, 4) f32
+        meta.json    source path, frames, build time, format version
+
+int16 depth where a config has more than 127 bins. M is the number of sample frames of the route (``trainer.data.sample_frames``). Target
+jitter depends on the epoch, so it is applied when a sample is read, exactly as
+:class:`trainer.data.RouteDataset` applies it: a cached sample equals a freshly read one.
+
+Keys. A route's key is the SHA-256 of the file's bytes (about 0.7 GB/s here). Hashing is
+memoised in ``CACHE/digests.json`` by (path, size, mtime_ns, inode): a file whose stat is
+unchanged is not hashed again; a rewritten file is hashed again, and gets a new entry only
+if its bytes changed. The config key hashes the format version and the fields that shape
+the arrays (:data:`SHAPE_FIELDS`). An entry for a changed route or config is simply a
+different folder; old folders stay until removed (``rm -rf CACHE``).
+
+Kill safety. An entry is written into ``CACHE/.tmp-<name>-<pid>`` and renamed to its final
+name only when complete (``os.rename`` of a folder is atomic); a folder with the final
+name is therefore always whole. Leftover temporary folders of dead processes are removed
+by the next build.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from collector.routefile import CAMERA_NAMES
+from trainer import tokens as tk
+from trainer.config import ModelConfig
+from trainer.data import RouteDataset, jitter_target
+from trainer.observation import (adjust_intrinsics, bev_target, crop_for, depth_bins, normalise_images,
+                                 resize_images)
+
+CACHE_VERSION = 1
+SHAPE_FIELDS = ("image_crop", "image_size", "feature_stride", "depth_min", "depth_max",
+                "depth_step", "bev_size", "bev_res")
+ARRAYS = ("images", "depth", "seg", "tokens", "motion", "target")
+CHUNK_FRAMES = 16  # frames converted at once while building
+
+
+def default_cache_dir() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "e2e-parking" / "train-cache"
+
+
+def config_key(cfg: ModelConfig) -> str:
+    shape = {"version": CACHE_VERSION, **{f: getattr(cfg, f) for f in SHAPE_FIELDS}}
+    return hashlib.sha256(json.dumps(shape, sort_keys=True).encode()).hexdigest()[:12]
+
+
+class DigestMemo:
+    """SHA-256 of route files, remembered by (size, mtime_ns, inode) in a JSON file."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        try:
+            self.memo = json.loads(path.read_text())
+        except (OSError, ValueError):
+            self.memo = {}
+        self.dirty = False
+
+    def digest(self, route: Path) -> str:
+        p = str(Path(route).resolve())
+        st = os.stat(p)
+        stamp = [st.st_size, st.st_mtime_ns, st.st_ino]
+        hit = self.memo.get(p)
+        if hit and hit[:3] == stamp:
+            return hit[3]
+        with open(p, "rb") as f:
+            d = hashlib.file_digest(f, "sha256").hexdigest()
+        self.memo[p] = [*stamp, d]
+        self.dirty = True
+        return d
+
+    def save(self) -> None:
+        if not self.dirty:
+            return
+        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(self.memo))
+        os.replace(tmp, self.path)
+        self.dirty = False
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def clean_stale(cache_dir: Path) -> list[Path]:
+    """Remove temporary entry folders whose building process is gone."""
+    removed = []
+    for p in cache_dir.glob(".tmp-*"):
+        try:
+            pid = int(p.name.rsplit("-", 1)[1])
+        except (IndexError, ValueError):
+            pid = -1
+        if pid != os.getpid() and (pid < 0 or not _pid_alive(pid)):
+            shutil.rmtree(p, ignore_errors=True)
+            removed.append(p)
+    return removed
+
+
+def build_entry(route: Path, cfg: ModelConfig, final: Path) -> int:
+    """Convert one route file into the entry folder ``final``; returns its sample count."""
+    src = RouteDataset([route], cfg, train=False)  # frame table: targets, motion, commands
+    meta_route = src.routes[0]
+    frames = [t for _, t in src.index]
+    m = len(frames)
+    tmp = final.parent / f".tmp-{final.name}-{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    t0 = time.perf_counter()
+    try:
+        with h5py.File(route, "r") as h5:
+            s = h5["sensors"]
+            h, w = s[CAMERA_NAMES[0]]["rgb"].shape[1:3]
+            cr = crop_for(h, w, cfg)
+            f = cfg.feature_size
+            out = {
+                "images": np.lib.format.open_memmap(tmp / "images.npy", "w+", np.uint8,
+                                                    (m, len(CAMERA_NAMES), 3, cr.size, cr.size)),
+                "depth": np.lib.format.open_memmap(tmp / "depth.npy", "w+",
+                                                   np.int8 if cfg.n_depth < 128 else np.int16,
+                                                   (m, len(CAMERA_NAMES), f, f)),
+                "seg": np.lib.format.open_memmap(tmp / "seg.npy", "w+", np.uint8,
+                                                 (m, cfg.bev_size, cfg.bev_size)),
+            }
+            for a in range(0, m, CHUNK_FRAMES):
+                b = min(m, a + CHUNK_FRAMES)
+                sl = slice(frames[a], frames[b - 1] + 1)  # sample frames are consecutive
+                rgb = np.stack([s[c]["rgb"][sl] for c in CAMERA_NAMES], axis=1)
+                out["images"][a:b] = resize_images(rgb, cfg)[0].numpy()
+                depth = np.stack([s[c]["depth"][sl] for c in CAMERA_NAMES], axis=1)
+                out["depth"][a:b] = depth_bins(depth, cfg)
+                out["seg"][a:b] = bev_target(s["bev"][sl], cfg)
+            for arr in out.values():
+                arr.flush()
+            del out
+        cmd = meta_route.commands
+        np.save(tmp / "tokens.npy", np.stack([tk.control_sequence(cmd[t:t + tk.N_STEPS])
+                                              for t in frames]).reshape(m, tk.SEQ_LEN))
+        np.save(tmp / "motion.npy", meta_route.ego_motion[frames].reshape(m, 3))
+        np.save(tmp / "target.npy", meta_route.targets[frames].reshape(m, 3))
+        np.save(tmp / "intrinsics.npy", adjust_intrinsics(meta_route.intrinsics, cr))
+        np.save(tmp / "extrinsics.npy", np.asarray(meta_route.extrinsics, np.float32))
+        (tmp / "meta.json").write_text(json.dumps(
+            {"version": CACHE_VERSION, "source": str(route), "frames": frames,
+             "config": {k: getattr(cfg, k) for k in SHAPE_FIELDS},
+             "build_s": round(time.perf_counter() - t0, 3)}))
+        try:
+            os.rename(tmp, final)
+        except OSError:  # another process finished the same entry first: keep theirs
+            if not (final / "meta.json").is_file():
+                raise
+            shutil.rmtree(tmp, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    finally:
+        src.close()
+    return m
+
+
+def ensure_cache(paths: list[Path], cfg: ModelConfig, cache_dir: str | os.PathLike | None = None,
+                 log=sys.stderr) -> tuple[list[Path], dict]:
+    """Entry folders for ``paths`` (in order), building the missing ones.
+
+    Returns (entries, stats) with stats: built (routes), frames (sample frames built),
+    seconds, frames_per_s."""
+    cache_dir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    clean_stale(cache_dir)
+    memo = DigestMemo(cache_dir / "digests.json")
+    ckey = config_key(cfg)
+    entries, todo = [], []
+    for p in paths:
+        e = cache_dir / f"{memo.digest(p)[:20]}-{ckey}"
+        entries.append(e)
+        if not (e / "meta.json").is_file() and e not in [t[1] for t in todo]:
+            todo.append((Path(p), e))
+    memo.save()
+    t0, frames = time.perf_counter(), 0
+    for k, (p, e) in enumerate(todo):
+        frames += build_entry(p, cfg, e)
+        if log is not None:
+            rate = frames / max(1e-9, time.perf_counter() - t0)
+            log.write(f"\rtraining cache: built {k + 1}/{len(todo)} routes, {frames} frames, "
+                      f"{rate:.0f} frames/s")
+            log.flush()
+    if todo and log is not None:
+        log.write("\n")
+    dt = time.perf_counter() - t0
+    return entries, {"built": len(todo), "frames": frames, "seconds": dt,
+                     "frames_per_s": frames / dt if dt > 0 else float("nan")}
+
+
+class CachedDataset(Dataset):
+    """The samples of :class:`trainer.data.RouteDataset`, read from cache entries.
+
+    Same index order, same (index, epoch) indexing, same tensors (dtype and value)."""
+
+    def __init__(self, paths: list[Path], cfg: ModelConfig, train: bool = True, seed: int = 0,
+                 cache_dir: str | os.PathLike | None = None, log=sys.stderr):
+        self.cfg, self.train, self.seed = cfg, train, seed
+        self.entries, self.build_stats = ensure_cache(paths, cfg, cache_dir, log)
+        self.small: list[dict[str, np.ndarray]] = []
+        self.index: list[tuple[int, int]] = []
+        for r, e in enumerate(self.entries):
+            d = {k: np.load(e / f"{k}.npy") for k in ("tokens", "motion", "target")}
+            d["intrinsics"] = torch.from_numpy(np.load(e / "intrinsics.npy"))
+            d["extrinsics"] = torch.from_numpy(np.load(e / "extrinsics.npy"))
+            self.small.append(d)
+            self.index += [(r, j) for j in range(len(d["tokens"]))]
+        self._maps: dict[int, dict[str, np.ndarray]] = {}
+        self._pid = None
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def _map(self, r: int) -> dict[str, np.ndarray]:
+        if self._pid != os.getpid():
+            self._maps, self._pid = {}, os.getpid()
+        m = self._maps.get(r)
+        if m is None:
+            m = self._maps[r] = {k: np.load(self.entries[r] / f"{k}.npy", mmap_mode="r")
+                                 for k in ("images", "depth", "seg")}
+        return m
+
+    def __getitem__(self, item) -> dict[str, torch.Tensor]:
+        i, epoch = item if isinstance(item, tuple) else (item, 0)
+        r, j = self.index[i]
+        m, small = self._map(r), self.small[r]
+        target = jitter_target(small["target"][j], self.cfg, self.seed, epoch, i) \
+            if self.train else small["target"][j].copy()
+        return {"images": normalise_images(torch.from_numpy(np.array(m["images"][j]))),
+                "intrinsics": small["intrinsics"], "extrinsics": small["extrinsics"],
+                "target": torch.from_numpy(target),
+                "ego_motion": torch.from_numpy(small["motion"][j].copy()),
+                "depth": torch.from_numpy(m["depth"][j].astype(np.int64)),
+                "seg": torch.from_numpy(m["seg"][j].astype(np.int64)),
+                "control_seq": torch.from_numpy(small["tokens"][j].copy())}
+
+    def close(self) -> None:
+        self._maps = {}
+
