@@ -62,7 +62,7 @@ def test_one_epoch_writes_checkpoint_metrics_and_events(data, tmp_path):
            "extrinsics": extrinsics(), "target_ego": np.array([4.0, -2.0, 1.57]),
            "ego_motion": np.zeros(3)}
     cmds, bev = pol.predict(obs)
-    assert cmds.shape == (4, 4) and bev.shape == (100, 100) and bev.dtype == np.uint8
+    assert cmds.shape == (4, 4) and bev.shape == (ck["model_config"]["bev_size"],) * 2 and bev.dtype == np.uint8
     assert ((cmds[:, 0] >= 0) & (cmds[:, 0] <= 1)).all() and pol.last_ait_s > 0
 
 

@@ -207,15 +207,19 @@ def ensure_cache(paths: list[Path], cfg: ModelConfig, cache_dir: str | os.PathLi
             todo.append((Path(p), e))
     memo.save()
     t0, frames = time.perf_counter(), 0
+    tty = log is not None and log.isatty()
     for k, (p, e) in enumerate(todo):
         frames += build_entry(p, cfg, e)
-        if log is not None:
+        if tty:
             rate = frames / max(1e-9, time.perf_counter() - t0)
             log.write(f"\rtraining cache: built {k + 1}/{len(todo)} routes, {frames} frames, "
                       f"{rate:.0f} frames/s")
             log.flush()
     if todo and log is not None:
-        log.write("\n")
+        dt = time.perf_counter() - t0
+        log.write(f"{chr(13) if tty else ''}training cache: built {len(todo)} of {len(paths)} "
+                  f"routes ({frames} sample frames) in {dt:.1f} s, {frames / dt:.0f} frames/s, "
+                  f"in {cache_dir}\n")
     dt = time.perf_counter() - t0
     return entries, {"built": len(todo), "frames": frames, "seconds": dt,
                      "frames_per_s": frames / dt if dt > 0 else float("nan")}

@@ -326,8 +326,63 @@ class ParkingModel(nn.Module):
         return out
 
     @torch.no_grad()
-    def generate(self, memory: torch.Tensor) -> torch.Tensor:
-        """Greedy decoding of the 12 value tokens (restricted to values 0..200)."""
+    def generate(self, memory: torch.Tensor, kv_cache: bool = True) -> torch.Tensor:
+        """Greedy decoding of the 12 value tokens (restricted to values 0..200).
+
+        With ``kv_cache`` each step runs the decoder on the newest token only, reusing the
+        keys and values of the earlier ones (and the memory's cross-attention keys and
+        values, computed once): the same tokens as re-running the whole prefix (tested)."""
+        if not kv_cache:
+            return self.generate_uncached(memory)
+        b, n_out = memory.shape[0], tk.N_STEPS * tk.TOKENS_PER_STEP
+        layers = self.decoder.layers
+        h = self.cfg.heads
+        dh = self.cfg.d_model // h
+
+        def split(x):  # (B, L, d) -> (B, h, L, dh)
+            return x.view(b, -1, h, dh).transpose(1, 2)
+
+        def merge(x):  # (B, h, L, dh) -> (B, L, d)
+            return x.transpose(1, 2).reshape(b, -1, h * dh)
+
+        scale = dh ** -0.5
+
+        def attend(q, k, v):  # one query: plain matmuls beat the fused kernel's overhead
+            return torch.softmax((q * scale) @ k.transpose(-1, -2), dim=-1) @ v
+
+        d = self.cfg.d_model
+        mem_kv = []
+        for layer in layers:
+            if layer.norm_first:
+                raise NotImplementedError("kv-cache decoding assumes post-norm layers")
+            w, bias = layer.multihead_attn.in_proj_weight, layer.multihead_attn.in_proj_bias
+            mem_kv.append((split(F.linear(memory, w[d:2 * d], bias[d:2 * d])),
+                           split(F.linear(memory, w[2 * d:], bias[2 * d:]))))
+        cache_k = memory.new_zeros(len(layers), b, h, n_out, dh)
+        cache_v = torch.zeros_like(cache_k)
+        tok = torch.full((b,), tk.BOS, dtype=torch.long, device=memory.device)
+        out = torch.empty(b, n_out, dtype=torch.long, device=memory.device)
+        for t in range(n_out):
+            x = self.embed(tok)[:, None] + self.dec_pos[:, t:t + 1]
+            for li, layer in enumerate(layers):
+                sa = layer.self_attn
+                q, k, v = F.linear(x, sa.in_proj_weight, sa.in_proj_bias).chunk(3, dim=-1)
+                cache_k[li, :, :, t] = k.view(b, h, dh)
+                cache_v[li, :, :, t] = v.view(b, h, dh)
+                a = attend(split(q), cache_k[li, :, :, :t + 1], cache_v[li, :, :, :t + 1])
+                x = layer.norm1(x + sa.out_proj(merge(a)))
+                ca = layer.multihead_attn
+                q = F.linear(x, ca.in_proj_weight[:d], ca.in_proj_bias[:d])
+                a = attend(split(q), *mem_kv[li])
+                x = layer.norm2(x + ca.out_proj(merge(a)))
+                x = layer.norm3(x + layer.linear2(layer.activation(layer.linear1(x))))
+            tok = self.out(x[:, 0])[:, : tk.N_VALUES].argmax(-1)
+            out[:, t] = tok
+        return out
+
+    @torch.no_grad()
+    def generate_uncached(self, memory: torch.Tensor) -> torch.Tensor:
+        """Greedy decoding that re-runs the decoder over the whole prefix at every step."""
         seq = torch.full((memory.shape[0], 1), tk.BOS, dtype=torch.long, device=memory.device)
         for _ in range(tk.N_STEPS * tk.TOKENS_PER_STEP):
             logits = self.decode(memory, seq)[:, -1, : tk.N_VALUES]

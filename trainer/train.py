@@ -52,6 +52,8 @@ class RunConfig:
     weights: str | None = None
     resume: bool = False
     device: str = "auto"  # auto | cpu | cuda
+    cache: bool = True  # read samples from the training cache (trainer/cache.py)
+    cache_dir: str | None = None  # None = trainer.cache.default_cache_dir()
 
 
 # --------------------------------------------------------------------------------------
@@ -168,6 +170,30 @@ def evaluate(model, loader, sampler, mcfg, device, d: Dist) -> float:
     return float(sums[0] / max(1.0, float(sums[1])))
 
 
+def make_datasets(train_paths, val_paths, mcfg: ModelConfig, tcfg: TrainConfig,
+                  rcfg: RunConfig, d: Dist):
+    """(train, val or None) datasets: from the training cache unless ``rcfg.cache`` is off.
+    Under torchrun rank 0 builds missing cache entries while the others wait."""
+    if not rcfg.cache:
+        return (RouteDataset(train_paths, mcfg, train=True, seed=tcfg.seed),
+                RouteDataset(val_paths, mcfg, train=False) if val_paths else None)
+    from trainer.cache import CachedDataset
+
+    log = sys.stderr if d.main else None
+    if d.world > 1 and not d.main:
+        dist.barrier()  # wait for rank 0's build
+    try:
+        train_ds = CachedDataset(train_paths, mcfg, True, tcfg.seed, rcfg.cache_dir, log)
+        val_ds = (CachedDataset(val_paths, mcfg, False, 0, rcfg.cache_dir, log)
+                  if val_paths else None)
+    except OSError as exc:
+        raise TrainingError(f"training cache: {exc} (choose another --cache-dir, or "
+                            "--no-cache)") from None
+    if d.world > 1 and d.main:
+        dist.barrier()
+    return train_ds, val_ds
+
+
 def train(rcfg: RunConfig, mcfg: ModelConfig, tcfg: TrainConfig, d: Dist) -> dict:
     out = Path(rcfg.out)
     ckpt_path = out / "last.pt"
@@ -189,11 +215,10 @@ def train(rcfg: RunConfig, mcfg: ModelConfig, tcfg: TrainConfig, d: Dist) -> dic
     if not val_paths and d.main:
         warnings.warn(f"no validation routes under {rcfg.data}: training on without "
                       "validation (no best-k checkpoints)", stacklevel=1)
-    train_ds = RouteDataset(train_paths, mcfg, train=True, seed=tcfg.seed)
+    train_ds, val_ds = make_datasets(train_paths, val_paths, mcfg, tcfg, rcfg, d)
     if len(train_ds) == 0:
         raise TrainingError(f"routes under {rcfg.data} are too short for a sample "
                             "(need more than 14 frames)")
-    val_ds = RouteDataset(val_paths, mcfg, train=False) if val_paths else None
 
     torch.manual_seed(tcfg.seed)
     model = build_model(mcfg, rcfg.weights if state is None else None).to(device)
@@ -348,6 +373,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--seed", type=int)
     ap.add_argument("--log-every", type=int)
     ap.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
+    ap.add_argument("--cache-dir", help="training cache folder (default "
+                    "$XDG_CACHE_HOME/e2e-parking/train-cache, else ~/.cache/...)")
+    ap.add_argument("--no-cache", action="store_true",
+                    help="read and preprocess the route files at every sample instead")
     return ap
 
 
@@ -373,7 +402,8 @@ def main(argv: list[str] | None = None) -> int:
         print("parking-train: --device cuda but no CUDA device is available", file=sys.stderr)
         return 2
     out = args.out or time.strftime("runs/%Y%m%d-%H%M%S")
-    rcfg = RunConfig(args.data, out, args.config, args.weights, args.resume, args.device)
+    rcfg = RunConfig(args.data, out, args.config, args.weights, args.resume, args.device,
+                     not args.no_cache, args.cache_dir)
     d = setup_dist("cuda" if args.device != "cpu" and torch.cuda.is_available() else "cpu")
     try:
         summary = train(rcfg, mcfg, tcfg, d)
