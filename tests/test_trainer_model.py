@@ -136,8 +136,8 @@ def test_config_validation():
 
 def test_load_local_weights(tmp_path):
     from efficientnet_pytorch import EfficientNet
-    net = EfficientNet.from_name("efficientnet-b0", width_coefficient=0.5, depth_coefficient=0.5,
-                                 image_size=128)
+    net = EfficientNet.from_name(CPU.trunk, width_coefficient=CPU.trunk_width,
+                                 depth_coefficient=CPU.trunk_depth, image_size=128)
     torch.save(net.state_dict(), tmp_path / "w.pth")
     model = build_model(CPU, str(tmp_path / "w.pth"))
     np.testing.assert_array_equal(model.camera.trunk.conv_stem.weight.detach(),

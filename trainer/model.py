@@ -342,39 +342,37 @@ class ParkingModel(nn.Module):
         def split(x):  # (B, L, d) -> (B, h, L, dh)
             return x.view(b, -1, h, dh).transpose(1, 2)
 
-        def merge(x):  # (B, h, L, dh) -> (B, L, d)
-            return x.transpose(1, 2).reshape(b, -1, h * dh)
-
-        scale = dh ** -0.5
-
-        def attend(q, k, v):  # one query: plain matmuls beat the fused kernel's overhead
-            return torch.softmax((q * scale) @ k.transpose(-1, -2), dim=-1) @ v
-
         d = self.cfg.d_model
-        mem_kv = []
+        scale = dh ** -0.5
+        plan = []  # per layer, computed once: weights with the 1/sqrt(dh) folded into q
         for layer in layers:
             if layer.norm_first:
                 raise NotImplementedError("kv-cache decoding assumes post-norm layers")
-            w, bias = layer.multihead_attn.in_proj_weight, layer.multihead_attn.in_proj_bias
-            mem_kv.append((split(F.linear(memory, w[d:2 * d], bias[d:2 * d])),
-                           split(F.linear(memory, w[2 * d:], bias[2 * d:]))))
-        cache_k = memory.new_zeros(len(layers), b, h, n_out, dh)
-        cache_v = torch.zeros_like(cache_k)
+            sa, ca = layer.self_attn, layer.multihead_attn
+            w, bias = sa.in_proj_weight, sa.in_proj_bias
+            s_qkv = torch.cat([w[:d] * scale, w[d:]]), torch.cat([bias[:d] * scale, bias[d:]])
+            w, bias = ca.in_proj_weight, ca.in_proj_bias
+            mem_k = split(F.linear(memory, w[d:2 * d], bias[d:2 * d])).transpose(-1, -2)
+            mem_v = split(F.linear(memory, w[2 * d:], bias[2 * d:]))
+            plan.append((s_qkv, (w[:d] * scale, bias[:d] * scale), mem_k, mem_v))
+        cache_k = memory.new_zeros(len(layers), b, h, dh, n_out)  # keys stored transposed
+        cache_v = memory.new_zeros(len(layers), b, h, n_out, dh)
         tok = torch.full((b,), tk.BOS, dtype=torch.long, device=memory.device)
         out = torch.empty(b, n_out, dtype=torch.long, device=memory.device)
         for t in range(n_out):
-            x = self.embed(tok)[:, None] + self.dec_pos[:, t:t + 1]
+            x = self.embed(tok)[:, None] + self.dec_pos[:, t:t + 1]  # (B, 1, d)
             for li, layer in enumerate(layers):
-                sa = layer.self_attn
-                q, k, v = F.linear(x, sa.in_proj_weight, sa.in_proj_bias).chunk(3, dim=-1)
-                cache_k[li, :, :, t] = k.view(b, h, dh)
-                cache_v[li, :, :, t] = v.view(b, h, dh)
-                a = attend(split(q), cache_k[li, :, :, :t + 1], cache_v[li, :, :, :t + 1])
-                x = layer.norm1(x + sa.out_proj(merge(a)))
-                ca = layer.multihead_attn
-                q = F.linear(x, ca.in_proj_weight[:d], ca.in_proj_bias[:d])
-                a = attend(split(q), *mem_kv[li])
-                x = layer.norm2(x + ca.out_proj(merge(a)))
+                s_qkv, c_q, mem_k, mem_v = plan[li]
+                q, k, v = F.linear(x, *s_qkv).view(b, 3, h, dh).unbind(1)
+                cache_k[li, :, :, :, t] = k
+                cache_v[li, :, :, t] = v
+                # one query: plain matmuls beat the fused attention kernel's overhead
+                a = torch.softmax(q[:, :, None] @ cache_k[li, :, :, :, :t + 1], -1) \
+                    @ cache_v[li, :, :, :t + 1]
+                x = layer.norm1(x + layer.self_attn.out_proj(a.view(b, 1, d)))
+                q = F.linear(x, *c_q).view(b, h, 1, dh)
+                a = torch.softmax(q @ mem_k, -1) @ mem_v
+                x = layer.norm2(x + layer.multihead_attn.out_proj(a.view(b, 1, d)))
                 x = layer.norm3(x + layer.linear2(layer.activation(layer.linear1(x))))
             tok = self.out(x[:, 0])[:, : tk.N_VALUES].argmax(-1)
             out[:, t] = tok

@@ -29,7 +29,13 @@ OBSERVATION_KEYS = ("images", "intrinsics", "extrinsics", "target_ego", "ego_mot
 
 
 class Policy:
-    def __init__(self, checkpoint: str | Path, device: str = "cpu"):
+    def __init__(self, checkpoint: str | Path, device: str = "cpu", threads: int | None = None):
+        """``threads``: torch intra-op threads for this process (None = leave as is). One
+        thread per evaluation worker is fastest on a small machine running several."""
+        if threads is not None:
+            if threads < 1:
+                raise ValueError(f"threads must be >= 1, got {threads}")
+            torch.set_num_threads(threads)
         path = Path(checkpoint)
         if not path.is_file():
             raise FileNotFoundError(f"checkpoint {path} does not exist")
@@ -61,7 +67,7 @@ class Policy:
                          observation["ego_motion"], self.cfg)
         batch = {k: v[None].to(self.device) for k, v in x.items()}
         enc = self.model.encode(batch)
-        seq = self.model.generate(enc["memory"])[0].cpu().numpy()
+        seq = self.model.generate(enc["memory"])[0].cpu().numpy()  # KV-cache decoding
         commands = tk.sequence_to_controls(seq).astype(np.float32)
         bev = enc["seg_logits"][0].argmax(0).to(torch.uint8).cpu().numpy()
         if self.device.type == "cuda":
