@@ -19,7 +19,6 @@ import io
 import sys
 import tempfile
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -32,15 +31,18 @@ sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 from synthroutes import extrinsics, intrinsics, make_route  # noqa: E402
 from collector.routefile import list_routes  # noqa: E402
 from trainer.cache import CachedDataset, ensure_cache  # noqa: E402
-from trainer.config import CPU, PAPER  # noqa: E402
+from trainer.config import CPU, PAPER, ModelConfig  # noqa: E402
 from trainer.data import EpochSampler, RouteDataset  # noqa: E402
 from trainer.model import build_model, compute_loss, count_parameters  # noqa: E402
 from trainer.predict import Policy  # noqa: E402
 
 # issue 7's `cpu` preset: the baseline the new one is measured against
-CPU_V1 = replace(CPU, image_size=112, aspp_channels=64, bev_size=100, bev_res=0.2,
-                 target_square=4, target_jitter=2, bev_input_size=96,
-                 resnet_widths=(32, 64, 126), motion_hidden=(32, 64))
+CPU_V1 = ModelConfig(
+    trunk="efficientnet-b0", trunk_width=0.5, trunk_depth=0.5,
+    image_crop=256, image_size=112, aspp_channels=64, aspp_rates=(2, 4, 6), feat_channels=16,
+    depth_step=0.5, bev_size=100, bev_res=0.2, target_square=4, target_jitter=2,
+    bev_input_size=96, resnet_widths=(32, 64, 126), motion_hidden=(32, 64),
+    heads=4, encoder_layers=2, decoder_layers=2, ffn_dim=256)
 
 
 def loader_rate(ds, workers: int, batch: int = 16, seconds: float = 4.0) -> float:
@@ -122,14 +124,18 @@ def batch_of(ds, n: int, device) -> dict:
     return {k: torch.stack([s[k] for s in samples]).to(device) for k in samples[0]}
 
 
-def step_time(cfg, ds, batch: int, device, reps: int) -> float:
+def step_time(cfg, ds, batch: int, device, reps: int) -> tuple[float, float]:
+    """(wall s, this thread's CPU s) of one optimiser step, the least disturbed of reps.
+
+    On the shared 2-core machine the wall time includes waiting for a core; with one
+    thread the CPU time is what the step itself costs."""
     torch.manual_seed(0)
     model = build_model(cfg).to(device).train()
     opt = torch.optim.Adam(model.parameters(), lr=1e-4)
     b = batch_of(ds, batch, device)
-    times = []
+    times, cpu = [], []
     for i in range(reps + 1):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         loss = compute_loss(model(b), b, cfg)["loss"]
         opt.zero_grad()
         loss.backward()
@@ -138,7 +144,8 @@ def step_time(cfg, ds, batch: int, device, reps: int) -> float:
             torch.cuda.synchronize()
         if i:
             times.append(time.perf_counter() - t0)
-    return float(np.min(times))  # min: the least disturbed by the shared machine
+            cpu.append(time.thread_time() - c0)
+    return float(np.min(times)), float(np.min(cpu))
 
 
 def step_profile(cfg, ds, batch: int, device) -> tuple[dict[str, float], float, float]:
@@ -195,7 +202,8 @@ def make_policy(cfg, tmp: Path, device: str) -> Policy:
     return Policy(ck, device=device)
 
 
-def ait(pol: Policy, reps: int) -> float:
+def ait(pol: Policy, reps: int) -> tuple[float, float]:
+    """(median wall s, median thread CPU s) of Policy.predict."""
     rng = np.random.default_rng(0)
     obs = {"images": rng.integers(0, 255, (4, 300, 400, 3), dtype=np.uint8),
            "intrinsics": intrinsics(300, 400), "extrinsics": extrinsics(),
@@ -203,9 +211,12 @@ def ait(pol: Policy, reps: int) -> float:
     for _ in range(3):
         pol.predict(obs)
     pol.ait_s.clear()
+    cpu = []
     for _ in range(reps):
+        c0 = time.thread_time()
         pol.predict(obs)
-    return float(np.median(pol.ait_s))
+        cpu.append(time.thread_time() - c0)
+    return float(np.median(pol.ait_s)), float(np.median(cpu))
 
 
 def decode_ms(pol: Policy, kv: bool, reps: int = 20) -> float:
@@ -265,21 +276,22 @@ def main() -> None:
         configs = [("cpu-v1", CPU_V1, 16), ("cpu", CPU, 16)]
         if not args.skip_paper:
             configs.append(("paper", PAPER, 2))
-        base_step = base_ait = None
+        base = None
         for name, cfg, batch in configs:
             dsc = cds if cfg is CPU else CachedDataset(paths[:1], cfg, train=True,
                                                        cache_dir=tmp / "cache", log=None)
             reps = 1 if name == "paper" and device.type == "cpu" else 3
-            stime = step_time(cfg, dsc, batch, device, reps)
+            wall, cpu = step_time(cfg, dsc, batch, device, reps)
             pol = make_policy(cfg, tmp, args.device)
-            a = ait(pol, 20 if name != "paper" else 5)
-            per = stime / batch
-            base_step, base_ait = base_step or per, base_ait or a
+            a, a_cpu = ait(pol, 20 if name != "paper" else 5)
+            per, per_cpu = wall / batch, cpu / batch
+            base = base or (per, a)
             target = {"cpu": "; target 15", "cpu-v1": "; baseline"}.get(name, "")
             print(f"{name:6s}: {count_parameters(pol.model) / 1e6:.2f} M params, train step "
-                  f"{stime * 1000:.0f} ms at batch {batch} = {per * 1000:.1f} ms/sample "
-                  f"(x{base_step / per:.1f} faster than cpu-v1{target}); AIT {a * 1000:.1f} ms "
-                  f"(x{base_ait / a:.1f} faster than cpu-v1{'; target 20' if name == 'cpu' else ''})")
+                  f"{wall * 1000:.0f} ms at batch {batch} = {per * 1000:.1f} ms/sample, CPU "
+                  f"time {per_cpu * 1000:.1f} ms/sample (x{base[0] / per:.1f} faster than "
+                  f"cpu-v1{target}); AIT {a * 1000:.1f} ms, CPU time {a_cpu * 1000:.1f} ms "
+                  f"(x{base[1] / a:.1f} faster than cpu-v1{'; target 20' if name == 'cpu' else ''})")
             if name == "cpu":
                 kv, full = decode_ms(pol, True), decode_ms(pol, False)
                 print(f"cpu decoder, 12 tokens: KV cache {kv:.1f} ms, uncached {full:.1f} ms "

@@ -152,14 +152,20 @@ def build_entry(route: Path, cfg: ModelConfig, final: Path) -> int:
                 "seg": np.lib.format.open_memmap(tmp / "seg.npy", "w+", np.uint8,
                                                  (m, cfg.bev_size, cfg.bev_size)),
             }
+            ncam, k_max = len(CAMERA_NAMES), min(m, CHUNK_FRAMES)
+            # camera-major chunk buffers: each camera's frames land in one contiguous block
+            rgb = np.empty((ncam, k_max, h, w, 3), np.uint8)
+            depth = np.empty((ncam, k_max, h, w), s[CAMERA_NAMES[0]]["depth"].dtype)
             for a in range(0, m, CHUNK_FRAMES):
                 b = min(m, a + CHUNK_FRAMES)
-                sl = slice(frames[a], frames[b - 1] + 1)  # sample frames are consecutive
-                rgb = np.stack([s[c]["rgb"][sl] for c in CAMERA_NAMES], axis=1)
-                out["images"][a:b] = resize_images(rgb, cfg)[0].numpy()
-                depth = np.stack([s[c]["depth"][sl] for c in CAMERA_NAMES], axis=1)
-                out["depth"][a:b] = depth_bins(depth, cfg)
-                out["seg"][a:b] = bev_target(s["bev"][sl], cfg)
+                k = b - a
+                src_sel = np.s_[frames[a]:frames[b - 1] + 1]  # sample frames are consecutive
+                for ci, c in enumerate(CAMERA_NAMES):
+                    s[c]["rgb"].read_direct(rgb[ci], src_sel, np.s_[:k])
+                    s[c]["depth"].read_direct(depth[ci], src_sel, np.s_[:k])
+                out["images"][a:b] = resize_images(rgb[:, :k], cfg)[0].transpose(0, 1).numpy()
+                out["depth"][a:b] = depth_bins(depth[:, :k], cfg).swapaxes(0, 1)
+                out["seg"][a:b] = bev_target(s["bev"][src_sel], cfg)
             for arr in out.values():
                 arr.flush()
             del out
@@ -188,9 +194,14 @@ def build_entry(route: Path, cfg: ModelConfig, final: Path) -> int:
     return m
 
 
+def _worker_init() -> None:
+    torch.set_num_threads(1)
+
+
 def ensure_cache(paths: list[Path], cfg: ModelConfig, cache_dir: str | os.PathLike | None = None,
-                 log=sys.stderr) -> tuple[list[Path], dict]:
-    """Entry folders for ``paths`` (in order), building the missing ones.
+                 log=sys.stderr, workers: int | None = None) -> tuple[list[Path], dict]:
+    """Entry folders for ``paths`` (in order), building the missing ones, in ``workers``
+    processes (default: one per core, at most 8; the HDF5 decompression dominates).
 
     Returns (entries, stats) with stats: built (routes), frames (sample frames built),
     seconds, frames_per_s."""
@@ -206,20 +217,36 @@ def ensure_cache(paths: list[Path], cfg: ModelConfig, cache_dir: str | os.PathLi
         if not (e / "meta.json").is_file() and e not in [t[1] for t in todo]:
             todo.append((Path(p), e))
     memo.save()
+    n_workers = min(len(todo), workers if workers is not None else min(8, os.cpu_count() or 1))
     t0, frames = time.perf_counter(), 0
     tty = log is not None and log.isatty()
-    for k, (p, e) in enumerate(todo):
-        frames += build_entry(p, cfg, e)
+
+    def progress(k: int) -> None:
         if tty:
             rate = frames / max(1e-9, time.perf_counter() - t0)
-            log.write(f"\rtraining cache: built {k + 1}/{len(todo)} routes, {frames} frames, "
+            log.write(f"\rtraining cache: built {k}/{len(todo)} routes, {frames} frames, "
                       f"{rate:.0f} frames/s")
             log.flush()
+
+    if n_workers <= 1:
+        for k, (p, e) in enumerate(todo):
+            frames += build_entry(p, cfg, e)
+            progress(k + 1)
+    else:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        with ProcessPoolExecutor(n_workers, mp_context=mp.get_context("fork"),
+                                 initializer=_worker_init) as pool:
+            futures = [pool.submit(build_entry, p, cfg, e) for p, e in todo]
+            for k, fut in enumerate(as_completed(futures)):
+                frames += fut.result()
+                progress(k + 1)
     if todo and log is not None:
         dt = time.perf_counter() - t0
         log.write(f"{chr(13) if tty else ''}training cache: built {len(todo)} of {len(paths)} "
                   f"routes ({frames} sample frames) in {dt:.1f} s, {frames / dt:.0f} frames/s, "
-                  f"in {cache_dir}\n")
+                  f"{n_workers} process{'es' if n_workers > 1 else ''}, in {cache_dir}\n")
     dt = time.perf_counter() - t0
     return entries, {"built": len(todo), "frames": frames, "seconds": dt,
                      "frames_per_s": frames / dt if dt > 0 else float("nan")}
@@ -231,9 +258,10 @@ class CachedDataset(Dataset):
     Same index order, same (index, epoch) indexing, same tensors (dtype and value)."""
 
     def __init__(self, paths: list[Path], cfg: ModelConfig, train: bool = True, seed: int = 0,
-                 cache_dir: str | os.PathLike | None = None, log=sys.stderr):
+                 cache_dir: str | os.PathLike | None = None, log=sys.stderr,
+                 build_workers: int | None = None):
         self.cfg, self.train, self.seed = cfg, train, seed
-        self.entries, self.build_stats = ensure_cache(paths, cfg, cache_dir, log)
+        self.entries, self.build_stats = ensure_cache(paths, cfg, cache_dir, log, build_workers)
         self.small: list[dict[str, np.ndarray]] = []
         self.index: list[tuple[int, int]] = []
         for r, e in enumerate(self.entries):
