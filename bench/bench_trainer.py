@@ -280,18 +280,19 @@ def main() -> None:
         for name, cfg, batch in configs:
             dsc = cds if cfg is CPU else CachedDataset(paths[:1], cfg, train=True,
                                                        cache_dir=tmp / "cache", log=None)
-            reps = 1 if name == "paper" and device.type == "cpu" else 3
+            reps = 1 if name == "paper" and device.type == "cpu" else (8 if name == "cpu" else 3)
             wall, cpu = step_time(cfg, dsc, batch, device, reps)
             pol = make_policy(cfg, tmp, args.device)
-            a, a_cpu = ait(pol, 20 if name != "paper" else 5)
+            a, a_cpu = ait(pol, 30 if name != "paper" else 5)
             per, per_cpu = wall / batch, cpu / batch
             base = base or (per, a)
             target = {"cpu": "; target 15", "cpu-v1": "; baseline"}.get(name, "")
+            aim = "; target 20" if name == "cpu" else ""
             print(f"{name:6s}: {count_parameters(pol.model) / 1e6:.2f} M params, train step "
                   f"{wall * 1000:.0f} ms at batch {batch} = {per * 1000:.1f} ms/sample, CPU "
                   f"time {per_cpu * 1000:.1f} ms/sample (x{base[0] / per:.1f} faster than "
                   f"cpu-v1{target}); AIT {a * 1000:.1f} ms, CPU time {a_cpu * 1000:.1f} ms "
-                  f"(x{base[1] / a:.1f} faster than cpu-v1{'; target 20' if name == 'cpu' else ''})")
+                  f"(x{base[1] / a:.1f} faster than cpu-v1{aim})")
             if name == "cpu":
                 kv, full = decode_ms(pol, True), decode_ms(pol, False)
                 print(f"cpu decoder, 12 tokens: KV cache {kv:.1f} ms, uncached {full:.1f} ms "

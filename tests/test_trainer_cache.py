@@ -110,3 +110,22 @@ def test_kv_cache_decoding_gives_the_uncached_tokens(seed):
     assert fast.shape == (3, 12) and torch.equal(fast, slow)
     assert int(fast.max()) <= 200
     assert len(np.unique(fast.numpy())) > 3  # not a degenerate constant sequence
+
+
+def test_policy_frozen_encoder_matches_the_eager_model(tmp_path):
+    from trainer.predict import Policy
+    from synthroutes import extrinsics, intrinsics
+
+    torch.manual_seed(0)
+    ck = tmp_path / "m.pt"
+    torch.save({"model": build_model(CPU).state_dict(), "model_config": CPU.to_dict()}, ck)
+    fast, eager = Policy(ck, threads=1), Policy(ck, jit=False)
+    assert fast.encoder is not None and eager.encoder is None
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        obs = {"images": rng.integers(0, 255, (4, 300, 400, 3), dtype=np.uint8),
+               "intrinsics": intrinsics(300, 400), "extrinsics": extrinsics(),
+               "target_ego": rng.uniform(-5, 5, 3), "ego_motion": rng.uniform(0, 3, 3)}
+        (c1, b1), (c2, b2) = fast.predict(obs), eager.predict(obs)
+        np.testing.assert_array_equal(c1, c2)
+        assert (b1 == b2).mean() > 0.999

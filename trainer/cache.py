@@ -14,7 +14,8 @@ arrays read through ``numpy`` memory maps::
         intrinsics.npy (4, 3, 3) f32 (after crop + resize), extrinsics.npy (4, 4, 4) f32
         meta.json    source path, frames, build time, format version
 
-int16 depth where a config has more than 127 bins. M is the number of sample frames of the route (``trainer.data.sample_frames``). Target
+int16 depth where a config has more than 127 bins. M is the number of sample frames of
+the route (``trainer.data.sample_frames``). Target
 jitter depends on the epoch, so it is applied when a sample is read, exactly as
 :class:`trainer.data.RouteDataset` applies it: a cached sample equals a freshly read one.
 
@@ -50,8 +51,8 @@ from collector.routefile import CAMERA_NAMES
 from trainer import tokens as tk
 from trainer.config import ModelConfig
 from trainer.data import RouteDataset, jitter_target
-from trainer.observation import (adjust_intrinsics, bev_target, crop_for, depth_bins, normalise_images,
-                                 resize_images)
+from trainer.observation import (adjust_intrinsics, bev_target, crop_for, depth_bins,
+                                 normalise_images, resize_images)
 
 CACHE_VERSION = 1
 SHAPE_FIELDS = ("image_crop", "image_size", "feature_stride", "depth_min", "depth_max",

@@ -114,8 +114,9 @@ PAPER = ModelConfig()
 # Sized for the 2-core machine (issue 14): a train step <= 15 ms per sample on one thread.
 # Every part of the paper's architecture stays; sizes shrink where the profile says the
 # time goes (the trunk at the image size above all: b0 at width 0.25 and one block per
-# stage; then the BEV stem and segmentation head at the BEV size). BEV 50 x 50 cells of 0.4 m covers the recorded 20 m x 20 m; the
-# target square (0.8 m) and its jitter (0.4 m) keep the paper's sizes in metres.
+# stage; then the BEV stem and segmentation head at the BEV size). BEV 50 x 50 cells of
+# 0.4 m covers the recorded 20 m x 20 m; the target square (0.8 m) and its jitter (0.4 m)
+# keep the paper's sizes in metres.
 CPU = ModelConfig(
     trunk="efficientnet-b0", trunk_width=0.25, trunk_depth=0.33,
     image_crop=256, image_size=48, aspp_channels=32, aspp_rates=(2, 4, 6), feat_channels=16,

@@ -15,6 +15,7 @@ the same :func:`trainer.observation.model_inputs` as the training samples.
 from __future__ import annotations
 
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -28,10 +29,45 @@ from trainer.observation import model_inputs
 OBSERVATION_KEYS = ("images", "intrinsics", "extrinsics", "target_ego", "ego_motion")
 
 
+class _Encoder(torch.nn.Module):
+    """``ParkingModel.encode`` with positional tensor arguments, for tracing."""
+
+    def __init__(self, model):
+        super().__init__()
+        self.model = model
+
+    def forward(self, images, intrinsics, extrinsics, target, ego_motion):
+        out = self.model.encode({"images": images, "intrinsics": intrinsics,
+                                 "extrinsics": extrinsics, "target": target,
+                                 "ego_motion": ego_motion})
+        return out["memory"], out["seg_logits"]
+
+
+INPUT_KEYS = ("images", "intrinsics", "extrinsics", "target", "ego_motion")
+
+
+def freeze_encoder(model, cfg: ModelConfig, device: torch.device):
+    """A traced, frozen copy of the encoder (BatchNorm folded into the convolutions, no
+    Python between ops): about half the eager encoder's time for one observation on the
+    CPU, outputs equal to about 1e-6."""
+    s = cfg.image_size
+    k = torch.tensor([[s / 2, 0, s / 2], [0, s / 2, s / 2], [0, 0, 1]], dtype=torch.float32)
+    ex = (torch.zeros(1, 4, 3, s, s), k.expand(1, 4, 3, 3).contiguous(),
+          torch.eye(4).expand(1, 4, 4, 4).contiguous(), torch.zeros(1, 3), torch.zeros(1, 3))
+    ex = tuple(t.to(device) for t in ex)
+    with torch.no_grad(), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        traced = torch.jit.trace(_Encoder(model).eval(), ex, check_trace=False)
+        return torch.jit.freeze(traced)
+
+
 class Policy:
-    def __init__(self, checkpoint: str | Path, device: str = "cpu", threads: int | None = None):
+    def __init__(self, checkpoint: str | Path, device: str = "cpu", threads: int | None = None,
+                 jit: bool = True):
         """``threads``: torch intra-op threads for this process (None = leave as is). One
-        thread per evaluation worker is fastest on a small machine running several."""
+        thread per evaluation worker is fastest on a small machine running several.
+        ``jit``: run a traced, frozen encoder (:func:`freeze_encoder`); falls back to the
+        eager model where tracing fails."""
         if threads is not None:
             if threads < 1:
                 raise ValueError(f"threads must be >= 1, got {threads}")
@@ -47,6 +83,12 @@ class Policy:
         self.model.to(self.device).eval()
         self.step = int(state.get("step", 0))
         self.ait_s: list[float] = []
+        self.encoder = None
+        if jit:
+            try:
+                self.encoder = freeze_encoder(self.model, self.cfg, self.device)
+            except Exception as exc:  # noqa: BLE001 - any tracing failure: stay eager
+                warnings.warn(f"Policy: eager encoder, tracing failed ({exc})", stacklevel=2)
 
     @property
     def last_ait_s(self) -> float:
@@ -66,10 +108,14 @@ class Policy:
                          observation["extrinsics"], observation["target_ego"],
                          observation["ego_motion"], self.cfg)
         batch = {k: v[None].to(self.device) for k, v in x.items()}
-        enc = self.model.encode(batch)
-        seq = self.model.generate(enc["memory"])[0].cpu().numpy()  # KV-cache decoding
+        if self.encoder is not None:
+            memory, seg_logits = self.encoder(*(batch[k] for k in INPUT_KEYS))
+        else:
+            enc = self.model.encode(batch)
+            memory, seg_logits = enc["memory"], enc["seg_logits"]
+        seq = self.model.generate(memory)[0].cpu().numpy()  # KV-cache decoding
         commands = tk.sequence_to_controls(seq).astype(np.float32)
-        bev = enc["seg_logits"][0].argmax(0).to(torch.uint8).cpu().numpy()
+        bev = seg_logits[0].argmax(0).to(torch.uint8).cpu().numpy()
         if self.device.type == "cuda":
             torch.cuda.synchronize(self.device)
         self.ait_s.append(time.perf_counter() - t0)
