@@ -150,6 +150,8 @@ def test_nan_loss_stops_with_a_clear_message(tmp_path, capsys):
     (["--config", "nope"], 2, "unknown config"),
     (["--data", "/does/not/exist"], 2, "not a folder"),
     (["--weights", "/no/such.pth"], 2, "does not exist"),
+    (["--threads", "0"], 2, "--threads must be >= 1"),
+    (["--cache-dir", "/proc/no-cache-here"], 1, "training cache:"),
 ])
 def test_usage_errors_are_one_line(data, tmp_path, capsys, args, code, text):
     argv = ["--data", str(data), "--out", str(tmp_path / "r"), "--epochs", "1"] + args

@@ -1,6 +1,6 @@
 """parking-train: train the E2E parking model on a folder of route files.
 
-    parking-train --data data/gen2b --config cpu --epochs 10 --out runs/cpu1
+    parking-train --data data/gen2b --config cpu --threads 1 --out runs/cpu1
     parking-train --data data/gen2b --config paper --out runs/paper --weights effnet-b4.pth
     parking-train --data data/gen2b --out runs/cpu1 --resume        # continue exactly
     torchrun --nproc_per_node=4 -m trainer.train --data data/gen2b --config paper --out runs/p4
@@ -373,6 +373,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--seed", type=int)
     ap.add_argument("--log-every", type=int)
     ap.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
+    ap.add_argument("--threads", type=int, help="torch intra-op threads per process (default: "
+                    "torch's; 1 is fastest for the cpu preset on a shared 2-core machine)")
     ap.add_argument("--cache-dir", help="training cache folder (default "
                     "$XDG_CACHE_HOME/e2e-parking/train-cache, else ~/.cache/...)")
     ap.add_argument("--no-cache", action="store_true",
@@ -398,6 +400,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.weights and not Path(args.weights).is_file():
         print(f"parking-train: --weights {args.weights} does not exist", file=sys.stderr)
         return 2
+    if args.threads is not None:
+        if args.threads < 1:
+            print("parking-train: --threads must be >= 1", file=sys.stderr)
+            return 2
+        torch.set_num_threads(args.threads)
     if args.device == "cuda" and not torch.cuda.is_available():
         print("parking-train: --device cuda but no CUDA device is available", file=sys.stderr)
         return 2
