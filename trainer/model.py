@@ -112,8 +112,13 @@ class EfficientTrunk(nn.Module):
             raise ValueError(f"{cfg.trunk}: no stride-8/16 blocks found")
         self.n_blocks_full = len(net._blocks)
         self.drop_connect = net._global_params.drop_connect_rate or 0.0
-        self.conv_stem, self.bn0, self.swish = net._conv_stem, net._bn0, net._swish
+        self.conv_stem, self.bn0 = net._conv_stem, net._bn0
         self.blocks = net._blocks[: self.idx16 + 1]
+        # x * sigmoid(x) as torch's fused SiLU: the same function (no parameters) as
+        # efficientnet-pytorch's custom-autograd swish, about 20 % faster on the CPU
+        self.swish = nn.SiLU()
+        for b in self.blocks:
+            b._swish = nn.SiLU()
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         x = self.swish(self.bn0(self.conv_stem(x)))
@@ -168,10 +173,13 @@ class CameraEncoder(nn.Module):
                                   nn.Conv2d(cfg.aspp_channels, cfg.n_depth + cfg.feat_channels, 1))
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        # channels-last: depthwise convolutions (and their backward) run about twice as
+        # fast in that layout on the CPU; build_model stores the weights the same way
+        x = x.contiguous(memory_format=torch.channels_last)
         f8, f16 = self.trunk(x)
         y = F.interpolate(self.aspp(f16), size=f8.shape[-2:], mode="bilinear",
                           align_corners=False)
-        y = self.fuse(torch.cat([y, f8], dim=1))
+        y = self.fuse(torch.cat([y, f8], dim=1)).contiguous()
         return y[:, : self.cfg.n_depth], y[:, self.cfg.n_depth:]
 
 
@@ -299,7 +307,7 @@ class ParkingModel(nn.Module):
         if cfg.bev_size != cfg.bev_input_size:
             bev = F.interpolate(bev, size=(cfg.bev_input_size,) * 2, mode="bilinear",
                                 align_corners=False)
-        grid = self.bev(bev)  # (B, Cb, s, s)
+        grid = self.bev(bev.contiguous(memory_format=torch.channels_last))  # (B, Cb, s, s)
         tokens = grid.flatten(2).transpose(1, 2)  # (B, T, Cb)
         motion = self.motion(batch["ego_motion"]).unsqueeze(-1).expand(-1, -1, 2)
         fused = self.encoder(torch.cat([tokens, motion], dim=-1) + self.enc_pos)
@@ -319,8 +327,61 @@ class ParkingModel(nn.Module):
         return out
 
     @torch.no_grad()
-    def generate(self, memory: torch.Tensor) -> torch.Tensor:
-        """Greedy decoding of the 12 value tokens (restricted to values 0..200)."""
+    def generate(self, memory: torch.Tensor, kv_cache: bool = True) -> torch.Tensor:
+        """Greedy decoding of the 12 value tokens (restricted to values 0..200).
+
+        With ``kv_cache`` each step runs the decoder on the newest token only, reusing the
+        keys and values of the earlier ones (and the memory's cross-attention keys and
+        values, computed once): the same tokens as re-running the whole prefix (tested)."""
+        if not kv_cache:
+            return self.generate_uncached(memory)
+        b, n_out = memory.shape[0], tk.N_STEPS * tk.TOKENS_PER_STEP
+        layers = self.decoder.layers
+        h = self.cfg.heads
+        dh = self.cfg.d_model // h
+
+        def split(x):  # (B, L, d) -> (B, h, L, dh)
+            return x.view(b, -1, h, dh).transpose(1, 2)
+
+        d = self.cfg.d_model
+        scale = dh ** -0.5
+        plan = []  # per layer, computed once: weights with the 1/sqrt(dh) folded into q
+        for layer in layers:
+            if layer.norm_first:
+                raise NotImplementedError("kv-cache decoding assumes post-norm layers")
+            sa, ca = layer.self_attn, layer.multihead_attn
+            w, bias = sa.in_proj_weight, sa.in_proj_bias
+            s_qkv = torch.cat([w[:d] * scale, w[d:]]), torch.cat([bias[:d] * scale, bias[d:]])
+            w, bias = ca.in_proj_weight, ca.in_proj_bias
+            mem_k = split(F.linear(memory, w[d:2 * d], bias[d:2 * d])).transpose(-1, -2)
+            mem_v = split(F.linear(memory, w[2 * d:], bias[2 * d:]))
+            plan.append((s_qkv, (w[:d] * scale, bias[:d] * scale), mem_k, mem_v))
+        cache_k = memory.new_zeros(len(layers), b, h, dh, n_out)  # keys stored transposed
+        cache_v = memory.new_zeros(len(layers), b, h, n_out, dh)
+        tok = torch.full((b,), tk.BOS, dtype=torch.long, device=memory.device)
+        out = torch.empty(b, n_out, dtype=torch.long, device=memory.device)
+        for t in range(n_out):
+            x = self.embed(tok)[:, None] + self.dec_pos[:, t:t + 1]  # (B, 1, d)
+            for li, layer in enumerate(layers):
+                s_qkv, c_q, mem_k, mem_v = plan[li]
+                q, k, v = F.linear(x, *s_qkv).view(b, 3, h, dh).unbind(1)
+                cache_k[li, :, :, :, t] = k
+                cache_v[li, :, :, t] = v
+                # one query: plain matmuls beat the fused attention kernel's overhead
+                a = torch.softmax(q[:, :, None] @ cache_k[li, :, :, :, :t + 1], -1) \
+                    @ cache_v[li, :, :, :t + 1]
+                x = layer.norm1(x + layer.self_attn.out_proj(a.view(b, 1, d)))
+                q = F.linear(x, *c_q).view(b, h, 1, dh)
+                a = torch.softmax(q @ mem_k, -1) @ mem_v
+                x = layer.norm2(x + layer.multihead_attn.out_proj(a.view(b, 1, d)))
+                x = layer.norm3(x + layer.linear2(layer.activation(layer.linear1(x))))
+            tok = self.out(x[:, 0])[:, : tk.N_VALUES].argmax(-1)
+            out[:, t] = tok
+        return out
+
+    @torch.no_grad()
+    def generate_uncached(self, memory: torch.Tensor) -> torch.Tensor:
+        """Greedy decoding that re-runs the decoder over the whole prefix at every step."""
         seq = torch.full((memory.shape[0], 1), tk.BOS, dtype=torch.long, device=memory.device)
         for _ in range(tk.N_STEPS * tk.TOKENS_PER_STEP):
             logits = self.decode(memory, seq)[:, -1, : tk.N_VALUES]
@@ -357,6 +418,8 @@ def build_model(cfg: ModelConfig, weights: str | None = None) -> ParkingModel:
     model = ParkingModel(cfg)
     if weights:
         model.camera.trunk.load_pretrained(weights)
+    model.camera.to(memory_format=torch.channels_last)
+    model.bev.to(memory_format=torch.channels_last)
     return model
 
 

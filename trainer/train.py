@@ -1,6 +1,6 @@
 """parking-train: train the E2E parking model on a folder of route files.
 
-    parking-train --data data/gen2b --config cpu --epochs 10 --out runs/cpu1
+    parking-train --data data/gen2b --config cpu --threads 1 --out runs/cpu1
     parking-train --data data/gen2b --config paper --out runs/paper --weights effnet-b4.pth
     parking-train --data data/gen2b --out runs/cpu1 --resume        # continue exactly
     torchrun --nproc_per_node=4 -m trainer.train --data data/gen2b --config paper --out runs/p4
@@ -53,6 +53,8 @@ class TrainRunConfig:
     weights: str | None = None
     resume: bool = False
     device: str = "auto"  # auto | cpu | cuda
+    cache: bool = True  # read samples from the training cache (trainer/cache.py)
+    cache_dir: str | None = None  # None = trainer.cache.default_cache_dir()
 
 
 # --------------------------------------------------------------------------------------
@@ -170,12 +172,36 @@ def validation_loss(model, loader, mcfg, device, d: Dist) -> float:
     return float(sums[0] / max(1.0, float(sums[1])))
 
 
+def make_datasets(train_paths, val_paths, mcfg: ModelConfig, tcfg: TrainConfig,
+                  rcfg: TrainRunConfig, d: Dist):
+    """(train, val or None) datasets: from the training cache unless ``rcfg.cache`` is off.
+    Under torchrun rank 0 builds missing cache entries while the others wait."""
+    if not rcfg.cache:
+        return (RouteDataset(train_paths, mcfg, train=True, seed=tcfg.seed),
+                RouteDataset(val_paths, mcfg, train=False) if val_paths else None)
+    from trainer.cache import CachedDataset
+
+    log = sys.stderr if d.main else None
+    if d.world > 1 and not d.main:
+        dist.barrier()  # wait for rank 0's build
+    try:
+        train_ds = CachedDataset(train_paths, mcfg, True, tcfg.seed, rcfg.cache_dir, log)
+        val_ds = (CachedDataset(val_paths, mcfg, False, 0, rcfg.cache_dir, log)
+                  if val_paths else None)
+    except OSError as exc:
+        raise TrainingError(f"training cache: {exc} (choose another --cache-dir, or "
+                            "--no-cache)") from None
+    if d.world > 1 and d.main:
+        dist.barrier()
+    return train_ds, val_ds
+
+
 def train(rcfg: TrainRunConfig, mcfg: ModelConfig, tcfg: TrainConfig, d: Dist) -> dict:
     """Train for ``tcfg.epochs`` epochs (from the checkpoint with ``rcfg.resume``)."""
     # --- setup: configs, device, data, model, optimiser (resumed), DDP, logging
     state, mcfg, tcfg = load_resume(rcfg, mcfg, tcfg)
     device = pick_device(rcfg.device, d)
-    data = TrainData(rcfg.data, mcfg, tcfg, d)
+    data = TrainData(rcfg, mcfg, tcfg, d)
     torch.manual_seed(tcfg.seed)
     model = build_model(mcfg, rcfg.weights if state is None else None).to(device)
     opt = torch.optim.Adam(model.parameters(), lr=tcfg.lr, weight_decay=tcfg.weight_decay)
@@ -256,18 +282,19 @@ def pick_device(kind: str, d: Dist) -> torch.device:
 class TrainData:
     """The training and validation datasets, this rank's samplers and their loaders."""
 
-    def __init__(self, root: str, mcfg: ModelConfig, tcfg: TrainConfig, d: Dist) -> None:
+    def __init__(self, rcfg: TrainRunConfig, mcfg: ModelConfig, tcfg: TrainConfig,
+                 d: Dist) -> None:
+        root = rcfg.data
         train_paths, val_paths = split_routes(root)
         if not train_paths:
             raise TrainingError(f"no complete training routes under {root}")
         if not val_paths and d.main:
             warnings.warn(f"no validation routes under {root}: training on without "
                           "validation (no best-k checkpoints)", stacklevel=1)
-        self.train_ds = RouteDataset(train_paths, mcfg, train=True, seed=tcfg.seed)
+        self.train_ds, self.val_ds = make_datasets(train_paths, val_paths, mcfg, tcfg, rcfg, d)
         if len(self.train_ds) == 0:
             raise TrainingError(f"routes under {root} are too short for a sample "
                                 "(need more than 14 frames)")
-        self.val_ds = RouteDataset(val_paths, mcfg, train=False) if val_paths else None
         self.sampler = EpochSampler(len(self.train_ds), True, tcfg.seed, d.rank, d.world)
         self.val_sampler = (EpochSampler(len(self.val_ds), False, 0, d.rank, d.world)
                             if self.val_ds else None)
@@ -436,6 +463,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--seed", type=int)
     ap.add_argument("--log-every", type=int)
     ap.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
+    ap.add_argument("--threads", type=int, help="torch intra-op threads per process (default: "
+                    "torch's; 1 is fastest for the cpu preset on a shared 2-core machine)")
+    ap.add_argument("--cache-dir", help="training cache folder (default "
+                    "$XDG_CACHE_HOME/e2e-parking/train-cache, else ~/.cache/...)")
+    ap.add_argument("--no-cache", action="store_true",
+                    help="read and preprocess the route files at every sample instead")
     return ap
 
 
@@ -457,11 +490,17 @@ def main(argv: list[str] | None = None) -> int:
     if args.weights and not Path(args.weights).is_file():
         print(f"parking-train: --weights {args.weights} does not exist", file=sys.stderr)
         return 2
+    if args.threads is not None:
+        if args.threads < 1:
+            print("parking-train: --threads must be >= 1", file=sys.stderr)
+            return 2
+        torch.set_num_threads(args.threads)
     if args.device == "cuda" and not torch.cuda.is_available():
         print("parking-train: --device cuda but no CUDA device is available", file=sys.stderr)
         return 2
     out = args.out or time.strftime("runs/%Y%m%d-%H%M%S")
-    rcfg = TrainRunConfig(args.data, out, args.config, args.weights, args.resume, args.device)
+    rcfg = TrainRunConfig(args.data, out, args.config, args.weights, args.resume, args.device,
+                          not args.no_cache, args.cache_dir)
     d = setup_dist("cuda" if args.device != "cpu" and torch.cuda.is_available() else "cpu")
     lock = None
     if d.main:  # one training per --out (rank 0 holds it for all ranks)
