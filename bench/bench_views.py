@@ -120,6 +120,31 @@ def bench_window(world, n: int, shots: Path | None) -> dict:
     return out
 
 
+def bench_view_rate(world, renderer: str, seconds: float = 3.0) -> dict:
+    """The driver's view frame rate with the window open, at a 30 Hz drive loop: the
+    window's default period for ``renderer`` ("pybullet": 10 Hz cap, "gl": 30 Hz)."""
+    status = sample_status()
+    win = DriverWindow(view="chase").open()
+    try:
+        win.view_renderer = renderer
+        win.view_period = 1.0 / (30.0 if renderer == "gl" else 10.0)
+        one = timed(lambda: driver_view_rgb(world, win.camera, renderer=renderer), 10)
+        st = world.state
+        ticks = int(seconds * 30)
+        r0, t0, busy = win.view_renders, time.perf_counter(), 0.0
+        for i in range(ticks):
+            world.set_state(VehicleState(x=st.x, y=st.y - 0.02 * i, yaw=st.yaw))
+            t = time.perf_counter()
+            win.draw(world, status)
+            busy += time.perf_counter() - t
+            time.sleep(max(0.0, t0 + (i + 1) / 30 - time.perf_counter()))
+        rate = (win.view_renders - r0) / (time.perf_counter() - t0)
+        world.set_state(st)
+    finally:
+        win.close()
+    return {"one_view_ms": one, "views_per_s": rate, "draw_mean_ms": busy / ticks * 1000}
+
+
 def bench_dashboard(n: int, shots: Path | None) -> dict:
     board = StatusBoard(sample_status())
 
@@ -158,6 +183,18 @@ def main(argv=None) -> int:
                                      yaw=-math.pi / 2, v=1.2))
         w = bench_window(world, args.n, args.screenshots)
         print(f"renderer: {'EGL' if world.use_egl else 'TinyRenderer'}")
+        from scenarios import glrender
+
+        rates = {"pybullet": bench_view_rate(world, "pybullet")}
+        if glrender.gl_available():
+            rates["gl"] = bench_view_rate(world, "gl")
+        for name, r in rates.items():
+            print(f"driver view, {name:8s} renderer: one view {r['one_view_ms']:6.2f} ms, "
+                  f"{r['views_per_s']:5.1f} views/s with the window at a 30 Hz loop "
+                  f"(draw mean {r['draw_mean_ms']:.1f} ms)")
+        if "gl" in rates:
+            print(f"driver view frame rate, GL / pybullet: "
+                  f"x{rates['gl']['views_per_s'] / rates['pybullet']['views_per_s']:.2f}")
     finally:
         world.close()
     d = bench_dashboard(args.n, args.screenshots)

@@ -127,12 +127,18 @@ def box_corners_world(x: float, y: float, yaw: float, half_length: float,
     return box_corners(x, y, yaw, half_length, half_width)[_MAP_ORDER]
 
 
-def driver_view_rgb(world, cam: CameraSpec, pose=None) -> np.ndarray:
-    """RGB (H, W, 3) uint8 of one camera on the ego, rendered by the world's pybullet client.
+def driver_view_rgb(world, cam: CameraSpec, pose=None, renderer: str = "pybullet") -> np.ndarray:
+    """RGB (H, W, 3) uint8 of one camera on the ego: ``renderer`` "gl" draws it with the GL
+    camera renderer (scenarios.glrender, no sun shadow map: a few ms), else the world's
+    pybullet client renders it (tens of ms on a software renderer).
 
     Only the colour image: no depth conversion or class labels (those are for recording).
     """
     pose = pose or world.state
+    if renderer == "gl":
+        from scenarios import glrender
+
+        return glrender.scene_for(world).render_cameras((cam,), pose, False)[0][0]
     view = world.view_matrix(*pybullet_view(cam, pose))
     proj = world.projection_matrix(cam.vfov_deg, cam.width / cam.height, cam.near, cam.far)
     with quiet_stdout():  # the first EGL render prints its banner on fd 1
@@ -144,16 +150,19 @@ class DriverWindow:
     """The pygame window the human driver looks at."""
 
     def __init__(self, size: tuple[int, int] = (1280, 720), view: str = "chase",
-                 view_hz: float = 10.0, title: str = "parking-collect") -> None:
+                 view_hz: float | None = None, title: str = "parking-collect") -> None:
         if view not in VIEWS:
             raise ValueError(f"unknown view {view!r}: choose one of {', '.join(VIEWS)}")
-        if view_hz <= 0:
+        if view_hz is not None and view_hz <= 0:
             raise ValueError("view_hz must be positive")
         self.size = (int(size[0]), int(size[1]))
         self.layout = make_layout(self.size)
         self.view = view
         self.camera = CHASE_CAMERA if view == "chase" else FRONT_CAMERA
-        self.view_period = 1.0 / view_hz  # s between driver-view renders
+        # s between driver-view renders: None = 30 Hz on the GL renderer, 10 Hz on pybullet's
+        self.view_hz = view_hz
+        self.view_period: float | None = 1.0 / view_hz if view_hz else None
+        self.view_renderer: str | None = None  # "gl" | "pybullet", chosen at the first draw
         self.title = title
         self.screen = None
         self._fonts: dict[int, object] = {}
@@ -253,9 +262,12 @@ class DriverWindow:
             self._view_surface = self._to_surface(frame, (w, h))
         else:
             pose = (world.state.x, world.state.y, world.state.yaw)
-            stale = now - self._view_time >= self.view_period
+            if self.view_renderer is None:
+                self._choose_view_renderer(world)
+            # a quarter period of slack: draws paced at the view rate must not skip every other
+            stale = now - self._view_time >= 0.75 * self.view_period
             if self._view_surface is None or (stale and pose != self._view_pose):
-                rgb = driver_view_rgb(world, self.camera)
+                rgb = driver_view_rgb(world, self.camera, renderer=self.view_renderer)
                 self._view_surface = self._to_surface(rgb, (w, h))
                 self._outline_target(world, (w, h))
                 self._view_time, self._view_pose = now, pose
@@ -265,6 +277,15 @@ class DriverWindow:
         self._overlay((x, y, 120, 26), (0, 0, 0), 140)
         self._blit_text(label, (x + 10, y + 6), 22, TEXT)
         pygame.draw.rect(self.screen, PANEL, (x, y, w, h), 1)
+
+    def _choose_view_renderer(self, world) -> None:
+        from scenarios.sensors import choose_camera_renderer
+
+        use_gl = getattr(world, "renderer", "auto") in ("auto", "gl") and \
+            choose_camera_renderer(world) == "gl"
+        self.view_renderer = "gl" if use_gl else "pybullet"
+        if self.view_period is None:
+            self.view_period = 1.0 / (30.0 if use_gl else 10.0)
 
     def _outline_target(self, world, size: tuple[int, int]) -> None:
         """Outline the target slot on the driver's view (drawn over, so seen through cars)."""

@@ -16,7 +16,7 @@ import numpy as np
 from controls.drivers import ExpertDriver
 from controls.expert.driver import Expert
 from controls.expert.planner import PlanningError
-from controls.expert.simulate import JUDGE_OUTCOMES, OUT_OF_LOT_S, RouteResult, _Record, _Task
+from controls.expert.simulate import JUDGE_OUTCOMES, OUT_OF_LOT_S, SimulatedRoute, _Record, _Task
 from scenarios import lot
 from scenarios.episode import EpisodeRules, EpisodeRunner
 from scenarios.kinematic import KinematicWorld
@@ -30,7 +30,7 @@ def simulate_from_state(scene_spec: SceneSpec, target_slot: str, state: VehicleS
                         style: str = "gen2", speed_limit_kmh: float | None = 7.5,
                         params: VehicleParams = VehicleParams(),
                         max_time: float = RECOVERY_TIME_S, driver: str = "label",
-                        expert: Expert | None = None) -> tuple[RouteResult, Expert, float]:
+                        expert: Expert | None = None) -> tuple[SimulatedRoute, Expert, float]:
     """Run one episode from ``state``; returns (result, expert, plan seconds).
 
     ``expert`` defaults to one whose route starts at ``state``'s pose. Plan seconds:
@@ -49,7 +49,7 @@ def simulate_from_state(scene_spec: SceneSpec, target_slot: str, state: VehicleS
             expert.plan()
         except PlanningError as e:
             traj = np.array([(0.0, state.x, state.y, state.yaw, state.v)])
-            return RouteResult("no_plan", traj, message=str(e)), expert, \
+            return SimulatedRoute("no_plan", traj, message=str(e)), expert, \
                 time.perf_counter() - t0
         plan_s = time.perf_counter() - t0
     world = KinematicWorld(scene_spec, params)
@@ -61,7 +61,7 @@ def simulate_from_state(scene_spec: SceneSpec, target_slot: str, state: VehicleS
                            hooks=[rec], reset_world=False)
     verdict = runner.run()
     outcome = JUDGE_OUTCOMES[verdict.outcome]
-    result = RouteResult(outcome, np.array(rec.traj), rec.commands,
+    result = SimulatedRoute(outcome, np.array(rec.traj), rec.commands,
                          collided_with=verdict.collided_with)
     if outcome in ("success", "wrong_slot"):
         result.apt, result.episode_time = verdict.settled_s, verdict.time_s
