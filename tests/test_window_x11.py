@@ -8,6 +8,7 @@ server. See docs/views.md ("On a real X display").
 
 import subprocess
 import sys
+import time
 
 import h5py
 import numpy as np
@@ -73,12 +74,15 @@ def test_window_shows_the_driver_view_with_each_renderer(xserver, tmp_path, rend
     proc = start(xserver, paced + ["--time-limit", "5", "--renderer", renderer,
                                    "--out", str(tmp_path)])
     wid = xserver.find_window(TITLE, proc)
-    views = []
-    while proc.poll() is None and len(views) < 20:
+    views = []  # shots 0.25 s apart until one shows a rendered view (a loaded machine
+    while proc.poll() is None:  # may take seconds before the first frame)
         try:
             views.append(view_pixels(xserver.screenshot(wid)).astype(float))
         except subprocess.CalledProcessError:  # the window closed: the run is over
             break
+        if views[-1].std() > 20:
+            break
+        time.sleep(0.25)
     rc, out, err = finish(proc)
     assert rc == 0, err
     assert views, "no screenshot of the window"
