@@ -35,7 +35,7 @@ from PIL import Image
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from collector import carla_io  # noqa: E402
+from collector.dataset import carla as carla_io  # noqa: E402
 from collector.dataset.carla import export_carla, find_tasks, import_carla  # noqa: E402
 from collector.dataset.routefile import CAMERA_NAMES, RouteFile, list_routes  # noqa: E402
 from collector.dataset.verify import verify_dataset  # noqa: E402

@@ -134,6 +134,8 @@ class _SensorSink:
         self.n_hint = n_frames_hint
         self.compression = dict(compression)
         self.written: set[int] = set()
+        self._ds: list | None = None  # dataset handles, once created
+        self.capacity = 0
 
     def _create(self, h: int, w: int, bev_hw: tuple[int, int]) -> None:
         g = self.h5.require_group("sensors")
@@ -152,11 +154,22 @@ class _SensorSink:
         g.attrs["bev_res_m"] = BEV_RES_M
         g.attrs["bev_classes"] = list(BEV_CLASSES)
 
+    def _datasets(self) -> list:
+        if self._ds is None:  # h5py's name look-ups cost more than a small frame's write
+            g = self.h5["sensors"]
+            self._ds = [g[c][f] for c in CAMERA_NAMES for f in CAMERA_FIELDS] + [g["bev"]]
+            self.capacity = self._ds[0].shape[0]
+        return self._ds
+
     def _ensure(self, n_needed: int) -> None:
-        g = self.h5["sensors"]
-        for ds in [g[c][f] for c in CAMERA_NAMES for f in CAMERA_FIELDS] + [g["bev"]]:
-            if ds.shape[0] < n_needed:
-                ds.resize(n_needed, axis=0)
+        """Room for ``n_needed`` frames, grown geometrically (``trim`` cuts it back)."""
+        ds_all = self._datasets()
+        if self.capacity >= n_needed:
+            return
+        n = max(n_needed, 2 * self.capacity, 16)
+        for ds in ds_all:
+            ds.resize(n, axis=0)
+        self.capacity = n
 
     def write_camera_params(self, intrinsics: np.ndarray, extrinsics: np.ndarray) -> None:
         k = np.asarray(intrinsics, dtype="f4")
@@ -194,23 +207,23 @@ class _SensorSink:
                                  f"{depth.shape} / {classes.shape}")
         if bev.ndim != 3 or bev.shape[0] != n:
             raise RouteFileError(f"bev must be (N,H,W), got {bev.shape}")
-        if "sensors" not in self.h5 or "front" not in self.h5["sensors"]:
+        if self._ds is None and ("sensors" not in self.h5 or "front" not in self.h5["sensors"]):
             self._create(h, w, bev.shape[1:])
-        g = self.h5["sensors"]
-        if g["front"]["rgb"].shape[1:3] != (h, w):
+        ds_all = self._datasets()
+        if ds_all[0].shape[1:3] != (h, w):
             raise RouteFileError(f"image size {h}x{w} differs from the file's "
-                                 f"{g['front']['rgb'].shape[1:3]}")
+                                 f"{ds_all[0].shape[1:3]}")
         frame_bytes = len(CAMERA_NAMES) * h * w * 6 + int(np.prod(bev.shape[1:]))
         ensure_space(self.h5.filename, DRIVE_RESERVE_BYTES + n * frame_bytes
                      + SENSOR_RESERVE_FRAMES * frame_bytes)
         self._ensure(sl.stop)
         depth16 = np.clip(depth, 0.0, DEPTH_CLIP_M).astype("f2")
-        for ci, cam in enumerate(CAMERA_NAMES):
-            cg = g[cam]
-            cg["rgb"][sl] = rgb[:, ci].astype("u1", copy=False)
-            cg["depth"][sl] = depth16[:, ci]
-            cg["classes"][sl] = classes[:, ci].astype("u1", copy=False)
-        g["bev"][sl] = bev.astype("u1", copy=False)
+        for ci in range(len(CAMERA_NAMES)):
+            ds_rgb, ds_depth, ds_classes = ds_all[3 * ci:3 * ci + 3]
+            ds_rgb[sl] = rgb[:, ci].astype("u1", copy=False)
+            ds_depth[sl] = depth16[:, ci]
+            ds_classes[sl] = classes[:, ci].astype("u1", copy=False)
+        ds_all[-1][sl] = bev.astype("u1", copy=False)
         self.written.update(frames)
 
     def complete_for(self, n_frames: int) -> bool:
@@ -219,9 +232,9 @@ class _SensorSink:
                 and self.written >= set(range(n_frames)))
 
     def trim(self, n_frames: int) -> None:
-        g = self.h5["sensors"]
-        for ds in [g[c][f] for c in CAMERA_NAMES for f in CAMERA_FIELDS] + [g["bev"]]:
+        for ds in self._datasets():
             ds.resize(n_frames, axis=0)
+        self.capacity = n_frames
 
 
 # --------------------------------------------------------------------------------------
@@ -296,6 +309,8 @@ class RouteWriter(_StagedFile):
         for name, (dtype, shape) in FRAME_FIELDS.items():
             g.create_dataset(name, (0, *shape), dtype, maxshape=(None, *shape),
                              chunks=(256, *shape))
+        self._frame_ds = {name: g[name] for name in FRAME_FIELDS}
+        self._frame_capacity = 0
         self._sensors = _SensorSink(self.h5, 0, compression or IMAGE_COMPRESSION)
 
     # -- drive ----------------------------------------------------------------------
@@ -313,11 +328,12 @@ class RouteWriter(_StagedFile):
             rows[name] = v
         i = self.n_frames
         ensure_space(self.partial, DRIVE_RESERVE_BYTES)
-        g = self.h5["frames"]
+        if i >= self._frame_capacity:  # grown geometrically, cut back in finalize
+            self._frame_capacity = max(2 * self._frame_capacity, 64)
+            for ds in self._frame_ds.values():
+                ds.resize(self._frame_capacity, axis=0)
         for name, v in rows.items():
-            ds = g[name]
-            ds.resize(i + 1, axis=0)
-            ds[i] = v
+            self._frame_ds[name][i] = v
         self.n_frames = i + 1
         return i
 
@@ -337,6 +353,8 @@ class RouteWriter(_StagedFile):
             return self.path
         a = self.h5.attrs
         a["n_frames"] = self.n_frames
+        for ds in self._frame_ds.values():
+            ds.resize(self.n_frames, axis=0)
         if self._sensors.written:
             if self._sensors.complete_for(self.n_frames):
                 self._sensors.trim(self.n_frames)
