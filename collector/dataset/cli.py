@@ -6,6 +6,10 @@ Examples::
     parking-data inspect data/gen2b --json          # the same as one JSON object
     parking-data verify data/gen2b                  # exit 0 only when every file holds
     parking-data repair data/gen2b                  # rebuild manifest.json from the files
+    parking-data delete data/gen2b ROUTE_ID...      # move routes to data/gen2b/trash
+    parking-data restore data/gen2b ROUTE_ID...     # bring them back unchanged
+    parking-data video data/gen2b/ROUTE.h5 --out r.mp4   # cameras, top view, HUD at 10 fps
+    parking-data video --all data/gen2b --out videos/    # every route, with a progress bar
     parking-data plot data/gen2b --out plots/       # top view of the routes + contact sheet
     parking-data render data/gen2b --cameras cams.toml --out data/gen2b_cams
     parking-data render data/gen2b --cameras cams.toml --in-place
@@ -48,6 +52,8 @@ class DataConfig:
     overwrite: bool = False  # import-carla: replace existing route files
     workers: int = 1  # import-carla: processes converting tasks in parallel
     topdown_ppm: float | None = None  # import-carla: top-down px/m (None: from its size)
+    route_ids: tuple[str, ...] = ()  # delete / restore
+    video_all: bool = False  # video: src is a dataset, one video per route
 
 
 def _json_safe(v: Any) -> Any:
@@ -74,6 +80,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="schema, frames and sensor presence only (no sensor values read)")
     p = sub.add_parser("repair", help="rebuild a dataset's manifest from its route files")
     p.add_argument("path")
+    p = sub.add_parser("delete", help="move routes to the dataset's trash (driven again later)")
+    p.add_argument("path", help="the dataset folder (holds manifest.json)")
+    p.add_argument("route_ids", nargs="+", metavar="ROUTE_ID")
+    p = sub.add_parser("restore", help="bring routes back from the dataset's trash unchanged")
+    p.add_argument("path", help="the dataset folder (holds manifest.json)")
+    p.add_argument("route_ids", nargs="+", metavar="ROUTE_ID")
+    p = sub.add_parser("video", help="MP4 of a route: cameras, top view, HUD (10 fps)")
+    p.add_argument("path", help="a route file (or, with --all, a dataset folder)")
+    p.add_argument("--all", action="store_true", dest="video_all",
+                   help="PATH is a dataset: one video per route (progress bar)")
+    p.add_argument("--out", default=None,
+                   help="FILE.mp4 (default ROUTE.mp4 beside it); with --all a folder "
+                        "(default DATASET/videos)")
     p = sub.add_parser("plot", help="top-view PNG of the trajectories + a contact sheet")
     p.add_argument("path")
     p.add_argument("--out", default="plots", help="output folder (default ./plots)")
@@ -110,7 +129,9 @@ def config_from_args(ns: argparse.Namespace) -> DataConfig:
                       hfov_deg=getattr(ns, "hfov_deg", 100.0),
                       overwrite=getattr(ns, "overwrite", False),
                       workers=getattr(ns, "workers", 1),
-                      topdown_ppm=getattr(ns, "topdown_ppm", None))
+                      topdown_ppm=getattr(ns, "topdown_ppm", None),
+                      route_ids=tuple(getattr(ns, "route_ids", ()) or ()),
+                      video_all=getattr(ns, "video_all", False))
 
 
 def _need_path(path: str, what: str = "dataset") -> Path:
@@ -165,6 +186,48 @@ def run(cfg: DataConfig) -> int:
         kept = f"; the old one is {res.backup.name}" if res.backup else ""
         print(f"wrote {res.manifest} from {res.routes} route file(s){kept}")
         return 1 if res.skipped else 0
+    if cfg.verb in ("delete", "restore"):
+        from collector.dataset.lock import LockedError
+        from collector.dataset.manifest import ManifestError
+        from collector.dataset.trash import TrashError, delete_routes, restore_routes
+
+        fn = delete_routes if cfg.verb == "delete" else restore_routes
+        src = _need_path(cfg.src)
+        if not src.is_dir():
+            raise UsageError(f"{cfg.src}: give the dataset folder (it holds manifest.json)")
+        try:
+            res = fn(src, list(cfg.route_ids))
+        except (TrashError, LockedError, ManifestError) as exc:
+            print(f"{PROG} {cfg.verb}: {exc}", file=sys.stderr)
+            return 1
+        for rid, why in res.failed:
+            print(f"{PROG} {cfg.verb}: {rid}: {why}", file=sys.stderr)
+        where = "to the trash" if cfg.verb == "delete" else "back from the trash"
+        print(f"{cfg.verb}: {len(res.moved)} route(s) moved {where}"
+              + (f", {len(res.failed)} failed" if res.failed else ""))
+        return 1 if res.failed else 0
+    if cfg.verb == "video":
+        from collector.dataset.video import VideoError, video_dataset, write_video
+
+        src = _need_path(cfg.src, "dataset" if cfg.video_all else "route")
+        try:
+            if cfg.video_all:
+                if not src.is_dir():
+                    raise UsageError(f"{cfg.src}: --all needs a dataset folder")
+                res = video_dataset(src, cfg.dst)
+                for p, why in res.failed:
+                    print(f"FAIL  {p}: {why}", file=sys.stderr)
+                print(f"video: {len(res.written)} written, {len(res.failed)} failed, "
+                      f"{res.n_frames} frames")
+                return 1 if res.failed or not res.written else 0
+            if src.is_dir():
+                raise UsageError(f"{cfg.src} is a folder: give a route file, or --all")
+            out, n = write_video(src, cfg.dst)
+        except VideoError as exc:
+            print(f"{PROG} video: {exc}", file=sys.stderr)
+            return 1
+        print(f"wrote {out} ({n} frames)")
+        return 0
     if cfg.verb == "plot":
         from collector.dataset.plot import plot_dataset
 

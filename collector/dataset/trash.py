@@ -1,0 +1,145 @@
+"""``parking-data delete`` / ``restore``: move routes into the dataset's trash and back.
+
+    parking-data delete data/gen2b gen2b-train-0003 gen2b-train-0007
+    parking-data restore data/gen2b gen2b-train-0003
+
+A deleted route's file is renamed (never copied, never rewritten) to
+``<dataset>/trash/<route id>.h5.trashed`` and its manifest entry is kept beside it as
+``<route id>.entry.json``; the entry leaves the manifest. The ``.trashed`` suffix keeps it
+out of every ``*.h5`` listing (the trainer's and ``list_routes`` search recursively), so
+for every tool the route is gone, and the next ``parking-collect`` run on the dataset
+drives it again. ``restore`` renames the file back, byte for byte, and puts its entry back.
+
+Both run under the dataset lock (never beside a collector writing the folder); each route
+moves with one ``os.replace`` (atomic), and the manifest is rewritten atomically after
+each move, so a kill leaves every route either in the dataset or in the trash, with a
+manifest that at worst lists one route too many or too few (``parking-data repair``
+rebuilds it from the files; ``verify`` says so).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from collector.dataset.lock import FolderLock, manifest_lock
+from collector.dataset.manifest import (Manifest, RouteEntry, entries_from_files,
+                                        read_entries, read_manifest_header)
+from collector.dataset.routefile import ROUTE_SUFFIX, RouteFile
+
+TRASH_DIR = "trash"
+TRASHED_SUFFIX = ".h5.trashed"
+ENTRY_SUFFIX = ".entry.json"
+
+
+class TrashError(RuntimeError):
+    """The request cannot be done as asked (one line, nothing changed for that route)."""
+
+
+@dataclass
+class TrashResult:
+    moved: list[str] = field(default_factory=list)
+    failed: list[tuple[str, str]] = field(default_factory=list)  # (route id, why)
+
+
+def trash_dir(folder: str | os.PathLike) -> Path:
+    return Path(folder) / TRASH_DIR
+
+
+def trashed_ids(folder: str | os.PathLike) -> list[str]:
+    """Route ids in the dataset's trash, sorted."""
+    t = trash_dir(folder)
+    if not t.is_dir():
+        return []
+    return sorted(p.name[:-len(TRASHED_SUFFIX)] for p in t.glob(f"*{TRASHED_SUFFIX}"))
+
+
+def _preset(folder: Path) -> str:
+    head = read_manifest_header(folder)  # UnreadableManifest (a ManifestError) if damaged
+    if head is not None:
+        return head["preset"]
+    files = sorted(folder.glob(f"*{ROUTE_SUFFIX}"))
+    if not files:
+        raise TrashError(f"{folder}: no manifest and no route files: give the dataset folder "
+                         "that holds manifest.json, e.g. data/gen2b")
+    with RouteFile(files[0]) as rf:
+        return str(rf.attrs["preset"])
+
+
+def _save(folder: Path, preset: str, change) -> None:
+    """Read the manifest's entries, apply ``change(entries)``, write it atomically."""
+    with manifest_lock(folder):
+        entries = read_entries(folder)
+        change(entries)
+        Manifest(preset, routes=entries).save(folder)
+
+
+def delete_routes(folder: str | os.PathLike, route_ids: list[str]) -> TrashResult:
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise TrashError(f"{folder}: no such dataset folder")
+    res = TrashResult()
+    with FolderLock(folder, "parking-data delete"):
+        preset = _preset(folder)
+        t = trash_dir(folder)
+        for rid in route_ids:
+            src = folder / f"{rid}{ROUTE_SUFFIX}"
+            dst = t / f"{rid}{TRASHED_SUFFIX}"
+            if not src.is_file():
+                why = "already in the trash" if dst.exists() else "no such route file"
+                res.failed.append((rid, f"{why} ({src.name})"))
+                continue
+            if dst.exists():
+                res.failed.append((rid, f"the trash already holds a route {rid}; restore or "
+                                        f"remove {dst} first"))
+                continue
+            t.mkdir(exist_ok=True)
+            entry = read_entries(folder).get(rid)
+            if entry is None:  # not in the manifest: derive it from the file
+                entry = entries_from_files([src])[rid]
+            (t / f"{rid}{ENTRY_SUFFIX}").write_text(json.dumps(vars(entry), indent=1))
+            os.replace(src, dst)
+            _save(folder, preset, lambda e, rid=rid: e.pop(rid, None))
+            res.moved.append(rid)
+    return res
+
+
+def restore_routes(folder: str | os.PathLike, route_ids: list[str]) -> TrashResult:
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise TrashError(f"{folder}: no such dataset folder")
+    res = TrashResult()
+    with FolderLock(folder, "parking-data restore"):
+        preset = _preset(folder)
+        t = trash_dir(folder)
+        for rid in route_ids:
+            src = t / f"{rid}{TRASHED_SUFFIX}"
+            dst = folder / f"{rid}{ROUTE_SUFFIX}"
+            if not src.is_file():
+                res.failed.append((rid, "not in the trash"))
+                continue
+            if dst.exists():
+                res.failed.append((rid, f"the dataset holds {dst.name} again (driven again "
+                                        "after the delete); delete that one first to restore "
+                                        "the old drive"))
+                continue
+            ep = t / f"{rid}{ENTRY_SUFFIX}"
+            try:
+                entry = RouteEntry(**json.loads(ep.read_text()))
+            except (OSError, ValueError, TypeError):
+                entry = None
+            os.replace(src, dst)
+            if entry is None:
+                entry = entries_from_files([dst])[rid]
+
+            def put(e, rid=rid, entry=entry):
+                e[rid] = entry
+
+            _save(folder, preset, put)
+            ep.unlink(missing_ok=True)
+            res.moved.append(rid)
+        if t.is_dir() and not any(t.iterdir()):
+            t.rmdir()
+    return res
