@@ -63,6 +63,10 @@ class CollectConfig:
     image_size: str = "400x300"  # px of every recorded camera
     view: str = "chase"  # window's driver view: chase | front
     renderer: str = "auto"  # camera renderer of the sensors: auto | gl | egl | tiny
+    review: float | None = None  # s of the review screen after a parked route; None = 4
+    #                              for human drivers, 0 (none) for the expert
+    person: str | None = None  # --driver-name: who drives (stored with every route)
+    no_rumble: bool = False  # no rumble pulses on the pad
 
     def __post_init__(self) -> None:
         if (self.scenario is None) == (self.schedule_file is None):
@@ -79,6 +83,10 @@ class CollectConfig:
             raise UsageError("--time-limit must be a positive number of seconds")
         if self.max_attempts is not None and self.max_attempts < 0:
             raise UsageError("--max-attempts must be >= 0 (0 = no bound)")
+        if self.review is not None and not (self.review >= 0 and self.review < 1e6):
+            raise UsageError("--review must be >= 0 seconds (0 = no review)")
+        if self.person is not None and not self.person.strip():
+            raise UsageError("--driver-name must not be empty")
         if self.fast and self.realtime:
             raise UsageError("--fast and --realtime exclude each other")
         if (self.driver == "virtual") != (self.script is not None):
@@ -178,6 +186,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="recorded camera resolution (default 400x300, the paper's)")
     g.add_argument("--view", choices=("chase", "front"), default="chase",
                    help="the window's driver view")
+    g.add_argument("--review", type=float, metavar="S",
+                   help="seconds of the review screen after a parked route: A keep, B / R "
+                        "discard and drive again (default 4 for humans, 0 = none; never for "
+                        "auto)")
+    g.add_argument("--driver-name", dest="person", metavar="NAME",
+                   help="who drives: stored with every route, per-driver statistics in the "
+                        "dashboard and parking-data inspect (default: the driver kind)")
+    g.add_argument("--no-rumble", action="store_true",
+                   help="no controller rumble (collision, parked, discarded)")
     g.add_argument("--renderer", choices=("auto", "gl", "egl", "tiny"), default="auto",
                    help="camera renderer for the sensors (auto = moderngl where a GL context "
                         "can be made, else pybullet's EGL when it loads, else TinyRenderer)")
@@ -265,10 +282,14 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
     kind = _choose_driver(cfg)
     human = kind != "auto"
     max_attempts = cfg.max_attempts if cfg.max_attempts is not None else (0 if human else 3)
-    run_cfg = CollectionConfig(out=cfg.out, driver_name=kind,
+    from collector.review import DEFAULT_REVIEW_S
+
+    review_s = (cfg.review if cfg.review is not None else DEFAULT_REVIEW_S) if human else 0.0
+    run_cfg = CollectionConfig(out=cfg.out, driver_name=kind, person=(cfg.person or "").strip(),
                         paced=(human and not cfg.fast) or cfg.realtime, limit=cfg.limit,
                         split=cfg.split, shard=cfg.shard_pair,
-                        rules=RouteRules(time_limit_s=cfg.time_limit, max_attempts=max_attempts),
+                        rules=RouteRules(time_limit_s=cfg.time_limit, max_attempts=max_attempts,
+                                         review_s=review_s),
                         render_workers=cfg.render_workers, image_size=cfg.image_wh,
                         renderer=cfg.renderer)
     board, requests = StatusBoard(), Requests()
@@ -277,7 +298,7 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
                             echo=None if use_tui else echo)
     try:
         collection.prepare()
-        driver = make_driver(DriverConfig(kind, cfg.script))
+        driver = make_driver(DriverConfig(kind, cfg.script, rumble=not cfg.no_rumble))
     except (CollectError, DriverError) as e:
         collection.close()
         err(str(e))

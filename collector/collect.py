@@ -10,6 +10,7 @@ is written (move it away). ``limit`` counts the routes *driven* in this run.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -67,6 +68,7 @@ class CollectionConfig:
     render_workers: int = 1  # 0 = render inline after each route
     image_size: tuple[int, int] = (400, 300)  # px of every recorded camera
     renderer: str = "auto"  # pybullet renderer of the sensor workers
+    person: str = ""  # --driver-name: who drove (file attr and manifest driver_name)
 
     def __post_init__(self) -> None:
         check_counts(self.limit, self.render_workers)
@@ -140,6 +142,11 @@ class Collection:
         self.interrupted = False
         self.summary = Summary(self.folder)
         self._t0 = time.perf_counter()
+
+    @property
+    def driver_label(self) -> str:
+        """Who drives: --driver-name, else the driver kind (auto, gamepad, ...)."""
+        return self.cfg.person or self.cfg.driver_name
 
     # ------------------------------------------------------------------ events
     def emit(self, line: str) -> None:
@@ -238,8 +245,7 @@ class Collection:
     # ------------------------------------------------------------------ rendering
     def _rendered(self, r: RenderResult) -> None:
         old = self.manifest.routes[r.route_id]
-        self.manifest.routes[r.route_id] = RouteEntry(STATUS_COMPLETE, old.split, old.n_frames,
-                                                      old.discarded_attempts, old.driver)
+        self.manifest.routes[r.route_id] = dataclasses.replace(old, status=STATUS_COMPLETE)
         self._save_manifest()
         self.summary.rendered += 1
         self.emit(f"{r.route_id}: sensors rendered ({r.frames} frames, "
@@ -337,7 +343,7 @@ class Collection:
                                 target_slot=r.target_slot, weather=r.weather, start=r.start,
                                 attempt=1, discarded=0)
         meta = {"route_id": r.route_id, "preset": self.schedule.name, "split": r.split,
-                "driver": self.cfg.driver_name,
+                "driver": self.cfg.driver_name, "driver_name": self.driver_label,
                 "image_size": "x".join(map(str, self.cfg.image_size)),
                 "shard": f"{self.cfg.shard[0]}/{self.cfg.shard[1]}"}
         session = RouteSession(r, scene, path, driver, rules=self.cfg.rules, loop=loop,
@@ -352,7 +358,9 @@ class Collection:
             self.summary.frames += result.n_frames
             self.manifest.routes[r.route_id] = RouteEntry(STATUS_DRIVE_ONLY, r.split,
                                                           result.n_frames, result.discarded,
-                                                          self.cfg.driver_name)
+                                                          self.cfg.driver_name,
+                                                          result.review_discards,
+                                                          self.driver_label)
             self._save_manifest()
             self.emit(f"{r.route_id}: parked in {result.park_time_s:.1f} s, position error "
                       f"{result.position_error_m:.3f} m, orientation error "

@@ -7,7 +7,9 @@ episode judge (:class:`scenarios.goal.EpisodeJudge`, the closed-loop test's own)
 
 - **parked** (TSR: stopped, in reverse, in the target slot's success window for more than
   ``hold_s``) -> the file is finalised (atomic rename, status ``drive_only`` until its
-  sensors are rendered);
+  sensors are rendered); a human driver then reviews it (``review_s``,
+  :mod:`collector.review`): kept, or removed and the route driven again (counted as a
+  discarded attempt and a review discard);
 - **restarted**: a collision, the attempt's time limit, out of the lot for 10 s, parked
   in a wrong slot, or the driver's restart button -> the partial file is removed, the
   attempt counted as discarded, and the car goes back to the start pose (``max_attempts``
@@ -47,6 +49,7 @@ class RouteRules:
     time_limit_s: float = 60.0  # sim seconds per attempt
     max_attempts: int = 0  # give the route up after this many attempts; 0 = never
     hold_s: float = goal.HOLD_TIME_S  # s stopped in the success window to count as parked
+    review_s: float = 0.0  # s of the review screen after a parked route (humans); 0 = none
 
     def __post_init__(self) -> None:
         if not self.time_limit_s > 0:
@@ -55,6 +58,8 @@ class RouteRules:
             raise ValueError("max attempts must be >= 0 (0 = no bound)")
         if self.hold_s < 0:
             raise ValueError("hold time must be >= 0")
+        if self.review_s < 0:
+            raise ValueError("review time must be >= 0 (0 = no review)")
 
 
 class Outcome(enum.Enum):
@@ -71,6 +76,7 @@ class RouteResult:
     n_frames: int = 0
     attempts: int = 0
     discarded: int = 0
+    review_discards: int = 0  # parked attempts discarded at the review screen
     reasons: list[str] = field(default_factory=list)  # why each discarded attempt ended
     position_error_m: float | None = None
     orientation_error_deg: float | None = None
@@ -189,6 +195,28 @@ class RouteSession:
         self.quit_now = False
         self.skip = False
         self.seat = _Seat(self, driver)
+        self.review_discards = 0
+
+    def _rumble(self, pattern: str) -> None:
+        fn = getattr(self.driver, "rumble", None)
+        if fn is not None:
+            fn(pattern)
+
+    def _review(self, world, attempt: int, verdict) -> str:
+        """The review screen of a parked attempt (human drivers with ``review_s``)."""
+        from collector import review
+
+        if not (self.rules.review_s > 0 and getattr(self.driver, "uses_pygame", False)):
+            return review.KEEP
+        info = review.review_info(self.path, attempt, verdict, self.spec.target_slot)
+        self.board.update_route(message="review: A keep, B discard")
+        choice = review.run_review(info, self.rules.review_s, driver=self.driver,
+                                   window=self.window, world=world, status=self.board.get(),
+                                   paced=self.loop.paced, script_t0=world.time)
+        if choice == review.QUIT:  # window closed: keep the route, stop after it
+            self.quit_after = True
+            return review.KEEP
+        return choice
 
     # -------------------------------------------------------------- the route
     def run(self) -> RouteResult:
@@ -208,7 +236,27 @@ class RouteSession:
                     result.discarded += 1
                     break
                 result.loop.merge(stats)
+                if end.startswith("collision"):
+                    self._rumble("collision")
                 if end == "parked":
+                    self._rumble("parked")
+                    if self._review(world, result.attempts, verdict) == "discard":
+                        self.path.unlink(missing_ok=True)  # final file: one unlink
+                        self._rumble("discarded")
+                        self.review_discards += 1
+                        result.review_discards += 1
+                        end = "discarded at review"
+                        result.discarded += 1
+                        result.reasons.append(end)
+                        self.board.update(
+                            discarded_attempts=self.board.get().discarded_attempts + 1)
+                        self.board.update_route(discarded=result.discarded)
+                        self.on_event(f"{self.spec.route_id}: attempt {result.attempts} "
+                                      "discarded at review; driving it again")
+                        if self.rules.max_attempts and result.attempts >= self.rules.max_attempts:
+                            result.outcome = Outcome.GAVE_UP
+                            break
+                        continue
                     result.outcome = Outcome.PARKED
                     result.path = self.path
                     result.n_frames = writer_frames
@@ -241,7 +289,8 @@ class RouteSession:
         runner_rules = EpisodeRules(time_limit_s=rules.time_limit_s, hold_s=rules.hold_s,
                                     failure_window=False)
         self.seat.paused = self.seat.lost = False
-        meta = {**self.meta, "attempt": attempt, "discarded_attempts": attempt - 1}
+        meta = {**self.meta, "attempt": attempt, "discarded_attempts": attempt - 1,
+                "review_discards": self.review_discards}
         writer = None
         try:
             runner = EpisodeRunner(world, spec, self.seat, runner_rules)  # CannotDrive

@@ -35,6 +35,7 @@ class DriverConfig:
     kind: str  # one of DRIVERS
     script: str | None = None  # virtual: the script file (or a bundled name)
     gamepad_index: int = 0
+    rumble: bool = True  # the pad's rumble pulses (controls/rumble.py); False = off
 
     def __post_init__(self) -> None:
         if self.kind not in DRIVERS:
@@ -72,6 +73,21 @@ class DeviceDriver:
     def feed(self, events: Sequence[Any]) -> None:
         """The pygame events of this tick (the loop owns ``pygame.event.get()``)."""
         self._events = events
+
+    def rumble(self, pattern: str) -> None:
+        """A rumble pattern on the device where it has one (controls/rumble.py)."""
+        fn = getattr(self.device, "rumble", None)
+        if fn is not None:
+            fn(pattern)
+
+    def poll(self, t: float | None = None) -> None:
+        """Between episodes (the review screen): a scripted pad posts its steps due by
+        script time ``t``; a pattern's later rumble pulses go out."""
+        if self.scripted and t is not None:
+            self.device.virtual.tick(t)
+        rumbler = getattr(self.device, "rumbler", None)
+        if rumbler is not None:
+            rumbler.poll()
 
     def reset(self, task, world) -> None:
         """A new attempt at the route's start pose: the device is back at rest."""
@@ -186,12 +202,17 @@ def make_driver(cfg: DriverConfig):
         from controls.virtual import ScriptError, VirtualGamepad
 
         try:
-            return DeviceDriver(VirtualGamepad(cfg.script), "virtual", scripted=True)
+            pad = VirtualGamepad(cfg.script)
+            pad.rumbler.enabled = cfg.rumble
+            return DeviceDriver(pad, "virtual", scripted=True)
         except ScriptError as e:
             raise DriverError(str(e)) from None
     from controls.gamepad import Gamepad
 
-    return DeviceDriver(Gamepad(index=cfg.gamepad_index), "gamepad")
+    from controls.mapping import GamepadConfig
+
+    return DeviceDriver(Gamepad(GamepadConfig(rumble=cfg.rumble), index=cfg.gamepad_index),
+                        "gamepad")
 
 
 def gamepad_connected() -> bool:

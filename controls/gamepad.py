@@ -119,6 +119,18 @@ class Gamepad(ControlDevice):
         self._buttons = {button_code(b): a for a, b in config.buttons.pairs()}
         self._axis: dict[int, float] = {}
         self._held: set[str] = set()  # held actions (hand brake)
+        from controls.rumble import Rumbler
+
+        self.rumbler = Rumbler(lambda: None if self.handle is None or self.lost
+                               else self.handle.device, enabled=config.rumble)
+
+    def rumble(self, pattern: str) -> None:
+        """Play a rumble pattern (controls/rumble.py); silent on pads without rumble."""
+        self.rumbler.play(pattern)
+
+    def read(self, events=None, **kw):
+        self.rumbler.poll()  # the later pulses of a pattern
+        return super().read(events, **kw)
 
     # lifecycle ---------------------------------------------------------------
     def connect(self) -> None:

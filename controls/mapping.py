@@ -83,8 +83,11 @@ class GamepadConfig:
     brake_scale: float = 1.0  # brake at full trigger travel
     steer_scale: float = 0.7  # |steer| at full stick travel (the grid's maximum)
     buttons: ButtonMap = ButtonMap()
+    rumble: bool = True  # pulses on collision / parked / discarded (controls/rumble.py)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.rumble, bool):
+            raise MappingError(f"gamepad.rumble must be true or false, got {self.rumble!r}")
         for name in ("stick_dead_zone", "trigger_dead_zone"):
             _check_fraction("gamepad", name, getattr(self, name), 0.0, 1.0, hi_open=True)
         for name in ("throttle_scale", "brake_scale", "steer_scale"):

@@ -58,6 +58,8 @@ class ScriptStep:
     tap: tuple[str, ...] = ()  # pressed and released in the same tick
     unplug: bool = False
     plug: bool = False
+    attempt: int = 0  # play only in the N-th play of the script (each attempt replays it;
+    #                   1 = the first); 0 = in every play
 
 
 @dataclass(frozen=True)
@@ -70,7 +72,7 @@ class Script:
         return self.steps[-1].t if self.steps else 0.0
 
 
-_STEP_KEYS = {"t", "down", "up", "tap", "unplug", "plug", *AXES}
+_STEP_KEYS = {"t", "down", "up", "tap", "unplug", "plug", "attempt", *AXES}
 
 
 def _buttons(value: Any, where: str) -> tuple[str, ...]:
@@ -98,7 +100,8 @@ def parse_script(data: dict[str, Any], source: str = "<script>") -> Script:
         unknown = sorted(set(raw) - _STEP_KEYS)
         if unknown:
             raise ScriptError(f"{where}: unknown key {unknown[0]!r} "
-                              f"(known: t, {', '.join(AXES)}, down, up, tap, unplug, plug)")
+                              f"(known: t, {', '.join(AXES)}, down, up, tap, unplug, plug, "
+                              "attempt)")
         t = raw.get("t")
         if not isinstance(t, (int, float)) or isinstance(t, bool) or not math.isfinite(t) or t < 0:
             raise ScriptError(f"{where}: t must be a number of seconds >= 0, got {t!r}")
@@ -116,11 +119,14 @@ def parse_script(data: dict[str, Any], source: str = "<script>") -> Script:
         for flag in ("unplug", "plug"):
             if not isinstance(raw.get(flag, False), bool):
                 raise ScriptError(f"{where}: {flag} must be true or false")
+        attempt = raw.get("attempt", 0)
+        if not isinstance(attempt, int) or isinstance(attempt, bool) or attempt < 0:
+            raise ScriptError(f"{where}: attempt must be a whole number >= 0 (0 = every one)")
         steps.append(ScriptStep(float(t), tuple(axes),
                                 _buttons(raw.get("down", []), f"{where}: down"),
                                 _buttons(raw.get("up", []), f"{where}: up"),
                                 _buttons(raw.get("tap", []), f"{where}: tap"),
-                                raw.get("unplug", False), raw.get("plug", False)))
+                                raw.get("unplug", False), raw.get("plug", False), attempt))
     name = data.get("name", Path(source).stem)
     if not isinstance(name, str):
         raise ScriptError(f"{source}: name must be a string")
@@ -161,6 +167,7 @@ class VirtualController:
         self.script = script if isinstance(script, Script) else load_script(script)
         self.instance_id = instance_id
         self._next = 0
+        self.attempt = 1  # the attempt at the route being played (steps with attempt = N)
         self._seq = 0  # posting order, stamped on every event (see tick)
         # codes resolved once; the script only names things
         self._axis_codes = {n: axis_code(n) for n in AXES}
@@ -185,7 +192,9 @@ class VirtualController:
         posted: list[Any] = []
         steps = self.script.steps
         while self._next < len(steps) and steps[self._next].t <= t + _EPS:
-            posted += self._events(steps[self._next])
+            step = steps[self._next]
+            if step.attempt in (0, self.attempt):
+                posted += self._events(step)
             self._next += 1
         for ev in posted:
             # pygame.event.get(types) returns events grouped by type, not in queue order;
@@ -234,7 +243,9 @@ class VirtualGamepad(Gamepad):
         return self.virtual.finished
 
     def rewind(self) -> None:
-        """Play the script again from t = 0, with the pad at rest."""
+        """Play the script again from t = 0, with the pad at rest (the next attempt)."""
+        if self.clock > 0 or self.virtual._next:  # it was played: this is the next play
+            self.virtual.attempt += 1
         self.virtual.rewind()
         self.clock = 0.0
         self.reset()

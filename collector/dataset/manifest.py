@@ -44,6 +44,8 @@ class RouteEntry:
     n_frames: int
     discarded_attempts: int = 0
     driver: str = ""
+    review_discards: int = 0  # of discarded_attempts: parked, then discarded at review
+    driver_name: str = ""  # who drove (--driver-name; default: the driver kind)
 
     def __post_init__(self) -> None:
         if self.status not in STATUSES:
@@ -153,7 +155,9 @@ def entries_from_files(files) -> dict[str, RouteEntry]:
             a = rf.attrs
             out[str(a["route_id"])] = RouteEntry(rf.status, rf.split, rf.n_frames,
                                                  int(a.get("discarded_attempts", 0)),
-                                                 str(a["driver"]))
+                                                 str(a["driver"]),
+                                                 int(a.get("review_discards", 0)),
+                                                 str(a.get("driver_name", a["driver"])))
     return out
 
 
