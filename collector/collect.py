@@ -202,7 +202,19 @@ class Collection:
         self.summary.dropped_leftovers = len(remove_unfinished(self.folder, mine))
         self.manifest.routes.update(entries_from_files(files))
         self._save_manifest()
+        self._publish_driver_stats()
         self._publish()
+
+    def _publish_driver_stats(self) -> None:
+        """This driver's figures on the dataset beside the expert's (not for the expert)."""
+        from collector.driverstats import driver_stats
+
+        if self.cfg.driver_name == "auto" and not self.cfg.person:
+            return
+        try:
+            self.board.update(driver_stats=driver_stats(self.folder, self.driver_label))
+        except OSError as e:  # statistics are a nicety: never stop a run for them
+            self.emit(f"warning: driver statistics unavailable ({e})")
 
     def _save_manifest(self) -> None:
         save_merged(self.folder, self.schedule.name, self.manifest.routes, self.owned)
@@ -362,6 +374,7 @@ class Collection:
                                                           result.review_discards,
                                                           self.driver_label)
             self._save_manifest()
+            self._publish_driver_stats()
             self.emit(f"{r.route_id}: parked in {result.park_time_s:.1f} s, position error "
                       f"{result.position_error_m:.3f} m, orientation error "
                       f"{result.orientation_error_deg:.2f} deg, {result.n_frames} frames, "

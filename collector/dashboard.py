@@ -66,6 +66,16 @@ def stats_text(status: Status) -> str:
     return "\n".join(f"{k:<19}{v}" for k, v in rows)
 
 
+def driver_stats_text(status: Status) -> str:
+    """This driver's mean errors and time on the dataset, beside the expert's."""
+    from collector.driverstats import stats_lines
+
+    if status.driver_stats is None:
+        return ""
+    return "\n".join(["", "this driver on this dataset (means):",
+                      *stats_lines(status.driver_stats)])
+
+
 def route_text(status: Status) -> str:
     r = status.route
     lines = [viewfmt.route_title(r),
@@ -131,6 +141,7 @@ class CollectorDashboard(App):
                 yield Static("Schedule", classes="title")
                 yield Vertical(id="bars")
                 yield Static("", id="stats")
+                yield Static("", id="driver-stats")
             with Vertical(id="route", classes="panel"):
                 yield Static("Current route", classes="title")
                 yield Static("", id="route-text")
@@ -200,6 +211,7 @@ class CollectorDashboard(App):
             self.query_one("#state", Static).update(header_text(status))
         self._update_bars(status)
         self.query_one("#stats", Static).update(stats_text(status))
+        self.query_one("#driver-stats", Static).update(driver_stats_text(status))
         self.query_one("#route-text", Static).update(route_text(status))
         self.query_one("#slot-grid", Static).update(slot_table(status.slot_counts))
         if status.log != self._log_lines:

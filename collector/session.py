@@ -320,6 +320,10 @@ class RouteSession:
             stats = run_fixed_rate(tick, self.loop)
             end = end_reason(runner.verdict, rules) if runner.verdict else "stopped"
             if end == "parked" and writer.n_frames > 0:
+                e = runner.verdict.error  # the driver's figures travel with the route
+                writer.h5.attrs["position_error_m"] = float(e.distance)
+                writer.h5.attrs["orientation_error_deg"] = float(e.yaw_deg)
+                writer.h5.attrs["park_time_s"] = float(runner.verdict.settled_s)
                 writer.finalize()
                 return "parked", writer.n_frames, runner.verdict, stats
             writer.discard()

@@ -45,6 +45,7 @@ class RouteStatus:
 class Status:
     scenario: str = ""
     driver: str = ""
+    driver_stats: object = None  # collector.driverstats.DriverStats of this driver, or None
     total: dict = field(default_factory=dict)  # split -> routes in this run's schedule
     done: dict = field(default_factory=dict)  # split -> completed routes
     slot_counts: dict = field(default_factory=dict)  # slot id -> (done, total)

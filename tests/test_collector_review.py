@@ -88,6 +88,41 @@ def test_a_route_discarded_at_review_is_driven_again(tmp_path, capsys, expert_co
     [entry] = manifest(tmp_path).values()
     assert entry["discarded_attempts"] == 1 and entry["review_discards"] == 1
     assert entry["driver_name"] == "alice"
+    # per-driver figures: alice beside the expert on the same route (simulated here)
+    from collector.driverstats import driver_stats, stats_lines
+
+    st = driver_stats(tmp_path / "out" / "tiny", "alice")
+    assert st.own.routes == 1 and st.expert.routes == 1
+    with RouteFile(path) as rf:
+        assert st.own.position_error_m == pytest.approx(rf.attrs["position_error_m"])
+    assert st.own.position_error_m < 0.5 and st.expert.position_error_m < 0.5
+    assert st.own.time_s == pytest.approx(st.expert.time_s, abs=2.0)  # she replays the expert
+    lines = stats_lines(st)
+    assert lines[1].startswith("alice") and lines[2].startswith("expert")
+    # the dashboard shows them (textual, run_test)
+    import asyncio
+
+    from textual.widgets import Static
+
+    from collector.dashboard import CollectorDashboard
+    from collector.status import Requests, Status, StatusBoard
+
+    async def show():
+        app = CollectorDashboard(StatusBoard(Status(driver="virtual", driver_stats=st)),
+                                 Requests(), refresh_s=0.05)
+        async with app.run_test(size=(120, 40)) as pilot:
+            await pilot.pause()
+            return str(app.query_one("#driver-stats", Static).content)
+
+    text = asyncio.run(show())
+    assert "alice" in text and "expert" in text and "pos err" in text
+    # parking-data inspect groups by driver
+    from collector.dataset.inspect import format_summary, inspect_dataset
+
+    summary = inspect_dataset(tmp_path / "out" / "tiny")
+    assert list(summary["by_driver"]) == ["alice"]
+    assert summary["by_driver"]["alice"]["routes"] == 1
+    assert "by driver" in format_summary(summary)
 
 
 def test_keep_with_a_or_by_waiting(tmp_path, capsys, expert_commands):

@@ -100,7 +100,8 @@ def summarise_route(path: Path) -> tuple[RouteSummary, dict[str, np.ndarray] | N
     ape, aoe, apt, parked = precision(fr["pose"], fr["target_world"], fr["speed_kmh"],
                                       fr["time"])
     return RouteSummary(str(path), str(a.get("route_id", "")), str(a.get("split", "")),
-                        str(a.get("preset", "")), str(a.get("driver", "")),
+                        str(a.get("preset", "")),
+                        str(a.get("driver_name") or a.get("driver", "")),  # who drove
                         str(a.get("status", "")), n, dur, size, hw, ape, aoe, apt,
                         parked), fr
 
@@ -162,8 +163,25 @@ def inspect_dataset(root: str | os.PathLike) -> dict:
                 "parking_time_s": _stats([r.parking_time_s for r in parked]),
             },
         },
+        "by_driver": by_driver(ok),
         "per_route": [asdict(r) for r in routes],
     }
+
+
+def by_driver(ok) -> dict[str, dict]:
+    """Per driver (``--driver-name``, else the driver kind): routes, frames and the
+    parked routes' mean errors and time."""
+    out = {}
+    for name in sorted({r.driver for r in ok}):
+        rs = [r for r in ok if r.driver == name]
+        parked = [r for r in rs if r.parked]
+        out[name] = {"routes": len(rs), "frames": int(sum(r.n_frames for r in rs)),
+                     "parked": len(parked),
+                     "position_error_m": _stats([r.position_error_m for r in parked])["mean"],
+                     "orientation_error_deg":
+                         _stats([r.orientation_error_deg for r in parked])["mean"],
+                     "parking_time_s": _stats([r.parking_time_s for r in parked])["mean"]}
+    return out
 
 
 def _num(v: float, fmt: str = ".3f") -> str:
@@ -198,6 +216,14 @@ def format_summary(s: dict) -> str:
                f"APE {_num(po['position_error_m']['mean'])} m, "
                f"AOE {_num(po['orientation_error_deg']['mean'])} deg, "
                f"APT {_num(po['parking_time_s']['mean'], '.2f')} s")
+    if s.get("by_driver"):
+        out.append(f"  {'by driver':16s} {'routes':>6s} {'frames':>7s} {'parked':>6s} "
+                   f"{'APE m':>7s} {'AOE deg':>7s} {'APT s':>6s}")
+        for name, d in s["by_driver"].items():
+            out.append(f"  {name[:16]:16s} {d['routes']:6d} {d['frames']:7d} {d['parked']:6d} "
+                       f"{_num(d['position_error_m']):>7s} "
+                       f"{_num(d['orientation_error_deg'], '.2f'):>7s} "
+                       f"{_num(d['parking_time_s'], '.1f'):>6s}")
     out.append(f"  {'route':32s} {'split':5s} {'driver':8s} {'status':10s} {'frames':>6s} "
                f"{'APE m':>7s} {'AOE deg':>7s} {'APT s':>6s} parked")
     for r in s["per_route"]:
