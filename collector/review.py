@@ -154,7 +154,7 @@ def draw_review(window, world, status, info: ReviewInfo, remaining_s: float,
     x, y, w, h = window.layout.view
     pad = 24
     px, py, pw, ph = x + pad, y + pad, w - 2 * pad, h - 2 * pad
-    window._overlay((px, py, pw, ph), (16, 18, 22), 235)
+    window._overlay((px, py, pw, ph), (16, 18, 22), 252)
     pygame.draw.rect(window.screen, GREEN, (px, py, pw, ph), 2)
     cx = px + 20
     window._blit_text("Parked - keep this route?", (cx, py + 16), 44, (255, 255, 255))
