@@ -10,6 +10,7 @@ is written (move it away). ``limit`` counts the routes *driven* in this run.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -67,6 +68,7 @@ class CollectionConfig:
     render_workers: int = 1  # 0 = render inline after each route
     image_size: tuple[int, int] = (400, 300)  # px of every recorded camera
     renderer: str = "auto"  # pybullet renderer of the sensor workers
+    person: str = ""  # --driver-name: who drove (file attr and manifest driver_name)
 
     def __post_init__(self) -> None:
         check_counts(self.limit, self.render_workers)
@@ -141,6 +143,11 @@ class Collection:
         self.summary = Summary(self.folder)
         self._t0 = time.perf_counter()
 
+    @property
+    def driver_label(self) -> str:
+        """Who drives: --driver-name, else the driver kind (auto, gamepad, ...)."""
+        return self.cfg.person or self.cfg.driver_name
+
     # ------------------------------------------------------------------ events
     def emit(self, line: str) -> None:
         self.board.log(line)
@@ -195,7 +202,19 @@ class Collection:
         self.summary.dropped_leftovers = len(remove_unfinished(self.folder, mine))
         self.manifest.routes.update(entries_from_files(files))
         self._save_manifest()
+        self._publish_driver_stats()
         self._publish()
+
+    def _publish_driver_stats(self) -> None:
+        """This driver's figures on the dataset beside the expert's (not for the expert)."""
+        from collector.driverstats import driver_stats
+
+        if self.cfg.driver_name == "auto" and not self.cfg.person:
+            return
+        try:
+            self.board.update(driver_stats=driver_stats(self.folder, self.driver_label))
+        except OSError as e:  # statistics are a nicety: never stop a run for them
+            self.emit(f"warning: driver statistics unavailable ({e})")
 
     def _save_manifest(self) -> None:
         save_merged(self.folder, self.schedule.name, self.manifest.routes, self.owned)
@@ -238,8 +257,7 @@ class Collection:
     # ------------------------------------------------------------------ rendering
     def _rendered(self, r: RenderResult) -> None:
         old = self.manifest.routes[r.route_id]
-        self.manifest.routes[r.route_id] = RouteEntry(STATUS_COMPLETE, old.split, old.n_frames,
-                                                      old.discarded_attempts, old.driver)
+        self.manifest.routes[r.route_id] = dataclasses.replace(old, status=STATUS_COMPLETE)
         self._save_manifest()
         self.summary.rendered += 1
         self.emit(f"{r.route_id}: sensors rendered ({r.frames} frames, "
@@ -337,7 +355,7 @@ class Collection:
                                 target_slot=r.target_slot, weather=r.weather, start=r.start,
                                 attempt=1, discarded=0)
         meta = {"route_id": r.route_id, "preset": self.schedule.name, "split": r.split,
-                "driver": self.cfg.driver_name,
+                "driver": self.cfg.driver_name, "driver_name": self.driver_label,
                 "image_size": "x".join(map(str, self.cfg.image_size)),
                 "shard": f"{self.cfg.shard[0]}/{self.cfg.shard[1]}"}
         session = RouteSession(r, scene, path, driver, rules=self.cfg.rules, loop=loop,
@@ -352,8 +370,11 @@ class Collection:
             self.summary.frames += result.n_frames
             self.manifest.routes[r.route_id] = RouteEntry(STATUS_DRIVE_ONLY, r.split,
                                                           result.n_frames, result.discarded,
-                                                          self.cfg.driver_name)
+                                                          self.cfg.driver_name,
+                                                          result.review_discards,
+                                                          self.driver_label)
             self._save_manifest()
+            self._publish_driver_stats()
             self.emit(f"{r.route_id}: parked in {result.park_time_s:.1f} s, position error "
                       f"{result.position_error_m:.3f} m, orientation error "
                       f"{result.orientation_error_deg:.2f} deg, {result.n_frames} frames, "
