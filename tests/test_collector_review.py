@@ -5,13 +5,11 @@ controller object behind the pad is the only fake: it records its rumble calls).
 import dataclasses
 import json
 
-import pygame
 import pytest
 
 from collector.cli import main
 from collector.dataset.routefile import RouteFile, list_routes
 from controls import drivers
-from controls.command import Command
 from controls.expert import simulate_route
 from controls.gamepad import Gamepad, PadHandle
 from controls.rumble import PATTERNS, Rumbler
