@@ -37,6 +37,7 @@ class ControlEvent(enum.Enum):
     QUIT_AFTER_ROUTE = "quit_after_route"
     CONTROLLER_LOST = "controller_lost"
     CONTROLLER_BACK = "controller_back"
+    HAND_BACK = "hand_back"  # --takeover: give the car back to the driver you took it from
 
 
 @dataclass(frozen=True)

@@ -33,6 +33,7 @@ _ACTION_EVENTS = {
     "restart_route": ControlEvent.RESTART_ROUTE,
     "pause": ControlEvent.PAUSE,
     "quit_after_route": ControlEvent.QUIT_AFTER_ROUTE,
+    "hand_back": ControlEvent.HAND_BACK,
 }
 
 

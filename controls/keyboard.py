@@ -10,7 +10,7 @@ Per frame (one ``read``):
   it to 0 for that frame; no steer key: cache = 0. Cache clamped to +/-0.7; the command's
   steer is the cache rounded to 0.1 (as the original did).
 - Q toggles reverse; Backspace restarts the route; P pauses / resumes; Esc quits after
-  this route.
+  this route; H hands the car back (``--takeover``).
 
 Held keys come from KEYDOWN / KEYUP events (not ``pygame.key.get_pressed``, which ignores
 posted events), so a key pressed and released between two frames still counts for one
@@ -61,6 +61,7 @@ class Keyboard(ControlDevice):
             pygame.K_BACKSPACE: ControlEvent.RESTART_ROUTE,
             pygame.K_p: ControlEvent.PAUSE,
             pygame.K_ESCAPE: ControlEvent.QUIT_AFTER_ROUTE,
+            pygame.K_h: ControlEvent.HAND_BACK,
         }
         self._held: set[int] = set()
         self._tapped: set[int] = set()  # went down during this frame

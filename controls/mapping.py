@@ -25,7 +25,8 @@ BUTTONS = {
     "dpup": "DPAD_UP", "dpdown": "DPAD_DOWN", "dpleft": "DPAD_LEFT", "dpright": "DPAD_RIGHT",
 }
 #: button actions: the ControlEvent values plus the held hand brake
-ACTIONS = ("toggle_reverse", "restart_route", "pause", "quit_after_route", "hand_brake")
+ACTIONS = ("toggle_reverse", "restart_route", "pause", "quit_after_route", "hand_brake",
+           "hand_back")
 
 
 class MappingError(ValueError):
@@ -50,6 +51,7 @@ class ButtonMap:
     pause: str | int | None = "start"
     quit_after_route: str | int | None = "back"
     hand_brake: str | int | None = "leftshoulder"  # held, not an event
+    hand_back: str | int | None = None  # --takeover: hand the car back (pads: "x")
 
     def pairs(self) -> list[tuple[str, str | int]]:
         return [(a, getattr(self, a)) for a in ACTIONS if getattr(self, a) is not None]
@@ -82,7 +84,7 @@ class GamepadConfig:
     throttle_scale: float = 0.5  # throttle at full trigger travel (the grid's maximum)
     brake_scale: float = 1.0  # brake at full trigger travel
     steer_scale: float = 0.7  # |steer| at full stick travel (the grid's maximum)
-    buttons: ButtonMap = ButtonMap()
+    buttons: ButtonMap = ButtonMap(hand_back="x")
 
     def __post_init__(self) -> None:
         for name in ("stick_dead_zone", "trigger_dead_zone"):
@@ -138,7 +140,7 @@ class JoystickProfile:
     brake_scale: float = 1.0
     steer_scale: float = 0.7
     buttons: ButtonMap = ButtonMap(toggle_reverse=0, restart_route=3, pause=7,
-                                   quit_after_route=6, hand_brake=4)
+                                   quit_after_route=6, hand_brake=4, hand_back=2)
 
     def __post_init__(self) -> None:
         owner = f"joystick[{self.name!r}]"
@@ -203,7 +205,7 @@ def gamepad_config_from_dict(data: dict[str, Any], where: str = "gamepad") -> Ga
     allowed = {f.name for f in fields(GamepadConfig)}
     _only(data, allowed, where)
     values = {k: v for k, v in data.items() if k != "buttons"}
-    buttons = _buttons(data.get("buttons"), f"{where}.buttons", ButtonMap())
+    buttons = _buttons(data.get("buttons"), f"{where}.buttons", ButtonMap(hand_back="x"))
     try:
         return GamepadConfig(**values, buttons=buttons)
     except MappingError as e:

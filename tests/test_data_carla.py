@@ -137,7 +137,7 @@ def test_import_verify_inspect_and_workers(sample, imported, tmp_path, capsys):
     for a, b in zip(list_routes(imported), list_routes(two), strict=True):
         fa, sa, ba, *_ = load(a)
         fb, sb, bb, *_ = load(b)
-        assert all(np.array_equal(fa[n], fb[n]) for n in FRAME_FIELDS)
+        assert all(np.array_equal(fa[n], fb[n], equal_nan=True) for n in FRAME_FIELDS)
         assert np.array_equal(ba, bb)
         assert all(np.array_equal(sa[c][f], sb[c][f]) for c in CAMERA_NAMES for f in sa[c])
     assert main(["verify", str(two)]) == 0

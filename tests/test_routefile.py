@@ -21,7 +21,7 @@ def test_complete_route_roundtrip(tmp_path):
     with RouteFile(p) as rf:
         assert rf.is_complete and rf.n_frames == 12
         a = rf.attrs
-        assert a["schema_version"] == 1 and a["hz"] == 10 and a["split"] == "train"
+        assert a["schema_version"] == 2 and a["hz"] == 10 and a["split"] == "train"
         assert a["camera_names"] == ["front", "left", "right", "rear"]
         assert json.loads(a["scene_spec"])["target_slot"] == "2-4"
         f = rf.load_frames()

@@ -41,7 +41,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from collector.dataset.routefile import (CAMERA_NAMES, RouteFile, RouteWriter,
+from collector.dataset.routefile import (CAMERA_NAMES, DRIVER_CODES, RouteFile, RouteWriter,
                                  list_routes)
 from scenarios import lot
 from scenarios.cameras import CAMERAS
@@ -107,7 +107,10 @@ def measurement_to_frame(m: dict[str, Any]) -> dict[str, np.ndarray | float | bo
             "velocity": np.array([v * math.cos(yaw), v * math.sin(yaw), 0.0], np.float32),
             "speed_kmh": speed, "accel": np.array(acc, np.float32), "yaw_rate": yaw_rate,
             "raw_input": cmd, "command": cmd, "gear": -1 if reverse else 1,
-            "collision": False}
+            "collision": False,
+            # schema 2: a person drove the original's data; it has no expert label (NaN)
+            "driver": DRIVER_CODES["human"], "label": np.full(5, np.nan, np.float32),
+            "takeover": False, "takeover_event": 0}
 
 
 def _geo(x_carla: float, y_carla: float) -> tuple[float, float]:

@@ -1,10 +1,13 @@
 """The route file: one HDF5 file per recorded route. This module alone owns its schema.
 
-Schema version 1 (see docs/dataset.md for the full table):
+Schema version 2 (see docs/dataset.md for the full table); version 1 files (no
+``driver``, ``label``, ``takeover``, ``takeover_event`` frames, no ``outcome`` attribute)
+are still read, with those fields filled in by :func:`v1_defaults`:
 
     /                 attrs: schema_version, route_id, preset, split, driver, status,
                       scene_spec, route_spec (JSON strings), hz, n_frames, created,
-                      camera_names
+                      camera_names, outcome ("TSR" parked; "CR" / "TR": a failed route
+                      kept for its labels)
     /frames/<field>   one row per 10 Hz frame (FRAME_FIELDS below)
     /sensors/<cam>/{rgb,depth,classes}, /sensors/intrinsics, /sensors/extrinsics,
     /sensors/bev      present and full when status == "complete"
@@ -39,7 +42,8 @@ import numpy as np
 
 from scenarios.clock import CONTROL_HZ
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+READABLE_VERSIONS = (1, 2)  # this module reads both; it writes SCHEMA_VERSION
 HZ = CONTROL_HZ
 CAMERA_NAMES = ("front", "left", "right", "rear")
 ROUTE_SUFFIX = ".h5"
@@ -68,7 +72,22 @@ FRAME_FIELDS: dict[str, tuple[str, tuple[int, ...]]] = {
     "target_world": ("f8", (3,)),  # x, y, yaw of the target slot goal pose
     "target_ego": ("f4", (3,)),  # the same in the ego frame (x fwd, y left, yaw)
     "collision": ("bool", ()),
+    # version 2
+    "driver": ("i1", ()),  # who drove this frame: DRIVER_CODES
+    "label": ("f4", (5,)),  # the expert's label (Expert.label on the true state), command
+    #                         order; NaN where unknown (labels off, imported data)
+    "takeover": ("bool", ()),  # the human drives because they took over from the driver
+    "takeover_event": ("i1", ()),  # TAKEOVER_START | TAKEOVER_END bits since the last frame
 }
+V1_FIELDS = ("time", "pose", "velocity", "speed_kmh", "accel", "yaw_rate", "raw_input",
+             "command", "gear", "target_world", "target_ego", "collision")
+DRIVER_CODES = {"human": 0, "expert": 1, "model": 2}
+DRIVER_NAMES = {v: k for k, v in DRIVER_CODES.items()}
+TAKEOVER_START, TAKEOVER_END = 1, 2
+NAN_OK_FIELDS = ("label",)  # float fields that may hold NaN (unknown)
+OUTCOME_PARKED = "TSR"
+KEPT_FAILED = ("CR", "TR")  # collision, time limit: a model's failed route kept for labels
+OUTCOMES = (OUTCOME_PARKED, *KEPT_FAILED)
 CAMERA_FIELDS = {"rgb": "u1", "depth": "f2", "classes": "u1"}
 
 # Chosen from bench/bench_codecs.py (docs/benchmarks.md): on synthetic frames lzf writes
@@ -81,6 +100,19 @@ REQUIRED_META = ("route_id", "preset", "split", "driver")
 
 class RouteFileError(ValueError):
     """A route file that does not follow the schema (one line, user-facing)."""
+
+
+def driver_code(driver_attr: str) -> int:
+    """The per-frame driver code of a version-1 file, from its ``driver`` attribute."""
+    return DRIVER_CODES["expert" if driver_attr == "auto" else
+                        "model" if driver_attr.startswith("model") else "human"]
+
+
+def v1_defaults(n: int, driver_attr: str) -> dict[str, np.ndarray]:
+    """The version-2 frame fields of a version-1 file: its one driver, labels unknown."""
+    return {"driver": np.full(n, driver_code(driver_attr), "i1"),
+            "label": np.full((n, 5), np.nan, "f4"),
+            "takeover": np.zeros(n, bool), "takeover_event": np.zeros(n, "i1")}
 
 
 def partial_path(final: str | os.PathLike) -> Path:
@@ -278,6 +310,7 @@ class RouteWriter(_StagedFile):
         self.h5 = h5py.File(self.partial, "w")
         self.n_frames = 0
         self._done = False
+        self._v2_defaults: dict | None = None
         a = self.h5.attrs
         a["schema_version"] = SCHEMA_VERSION
         for k in REQUIRED_META:
@@ -292,6 +325,7 @@ class RouteWriter(_StagedFile):
         a["n_frames"] = 0
         a["created"] = _now_iso()
         a["camera_names"] = list(CAMERA_NAMES)
+        a["outcome"] = OUTCOME_PARKED
         g = self.h5.create_group("frames")
         for name, (dtype, shape) in FRAME_FIELDS.items():
             g.create_dataset(name, (0, *shape), dtype, maxshape=(None, *shape),
@@ -300,7 +334,13 @@ class RouteWriter(_StagedFile):
 
     # -- drive ----------------------------------------------------------------------
     def add_frame(self, **fields: Any) -> int:
-        """Append one 10 Hz frame; every field of FRAME_FIELDS is required. Returns its index."""
+        """Append one 10 Hz frame. Every field of FRAME_FIELDS is required except the
+        version-2 ones, which default to the file's one driver (its ``driver`` attribute),
+        an unknown (NaN) label and no takeover. Returns its index."""
+        if self._v2_defaults is None:
+            self._v2_defaults = {k: v[0] for k, v in
+                                 v1_defaults(1, str(self.h5.attrs["driver"])).items()}
+        fields = {**self._v2_defaults, **fields}
         missing = FRAME_FIELDS.keys() - fields.keys()
         extra = fields.keys() - FRAME_FIELDS.keys()
         if missing or extra:
@@ -320,6 +360,12 @@ class RouteWriter(_StagedFile):
             ds[i] = v
         self.n_frames = i + 1
         return i
+
+    def set_outcome(self, outcome: str) -> None:
+        """How the drive ended: "TSR" (parked, the default) or a kept failure (KEPT_FAILED)."""
+        if outcome not in OUTCOMES:
+            raise RouteFileError(f"outcome {outcome!r} not one of {OUTCOMES}")
+        self.h5.attrs["outcome"] = outcome
 
     # -- sensors --------------------------------------------------------------------
     def write_camera_params(self, intrinsics, extrinsics) -> None:
@@ -425,11 +471,12 @@ class RouteFile:
             self.h5 = h5py.File(self.path, "r")
         except OSError as exc:
             raise RouteFileError(f"{self.path}: cannot open as HDF5 ({exc})") from None
-        if int(self.h5.attrs.get("schema_version", -1)) != SCHEMA_VERSION:
+        self.version = int(self.h5.attrs.get("schema_version", -1))
+        if self.version not in READABLE_VERSIONS:
             v = self.h5.attrs.get("schema_version")
             self.h5.close()
             raise RouteFileError(f"{self.path}: schema_version {v}, this reader knows "
-                                 f"{SCHEMA_VERSION}")
+                                 f"{', '.join(map(str, READABLE_VERSIONS))}")
 
     @property
     def attrs(self) -> dict[str, Any]:
@@ -469,13 +516,27 @@ class RouteFile:
         return json.loads(self.h5.attrs["route_spec"])
 
     @property
+    def outcome(self) -> str:
+        """"TSR" for a parked route (every version-1 file), "CR" / "TR" for a kept failure."""
+        return str(self.h5.attrs.get("outcome", OUTCOME_PARKED))
+
+    @property
+    def failed(self) -> bool:
+        return self.outcome != OUTCOME_PARKED
+
+    @property
     def frames(self) -> dict[str, h5py.Dataset]:
+        """The stored frame datasets (a version-1 file lacks the version-2 fields)."""
         g = self.h5["frames"]
-        return {name: g[name] for name in FRAME_FIELDS}
+        return {name: g[name] for name in FRAME_FIELDS if name in g}
 
     def load_frames(self) -> dict[str, np.ndarray]:
-        """All per-frame arrays in memory (small: ~300 bytes a frame)."""
-        return {k: v[()] for k, v in self.frames.items()}
+        """All per-frame arrays in memory (small: ~300 bytes a frame); every field of
+        FRAME_FIELDS, a version-1 file's missing ones from :func:`v1_defaults`."""
+        out = {k: v[()] for k, v in self.frames.items()}
+        if self.version == 1:
+            out.update(v1_defaults(self.n_frames, str(self.attrs.get("driver", ""))))
+        return out
 
     @property
     def has_sensors(self) -> bool:
@@ -537,8 +598,14 @@ def validate_route_file(path: str | os.PathLike, require_complete: bool = False)
                 problems.append(f"root attribute {k} missing")
         if problems:
             return problems
-        if int(a["schema_version"]) != SCHEMA_VERSION:
-            problems.append(f"schema_version {a['schema_version']} != {SCHEMA_VERSION}")
+        version = int(a["schema_version"])
+        if version not in READABLE_VERSIONS:
+            problems.append(f"schema_version {a['schema_version']} not one of "
+                            f"{READABLE_VERSIONS}")
+            return problems
+        outcome = str(a.get("outcome", OUTCOME_PARKED))
+        if outcome not in OUTCOMES:
+            problems.append(f"outcome {outcome!r} not one of {OUTCOMES}")
         status = str(a["status"])
         if status not in STATUSES:
             problems.append(f"status {status!r} not one of {STATUSES}")
@@ -551,7 +618,8 @@ def validate_route_file(path: str | os.PathLike, require_complete: bool = False)
         if "frames" not in h5:
             return problems + ["group /frames missing"]
         g = h5["frames"]
-        for name, (dtype, shape) in FRAME_FIELDS.items():
+        fields = {k: v for k, v in FRAME_FIELDS.items() if version > 1 or k in V1_FIELDS}
+        for name, (dtype, shape) in fields.items():
             if name not in g:
                 problems.append(f"/frames/{name} missing")
                 continue
@@ -566,8 +634,10 @@ def validate_route_file(path: str | os.PathLike, require_complete: bool = False)
             t = g["time"][()]
             if np.any(np.diff(t) <= 0):
                 problems.append("/frames/time is not strictly increasing")
-            for name in FRAME_FIELDS:
+            for name in fields:
                 v = g[name][()]
+                if name in NAN_OK_FIELDS:
+                    v = v[~np.isnan(v)]
                 if v.dtype.kind == "f" and not np.all(np.isfinite(v)):
                     problems.append(f"/frames/{name} holds NaN or inf")
             pose, tw, te = g["pose"][()], g["target_world"][()], g["target_ego"][()]
@@ -578,9 +648,35 @@ def validate_route_file(path: str | os.PathLike, require_complete: bool = False)
             err = max(np.abs(ex - te[:, 0]).max(), np.abs(ey - te[:, 1]).max())
             if err > 0.01 or np.abs(_wrap(eyaw - te[:, 2])).max() > 1e-3:
                 problems.append("/frames/target_ego disagrees with target_world and pose")
+            if version > 1:
+                problems += _v2_frame_problems(g)
         if status == STATUS_COMPLETE or require_complete:
             problems += _validate_sensors(h5, n)
     return problems
+
+
+def _v2_frame_problems(g) -> list[str]:
+    """Checks of the version-2 frame fields (codes known, whole label rows or none)."""
+    out = []
+    drv = g["driver"][()]
+    bad = np.flatnonzero(~np.isin(drv, list(DRIVER_NAMES)))
+    if bad.size:
+        out.append(f"/frames/driver holds unknown codes at {bad.size} frame(s), first frame "
+                   f"{int(bad[0])}: {int(drv[bad[0]])} (known: {DRIVER_CODES})")
+    ev = g["takeover_event"][()]
+    bad = np.flatnonzero((ev < 0) | (ev > TAKEOVER_START | TAKEOVER_END))
+    if bad.size:
+        out.append(f"/frames/takeover_event outside 0..3 at {bad.size} frame(s)")
+    take = g["takeover"][()]
+    bad = np.flatnonzero(take & (drv != DRIVER_CODES["human"]))
+    if bad.size:
+        out.append(f"/frames/takeover set on a frame the human did not drive at {bad.size} "
+                   f"frame(s), first frame {int(bad[0])}")
+    lab = np.isnan(g["label"][()])
+    bad = np.flatnonzero(lab.any(axis=1) != lab.all(axis=1))
+    if bad.size:
+        out.append(f"/frames/label partly NaN at {bad.size} frame(s), first frame {int(bad[0])}")
+    return out
 
 
 def _validate_sensors(h5: h5py.File, n: int) -> list[str]:
@@ -613,9 +709,11 @@ def _validate_sensors(h5: h5py.File, n: int) -> list[str]:
     return out
 
 
-def list_routes(directory: str | os.PathLike, include_drive_only: bool = False) -> list[Path]:
+def list_routes(directory: str | os.PathLike, include_drive_only: bool = False,
+                include_failed: bool = True) -> list[Path]:
     """Finished route files under ``directory`` (recursive, sorted); complete ones only
-    unless ``include_drive_only``. Unfinished (.partial / .rendering) files are skipped."""
+    unless ``include_drive_only``; kept failures (outcome CR / TR) unless not
+    ``include_failed``. Unfinished (.partial / .rendering) files are skipped."""
     out = []
     for p in sorted(Path(directory).rglob(f"*{ROUTE_SUFFIX}")):
         if not p.is_file():
@@ -623,7 +721,9 @@ def list_routes(directory: str | os.PathLike, include_drive_only: bool = False) 
         try:
             with h5py.File(p, "r") as h5:
                 status = str(h5.attrs.get("status", ""))
-                ok = int(h5.attrs.get("schema_version", -1)) == SCHEMA_VERSION
+                ok = int(h5.attrs.get("schema_version", -1)) in READABLE_VERSIONS
+                ok = ok and (include_failed or str(h5.attrs.get("outcome", OUTCOME_PARKED))
+                             == OUTCOME_PARKED)
         except OSError:
             continue
         if ok and (status == STATUS_COMPLETE or (include_drive_only
