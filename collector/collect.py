@@ -11,7 +11,7 @@ is written (move it away). ``limit`` counts the routes *driven* in this run.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from collector.dataset.lock import FolderLock, LockedError
@@ -78,6 +78,8 @@ class Summary:
     done: dict[str, int] = field(default_factory=dict)  # split -> complete routes (all runs)
     total: dict[str, int] = field(default_factory=dict)  # split -> routes in this share
     driven: int = 0  # routes parked in this run
+    kept_failed: int = 0  # failed model routes kept for their labels in this run
+    takeovers: int = 0  # --takeover: times the human took the car in this run
     rendered: int = 0
     discarded: int = 0
     gave_up: list[str] = field(default_factory=list)
@@ -95,6 +97,8 @@ class Summary:
         out = [f"routes complete: {splits or 'none scheduled'}",
                f"this run: {self.driven} driven, {self.rendered} rendered, {self.discarded} "
                f"attempts discarded, {self.frames} frames, {self.seconds:.1f} s"
+               + (f", {self.kept_failed} failed route(s) kept" if self.kept_failed else "")
+               + (f", {self.takeovers} takeover(s)" if self.takeovers else "")
                + (f", {self.loop.overruns} late ticks (worst {self.loop.max_lag_s * 1e3:.0f} ms)"
                   if self.loop.overruns else "")]
         if self.dropped_leftovers:
@@ -238,8 +242,7 @@ class Collection:
     # ------------------------------------------------------------------ rendering
     def _rendered(self, r: RenderResult) -> None:
         old = self.manifest.routes[r.route_id]
-        self.manifest.routes[r.route_id] = RouteEntry(STATUS_COMPLETE, old.split, old.n_frames,
-                                                      old.discarded_attempts, old.driver)
+        self.manifest.routes[r.route_id] = replace(old, status=STATUS_COMPLETE)
         self._save_manifest()
         self.summary.rendered += 1
         self.emit(f"{r.route_id}: sensors rendered ({r.frames} frames, "
@@ -282,7 +285,7 @@ class Collection:
             todo = [r for r in self.routes if r.route_id not in self.manifest.routes]
             if cfg.limit is not None:
                 todo = todo[:cfg.limit]
-            driver.connect()
+            getattr(driver, "connect", lambda: None)()
             n_all = len(self.routes)
             position = {r.route_id: i for i, r in enumerate(self.routes, start=1)}
             for r in todo:
@@ -307,7 +310,8 @@ class Collection:
             raise
         finally:
             try:
-                driver.close()
+                getattr(driver, "close", lambda: None)()
+                self.summary.takeovers = getattr(driver, "total_takeovers", 0)
             finally:
                 if aborted or self.interrupted:
                     left = queue.abort()
@@ -358,6 +362,17 @@ class Collection:
                       f"{result.position_error_m:.3f} m, orientation error "
                       f"{result.orientation_error_deg:.2f} deg, {result.n_frames} frames, "
                       f"{result.attempts} attempt(s)")
+            queue.submit(path)
+        elif result.outcome is Outcome.KEPT_FAILED:
+            self.summary.kept_failed += 1
+            self.summary.frames += result.n_frames
+            self.manifest.routes[r.route_id] = RouteEntry(STATUS_DRIVE_ONLY, r.split,
+                                                          result.n_frames, result.discarded,
+                                                          self.cfg.driver_name, result.failed_as)
+            self._save_manifest()
+            self.board.update(kept_failed=self.summary.kept_failed)
+            self.emit(f"{r.route_id}: failed ({result.reasons[-1]}), kept with its labels "
+                      f"({result.n_frames} frames)")
             queue.submit(path)
         elif result.outcome is Outcome.GAVE_UP:
             self.summary.gave_up.append(r.route_id)

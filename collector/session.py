@@ -14,6 +14,15 @@ episode judge (:class:`scenarios.goal.EpisodeJudge`, the closed-loop test's own)
   bounds the tries; 0 = no bound). A stop in a failure window does not end an attempt
   here (the driver corrects and goes on); in the closed-loop test it does.
 - **skipped** (dashboard key) or **quit** (window closed): discarded, the run moves on or ends.
+- **kept failed** (``RouteRules.keep_failed``: a model drives and labels are on): an attempt
+  that ends in a collision or the time limit is finalised too, with the file's ``outcome``
+  attribute "CR" / "TR" (a DAgger route: the states a policy gets wrong, with the expert's
+  labels); the route is done.
+
+Every frame records who drove (human, expert, model), the applied command, the takeover
+flag and events, and the expert's label: a labelling :class:`controls.expert.Expert` built
+for the attempt answers ``label(state)`` on the true state at every recorded frame, for
+every driver (``RouteRules.labels``; off: NaN).
 
 Pauses: the pause key or request freezes the world (no physics, no frames). A lost
 controller gives FULL_BRAKE; the car brakes to a stop (those braking frames are recorded,
@@ -29,12 +38,15 @@ from pathlib import Path
 from typing import Any
 
 from collector.loop import LoopConfig, LoopStats, run_fixed_rate
-from collector.dataset.routefile import RouteWriter
+from collector.dataset.routefile import (DRIVER_CODES, KEPT_FAILED, TAKEOVER_END, TAKEOVER_START,
+                                         RouteWriter)
 from collector.status import Requests, StatusBoard
 from controls.command import ControlEvent
+from controls.drivers import driver_role
 from scenarios import goal, lot
 from scenarios.clock import TICKS_PER_CONTROL
-from scenarios.episode import CannotDrive, Decision, EndedBy, EpisodeRules, EpisodeRunner
+from scenarios.episode import (START_HOLD_S, CannotDrive, Decision, EndedBy, EpisodeRules,
+                               EpisodeRunner)
 from scenarios.geometry import pose_in_frame
 from scenarios.routes import RouteSpec
 from scenarios.scene import SceneSpec
@@ -47,6 +59,9 @@ class RouteRules:
     time_limit_s: float = 60.0  # sim seconds per attempt
     max_attempts: int = 0  # give the route up after this many attempts; 0 = never
     hold_s: float = goal.HOLD_TIME_S  # s stopped in the success window to count as parked
+    labels: bool = True  # record the expert's label at every frame (off: NaN)
+    keep_failed: bool = False  # keep an attempt ending in a collision / the time limit
+    test_protocol: bool = False  # the closed-loop test's start hold and stall boost (model)
 
     def __post_init__(self) -> None:
         if not self.time_limit_s > 0:
@@ -61,6 +76,7 @@ class Outcome(enum.Enum):
     PARKED = "parked"
     SKIPPED = "skipped"  # skip request
     GAVE_UP = "gave_up"  # max_attempts reached, or the expert has no plan
+    KEPT_FAILED = "kept_failed"  # a failed attempt kept (keep_failed): collision / time limit
     QUIT = "quit"  # window closed: stop now
 
 
@@ -75,6 +91,7 @@ class RouteResult:
     position_error_m: float | None = None
     orientation_error_deg: float | None = None
     park_time_s: float | None = None  # sim time when the car came to rest in the slot
+    failed_as: str = ""  # KEPT_FAILED: the judge's outcome, "CR" or "TR"
     quit_after: bool = False  # the driver asked to stop after this route
     loop: LoopStats = field(default_factory=LoopStats)
 
@@ -121,26 +138,53 @@ class _Seat:
         return d
 
 
-class _Recorder:
-    """Runner hook: one route-file frame at every control tick (10 Hz), before the step."""
+def _as_tuple(c) -> tuple[float, ...]:
+    return (float(c.throttle), float(c.brake), float(c.steer), float(c.reverse),
+            float(c.hand_brake))
 
-    def __init__(self, writer: RouteWriter, spec: RouteSpec, on_frame=None) -> None:
+
+NO_LABEL = (math.nan,) * 5
+
+
+class _Recorder:
+    """Runner hook: one route-file frame at every control tick (10 Hz), before the step:
+    the state, the applied command (after the start hold and the stall boost), who drove,
+    the takeover flag and events, and the labelling expert's label for the true state."""
+
+    def __init__(self, writer: RouteWriter, spec: RouteSpec, on_frame=None, driver=None,
+                 world=None, labels: bool = False) -> None:
         self.writer = writer
         self.spec = spec
         self.on_frame = on_frame
+        self.driver = driver
+        self.expert = None
+        if labels:
+            from controls.expert import Expert
+
+            self.expert = Expert(world.spec, spec.target_slot, spec.start_pose,
+                                 style=spec.style, speed_limit_kmh=spec.speed_limit_kmh,
+                                 params=world.params)
+        self._seen = (0, 0)  # the driver's (takeovers, handbacks) at the last frame
 
     def on_control(self, runner: EpisodeRunner, d: Decision) -> None:
         world = runner.world
         s = world.state
         m = world.ego_measurements()
         tw, te = target_frames(self.spec, s.x, s.y, s.yaw)
-        cmd = d.command
-        raw = d.raw if d.raw is not None else cmd
+        cmd = _as_tuple(runner.command)  # applied; the decision's unless held or boosted
+        raw = _as_tuple(d.raw if d.raw is not None else d.command)
+        drv = self.driver if self.driver is not None else runner.driver
+        label = NO_LABEL if self.expert is None else self.expert.label(s).as_tuple()
+        counts = (getattr(drv, "takeovers", 0), getattr(drv, "handbacks", 0))
+        event = ((TAKEOVER_START if counts[0] > self._seen[0] else 0)
+                 | (TAKEOVER_END if counts[1] > self._seen[1] else 0))
+        self._seen = counts
         frame = dict(time=world.time, pose=m["pose"], velocity=m["velocity"],
                      speed_kmh=m["speed_kmh"], accel=m["accel"], yaw_rate=m["yaw_rate"],
-                     raw_input=raw.as_tuple(), command=cmd.as_tuple(),
-                     gear=-1 if cmd.reverse else 1, target_world=tw,
-                     target_ego=te, collision=False)
+                     raw_input=raw, command=cmd, gear=-1 if cmd[3] >= 0.5 else 1,
+                     target_world=tw, target_ego=te, collision=False,
+                     driver=DRIVER_CODES[driver_role(drv)], label=label,
+                     takeover=bool(getattr(drv, "human_in", False)), takeover_event=event)
         self.writer.add_frame(**frame)
         if self.on_frame is not None:
             self.on_frame(frame)
@@ -193,7 +237,9 @@ class RouteSession:
     # -------------------------------------------------------------- the route
     def run(self) -> RouteResult:
         result = RouteResult(Outcome.GAVE_UP)
-        renderer = self.renderer if self.window is not None else "tiny"  # headless: no renders
+        # headless: no renders, unless the driver looks through the cameras (a model)
+        model = getattr(self.driver, "base_role", driver_role(self.driver)) == "model"
+        renderer = self.renderer if self.window is not None or model else "tiny"
         with ParkingWorld(self.scene, self.params, renderer=renderer) as world:
             while True:
                 result.attempts += 1
@@ -208,6 +254,14 @@ class RouteSession:
                     result.discarded += 1
                     break
                 result.loop.merge(stats)
+                if end == "kept":
+                    result.outcome = Outcome.KEPT_FAILED
+                    result.path = self.path
+                    result.n_frames = writer_frames
+                    result.failed_as = verdict.outcome
+                    result.reasons.append(end_reason(verdict, self.rules))
+                    self.board.update_route(message="failed route kept")
+                    break
                 if end == "parked":
                     result.outcome = Outcome.PARKED
                     result.path = self.path
@@ -239,14 +293,17 @@ class RouteSession:
     def _attempt(self, world: ParkingWorld, attempt: int):
         spec, rules = self.spec, self.rules
         runner_rules = EpisodeRules(time_limit_s=rules.time_limit_s, hold_s=rules.hold_s,
-                                    failure_window=False)
+                                    failure_window=False,
+                                    start_hold_s=START_HOLD_S if rules.test_protocol else 0.0,
+                                    stall_boost=rules.test_protocol)
         self.seat.paused = self.seat.lost = False
         meta = {**self.meta, "attempt": attempt, "discarded_attempts": attempt - 1}
         writer = None
         try:
             runner = EpisodeRunner(world, spec, self.seat, runner_rules)  # CannotDrive
             writer = RouteWriter(self.path, self.scene.to_json(), spec.to_json(), meta)
-            runner.hooks.append(_Recorder(writer, spec, self.on_frame))
+            runner.hooks.append(_Recorder(writer, spec, self.on_frame, self.driver, world,
+                                          labels=rules.labels))
             pg = None
             if self.pump_events:
                 import pygame as pg
@@ -273,6 +330,11 @@ class RouteSession:
             if end == "parked" and writer.n_frames > 0:
                 writer.finalize()
                 return "parked", writer.n_frames, runner.verdict, stats
+            outcome = getattr(runner.verdict, "outcome", "")
+            if rules.keep_failed and outcome in KEPT_FAILED and writer.n_frames > 0:
+                writer.set_outcome(outcome)
+                writer.finalize()
+                return "kept", writer.n_frames, runner.verdict, stats
             writer.discard()
             return end, 0, runner.verdict, stats
         except BaseException:
@@ -314,6 +376,9 @@ class RouteSession:
             goal_angle_deg=math.degrees(lot.wrap_angle(s.yaw - g.yaw)),
             in_success_window=in_window,
             hold_s=(world.time - holding[2]) if in_window else 0.0,
-            paused=frozen, controller_lost=self.seat.lost, message=message, frames=n_frames)
+            paused=frozen, controller_lost=self.seat.lost, message=message, frames=n_frames,
+            driving=driver_role(self.driver), takeovers=getattr(self.driver, "takeovers", 0))
+        if hasattr(self.driver, "total_takeovers"):
+            status = self.board.update(takeovers=self.driver.total_takeovers)
         if self.window is not None:
             self.window.draw(world, status)

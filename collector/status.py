@@ -35,6 +35,8 @@ class RouteStatus:
     controller_lost: bool = False
     message: str = ""  # what the driver should do next
     frames: int = 0  # 10 Hz frames recorded in this attempt
+    driving: str = ""  # who holds the car now: human | expert | model
+    takeovers: int = 0  # takeovers in this attempt (--takeover)
     # filled when the route is parked
     final_position_error_m: float | None = None
     final_orientation_error_deg: float | None = None
@@ -63,6 +65,8 @@ class Status:
     log: tuple[str, ...] = ()  # recent events, newest last
     frames_this_run: int = 0  # 10 Hz frames of the routes parked in this run
     loop_overruns: int = 0  # paced physics ticks that ended after their deadline
+    takeovers: int = 0  # takeovers in this run (--takeover)
+    kept_failed: int = 0  # failed model routes kept for their labels in this run
 
 
 class StatusBoard:

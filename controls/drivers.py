@@ -8,14 +8,23 @@
 - :class:`ExpertDriver`: the automatic expert (:class:`controls.expert.Expert`), deciding
   at 10 Hz on the true ego state.
 
-A trained model's driver is ``trainer.agent.ModelDriver`` (it needs torch); all of them
+- :class:`TakeoverDriver`: any driver with a human device beside it (``--takeover``): the
+  device takes over the moment a stick or trigger leaves its dead zone or a button is
+  pressed, and its HAND_BACK button gives the car back.
+
+A trained model's driver is ``trainer.episode.ModelDriver`` (it needs torch); all of them
 have ``name``, ``ticks_per_act``, ``reset(task, world)`` and ``act(observation)``.
+
+**Driver registry.** ``make_driver`` builds the built-in kinds; other packages add kinds
+with :func:`register_driver` (nothing here imports them). The trainer registers ``model``
+in its ``parking-collect`` entry (``trainer/collect_cli.py``), so ``--driver model`` exists
+exactly where torch and the trainer are installed, and the collector never imports trainer.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any, Sequence
+from dataclasses import dataclass, replace
+from typing import Any, Callable, Sequence
 
 from controls.command import Command, ControlEvent
 from controls.device import DEFAULT_FRAME_MS, ControlDevice, DeviceError
@@ -23,7 +32,52 @@ from scenarios.clock import TICKS_PER_CONTROL
 from scenarios.episode import CannotDrive, Decision, Observation
 from scenarios.goal import STOPPED_SPEED_KMH
 
-DRIVERS = ("gamepad", "keyboard", "virtual", "auto")
+DRIVERS = ("gamepad", "keyboard", "virtual", "auto")  # built in; more via register_driver
+ROLES = ("human", "expert", "model")  # who drives a frame (the route file's driver codes)
+
+
+@dataclass(frozen=True)
+class DriverKind:
+    """A registered driver kind: ``factory(cfg) -> driver`` (built, not connected)."""
+
+    factory: Callable[["DriverConfig"], Any]
+    role: str  # one of ROLES
+    needs_checkpoint: bool = False
+    help: str = ""
+
+
+_REGISTRY: dict[str, DriverKind] = {}
+
+
+def register_driver(kind: str, factory: Callable[["DriverConfig"], Any], *, role: str,
+                    needs_checkpoint: bool = False, help: str = "") -> None:
+    """Add a driver kind to ``make_driver`` (and to ``parking-collect --driver``). The
+    factory is called only when the kind is chosen, so it may import heavy things lazily."""
+    if kind in DRIVERS:
+        raise ValueError(f"{kind!r} is a built-in driver")
+    if role not in ROLES:
+        raise ValueError(f"role must be one of {ROLES}")
+    _REGISTRY[kind] = DriverKind(factory, role, needs_checkpoint, help)
+
+
+def driver_kinds() -> tuple[str, ...]:
+    """Every driver kind ``make_driver`` can build here (built-in and registered)."""
+    return DRIVERS + tuple(k for k in _REGISTRY if k not in DRIVERS)
+
+
+def kind_role(kind: str) -> str:
+    if kind in _REGISTRY:
+        return _REGISTRY[kind].role
+    return "expert" if kind == "auto" else "human"
+
+
+def driver_role(driver) -> str:
+    """Who drives now: "human", "expert" or "model" (a takeover driver says who holds it)."""
+    d = getattr(driver, "driving", None)
+    if d is not None:
+        return d
+    name = getattr(driver, "name", "")
+    return "expert" if name in ("auto", "expert") else "model" if name == "model" else "human"
 
 
 class DriverError(DeviceError):
@@ -32,20 +86,41 @@ class DriverError(DeviceError):
 
 @dataclass(frozen=True)
 class DriverConfig:
-    kind: str  # one of DRIVERS
-    script: str | None = None  # virtual: the script file (or a bundled name)
+    kind: str  # one of driver_kinds()
+    script: str | None = None  # virtual (or the takeover device): the script file
     gamepad_index: int = 0
+    checkpoint: str | None = None  # a model's checkpoint (registered kinds that need one)
+    takeover: str | None = None  # the takeover device: gamepad | keyboard | virtual
 
     def __post_init__(self) -> None:
-        if self.kind not in DRIVERS:
-            raise DriverError(f"unknown driver {self.kind!r}: use one of {', '.join(DRIVERS)}")
-        if (self.kind == "virtual") != (self.script is not None):
-            raise DriverError("--script FILE goes with --driver virtual (and only with it)")
+        if self.kind not in driver_kinds():
+            hint = (" (it comes with the trainer: install the package with its training "
+                    "extras and run the parking-collect console script)"
+                    if self.kind == "model" else "")
+            raise DriverError(f"unknown driver {self.kind!r}: use one of "
+                              f"{', '.join(driver_kinds())}{hint}")
+        if self.takeover not in (None, "gamepad", "keyboard", "virtual"):
+            raise DriverError(f"unknown takeover device {self.takeover!r}")
+        if self.takeover is not None and kind_role(self.kind) == "human":
+            raise DriverError("--takeover goes with a driver that is not a person "
+                              "(--driver auto or model)")
+        wants_script = self.kind == "virtual" or self.takeover == "virtual"
+        if wants_script != (self.script is not None):
+            raise DriverError("--script FILE goes with --driver virtual or a virtual takeover "
+                              "pad (and only with them)")
+        needs = self.kind in _REGISTRY and _REGISTRY[self.kind].needs_checkpoint
+        if needs != (self.checkpoint is not None):
+            raise DriverError(f"--checkpoint FILE goes with --driver {self.kind}" if needs else
+                              "--checkpoint goes only with --driver model")
 
     @property
     def human(self) -> bool:
-        """Human-style drivers are paced to real time by default."""
-        return self.kind != "auto"
+        """Human-style drivers are paced to real time by default (a takeover is human)."""
+        return kind_role(self.kind) == "human" or self.takeover is not None
+
+    @property
+    def role(self) -> str:
+        return kind_role(self.kind)
 
 
 class DeviceDriver:
@@ -148,6 +223,97 @@ class ExpertDriver:
         return Decision(cmd, cmd)  # the expert's command is already on the grid
 
 
+class TakeoverDriver:
+    """``base`` drives; ``human`` (a :class:`DeviceDriver`) may take over at any tick.
+
+    The device is read every physics tick. While the base holds the car, the human takes
+    over the moment a stick or trigger leaves its dead zone (a non-zero raw throttle,
+    brake or steer: the device's own dead zone), the reverse button is pressed or the hand
+    brake is held; from that tick on the device drives, in the gear the car was in (the
+    reverse button at the takeover flips it). The HAND_BACK button (pad X, key H) gives
+    the car back to the base, which decides again at once from wherever the car is (the
+    expert for takeovers should re-plan: ``ExpertDriver(label=True)``). The base is asked
+    at its own rate (every ``base.ticks_per_act`` physics ticks of the world's clock) and
+    not while the human drives. Restart, pause and the other buttons work as always.
+
+    ``driving`` says who holds the car ("human" or the base's role); ``takeovers`` and
+    ``handbacks`` count this attempt's, ``total_takeovers`` all of them.
+    """
+
+    ticks_per_act = 1
+    uses_pygame = True
+
+    def __init__(self, base, human: DeviceDriver) -> None:
+        self.base = base
+        self.human = human
+        self.name = getattr(base, "name", "driver")
+        self.base_role = driver_role(base)
+        self.human_in = False
+        self.takeovers = self.handbacks = self.total_takeovers = 0
+        self._bd: Decision | None = None
+        self._last_tick = -1
+
+    @property
+    def driving(self) -> str:
+        return "human" if self.human_in else self.base_role
+
+    def connect(self) -> None:
+        getattr(self.base, "connect", lambda: None)()
+        self.human.connect()
+
+    def close(self) -> None:
+        try:
+            getattr(self.base, "close", lambda: None)()
+        finally:
+            self.human.close()
+
+    def feed(self, events: Sequence[Any]) -> None:
+        self.human.feed(events)
+
+    def reset(self, task, world) -> None:
+        self.human.reset(task, world)
+        self.human_in = False
+        self.takeovers = self.handbacks = 0
+        self._bd = None
+        self._last_tick = -1
+        self.base.reset(task, world)  # CannotDrive goes up
+
+    @staticmethod
+    def wants_control(d: Decision) -> bool:
+        r = d.raw if d.raw is not None else d.command
+        eps = 1e-6
+        return (r.throttle > eps or r.brake > eps or abs(r.steer) > eps or bool(r.hand_brake)
+                or ControlEvent.TOGGLE_REVERSE in d.events)
+
+    def act(self, obs: Observation) -> Decision:
+        hd = self.human.act(obs)
+        events = tuple(e for e in hd.events if e is not ControlEvent.HAND_BACK)
+        if self.human_in and ControlEvent.HAND_BACK in hd.events:
+            self.human_in = False
+            self.handbacks += 1
+            self._bd = None  # the base decides now, from here
+        elif not self.human_in and self.wants_control(hd):
+            self.human_in = True
+            self.takeovers += 1
+            self.total_takeovers += 1
+            gear = self._bd.command.reverse if self._bd is not None else False
+            if ControlEvent.TOGGLE_REVERSE in hd.events:
+                gear = not gear
+            self.human.device.reverse = gear  # drive on in the car's gear
+            hd = replace(hd, command=replace(hd.command, reverse=gear),
+                         raw=replace(hd.raw, reverse=gear) if hd.raw is not None else None)
+        if self.human_in:
+            return replace(hd, events=events)
+        tick = int(round(obs.world.time / obs.world.params.dt))
+        every = getattr(self.base, "ticks_per_act", TICKS_PER_CONTROL)
+        if self._bd is None or (tick % every == 0 and tick != self._last_tick):
+            self._bd = self.base.act(obs)
+            self._last_tick = tick
+        bd = self._bd
+        return Decision(bd.command, bd.raw, freeze=bd.freeze, end=hd.end or bd.end,
+                        events=events + tuple(bd.events))
+
+
 class ReplayDriver:
     """Replays a list of commands at 10 Hz (a recorded route's ``frames/command``), then
     holds the brake: for re-driving a route in another world or under another judge."""
@@ -176,22 +342,34 @@ class ReplayDriver:
 
 def make_driver(cfg: DriverConfig):
     """Build (not connect) the driver a config names. Raises DriverError."""
+    if cfg.takeover is not None:
+        base = make_driver(replace(cfg, takeover=None, script=None))
+        if isinstance(base, ExpertDriver):
+            base.label = True  # after a hand-back the expert re-plans from where the car is
+        human = _device_driver(cfg.takeover, cfg.script, cfg.gamepad_index)
+        return TakeoverDriver(base, human)
+    if cfg.kind in _REGISTRY:
+        return _REGISTRY[cfg.kind].factory(cfg)
     if cfg.kind == "auto":
         return ExpertDriver()
-    if cfg.kind == "keyboard":
+    return _device_driver(cfg.kind, cfg.script, cfg.gamepad_index)
+
+
+def _device_driver(kind: str, script: str | None, gamepad_index: int) -> DeviceDriver:
+    if kind == "keyboard":
         from controls.keyboard import Keyboard
 
         return DeviceDriver(Keyboard(), "keyboard")
-    if cfg.kind == "virtual":
+    if kind == "virtual":
         from controls.virtual import ScriptError, VirtualGamepad
 
         try:
-            return DeviceDriver(VirtualGamepad(cfg.script), "virtual", scripted=True)
+            return DeviceDriver(VirtualGamepad(script), "virtual", scripted=True)
         except ScriptError as e:
             raise DriverError(str(e)) from None
     from controls.gamepad import Gamepad
 
-    return DeviceDriver(Gamepad(index=cfg.gamepad_index), "gamepad")
+    return DeviceDriver(Gamepad(index=gamepad_index), "gamepad")
 
 
 def gamepad_connected() -> bool:
@@ -204,5 +382,6 @@ def gamepad_connected() -> bool:
     return pygame.joystick.get_count() > 0
 
 
-__all__ = ["DRIVERS", "DriverConfig", "DriverError", "DeviceDriver", "ExpertDriver", "ReplayDriver",
-           "make_driver", "gamepad_connected", "Command"]
+__all__ = ["DRIVERS", "ROLES", "DriverConfig", "DriverError", "DeviceDriver", "ExpertDriver",
+           "TakeoverDriver", "ReplayDriver", "make_driver", "register_driver", "driver_kinds",
+           "driver_role", "kind_role", "gamepad_connected", "Command"]

@@ -78,7 +78,7 @@ def test_manifest_round_trip_and_atomic_save(tmp_path):
     doc = json.loads(p.read_text())
     assert doc["preset"] == "tiny" and doc["schema_version"] == SCHEMA_VERSION
     assert doc["routes"]["a"]["status"] == "complete"
-    assert doc["totals"] == {"complete": {"train": 1}, "drive_only": {"val": 1}}
+    assert doc["totals"] == {"complete": {"train": 1}, "drive_only": {"val": 1}, "failed": {}}
     assert [q.name for q in tmp_path.iterdir()] == ["manifest.json"]  # no temp file left
     check_compatible(tmp_path, "tiny")
     with pytest.raises(ManifestError, match="preset 'tiny', not 'gen2b'"):

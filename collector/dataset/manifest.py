@@ -10,8 +10,16 @@ Format::
 
     {"manifest_version": 1, "schema_version": 1, "preset": "gen2b", "updated": "...",
      "routes": {"<route id>": {"status": "complete", "split": "train", "n_frames": 143,
-                               "discarded_attempts": 1, "driver": "auto"}, ...},
-     "totals": {"complete": {"train": 2, "val": 0}, "drive_only": {...}}}
+                               "discarded_attempts": 1, "driver": "auto",
+                               "outcome": "TSR"}, ...},
+     "totals": {"complete": {"train": 2, "val": 0}, "drive_only": {...},
+                "failed": {"train": 1}}}
+
+``outcome`` is "TSR" for a parked route and "CR" / "TR" for a failed model route kept for
+its labels (schema 2); those count in ``totals.failed`` as well as under their status.
+Entries of earlier manifests have no ``outcome``: they read as "TSR". A folder whose
+manifest names an earlier readable schema version is still collected into (the
+collector writes version-2 files beside the version-1 ones; every reader reads both).
 """
 
 from __future__ import annotations
@@ -23,7 +31,8 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from collector.dataset.routefile import SCHEMA_VERSION, STATUSES
+from collector.dataset.routefile import (OUTCOME_PARKED, OUTCOMES, READABLE_VERSIONS,
+                                         SCHEMA_VERSION, STATUSES)
 
 MANIFEST_NAME = "manifest.json"
 MANIFEST_VERSION = 1
@@ -44,10 +53,17 @@ class RouteEntry:
     n_frames: int
     discarded_attempts: int = 0
     driver: str = ""
+    outcome: str = OUTCOME_PARKED  # "TSR" parked; "CR" / "TR" a failed route kept
 
     def __post_init__(self) -> None:
         if self.status not in STATUSES:
             raise ValueError(f"route status {self.status!r} not one of {STATUSES}")
+        if self.outcome not in OUTCOMES:
+            raise ValueError(f"route outcome {self.outcome!r} not one of {OUTCOMES}")
+
+    @property
+    def failed(self) -> bool:
+        return self.outcome != OUTCOME_PARKED
 
 
 @dataclass
@@ -57,9 +73,11 @@ class Manifest:
     routes: dict[str, RouteEntry] = field(default_factory=dict)
 
     def totals(self) -> dict[str, dict[str, int]]:
-        out: dict[str, dict[str, int]] = {s: {} for s in STATUSES}
+        out: dict[str, dict[str, int]] = {s: {} for s in (*STATUSES, "failed")}
         for e in self.routes.values():
             out[e.status][e.split] = out[e.status].get(e.split, 0) + 1
+            if e.failed:
+                out["failed"][e.split] = out["failed"].get(e.split, 0) + 1
         return out
 
     def to_json(self) -> str:
@@ -111,7 +129,7 @@ def check_compatible(folder: str | os.PathLike, preset: str) -> None:
     head = read_manifest_header(folder)
     if head is None:
         return
-    if head["schema_version"] != SCHEMA_VERSION:
+    if head["schema_version"] not in READABLE_VERSIONS:
         raise ManifestError(f"{folder} holds a dataset of schema version "
                             f"{head['schema_version']}, this collector writes {SCHEMA_VERSION}; "
                             "choose another --out")
@@ -153,7 +171,7 @@ def entries_from_files(files) -> dict[str, RouteEntry]:
             a = rf.attrs
             out[str(a["route_id"])] = RouteEntry(rf.status, rf.split, rf.n_frames,
                                                  int(a.get("discarded_attempts", 0)),
-                                                 str(a["driver"]))
+                                                 str(a["driver"]), rf.outcome)
     return out
 
 
