@@ -11,6 +11,8 @@ Examples::
     parking-collect --scenario gen2b --list                          # per-slot table and totals
     parking-collect --scenario gen1c --list --json                   # one JSON object, every route
     parking-collect --scenario test --list                           # the closed-loop test protocol
+    parking-collect --scenario gen2b --driver auto --takeover        # the expert drives, the pad takes over
+    parking-collect --scenario gen2b --driver model --checkpoint runs/x/best.pt --takeover
 
 Files go to OUT/<scenario>/ (default ./data/<scenario>/): one <route id>.h5 per route and a
 manifest.json. Run the same command again to resume (docs/collecting.md).
@@ -47,7 +49,11 @@ class CollectConfig:
     as_json: bool = False  # with list_only: JSON instead of the table
     driver: str | None = None  # gamepad | keyboard | virtual | auto; None = gamepad if one
     #                            is connected, else keyboard (needs the window)
-    script: str | None = None  # virtual driver's script file
+    script: str | None = None  # virtual driver's script file (or the virtual takeover pad's)
+    checkpoint: str | None = None  # --driver model: the trained policy
+    takeover: bool = False  # a pad / keyboard may take over from the driver
+    takeover_device: str | None = None  # gamepad | keyboard | virtual; None = as --driver's default
+    no_labels: bool = False  # do not compute the expert's per-frame label
     out: str = "data"  # dataset root; files go to out/<scenario>/
     limit: int | None = None  # routes driven in this run
     split: str | None = None  # only this split
@@ -81,8 +87,28 @@ class CollectConfig:
             raise UsageError("--max-attempts must be >= 0 (0 = no bound)")
         if self.fast and self.realtime:
             raise UsageError("--fast and --realtime exclude each other")
-        if (self.driver == "virtual") != (self.script is not None):
-            raise UsageError("--driver virtual needs --script FILE (and --script needs it)")
+        virtual = self.driver == "virtual" or self.takeover_device == "virtual"
+        if virtual != (self.script is not None):
+            raise UsageError("--driver virtual (or --takeover-device virtual) needs --script "
+                             "FILE (and --script needs one of them)")
+        if self.takeover_device is not None and not self.takeover:
+            raise UsageError("--takeover-device goes with --takeover")
+        from controls.drivers import driver_kinds
+
+        if self.driver is not None and self.driver not in driver_kinds():
+            hint = (": the model driver comes with the trainer's parking-collect (the "
+                    "console script; python -m trainer.collect_cli)" if self.driver == "model"
+                    else "")
+            raise UsageError(f"--driver {self.driver!r} unknown: use one of "
+                             f"{', '.join(driver_kinds())}{hint}")
+        if self.takeover and self.driver in (None, "gamepad", "keyboard", "virtual"):
+            raise UsageError("--takeover is for a driver that is not a person: --driver auto "
+                             "or --driver model")
+        if (self.driver == "model") != (self.checkpoint is not None):
+            raise UsageError("--driver model needs --checkpoint FILE (and --checkpoint needs it)")
+        if self.takeover_device == "keyboard" and self.headless:
+            raise UsageError("--takeover-device keyboard reads the window's keys; drop "
+                             "--headless")
         if self.driver == "keyboard" and self.headless:
             raise UsageError("--driver keyboard reads the window's keys; drop --headless")
         self.shard_pair  # validates
@@ -135,7 +161,7 @@ def _non_negative_int(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from controls.drivers import DRIVERS
+    from controls.drivers import driver_kinds
     from scenarios.routes import SPLITS
 
     ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
@@ -150,8 +176,19 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--json", action="store_true", dest="as_json",
                     help="with --list: print one JSON object with every route")
     g = ap.add_argument_group("collecting")
-    g.add_argument("--driver", choices=DRIVERS,
-                   help="who drives (default: gamepad when one is connected, else keyboard)")
+    g.add_argument("--driver", metavar="KIND",
+                   help="who drives: " + ", ".join(driver_kinds()) + " (default: gamepad "
+                        "when one is connected, else keyboard; model: a trained policy, "
+                        "from the trainer's parking-collect)")
+    g.add_argument("--checkpoint", metavar="FILE.pt", help="--driver model: the checkpoint")
+    g.add_argument("--takeover", action="store_true",
+                   help="the pad or keyboard takes over from the driver at any input; its "
+                        "hand-back button (pad X, key H) gives the car back")
+    g.add_argument("--takeover-device", choices=("gamepad", "keyboard", "virtual"),
+                   help="with --takeover: the device (default: gamepad when one is connected, "
+                        "else keyboard; virtual plays --script)")
+    g.add_argument("--no-labels", action="store_true",
+                   help="do not compute the expert's label per frame (stored as NaN)")
     g.add_argument("--script", metavar="FILE.toml", help="the virtual driver's script")
     g.add_argument("--out", metavar="DIR", default="data",
                    help="dataset root (default ./data); files go to DIR/<scenario>/")
@@ -187,6 +224,21 @@ def build_parser() -> argparse.ArgumentParser:
 def parse_config(argv: list[str] | None = None) -> CollectConfig:
     args = build_parser().parse_args(argv)
     return CollectConfig(**vars(args))
+
+
+def _choose_takeover_device(cfg: CollectConfig) -> str | None:
+    if not cfg.takeover:
+        return None
+    if cfg.takeover_device is not None:
+        return cfg.takeover_device
+    from controls.drivers import gamepad_connected
+
+    if gamepad_connected():
+        return "gamepad"
+    if cfg.headless:
+        raise UsageError("--takeover: no game controller found and --headless leaves no "
+                         "keyboard: plug a controller in or drop --headless")
+    return "keyboard"
 
 
 def _choose_driver(cfg: CollectConfig) -> str:
@@ -250,7 +302,7 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
         raise UsageError(f"{reason}: run it on a desktop, or collect without a window with "
                          "--driver auto --headless")
     from collector.collect import Collection, CollectError, CollectionConfig
-    from controls.drivers import DriverConfig, DriverError, make_driver
+    from controls.drivers import DriverConfig, DriverError, kind_role, make_driver
     from collector.session import RouteRules
     from collector.status import Requests, StatusBoard
     from controls.device import DeviceError
@@ -263,12 +315,24 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
         return 1
     cfg = dataclasses.replace(cfg, renderer=renderer)
     kind = _choose_driver(cfg)
-    human = kind != "auto"
-    max_attempts = cfg.max_attempts if cfg.max_attempts is not None else (0 if human else 3)
-    run_cfg = CollectionConfig(out=cfg.out, driver_name=kind,
+    try:
+        dcfg = DriverConfig(kind, cfg.script, checkpoint=cfg.checkpoint,
+                            takeover=_choose_takeover_device(cfg))
+    except DriverError as e:
+        raise UsageError(str(e)) from None
+    human = dcfg.human  # a person drives, or may take over: real time
+    max_attempts = cfg.max_attempts if cfg.max_attempts is not None else (
+        0 if kind_role(kind) == "human" else 3)
+    model = dcfg.role == "model"
+    labels = not cfg.no_labels
+    rules = RouteRules(time_limit_s=cfg.time_limit, max_attempts=max_attempts, labels=labels,
+                       keep_failed=model and labels,
+                       test_protocol=model and dcfg.takeover is None)
+    run_cfg = CollectionConfig(out=cfg.out, driver_name=kind + ("+takeover" if cfg.takeover
+                                                                else ""),
                         paced=(human and not cfg.fast) or cfg.realtime, limit=cfg.limit,
                         split=cfg.split, shard=cfg.shard_pair,
-                        rules=RouteRules(time_limit_s=cfg.time_limit, max_attempts=max_attempts),
+                        rules=rules,
                         render_workers=cfg.render_workers, image_size=cfg.image_wh,
                         renderer=cfg.renderer)
     board, requests = StatusBoard(), Requests()
@@ -277,7 +341,7 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
                             echo=None if use_tui else echo)
     try:
         collection.prepare()
-        driver = make_driver(DriverConfig(kind, cfg.script))
+        driver = make_driver(dcfg)
     except (CollectError, DriverError) as e:
         collection.close()
         err(str(e))

@@ -59,6 +59,8 @@ def slot_table(slot_counts: dict) -> Table:
 def stats_text(status: Status) -> str:
     rows = (("routes this run", str(status.routes_this_run)),
             ("attempts discarded", str(status.discarded_attempts)),
+            ("takeovers", str(status.takeovers)),
+            ("failed kept", str(status.kept_failed)),
             ("render", viewfmt.render_line(status)),
             ("disk", viewfmt.format_bytes(status.disk_bytes)),
             ("elapsed", viewfmt.format_duration(status.elapsed_s)),
@@ -73,6 +75,8 @@ def route_text(status: Status) -> str:
              f"start {r.start or '-'}   attempt {r.attempt}",
              f"discarded on this route {r.discarded}   route time {r.sim_time_s:.1f} s",
              viewfmt.command_line(r), viewfmt.goal_line(r)]
+    if viewfmt.driving_line(status):
+        lines.append(viewfmt.driving_line(status))
     parked = viewfmt.parked_line(r)
     if parked:
         lines.append(parked)

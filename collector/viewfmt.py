@@ -67,6 +67,17 @@ def route_details(r: RouteStatus) -> str:
             f"attempt {r.attempt}")
 
 
+def driving_line(status) -> str:
+    """Who drives now and the takeovers ("" before a route starts)."""
+    r = status.route
+    if not r.driving:
+        return ""
+    line = f"driving: {r.driving}"
+    if status.takeovers or r.takeovers:
+        line += f"   takeovers {r.takeovers} this attempt, {status.takeovers} this run"
+    return line
+
+
 def command_line(r: RouteStatus) -> str:
     return (f"{r.speed_kmh:5.1f} km/h  {gear_label(r.gear)}  throttle {r.throttle:.1f}  "
             f"brake {r.brake:.1f}  steer {r.steer:+.1f}")

@@ -344,6 +344,9 @@ class DriverWindow:
         gear_colour = AMBER if r.gear < 0 else GREEN
         self._blit_text(gear, (x + 225, y + h // 2 + 4), 84, gear_colour, "center")
         self._blit_text("gear", (x + 225, y + h // 2 + 40), 22, DIM, "center")
+        if r.driving:  # who drives, and the takeovers (--takeover)
+            self._blit_text(viewfmt.driving_line(status), (x + 12, y + 4), 20,
+                            AMBER if r.driving == "human" and r.takeovers else DIM)
         # pedal and steer bars
         bx = x + 290
         bw = w - bx - 20
