@@ -66,8 +66,10 @@ def default_cache_dir() -> Path:
     return Path(base) / "e2e-parking" / "train-cache"
 
 
-def config_key(cfg: ModelConfig) -> str:
+def config_key(cfg: ModelConfig, targets: str = "command") -> str:
     shape = {"version": CACHE_VERSION, **{f: getattr(cfg, f) for f in SHAPE_FIELDS}}
+    if targets != "command":  # label tokens are other arrays; command keys stay as they were
+        shape["targets"] = targets
     return hashlib.sha256(json.dumps(shape, sort_keys=True).encode()).hexdigest()[:12]
 
 
@@ -128,9 +130,9 @@ def clean_stale(cache_dir: Path) -> list[Path]:
     return removed
 
 
-def build_entry(route: Path, cfg: ModelConfig, final: Path) -> int:
+def build_entry(route: Path, cfg: ModelConfig, final: Path, targets: str = "command") -> int:
     """Convert one route file into the entry folder ``final``; returns its sample count."""
-    src = RouteDataset([route], cfg, train=False)  # frame table: targets, motion, commands
+    src = RouteDataset([route], cfg, train=False, targets=targets)  # frame table: targets, motion, commands
     meta_route = src.routes[0]
     frames = [t for _, t in src.index]
     m = len(frames)
@@ -179,7 +181,7 @@ def build_entry(route: Path, cfg: ModelConfig, final: Path) -> int:
         np.save(tmp / "extrinsics.npy", np.asarray(meta_route.extrinsics, np.float32))
         (tmp / "meta.json").write_text(json.dumps(
             {"version": CACHE_VERSION, "source": str(route), "frames": frames,
-             "config": {k: getattr(cfg, k) for k in SHAPE_FIELDS},
+             "config": {k: getattr(cfg, k) for k in SHAPE_FIELDS}, "targets": targets,
              "build_s": round(time.perf_counter() - t0, 3)}))
         try:
             os.rename(tmp, final)
@@ -200,7 +202,8 @@ def _worker_init() -> None:
 
 
 def ensure_cache(paths: list[Path], cfg: ModelConfig, cache_dir: str | os.PathLike | None = None,
-                 log=sys.stderr, workers: int | None = None) -> tuple[list[Path], dict]:
+                 log=sys.stderr, workers: int | None = None,
+                 targets: str = "command") -> tuple[list[Path], dict]:
     """Entry folders for ``paths`` (in order), building the missing ones, in ``workers``
     processes (default: one per core, at most 8; the HDF5 decompression dominates).
 
@@ -210,7 +213,7 @@ def ensure_cache(paths: list[Path], cfg: ModelConfig, cache_dir: str | os.PathLi
     cache_dir.mkdir(parents=True, exist_ok=True)
     clean_stale(cache_dir)
     memo = DigestMemo(cache_dir / "digests.json")
-    ckey = config_key(cfg)
+    ckey = config_key(cfg, targets)
     entries, todo = [], []
     for p in paths:
         e = cache_dir / f"{memo.digest(p)[:20]}-{ckey}"
@@ -231,7 +234,7 @@ def ensure_cache(paths: list[Path], cfg: ModelConfig, cache_dir: str | os.PathLi
 
     if n_workers <= 1:
         for k, (p, e) in enumerate(todo):
-            frames += build_entry(p, cfg, e)
+            frames += build_entry(p, cfg, e, targets)
             progress(k + 1)
     else:
         import multiprocessing as mp
@@ -239,7 +242,7 @@ def ensure_cache(paths: list[Path], cfg: ModelConfig, cache_dir: str | os.PathLi
 
         with ProcessPoolExecutor(n_workers, mp_context=mp.get_context("fork"),
                                  initializer=_worker_init) as pool:
-            futures = [pool.submit(build_entry, p, cfg, e) for p, e in todo]
+            futures = [pool.submit(build_entry, p, cfg, e, targets) for p, e in todo]
             for k, fut in enumerate(as_completed(futures)):
                 frames += fut.result()
                 progress(k + 1)
@@ -260,9 +263,10 @@ class CachedDataset(Dataset):
 
     def __init__(self, paths: list[Path], cfg: ModelConfig, train: bool = True, seed: int = 0,
                  cache_dir: str | os.PathLike | None = None, log=sys.stderr,
-                 build_workers: int | None = None):
+                 build_workers: int | None = None, targets: str = "command"):
         self.cfg, self.train, self.seed = cfg, train, seed
-        self.entries, self.build_stats = ensure_cache(paths, cfg, cache_dir, log, build_workers)
+        self.entries, self.build_stats = ensure_cache(paths, cfg, cache_dir, log, build_workers,
+                                                      targets)
         self.small: list[dict[str, np.ndarray]] = []
         self.index: list[tuple[int, int]] = []
         for r, e in enumerate(self.entries):

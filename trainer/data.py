@@ -6,6 +6,12 @@ its labels: the depth-bin target, the BEV class target and the control sequence 
 frames t .. t+3 (the command applied at frame t is the first step), tokenised as
 [BOS, acc, steer, gear] x 4 + [EOS].
 
+Targets (``targets``): "command", the command applied at each frame (the default), or
+"label", the expert's label recorded beside it (route file schema 2; frames whose label
+is unknown, NaN: version-1 files, imported data, --no-labels, fall back to the applied
+command). Failed routes kept for their labels (outcome CR / TR) are read only for label
+training (:func:`split_routes` with ``include_failed``).
+
 Files are opened lazily in whichever process reads them (each DataLoader worker keeps
 its own handles open for its lifetime; h5py handles must not cross a fork).
 """
@@ -27,6 +33,7 @@ from trainer import tokens as tk
 from trainer.config import ModelConfig
 from trainer.observation import bev_target, depth_bins, model_inputs
 
+TARGETS = ("command", "label")
 HISTORY_FRAMES = 10  # first sample frame (docs/original-pipeline.md, "Training recipe")
 FUTURE_FRAMES = tk.N_STEPS
 
@@ -35,10 +42,12 @@ def sample_frames(n_frames: int) -> range:
     return range(HISTORY_FRAMES, max(HISTORY_FRAMES, n_frames - FUTURE_FRAMES))
 
 
-def split_routes(data_dir: str | os.PathLike) -> tuple[list[Path], list[Path]]:
-    """Complete routes under ``data_dir`` grouped by their ``split`` attribute."""
+def split_routes(data_dir: str | os.PathLike,
+                 include_failed: bool = False) -> tuple[list[Path], list[Path]]:
+    """Complete routes under ``data_dir`` grouped by their ``split`` attribute; failed
+    routes kept for their labels only with ``include_failed``."""
     train, val = [], []
-    for p in list_routes(data_dir):
+    for p in list_routes(data_dir, include_failed=include_failed):
         with RouteFile(p) as rf:
             split = rf.split
         if split == "train":
@@ -46,6 +55,19 @@ def split_routes(data_dir: str | os.PathLike) -> tuple[list[Path], list[Path]]:
         elif split in ("val", "validation"):
             val.append(p)
     return train, val
+
+
+def frame_targets(fr: dict[str, np.ndarray], targets: str = "command") -> np.ndarray:
+    """(N, 4) throttle, brake, steer, reverse to learn: the applied command, or the expert's
+    label where it is known (the command where it is NaN)."""
+    if targets not in TARGETS:
+        raise ValueError(f"targets must be one of {TARGETS}, got {targets!r}")
+    cmd = fr["command"][:, :4].astype(np.float32)
+    if targets == "command":
+        return cmd
+    label = fr["label"][:, :4].astype(np.float32)
+    known = ~np.isnan(label).any(axis=1)
+    return np.where(known[:, None], label, cmd)
 
 
 def target_in_ego(pose: np.ndarray, target_world: np.ndarray) -> np.ndarray:
@@ -90,8 +112,9 @@ class RouteDataset(Dataset):
     """Samples over a list of complete route files. Index with an int, or with
     ``(index, epoch)`` so that training-time jitter is a pure function of both."""
 
-    def __init__(self, paths: list[Path], cfg: ModelConfig, train: bool = True, seed: int = 0):
-        self.cfg, self.train, self.seed = cfg, train, seed
+    def __init__(self, paths: list[Path], cfg: ModelConfig, train: bool = True, seed: int = 0,
+                 targets: str = "command"):
+        self.cfg, self.train, self.seed, self.targets = cfg, train, seed, targets
         self.routes: list[_Route] = []
         self.index: list[tuple[int, int]] = []
         for p in paths:
@@ -103,7 +126,7 @@ class RouteDataset(Dataset):
                 targets = np.stack([target_in_ego(fr["pose"][i], fr["target_world"][i])
                                     for i in range(n)]) if n else np.zeros((0, 3), np.float32)
                 motion = np.concatenate([fr["speed_kmh"][:, None], fr["accel"][:, :2]], axis=1)
-                self.routes.append(_Route(Path(p), fr["command"][:, :4].astype(np.float32),
+                self.routes.append(_Route(Path(p), frame_targets(fr, self.targets),
                                           motion.astype(np.float32), targets, rf.intrinsics,
                                           rf.extrinsics))
             r = len(self.routes) - 1

@@ -55,6 +55,8 @@ class TrainRunConfig:
     device: str = "auto"  # auto | cpu | cuda
     cache: bool = True  # read samples from the training cache (trainer/cache.py)
     cache_dir: str | None = None  # None = trainer.cache.default_cache_dir()
+    targets: str = "command"  # learn the applied "command" or the expert's "label"; label
+    #                           training also reads the failed routes kept for their labels
 
 
 # --------------------------------------------------------------------------------------
@@ -177,16 +179,20 @@ def make_datasets(train_paths, val_paths, mcfg: ModelConfig, tcfg: TrainConfig,
     """(train, val or None) datasets: from the training cache unless ``rcfg.cache`` is off.
     Under torchrun rank 0 builds missing cache entries while the others wait."""
     if not rcfg.cache:
-        return (RouteDataset(train_paths, mcfg, train=True, seed=tcfg.seed),
-                RouteDataset(val_paths, mcfg, train=False) if val_paths else None)
+        return (RouteDataset(train_paths, mcfg, train=True, seed=tcfg.seed,
+                             targets=rcfg.targets),
+                RouteDataset(val_paths, mcfg, train=False, targets=rcfg.targets)
+                if val_paths else None)
     from trainer.cache import CachedDataset
 
     log = sys.stderr if d.main else None
     if d.world > 1 and not d.main:
         dist.barrier()  # wait for rank 0's build
     try:
-        train_ds = CachedDataset(train_paths, mcfg, True, tcfg.seed, rcfg.cache_dir, log)
-        val_ds = (CachedDataset(val_paths, mcfg, False, 0, rcfg.cache_dir, log)
+        train_ds = CachedDataset(train_paths, mcfg, True, tcfg.seed, rcfg.cache_dir, log,
+                                 targets=rcfg.targets)
+        val_ds = (CachedDataset(val_paths, mcfg, False, 0, rcfg.cache_dir, log,
+                                targets=rcfg.targets)
                   if val_paths else None)
     except OSError as exc:
         raise TrainingError(f"training cache: {exc} (choose another --cache-dir, or "
@@ -285,7 +291,7 @@ class TrainData:
     def __init__(self, rcfg: TrainRunConfig, mcfg: ModelConfig, tcfg: TrainConfig,
                  d: Dist) -> None:
         root = rcfg.data
-        train_paths, val_paths = split_routes(root)
+        train_paths, val_paths = split_routes(root, include_failed=rcfg.targets == "label")
         if not train_paths:
             raise TrainingError(f"no complete training routes under {root}")
         if not val_paths and d.main:
@@ -467,6 +473,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "torch's; 1 is fastest for the cpu preset on a shared 2-core machine)")
     ap.add_argument("--cache-dir", help="training cache folder (default "
                     "$XDG_CACHE_HOME/e2e-parking/train-cache, else ~/.cache/...)")
+    ap.add_argument("--targets", choices=("command", "label"), default="command",
+                    help="learn the applied commands (default) or the expert's labels "
+                         "(label: also the failed routes kept for their labels)")
     ap.add_argument("--no-cache", action="store_true",
                     help="read and preprocess the route files at every sample instead")
     return ap
@@ -500,7 +509,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out = args.out or time.strftime("runs/%Y%m%d-%H%M%S")
     rcfg = TrainRunConfig(args.data, out, args.config, args.weights, args.resume, args.device,
-                          not args.no_cache, args.cache_dir)
+                          not args.no_cache, args.cache_dir, args.targets)
     d = setup_dist("cuda" if args.device != "cpu" and torch.cuda.is_available() else "cpu")
     lock = None
     if d.main:  # one training per --out (rank 0 holds it for all ranks)
