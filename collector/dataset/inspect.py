@@ -25,12 +25,13 @@ from __future__ import annotations
 import math
 import os
 from collections import Counter
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from collector.dataset.routefile import RouteFile, RouteFileError, list_routes
+from collector.dataset.routefile import (DRIVER_NAMES, TAKEOVER_START, RouteFile, RouteFileError,
+                                         list_routes)
 from controls.command import PAPER_GRID
 from scenarios import goal
 
@@ -54,6 +55,12 @@ class RouteSummary:
     parking_time_s: float  # nan when the car never came to rest
     parked: bool  # final pose inside the success window
     error: str = ""  # why the file could not be read ("" = fine)
+    version: int = 0  # schema version of the file
+    outcome: str = "TSR"  # "CR" / "TR": a failed route kept for its labels
+    frames_by_driver: dict = field(default_factory=dict)  # human / expert / model -> frames
+    takeovers: int = 0  # takeover starts in the route
+    labelled: int = 0  # frames with a known expert label
+    label_agrees: int = 0  # labelled frames whose label equals the applied command
 
 
 def grid_values(channel: str) -> np.ndarray:
@@ -93,16 +100,23 @@ def summarise_route(path: Path) -> tuple[RouteSummary, dict[str, np.ndarray] | N
             fr = rf.load_frames()
             hw = tuple(rf.camera("front").rgb.shape[1:3]) if rf.has_sensors else None
             n = rf.n_frames
+            outcome = rf.outcome
     except (RouteFileError, OSError, KeyError) as exc:
         return RouteSummary(str(path), "", "", "", "", "unreadable", 0, 0.0, size, None,
                             math.nan, math.nan, math.nan, False, str(exc)), None
     dur = float(fr["time"][-1] - fr["time"][0]) + 0.1 if n else 0.0
+    by = Counter(DRIVER_NAMES.get(int(c), "?") for c in fr["driver"])
+    known = ~np.isnan(fr["label"]).any(axis=1)
+    agrees = known & np.all(np.abs(np.nan_to_num(fr["label"]) - fr["command"]) < 1e-4, axis=1)
+    extra = dict(version=rf.version, outcome=outcome, frames_by_driver=dict(by),
+                 takeovers=int(np.count_nonzero(fr["takeover_event"] & TAKEOVER_START)),
+                 labelled=int(known.sum()), label_agrees=int(agrees.sum()))
     ape, aoe, apt, parked = precision(fr["pose"], fr["target_world"], fr["speed_kmh"],
                                       fr["time"])
     return RouteSummary(str(path), str(a.get("route_id", "")), str(a.get("split", "")),
                         str(a.get("preset", "")), str(a.get("driver", "")),
                         str(a.get("status", "")), n, dur, size, hw, ape, aoe, apt,
-                        parked), fr
+                        parked, **extra), fr
 
 
 def _stats(v: list[float]) -> dict[str, float]:
@@ -146,6 +160,12 @@ def inspect_dataset(root: str | os.PathLike) -> dict:
         "splits": dict(Counter(r.split for r in ok)),
         "presets": dict(Counter(r.preset for r in ok)),
         "drivers": dict(Counter(r.driver for r in ok)),
+        "frames_by_driver": dict(sum((Counter(r.frames_by_driver) for r in ok), Counter())),
+        "takeovers": int(sum(r.takeovers for r in ok)),
+        "failed_kept": dict(Counter(r.outcome for r in ok if r.outcome != "TSR")),
+        "labelled_frames": int(sum(r.labelled for r in ok)),
+        "label_agrees": int(sum(r.label_agrees for r in ok)),
+        "schema_versions": dict(Counter(str(r.version) for r in ok)),
         "statuses": dict(Counter(r.status for r in routes)),
         "image_sizes": dict(Counter(f"{r.image_hw[1]}x{r.image_hw[0]}" for r in ok
                                     if r.image_hw)),
@@ -185,7 +205,12 @@ def format_summary(s: dict) -> str:
            f"  length: mean {_num(lf['mean'], '.1f')} frames / {_num(ls['mean'], '.1f')} s, "
            f"min {_num(lf['min'], '.0f')}, max {_num(lf['max'], '.0f')} frames",
            f"  splits {s['splits']}  presets {s['presets']}  drivers {s['drivers']}",
-           f"  status {s['statuses']}  images {s['image_sizes'] or '-'}"]
+           f"  status {s['statuses']}  images {s['image_sizes'] or '-'}  schema "
+           f"{s['schema_versions']}",
+           f"  frames by driver {s['frames_by_driver']}  takeovers {s['takeovers']}  failed "
+           f"routes kept {s['failed_kept'] or 0}",
+           f"  expert labels on {s['labelled_frames']} of {s['frames']} frames, equal to the "
+           f"applied command on {s['label_agrees']}"]
     c = s["commands"]
     for ch in COMMAND_CHANNELS:
         h = c[ch]["histogram"]
@@ -207,5 +232,6 @@ def format_summary(s: dict) -> str:
         out.append(f"  {r['route_id'][:32]:32s} {r['split']:5s} {r['driver'][:8]:8s} "
                    f"{r['status']:10s} {r['n_frames']:6d} {_num(r['position_error_m']):>7s} "
                    f"{_num(r['orientation_error_deg'], '.2f'):>7s} "
-                   f"{_num(r['parking_time_s'], '.1f'):>6s} {'yes' if r['parked'] else 'no'}")
+                   f"{_num(r['parking_time_s'], '.1f'):>6s} {'yes' if r['parked'] else 'no'}"
+                   + (f"  failed {r['outcome']} (kept)" if r["outcome"] != "TSR" else ""))
     return "\n".join(out)

@@ -9,6 +9,9 @@ target_ego consistent with pose) this reads every frame and checks
 - sensors present for every frame: each per-frame chunk of every camera dataset and of
   the BEV was written (a chunk never written reads back as zeros, so it is checked in the
   file's chunk index, not by value); depth finite and within [0, clip], BEV classes 0..2;
+- schema 2: the expert's labels (where known) on the grid too, the driver codes and
+  takeover flags (in the schema check); a failed route kept for its labels (``outcome``
+  CR / TR) is reported as such (``failed CR``), not as a problem;
 - the folder's ``manifest.json`` (when there is one) agreeing with the files: every route
   listed exists with the listed status, split and frame count, and every file is listed.
 
@@ -41,6 +44,7 @@ class FileReport:
     problems: list[str] = field(default_factory=list)
     n_frames: int = 0
     status: str = ""
+    outcome: str = "TSR"
 
     @property
     def ok(self) -> bool:
@@ -191,10 +195,16 @@ def verify_file(path: str | os.PathLike, quick: bool = False) -> FileReport:
         with h5py.File(path, "r") as h5:
             rep.status = str(h5.attrs.get("status", ""))
             rep.n_frames = int(h5.attrs.get("n_frames", 0))
+            rep.outcome = str(h5.attrs.get("outcome", "TSR"))
             if problems:  # shapes or dtypes already wrong: value checks would mislead
                 return rep
             fr = h5["frames"]
             rep.problems += command_problems(fr["command"][()], fr["gear"][()])
+            if "label" in fr:
+                lab = fr["label"][()]
+                lab = lab[~np.isnan(lab).any(axis=1)]
+                rep.problems += [p.replace("/frames/command", "/frames/label") for p in
+                                 command_problems(lab, np.where(lab[:, 3] >= 0.5, -1, 1))]
             if rep.status == STATUS_COMPLETE:
                 rep.problems += sensor_problems(h5, rep.n_frames, read_values=not quick)
     except OSError as exc:
@@ -224,7 +234,8 @@ def manifest_problems(folder: Path, reports: list[FileReport]) -> list[str]:
             continue
         try:
             with h5py.File(r.path, "r") as h5:
-                by_id[str(h5.attrs["route_id"])] = (r, str(h5.attrs["split"]))
+                by_id[str(h5.attrs["route_id"])] = (r, str(h5.attrs["split"]),
+                                                    str(h5.attrs.get("outcome", "TSR")))
         except (OSError, KeyError):
             continue
     out = []
@@ -232,12 +243,13 @@ def manifest_problems(folder: Path, reports: list[FileReport]) -> list[str]:
         if rid not in by_id:
             out.append(f"{mpath}: route {rid} listed but no file holds it")
             continue
-        rep, split = by_id[rid]
-        for key, have in (("status", rep.status), ("split", split), ("n_frames", rep.n_frames)):
+        rep, split, outcome = by_id[rid]
+        for key, have in (("status", rep.status), ("split", split), ("n_frames", rep.n_frames),
+                          ("outcome", outcome)):
             if key in entry and entry[key] != have:
                 out.append(f"{mpath}: route {rid} {key} is {entry[key]!r} in the manifest, "
                            f"{have!r} in {rep.path.name}")
-    for rid, (rep, _) in by_id.items():
+    for rid, (rep, _, _) in by_id.items():
         if rid not in routes:
             out.append(f"{mpath}: {rep.path.name} (route {rid}) is not in the manifest")
     return out
@@ -260,7 +272,8 @@ def format_report(rep: VerifyReport) -> str:
     lines = []
     for f in rep.files:
         if f.ok:
-            lines.append(f"OK    {f.path}  ({f.n_frames} frames, {f.status})")
+            failed = f", failed {f.outcome}, kept for its labels" if f.outcome != "TSR" else ""
+            lines.append(f"OK    {f.path}  ({f.n_frames} frames, {f.status}{failed})")
         else:
             lines.append(f"FAIL  {f.path}")
             lines += [f"      - {p}" for p in f.problems]
