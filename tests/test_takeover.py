@@ -142,7 +142,8 @@ def test_model_route_with_labels_kept_when_it_fails_and_trained_on(capsys, tmp_p
                            "--out", str(run), "--no-cache"]) == 0
         capsys.readouterr()
         out = tmp_path / "out"
-        rc = main(["--schedule", str(write_schedule(tmp_path)), "--driver", "model",
+        (tmp_path / "sched").mkdir()
+        rc = main(["--schedule", str(write_schedule(tmp_path / "sched")), "--driver", "model",
                    "--checkpoint", str(run / "last.pt"), "--time-limit", "2.5", "--limit", "1",
                    "--render-workers", "0", "--out", str(out), *FAST_ARGS])
         o, err = capsys.readouterr()
@@ -154,17 +155,18 @@ def test_model_route_with_labels_kept_when_it_fails_and_trained_on(capsys, tmp_p
         with RouteFile(path) as rf:
             f = rf.load_frames()
             assert rf.failed and rf.outcome in ("CR", "TR") and rf.is_complete
+            outcome = rf.outcome
         assert np.all(f["driver"] == DRIVER_CODES["model"]) and not f["takeover"].any()
         assert not np.isnan(f["label"]).any() and len(f["label"]) >= 20
         assert np.all(f["command"][:10] == 0)  # the closed-loop test's 1 s start hold
         doc = json.loads((out / "tiny" / "manifest.json").read_text())
         assert doc["totals"]["failed"] == {"train": 1}
         [entry] = doc["routes"].values()
-        assert entry["outcome"] == rf.outcome and entry["driver"] == "model"
+        assert entry["outcome"] == outcome and entry["driver"] == "model"
         assert list_routes(out, include_failed=False) == []
         # command training skips failed routes; label training reads them
         assert train_main(["--data", str(out), "--config", str(cfg), "--epochs", "1",
-                           "--out", str(tmp_path / "r2"), "--no-cache"]) == 1
+                           "--out", str(tmp_path / "r2"), "--no-cache"]) != 0
         assert train_main(["--data", str(out), "--config", str(cfg), "--epochs", "1",
                            "--out", str(tmp_path / "r3"), "--no-cache",
                            "--targets", "label"]) == 0

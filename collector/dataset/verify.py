@@ -9,7 +9,8 @@ target_ego consistent with pose) this reads every frame and checks
 - sensors present for every frame: each per-frame chunk of every camera dataset and of
   the BEV was written (a chunk never written reads back as zeros, so it is checked in the
   file's chunk index, not by value); depth finite and within [0, clip], BEV classes 0..2;
-- schema 2: the expert's labels (where known) on the grid too, the driver codes and
+- schema 2: frames a model drove are left out of the grid check (the closed-loop test
+  applies a model's command as predicted, and so does the collector); the expert's labels (where known) on the grid too, the driver codes and
   takeover flags (in the schema check); a failed route kept for its labels (``outcome``
   CR / TR) is reported as such (``failed CR``), not as a problem;
 - the folder's ``manifest.json`` (when there is one) agreeing with the files: every route
@@ -31,7 +32,7 @@ import numpy as np
 
 from collector.dataset.routefile import (BEV_CLASSES, CAMERA_FIELDS, CAMERA_NAMES, DEPTH_CLIP_M,
                                  PARTIAL_SUFFIX, RENDERING_SUFFIX, ROUTE_SUFFIX,
-                                 STATUS_COMPLETE, validate_route_file)
+                                 STATUS_COMPLETE, DRIVER_CODES, validate_route_file)
 from controls.command import PAPER_GRID, QuantGrid
 
 UNLABELLED = 255  # camera classes of imported data that had no semantic camera
@@ -199,7 +200,11 @@ def verify_file(path: str | os.PathLike, quick: bool = False) -> FileReport:
             if problems:  # shapes or dtypes already wrong: value checks would mislead
                 return rep
             fr = h5["frames"]
-            rep.problems += command_problems(fr["command"][()], fr["gear"][()])
+            cmd, gear = fr["command"][()], fr["gear"][()]
+            if "driver" in fr:  # a model's command is applied as it predicts it, off the grid
+                own = fr["driver"][()] != DRIVER_CODES["model"]
+                cmd, gear = cmd[own], gear[own]
+            rep.problems += command_problems(cmd, gear)
             if "label" in fr:
                 lab = fr["label"][()]
                 lab = lab[~np.isnan(lab).any(axis=1)]
