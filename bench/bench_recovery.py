@@ -163,6 +163,9 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=1000, help="start states (default 1000)")
     ap.add_argument("--no-baseline", action="store_true", help="skip today's planner")
     ap.add_argument("--verbose", action="store_true", help="one line per failure")
+    ap.add_argument("--world", choices=("kinematic", "pybullet"), default="kinematic",
+                    help="where the episodes drive: the kinematic model's box collisions "
+                         "(default) or the pybullet world's collisions by object")
     a = ap.parse_args(argv)
     if a.n < 1:
         print("bench_recovery: --n must be >= 1", file=sys.stderr)
@@ -171,11 +174,23 @@ def main(argv=None) -> int:
     cache: dict = {}
     t_all = time.perf_counter()
     rows = []
+    worlds: dict = {}
+
+    def world_for(spec):
+        if a.world == "kinematic":
+            return None
+        key = spec.to_json()
+        if key not in worlds:
+            from scenarios.world import ParkingWorld
+
+            worlds[key] = ParkingWorld(spec, params, renderer="tiny")
+        return worlds[key]
+
     for i in range(a.n):
         spec, slot_id, kind, st, c, route_start = draw_state(i, cache, params)
         ex = Expert(spec, slot_id, route_start, "gen2", 7.5, params)  # the route's own expert
         res, ex, plan_s = simulate_from_state(spec, slot_id, st, driver="label", params=params,
-                                              expert=ex)
+                                              expert=ex, world=world_for(spec))
         rp = ex.replans
         label_calls = len(res.commands)
         row = {"i": i, "kind": kind, "moving": st.v != 0.0, "clearance": c,
@@ -184,7 +199,8 @@ def main(argv=None) -> int:
                "gears": rp[-1].gear_changes if rp else 0, "calls": label_calls,
                "collided_with": res.collided_with}
         if not a.no_baseline:
-            b, _, b_plan = simulate_from_state(spec, slot_id, st, driver="act", params=params)
+            b, _, b_plan = simulate_from_state(spec, slot_id, st, driver="act", params=params,
+                                               world=world_for(spec))
             row["base_outcome"], row["base_plan_s"] = b.outcome, b_plan
         rows.append(row)
         if a.verbose and res.outcome != "success":

@@ -30,8 +30,13 @@ def simulate_from_state(scene_spec: SceneSpec, target_slot: str, state: VehicleS
                         style: str = "gen2", speed_limit_kmh: float | None = 7.5,
                         params: VehicleParams = VehicleParams(),
                         max_time: float = RECOVERY_TIME_S, driver: str = "label",
-                        expert: Expert | None = None) -> tuple[SimulatedRoute, Expert, float]:
+                        expert: Expert | None = None,
+                        world=None) -> tuple[SimulatedRoute, Expert, float]:
     """Run one episode from ``state``; returns (result, expert, plan seconds).
+
+    ``world``: None drives in a fresh :class:`KinematicWorld` (box collisions); a
+    :class:`scenarios.world.ParkingWorld` of the same scene drives in pybullet (its
+    collisions by object), reused across calls.
 
     ``expert`` defaults to one whose route starts at ``state``'s pose. Plan seconds:
     ``label``: its first re-plan (0 if the car never left the expert's own plan);
@@ -52,8 +57,12 @@ def simulate_from_state(scene_spec: SceneSpec, target_slot: str, state: VehicleS
             return SimulatedRoute("no_plan", traj, message=str(e)), expert, \
                 time.perf_counter() - t0
         plan_s = time.perf_counter() - t0
-    world = KinematicWorld(scene_spec, params)
-    world.state = state  # the runner starts from this state, not a start pose
+    if world is None:
+        world = KinematicWorld(scene_spec, params)
+    if hasattr(world, "set_state"):
+        world.set_state(state)  # the runner starts from this state, not a start pose
+    else:
+        world.state = state
     rec = _Record(state)
     task = _Task(target_slot, start, style, speed_limit_kmh)
     runner = EpisodeRunner(world, task, ExpertDriver(expert=expert, label=driver == "label"),
