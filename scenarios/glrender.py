@@ -581,19 +581,23 @@ class GLScene:
         self.map_ego.use(location=1)
 
     # ------------------------------------------------------------- public
-    def render_cameras(self, cameras: tuple[CameraSpec, ...], pose, shadows: bool = True
-                       ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        """(rgb, depth, classes) of every camera on the ego at ``pose``, drawn in one pass."""
+    def render_cameras(self, cameras: tuple[CameraSpec, ...], pose, shadows: bool = True,
+                       rgb_only: bool = False
+                       ) -> list[tuple[np.ndarray, np.ndarray | None, np.ndarray | None]]:
+        """(rgb, depth, classes) of every camera on the ego at ``pose``, drawn in one pass.
+
+        ``rgb_only``: draw into the colour attachment alone (no class or depth target to
+        clear, write or read back); depth and classes are then None. The RGB is the same."""
         width = max(c.width for c in cameras)
         height = sum(c.height for c in cameras)
         T_we = ego_to_world_matrix(pose.x, pose.y, pose.yaw)
         rgb = np.empty((height, width, 3), np.uint8)
-        classes = np.empty((height, width), np.uint8)
-        depth = np.empty((height, width), np.float32)
+        classes = None if rgb_only else np.empty((height, width), np.uint8)
+        depth = None if rgb_only else np.empty((height, width), np.float32)
         with _context():
             if shadows:
                 self._update_ego_shadow(pose)
-            fbo = self._clear(width, height, cameras[0].far)
+            fbo = self._clear(width, height, cameras[0].far, rgb_only)
             self._frame_uniforms(shadows)
             y = 0
             for cam in cameras:
@@ -604,23 +608,26 @@ class GLScene:
                 y += cam.height
             fbo.viewport = (0, 0, width, height)
             fbo.read_into(rgb, components=3, attachment=0)
-            fbo.read_into(classes, components=1, attachment=1)
-            fbo.read_into(depth, components=1, attachment=2, dtype="f4")
+            if not rgb_only:
+                fbo.read_into(classes, components=1, attachment=1)
+                fbo.read_into(depth, components=1, attachment=2, dtype="f4")
         out, y = [], 0
         for cam in cameras:
             rows = slice(y, y + cam.height)
-            frame = (rgb[rows], depth[rows], classes[rows])
+            frame = tuple(None if a is None else a[rows] for a in (rgb, depth, classes))
             if cam.width != width:
-                frame = tuple(np.ascontiguousarray(a[:, :cam.width]) for a in frame)
+                frame = tuple(None if a is None else np.ascontiguousarray(a[:, :cam.width])
+                              for a in frame)
             out.append(frame)
             y += cam.height
         return out
 
-    def _clear(self, width: int, height: int, far: float):
+    def _clear(self, width: int, height: int, far: float, rgb_only: bool = False):
         """The (width, height) target, cleared: sky colour, class 0 (sky), depth ``far``.
 
         A framebuffer clear writes one value to every colour attachment, so each attachment
-        is cleared through a framebuffer of its own.
+        is cleared through a framebuffer of its own. ``rgb_only``: the colour attachment and
+        the z-buffer alone, cleared and returned to draw into.
         """
         key = (width, height)
         if key not in self._targets:
@@ -635,6 +642,10 @@ class GLScene:
         fbo, f_rgb, f_cls, f_depth = self._targets[key]
         f_rgb.use()
         f_rgb.clear(*SKY_RGB, 1.0, depth=1.0)
+        if rgb_only:
+            self.ctx.enable(self.ctx.DEPTH_TEST)
+            self.ctx.disable(self.ctx.CULL_FACE | self.ctx.BLEND)
+            return f_rgb
         f_cls.use()
         f_cls.clear(0.0, 0.0, 0.0, 0.0)
         f_depth.use()

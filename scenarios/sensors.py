@@ -214,12 +214,24 @@ class CameraRig:
             self._rays[cam.name] = (uu.ravel(), vv.ravel())
         return self._rays[cam.name]
 
-    def render(self, pose=None) -> dict[str, CameraFrame]:
+    def render(self, pose=None, rgb_only: bool = False) -> dict[str, CameraFrame]:
+        """Every camera's frame. ``rgb_only``: depth and classes are left out (None) where
+        that saves work: the GL path then neither draws nor reads them back, pybullet's
+        skips the labelling."""
         if self._gl is not None:  # every camera in one pass
             frames = self._gl.render_cameras(self.cameras, pose or self.world.state,
-                                             self.sun_shadows)
+                                             self.sun_shadows, rgb_only=rgb_only)
             return {c.name: CameraFrame(*f) for c, f in zip(self.cameras, frames)}
+        if rgb_only:
+            return {c.name: self._render_pybullet_rgb(c, pose) for c in self.cameras}
         return {c.name: self.render_camera(c, pose) for c in self.cameras}
+
+    def _render_pybullet_rgb(self, cam: CameraSpec, pose=None) -> CameraFrame:
+        pose = pose or self.world.state
+        view = self.world.view_matrix(*pybullet_view(cam, pose))
+        rgba, _ = self.world.camera_image(cam.width, cam.height, view, self._proj[cam.name],
+                                          self._light)
+        return CameraFrame(np.ascontiguousarray(rgba[..., :3]), None, None)
 
     def intrinsics(self) -> np.ndarray:
         return np.stack([c.intrinsics() for c in self.cameras]).astype(np.float32)

@@ -49,8 +49,17 @@ class EpisodeResult:
         return dict(self.__dict__)
 
 
+CAMERA_VIEWS = ("agent", "full")
+
+
 class ModelDriver:
     """A trained checkpoint: renders the four cameras, predicts, applies the first step.
+
+    ``view``: ``"agent"`` (default) renders only what the model consumes: each camera's
+    centre crop (:func:`trainer.observation.crop_cameras`), RGB alone; the policy's input
+    is the same as from the full-size render (tests/test_eval_speed.py checks it).
+    ``"full"`` renders the recorded cameras whole with depth and classes (the path before,
+    kept to measure against). ``renderer``: None follows the world's option.
 
     Target tracking: the first step uses the true target slot in the ego frame; afterwards
     (``track_target``) the target x, y come from the centroid of the target-slot class in the
@@ -60,17 +69,32 @@ class ModelDriver:
     name = "model"
     ticks_per_act = TICKS_PER_CONTROL
 
-    def __init__(self, checkpoint: str, track_target: bool = True) -> None:
-        from trainer.predict import Policy
+    def __init__(self, checkpoint: str, track_target: bool = True, view: str = "agent",
+                 renderer: str | None = None, policy=None) -> None:
+        if view not in CAMERA_VIEWS:
+            raise ValueError(f"view must be one of {', '.join(CAMERA_VIEWS)}, got {view!r}")
+        if policy is None:
+            from trainer.predict import Policy
 
-        self.policy = Policy(checkpoint)
+            policy = Policy(checkpoint)
+        self.policy = policy
         self.track_target = track_target
+        self.view = view
+        self.renderer = renderer
         self.ait_s = []
 
     def reset(self, task, world) -> None:
+        from scenarios.cameras import CAMERAS
         from scenarios.sensors import CameraRig
 
-        self.rig = CameraRig(world)
+        cameras = CAMERAS
+        if self.view == "agent":
+            from trainer.observation import crop_cameras
+
+            cameras = crop_cameras(CAMERAS, self.policy.cfg)
+        if getattr(self, "rig", None) is None or self.rig.world is not world \
+                or self.rig.cameras != cameras:
+            self.rig = CameraRig(world, cameras, renderer=self.renderer)
         self.K = self.rig.intrinsics()
         self.T = self.rig.extrinsics()
         self.slot = lot.slot(task.target_slot)
@@ -84,7 +108,7 @@ class ModelDriver:
 
     def act(self, obs: Observation) -> Decision:
         s = obs.state
-        frames = self.rig.render(s)
+        frames = self.rig.render(s, rgb_only=self.view == "agent")
         obs = {"images": np.stack([frames[c.name].rgb for c in self.rig.cameras]),
                "intrinsics": self.K, "extrinsics": self.T, "target_ego": self._target_ego(s),
                "ego_motion": np.array([s.speed_kmh, s.accel, s.lateral_accel], np.float32)}
@@ -139,6 +163,7 @@ def run_episode(task: RouteSpec, driver, world: ParkingWorld | None = None,
             world.close()
 
 
-def make_world(task: RouteSpec) -> ParkingWorld:
+def make_world(task: RouteSpec, renderer: str = "auto") -> ParkingWorld:
     spec = generate_scene(task.seed, task.target_slot, task.weather)
-    return ParkingWorld(spec, VehicleParams(speed_limit_kmh=task.speed_limit_kmh))
+    return ParkingWorld(spec, VehicleParams(speed_limit_kmh=task.speed_limit_kmh),
+                        renderer=renderer)

@@ -6,13 +6,16 @@ Examples::
     parking-eval --driver expert --epochs 4 --workers 2 --out eval_expert4
     parking-eval --checkpoint runs/cpu/last.pt --slots 2-1,3-9 --starts 2 --out eval_cpu
     parking-eval --checkpoint runs/cpu/last.pt --gt-target          # no online tracking
+    parking-eval --checkpoint runs/cpu/last.pt --out eval_cpu --resume   # after a kill
 
 Writes to ``--out``: ``epoch_<k>.csv`` (original columns ``,TSR,TFR,NTSR,NTFR,CR,OR,TR,APE,
 AOE,APT,AIT``: a row per slot and ``Avg``), ``mean.csv``, ``std.csv``, ``summary.json`` (the
 ``Avg`` values under those eleven names plus run info), ``report.md`` (a table like the
 paper's), ``tasks.jsonl`` (one line per task: outcome, errors, 10 Hz trajectory) and
 ``trajectories.png`` (every trajectory on the lot's top view, coloured by outcome).
-Episodes run in worker processes; results do not depend on ``--workers``.
+Episodes run in worker processes (default: one per core); results do not depend on
+``--workers``. While the test runs, ``tasks.jsonl`` grows by one line per finished task;
+``--resume`` continues an interrupted test from it (``trainer/tasklog.py``).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import math
 import multiprocessing as mp
 import os
 import platform
+import queue
 import sys
 import time
 from dataclasses import dataclass
@@ -48,6 +52,10 @@ class EvalConfig:
     track_target: bool = True
     time_limit_s: float = 30.0
     style: str = "gen2"  # expert parking style
+    renderer: str = "auto"  # the cameras' renderer (the world's option)
+    view: str = "agent"  # model: render only the model's crop ("full": whole cameras)
+    resume: bool = False
+    max_tasks: int | None = None  # run at most this many (new) tasks, then stop
 
     def __post_init__(self) -> None:
         if (self.checkpoint is None) == (self.driver is None):
@@ -60,60 +68,132 @@ class EvalConfig:
             raise ValueError("--speed-limit must be positive (or 0 for none)")
         if not self.time_limit_s > 0:
             raise ValueError("--time-limit must be positive")
+        if self.renderer not in ("auto", "gl", "egl", "tiny"):
+            raise ValueError("--renderer must be auto, gl, egl or tiny")
+        if self.view not in ("agent", "full"):
+            raise ValueError("--camera-view must be agent or full")
+        if self.max_tasks is not None and self.max_tasks < 1:
+            raise ValueError("--max-tasks must be >= 1")
+
+
+def default_workers() -> int:
+    """One worker per core (each runs its model on one torch thread)."""
+    return max(1, os.cpu_count() or 1)
 
 
 # ------------------------------------------------------------------ running tasks
+_DRIVERS: dict = {}  # per process: one driver per config (a model is loaded once)
+
+
 def _make_driver(cfg: EvalConfig):
+    key = (cfg.driver, cfg.checkpoint, cfg.style, cfg.track_target, cfg.view, cfg.renderer)
+    if key in _DRIVERS:
+        return _DRIVERS[key]
     if cfg.driver == "expert":
         from controls.drivers import ExpertDriver
 
-        return ExpertDriver(cfg.style)
-    import torch
+        driver = ExpertDriver(cfg.style)
+    else:
+        import torch
 
-    torch.set_num_threads(1)  # deterministic and fair when several workers share cores
-    from trainer.episode import ModelDriver
+        torch.set_num_threads(1)  # deterministic and fair when several workers share cores
+        from trainer.episode import ModelDriver
 
-    return ModelDriver(cfg.checkpoint, track_target=cfg.track_target)
+        driver = ModelDriver(cfg.checkpoint, track_target=cfg.track_target, view=cfg.view)
+    _DRIVERS.clear()
+    _DRIVERS[key] = driver
+    return driver
 
 
-def _run_group(args) -> list[dict]:
-    """Worker: all tasks of one scene (one slot and epoch), reusing the world."""
-    cfg, tasks_json = args
+def _iter_group(cfg: EvalConfig, tasks_json: list[str]):
+    """All tasks of one scene (one slot and epoch), reusing the world; yields each result."""
     from scenarios.routes import RouteSpec
     from trainer.episode import make_world, run_episode
 
     tasks = [RouteSpec.from_json(t) for t in tasks_json]
     driver = _make_driver(cfg)
-    world = make_world(tasks[0])
+    world = make_world(tasks[0], cfg.renderer)
     try:
-        return [run_episode(t, driver, world, cfg.time_limit_s).to_dict() for t in tasks]
+        for t in tasks:
+            yield run_episode(t, driver, world, cfg.time_limit_s).to_dict()
     finally:
         world.close()
 
 
-def run_protocol(cfg: EvalConfig, progress=None) -> list[dict]:
+_RESULTS = None  # worker: the queue each finished task goes to
+
+
+def _init_worker(results) -> None:
+    global _RESULTS
+    _RESULTS = results
+
+
+def _run_group(args) -> int:
+    """Worker: one scene's tasks, each result sent to the parent as it finishes."""
+    cfg, tasks_json = args
+    n = 0
+    for r in _iter_group(cfg, tasks_json):
+        _RESULTS.put(r)
+        n += 1
+    return n
+
+
+def schedule_for(cfg: EvalConfig):
     from scenarios.presets import test_protocol
 
-    schedule = test_protocol(epochs=cfg.epochs, initial_seed=cfg.initial_seed,
-                             slots=cfg.slots, starts=cfg.starts, style=cfg.style,
-                             speed_limit_kmh=cfg.speed_limit_kmh)
+    return test_protocol(epochs=cfg.epochs, initial_seed=cfg.initial_seed,
+                         slots=cfg.slots, starts=cfg.starts, style=cfg.style,
+                         speed_limit_kmh=cfg.speed_limit_kmh).routes
+
+
+def run_protocol(cfg: EvalConfig, progress=None, done: dict | None = None,
+                 on_result=None) -> list[dict]:
+    """Every task's result in schedule order. ``done``: results already at hand by route id
+    (a resumed test): those tasks are not run. ``on_result(result)`` is called in this
+    process as each task finishes (the per-task log). With ``cfg.max_tasks`` it stops after
+    that many new tasks and returns what is done."""
+    routes = schedule_for(cfg)
+    done = dict(done or {})
     groups: dict[tuple, list[str]] = {}
-    for t in schedule.routes:
-        groups.setdefault((t.epoch, t.target_slot), []).append(t.to_json())
+    for t in routes:
+        if t.route_id not in done:
+            groups.setdefault((t.epoch, t.target_slot), []).append(t.to_json())
     jobs = [(cfg, tasks) for tasks in groups.values()]
-    results: list[dict] = []
-    if cfg.workers == 1:
+    results: list[dict] = list(done.values())
+    limit = cfg.max_tasks if cfg.max_tasks is not None else len(routes)
+
+    def take(r) -> bool:
+        results.append(r)
+        if on_result:
+            on_result(r)
+        if progress:
+            progress(len(results), len(routes))
+        return len(results) - len(done) < limit
+
+    workers = min(cfg.workers, len(jobs))
+    if workers <= 1:
         for job in jobs:
-            results += _run_group(job)
-            if progress:
-                progress(len(results), len(schedule.routes))
+            if not all(take(r) for r in _iter_group(*job)):
+                break
     else:
-        with mp.get_context("spawn").Pool(cfg.workers) as pool:
-            for chunk in pool.imap(_run_group, jobs):
-                results += chunk
-                if progress:
-                    progress(len(results), len(schedule.routes))
-    order = {t.route_id: i for i, t in enumerate(schedule.routes)}
+        ctx = mp.get_context("spawn")
+        inbox = ctx.Queue()
+        expected = sum(len(tasks) for _, tasks in jobs)
+        with ctx.Pool(workers, initializer=_init_worker, initargs=(inbox,)) as pool:
+            pending = [pool.apply_async(_run_group, (job,)) for job in jobs]
+            got = 0
+            while got < expected:
+                try:
+                    r = inbox.get(timeout=0.5)
+                except queue.Empty:
+                    for p in pending:
+                        if p.ready() and not p.successful():
+                            p.get()  # a worker's exception, raised here
+                    continue
+                got += 1
+                if not take(r):
+                    break
+    order = {t.route_id: i for i, t in enumerate(routes)}
     return sorted(results, key=lambda r: order[r["route_id"]])
 
 
@@ -140,6 +220,7 @@ def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
         "driver": cfg.driver or "model", "checkpoint": cfg.checkpoint, "epochs": cfg.epochs,
         "slots": slots, "starts": cfg.starts, "tasks": len(results),
         "speed_limit_kmh": cfg.speed_limit_kmh, "track_target": cfg.track_target,
+        "renderer": cfg.renderer, "camera_view": cfg.view,
         "wall_s": round(wall_s, 2), "workers": cfg.workers, "machine": platform.machine(),
         "cpus": os.cpu_count(),
     }
@@ -150,9 +231,13 @@ def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
     md = (f"# {title}\n\nRates in %, APE in m, AOE in deg, APT and AIT in s; mean over "
           f"epochs ± population std.\n\n" + format_markdown(mean, std if cfg.epochs > 1 else None))
     (out / "report.md").write_text(md)
-    with open(out / "tasks.jsonl", "w") as f:
+    tmp = out / "tasks.jsonl.tmp"  # the per-task log, now in schedule order (atomically)
+    with open(tmp, "w") as f:
         for r in results:
             f.write(json.dumps(r) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, out / "tasks.jsonl")
     plot_trajectories(results, out / "trajectories.png")
     return summary
 
@@ -192,7 +277,8 @@ def parse_config(argv=None) -> EvalConfig:
     ap.add_argument("--starts", type=int, default=6, help="start positions per slot (1..6)")
     ap.add_argument("--speed-limit", type=float, default=7.5, dest="speed_limit_kmh",
                     help="km/h, both directions (0 = none; original: 12/10)")
-    ap.add_argument("--workers", type=int, default=1, help="parallel worker processes")
+    ap.add_argument("--workers", type=int, default=default_workers(),
+                    help="parallel worker processes (default: one per core)")
     ap.add_argument("--out", default="eval_out", help="report folder")
     ap.add_argument("--initial-seed", type=int, default=0)
     ap.add_argument("--gt-target", action="store_true",
@@ -201,6 +287,15 @@ def parse_config(argv=None) -> EvalConfig:
                     help="expert parking style")
     ap.add_argument("--time-limit", type=float, default=30.0, dest="time_limit_s",
                     help="s per episode before a timeout (TR); the paper's is 30")
+    ap.add_argument("--resume", action="store_true",
+                    help="continue the test in --out from its tasks.jsonl (same options)")
+    ap.add_argument("--max-tasks", type=int, metavar="N",
+                    help="stop after N more tasks (finish later with --resume)")
+    ap.add_argument("--renderer", choices=("auto", "gl", "egl", "tiny"), default="auto",
+                    help="camera renderer (auto: GL where available)")
+    ap.add_argument("--camera-view", choices=("agent", "full"), default="agent", dest="view",
+                    help="model: render only the model's crop of each camera (agent, "
+                         "default) or the whole cameras (full: the slower path before)")
     a = ap.parse_args(argv)
     slots = None
     if a.slots:
@@ -212,7 +307,8 @@ def parse_config(argv=None) -> EvalConfig:
             raise ValueError(str(e)) from None
     return EvalConfig(a.checkpoint, a.driver, a.epochs, slots, a.starts,
                       a.speed_limit_kmh or None, a.workers, a.out, a.initial_seed,
-                      not a.gt_target, a.time_limit_s, style=a.style)
+                      not a.gt_target, a.time_limit_s, style=a.style, renderer=a.renderer,
+                      view=a.view, resume=a.resume, max_tasks=a.max_tasks)
 
 
 def main(argv=None) -> int:
@@ -251,17 +347,34 @@ def main(argv=None) -> int:
 
 
 def _evaluate(cfg: EvalConfig, out: Path) -> int:
+    from trainer.tasklog import ResumeError, TaskLog
+
     t0 = time.perf_counter()
 
     def progress(done, total):
         print(f"\r{done}/{total} tasks", end="", file=sys.stderr, flush=True)
 
+    routes = schedule_for(cfg)
     try:
-        results = run_protocol(cfg, progress)
+        log = TaskLog.open(out, cfg, [t.route_id for t in routes], cfg.resume)
+    except ResumeError as e:
+        print(f"{PROG}: {e}", file=sys.stderr)
+        return 2
+    if cfg.resume:
+        print(f"{PROG}: resuming: {len(log.done)}/{len(routes)} tasks done", file=sys.stderr)
+    try:
+        results = run_protocol(cfg, progress, done=log.done, on_result=log.append)
     except Exception as e:  # noqa: BLE001 - a broken checkpoint etc.: one line, exit 1
         print(f"\n{PROG}: evaluation failed: {type(e).__name__}: {e}", file=sys.stderr)
         return 1
+    finally:
+        log.close()
     print("", file=sys.stderr)
+    if len(results) < len(routes):
+        print(f"{PROG}: stopped after --max-tasks {cfg.max_tasks}: {len(results)}/"
+              f"{len(routes)} tasks in {out / 'tasks.jsonl'}; finish with --resume",
+              file=sys.stderr)
+        return 0
     summary = write_reports(cfg, results, time.perf_counter() - t0)
     print((out / "report.md").read_text())
     print(f"reports in {out}/  (TSR {summary['TSR']:.2f} %, {len(results)} tasks, "

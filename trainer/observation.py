@@ -37,6 +37,29 @@ def crop_for(h: int, w: int, cfg: ModelConfig) -> CropResize:
     return CropResize((h - side) // 2, (w - side) // 2, side, cfg.image_size)
 
 
+def crop_cameras(cameras, cfg: ModelConfig) -> tuple:
+    """The cameras a model consumes: each camera narrowed to its :func:`crop_for` square,
+    at the crop's own pixel size (``image_crop``, not ``image_size``).
+
+    Drawn this way, the image equals the full-size render's centre crop pixel for pixel
+    (same pixel centres, same projection), so the model's input after the resize to
+    ``image_size`` is the one the training crop gives, for a fraction of the pixels.
+    A camera whose crop is not centred on whole pixels (an odd margin) is kept whole.
+    """
+    import math
+    from dataclasses import replace
+
+    out = []
+    for cam in cameras:
+        cr = crop_for(cam.height, cam.width, cfg)
+        if 2 * cr.top != cam.height - cr.side or 2 * cr.left != cam.width - cr.side:
+            out.append(cam)
+            continue
+        hfov = math.degrees(2 * math.atan(cr.side / (2 * cam.focal)))  # same focal length
+        out.append(replace(cam, width=cr.side, height=cr.side, hfov_deg=hfov))
+    return tuple(out)
+
+
 def adjust_intrinsics(k: np.ndarray, cr: CropResize) -> np.ndarray:
     """K (..., 3, 3) of the full image -> K of the cropped, resized image."""
     k = np.array(k, dtype=np.float32, copy=True)

@@ -1,0 +1,124 @@
+"""The closed-loop test's per-task log, for ``parking-eval --resume``.
+
+While a test runs, ``<out>/tasks.jsonl`` gets one JSON line per task as the task finishes
+(appended, flushed and fsync'd, so a kill loses at most the line being written), and
+``<out>/run.json`` names the test: every setting that decides its results (not the worker
+count) and the checkpoint's SHA-256. ``--resume`` reads both back: a test with other
+settings is refused, a torn last line is dropped, and the finished tasks are not run
+again. When every task is done, the reports are written from all lines in schedule order,
+and ``tasks.jsonl`` is rewritten in that order: what an uninterrupted test writes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+LOG = "tasks.jsonl"
+IDENTITY = "run.json"
+
+
+class ResumeError(ValueError):
+    """The folder holds another test, or a damaged log: one line for the user."""
+
+
+def file_sha256(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def identity(cfg) -> dict:
+    """What decides a test's results: the settings, and the checkpoint's content."""
+    return {"driver": cfg.driver, "checkpoint": cfg.checkpoint,
+            "checkpoint_sha256": file_sha256(cfg.checkpoint) if cfg.checkpoint else None,
+            "epochs": cfg.epochs, "slots": list(cfg.slots) if cfg.slots else None,
+            "starts": cfg.starts, "speed_limit_kmh": cfg.speed_limit_kmh,
+            "initial_seed": cfg.initial_seed, "track_target": cfg.track_target,
+            "time_limit_s": cfg.time_limit_s, "style": cfg.style, "renderer": cfg.renderer}
+
+
+def _fsync_write(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+class TaskLog:
+    """Appends finished tasks to ``<out>/tasks.jsonl``; :meth:`open` starts or resumes."""
+
+    def __init__(self, out: Path, done: dict[str, dict]) -> None:
+        self.path = Path(out) / LOG
+        self.done = done  # route_id -> result, in the order they were logged
+        self._f = open(self.path, "a")
+
+    @classmethod
+    def open(cls, out: str | Path, cfg, route_ids: list[str], resume: bool) -> "TaskLog":
+        """A fresh log (``resume`` False: any earlier log is discarded), or the earlier one
+        read back. Raises :class:`ResumeError` when it belongs to another test."""
+        out = Path(out)
+        ident = identity(cfg)
+        done: dict[str, dict] = {}
+        if resume and (out / LOG).exists():
+            if not (out / IDENTITY).is_file():
+                raise ResumeError(f"{out / LOG} has no {IDENTITY} beside it: not a test "
+                                  "this version can resume; start it again without --resume")
+            try:
+                before = json.loads((out / IDENTITY).read_text())
+            except ValueError:
+                raise ResumeError(f"{out / IDENTITY} is damaged; start again without "
+                                  "--resume") from None
+            diff = sorted(k for k in set(ident) | set(before) if ident.get(k) != before.get(k))
+            if diff:
+                raise ResumeError(f"--resume: {out} holds a test with other settings "
+                                  f"({', '.join(diff)}); use the same options or another "
+                                  "--out")
+            done = read_log(out / LOG, set(route_ids))
+        if not done:
+            _fsync_write(out / IDENTITY, json.dumps(ident, indent=2) + "\n")
+            _fsync_write(out / LOG, "")
+        else:  # drop a torn last line before appending after it
+            _fsync_write(out / LOG, "".join(json.dumps(r) + "\n" for r in done.values()))
+        return cls(out, done)
+
+    def append(self, result: dict) -> None:
+        self.done[result["route_id"]] = result
+        self._f.write(json.dumps(result) + "\n")
+        self._f.flush()
+        os.fsync(self._f.fileno())
+
+    def close(self) -> None:
+        self._f.close()
+
+
+def read_log(path: Path, route_ids: set[str]) -> dict[str, dict]:
+    """Finished tasks of a log by route id. The last line may be torn (the process was
+    killed while writing it): it is dropped. Any other bad line is an error."""
+    lines = path.read_text().splitlines()
+    done: dict[str, dict] = {}
+    for n, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        try:
+            r = json.loads(line)
+            rid = r["route_id"]
+        except (ValueError, KeyError, TypeError):
+            if n == len(lines):
+                break  # a torn last line
+            raise ResumeError(f"{path}: line {n} is not a task result; the log is damaged, "
+                              "start again without --resume") from None
+        if rid not in route_ids:
+            raise ResumeError(f"{path}: line {n} is task {rid}, which this test does not "
+                              "have; use the same options or another --out")
+        done.setdefault(rid, r)
+    return done
+
+
+__all__ = ["TaskLog", "ResumeError", "read_log", "identity", "LOG", "IDENTITY"]
