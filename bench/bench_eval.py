@@ -1,11 +1,24 @@
-"""Closed-loop test throughput: tasks per minute with 1 and 2 workers, expert and cpu model.
+"""Closed-loop test throughput: the model's tasks/min before and after (issue 14), and the expert.
 
-    python bench/bench_eval.py [--slots 2-3,3-9,2-11,3-5] [--model-time-limit 6]
+    python bench/bench_eval.py                      # model: before vs after, 2 workers
+    python bench/bench_eval.py --expert             # also the expert's 96 tasks, 1 vs 2 workers
 
-Expert: the whole 96-task protocol, full episodes (it parks in ~14 s of simulated time). Model: a random-init `cpu`
-checkpoint (AIT and rendering do not depend on the weights); a random policy rarely ends an
-episode, so its episodes are capped at ``--model-time-limit`` seconds of simulated time and
-the figure is reported per simulated second too. Baseline = 1 worker, same run.
+Model: a random-init `cpu` checkpoint (AIT and rendering do not depend on the weights). A
+random policy rarely ends an episode, so both kinds of episode are timed as episodes that
+run to a fixed episode time: ``--park-s`` (15 s: parking length, an expert parks in about
+14 s; 140 policy calls after the 1 s start hold) and ``--limit-s`` (30 s: the protocol's time
+limit, 290 policy calls). Every figure is wall time of ``run_protocol`` with 2 workers,
+worker start-up (spawn, torch import, model load and trace) included.
+
+- before: the path the issue measured: the whole 400 x 300 cameras with depth and classes,
+  drawn by pybullet's EGL renderer (``--renderer egl --camera-view full``);
+- GL full: the same cameras with the GL renderer (``--camera-view full``);
+- after: the default: GL, each camera's 256 x 256 centre crop only, RGB only.
+
+The ratio is against "before" in the same run, so load from other jobs roughly cancels.
+CPU time (this process and its reaped workers, all threads) per task is printed too, with
+the rate two free cores would give (2 x 60 / CPU s per task): the machine is shared, and
+wall-clock figures carry the other jobs' load.
 """
 
 from __future__ import annotations
@@ -13,6 +26,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import resource
 import sys
 import tempfile
 import time
@@ -24,6 +38,9 @@ from trainer.config import MODEL_PRESETS
 from trainer.evaluate import EvalConfig, run_protocol
 from trainer.model import build_model
 
+PATHS = {"before": dict(renderer="egl", view="full"), "GL full": dict(view="full"),
+         "after": dict()}
+
 
 def random_cpu_checkpoint(folder: Path) -> Path:
     cfg = MODEL_PRESETS["cpu"]
@@ -34,37 +51,74 @@ def random_cpu_checkpoint(folder: Path) -> Path:
     return path
 
 
-def rate(cfg: EvalConfig) -> tuple[float, float, int]:
-    t = time.perf_counter()
-    results = run_protocol(cfg)
-    wall = time.perf_counter() - t
+def _cpu() -> float:
+    me, kids = (resource.getrusage(w) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def rate(cfg: EvalConfig) -> dict:
+    t, c = time.perf_counter(), _cpu()
+    results = run_protocol(cfg)  # the pool's workers are joined when it returns
+    wall, cpu = time.perf_counter() - t, _cpu() - c
     sim = sum(r["time_s"] for r in results)
-    return len(results) / wall * 60, sim / wall, len(results)
+    steps = sum(max(0, round((r["time_s"] - 1.0) * 10)) for r in results)  # policy calls
+    return {"tpm": len(results) / wall * 60, "sim": sim / wall, "n": len(results),
+            "wall": wall, "ms_step": wall * cfg.workers / max(steps, 1) * 1e3,
+            "outcomes": sorted({r["outcome"] for r in results}),
+            "cpu_task": cpu / len(results), "ms_step_cpu": cpu / max(steps, 1) * 1e3}
+
+
+def load() -> str:
+    try:
+        return " ".join(f"{v:.2f}" for v in os.getloadavg())
+    except OSError:
+        return "?"
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--slots", default="2-3,3-9,2-11,3-5")
-    ap.add_argument("--starts", type=int, default=2)
-    ap.add_argument("--model-time-limit", type=float, default=6.0)
+    ap.add_argument("--park-s", type=float, default=15.0)
+    ap.add_argument("--limit-s", type=float, default=30.0)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--slots", default="2-3,3-9",
+                    help="GL paths: these slots x --starts tasks")
+    ap.add_argument("--starts", type=int, default=4)
+    ap.add_argument("--before-slots", default="2-3,3-9",
+                    help="the slow path: fewer tasks (1 start each)")
+    ap.add_argument("--skip-gl-full", action="store_true")
+    ap.add_argument("--expert", action="store_true", help="also the expert, 1 vs 2 workers")
     a = ap.parse_args()
-    slots = tuple(a.slots.split(","))
     print(f"machine: {platform.machine()}, {os.cpu_count()} cpus, python "
-          f"{platform.python_version()}, torch {torch.__version__}")
+          f"{platform.python_version()}, torch {torch.__version__}; load {load()}")
     with tempfile.TemporaryDirectory() as tmp:
-        ckpt = random_cpu_checkpoint(Path(tmp))
-        # the expert: the whole protocol (96 tasks), so worker start-up is amortised
-        for name, kw in (("expert", dict(driver="expert")),
-                         ("cpu model", dict(checkpoint=str(ckpt), slots=slots, starts=a.starts,
-                                            time_limit_s=a.model_time_limit))):
+        ckpt = str(random_cpu_checkpoint(Path(tmp)))
+        for kind, limit in (("parking length", a.park_s), ("time limit", a.limit_s)):
             base = None
-            for workers in (1, 2):
-                tpm, sim_rate, n = rate(EvalConfig(**kw, workers=workers))
-                base = base or tpm
-                print(f"{name:9s} workers={workers}: {tpm:7.1f} tasks/min "
-                      f"({sim_rate:5.2f} simulated s per wall s, {n} tasks) "
-                      f"ratio vs 1 worker {tpm / base:.2f}")
+            for name, opts in PATHS.items():
+                if name == "GL full" and (a.skip_gl_full or kind == "time limit"):
+                    continue
+                slots = a.before_slots if name == "before" else a.slots
+                starts = 1 if name == "before" else a.starts
+                cfg = EvalConfig(checkpoint=ckpt, slots=tuple(slots.split(",")),
+                                 starts=starts, time_limit_s=limit, workers=a.workers,
+                                 **opts)
+                r = rate(cfg)
+                base = base or r["tpm"]
+                print(f"model {kind:14s} ({limit:4.1f} s) {name:8s} workers={a.workers}: "
+                      f"{r['tpm']:6.1f} tasks/min ({r['n']} tasks in {r['wall']:5.1f} s, "
+                      f"{r['ms_step']:5.1f} ms per policy step per worker, "
+                      f"{'/'.join(r['outcomes'])}) ratio vs before {r['tpm'] / base:5.2f}; "
+                      f"CPU {r['cpu_task']:5.2f} s/task = {r['ms_step_cpu']:5.1f} ms/step, "
+                      f"2 free cores: {120 / r['cpu_task']:5.1f} tasks/min; load {load()}")
                 sys.stdout.flush()
+    if a.expert:
+        base = None
+        for workers in (1, 2):
+            r = rate(EvalConfig(driver="expert", workers=workers))
+            base = base or r["tpm"]
+            print(f"expert 96 tasks workers={workers}: {r['tpm']:7.1f} tasks/min "
+                  f"({r['sim']:5.2f} simulated s per wall s) ratio vs 1 worker "
+                  f"{r['tpm'] / base:.2f}")
 
 
 if __name__ == "__main__":

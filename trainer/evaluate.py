@@ -181,6 +181,7 @@ def run_protocol(cfg: EvalConfig, progress=None, done: dict | None = None,
         expected = sum(len(tasks) for _, tasks in jobs)
         with ctx.Pool(workers, initializer=_init_worker, initargs=(inbox,)) as pool:
             pending = [pool.apply_async(_run_group, (job,)) for job in jobs]
+            pids = {p.pid for p in pool._pool}  # a Pool silently replaces a dead worker
             got = 0
             while got < expected:
                 try:
@@ -189,6 +190,8 @@ def run_protocol(cfg: EvalConfig, progress=None, done: dict | None = None,
                     for p in pending:
                         if p.ready() and not p.successful():
                             p.get()  # a worker's exception, raised here
+                    if {p.pid for p in pool._pool} != pids:  # its job would never return
+                        raise RuntimeError("a worker process died (killed, or out of memory)")
                     continue
                 got += 1
                 if not take(r):
