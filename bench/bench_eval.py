@@ -38,8 +38,8 @@ from trainer.config import MODEL_PRESETS
 from trainer.evaluate import EvalConfig, run_protocol
 from trainer.model import build_model
 
-PATHS = {"before": dict(renderer="egl", view="full"), "GL full": dict(view="full"),
-         "after": dict()}
+PATHS = {"before": {"renderer": "egl", "view": "full"}, "GL full": {"view": "full"},
+         "after": {}}
 
 
 def random_cpu_checkpoint(folder: Path) -> Path:

@@ -236,8 +236,7 @@ def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
     (out / "report.md").write_text(md)
     tmp = out / "tasks.jsonl.tmp"  # the per-task log, now in schedule order (atomically)
     with open(tmp, "w") as f:
-        for r in results:
-            f.write(json.dumps(r) + "\n")
+        f.writelines(json.dumps(r) + "\n" for r in results)
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, out / "tasks.jsonl")

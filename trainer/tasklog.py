@@ -57,10 +57,10 @@ class TaskLog:
     def __init__(self, out: Path, done: dict[str, dict]) -> None:
         self.path = Path(out) / LOG
         self.done = done  # route_id -> result, in the order they were logged
-        self._f = open(self.path, "a")
+        self._f = open(self.path, "a")  # noqa: SIM115 - open for the test's whole run
 
     @classmethod
-    def open(cls, out: str | Path, cfg, route_ids: list[str], resume: bool) -> "TaskLog":
+    def open(cls, out: str | Path, cfg, route_ids: list[str], resume: bool) -> TaskLog:
         """A fresh log (``resume`` False: any earlier log is discarded), or the earlier one
         read back. Raises :class:`ResumeError` when it belongs to another test."""
         out = Path(out)
@@ -121,4 +121,4 @@ def read_log(path: Path, route_ids: set[str]) -> dict[str, dict]:
     return done
 
 
-__all__ = ["TaskLog", "ResumeError", "read_log", "identity", "LOG", "IDENTITY"]
+__all__ = ["IDENTITY", "LOG", "ResumeError", "TaskLog", "identity", "read_log"]
