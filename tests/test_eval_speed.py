@@ -23,37 +23,51 @@ def _world():
     from scenarios.presets import test_protocol
     from trainer.episode import make_world
 
-    return make_world(test_protocol(slots=("2-3",), starts=1).routes[0])
+    task = test_protocol(slots=("2-3",), starts=1).routes[0]
+    return make_world(task), task
 
 
 @pytest.mark.skipif(not glrender.gl_available(), reason="no GL context")
 @pytest.mark.parametrize("preset", ["cpu", "paper"])
-def test_cropped_cameras_give_the_policy_the_same_input(preset):
+def test_cropped_cameras_give_the_policy_nearly_the_same_input(preset):
     import torch
 
     from scenarios.sensors import CameraRig
     from trainer.config import MODEL_PRESETS
     from trainer.observation import crop_cameras, model_inputs
 
+    from controls.command import Command
+
     cfg = MODEL_PRESETS[preset]
-    world = _world()
+    world, task = _world()
     try:
+        world.reset(task.start_pose)  # the first pose of a test, then 1 s of driving
         full = CameraRig(world)
         crop = CameraRig(world, crop_cameras(CAMERAS, cfg))
         assert [(c.width, c.height) for c in crop.cameras] == [(256, 256)] * 4
-        inputs = []
-        for rig, rgb_only in ((full, False), (crop, True)):
-            frames = rig.render(rgb_only=rgb_only)
-            if rgb_only:
-                assert all(f.depth is None and f.classes is None for f in frames.values())
-            images = np.stack([frames[c.name].rgb for c in rig.cameras])
-            inputs.append(model_inputs(images, rig.intrinsics(), rig.extrinsics(),
-                                       np.zeros(3), np.zeros(3), cfg))
-        a, b = inputs
-        assert a["images"].shape == (4, 3, cfg.image_size, cfg.image_size)
-        assert torch.equal(a["images"], b["images"])  # pixel for pixel
-        assert torch.allclose(a["intrinsics"], b["intrinsics"], atol=1e-4)
-        assert torch.equal(a["extrinsics"], b["extrinsics"])
+        for ticks in (0, 30):
+            for _ in range(ticks):
+                world.step(Command(0.6, 0.0, 0.3, False))
+            inputs = []
+            for rig, rgb_only in ((full, False), (crop, True)):
+                frames = rig.render(rgb_only=rgb_only)
+                if rgb_only:
+                    assert all(f.depth is None and f.classes is None for f in frames.values())
+                images = np.stack([frames[c.name].rgb for c in rig.cameras])
+                inputs.append(model_inputs(images, rig.intrinsics(), rig.extrinsics(),
+                                           np.zeros(3), np.zeros(3), cfg))
+            a, b = inputs
+            assert a["images"].shape == (4, 3, cfg.image_size, cfg.image_size)
+            # the same pixel centres: equal but for a few edge pixels (other clip planes
+            # round a triangle's window coordinates differently, so an edge pixel may go to
+            # the neighbouring surface): in uint8 levels, mean |difference| ~0.002, about
+            # 0.1 % of the values differ; after the cpu resize to 48 px by a few levels
+            d = ((a["images"] - b["images"]).abs() * 255 * 0.226).round()
+            assert float(d.mean()) < 0.02 and float((d > 0).float().mean()) < 0.01
+            if preset == "cpu":
+                assert float(d.max()) < 10
+            assert torch.allclose(a["intrinsics"], b["intrinsics"], atol=1e-4)
+            assert torch.equal(a["extrinsics"], b["extrinsics"])
     finally:
         world.close()
 

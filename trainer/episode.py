@@ -57,8 +57,8 @@ class ModelDriver:
 
     ``view``: ``"agent"`` (default) renders only what the model consumes: each camera's
     centre crop (:func:`trainer.observation.crop_cameras`), RGB alone; the policy's input
-    is the same as from the full-size render (tests/test_eval_speed.py checks it;
-    pybullet's EGL renderer gives the same crops too).
+    nearly the same as from the full-size render (a few edge pixels differ;
+    tests/test_eval_speed.py, docs/evaluation.md).
     ``"full"`` renders the recorded cameras whole with depth and classes (the path before,
     kept to measure against). ``renderer``: None follows the world's option.
 

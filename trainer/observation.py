@@ -41,9 +41,10 @@ def crop_cameras(cameras, cfg: ModelConfig) -> tuple:
     """The cameras a model consumes: each camera narrowed to its :func:`crop_for` square,
     at the crop's own pixel size (``image_crop``, not ``image_size``).
 
-    Drawn this way, the image equals the full-size render's centre crop pixel for pixel
-    (same pixel centres, same projection), so the model's input after the resize to
-    ``image_size`` is the one the training crop gives, for a fraction of the pixels.
+    Drawn this way, the image has the full-size render's pixel centres and projection, so
+    it equals that render's centre crop but for a few edge pixels (about 0.1 % of them, where
+    other clip planes round differently), and the model's input after the resize to
+    ``image_size`` is nearly the one the training crop gives, for half the pixels.
     A camera whose crop is not centred on whole pixels (an odd margin) is kept whole.
     """
     import math
