@@ -73,7 +73,7 @@ def test_render_to_new_folder(route, tmp_path):
     with RouteFile(src_file) as a, RouteFile(new) as b:
         fa, fb = a.load_frames(), b.load_frames()
         for k in fa:
-            assert np.array_equal(fa[k], fb[k]), k  # the drive is not re-driven
+            assert np.array_equal(fa[k], fb[k], equal_nan=fa[k].dtype.kind == "f"), k  # not re-driven
         assert b.camera("front").rgb.shape == (8, 30, 40, 3)
         assert b.intrinsics[0, 0, 0] == pytest.approx(40 / (2 * math.tan(math.radians(45))))
         assert b.extrinsics[3, 0, 3] == pytest.approx(-2.4)
