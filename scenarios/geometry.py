@@ -63,16 +63,20 @@ def boxes_overlap(a: tuple, b: tuple, margin: float = 0.0) -> bool:
 
 
 def boxes_overlap_many(poses: np.ndarray, hl: float, hw: float, obs: np.ndarray,
-                       margin: float = 0.0) -> np.ndarray:
+                       margin: float = 0.0, grow=None) -> np.ndarray:
     """Vectorised SAT: which of ``poses`` (N, 3) as boxes (hl, hw) hit any box of ``obs``.
 
-    ``obs`` is (M, 5): x, y, yaw, half_length, half_width. Returns (N,) bool.
+    ``obs`` is (M, 5): x, y, yaw, half_length, half_width. ``margin`` grows both boxes;
+    ``grow`` (N,), when given, grows each pose's own box by its own amount. Returns (N,) bool.
     """
     poses = np.atleast_2d(np.asarray(poses, dtype=float))
-    if len(obs) == 0:
+    if len(obs) == 0 or len(poses) == 0:
         return np.zeros(len(poses), dtype=bool)
     obs = np.asarray(obs, dtype=float)
     hl, hw = hl + margin, hw + margin
+    if grow is not None:
+        g = np.asarray(grow, dtype=float).reshape(-1, 1)
+        hl, hw = hl + g, hw + g
     px, py, pyaw = poses[:, 0:1], poses[:, 1:2], poses[:, 2:3]
     ox, oy, oyaw, ohl, ohw = (obs[None, :, i] for i in range(5))
     ohl, ohw = ohl + margin, ohw + margin

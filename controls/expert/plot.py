@@ -20,6 +20,17 @@ from scenarios.vehicle import VehicleParams
 STYLE_COLOURS = {"gen1": "tab:orange", "gen2": "tab:blue"}
 
 
+def draw_obstacles_and_target(ax, spec, s) -> None:
+    """The scene's obstacle boxes (cars grey, poles black, kerbs dark) and the target slot
+    ``s`` (a :class:`scenarios.lot.Slot`) in green, on a matplotlib axis."""
+    for o in obstacles(spec):
+        c = box_corners(o.x, o.y, o.yaw, o.half_length, o.half_width)
+        colour = {"vehicle": "0.45", "pole": "k", "kerb": "0.2"}[o.kind]
+        ax.fill(c[:, 0], c[:, 1], color=colour, alpha=0.55 if o.kind == "vehicle" else 1.0)
+    g = box_corners(s.x, s.y, s.goal_yaw, lot.SLOT_LENGTH / 2, lot.SLOT_WIDTH / 2)
+    ax.fill(g[:, 0], g[:, 1], color="tab:green", alpha=0.25, label=f"target {s.id}")
+
+
 def plot_styles(path: str, slot_id: str = "2-7", offset: float = -8.0, seed: int | None = None,
                 weather: int = 0) -> dict:
     plt = pyplot()
@@ -30,12 +41,7 @@ def plot_styles(path: str, slot_id: str = "2-7", offset: float = -8.0, seed: int
     p = VehicleParams()
     fig, ax = plt.subplots(figsize=(7, 8))
     draw_lot(ax, surface=False, line_colour="0.75", kerbs=False, zorder=2)
-    for o in obstacles(spec):
-        c = box_corners(o.x, o.y, o.yaw, o.half_length, o.half_width)
-        colour = {"vehicle": "0.45", "pole": "k", "kerb": "0.2"}[o.kind]
-        ax.fill(c[:, 0], c[:, 1], color=colour, alpha=0.55 if o.kind == "vehicle" else 1.0)
-    g = box_corners(s.x, s.y, s.goal_yaw, lot.SLOT_LENGTH / 2, lot.SLOT_WIDTH / 2)
-    ax.fill(g[:, 0], g[:, 1], color="tab:green", alpha=0.25, label=f"target {s.id}")
+    draw_obstacles_and_target(ax, spec, s)
     results = {}
     for style, colour in STYLE_COLOURS.items():
         res = simulate_route(spec, s.id, start, style)

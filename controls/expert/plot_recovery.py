@@ -16,10 +16,11 @@ import sys
 import numpy as np
 
 from controls.expert.driver import Expert
+from controls.expert.plot import draw_obstacles_and_target
 from controls.expert.recovery import simulate_from_state
 from scenarios import lot
 from scenarios.geometry import box_corners
-from scenarios.scene import generate_scene, obstacles
+from scenarios.scene import generate_scene
 from scenarios.vehicle import VehicleParams, VehicleState
 
 GEAR_COLOURS = {False: "tab:blue", True: "tab:orange"}  # reverse flag -> colour
@@ -42,12 +43,7 @@ def plot_recovery(path: str, slot_id: str = "2-5", dx: float = 0.0, dy: float = 
     fig, ax = plt.subplots(figsize=(6.4, 6.0))
     for x0, y0, x1, y1 in lot.slot_lines():
         ax.plot([x0, x1], [y0, y1], color="0.75", lw=0.8)
-    for o in obstacles(spec):
-        c = box_corners(o.x, o.y, o.yaw, o.half_length, o.half_width)
-        colour = {"vehicle": "0.45", "pole": "k", "kerb": "0.2"}[o.kind]
-        ax.fill(c[:, 0], c[:, 1], color=colour, alpha=0.55 if o.kind == "vehicle" else 1.0)
-    g = box_corners(s.x, s.y, s.goal_yaw, lot.SLOT_LENGTH / 2, lot.SLOT_WIDTH / 2)
-    ax.fill(g[:, 0], g[:, 1], color="tab:green", alpha=0.25, label=f"target {s.id}")
+    draw_obstacles_and_target(ax, spec, s)
     # gear per tick from the 10 Hz commands (3 ticks each)
     rev = np.repeat([c.reverse for c in res.commands], 3)[:len(tr) - 1]
     moving = np.abs(tr[1:, 4]) > 1e-6

@@ -321,24 +321,10 @@ def _make(cur: dict) -> Leg:
 # --------------------------------------------------------------------------- the check
 def overlap_grown(centres: np.ndarray, grow: np.ndarray, params: VehicleParams,
                   obstacles: np.ndarray) -> np.ndarray:
-    """``boxes_overlap_many`` with the footprint at each pose grown by its own ``grow`` (N,)
-    (the same separating-axis test, margins per pose instead of one)."""
-    poses = np.atleast_2d(centres)
-    if len(obstacles) == 0 or len(poses) == 0:
-        return np.zeros(len(poses), dtype=bool)
-    hl = (params.length / 2 + np.asarray(grow, dtype=float))[:, None]
-    hw = (params.width / 2 + np.asarray(grow, dtype=float))[:, None]
-    px, py, pyaw = poses[:, 0:1], poses[:, 1:2], poses[:, 2:3]
-    ox, oy, oyaw, ohl, ohw = (obstacles[None, :, i] for i in range(5))
-    dx, dy = ox - px, oy - py
-    pc, ps = np.cos(pyaw), np.sin(pyaw)
-    oc, os_ = np.cos(oyaw), np.sin(oyaw)
-    sep = np.zeros(dx.shape, dtype=bool)
-    for nx, ny in ((pc, ps), (-ps, pc), (oc, os_), (-os_, oc)):
-        ra = hl * np.abs(pc * nx + ps * ny) + hw * np.abs(-ps * nx + pc * ny)
-        rb = ohl * np.abs(oc * nx + os_ * ny) + ohw * np.abs(-os_ * nx + oc * ny)
-        sep |= np.abs(dx * nx + dy * ny) > ra + rb
-    return (~sep).any(axis=1)
+    """``boxes_overlap_many`` with the footprint at each pose grown by its own ``grow`` (N,)."""
+    return boxes_overlap_many(centres, params.length / 2, params.width / 2, obstacles,
+                              grow=np.broadcast_to(np.asarray(grow, dtype=float),
+                                                   (len(np.atleast_2d(centres)),)))
 
 
 def _near(obstacles: np.ndarray, poses: np.ndarray, reach: float) -> np.ndarray:
