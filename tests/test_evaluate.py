@@ -190,3 +190,7 @@ def test_cpu_checkpoint_runs_the_protocol_and_writes_every_report(tmp_path):
         assert (out / name).stat().st_size > 0
     task = json.loads((out / "tasks.jsonl").read_text())
     assert len(task["trajectory"]) >= 20  # 10 Hz samples over 2.5 s
+    # a failed task is written as the next collection's schedule (on a fresh seed)
+    assert (out / "failures.toml").exists() == (task["outcome"] != "TSR")
+    assert summary["failure_schedule"] == ("failures.toml" if task["outcome"] != "TSR"
+                                           else None)

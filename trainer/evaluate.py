@@ -227,6 +227,10 @@ def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
         "wall_s": round(wall_s, 2), "workers": cfg.workers, "machine": platform.machine(),
         "cpus": os.cpu_count(),
     }
+    from trainer.failures import write_failure_schedule
+
+    failures = write_failure_schedule(out, results)  # the next collection's schedule
+    summary["failure_schedule"] = failures.name if failures else None  # beside the reports
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     title = f"Closed-loop test: {cfg.driver or cfg.checkpoint}, {len(results)} tasks " \
             f"({cfg.epochs} epoch{'s' if cfg.epochs > 1 else ''}), speed limit " \
