@@ -3,7 +3,8 @@
 import subprocess
 import sys
 
-from scenarios.presets import load_custom_schedule, test_protocol
+from scenarios.presets import load_custom_schedule
+from scenarios.presets import test_protocol as protocol_schedule
 from trainer.failures import failed_tasks, failure_schedule, write_failure_schedule
 
 
@@ -38,7 +39,7 @@ def test_the_schedule_loads_and_never_holds_a_test_scene(tmp_path):
     sched = load_custom_schedule(path)
     got = [(r.target_slot, r.start, r.weather) for r in sched.routes]
     assert got == [("2-1", "far-left", 0), ("2-3", "middle-right", 2), ("3-9", "far-right", 1)]
-    test_scenes = {(r.seed, r.target_slot) for r in test_protocol(epochs=4).routes}
+    test_scenes = {(r.seed, r.target_slot) for r in protocol_schedule(epochs=4).routes}
     assert not {(r.seed, r.target_slot) for r in sched.routes} & test_scenes
     assert len({r.seed for r in sched.routes}) == 3 and all(r.split == "train"
                                                             for r in sched.routes)
