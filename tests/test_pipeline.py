@@ -1,0 +1,116 @@
+"""parking-pipeline at a tiny size: the expert's collection, training, the closed-loop test,
+one DAgger round (the policy drives the failures with the expert's labels), the report; the
+stage bookkeeping (stop, rerun, skip), bad input and the test-scene guard."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from collector.dataset.routefile import DRIVER_CODES
+from collector_helpers import write_schedule
+from scenarios import presets
+from synthroutes import write_tiny_config
+from trainer.pipeline import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# two routes (one train, one val) on a scene that is not a test scene
+TWO_ROUTES = """\
+name = "pipe"
+[[block]]
+slots = ["2-4"]
+seeds = [501]
+train = ["near-left"]
+val = ["near-right"]
+"""
+
+
+def tiny_args(tmp_path, schedule, out, *extra):
+    return ["--schedule", str(schedule), "--out", str(out), "--image-size", "64x48",
+            "--config", str(write_tiny_config(tmp_path)), "--epochs", "1", "--threads", "1",
+            "--eval-slots", "3-9", "--eval-starts", "1", "--time-limit", "3",
+            "--dagger-time-limit", "3", "--renderer", "tiny", *extra]
+
+
+def pipeline(args):
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    p = subprocess.run([sys.executable, "-m", "trainer.pipeline", *args], capture_output=True,
+                       text=True, timeout=300, env=env, cwd=ROOT)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return p
+
+
+def test_the_recipe_end_to_end_with_one_dagger_round_stopped_and_resumed(tmp_path):
+    out = tmp_path / "pipe"
+    args = tiny_args(tmp_path, write_schedule(tmp_path, TWO_ROUTES, "pipe.toml"), out, "--rounds", "1")
+    pipeline(args + ["--stop-after", "train"])
+    state = json.loads((out / "pipeline.json").read_text())["stages"]
+    assert state["collect"]["status"] == state["train-0"]["status"] == "done"
+    assert "eval-0" not in state and not (out / "eval-0").exists()
+    assert (out / "run-0" / "last.pt").is_file()
+
+    p = pipeline(args)  # the rerun: collect and train-0 are skipped, the rest runs
+    assert "collect: done" in p.stderr and "skipped" in p.stderr
+    state = json.loads((out / "pipeline.json").read_text())["stages"]
+    names = ["collect", "train-0", "eval-0", "dagger-1", "train-1", "eval-1", "report"]
+    assert list(state) == names and all(state[n]["status"] == "done" for n in names)
+    assert state["collect"]["runs"] == 1 and state["train-0"]["runs"] == 1
+    assert all(state[n]["wall_s"] > 0 for n in names)
+
+    expert = sorted(p.name for p in (out / "data" / "pipe").glob("*.h5"))
+    assert expert == ["pipe-s501-2-4-w0-near-left.h5", "pipe-s501-2-4-w0-near-right.h5"]
+    # the tiny policy fails its test task: DAgger drives the failure schedule, labelled
+    assert state["dagger-1"]["schedule"].endswith("eval-0/failures.toml")
+    dagger = list((out / "data" / "dagger-1").rglob("*.h5"))
+    assert len(dagger) == 1
+    with h5py.File(dagger[0]) as f:
+        drv, label = f["frames/driver"][()], f["frames/label"][()]
+    assert (drv == DRIVER_CODES["model"]).all() and not np.isnan(label).any()
+    assert state["train-1"]["data"]["labelled_frames"] == len(drv)
+    assert state["train-1"]["seeded_from"].endswith("run-0/last.pt")  # fine-tuned
+
+    report = json.loads((out / "report.json").read_text())
+    assert [r["round"] for r in report["rounds"]] == [0, 1]
+    r0, r1 = report["rounds"]
+    assert r0["TSR"] is not None and r0["tasks"] == 1
+    assert r1["expert_frames_used"] == r0["expert_frames_used"] + len(drv)
+    assert r1["wall_s_to_here"] > r0["wall_s_to_here"]
+    assert "| stage | wall s | cumulative s |" in (out / "report.md").read_text()
+
+
+def test_a_test_scene_in_the_data_stops_before_training(tmp_path, capsys):
+    scene = presets.test_protocol(epochs=1).routes[0]
+    text = (f'name = "leak"\n[[block]]\nslots = ["{scene.target_slot}"]\n'
+            f'seeds = [{scene.seed}]\ntrain = ["near-left"]\n')
+    out = tmp_path / "leak"
+    args = tiny_args(tmp_path, write_schedule(tmp_path, text, "leak.toml"), out)
+    assert main(args + ["--image-size", "32x24"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "test-protocol scene" in err and f"seed {scene.seed}" in err
+    state = json.loads((out / "pipeline.json").read_text())["stages"]
+    assert state["collect"]["status"] == "done"
+    assert state["train-0"]["status"] == "interrupted" and not (out / "run-0").exists()
+
+
+def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
+    sched = write_schedule(tmp_path, TWO_ROUTES, "pipe.toml")
+    cases = [[], ["--out", str(tmp_path / "a")],
+             ["--scenario", "nope", "--out", str(tmp_path / "a")],
+             ["--schedule", str(sched), "--out", str(tmp_path / "a"), "--rounds", "-1"],
+             ["--schedule", str(sched), "--out", str(tmp_path / "a"), "--stop-after", "eval-3"],
+             ["--schedule", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "a")]]
+    for argv in cases:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert err.startswith("parking-pipeline: ") and err.count("\n") == 1, (argv, err)
+    # a folder made by another recipe is refused
+    out = tmp_path / "b"
+    out.mkdir()
+    (out / "pipeline.json").write_text(json.dumps({"recipe": {"rounds": 3}, "stages": {}}))
+    assert main(["--schedule", str(sched), "--out", str(out)]) == 2
+    assert "other options" in capsys.readouterr().err
