@@ -10,11 +10,11 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+from collector_helpers import write_schedule
+from synthroutes import write_tiny_config
 
 from collector.dataset.routefile import DRIVER_CODES
-from collector_helpers import write_schedule
 from scenarios import presets
-from synthroutes import write_tiny_config
 from trainer.pipeline import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,7 +40,7 @@ def tiny_args(tmp_path, schedule, out, *extra):
 def pipeline(args):
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     p = subprocess.run([sys.executable, "-m", "trainer.pipeline", *args], capture_output=True,
-                       text=True, timeout=300, env=env, cwd=ROOT)
+                       text=True, timeout=300, env=env, cwd=ROOT, check=False)
     assert p.returncode == 0, p.stderr[-3000:]
     return p
 

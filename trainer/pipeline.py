@@ -215,7 +215,7 @@ def data_stats(data: Path, include_failed: bool) -> dict:
             known = ~np.isnan(fr["label"][()]).any(axis=1)
         expert = drv == DRIVER_CODES["expert"]
         st["routes"] += 1
-        st["frames"] += int(len(drv))
+        st["frames"] += len(drv)
         st["expert_frames"] += int(expert.sum())
         st["labelled_frames"] += int((known & ~expert).sum())
         st["model_routes"] += int((drv == DRIVER_CODES["model"]).any())
@@ -331,7 +331,7 @@ def run_report(a, out: Path, state: State) -> dict:
     report = {"recipe": state.data["recipe"], "rounds": rounds, "stages": timeline,
               "total_wall_s": round(cum, 2)}
     (out / "report.json").write_text(json.dumps(report, indent=2))
-    fmt = lambda v: "-" if v is None else (f"{v:.2f}" if isinstance(v, float) else str(v))  # noqa: E731
+    fmt = lambda v: "-" if v is None else (f"{v:.2f}" if isinstance(v, float) else str(v))
     md = ["# parking-pipeline report", "",
           f"Recipe: {json.dumps(state.data['recipe'])}", "",
           "| round | TSR % | CR % | test tasks | routes | expert frames used | wall s so far |",
