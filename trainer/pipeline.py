@@ -263,7 +263,7 @@ def _checkpoint_epoch(path: Path) -> int:
     return int(torch.load(path, map_location="cpu", weights_only=False)["epoch"])
 
 
-def run_train(a, out: Path, k: int, rec: dict) -> None:
+def run_train(a, out: Path, k: int, rec: dict, save=lambda: None) -> None:
     from trainer.train import main as train_main
 
     check_no_test_scene(out / "data", test_scenes(a))
@@ -282,6 +282,7 @@ def run_train(a, out: Path, k: int, rec: dict) -> None:
                 more = epochs or load_config(a.config)[1].epochs
                 rec["seeded_from"] = str(prev)
                 rec["epochs_to"] = _checkpoint_epoch(run / "last.pt") + more
+                save()  # a kill from here on resumes the fine-tuning, never re-seeds it
             epochs = rec["epochs_to"]
     if epochs:
         argv += ["--epochs", str(epochs)]
@@ -368,7 +369,7 @@ def run(a: argparse.Namespace) -> int:
                 elif kind == "dagger":
                     run_dagger(a, out, int(k), rec)
                 elif kind == "train":
-                    run_train(a, out, int(k), rec)
+                    run_train(a, out, int(k), rec, state.save)
                 elif kind == "eval":
                     run_eval(a, out, int(k), rec)
                 else:
