@@ -114,3 +114,24 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
     (out / "pipeline.json").write_text(json.dumps({"recipe": {"rounds": 3}, "stages": {}}))
     assert main(["--schedule", str(sched), "--out", str(out)]) == 2
     assert "other options" in capsys.readouterr().err
+
+
+def test_data_stats_reads_version_1_routes(tmp_path):
+    """Routes recorded before schema 2 (no driver or label columns) count as expert frames:
+    the recipe adopts an existing collection without a KeyError."""
+    from synthroutes import make_dataset
+
+    from trainer.pipeline import data_stats
+
+    root = make_dataset(tmp_path / "d", n_train=2, n_val=1, n_frames=12)
+    for p in sorted(root.rglob("*.h5"))[:2]:
+        with h5py.File(p, "r+") as h5:
+            for k in ("driver", "label", "takeover", "takeover_event"):
+                if k in h5["frames"]:
+                    del h5["frames"][k]
+            h5.attrs["schema_version"] = 1
+            h5.attrs["driver"] = "auto"  # the collector's expert, as gen2b was recorded
+            h5.attrs.pop("outcome", None)
+    st = data_stats(root, include_failed=False)
+    assert st["routes"] == 3 and st["frames"] == 36
+    assert st["expert_frames"] == 24 and st["labelled_frames"] == 0  # the scripted one: 0

@@ -210,9 +210,9 @@ def data_stats(data: Path, include_failed: bool) -> dict:
           "model_routes": 0}
     for p in list_routes(data, include_failed=include_failed):
         with RouteFile(p) as rf:
-            fr = rf.frames
-            drv = fr["driver"][()]
-            known = ~np.isnan(fr["label"][()]).any(axis=1)
+            fr = rf.load_frames()  # a version-1 route gets its defaults (driver, no label)
+            drv = fr["driver"]
+            known = ~np.isnan(fr["label"]).any(axis=1)
         expert = drv == DRIVER_CODES["expert"]
         st["routes"] += 1
         st["frames"] += len(drv)
