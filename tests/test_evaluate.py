@@ -135,6 +135,27 @@ def test_expert_end_to_end_two_slots(tmp_path):
     assert len(tasks) == 12 and all(t["outcome"] == "TSR" for t in tasks)
 
 
+def test_other_weather_is_the_same_scenes_under_another_sun(tmp_path, capsys):
+    from trainer.evaluate import main
+
+    out = tmp_path / "ev"
+    assert main(["--driver", "expert", "--slots", "3-9", "--starts", "2", "--weather", "1",
+                 "--workers", "1", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["run"]["weather"] == 1 and summary["TSR"] == 100.0
+    tasks = [json.loads(line) for line in (out / "tasks.jsonl").read_text().splitlines()]
+    assert len(tasks) == 2 and all(t["route_id"].startswith("test-e0-s000-3-9-w1-")
+                                   for t in tasks)
+    # a resume under another weather is refused, one line, exit 2
+    capsys.readouterr()
+    assert main(["--driver", "expert", "--slots", "3-9", "--starts", "2", "--resume",
+                 "--workers", "1", "--out", str(out)]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "weather" in err[0]
+    assert main(["--driver", "expert", "--weather", "7"]) == 2
+    assert "known weathers are 0, 1, 2" in capsys.readouterr().err
+
+
 def test_results_do_not_depend_on_workers(tmp_path):
     from trainer.evaluate import EvalConfig, run_protocol
 

@@ -52,6 +52,7 @@ class EvalConfig:
     track_target: bool = True
     time_limit_s: float = 30.0
     style: str = "gen2"  # expert parking style
+    weather: int = 0  # the scenes' weather (scenarios/weather.py); the paper tests under 0
     renderer: str = "auto"  # the cameras' renderer (the world's option)
     view: str = "agent"  # model: render only the model's crop ("full": whole cameras)
     resume: bool = False
@@ -68,6 +69,11 @@ class EvalConfig:
             raise ValueError("--speed-limit must be positive (or 0 for none)")
         if not self.time_limit_s > 0:
             raise ValueError("--time-limit must be positive")
+        from scenarios.weather import WEATHERS
+
+        if self.weather not in WEATHERS:
+            raise ValueError(f"--weather {self.weather}: known weathers are "
+                             f"{', '.join(str(w) for w in WEATHERS)}")
         if self.renderer not in ("auto", "gl", "egl", "tiny"):
             raise ValueError("--renderer must be auto, gl, egl or tiny")
         if self.view not in ("agent", "full"):
@@ -143,7 +149,7 @@ def schedule_for(cfg: EvalConfig):
 
     return test_protocol(epochs=cfg.epochs, initial_seed=cfg.initial_seed,
                          slots=cfg.slots, starts=cfg.starts, style=cfg.style,
-                         speed_limit_kmh=cfg.speed_limit_kmh).routes
+                         weather=cfg.weather, speed_limit_kmh=cfg.speed_limit_kmh).routes
 
 
 def run_protocol(cfg: EvalConfig, progress=None, done: dict | None = None,
@@ -223,7 +229,7 @@ def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
         "driver": cfg.driver or "model", "checkpoint": cfg.checkpoint, "epochs": cfg.epochs,
         "slots": slots, "starts": cfg.starts, "tasks": len(results),
         "speed_limit_kmh": cfg.speed_limit_kmh, "track_target": cfg.track_target,
-        "renderer": cfg.renderer, "camera_view": cfg.view,
+        "renderer": cfg.renderer, "camera_view": cfg.view, "weather": cfg.weather,
         "wall_s": round(wall_s, 2), "workers": cfg.workers, "machine": platform.machine(),
         "cpus": os.cpu_count(),
     }
@@ -291,6 +297,9 @@ def parse_config(argv=None) -> EvalConfig:
                     help="model: ground-truth target every step instead of online tracking")
     ap.add_argument("--style", choices=("gen1", "gen2"), default="gen2",
                     help="expert parking style")
+    ap.add_argument("--weather", type=int, default=0,
+                    help="the scenes' weather: 0 (default, the paper's test), 1 or 2 "
+                         "(the sun moved: shadows on other slots)")
     ap.add_argument("--time-limit", type=float, default=30.0, dest="time_limit_s",
                     help="s per episode before a timeout (TR); the paper's is 30")
     ap.add_argument("--resume", action="store_true",
@@ -313,8 +322,8 @@ def parse_config(argv=None) -> EvalConfig:
             raise ValueError(str(e)) from None
     return EvalConfig(a.checkpoint, a.driver, a.epochs, slots, a.starts,
                       a.speed_limit_kmh or None, a.workers, a.out, a.initial_seed,
-                      not a.gt_target, a.time_limit_s, style=a.style, renderer=a.renderer,
-                      view=a.view, resume=a.resume, max_tasks=a.max_tasks)
+                      not a.gt_target, a.time_limit_s, style=a.style, weather=a.weather,
+                      renderer=a.renderer, view=a.view, resume=a.resume, max_tasks=a.max_tasks)
 
 
 def main(argv=None) -> int:

@@ -39,7 +39,8 @@ def identity(cfg) -> dict:
             "epochs": cfg.epochs, "slots": list(cfg.slots) if cfg.slots else None,
             "starts": cfg.starts, "speed_limit_kmh": cfg.speed_limit_kmh,
             "initial_seed": cfg.initial_seed, "track_target": cfg.track_target,
-            "time_limit_s": cfg.time_limit_s, "style": cfg.style, "renderer": cfg.renderer}
+            "time_limit_s": cfg.time_limit_s, "style": cfg.style, "renderer": cfg.renderer,
+            "weather": cfg.weather}
 
 
 def _fsync_write(path: Path, text: str) -> None:
@@ -75,6 +76,7 @@ class TaskLog:
             except ValueError:
                 raise ResumeError(f"{out / IDENTITY} is damaged; start again without "
                                   "--resume") from None
+            before.setdefault("weather", 0)  # a log from before --weather: weather 0
             diff = sorted(k for k in set(ident) | set(before) if ident.get(k) != before.get(k))
             if diff:
                 raise ResumeError(f"--resume: {out} holds a test with other settings "
