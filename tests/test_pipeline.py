@@ -81,6 +81,14 @@ def test_the_recipe_end_to_end_with_one_dagger_round_stopped_and_resumed(tmp_pat
     assert r1["expert_frames_used"] == r0["expert_frames_used"] + len(drv)
     assert r1["wall_s_to_here"] > r0["wall_s_to_here"]
     assert "| stage | wall s | cumulative s |" in (out / "report.md").read_text()
+    st = json.loads((out / "pipeline.json").read_text())["stages"]
+    evals = sum(st[f"eval-{k}"]["wall_s"] for k in (0,))
+    assert abs(r1["compute_s_to_here"] - (r1["wall_s_to_here"] - st["eval-1"]["wall_s"]
+                                          - evals)) < 0.05  # the tests are not compute
+    from PIL import Image
+
+    with Image.open(out / "report.png") as im:  # the curves: a real figure
+        assert im.size[0] > 800 and len(set(im.convert("L").getdata())) > 10
 
 
 def test_a_test_scene_in_the_data_stops_before_training(tmp_path, capsys):
@@ -135,3 +143,18 @@ def test_data_stats_reads_version_1_routes(tmp_path):
     st = data_stats(root, include_failed=False)
     assert st["routes"] == 3 and st["frames"] == 36
     assert st["expert_frames"] == 24 and st["labelled_frames"] == 0  # the scripted one: 0
+
+
+def test_curves_from_a_points_file(tmp_path, capsys):
+    from trainer.curves import main as curves
+
+    pts = tmp_path / "points.csv"
+    pts.write_text("series,label,wall_s,expert_frames,TSR,tasks\n"
+                   "BC,e2,6000,26000,2.1,96\nBC,e12,9000,26000,20,96\n"
+                   "DAgger,r1,10000,30000,30,96\n")
+    assert curves([str(pts), str(tmp_path / "c.png")]) == 0
+    assert (tmp_path / "c.png").stat().st_size > 10_000
+    pts.write_text("series,label,wall_s\nBC,e2,6000\n")
+    assert curves([str(pts), str(tmp_path / "d.png")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "missing columns" in err[0] and not (tmp_path / "d.png").exists()

@@ -318,6 +318,11 @@ def run_report(a, out: Path, state: State) -> dict:
         timeline.append({"stage": name, "wall_s": round(stages[name]["wall_s"], 2),
                          "cumulative_s": round(cum, 2)})
     cum_at = {t["stage"]: t["cumulative_s"] for t in timeline}
+    compute_at, c = {}, 0.0  # collection + training + DAgger: the tests are not compute
+    for t in timeline:
+        if not t["stage"].startswith("eval"):
+            c += t["wall_s"]
+        compute_at[t["stage"]] = round(c, 2)
     rounds = []
     for k in range(a.rounds + 1):
         summary = json.loads((out / f"eval-{k}" / "summary.json").read_text())
@@ -328,7 +333,8 @@ def run_report(a, out: Path, state: State) -> dict:
                        "expert_frames_used": data.get("expert_frames_used"),
                        "expert_frames": data.get("expert_frames"),
                        "labelled_frames": data.get("labelled_frames"),
-                       "wall_s_to_here": cum_at[f"eval-{k}"]})
+                       "wall_s_to_here": cum_at[f"eval-{k}"],
+                       "compute_s_to_here": compute_at[f"train-{k}"]})
     report = {"recipe": state.data["recipe"], "rounds": rounds, "stages": timeline,
               "total_wall_s": round(cum, 2)}
     (out / "report.json").write_text(json.dumps(report, indent=2))
@@ -342,7 +348,14 @@ def run_report(a, out: Path, state: State) -> dict:
            for r in rounds]
     md += ["", "| stage | wall s | cumulative s |", "|---|---|---|"]
     md += [f"| {t['stage']} | {t['wall_s']:.1f} | {t['cumulative_s']:.1f} |" for t in timeline]
+    md += ["", "![TSR against compute and expert frames](report.png)"]
     (out / "report.md").write_text("\n".join(md) + "\n")
+    from trainer.curves import plot_curves
+
+    plot_curves([{"series": f"parking-pipeline ({a.dagger_mode})", "label": f"round {r['round']}",
+                  "wall_s": r["compute_s_to_here"], "expert_frames": r["expert_frames_used"] or 0,
+                  "TSR": r["TSR"] or 0.0, "tasks": r["tasks"]} for r in rounds],
+                out / "report.png", title=f"parking-pipeline {out.name}")
     return report
 
 
