@@ -17,8 +17,8 @@ episode judge (:class:`scenarios.goal.EpisodeJudge`, the closed-loop test's own)
   here (the driver corrects and goes on); in the closed-loop test it does.
 - **skipped** (dashboard key) or **quit** (window closed): discarded, the run moves on or ends.
 - **kept failed** (``RouteRules.keep_failed``: a model drives and labels are on): an attempt
-  that ends in a collision or the time limit is finalised too, with the file's ``outcome``
-  attribute "CR" / "TR" (a DAgger route: the states a policy gets wrong, with the expert's
+  that ends in any failure verdict (collision, time limit, wrong slot, outside the window,
+  out of the lot) is finalised too, with the file's ``outcome`` attribute (a DAgger route: the states a policy gets wrong, with the expert's
   labels); the route is done.
 
 Every frame records who drove (human, expert, model), the applied command, the takeover
@@ -97,7 +97,7 @@ class RouteResult:
     position_error_m: float | None = None
     orientation_error_deg: float | None = None
     park_time_s: float | None = None  # sim time when the car came to rest in the slot
-    failed_as: str = ""  # KEPT_FAILED: the judge's outcome, "CR" or "TR"
+    failed_as: str = ""  # KEPT_FAILED: the judge's outcome ("CR", "TR", "NTSR", ...)
     quit_after: bool = False  # the driver asked to stop after this route
     loop: LoopStats = field(default_factory=LoopStats)
 

@@ -172,3 +172,29 @@ def test_model_route_with_labels_kept_when_it_fails_and_trained_on(capsys, tmp_p
                            "--targets", "label"]) == 0
     finally:
         torch.set_num_threads(threads)
+
+
+def test_a_failed_drive_out_of_the_lot_is_kept_with_its_labels(tmp_path):
+    """keep_failed keeps every failure verdict, not only CR / TR: a drive straight out of the
+    lot (OR) is the kind of state DAgger needs the expert's labels for."""
+    import os
+
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    import pygame
+
+    pygame.init()
+    script = tmp_path / "ahead.toml"
+    script.write_text('name = "ahead"\n[[step]]\nt = 0.0\nrighttrigger = 0.6\n')
+    drv = make_driver(DriverConfig("virtual", str(script)))
+    drv.connect()
+    try:
+        res = _session(tmp_path, drv, keep_failed=True).run()
+    finally:
+        drv.close()
+    assert res.outcome is Outcome.KEPT_FAILED and res.failed_as == "OR"
+    assert validate_route_file(res.path) == []
+    with RouteFile(res.path) as rf:
+        assert rf.failed and rf.outcome == "OR"  # drive-only: the collection renders it
+        f = rf.load_frames()
+    assert not np.isnan(f["label"]).any()  # the expert labelled every frame
+    assert list_routes(tmp_path, include_failed=False, include_drive_only=True) == []

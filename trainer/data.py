@@ -9,7 +9,7 @@ frames t .. t+3 (the command applied at frame t is the first step), tokenised as
 Targets (``targets``): "command", the command applied at each frame (the default), or
 "label", the expert's label recorded beside it (route file schema 2; frames whose label
 is unknown, NaN: version-1 files, imported data, --no-labels, fall back to the applied
-command). Failed routes kept for their labels (outcome CR / TR) are read only for label
+command). Failed routes kept for their labels (outcome CR, TR, NTSR, ...) are read only for label
 training (:func:`split_routes` with ``include_failed``).
 
 Files are opened lazily in whichever process reads them (each DataLoader worker keeps

@@ -86,7 +86,9 @@ DRIVER_NAMES = {v: k for k, v in DRIVER_CODES.items()}
 TAKEOVER_START, TAKEOVER_END = 1, 2
 NAN_OK_FIELDS = ("label",)  # float fields that may hold NaN (unknown)
 OUTCOME_PARKED = "TSR"
-KEPT_FAILED = ("CR", "TR")  # collision, time limit: a model's failed route kept for labels
+# every failure verdict of the judge: a model's failed route kept for its labels (collision,
+# time limit, wrong slot, outside the window, out of the lot: the states DAgger needs)
+KEPT_FAILED = ("CR", "TR", "TFR", "NTSR", "NTFR", "OR")
 OUTCOMES = (OUTCOME_PARKED, *KEPT_FAILED)
 CAMERA_FIELDS = {"rgb": "u1", "depth": "f2", "classes": "u1"}
 
@@ -730,7 +732,7 @@ def _validate_sensors(h5: h5py.File, n: int) -> list[str]:
 def list_routes(directory: str | os.PathLike, include_drive_only: bool = False,
                 include_failed: bool = True) -> list[Path]:
     """Finished route files under ``directory`` (recursive, sorted); complete ones only
-    unless ``include_drive_only``; kept failures (outcome CR / TR) unless not
+    unless ``include_drive_only``; kept failures (outcome CR, TR, NTSR, ...) unless not
     ``include_failed``. Unfinished (.partial / .rendering) files are skipped."""
     out = []
     for p in sorted(Path(directory).rglob(f"*{ROUTE_SUFFIX}")):

@@ -12,7 +12,7 @@ target_ego consistent with pose) this reads every frame and checks
 - schema 2: frames a model drove are left out of the grid check (the closed-loop test
   applies a model's command as predicted, and so does the collector); the expert's labels (where known) on the grid too, the driver codes and
   takeover flags (in the schema check); a failed route kept for its labels (``outcome``
-  CR / TR) is reported as such (``failed CR``), not as a problem;
+  CR, TR, NTSR, ...) is reported as such (``failed CR``), not as a problem;
 - the folder's ``manifest.json`` (when there is one) agreeing with the files: every route
   listed exists with the listed status, split and frame count, and every file is listed.
 
