@@ -34,9 +34,9 @@ from pathlib import Path
 
 import torch
 
-from trainer.config import MODEL_PRESETS
-from trainer.evaluate import EvalConfig, run_protocol
-from trainer.model import build_model
+from trainer.training.config import MODEL_PRESETS
+from trainer.evaluation.evaluate import EvalConfig, run_protocol
+from trainer.training.model import build_model
 
 PATHS = {"before": {"renderer": "egl", "view": "full"}, "GL full": {"view": "full"},
          "after": {}}

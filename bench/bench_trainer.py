@@ -30,11 +30,11 @@ sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
 from synthroutes import extrinsics, intrinsics, make_route  # noqa: E402
 from collector.dataset.routefile import list_routes  # noqa: E402
-from trainer.cache import CachedDataset, ensure_cache  # noqa: E402
-from trainer.config import CPU, PAPER, ModelConfig  # noqa: E402
-from trainer.data import EpochSampler, RouteDataset  # noqa: E402
-from trainer.model import build_model, compute_loss, count_parameters  # noqa: E402
-from trainer.predict import Policy  # noqa: E402
+from trainer.training.cache import CachedDataset, ensure_cache  # noqa: E402
+from trainer.training.config import CPU, PAPER, ModelConfig  # noqa: E402
+from trainer.training.data import EpochSampler, RouteDataset  # noqa: E402
+from trainer.training.model import build_model, compute_loss, count_parameters  # noqa: E402
+from trainer.training.predict import Policy  # noqa: E402
 
 # issue 7's `cpu` preset: the baseline the new one is measured against
 CPU_V1 = ModelConfig(

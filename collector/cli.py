@@ -104,8 +104,8 @@ class CollectConfig:
         from controls.drivers import driver_kinds
 
         if self.driver is not None and self.driver not in driver_kinds():
-            hint = (": the model driver comes with the trainer's parking-collect (the "
-                    "console script; python -m trainer.collect_cli)" if self.driver == "model"
+            hint = (": the model driver is the trainer's plugin (entry point group "
+                    "parking.drivers): pip install -e . installs it" if self.driver == "model"
                     else "")
             raise UsageError(f"--driver {self.driver!r} unknown: use one of "
                              f"{', '.join(driver_kinds())}{hint}")

@@ -12,13 +12,16 @@
   device takes over the moment a stick or trigger leaves its dead zone or a button is
   pressed, and its HAND_BACK button gives the car back.
 
-A trained model's driver is ``trainer.episode.ModelDriver`` (it needs torch); all of them
+A trained model's driver is ``trainer.evaluation.episode.ModelDriver`` (it needs torch); all of them
 have ``name``, ``ticks_per_act``, ``reset(task, world)`` and ``act(observation)``.
 
 **Driver registry.** ``make_driver`` builds the built-in kinds; other packages add kinds
-with :func:`register_driver` (nothing here imports them). The trainer registers ``model``
-in its ``parking-collect`` entry (``trainer/collect_cli.py``), so ``--driver model`` exists
-exactly where torch and the trainer are installed, and the collector never imports trainer.
+with :func:`register_driver` (nothing here imports them). Installed packages offer kinds
+through the Python entry-point group ``parking.drivers`` (:data:`PLUGIN_GROUP`): each entry
+names a function that calls :func:`register_driver`. They are loaded once, the first time
+the kinds are asked for. The trainer's entry (``trainer/evaluation/plugin.py``, declared in
+pyproject.toml) adds ``model``, so ``--driver model`` exists exactly where the trainer is
+installed, and the collector never imports trainer.
 """
 
 from __future__ import annotations
@@ -47,6 +50,26 @@ class DriverKind:
 
 
 _REGISTRY: dict[str, DriverKind] = {}
+PLUGIN_GROUP = "parking.drivers"  # entry points: name = "package.module:register"
+_plugins_loaded = False
+
+
+def load_plugins() -> None:
+    """Run every installed ``parking.drivers`` entry point once (each registers its kinds).
+    A plugin that fails to load is reported in one line on stderr and left out."""
+    global _plugins_loaded
+    if _plugins_loaded:
+        return
+    _plugins_loaded = True
+    import sys
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group=PLUGIN_GROUP):
+        try:
+            ep.load()()
+        except Exception as e:  # noqa: BLE001 - a broken plugin must not stop the collector
+            print(f"driver plugin {ep.name} ({ep.value}) did not load: "
+                  f"{type(e).__name__}: {e}", file=sys.stderr)
 
 
 def register_driver(kind: str, factory: Callable[["DriverConfig"], Any], *, role: str,
@@ -62,10 +85,12 @@ def register_driver(kind: str, factory: Callable[["DriverConfig"], Any], *, role
 
 def driver_kinds() -> tuple[str, ...]:
     """Every driver kind ``make_driver`` can build here (built-in and registered)."""
+    load_plugins()
     return DRIVERS + tuple(k for k in _REGISTRY if k not in DRIVERS)
 
 
 def kind_role(kind: str) -> str:
+    load_plugins()
     if kind in _REGISTRY:
         return _REGISTRY[kind].role
     return "expert" if kind == "auto" else "human"
@@ -364,6 +389,7 @@ def make_driver(cfg: DriverConfig):
             base.label = True  # after a hand-back the expert re-plans from where the car is
         human = _device_driver(cfg.takeover, cfg.script, cfg.gamepad_index, cfg.rumble)
         return TakeoverDriver(base, human)
+    load_plugins()
     if cfg.kind in _REGISTRY:
         return _REGISTRY[cfg.kind].factory(cfg)
     if cfg.kind == "auto":

@@ -264,7 +264,7 @@ def test_depth_code_round_trip(values):
 def test_imported_dataset_trains(tmp_path):
     """The point of the importer: the original layout trains with parking-train."""
     from tests.synthroutes import write_tiny_config
-    from trainer.train import main as train_main
+    from trainer.training.train import main as train_main
 
     write_carla_sample(tmp_path / "src", n_frames=16, h=96, w=128)
     assert main(["import-carla", str(tmp_path / "src"), str(tmp_path / "routes")]) == 0

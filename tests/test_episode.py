@@ -23,7 +23,7 @@ from scenarios.episode import EpisodeRules, EpisodeRunner, Stop
 from scenarios.kinematic import KinematicWorld
 from scenarios.routes import RouteSpec
 from scenarios.scene import generate_scene
-from trainer.episode import run_episode
+from trainer.evaluation.episode import run_episode
 
 SEED, TARGET, OFFSET = 0, "2-4", -4.8  # 2-3 and 2-5 are free in this scene
 
@@ -157,7 +157,7 @@ def test_control_hook_runs_at_10_hz():
 
 def test_parking_eval_with_the_expert_imports_no_torch(tmp_path):
     code = ("import sys\n"
-            "from trainer import evaluate\n"
+            "from trainer.evaluation import evaluate\n"
             f"rc = evaluate.main(['--driver', 'expert', '--slots', '2-4', '--starts', '1', "
             f"'--out', {str(tmp_path)!r}])\n"
             "print('RESULT', rc, sorted(m for m in sys.modules if m.split('.')[0] == 'torch'))\n")

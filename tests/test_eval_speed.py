@@ -21,7 +21,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 def _world():
     from scenarios.presets import test_protocol
-    from trainer.episode import make_world
+    from trainer.evaluation.episode import make_world
 
     task = test_protocol(slots=("2-3",), starts=1).routes[0]
     return make_world(task), task
@@ -33,8 +33,8 @@ def test_cropped_cameras_give_the_policy_nearly_the_same_input(preset):
     import torch
 
     from scenarios.sensors import CameraRig
-    from trainer.config import MODEL_PRESETS
-    from trainer.observation import crop_cameras, model_inputs
+    from trainer.training.config import MODEL_PRESETS
+    from trainer.training.observation import crop_cameras, model_inputs
 
     from controls.command import Command
 
@@ -73,8 +73,8 @@ def test_cropped_cameras_give_the_policy_nearly_the_same_input(preset):
 
 
 def test_crop_cameras_keep_a_camera_whose_crop_is_off_centre():
-    from trainer.config import CPU
-    from trainer.observation import crop_cameras
+    from trainer.training.config import CPU
+    from trainer.training.observation import crop_cameras
 
     odd = replace(CAMERAS[0], width=401)  # margin 145 px: not a whole pixel each side
     assert crop_cameras((odd,), CPU) == (odd,)
@@ -107,7 +107,7 @@ def _lines(out: Path) -> int:
 
 
 def test_interrupted_and_resumed_test_gives_the_same_report(tmp_path, capsys):
-    from trainer.evaluate import main
+    from trainer.evaluation.evaluate import main
 
     whole = tmp_path / "whole"
     assert main(EXPERT + ["--out", str(whole)]) == 0
@@ -134,7 +134,7 @@ def test_interrupted_and_resumed_test_gives_the_same_report(tmp_path, capsys):
 
 
 def test_damaged_log_is_one_line(tmp_path, capsys):
-    from trainer.evaluate import main
+    from trainer.evaluation.evaluate import main
 
     out = tmp_path / "ev"
     assert main(EXPERT + ["--max-tasks", "2", "--out", str(out)]) == 0
@@ -147,7 +147,7 @@ def test_damaged_log_is_one_line(tmp_path, capsys):
 @pytest.mark.slow
 def test_killed_test_resumes_to_the_same_report(tmp_path):
     """A real kill -9 after some tasks, then --resume, against an uninterrupted run."""
-    from trainer.evaluate import main
+    from trainer.evaluation.evaluate import main
 
     args = ["--driver", "expert", "--slots", "2-3,3-5,2-11", "--starts", "6",
             "--workers", "2"]
@@ -155,7 +155,7 @@ def test_killed_test_resumes_to_the_same_report(tmp_path):
     assert main(args + ["--out", str(whole)]) == 0
     part = tmp_path / "part"
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    proc = subprocess.Popen([sys.executable, "-m", "trainer.evaluate", *args, "--out",
+    proc = subprocess.Popen([sys.executable, "-m", "trainer.evaluation.evaluate", *args, "--out",
                              str(part)], env=env, cwd=REPO, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, start_new_session=True)
     t0 = time.time()
@@ -173,9 +173,9 @@ def test_model_test_resumed_gives_the_same_report(tmp_path):
     """A random tiny `cpu` checkpoint, 2 tasks of 2 s: one, then the other on resume."""
     import torch
 
-    from trainer.config import CPU
-    from trainer.evaluate import main
-    from trainer.model import build_model
+    from trainer.training.config import CPU
+    from trainer.evaluation.evaluate import main
+    from trainer.training.model import build_model
 
     threads = torch.get_num_threads()
     torch.manual_seed(0)

@@ -8,7 +8,7 @@ import pytest
 
 from scenarios import goal, lot
 from scenarios.episode import StallBoost
-from trainer.metrics import TaskResult, epoch_tables, format_csv, mean_std, non_target_rate, \
+from trainer.evaluation.metrics import TaskResult, epoch_tables, format_csv, mean_std, non_target_rate, \
     slot_table
 from controls.command import Command
 
@@ -121,7 +121,7 @@ def test_stall_boost():
 
 
 def test_expert_end_to_end_two_slots(tmp_path):
-    from trainer.evaluate import main
+    from trainer.evaluation.evaluate import main
 
     out = tmp_path / "ev"
     assert main(["--driver", "expert", "--slots", "2-1,3-9", "--out", str(out)]) == 0
@@ -136,7 +136,7 @@ def test_expert_end_to_end_two_slots(tmp_path):
 
 
 def test_other_weather_is_the_same_scenes_under_another_sun(tmp_path, capsys):
-    from trainer.evaluate import main
+    from trainer.evaluation.evaluate import main
 
     out = tmp_path / "ev"
     assert main(["--driver", "expert", "--slots", "3-9", "--starts", "2", "--weather", "1",
@@ -157,7 +157,7 @@ def test_other_weather_is_the_same_scenes_under_another_sun(tmp_path, capsys):
 
 
 def test_results_do_not_depend_on_workers(tmp_path):
-    from trainer.evaluate import EvalConfig, run_protocol
+    from trainer.evaluation.evaluate import EvalConfig, run_protocol
 
     cfg = dict(driver="expert", slots=("2-3", "3-5"), starts=2)
     one = run_protocol(EvalConfig(**cfg, workers=1))
@@ -170,7 +170,7 @@ def test_results_do_not_depend_on_workers(tmp_path):
 
 
 def test_bad_input(tmp_path, capsys):
-    from trainer.evaluate import main
+    from trainer.evaluation.evaluate import main
 
     assert main(["--driver", "expert", "--slots", "9-9"]) == 2
     assert "does not exist" in capsys.readouterr().err
@@ -186,8 +186,8 @@ def test_cpu_checkpoint_runs_the_protocol_and_writes_every_report(tmp_path):
     import torch
 
     from synthroutes import make_dataset
-    from trainer.evaluate import main as eval_main
-    from trainer.train import main as train_main
+    from trainer.evaluation.evaluate import main as eval_main
+    from trainer.training.train import main as train_main
 
     threads = torch.get_num_threads()
     torch.set_num_threads(1)

@@ -5,7 +5,7 @@ import sys
 
 from scenarios.presets import load_custom_schedule
 from scenarios.presets import test_protocol as protocol_schedule
-from trainer.failures import failed_tasks, failure_schedule, write_failure_schedule
+from trainer.evaluation.failures import failed_tasks, failure_schedule, write_failure_schedule
 
 
 def result(epoch, seed, slot, weather, start, outcome):

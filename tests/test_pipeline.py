@@ -15,7 +15,7 @@ from synthroutes import write_tiny_config
 
 from collector.dataset.routefile import DRIVER_CODES
 from scenarios import presets
-from trainer.pipeline import main
+from trainer.loop.pipeline import main
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -39,7 +39,7 @@ def tiny_args(tmp_path, schedule, out, *extra):
 
 def pipeline(args):
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    p = subprocess.run([sys.executable, "-m", "trainer.pipeline", *args], capture_output=True,
+    p = subprocess.run([sys.executable, "-m", "trainer.loop.pipeline", *args], capture_output=True,
                        text=True, timeout=300, env=env, cwd=ROOT, check=False)
     assert p.returncode == 0, p.stderr[-3000:]
     return p
@@ -129,7 +129,7 @@ def test_data_stats_reads_version_1_routes(tmp_path):
     the recipe adopts an existing collection without a KeyError."""
     from synthroutes import make_dataset
 
-    from trainer.pipeline import data_stats
+    from trainer.loop.pipeline import data_stats
 
     root = make_dataset(tmp_path / "d", n_train=2, n_val=1, n_frames=12)
     for p in sorted(root.rglob("*.h5"))[:2]:
@@ -146,7 +146,7 @@ def test_data_stats_reads_version_1_routes(tmp_path):
 
 
 def test_curves_from_a_points_file(tmp_path, capsys):
-    from trainer.curves import main as curves
+    from trainer.loop.curves import main as curves
 
     pts = tmp_path / "points.csv"
     pts.write_text("series,label,wall_s,expert_frames,TSR,tasks\n"

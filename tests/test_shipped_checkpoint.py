@@ -11,7 +11,7 @@ SHIPPED = ROOT / "docs" / "runs" / "gen2b-cpu" / "model.pt"
 def test_the_shipped_checkpoint_is_small_and_the_cpu_model():
     import torch
 
-    from trainer.config import CPU, ModelConfig
+    from trainer.training.config import CPU, ModelConfig
 
     assert SHIPPED.stat().st_size <= 10 * 1024 * 1024
     state = torch.load(SHIPPED, map_location="cpu", weights_only=False)
@@ -20,7 +20,7 @@ def test_the_shipped_checkpoint_is_small_and_the_cpu_model():
 
 
 def test_parking_eval_loads_it_by_its_path(tmp_path):
-    from trainer.evaluate import main
+    from trainer.evaluation.evaluate import main
 
     out = tmp_path / "ev"
     assert main(["--checkpoint", str(SHIPPED), "--slots", "2-3", "--starts", "1",

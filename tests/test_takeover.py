@@ -64,7 +64,7 @@ def test_no_labels_records_nan(tmp_path):
 
 
 def test_virtual_pad_takes_over_from_the_expert_and_hands_back(capsys, tmp_path):
-    from trainer.collect_cli import main
+    from collector.cli import main
 
     script = tmp_path / "pad.toml"
     script.write_text(TAKEOVER_SCRIPT)
@@ -129,8 +129,8 @@ def test_model_route_with_labels_kept_when_it_fails_and_trained_on(capsys, tmp_p
     import torch
 
     from synthroutes import make_dataset, write_tiny_config
-    from trainer.collect_cli import main
-    from trainer.train import main as train_main
+    from collector.cli import main
+    from trainer.training.train import main as train_main
 
     threads = torch.get_num_threads()
     torch.set_num_threads(1)

@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 import torch
 
-from trainer.cache import CachedDataset, config_key, ensure_cache
-from trainer.config import CPU, PAPER
-from trainer.data import RouteDataset
-from trainer.model import build_model
+from trainer.training.cache import CachedDataset, config_key, ensure_cache
+from trainer.training.config import CPU, PAPER
+from trainer.training.data import RouteDataset
+from trainer.training.model import build_model
 from synthroutes import make_route
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -75,11 +75,11 @@ def test_killed_build_leaves_no_entry_and_next_build_is_whole(tmp_path):
     p = make_route(tmp_path / "r.h5", n_frames=60, seed=3, h=150, w=200)
     # a build slowed to about a second per chunk of frames, killed half-way
     code = (f"import sys, time; sys.path[:0] = [{str(ROOT)!r}]\n"
-            "import trainer.cache as c\n"
+            "import trainer.training.cache as c\n"
             "orig = c.bev_target\n"
             "def slow(*a, **k):\n    time.sleep(1.0)\n    return orig(*a, **k)\n"
             "c.bev_target = slow\n"
-            "from trainer.config import CPU\n"
+            "from trainer.training.config import CPU\n"
             f"c.ensure_cache([{str(p)!r}], CPU, {str(cache)!r}, log=None)\n")
     proc = subprocess.Popen([sys.executable, "-c", code],
                             env={**os.environ, "PYTHONPATH": str(ROOT)})
@@ -113,7 +113,7 @@ def test_kv_cache_decoding_gives_the_uncached_tokens(seed):
 
 
 def test_policy_frozen_encoder_matches_the_eager_model(tmp_path):
-    from trainer.predict import Policy
+    from trainer.training.predict import Policy
     from synthroutes import extrinsics, intrinsics
 
     torch.manual_seed(0)

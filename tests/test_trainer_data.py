@@ -8,10 +8,10 @@ import pytest
 import torch
 
 from collector.dataset.routefile import RouteFile
-from trainer import tokens as tk
-from trainer.config import CPU, PAPER
-from trainer.data import EpochSampler, RouteDataset, split_routes, target_in_ego
-from trainer.observation import adjust_intrinsics, bev_target, crop_for, depth_bins
+from trainer.training import tokens as tk
+from trainer.training.config import CPU, PAPER
+from trainer.training.data import EpochSampler, RouteDataset, split_routes, target_in_ego
+from trainer.training.observation import adjust_intrinsics, bev_target, crop_for, depth_bins
 from synthroutes import make_dataset, make_route
 
 

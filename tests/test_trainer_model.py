@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import torch
 
-from trainer import tokens as tk
-from trainer.config import CPU, ModelConfig, load_config
-from trainer.model import (LiftSplat, build_model, compute_loss, ego_to_cell, ego_to_pixel,
+from trainer.training import tokens as tk
+from trainer.training.config import CPU, ModelConfig, load_config
+from trainer.training.model import (LiftSplat, build_model, compute_loss, ego_to_cell, ego_to_pixel,
                            pixel_to_ego, target_channel)
 from synthroutes import extrinsics, intrinsics, write_tiny_config
 
@@ -119,10 +119,10 @@ def test_forward_shapes_loss_and_generation(tiny_config):
 
 
 def test_paper_config_matches_the_reference():
-    from trainer.config import PAPER
+    from trainer.training.config import PAPER
     assert PAPER.n_depth == 48 and PAPER.feature_size == 32 and PAPER.bev_size == 200
     assert PAPER.n_tokens == 256 and PAPER.d_model == 258 and PAPER.heads == 6
-    from trainer.model import EfficientTrunk
+    from trainer.training.model import EfficientTrunk
     tr = EfficientTrunk(PAPER)
     assert (tr.ch8, tr.ch16) == (56, 160)
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from controls.command import PAPER_GRID
-from trainer import tokens as tk
+from trainer.training import tokens as tk
 
 
 def grid(top, step, lo=0.0):

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 import torch
 
-from trainer.predict import Policy
-from trainer.train import main
+from trainer.training.predict import Policy
+from trainer.training.train import main
 from synthroutes import (extrinsics, intrinsics, make_dataset, make_route,
                          write_tiny_config)
 
@@ -81,7 +81,7 @@ def test_overfitting_one_route_drives_loss_down_5x(tmp_path):
 
 
 def _train_cmd(data, cfg, run, epochs):
-    return [sys.executable, "-m", "trainer.train", "--data", str(data), "--config", str(cfg),
+    return [sys.executable, "-m", "trainer.training.train", "--data", str(data), "--config", str(cfg),
             "--epochs", str(epochs), "--out", str(run)]
 
 
@@ -120,7 +120,7 @@ def test_resume_after_kill_matches_uninterrupted_run(data, tmp_path):
 def test_torchrun_two_ranks_gloo_identical_parameters(data, tmp_path):
     torchrun = shutil.which("torchrun")
     cmd = ([torchrun] if torchrun else [sys.executable, "-m", "torch.distributed.run"]) + [
-        "--nproc_per_node=2", "--master_port=29731", "-m", "trainer.train", "--data", str(data),
+        "--nproc_per_node=2", "--master_port=29731", "-m", "trainer.training.train", "--data", str(data),
         "--config", str(write_tiny_config(tmp_path)), "--epochs", "1", "--out",
         str(tmp_path / "ddp"), "--device", "cpu"]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}

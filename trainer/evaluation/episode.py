@@ -7,7 +7,7 @@ model applies the first of its four predicted steps); the route's speed limit is
 car's governor; the stall boost; termination by :class:`scenarios.goal.EpisodeJudge`
 against the closest free slot.
 
-This module imports no torch: :class:`ModelDriver` loads :mod:`trainer.predict` (and torch)
+This module imports no torch: :class:`ModelDriver` loads :mod:`trainer.training.predict` (and torch)
 only when it is built, so the expert's test runs without it.
 """
 
@@ -56,7 +56,7 @@ class ModelDriver:
     """A trained checkpoint: renders the four cameras, predicts, applies the first step.
 
     ``view``: ``"agent"`` (default) renders only what the model consumes: each camera's
-    centre crop (:func:`trainer.observation.crop_cameras`), RGB alone; the policy's input
+    centre crop (:func:`trainer.training.observation.crop_cameras`), RGB alone; the policy's input
     nearly the same as from the full-size render (a few edge pixels differ;
     tests/test_eval_speed.py, docs/evaluation.md).
     ``"full"`` renders the recorded cameras whole with depth and classes (the path before,
@@ -75,7 +75,7 @@ class ModelDriver:
         if view not in CAMERA_VIEWS:
             raise ValueError(f"view must be one of {', '.join(CAMERA_VIEWS)}, got {view!r}")
         if policy is None:
-            from trainer.predict import Policy
+            from trainer.training.predict import Policy
 
             policy = Policy(checkpoint)
         self.policy = policy
@@ -90,7 +90,7 @@ class ModelDriver:
 
         cameras = CAMERAS
         if self.view == "agent":
-            from trainer.observation import crop_cameras
+            from trainer.training.observation import crop_cameras
 
             cameras = crop_cameras(CAMERAS, self.policy.cfg)
         if getattr(self, "rig", None) is None or self.rig.world is not world \

@@ -3,7 +3,7 @@
     parking-train --data data/gen2b --config cpu --threads 1 --out runs/cpu1
     parking-train --data data/gen2b --config paper --out runs/paper --weights effnet-b4.pth
     parking-train --data data/gen2b --out runs/cpu1 --resume        # continue exactly
-    torchrun --nproc_per_node=4 -m trainer.train --data data/gen2b --config paper --out runs/p4
+    torchrun --nproc_per_node=4 -m trainer.training.train --data data/gen2b --config paper --out runs/p4
 
 Batch and LR semantics: ``--batch-size`` is per process, so the effective batch is
 batch-size x world size; the LR is used as given (no automatic scaling). The cosine
@@ -33,10 +33,10 @@ import torch
 import torch.distributed as dist
 from torch.utils.data import DataLoader
 
-from trainer.config import ModelConfig, TrainConfig, load_config
-from trainer.config import get_lr as config_lr
-from trainer.data import EpochSampler, RouteDataset, split_routes
-from trainer.model import build_model, compute_loss
+from trainer.training.config import ModelConfig, TrainConfig, load_config
+from trainer.training.config import get_lr as config_lr
+from trainer.training.data import EpochSampler, RouteDataset, split_routes
+from trainer.training.model import build_model, compute_loss
 
 LOSS_KEYS = ("loss", "control", "seg", "depth")
 
@@ -53,8 +53,8 @@ class TrainRunConfig:
     weights: str | None = None
     resume: bool = False
     device: str = "auto"  # auto | cpu | cuda
-    cache: bool = True  # read samples from the training cache (trainer/cache.py)
-    cache_dir: str | None = None  # None = trainer.cache.default_cache_dir()
+    cache: bool = True  # read samples from the training cache (trainer/training/cache.py)
+    cache_dir: str | None = None  # None = trainer.training.cache.default_cache_dir()
     targets: str = "command"  # learn the applied "command" or the expert's "label"; label
     #                           training also reads the failed routes kept for their labels
 
@@ -183,7 +183,7 @@ def make_datasets(train_paths, val_paths, mcfg: ModelConfig, tcfg: TrainConfig,
                              targets=rcfg.targets),
                 RouteDataset(val_paths, mcfg, train=False, targets=rcfg.targets)
                 if val_paths else None)
-    from trainer.cache import CachedDataset
+    from trainer.training.cache import CachedDataset
 
     log = sys.stderr if d.main else None
     if d.world > 1 and not d.main:

@@ -15,7 +15,7 @@ paper's), ``tasks.jsonl`` (one line per task: outcome, errors, 10 Hz trajectory)
 ``trajectories.png`` (every trajectory on the lot's top view, coloured by outcome).
 Episodes run in worker processes (default: one per core); results do not depend on
 ``--workers``. While the test runs, ``tasks.jsonl`` grows by one line per finished task;
-``--resume`` continues an interrupted test from it (``trainer/tasklog.py``).
+``--resume`` continues an interrupted test from it (``trainer/evaluation/tasklog.py``).
 """
 
 from __future__ import annotations
@@ -103,7 +103,7 @@ def _make_driver(cfg: EvalConfig):
         import torch
 
         torch.set_num_threads(1)  # deterministic and fair when several workers share cores
-        from trainer.episode import ModelDriver
+        from trainer.evaluation.episode import ModelDriver
 
         driver = ModelDriver(cfg.checkpoint, track_target=cfg.track_target, view=cfg.view)
     _DRIVERS.clear()
@@ -114,7 +114,7 @@ def _make_driver(cfg: EvalConfig):
 def _iter_group(cfg: EvalConfig, tasks_json: list[str]):
     """All tasks of one scene (one slot and epoch), reusing the world; yields each result."""
     from scenarios.routes import RouteSpec
-    from trainer.episode import make_world, run_episode
+    from trainer.evaluation.episode import make_world, run_episode
 
     tasks = [RouteSpec.from_json(t) for t in tasks_json]
     driver = _make_driver(cfg)
@@ -208,7 +208,7 @@ def run_protocol(cfg: EvalConfig, progress=None, done: dict | None = None,
 
 # ------------------------------------------------------------------ reports
 def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
-    from trainer.metrics import (COLUMNS, TaskResult, epoch_tables, format_csv,
+    from trainer.evaluation.metrics import (COLUMNS, TaskResult, epoch_tables, format_csv,
                                  format_markdown, mean_std, non_target_rate)
 
     out = Path(cfg.out)
@@ -233,7 +233,7 @@ def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
         "wall_s": round(wall_s, 2), "workers": cfg.workers, "machine": platform.machine(),
         "cpus": os.cpu_count(),
     }
-    from trainer.failures import write_failure_schedule
+    from trainer.evaluation.failures import write_failure_schedule
 
     failures = write_failure_schedule(out, results)  # the next collection's schedule
     summary["failure_schedule"] = failures.name if failures else None  # beside the reports
@@ -362,7 +362,7 @@ def main(argv=None) -> int:
 
 
 def _evaluate(cfg: EvalConfig, out: Path) -> int:
-    from trainer.tasklog import ResumeError, TaskLog
+    from trainer.evaluation.tasklog import ResumeError, TaskLog
 
     t0 = time.perf_counter()
 

@@ -231,7 +231,7 @@ def _schedule_args(a) -> list[str]:
 
 
 def run_collect(a, out: Path, rec: dict) -> None:
-    from trainer.collect_cli import main as collect_main
+    from collector.cli import main as collect_main
 
     argv = _schedule_args(a) + ["--driver", "auto", "--headless", "--no-tui", "--out",
                                 str(out / "data"), "--image-size", a.image_size,
@@ -242,8 +242,8 @@ def run_collect(a, out: Path, rec: dict) -> None:
 
 
 def run_dagger(a, out: Path, k: int, rec: dict) -> None:
-    from trainer.collect_cli import main as collect_main
-    from trainer.failures import FAILURES_NAME
+    from collector.cli import main as collect_main
+    from trainer.evaluation.failures import FAILURES_NAME
 
     failures = out / f"eval-{k - 1}" / FAILURES_NAME
     sched = ["--schedule", str(failures)] if failures.is_file() else _schedule_args(a)
@@ -264,7 +264,7 @@ def _checkpoint_epoch(path: Path) -> int:
 
 
 def run_train(a, out: Path, k: int, rec: dict, save=lambda: None) -> None:
-    from trainer.train import main as train_main
+    from trainer.training.train import main as train_main
 
     check_no_test_scene(out / "data", test_scenes(a))
     run = out / f"run-{k}"
@@ -277,7 +277,7 @@ def run_train(a, out: Path, k: int, rec: dict, save=lambda: None) -> None:
                 prev = out / f"run-{k - 1}" / "last.pt"
                 run.mkdir(parents=True, exist_ok=True)
                 shutil.copyfile(prev, run / "last.pt")
-                from trainer.config import load_config
+                from trainer.training.config import load_config
 
                 more = epochs or load_config(a.config)[1].epochs
                 rec["seeded_from"] = str(prev)
@@ -297,7 +297,7 @@ def run_train(a, out: Path, k: int, rec: dict, save=lambda: None) -> None:
 
 
 def run_eval(a, out: Path, k: int, rec: dict) -> None:
-    from trainer.evaluate import main as eval_main
+    from trainer.evaluation.evaluate import main as eval_main
 
     dest = out / f"eval-{k}"
     argv = ["--checkpoint", str(out / f"run-{k}" / "last.pt"), "--out", str(dest),
@@ -350,7 +350,7 @@ def run_report(a, out: Path, state: State) -> dict:
     md += [f"| {t['stage']} | {t['wall_s']:.1f} | {t['cumulative_s']:.1f} |" for t in timeline]
     md += ["", "![TSR against compute and expert frames](report.png)"]
     (out / "report.md").write_text("\n".join(md) + "\n")
-    from trainer.curves import plot_curves
+    from trainer.loop.curves import plot_curves
 
     plot_curves([{"series": f"parking-pipeline ({a.dagger_mode})", "label": f"round {r['round']}",
                   "wall_s": r["compute_s_to_here"], "expert_frames": r["expert_frames_used"] or 0,

@@ -25,8 +25,8 @@ import torch.nn as nn
 import torch.nn.functional as F
 from efficientnet_pytorch import EfficientNet
 
-from trainer import tokens as tk
-from trainer.config import ModelConfig
+from trainer.training import tokens as tk
+from trainer.training.config import ModelConfig
 
 
 # --------------------------------------------------------------------------------------

@@ -5,7 +5,7 @@ One cache entry per (route file content, config shape), a folder of uncompressed
 arrays read through ``numpy`` memory maps::
 
     CACHE/<route sha256[:20]>-<config key>/
-        images.npy   (M, 4, 3, S, S) uint8  crop + resize of trainer.observation.resize_images
+        images.npy   (M, 4, 3, S, S) uint8  crop + resize of trainer.training.observation.resize_images
         depth.npy    (M, 4, F, F)    int8   depth-bin labels (-1 = none), depth_bins
         seg.npy      (M, n, n)       uint8  BEV class labels, bev_target
         tokens.npy   (M, 14)         int64  [BOS, acc, steer, gear] x 4 + [EOS]
@@ -15,9 +15,9 @@ arrays read through ``numpy`` memory maps::
         meta.json    source path, frames, build time, format version
 
 int16 depth where a config has more than 127 bins. M is the number of sample frames of
-the route (``trainer.data.sample_frames``). Target
+the route (``trainer.training.data.sample_frames``). Target
 jitter depends on the epoch, so it is applied when a sample is read, exactly as
-:class:`trainer.data.RouteDataset` applies it: a cached sample equals a freshly read one.
+:class:`trainer.training.data.RouteDataset` applies it: a cached sample equals a freshly read one.
 
 Keys. A route's key is the SHA-256 of the file's bytes (about 0.7 GB/s here). Hashing is
 memoised in ``CACHE/digests.json`` by (path, size, mtime_ns, inode): a file whose stat is
@@ -48,10 +48,10 @@ import torch
 from torch.utils.data import Dataset
 
 from collector.dataset.routefile import CAMERA_NAMES
-from trainer import tokens as tk
-from trainer.config import ModelConfig
-from trainer.data import RouteDataset, jitter_target
-from trainer.observation import (adjust_intrinsics, bev_target, crop_for, depth_bins,
+from trainer.training import tokens as tk
+from trainer.training.config import ModelConfig
+from trainer.training.data import RouteDataset, jitter_target
+from trainer.training.observation import (adjust_intrinsics, bev_target, crop_for, depth_bins,
                                  normalise_images, resize_images)
 
 CACHE_VERSION = 1
@@ -257,7 +257,7 @@ def ensure_cache(paths: list[Path], cfg: ModelConfig, cache_dir: str | os.PathLi
 
 
 class CachedDataset(Dataset):
-    """The samples of :class:`trainer.data.RouteDataset`, read from cache entries.
+    """The samples of :class:`trainer.training.data.RouteDataset`, read from cache entries.
 
     Same index order, same (index, epoch) indexing, same tensors (dtype and value)."""
 

@@ -9,7 +9,7 @@
 The observation dict: images (4,H,W,3) uint8 in camera order front, left, right, rear;
 intrinsics (4,3,3); extrinsics (4,4,4) T_ego_from_camera (OpenCV optical axes);
 target_ego (3,) [x, y, yaw]; ego_motion (3,) [speed km/h, acc_x, acc_y]. It goes through
-the same :func:`trainer.observation.model_inputs` as the training samples.
+the same :func:`trainer.training.observation.model_inputs` as the training samples.
 """
 
 from __future__ import annotations
@@ -21,10 +21,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from trainer import tokens as tk
-from trainer.config import ModelConfig
-from trainer.model import build_model
-from trainer.observation import model_inputs
+from trainer.training import tokens as tk
+from trainer.training.config import ModelConfig
+from trainer.training.model import build_model
+from trainer.training.observation import model_inputs
 
 OBSERVATION_KEYS = ("images", "intrinsics", "extrinsics", "target_ego", "ego_motion")
 

@@ -29,9 +29,9 @@ from torch.utils.data import Dataset, Sampler
 
 from collector.dataset.routefile import CAMERA_NAMES, RouteFile, list_routes
 from scenarios.geometry import pose_in_frame
-from trainer import tokens as tk
-from trainer.config import ModelConfig
-from trainer.observation import bev_target, depth_bins, model_inputs
+from trainer.training import tokens as tk
+from trainer.training.config import ModelConfig
+from trainer.training.observation import bev_target, depth_bins, model_inputs
 
 TARGETS = ("command", "label")
 HISTORY_FRAMES = 10  # first sample frame (docs/original-pipeline.md, "Training recipe")

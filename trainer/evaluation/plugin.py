@@ -1,18 +1,17 @@
-"""``parking-collect`` with the trainer's drivers: registers ``--driver model`` and runs
-:func:`collector.cli.main`.
+"""The trainer's driver plugin: ``--driver model`` for ``parking-collect``.
 
 The collector never imports ``trainer`` (docs/architecture.md, the import rule); a trained
-policy is offered to it through the driver registry of :mod:`controls.drivers`. The console
-script ``parking-collect`` points here, so the model driver exists wherever the package is
-installed; ``python -m collector.cli`` is the collector alone (no ``--driver model``).
+policy is offered to it through the driver registry of :mod:`controls.drivers`, which runs
+the entry points of the group ``parking.drivers``. pyproject.toml declares
+``model = "trainer.evaluation.plugin:register"`` there, so the model driver exists wherever
+the package is installed.
 Registering costs nothing: torch and the checkpoint are loaded only when ``--driver model``
-is chosen, by :class:`trainer.episode.ModelDriver` (the closed-loop test's driver, used
+is chosen, by :class:`trainer.evaluation.episode.ModelDriver` (the closed-loop test's driver, used
 as it is).
 """
 
 from __future__ import annotations
 
-import sys
 
 from controls.drivers import DriverConfig, driver_kinds, register_driver
 
@@ -24,7 +23,7 @@ def _model_driver(cfg: DriverConfig):
 
     if not Path(cfg.checkpoint).is_file():
         raise DriverError(f"--checkpoint {cfg.checkpoint}: no such file")
-    from trainer.episode import ModelDriver
+    from trainer.evaluation.episode import ModelDriver
 
     try:
         return ModelDriver(cfg.checkpoint)
@@ -37,15 +36,4 @@ def register() -> None:
     """Add the trainer's driver kinds to the registry (idempotent)."""
     if "model" not in driver_kinds():
         register_driver("model", _model_driver, role="model", needs_checkpoint=True,
-                        help="a trained policy (trainer.episode.ModelDriver)")
-
-
-def main(argv: list[str] | None = None) -> int:
-    register()
-    from collector.cli import main as collect_main
-
-    return collect_main(argv)
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+                        help="a trained policy (trainer.evaluation.episode.ModelDriver)")
