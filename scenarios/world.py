@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from scenarios import lot
+from scenarios.cliutil import RENDERERS  # the one list of renderers
 from scenarios.scene import EGO_COLOUR, EGO_MODEL, CarModel, Obstacle, SceneSpec, obstacles
 from scenarios.vehicle import VehicleParams, VehicleState, step as vehicle_step
 from scenarios.weather import shadow_boxes, weather as get_weather
@@ -47,7 +48,6 @@ TYRE = (0.05, 0.05, 0.05, 1)
 EGO_COLLISION_Z = (0.08, 1.45)  # m, bottom and top of the ego's collision box
 # Renderers: auto (GL cameras where a context can be made, else pybullet's), gl (moderngl
 # cameras, required), egl / tiny (pybullet's EGL plugin or TinyRenderer for everything).
-RENDERERS = ("auto", "gl", "egl", "tiny")
 MAX_SHAPES = 16  # pybullet's limit of shapes in one visual shape array (more crashes it)
 
 
