@@ -49,6 +49,7 @@ from torch.utils.data import Dataset
 
 from collector.dataset.routefile import CAMERA_NAMES
 from trainer.training import tokens as tk
+from trainer.training.augment import keep_frames, photometric
 from trainer.training.config import ModelConfig
 from trainer.training.data import RouteDataset, jitter_target
 from trainer.training.observation import (adjust_intrinsics, bev_target, crop_for, depth_bins,
@@ -263,8 +264,10 @@ class CachedDataset(Dataset):
 
     def __init__(self, paths: list[Path], cfg: ModelConfig, train: bool = True, seed: int = 0,
                  cache_dir: str | os.PathLike | None = None, log=sys.stderr,
-                 build_workers: int | None = None, targets: str = "command"):
+                 build_workers: int | None = None, targets: str = "command",
+                 augment: float = 0.0, hold_keep: int = -1):
         self.cfg, self.train, self.seed = cfg, train, seed
+        self.augment = augment if train else 0.0
         self.entries, self.build_stats = ensure_cache(paths, cfg, cache_dir, log, build_workers,
                                                       targets)
         self.small: list[dict[str, np.ndarray]] = []
@@ -274,7 +277,10 @@ class CachedDataset(Dataset):
             d["intrinsics"] = torch.from_numpy(np.load(e / "intrinsics.npy"))
             d["extrinsics"] = torch.from_numpy(np.load(e / "extrinsics.npy"))
             self.small.append(d)
-            self.index += [(r, j) for j in range(len(d["tokens"]))]
+            frames = range(len(d["tokens"]))
+            if train:
+                frames = keep_frames(frames, d["motion"][:, 0], hold_keep)
+            self.index += [(r, j) for j in frames]
         self._maps: dict[int, dict[str, np.ndarray]] = {}
         self._pid = None
 
@@ -296,7 +302,10 @@ class CachedDataset(Dataset):
         m, small = self._map(r), self.small[r]
         target = jitter_target(small["target"][j], self.cfg, self.seed, epoch, i) \
             if self.train else small["target"][j].copy()
-        return {"images": normalise_images(torch.from_numpy(np.array(m["images"][j]))),
+        images = torch.from_numpy(np.array(m["images"][j]))
+        if self.augment:
+            images = photometric(images, self.augment, self.seed, epoch, i)
+        return {"images": normalise_images(images),
                 "intrinsics": small["intrinsics"], "extrinsics": small["extrinsics"],
                 "target": torch.from_numpy(target),
                 "ego_motion": torch.from_numpy(small["motion"][j].copy()),

@@ -139,6 +139,8 @@ class TrainConfig:
     seed: int = 0
     grad_clip: float = 0.0  # 0 = off
     log_every: int = 10  # steps between CSV/TensorBoard rows
+    augment: float = 0.0  # photometric augmentation strength 0..1 (trainer.training.augment)
+    hold_keep: int = -1  # samples kept of each route's final standstill; -1 = all
 
     def __post_init__(self) -> None:
         if self.epochs < 1 or self.batch_size < 1:
@@ -147,6 +149,8 @@ class TrainConfig:
             raise ValueError("need lr > 0 and 0 <= lr_min <= lr")
         if self.weight_decay < 0 or self.keep_best < 0 or self.workers < 0:
             raise ValueError("weight_decay, keep_best and workers must be >= 0")
+        if not 0 <= self.augment <= 1 or self.hold_keep < -1:
+            raise ValueError("augment must be in [0, 1] and hold_keep >= -1")
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -30,8 +30,10 @@ from torch.utils.data import Dataset, Sampler
 from collector.dataset.routefile import CAMERA_NAMES, RouteFile, list_routes
 from scenarios.geometry import pose_in_frame
 from trainer.training import tokens as tk
+from trainer.training.augment import keep_frames, photometric
 from trainer.training.config import ModelConfig
-from trainer.training.observation import bev_target, depth_bins, model_inputs
+from trainer.training.observation import (bev_target, denormalise_images, depth_bins,
+                                          model_inputs, normalise_images)
 
 TARGETS = ("command", "label")
 HISTORY_FRAMES = 10  # first sample frame (docs/original-pipeline.md, "Training recipe")
@@ -113,8 +115,9 @@ class RouteDataset(Dataset):
     ``(index, epoch)`` so that training-time jitter is a pure function of both."""
 
     def __init__(self, paths: list[Path], cfg: ModelConfig, train: bool = True, seed: int = 0,
-                 targets: str = "command"):
+                 targets: str = "command", augment: float = 0.0, hold_keep: int = -1):
         self.cfg, self.train, self.seed, self.targets = cfg, train, seed, targets
+        self.augment = augment if train else 0.0
         self.routes: list[_Route] = []
         self.index: list[tuple[int, int]] = []
         for p in paths:
@@ -130,7 +133,10 @@ class RouteDataset(Dataset):
                                           motion.astype(np.float32), targets, rf.intrinsics,
                                           rf.extrinsics))
             r = len(self.routes) - 1
-            self.index += [(r, t) for t in sample_frames(n)]
+            frames = sample_frames(n)
+            if train:
+                frames = keep_frames(frames, motion[:, 0], hold_keep)
+            self.index += [(r, t) for t in frames]
         self._files: dict[int, h5py.File] = {}
         self._pid = None
 
@@ -157,6 +163,9 @@ class RouteDataset(Dataset):
             else route.targets[t].copy()
         sample = model_inputs(rgb, route.intrinsics, route.extrinsics, target,
                               route.ego_motion[t], cfg)
+        if self.augment:  # the same gains as the cache's path, on the normalised input
+            sample["images"] = normalise_images(photometric(
+                denormalise_images(sample["images"]), self.augment, self.seed, epoch, i))
         sample["depth"] = torch.from_numpy(depth_bins(depth, cfg))
         sample["seg"] = torch.from_numpy(bev_target(s["bev"][t], cfg))
         sample["control_seq"] = torch.from_numpy(tk.control_sequence(route.commands[t:t + 4]))

@@ -99,6 +99,11 @@ def normalise_images(x: torch.Tensor) -> torch.Tensor:
     return torch.addcmul(_NORM_SHIFT, x.float(), _NORM_SCALE).contiguous()
 
 
+def denormalise_images(x: torch.Tensor) -> torch.Tensor:
+    """The inverse of :func:`normalise_images`: float32 in 0..255 (for augmentation)."""
+    return ((x - _NORM_SHIFT) / _NORM_SCALE).contiguous()
+
+
 def preprocess_images(images: np.ndarray, intrinsics: np.ndarray,
                       cfg: ModelConfig) -> tuple[torch.Tensor, torch.Tensor]:
     """(4,H,W,3) uint8 + (4,3,3) -> normalised (4,3,S,S) float tensor and adjusted K."""

@@ -180,7 +180,8 @@ def make_datasets(train_paths, val_paths, mcfg: ModelConfig, tcfg: TrainConfig,
     Under torchrun rank 0 builds missing cache entries while the others wait."""
     if not rcfg.cache:
         return (RouteDataset(train_paths, mcfg, train=True, seed=tcfg.seed,
-                             targets=rcfg.targets),
+                             targets=rcfg.targets, augment=tcfg.augment,
+                             hold_keep=tcfg.hold_keep),
                 RouteDataset(val_paths, mcfg, train=False, targets=rcfg.targets)
                 if val_paths else None)
     from trainer.training.cache import CachedDataset
@@ -190,7 +191,8 @@ def make_datasets(train_paths, val_paths, mcfg: ModelConfig, tcfg: TrainConfig,
         dist.barrier()  # wait for rank 0's build
     try:
         train_ds = CachedDataset(train_paths, mcfg, True, tcfg.seed, rcfg.cache_dir, log,
-                                 targets=rcfg.targets)
+                                 targets=rcfg.targets, augment=tcfg.augment,
+                                 hold_keep=tcfg.hold_keep)
         val_ds = (CachedDataset(val_paths, mcfg, False, 0, rcfg.cache_dir, log,
                                 targets=rcfg.targets)
                   if val_paths else None)
