@@ -2,6 +2,7 @@
 HDF5 file, restarts and time limits, and a controller lost mid-route."""
 
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -131,12 +132,21 @@ def test_controller_lost_while_moving_brakes_then_pauses(tmp_path, route):
             '[[step]]\nt = 2.0\nunplug = true\n')
     s, driver = session(spec, scene, tmp_path / "m.h5", text, tmp_path, requests=requests,
                         frames=frames)
-    timer = threading.Timer(1.5, requests.post, ("skip",))  # wall clock: the route stays paused
-    timer.start()
+    done = threading.Event()
+
+    def skip_once_paused():  # wall clock: the route stays paused while the loop runs on
+        while not done.is_set() and not (frames and frames[-1]["time"] >= 2.0):
+            time.sleep(0.02)  # on a loaded machine the drive itself may take seconds
+        if not done.wait(1.5):
+            requests.post("skip")
+
+    poster = threading.Thread(target=skip_once_paused, daemon=True)
+    poster.start()
     try:
         res = s.run()
     finally:
-        timer.cancel()
+        done.set()
+        poster.join()
         driver.close()
     assert res.outcome is Outcome.SKIPPED
     t = np.array([fr["time"] for fr in frames])
