@@ -20,6 +20,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from scenarios import lot
+from scenarios.split import HELD_OUT_SEEDS, HELD_OUT_TEXT
 from scenarios.weather import WEATHERS, weather as get_weather
 from scenarios.routes import (DEFAULT_SPEED_LIMIT_KMH, POSITION_OFFSETS_CARLA, POSITIONS,
                               START_TOKENS, STYLES, RouteSpec, RouteSpecError, Schedule,
@@ -83,9 +84,15 @@ def seeds(first: int, last: int) -> tuple[int, ...]:
 
 def build_schedule(name: str, recipes: tuple[Recipe, ...],
                    speed_limit_kmh: float | None = DEFAULT_SPEED_LIMIT_KMH) -> Schedule:
-    """Expand recipes in order: per recipe, per seed, per slot, train starts then val starts."""
+    """Expand recipes in order: per recipe, per seed, per slot, train starts then val starts.
+
+    A seed of the held-out range (scenarios.split.HELD_OUT_SEEDS) is refused: those scenes
+    are kept for the test (``parking-eval --initial-seed 9000``), never for collection."""
     routes: list[RouteSpec] = []
     for rec in recipes:
+        held = [s for s in rec.seeds if s in HELD_OUT_SEEDS]
+        if held:
+            raise ScheduleError(f"{name}: {rec.group}: {_held_out_message(held)}")
         edge = set(rec.edge)
         for seed in rec.seeds:
             for slot_id in rec.slots_for(seed):
@@ -345,6 +352,13 @@ def parse_custom_schedule(doc: dict, where: str = "schedule",
         raise ScheduleError(f"{where}: {e}") from None
 
 
+def _held_out_message(held: list[int]) -> str:
+    shown = ", ".join(str(s) for s in held[:3]) + (f" and {len(held) - 3} more"
+                                                   if len(held) > 3 else "")
+    return (f"seed{'s' if len(held) > 1 else ''} {shown} in the held-out range {HELD_OUT_TEXT}"
+            " (reserved for the test: parking-eval --initial-seed 9000)")
+
+
 def _parse_seeds(v, field: str, fail) -> tuple[int, ...]:
     """A list of seeds, or {first = a, last = b} (inclusive)."""
     if isinstance(v, dict):
@@ -362,6 +376,9 @@ def _parse_seeds(v, field: str, fail) -> tuple[int, ...]:
     dup = [s for s, n in Counter(v).items() if n > 1]
     if dup:
         fail(field, f"seed {dup[0]} is listed twice")
+    held = [s for s in v if s in HELD_OUT_SEEDS]
+    if held:
+        fail(field, _held_out_message(held))
     return tuple(v)
 
 

@@ -1,10 +1,14 @@
-"""parking-eval's failures become the next collection's schedule, on fresh scene seeds."""
+"""parking-eval's failures become the next collection's schedule: on the training slots beside
+the failed test slots (the paper's split), on fresh scene seeds, never held-out ones."""
 
 import subprocess
 import sys
 
+from scenarios import lot
 from scenarios.presets import load_custom_schedule
 from scenarios.presets import test_protocol as protocol_schedule
+from scenarios.split import HELD_OUT_SEEDS
+from scenarios.weather import WEATHERS
 from trainer.evaluation.failures import failed_tasks, failure_schedule, write_failure_schedule
 
 
@@ -34,25 +38,50 @@ def test_nothing_failed_means_no_schedule(tmp_path):
     assert not (tmp_path / "failures.toml").exists()
 
 
-def test_the_schedule_loads_and_never_holds_a_test_scene(tmp_path):
+def test_the_schedule_maps_onto_training_slots_and_never_holds_a_test_scene(tmp_path):
+    """The paper's split: a failed test task is trained on the training slots beside it
+    (same row, same start, fresh seeds), never on its own test slot."""
     path = write_failure_schedule(tmp_path, RESULTS)
     sched = load_custom_schedule(path)
     got = [(r.target_slot, r.start, r.weather) for r in sched.routes]
-    assert got == [("2-1", "far-left", 0), ("2-3", "middle-right", 2), ("3-9", "far-right", 1)]
+    assert got == [("2-2", "far-left", 0),  # 2-1 has one neighbour
+                   ("2-2", "middle-right", 2), ("2-4", "middle-right", 2),
+                   ("3-8", "far-right", 1), ("3-10", "far-right", 1)]  # no shadow on 3-9 (w1)
+    assert all(r.target_slot in lot.TRAIN_SLOTS for r in sched.routes)
     test_scenes = {(r.seed, r.target_slot) for r in protocol_schedule(epochs=4).routes}
     assert not {(r.seed, r.target_slot) for r in sched.routes} & test_scenes
-    assert len({r.seed for r in sched.routes}) == 3 and all(r.split == "train"
+    assert len({r.seed for r in sched.routes}) == 5 and all(r.split == "train"
                                                             for r in sched.routes)
+
+
+def test_a_shadow_failure_on_3_9_maps_onto_3_8_and_3_10_under_their_shadow_weathers(tmp_path):
+    """Weather 0 puts the shadow on 3-9 (a test slot): its failure is trained where weathers
+    2 and 1 put the same shadow, on 3-8 and 3-10, as the paper's Gen 1C did."""
+    shadow = [result(0, 8, "3-9", 0, "near-left", "TR"), result(0, 8, "3-9", 0, "far-left", "TSR")]
+    sched = load_custom_schedule(write_failure_schedule(tmp_path, shadow))
+    got = {(r.target_slot, r.weather, r.start) for r in sched.routes}
+    assert got == {("3-8", 2, "near-left"), ("3-10", 1, "near-left")}
+    for r in sched.routes:  # the shadow really lies on the slot it is trained on
+        assert WEATHERS[r.weather].shadow_slot == r.target_slot
+
+
+def test_fresh_seeds_step_over_the_held_out_range(tmp_path):
+    text = failure_schedule(RESULTS, seed_offset=HELD_OUT_SEEDS.start - 2)
+    path = tmp_path / "f.toml"
+    path.write_text(text)
+    seeds = [r.seed for r in load_custom_schedule(path).routes]
+    assert seeds == [8998, 8999, 10000, 10001, 10002]
+    assert not any(s in HELD_OUT_SEEDS for s in seeds)
 
 
 def test_parking_collect_drives_the_failures(tmp_path):
     path = write_failure_schedule(tmp_path, RESULTS[:1])
     cmd = [sys.executable, "-m", "collector.cli", "--schedule", str(path)]
     p = subprocess.run(cmd + ["--list"], capture_output=True, text=True, timeout=120)
-    assert p.returncode == 0 and "2-1" in p.stdout, p.stderr
+    assert p.returncode == 0 and "2-2" in p.stdout, p.stderr
     p = subprocess.run(cmd + ["--driver", "auto", "--headless", "--no-tui", "--limit", "1",
                               "--image-size", "32x24", "--out", str(tmp_path / "data")],
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
-    assert "failures-s1000-2-1-w0-far-left: parked" in p.stdout
-    assert (tmp_path / "data" / "failures" / "failures-s1000-2-1-w0-far-left.h5").exists()
+    assert "failures-s1000-2-2-w0-far-left: parked" in p.stdout  # 2-1 failed: 2-2 beside it
+    assert (tmp_path / "data" / "failures" / "failures-s1000-2-2-w0-far-left.h5").exists()

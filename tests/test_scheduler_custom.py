@@ -100,3 +100,43 @@ def test_errors_name_the_field_in_one_line(tmp_path, text, msg):
 def test_missing_file(tmp_path):
     with pytest.raises(ScheduleError, match="no such file"):
         load_custom_schedule(tmp_path / "absent.toml")
+
+
+HELD_OUT = """
+name = "peek"
+[[block]]
+slots = ["2-4"]
+seeds = [41, 9003]
+train = ["near-left"]
+"""
+
+
+def test_a_held_out_seed_is_refused_by_parking_collect_in_one_line(tmp_path):
+    """Seeds 9000-9999 are the held-out scenes of the test: a schedule that draws one is
+    refused before anything is collected (exit 2, one line naming the file and the seed)."""
+    import subprocess
+    import sys
+
+    path = write(tmp_path, HELD_OUT)
+    p = subprocess.run([sys.executable, "-m", "collector.cli", "--schedule", str(path),
+                        "--driver", "auto", "--headless", "--no-tui", "--out",
+                        str(tmp_path / "data")], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2, p.stderr
+    err = p.stderr.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("parking-collect: "), p.stderr
+    assert str(path) in err[0] and "9003" in err[0] and "held-out" in err[0]
+    assert not (tmp_path / "data").exists()
+
+
+def test_no_preset_draws_a_held_out_seed_and_the_test_may():
+    from scenarios.presets import PRESET_NAMES, build_schedule, get_schedule, Recipe
+    from scenarios.presets import test_protocol
+    from scenarios.split import HELD_OUT_SEEDS
+
+    for name in PRESET_NAMES:
+        assert not [r for r in get_schedule(name) if r.seed in HELD_OUT_SEEDS], name
+        assert all(r.target_slot in lot.TRAIN_SLOTS for r in get_schedule(name)), name
+    held = test_protocol(initial_seed=HELD_OUT_SEEDS.start)  # parking-eval --initial-seed 9000
+    assert {r.seed for r in held} == set(range(9000, 9016))
+    with pytest.raises(ScheduleError, match="held-out range 9000-9999"):
+        build_schedule("x", (Recipe("x", "gen2", "g", (9500,), 0, ("far-left",)),))

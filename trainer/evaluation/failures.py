@@ -2,11 +2,14 @@
 schedule that ``parking-collect --schedule`` accepts.
 
 ``parking-eval`` writes ``failures.toml`` beside its reports when any task ended in
-anything but TSR. Each distinct failed task (slot, start, weather) becomes one route of the
-schedule, **on a fresh scene seed**: the test protocol's own seeds and starts never reach
-training (the honest-generalisation rule of docs/evaluation.md). Fresh seeds count up from
-``seed_offset`` (default 1000, far above the protocol's seeds) and :func:`failure_schedule`
-checks that none of its (seed, slot) scenes is a test scene. The paper moved its data
+anything but TSR. Each distinct failed task (slot, start, weather) becomes routes on the
+**training slots beside it** (same row, same start: the paper's split, scenarios/split.py),
+each **on a fresh scene seed**: the test's slots, seeds and scenes never reach training (the
+honest-generalisation rule of docs/evaluation.md). A failure in the streetlight's shadow
+(3-9 under weather 0) becomes routes on 3-8 and 3-10 under the weathers that put the shadow
+there (2 and 1), as the paper's Gen 1C did. Fresh seeds count up from ``seed_offset``
+(default 1000, far above the protocol's seeds), step over the held-out range 9000-9999 and
+skip any (seed, slot) that is a test scene. The paper moved its data
 towards the failures by hand over five dataset generations; this does it in one command::
 
     parking-eval --checkpoint runs/cpu/last.pt --out eval_cpu
@@ -45,24 +48,37 @@ def failure_schedule(results: list[dict], seed_offset: int = DEFAULT_SEED_OFFSET
                      test_scenes: set[tuple[int, str]] | None = None) -> str | None:
     """The TOML text of the failures' schedule, or None when every task parked.
 
-    ``test_scenes``: the (seed, slot) pairs of the test protocol; a fresh seed that would
-    reuse one is skipped (never a test scene in the training data)."""
+    Each failed task becomes one route per training slot beside it (the paper's split:
+    never the test slot itself), with the same start and a fresh seed each;
+    a failure in the streetlight's shadow (3-9 under weather 0) becomes routes on 3-8 and
+    3-10 under the weathers that put the shadow there (scenarios.split.training_targets).
+    Fresh seeds count up from ``seed_offset``, skip the held-out range
+    (scenarios.split.HELD_OUT_SEEDS) and any (seed, slot) in ``test_scenes``."""
+    from scenarios.split import fresh_seed, training_targets
+
     tasks = failed_tasks(results)
     if not tasks:
         return None
     test_scenes = test_scenes or set()
     lines = [f'name = "{SCHEDULE_NAME}"',
-             "# Written by parking-eval: the tasks it failed, each on a fresh scene seed "
-             "(never a test scene).", ""]
-    seed = seed_offset
+             "# Written by parking-eval: the tasks it failed, each moved onto the training "
+             "slots beside it", "# (same row, same start), each on a fresh scene seed "
+             "(never a test scene or a held-out seed).", ""]
+    seed = fresh_seed(seed_offset)
     for slot, start, weather, test_seed, outcome in tasks:
-        while (seed, slot) in test_scenes:
-            seed += 1
-        lines += ["[[block]]", f'group = "{outcome}"',
-                  f"# failed: slot {slot}, start {start}, weather {weather}, test seed "
-                  f"{test_seed}", f'slots = ["{slot}"]', f"seeds = [{seed}]",
-                  f"weathers = [{weather}]", f'train = ["{start}"]', ""]
-        seed += 1
+        targets = training_targets(slot, weather)
+        if not targets:  # a slot with no training slot beside it (rows 1 and 4)
+            lines += [f"# failed: slot {slot}, start {start}, weather {weather}: no training "
+                      "slot beside it, not collected", ""]
+            continue
+        for t_slot, t_weather in targets:
+            while (seed, t_slot) in test_scenes:
+                seed = fresh_seed(seed + 1)
+            lines += ["[[block]]", f'group = "{outcome}"',
+                      f"# failed: slot {slot}, start {start}, weather {weather}, test seed "
+                      f"{test_seed}", f'slots = ["{t_slot}"]', f"seeds = [{seed}]",
+                      f"weathers = [{t_weather}]", f'train = ["{start}"]', ""]
+            seed = fresh_seed(seed + 1)
     return "\n".join(lines)
 
 
@@ -78,7 +94,6 @@ def write_failure_schedule(out: str | Path, results: list[dict],
     if text is None:
         path.unlink(missing_ok=True)
         return None
-    tmp = path.with_suffix(".toml.tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
-    return path
+    from scenarios.cliutil import atomic_write
+
+    return atomic_write(path, text)
