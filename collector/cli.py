@@ -456,8 +456,18 @@ def _ctrl_c(first):
 def main(argv: list[str] | None = None) -> int:
     try:
         cfg = parse_config(argv)
+    except UsageError as e:  # bad arguments
+        print(f"{PROG}: {e}", file=sys.stderr)
+        return 2
+    return run(cfg)
+
+
+def run(cfg: CollectConfig) -> int:
+    """The command for a config built in Python (parking-pipeline's way in): the schedule
+    loaded, listed or collected; a mistake is one line on stderr. Returns the exit code."""
+    try:
         schedule = load_schedule(cfg)
-    except (UsageError, ScheduleError) as e:  # bad arguments or a bad schedule file
+    except ScheduleError as e:  # a bad schedule file, a held-out seed
         print(f"{PROG}: {e}", file=sys.stderr)
         return 2
     if cfg.list_only:

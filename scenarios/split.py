@@ -67,12 +67,16 @@ def training_targets(slot_id: str, weather: int) -> tuple[tuple[str, int], ...]:
     return tuple(out)
 
 
-def split_problem(seed: int, slot_id: str) -> str | None:
-    """Why a route on (seed, slot) may not be trained on, or None."""
-    if is_test_slot(slot_id):
+def split_problem(seed: int | None, slot_id: str | None,
+                  test_scenes=frozenset()) -> str | None:
+    """Why a route on (seed, slot) may not be trained on, or None: a test slot, a held-out
+    seed, or one of the (seed, slot) ``test_scenes`` (None: not recorded, no objection)."""
+    if slot_id is not None and is_test_slot(slot_id):
         return f"test slot {slot_id}"
-    if is_held_out(seed):
+    if seed is not None and is_held_out(seed):
         return f"held-out seed {seed}"
+    if (seed, slot_id) in test_scenes:
+        return f"test-protocol scene seed {seed}, slot {slot_id}"
     return None
 
 

@@ -292,7 +292,9 @@ def parse_config(argv=None) -> EvalConfig:
     ap.add_argument("--workers", type=int, default=default_workers(),
                     help="parallel worker processes (default: one per core)")
     ap.add_argument("--out", default="eval_out", help="report folder")
-    ap.add_argument("--initial-seed", type=int, default=0)
+    ap.add_argument("--initial-seed", type=int, default=0,
+                    help="scene seed of the first test slot (default 0, the paper's test; "
+                         "9000: the held-out scenes, scenarios/split.py)")
     ap.add_argument("--gt-target", action="store_true",
                     help="model: ground-truth target every step instead of online tracking")
     ap.add_argument("--style", choices=("gen1", "gen2"), default="gen2",
@@ -332,6 +334,13 @@ def main(argv=None) -> int:
     except ValueError as e:
         print(f"{PROG}: {e}", file=sys.stderr)
         return 2
+    return run(cfg)
+
+
+def run(cfg: EvalConfig) -> int:
+    """The command for a config built in Python (parking-pipeline's way in): the test run in
+    ``cfg.out`` under its lock; a mistake or a failure is one line on stderr. Returns the
+    exit code."""
     if cfg.checkpoint is not None and not Path(cfg.checkpoint).is_file():
         print(f"{PROG}: checkpoint {cfg.checkpoint} does not exist; train one with "
               "parking-train or pass --driver expert", file=sys.stderr)
@@ -401,4 +410,4 @@ if __name__ == "__main__":
     sys.exit(main())
 
 
-__all__ = ["EvalConfig", "run_protocol", "write_reports", "main"]
+__all__ = ["EvalConfig", "run_protocol", "write_reports", "run", "main"]

@@ -5,7 +5,7 @@ and resumable.
 Examples::
 
     parking-pipeline --scenario gen2b --config cpu --out runs/gen2b-cpu
-    parking-pipeline --scenario gen2b --config cpu --out runs/gen2b-cpu --rounds 2
+    parking-pipeline --scenario gen2b --config cpu --out runs/gen2b-cpu --rounds 2 --held-out
     parking-pipeline --schedule my.toml --config cpu --epochs 1 --out runs/x --stop-after train
 
 Stages, in order: ``collect`` (the expert, into OUT/data), ``train-0`` (OUT/run-0),
@@ -13,46 +13,66 @@ Stages, in order: ``collect`` (the expert, into OUT/data), ``train-0`` (OUT/run-
 round k-1 drives the routes of OUT/eval-(k-1)/failures.toml, or of the scenario when it
 failed nothing, with the expert's label on every frame; the routes join the dataset under
 OUT/data/dagger-k), ``train-k`` (fine-tuned from OUT/run-(k-1)/last.pt or from scratch, on
-the labels) and ``eval-k``; last ``report`` (OUT/report.json, OUT/report.md). OUT/pipeline.json
-records each stage's status and wall time after it ends (or is interrupted): run the same
-command again to skip the finished stages and continue the interrupted one (the collector,
-the trainer and the evaluator resume their own work). Before every training stage the recipe
-checks that no route in OUT/data is a test-protocol scene (seed, target slot).
+the labels) and ``eval-k``; with ``--held-out`` a ``held-out`` test of the last policy on
+scenes no schedule may draw (OUT/held-out); last ``report`` (OUT/report.json,
+OUT/report.md). OUT/pipeline.json records each stage's status and wall time when it starts
+and when it ends, fails or is stopped: run the same command again to skip the finished
+stages and continue the interrupted one (the collector, the trainer and the evaluator
+resume their own work). It runs from an empty folder in one command.
+
+The honest test (scenarios/split.py): training sees only the paper's training slots (the
+even ones) and never a held-out seed (9000-9999). A schedule that breaks the rule is
+refused before anything runs (exit 2); before every training stage, and before each DAgger
+collection, a route that breaks it, or a test-protocol scene, is refused with one line
+naming the routes (exit 1). Each stage calls its command through its typed API (a config
+dataclass and the command's ``run`` function), not through its argv. SIGTERM (Ctrl-C)
+stops the stage in progress, records it as interrupted with its wall time so far, and exits
+143 (130) with one line.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import shutil
+import signal
 import sys
 import time
 from pathlib import Path
 
+from scenarios.cliutil import (Parser, UsageError, add_image_size_option,
+                               add_renderer_option, atomic_write)
+
 PROG = "parking-pipeline"
 STATE_NAME = "pipeline.json"
+HELD_OUT_STAGE = "held-out"
 # the options that define what the folder holds: a rerun must give the same ones
 RECIPE_KEYS = ("scenario", "schedule", "config", "rounds", "dagger_mode", "image_size")
 
 
 class PipelineError(RuntimeError):
-    """A stage failed: one line, exit 1."""
+    """A stage failed or refused its input: one line, exit 1."""
 
 
-class UsageError(ValueError):
-    """Bad input: one line, exit 2."""
+class Stopped(BaseException):
+    """SIGTERM or SIGINT arrived while a stage ran. A BaseException, so that no tool's
+    ``except Exception`` swallows it on its way to the stage's record."""
 
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit 2
-        raise UsageError(message)
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = _Parser(prog=PROG, description=__doc__.split("\n\n")[0],
-                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                 epilog=__doc__.split("\n\n", 2)[2])
+    ap = Parser(prog=PROG, description=__doc__.split("\n\n")[0],
+                formatter_class=argparse.RawDescriptionHelpFormatter,
+                epilog=__doc__.split("\n\n", 2)[2])
     ap.add_argument("--scenario", metavar="NAME", help="built-in scenario (e.g. gen2b)")
     ap.add_argument("--schedule", metavar="FILE.toml", help="custom schedule (instead)")
     ap.add_argument("--out", required=True, metavar="DIR", help="the pipeline's folder")
@@ -61,10 +81,8 @@ def build_parser() -> argparse.ArgumentParser:
                          " train / eval mean train-0 / eval-0)")
     c = ap.add_argument_group("collect")
     c.add_argument("--limit", type=int, metavar="N", help="expert routes (default: all)")
-    c.add_argument("--image-size", default="400x300", metavar="WxH",
-                   help="recorded camera resolution (default 400x300)")
-    c.add_argument("--renderer", choices=("auto", "gl", "egl", "tiny"), default="auto",
-                   help="camera renderer of collection and test")
+    add_image_size_option(c)
+    add_renderer_option(c, help="camera renderer of collection and test")
     t = ap.add_argument_group("train")
     t.add_argument("--config", default="cpu", help="cpu, paper or a .toml file (default cpu)")
     t.add_argument("--epochs", type=int, help="epochs of train-0 (default: the config's)")
@@ -75,6 +93,11 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--eval-starts", type=int, default=6, help="starts per slot (default 6)")
     e.add_argument("--eval-epochs", type=int, default=1, help="test epochs (default 1)")
     e.add_argument("--time-limit", type=float, default=30.0, help="s per test task (30)")
+    e.add_argument("--eval-workers", type=int,
+                   help="test worker processes (default: one per core)")
+    e.add_argument("--held-out", action="store_true",
+                   help="also test the last policy on the held-out scenes (seeds from 9000; "
+                        "stage held-out, OUT/held-out)")
     d = ap.add_argument_group("dagger")
     d.add_argument("--rounds", type=int, default=0, help="DAgger rounds (default 0)")
     d.add_argument("--dagger-mode", choices=("finetune", "scratch"), default="finetune",
@@ -87,11 +110,11 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def stage_names(rounds: int) -> list[str]:
+def stage_names(rounds: int, held_out: bool = False) -> list[str]:
     names = ["collect", "train-0", "eval-0"]
     for k in range(1, rounds + 1):
         names += [f"dagger-{k}", f"train-{k}", f"eval-{k}"]
-    return names + ["report"]
+    return names + ([HELD_OUT_STAGE] if held_out else []) + ["report"]
 
 
 def check_args(a: argparse.Namespace) -> None:
@@ -99,17 +122,18 @@ def check_args(a: argparse.Namespace) -> None:
         raise UsageError("give exactly one of --scenario NAME or --schedule FILE.toml")
     from scenarios.presets import ScheduleError, get_schedule, load_custom_schedule
 
-    try:
-        (load_custom_schedule(a.schedule) if a.schedule else get_schedule(a.scenario))
+    what = f"--schedule {a.schedule}" if a.schedule else f"--scenario {a.scenario}"
+    try:  # a held-out seed is refused here (scenarios.presets.build_schedule)
+        sched = load_custom_schedule(a.schedule) if a.schedule else get_schedule(a.scenario)
     except (ScheduleError, OSError, ValueError) as e:
         line = str(e).splitlines()[0] if str(e) else type(e).__name__
-        what = f"--schedule {a.schedule}" if a.schedule else f"--scenario {a.scenario}"
         raise UsageError(line if (a.schedule or a.scenario) in line else f"{what}: {line}") \
             from None
     for name in ("rounds",):
         if getattr(a, name) < 0:
             raise UsageError(f"--{name} must be >= 0")
-    for name in ("limit", "epochs", "dagger_epochs", "dagger_limit", "threads"):
+    for name in ("limit", "epochs", "dagger_epochs", "dagger_limit", "threads",
+                 "eval_workers"):
         v = getattr(a, name)
         if v is not None and v < 1:
             raise UsageError(f"--{name.replace('_', '-')} must be >= 1")
@@ -117,12 +141,22 @@ def check_args(a: argparse.Namespace) -> None:
         raise UsageError("--eval-starts must be 1..6 and --eval-epochs >= 1")
     if not (a.time_limit > 0 and a.dagger_time_limit > 0):
         raise UsageError("--time-limit and --dagger-time-limit must be > 0 s")
+    if a.eval_slots:
+        from scenarios.lot import UnknownSlotError, slot
+
+        try:
+            a.eval_slots = ",".join(slot(s).id for s in a.eval_slots.split(",") if s.strip())
+        except UnknownSlotError as e:
+            raise UsageError(f"--eval-slots: {e}") from None
+    bad = schedule_problems(sched, test_scenes(a))
+    if bad:  # refused before anything is collected
+        raise UsageError(f"{what}: {split_message(bad)}")
     if a.stop_after is not None:
         alias = {"train": "train-0", "eval": "eval-0"}
         a.stop_after = alias.get(a.stop_after, a.stop_after)
-        if a.stop_after not in stage_names(a.rounds):
+        if a.stop_after not in stage_names(a.rounds, a.held_out):
             raise UsageError(f"--stop-after {a.stop_after}: not a stage of this recipe "
-                             f"({', '.join(stage_names(a.rounds))})")
+                             f"({', '.join(stage_names(a.rounds, a.held_out))})")
     if a.schedule:
         a.schedule = str(Path(a.schedule).resolve())
     if a.config.endswith(".toml"):
@@ -159,23 +193,41 @@ class State:
         return self.stage(name)["status"] == "done"
 
     def save(self) -> None:
-        tmp = self.path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(self.data, indent=2))
-        os.replace(tmp, self.path)
+        atomic_write(self.path, json.dumps(self.data, indent=2))
 
 
-def _call(what: str, fn, argv: list[str]) -> None:
-    print(f"{PROG}: {what} {' '.join(argv)}", file=sys.stderr, flush=True)
+def _fields(cfg) -> str:
+    """The fields of a config that differ from its defaults: the log line of a stage."""
+    out = []
+    for f in dataclasses.fields(cfg):
+        v = getattr(cfg, f.name)
+        default = f.default if f.default is not dataclasses.MISSING else object()
+        if v != default:
+            out.append(f"{f.name}={v}")
+    return " ".join(out)
+
+
+def _call(what: str, run, make_cfg, *args) -> None:
+    """Build the command's config (a bad one is the recipe's error) and run it: its exit
+    code 0 goes on, 130 / 143 (the command stopped on a signal itself) stop the recipe as
+    that signal would, anything else is a PipelineError."""
     try:
-        rc = fn(argv)
-    except SystemExit as e:  # argparse inside the tool
+        cfg = make_cfg()
+    except Exception as e:  # noqa: BLE001 - the config's own check: one line
+        raise PipelineError(f"{what}: {e}") from None
+    print(f"{PROG}: {what} {_fields(cfg)}", file=sys.stderr, flush=True)
+    try:
+        rc = run(cfg, *args)
+    except SystemExit as e:  # a tool that still exits from inside
         rc = e.code if isinstance(e.code, int) else 1
+    if rc in (128 + signal.SIGINT, 128 + signal.SIGTERM):
+        raise Stopped(rc - 128)
     if rc:
         raise PipelineError(f"{what} exited with {rc}")
 
 
 # --------------------------------------------------------------------------------------
-# the dataset checks
+# the honest test: the split and the held-out scenes (scenarios/split.py)
 # --------------------------------------------------------------------------------------
 def test_scenes(a: argparse.Namespace) -> set[tuple[int, str]]:
     """The (seed, target slot) scenes of the test protocol (and of this recipe's test)."""
@@ -187,17 +239,35 @@ def test_scenes(a: argparse.Namespace) -> set[tuple[int, str]]:
     return scenes
 
 
-def check_no_test_scene(data: Path, scenes: set[tuple[int, str]]) -> None:
-    """Raise PipelineError when a route file under ``data`` is a test scene."""
-    from collector.dataset.routefile import RouteFile, list_routes
+def split_message(bad: list[tuple[str, str]]) -> str:
+    """One line for the routes that break the honest test: how many, the first few, why."""
+    from scenarios.split import HELD_OUT_TEXT, name_some
 
-    for p in list_routes(data, include_failed=True):
-        with RouteFile(p) as rf:
-            spec = rf.route_spec
-        key = (int(spec["seed"]), str(spec["target_slot"]))
-        if key in scenes:
-            raise PipelineError(f"route {p.name} is the test-protocol scene seed {key[0]}, "
-                                f"slot {key[1]}: test scenes must never be trained on")
+    return (f"{len(bad)} route{'s' if len(bad) != 1 else ''} may not be trained on: "
+            + name_some([f"{name} ({why})" for name, why in bad])
+            + f" (the paper's split trains on the even slots only; seeds {HELD_OUT_TEXT} and "
+              "test scenes are the test's)")
+
+
+def schedule_problems(schedule, scenes: set[tuple[int, str]]) -> list[tuple[str, str]]:
+    """(route id, why) for each route of a schedule that training may not see: on a test
+    slot, on a held-out seed, or a test-protocol scene."""
+    from scenarios.split import split_problem
+
+    return [(r.route_id, why) for r in schedule.routes
+            if (why := split_problem(r.seed, r.target_slot, scenes))]
+
+
+def check_no_test_scene(data: Path, scenes: set[tuple[int, str]]) -> None:
+    """Raise PipelineError naming the routes under ``data`` that training may not see: on a
+    test slot, on a held-out seed, or a test-protocol scene (every route file, failed ones
+    kept for their labels included)."""
+    from collector.dataset.routefile import list_routes
+    from trainer.training.data import split_problems
+
+    bad = split_problems(list_routes(data, include_failed=True), scenes)
+    if bad:
+        raise PipelineError(f"{data}: {split_message([(p.name, why) for p, why in bad])}")
 
 
 def data_stats(data: Path, include_failed: bool) -> dict:
@@ -226,35 +296,48 @@ def data_stats(data: Path, include_failed: bool) -> dict:
 # --------------------------------------------------------------------------------------
 # the stages
 # --------------------------------------------------------------------------------------
-def _schedule_args(a) -> list[str]:
-    return ["--schedule", a.schedule] if a.schedule else ["--scenario", a.scenario]
+def _schedule_kw(a) -> dict:
+    return {"schedule_file": a.schedule} if a.schedule else {"scenario": a.scenario}
+
+
+def collect_options(a) -> dict:
+    """Extra CollectConfig fields of the recipe's collections (expert and DAgger): the hook
+    for collection options the recipe passes through (noise injection: ``--noise`` adds its
+    field here)."""
+    return {}
 
 
 def run_collect(a, out: Path, rec: dict) -> None:
-    from collector.cli import main as collect_main
+    from collector.cli import CollectConfig, run
 
-    argv = _schedule_args(a) + ["--driver", "auto", "--headless", "--no-tui", "--out",
-                                str(out / "data"), "--image-size", a.image_size,
-                                "--renderer", a.renderer]
-    if a.limit:
-        argv += ["--limit", str(a.limit)]
-    _call("parking-collect", collect_main, argv)
+    _call("parking-collect", run, lambda: CollectConfig(
+        **_schedule_kw(a), driver="auto", headless=True, no_tui=True, out=str(out / "data"),
+        image_size=a.image_size, renderer=a.renderer, limit=a.limit, **collect_options(a)))
 
 
 def run_dagger(a, out: Path, k: int, rec: dict) -> None:
-    from collector.cli import main as collect_main
+    from collector.cli import CollectConfig, run
+    from scenarios.presets import ScheduleError, load_custom_schedule
     from trainer.evaluation.failures import FAILURES_NAME
 
     failures = out / f"eval-{k - 1}" / FAILURES_NAME
-    sched = ["--schedule", str(failures)] if failures.is_file() else _schedule_args(a)
-    rec["schedule"] = sched[1]
-    argv = sched + ["--driver", "model", "--checkpoint", str(out / f"run-{k - 1}" / "last.pt"),
-                    "--headless", "--no-tui", "--out", str(out / "data" / f"dagger-{k}"),
-                    "--image-size", a.image_size, "--renderer", a.renderer,
-                    "--max-attempts", "1", "--time-limit", str(a.dagger_time_limit)]
-    if a.dagger_limit:
-        argv += ["--limit", str(a.dagger_limit)]
-    _call("parking-collect", collect_main, argv)
+    if failures.is_file():  # the failures, moved onto the training slots beside them
+        try:
+            sched = load_custom_schedule(failures)  # refuses a held-out seed
+        except ScheduleError as e:
+            raise PipelineError(str(e).splitlines()[0]) from None
+        bad = schedule_problems(sched, test_scenes(a))
+        if bad:  # e.g. written by an older parking-eval, on the failed test slots
+            raise PipelineError(f"{failures}: {split_message(bad)}")
+        where = {"schedule_file": str(failures)}
+    else:
+        where = _schedule_kw(a)
+    rec["schedule"] = next(iter(where.values()))
+    _call("parking-collect", run, lambda: CollectConfig(
+        **where, driver="model", checkpoint=str(out / f"run-{k - 1}" / "last.pt"),
+        headless=True, no_tui=True, out=str(out / "data" / f"dagger-{k}"),
+        image_size=a.image_size, renderer=a.renderer, max_attempts=1,
+        time_limit=a.dagger_time_limit, limit=a.dagger_limit, **collect_options(a)))
 
 
 def _checkpoint_epoch(path: Path) -> int:
@@ -264,63 +347,71 @@ def _checkpoint_epoch(path: Path) -> int:
 
 
 def run_train(a, out: Path, k: int, rec: dict, save=lambda: None) -> None:
-    from trainer.training.train import main as train_main
+    from trainer.training.train import TrainRunConfig, run
 
     check_no_test_scene(out / "data", test_scenes(a))
-    run = out / f"run-{k}"
-    argv = ["--data", str(out / "data"), "--config", a.config, "--out", str(run)]
+    run_dir = out / f"run-{k}"
     epochs = a.epochs if k == 0 else (a.dagger_epochs or a.epochs)
-    if k > 0:
-        argv += ["--targets", "label"]
-        if a.dagger_mode == "finetune":
-            if "seeded_from" not in rec:  # the previous policy, continued on the new data
-                prev = out / f"run-{k - 1}" / "last.pt"
-                run.mkdir(parents=True, exist_ok=True)
-                shutil.copyfile(prev, run / "last.pt")
-                from trainer.training.config import load_config
+    if k > 0 and a.dagger_mode == "finetune":
+        if "seeded_from" not in rec:  # the previous policy, continued on the new data
+            prev = out / f"run-{k - 1}" / "last.pt"
+            run_dir.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(prev, run_dir / "last.pt")
+            from trainer.training.config import load_config
 
-                more = epochs or load_config(a.config)[1].epochs
-                rec["seeded_from"] = str(prev)
-                rec["epochs_to"] = _checkpoint_epoch(run / "last.pt") + more
-                save()  # a kill from here on resumes the fine-tuning, never re-seeds it
-            epochs = rec["epochs_to"]
-    if epochs:
-        argv += ["--epochs", str(epochs)]
-    if (run / "last.pt").is_file():
-        argv.append("--resume")
-    if a.threads:
-        argv += ["--threads", str(a.threads)]
-    if a.cache_dir:
-        argv += ["--cache-dir", a.cache_dir]
+            more = epochs or load_config(a.config)[1].epochs
+            rec["seeded_from"] = str(prev)
+            rec["epochs_to"] = _checkpoint_epoch(run_dir / "last.pt") + more
+            save()  # a kill from here on resumes the fine-tuning, never re-seeds it
+        epochs = rec["epochs_to"]
     rec["data"] = data_stats(out / "data", include_failed=k > 0)
-    _call("parking-train", train_main, argv)
+    _call("parking-train", run, lambda: TrainRunConfig(
+        data=str(out / "data"), out=str(run_dir), config=a.config,
+        resume=(run_dir / "last.pt").is_file(), cache_dir=a.cache_dir,
+        targets="label" if k > 0 else "command"),
+        {"epochs": epochs} if epochs else {}, a.threads)
+
+
+def _eval_config(a, checkpoint: Path, dest: Path, initial_seed: int = 0):
+    from trainer.evaluation.evaluate import EvalConfig, default_workers
+
+    return EvalConfig(
+        checkpoint=str(checkpoint), out=str(dest), epochs=a.eval_epochs,
+        slots=tuple(a.eval_slots.split(",")) if a.eval_slots else None, starts=a.eval_starts,
+        time_limit_s=a.time_limit, renderer=a.renderer, initial_seed=initial_seed,
+        workers=a.eval_workers or default_workers(),
+        resume=(dest / "tasks.jsonl").is_file())
 
 
 def run_eval(a, out: Path, k: int, rec: dict) -> None:
-    from trainer.evaluation.evaluate import main as eval_main
+    from trainer.evaluation.evaluate import run
 
-    dest = out / f"eval-{k}"
-    argv = ["--checkpoint", str(out / f"run-{k}" / "last.pt"), "--out", str(dest),
-            "--epochs", str(a.eval_epochs), "--starts", str(a.eval_starts),
-            "--time-limit", str(a.time_limit), "--renderer", a.renderer]
-    if a.eval_slots:
-        argv += ["--slots", a.eval_slots]
-    if (dest / "tasks.jsonl").is_file():
-        argv.append("--resume")
-    _call("parking-eval", eval_main, argv)
+    _call("parking-eval", run, lambda: _eval_config(a, out / f"run-{k}" / "last.pt",
+                                                    out / f"eval-{k}"))
+
+
+def run_held_out(a, out: Path, rec: dict) -> None:
+    """The last policy on the held-out scenes: the same slots and starts, on seeds from 9000
+    (parking-eval --initial-seed 9000), which no schedule of the recipe may draw."""
+    from scenarios.split import HELD_OUT_SEEDS
+    from trainer.evaluation.evaluate import run
+
+    rec["initial_seed"] = HELD_OUT_SEEDS.start
+    _call("parking-eval", run, lambda: _eval_config(
+        a, out / f"run-{a.rounds}" / "last.pt", out / HELD_OUT_STAGE, HELD_OUT_SEEDS.start))
 
 
 def run_report(a, out: Path, state: State) -> dict:
     stages = state.data["stages"]
     cum, timeline = 0.0, []
-    for name in stage_names(a.rounds)[:-1]:
+    for name in stage_names(a.rounds, a.held_out)[:-1]:
         cum += stages[name]["wall_s"]
         timeline.append({"stage": name, "wall_s": round(stages[name]["wall_s"], 2),
                          "cumulative_s": round(cum, 2)})
     cum_at = {t["stage"]: t["cumulative_s"] for t in timeline}
     compute_at, c = {}, 0.0  # collection + training + DAgger: the tests are not compute
     for t in timeline:
-        if not t["stage"].startswith("eval"):
+        if not (t["stage"].startswith("eval") or t["stage"] == HELD_OUT_STAGE):
             c += t["wall_s"]
         compute_at[t["stage"]] = round(c, 2)
     rounds = []
@@ -337,7 +428,14 @@ def run_report(a, out: Path, state: State) -> dict:
                        "compute_s_to_here": compute_at[f"train-{k}"]})
     report = {"recipe": state.data["recipe"], "rounds": rounds, "stages": timeline,
               "total_wall_s": round(cum, 2)}
-    (out / "report.json").write_text(json.dumps(report, indent=2))
+    held = None
+    if a.held_out:
+        hs = json.loads((out / HELD_OUT_STAGE / "summary.json").read_text())
+        held = {"round": a.rounds, "TSR": hs.get("TSR"), "CR": hs.get("CR"),
+                "tasks": hs["run"]["tasks"], "initial_seed": stages[HELD_OUT_STAGE].get(
+                    "initial_seed")}
+        report["held_out"] = held
+    atomic_write(out / "report.json", json.dumps(report, indent=2))
     fmt = lambda v: "-" if v is None else (f"{v:.2f}" if isinstance(v, float) else str(v))
     md = ["# parking-pipeline report", "",
           f"Recipe: {json.dumps(state.data['recipe'])}", "",
@@ -346,10 +444,14 @@ def run_report(a, out: Path, state: State) -> dict:
     md += [f"| {r['round']} | {fmt(r['TSR'])} | {fmt(r['CR'])} | {r['tasks']} | "
            f"{fmt(r['routes'])} | {fmt(r['expert_frames_used'])} | {r['wall_s_to_here']:.1f} |"
            for r in rounds]
+    if held:
+        md += ["", f"Held-out scenes (seeds from {held['initial_seed']}, round {held['round']}'s"
+               f" policy): TSR {fmt(held['TSR'])} %, CR {fmt(held['CR'])} %, "
+               f"{held['tasks']} tasks."]
     md += ["", "| stage | wall s | cumulative s |", "|---|---|---|"]
     md += [f"| {t['stage']} | {t['wall_s']:.1f} | {t['cumulative_s']:.1f} |" for t in timeline]
     md += ["", "![TSR against compute and expert frames](report.png)"]
-    (out / "report.md").write_text("\n".join(md) + "\n")
+    atomic_write(out / "report.md", "\n".join(md) + "\n")
     from trainer.loop.curves import plot_curves
 
     plot_curves([{"series": f"parking-pipeline ({a.dagger_mode})", "label": f"round {r['round']}",
@@ -357,6 +459,22 @@ def run_report(a, out: Path, state: State) -> dict:
                   "TSR": r["TSR"] or 0.0, "tasks": r["tasks"]} for r in rounds],
                 out / "report.png", title=f"parking-pipeline {out.name}")
     return report
+
+
+def _run_stage(a, out: Path, state: State, name: str, rec: dict) -> None:
+    kind, _, k = name.partition("-")
+    if name == "collect":
+        run_collect(a, out, rec)
+    elif name == HELD_OUT_STAGE:
+        run_held_out(a, out, rec)
+    elif kind == "dagger":
+        run_dagger(a, out, int(k), rec)
+    elif kind == "train":
+        run_train(a, out, int(k), rec, state.save)
+    elif kind == "eval":
+        run_eval(a, out, int(k), rec)
+    else:
+        run_report(a, out, state)
 
 
 def run(a: argparse.Namespace) -> int:
@@ -367,28 +485,27 @@ def run(a: argparse.Namespace) -> int:
     out = out.resolve()
     recipe = {k: getattr(a, k) for k in RECIPE_KEYS}
     state = State(out, recipe)
-    for name in stage_names(a.rounds):
+    ran = False  # a stage ran in this invocation: the report is made again
+    for name in stage_names(a.rounds, a.held_out):
         rec = state.stage(name)
-        if rec["status"] == "done":
+        if rec["status"] == "done" and not (name == "report" and ran):
             print(f"{PROG}: {name}: done ({rec['wall_s']:.1f} s), skipped", file=sys.stderr)
         else:
+            ran = True
             rec["status"], rec["runs"] = "running", rec["runs"] + 1
+            rec.pop("stopped_by", None)
             state.save()
             t0 = time.perf_counter()
             try:
-                kind, _, k = name.partition("-")
-                if name == "collect":
-                    run_collect(a, out, rec)
-                elif kind == "dagger":
-                    run_dagger(a, out, int(k), rec)
-                elif kind == "train":
-                    run_train(a, out, int(k), rec, state.save)
-                elif kind == "eval":
-                    run_eval(a, out, int(k), rec)
-                else:
-                    run_report(a, out, state)
+                _run_stage(a, out, state, name, rec)
                 rec["status"] = "done"
-            finally:
+            except Stopped as e:
+                rec["stopped_by"] = str(e)
+                raise
+            except KeyboardInterrupt:  # SIGINT in a tool that does not catch it
+                rec["stopped_by"] = "SIGINT"
+                raise Stopped(signal.SIGINT) from None
+            finally:  # the record survives an exception and a signal alike
                 rec["wall_s"] += time.perf_counter() - t0
                 if rec["status"] != "done":
                     rec["status"] = "interrupted"
@@ -402,10 +519,32 @@ def run(a: argparse.Namespace) -> int:
     return 0
 
 
+_MAIN_PID = None
+
+
+def _on_sigterm(signum, frame) -> None:
+    """SIGTERM in the recipe's process: raise :class:`Stopped`, so that the stage's record
+    is written on the way out. A forked child (a loader or cache worker) inherits this
+    handler: it dies of the signal as it would have without it."""
+    if os.getpid() != _MAIN_PID:
+        signal.signal(signum, signal.SIG_DFL)
+        os.kill(os.getpid(), signum)
+        return
+    signal.signal(signum, signal.SIG_IGN)  # a second SIGTERM must not cut the record short
+    raise Stopped(signum)
+
+
 def main(argv: list[str] | None = None) -> int:
+    global _MAIN_PID
+    old, a = None, None
     try:
         a = build_parser().parse_args(argv)
         check_args(a)
+        try:
+            _MAIN_PID = os.getpid()
+            old = signal.signal(signal.SIGTERM, _on_sigterm)
+        except ValueError:  # not the main thread: leave SIGTERM as it is
+            pass
         return run(a)
     except UsageError as e:
         print(f"{PROG}: {e}", file=sys.stderr)
@@ -413,6 +552,15 @@ def main(argv: list[str] | None = None) -> int:
     except PipelineError as e:
         print(f"{PROG}: {e}", file=sys.stderr)
         return 1
+    except (Stopped, KeyboardInterrupt) as e:
+        sig = e if isinstance(e, Stopped) else Stopped(signal.SIGINT)
+        where = f"in {Path(a.out) / STATE_NAME} " if a is not None else ""
+        print(f"\n{PROG}: stopped by {sig}; the stage in progress is recorded as interrupted "
+              f"{where}with its wall time; run the same command to go on", file=sys.stderr)
+        return sig.exit_code
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)
 
 
 if __name__ == "__main__":

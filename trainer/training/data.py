@@ -59,6 +59,31 @@ def split_routes(data_dir: str | os.PathLike,
     return train, val
 
 
+def route_target(path) -> tuple[int | None, str | None]:
+    """(scene seed, target slot) of a route file, from its route spec or else its scene
+    spec (an imported CARLA route has a slot and no seed); None where it records none."""
+    with RouteFile(path) as rf:
+        specs = [rf.route_spec, rf.scene_spec]
+    seed = next((s["seed"] for s in specs if s.get("seed") is not None), None)
+    slot = next((s["target_slot"] for s in specs if s.get("target_slot")), None)
+    return (None if seed is None else int(seed)), (None if slot is None else str(slot))
+
+
+def split_problems(paths, scenes: set[tuple[int, str]] = frozenset()) -> list[tuple[Path, str]]:
+    """(route, why) for each route that breaks the honest test's rules: it targets a test
+    slot (the paper trains on the even slots only), a held-out seed (scenarios/split.py) or
+    one of the test ``scenes`` (seed, slot)."""
+    from scenarios.split import split_problem
+
+    bad = []
+    for p in paths:
+        seed, slot = route_target(p)
+        why = split_problem(seed, slot, scenes)
+        if why:
+            bad.append((Path(p), why))
+    return bad
+
+
 def frame_targets(fr: dict[str, np.ndarray], targets: str = "command") -> np.ndarray:
     """(N, 4) throttle, brake, steer, reverse to learn: the applied command, or the expert's
     label where it is known (the command where it is NaN)."""

@@ -35,7 +35,7 @@ from torch.utils.data import DataLoader
 
 from trainer.training.config import ModelConfig, TrainConfig, load_config
 from trainer.training.config import get_lr as config_lr
-from trainer.training.data import EpochSampler, RouteDataset, split_routes
+from trainer.training.data import EpochSampler, RouteDataset, split_problems, split_routes
 from trainer.training.model import build_model, compute_loss
 
 LOSS_KEYS = ("loss", "control", "seg", "depth")
@@ -299,6 +299,8 @@ class TrainData:
         if not val_paths and d.main:
             warnings.warn(f"no validation routes under {root}: training on without "
                           "validation (no best-k checkpoints)", stacklevel=1)
+        if d.main:
+            print(split_line(train_paths + val_paths), file=sys.stderr)
         self.train_ds, self.val_ds = make_datasets(train_paths, val_paths, mcfg, tcfg, rcfg, d)
         if len(self.train_ds) == 0:
             raise TrainingError(f"routes under {root} are too short for a sample "
@@ -313,6 +315,20 @@ class TrainData:
         if self.val_ds:
             self.val_loader = make_loader(self.val_ds, self.val_sampler,
                                           replace(tcfg, workers=min(tcfg.workers, 1)), device)
+
+
+def split_line(paths) -> str:
+    """One line: how many of the routes read target a test slot (or a held-out seed); 0
+    under the paper's split, which parking-pipeline enforces (scenarios/split.py)."""
+    from scenarios.split import name_some
+
+    bad = split_problems(paths)
+    line = (f"parking-train: {len(bad)} of {len(paths)} routes target test slots or held-out "
+            "seeds")
+    if bad:
+        line += (": " + name_some([f"{p.stem} ({why})" for p, why in bad])
+                 + " (the paper trains on the even slots only)")
+    return line
 
 
 def wrap_ddp(model, device: torch.device, d: Dist):
@@ -485,34 +501,42 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    try:
-        mcfg, tcfg = load_config(args.config)
-        over = {k: v for k, v in (("epochs", args.epochs), ("batch_size", args.batch_size),
-                                  ("lr", args.lr), ("workers", args.workers),
-                                  ("seed", args.seed), ("log_every", args.log_every))
-                if v is not None}
-        tcfg = replace(tcfg, **over)
-    except ValueError as exc:
-        print(f"parking-train: {exc}", file=sys.stderr)
-        return 2
-    if not Path(args.data).is_dir():
-        print(f"parking-train: --data {args.data} is not a folder", file=sys.stderr)
-        return 2
-    if args.weights and not Path(args.weights).is_file():
-        print(f"parking-train: --weights {args.weights} does not exist", file=sys.stderr)
-        return 2
-    if args.threads is not None:
-        if args.threads < 1:
-            print("parking-train: --threads must be >= 1", file=sys.stderr)
-            return 2
-        torch.set_num_threads(args.threads)
-    if args.device == "cuda" and not torch.cuda.is_available():
-        print("parking-train: --device cuda but no CUDA device is available", file=sys.stderr)
-        return 2
+    over = {k: v for k, v in (("epochs", args.epochs), ("batch_size", args.batch_size),
+                              ("lr", args.lr), ("workers", args.workers),
+                              ("seed", args.seed), ("log_every", args.log_every))
+            if v is not None}
     out = args.out or time.strftime("runs/%Y%m%d-%H%M%S")
     rcfg = TrainRunConfig(args.data, out, args.config, args.weights, args.resume, args.device,
                           not args.no_cache, args.cache_dir, args.targets)
-    d = setup_dist("cuda" if args.device != "cpu" and torch.cuda.is_available() else "cpu")
+    return run(rcfg, over, args.threads)
+
+
+def run(rcfg: TrainRunConfig, overrides: dict | None = None, threads: int | None = None) -> int:
+    """The command for a config built in Python (parking-pipeline's way in): ``overrides``
+    replace fields of the named config's TrainConfig (epochs, lr, ...), ``threads`` sets
+    torch's threads. A mistake or a failure is one line on stderr; returns the exit code."""
+    try:
+        mcfg, tcfg = load_config(rcfg.config)
+        tcfg = replace(tcfg, **(overrides or {}))
+    except (ValueError, TypeError) as exc:
+        print(f"parking-train: {exc}", file=sys.stderr)
+        return 2
+    if not Path(rcfg.data).is_dir():
+        print(f"parking-train: --data {rcfg.data} is not a folder", file=sys.stderr)
+        return 2
+    if rcfg.weights and not Path(rcfg.weights).is_file():
+        print(f"parking-train: --weights {rcfg.weights} does not exist", file=sys.stderr)
+        return 2
+    if threads is not None:
+        if threads < 1:
+            print("parking-train: --threads must be >= 1", file=sys.stderr)
+            return 2
+        torch.set_num_threads(threads)
+    if rcfg.device == "cuda" and not torch.cuda.is_available():
+        print("parking-train: --device cuda but no CUDA device is available", file=sys.stderr)
+        return 2
+    out = rcfg.out
+    d = setup_dist("cuda" if rcfg.device != "cpu" and torch.cuda.is_available() else "cpu")
     lock = None
     if d.main:  # one training per --out (rank 0 holds it for all ranks)
         from collector.dataset.lock import FolderLock, LockedError
