@@ -66,19 +66,25 @@ def test_the_recipe_end_to_end_with_one_dagger_round_stopped_and_resumed(tmp_pat
     assert expert == ["pipe-s501-2-4-w0-near-left.h5", "pipe-s501-2-4-w0-near-right.h5"]
     # the tiny policy fails its test task: DAgger drives the failure schedule, labelled
     assert state["dagger-1"]["schedule"].endswith("eval-0/failures.toml")
-    dagger = list((out / "data" / "dagger-1").rglob("*.h5"))
-    assert len(dagger) == 1
-    with h5py.File(dagger[0]) as f:
-        drv, label = f["frames/driver"][()], f["frames/label"][()]
-    assert (drv == DRIVER_CODES["model"]).all() and not np.isnan(label).any()
-    assert state["train-1"]["data"]["labelled_frames"] == len(drv)
+    # the paper's split: the shadow failure on 3-9 is driven on 3-8 and 3-10, under the
+    # weathers that put the shadow there (2 and 1), on fresh seeds
+    dagger = sorted((out / "data" / "dagger-1").rglob("*.h5"))
+    assert [p.name for p in dagger] == ["failures-s1000-3-8-w2-far-left.h5",
+                                        "failures-s1001-3-10-w1-far-left.h5"]
+    n_model = 0
+    for path in dagger:
+        with h5py.File(path) as f:
+            drv, label = f["frames/driver"][()], f["frames/label"][()]
+        assert (drv == DRIVER_CODES["model"]).all() and not np.isnan(label).any()
+        n_model += len(drv)
+    assert state["train-1"]["data"]["labelled_frames"] == n_model
     assert state["train-1"]["seeded_from"].endswith("run-0/last.pt")  # fine-tuned
 
     report = json.loads((out / "report.json").read_text())
     assert [r["round"] for r in report["rounds"]] == [0, 1]
     r0, r1 = report["rounds"]
     assert r0["TSR"] is not None and r0["tasks"] == 1
-    assert r1["expert_frames_used"] == r0["expert_frames_used"] + len(drv)
+    assert r1["expert_frames_used"] == r0["expert_frames_used"] + n_model
     assert r1["wall_s_to_here"] > r0["wall_s_to_here"]
     assert "| stage | wall s | cumulative s |" in (out / "report.md").read_text()
     st = json.loads((out / "pipeline.json").read_text())["stages"]
@@ -91,18 +97,83 @@ def test_the_recipe_end_to_end_with_one_dagger_round_stopped_and_resumed(tmp_pat
         assert im.size[0] > 800 and len(set(im.convert("L").getdata())) > 10
 
 
-def test_a_test_scene_in_the_data_stops_before_training(tmp_path, capsys):
-    scene = presets.test_protocol(epochs=1).routes[0]
-    text = (f'name = "leak"\n[[block]]\nslots = ["{scene.target_slot}"]\n'
-            f'seeds = [{scene.seed}]\ntrain = ["near-left"]\n')
+def test_a_schedule_on_a_test_slot_is_refused_before_anything_runs(tmp_path, capsys):
+    """The paper's split: a recipe whose schedule targets a test slot (or is a test scene)
+    is refused in one line naming the routes (first few and the count), exit 2."""
+    scene = presets.test_protocol(epochs=1).routes[0]  # seed 0 on 2-1
+    text = (f'name = "leak"\n[[block]]\nslots = ["{scene.target_slot}", "2-3", "2-4"]\n'
+            f'seeds = [{scene.seed}, 77]\ntrain = ["near-left", "far-left"]\n')
     out = tmp_path / "leak"
-    args = tiny_args(tmp_path, write_schedule(tmp_path, text, "leak.toml"), out)
+    assert main(tiny_args(tmp_path, write_schedule(tmp_path, text, "leak.toml"), out)) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("parking-pipeline: --schedule "), err
+    assert "8 routes may not be trained on" in err and "and 5 more" in err
+    assert f"leak-s000-{scene.target_slot}-w0-near-left (test slot {scene.target_slot})" in err
+    assert not out.exists()  # nothing collected, no record
+
+
+def test_a_test_slot_route_in_the_data_stops_before_training(tmp_path, capsys):
+    """A route on a test slot (or a held-out seed) that reached OUT/data some other way is
+    refused before training: one line naming the routes, exit 1; the record says so."""
+    from synthroutes import make_route
+
+    from trainer.training.data import split_problems
+
+    out = tmp_path / "leak"
+    leak = out / "data" / "other"
+    make_route(leak / "a.h5", 16, seed=5, slot_id="2-3", h=24, w=32)
+    make_route(leak / "b.h5", 16, seed=9001, slot_id="2-4", h=24, w=32)
+    make_route(leak / "c.h5", 16, seed=6, slot_id="2-6", h=24, w=32)
+    assert [(p.name, why) for p, why in split_problems(sorted(leak.glob("*.h5")))] == [
+        ("a.h5", "test slot 2-3"), ("b.h5", "held-out seed 9001")]
+    one = 'name = "one"\n[[block]]\nslots = ["2-4"]\nseeds = [501]\ntrain = ["near-left"]\n'
+    args = tiny_args(tmp_path, write_schedule(tmp_path, one, "one.toml"), out)
     assert main(args + ["--image-size", "32x24"]) == 1
     err = capsys.readouterr().err.strip().splitlines()[-1]
-    assert "test-protocol scene" in err and f"seed {scene.seed}" in err
+    assert err.startswith("parking-pipeline: ") and "2 routes may not be trained on" in err
+    assert "a.h5 (test slot 2-3)" in err and "b.h5 (held-out seed 9001)" in err
     state = json.loads((out / "pipeline.json").read_text())["stages"]
     assert state["collect"]["status"] == "done"
     assert state["train-0"]["status"] == "interrupted" and not (out / "run-0").exists()
+
+
+def test_the_record_survives_sigterm_mid_stage(tmp_path):
+    """SIGTERM while a stage runs (a real subprocess, killed during its collection): one
+    line, exit 143, and pipeline.json marks the stage interrupted with its wall time so far;
+    the same command then finishes the stage."""
+    import signal
+    import time
+
+    out = tmp_path / "term"
+    args = tiny_args(tmp_path, write_schedule(tmp_path, TWO_ROUTES, "pipe.toml"), out,
+                     "--stop-after", "collect")
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    p = subprocess.Popen([sys.executable, "-m", "trainer.loop.pipeline", *args], cwd=ROOT,
+                         env=env, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+    lines = []
+    try:
+        for line in p.stderr:  # the stage has begun once the recipe names its command
+            lines.append(line)
+            if line.startswith("parking-pipeline: parking-collect "):
+                break
+        state = json.loads((out / "pipeline.json").read_text())["stages"]
+        assert state["collect"]["status"] == "running"
+        time.sleep(1.5)
+        p.send_signal(signal.SIGTERM)
+        lines += p.stderr.readlines()
+        assert p.wait(timeout=120) == 143, "".join(lines)[-3000:]
+    finally:
+        if p.poll() is None:
+            p.kill()
+    last = [ln for ln in lines if ln.strip()][-1]
+    assert last.startswith("parking-pipeline: stopped by SIGTERM") and "interrupted" in last
+    rec = json.loads((out / "pipeline.json").read_text())["stages"]["collect"]
+    assert rec["status"] == "interrupted" and rec["stopped_by"] == "SIGTERM"
+    assert rec["wall_s"] >= 1.5 and rec["runs"] == 1
+    pipeline(args)  # the dataset lock was released: the rerun completes the stage
+    rec = json.loads((out / "pipeline.json").read_text())["stages"]["collect"]
+    assert rec["status"] == "done" and rec["runs"] == 2 and "stopped_by" not in rec
+    assert len(list((out / "data" / "pipe").glob("*.h5"))) == 2
 
 
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
