@@ -44,11 +44,12 @@ def data(tmp_path_factory):
                         h=60, w=80)
 
 
-def test_one_epoch_writes_checkpoint_metrics_and_events(data, tmp_path):
+def test_one_epoch_writes_checkpoint_metrics_and_events(data, tmp_path, capsys):
     cfg = write_tiny_config(tmp_path)
     run = tmp_path / "run"
     rc = main(["--data", str(data), "--config", str(cfg), "--epochs", "1", "--out", str(run)])
     assert rc == 0
+    assert "parking-train: 0 of 3 routes target test slots" in capsys.readouterr().err
     ck = torch.load(run / "last.pt", weights_only=False)
     assert {"model", "optimizer", "model_config", "train_config", "run_config", "step",
             "epoch"} <= ck.keys()
@@ -131,6 +132,20 @@ def test_torchrun_two_ranks_gloo_identical_parameters(data, tmp_path):
     assert s["param_digests"][0] == s["param_digests"][1]
     assert s["step"] == 2  # 12 samples, 6 per rank, batch 4 -> 2 steps
     assert p.stderr.count("parking-train: done") == 1  # rank 0 alone reports and writes
+
+
+def test_the_split_line_counts_routes_on_test_slots(tmp_path):
+    """parking-train says in one line how many of its routes target test slots (the paper
+    trains on the even ones only) or held-out seeds, naming the first few."""
+    from trainer.training.train import split_line
+
+    paths = [make_route(tmp_path / "a.h5", 16, seed=1, slot_id="2-3", h=24, w=32),
+             make_route(tmp_path / "b.h5", 16, seed=2, slot_id="2-4", h=24, w=32),
+             make_route(tmp_path / "c.h5", 16, seed=9001, slot_id="3-8", h=24, w=32)]
+    line = split_line(paths)
+    assert line.startswith("parking-train: 2 of 3 routes target test slots or held-out seeds")
+    assert "a (test slot 2-3)" in line and "c (held-out seed 9001)" in line
+    assert "\n" not in line
 
 
 def test_nan_loss_stops_with_a_clear_message(tmp_path, capsys):

@@ -299,12 +299,12 @@ class TrainData:
         if not val_paths and d.main:
             warnings.warn(f"no validation routes under {root}: training on without "
                           "validation (no best-k checkpoints)", stacklevel=1)
-        if d.main:
-            print(split_line(train_paths + val_paths), file=sys.stderr)
         self.train_ds, self.val_ds = make_datasets(train_paths, val_paths, mcfg, tcfg, rcfg, d)
         if len(self.train_ds) == 0:
             raise TrainingError(f"routes under {root} are too short for a sample "
                                 "(need more than 14 frames)")
+        if d.main:  # the paper's split: 0 under parking-pipeline, which enforces it
+            print(split_line(train_paths + val_paths), file=sys.stderr)
         self.sampler = EpochSampler(len(self.train_ds), True, tcfg.seed, d.rank, d.world)
         self.val_sampler = (EpochSampler(len(self.val_ds), False, 0, d.rank, d.world)
                             if self.val_ds else None)
