@@ -47,17 +47,20 @@ def pipeline(args):
 
 def test_the_recipe_end_to_end_with_one_dagger_round_stopped_and_resumed(tmp_path):
     out = tmp_path / "pipe"
-    args = tiny_args(tmp_path, write_schedule(tmp_path, TWO_ROUTES, "pipe.toml"), out, "--rounds", "1")
+    args = tiny_args(tmp_path, write_schedule(tmp_path, TWO_ROUTES, "pipe.toml"), out,
+                     "--rounds", "1")
     pipeline(args + ["--stop-after", "train"])
     state = json.loads((out / "pipeline.json").read_text())["stages"]
     assert state["collect"]["status"] == state["train-0"]["status"] == "done"
     assert "eval-0" not in state and not (out / "eval-0").exists()
     assert (out / "run-0" / "last.pt").is_file()
 
-    p = pipeline(args)  # the rerun: collect and train-0 are skipped, the rest runs
+    # the rerun: collect and train-0 are skipped, the rest runs, with the held-out test
+    p = pipeline(args + ["--held-out"])
     assert "collect: done" in p.stderr and "skipped" in p.stderr
     state = json.loads((out / "pipeline.json").read_text())["stages"]
-    names = ["collect", "train-0", "eval-0", "dagger-1", "train-1", "eval-1", "report"]
+    names = ["collect", "train-0", "eval-0", "dagger-1", "train-1", "eval-1", "held-out",
+             "report"]
     assert list(state) == names and all(state[n]["status"] == "done" for n in names)
     assert state["collect"]["runs"] == 1 and state["train-0"]["runs"] == 1
     assert all(state[n]["wall_s"] > 0 for n in names)
@@ -87,6 +90,11 @@ def test_the_recipe_end_to_end_with_one_dagger_round_stopped_and_resumed(tmp_pat
     assert r1["expert_frames_used"] == r0["expert_frames_used"] + n_model
     assert r1["wall_s_to_here"] > r0["wall_s_to_here"]
     assert "| stage | wall s | cumulative s |" in (out / "report.md").read_text()
+    held = report["held_out"]  # the last policy on unseen scenes: seeds from 9000
+    assert held["tasks"] == 1 and held["initial_seed"] == 9000 and held["round"] == 1
+    task = json.loads((out / "held-out" / "tasks.jsonl").read_text().splitlines()[0])
+    assert task["seed"] == 9000 and task["slot"] == "3-9"
+    assert "Held-out scenes" in (out / "report.md").read_text()
     st = json.loads((out / "pipeline.json").read_text())["stages"]
     evals = sum(st[f"eval-{k}"]["wall_s"] for k in (0,))
     assert abs(r1["compute_s_to_here"] - (r1["wall_s_to_here"] - st["eval-1"]["wall_s"]
