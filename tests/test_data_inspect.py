@@ -12,17 +12,17 @@ from PIL import Image
 from collector.dataset.cli import main
 from collector.dataset.inspect import grid_values, precision
 from collector.dataset.routefile import RouteFile
-from tests.routes_fixture import drive_route
+from tests.routes_fixture import record_route
 
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
     root = tmp_path_factory.mktemp("inspect")
     # a whole expert route (drive only: no cameras, so it is fast) that really parks
-    drive_route(root / "train" / "parked.h5", seed=1, slot_id="2-4", max_frames=None,
-                sensors=False)
-    drive_route(root / "val" / "short.h5", seed=5, slot_id="3-6", offset=8.0, max_frames=10,
-                split="val")
+    record_route(root / "train" / "parked.h5", seed=1, slot_id="2-4", max_frames=None,
+                 sensors=False)
+    record_route(root / "val" / "short.h5", seed=5, slot_id="3-6", offset=8.0, max_frames=10,
+                 split="val")
     return root
 
 

@@ -13,7 +13,7 @@ from collector.dataset.rerender import CameraConfigError, parse_cameras
 from collector.dataset.routefile import RouteFile
 from collector.dataset.verify import verify_dataset
 from scenarios.cameras import CAMERAS
-from tests.routes_fixture import drive_route
+from tests.routes_fixture import record_route
 
 CAMS_TOML = """
 [defaults]
@@ -31,7 +31,7 @@ pitch_deg = 25.0
 @pytest.fixture(scope="module")
 def route(tmp_path_factory):
     root = tmp_path_factory.mktemp("render") / "ds"
-    drive_route(root / "train" / "r.h5", seed=2, slot_id="3-6", max_frames=8)
+    record_route(root / "train" / "r.h5", seed=2, slot_id="3-6", max_frames=8)
     return root
 
 

@@ -10,13 +10,13 @@ import pytest
 
 from collector.dataset.cli import main
 from collector.dataset.verify import command_problems, verify_dataset, verify_file
-from tests.routes_fixture import drive_route
+from tests.routes_fixture import record_route
 
 
 @pytest.fixture(scope="module")
 def good(tmp_path_factory):
     root = tmp_path_factory.mktemp("verify")
-    return drive_route(root / "good.h5", seed=3, slot_id="2-6", max_frames=12)
+    return record_route(root / "good.h5", seed=3, slot_id="2-6", max_frames=12)
 
 
 @pytest.fixture
