@@ -275,13 +275,12 @@ def test_imported_dataset_trains(tmp_path):
     assert (tmp_path / "run" / "last.pt").is_file()
 
 
-def test_export_reads_back_as_the_original_loader_reads_it(tmp_path):
+def test_export_reads_back_as_the_original_loader_reads_it(tmp_path, recorded_routes):
     """A route driven in the real pybullet world, exported, then read by the steps of the
     original loader: images, depth, BEV target, goal, motion and controls agree with ours."""
-    from tests.routes_fixture import record_route
-
-    route = record_route(tmp_path / "routes" / "train" / "r.h5", seed=1, slot_id="2-4",
-                         max_frames=17)
+    route = tmp_path / "routes" / "train" / "r.h5"  # the session's 17 frames, copied
+    route.parent.mkdir(parents=True)
+    shutil.copyfile(recorded_routes.short, route)
     out = tmp_path / "exported"
     assert main(["export-carla", str(route), str(out)]) == 0
     fr, sensors, bev, *_ = load(route)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -12,17 +13,17 @@ from PIL import Image
 from collector.dataset.cli import main
 from collector.dataset.inspect import grid_values, precision
 from collector.dataset.routefile import RouteFile
-from tests.routes_fixture import record_route
 
 
 @pytest.fixture(scope="module")
-def dataset(tmp_path_factory):
+def dataset(tmp_path_factory, recorded_routes):
+    """The session's routes (tests/conftest.py): a whole expert route that really parks
+    (val, drive only: no cameras yet) and the first 17 frames of one (train, cameras)."""
     root = tmp_path_factory.mktemp("inspect")
-    # a whole expert route (drive only: no cameras, so it is fast) that really parks
-    record_route(root / "train" / "parked.h5", seed=1, slot_id="2-4", max_frames=None,
-                 sensors=False)
-    record_route(root / "val" / "short.h5", seed=5, slot_id="3-6", offset=8.0, max_frames=10,
-                 split="val")
+    for src, dest in ((recorded_routes.parked_drive_only, root / "val" / "parked.h5"),
+                      (recorded_routes.short, root / "train" / "short.h5")):
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(src, dest)
     return root
 
 
@@ -33,11 +34,14 @@ def test_inspect_json(dataset, capsys):
     assert s["splits"] == {"train": 1, "val": 1}
     assert s["statuses"] == {"drive_only": 1, "complete": 1}
     assert s["image_sizes"] == {"64x48": 1}
-    with RouteFile(dataset / "train" / "parked.h5") as rf:
+    with RouteFile(dataset / "val" / "parked.h5") as rf:
         n_parked = rf.n_frames
         fr = rf.load_frames()
-    assert s["frames"] == n_parked + 10
-    assert s["length_frames"]["max"] == n_parked and s["length_frames"]["min"] == 10
+    with RouteFile(dataset / "train" / "short.h5") as rf:
+        n_short = rf.n_frames
+    assert n_short == 17
+    assert s["frames"] == n_parked + n_short
+    assert s["length_frames"]["max"] == n_parked and s["length_frames"]["min"] == n_short
     # histograms count every frame once, on the grid
     for ch in ("throttle", "brake", "steer"):
         h = s["commands"][ch]["histogram"]
@@ -54,7 +58,7 @@ def test_inspect_json(dataset, capsys):
     assert 5 < parked["parking_time_s"] < n_parked / 10
     assert p["parked_only"]["position_error_m"]["mean"] == parked["position_error_m"]
     short = [r for r in s["per_route"] if not r["parked"]][0]
-    assert short["position_error_m"] > 3  # 10 frames from the start: far from the slot
+    assert short["position_error_m"] > 3  # 17 frames from the start: far from the slot
 
 
 def test_inspect_text(dataset, capsys):

@@ -13,7 +13,6 @@ from collector.dataset.rerender import CameraConfigError, parse_cameras
 from collector.dataset.routefile import RouteFile
 from collector.dataset.verify import verify_dataset
 from scenarios.cameras import CAMERAS
-from tests.routes_fixture import record_route
 
 CAMS_TOML = """
 [defaults]
@@ -29,9 +28,11 @@ pitch_deg = 25.0
 
 
 @pytest.fixture(scope="module")
-def route(tmp_path_factory):
+def route(tmp_path_factory, recorded_routes):
+    """A dataset folder holding the session's short route (17 frames, tests/conftest.py)."""
     root = tmp_path_factory.mktemp("render") / "ds"
-    record_route(root / "train" / "r.h5", seed=2, slot_id="3-6", max_frames=8)
+    (root / "train").mkdir(parents=True)
+    shutil.copyfile(recorded_routes.short, root / "train" / "r.h5")
     return root
 
 
@@ -74,7 +75,7 @@ def test_render_to_new_folder(route, tmp_path):
         fa, fb = a.load_frames(), b.load_frames()
         for k in fa:
             assert np.array_equal(fa[k], fb[k], equal_nan=fa[k].dtype.kind == "f"), k  # not re-driven
-        assert b.camera("front").rgb.shape == (8, 30, 40, 3)
+        assert b.camera("front").rgb.shape == (17, 30, 40, 3)
         assert b.intrinsics[0, 0, 0] == pytest.approx(40 / (2 * math.tan(math.radians(45))))
         assert b.extrinsics[3, 0, 3] == pytest.approx(-2.4)
         assert np.array_equal(a.bev[()], b.bev[()])  # BEV does not depend on the cameras
@@ -90,7 +91,7 @@ def test_render_in_place(route, tmp_path):
     toml.write_text("[defaults]\nwidth = 32\nheight = 24\n")
     assert main(["render", str(ds), "--cameras", str(toml), "--in-place"]) == 0
     with RouteFile(ds / "train" / "r.h5") as rf:
-        assert rf.camera("rear").depth.shape == (8, 24, 32)
+        assert rf.camera("rear").depth.shape == (17, 24, 32)
     assert not list(ds.rglob("*.rendering"))
     assert verify_dataset(ds).ok
 

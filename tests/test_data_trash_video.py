@@ -8,31 +8,18 @@ import shutil
 import cv2
 import pytest
 
-from collector.collect import Collection, CollectionConfig
 from collector.dataset.cli import main
 from collector.dataset.routefile import list_routes
 from collector.dataset.trash import TRASH_DIR, trashed_ids
 from collector.dataset.video import frame_size
-from controls.drivers import ExpertDriver
-from scenarios.presets import load_custom_schedule
-from collector_helpers import write_schedule
-
-
-def _collect(root, schedule_path, limit):
-    sched = load_custom_schedule(schedule_path)
-    cfg = CollectionConfig(out=root, driver_name="auto", paced=False, limit=limit,
-                           render_workers=0, image_size=(48, 36), renderer="tiny")
-    c = Collection(sched, cfg)
-    c.prepare()
-    return c.run(ExpertDriver())
+from tests.routes_fixture import collect
 
 
 @pytest.fixture(scope="module")
-def dataset(tmp_path_factory):
-    root = tmp_path_factory.mktemp("trash")
-    sched = write_schedule(root)
-    _collect(root / "out", sched, 2)
-    return root, sched, root / "out" / "tiny"
+def dataset(recorded_routes):
+    """(root, schedule, folder): the session's collected dataset (tests/conftest.py);
+    a test that changes it works on a copy."""
+    return recorded_routes.collected
 
 
 def _hashes(folder):
@@ -72,7 +59,7 @@ def test_a_deleted_route_is_driven_again(dataset, tmp_path, capsys):
     shutil.copytree(src, out / "tiny")
     rid = sorted(_routes(out / "tiny"))[0]
     assert main(["delete", str(out / "tiny"), rid]) == 0
-    summary = _collect(out, sched, 1)  # the first route not in the manifest: the deleted one
+    summary = collect(out, sched, limit=1)  # the first route not in the manifest: the deleted one
     assert summary.driven == 1 and rid in _routes(out / "tiny")
     assert (out / "tiny" / f"{rid}.h5").exists()
     # the trash still holds the old drive; restoring over the new one is refused

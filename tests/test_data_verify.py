@@ -10,13 +10,18 @@ import pytest
 
 from collector.dataset.cli import main
 from collector.dataset.verify import command_problems, verify_dataset, verify_file
-from tests.routes_fixture import record_route
 
 
 @pytest.fixture(scope="module")
-def good(tmp_path_factory):
-    root = tmp_path_factory.mktemp("verify")
-    return record_route(root / "good.h5", seed=3, slot_id="2-6", max_frames=12)
+def good(recorded_routes):
+    """A whole parked route as parking-collect wrote it (the session's, tests/conftest.py)."""
+    return recorded_routes.parked
+
+
+@pytest.fixture(scope="module")
+def n_frames(good):
+    with h5py.File(good, "r") as h5:
+        return len(h5["frames/time"])
 
 
 @pytest.fixture
@@ -87,12 +92,12 @@ def test_missing_sensor_frame(copy, capsys):
     assert "/sensors/left/depth: sensor frame missing (never written) at frame(s) 5" in out
 
 
-def test_missing_frames_of_a_camera(copy, capsys):
+def test_missing_frames_of_a_camera(copy, n_frames, capsys):
     with h5py.File(copy, "r+") as h5:
         h5["sensors/rear/rgb"].resize(8, axis=0)
     rc, out = run_verify(copy, capsys)
     assert rc == 1
-    assert "/sensors/rear/rgb has 8 frames, route has 12" in out
+    assert f"/sensors/rear/rgb has 8 frames, route has {n_frames}" in out
 
 
 def test_non_monotonic_time(copy):
@@ -101,18 +106,18 @@ def test_non_monotonic_time(copy):
     assert any("time is not strictly increasing" in p for p in verify_file(copy).problems)
 
 
-def test_manifest_must_agree(copy, capsys):
+def test_manifest_must_agree(copy, n_frames, capsys):
     with h5py.File(copy, "r") as h5:
         rid = str(h5.attrs["route_id"])
     m = copy.parent / "manifest.json"
-    m.write_text('{"routes": {"%s": {"status": "complete", "split": "val", "n_frames": 12},'
-                 ' "ghost": {"status": "complete"}}}' % rid)
+    m.write_text('{"routes": {"%s": {"status": "complete", "split": "val", "n_frames": %d},'
+                 ' "ghost": {"status": "complete"}}}' % (rid, n_frames))
     rc, out = run_verify(copy.parent, capsys)
     assert rc == 1
     assert "split is 'val' in the manifest, 'train'" in out
     assert "route ghost listed but no file holds it" in out
-    m.write_text('{"routes": {"%s": {"status": "complete", "split": "train", "n_frames": 12}}}'
-                 % rid)
+    m.write_text('{"routes": {"%s": {"status": "complete", "split": "train", "n_frames": %d}}}'
+                 % (rid, n_frames))
     assert run_verify(copy.parent, capsys)[0] == 0
 
 
