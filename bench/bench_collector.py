@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import h5py  # noqa: E402
 
-from controls.drivers import ExpertDriver  # noqa: E402
+from controls.expert.driver import ExpertDriver  # noqa: E402
 from collector.loop import LoopConfig  # noqa: E402
 from collector.dataset.rerender import parse_image_size  # noqa: E402
 from collector.render_queue import RenderQueue  # noqa: E402

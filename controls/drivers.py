@@ -5,8 +5,9 @@
   queue (:meth:`DeviceDriver.feed`) before each tick. Its events become the decision's
   ``end`` (restart), ``freeze`` (a lost controller once the car has stopped, and one tick
   after it is back) and ``events`` (pause, quit-after-route: the collector's business).
-- :class:`ExpertDriver`: the automatic expert (:class:`controls.expert.Expert`), deciding
-  at 10 Hz on the true ego state.
+- ``controls.expert.driver.ExpertDriver``: the automatic expert
+  (:class:`controls.expert.Expert`), deciding at 10 Hz on the true ego state; it lives with
+  the expert (whose kinematic check drives it) and is imported here only when chosen.
 
 - :class:`TakeoverDriver`: any driver with a human device beside it (``--takeover``): the
   device takes over the moment a stick or trigger leaves its dead zone or a button is
@@ -32,7 +33,7 @@ from typing import Any, Callable, Sequence
 from controls.command import Command, ControlEvent
 from controls.device import DEFAULT_FRAME_MS, ControlDevice, DeviceError
 from scenarios.clock import TICKS_PER_CONTROL
-from scenarios.episode import CannotDrive, Decision, Observation
+from scenarios.episode import Decision, Observation
 from scenarios.goal import STOPPED_SPEED_KMH
 
 DRIVERS = ("gamepad", "keyboard", "virtual", "auto")  # built in; more via register_driver
@@ -220,50 +221,6 @@ class DeviceDriver:
                         events=reading.events)
 
 
-class ExpertDriver:
-    """The automatic expert: plans at reset, decides at 10 Hz on the true state."""
-
-    name = "auto"
-    ticks_per_act = TICKS_PER_CONTROL
-    uses_pygame = False
-
-    def __init__(self, style: str | None = None, expert=None, label: bool = False) -> None:
-        self.style = style  # None: the route's own style
-        self.expert = expert  # a prebuilt Expert (kept across resets), or None
-        self._prebuilt = expert is not None
-        # label: drive by Expert.label (re-plans from wherever the car is) instead of act
-        # (tracks the plan made at the start pose)
-        self.label = label
-
-    def connect(self) -> None: ...
-
-    def close(self) -> None: ...
-
-    def reset(self, task, world) -> None:
-        if not self._prebuilt:
-            from controls.expert import Expert
-
-            self.expert = Expert(world.spec, task.target_slot, task.start_pose,
-                                 style=self.style or task.style,
-                                 speed_limit_kmh=task.speed_limit_kmh, params=world.params)
-
-        if self.label:
-            return  # label plans from the state it is asked about
-        from controls.expert import PlanningError
-
-        try:
-            self.expert.plan()
-        except PlanningError as e:
-            raise CannotDrive(str(e)) from None
-
-    def act(self, obs: Observation) -> Decision:
-        if self.label:
-            cmd = self.expert.label(obs.state)
-        else:
-            cmd = self.expert.act(obs.state, obs.t)
-        return Decision(cmd, cmd)  # the expert's command is already on the grid
-
-
 class TakeoverDriver:
     """``base`` drives; ``human`` (a :class:`DeviceDriver`) may take over at any tick.
 
@@ -384,6 +341,8 @@ class ReplayDriver:
 def make_driver(cfg: DriverConfig):
     """Build (not connect) the driver a config names. Raises DriverError."""
     if cfg.takeover is not None:
+        from controls.expert.driver import ExpertDriver
+
         base = make_driver(replace(cfg, takeover=None, script=None))
         if isinstance(base, ExpertDriver):
             base.label = True  # after a hand-back the expert re-plans from where the car is
@@ -393,6 +352,8 @@ def make_driver(cfg: DriverConfig):
     if cfg.kind in _REGISTRY:
         return _REGISTRY[cfg.kind].factory(cfg)
     if cfg.kind == "auto":
+        from controls.expert.driver import ExpertDriver
+
         return ExpertDriver()
     return _device_driver(cfg.kind, cfg.script, cfg.gamepad_index, cfg.rumble)
 
@@ -429,6 +390,6 @@ def gamepad_connected() -> bool:
     return pygame.joystick.get_count() > 0
 
 
-__all__ = ["DRIVERS", "ROLES", "DriverConfig", "DriverError", "DeviceDriver", "ExpertDriver",
+__all__ = ["DRIVERS", "ROLES", "DriverConfig", "DriverError", "DeviceDriver",
            "TakeoverDriver", "ReplayDriver", "make_driver", "register_driver", "driver_kinds",
            "driver_role", "kind_role", "gamepad_connected", "Command"]

@@ -13,7 +13,7 @@ from collector.dataset.cli import main
 from collector.dataset.routefile import list_routes
 from collector.dataset.trash import TRASH_DIR, trashed_ids
 from collector.dataset.video import frame_size
-from controls.drivers import ExpertDriver
+from controls.expert.driver import ExpertDriver
 from scenarios.presets import load_custom_schedule
 from collector_helpers import write_schedule
 

@@ -14,7 +14,8 @@ import pytest
 from collector.loop import LoopConfig
 from collector.session import RouteRules, RouteSession
 from collector.status import Requests, StatusBoard
-from controls.drivers import ExpertDriver, ReplayDriver
+from controls.drivers import ReplayDriver
+from controls.expert.driver import ExpertDriver
 from controls.expert import simulate_route
 from scenarios import lot
 from scenarios.clock import PHYSICS_HZ, TICKS_PER_CONTROL

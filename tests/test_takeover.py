@@ -16,7 +16,8 @@ from collector.dataset.verify import verify_file as verify_path
 from collector.loop import LoopConfig
 from collector.session import Outcome, RouteRules, RouteSession
 from collector.status import Requests, StatusBoard
-from controls.drivers import DriverConfig, DriverError, ExpertDriver, make_driver
+from controls.drivers import DriverConfig, DriverError, make_driver
+from controls.expert.driver import ExpertDriver
 from scenarios.presets import load_custom_schedule
 from scenarios.scene import generate_scene
 from collector_helpers import FAST_ARGS, write_schedule

@@ -9,10 +9,11 @@
 See docs/expert.md.
 """
 
-from controls.expert.driver import Expert, style_speeds
+from controls.expert.driver import Expert, ExpertDriver, style_speeds
 from controls.expert.planner import Plan, PlanningError
 from controls.expert.simulate import SimulatedRoute, simulate_route
 from controls.expert.styles import STYLES, ExpertStyle, TurnShape, UnknownStyleError, get_style
 
-__all__ = ["Expert", "Plan", "PlanningError", "SimulatedRoute", "simulate_route", "STYLES",
-           "ExpertStyle", "TurnShape", "UnknownStyleError", "get_style", "style_speeds"]
+__all__ = ["Expert", "ExpertDriver", "Plan", "PlanningError", "SimulatedRoute",
+           "simulate_route", "STYLES", "ExpertStyle", "TurnShape", "UnknownStyleError",
+           "get_style", "style_speeds"]

@@ -1,12 +1,20 @@
-"""The automatic expert driver: plans once, then tracks at 10 Hz with the true ego state."""
+"""The automatic expert driver: plans once, then tracks at 10 Hz with the true ego state.
+
+:class:`Expert` is the planner and tracker; :class:`ExpertDriver` puts it behind the episode
+runner's driver interface (scenarios.episode). Both live here so that the expert's own
+kinematic check (controls/expert/simulate.py) needs nothing of controls.drivers, which
+imports this module only when the expert is chosen.
+"""
 
 from __future__ import annotations
 
 from controls.command import Command
-from controls.expert.planner import Plan, obstacle_array, plan_route
+from controls.expert.planner import Plan, PlanningError, obstacle_array, plan_route
 from controls.expert.styles import ExpertStyle, get_style
 from controls.expert.tracker import Speeds, Tracker, TrackerConfig
 from scenarios import lot
+from scenarios.clock import TICKS_PER_CONTROL
+from scenarios.episode import CannotDrive, Decision, Observation
 from scenarios.scene import SceneSpec, obstacles
 from scenarios.vehicle import VehicleParams, VehicleState
 
@@ -86,3 +94,44 @@ class Expert:
         """Back to the start of the route (the plan is kept)."""
         self._tracker = None
         self._labeller = None
+
+
+class ExpertDriver:
+    """The automatic expert: plans at reset, decides at 10 Hz on the true state."""
+
+    name = "auto"
+    ticks_per_act = TICKS_PER_CONTROL
+    uses_pygame = False
+
+    def __init__(self, style: str | None = None, expert: Expert | None = None,
+                 label: bool = False) -> None:
+        self.style = style  # None: the route's own style
+        self.expert = expert  # a prebuilt Expert (kept across resets), or None
+        self._prebuilt = expert is not None
+        # label: drive by Expert.label (re-plans from wherever the car is) instead of act
+        # (tracks the plan made at the start pose)
+        self.label = label
+
+    def connect(self) -> None: ...
+
+    def close(self) -> None: ...
+
+    def reset(self, task, world) -> None:
+        if not self._prebuilt:
+            self.expert = Expert(world.spec, task.target_slot, task.start_pose,
+                                 style=self.style or task.style,
+                                 speed_limit_kmh=task.speed_limit_kmh, params=world.params)
+
+        if self.label:
+            return  # label plans from the state it is asked about
+        try:
+            self.expert.plan()
+        except PlanningError as e:
+            raise CannotDrive(str(e)) from None
+
+    def act(self, obs: Observation) -> Decision:
+        if self.label:
+            cmd = self.expert.label(obs.state)
+        else:
+            cmd = self.expert.act(obs.state, obs.t)
+        return Decision(cmd, cmd)  # the expert's command is already on the grid

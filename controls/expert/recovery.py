@@ -13,8 +13,7 @@ import time
 
 import numpy as np
 
-from controls.drivers import ExpertDriver
-from controls.expert.driver import Expert
+from controls.expert.driver import Expert, ExpertDriver
 from controls.expert.planner import PlanningError
 from controls.expert.simulate import JUDGE_OUTCOMES, OUT_OF_LOT_S, SimulatedRoute, _Record, _Task
 from scenarios import lot

@@ -20,8 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from controls.command import Command
-from controls.drivers import ExpertDriver
-from controls.expert.driver import Expert
+from controls.expert.driver import Expert, ExpertDriver
 from scenarios import lot
 from scenarios.episode import CannotDrive, Decision, EpisodeRules, EpisodeRunner
 from scenarios.kinematic import KinematicWorld

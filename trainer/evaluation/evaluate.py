@@ -96,7 +96,7 @@ def _make_driver(cfg: EvalConfig):
     if key in _DRIVERS:
         return _DRIVERS[key]
     if cfg.driver == "expert":
-        from controls.drivers import ExpertDriver
+        from controls.expert.driver import ExpertDriver
 
         driver = ExpertDriver(cfg.style)
     else:
