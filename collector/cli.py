@@ -4,14 +4,14 @@ or a custom TOML schedule) into HDF5 route files, resuming where an earlier run 
 Examples::
 
     parking-collect --scenario gen2b                                 # gamepad (or keyboard), window + dashboard
-    parking-collect --scenario gen2b --driver auto --headless --no-tui --limit 2
+    parking-collect --scenario gen2b --driver expert --headless --no-tui --limit 2
     parking-collect --scenario gen2b --driver keyboard --split val   # only validation routes
-    parking-collect --scenario gen2b --driver auto --shard 3/8       # machine 3 of 8
+    parking-collect --scenario gen2b --driver expert --shard 3/8     # machine 3 of 8
     parking-collect --schedule my_routes.toml --driver virtual --script drive.toml --fast
     parking-collect --scenario gen2b --list                          # per-slot table and totals
     parking-collect --scenario gen1c --list --json                   # one JSON object, every route
     parking-collect --scenario test --list                           # the closed-loop test protocol
-    parking-collect --scenario gen2b --driver auto --takeover        # the expert drives, the pad takes over
+    parking-collect --scenario gen2b --driver expert --takeover      # the expert drives, the pad takes over
     parking-collect --scenario gen2b --driver model --checkpoint runs/x/best.pt --takeover
 
 Files go to OUT/<scenario>/ (default ./data/<scenario>/): one <route id>.h5 per route and a
@@ -37,6 +37,11 @@ from scenarios.schedule_report import schedule_json, schedule_table
 PROG = "parking-collect"
 
 
+# the kind a route file's "driver" attribute (and the manifest) records: the expert's has
+# always been "auto", and the data on disk keeps that name (routefile reads it as the expert)
+RECORDED_KINDS = {"expert": "auto"}
+
+
 class UsageError(Exception):
     """A command-line mistake: one line, exit code 2."""
 
@@ -47,7 +52,8 @@ class CollectConfig:
     schedule_file: str | None = None  # a custom TOML schedule instead of a scenario
     list_only: bool = False  # print the schedule and exit
     as_json: bool = False  # with list_only: JSON instead of the table
-    driver: str | None = None  # gamepad | keyboard | virtual | auto; None = gamepad if one
+    driver: str | None = None  # gamepad | keyboard | virtual | expert (alias auto) | a
+    #                            registered kind (model); None = gamepad if one
     #                            is connected, else keyboard (needs the window)
     script: str | None = None  # virtual driver's script file (or the virtual takeover pad's)
     checkpoint: str | None = None  # --driver model: the trained policy
@@ -75,6 +81,10 @@ class CollectConfig:
     no_rumble: bool = False  # no rumble pulses on the pad
 
     def __post_init__(self) -> None:
+        from controls.drivers import canonical_kind
+
+        if self.driver is not None:  # "auto" is the expert's old name: silently the expert
+            object.__setattr__(self, "driver", canonical_kind(self.driver))
         if (self.scenario is None) == (self.schedule_file is None):
             raise UsageError("give exactly one of --scenario NAME or --schedule FILE.toml")
         if self.as_json and not self.list_only:
@@ -110,7 +120,7 @@ class CollectConfig:
             raise UsageError(f"--driver {self.driver!r} unknown: use one of "
                              f"{', '.join(driver_kinds())}{hint}")
         if self.takeover and self.driver in (None, "gamepad", "keyboard", "virtual"):
-            raise UsageError("--takeover is for a driver that is not a person: --driver auto "
+            raise UsageError("--takeover is for a driver that is not a person: --driver expert "
                              "or --driver model")
         if (self.driver == "model") != (self.checkpoint is not None):
             raise UsageError("--driver model needs --checkpoint FILE (and --checkpoint needs it)")
@@ -211,14 +221,14 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--fast", action="store_true",
                    help="do not pace a virtual/human driver to real time")
     g.add_argument("--realtime", action="store_true",
-                   help="pace the expert (--driver auto) to real time")
+                   help="pace the expert (--driver expert) to real time")
     g.add_argument("--render-workers", type=_non_negative_int, default=1, metavar="N",
                    help="sensor-rendering processes (default 1; 0 = inline after each route)")
     g.add_argument("--time-limit", type=float, default=60.0, metavar="S",
                    help="seconds per attempt before it restarts (default 60)")
     g.add_argument("--max-attempts", type=_non_negative_int, metavar="N",
                    help="attempts before a route is given up (0 = no bound; default: "
-                        "3 for auto, no bound for humans)")
+                        "3 for the expert, no bound for humans)")
     g.add_argument("--image-size", default="400x300", metavar="WxH",
                    help="recorded camera resolution (default 400x300, the paper's)")
     g.add_argument("--view", choices=("chase", "front"), default="chase",
@@ -226,7 +236,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--review", type=float, metavar="S",
                    help="seconds of the review screen after a parked route: A keep, B / R "
                         "discard and drive again (default 4 for humans, 0 = none; never for "
-                        "auto)")
+                        "the expert)")
     g.add_argument("--driver-name", dest="person", metavar="NAME",
                    help="who drives: stored with every route, per-driver statistics in the "
                         "dashboard and parking-data inspect (default: the driver kind)")
@@ -267,7 +277,7 @@ def _choose_driver(cfg: CollectConfig) -> str:
         return "gamepad"
     if cfg.headless:
         raise UsageError("no game controller found and --headless leaves no keyboard: plug a "
-                         "controller in, or pass --driver auto / --driver virtual")
+                         "controller in, or pass --driver expert / --driver virtual")
     return "keyboard"
 
 
@@ -317,7 +327,7 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
     """The collection run of a parsed config (after --list handling). Returns the exit code."""
     if not cfg.headless and (reason := no_display_reason()):
         raise UsageError(f"{reason}: run it on a desktop, or collect without a window with "
-                         "--driver auto --headless")
+                         "--driver expert --headless")
     from collector.collect import Collection, CollectError, CollectionConfig
     from controls.drivers import DriverConfig, DriverError, kind_role, make_driver
     from collector.session import RouteRules
@@ -350,8 +360,9 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
     rules = RouteRules(time_limit_s=cfg.time_limit, max_attempts=max_attempts, labels=labels,
                        keep_failed=model and labels,
                        test_protocol=model and dcfg.takeover is None, review_s=review_s)
-    run_cfg = CollectionConfig(out=cfg.out, driver_name=kind + ("+takeover" if cfg.takeover
-                                                                else ""),
+    recorded = RECORDED_KINDS.get(kind, kind)
+    run_cfg = CollectionConfig(out=cfg.out, driver_name=recorded + ("+takeover" if cfg.takeover
+                                                                    else ""),
                         person=(cfg.person or "").strip(),
                         paced=(human and not cfg.fast) or cfg.realtime, limit=cfg.limit,
                         split=cfg.split, shard=cfg.shard_pair,

@@ -58,7 +58,7 @@ def check_counts(limit: int | None, render_workers: int) -> None:
 @dataclass(frozen=True)
 class CollectionConfig:
     out: Path  # the dataset root; files go to out / schedule name
-    driver_name: str  # recorded in every file
+    driver_name: str  # recorded in every file (the expert's kind as "auto", collector/cli.py)
     paced: bool  # real time (humans) or flat out (expert)
     limit: int | None = None  # routes driven in this run; None = all
     split: str | None = None  # "train" | "val" | None = both
@@ -148,7 +148,8 @@ class Collection:
 
     @property
     def driver_label(self) -> str:
-        """Who drives: --driver-name, else the driver kind (auto, gamepad, ...)."""
+        """Who drives: --driver-name, else the driver kind as recorded (auto for the expert,
+        gamepad, ...)."""
         return self.cfg.person or self.cfg.driver_name
 
     # ------------------------------------------------------------------ events

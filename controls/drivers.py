@@ -36,7 +36,10 @@ from scenarios.clock import TICKS_PER_CONTROL
 from scenarios.episode import Decision, Observation
 from scenarios.goal import STOPPED_SPEED_KMH
 
-DRIVERS = ("gamepad", "keyboard", "virtual", "auto")  # built in; more via register_driver
+DRIVERS = ("gamepad", "keyboard", "virtual", "expert")  # built in; more via register_driver
+# other spellings of a kind, accepted silently: "auto" was the expert's first name (and stays
+# the name route files record for it, see collector/cli.py)
+ALIASES = {"auto": "expert"}
 ROLES = ("human", "expert", "model")  # who drives a frame (the route file's driver codes)
 
 
@@ -77,11 +80,16 @@ def register_driver(kind: str, factory: Callable[["DriverConfig"], Any], *, role
                     needs_checkpoint: bool = False, help: str = "") -> None:
     """Add a driver kind to ``make_driver`` (and to ``parking-collect --driver``). The
     factory is called only when the kind is chosen, so it may import heavy things lazily."""
-    if kind in DRIVERS:
+    if kind in DRIVERS or kind in ALIASES:
         raise ValueError(f"{kind!r} is a built-in driver")
     if role not in ROLES:
         raise ValueError(f"role must be one of {ROLES}")
     _REGISTRY[kind] = DriverKind(factory, role, needs_checkpoint, help)
+
+
+def canonical_kind(kind: str) -> str:
+    """The kind an alias stands for (``auto`` -> ``expert``); any other name as it is."""
+    return ALIASES.get(kind, kind)
 
 
 def driver_kinds() -> tuple[str, ...]:
@@ -92,9 +100,10 @@ def driver_kinds() -> tuple[str, ...]:
 
 def kind_role(kind: str) -> str:
     load_plugins()
+    kind = canonical_kind(kind)
     if kind in _REGISTRY:
         return _REGISTRY[kind].role
-    return "expert" if kind == "auto" else "human"
+    return "expert" if kind == "expert" else "human"
 
 
 def driver_role(driver) -> str:
@@ -103,7 +112,7 @@ def driver_role(driver) -> str:
     if d is not None:
         return d
     name = getattr(driver, "name", "")
-    return "expert" if name in ("auto", "expert") else "model" if name == "model" else "human"
+    return "expert" if name == "expert" else "model" if name == "model" else "human"
 
 
 class DriverError(DeviceError):
@@ -112,7 +121,7 @@ class DriverError(DeviceError):
 
 @dataclass(frozen=True)
 class DriverConfig:
-    kind: str  # one of driver_kinds()
+    kind: str  # one of driver_kinds() or an alias (made canonical here)
     script: str | None = None  # virtual (or the takeover device): the script file
     gamepad_index: int = 0
     rumble: bool = True  # the pad's rumble pulses (controls/rumble.py); False = off
@@ -120,6 +129,7 @@ class DriverConfig:
     takeover: str | None = None  # the takeover device: gamepad | keyboard | virtual
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "kind", canonical_kind(self.kind))
         if self.kind not in driver_kinds():
             hint = (" (it comes with the trainer: install the package with its training "
                     "extras and run the parking-collect console script)"
@@ -130,7 +140,7 @@ class DriverConfig:
             raise DriverError(f"unknown takeover device {self.takeover!r}")
         if self.takeover is not None and kind_role(self.kind) == "human":
             raise DriverError("--takeover goes with a driver that is not a person "
-                              "(--driver auto or model)")
+                              "(--driver expert or model)")
         wants_script = self.kind == "virtual" or self.takeover == "virtual"
         if wants_script != (self.script is not None):
             raise DriverError("--script FILE goes with --driver virtual or a virtual takeover "
@@ -351,7 +361,7 @@ def make_driver(cfg: DriverConfig):
     load_plugins()
     if cfg.kind in _REGISTRY:
         return _REGISTRY[cfg.kind].factory(cfg)
-    if cfg.kind == "auto":
+    if cfg.kind == "expert":
         from controls.expert.driver import ExpertDriver
 
         return ExpertDriver()
@@ -390,6 +400,6 @@ def gamepad_connected() -> bool:
     return pygame.joystick.get_count() > 0
 
 
-__all__ = ["DRIVERS", "ROLES", "DriverConfig", "DriverError", "DeviceDriver",
-           "TakeoverDriver", "ReplayDriver", "make_driver", "register_driver", "driver_kinds",
+__all__ = ["DRIVERS", "ALIASES", "ROLES", "canonical_kind", "DriverConfig", "DriverError",
+           "DeviceDriver", "TakeoverDriver", "ReplayDriver", "make_driver", "register_driver", "driver_kinds",
            "driver_role", "kind_role", "gamepad_connected", "Command"]

@@ -16,7 +16,7 @@ from collector_helpers import FAST_ARGS, write_schedule
 
 def collect(capsys, tmp_path, *extra):
     sched = write_schedule(tmp_path)
-    rc = main(["--schedule", str(sched), "--driver", "auto", "--out", str(tmp_path / "out"),
+    rc = main(["--schedule", str(sched), "--driver", "expert", "--out", str(tmp_path / "out"),
                *FAST_ARGS, *extra])
     out, err = capsys.readouterr()
     return rc, out, err

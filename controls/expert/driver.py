@@ -99,7 +99,7 @@ class Expert:
 class ExpertDriver:
     """The automatic expert: plans at reset, decides at 10 Hz on the true state."""
 
-    name = "auto"
+    name = "expert"
     ticks_per_act = TICKS_PER_CONTROL
     uses_pygame = False
 

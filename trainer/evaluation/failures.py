@@ -10,7 +10,7 @@ checks that none of its (seed, slot) scenes is a test scene. The paper moved its
 towards the failures by hand over five dataset generations; this does it in one command::
 
     parking-eval --checkpoint runs/cpu/last.pt --out eval_cpu
-    parking-collect --schedule eval_cpu/failures.toml --driver auto --headless
+    parking-collect --schedule eval_cpu/failures.toml --driver expert --headless
 """
 
 from __future__ import annotations

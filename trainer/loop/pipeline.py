@@ -233,7 +233,7 @@ def _schedule_args(a) -> list[str]:
 def run_collect(a, out: Path, rec: dict) -> None:
     from collector.cli import main as collect_main
 
-    argv = _schedule_args(a) + ["--driver", "auto", "--headless", "--no-tui", "--out",
+    argv = _schedule_args(a) + ["--driver", "expert", "--headless", "--no-tui", "--out",
                                 str(out / "data"), "--image-size", a.image_size,
                                 "--renderer", a.renderer]
     if a.limit:
