@@ -124,7 +124,8 @@ def _trajectory_map(window, world, info: ReviewInfo, scale: float):
     """The window's lot map with the trajectory, start dot and final footprint, scaled."""
     import pygame
 
-    from collector.window import AMBER, EGO, box_polygon, world_to_map
+    from collector.window import AMBER, EGO
+    from scenarios.lotmap import box_polygon, world_to_map
 
     surf = window._map_surface(world.spec).copy()
     s = window.layout.px_per_m

@@ -28,8 +28,9 @@ from collector.status import Status
 from scenarios import lot
 from scenarios.cameras import CAMERAS, CameraSpec, project_points, pybullet_view
 from scenarios.glprobe import apply_sdl_hints
-from scenarios.geometry import box_corners
 from scenarios.goal import HOLD_TIME_S
+from scenarios.lotmap import (MAP_X, MAP_Y, box_corners_world, box_polygon, lot_shapes,
+                              map_size, rect_to_map, target_box, world_to_map)
 from scenarios.weather import shadow_polygons
 from scenarios.world import quiet_stdout
 from scenarios.weather import weather as get_weather
@@ -44,10 +45,6 @@ CHASE_CAMERA = CameraSpec("chase", x=-6.5, y=0.0, z=5.0, pitch_deg=30.0, yaw_deg
 FRONT_CAMERA = CameraSpec("front-view", CAMERAS[0].x, CAMERAS[0].y, CAMERAS[0].z,
                           CAMERAS[0].pitch_deg, CAMERAS[0].yaw_deg, width=480, height=360,
                           hfov_deg=CAMERAS[0].hfov_deg, near=0.1, far=80.0)
-
-# Map extent (world frame, m): the lot, its kerbs and the road beyond column 1.
-MAP_X = (lot.LOT_X_MIN - 2.0, lot.LOT_X_MAX + 2.0)
-MAP_Y = (lot.LOT_Y_MIN - 2.0, lot.ROAD_Y_MAX + 1.0)
 
 # Colours (RGB).
 BG = (24, 26, 30)
@@ -66,6 +63,8 @@ KERB = (175, 175, 170)
 SHADOW = (52, 53, 56)
 TARGET = (40, 190, 90)
 EGO = (40, 140, 220)
+MAP_COLOURS = {"road": ROAD, "lot": ASPHALT, "shadow": SHADOW, "target": TARGET,
+               "paint": PAINT, "kerb": KERB, "light": KERB}  # the lot map's layers
 
 
 @dataclass(frozen=True)
@@ -92,39 +91,10 @@ def make_layout(size: tuple[int, int]) -> Layout:
     side_w = w - view_w
     pad = 12
     px = min((side_w - 2 * pad) / (MAP_Y[1] - MAP_Y[0]), (h * 0.45) / (MAP_X[1] - MAP_X[0]))
-    map_w = int((MAP_Y[1] - MAP_Y[0]) * px)
-    map_h = int((MAP_X[1] - MAP_X[0]) * px)
+    map_w, map_h = (int(v) for v in map_size(px))
     map_rect = (view_w + (side_w - map_w) // 2, 86, map_w, map_h)
     return Layout((0, 0, view_w, view_h), (0, view_h, view_w, hud_h), (view_w, 0, side_w, h),
                   map_rect, px)
-
-
-def world_to_map(x: float, y: float, px_per_m: float) -> tuple[float, float]:
-    """World (x, y) -> map pixel (col, row), relative to the map's top-left corner.
-
-    The map is the lot seen from above turned so its aisle runs across the screen:
-    screen right = world -y (column 1 on the left, column 16 on the right), screen up =
-    world +x (row 1 at the top, row 4 at the bottom). A rotation, not a mirror.
-    """
-    return (MAP_Y[1] - y) * px_per_m, (MAP_X[1] - x) * px_per_m
-
-
-# Corner order of the map's polygons: front-left, front-right, rear-right, rear-left
-# (scenarios.geometry.box_corners goes front-left, rear-left, rear-right, front-right).
-_MAP_ORDER = [0, 3, 2, 1]
-
-
-def box_polygon(x: float, y: float, yaw: float, half_length: float, half_width: float,
-                px_per_m: float) -> list[tuple[float, float]]:
-    """Map-pixel corners of an oriented box (front-left, front-right, rear-right, rear-left)."""
-    return [world_to_map(float(cx), float(cy), px_per_m)
-            for cx, cy in box_corners_world(x, y, yaw, half_length, half_width)]
-
-
-def box_corners_world(x: float, y: float, yaw: float, half_length: float,
-                      half_width: float) -> np.ndarray:
-    """(4, 2) world corners of an oriented box, in the order of :func:`box_polygon`."""
-    return box_corners(x, y, yaw, half_length, half_width)[_MAP_ORDER]
 
 
 def driver_view_rgb(world, cam: CameraSpec, pose=None, renderer: str = "pybullet") -> np.ndarray:
@@ -291,8 +261,7 @@ class DriverWindow:
         """Outline the target slot on the driver's view (drawn over, so seen through cars)."""
         import pygame
 
-        t = lot.slot(world.spec.target_slot)
-        corners = box_corners_world(t.x, t.y, 0.0, lot.SLOT_LENGTH / 2, lot.SLOT_WIDTH / 2)
+        corners = box_corners_world(*target_box(world.spec.target_slot))
         pts = np.c_[corners, np.full(4, 0.02)]
         uvz = project_points(pts, self.camera, world.state)
         if (uvz[:, 2] < self.camera.near).any():
@@ -394,30 +363,23 @@ class DriverWindow:
         surf = pygame.Surface((w, h))
         surf.fill(GRASS)
 
-        def rect_world(x0, x1, y0, y1, colour):
-            c0, r0 = world_to_map(x1, y1, s)
-            c1, r1 = world_to_map(x0, y0, s)
-            pygame.draw.rect(surf, colour, (c0, r0, c1 - c0 + 1, r1 - r0 + 1))
-
-        rect_world(lot.ROAD_X_MIN, lot.ROAD_X_MAX, lot.ROAD_Y_MIN, lot.ROAD_Y_MAX, ROAD)
-        rect_world(lot.LOT_X_MIN, lot.LOT_X_MAX, lot.LOT_Y_MIN, lot.LOT_Y_MAX, ASPHALT)
-        for poly in shadow_polygons(get_weather(spec.weather)):
-            pygame.draw.polygon(surf, SHADOW, [world_to_map(px, py, s) for px, py in poly])
-        target = lot.slot(spec.target_slot)
-        pygame.draw.polygon(surf, TARGET, box_polygon(target.x, target.y, 0.0,
-                                                      lot.SLOT_LENGTH / 2, lot.SLOT_WIDTH / 2, s))
-        for x0, y0, x1, y1 in lot.slot_lines():
-            pygame.draw.line(surf, PAINT, world_to_map(x0, y0, s), world_to_map(x1, y1, s), 1)
-        for x0, y0, x1, y1 in lot.kerb_segments():
-            pygame.draw.line(surf, KERB, world_to_map(x0, y0, s), world_to_map(x1, y1, s), 2)
-        for light in lot.STREETLIGHTS:
-            pygame.draw.circle(surf, KERB, world_to_map(light.x, light.y, s), max(2, s * 0.4))
-        for car in spec.parked:
-            p, m = car.pose, car.car_model
-            colour = tuple(int(255 * c) for c in car.colour)
-            pts = box_polygon(p.x, p.y, p.yaw, m.length / 2, m.width / 2, s)
-            pygame.draw.polygon(surf, colour, pts)
-            pygame.draw.polygon(surf, (20, 20, 20), pts, 1)
+        shapes = lot_shapes(spec.parked, spec.target_slot,
+                            shadow_polygons(get_weather(spec.weather)), streetlights=True)
+        for sh in shapes:
+            if sh.kind == "rect":
+                c0, r0, c1, r1 = rect_to_map(sh.points[0], s)
+                pygame.draw.rect(surf, MAP_COLOURS[sh.layer], (c0, r0, c1 - c0 + 1, r1 - r0 + 1))
+                continue
+            pts = [world_to_map(float(x), float(y), s) for x, y in sh.points]
+            if sh.kind == "line":
+                pygame.draw.line(surf, MAP_COLOURS[sh.layer], *pts, sh.width)
+            elif sh.kind == "circle":
+                pygame.draw.circle(surf, MAP_COLOURS[sh.layer], pts[0], max(2, s * sh.radius_m))
+            elif sh.colour is not None:  # a parked car, in its colour, outlined
+                pygame.draw.polygon(surf, tuple(int(255 * c) for c in sh.colour), pts)
+                pygame.draw.polygon(surf, (20, 20, 20), pts, 1)
+            else:
+                pygame.draw.polygon(surf, MAP_COLOURS[sh.layer], pts)
         # row labels at the lot's column-16 end, column numbers along rows 2 and 3
         font = self._font(16)
         for row, rx in lot.ROW_X.items():

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from scenarios import lot
 from scenarios.geometry import box_corners
+from scenarios.lotmap import lot_shapes
 
 
 def pyplot():
@@ -24,17 +24,18 @@ def pyplot():
 
 def draw_lot(ax, *, surface: bool = True, line_colour="white", kerbs: bool = True,
              zorder: int = 1) -> None:
-    """The lot's surface (grey rectangle), slot lines and kerbs."""
-    if surface:
-        from matplotlib.patches import Rectangle
+    """The lot's surface (grey rectangle), slot lines and kerbs: the shapes of the window's
+    map (scenarios.lotmap.lot_shapes), in world metres."""
+    for sh in lot_shapes():
+        if sh.layer == "lot" and surface:
+            from matplotlib.patches import Rectangle
 
-        ax.add_patch(Rectangle((lot.LOT_X_MIN, lot.LOT_Y_MIN), lot.LOT_X_MAX - lot.LOT_X_MIN,
-                               lot.LOT_Y_MAX - lot.LOT_Y_MIN, fc="#d9d9d9", ec="none"))
-    for x0, y0, x1, y1 in lot.slot_lines():
-        ax.plot([x0, x1], [y0, y1], color=line_colour, lw=0.8, zorder=zorder)
-    if kerbs:
-        for x0, y0, x1, y1 in lot.kerb_segments():
-            ax.plot([x0, x1], [y0, y1], color="#666666", lw=1.5, zorder=zorder)
+            x0, x1, y0, y1 = sh.points[0]
+            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fc="#d9d9d9", ec="none"))
+        elif sh.layer == "paint" or (sh.layer == "kerb" and kerbs):
+            (x0, y0), (x1, y1) = sh.points
+            colour, lw = (line_colour, 0.8) if sh.layer == "paint" else ("#666666", 1.5)
+            ax.plot([x0, x1], [y0, y1], color=colour, lw=lw, zorder=zorder)
 
 
 def draw_box(ax, x: float, y: float, yaw: float, half_length: float, half_width: float,

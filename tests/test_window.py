@@ -8,7 +8,8 @@ import pytest
 
 from collector import window as W
 from collector.status import RouteStatus, Status
-from collector.window import DriverWindow, make_layout, world_to_map
+from collector.window import DriverWindow, make_layout
+from scenarios.lotmap import world_to_map
 from scenarios import lot
 from scenarios.scene import generate_scene
 from scenarios.vehicle import VehicleState

@@ -11,8 +11,8 @@ Each video frame is one recorded frame (10 Hz, so the video plays in real time a
     +------------------------------------------------------------------+
 
 Written with OpenCV's ``VideoWriter`` (``mp4v``). A drive-only route (no sensors yet) gets
-grey camera tiles that say so. The top view uses the window's map geometry
-(:func:`collector.window.world_to_map`: column 1 left, row 1 at the top).
+grey camera tiles that say so. The top view is the window's map: the
+same projection and shapes (:mod:`scenarios.lotmap`: column 1 left, row 1 at the top).
 """
 
 from __future__ import annotations
@@ -26,7 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from collector.dataset.routefile import CAMERA_NAMES, RouteFile, RouteFileError, list_routes
-from scenarios import lot
+from scenarios.lotmap import (MAP_X, box_corners_world, lot_shapes, map_size, rect_to_map,
+                              world_to_map)
 
 FPS = 10.0
 FOURCC = "mp4v"
@@ -48,6 +49,7 @@ TEXT = (238, 234, 232)
 DIM = (166, 156, 150)
 RED = (60, 60, 225)
 GREEN = (110, 200, 60)
+MAP_COLOURS = {"road": ROAD, "lot": ASPHALT, "target": TARGET, "paint": PAINT, "kerb": KERB}
 
 
 class VideoError(RuntimeError):
@@ -62,25 +64,23 @@ class VideoResult:
 
 
 def _map_geometry():
-    from collector.window import MAP_X, MAP_Y
-
+    """(px per m, even width) of the video's map: the window's map, MAP_H pixels high."""
     px = MAP_H / (MAP_X[1] - MAP_X[0])
-    w = int(round((MAP_Y[1] - MAP_Y[0]) * px)) // 2 * 2
+    w = int(round(map_size(px)[0])) // 2 * 2
     return px, w
 
 
 def _to_map(x, y, px):
-    from collector.window import world_to_map
-
     c, r = world_to_map(x, y, px)
     return int(round(c)), int(round(r))
 
 
-def _box(x, y, yaw, hl, hw, px) -> np.ndarray:
-    from collector.window import box_corners_world
+def _poly(points, px) -> np.ndarray:
+    return np.array([_to_map(cx, cy, px) for cx, cy in points], np.int32)
 
-    return np.array([_to_map(cx, cy, px) for cx, cy in box_corners_world(x, y, yaw, hl, hw)],
-                    np.int32)
+
+def _box(x, y, yaw, hl, hw, px) -> np.ndarray:
+    return _poly(box_corners_world(x, y, yaw, hl, hw), px)
 
 
 def top_view_background(scene: dict, target_slot: str) -> np.ndarray:
@@ -89,32 +89,25 @@ def top_view_background(scene: dict, target_slot: str) -> np.ndarray:
 
     px, w = _map_geometry()
     img = np.full((MAP_H, w, 3), GRASS, np.uint8)
-
-    def rect(x0, x1, y0, y1, colour):
-        c0, r0 = _to_map(x1, y1, px)
-        c1, r1 = _to_map(x0, y0, px)
-        cv2.rectangle(img, (c0, r0), (c1, r1), colour, -1)
-
-    rect(lot.ROAD_X_MIN, lot.ROAD_X_MAX, lot.ROAD_Y_MIN, lot.ROAD_Y_MAX, ROAD)
-    rect(lot.LOT_X_MIN, lot.LOT_X_MAX, lot.LOT_Y_MIN, lot.LOT_Y_MAX, ASPHALT)
-    t = lot.slot(target_slot)
-    cv2.fillPoly(img, [_box(t.x, t.y, 0.0, lot.SLOT_LENGTH / 2, lot.SLOT_WIDTH / 2, px)], TARGET)
-    for x0, y0, x1, y1 in lot.slot_lines():
-        cv2.line(img, _to_map(x0, y0, px), _to_map(x1, y1, px), PAINT, 1)
-    for x0, y0, x1, y1 in lot.kerb_segments():
-        cv2.line(img, _to_map(x0, y0, px), _to_map(x1, y1, px), KERB, 2)
     try:
         from scenarios.scene import SceneSpec
 
         parked = SceneSpec.from_dict(scene).parked
     except (KeyError, TypeError, ValueError):
         parked = ()
-    for car in parked:
-        m, p = car.car_model, car.pose
-        colour = tuple(int(255 * c) for c in reversed(car.colour))
-        pts = _box(p.x, p.y, p.yaw, m.length / 2, m.width / 2, px)
-        cv2.fillPoly(img, [pts], colour)
-        cv2.polylines(img, [pts], True, (20, 20, 20), 1)
+    for sh in lot_shapes(parked, target_slot):
+        if sh.kind == "rect":
+            c0, r0, c1, r1 = (int(round(v)) for v in rect_to_map(sh.points[0], px))
+            cv2.rectangle(img, (c0, r0), (c1, r1), MAP_COLOURS[sh.layer], -1)
+        elif sh.kind == "line":
+            a, b = (_to_map(x, y, px) for x, y in sh.points)
+            cv2.line(img, a, b, MAP_COLOURS[sh.layer], sh.width)
+        elif sh.colour is not None:  # a parked car, in its colour (BGR), outlined
+            pts = _poly(sh.points, px)
+            cv2.fillPoly(img, [pts], tuple(int(255 * c) for c in reversed(sh.colour)))
+            cv2.polylines(img, [pts], True, (20, 20, 20), 1)
+        else:
+            cv2.fillPoly(img, [_poly(sh.points, px)], MAP_COLOURS[sh.layer])
     return img
 
 

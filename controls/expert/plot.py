@@ -13,6 +13,7 @@ import numpy as np
 from controls.expert.simulate import simulate_route
 from scenarios import lot
 from scenarios.geometry import box_corners
+from scenarios.lotmap import target_box
 from scenarios.plot import draw_lot, draw_outline, draw_trajectory, finish, pyplot
 from scenarios.scene import generate_scene, obstacles
 from scenarios.vehicle import VehicleParams
@@ -27,7 +28,7 @@ def draw_obstacles_and_target(ax, spec, s) -> None:
         c = box_corners(o.x, o.y, o.yaw, o.half_length, o.half_width)
         colour = {"vehicle": "0.45", "pole": "k", "kerb": "0.2"}[o.kind]
         ax.fill(c[:, 0], c[:, 1], color=colour, alpha=0.55 if o.kind == "vehicle" else 1.0)
-    g = box_corners(s.x, s.y, s.goal_yaw, lot.SLOT_LENGTH / 2, lot.SLOT_WIDTH / 2)
+    g = box_corners(*target_box(s.id))
     ax.fill(g[:, 0], g[:, 1], color="tab:green", alpha=0.25, label=f"target {s.id}")
 
 

@@ -20,6 +20,7 @@ from controls.expert.plot import draw_obstacles_and_target
 from controls.expert.recovery import simulate_from_state
 from scenarios import lot
 from scenarios.geometry import box_corners
+from scenarios.plot import draw_lot
 from scenarios.scene import generate_scene
 from scenarios.vehicle import VehicleParams, VehicleState
 
@@ -41,8 +42,7 @@ def plot_recovery(path: str, slot_id: str = "2-5", dx: float = 0.0, dy: float = 
     res, expert, plan_s = simulate_from_state(spec, s.id, st, expert=expert, params=p)
     tr = res.trajectory
     fig, ax = plt.subplots(figsize=(6.4, 6.0))
-    for x0, y0, x1, y1 in lot.slot_lines():
-        ax.plot([x0, x1], [y0, y1], color="0.75", lw=0.8)
+    draw_lot(ax, surface=False, line_colour="0.75", kerbs=False, zorder=2)
     draw_obstacles_and_target(ax, spec, s)
     # gear per tick from the 10 Hz commands (3 ticks each)
     rev = np.repeat([c.reverse for c in res.commands], 3)[:len(tr) - 1]
