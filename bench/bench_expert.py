@@ -22,9 +22,9 @@ import time
 import numpy as np
 
 from controls.expert import Expert, simulate_route
-from controls.expert.planner import obstacle_array
 from scenarios import presets
 from scenarios.geometry import boxes_overlap_many
+from scenarios.kinematic import obstacle_array
 from scenarios.scene import generate_scene, obstacles
 from scenarios.vehicle import VehicleParams, VehicleState, step
 

@@ -401,5 +401,5 @@ def gamepad_connected() -> bool:
 
 
 __all__ = ["DRIVERS", "ALIASES", "ROLES", "canonical_kind", "DriverConfig", "DriverError",
-           "DeviceDriver", "TakeoverDriver", "ReplayDriver", "make_driver", "register_driver", "driver_kinds",
-           "driver_role", "kind_role", "gamepad_connected", "Command"]
+           "DeviceDriver", "TakeoverDriver", "ReplayDriver", "make_driver", "register_driver",
+           "driver_kinds", "driver_role", "kind_role", "gamepad_connected", "Command"]

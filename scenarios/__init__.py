@@ -11,7 +11,11 @@ from scenarios.weather import WEATHERS
 
 
 def __getattr__(name):
-    if name in ("ParkingWorld", "Collision", "StepResult"):
+    if name in ("Collision", "StepResult"):
+        from scenarios import episode
+
+        return getattr(episode, name)
+    if name == "ParkingWorld":
         from scenarios import world
 
         return getattr(world, name)

@@ -78,6 +78,27 @@ class Observation:
     t: float  # s on the driver's clock (0 when it takes control)
 
 
+@dataclass(frozen=True)
+class Collision:
+    """An obstacle the ego's footprint touches (scenarios.scene.Obstacle's kind and name)."""
+
+    kind: str  # "vehicle", "pole", "kerb"
+    name: str  # e.g. "car 2-5"
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """What one ``world.step(command)`` gives back, in either world (pybullet or kinematic)."""
+
+    state: Any  # scenarios.vehicle.VehicleState
+    collisions: tuple[Collision, ...]
+    in_lot: bool
+
+    @property
+    def collided(self) -> bool:
+        return bool(self.collisions)
+
+
 class Driver(Protocol):
     """Anything that drives: a human device, the scripted pad, the expert, a model."""
 

@@ -8,11 +8,10 @@ check (:func:`controls.expert.simulate.simulate_route`) drives in it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from scenarios import lot
+from scenarios.episode import Collision, StepResult
 from scenarios.geometry import boxes_overlap_many
 from scenarios.scene import SceneSpec, obstacles
 from scenarios.vehicle import VehicleParams, VehicleState, step as vehicle_step
@@ -22,17 +21,6 @@ def obstacle_array(obs) -> np.ndarray:
     """(N, 5) [x, y, yaw, half_length, half_width] of obstacle boxes."""
     return np.array([[o.x, o.y, o.yaw, o.half_length, o.half_width] for o in obs],
                     dtype=float).reshape(-1, 5)
-
-
-@dataclass(frozen=True)
-class KinematicStep:
-    state: VehicleState
-    collisions: tuple[str, ...]  # names of the obstacles the footprint overlaps
-    in_lot: bool
-
-    @property
-    def collided(self) -> bool:
-        return bool(self.collisions)
 
 
 class KinematicWorld:
@@ -49,21 +37,22 @@ class KinematicWorld:
         self.time = 0.0
         return self.state
 
-    def step(self, command) -> KinematicStep:
+    def step(self, command) -> StepResult:
         c = command
         self.state = vehicle_step(self.params, self.state, c.throttle, c.brake, c.steer,
                                   c.reverse, c.hand_brake)
         self.time += self.params.dt
-        return KinematicStep(self.state, self.collisions(), lot.in_lot(self.state.x,
-                                                                      self.state.y))
+        return StepResult(self.state, self.collisions(), lot.in_lot(self.state.x,
+                                                                   self.state.y))
 
-    def collisions(self) -> tuple[str, ...]:
+    def collisions(self) -> tuple[Collision, ...]:
+        """The obstacles the footprint overlaps (margin 0), in the scene's order."""
         s = self.state
         pose = np.array([[s.x, s.y, s.yaw]])
         hl, hw = self.params.length / 2, self.params.width / 2
         if not boxes_overlap_many(pose, hl, hw, self.boxes)[0]:
             return ()
-        return tuple(o.name for o, row in zip(self.obstacles, self.boxes)
+        return tuple(Collision(o.kind, o.name) for o, row in zip(self.obstacles, self.boxes)
                      if boxes_overlap_many(pose, hl, hw, row[None])[0])
 
     def close(self) -> None:

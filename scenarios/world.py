@@ -20,12 +20,12 @@ import math
 import os
 import sys
 import warnings
-from dataclasses import dataclass
 
 import numpy as np
 
 from scenarios import lot
 from scenarios.cliutil import RENDERERS  # the one list of renderers
+from scenarios.episode import Collision, StepResult  # the step type both worlds return
 from scenarios.scene import EGO_COLOUR, EGO_MODEL, CarModel, Obstacle, SceneSpec, obstacles
 from scenarios.vehicle import VehicleParams, VehicleState, step as vehicle_step
 from scenarios.weather import shadow_boxes, weather as get_weather
@@ -49,23 +49,6 @@ EGO_COLLISION_Z = (0.08, 1.45)  # m, bottom and top of the ego's collision box
 # Renderers: auto (GL cameras where a context can be made, else pybullet's), gl (moderngl
 # cameras, required), egl / tiny (pybullet's EGL plugin or TinyRenderer for everything).
 MAX_SHAPES = 16  # pybullet's limit of shapes in one visual shape array (more crashes it)
-
-
-@dataclass(frozen=True)
-class Collision:
-    kind: str  # "vehicle", "pole", "kerb"
-    name: str  # e.g. "car 2-5"
-
-
-@dataclass(frozen=True)
-class StepResult:
-    state: VehicleState
-    collisions: tuple[Collision, ...]
-    in_lot: bool
-
-    @property
-    def collided(self) -> bool:
-        return bool(self.collisions)
 
 
 class _RendererChoice:

@@ -9,12 +9,13 @@ imports this module only when the expert is chosen.
 from __future__ import annotations
 
 from controls.command import Command
-from controls.expert.planner import Plan, PlanningError, obstacle_array, plan_route
+from controls.expert.planner import Plan, PlanningError, plan_route
 from controls.expert.styles import ExpertStyle, get_style
 from controls.expert.tracker import Speeds, Tracker, TrackerConfig
 from scenarios import lot
 from scenarios.clock import TICKS_PER_CONTROL
 from scenarios.episode import CannotDrive, Decision, Observation
+from scenarios.kinematic import obstacle_array
 from scenarios.scene import SceneSpec, obstacles
 from scenarios.vehicle import VehicleParams, VehicleState
 

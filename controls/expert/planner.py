@@ -24,12 +24,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from controls.command import Command
 from controls.expert.path import (DS, Leg, integrate, lane_change_profile, offset_line_leg,
                                   turn_profile)
 from controls.expert.styles import ExpertStyle, TurnShape
 from controls.expert.tracker import DECISION_DT, Speeds, Tracker, TrackerConfig
 from scenarios import lot
 from scenarios.geometry import boxes_overlap_many
+from scenarios.kinematic import obstacle_array  # noqa: F401 - re-exported for the expert
 from scenarios.vehicle import VehicleParams, VehicleState, step
 
 MIN_FINAL_STRAIGHT = 1.2  # m of straight reverse the heading needs to settle in the slot
@@ -46,15 +48,26 @@ class PlanningError(RuntimeError):
 
 @dataclass(frozen=True)
 class Plan:
+    """A checked manoeuvre: the start plan (:func:`plan_route`) or a recovery re-plan from
+    wherever the car is (controls/expert/search.py, ``Replanner.plan``)."""
+
     legs: tuple[Leg, ...]
-    shape: TurnShape
-    candidate: int  # index in the list of tried candidates (0 = the style's first choice)
     trajectory: np.ndarray  # (T, 3) footprint poses of the closed-loop check, 30 Hz
     margin: float  # m, the safety margin the sweep check passed with
+    source: str = "start"  # "start" (plan_route), a re-plan's "fast" or "search"
+    shape: TurnShape | None = None  # the start plan's turn shape
+    candidate: int = -1  # start plan: index in the tried candidates (0 = the style's first)
+    expansions: int = 0  # a re-plan's search nodes expanded (0 for the fast path)
+    presteer: tuple[Command, ...] = ()  # a re-plan's: standing, wheels to the first leg's
+    #                                     angle, first
 
     @property
     def directions(self) -> tuple[int, ...]:
         return tuple(leg.direction for leg in self.legs)
+
+    @property
+    def gear_changes(self) -> int:
+        return len(self.legs) - 1
 
     def reference_poses(self, params: VehicleParams) -> np.ndarray:
         return np.concatenate([leg.car_poses(params) for leg in self.legs])
@@ -144,11 +157,6 @@ def build_legs(start: lot.Pose2D, goal: lot.Pose2D, shape: TurnShape,
     return legs
 
 
-def obstacle_array(obstacles) -> np.ndarray:
-    return np.array([[o.x, o.y, o.yaw, o.half_length, o.half_width] for o in obstacles],
-                    dtype=float).reshape(-1, 5)
-
-
 def drive(legs: list[Leg], start: lot.Pose2D, params: VehicleParams, speeds: Speeds,
           config: TrackerConfig = TrackerConfig(), max_time: float = MAX_DRIVE_TIME):
     """Drive ``legs`` with a fresh tracker in the kinematic model from ``start`` (at rest).
@@ -196,7 +204,7 @@ def plan_route(obstacles: np.ndarray, start: lot.Pose2D, goal: lot.Pose2D, style
         if boxes_overlap_many(poses, hl, hw, obstacles).any():
             reasons.append("collision")
             continue
-        return Plan(tuple(legs), shape, i, poses, margin)
+        return Plan(tuple(legs), poses, margin, shape=shape, candidate=i)
     raise PlanningError(
         f"no collision-free manoeuvre from ({start.x:.2f}, {start.y:.2f}, "
         f"{math.degrees(start.yaw):.0f} deg) into ({goal.x:.2f}, {goal.y:.2f}): tried "

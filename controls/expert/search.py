@@ -41,15 +41,14 @@ from __future__ import annotations
 
 import heapq
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
 from controls.command import PAPER_GRID, Command, QuantGrid, quantise
 from controls.expert import reeds_shepp as rs
 from controls.expert.path import DS, Leg
-from controls.expert.planner import (SAFETY_MARGIN, PlanningError, build_legs, candidates,
-                                     rear_axle)
+from controls.expert.planner import (SAFETY_MARGIN, Plan, PlanningError, build_legs,
+                                     candidates, rear_axle)
 from controls.expert.styles import ExpertStyle
 from controls.expert.tracker import DECISION_DT, Speeds, Tracker, TrackerConfig
 from scenarios import goal as goal_rules
@@ -98,26 +97,6 @@ MAX_CHECK_TIME = 60.0  # s of driving in the check
 BOUNDS = (lot.LOT_X_MIN - 1.0, lot.LOT_X_MAX + 1.0, lot.LOT_Y_MIN - 3.0, lot.ROAD_Y_MAX)
 REGION_GOAL, REGION_START = 22.0, 10.0  # m along the aisle around the goal / the start
 FIELD_REACH = 1.3  # m, covers the largest raster radius (circle + 0.45 m + cell slack)
-
-
-@dataclass(frozen=True)
-class Route:
-    """A checked recovery manoeuvre."""
-
-    legs: tuple[Leg, ...]
-    source: str  # "fast" (today's planner) or "search"
-    trajectory: np.ndarray  # (T, 3) footprint poses of the check, 30 Hz
-    margin: float  # m, the margin the check passed with (away from a close start)
-    expansions: int = 0  # search nodes expanded (0 for the fast path)
-    presteer: tuple[Command, ...] = ()  # standing, wheels to the first leg's angle, first
-
-    @property
-    def directions(self) -> tuple[int, ...]:
-        return tuple(leg.direction for leg in self.legs)
-
-    @property
-    def gear_changes(self) -> int:
-        return len(self.legs) - 1
 
 
 # --------------------------------------------------------------------------- geometry helpers
@@ -662,7 +641,7 @@ class Replanner:
         self.config = config
         self.search = HybridAStar(obstacles, goal, params)
 
-    def plan(self, state: VehicleState, fast_path: bool = True) -> Route:
+    def plan(self, state: VehicleState, fast_path: bool = True) -> Plan:
         p = self.params
         pose = (state.x, state.y, state.yaw)
         c0 = clearance(pose, self.obs, p)
@@ -685,7 +664,7 @@ class Replanner:
                 poses, why = check_drive(legs, state, self.goal, self.obs, p, self.speeds,
                                          self.config, SAFETY_MARGIN, c0, pre)
                 if poses is not None:
-                    return Route(tuple(legs), "fast", poses, SAFETY_MARGIN, 0, pre)
+                    return Plan(tuple(legs), poses, SAFETY_MARGIN, "fast", presteer=pre)
                 reasons.append(why)
         ax = rear_axle(state.x, state.y, state.yaw, p)
         start_axle = (float(ax[0]), float(ax[1]), state.yaw)
@@ -702,7 +681,8 @@ class Replanner:
             poses, why = check_drive(legs, state, self.goal, self.obs, p, self.speeds,
                                      self.config, SAFETY_MARGIN, c0, pre)
             if poses is not None:
-                return Route(tuple(legs), "search", poses, SAFETY_MARGIN, total, pre)
+                return Plan(tuple(legs), poses, SAFETY_MARGIN, "search", expansions=total,
+                            presteer=pre)
             reasons.append(f"search path at margin {margin}, steer change {steer_change}: {why}")
         raise PlanningError(
             f"no recovery from ({state.x:.2f}, {state.y:.2f}, {math.degrees(state.yaw):.0f} deg)"
