@@ -76,70 +76,80 @@ def _save(folder: Path, preset: str, change) -> None:
         Manifest(preset, routes=entries).save(folder)
 
 
-def delete_routes(folder: str | os.PathLike, route_ids: list[str]) -> TrashResult:
+def _each_route(folder: str | os.PathLike, route_ids: list[str], verb: str, move,
+                after=None) -> TrashResult:
+    """The frame of a delete and a restore: the folder's writer lock, then
+    ``move(folder, preset, trash, rid)`` per route (returns why it could not, or "") and
+    ``after(trash)`` once, still under the lock."""
     folder = Path(folder)
     if not folder.is_dir():
         raise TrashError(f"{folder}: no such dataset folder")
     res = TrashResult()
-    with FolderLock(folder, "parking-data delete"):
+    with FolderLock(folder, f"parking-data {verb}"):
         preset = _preset(folder)
         t = trash_dir(folder)
         for rid in route_ids:
-            src = folder / f"{rid}{ROUTE_SUFFIX}"
-            dst = t / f"{rid}{TRASHED_SUFFIX}"
-            if not src.is_file():
-                why = "already in the trash" if dst.exists() else "no such route file"
-                res.failed.append((rid, f"{why} ({src.name})"))
-                continue
-            if dst.exists():
-                res.failed.append((rid, f"the trash already holds a route {rid}; restore or "
-                                        f"remove {dst} first"))
-                continue
-            t.mkdir(exist_ok=True)
-            entry = read_entries(folder).get(rid)
-            if entry is None:  # not in the manifest: derive it from the file
-                entry = entries_from_files([src])[rid]
-            (t / f"{rid}{ENTRY_SUFFIX}").write_text(json.dumps(vars(entry), indent=1))
-            os.replace(src, dst)
-            _save(folder, preset, lambda e, rid=rid: e.pop(rid, None))
-            res.moved.append(rid)
+            why = move(folder, preset, t, rid)
+            if why:
+                res.failed.append((rid, why))
+            else:
+                res.moved.append(rid)
+        if after is not None:
+            after(t)
     return res
+
+
+def _delete_one(folder: Path, preset: str, t: Path, rid: str) -> str:
+    src = folder / f"{rid}{ROUTE_SUFFIX}"
+    dst = t / f"{rid}{TRASHED_SUFFIX}"
+    if not src.is_file():
+        why = "already in the trash" if dst.exists() else "no such route file"
+        return f"{why} ({src.name})"
+    if dst.exists():
+        return f"the trash already holds a route {rid}; restore or remove {dst} first"
+    t.mkdir(exist_ok=True)
+    entry = read_entries(folder).get(rid)
+    if entry is None:  # not in the manifest: derive it from the file
+        entry = entries_from_files([src])[rid]
+    (t / f"{rid}{ENTRY_SUFFIX}").write_text(json.dumps(vars(entry), indent=1))
+    os.replace(src, dst)
+    _save(folder, preset, lambda e: e.pop(rid, None))
+    return ""
+
+
+def _restore_one(folder: Path, preset: str, t: Path, rid: str) -> str:
+    src = t / f"{rid}{TRASHED_SUFFIX}"
+    dst = folder / f"{rid}{ROUTE_SUFFIX}"
+    if not src.is_file():
+        return "not in the trash"
+    if dst.exists():
+        return (f"the dataset holds {dst.name} again (driven again after the delete); "
+                "delete that one first to restore the old drive")
+    ep = t / f"{rid}{ENTRY_SUFFIX}"
+    try:
+        entry = RouteEntry(**json.loads(ep.read_text()))
+    except (OSError, ValueError, TypeError):
+        entry = None
+    os.replace(src, dst)
+    if entry is None:
+        entry = entries_from_files([dst])[rid]
+
+    def put(e):
+        e[rid] = entry
+
+    _save(folder, preset, put)
+    ep.unlink(missing_ok=True)
+    return ""
+
+
+def _remove_if_empty(t: Path) -> None:
+    if t.is_dir() and not any(t.iterdir()):
+        t.rmdir()
+
+
+def delete_routes(folder: str | os.PathLike, route_ids: list[str]) -> TrashResult:
+    return _each_route(folder, route_ids, "delete", _delete_one)
 
 
 def restore_routes(folder: str | os.PathLike, route_ids: list[str]) -> TrashResult:
-    folder = Path(folder)
-    if not folder.is_dir():
-        raise TrashError(f"{folder}: no such dataset folder")
-    res = TrashResult()
-    with FolderLock(folder, "parking-data restore"):
-        preset = _preset(folder)
-        t = trash_dir(folder)
-        for rid in route_ids:
-            src = t / f"{rid}{TRASHED_SUFFIX}"
-            dst = folder / f"{rid}{ROUTE_SUFFIX}"
-            if not src.is_file():
-                res.failed.append((rid, "not in the trash"))
-                continue
-            if dst.exists():
-                res.failed.append((rid, f"the dataset holds {dst.name} again (driven again "
-                                        "after the delete); delete that one first to restore "
-                                        "the old drive"))
-                continue
-            ep = t / f"{rid}{ENTRY_SUFFIX}"
-            try:
-                entry = RouteEntry(**json.loads(ep.read_text()))
-            except (OSError, ValueError, TypeError):
-                entry = None
-            os.replace(src, dst)
-            if entry is None:
-                entry = entries_from_files([dst])[rid]
-
-            def put(e, rid=rid, entry=entry):
-                e[rid] = entry
-
-            _save(folder, preset, put)
-            ep.unlink(missing_ok=True)
-            res.moved.append(rid)
-        if t.is_dir() and not any(t.iterdir()):
-            t.rmdir()
-    return res
+    return _each_route(folder, route_ids, "restore", _restore_one, after=_remove_if_empty)
