@@ -5,8 +5,9 @@
   queue (:meth:`DeviceDriver.feed`) before each tick. Its events become the decision's
   ``end`` (restart), ``freeze`` (a lost controller once the car has stopped, and one tick
   after it is back) and ``events`` (pause, quit-after-route: the collector's business).
-- :class:`ExpertDriver`: the automatic expert (:class:`controls.expert.Expert`), deciding
-  at 10 Hz on the true ego state.
+- ``controls.expert.driver.ExpertDriver``: the automatic expert
+  (:class:`controls.expert.Expert`), deciding at 10 Hz on the true ego state; it lives with
+  the expert (whose kinematic check drives it) and is imported here only when chosen.
 
 - :class:`TakeoverDriver`: any driver with a human device beside it (``--takeover``): the
   device takes over the moment a stick or trigger leaves its dead zone or a button is
@@ -32,10 +33,13 @@ from typing import Any, Callable, Sequence
 from controls.command import Command, ControlEvent
 from controls.device import DEFAULT_FRAME_MS, ControlDevice, DeviceError
 from scenarios.clock import TICKS_PER_CONTROL
-from scenarios.episode import CannotDrive, Decision, Observation
+from scenarios.episode import Decision, Observation
 from scenarios.goal import STOPPED_SPEED_KMH
 
-DRIVERS = ("gamepad", "keyboard", "virtual", "auto")  # built in; more via register_driver
+DRIVERS = ("gamepad", "keyboard", "virtual", "expert")  # built in; more via register_driver
+# other spellings of a kind, accepted silently: "auto" was the expert's first name (and stays
+# the name route files record for it, see collector/cli.py)
+ALIASES = {"auto": "expert"}
 ROLES = ("human", "expert", "model")  # who drives a frame (the route file's driver codes)
 
 
@@ -76,11 +80,16 @@ def register_driver(kind: str, factory: Callable[["DriverConfig"], Any], *, role
                     needs_checkpoint: bool = False, help: str = "") -> None:
     """Add a driver kind to ``make_driver`` (and to ``parking-collect --driver``). The
     factory is called only when the kind is chosen, so it may import heavy things lazily."""
-    if kind in DRIVERS:
+    if kind in DRIVERS or kind in ALIASES:
         raise ValueError(f"{kind!r} is a built-in driver")
     if role not in ROLES:
         raise ValueError(f"role must be one of {ROLES}")
     _REGISTRY[kind] = DriverKind(factory, role, needs_checkpoint, help)
+
+
+def canonical_kind(kind: str) -> str:
+    """The kind an alias stands for (``auto`` -> ``expert``); any other name as it is."""
+    return ALIASES.get(kind, kind)
 
 
 def driver_kinds() -> tuple[str, ...]:
@@ -91,9 +100,10 @@ def driver_kinds() -> tuple[str, ...]:
 
 def kind_role(kind: str) -> str:
     load_plugins()
+    kind = canonical_kind(kind)
     if kind in _REGISTRY:
         return _REGISTRY[kind].role
-    return "expert" if kind == "auto" else "human"
+    return "expert" if kind == "expert" else "human"
 
 
 def driver_role(driver) -> str:
@@ -102,7 +112,7 @@ def driver_role(driver) -> str:
     if d is not None:
         return d
     name = getattr(driver, "name", "")
-    return "expert" if name in ("auto", "expert") else "model" if name == "model" else "human"
+    return "expert" if name == "expert" else "model" if name == "model" else "human"
 
 
 class DriverError(DeviceError):
@@ -111,7 +121,7 @@ class DriverError(DeviceError):
 
 @dataclass(frozen=True)
 class DriverConfig:
-    kind: str  # one of driver_kinds()
+    kind: str  # one of driver_kinds() or an alias (made canonical here)
     script: str | None = None  # virtual (or the takeover device): the script file
     gamepad_index: int = 0
     rumble: bool = True  # the pad's rumble pulses (controls/rumble.py); False = off
@@ -119,6 +129,7 @@ class DriverConfig:
     takeover: str | None = None  # the takeover device: gamepad | keyboard | virtual
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "kind", canonical_kind(self.kind))
         if self.kind not in driver_kinds():
             hint = (" (it comes with the trainer: install the package with its training "
                     "extras and run the parking-collect console script)"
@@ -129,7 +140,7 @@ class DriverConfig:
             raise DriverError(f"unknown takeover device {self.takeover!r}")
         if self.takeover is not None and kind_role(self.kind) == "human":
             raise DriverError("--takeover goes with a driver that is not a person "
-                              "(--driver auto or model)")
+                              "(--driver expert or model)")
         wants_script = self.kind == "virtual" or self.takeover == "virtual"
         if wants_script != (self.script is not None):
             raise DriverError("--script FILE goes with --driver virtual or a virtual takeover "
@@ -218,50 +229,6 @@ class DeviceDriver:
         self._just_back = False
         return Decision(reading.command, reading.raw, freeze=freeze, end=end,
                         events=reading.events)
-
-
-class ExpertDriver:
-    """The automatic expert: plans at reset, decides at 10 Hz on the true state."""
-
-    name = "auto"
-    ticks_per_act = TICKS_PER_CONTROL
-    uses_pygame = False
-
-    def __init__(self, style: str | None = None, expert=None, label: bool = False) -> None:
-        self.style = style  # None: the route's own style
-        self.expert = expert  # a prebuilt Expert (kept across resets), or None
-        self._prebuilt = expert is not None
-        # label: drive by Expert.label (re-plans from wherever the car is) instead of act
-        # (tracks the plan made at the start pose)
-        self.label = label
-
-    def connect(self) -> None: ...
-
-    def close(self) -> None: ...
-
-    def reset(self, task, world) -> None:
-        if not self._prebuilt:
-            from controls.expert import Expert
-
-            self.expert = Expert(world.spec, task.target_slot, task.start_pose,
-                                 style=self.style or task.style,
-                                 speed_limit_kmh=task.speed_limit_kmh, params=world.params)
-
-        if self.label:
-            return  # label plans from the state it is asked about
-        from controls.expert import PlanningError
-
-        try:
-            self.expert.plan()
-        except PlanningError as e:
-            raise CannotDrive(str(e)) from None
-
-    def act(self, obs: Observation) -> Decision:
-        if self.label:
-            cmd = self.expert.label(obs.state)
-        else:
-            cmd = self.expert.act(obs.state, obs.t)
-        return Decision(cmd, cmd)  # the expert's command is already on the grid
 
 
 class TakeoverDriver:
@@ -384,6 +351,8 @@ class ReplayDriver:
 def make_driver(cfg: DriverConfig):
     """Build (not connect) the driver a config names. Raises DriverError."""
     if cfg.takeover is not None:
+        from controls.expert.driver import ExpertDriver
+
         base = make_driver(replace(cfg, takeover=None, script=None))
         if isinstance(base, ExpertDriver):
             base.label = True  # after a hand-back the expert re-plans from where the car is
@@ -392,7 +361,9 @@ def make_driver(cfg: DriverConfig):
     load_plugins()
     if cfg.kind in _REGISTRY:
         return _REGISTRY[cfg.kind].factory(cfg)
-    if cfg.kind == "auto":
+    if cfg.kind == "expert":
+        from controls.expert.driver import ExpertDriver
+
         return ExpertDriver()
     return _device_driver(cfg.kind, cfg.script, cfg.gamepad_index, cfg.rumble)
 
@@ -429,6 +400,6 @@ def gamepad_connected() -> bool:
     return pygame.joystick.get_count() > 0
 
 
-__all__ = ["DRIVERS", "ROLES", "DriverConfig", "DriverError", "DeviceDriver", "ExpertDriver",
-           "TakeoverDriver", "ReplayDriver", "make_driver", "register_driver", "driver_kinds",
-           "driver_role", "kind_role", "gamepad_connected", "Command"]
+__all__ = ["DRIVERS", "ALIASES", "ROLES", "canonical_kind", "DriverConfig", "DriverError",
+           "DeviceDriver", "TakeoverDriver", "ReplayDriver", "make_driver", "register_driver",
+           "driver_kinds", "driver_role", "kind_role", "gamepad_connected", "Command"]

@@ -3,7 +3,7 @@
 :func:`record_route` runs the collector's own code path, not a copy of it: one
 :class:`collector.session.RouteSession` (the episode runner, its judge and the collector's
 recorder hook, expert labels on) driven by the automatic expert
-(:class:`controls.drivers.ExpertDriver`) in the real pybullet world, then, for the sensors,
+(:class:`controls.expert.driver.ExpertDriver`) in the real pybullet world, then, for the sensors,
 :func:`collector.dataset.rerender.render_route`, which is what the collector's render queue
 runs on a ``drive_only`` file. A parked route is ``drive_only`` until rendered, ``complete``
 after.
@@ -26,7 +26,7 @@ from collector.dataset.rerender import render_route
 from collector.loop import LoopConfig
 from collector.session import Outcome, RouteResult, RouteRules, RouteSession
 from collector.status import Requests, StatusBoard
-from controls.drivers import ExpertDriver
+from controls.expert.driver import ExpertDriver
 from scenarios import lot
 from scenarios.clock import CONTROL_HZ, PHYSICS_HZ
 from scenarios.routes import RouteSpec
@@ -79,7 +79,7 @@ def record_route(path: Path, seed: int = 1, slot_id: str = "2-4", offset: float 
 def collect(out: Path, schedule_path: Path, limit: int, image_size=(48, 36),
             renderer: str = "tiny"):
     """One :class:`collector.collect.Collection` run of the schedule file with the expert
-    (flat out, sensors rendered inline): what ``parking-collect --driver auto`` does."""
+    (flat out, sensors rendered inline): what ``parking-collect --driver expert`` does."""
     from collector.collect import Collection, CollectionConfig
     from scenarios.presets import load_custom_schedule
 

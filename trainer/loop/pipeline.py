@@ -311,7 +311,7 @@ def run_collect(a, out: Path, rec: dict) -> None:
     from collector.cli import CollectConfig, run
 
     _call("parking-collect", run, lambda: CollectConfig(
-        **_schedule_kw(a), driver="auto", headless=True, no_tui=True, out=str(out / "data"),
+        **_schedule_kw(a), driver="expert", headless=True, no_tui=True, out=str(out / "data"),
         image_size=a.image_size, renderer=a.renderer, limit=a.limit, **collect_options(a)))
 
 
