@@ -37,6 +37,13 @@ ALLOWED: dict[str, frozenset[str]] = {
     "trainer": frozenset({"scenarios", "controls", "collector"}),
 }
 OURS = tuple(ALLOWED)
+# The trainer's rooms (docs/architecture.md, "The trainer's rooms"): which other rooms each
+# may import. training is the model and its data; evaluation drives a policy; loop runs both.
+ROOMS: dict[str, frozenset[str]] = {
+    "trainer.training": frozenset(),
+    "trainer.evaluation": frozenset({"trainer.training"}),
+    "trainer.loop": frozenset({"trainer.training", "trainer.evaluation"}),
+}
 
 
 def _module_name(path: Path) -> str:
@@ -130,6 +137,26 @@ def test_no_import_runs_back_up_the_layers():
                            f"({pkg} may import {may})")
     if bad:
         pytest.fail("imports against docs/architecture.md's layering:\n" + "\n".join(bad),
+                    pytrace=False)
+
+
+def _room(mod: str) -> str | None:
+    return next((r for r in ROOMS if mod == r or mod.startswith(r + ".")), None)
+
+
+def test_the_trainers_rooms_import_only_downwards():
+    sources, edges = _graph()
+    bad = []
+    for mod, targets in sorted(edges.items()):
+        room = _room(mod)
+        if room is None:
+            continue
+        for imported, line in sorted(targets.items(), key=lambda kv: kv[1]):
+            other = _room(imported)
+            if other not in (None, room) and other not in ROOMS[room]:
+                bad.append(f"{_where(sources, mod, line)}: {room} imports {imported}")
+    if bad:
+        pytest.fail("the trainer's rooms (docs/architecture.md):\n" + "\n".join(bad),
                     pytrace=False)
 
 
