@@ -30,16 +30,13 @@ import sys
 import warnings
 from dataclasses import dataclass
 
+from scenarios.cliutil import (Parser, UsageError, add_image_size_option,
+                               add_renderer_option)
 from scenarios.presets import SCHEDULE_NAMES, ScheduleError, get_schedule, load_custom_schedule
 from scenarios.routes import Schedule
 from scenarios.schedule_report import schedule_json, schedule_table
 
 PROG = "parking-collect"
-
-
-class UsageError(Exception):
-    """A command-line mistake: one line, exit code 2."""
-
 
 @dataclass(frozen=True)
 class CollectConfig:
@@ -172,9 +169,9 @@ def build_parser() -> argparse.ArgumentParser:
     from controls.drivers import driver_kinds
     from scenarios.routes import SPLITS
 
-    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog=__doc__.split("\n\n", 2)[2])
+    ap = Parser(prog=PROG, description=__doc__.split("\n\n")[0],
+                formatter_class=argparse.RawDescriptionHelpFormatter,
+                epilog=__doc__.split("\n\n", 2)[2])
     ap.add_argument("--scenario", metavar="NAME",
                     help="built-in scenario: " + ", ".join(SCHEDULE_NAMES))
     ap.add_argument("--schedule", metavar="FILE.toml", dest="schedule_file",
@@ -219,8 +216,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--max-attempts", type=_non_negative_int, metavar="N",
                    help="attempts before a route is given up (0 = no bound; default: "
                         "3 for auto, no bound for humans)")
-    g.add_argument("--image-size", default="400x300", metavar="WxH",
-                   help="recorded camera resolution (default 400x300, the paper's)")
+    add_image_size_option(g, help="recorded camera resolution (the paper's)")
     g.add_argument("--view", choices=("chase", "front"), default="chase",
                    help="the window's driver view")
     g.add_argument("--review", type=float, metavar="S",
@@ -232,9 +228,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "dashboard and parking-data inspect (default: the driver kind)")
     g.add_argument("--no-rumble", action="store_true",
                    help="no controller rumble (collision, parked, discarded)")
-    g.add_argument("--renderer", choices=("auto", "gl", "egl", "tiny"), default="auto",
-                   help="camera renderer for the sensors (auto = moderngl where a GL context "
-                        "can be made, else pybullet's EGL when it loads, else TinyRenderer)")
+    add_renderer_option(g, help="camera renderer for the sensors (auto = moderngl where a GL "
+                                "context can be made, else pybullet's EGL when it loads, else "
+                                "TinyRenderer)")
     return ap
 
 

@@ -12,13 +12,14 @@ bright), ``<camera>_seg.png`` (colourised classes) for front/left/right/rear, ``
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from scenarios.cliutil import Parser, UsageError, add_renderer_option
 
 
 @dataclass(frozen=True)
@@ -90,17 +91,20 @@ def render_scene(cfg: SceneConfig) -> list[Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="parking-scene", description=__doc__.split("\n")[0])
+    ap = Parser(prog="parking-scene", description=__doc__.split("\n")[0])
     ap.add_argument("--seed", type=int, required=True, help="scene seed (integer)")
     ap.add_argument("--weather", type=int, default=0, help="weather preset 0, 1 or 2")
     ap.add_argument("--slot", required=True, help="target slot id R-C, e.g. 3-9")
     ap.add_argument("--start-offset", type=float, default=-8.0,
                     help="start offset from the goal along the aisle (m, CARLA frame)")
     ap.add_argument("--out", type=Path, default=Path("scene"), help="output folder")
-    ap.add_argument("--renderer", choices=("auto", "gl", "egl", "tiny"), default="auto",
-                    help="camera renderer: auto = moderngl (gl) where a GL context can be "
-                         "made, else pybullet's EGL or TinyRenderer")
-    args = ap.parse_args(argv)
+    add_renderer_option(ap, help="camera renderer: auto = moderngl (gl) where a GL context can "
+                                 "be made, else pybullet's EGL or TinyRenderer")
+    try:
+        args = ap.parse_args(argv)
+    except UsageError as e:
+        print(f"parking-scene: {e}", file=sys.stderr)
+        return 2
 
     from scenarios.lot import UnknownSlotError, parse_slot_id
     from scenarios.weather import UnknownWeatherError, weather

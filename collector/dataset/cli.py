@@ -31,11 +31,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from scenarios.cliutil import Parser, UsageError
+
 PROG = "parking-data"
-
-
-class UsageError(Exception):
-    """A command-line mistake: one line, exit code 2."""
 
 
 @dataclass(frozen=True)
@@ -67,9 +65,9 @@ def _json_safe(v: Any) -> Any:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog=__doc__.split("\n\n", 1)[1])
+    ap = Parser(prog=PROG, description=__doc__.split("\n\n")[0],
+                formatter_class=argparse.RawDescriptionHelpFormatter,
+                epilog=__doc__.split("\n\n", 1)[1])
     sub = ap.add_subparsers(dest="verb", required=True, metavar="VERB")
     p = sub.add_parser("inspect", help="summary of a dataset (or one route file)")
     p.add_argument("path")
@@ -277,11 +275,13 @@ def run(cfg: DataConfig) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = build_parser()
     try:
-        ns = ap.parse_args(argv)
-    except SystemExit as exc:  # argparse already printed its one-line usage error
+        ns = build_parser().parse_args(argv)
+    except SystemExit as exc:  # --help
         return int(exc.code or 0)
+    except UsageError as exc:  # a bad option: one line
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return 2
     try:
         return run(config_from_args(ns))
     except UsageError as exc:

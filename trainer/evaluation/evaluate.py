@@ -32,6 +32,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from scenarios.cliutil import RENDERERS, Parser, UsageError, add_renderer_option
+
 PROG = "parking-eval"
 OUTCOME_COLOURS = {"TSR": (30, 200, 70), "TFR": (250, 200, 0), "NTSR": (0, 170, 255),
                    "NTFR": (120, 120, 255), "CR": (230, 30, 30), "OR": (255, 120, 0),
@@ -74,8 +76,8 @@ class EvalConfig:
         if self.weather not in WEATHERS:
             raise ValueError(f"--weather {self.weather}: known weathers are "
                              f"{', '.join(str(w) for w in WEATHERS)}")
-        if self.renderer not in ("auto", "gl", "egl", "tiny"):
-            raise ValueError("--renderer must be auto, gl, egl or tiny")
+        if self.renderer not in RENDERERS:
+            raise ValueError(f"--renderer must be one of {', '.join(RENDERERS)}")
         if self.view not in ("agent", "full"):
             raise ValueError("--camera-view must be agent or full")
         if self.max_tasks is not None and self.max_tasks < 1:
@@ -278,9 +280,9 @@ def plot_trajectories(results: list[dict], path: Path) -> None:
 
 # ------------------------------------------------------------------ CLI
 def parse_config(argv=None) -> EvalConfig:
-    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog=__doc__.split("\n\n", 1)[1])
+    ap = Parser(prog=PROG, description=__doc__.split("\n")[0],
+                formatter_class=argparse.RawDescriptionHelpFormatter,
+                epilog=__doc__.split("\n\n", 1)[1])
     who = ap.add_mutually_exclusive_group(required=True)
     who.add_argument("--checkpoint", metavar="PATH", help="trained model checkpoint (.pt)")
     who.add_argument("--driver", choices=("expert",), help="evaluate the automatic expert")
@@ -306,8 +308,7 @@ def parse_config(argv=None) -> EvalConfig:
                     help="continue the test in --out from its tasks.jsonl (same options)")
     ap.add_argument("--max-tasks", type=int, metavar="N",
                     help="stop after N more tasks (finish later with --resume)")
-    ap.add_argument("--renderer", choices=("auto", "gl", "egl", "tiny"), default="auto",
-                    help="camera renderer (auto: GL where available)")
+    add_renderer_option(ap)
     ap.add_argument("--camera-view", choices=("agent", "full"), default="agent", dest="view",
                     help="model: render only the model's crop of each camera (agent, "
                          "default) or the whole cameras (full: the slower path before)")
@@ -329,7 +330,7 @@ def parse_config(argv=None) -> EvalConfig:
 def main(argv=None) -> int:
     try:
         cfg = parse_config(argv)
-    except ValueError as e:
+    except (UsageError, ValueError) as e:
         print(f"{PROG}: {e}", file=sys.stderr)
         return 2
     if cfg.checkpoint is not None and not Path(cfg.checkpoint).is_file():

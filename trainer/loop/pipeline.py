@@ -30,6 +30,9 @@ import sys
 import time
 from pathlib import Path
 
+from scenarios.cliutil import (Parser, UsageError, add_image_size_option,
+                               add_renderer_option)
+
 PROG = "parking-pipeline"
 STATE_NAME = "pipeline.json"
 # the options that define what the folder holds: a rerun must give the same ones
@@ -40,19 +43,10 @@ class PipelineError(RuntimeError):
     """A stage failed: one line, exit 1."""
 
 
-class UsageError(ValueError):
-    """Bad input: one line, exit 2."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit 2
-        raise UsageError(message)
-
-
 def build_parser() -> argparse.ArgumentParser:
-    ap = _Parser(prog=PROG, description=__doc__.split("\n\n")[0],
-                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                 epilog=__doc__.split("\n\n", 2)[2])
+    ap = Parser(prog=PROG, description=__doc__.split("\n\n")[0],
+                formatter_class=argparse.RawDescriptionHelpFormatter,
+                epilog=__doc__.split("\n\n", 2)[2])
     ap.add_argument("--scenario", metavar="NAME", help="built-in scenario (e.g. gen2b)")
     ap.add_argument("--schedule", metavar="FILE.toml", help="custom schedule (instead)")
     ap.add_argument("--out", required=True, metavar="DIR", help="the pipeline's folder")
@@ -61,10 +55,8 @@ def build_parser() -> argparse.ArgumentParser:
                          " train / eval mean train-0 / eval-0)")
     c = ap.add_argument_group("collect")
     c.add_argument("--limit", type=int, metavar="N", help="expert routes (default: all)")
-    c.add_argument("--image-size", default="400x300", metavar="WxH",
-                   help="recorded camera resolution (default 400x300)")
-    c.add_argument("--renderer", choices=("auto", "gl", "egl", "tiny"), default="auto",
-                   help="camera renderer of collection and test")
+    add_image_size_option(c)
+    add_renderer_option(c, help="camera renderer of collection and test")
     t = ap.add_argument_group("train")
     t.add_argument("--config", default="cpu", help="cpu, paper or a .toml file (default cpu)")
     t.add_argument("--epochs", type=int, help="epochs of train-0 (default: the config's)")

@@ -33,6 +33,7 @@ import torch
 import torch.distributed as dist
 from torch.utils.data import DataLoader
 
+from scenarios.cliutil import Parser, UsageError
 from trainer.training.config import ModelConfig, TrainConfig, load_config
 from trainer.training.config import get_lr as config_lr
 from trainer.training.data import EpochSampler, RouteDataset, split_routes
@@ -456,9 +457,9 @@ def _update_best(out: Path, ck: dict, best: list, val: float, epoch: int, k: int
 # command line
 # --------------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="parking-train", description=__doc__.split("\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog=__doc__.split("\n", 2)[2])
+    ap = Parser(prog="parking-train", description=__doc__.split("\n")[0],
+                formatter_class=argparse.RawDescriptionHelpFormatter,
+                epilog=__doc__.split("\n", 2)[2])
     ap.add_argument("--data", required=True, help="folder of route files (searched recursively)")
     ap.add_argument("--config", default="cpu", help="cpu, paper or a .toml file (default cpu)")
     ap.add_argument("--epochs", type=int, help="epochs (default from the config)")
@@ -484,7 +485,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except UsageError as exc:
+        print(f"parking-train: {exc}", file=sys.stderr)
+        return 2
     try:
         mcfg, tcfg = load_config(args.config)
         over = {k: v for k, v in (("epochs", args.epochs), ("batch_size", args.batch_size),
