@@ -27,6 +27,7 @@ import json
 import math
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -148,130 +149,176 @@ def _report_conversion(res, verb: str, seconds: float) -> int:
     return 1 if res.failed or not res.written else 0
 
 
+Handler = Callable[[DataConfig], int]
+VERBS: dict[str, Handler] = {}  # verb -> its handler (the exit code); filled by @verb
+
+
+def verb(*names: str) -> Callable[[Handler], Handler]:
+    """Register the decorated function as the handler of ``names``; each verb is one small
+    function, so that a new verb is one more function rather than one more branch."""
+    def register(fn: Handler) -> Handler:
+        for name in names:
+            VERBS[name] = fn
+        return fn
+    return register
+
+
+@verb("inspect")
+def _inspect(cfg: DataConfig) -> int:
+    from collector.dataset.inspect import format_summary, inspect_dataset
+
+    summary = inspect_dataset(_need_path(cfg.src))
+    if not summary["routes"]:
+        print(f"{cfg.src}: no finished route files (*.h5) found", file=sys.stderr)
+        return 1
+    if cfg.as_json:
+        print(json.dumps(_json_safe(summary), indent=1))
+    else:
+        print(format_summary(summary))
+    return 0 if summary["routes"] and not summary["unreadable"] else 1
+
+
+@verb("verify")
+def _verify(cfg: DataConfig) -> int:
+    from collector.dataset.verify import format_report, verify_dataset
+
+    rep = verify_dataset(_need_path(cfg.src), quick=cfg.quick)
+    print(format_report(rep))
+    if not rep.files:
+        print(f"{cfg.src}: no route files (*.h5) found", file=sys.stderr)
+        return 1
+    return 0 if rep.ok else 1
+
+
+@verb("repair")
+def _repair(cfg: DataConfig) -> int:
+    from collector.dataset.lock import LockedError
+    from collector.dataset.repair import RepairError, repair_dataset
+
+    try:
+        res = repair_dataset(_need_path(cfg.src))
+    except (RepairError, LockedError) as exc:
+        print(f"{PROG} repair: {exc}", file=sys.stderr)
+        return 1
+    for p, why in res.skipped:
+        print(f"skipped {p}: {why}", file=sys.stderr)
+    kept = f"; the old one is {res.backup.name}" if res.backup else ""
+    print(f"wrote {res.manifest} from {res.routes} route file(s){kept}")
+    return 1 if res.skipped else 0
+
+
+@verb("delete", "restore")
+def _trash(cfg: DataConfig) -> int:
+    from collector.dataset.lock import LockedError
+    from collector.dataset.manifest import ManifestError
+    from collector.dataset.trash import TrashError, delete_routes, restore_routes
+
+    fn = delete_routes if cfg.verb == "delete" else restore_routes
+    src = _need_path(cfg.src)
+    if not src.is_dir():
+        raise UsageError(f"{cfg.src}: give the dataset folder (it holds manifest.json)")
+    try:
+        res = fn(src, list(cfg.route_ids))
+    except (TrashError, LockedError, ManifestError) as exc:
+        print(f"{PROG} {cfg.verb}: {exc}", file=sys.stderr)
+        return 1
+    for rid, why in res.failed:
+        print(f"{PROG} {cfg.verb}: {rid}: {why}", file=sys.stderr)
+    where = "to the trash" if cfg.verb == "delete" else "back from the trash"
+    print(f"{cfg.verb}: {len(res.moved)} route(s) moved {where}"
+          + (f", {len(res.failed)} failed" if res.failed else ""))
+    return 1 if res.failed else 0
+
+
+@verb("video")
+def _video(cfg: DataConfig) -> int:
+    from collector.dataset.video import VideoError, video_dataset, write_video
+
+    src = _need_path(cfg.src, "dataset" if cfg.video_all else "route")
+    try:
+        if cfg.video_all:
+            if not src.is_dir():
+                raise UsageError(f"{cfg.src}: --all needs a dataset folder")
+            res = video_dataset(src, cfg.dst)
+            for p, why in res.failed:
+                print(f"FAIL  {p}: {why}", file=sys.stderr)
+            print(f"video: {len(res.written)} written, {len(res.failed)} failed, "
+                  f"{res.n_frames} frames")
+            return 1 if res.failed or not res.written else 0
+        if src.is_dir():
+            raise UsageError(f"{cfg.src} is a folder: give a route file, or --all")
+        out, n = write_video(src, cfg.dst)
+    except VideoError as exc:
+        print(f"{PROG} video: {exc}", file=sys.stderr)
+        return 1
+    print(f"wrote {out} ({n} frames)")
+    return 0
+
+
+@verb("plot")
+def _plot(cfg: DataConfig) -> int:
+    from collector.dataset.plot import plot_dataset
+
+    try:
+        for p in plot_dataset(_need_path(cfg.src), cfg.dst or "plots", cfg.frame):
+            print(f"wrote {p}")
+    except ValueError as exc:
+        print(f"{PROG} plot: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+@verb("render")
+def _render(cfg: DataConfig) -> int:
+    from collector.dataset.rerender import (CameraConfigError, load_cameras,
+                                            render_dataset)
+
+    src = _need_path(cfg.src)
+    try:
+        cams = load_cameras(cfg.cameras)
+    except CameraConfigError as exc:
+        raise UsageError(str(exc)) from None
+    out = None if cfg.in_place else (cfg.dst or str(src).rstrip("/") + "_rendered")
+    if out is not None and Path(out).resolve() == src.resolve():
+        raise UsageError("--out is the source itself: use --in-place to rewrite it")
+    t0 = time.perf_counter()
+    res = render_dataset(src, cams, out=out, in_place=cfg.in_place, progress=print)
+    return _report_conversion(res, "render", time.perf_counter() - t0)
+
+
+@verb("import-carla")
+def _import_carla(cfg: DataConfig) -> int:
+    from collector.dataset.carla import CarlaFormatError, import_carla
+
+    src = _need_path(cfg.src, "CARLA dataset")
+    t0 = time.perf_counter()
+    try:
+        res = import_carla(src, cfg.dst, cfg.hfov_deg, cfg.overwrite, workers=cfg.workers,
+                           topdown_ppm=cfg.topdown_ppm)
+    except CarlaFormatError as exc:
+        raise UsageError(str(exc)) from None
+    return _report_conversion(res, "import-carla", time.perf_counter() - t0)
+
+
+@verb("export-carla")
+def _export_carla(cfg: DataConfig) -> int:
+    from collector.dataset.carla import CarlaFormatError, export_carla
+
+    src = _need_path(cfg.src)
+    t0 = time.perf_counter()
+    try:
+        res = export_carla(src, cfg.dst)
+    except CarlaFormatError as exc:
+        raise UsageError(str(exc)) from None
+    return _report_conversion(res, "export-carla", time.perf_counter() - t0)
+
+
 def run(cfg: DataConfig) -> int:
-    if cfg.verb == "inspect":
-        from collector.dataset.inspect import format_summary, inspect_dataset
-
-        summary = inspect_dataset(_need_path(cfg.src))
-        if not summary["routes"]:
-            print(f"{cfg.src}: no finished route files (*.h5) found", file=sys.stderr)
-            return 1
-        if cfg.as_json:
-            print(json.dumps(_json_safe(summary), indent=1))
-        else:
-            print(format_summary(summary))
-        return 0 if summary["routes"] and not summary["unreadable"] else 1
-    if cfg.verb == "verify":
-        from collector.dataset.verify import format_report, verify_dataset
-
-        rep = verify_dataset(_need_path(cfg.src), quick=cfg.quick)
-        print(format_report(rep))
-        if not rep.files:
-            print(f"{cfg.src}: no route files (*.h5) found", file=sys.stderr)
-            return 1
-        return 0 if rep.ok else 1
-    if cfg.verb == "repair":
-        from collector.dataset.lock import LockedError
-        from collector.dataset.repair import RepairError, repair_dataset
-
-        try:
-            res = repair_dataset(_need_path(cfg.src))
-        except (RepairError, LockedError) as exc:
-            print(f"{PROG} repair: {exc}", file=sys.stderr)
-            return 1
-        for p, why in res.skipped:
-            print(f"skipped {p}: {why}", file=sys.stderr)
-        kept = f"; the old one is {res.backup.name}" if res.backup else ""
-        print(f"wrote {res.manifest} from {res.routes} route file(s){kept}")
-        return 1 if res.skipped else 0
-    if cfg.verb in ("delete", "restore"):
-        from collector.dataset.lock import LockedError
-        from collector.dataset.manifest import ManifestError
-        from collector.dataset.trash import TrashError, delete_routes, restore_routes
-
-        fn = delete_routes if cfg.verb == "delete" else restore_routes
-        src = _need_path(cfg.src)
-        if not src.is_dir():
-            raise UsageError(f"{cfg.src}: give the dataset folder (it holds manifest.json)")
-        try:
-            res = fn(src, list(cfg.route_ids))
-        except (TrashError, LockedError, ManifestError) as exc:
-            print(f"{PROG} {cfg.verb}: {exc}", file=sys.stderr)
-            return 1
-        for rid, why in res.failed:
-            print(f"{PROG} {cfg.verb}: {rid}: {why}", file=sys.stderr)
-        where = "to the trash" if cfg.verb == "delete" else "back from the trash"
-        print(f"{cfg.verb}: {len(res.moved)} route(s) moved {where}"
-              + (f", {len(res.failed)} failed" if res.failed else ""))
-        return 1 if res.failed else 0
-    if cfg.verb == "video":
-        from collector.dataset.video import VideoError, video_dataset, write_video
-
-        src = _need_path(cfg.src, "dataset" if cfg.video_all else "route")
-        try:
-            if cfg.video_all:
-                if not src.is_dir():
-                    raise UsageError(f"{cfg.src}: --all needs a dataset folder")
-                res = video_dataset(src, cfg.dst)
-                for p, why in res.failed:
-                    print(f"FAIL  {p}: {why}", file=sys.stderr)
-                print(f"video: {len(res.written)} written, {len(res.failed)} failed, "
-                      f"{res.n_frames} frames")
-                return 1 if res.failed or not res.written else 0
-            if src.is_dir():
-                raise UsageError(f"{cfg.src} is a folder: give a route file, or --all")
-            out, n = write_video(src, cfg.dst)
-        except VideoError as exc:
-            print(f"{PROG} video: {exc}", file=sys.stderr)
-            return 1
-        print(f"wrote {out} ({n} frames)")
-        return 0
-    if cfg.verb == "plot":
-        from collector.dataset.plot import plot_dataset
-
-        try:
-            for p in plot_dataset(_need_path(cfg.src), cfg.dst or "plots", cfg.frame):
-                print(f"wrote {p}")
-        except ValueError as exc:
-            print(f"{PROG} plot: {exc}", file=sys.stderr)
-            return 1
-        return 0
-    if cfg.verb == "render":
-        from collector.dataset.rerender import CameraConfigError, load_cameras, render_dataset
-
-        src = _need_path(cfg.src)
-        try:
-            cams = load_cameras(cfg.cameras)
-        except CameraConfigError as exc:
-            raise UsageError(str(exc)) from None
-        out = None if cfg.in_place else (cfg.dst or str(src).rstrip("/") + "_rendered")
-        if out is not None and Path(out).resolve() == src.resolve():
-            raise UsageError("--out is the source itself: use --in-place to rewrite it")
-        t0 = time.perf_counter()
-        res = render_dataset(src, cams, out=out, in_place=cfg.in_place, progress=print)
-        return _report_conversion(res, "render", time.perf_counter() - t0)
-    if cfg.verb == "import-carla":
-        from collector.dataset.carla import CarlaFormatError, import_carla
-
-        src = _need_path(cfg.src, "CARLA dataset")
-        t0 = time.perf_counter()
-        try:
-            res = import_carla(src, cfg.dst, cfg.hfov_deg, cfg.overwrite, workers=cfg.workers,
-                               topdown_ppm=cfg.topdown_ppm)
-        except CarlaFormatError as exc:
-            raise UsageError(str(exc)) from None
-        return _report_conversion(res, "import-carla", time.perf_counter() - t0)
-    if cfg.verb == "export-carla":
-        from collector.dataset.carla import CarlaFormatError, export_carla
-
-        src = _need_path(cfg.src)
-        t0 = time.perf_counter()
-        try:
-            res = export_carla(src, cfg.dst)
-        except CarlaFormatError as exc:
-            raise UsageError(str(exc)) from None
-        return _report_conversion(res, "export-carla", time.perf_counter() - t0)
-    raise UsageError(f"unknown verb {cfg.verb!r}")
+    """Run the verb's handler; returns its exit code."""
+    handler = VERBS.get(cfg.verb)
+    if handler is None:
+        raise UsageError(f"unknown verb {cfg.verb!r}")
+    return handler(cfg)
 
 
 def main(argv: list[str] | None = None) -> int:
