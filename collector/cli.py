@@ -309,16 +309,54 @@ def choose_renderer(asked: str, window: bool, warn) -> str:
     return asked
 
 
+def run_settings(cfg: CollectConfig, kind: str, takeover: str | None):
+    """The rules of a run: the driver's and the collection's settings that follow from the
+    config, the driver kind and the takeover device chosen (no I/O, so testable alone).
+
+    A person driving gets no attempt bound and the review screen; the expert three attempts
+    and no review; a model keeps its failed routes when they carry labels and drives the
+    test protocol's rules unless someone may take over. Returns ``(DriverConfig,
+    CollectionConfig)``; a driver setting that cannot go together is a UsageError.
+    """
+    from collector.collect import CollectionConfig
+    from collector.review import DEFAULT_REVIEW_S
+    from collector.session import RouteRules
+    from controls.drivers import DriverConfig, DriverError, kind_role
+
+    try:
+        dcfg = DriverConfig(kind, cfg.script, checkpoint=cfg.checkpoint, takeover=takeover,
+                            rumble=not cfg.no_rumble)
+    except DriverError as e:
+        raise UsageError(str(e)) from None
+    person = kind_role(kind) == "human"  # a person drives (not the expert or a model)
+    max_attempts = cfg.max_attempts if cfg.max_attempts is not None else (
+        0 if person else 3)
+    model = dcfg.role == "model"
+    labels = not cfg.no_labels
+    # review after a parked route: for a person driving (not the expert or a model)
+    review_s = (cfg.review if cfg.review is not None else DEFAULT_REVIEW_S) if person else 0.0
+    rules = RouteRules(time_limit_s=cfg.time_limit, max_attempts=max_attempts, labels=labels,
+                       keep_failed=model and labels,
+                       test_protocol=model and dcfg.takeover is None, review_s=review_s)
+    run_cfg = CollectionConfig(out=cfg.out,
+                               driver_name=kind + ("+takeover" if cfg.takeover else ""),
+                               person=(cfg.person or "").strip(),
+                               paced=(dcfg.human and not cfg.fast) or cfg.realtime,
+                               limit=cfg.limit, split=cfg.split, shard=cfg.shard_pair,
+                               rules=rules, render_workers=cfg.render_workers,
+                               image_size=cfg.image_wh, renderer=cfg.renderer)
+    return dcfg, run_cfg
+
+
 def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int:
     """The collection run of a parsed config (after --list handling). Returns the exit code."""
     if not cfg.headless and (reason := no_display_reason()):
         raise UsageError(f"{reason}: run it on a desktop, or collect without a window with "
                          "--driver auto --headless")
-    from collector.collect import Collection, CollectError, CollectionConfig
-    from controls.drivers import DriverConfig, DriverError, kind_role, make_driver
-    from collector.session import RouteRules
+    from collector.collect import CollectError, Collection
     from collector.status import Requests, StatusBoard
     from controls.device import DeviceError
+    from controls.drivers import DriverError, make_driver
 
     err = err or (lambda line: print(f"{PROG}: {line}", file=sys.stderr))
     try:
@@ -327,33 +365,7 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
         err(str(e))
         return 1
     cfg = dataclasses.replace(cfg, renderer=renderer)
-    kind = _choose_driver(cfg)
-    try:
-        dcfg = DriverConfig(kind, cfg.script, checkpoint=cfg.checkpoint,
-                            takeover=_choose_takeover_device(cfg), rumble=not cfg.no_rumble)
-    except DriverError as e:
-        raise UsageError(str(e)) from None
-    human = dcfg.human  # a person drives, or may take over: real time
-    max_attempts = cfg.max_attempts if cfg.max_attempts is not None else (
-        0 if kind_role(kind) == "human" else 3)
-    model = dcfg.role == "model"
-    labels = not cfg.no_labels
-    from collector.review import DEFAULT_REVIEW_S
-
-    # review after a parked route: for a person driving (not the expert or a model)
-    reviewed = kind_role(kind) == "human"
-    review_s = (cfg.review if cfg.review is not None else DEFAULT_REVIEW_S) if reviewed else 0.0
-    rules = RouteRules(time_limit_s=cfg.time_limit, max_attempts=max_attempts, labels=labels,
-                       keep_failed=model and labels,
-                       test_protocol=model and dcfg.takeover is None, review_s=review_s)
-    run_cfg = CollectionConfig(out=cfg.out, driver_name=kind + ("+takeover" if cfg.takeover
-                                                                else ""),
-                        person=(cfg.person or "").strip(),
-                        paced=(human and not cfg.fast) or cfg.realtime, limit=cfg.limit,
-                        split=cfg.split, shard=cfg.shard_pair,
-                        rules=rules,
-                        render_workers=cfg.render_workers, image_size=cfg.image_wh,
-                        renderer=cfg.renderer)
+    dcfg, run_cfg = run_settings(cfg, _choose_driver(cfg), _choose_takeover_device(cfg))
     board, requests = StatusBoard(), Requests()
     use_tui = not cfg.no_tui and sys.stdout.isatty()
     collection = Collection(schedule, run_cfg, board, requests,
@@ -370,36 +382,9 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
         err(f"cannot write the dataset ({_os_error(e)}); nothing was changed: free space (or "
             "fix the disk) and run the same command again")
         return 1
-
-    def work():
-        window = None
-        if not cfg.headless:
-            from collector.window import DriverWindow
-
-            window = DriverWindow(view=cfg.view).open()
-        collection.window = window
-        try:
-            return collection.run(driver)
-        finally:
-            if window is not None:
-                window.close()
-
     try:
-        if use_tui:
-            from multiprocessing import resource_tracker
-
-            from collector.dashboard import run_dashboard
-
-            # Render workers need multiprocessing's resource tracker, which starts by passing
-            # sys.stderr's descriptor on; inside the TUI sys.stderr is textual's capture
-            # object, so start the tracker now, while it is still the real stream.
-            resource_tracker.ensure_running()
-            import pybullet  # noqa: F401 - its banner prints now, not over the dashboard
-
-            summary = run_dashboard(board, requests, work)
-        else:
-            with _ctrl_c(lambda: err(collection.interrupt(human))):
-                summary = work()
+        summary = _drive(cfg, collection, driver, board, requests, use_tui,
+                         on_ctrl_c=lambda: err(collection.interrupt(dcfg.human)))
     except (DeviceError, CollectError) as e:
         err(str(e))
         return 1
@@ -419,6 +404,38 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
     if summary.interrupted:
         return 130
     return 1 if summary.render_failures else 0
+
+
+def _drive(cfg: CollectConfig, collection, driver, board, requests, use_tui: bool, on_ctrl_c):
+    """Drive the prepared collection: in the dashboard, or with plain lines and a graceful
+    first Ctrl-C. Returns the run's summary."""
+    def work():
+        window = None
+        if not cfg.headless:
+            from collector.window import DriverWindow
+
+            window = DriverWindow(view=cfg.view).open()
+        collection.window = window
+        try:
+            return collection.run(driver)
+        finally:
+            if window is not None:
+                window.close()
+
+    if use_tui:
+        from multiprocessing import resource_tracker
+
+        from collector.dashboard import run_dashboard
+
+        # Render workers need multiprocessing's resource tracker, which starts by passing
+        # sys.stderr's descriptor on; inside the TUI sys.stderr is textual's capture
+        # object, so start the tracker now, while it is still the real stream.
+        resource_tracker.ensure_running()
+        import pybullet  # noqa: F401 - its banner prints now, not over the dashboard
+
+        return run_dashboard(board, requests, work)
+    with _ctrl_c(on_ctrl_c):
+        return work()
 
 
 def _os_error(e: OSError) -> str:
