@@ -158,7 +158,7 @@ def pct(xs, q):
     return float(np.percentile(np.asarray(xs) * 1000, q)) if xs else math.nan
 
 
-def main(argv=None) -> int:
+def parse_args(argv=None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=1000, help="start states (default 1000)")
     ap.add_argument("--no-baseline", action="store_true", help="skip today's planner")
@@ -166,14 +166,34 @@ def main(argv=None) -> int:
     ap.add_argument("--world", choices=("kinematic", "pybullet"), default="kinematic",
                     help="where the episodes drive: the kinematic model's box collisions "
                          "(default) or the pybullet world's collisions by object")
-    a = ap.parse_args(argv)
-    if a.n < 1:
-        print("bench_recovery: --n must be >= 1", file=sys.stderr)
-        return 2
-    params = VehicleParams()
-    cache: dict = {}
-    t_all = time.perf_counter()
-    rows = []
+    return ap.parse_args(argv)
+
+
+def run_state(i: int, a: argparse.Namespace, cache: dict, params, world_for) -> dict:
+    """Drive start state ``i`` with the route's own expert (and the baseline): one row."""
+    spec, slot_id, kind, st, c, route_start = draw_state(i, cache, params)
+    ex = Expert(spec, slot_id, route_start, "gen2", 7.5, params)  # the route's own expert
+    res, ex, plan_s = simulate_from_state(spec, slot_id, st, driver="label", params=params,
+                                          expert=ex, world=world_for(spec))
+    rp = ex.replans
+    row = {"i": i, "kind": kind, "moving": st.v != 0.0, "clearance": c,
+           "outcome": res.outcome, "apt": res.apt, "plan_s": plan_s,
+           "replan_s": [r.seconds for r in rp], "sources": [r.source for r in rp],
+           "gears": rp[-1].gear_changes if rp else 0, "calls": len(res.commands),
+           "collided_with": res.collided_with}
+    if not a.no_baseline:
+        b, _, b_plan = simulate_from_state(spec, slot_id, st, driver="act", params=params,
+                                           world=world_for(spec))
+        row["base_outcome"], row["base_plan_s"] = b.outcome, b_plan
+    if a.verbose and res.outcome != "success":
+        print(f"  state {i} {kind} {slot_id} ({st.x:.2f}, {st.y:.2f}, "
+              f"{math.degrees(st.yaw):.0f} deg, v {st.v:.2f}): {res.outcome} "
+              f"{res.collided_with} {[r.source for r in rp]}", flush=True)
+    return row
+
+
+def run_states(a: argparse.Namespace, cache: dict, params) -> list[dict]:
+    """Every start state's row; in the pybullet world one world per scene, reused."""
     worlds: dict = {}
 
     def world_for(spec):
@@ -186,44 +206,28 @@ def main(argv=None) -> int:
             worlds[key] = ParkingWorld(spec, params, renderer="tiny")
         return worlds[key]
 
+    t_all = time.perf_counter()
+    rows = []
     for i in range(a.n):
-        spec, slot_id, kind, st, c, route_start = draw_state(i, cache, params)
-        ex = Expert(spec, slot_id, route_start, "gen2", 7.5, params)  # the route's own expert
-        res, ex, plan_s = simulate_from_state(spec, slot_id, st, driver="label", params=params,
-                                              expert=ex, world=world_for(spec))
-        rp = ex.replans
-        label_calls = len(res.commands)
-        row = {"i": i, "kind": kind, "moving": st.v != 0.0, "clearance": c,
-               "outcome": res.outcome, "apt": res.apt, "plan_s": plan_s,
-               "replan_s": [r.seconds for r in rp], "sources": [r.source for r in rp],
-               "gears": rp[-1].gear_changes if rp else 0, "calls": label_calls,
-               "collided_with": res.collided_with}
-        if not a.no_baseline:
-            b, _, b_plan = simulate_from_state(spec, slot_id, st, driver="act", params=params,
-                                               world=world_for(spec))
-            row["base_outcome"], row["base_plan_s"] = b.outcome, b_plan
-        rows.append(row)
-        if a.verbose and res.outcome != "success":
-            print(f"  state {i} {kind} {slot_id} ({st.x:.2f}, {st.y:.2f}, "
-                  f"{math.degrees(st.yaw):.0f} deg, v {st.v:.2f}): {res.outcome} "
-                  f"{res.collided_with} {[r.source for r in rp]}", flush=True)
+        rows.append(run_state(i, a, cache, params, world_for))
         if (i + 1) % 100 == 0:
             print(f"  {i + 1}/{a.n} states, {time.perf_counter() - t_all:.0f} s", flush=True)
-    wall = time.perf_counter() - t_all
-    per_label, per_act, n_calls = label_cost(cache, params)
+    return rows
 
+
+def _count(values) -> dict:
+    out: dict = {}
+    for v in values:
+        out[v] = out.get(v, 0) + 1
+    return out
+
+
+def report_recovery(rows: list[dict], wall: float) -> None:
+    """Parked / collided, by kind of start, moving or not, near an obstacle."""
     n = len(rows)
     ok = sum(r["outcome"] == "success" for r in rows)
     coll = sum(r["outcome"] == "collision" for r in rows)
-    outcomes: dict[str, int] = {}
-    for r in rows:
-        outcomes[r["outcome"]] = outcomes.get(r["outcome"], 0) + 1
-    first = [r["plan_s"] for r in rows if r["replan_s"]]
-    every = [s for r in rows for s in r["replan_s"]]
-    sources: dict[str, int] = {}
-    for r in rows:
-        for s in r["sources"]:
-            sources[s] = sources.get(s, 0) + 1
+    outcomes = _count(r["outcome"] for r in rows)
     print(f"machine: {platform.processor() or platform.machine()}, python "
           f"{platform.python_version()}; {n} start states, wall {wall:.0f} s")
     print(f"recovery (Expert.label): {ok}/{n} parked = {100 * ok / n:.1f} %, collisions {coll}; "
@@ -238,15 +242,19 @@ def main(argv=None) -> int:
     near = [r for r in rows if r["clearance"] < NEAR]
     print(f"  within {NEAR} m of an obstacle: {sum(r['outcome'] == 'success' for r in near)}"
           f"/{len(near)}")
+
+
+def report_plans(rows: list[dict], per_label: float, per_act: float, n_calls: int) -> None:
+    """Re-plan times, gear changes, the label's cost per call and the time to park."""
+    first = [r["plan_s"] for r in rows if r["replan_s"]]
+    every = [s for r in rows for s in r["replan_s"]]
+    sources = _count(s for r in rows for s in r["sources"])
     print(f"first re-plan from the state: median {pct(first, 50):.1f} ms, p95 "
           f"{pct(first, 95):.1f} ms, max {pct(first, 100):.1f} ms ({len(first)} states; the "
           f"others stayed in the route's own plan)")
     print(f"every re-plan: median {pct(every, 50):.1f} ms, p95 {pct(every, 95):.1f} ms "
           f"({len(every)}, by source {sources})")
-    gears: dict[int, int] = {}
-    for r in rows:
-        if r["sources"] and r["sources"][-1] != "failed":
-            gears[r["gears"]] = gears.get(r["gears"], 0) + 1
+    gears = _count(r["gears"] for r in rows if r["sources"] and r["sources"][-1] != "failed")
     print(f"gear changes of the last plan: {dict(sorted(gears.items()))}")
     print(f"label per call on the unperturbed routes: {per_label * 1e6:.0f} us, act "
           f"{per_act * 1e6:.0f} us (ratio {per_label / per_act:.2f}x, {n_calls} calls)")
@@ -254,21 +262,42 @@ def main(argv=None) -> int:
     if apts:
         print(f"time to park: median {statistics.median(apts):.1f} s, "
               f"max {max(apts):.1f} s, over 30 s: {sum(t > 30 for t in apts)}")
+
+
+def report_baseline(rows: list[dict]) -> None:
+    """Today's planner (Expert.act) from the same states, and the plan-time ratio."""
+    n = len(rows)
+    first = [r["plan_s"] for r in rows if r["replan_s"]]
+    bok = sum(r["base_outcome"] == "success" for r in rows)
+    bout = _count(r["base_outcome"] for r in rows)
+    bplan = [r["base_plan_s"] for r in rows if r["base_outcome"] != "no_plan"]
+    print(f"baseline (today's planner, Expert.act): {bok}/{n} parked = "
+          f"{100 * bok / n:.1f} %; outcomes {bout}")
+    print(f"baseline plan: median {pct(bplan, 50):.1f} ms, p95 {pct(bplan, 95):.1f} ms "
+          f"({len(bplan)} planned)")
+    if bplan and first:
+        print(f"ratio plan time / baseline plan: median "
+              f"{pct(first, 50) / pct(bplan, 50):.2f}x, p95 "
+              f"{pct(first, 95) / pct(bplan, 95):.2f}x")
+
+
+def main(argv=None) -> int:
+    a = parse_args(argv)
+    if a.n < 1:
+        print("bench_recovery: --n must be >= 1", file=sys.stderr)
+        return 2
+    params = VehicleParams()
+    cache: dict = {}
+    t_all = time.perf_counter()
+    rows = run_states(a, cache, params)
+    wall = time.perf_counter() - t_all
+    per_label, per_act, n_calls = label_cost(cache, params)
+    report_recovery(rows, wall)
+    report_plans(rows, per_label, per_act, n_calls)
     if not a.no_baseline:
-        bok = sum(r["base_outcome"] == "success" for r in rows)
-        bout: dict[str, int] = {}
-        for r in rows:
-            bout[r["base_outcome"]] = bout.get(r["base_outcome"], 0) + 1
-        bplan = [r["base_plan_s"] for r in rows if r["base_outcome"] != "no_plan"]
-        print(f"baseline (today's planner, Expert.act): {bok}/{n} parked = "
-              f"{100 * bok / n:.1f} %; outcomes {bout}")
-        print(f"baseline plan: median {pct(bplan, 50):.1f} ms, p95 {pct(bplan, 95):.1f} ms "
-              f"({len(bplan)} planned)")
-        if bplan and first:
-            print(f"ratio plan time / baseline plan: median "
-                  f"{pct(first, 50) / pct(bplan, 50):.2f}x, p95 "
-                  f"{pct(first, 95) / pct(bplan, 95):.2f}x")
-    return 0 if ok >= 0.99 * n else 1
+        report_baseline(rows)
+    ok = sum(r["outcome"] == "success" for r in rows)
+    return 0 if ok >= 0.99 * len(rows) else 1
 
 
 if __name__ == "__main__":
