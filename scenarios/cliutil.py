@@ -54,17 +54,18 @@ def add_image_size_option(p, default: str = "400x300",
 
 
 def atomic_write(path: str | os.PathLike, data: bytes | str | Callable[[Path], None], *,
-                 mode: int | None = None) -> Path:
+                 mode: int | None = None, suffix: str = ".tmp") -> Path:
     """Write ``path`` so that it is either the old file or the complete new one.
 
     ``data`` is bytes, text (UTF-8) or a function that writes the temporary path it is given
     (for writers such as ``torch.save``). The temporary file sits beside ``path``, is
     fsync'd, renamed over ``path`` and the folder fsync'd; on any error (a full disk
     included) it is removed and the error raised, so nothing half-written is ever left.
-    ``mode`` defaults to the umask's ordinary file mode.
+    ``mode`` defaults to the umask's ordinary file mode. ``suffix`` ends the temporary
+    file's name, for writers that pick the format from it (OpenCV's video writer).
     """
     path = Path(path)
-    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
     tmp = Path(name)
     try:
         if callable(data):

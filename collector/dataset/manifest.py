@@ -1,8 +1,8 @@
 """The dataset manifest: ``<out>/<scenario>/manifest.json``, one per dataset folder.
 
 The route files are the truth; the manifest is their index (schema version, preset, one
-entry per route with its status), rewritten atomically (temp file + ``os.replace``) after
-every route event, so a reader never sees half a manifest. On a rerun the collector
+entry per route with its status), rewritten atomically (``scenarios.cliutil.atomic_write``)
+after every route event, so a reader never sees half a manifest. On a rerun the collector
 rebuilds it from the files, so folders of several shards merge by copying: the next run
 in the merged folder (``parking-collect ... --limit 0``) rewrites the manifest.
 
@@ -27,12 +27,12 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from collector.dataset.routefile import (OUTCOME_PARKED, OUTCOMES, READABLE_VERSIONS,
                                          SCHEMA_VERSION, STATUSES)
+from scenarios.cliutil import atomic_write
 
 MANIFEST_NAME = "manifest.json"
 MANIFEST_VERSION = 1
@@ -96,19 +96,7 @@ class Manifest:
     def save(self, folder: str | os.PathLike) -> Path:
         """Write ``folder/manifest.json`` atomically."""
         folder = Path(folder)
-        fd, tmp = tempfile.mkstemp(prefix=".manifest-", suffix=".tmp", dir=folder)
-        try:
-            with os.fdopen(fd, "w") as f:
-                f.write(self.to_json())
-                f.flush()
-                os.fsync(f.fileno())
-            umask = os.umask(0)  # mkstemp makes 0600 files; give the manifest normal modes
-            os.umask(umask)
-            os.chmod(tmp, 0o666 & ~umask)
-            os.replace(tmp, folder / MANIFEST_NAME)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        atomic_write(folder / MANIFEST_NAME, self.to_json())
         return folder / MANIFEST_NAME
 
 

@@ -27,6 +27,7 @@ import numpy as np
 
 from collector.dataset.routefile import CAMERA_NAMES, RouteFile, RouteFileError, list_routes
 from scenarios import lot
+from scenarios.cliutil import atomic_write
 
 FPS = 10.0
 FOURCC = "mp4v"
@@ -231,23 +232,26 @@ def write_video(path: str | os.PathLike, out: str | os.PathLike | None = None) -
         raise VideoError(f"{out}: the output must be a .mp4 file")
     out.parent.mkdir(parents=True, exist_ok=True)
     size = frame_size()
-    tmp = out.with_name(out.stem + ".partial.mp4")
-    writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*FOURCC), FPS, size)
-    if not writer.isOpened():
-        raise VideoError(f"{out}: OpenCV cannot open an {FOURCC} video writer here")
     n = 0
-    try:
-        for img in route_frames(path):
-            assert (img.shape[1], img.shape[0]) == size
-            writer.write(img)
-            n += 1
-    except RouteFileError as exc:
-        raise VideoError(str(exc)) from None
-    finally:
-        writer.release()
+
+    def write(tmp: Path) -> None:
+        nonlocal n
+        writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*FOURCC), FPS, size)
+        if not writer.isOpened():
+            raise VideoError(f"{out}: OpenCV cannot open an {FOURCC} video writer here")
+        try:
+            for img in route_frames(path):
+                assert (img.shape[1], img.shape[0]) == size
+                writer.write(img)
+                n += 1
+        except RouteFileError as exc:
+            raise VideoError(str(exc)) from None
+        finally:
+            writer.release()
         if n == 0:
-            tmp.unlink(missing_ok=True)
-    os.replace(tmp, out)
+            raise VideoError(f"{path}: no frames to write")
+
+    atomic_write(out, write, suffix=".partial.mp4")  # the writer takes the format from it
     return out, n
 
 

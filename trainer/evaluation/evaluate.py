@@ -32,7 +32,13 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from scenarios.cliutil import RENDERERS, Parser, UsageError, add_renderer_option
+from scenarios.cliutil import (
+    RENDERERS,
+    Parser,
+    UsageError,
+    add_renderer_option,
+    atomic_write,
+)
 
 PROG = "parking-eval"
 OUTCOME_COLOURS = {"TSR": (30, 200, 70), "TFR": (250, 200, 0), "NTSR": (0, 170, 255),
@@ -220,10 +226,10 @@ def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
                         r["aoe_deg"], r["apt_s"], r["ait_s"]) for r in results]
     tables = epoch_tables(tasks, slots)
     for k, table in enumerate(tables):
-        (out / f"epoch_{k}.csv").write_text(format_csv(table))
+        atomic_write(out / f"epoch_{k}.csv", format_csv(table))
     mean, std = mean_std(tables)
-    (out / "mean.csv").write_text(format_csv(mean))
-    (out / "std.csv").write_text(format_csv(std))
+    atomic_write(out / "mean.csv", format_csv(mean))
+    atomic_write(out / "std.csv", format_csv(std))
     avg = mean["Avg"]
     summary = {c: (None if math.isnan(avg[c]) else avg[c]) for c in COLUMNS}
     summary["NTR"] = non_target_rate(avg)
@@ -239,19 +245,15 @@ def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
 
     failures = write_failure_schedule(out, results)  # the next collection's schedule
     summary["failure_schedule"] = failures.name if failures else None  # beside the reports
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    atomic_write(out / "summary.json", json.dumps(summary, indent=2))
     title = f"Closed-loop test: {cfg.driver or cfg.checkpoint}, {len(results)} tasks " \
             f"({cfg.epochs} epoch{'s' if cfg.epochs > 1 else ''}), speed limit " \
             f"{cfg.speed_limit_kmh} km/h"
     md = (f"# {title}\n\nRates in %, APE in m, AOE in deg, APT and AIT in s; mean over "
           f"epochs ± population std.\n\n" + format_markdown(mean, std if cfg.epochs > 1 else None))
-    (out / "report.md").write_text(md)
-    tmp = out / "tasks.jsonl.tmp"  # the per-task log, now in schedule order (atomically)
-    with open(tmp, "w") as f:
-        f.writelines(json.dumps(r) + "\n" for r in results)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, out / "tasks.jsonl")
+    atomic_write(out / "report.md", md)
+    # the per-task log, now in schedule order
+    atomic_write(out / "tasks.jsonl", "".join(json.dumps(r) + "\n" for r in results))
     plot_trajectories(results, out / "trajectories.png")
     return summary
 

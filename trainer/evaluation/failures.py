@@ -18,6 +18,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from scenarios.cliutil import atomic_write
+
 FAILURES_NAME = "failures.toml"
 SCHEDULE_NAME = "failures"  # the route-id prefix of the collected routes
 DEFAULT_SEED_OFFSET = 1000
@@ -78,7 +80,5 @@ def write_failure_schedule(out: str | Path, results: list[dict],
     if text is None:
         path.unlink(missing_ok=True)
         return None
-    tmp = path.with_suffix(".toml.tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
+    atomic_write(path, text)
     return path

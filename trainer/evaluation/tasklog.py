@@ -16,6 +16,8 @@ import json
 import os
 from pathlib import Path
 
+from scenarios.cliutil import atomic_write
+
 LOG = "tasks.jsonl"
 IDENTITY = "run.json"
 
@@ -41,15 +43,6 @@ def identity(cfg) -> dict:
             "initial_seed": cfg.initial_seed, "track_target": cfg.track_target,
             "time_limit_s": cfg.time_limit_s, "style": cfg.style, "renderer": cfg.renderer,
             "weather": cfg.weather}
-
-
-def _fsync_write(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 class TaskLog:
@@ -84,10 +77,10 @@ class TaskLog:
                                   "--out")
             done = read_log(out / LOG, set(route_ids))
         if not done:
-            _fsync_write(out / IDENTITY, json.dumps(ident, indent=2) + "\n")
-            _fsync_write(out / LOG, "")
+            atomic_write(out / IDENTITY, json.dumps(ident, indent=2) + "\n")
+            atomic_write(out / LOG, "")
         else:  # drop a torn last line before appending after it
-            _fsync_write(out / LOG, "".join(json.dumps(r) + "\n" for r in done.values()))
+            atomic_write(out / LOG, "".join(json.dumps(r) + "\n" for r in done.values()))
         return cls(out, done)
 
     def append(self, result: dict) -> None:

@@ -24,14 +24,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import shutil
 import sys
 import time
 from pathlib import Path
 
-from scenarios.cliutil import (Parser, UsageError, add_image_size_option,
-                               add_renderer_option)
+from scenarios.cliutil import (
+    Parser,
+    UsageError,
+    add_image_size_option,
+    add_renderer_option,
+    atomic_write,
+)
 
 PROG = "parking-pipeline"
 STATE_NAME = "pipeline.json"
@@ -151,9 +155,7 @@ class State:
         return self.stage(name)["status"] == "done"
 
     def save(self) -> None:
-        tmp = self.path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(self.data, indent=2))
-        os.replace(tmp, self.path)
+        atomic_write(self.path, json.dumps(self.data, indent=2))
 
 
 def _call(what: str, fn, argv: list[str]) -> None:

@@ -48,6 +48,7 @@ import torch
 from torch.utils.data import Dataset
 
 from collector.dataset.routefile import CAMERA_NAMES
+from scenarios.cliutil import atomic_write
 from trainer.training import tokens as tk
 from trainer.training.augment import keep_frames, photometric
 from trainer.training.config import ModelConfig
@@ -101,9 +102,7 @@ class DigestMemo:
     def save(self) -> None:
         if not self.dirty:
             return
-        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(self.memo))
-        os.replace(tmp, self.path)
+        atomic_write(self.path, json.dumps(self.memo))
         self.dirty = False
 
 

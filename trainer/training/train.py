@@ -33,7 +33,7 @@ import torch
 import torch.distributed as dist
 from torch.utils.data import DataLoader
 
-from scenarios.cliutil import Parser, UsageError
+from scenarios.cliutil import Parser, UsageError, atomic_write
 from trainer.training.config import ModelConfig, TrainConfig, load_config
 from trainer.training.config import get_lr as config_lr
 from trainer.training.data import EpochSampler, RouteDataset, split_routes
@@ -103,9 +103,7 @@ def param_digest(model: torch.nn.Module) -> str:
 # checkpoints
 # --------------------------------------------------------------------------------------
 def save_atomic(obj: dict, path: Path) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
+    atomic_write(path, lambda tmp: torch.save(obj, tmp))
 
 
 def checkpoint(model, opt, mcfg: ModelConfig, tcfg: TrainConfig, rcfg: TrainRunConfig,
