@@ -32,6 +32,14 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from scenarios.cliutil import (
+    RENDERERS,
+    Parser,
+    UsageError,
+    add_renderer_option,
+    atomic_write,
+)
+
 PROG = "parking-eval"
 OUTCOME_COLOURS = {"TSR": (30, 200, 70), "TFR": (250, 200, 0), "NTSR": (0, 170, 255),
                    "NTFR": (120, 120, 255), "CR": (230, 30, 30), "OR": (255, 120, 0),
@@ -74,8 +82,8 @@ class EvalConfig:
         if self.weather not in WEATHERS:
             raise ValueError(f"--weather {self.weather}: known weathers are "
                              f"{', '.join(str(w) for w in WEATHERS)}")
-        if self.renderer not in ("auto", "gl", "egl", "tiny"):
-            raise ValueError("--renderer must be auto, gl, egl or tiny")
+        if self.renderer not in RENDERERS:
+            raise ValueError(f"--renderer must be one of {', '.join(RENDERERS)}")
         if self.view not in ("agent", "full"):
             raise ValueError("--camera-view must be agent or full")
         if self.max_tasks is not None and self.max_tasks < 1:
@@ -218,10 +226,10 @@ def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
                         r["aoe_deg"], r["apt_s"], r["ait_s"]) for r in results]
     tables = epoch_tables(tasks, slots)
     for k, table in enumerate(tables):
-        (out / f"epoch_{k}.csv").write_text(format_csv(table))
+        atomic_write(out / f"epoch_{k}.csv", format_csv(table))
     mean, std = mean_std(tables)
-    (out / "mean.csv").write_text(format_csv(mean))
-    (out / "std.csv").write_text(format_csv(std))
+    atomic_write(out / "mean.csv", format_csv(mean))
+    atomic_write(out / "std.csv", format_csv(std))
     avg = mean["Avg"]
     summary = {c: (None if math.isnan(avg[c]) else avg[c]) for c in COLUMNS}
     summary["NTR"] = non_target_rate(avg)
@@ -237,19 +245,15 @@ def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
 
     failures = write_failure_schedule(out, results)  # the next collection's schedule
     summary["failure_schedule"] = failures.name if failures else None  # beside the reports
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    atomic_write(out / "summary.json", json.dumps(summary, indent=2))
     title = f"Closed-loop test: {cfg.driver or cfg.checkpoint}, {len(results)} tasks " \
             f"({cfg.epochs} epoch{'s' if cfg.epochs > 1 else ''}), speed limit " \
             f"{cfg.speed_limit_kmh} km/h"
     md = (f"# {title}\n\nRates in %, APE in m, AOE in deg, APT and AIT in s; mean over "
           f"epochs ± population std.\n\n" + format_markdown(mean, std if cfg.epochs > 1 else None))
-    (out / "report.md").write_text(md)
-    tmp = out / "tasks.jsonl.tmp"  # the per-task log, now in schedule order (atomically)
-    with open(tmp, "w") as f:
-        f.writelines(json.dumps(r) + "\n" for r in results)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, out / "tasks.jsonl")
+    atomic_write(out / "report.md", md)
+    # the per-task log, now in schedule order
+    atomic_write(out / "tasks.jsonl", "".join(json.dumps(r) + "\n" for r in results))
     plot_trajectories(results, out / "trajectories.png")
     return summary
 
@@ -278,9 +282,9 @@ def plot_trajectories(results: list[dict], path: Path) -> None:
 
 # ------------------------------------------------------------------ CLI
 def parse_config(argv=None) -> EvalConfig:
-    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog=__doc__.split("\n\n", 1)[1])
+    ap = Parser(prog=PROG, description=__doc__.split("\n")[0],
+                formatter_class=argparse.RawDescriptionHelpFormatter,
+                epilog=__doc__.split("\n\n", 1)[1])
     who = ap.add_mutually_exclusive_group(required=True)
     who.add_argument("--checkpoint", metavar="PATH", help="trained model checkpoint (.pt)")
     who.add_argument("--driver", choices=("expert",), help="evaluate the automatic expert")
@@ -308,8 +312,7 @@ def parse_config(argv=None) -> EvalConfig:
                     help="continue the test in --out from its tasks.jsonl (same options)")
     ap.add_argument("--max-tasks", type=int, metavar="N",
                     help="stop after N more tasks (finish later with --resume)")
-    ap.add_argument("--renderer", choices=("auto", "gl", "egl", "tiny"), default="auto",
-                    help="camera renderer (auto: GL where available)")
+    add_renderer_option(ap)
     ap.add_argument("--camera-view", choices=("agent", "full"), default="agent", dest="view",
                     help="model: render only the model's crop of each camera (agent, "
                          "default) or the whole cameras (full: the slower path before)")
@@ -331,7 +334,7 @@ def parse_config(argv=None) -> EvalConfig:
 def main(argv=None) -> int:
     try:
         cfg = parse_config(argv)
-    except ValueError as e:
+    except (UsageError, ValueError) as e:
         print(f"{PROG}: {e}", file=sys.stderr)
         return 2
     return run(cfg)

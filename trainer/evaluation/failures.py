@@ -21,6 +21,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from scenarios.cliutil import atomic_write
+
 FAILURES_NAME = "failures.toml"
 SCHEDULE_NAME = "failures"  # the route-id prefix of the collected routes
 DEFAULT_SEED_OFFSET = 1000
@@ -94,6 +96,5 @@ def write_failure_schedule(out: str | Path, results: list[dict],
     if text is None:
         path.unlink(missing_ok=True)
         return None
-    from scenarios.cliutil import atomic_write
-
-    return atomic_write(path, text)
+    atomic_write(path, text)
+    return path

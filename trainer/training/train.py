@@ -33,6 +33,7 @@ import torch
 import torch.distributed as dist
 from torch.utils.data import DataLoader
 
+from scenarios.cliutil import Parser, UsageError, atomic_write
 from trainer.training.config import ModelConfig, TrainConfig, load_config
 from trainer.training.config import get_lr as config_lr
 from trainer.training.data import EpochSampler, RouteDataset, split_problems, split_routes
@@ -102,9 +103,7 @@ def param_digest(model: torch.nn.Module) -> str:
 # checkpoints
 # --------------------------------------------------------------------------------------
 def save_atomic(obj: dict, path: Path) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
+    atomic_write(path, lambda tmp: torch.save(obj, tmp))
 
 
 def checkpoint(model, opt, mcfg: ModelConfig, tcfg: TrainConfig, rcfg: TrainRunConfig,
@@ -472,9 +471,9 @@ def _update_best(out: Path, ck: dict, best: list, val: float, epoch: int, k: int
 # command line
 # --------------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="parking-train", description=__doc__.split("\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog=__doc__.split("\n", 2)[2])
+    ap = Parser(prog="parking-train", description=__doc__.split("\n")[0],
+                formatter_class=argparse.RawDescriptionHelpFormatter,
+                epilog=__doc__.split("\n", 2)[2])
     ap.add_argument("--data", required=True, help="folder of route files (searched recursively)")
     ap.add_argument("--config", default="cpu", help="cpu, paper or a .toml file (default cpu)")
     ap.add_argument("--epochs", type=int, help="epochs (default from the config)")
@@ -500,7 +499,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except UsageError as exc:
+        print(f"parking-train: {exc}", file=sys.stderr)
+        return 2
     over = {k: v for k, v in (("epochs", args.epochs), ("batch_size", args.batch_size),
                               ("lr", args.lr), ("workers", args.workers),
                               ("seed", args.seed), ("log_every", args.log_every))
