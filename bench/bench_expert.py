@@ -70,9 +70,9 @@ def main(argv=None) -> int:
         n_ticks = len(res.trajectory) - 1
         sim_s.append(n_ticks * params.dt)
         base_s.append(baseline_ticks(spec, r.start_pose, n_ticks, params))
-        outcomes[res.outcome] = outcomes.get(res.outcome, 0) + 1
-        if res.success:
-            apts.append(res.apt)
+        outcomes[res.outcome_name] = outcomes.get(res.outcome_name, 0) + 1
+        if res.parked:
+            apts.append(res.park_time_s)
     n = len(sched)
     ms = lambda xs: 1000 * statistics.mean(xs)  # noqa: E731
     print(f"machine: {platform.processor() or platform.machine()}, python "
@@ -87,7 +87,7 @@ def main(argv=None) -> int:
     print(f"ratio drive / baseline: {sum(drive_s) / sum(base_s):.2f}x; "
           f"(plan + drive) / baseline: {(sum(plan_s) + sum(drive_s)) / sum(base_s):.2f}x")
     print(f"total wall: plan {sum(plan_s):.1f} s + drive {sum(drive_s):.1f} s")
-    return 0 if outcomes.get("success", 0) == n else 1
+    return 0 if outcomes.get("TSR", 0) == n else 1
 
 
 if __name__ == "__main__":

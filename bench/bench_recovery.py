@@ -39,6 +39,7 @@ import numpy as np
 from controls.expert import Expert, simulate_route
 from controls.expert.planner import obstacle_array
 from controls.expert.recovery import simulate_from_state
+from controls.expert.simulate import NO_PLAN
 from controls.expert.search import clearance
 from scenarios import goal, lot
 from scenarios.geometry import boxes_overlap_many
@@ -194,18 +195,18 @@ def main(argv=None) -> int:
         rp = ex.replans
         label_calls = len(res.commands)
         row = {"i": i, "kind": kind, "moving": st.v != 0.0, "clearance": c,
-               "outcome": res.outcome, "apt": res.apt, "plan_s": plan_s,
+               "outcome": res.outcome_name, "park_time_s": res.park_time_s, "plan_s": plan_s,
                "replan_s": [r.seconds for r in rp], "sources": [r.source for r in rp],
                "gears": rp[-1].gear_changes if rp else 0, "calls": label_calls,
                "collided_with": res.collided_with}
         if not a.no_baseline:
             b, _, b_plan = simulate_from_state(spec, slot_id, st, driver="act", params=params,
                                                world=world_for(spec))
-            row["base_outcome"], row["base_plan_s"] = b.outcome, b_plan
+            row["base_outcome"], row["base_plan_s"] = b.outcome_name, b_plan
         rows.append(row)
-        if a.verbose and res.outcome != "success":
+        if a.verbose and not res.parked:
             print(f"  state {i} {kind} {slot_id} ({st.x:.2f}, {st.y:.2f}, "
-                  f"{math.degrees(st.yaw):.0f} deg, v {st.v:.2f}): {res.outcome} "
+                  f"{math.degrees(st.yaw):.0f} deg, v {st.v:.2f}): {res.outcome_name} "
                   f"{res.collided_with} {[r.source for r in rp]}", flush=True)
         if (i + 1) % 100 == 0:
             print(f"  {i + 1}/{a.n} states, {time.perf_counter() - t_all:.0f} s", flush=True)
@@ -213,8 +214,8 @@ def main(argv=None) -> int:
     per_label, per_act, n_calls = label_cost(cache, params)
 
     n = len(rows)
-    ok = sum(r["outcome"] == "success" for r in rows)
-    coll = sum(r["outcome"] == "collision" for r in rows)
+    ok = sum(r["outcome"] == "TSR" for r in rows)
+    coll = sum(r["outcome"] == "CR" for r in rows)
     outcomes: dict[str, int] = {}
     for r in rows:
         outcomes[r["outcome"]] = outcomes.get(r["outcome"], 0) + 1
@@ -230,13 +231,13 @@ def main(argv=None) -> int:
           f"outcomes {outcomes}")
     for kind in sorted(set(KINDS)):
         sub = [r for r in rows if r["kind"] == kind]
-        print(f"  {kind:8s} {sum(r['outcome'] == 'success' for r in sub)}/{len(sub)}")
+        print(f"  {kind:8s} {sum(r['outcome'] == 'TSR' for r in sub)}/{len(sub)}")
     for moving in (False, True):
         sub = [r for r in rows if r["moving"] == moving]
         print(f"  {'rolling ' if moving else 'standing'} "
-              f"{sum(r['outcome'] == 'success' for r in sub)}/{len(sub)}")
+              f"{sum(r['outcome'] == 'TSR' for r in sub)}/{len(sub)}")
     near = [r for r in rows if r["clearance"] < NEAR]
-    print(f"  within {NEAR} m of an obstacle: {sum(r['outcome'] == 'success' for r in near)}"
+    print(f"  within {NEAR} m of an obstacle: {sum(r['outcome'] == 'TSR' for r in near)}"
           f"/{len(near)}")
     print(f"first re-plan from the state: median {pct(first, 50):.1f} ms, p95 "
           f"{pct(first, 95):.1f} ms, max {pct(first, 100):.1f} ms ({len(first)} states; the "
@@ -250,16 +251,16 @@ def main(argv=None) -> int:
     print(f"gear changes of the last plan: {dict(sorted(gears.items()))}")
     print(f"label per call on the unperturbed routes: {per_label * 1e6:.0f} us, act "
           f"{per_act * 1e6:.0f} us (ratio {per_label / per_act:.2f}x, {n_calls} calls)")
-    apts = [r["apt"] for r in rows if r["outcome"] == "success"]
+    apts = [r["park_time_s"] for r in rows if r["outcome"] == "TSR"]
     if apts:
         print(f"time to park: median {statistics.median(apts):.1f} s, "
               f"max {max(apts):.1f} s, over 30 s: {sum(t > 30 for t in apts)}")
     if not a.no_baseline:
-        bok = sum(r["base_outcome"] == "success" for r in rows)
+        bok = sum(r["base_outcome"] == "TSR" for r in rows)
         bout: dict[str, int] = {}
         for r in rows:
             bout[r["base_outcome"]] = bout.get(r["base_outcome"], 0) + 1
-        bplan = [r["base_plan_s"] for r in rows if r["base_outcome"] != "no_plan"]
+        bplan = [r["base_plan_s"] for r in rows if r["base_outcome"] != NO_PLAN]
         print(f"baseline (today's planner, Expert.act): {bok}/{n} parked = "
               f"{100 * bok / n:.1f} %; outcomes {bout}")
         print(f"baseline plan: median {pct(bplan, 50):.1f} ms, p95 {pct(bplan, 95):.1f} ms "

@@ -36,7 +36,7 @@ from collector.dataset.routefile import (
 from collector.loop import LoopConfig, LoopStats
 from collector.dataset.rerender import RenderResult
 from collector.render_queue import RenderQueue, remove_unfinished
-from collector.session import Outcome, RouteRules, RouteSession
+from collector.session import RouteEnd, RouteRules, RouteSession
 from collector.status import Requests, Status, StatusBoard
 from scenarios.clock import PHYSICS_HZ
 from scenarios.routes import RouteSpec, Schedule
@@ -313,7 +313,7 @@ class Collection:
                 self.emit(f"[{position[r.route_id]}/{n_all}] {r.route_id} ({r.split}, slot "
                           f"{r.target_slot}, seed {r.seed}, weather {r.weather}, {r.start})")
                 result = self._drive(r, driver, loop, queue)
-                if result.outcome is Outcome.QUIT or result.quit_after:
+                if result.end is RouteEnd.QUIT or result.quit_after:
                     self.summary.stopped_early = True
                     self.emit("stopping as asked")
                     break
@@ -369,7 +369,7 @@ class Collection:
         result = session.run()
         self.summary.discarded += result.discarded
         self.summary.loop.merge(result.loop)
-        if result.outcome is Outcome.PARKED:
+        if result.end is RouteEnd.PARKED:
             self.summary.driven += 1
             self.summary.frames += result.n_frames
             self.manifest.routes[r.route_id] = RouteEntry(STATUS_DRIVE_ONLY, r.split,
@@ -384,22 +384,23 @@ class Collection:
                       f"{result.orientation_error_deg:.2f} deg, {result.n_frames} frames, "
                       f"{result.attempts} attempt(s)")
             queue.submit(path)
-        elif result.outcome is Outcome.KEPT_FAILED:
+        elif result.end is RouteEnd.KEPT_FAILED:
             self.summary.kept_failed += 1
             self.summary.frames += result.n_frames
-            self.manifest.routes[r.route_id] = RouteEntry(STATUS_DRIVE_ONLY, r.split,
-                                                          result.n_frames, result.discarded,
-                                                          self.cfg.driver_name, result.failed_as)
+            self.manifest.routes[r.route_id] = RouteEntry(
+                STATUS_DRIVE_ONLY, r.split, result.n_frames, result.discarded,
+                self.cfg.driver_name, result.review_discards, self.driver_label,
+                result.failed_as.value)
             self._save_manifest()
             self.board.update(kept_failed=self.summary.kept_failed)
             self.emit(f"{r.route_id}: failed ({result.reasons[-1]}), kept with its labels "
                       f"({result.n_frames} frames)")
             queue.submit(path)
-        elif result.outcome is Outcome.GAVE_UP:
+        elif result.end is RouteEnd.GAVE_UP:
             self.summary.gave_up.append(r.route_id)
             self.emit(f"{r.route_id}: given up after {result.attempts} attempt(s) "
                       f"({'; '.join(result.reasons[-1:])})")
-        elif result.outcome is Outcome.SKIPPED:
+        elif result.end is RouteEnd.SKIPPED:
             self.emit(f"{r.route_id}: skipped")
         self._publish()
         return result

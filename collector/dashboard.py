@@ -102,7 +102,7 @@ def header_text(status: Status) -> str:
 
 
 # ---------------------------------------------------------------- the app
-class _Outcome:
+class _WorkerResult:
     """What the worker returned or raised, kept outside textual's worker bookkeeping."""
 
     def __init__(self) -> None:
@@ -131,7 +131,7 @@ class CollectorDashboard(App):
         self.refresh_s = refresh_s
         self.finish_delay_s = finish_delay_s
         self._work = worker
-        self.outcome = _Outcome()
+        self.worker_result = _WorkerResult()
         self._shown: Status | None = None
         self._bars: dict[str, tuple[Static, ProgressBar]] = {}
         self._log_lines: tuple[str, ...] = ()
@@ -163,18 +163,18 @@ class CollectorDashboard(App):
             self.run_worker(self._run_work, thread=True, exit_on_error=False, name="collector")
 
     def on_unmount(self) -> None:
-        if self._work is not None and not self.outcome.done.is_set():
+        if self._work is not None and not self.worker_result.done.is_set():
             # Closed (ctrl+q) while collecting: the loop stops after the route in progress.
             self.requests.post("quit")
 
     # -------------------------------------------------------------- the worker
     def _run_work(self) -> None:
         try:
-            self.outcome.result = self._work()
+            self.worker_result.result = self._work()
         except BaseException as error:  # noqa: BLE001 - handed to run_dashboard
-            self.outcome.error = error
+            self.worker_result.error = error
         finally:
-            self.outcome.done.set()
+            self.worker_result.done.set()
             try:
                 self.call_from_thread(self._work_done)
             except RuntimeError:  # the app already closed
@@ -182,10 +182,10 @@ class CollectorDashboard(App):
 
     def _work_done(self) -> None:
         self.refresh_status()
-        if self.outcome.error is None:
+        if self.worker_result.error is None:
             self.finished_text = "finished"
         else:
-            self.finished_text = f"failed: {self.outcome.error}"
+            self.finished_text = f"failed: {self.worker_result.error}"
         self.query_one("#state", Static).update(self.finished_text)
         if self.finish_delay_s > 0:
             self.set_timer(self.finish_delay_s, self.exit)
@@ -246,7 +246,7 @@ def run_dashboard(board: StatusBoard, requests: Requests, worker: Callable[[], o
     """
     app = CollectorDashboard(board, requests, worker, finish_delay_s=finish_delay_s)
     app.run(headless=headless)
-    app.outcome.done.wait()
-    if app.outcome.error is not None:
-        raise app.outcome.error
-    return app.outcome.result
+    app.worker_result.done.wait()
+    if app.worker_result.error is not None:
+        raise app.worker_result.error
+    return app.worker_result.result

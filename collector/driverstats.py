@@ -66,7 +66,8 @@ def expert_figures(route_spec: dict, scene_spec: dict) -> tuple[float, float, fl
         scene = SceneSpec.from_dict(scene_spec)
         res = simulate_route(scene, spec.target_slot, spec.start_pose, spec.style,
                              spec.speed_limit_kmh)
-        out = (float(res.ape), abs(float(res.aoe_deg)), float(res.apt)) if res.success else None
+        out = ((float(res.position_error_m), abs(float(res.orientation_error_deg)),
+               float(res.park_time_s)) if res.parked else None)
     except Exception:  # a route the expert cannot plan (or an imported route): no figure
         out = None
     _EXPERT_CACHE[key] = out

@@ -56,8 +56,8 @@ def review_info(path: str | Path, attempt: int, verdict, target_slot: str) -> Re
     with RouteFile(path) as rf:
         pose = rf.frames["pose"][()]
         rid = str(rf.attrs["route_id"])
-    e = verdict.error
-    return ReviewInfo(rid, attempt, float(e.distance), float(e.yaw_deg), float(verdict.settled_s),
+    return ReviewInfo(rid, attempt, float(verdict.position_error_m),
+                      float(verdict.orientation_error_deg), float(verdict.park_time_s),
                       len(pose), pose[:, [0, 1, 5]], target_slot)
 
 

@@ -40,8 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from collector.loop import LoopConfig, LoopStats, run_fixed_rate
-from collector.dataset.routefile import (DRIVER_CODES, KEPT_FAILED, TAKEOVER_END, TAKEOVER_START,
-                                         RouteWriter)
+from collector.dataset.routefile import DRIVER_CODES, TAKEOVER_END, TAKEOVER_START, RouteWriter
 from collector.status import Requests, StatusBoard
 from controls.command import ControlEvent
 from controls.drivers import driver_role
@@ -50,6 +49,7 @@ from scenarios.clock import TICKS_PER_CONTROL
 from scenarios.episode import (START_HOLD_S, CannotDrive, Decision, EndedBy, EpisodeRules,
                                EpisodeRunner)
 from scenarios.geometry import pose_in_frame
+from scenarios.goal import Outcome
 from scenarios.routes import RouteSpec
 from scenarios.scene import SceneSpec
 from scenarios.vehicle import VehicleParams
@@ -77,17 +77,20 @@ class RouteRules:
             raise ValueError("review time must be >= 0 (0 = no review)")
 
 
-class Outcome(enum.Enum):
+class RouteEnd(enum.Enum):
+    """How a route's session ended (not the judge's :class:`~scenarios.goal.Outcome` of an
+    attempt: a parked route is a TSR attempt, a kept failed one any other verdict)."""
+
     PARKED = "parked"
     SKIPPED = "skipped"  # skip request
     GAVE_UP = "gave_up"  # max_attempts reached, or the expert has no plan
-    KEPT_FAILED = "kept_failed"  # a failed attempt kept (keep_failed): collision / time limit
+    KEPT_FAILED = "kept_failed"  # a failed attempt kept (keep_failed): any verdict but TSR
     QUIT = "quit"  # window closed: stop now
 
 
 @dataclass
 class RouteResult:
-    outcome: Outcome
+    end: RouteEnd
     path: Path | None = None  # the finished (drive_only) file when parked
     n_frames: int = 0
     attempts: int = 0
@@ -97,7 +100,7 @@ class RouteResult:
     position_error_m: float | None = None
     orientation_error_deg: float | None = None
     park_time_s: float | None = None  # sim time when the car came to rest in the slot
-    failed_as: str = ""  # KEPT_FAILED: the judge's outcome ("CR", "TR", "NTSR", ...)
+    failed_as: Outcome | None = None  # KEPT_FAILED: the judge's verdict (CR, TR, NTSR, ...)
     quit_after: bool = False  # the driver asked to stop after this route
     loop: LoopStats = field(default_factory=LoopStats)
 
@@ -200,15 +203,15 @@ def end_reason(verdict, rules: RouteRules) -> str:
     """The attempt's end in the collector's words ("parked", "collision with ...")."""
     if isinstance(verdict, EndedBy):
         return verdict.reason
-    if verdict.outcome == "TSR":
+    if verdict.outcome is Outcome.TSR:
         return "parked"
-    if verdict.outcome == "CR":
+    if verdict.outcome is Outcome.CR:
         return f"collision with {verdict.collided_with}"
-    if verdict.outcome == "TR":
+    if verdict.outcome is Outcome.TR:
         return f"time limit {rules.time_limit_s:g} s"
-    if verdict.outcome == "NTSR":
+    if verdict.outcome is Outcome.NTSR:
         return f"parked in the wrong slot {verdict.slot}"
-    return goal.OUTCOME_WORDS[verdict.outcome]
+    return verdict.outcome.words
 
 
 class RouteSession:
@@ -264,7 +267,7 @@ class RouteSession:
 
     # -------------------------------------------------------------- the route
     def run(self) -> RouteResult:
-        result = RouteResult(Outcome.GAVE_UP)
+        result = RouteResult(RouteEnd.GAVE_UP)
         # headless: no renders, unless the driver looks through the cameras (a model)
         model = getattr(self.driver, "base_role", driver_role(self.driver)) == "model"
         renderer = self.renderer if self.window is not None or model else "tiny"
@@ -274,7 +277,7 @@ class RouteSession:
                 self.board.update_route(attempt=result.attempts, discarded=result.discarded,
                                         paused=False, controller_lost=False, message="drive",
                                         final_position_error_m=None,
-                                        final_orientation_error_deg=None, final_time_s=None)
+                                        final_orientation_error_deg=None, final_park_time_s=None)
                 try:
                     end, writer_frames, verdict, stats = self._attempt(world, result.attempts)
                 except CannotDrive as e:
@@ -285,7 +288,7 @@ class RouteSession:
                 if end.startswith("collision"):
                     self._rumble("collision")
                 if end == "kept":
-                    result.outcome = Outcome.KEPT_FAILED
+                    result.end = RouteEnd.KEPT_FAILED
                     result.path = self.path
                     result.n_frames = writer_frames
                     result.failed_as = verdict.outcome
@@ -308,31 +311,31 @@ class RouteSession:
                         self.on_event(f"{self.spec.route_id}: attempt {result.attempts} "
                                       "discarded at review; driving it again")
                         if self.rules.max_attempts and result.attempts >= self.rules.max_attempts:
-                            result.outcome = Outcome.GAVE_UP
+                            result.end = RouteEnd.GAVE_UP
                             break
                         continue
-                    result.outcome = Outcome.PARKED
+                    result.end = RouteEnd.PARKED
                     result.path = self.path
                     result.n_frames = writer_frames
-                    e = verdict.error
-                    result.position_error_m = e.distance
-                    result.orientation_error_deg = e.yaw_deg
-                    result.park_time_s = verdict.settled_s
-                    self.board.update_route(final_position_error_m=e.distance,
-                                            final_orientation_error_deg=e.yaw_deg,
-                                            final_time_s=verdict.settled_s, message="parked")
+                    result.position_error_m = verdict.position_error_m
+                    result.orientation_error_deg = verdict.orientation_error_deg
+                    result.park_time_s = verdict.park_time_s
+                    self.board.update_route(
+                        final_position_error_m=verdict.position_error_m,
+                        final_orientation_error_deg=verdict.orientation_error_deg,
+                        final_park_time_s=verdict.park_time_s, message="parked")
                     break
                 result.discarded += 1
                 result.reasons.append(end)
                 self.board.update(discarded_attempts=self.board.get().discarded_attempts + 1)
                 self.board.update_route(discarded=result.discarded)
                 if end in ("skip", "quit"):
-                    result.outcome = Outcome.SKIPPED if end == "skip" else Outcome.QUIT
+                    result.end = RouteEnd.SKIPPED if end == "skip" else RouteEnd.QUIT
                     break
                 self.on_event(f"{self.spec.route_id}: attempt {result.attempts} discarded "
                               f"({end})")
                 if self.rules.max_attempts and result.attempts >= self.rules.max_attempts:
-                    result.outcome = Outcome.GAVE_UP
+                    result.end = RouteEnd.GAVE_UP
                     break
         result.quit_after = self.quit_after
         return result
@@ -377,14 +380,15 @@ class RouteSession:
             stats = run_fixed_rate(tick, self.loop)
             end = end_reason(runner.verdict, rules) if runner.verdict else "stopped"
             if end == "parked" and writer.n_frames > 0:
-                e = runner.verdict.error  # the driver's figures travel with the route
-                writer.h5.attrs["position_error_m"] = float(e.distance)
-                writer.h5.attrs["orientation_error_deg"] = float(e.yaw_deg)
-                writer.h5.attrs["park_time_s"] = float(runner.verdict.settled_s)
+                v = runner.verdict  # the driver's figures travel with the route
+                writer.h5.attrs["position_error_m"] = float(v.position_error_m)
+                writer.h5.attrs["orientation_error_deg"] = float(v.orientation_error_deg)
+                writer.h5.attrs["park_time_s"] = float(v.park_time_s)
                 writer.finalize()
                 return "parked", writer.n_frames, runner.verdict, stats
-            outcome = getattr(runner.verdict, "outcome", "")
-            if rules.keep_failed and outcome in KEPT_FAILED and writer.n_frames > 0:
+            outcome = runner.verdict.outcome if runner.verdict else None  # EndedBy: None
+            if rules.keep_failed and outcome is not None and outcome.kept_failed \
+                    and writer.n_frames > 0:
                 writer.set_outcome(outcome)
                 writer.finalize()
                 return "kept", writer.n_frames, runner.verdict, stats

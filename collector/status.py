@@ -40,7 +40,7 @@ class RouteStatus:
     # filled when the route is parked
     final_position_error_m: float | None = None
     final_orientation_error_deg: float | None = None
-    final_time_s: float | None = None
+    final_park_time_s: float | None = None
 
 
 @dataclass(frozen=True)

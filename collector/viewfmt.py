@@ -94,8 +94,8 @@ def parked_line(r: RouteStatus) -> str | None:
     parts = [f"position error {r.final_position_error_m:.2f} m"]
     if r.final_orientation_error_deg is not None:
         parts.append(f"orientation error {r.final_orientation_error_deg:.2f} deg")
-    if r.final_time_s is not None:
-        parts.append(f"time {r.final_time_s:.1f} s")
+    if r.final_park_time_s is not None:
+        parts.append(f"time {r.final_park_time_s:.1f} s")
     return "Parked: " + ", ".join(parts)
 
 

@@ -32,6 +32,7 @@ from scenarios import goal, lot
 from scenarios.cameras import CAMERAS
 from scenarios.clock import CONTROL_HZ, TICKS_PER_CONTROL
 from scenarios.episode import Decision, EpisodeRules, EpisodeRunner, Stop
+from scenarios.goal import Outcome
 from scenarios.routes import RouteSpec
 from scenarios.geometry import pose_in_frame
 from scenarios.scene import generate_scene
@@ -40,7 +41,7 @@ from scenarios.vehicle import VehicleParams
 from scenarios.world import ParkingWorld
 
 
-REWARDS = {"TSR": 1.0, "CR": -1.0, "OR": -1.0}  # other verdicts: 0
+REWARDS = {Outcome.TSR: 1.0, Outcome.CR: -1.0, Outcome.OR: -1.0}  # other verdicts: 0
 
 
 class _ActionDriver:
@@ -129,16 +130,16 @@ class E2EParkingEnv(gym.Env):
             if not runner.tick():
                 break
         v = runner.verdict
-        outcome = getattr(v, "outcome", "") if v is not None else ""
-        if outcome == "CR":
+        outcome = v.outcome if v is not None else None  # None: running (or not judged)
+        if outcome is Outcome.CR:
             collisions = self.world.collisions()
         s = self.world.state
         err = goal.parking_error(s.x, s.y, s.yaw, self.world.spec.target_slot)
-        terminated = outcome not in ("", "TR")
-        truncated = outcome == "TR"
+        terminated = outcome is not None and outcome is not Outcome.TR
+        truncated = outcome is Outcome.TR
         reward = REWARDS.get(outcome, 0.0) if terminated else -0.001 * err.distance
-        info = self._info(collisions, outcome == "TSR")
-        info["outcome"] = outcome
+        info = self._info(collisions, outcome is Outcome.TSR)
+        info["outcome"] = outcome.value if outcome is not None else ""
         return self._observation(), reward, terminated, truncated, info
 
     def _observation(self) -> dict:

@@ -18,7 +18,7 @@ for human devices) and its command is held in between. What the decision says:
 
 After each physics step :class:`scenarios.goal.EpisodeJudge`, the only judge, decides:
 collision, time limit, out of the lot, parked in the target or a wrong slot, stopped in a
-failure window. Its :class:`~scenarios.goal.Verdict` ends the episode.
+failure window. Its verdict, a :class:`~scenarios.goal.EpisodeResult`, ends the episode.
 
 Hooks (any object with some of these methods) see the loop without changing it:
 ``on_control(runner, decision)`` at every control tick before the step (the recorder's
@@ -114,7 +114,7 @@ class EndedBy:
 
     reason: str
     time_s: float
-    outcome: str = ""  # no judge outcome
+    outcome: goal.Outcome | None = None  # no judge outcome
 
 
 class StallBoost:
@@ -175,7 +175,7 @@ class EpisodeRunner:
         self.physics_ticks = 0
         self.decision = Decision()
         self.command = Stop()  # the command applied now (after the hold and the boost)
-        self.verdict: goal.Verdict | EndedBy | None = None
+        self.verdict: goal.EpisodeResult | EndedBy | None = None
         self.act_wall_s: list[float] = []  # wall time of each driver.act (AIT)
         driver.reset(task, world)
 

@@ -7,6 +7,7 @@ evaluator's metrics all use these, so "parked" means the same everywhere.
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass
 
@@ -68,21 +69,70 @@ def is_stopped(speed_kmh: float, throttle: float, reverse: bool) -> bool:
 
 
 # --------------------------------------------------------------------------- episode judge
-OUTCOMES = ("TSR", "TFR", "NTSR", "NTFR", "CR", "OR", "TR")
-OUTCOME_WORDS = {"TSR": "parked", "TFR": "stopped in the target's failure window",
-                 "NTSR": "parked in the wrong slot", "NTFR": "stopped near the wrong slot",
-                 "CR": "collision", "OR": "out of the lot", "TR": "time limit"}
+class Outcome(str, enum.Enum):
+    """The closed-loop test's verdict on an episode, the one set of outcome names.
+
+    A ``str`` enum whose value is its name: ``Outcome.TSR == "TSR"``, and JSON, HDF5
+    attributes, CSVs and f-strings write the bare name, so stored strings compare equal and
+    every file reads and writes as before.
+    """
+
+    TSR = "TSR"  # target success: parked in the target slot's success window
+    TFR = "TFR"  # target failure: stopped in the target's failure window
+    NTSR = "NTSR"  # non-target success: parked in another free slot
+    NTFR = "NTFR"  # non-target failure: stopped in another slot's failure window
+    CR = "CR"  # collision
+    OR = "OR"  # outside the lot for too long
+    TR = "TR"  # time limit
+
+    def __str__(self) -> str:
+        return self.value
+
+    def __format__(self, spec: str) -> str:
+        return format(self.value, spec)
+
+    @property
+    def words(self) -> str:
+        """The outcome in plain words ("parked", "collision", ...)."""
+        return OUTCOME_WORDS[self]
+
+    @property
+    def parked(self) -> bool:
+        """Parked in the target slot: the one outcome the collector keeps as a route."""
+        return self is Outcome.TSR
+
+    @property
+    def at_rest_in_window(self) -> bool:
+        """Stopped in some slot's success window (TSR, NTSR): the errors are measured."""
+        return self in (Outcome.TSR, Outcome.NTSR)
+
+    @property
+    def kept_failed(self) -> bool:
+        """Every verdict but TSR: what a kept failed route (a DAgger route) may end in."""
+        return self is not Outcome.TSR
+
+
+OUTCOME_WORDS = {Outcome.TSR: "parked", Outcome.TFR: "stopped in the target's failure window",
+                 Outcome.NTSR: "parked in the wrong slot",
+                 Outcome.NTFR: "stopped near the wrong slot", Outcome.CR: "collision",
+                 Outcome.OR: "out of the lot", Outcome.TR: "time limit"}
 EPISODE_TIME_LIMIT_S = 30.0
 OUT_OF_LOT_LIMIT_S = 10.0
 
 
 @dataclass(frozen=True)
-class Verdict:
-    outcome: str  # one of OUTCOMES
-    time_s: float  # episode time when decided
+class EpisodeResult:
+    """One episode's verdict and figures, the judge's answer and every caller's: the
+    closed-loop test, the expert check, the collector. The errors and the park time are
+    measured for the goal outcomes (TSR, TFR, NTSR, NTFR; NaN otherwise), against the judged
+    slot; the test's APE, AOE and APT are these figures of its TSR episodes."""
+
+    outcome: Outcome
+    time_s: float  # episode time when decided (goal outcomes: park_time_s plus the hold)
     slot: str = ""  # the slot judged (goal outcomes)
-    error: ParkingError | None = None
-    settled_s: float | None = None  # when the car came to rest in the window (start of hold)
+    position_error_m: float = math.nan  # centre to the judged slot's centre (APE)
+    orientation_error_deg: float = math.nan  # unsigned axis angle error (AOE)
+    park_time_s: float = math.nan  # start -> at rest in the window, the hold's start (APT)
     collided_with: str = ""
 
 
@@ -119,16 +169,17 @@ class EpisodeJudge:
 
     def update(self, t: float, x: float, y: float, yaw: float, speed_kmh: float,
                throttle: float, reverse: bool, collisions=(), in_lot: bool = True
-               ) -> Verdict | None:
+               ) -> EpisodeResult | None:
         if collisions:
             first = collisions[0]
-            return Verdict("CR", t, collided_with=getattr(first, "name", str(first)))
+            return EpisodeResult(Outcome.CR, t,
+                                 collided_with=getattr(first, "name", str(first)))
         if t > self.time_limit_s:
-            return Verdict("TR", t)
+            return EpisodeResult(Outcome.TR, t)
         if not in_lot:
             self._outside_since = t if self._outside_since is None else self._outside_since
             if t - self._outside_since > self.out_of_lot_s:
-                return Verdict("OR", t)
+                return EpisodeResult(Outcome.OR, t)
         else:
             self._outside_since = None
         if not is_stopped(speed_kmh, throttle, reverse):
@@ -147,7 +198,8 @@ class EpisodeJudge:
         since = self._hold[2]
         if t - since > self.hold_s:
             on_target = sid == self.target
-            outcome = {("success", True): "TSR", ("success", False): "NTSR",
-                       ("failure", True): "TFR", ("failure", False): "NTFR"}[(kind, on_target)]
-            return Verdict(outcome, t, sid, err, since)
+            outcome = {("success", True): Outcome.TSR, ("success", False): Outcome.NTSR,
+                       ("failure", True): Outcome.TFR,
+                       ("failure", False): Outcome.NTFR}[(kind, on_target)]
+            return EpisodeResult(outcome, t, sid, err.distance, err.yaw_deg, since)
         return None

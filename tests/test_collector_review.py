@@ -25,7 +25,7 @@ def expert_commands(tmp_path_factory):
     scene = generate_scene(spec.seed, spec.target_slot, spec.weather)
     res = simulate_route(scene, spec.target_slot, spec.start_pose, spec.style,
                          spec.speed_limit_kmh)
-    assert res.success
+    assert res.parked
     return res.commands
 
 

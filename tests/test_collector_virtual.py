@@ -11,7 +11,7 @@ from collector.cli import main
 from controls.drivers import DriverConfig, make_driver
 from collector.loop import LoopConfig
 from collector.dataset.routefile import RouteFile, list_routes, validate_route_file
-from collector.session import Outcome, RouteRules, RouteSession
+from collector.session import RouteEnd, RouteRules, RouteSession
 from collector.status import Requests, StatusBoard
 from controls.command import FULL_BRAKE
 from controls.expert import simulate_route
@@ -27,7 +27,7 @@ def route(tmp_path):
     scene = generate_scene(spec.seed, spec.target_slot, spec.weather)
     expert = simulate_route(scene, spec.target_slot, spec.start_pose, spec.style,
                             spec.speed_limit_kmh)
-    assert expert.success
+    assert expert.parked
     return sched, spec, scene, expert
 
 
@@ -112,7 +112,7 @@ def test_controller_lost_pauses_the_route_and_resumes(tmp_path, route):
         res = s.run()
     finally:
         driver.close()
-    assert res.outcome is Outcome.PARKED, res.reasons
+    assert res.end is RouteEnd.PARKED, res.reasons
     assert any("controller lost" in e for e in events)
     assert any("controller back" in e for e in events)
     with RouteFile(path) as rf:
@@ -148,7 +148,7 @@ def test_controller_lost_while_moving_brakes_then_pauses(tmp_path, route):
         done.set()
         poster.join()
         driver.close()
-    assert res.outcome is Outcome.SKIPPED
+    assert res.end is RouteEnd.SKIPPED
     t = np.array([fr["time"] for fr in frames])
     speed = np.array([fr["speed_kmh"] for fr in frames])
     cmd = np.array([fr["command"] for fr in frames])

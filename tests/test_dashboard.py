@@ -107,7 +107,7 @@ def test_worker_runs_in_a_thread_and_the_app_exits_after_finished():
         return app
 
     app = run(go())
-    assert seen["thread"] and app.outcome.result == "done"
+    assert seen["thread"] and app.worker_result.result == "done"
 
 
 def test_run_dashboard_returns_the_workers_result():

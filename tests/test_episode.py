@@ -20,6 +20,7 @@ from scenarios import lot
 from scenarios.clock import PHYSICS_HZ, TICKS_PER_CONTROL
 from scenarios.env import E2EParkingEnv, EnvConfig
 from scenarios.episode import EpisodeRules, EpisodeRunner, Stop
+from scenarios.goal import Outcome
 from scenarios.kinematic import KinematicWorld
 from scenarios.routes import RouteSpec
 from scenarios.scene import generate_scene
@@ -38,7 +39,7 @@ def expert_commands(slot: str) -> list:
     spec = generate_scene(SEED, TARGET, 0)
     assert slot in spec.free_slots()
     r = simulate_route(spec, slot, lot.start_pose(TARGET, OFFSET))
-    assert r.outcome == "success", r.message
+    assert r.outcome is Outcome.TSR, r.message
     return r.commands
 
 
@@ -74,11 +75,11 @@ def via_collector(commands, tmp_path) -> str:
                            meta=dict(route_id=spec.route_id, preset="test", split="test",
                                      driver="replay"))
     result = session.run()
-    return result.reasons[0] if result.reasons else result.outcome.value
+    return result.reasons[0] if result.reasons else result.end.value
 
 
 def via_eval(commands) -> str:
-    return run_episode(task(), ReplayDriver(commands)).outcome
+    return run_episode(task(), ReplayDriver(commands)).result.outcome
 
 
 def as_tuples(commands):
@@ -115,7 +116,7 @@ def test_runner_in_the_kinematic_world_matches_the_expert_check():
     world = KinematicWorld(spec)
     runner = EpisodeRunner(world, task(), ExpertDriver())
     v = runner.run()
-    assert v.outcome == "TSR" and v.time_s == pytest.approx(r.episode_time)
+    assert v.outcome is Outcome.TSR and v.time_s == pytest.approx(r.time_s)
     assert (world.state.x, world.state.y) == pytest.approx(tuple(r.trajectory[-1, 1:3]))
 
 

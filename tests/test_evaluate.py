@@ -20,12 +20,12 @@ def _results():
     # slot 2-3: 4 tasks, no success: 1 TFR, 1 NTSR, 1 NTFR, 1 OR
     r = [TaskResult(0, "2-1", "a", "TSR", 0.1, 1.0, 10.0, 0.02),
          TaskResult(0, "2-1", "b", "TSR", 0.3, 3.0, 20.0, 0.04),
-         TaskResult(0, "2-1", "c", "CR", ait=0.03),
-         TaskResult(0, "2-1", "d", "TR", ait=0.03),
-         TaskResult(0, "2-3", "a", "TFR", ait=0.01),
-         TaskResult(0, "2-3", "b", "NTSR", ait=0.01),
-         TaskResult(0, "2-3", "c", "NTFR", ait=0.01),
-         TaskResult(0, "2-3", "d", "OR", ait=0.01)]
+         TaskResult(0, "2-1", "c", "CR", ait_s=0.03),
+         TaskResult(0, "2-1", "d", "TR", ait_s=0.03),
+         TaskResult(0, "2-3", "a", "TFR", ait_s=0.01),
+         TaskResult(0, "2-3", "b", "NTSR", ait_s=0.01),
+         TaskResult(0, "2-3", "c", "NTFR", ait_s=0.01),
+         TaskResult(0, "2-3", "d", "OR", ait_s=0.01)]
     return r
 
 
@@ -88,7 +88,7 @@ def test_judge_order_and_windows():
         v = j.update(5 + k / 30, s.x + 0.5, s.y, math.pi, 0.0, 0.0, True)
         if v:
             break
-    assert v.outcome == "TSR" and v.settled_s == pytest.approx(5.0)
+    assert v.outcome is goal.Outcome.TSR and v.park_time_s == pytest.approx(5.0)
     # forward gear never counts as stopped
     j = goal.EpisodeJudge("2-3", free)
     assert all(j.update(5 + k / 30, s.x, s.y, math.pi, 0.0, 0.0, False) is None

@@ -19,6 +19,7 @@ from controls.expert.styles import GEN1, GEN2, TurnShape
 from controls.expert.tracker import Speeds, Tracker
 from scenarios import lot, routes
 from scenarios.geometry import boxes_overlap_many
+from scenarios.goal import Outcome
 from scenarios.scene import generate_scene, obstacles
 from scenarios.vehicle import VehicleParams, VehicleState, step
 
@@ -119,7 +120,7 @@ def test_tracker_holds_brake_in_reverse_once_done():
     spec = generate_scene(4, "3-5")
     ex = Expert(spec, "3-5", lot.start_pose("3-5", 1.6))
     res = simulate_route(spec, "3-5", lot.start_pose("3-5", 1.6), expert=ex)
-    assert res.success and ex.done
+    assert res.parked and ex.done
     last = VehicleState(*res.trajectory[-1, 1:4])
     assert ex.act(last, 99.0) == Command(throttle=0.0, brake=1.0, steer=0.0, reverse=True)
 
@@ -157,15 +158,15 @@ def test_simulate_route_reports_a_collision_with_the_object_name():
                   if "2-4" in generate_scene(seed, "2-6").occupied)
     start = lot.start_pose("2-4", -4.8)
     res = simulate_route(spec_b, "2-4", start, expert=Expert(spec_a, "2-4", start))
-    assert res.outcome == "collision" and res.collided_with == "car 2-4"
+    assert res.outcome is Outcome.CR and res.collided_with == "car 2-4"
 
 
 # --- driving: representative routes --------------------------------------------------------
 def _check(res, style, limit=7.5):
-    assert res.outcome == "success", (res.outcome, res.collided_with, res.message)
-    assert res.ape <= 0.10
-    assert res.aoe_deg <= 0.05
-    assert res.apt <= (15.0 if style == "gen2" else 18.0)
+    assert res.outcome is Outcome.TSR, (res.outcome, res.collided_with, res.message)
+    assert res.position_error_m <= 0.10
+    assert res.orientation_error_deg <= 0.05
+    assert res.park_time_s <= (15.0 if style == "gen2" else 18.0)
     assert res.max_speed_kmh <= limit
     for c in res.commands:
         assert c == quantise(c)
@@ -199,7 +200,7 @@ def test_lower_speed_limit_is_respected():
     spec = generate_scene(6, "2-13")
     res = simulate_route(spec, "2-13", lot.start_pose("2-13", -8.0), "gen2",
                          speed_limit_kmh=4.0)
-    assert res.success and res.max_speed_kmh <= 4.0
+    assert res.parked and res.max_speed_kmh <= 4.0
 
 
 def test_same_route_same_commands():

@@ -29,10 +29,10 @@ def run_schedule(schedule):
 def _failures(results, ape=0.10, aoe=0.05, apt=None):
     bad = []
     for r, res in results:
-        if (not res.success or res.ape > ape or res.aoe_deg > aoe
-                or (apt is not None and res.apt > apt)):
-            bad.append((r.route_id, res.outcome, res.collided_with, res.apt, res.ape,
-                        res.aoe_deg))
+        if (not res.parked or res.position_error_m > ape or res.orientation_error_deg > aoe
+                or (apt is not None and res.park_time_s > apt)):
+            bad.append((r.route_id, res.outcome_name, res.collided_with, res.park_time_s,
+                        res.position_error_m, res.orientation_error_deg))
     return bad
 
 
@@ -42,7 +42,7 @@ def test_test_protocol_meets_the_targets(whole_car_inside):
     assert len(sched) == 96
     results = run_schedule(sched)
     assert _failures(results, apt=15.0) == []
-    assert statistics.mean(res.apt for _, res in results) <= 15.0
+    assert statistics.mean(res.park_time_s for _, res in results) <= 15.0
     assert max(res.max_speed_kmh for _, res in results) <= 7.5
 
 

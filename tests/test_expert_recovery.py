@@ -20,6 +20,7 @@ from controls.expert.planner import obstacle_array
 from controls.expert.recovery import simulate_from_state
 from controls.expert.search import Replanner
 from scenarios import lot
+from scenarios.goal import Outcome
 from scenarios.scene import generate_scene, obstacles
 from scenarios.vehicle import VehicleParams, VehicleState, step
 
@@ -35,7 +36,7 @@ def _route_expert(spec, slot_id: str, offset: float = -8.0, style: str = "gen2")
 
 
 def _parks(res, limit_kmh: float = 7.5) -> None:
-    assert res.outcome == "success", (res.outcome, res.collided_with)
+    assert res.outcome is Outcome.TSR, (res.outcome, res.collided_with)
     assert res.max_speed_kmh <= limit_kmh
     assert all(c == quantise(c) for c in res.commands)
 
@@ -112,7 +113,7 @@ def test_labels_equal_commands_on_the_unperturbed_route(slot_id, offset, style):
     spec = _scene(slot_id)
     start = lot.start_pose(slot_id, offset)
     res = simulate_route(spec, slot_id, start, style)
-    assert res.success
+    assert res.parked
     ex = Expert(spec, slot_id, start, style)
     st = VehicleState(start.x, start.y, start.yaw)
     for cmd in res.commands:

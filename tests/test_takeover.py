@@ -14,7 +14,8 @@ from collector.dataset.routefile import (DRIVER_CODES, TAKEOVER_END, TAKEOVER_ST
                                          list_routes, validate_route_file)
 from collector.dataset.verify import verify_file as verify_path
 from collector.loop import LoopConfig
-from collector.session import Outcome, RouteRules, RouteSession
+from collector.session import RouteEnd, RouteRules, RouteSession
+from scenarios.goal import Outcome
 from collector.status import Requests, StatusBoard
 from controls.drivers import DriverConfig, DriverError, ExpertDriver, make_driver
 from scenarios.presets import load_custom_schedule
@@ -46,7 +47,7 @@ def _session(tmp_path, driver, **rules):
 
 def test_expert_labels_equal_its_commands_on_its_own_route(tmp_path):
     res = _session(tmp_path, ExpertDriver()).run()
-    assert res.outcome is Outcome.PARKED
+    assert res.end is RouteEnd.PARKED
     assert validate_route_file(res.path) == []
     with RouteFile(res.path) as rf:
         f = rf.load_frames()
@@ -191,7 +192,7 @@ def test_a_failed_drive_out_of_the_lot_is_kept_with_its_labels(tmp_path):
         res = _session(tmp_path, drv, keep_failed=True).run()
     finally:
         drv.close()
-    assert res.outcome is Outcome.KEPT_FAILED and res.failed_as == "OR"
+    assert res.end is RouteEnd.KEPT_FAILED and res.failed_as is Outcome.OR
     assert validate_route_file(res.path) == []
     with RouteFile(res.path) as rf:
         assert rf.failed and rf.outcome == "OR"  # drive-only: the collection renders it

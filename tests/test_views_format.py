@@ -48,7 +48,7 @@ def test_state_label():
 def test_parked_line_only_when_parked():
     assert viewfmt.parked_line(RouteStatus()) is None
     r = RouteStatus(final_position_error_m=0.234, final_orientation_error_deg=1.26,
-                    final_time_s=17.04)
+                    final_park_time_s=17.04)
     assert viewfmt.parked_line(r) == ("Parked: position error 0.23 m, orientation error "
                                       "1.26 deg, time 17.0 s")
 

@@ -147,7 +147,7 @@ def test_banners_and_parked_result(world, win):
     win.draw(world, status())
     assert pixel(win, centre) not in (lost, paused)
     win.draw(world, status(final_position_error_m=0.21, final_orientation_error_deg=1.5,
-                           final_time_s=16.0))
+                           final_park_time_s=16.0))
     parked = pixel(win, (x + 30, y + 50))
     assert parked[1] > 150 and parked[0] < 120
 

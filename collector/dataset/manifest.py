@@ -31,8 +31,8 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from collector.dataset.routefile import (OUTCOME_PARKED, OUTCOMES, READABLE_VERSIONS,
-                                         SCHEMA_VERSION, STATUSES)
+from collector.dataset.routefile import READABLE_VERSIONS, SCHEMA_VERSION, STATUSES
+from scenarios.goal import Outcome
 
 MANIFEST_NAME = "manifest.json"
 MANIFEST_VERSION = 1
@@ -55,17 +55,19 @@ class RouteEntry:
     driver: str = ""
     review_discards: int = 0  # of discarded_attempts: parked, then discarded at review
     driver_name: str = ""  # who drove (--driver-name; default: the driver kind)
-    outcome: str = OUTCOME_PARKED  # "TSR" parked; "CR" / "TR" a failed route kept
+    outcome: str = Outcome.TSR.value  # the judge's Outcome: TSR parked; else a failed route kept
 
     def __post_init__(self) -> None:
         if self.status not in STATUSES:
             raise ValueError(f"route status {self.status!r} not one of {STATUSES}")
-        if self.outcome not in OUTCOMES:
-            raise ValueError(f"route outcome {self.outcome!r} not one of {OUTCOMES}")
+        if self.outcome not in set(Outcome):
+            raise ValueError(f"route outcome {self.outcome!r} not one of "
+                             f"{', '.join(Outcome)}")
+        object.__setattr__(self, "outcome", Outcome(self.outcome).value)  # plain text
 
     @property
     def failed(self) -> bool:
-        return self.outcome != OUTCOME_PARKED
+        return self.outcome != Outcome.TSR
 
 
 @dataclass

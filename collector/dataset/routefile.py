@@ -41,6 +41,7 @@ import h5py
 import numpy as np
 
 from scenarios.clock import CONTROL_HZ
+from scenarios.goal import Outcome
 
 SCHEMA_VERSION = 2
 READABLE_VERSIONS = (1, 2)  # this module reads both; it writes SCHEMA_VERSION
@@ -85,11 +86,6 @@ DRIVER_CODES = {"human": 0, "expert": 1, "model": 2}
 DRIVER_NAMES = {v: k for k, v in DRIVER_CODES.items()}
 TAKEOVER_START, TAKEOVER_END = 1, 2
 NAN_OK_FIELDS = ("label",)  # float fields that may hold NaN (unknown)
-OUTCOME_PARKED = "TSR"
-# every failure verdict of the judge: a model's failed route kept for its labels (collision,
-# time limit, wrong slot, outside the window, out of the lot: the states DAgger needs)
-KEPT_FAILED = ("CR", "TR", "TFR", "NTSR", "NTFR", "OR")
-OUTCOMES = (OUTCOME_PARKED, *KEPT_FAILED)
 CAMERA_FIELDS = {"rgb": "u1", "depth": "f2", "classes": "u1"}
 
 # Chosen from bench/bench_codecs.py (docs/benchmarks.md): on synthetic frames lzf writes
@@ -340,7 +336,7 @@ class RouteWriter(_StagedFile):
         a["n_frames"] = 0
         a["created"] = _now_iso()
         a["camera_names"] = list(CAMERA_NAMES)
-        a["outcome"] = OUTCOME_PARKED
+        a["outcome"] = Outcome.TSR.value
         g = self.h5.create_group("frames")
         for name, (dtype, shape) in FRAME_FIELDS.items():
             g.create_dataset(name, (0, *shape), dtype, maxshape=(None, *shape),
@@ -379,11 +375,12 @@ class RouteWriter(_StagedFile):
         self.n_frames = i + 1
         return i
 
-    def set_outcome(self, outcome: str) -> None:
-        """How the drive ended: "TSR" (parked, the default) or a kept failure (KEPT_FAILED)."""
-        if outcome not in OUTCOMES:
-            raise RouteFileError(f"outcome {outcome!r} not one of {OUTCOMES}")
-        self.h5.attrs["outcome"] = outcome
+    def set_outcome(self, outcome: Outcome | str) -> None:
+        """How the drive ended: the judge's :class:`Outcome`, TSR (parked, the default) or a
+        kept failure (every other verdict: a model's failed route kept for its labels)."""
+        if outcome not in set(Outcome):
+            raise RouteFileError(f"outcome {outcome!r} not one of {', '.join(Outcome)}")
+        self.h5.attrs["outcome"] = Outcome(outcome).value
 
     # -- sensors --------------------------------------------------------------------
     def write_camera_params(self, intrinsics, extrinsics) -> None:
@@ -538,11 +535,11 @@ class RouteFile:
     @property
     def outcome(self) -> str:
         """"TSR" for a parked route (every version-1 file), "CR" / "TR" for a kept failure."""
-        return str(self.h5.attrs.get("outcome", OUTCOME_PARKED))
+        return str(self.h5.attrs.get("outcome", Outcome.TSR))
 
     @property
     def failed(self) -> bool:
-        return self.outcome != OUTCOME_PARKED
+        return self.outcome != Outcome.TSR
 
     @property
     def frames(self) -> dict[str, h5py.Dataset]:
@@ -623,9 +620,9 @@ def validate_route_file(path: str | os.PathLike, require_complete: bool = False)
             problems.append(f"schema_version {a['schema_version']} not one of "
                             f"{READABLE_VERSIONS}")
             return problems
-        outcome = str(a.get("outcome", OUTCOME_PARKED))
-        if outcome not in OUTCOMES:
-            problems.append(f"outcome {outcome!r} not one of {OUTCOMES}")
+        outcome = str(a.get("outcome", Outcome.TSR))
+        if outcome not in set(Outcome):
+            problems.append(f"outcome {outcome!r} not one of {', '.join(Outcome)}")
         status = str(a["status"])
         if status not in STATUSES:
             problems.append(f"status {status!r} not one of {STATUSES}")
@@ -742,8 +739,8 @@ def list_routes(directory: str | os.PathLike, include_drive_only: bool = False,
             with h5py.File(p, "r") as h5:
                 status = str(h5.attrs.get("status", ""))
                 ok = int(h5.attrs.get("schema_version", -1)) in READABLE_VERSIONS
-                ok = ok and (include_failed or str(h5.attrs.get("outcome", OUTCOME_PARKED))
-                             == OUTCOME_PARKED)
+                ok = ok and (include_failed or str(h5.attrs.get("outcome", Outcome.TSR))
+                             == Outcome.TSR)
         except OSError:
             continue
         if ok and (status == STATUS_COMPLETE or (include_drive_only

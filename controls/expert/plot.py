@@ -48,8 +48,8 @@ def plot_styles(path: str, slot_id: str = "2-7", offset: float = -8.0, seed: int
         results[style] = res
         tr = res.trajectory
         draw_trajectory(ax, tr[:, 1], tr[:, 2], colour, lw=1.8, zorder=2,
-                        label=f"{style}: {res.outcome}, APT {res.apt:.1f} s, "
-                              f"APE {res.ape * 100:.1f} cm")
+                        label=f"{style}: {res.outcome_name}, APT {res.park_time_s:.1f} s, "
+                              f"APE {res.position_error_m * 100:.1f} cm")
         stops = np.flatnonzero((np.abs(tr[1:-1, 4]) < 1e-9) & (np.abs(tr[:-2, 4]) > 1e-9))
         for k in list(stops) + list(range(0, len(tr), 45)):
             draw_outline(ax, tr[k, 1], tr[k, 2], tr[k, 3], p.length / 2, p.width / 2,

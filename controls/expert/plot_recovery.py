@@ -65,7 +65,7 @@ def plot_recovery(path: str, slot_id: str = "2-5", dx: float = 0.0, dy: float = 
     ax.set_aspect("equal")
     ax.set_xlabel("x (m, world frame)")
     ax.set_ylabel("y (m)")
-    title = f"Recovery into {s.id} (seed {seed}): {res.outcome}, parked after {res.apt:.1f} s"
+    title = f"Recovery into {s.id} (seed {seed}): {res.outcome_name}, parked after {res.park_time_s:.1f} s"
     if rp is not None:
         title += (f"\nre-plan: {rp.source}, {rp.gear_changes} gear changes; "
                   "outlines: start (bold) and each stop; triangle = nose")
@@ -74,7 +74,8 @@ def plot_recovery(path: str, slot_id: str = "2-5", dx: float = 0.0, dy: float = 
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
-    return {"outcome": res.outcome, "apt": res.apt, "replans": expert.replans}
+    return {"outcome": res.outcome_name, "park_time_s": res.park_time_s,
+            "replans": expert.replans}
 
 
 def main(argv=None) -> int:
@@ -92,7 +93,7 @@ def main(argv=None) -> int:
         print(f"plot_recovery: {e}", file=sys.stderr)
         return 2
     print(out)
-    return 0 if out["outcome"] == "success" else 1
+    return 0 if out["outcome"] == "TSR" else 1
 
 
 if __name__ == "__main__":

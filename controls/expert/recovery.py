@@ -16,7 +16,8 @@ import numpy as np
 from controls.drivers import ExpertDriver
 from controls.expert.driver import Expert
 from controls.expert.planner import PlanningError
-from controls.expert.simulate import JUDGE_OUTCOMES, OUT_OF_LOT_S, SimulatedRoute, _Record, _Task
+from controls.expert.simulate import (OUT_OF_LOT_S, SimulatedRoute, _Record, _Task,
+                                      judged_route)
 from scenarios import lot
 from scenarios.episode import EpisodeRules, EpisodeRunner
 from scenarios.kinematic import KinematicWorld
@@ -54,7 +55,7 @@ def simulate_from_state(scene_spec: SceneSpec, target_slot: str, state: VehicleS
             expert.plan()
         except PlanningError as e:
             traj = np.array([(0.0, state.x, state.y, state.yaw, state.v)])
-            return SimulatedRoute("no_plan", traj, message=str(e)), expert, \
+            return SimulatedRoute(None, traj, message=str(e)), expert, \
                 time.perf_counter() - t0
         plan_s = time.perf_counter() - t0
     if world is None:
@@ -68,14 +69,7 @@ def simulate_from_state(scene_spec: SceneSpec, target_slot: str, state: VehicleS
     runner = EpisodeRunner(world, task, ExpertDriver(expert=expert, label=driver == "label"),
                            EpisodeRules(time_limit_s=max_time, out_of_lot_s=OUT_OF_LOT_S),
                            hooks=[rec], reset_world=False)
-    verdict = runner.run()
-    outcome = JUDGE_OUTCOMES[verdict.outcome]
-    result = SimulatedRoute(outcome, np.array(rec.traj), rec.commands,
-                         collided_with=verdict.collided_with)
-    if outcome in ("success", "wrong_slot"):
-        result.apt, result.episode_time = verdict.settled_s, verdict.time_s
-        result.ape, result.aoe_deg = verdict.error.distance, verdict.error.yaw_deg
-    result.max_speed_kmh = rec.max_speed
+    result = judged_route(runner.run(), rec)
     if driver == "label" and expert.replans:
         plan_s = expert.replans[0].seconds
     return result, expert, plan_s

@@ -2,14 +2,15 @@
 
 The loop is :class:`scenarios.episode.EpisodeRunner` in a
 :class:`scenarios.kinematic.KinematicWorld` (no pybullet); the closed-loop test's own judge
-(:class:`scenarios.goal.EpisodeJudge`) decides, every 30 Hz tick, in this order: collision with any obstacle box (margin 0) ->
-"collision"; time > ``max_time`` -> "timeout"; centre outside the lot for > 10 s ->
-"out_of_lot"; then, only while stopped (no throttle, ~0 speed, reverse gear), the closest
-free slot's success window held for more than 2 s -> "success" (target slot) or
-"wrong_slot", else its failure window held for more than 2 s -> "failure".
+(:class:`scenarios.goal.EpisodeJudge`) decides, every 30 Hz tick, and its
+:class:`scenarios.goal.Outcome` is the result's: collision with any obstacle box (margin 0)
+-> CR; time > ``max_time`` -> TR; centre outside the lot for > 10 s -> OR; then, only while
+stopped (no throttle, ~0 speed, reverse gear), the closest free slot's success window held
+for more than 2 s -> TSR (target slot) or NTSR, else its failure window held for more than
+2 s -> TFR / NTFR. An expert with no plan has no outcome (None, "no_plan").
 
-Times: ``apt`` is the time from the start (t = 0, first command) to the moment the car stands
-still in the slot, i.e. the start of the 2 s hold; ``episode_time`` adds the hold.
+Times: ``park_time_s`` is the time from the start (t = 0, first command) to the moment the
+car stands still in the slot, i.e. the start of the 2 s hold; ``time_s`` adds the hold.
 """
 
 from __future__ import annotations
@@ -23,41 +24,61 @@ from controls.command import Command
 from controls.drivers import ExpertDriver
 from controls.expert.driver import Expert
 from scenarios import lot
+from scenarios.goal import EpisodeResult, Outcome
 from scenarios.episode import CannotDrive, Decision, EpisodeRules, EpisodeRunner
 from scenarios.kinematic import KinematicWorld
 from scenarios.scene import SceneSpec
 from scenarios.vehicle import VehicleParams
 
 OUT_OF_LOT_S = 10.0
-OUTCOMES = ("success", "wrong_slot", "failure", "collision", "timeout", "out_of_lot",
-            "no_plan")
-# the closed-loop test's verdicts (scenarios.goal.EpisodeJudge) in this module's words
-JUDGE_OUTCOMES = {"TSR": "success", "NTSR": "wrong_slot", "TFR": "failure", "NTFR": "failure",
-                  "CR": "collision", "TR": "timeout", "OR": "out_of_lot"}
+NO_PLAN = "no_plan"  # the outcome's name when the expert had no plan (no episode)
 
 
 @dataclass
 class SimulatedRoute:
-    outcome: str  # one of OUTCOMES
+    """The expert check's answer: the judge's verdict and figures (the fields of
+    :class:`scenarios.goal.EpisodeResult`, figures for TSR / NTSR only) and what the
+    kinematic run recorded."""
+
+    outcome: Outcome | None  # the judge's verdict; None: the expert had no plan
     trajectory: np.ndarray  # (T, 5): t s, x m, y m, yaw rad, v m/s at every physics tick
     commands: list[Command] = field(default_factory=list)  # 10 Hz, as applied
-    apt: float = math.nan  # s, start -> stopped in the slot
-    episode_time: float = math.nan  # s, incl. the success hold
-    ape: float = math.nan  # m, footprint centre to slot centre at the end
-    aoe_deg: float = math.nan  # deg, axis angle error at the end
+    park_time_s: float = math.nan  # s, start -> stopped in the slot
+    time_s: float = math.nan  # s, incl. the success hold
+    position_error_m: float = math.nan  # m, footprint centre to slot centre at the end
+    orientation_error_deg: float = math.nan  # deg, axis angle error at the end
     max_speed_kmh: float = 0.0
     collided_with: str = ""
     message: str = ""
     shape_index: int = -1  # which planner candidate was driven
 
     @property
-    def success(self) -> bool:
-        return self.outcome == "success"
+    def parked(self) -> bool:
+        """Parked in the target slot (TSR)."""
+        return self.outcome is Outcome.TSR
+
+    @property
+    def outcome_name(self) -> str:
+        """The outcome as text: its name, or "no_plan"."""
+        return NO_PLAN if self.outcome is None else self.outcome.value
 
     def summary(self) -> dict:
-        return {"outcome": self.outcome, "apt": self.apt, "episode_time": self.episode_time,
-                "ape": self.ape, "aoe_deg": self.aoe_deg, "max_speed_kmh": self.max_speed_kmh,
-                "collided_with": self.collided_with, "shape_index": self.shape_index}
+        return {"outcome": self.outcome_name, "park_time_s": self.park_time_s,
+                "time_s": self.time_s, "position_error_m": self.position_error_m,
+                "orientation_error_deg": self.orientation_error_deg,
+                "max_speed_kmh": self.max_speed_kmh, "collided_with": self.collided_with,
+                "shape_index": self.shape_index}
+
+
+def judged_route(verdict: EpisodeResult, rec: "_Record") -> SimulatedRoute:
+    """The route's result from the judge's verdict and the run's record."""
+    result = SimulatedRoute(verdict.outcome, np.array(rec.traj), rec.commands,
+                            collided_with=verdict.collided_with, max_speed_kmh=rec.max_speed)
+    if verdict.outcome.at_rest_in_window:
+        result.park_time_s, result.time_s = verdict.park_time_s, verdict.time_s
+        result.position_error_m = verdict.position_error_m
+        result.orientation_error_deg = verdict.orientation_error_deg
+    return result
 
 
 class _Record:
@@ -92,15 +113,8 @@ def simulate_route(scene_spec: SceneSpec, target_slot: str, start_pose: lot.Pose
     try:
         runner = EpisodeRunner(world, task, ExpertDriver(expert=expert), rules, hooks=[rec])
     except CannotDrive as e:
-        return SimulatedRoute("no_plan", np.array(rec.traj), message=str(e))
-    verdict = runner.run()
-    outcome = JUDGE_OUTCOMES[verdict.outcome]
-    result = SimulatedRoute(outcome, np.array(rec.traj), rec.commands,
-                         collided_with=verdict.collided_with)
-    if outcome == "success" or outcome == "wrong_slot":
-        result.apt, result.episode_time = verdict.settled_s, verdict.time_s
-        result.ape, result.aoe_deg = verdict.error.distance, verdict.error.yaw_deg
-    result.max_speed_kmh = rec.max_speed
+        return SimulatedRoute(None, np.array(rec.traj), message=str(e))
+    result = judged_route(runner.run(), rec)
     result.shape_index = expert.plan().candidate
     return result
 

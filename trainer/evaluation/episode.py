@@ -20,6 +20,7 @@ import numpy as np
 
 from controls.command import Command
 from scenarios import goal, lot
+from scenarios.goal import Outcome
 from scenarios.clock import TICKS_PER_CONTROL
 from scenarios.episode import TEST_PROTOCOL, Decision, EpisodeRunner, Observation, Trajectory
 from scenarios.geometry import pose_in_frame
@@ -29,24 +30,33 @@ from scenarios.vehicle import VehicleParams
 from scenarios.world import ParkingWorld
 
 @dataclass
-class EpisodeResult:
+class TaskRecord:
+    """One test task: which task, the judge's :class:`scenarios.goal.EpisodeResult`, the
+    driver's mean call time and the 10 Hz trajectory."""
+
     route_id: str
     epoch: int
     slot: str
     start: str
     seed: int
-    outcome: str  # TSR, TFR, NTSR, NTFR, CR, OR, TR
-    time_s: float
-    apt_s: float = math.nan  # time at which the car came to rest in the success window
-    ape_m: float = math.nan
-    aoe_deg: float = math.nan
+    result: goal.EpisodeResult
     ait_s: float = math.nan  # mean policy call wall time
-    judged_slot: str = ""
-    collided_with: str = ""
     trajectory: list = field(default_factory=list)  # 10 Hz [t, x, y, yaw, speed_kmh]
 
     def to_dict(self) -> dict:
-        return dict(self.__dict__)
+        """The task's line of the per-task log (``tasks.jsonl``), in its keys and order;
+        the figures under the paper's names (apt_s, ape_m, aoe_deg; read back by
+        :meth:`trainer.evaluation.metrics.TaskResult.from_record`), for TSR only (the
+        test's APE / AOE / APT average target successes), else NaN."""
+        r = self.result
+        tsr = r.outcome is Outcome.TSR
+        return {"route_id": self.route_id, "epoch": self.epoch, "slot": self.slot,
+                "start": self.start, "seed": self.seed, "outcome": r.outcome.value,
+                "time_s": r.time_s, "apt_s": r.park_time_s if tsr else math.nan,
+                "ape_m": r.position_error_m if tsr else math.nan,
+                "aoe_deg": r.orientation_error_deg if tsr else math.nan,
+                "ait_s": self.ait_s, "judged_slot": r.slot,
+                "collided_with": r.collided_with, "trajectory": self.trajectory}
 
 
 CAMERA_VIEWS = ("agent", "full")
@@ -138,7 +148,7 @@ class ModelDriver:
 
 
 def run_episode(task: RouteSpec, driver, world: ParkingWorld | None = None,
-                time_limit_s: float = goal.EPISODE_TIME_LIMIT_S) -> EpisodeResult:
+                time_limit_s: float = goal.EPISODE_TIME_LIMIT_S) -> TaskRecord:
     """Drive one task to its verdict. ``world`` is reused when it holds the task's scene."""
     own = world is None
     if world is None:
@@ -150,15 +160,8 @@ def run_episode(task: RouteSpec, driver, world: ParkingWorld | None = None,
         verdict = runner.run()
         ait = getattr(driver, "ait_s", None)  # a model's own inference time, else act's
         ait_s = float(np.mean(ait)) if ait else runner.mean_act_s
-        res = EpisodeResult(task.route_id, task.epoch, task.target_slot, task.start, task.seed,
-                            verdict.outcome, verdict.time_s, judged_slot=verdict.slot,
-                            collided_with=verdict.collided_with, trajectory=traj.points,
-                            ait_s=ait_s)
-        if verdict.outcome == "TSR":
-            res.apt_s = verdict.settled_s
-            res.ape_m = verdict.error.distance
-            res.aoe_deg = verdict.error.yaw_deg
-        return res
+        return TaskRecord(task.route_id, task.epoch, task.target_slot, task.start, task.seed,
+                          verdict, ait_s=ait_s, trajectory=traj.points)
     finally:
         if own:
             world.close()

@@ -214,8 +214,7 @@ def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     slots = list(dict.fromkeys(r["slot"] for r in results))
-    tasks = [TaskResult(r["epoch"], r["slot"], r["start"], r["outcome"], r["ape_m"],
-                        r["aoe_deg"], r["apt_s"], r["ait_s"]) for r in results]
+    tasks = [TaskResult.from_record(r) for r in results]
     tables = epoch_tables(tasks, slots)
     for k, table in enumerate(tables):
         (out / f"epoch_{k}.csv").write_text(format_csv(table))

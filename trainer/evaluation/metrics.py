@@ -1,7 +1,7 @@
 """The closed-loop test's metrics (docs/original-pipeline.md, "Closed-loop test"), pure
 functions over task results.
 
-Per slot: the rates TSR, TFR, NTSR, NTFR, CR, OR, TR in % of the slot's tasks (they sum to
+Per slot: the rates of the judge's outcomes (:class:`scenarios.goal.Outcome`) TSR, TFR, NTSR, NTFR, CR, OR, TR in % of the slot's tasks (they sum to
 100); APE (m), AOE (deg) and APT (s) averaged over the slot's target successes only (NaN
 when it has none); AIT (s) the mean wall time of one policy call. The ``Avg`` row averages
 the slots; for APE / AOE / APT it skips slots with no success instead of turning NaN (the
@@ -16,25 +16,38 @@ from dataclasses import dataclass
 
 import numpy as np
 
-RATES = ("TSR", "TFR", "NTSR", "NTFR", "CR", "OR", "TR")
+from scenarios.goal import Outcome
+
+RATES = tuple(o.value for o in Outcome)  # the rate columns: TSR, TFR, NTSR, NTFR, CR, OR, TR
 ERRORS = ("APE", "AOE", "APT")
 COLUMNS = RATES + ERRORS + ("AIT",)
 
 
 @dataclass(frozen=True)
 class TaskResult:
+    """One task's verdict and figures, named as in :class:`scenarios.goal.EpisodeResult`."""
+
     epoch: int
     slot: str
     start: str
-    outcome: str  # one of RATES
-    ape: float = math.nan  # m (target successes)
-    aoe: float = math.nan  # deg
-    apt: float = math.nan  # s
-    ait: float = math.nan  # s, mean wall time of a policy call in this task
+    outcome: Outcome
+    position_error_m: float = math.nan  # m (target successes): APE
+    orientation_error_deg: float = math.nan  # deg: AOE
+    park_time_s: float = math.nan  # s: APT
+    ait_s: float = math.nan  # s, mean wall time of a policy call in this task: AIT
 
     def __post_init__(self) -> None:
-        if self.outcome not in RATES:
+        if self.outcome not in set(Outcome):
             raise ValueError(f"unknown outcome {self.outcome!r}: one of {', '.join(RATES)}")
+        object.__setattr__(self, "outcome", Outcome(self.outcome))
+
+    @classmethod
+    def from_record(cls, r: dict) -> "TaskResult":
+        """From a line of the per-task log (``tasks.jsonl``, written by
+        :meth:`trainer.evaluation.episode.TaskRecord.to_dict`; its figure keys are the
+        paper's names: ape_m, aoe_deg, apt_s)."""
+        return cls(r["epoch"], r["slot"], r["start"], r["outcome"], r["ape_m"], r["aoe_deg"],
+                   r["apt_s"], r["ait_s"])
 
 
 Table = dict[str, dict[str, float]]  # row (slot id or "Avg") -> column -> value
@@ -54,11 +67,11 @@ def slot_table(results: list[TaskResult], slots: list[str] | None = None) -> Tab
         if not rs:
             continue
         row = {k: 100.0 * sum(r.outcome == k for r in rs) / len(rs) for k in RATES}
-        wins = [r for r in rs if r.outcome == "TSR"]
-        row["APE"] = _nanmean([r.ape for r in wins])
-        row["AOE"] = _nanmean([r.aoe for r in wins])
-        row["APT"] = _nanmean([r.apt for r in wins])
-        row["AIT"] = _nanmean([r.ait for r in rs])
+        wins = [r for r in rs if r.outcome is Outcome.TSR]
+        row["APE"] = _nanmean([r.position_error_m for r in wins])
+        row["AOE"] = _nanmean([r.orientation_error_deg for r in wins])
+        row["APT"] = _nanmean([r.park_time_s for r in wins])
+        row["AIT"] = _nanmean([r.ait_s for r in rs])
         table[sid] = row
     table["Avg"] = {k: _nanmean([row[k] for row in table.values()]) for k in COLUMNS}
     return table
