@@ -34,6 +34,7 @@ from collector.dataset.routefile import (DRIVER_NAMES, TAKEOVER_START, RouteFile
                                          list_routes)
 from controls.command import PAPER_GRID
 from scenarios import goal
+from scenarios.goal import Outcome
 
 COMMAND_CHANNELS = ("throttle", "brake", "steer")
 
@@ -56,7 +57,7 @@ class RouteSummary:
     parked: bool  # final pose inside the success window
     error: str = ""  # why the file could not be read ("" = fine)
     version: int = 0  # schema version of the file
-    outcome: str = "TSR"  # "CR" / "TR": a failed route kept for its labels
+    outcome: str = Outcome.TSR.value  # any other Outcome: a failed route kept for its labels
     frames_by_driver: dict = field(default_factory=dict)  # human / expert / model -> frames
     takeovers: int = 0  # takeover starts in the route
     labelled: int = 0  # frames with a known expert label
@@ -163,7 +164,7 @@ def inspect_dataset(root: str | os.PathLike) -> dict:
         "drivers": dict(Counter(r.driver for r in ok)),
         "frames_by_driver": dict(sum((Counter(r.frames_by_driver) for r in ok), Counter())),
         "takeovers": int(sum(r.takeovers for r in ok)),
-        "failed_kept": dict(Counter(r.outcome for r in ok if r.outcome != "TSR")),
+        "failed_kept": dict(Counter(r.outcome for r in ok if r.outcome != Outcome.TSR)),
         "labelled_frames": int(sum(r.labelled for r in ok)),
         "label_agrees": int(sum(r.label_agrees for r in ok)),
         "schema_versions": dict(Counter(str(r.version) for r in ok)),
@@ -259,5 +260,5 @@ def format_summary(s: dict) -> str:
                    f"{r['status']:10s} {r['n_frames']:6d} {_num(r['position_error_m']):>7s} "
                    f"{_num(r['orientation_error_deg'], '.2f'):>7s} "
                    f"{_num(r['parking_time_s'], '.1f'):>6s} {'yes' if r['parked'] else 'no'}"
-                   + (f"  failed {r['outcome']} (kept)" if r["outcome"] != "TSR" else ""))
+                   + (f"  failed {r['outcome']} (kept)" if r["outcome"] != Outcome.TSR else ""))
     return "\n".join(out)

@@ -34,6 +34,7 @@ from collector.dataset.routefile import (BEV_CLASSES, CAMERA_FIELDS, CAMERA_NAME
                                  PARTIAL_SUFFIX, RENDERING_SUFFIX, ROUTE_SUFFIX,
                                  STATUS_COMPLETE, DRIVER_CODES, validate_route_file)
 from controls.command import PAPER_GRID, QuantGrid
+from scenarios.goal import Outcome
 
 UNLABELLED = 255  # camera classes of imported data that had no semantic camera
 GRID_TOL = 1e-4  # commands are stored as float32: 0.1 is 0.100000001
@@ -45,7 +46,7 @@ class FileReport:
     problems: list[str] = field(default_factory=list)
     n_frames: int = 0
     status: str = ""
-    outcome: str = "TSR"
+    outcome: str = Outcome.TSR.value
 
     @property
     def ok(self) -> bool:
@@ -196,7 +197,7 @@ def verify_file(path: str | os.PathLike, quick: bool = False) -> FileReport:
         with h5py.File(path, "r") as h5:
             rep.status = str(h5.attrs.get("status", ""))
             rep.n_frames = int(h5.attrs.get("n_frames", 0))
-            rep.outcome = str(h5.attrs.get("outcome", "TSR"))
+            rep.outcome = str(h5.attrs.get("outcome", Outcome.TSR))
             if problems:  # shapes or dtypes already wrong: value checks would mislead
                 return rep
             fr = h5["frames"]
@@ -240,7 +241,7 @@ def manifest_problems(folder: Path, reports: list[FileReport]) -> list[str]:
         try:
             with h5py.File(r.path, "r") as h5:
                 by_id[str(h5.attrs["route_id"])] = (r, str(h5.attrs["split"]),
-                                                    str(h5.attrs.get("outcome", "TSR")))
+                                                    str(h5.attrs.get("outcome", Outcome.TSR)))
         except (OSError, KeyError):
             continue
     out = []
@@ -277,7 +278,7 @@ def format_report(rep: VerifyReport) -> str:
     lines = []
     for f in rep.files:
         if f.ok:
-            failed = f", failed {f.outcome}, kept for its labels" if f.outcome != "TSR" else ""
+            failed = f", failed {f.outcome}, kept for its labels" if f.outcome != Outcome.TSR else ""
             lines.append(f"OK    {f.path}  ({f.n_frames} frames, {f.status}{failed})")
         else:
             lines.append(f"FAIL  {f.path}")

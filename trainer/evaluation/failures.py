@@ -18,6 +18,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from scenarios.goal import Outcome
+
 FAILURES_NAME = "failures.toml"
 SCHEDULE_NAME = "failures"  # the route-id prefix of the collected routes
 DEFAULT_SEED_OFFSET = 1000
@@ -29,7 +31,7 @@ def failed_tasks(results: list[dict]) -> list[tuple[str, str, int, int, str]]:
     """Distinct (slot, start, weather, test seed, outcome) of the non-TSR tasks, in order."""
     seen, out = set(), []
     for r in results:
-        if r["outcome"] == "TSR":
+        if r["outcome"] == Outcome.TSR:
             continue
         m = _WEATHER.search(r["route_id"])
         weather = int(m.group(1)) if m else 0
