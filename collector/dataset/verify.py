@@ -278,7 +278,8 @@ def format_report(rep: VerifyReport) -> str:
     lines = []
     for f in rep.files:
         if f.ok:
-            failed = f", failed {f.outcome}, kept for its labels" if f.outcome != Outcome.TSR else ""
+            failed = (f", failed {f.outcome}, kept for its labels" if f.outcome != Outcome.TSR
+                      else "")
             lines.append(f"OK    {f.path}  ({f.n_frames} frames, {f.status}{failed})")
         else:
             lines.append(f"FAIL  {f.path}")

@@ -65,7 +65,8 @@ def plot_recovery(path: str, slot_id: str = "2-5", dx: float = 0.0, dy: float = 
     ax.set_aspect("equal")
     ax.set_xlabel("x (m, world frame)")
     ax.set_ylabel("y (m)")
-    title = f"Recovery into {s.id} (seed {seed}): {res.outcome_name}, parked after {res.park_time_s:.1f} s"
+    title = (f"Recovery into {s.id} (seed {seed}): {res.outcome_name}, parked after "
+             f"{res.park_time_s:.1f} s")
     if rp is not None:
         title += (f"\nre-plan: {rp.source}, {rp.gear_changes} gear changes; "
                   "outlines: start (bold) and each stop; triangle = nose")

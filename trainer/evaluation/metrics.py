@@ -1,9 +1,10 @@
 """The closed-loop test's metrics (docs/original-pipeline.md, "Closed-loop test"), pure
 functions over task results.
 
-Per slot: the rates of the judge's outcomes (:class:`scenarios.goal.Outcome`) TSR, TFR, NTSR, NTFR, CR, OR, TR in % of the slot's tasks (they sum to
-100); APE (m), AOE (deg) and APT (s) averaged over the slot's target successes only (NaN
-when it has none); AIT (s) the mean wall time of one policy call. The ``Avg`` row averages
+Per slot: the rates of the judge's outcomes (:class:`scenarios.goal.Outcome`) TSR, TFR,
+NTSR, NTFR, CR, OR, TR in % of the slot's tasks (they sum to 100); APE (m), AOE (deg) and
+APT (s), the mean ``position_error_m``, ``orientation_error_deg`` and ``park_time_s`` of the
+slot's target successes only (NaN when it has none); AIT (s) the mean wall time of one policy call. The ``Avg`` row averages
 the slots; for APE / AOE / APT it skips slots with no success instead of turning NaN (the
 original's bug). Over epochs: the mean, and the standard deviation dividing by the number
 of epochs that have a value (population std; the original divided by a hard-coded sqrt 6).
