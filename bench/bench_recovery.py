@@ -39,6 +39,7 @@ import numpy as np
 from controls.expert import Expert, simulate_route
 from controls.expert.planner import obstacle_array
 from controls.expert.recovery import simulate_from_state
+from controls.expert.simulate import NO_PLAN
 from controls.expert.search import clearance
 from scenarios import goal, lot
 from scenarios.geometry import boxes_overlap_many
@@ -177,17 +178,17 @@ def run_state(i: int, a: argparse.Namespace, cache: dict, params, world_for) -> 
                                           expert=ex, world=world_for(spec))
     rp = ex.replans
     row = {"i": i, "kind": kind, "moving": st.v != 0.0, "clearance": c,
-           "outcome": res.outcome, "apt": res.apt, "plan_s": plan_s,
+           "outcome": res.outcome_name, "park_time_s": res.park_time_s, "plan_s": plan_s,
            "replan_s": [r.seconds for r in rp], "sources": [r.source for r in rp],
            "gears": rp[-1].gear_changes if rp else 0, "calls": len(res.commands),
            "collided_with": res.collided_with}
     if not a.no_baseline:
         b, _, b_plan = simulate_from_state(spec, slot_id, st, driver="act", params=params,
                                            world=world_for(spec))
-        row["base_outcome"], row["base_plan_s"] = b.outcome, b_plan
-    if a.verbose and res.outcome != "success":
+        row["base_outcome"], row["base_plan_s"] = b.outcome_name, b_plan
+    if a.verbose and not res.parked:
         print(f"  state {i} {kind} {slot_id} ({st.x:.2f}, {st.y:.2f}, "
-              f"{math.degrees(st.yaw):.0f} deg, v {st.v:.2f}): {res.outcome} "
+              f"{math.degrees(st.yaw):.0f} deg, v {st.v:.2f}): {res.outcome_name} "
               f"{res.collided_with} {[r.source for r in rp]}", flush=True)
     return row
 
@@ -225,8 +226,8 @@ def _count(values) -> dict:
 def report_recovery(rows: list[dict], wall: float) -> None:
     """Parked / collided, by kind of start, moving or not, near an obstacle."""
     n = len(rows)
-    ok = sum(r["outcome"] == "success" for r in rows)
-    coll = sum(r["outcome"] == "collision" for r in rows)
+    ok = sum(r["outcome"] == "TSR" for r in rows)
+    coll = sum(r["outcome"] == "CR" for r in rows)
     outcomes = _count(r["outcome"] for r in rows)
     print(f"machine: {platform.processor() or platform.machine()}, python "
           f"{platform.python_version()}; {n} start states, wall {wall:.0f} s")
@@ -234,13 +235,13 @@ def report_recovery(rows: list[dict], wall: float) -> None:
           f"outcomes {outcomes}")
     for kind in sorted(set(KINDS)):
         sub = [r for r in rows if r["kind"] == kind]
-        print(f"  {kind:8s} {sum(r['outcome'] == 'success' for r in sub)}/{len(sub)}")
+        print(f"  {kind:8s} {sum(r['outcome'] == 'TSR' for r in sub)}/{len(sub)}")
     for moving in (False, True):
         sub = [r for r in rows if r["moving"] == moving]
         print(f"  {'rolling ' if moving else 'standing'} "
-              f"{sum(r['outcome'] == 'success' for r in sub)}/{len(sub)}")
+              f"{sum(r['outcome'] == 'TSR' for r in sub)}/{len(sub)}")
     near = [r for r in rows if r["clearance"] < NEAR]
-    print(f"  within {NEAR} m of an obstacle: {sum(r['outcome'] == 'success' for r in near)}"
+    print(f"  within {NEAR} m of an obstacle: {sum(r['outcome'] == 'TSR' for r in near)}"
           f"/{len(near)}")
 
 
@@ -258,7 +259,7 @@ def report_plans(rows: list[dict], per_label: float, per_act: float, n_calls: in
     print(f"gear changes of the last plan: {dict(sorted(gears.items()))}")
     print(f"label per call on the unperturbed routes: {per_label * 1e6:.0f} us, act "
           f"{per_act * 1e6:.0f} us (ratio {per_label / per_act:.2f}x, {n_calls} calls)")
-    apts = [r["apt"] for r in rows if r["outcome"] == "success"]
+    apts = [r["park_time_s"] for r in rows if r["outcome"] == "TSR"]
     if apts:
         print(f"time to park: median {statistics.median(apts):.1f} s, "
               f"max {max(apts):.1f} s, over 30 s: {sum(t > 30 for t in apts)}")
@@ -268,9 +269,9 @@ def report_baseline(rows: list[dict]) -> None:
     """Today's planner (Expert.act) from the same states, and the plan-time ratio."""
     n = len(rows)
     first = [r["plan_s"] for r in rows if r["replan_s"]]
-    bok = sum(r["base_outcome"] == "success" for r in rows)
+    bok = sum(r["base_outcome"] == "TSR" for r in rows)
     bout = _count(r["base_outcome"] for r in rows)
-    bplan = [r["base_plan_s"] for r in rows if r["base_outcome"] != "no_plan"]
+    bplan = [r["base_plan_s"] for r in rows if r["base_outcome"] != NO_PLAN]
     print(f"baseline (today's planner, Expert.act): {bok}/{n} parked = "
           f"{100 * bok / n:.1f} %; outcomes {bout}")
     print(f"baseline plan: median {pct(bplan, 50):.1f} ms, p95 {pct(bplan, 95):.1f} ms "
@@ -296,7 +297,7 @@ def main(argv=None) -> int:
     report_plans(rows, per_label, per_act, n_calls)
     if not a.no_baseline:
         report_baseline(rows)
-    ok = sum(r["outcome"] == "success" for r in rows)
+    ok = sum(r["outcome"] == "TSR" for r in rows)
     return 0 if ok >= 0.99 * len(rows) else 1
 
 

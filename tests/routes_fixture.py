@@ -24,7 +24,7 @@ from pathlib import Path
 
 from collector.dataset.rerender import render_route
 from collector.loop import LoopConfig
-from collector.session import Outcome, RouteResult, RouteRules, RouteSession
+from collector.session import RouteEnd, RouteResult, RouteRules, RouteSession
 from collector.status import Requests, StatusBoard
 from controls.expert.driver import ExpertDriver
 from scenarios import lot
@@ -67,10 +67,10 @@ def record_route(path: Path, seed: int = 1, slot_id: str = "2-4", offset: float 
                            board=StatusBoard(), requests=Requests(), meta=meta,
                            renderer=renderer)
     result: RouteResult = session.run()
-    want = Outcome.PARKED if max_frames is None else Outcome.KEPT_FAILED
-    if result.outcome is not want or result.path is None:
+    want = RouteEnd.PARKED if max_frames is None else RouteEnd.KEPT_FAILED
+    if result.end is not want or result.path is None:
         raise RecordError(f"{spec.route_id}: the collector did not keep the route "
-                          f"({result.outcome.value}: {'; '.join(result.reasons)})")
+                          f"({result.end.value}: {'; '.join(result.reasons)})")
     if sensors:
         render_route(path, renderer=renderer)
     return path
