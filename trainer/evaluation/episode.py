@@ -28,6 +28,33 @@ from scenarios.scene import generate_scene
 from scenarios.vehicle import VehicleParams
 from scenarios.world import ParkingWorld
 
+THREADS_ENV = "PARKING_TORCH_THREADS"  # torch threads of a process that drives a model
+
+
+def policy_threads(environ=None) -> int | None:
+    """Torch intra-op threads for a model driver: ``PARKING_TORCH_THREADS`` (a whole number
+    >= 1; ``0`` = leave torch's default, one per core), 1 when unset.
+
+    One thread is the fast choice here: a single observation is too small to split well,
+    and beside the physics, the render workers and other jobs every extra thread spins for
+    a core. Measured (issue 24): ``Policy.predict`` cost about 390 ms a call in
+    ``parking-collect --driver model`` with torch's default against 13 ms with one thread.
+    """
+    import os
+
+    text = (os.environ if environ is None else environ).get(THREADS_ENV, "").strip()
+    if not text:
+        return 1
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if n < 0:
+        raise ValueError(f"{THREADS_ENV}={text!r}: give a whole number >= 1 (0 = torch's "
+                         "default)")
+    return n or None
+
+
 @dataclass
 class EpisodeResult:
     route_id: str
@@ -65,19 +92,23 @@ class ModelDriver:
     Target tracking: the first step uses the true target slot in the ego frame; afterwards
     (``track_target``) the target x, y come from the centroid of the target-slot class in the
     previous step's predicted BEV, carried into the current ego frame by odometry.
+
+    ``threads``: torch intra-op threads of this process, set where the policy is built;
+    None = :func:`policy_threads` (``PARKING_TORCH_THREADS``, default 1).
     """
 
     name = "model"
     ticks_per_act = TICKS_PER_CONTROL
 
     def __init__(self, checkpoint: str, track_target: bool = True, view: str = "agent",
-                 renderer: str | None = None, policy=None) -> None:
+                 renderer: str | None = None, policy=None, threads: int | None = None) -> None:
         if view not in CAMERA_VIEWS:
             raise ValueError(f"view must be one of {', '.join(CAMERA_VIEWS)}, got {view!r}")
         if policy is None:
             from trainer.training.predict import Policy
 
-            policy = Policy(checkpoint)
+            policy = Policy(checkpoint, threads=threads if threads is not None
+                            else policy_threads())
         self.policy = policy
         self.track_target = track_target
         self.view = view

@@ -108,9 +108,8 @@ def _make_driver(cfg: EvalConfig):
 
         driver = ExpertDriver(cfg.style)
     else:
-        import torch
-
-        torch.set_num_threads(1)  # deterministic and fair when several workers share cores
+        # one torch thread per worker unless PARKING_TORCH_THREADS says otherwise
+        # (trainer.evaluation.episode.policy_threads): fair when several workers share cores
         from trainer.evaluation.episode import ModelDriver
 
         driver = ModelDriver(cfg.checkpoint, track_target=cfg.track_target, view=cfg.view)

@@ -23,10 +23,14 @@ def _model_driver(cfg: DriverConfig):
 
     if not Path(cfg.checkpoint).is_file():
         raise DriverError(f"--checkpoint {cfg.checkpoint}: no such file")
-    from trainer.evaluation.episode import ModelDriver
+    from trainer.evaluation.episode import ModelDriver, policy_threads
 
     try:
-        return ModelDriver(cfg.checkpoint)
+        threads = policy_threads()  # one torch thread unless PARKING_TORCH_THREADS says
+    except ValueError as e:
+        raise DriverError(str(e)) from None
+    try:
+        return ModelDriver(cfg.checkpoint, threads=threads)
     except (OSError, RuntimeError, KeyError, ValueError) as e:
         raise DriverError(f"--checkpoint {cfg.checkpoint}: cannot load it "
                           f"({type(e).__name__}: {str(e).splitlines()[0][:120]})") from None
