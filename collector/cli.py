@@ -59,6 +59,7 @@ class CollectConfig:
     takeover: bool = False  # a pad / keyboard may take over from the driver
     takeover_device: str | None = None  # gamepad | keyboard | virtual; None = as --driver's default
     no_labels: bool = False  # do not compute the expert's per-frame label
+    noise: str | None = None  # --driver expert: perturb the executed command (controls/noise.py)
     out: str = "data"  # dataset root; files go to out/<scenario>/
     limit: int | None = None  # routes driven in this run
     split: str | None = None  # only this split
@@ -110,6 +111,16 @@ class CollectConfig:
                              "FILE (and --script needs one of them)")
         if self.takeover_device is not None and not self.takeover:
             raise UsageError("--takeover-device goes with --takeover")
+        if self.noise is not None:
+            if self.driver not in ("expert", "auto") or self.takeover:
+                raise UsageError("--noise goes with --driver expert (or auto), without "
+                                 "--takeover")
+            from controls.noise import NoiseSpec, NoiseSpecError
+
+            try:
+                NoiseSpec.parse(self.noise)
+            except NoiseSpecError as e:
+                raise UsageError(f"--{e}") from None
         from controls.drivers import driver_kinds
 
         if self.driver is not None and self.driver not in driver_kinds():
@@ -206,6 +217,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "else keyboard; virtual plays --script)")
     g.add_argument("--no-labels", action="store_true",
                    help="do not compute the expert's label per frame (stored as NaN)")
+    g.add_argument("--noise", metavar="SPEC",
+                   help="--driver expert: perturb the executed command, DART-style, seeded per "
+                        "route; the label stays the expert's for the state reached: low, "
+                        "medium, high or steer=S,throttle=T[,hold=H][,p=P] "
+                        "(docs/collecting.md)")
     g.add_argument("--script", metavar="FILE.toml", help="the virtual driver's script")
     g.add_argument("--out", metavar="DIR", default="data",
                    help="dataset root (default ./data); files go to DIR/<scenario>/")
@@ -337,7 +353,7 @@ def run_settings(cfg: CollectConfig, kind: str, takeover: str | None):
 
     try:
         dcfg = DriverConfig(kind, cfg.script, checkpoint=cfg.checkpoint, takeover=takeover,
-                            rumble=not cfg.no_rumble)
+                            rumble=not cfg.no_rumble, noise=cfg.noise)
     except DriverError as e:
         raise UsageError(str(e)) from None
     person = kind_role(kind) == "human"  # a person drives (not the expert or a model)

@@ -363,6 +363,9 @@ class Collection:
                 "driver": self.cfg.driver_name, "driver_name": self.driver_label,
                 "image_size": "x".join(map(str, self.cfg.image_size)),
                 "shard": f"{self.cfg.shard[0]}/{self.cfg.shard[1]}"}
+        noise = getattr(driver, "noise_spec", "")  # controls/noise.py: a noisy expert
+        if noise:
+            meta["noise"] = noise
         session = RouteSession(r, scene, path, driver, rules=self.cfg.rules, loop=loop,
                                board=self.board, requests=self.requests, meta=meta,
                                window=self.window, on_event=self.emit,

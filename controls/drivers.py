@@ -127,6 +127,7 @@ class DriverConfig:
     rumble: bool = True  # the pad's rumble pulses (controls/rumble.py); False = off
     checkpoint: str | None = None  # a model's checkpoint (registered kinds that need one)
     takeover: str | None = None  # the takeover device: gamepad | keyboard | virtual
+    noise: str | None = None  # the expert's executed commands perturbed (controls/noise.py)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "kind", canonical_kind(self.kind))
@@ -149,6 +150,16 @@ class DriverConfig:
         if needs != (self.checkpoint is not None):
             raise DriverError(f"--checkpoint FILE goes with --driver {self.kind}" if needs else
                               "--checkpoint goes only with --driver model")
+        if self.noise is not None:
+            if self.kind != "expert" or self.takeover is not None:
+                raise DriverError("--noise goes with --driver expert (or auto), without "
+                                  "--takeover")
+            from controls.noise import NoiseSpec, NoiseSpecError
+
+            try:
+                NoiseSpec.parse(self.noise)
+            except NoiseSpecError as e:
+                raise DriverError(str(e)) from None
 
     @property
     def human(self) -> bool:
@@ -364,6 +375,11 @@ def make_driver(cfg: DriverConfig):
     if cfg.kind == "expert":
         from controls.expert.driver import ExpertDriver
 
+        if cfg.noise is not None:
+            from controls.noise import NoiseSpec, NoisyDriver
+
+            # the driving expert re-plans from wherever the noise puts the car
+            return NoisyDriver(ExpertDriver(label=True), NoiseSpec.parse(cfg.noise))
         return ExpertDriver()
     return _device_driver(cfg.kind, cfg.script, cfg.gamepad_index, cfg.rumble)
 
