@@ -19,6 +19,7 @@ from controls.expert.label import TUBE_POSITION
 from controls.expert.planner import obstacle_array
 from controls.expert.recovery import simulate_from_state
 from controls.expert.search import Replanner
+from controls.expert.tracker import Tracker
 from scenarios import lot
 from scenarios.scene import generate_scene, obstacles
 from scenarios.vehicle import VehicleParams, VehicleState, step
@@ -76,7 +77,11 @@ def test_pose_past_the_slot_rolling_backwards():
     # 4.5 m past the slot, heading on, rolling back at 1.5 m/s with the wheels turned
     st = VehicleState(lot.AISLE_X + 0.6, s.y - 4.5, -math.pi / 2 + 0.3, -1.5, 0.3)
     ex = _route_expert(spec, "3-9", 8.0)
-    assert ex.label(st) == quantise(Command(brake=1.0, steer=0.0, reverse=True))  # stop first
+    first = ex.label(st)  # issue 24: a fresh plan from the rolling car, not a stop first
+    assert len(ex.replans) == 1 and ex.replans[0].source != "failed"
+    fresh = Tracker(list(ex._labeller.tracker.legs), ex.params, ex.speeds, ex.config)
+    assert first == fresh.command(st)  # the new plan's first command
+    assert first != quantise(Command(brake=1.0, steer=0.0, reverse=True))
     res, ex, _ = simulate_from_state(spec, "3-9", st, expert=_route_expert(spec, "3-9", 8.0))
     _parks(res)
     assert len(ex.replans) == 1

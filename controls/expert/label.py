@@ -11,18 +11,21 @@ The labeller keeps its own plan and its own :class:`~controls.expert.tracker.Tra
    is more than ``TUBE_POSITION`` (0.3 m) from the nearest predicted pose (searched from 1 s
    behind to 3 s ahead of its progress so far), its yaw differs from that pose's by more
    than ``TUBE_HEADING`` (10 deg), or it rolls against the current leg's gear faster than
-   ``TUBE_AGAINST`` (0.3 m/s).
-3. Out of the tube **while moving** (|v| > 0.05 m/s): the label is a full stop (brake 1,
-   wheels straight, the gear it rolls in). The expert re-plans only from a standing car: at
-   parking speed that costs at most ~0.3 m (2 m/s stops in 0.25 m) and keeps the label cheap
-   while somebody else drives off the plan.
-4. Out of the tube **standing**: re-plan from the state
-   (:class:`~controls.expert.search.Replanner`: today's manoeuvres where they apply, else
-   the hybrid A* search) and track the new plan. A car standing with its wheels more than
-   5 deg off the plan's first steer gets them turned first (brake held, one or two
-   decisions, part of the checked plan). If nothing is found the label holds the brake;
-   the same pose is not searched twice.
-5. Otherwise: the tracker's command for the state.
+   ``TUBE_AGAINST`` (0.3 m/s) and by that much more than the plan predicted at that pose (a
+   plan made from a rolling car predicts the roll it first brakes out of).
+3. Out of the tube, **moving or standing**: re-plan from the true state, speed and wheel
+   angle included (:class:`~controls.expert.search.Replanner`: today's manoeuvres where
+   they apply, else the hybrid A* search; its check drives the plan from that state) and
+   the label is the first command of the new plan: what teaches recovery (issue 24). A car
+   standing with its wheels more than 5 deg off the plan's first steer gets them turned
+   first (brake held, one or two decisions, part of the checked plan); a rolling car does
+   not. If nothing is found the label is a stop (brake 1, wheels straight; the gear it
+   rolls in, reverse when it stands): the only stop label off the plan. A standing pose is
+   not searched twice; a rolling car that found no plan is searched again after
+   ``RETRY_CALLS`` calls (1 s), so a failing search costs at most one per second.
+   (Before issue 24 a moving car off its plan got a stop label and the re-plan waited for
+   it to stand: a policy trained on those learns to stop and wait.)
+4. Otherwise: the tracker's command for the state.
 
 On the expert's own route the car never leaves the tube, so the labels are the commands
 ``act`` gives (tested). Costs: a tube test and a tracker step per call (~0.1 ms); a re-plan
@@ -48,7 +51,8 @@ TUBE_POSITION = 0.3  # m, footprint centre from the nearest predicted pose
 TUBE_HEADING = math.radians(10.0)  # from that pose's yaw
 TUBE_BACK, TUBE_AHEAD = 30, 90  # predicted ticks (30 Hz) searched behind / ahead of progress
 TUBE_AGAINST = 0.3  # m/s rolling against the current leg's gear
-MOVING = 0.05  # m/s, above this a car off its plan is stopped before re-planning
+MOVING = 0.05  # m/s, above this a car is rolling (the stop label keeps its gear)
+RETRY_CALLS = 10  # label calls (1 s) before a rolling car that found no plan is searched again
 
 
 @dataclass(frozen=True)
@@ -59,6 +63,16 @@ class Replan:
     x: float
     y: float
     yaw: float
+
+
+def predicted_speed(poses: np.ndarray, dt: float) -> np.ndarray:
+    """Signed speed (m/s, + forward) of the car along predicted 30 Hz footprint poses: the
+    step to the next pose along the heading, over ``dt`` (the last pose repeats)."""
+    if len(poses) < 2:
+        return np.zeros(len(poses))
+    d = np.diff(poses[:, :2], axis=0)
+    v = (d[:, 0] * np.cos(poses[:-1, 2]) + d[:, 1] * np.sin(poses[:-1, 2])) / dt
+    return np.append(v, v[-1])
 
 
 class Labeller:
@@ -73,6 +87,8 @@ class Labeller:
         self.initial_plan_s = 0.0  # wall time of Expert.plan() on the first call
         self._first = True
         self._failed_at: tuple[float, float, float] | None = None
+        self._retry_in = 0  # calls left before a rolling car is searched again
+        self._pv: np.ndarray | None = None  # (T,) signed speed the check predicted, m/s
 
     # ------------------------------------------------------------------ the tube
     def in_tube(self, st: VehicleState) -> bool:
@@ -88,7 +104,8 @@ class Labeller:
         if abs(wrap_angle(st.yaw - pred[lo + k, 2])) > TUBE_HEADING:
             return False
         leg = tr.legs[tr.leg_index]
-        if st.v * leg.direction < -TUBE_AGAINST:
+        against = st.v * leg.direction
+        if against < -TUBE_AGAINST and against - self._pv[lo + k] * leg.direction < -TUBE_AGAINST:
             return False
         self._j = lo + k
         return True
@@ -106,12 +123,14 @@ class Labeller:
             self.initial_plan_s = time.perf_counter() - t0
             if plan is not None:
                 self._follow(plan.legs, plan.trajectory)
+        if self._retry_in > 0:
+            self._retry_in -= 1
         if not self.in_tube(st):
-            if abs(st.v) > MOVING:
-                return quantise(Command(brake=1.0, steer=0.0, reverse=st.v < 0))
             self._replan(st)
-            if self.tracker is None:
-                return quantise(Command(brake=1.0, reverse=True))
+            if self.tracker is None:  # no plan from here: the one stop label
+                moving = abs(st.v) > MOVING
+                return quantise(Command(brake=1.0, steer=0.0,
+                                        reverse=st.v < 0 if moving else True))
         if self._presteer:
             return self._presteer.pop(0)
         return self.tracker.command(st)
@@ -120,8 +139,8 @@ class Labeller:
         from controls.expert.search import Replanner
 
         pose = (st.x, st.y, st.yaw)
-        if self._failed_at is not None and max(abs(a - b) for a, b in
-                                               zip(pose, self._failed_at)) < 1e-2:
+        if self._failed_at is not None and (self._retry_in > 0 or max(
+                abs(a - b) for a, b in zip(pose, self._failed_at)) < 1e-2):
             return
         ex = self.expert
         t0 = time.perf_counter()
@@ -133,6 +152,7 @@ class Labeller:
         except PlanningError:
             self.tracker = self.predicted = None
             self._failed_at = pose
+            self._retry_in = RETRY_CALLS if abs(st.v) > MOVING else 0
             self.replans.append(Replan(time.perf_counter() - t0, "failed", 0, *pose))
             return
         self._failed_at = None
@@ -145,6 +165,7 @@ class Labeller:
         ex = self.expert
         self.tracker = Tracker(list(legs), ex.params, ex.speeds, ex.config)
         self.predicted = np.asarray(predicted)
+        self._pv = predicted_speed(self.predicted, ex.params.dt)
         self._j = 0
         self._presteer: list[Command] = []
 

@@ -92,6 +92,7 @@ START_SLACK = 0.25
 RASTER_RES = 0.1  # m
 SCREEN_MARGIN = 0.1  # m, reference footprints of today's manoeuvres, before their check
 PRESTEER_DEG = 5.0  # wheel-angle error of a standing start that is steered out first
+PRESTEER_STANDING = 0.05  # m/s: a car faster than this is rolling (its wheels turn on the go)
 PARK_TOL = (0.25, 0.15, math.radians(3.0))  # |dx|, |dy|, yaw of a checked end pose
 MAX_CHECK_TIME = 60.0  # s of driving in the check
 BOUNDS = (lot.LOT_X_MIN - 1.0, lot.LOT_X_MAX + 1.0, lot.LOT_Y_MIN - 3.0, lot.ROAD_Y_MAX)
@@ -320,7 +321,11 @@ def presteer(legs: list[Leg], state: VehicleState, params: VehicleParams,
              grid: QuantGrid = PAPER_GRID) -> tuple[Command, ...]:
     """Commands that turn the wheels of a standing car to the first leg's starting angle
     (brake held), when they are more than PRESTEER_DEG off: a car that stopped with the
-    wheels turned would otherwise start on the wrong curve, close to whatever it stands by."""
+    wheels turned would otherwise start on the wrong curve, close to whatever it stands by.
+    A rolling car gets none: holding the brake there would be a stop, and the check drives
+    the wheels' slew from the true state anyway."""
+    if abs(state.v) > PRESTEER_STANDING:
+        return ()
     leg = legs[0]
     k0 = float(leg.curvature[min(5, len(leg.curvature) - 1)])
     wheel = math.atan(leg.direction * params.wheelbase * k0)
