@@ -66,6 +66,7 @@ def test_inspect_text(dataset, capsys):
     out = capsys.readouterr().out
     assert "2 routes" in out and "precision (parked routes, 1 of 2)" in out
     assert "APE" in out and "steer" in out
+    assert "standing (< 0.1 km/h)" in out and "full-stop labels" in out
 
 
 def test_inspect_unreadable_file(tmp_path, dataset, capsys):
@@ -99,3 +100,17 @@ def test_plot(dataset, tmp_path, capsys):
     assert np.asarray(Image.open(sheets[0])).std() > 10
     assert main(["plot", str(dataset), "--out", str(out), "--frame", "99"]) == 1
     assert "outside" in capsys.readouterr().err
+
+
+def test_standstill_runs_and_stop_labels():
+    from collector.dataset.inspect import standstill
+
+    speed = np.array([0, 0, 1, 2, 0, 3, 0, 0, 0], float)  # km/h
+    label = np.array([[0.1, 0, 0, 0, 0]] * 7 + [[0, 1, 0, 1, 0]] * 2, float)
+    label[0] = np.nan
+    s = standstill(speed, label)
+    assert s["standing"] == 6 and s["runs"] == [[0, 2], [4, 1], [6, 3]]
+    assert (s["start"], s["final"], s["mid_runs"], s["mid"], s["longest_mid"]) == (2, 3, 1, 1, 1)
+    assert (s["labelled"], s["stop_labels"]) == (8, 2)
+    whole = standstill(np.zeros(4))
+    assert (whole["final"], whole["start"], whole["mid"]) == (4, 0, 0)

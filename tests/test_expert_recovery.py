@@ -146,6 +146,28 @@ def test_label_replans_only_off_the_tube():
     assert len(ex.replans) == 1
 
 
+def test_label_off_the_tube_while_rolling_is_a_fresh_plans_first_command():
+    """Issue 24: a car off its plan and rolling gets the first command of a plan made from
+    where it is (speed included), not a stop; a stop only while no plan exists."""
+    spec = _scene("2-7")
+    start = lot.start_pose("2-7", -8.0)
+    res = simulate_route(spec, "2-7", start)
+    t, x, y, yaw, v = res.trajectory[90]  # 3 s in, driving along the aisle
+    assert abs(v) > 0.5
+    ex = Expert(spec, "2-7", start)
+    ex.label(VehicleState(start.x, start.y, start.yaw))
+    off = VehicleState(x + TUBE_POSITION + 0.3, y, yaw, v)  # rolling 0.6 m off
+    cmd = ex.label(off)
+    assert len(ex.replans) == 1 and ex.replans[0].source in ("fast", "search")
+    route = Replanner(obstacle_array(obstacles(spec)), lot.slot("2-7").goal, ex.style, P,
+                      ex.speeds).plan(off)
+    assert route.presteer == ()  # a rolling car's wheels are not turned with the brake held
+    assert cmd == Tracker(list(route.legs), P, ex.speeds).command(off)
+    assert cmd != quantise(Command(brake=1.0, steer=0.0, reverse=v < 0))
+    ex.label(off)  # the same state again: on the new plan, no second search
+    assert len(ex.replans) == 1
+
+
 def test_recovery_is_deterministic():
     spec, s = _scene("3-3"), lot.slot("3-3")
     st = VehicleState(s.x + 2.2, s.y + 0.3, s.goal_yaw - math.radians(20), 0.0)

@@ -16,6 +16,13 @@ frame against the recorded target (``target_world``):
 The dataset summary averages these over routes, next to frame counts and lengths, splits,
 presets, drivers, command ranges and histograms on the paper's grid, and disk size.
 
+**Standstills** (issue 24, :func:`standstill`): the share of standing frames (speed below
+:data:`scenarios.goal.STOPPED_SPEED_KMH`) and their runs, split into the run that ends the
+route (the final hold in the slot), the one that starts it, and those in between (a gear
+change, a car that stopped mid-manoeuvre); and the share of labelled frames whose label is
+a full stop (brake 1, no throttle). Behaviour cloning learns "standing means stay
+standing" from data where nearly every standing frame is the final hold.
+
     parking-data inspect data/gen2b
     parking-data inspect data/gen2b --json > summary.json
 """
@@ -58,6 +65,7 @@ class RouteSummary:
     version: int = 0  # schema version of the file
     outcome: str = "TSR"  # "CR" / "TR": a failed route kept for its labels
     frames_by_driver: dict = field(default_factory=dict)  # human / expert / model -> frames
+    standstill: dict = field(default_factory=dict)  # standstill() of the route
     takeovers: int = 0  # takeover starts in the route
     labelled: int = 0  # frames with a known expert label
     label_agrees: int = 0  # labelled frames whose label equals the applied command
@@ -92,6 +100,33 @@ def precision(pose: np.ndarray, target: np.ndarray, speed_kmh: np.ndarray,
     return dist, aoe, apt, goal.SUCCESS_WINDOW.contains(err)
 
 
+def standstill(speed_kmh: np.ndarray, label: np.ndarray | None = None) -> dict:
+    """Standing frames of one route and their runs (see the module's "Standstills").
+
+    ``standing``: frames slower than STOPPED_SPEED_KMH; ``runs``: [first frame, length] of
+    each run of them; ``final`` / ``start``: frames of the run that ends / starts the route;
+    ``mid_runs`` / ``mid``: the other runs and their frames, ``longest_mid`` the longest;
+    ``stop_labels``: labelled frames whose label is a full stop, of ``labelled``."""
+    still = np.asarray(speed_kmh, float) < goal.STOPPED_SPEED_KMH
+    n = len(still)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], still.astype(np.int8), [0]])))
+    runs = [[int(a), int(b - a)] for a, b in zip(edges[::2], edges[1::2])]
+    final = runs[-1][1] if runs and runs[-1][0] + runs[-1][1] == n else 0
+    # the run that starts the route (one run over the whole route counts as final only)
+    start = runs[0][1] if runs and runs[0][0] == 0 and runs[0][1] < n else 0
+    mid = [r for r in runs if r[0] != 0 and r[0] + r[1] != n]
+    out = {"frames": n, "standing": int(still.sum()), "runs": runs, "final": final,
+           "start": start, "mid_runs": len(mid), "mid": int(sum(r[1] for r in mid)),
+           "longest_mid": max((r[1] for r in mid), default=0), "labelled": 0,
+           "stop_labels": 0}
+    if label is not None and len(label):
+        lab = np.asarray(label, float)
+        known = ~np.isnan(lab).any(axis=1)
+        stop = known & (np.nan_to_num(lab[:, 1]) >= 1.0 - 1e-6) & (np.nan_to_num(lab[:, 0]) <= 1e-6)
+        out["labelled"], out["stop_labels"] = int(known.sum()), int(stop.sum())
+    return out
+
+
 def summarise_route(path: Path) -> tuple[RouteSummary, dict[str, np.ndarray] | None]:
     size = path.stat().st_size if path.exists() else 0
     try:
@@ -110,7 +145,8 @@ def summarise_route(path: Path) -> tuple[RouteSummary, dict[str, np.ndarray] | N
     agrees = known & np.all(np.abs(np.nan_to_num(fr["label"]) - fr["command"]) < 1e-4, axis=1)
     extra = dict(version=rf.version, outcome=outcome, frames_by_driver=dict(by),
                  takeovers=int(np.count_nonzero(fr["takeover_event"] & TAKEOVER_START)),
-                 labelled=int(known.sum()), label_agrees=int(agrees.sum()))
+                 labelled=int(known.sum()), label_agrees=int(agrees.sum()),
+                 standstill=standstill(fr["speed_kmh"], fr["label"]))
     ape, aoe, apt, parked = precision(fr["pose"], fr["target_world"], fr["speed_kmh"],
                                       fr["time"])
     return RouteSummary(str(path), str(a.get("route_id", "")), str(a.get("split", "")),
@@ -166,6 +202,7 @@ def inspect_dataset(root: str | os.PathLike) -> dict:
         "failed_kept": dict(Counter(r.outcome for r in ok if r.outcome != "TSR")),
         "labelled_frames": int(sum(r.labelled for r in ok)),
         "label_agrees": int(sum(r.label_agrees for r in ok)),
+        "standstill": _standstill_total(ok),
         "schema_versions": dict(Counter(str(r.version) for r in ok)),
         "statuses": dict(Counter(r.status for r in routes)),
         "image_sizes": dict(Counter(f"{r.image_hw[1]}x{r.image_hw[0]}" for r in ok
@@ -186,6 +223,26 @@ def inspect_dataset(root: str | os.PathLike) -> dict:
         "by_driver": by_driver(ok),
         "per_route": [asdict(r) for r in routes],
     }
+
+
+def _standstill_total(ok) -> dict:
+    """The routes' :func:`standstill` figures summed (runs left out), with shares."""
+    keys = ("frames", "standing", "final", "start", "mid_runs", "mid", "labelled",
+            "stop_labels")
+    t = {k: int(sum(r.standstill.get(k, 0) for r in ok)) for k in keys}
+    t["longest_mid"] = max((r.standstill.get("longest_mid", 0) for r in ok), default=0)
+    t["standing_share"] = t["standing"] / t["frames"] if t["frames"] else math.nan
+    t["stop_label_share"] = t["stop_labels"] / t["labelled"] if t["labelled"] else math.nan
+    return t
+
+
+def standstill_line(t: dict) -> str:
+    """The standstill figures in one line of ``inspect``."""
+    return (f"  standing (< {goal.STOPPED_SPEED_KMH:g} km/h) {t['standing']} of {t['frames']} "
+            f"frames ({_num(t['standing_share'] * 100, '.1f')} %): final hold {t['final']}, "
+            f"start {t['start']}, mid-route {t['mid']} in {t['mid_runs']} run(s), longest "
+            f"{t['longest_mid']}; full-stop labels {t['stop_labels']} of {t['labelled']} "
+            f"({_num(t['stop_label_share'] * 100, '.1f')} %)")
 
 
 def by_driver(ok) -> dict[str, dict]:
@@ -228,7 +285,8 @@ def format_summary(s: dict) -> str:
            f"  frames by driver {s['frames_by_driver']}  takeovers {s['takeovers']}  failed "
            f"routes kept {s['failed_kept'] or 0}",
            f"  expert labels on {s['labelled_frames']} of {s['frames']} frames, equal to the "
-           f"applied command on {s['label_agrees']}"]
+           f"applied command on {s['label_agrees']}",
+           standstill_line(s["standstill"])]
     c = s["commands"]
     for ch in COMMAND_CHANNELS:
         h = c[ch]["histogram"]
