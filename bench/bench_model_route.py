@@ -12,6 +12,8 @@ figure includes the process start, the torch import, the model load and its trac
   inline after the route (``--render-workers 0``), into a temporary folder;
 - **eval**: ``parking-eval --slots 2-1 --starts 1 --workers 1`` (its one task).
 
+CPU seconds (the child and its reaped children, all threads) are printed beside the wall
+time: on a shared machine they carry less of the other jobs' load.
 The collector drives at most the same 30 s under the same start hold and stall boost, and a
 failed route is kept for its labels, so both sides drive the same episode. The ratio
 collect / eval is printed (issue 24's target: <= 2). ``--threads`` sets
@@ -25,6 +27,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import subprocess
 import sys
 import tempfile
@@ -35,13 +38,19 @@ ROOT = Path(__file__).resolve().parents[1]
 CHECKPOINT = ROOT / "docs" / "runs" / "gen2b-cpu" / "model.pt"
 
 
-def _run(cmd: list[str], env: dict) -> tuple[float, str]:
-    t0 = time.perf_counter()
+def _children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def _run(cmd: list[str], env: dict) -> tuple[float, float, str]:
+    """(wall s, CPU s of the child and its reaped children, output)."""
+    t0, c0 = time.perf_counter(), _children_cpu()
     p = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=ROOT)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, _children_cpu() - c0
     if p.returncode != 0:
         sys.exit(f"{cmd[0]} failed ({p.returncode}): {(p.stderr or p.stdout).strip()[-400:]}")
-    return wall, p.stdout + p.stderr
+    return wall, cpu, p.stdout + p.stderr
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -73,11 +82,11 @@ def main(argv: list[str] | None = None) -> int:
                    "--headless", "--no-tui", "--out", str(tmp / "data"),
                    "--time-limit", "30", "--max-attempts", "1", "--render-workers", "0",
                    "--renderer", args.renderer]
-        c_wall, c_out = _run(collect, env)
+        c_wall, c_cpu, c_out = _run(collect, env)
         evaluate = [sys.executable, "-m", "trainer.evaluation.evaluate", "--checkpoint",
                     args.checkpoint, "--slots", slot, "--starts", "1", "--workers", "1",
                     "--out", str(tmp / "eval"), "--renderer", args.renderer]
-        e_wall, e_out = _run(evaluate, env)
+        e_wall, e_cpu, e_out = _run(evaluate, env)
         tasks = [json.loads(line) for line in
                  (tmp / "eval" / "tasks.jsonl").read_text().splitlines() if line.strip()]
         files = sorted((tmp / "data").rglob("*.h5"))
@@ -95,11 +104,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"task: slot {slot}, seed {first.seed}, start {first.start}; eval outcome "
           f"{t.get('outcome', '?')} after {t.get('time_s', float('nan')):.1f} s, AIT "
           f"{1e3 * t.get('ait_s', float('nan')):.1f} ms")
-    print(f"collect (labels on, inline render): {c_wall:6.1f} s wall, route {outcome or 'TSR'}"
-          f", {frames} frames")
-    print(f"eval (one task, 1 worker):          {e_wall:6.1f} s wall")
-    ratio = c_wall / e_wall
-    print(f"ratio collect / eval: {ratio:.2f}x (target <= 2x)")
+    print(f"collect (labels on, inline render): {c_wall:6.1f} s wall, {c_cpu:6.1f} s CPU, "
+          f"route {outcome or 'TSR'}, {frames} frames")
+    print(f"eval (one task, 1 worker):          {e_wall:6.1f} s wall, {e_cpu:6.1f} s CPU")
+    print(f"ratio collect / eval: {c_wall / e_wall:.2f}x wall, {c_cpu / e_cpu:.2f}x CPU "
+          "(target <= 2x)")
     return 0
 
 
