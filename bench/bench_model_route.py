@@ -25,8 +25,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
+import re
 import resource
 import subprocess
 import sys
@@ -104,8 +106,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"task: slot {slot}, seed {first.seed}, start {first.start}; eval outcome "
           f"{t.get('outcome', '?')} after {t.get('time_s', float('nan')):.1f} s, AIT "
           f"{1e3 * t.get('ait_s', float('nan')):.1f} ms")
+    m = re.search(r"sensors rendered \((\d+) frames, ([\d.]+) frames/s\)", c_out)
+    render_s = int(m.group(1)) / float(m.group(2)) if m and float(m.group(2)) > 0 else math.nan
     print(f"collect (labels on, inline render): {c_wall:6.1f} s wall, {c_cpu:6.1f} s CPU, "
-          f"route {outcome or 'TSR'}, {frames} frames")
+          f"route {outcome or 'TSR'}, {frames} frames; of the wall, the sensors' render "
+          f"{render_s:.1f} s")
     print(f"eval (one task, 1 worker):          {e_wall:6.1f} s wall, {e_cpu:6.1f} s CPU")
     print(f"ratio collect / eval: {c_wall / e_wall:.2f}x wall, {c_cpu / e_cpu:.2f}x CPU "
           "(target <= 2x)")
