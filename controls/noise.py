@@ -135,7 +135,7 @@ class NoisyDriver:
     def __init__(self, base, spec: NoiseSpec) -> None:
         self.base = base
         self.spec = spec
-        self.name = getattr(base, "name", "auto")
+        self.name = getattr(base, "name", "expert")
         self.ticks_per_act = base.ticks_per_act
         self.noise_spec = str(spec)
         self._attempts: dict[str, int] = {}

@@ -14,7 +14,8 @@ from collector.loop import LoopConfig
 from collector.session import Outcome, RouteRules, RouteSession
 from collector.status import Requests, StatusBoard
 from controls.command import Command
-from controls.drivers import DriverConfig, DriverError, ExpertDriver, ReplayDriver, make_driver
+from controls.drivers import DriverConfig, DriverError, ReplayDriver, make_driver
+from controls.expert.driver import ExpertDriver
 from controls.expert import Expert
 from controls.noise import NoiseSpec, NoiseSpecError, NoisyDriver, perturb
 from scenarios.episode import EpisodeRules, EpisodeRunner
@@ -43,7 +44,7 @@ def test_spec_levels_pairs_and_bad_input():
                      ("steer=0", "no noise"), ("steer=0.1,steer=0.2", "twice"), ("", "empty")):
         with pytest.raises(NoiseSpecError, match=msg):
             NoiseSpec.parse(bad)
-    with pytest.raises(DriverError, match="--noise goes with --driver auto"):
+    with pytest.raises(DriverError, match="--noise goes with --driver expert"):
         DriverConfig("keyboard", noise="low")
     assert isinstance(make_driver(DriverConfig("auto", noise="low")), NoisyDriver)
 
@@ -119,7 +120,7 @@ def test_cli_records_the_noise_spec(capsys, tmp_path):
     sched = write_schedule(tmp_path, ONE_ROUTE)
     assert main(["--schedule", str(sched), "--driver", "keyboard", "--noise", "low",
                  "--out", str(tmp_path / "o"), *FAST_ARGS]) == 2
-    assert "--noise goes with --driver auto" in capsys.readouterr().err
+    assert "--noise goes with --driver expert" in capsys.readouterr().err
     assert main(["--schedule", str(sched), "--driver", "auto", "--noise", "steer=9",
                  "--out", str(tmp_path / "o"), *FAST_ARGS]) == 2
     assert "std between 0 and 1" in capsys.readouterr().err
