@@ -19,6 +19,7 @@ from controls.expert.label import TUBE_POSITION
 from controls.expert.planner import obstacle_array
 from controls.expert.recovery import simulate_from_state
 from controls.expert.search import Replanner
+from controls.expert.tracker import Tracker
 from scenarios import lot
 from scenarios.goal import Outcome
 from scenarios.scene import generate_scene, obstacles
@@ -77,7 +78,11 @@ def test_pose_past_the_slot_rolling_backwards():
     # 4.5 m past the slot, heading on, rolling back at 1.5 m/s with the wheels turned
     st = VehicleState(lot.AISLE_X + 0.6, s.y - 4.5, -math.pi / 2 + 0.3, -1.5, 0.3)
     ex = _route_expert(spec, "3-9", 8.0)
-    assert ex.label(st) == quantise(Command(brake=1.0, steer=0.0, reverse=True))  # stop first
+    first = ex.label(st)  # issue 24: a fresh plan from the rolling car, not a stop first
+    assert len(ex.replans) == 1 and ex.replans[0].source != "failed"
+    fresh = Tracker(list(ex._labeller.tracker.legs), ex.params, ex.speeds, ex.config)
+    assert first == fresh.command(st)  # the new plan's first command
+    assert first != quantise(Command(brake=1.0, steer=0.0, reverse=True))
     res, ex, _ = simulate_from_state(spec, "3-9", st, expert=_route_expert(spec, "3-9", 8.0))
     _parks(res)
     assert len(ex.replans) == 1
@@ -139,6 +144,28 @@ def test_label_replans_only_off_the_tube():
     ex.label(off)
     assert len(ex.replans) == 1 and ex.replans[0].source in ("fast", "search")
     ex.label(off)  # on the new plan now
+    assert len(ex.replans) == 1
+
+
+def test_label_off_the_tube_while_rolling_is_a_fresh_plans_first_command():
+    """Issue 24: a car off its plan and rolling gets the first command of a plan made from
+    where it is (speed included), not a stop; a stop only while no plan exists."""
+    spec = _scene("2-7")
+    start = lot.start_pose("2-7", -8.0)
+    res = simulate_route(spec, "2-7", start)
+    t, x, y, yaw, v = res.trajectory[90]  # 3 s in, driving along the aisle
+    assert abs(v) > 0.5
+    ex = Expert(spec, "2-7", start)
+    ex.label(VehicleState(start.x, start.y, start.yaw))
+    off = VehicleState(x + TUBE_POSITION + 0.3, y, yaw, v)  # rolling 0.6 m off
+    cmd = ex.label(off)
+    assert len(ex.replans) == 1 and ex.replans[0].source in ("fast", "search")
+    route = Replanner(obstacle_array(obstacles(spec)), lot.slot("2-7").goal, ex.style, P,
+                      ex.speeds).plan(off)
+    assert route.presteer == ()  # a rolling car's wheels are not turned with the brake held
+    assert cmd == Tracker(list(route.legs), P, ex.speeds).command(off)
+    assert cmd != quantise(Command(brake=1.0, steer=0.0, reverse=v < 0))
+    ex.label(off)  # the same state again: on the new plan, no second search
     assert len(ex.replans) == 1
 
 
