@@ -26,13 +26,14 @@ def test_run_settings_follow_the_driver():
     from collector.cli import CollectConfig, run_settings
     from collector.review import DEFAULT_REVIEW_S
 
-    dcfg, run = run_settings(CollectConfig(scenario="gen1a", driver="auto", headless=True,
-                                           shard="2/3", image_size="64x48"), "auto", None)
-    assert (dcfg.kind, dcfg.takeover, run.driver_name) == ("auto", None, "auto")
+    dcfg, run = run_settings(CollectConfig(scenario="gen1a", driver="expert", headless=True,
+                                           shard="2/3", image_size="64x48"), "expert", None)
+    # the expert's kind is "expert"; route files keep recording it as "auto" (RECORDED_KINDS)
+    assert (dcfg.kind, dcfg.takeover, run.driver_name) == ("expert", None, "auto")
     assert (run.rules.max_attempts, run.rules.review_s, run.paced) == (3, 0.0, False)
     assert (run.shard, run.image_size, run.rules.keep_failed) == ((2, 3), (64, 48), False)
     _, run = run_settings(CollectConfig(scenario="gen1a", driver="auto", realtime=True,
-                                        max_attempts=0), "auto", None)
+                                        max_attempts=0), "auto", None)  # the silent alias
     assert run.paced and run.rules.max_attempts == 0
     _, run = run_settings(CollectConfig(scenario="gen1a", driver="keyboard",
                                         person=" ann "), "keyboard", None)
@@ -42,8 +43,8 @@ def test_run_settings_follow_the_driver():
                                         review=0.0), "keyboard", None)
     assert not run.paced and run.rules.review_s == 0.0
     # the expert with a takeover pad: paced like a person, named so
-    dcfg, run = run_settings(CollectConfig(scenario="gen1a", driver="auto", takeover=True),
-                             "auto", "gamepad")
+    dcfg, run = run_settings(CollectConfig(scenario="gen1a", driver="expert", takeover=True),
+                             "expert", "gamepad")
     assert dcfg.takeover == "gamepad" and run.driver_name == "auto+takeover" and run.paced
     assert run.rules.max_attempts == 3 and run.rules.review_s == 0.0
 
