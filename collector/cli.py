@@ -267,32 +267,32 @@ def parse_config(argv: list[str] | None = None) -> CollectConfig:
     return CollectConfig(**vars(args))
 
 
+def _pad_or_keyboard(explicit: str | None, headless: bool, no_pad: str) -> str:
+    """The device asked for, else a connected game controller, else the keyboard (which
+    needs the window: ``no_pad`` is the one line when --headless leaves none)."""
+    if explicit is not None:
+        return explicit
+    from controls.drivers import gamepad_connected
+
+    if gamepad_connected():
+        return "gamepad"
+    if headless:
+        raise UsageError(no_pad)
+    return "keyboard"
+
+
 def _choose_takeover_device(cfg: CollectConfig) -> str | None:
     if not cfg.takeover:
         return None
-    if cfg.takeover_device is not None:
-        return cfg.takeover_device
-    from controls.drivers import gamepad_connected
-
-    if gamepad_connected():
-        return "gamepad"
-    if cfg.headless:
-        raise UsageError("--takeover: no game controller found and --headless leaves no "
-                         "keyboard: plug a controller in or drop --headless")
-    return "keyboard"
+    return _pad_or_keyboard(cfg.takeover_device, cfg.headless,
+                            "--takeover: no game controller found and --headless leaves no "
+                            "keyboard: plug a controller in or drop --headless")
 
 
 def _choose_driver(cfg: CollectConfig) -> str:
-    if cfg.driver is not None:
-        return cfg.driver
-    from controls.drivers import gamepad_connected
-
-    if gamepad_connected():
-        return "gamepad"
-    if cfg.headless:
-        raise UsageError("no game controller found and --headless leaves no keyboard: plug a "
-                         "controller in, or pass --driver expert / --driver virtual")
-    return "keyboard"
+    return _pad_or_keyboard(cfg.driver, cfg.headless,
+                            "no game controller found and --headless leaves no keyboard: plug "
+                            "a controller in, or pass --driver expert / --driver virtual")
 
 
 def no_display_reason() -> str | None:
