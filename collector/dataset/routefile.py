@@ -730,10 +730,14 @@ def _validate_sensors(h5: h5py.File, n: int) -> list[str]:
 
 
 def list_routes(directory: str | os.PathLike, include_drive_only: bool = False,
-                include_failed: bool = True) -> list[Path]:
+                include_failed: bool = True, unreadable: list | None = None) -> list[Path]:
     """Finished route files under ``directory`` (recursive, sorted); complete ones only
     unless ``include_drive_only``; kept failures (outcome CR, TR, NTSR, ...) unless not
-    ``include_failed``. Unfinished (.partial / .rendering) files are skipped."""
+    ``include_failed``. Unfinished (.partial / .rendering) files are skipped.
+
+    ``unreadable``: a list that gets ``(path, why)`` for each ``*.h5`` file that is not a
+    readable route (not HDF5, truncated, or a schema this version cannot read), so that
+    every reader can name and count them instead of skipping them in silence."""
     out = []
     for p in sorted(Path(directory).rglob(f"*{ROUTE_SUFFIX}")):
         if not p.is_file():
@@ -741,11 +745,16 @@ def list_routes(directory: str | os.PathLike, include_drive_only: bool = False,
         try:
             with h5py.File(p, "r") as h5:
                 status = str(h5.attrs.get("status", ""))
-                ok = int(h5.attrs.get("schema_version", -1)) in READABLE_VERSIONS
+                version = int(h5.attrs.get("schema_version", -1))
+                ok = version in READABLE_VERSIONS
                 ok = ok and (include_failed or str(h5.attrs.get("outcome", OUTCOME_PARKED))
                              == OUTCOME_PARKED)
-        except OSError:
+        except (OSError, ValueError, TypeError) as exc:
+            if unreadable is not None:
+                unreadable.append((p, str(exc).splitlines()[0] if str(exc) else "unreadable"))
             continue
+        if version not in READABLE_VERSIONS and unreadable is not None:
+            unreadable.append((p, f"route schema {version}, not one this version reads"))
         if ok and (status == STATUS_COMPLETE or (include_drive_only
                                                   and status == STATUS_DRIVE_ONLY)):
             out.append(p)

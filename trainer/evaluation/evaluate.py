@@ -27,12 +27,17 @@ import multiprocessing as mp
 import os
 import platform
 import queue
+import signal
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from scenarios.cliutil import atomic_write
+
 PROG = "parking-eval"
+REPORTS = ("summary.json", "report.md", "mean.csv", "std.csv", "trajectories.png",
+           "failures.toml")  # with epoch_<k>.csv: what a finished test writes
 OUTCOME_COLOURS = {"TSR": (30, 200, 70), "TFR": (250, 200, 0), "NTSR": (0, 170, 255),
                    "NTFR": (120, 120, 255), "CR": (230, 30, 30), "OR": (255, 120, 0),
                    "TR": (200, 0, 200)}
@@ -57,6 +62,7 @@ class EvalConfig:
     view: str = "agent"  # model: render only the model's crop ("full": whole cameras)
     resume: bool = False
     max_tasks: int | None = None  # run at most this many (new) tasks, then stop
+    overwrite: bool = False  # discard a test already in --out (else --resume or refused)
 
     def __post_init__(self) -> None:
         if (self.checkpoint is None) == (self.driver is None):
@@ -132,6 +138,17 @@ _RESULTS = None  # worker: the queue each finished task goes to
 def _init_worker(results) -> None:
     global _RESULTS
     _RESULTS = results
+    # Ctrl-C reaches the whole process group: the parent alone answers it (one line) and
+    # ends the pool; a worker's SIGTERM (the pool's terminate) ends it at once
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM in the parent: the test stops, its log is kept for --resume."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
 
 
 def _run_group(args) -> int:
@@ -218,10 +235,10 @@ def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
                         r["aoe_deg"], r["apt_s"], r["ait_s"]) for r in results]
     tables = epoch_tables(tasks, slots)
     for k, table in enumerate(tables):
-        (out / f"epoch_{k}.csv").write_text(format_csv(table))
+        atomic_write(out / f"epoch_{k}.csv", format_csv(table))
     mean, std = mean_std(tables)
-    (out / "mean.csv").write_text(format_csv(mean))
-    (out / "std.csv").write_text(format_csv(std))
+    atomic_write(out / "mean.csv", format_csv(mean))
+    atomic_write(out / "std.csv", format_csv(std))
     avg = mean["Avg"]
     summary = {c: (None if math.isnan(avg[c]) else avg[c]) for c in COLUMNS}
     summary["NTR"] = non_target_rate(avg)
@@ -237,25 +254,24 @@ def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
 
     failures = write_failure_schedule(out, results)  # the next collection's schedule
     summary["failure_schedule"] = failures.name if failures else None  # beside the reports
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    atomic_write(out / "summary.json", json.dumps(summary, indent=2))
     title = f"Closed-loop test: {cfg.driver or cfg.checkpoint}, {len(results)} tasks " \
             f"({cfg.epochs} epoch{'s' if cfg.epochs > 1 else ''}), speed limit " \
             f"{cfg.speed_limit_kmh} km/h"
     md = (f"# {title}\n\nRates in %, APE in m, AOE in deg, APT and AIT in s; mean over "
           f"epochs ± population std.\n\n" + format_markdown(mean, std if cfg.epochs > 1 else None))
-    (out / "report.md").write_text(md)
-    tmp = out / "tasks.jsonl.tmp"  # the per-task log, now in schedule order (atomically)
-    with open(tmp, "w") as f:
-        f.writelines(json.dumps(r) + "\n" for r in results)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, out / "tasks.jsonl")
+    atomic_write(out / "report.md", md)
+    # the per-task log, now in schedule order (atomically)
+    atomic_write(out / "tasks.jsonl", "".join(json.dumps(r) + "\n" for r in results))
     plot_trajectories(results, out / "trajectories.png")
     return summary
 
 
 def plot_trajectories(results: list[dict], path: Path) -> None:
-    """Every task's path on the top view of the lot, coloured by outcome (end: open dot)."""
+    """Every task's path on the top view of the lot, coloured by outcome (end: open dot).
+    Drawn in memory and written atomically, like every report."""
+    import io
+
     from matplotlib.lines import Line2D
 
     from scenarios import lot
@@ -271,9 +287,11 @@ def plot_trajectories(results: list[dict], path: Path) -> None:
     handles = [Line2D([], [], color=colours[k], lw=4,
                       label=f"{k} ({sum(r['outcome'] == k for r in results)})")
                for k in OUTCOME_COLOURS]
-    finish(fig, ax, path, title=f"{len(results)} task(s) by outcome",
+    buf = io.BytesIO()
+    finish(fig, ax, buf, title=f"{len(results)} task(s) by outcome",
            xlim=(lot.LOT_X_MIN - 3, lot.LOT_X_MAX + 3), ylim=(lot.LOT_Y_MIN - 3, lot.LOT_Y_MAX + 3),
            legend={"handles": handles, "fontsize": 7, "loc": "upper right"})
+    atomic_write(path, buf.getvalue())
 
 
 # ------------------------------------------------------------------ CLI
@@ -306,6 +324,8 @@ def parse_config(argv=None) -> EvalConfig:
                     help="s per episode before a timeout (TR); the paper's is 30")
     ap.add_argument("--resume", action="store_true",
                     help="continue the test in --out from its tasks.jsonl (same options)")
+    ap.add_argument("--overwrite", action="store_true",
+                    help="discard the test already in --out and start again")
     ap.add_argument("--max-tasks", type=int, metavar="N",
                     help="stop after N more tasks (finish later with --resume)")
     ap.add_argument("--renderer", choices=("auto", "gl", "egl", "tiny"), default="auto",
@@ -325,7 +345,8 @@ def parse_config(argv=None) -> EvalConfig:
     return EvalConfig(a.checkpoint, a.driver, a.epochs, slots, a.starts,
                       a.speed_limit_kmh or None, a.workers, a.out, a.initial_seed,
                       not a.gt_target, a.time_limit_s, style=a.style, weather=a.weather,
-                      renderer=a.renderer, view=a.view, resume=a.resume, max_tasks=a.max_tasks)
+                      renderer=a.renderer, view=a.view, resume=a.resume, max_tasks=a.max_tasks,
+                      overwrite=a.overwrite)
 
 
 def main(argv=None) -> int:
@@ -349,6 +370,22 @@ def run(cfg: EvalConfig) -> int:
     if out.exists() and not out.is_dir():
         print(f"{PROG}: --out {out} exists and is not a folder", file=sys.stderr)
         return 2
+    if cfg.resume and cfg.overwrite:
+        print(f"{PROG}: --resume continues the test in --out, --overwrite discards it: "
+              "give one", file=sys.stderr)
+        return 2
+    if not cfg.resume and not cfg.overwrite and holds_test(out):
+        print(f"{PROG}: --out {out} holds a test already: add --resume to continue it, "
+              "--overwrite to discard it, or give another --out", file=sys.stderr)
+        return 2
+    if cfg.checkpoint is not None:  # read as data, checked, before anything is written
+        from trainer.training.checkpoint import CheckpointError, load_checkpoint
+
+        try:
+            load_checkpoint(cfg.checkpoint)
+        except CheckpointError as e:
+            print(f"{PROG}: {e}", file=sys.stderr)
+            return 1
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / ".write_test"
@@ -365,9 +402,46 @@ def run(cfg: EvalConfig) -> int:
         print(f"{PROG}: {e}", file=sys.stderr)
         return 1
     try:
+        if cfg.overwrite:
+            discard_test(out)
         return _evaluate(cfg, out)
+    except OSError as e:  # a full disk while writing the log or the reports
+        print(f"\n{PROG}: cannot write the test's files in {out}: {e.strerror or e}"
+              f"{f' ({e.filename})' if e.filename else ''}; the task log keeps what is "
+              "done: free space and --resume", file=sys.stderr)
+        return 1
     finally:
         lock.release()
+
+
+def holds_test(out: Path) -> bool:
+    """Whether ``out`` holds results of a test: reports, or a non-empty task log."""
+    from trainer.evaluation.tasklog import LOG
+
+    if not out.is_dir():
+        return False
+    log = out / LOG
+    return (out / "summary.json").exists() or (log.is_file() and log.stat().st_size > 0)
+
+
+def discard_test(out: Path) -> None:
+    """--overwrite: the earlier test's reports go before the new test starts, so that the
+    folder never mixes two tests (its log and run.json are started again by TaskLog)."""
+    for p in [*(out / n for n in REPORTS), *out.glob("epoch_*.csv")]:
+        p.unlink(missing_ok=True)
+
+
+def _catch_signals():
+    """SIGINT / SIGTERM raise :class:`Interrupted` here; returns the undo."""
+    def handler(signum, frame):
+        raise Interrupted(signum)
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+
+    def restore() -> None:
+        for s, h in old.items():
+            signal.signal(s, h)
+    return restore
 
 
 def _evaluate(cfg: EvalConfig, out: Path) -> int:
@@ -386,20 +460,40 @@ def _evaluate(cfg: EvalConfig, out: Path) -> int:
         return 2
     if cfg.resume:
         print(f"{PROG}: resuming: {len(log.done)}/{len(routes)} tasks done", file=sys.stderr)
+    restore = _catch_signals()
     try:
         results = run_protocol(cfg, progress, done=log.done, on_result=log.append)
+    except Interrupted as e:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # one line, whatever comes next
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        wall = time.perf_counter() - t0
+        name = signal.Signals(e.signum).name
+        log.close()
+        try:
+            log.mark("interrupted", wall, signal=name)
+        except OSError:
+            pass
+        print(f"\n{PROG}: interrupted by {name} after {wall:.1f} s: {len(log.done)}/"
+              f"{len(routes)} tasks in {out / 'tasks.jsonl'}; finish with --resume",
+              file=sys.stderr)
+        return 128 + e.signum
+    except OSError:
+        raise  # a full disk: main's one line
     except Exception as e:  # noqa: BLE001 - a broken checkpoint etc.: one line, exit 1
         print(f"\n{PROG}: evaluation failed: {type(e).__name__}: {e}", file=sys.stderr)
         return 1
     finally:
+        restore()
         log.close()
     print("", file=sys.stderr)
     if len(results) < len(routes):
+        log.mark("stopped", time.perf_counter() - t0)
         print(f"{PROG}: stopped after --max-tasks {cfg.max_tasks}: {len(results)}/"
               f"{len(routes)} tasks in {out / 'tasks.jsonl'}; finish with --resume",
               file=sys.stderr)
         return 0
     summary = write_reports(cfg, results, time.perf_counter() - t0)
+    log.mark("finished", time.perf_counter() - t0)
     print((out / "report.md").read_text())
     print(f"reports in {out}/  (TSR {summary['TSR']:.2f} %, {len(results)} tasks, "
           f"{time.perf_counter() - t0:.1f} s)")

@@ -24,9 +24,12 @@ def _model_driver(cfg: DriverConfig):
     if not Path(cfg.checkpoint).is_file():
         raise DriverError(f"--checkpoint {cfg.checkpoint}: no such file")
     from trainer.evaluation.episode import ModelDriver
+    from trainer.training.checkpoint import CheckpointError
 
     try:
         return ModelDriver(cfg.checkpoint)
+    except CheckpointError as e:  # refused (it would run code) or corrupt: its own line
+        raise DriverError(str(e)) from None
     except (OSError, RuntimeError, KeyError, ValueError) as e:
         raise DriverError(f"--checkpoint {cfg.checkpoint}: cannot load it "
                           f"({type(e).__name__}: {str(e).splitlines()[0][:120]})") from None

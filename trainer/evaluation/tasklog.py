@@ -16,8 +16,11 @@ import json
 import os
 from pathlib import Path
 
+from scenarios.cliutil import atomic_write
+
 LOG = "tasks.jsonl"
 IDENTITY = "run.json"
+RECORD_KEYS = ("status", "wall_s", "signal")  # in run.json beside the identity: how it went
 
 
 class ResumeError(ValueError):
@@ -44,21 +47,27 @@ def identity(cfg) -> dict:
 
 
 def _fsync_write(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    atomic_write(path, text)  # no temporary left behind, a full disk included
 
 
 class TaskLog:
     """Appends finished tasks to ``<out>/tasks.jsonl``; :meth:`open` starts or resumes."""
 
-    def __init__(self, out: Path, done: dict[str, dict]) -> None:
+    def __init__(self, out: Path, done: dict[str, dict], ident: dict | None = None,
+                 wall_before: float = 0.0) -> None:
         self.path = Path(out) / LOG
         self.done = done  # route_id -> result, in the order they were logged
+        self.ident, self.wall_before = ident, wall_before
         self._f = open(self.path, "a")  # noqa: SIM115 - open for the test's whole run
+
+    def mark(self, status: str, wall_s: float, **extra) -> None:
+        """run.json says how the test went: ``running``, ``interrupted`` (with the signal),
+        ``stopped`` (--max-tasks) or ``finished``, and its wall time over every run."""
+        if self.ident is None:
+            return
+        rec = {**self.ident, "status": status,
+               "wall_s": round(self.wall_before + wall_s, 2), **extra}
+        atomic_write(self.path.parent / IDENTITY, json.dumps(rec, indent=2) + "\n")
 
     @classmethod
     def open(cls, out: str | Path, cfg, route_ids: list[str], resume: bool) -> TaskLog:
@@ -67,6 +76,7 @@ class TaskLog:
         out = Path(out)
         ident = identity(cfg)
         done: dict[str, dict] = {}
+        wall_before = 0.0
         if resume and (out / LOG).exists():
             if not (out / IDENTITY).is_file():
                 raise ResumeError(f"{out / LOG} has no {IDENTITY} beside it: not a test "
@@ -77,6 +87,9 @@ class TaskLog:
                 raise ResumeError(f"{out / IDENTITY} is damaged; start again without "
                                   "--resume") from None
             before.setdefault("weather", 0)  # a log from before --weather: weather 0
+            wall_before = float(before.get("wall_s") or 0.0)
+            for k in RECORD_KEYS:
+                before.pop(k, None)
             diff = sorted(k for k in set(ident) | set(before) if ident.get(k) != before.get(k))
             if diff:
                 raise ResumeError(f"--resume: {out} holds a test with other settings "
@@ -84,11 +97,13 @@ class TaskLog:
                                   "--out")
             done = read_log(out / LOG, set(route_ids))
         if not done:
-            _fsync_write(out / IDENTITY, json.dumps(ident, indent=2) + "\n")
+            wall_before = 0.0
             _fsync_write(out / LOG, "")
         else:  # drop a torn last line before appending after it
             _fsync_write(out / LOG, "".join(json.dumps(r) + "\n" for r in done.values()))
-        return cls(out, done)
+        log = cls(out, done, ident, wall_before)
+        log.mark("running", 0.0)
+        return log
 
     def append(self, result: dict) -> None:
         self.done[result["route_id"]] = result

@@ -343,7 +343,7 @@ def run_dagger(a, out: Path, k: int, rec: dict) -> None:
 def _checkpoint_epoch(path: Path) -> int:
     import torch
 
-    return int(torch.load(path, map_location="cpu", weights_only=False)["epoch"])
+    return int(torch.load(path, map_location="cpu", weights_only=True)["epoch"])
 
 
 def run_train(a, out: Path, k: int, rec: dict, save=lambda: None) -> None:

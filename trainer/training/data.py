@@ -44,12 +44,13 @@ def sample_frames(n_frames: int) -> range:
     return range(HISTORY_FRAMES, max(HISTORY_FRAMES, n_frames - FUTURE_FRAMES))
 
 
-def split_routes(data_dir: str | os.PathLike,
-                 include_failed: bool = False) -> tuple[list[Path], list[Path]]:
+def split_routes(data_dir: str | os.PathLike, include_failed: bool = False,
+                 unreadable: list | None = None) -> tuple[list[Path], list[Path]]:
     """Complete routes under ``data_dir`` grouped by their ``split`` attribute; failed
-    routes kept for their labels only with ``include_failed``."""
+    routes kept for their labels only with ``include_failed``. ``unreadable``: a list that
+    gets (path, why) of every route file that cannot be read (never skipped in silence)."""
     train, val = [], []
-    for p in list_routes(data_dir, include_failed=include_failed):
+    for p in list_routes(data_dir, include_failed=include_failed, unreadable=unreadable):
         with RouteFile(p) as rf:
             split = rf.split
         if split == "train":

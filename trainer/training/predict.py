@@ -22,6 +22,7 @@ import numpy as np
 import torch
 
 from trainer.training import tokens as tk
+from trainer.training.checkpoint import corrupt, load_checkpoint
 from trainer.training.config import ModelConfig
 from trainer.training.model import build_model
 from trainer.training.observation import model_inputs
@@ -75,11 +76,14 @@ class Policy:
         path = Path(checkpoint)
         if not path.is_file():
             raise FileNotFoundError(f"checkpoint {path} does not exist")
-        state = torch.load(path, map_location="cpu", weights_only=False)
+        state = load_checkpoint(path)  # data only: a pickle that would run code is refused
         self.cfg = ModelConfig.from_dict(state["model_config"])
         self.device = torch.device(device)
         self.model = build_model(self.cfg)
-        self.model.load_state_dict(state["model"])
+        try:
+            self.model.load_state_dict(state["model"])
+        except RuntimeError:  # tensors of another model: not this project's checkpoint
+            raise corrupt(path) from None
         self.model.to(self.device).eval()
         self.step = int(state.get("step", 0))
         self.ait_s: list[float] = []

@@ -23,6 +23,7 @@ import hashlib
 import json
 import math
 import os
+import signal
 import sys
 import time
 import warnings
@@ -33,6 +34,9 @@ import torch
 import torch.distributed as dist
 from torch.utils.data import DataLoader
 
+from scenarios.cliutil import atomic_write
+from trainer.training.checkpoint import (RESUME_KEYS, CheckpointError, corrupt,
+                                         load_checkpoint, load_weights)
 from trainer.training.config import ModelConfig, TrainConfig, load_config
 from trainer.training.config import get_lr as config_lr
 from trainer.training.data import EpochSampler, RouteDataset, split_problems, split_routes
@@ -43,6 +47,16 @@ LOSS_KEYS = ("loss", "control", "seg", "depth")
 
 class TrainingError(RuntimeError):
     """A failure to report as one line with exit code 1."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM: stop, record ``interrupted``, exit 128 + the signal number. A
+    KeyboardInterrupt, so that the loader's worker processes (which inherit the handler
+    when forked) end quietly, as torch's worker loop expects of Ctrl-C."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
 
 
 @dataclass(frozen=True)
@@ -57,6 +71,7 @@ class TrainRunConfig:
     cache_dir: str | None = None  # None = trainer.training.cache.default_cache_dir()
     targets: str = "command"  # learn the applied "command" or the expert's "label"; label
     #                           training also reads the failed routes kept for their labels
+    skip_bad: bool = False  # train on without the route files that cannot be read
 
 
 # --------------------------------------------------------------------------------------
@@ -102,9 +117,13 @@ def param_digest(model: torch.nn.Module) -> str:
 # checkpoints
 # --------------------------------------------------------------------------------------
 def save_atomic(obj: dict, path: Path) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
+    """The checkpoint, or the old file: never a half-written one, never a temporary left
+    (a full disk included: the error is raised, the temporary removed)."""
+    try:
+        atomic_write(path, lambda tmp: torch.save(obj, tmp))
+    except RuntimeError as exc:  # torch's writer reports a full disk as a RuntimeError
+        raise TrainingError(f"cannot write the checkpoint {path}: "
+                            f"{str(exc).splitlines()[0][:200]}") from None
 
 
 def checkpoint(model, opt, mcfg: ModelConfig, tcfg: TrainConfig, rcfg: TrainRunConfig,
@@ -204,8 +223,11 @@ def make_datasets(train_paths, val_paths, mcfg: ModelConfig, tcfg: TrainConfig,
     return train_ds, val_ds
 
 
-def train(rcfg: TrainRunConfig, mcfg: ModelConfig, tcfg: TrainConfig, d: Dist) -> dict:
-    """Train for ``tcfg.epochs`` epochs (from the checkpoint with ``rcfg.resume``)."""
+def train(rcfg: TrainRunConfig, mcfg: ModelConfig, tcfg: TrainConfig, d: Dist,
+          record: dict | None = None) -> dict:
+    """Train for ``tcfg.epochs`` epochs (from the checkpoint with ``rcfg.resume``).
+    ``record`` (optional) is kept at the last checkpoint's step and epoch, for the
+    ``interrupted`` summary that :func:`main` writes on a signal."""
     # --- setup: configs, device, data, model, optimiser (resumed), DDP, logging
     state, mcfg, tcfg = load_resume(rcfg, mcfg, tcfg)
     device = pick_device(rcfg.device, d)
@@ -215,9 +237,15 @@ def train(rcfg: TrainRunConfig, mcfg: ModelConfig, tcfg: TrainConfig, d: Dist) -
     opt = torch.optim.Adam(model.parameters(), lr=tcfg.lr, weight_decay=tcfg.weight_decay)
     step, start_epoch, best = 0, 0, []
     if state is not None:
-        model.load_state_dict(state["model"])
-        opt.load_state_dict(state["optimizer"])
-        step, start_epoch, best = state["step"], state["epoch"], list(state["best"])
+        try:
+            model.load_state_dict(state["model"])
+            opt.load_state_dict(state["optimizer"])
+            step, start_epoch = int(state["step"]), int(state["epoch"])
+            best = list(state["best"])
+        except (RuntimeError, ValueError, TypeError, KeyError):
+            raise corrupt(Path(rcfg.out) / "last.pt") from None
+    if record is not None:
+        record.update(step=step, epoch=start_epoch)
     net = wrap_ddp(model, device, d)
     data.make_loaders(tcfg, device)
     total = len(data.loader) * tcfg.epochs
@@ -256,6 +284,8 @@ def train(rcfg: TrainRunConfig, mcfg: ModelConfig, tcfg: TrainConfig, d: Dist) -
             if d.main:
                 best = save_checkpoints(Path(rcfg.out), model, opt, mcfg, tcfg, rcfg, step,
                                         epoch, best, val_loss)
+            if record is not None:
+                record.update(step=step, epoch=epoch + 1)
         return write_summary(Path(rcfg.out), model, step, tcfg, val_loss, d)
     finally:
         log.close()
@@ -273,9 +303,12 @@ def load_resume(rcfg: TrainRunConfig, mcfg: ModelConfig, tcfg: TrainConfig):
     ckpt_path = Path(rcfg.out) / "last.pt"
     if not ckpt_path.is_file():
         raise TrainingError(f"--resume: no checkpoint {ckpt_path}")
-    state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
+    state = load_checkpoint(ckpt_path, RESUME_KEYS)  # data only; CheckpointError otherwise
     mcfg = ModelConfig.from_dict(state["model_config"])  # the architecture comes from it
-    tcfg = replace(TrainConfig(**state["train_config"]), epochs=tcfg.epochs)
+    try:
+        tcfg = replace(TrainConfig(**state["train_config"]), epochs=tcfg.epochs)
+    except (TypeError, ValueError):
+        raise corrupt(ckpt_path) from None
     return state, mcfg, tcfg
 
 
@@ -293,7 +326,19 @@ class TrainData:
     def __init__(self, rcfg: TrainRunConfig, mcfg: ModelConfig, tcfg: TrainConfig,
                  d: Dist) -> None:
         root = rcfg.data
-        train_paths, val_paths = split_routes(root, include_failed=rcfg.targets == "label")
+        bad: list = []
+        train_paths, val_paths = split_routes(root, include_failed=rcfg.targets == "label",
+                                              unreadable=bad)
+        if bad:
+            names = ", ".join(str(p) for p, _ in bad[:3]) + (", ..." if len(bad) > 3 else "")
+            if not rcfg.skip_bad:
+                raise TrainingError(
+                    f"{len(bad)} route file(s) under {root} cannot be read ({names}): "
+                    "delete them (parking-data delete), or train on without them with "
+                    "--skip-bad")
+            if d.main:
+                print(f"parking-train: skipping {len(bad)} unreadable route file(s) "
+                      f"(--skip-bad): {names}", file=sys.stderr)
         if not train_paths:
             raise TrainingError(f"no complete training routes under {root}")
         if not val_paths and d.main:
@@ -369,7 +414,7 @@ class RunLog:
             self.rows = csv.writer(self.csv_file)
             if new_csv:
                 self.rows.writerow(["step", "epoch", "split", *LOSS_KEYS, "lr", "samples_per_s"])
-            (out / "config.json").write_text(json.dumps(
+            atomic_write(out / "config.json", json.dumps(
                 {"model": mcfg.to_dict(), "train": tcfg.to_dict(), "run": asdict(rcfg),
                  "world_size": d.world}, indent=1))
             print(f"parking-train: {len(data.train_ds)} train / "
@@ -438,23 +483,26 @@ def save_checkpoints(out: Path, model, opt, mcfg: ModelConfig, tcfg: TrainConfig
 def write_summary(out: Path, model, step: int, tcfg: TrainConfig, val_loss: float | None,
                   d: Dist) -> dict:
     """The run's summary with every rank's parameter digest (RUN/summary.json on rank 0)."""
-    summary = {"step": step, "epochs": tcfg.epochs, "val_loss": val_loss,
-               "world_size": d.world}
+    summary = {"status": "finished", "step": step, "epochs": tcfg.epochs,
+               "val_loss": val_loss, "world_size": d.world}
     digests = [param_digest(model)]
     if d.world > 1:
         digests = [None] * d.world
         dist.all_gather_object(digests, param_digest(model))
     summary["param_digests"] = digests
     if d.main:
-        (out / "summary.json").write_text(json.dumps(summary, indent=1))
+        atomic_write(out / "summary.json", json.dumps(summary, indent=1))
     return summary
 
 
 def _truncate_csv(path: Path, step: int) -> None:
+    import io
+
     with open(path, newline="") as f:
         kept = [r for i, r in enumerate(csv.reader(f)) if i == 0 or (r and int(r[0]) <= step)]
-    with open(path, "w", newline="") as f:
-        csv.writer(f).writerows(kept)
+    text = io.StringIO(newline="")
+    csv.writer(text).writerows(kept)
+    atomic_write(path, text.getvalue())  # the old rows or the kept ones, never fewer
 
 
 def _update_best(out: Path, ck: dict, best: list, val: float, epoch: int, k: int) -> list:
@@ -480,6 +528,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--epochs", type=int, help="epochs (default from the config)")
     ap.add_argument("--out", default=None, help="run folder (default runs/<time>)")
     ap.add_argument("--resume", action="store_true", help="continue RUN/last.pt exactly")
+    ap.add_argument("--overwrite", action="store_true",
+                    help="start again in an --out that holds a run (its checkpoints, "
+                         "metrics and summary are replaced)")
+    ap.add_argument("--skip-bad", action="store_true",
+                    help="train on without route files that cannot be read (default: stop)")
     ap.add_argument("--weights", help="local efficientnet-pytorch state dict for the trunk")
     ap.add_argument("--batch-size", type=int, help="per-process batch (default 16)")
     ap.add_argument("--lr", type=float, help="initial learning rate")
@@ -499,6 +552,40 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _holds_run(out: Path) -> bool:
+    """Whether ``out`` holds results a fresh run would overwrite: a checkpoint (a run
+    stopped before its first checkpoint holds nothing worth keeping, and starts again)."""
+    return out.is_dir() and ((out / "last.pt").exists() or any(out.glob("best-e*.pt")))
+
+
+def _discard_run(out: Path) -> None:
+    """--overwrite: the earlier run's files go, so that none of them is mistaken for this
+    run's (best-k checkpoints above all)."""
+    import shutil
+
+    for p in [out / "last.pt", out / "summary.json", out / "metrics.csv", out / "config.json",
+              *out.glob("best-e*.pt")]:
+        p.unlink(missing_ok=True)
+    shutil.rmtree(out / "tb", ignore_errors=True)
+
+
+def _catch_signals():
+    """SIGINT and SIGTERM raise :class:`Interrupted` in the main thread; returns a function
+    that puts the old handlers back and returns the one a program that called :func:`main`
+    in-process had installed for ``signum`` (None for Python's defaults)."""
+    def handler(signum, frame):
+        raise Interrupted(signum)
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+
+    def restore(signum: int | None = None):
+        for s, h in old.items():
+            signal.signal(s, h)
+        h = old.get(signum)
+        return h if callable(h) and h is not signal.default_int_handler else None
+    return restore
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     over = {k: v for k, v in (("epochs", args.epochs), ("batch_size", args.batch_size),
@@ -507,14 +594,16 @@ def main(argv: list[str] | None = None) -> int:
             if v is not None}
     out = args.out or time.strftime("runs/%Y%m%d-%H%M%S")
     rcfg = TrainRunConfig(args.data, out, args.config, args.weights, args.resume, args.device,
-                          not args.no_cache, args.cache_dir, args.targets)
-    return run(rcfg, over, args.threads)
+                          not args.no_cache, args.cache_dir, args.targets, args.skip_bad)
+    return run(rcfg, over, args.threads, overwrite=args.overwrite)
 
 
-def run(rcfg: TrainRunConfig, overrides: dict | None = None, threads: int | None = None) -> int:
+def run(rcfg: TrainRunConfig, overrides: dict | None = None, threads: int | None = None,
+        overwrite: bool = False) -> int:
     """The command for a config built in Python (parking-pipeline's way in): ``overrides``
     replace fields of the named config's TrainConfig (epochs, lr, ...), ``threads`` sets
-    torch's threads. A mistake or a failure is one line on stderr; returns the exit code."""
+    torch's threads, ``overwrite`` starts again in an ``out`` that holds a run. A mistake
+    or a failure is one line on stderr; returns the exit code."""
     try:
         mcfg, tcfg = load_config(rcfg.config)
         tcfg = replace(tcfg, **(overrides or {}))
@@ -536,6 +625,21 @@ def run(rcfg: TrainRunConfig, overrides: dict | None = None, threads: int | None
         print("parking-train: --device cuda but no CUDA device is available", file=sys.stderr)
         return 2
     out = rcfg.out
+    if rcfg.resume and overwrite:
+        print("parking-train: --resume continues a run, --overwrite discards it: give one",
+              file=sys.stderr)
+        return 2
+    if not rcfg.resume and not overwrite and _holds_run(Path(out)):
+        print(f"parking-train: --out {out} holds a run already: add --resume to continue it, "
+              "--overwrite to start it again, or give another --out", file=sys.stderr)
+        return 2
+    try:  # the checkpoint and the weights are read (as data) before anything is written
+        if rcfg.weights:
+            load_weights(rcfg.weights)
+        load_resume(rcfg, mcfg, tcfg)
+    except (TrainingError, CheckpointError) as exc:
+        print(f"parking-train: {exc}", file=sys.stderr)
+        return 1
     d = setup_dist("cuda" if rcfg.device != "cpu" and torch.cuda.is_available() else "cpu")
     lock = None
     if d.main:  # one training per --out (rank 0 holds it for all ranks)
@@ -546,12 +650,42 @@ def run(rcfg: TrainRunConfig, overrides: dict | None = None, threads: int | None
         except LockedError as exc:
             print(f"parking-train: {exc}", file=sys.stderr)
             return 1
+    record: dict = {}
+    t0 = time.perf_counter()
+    restore = _catch_signals()
     try:
-        summary = train(rcfg, mcfg, tcfg, d)
+        if overwrite and d.main:
+            _discard_run(Path(out))
+        summary = train(rcfg, mcfg, tcfg, d, record)
+    except Interrupted as exc:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # one line, whatever comes next
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        name = signal.Signals(exc.signum).name
+        wall = round(time.perf_counter() - t0, 2)
+        if d.main:
+            try:
+                atomic_write(Path(out) / "summary.json", json.dumps(
+                    {"status": "interrupted", "signal": name, "wall_s": wall, **record,
+                     "world_size": d.world}, indent=1))
+            except OSError:
+                pass
+            print(f"\nparking-train: interrupted by {name} after {wall:.1f} s; the last "
+                  f"checkpoint (epoch {record.get('epoch', 0)}) is kept: continue with "
+                  "--resume", file=sys.stderr)
+        outer = restore(exc.signum)
+        if outer is not None:  # called in-process (parking-pipeline): its handler decides
+            outer(exc.signum, None)
+        return 128 + exc.signum
     except (TrainingError, ValueError) as exc:
         print(f"parking-train: {exc}", file=sys.stderr)
         return 1
+    except OSError as exc:  # a full disk, a folder gone: the old files stay as they were
+        where = f" ({exc.filename})" if exc.filename else ""
+        print(f"parking-train: cannot write the run in {out}: {exc.strerror or exc}{where}",
+              file=sys.stderr)
+        return 1
     finally:
+        restore()
         if d.world > 1 and dist.is_initialized():
             dist.destroy_process_group()
         if lock is not None:
