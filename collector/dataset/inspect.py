@@ -131,7 +131,10 @@ def _stats(v: list[float]) -> dict[str, float]:
 def inspect_dataset(root: str | os.PathLike) -> dict:
     """The whole summary as plain data (what ``--json`` prints)."""
     root = Path(root)
-    paths = [root] if root.is_file() else list_routes(root, include_drive_only=True)
+    bad: list = []  # files that are not readable routes: counted and named, never skipped
+    paths = [root] if root.is_file() else list_routes(root, include_drive_only=True,
+                                                      unreadable=bad)
+    paths = sorted([*paths, *(p for p, _ in bad)])
     routes, commands = [], []
     for p in paths:
         s, fr = summarise_route(p)

@@ -27,7 +27,7 @@ from pathlib import Path
 from collector.dataset.lock import FolderLock, manifest_lock
 from collector.dataset.manifest import (Manifest, RouteEntry, entries_from_files,
                                         read_entries, read_manifest_header)
-from collector.dataset.routefile import ROUTE_SUFFIX, RouteFile
+from collector.dataset.routefile import ROUTE_SUFFIX, RouteFile, RouteFileError
 
 TRASH_DIR = "trash"
 TRASHED_SUFFIX = ".h5.trashed"
@@ -64,8 +64,23 @@ def _preset(folder: Path) -> str:
     if not files:
         raise TrashError(f"{folder}: no manifest and no route files: give the dataset folder "
                          "that holds manifest.json, e.g. data/gen2b")
-    with RouteFile(files[0]) as rf:
-        return str(rf.attrs["preset"])
+    for f in files:  # the first file that reads (a corrupt one may be what is deleted)
+        try:
+            with RouteFile(f) as rf:
+                return str(rf.attrs["preset"])
+        except (OSError, RouteFileError, KeyError):
+            continue
+    raise TrashError(f"{folder}: no manifest and no readable route file to name the preset; "
+                     "run parking-data repair first")
+
+
+def _entry_from_file(path: Path, rid: str) -> RouteEntry | None:
+    """The manifest entry a route file implies; None for a file that is not a readable
+    route (a corrupt or foreign ``.h5``: it moves to the trash all the same)."""
+    try:
+        return entries_from_files([path]).get(rid)
+    except (OSError, RouteFileError, KeyError, ValueError, TypeError):
+        return None
 
 
 def _save(folder: Path, preset: str, change) -> None:
@@ -109,9 +124,10 @@ def _delete_one(folder: Path, preset: str, t: Path, rid: str) -> str:
         return f"the trash already holds a route {rid}; restore or remove {dst} first"
     t.mkdir(exist_ok=True)
     entry = read_entries(folder).get(rid)
-    if entry is None:  # not in the manifest: derive it from the file
-        entry = entries_from_files([src])[rid]
-    (t / f"{rid}{ENTRY_SUFFIX}").write_text(json.dumps(vars(entry), indent=1))
+    if entry is None:  # not in the manifest: derive it from the file, if it reads
+        entry = _entry_from_file(src, rid)
+    record = vars(entry) if entry is not None else {"unreadable": True}
+    (t / f"{rid}{ENTRY_SUFFIX}").write_text(json.dumps(record, indent=1))
     os.replace(src, dst)
     _save(folder, preset, lambda e: e.pop(rid, None))
     return ""
@@ -132,10 +148,11 @@ def _restore_one(folder: Path, preset: str, t: Path, rid: str) -> str:
         entry = None
     os.replace(src, dst)
     if entry is None:
-        entry = entries_from_files([dst])[rid]
+        entry = _entry_from_file(dst, rid)
 
     def put(e):
-        e[rid] = entry
+        if entry is not None:  # a file that is not a readable route has no entry
+            e[rid] = entry
 
     _save(folder, preset, put)
     ep.unlink(missing_ok=True)

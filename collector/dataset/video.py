@@ -258,9 +258,11 @@ def video_dataset(folder: str | os.PathLike, out_dir: str | os.PathLike | None =
                   progress=_progress) -> VideoResult:
     folder = Path(folder)
     out_dir = Path(out_dir) if out_dir else folder / "videos"
-    paths = list_routes(folder, include_drive_only=True)
+    bad: list = []
+    paths = list_routes(folder, include_drive_only=True, unreadable=bad)
     res = VideoResult()
-    if not paths:
+    res.failed += [(p, f"not a readable route file ({why})") for p, why in bad]
+    if not paths and not bad:
         raise VideoError(f"{folder}: no route files (*.h5) found")
     for i, p in enumerate(paths):
         progress(i, len(paths), p.name)

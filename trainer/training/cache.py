@@ -26,6 +26,15 @@ if its bytes changed. The config key hashes the format version and the fields th
 the arrays (:data:`SHAPE_FIELDS`). An entry for a changed route or config is simply a
 different folder; old folders stay until removed (``rm -rf CACHE``).
 
+Verification. Every entry's ``meta.json`` records each array file's size and SHA-256 at
+build time. When an entry is used, its files must exist with those sizes and with ``.npy``
+headers whose shape and dtype give exactly that size (a truncated file, a broken header, a
+missing array are caught before anything maps them); the first use in a process also
+checks the content against the recorded checksums (random bytes over the middle of an
+array). A bad entry is removed and rebuilt from its route file, with one warning line. An
+entry built before checksums were recorded is checked for structure and gets its
+checksums recorded then.
+
 Kill safety. An entry is written into ``CACHE/.tmp-<name>-<pid>`` and renamed to its final
 name only when complete (``os.rename`` of a folder is atomic); a folder with the final
 name is therefore always whole. Leftover temporary folders of dead processes are removed
@@ -59,6 +68,8 @@ CACHE_VERSION = 1
 SHAPE_FIELDS = ("image_crop", "image_size", "feature_stride", "depth_min", "depth_max",
                 "depth_step", "bev_size", "bev_res")
 ARRAYS = ("images", "depth", "seg", "tokens", "motion", "target")
+FILES = (*ARRAYS, "intrinsics", "extrinsics")  # the .npy files of an entry
+_VERIFIED: set[str] = set()  # entries whose content this process has checked
 CHUNK_FRAMES = 16  # frames converted at once while building
 
 
@@ -183,7 +194,7 @@ def build_entry(route: Path, cfg: ModelConfig, final: Path, targets: str = "comm
         (tmp / "meta.json").write_text(json.dumps(
             {"version": CACHE_VERSION, "source": str(route), "frames": frames,
              "config": {k: getattr(cfg, k) for k in SHAPE_FIELDS}, "targets": targets,
-             "build_s": round(time.perf_counter() - t0, 3)}))
+             "build_s": round(time.perf_counter() - t0, 3), "files": file_records(tmp)}))
         try:
             os.rename(tmp, final)
         except OSError:  # another process finished the same entry first: keep theirs
@@ -196,6 +207,81 @@ def build_entry(route: Path, cfg: ModelConfig, final: Path, targets: str = "comm
     finally:
         src.close()
     return m
+
+
+def file_records(entry: Path) -> dict[str, list]:
+    """[size, sha256] of each array file of an entry folder (recorded in meta.json)."""
+    out = {}
+    for k in FILES:
+        with open(entry / f"{k}.npy", "rb") as f:
+            out[k] = [os.fstat(f.fileno()).st_size, hashlib.file_digest(f, "sha256").hexdigest()]
+    return out
+
+
+def _npy_problem(path: Path, rows: int | None) -> str | None:
+    """Why ``path`` is not a whole .npy file (``rows``: its first dimension), or None."""
+    try:
+        with open(path, "rb") as f:
+            version = np.lib.format.read_magic(f)
+            if version == (1, 0):
+                shape, _, dtype = np.lib.format.read_array_header_1_0(f)
+            else:
+                shape, _, dtype = np.lib.format.read_array_header_2_0(f)
+            need = f.tell() + int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+            have = os.fstat(f.fileno()).st_size
+    except FileNotFoundError:
+        return f"{path.name} is missing"
+    except (OSError, ValueError, TypeError, SyntaxError) as exc:
+        return f"{path.name} has a broken header ({str(exc).splitlines()[0][:80]})"
+    if have != need:
+        return f"{path.name} holds {have} bytes, its header says {need}"
+    if rows is not None and (not shape or shape[0] != rows):
+        return f"{path.name} has {shape[0] if shape else 0} rows, not {rows}"
+    return None
+
+
+def entry_problem(entry: Path) -> str | None:
+    """Why a cache entry cannot be used as it is, or None: the sizes and headers every
+    time, the content checksums on the first use in this process (module docstring)."""
+    try:
+        meta = json.loads((entry / "meta.json").read_text())
+        rows = len(meta["frames"])
+        files = meta.get("files")
+    except (OSError, ValueError, KeyError, TypeError):
+        return "meta.json is unreadable"
+    for k in FILES:
+        why = _npy_problem(entry / f"{k}.npy", rows if k in ARRAYS else None)
+        if why:
+            return why
+        if files and (entry / f"{k}.npy").stat().st_size != files.get(k, [None])[0]:
+            return f"{k}.npy is not the size recorded when it was built"
+    if str(entry) in _VERIFIED:
+        return None
+    have = file_records(entry)
+    if not files:  # built before checksums were recorded: record them now
+        from scenarios.cliutil import atomic_write
+
+        try:
+            atomic_write(entry / "meta.json", json.dumps({**meta, "files": have}))
+        except OSError:
+            pass
+    else:
+        for k in FILES:
+            if have[k] != list(files.get(k, [])):
+                return f"{k}.npy differs from its checksum (the bytes changed after the build)"
+    _VERIFIED.add(str(entry))
+    return None
+
+
+def _discard_entry(entry: Path) -> None:
+    """Move a bad entry out of the way (one rename: no reader sees half of it), then
+    remove it."""
+    gone = entry.parent / f".tmp-bad-{entry.name}-{os.getpid()}"
+    try:
+        os.rename(entry, gone)
+    except OSError:
+        return
+    shutil.rmtree(gone, ignore_errors=True)
 
 
 def _worker_init() -> None:
@@ -219,6 +305,13 @@ def ensure_cache(paths: list[Path], cfg: ModelConfig, cache_dir: str | os.PathLi
     for p in paths:
         e = cache_dir / f"{memo.digest(p)[:20]}-{ckey}"
         entries.append(e)
+        if e.is_dir() and e not in [t[1] for t in todo]:
+            why = entry_problem(e)
+            if why:
+                if log is not None:
+                    log.write(f"training cache: warning: the entry of {p} is damaged ({why}); "
+                              "rebuilding it\n")
+                _discard_entry(e)
         if not (e / "meta.json").is_file() and e not in [t[1] for t in todo]:
             todo.append((Path(p), e))
     memo.save()
@@ -247,6 +340,7 @@ def ensure_cache(paths: list[Path], cfg: ModelConfig, cache_dir: str | os.PathLi
             for k, fut in enumerate(as_completed(futures)):
                 frames += fut.result()
                 progress(k + 1)
+    _VERIFIED.update(str(e) for _, e in todo)  # just built and checksummed
     if todo and log is not None:
         dt = time.perf_counter() - t0
         log.write(f"{chr(13) if tty else ''}training cache: built {len(todo)} of {len(paths)} "

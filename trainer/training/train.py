@@ -119,11 +119,11 @@ def param_digest(model: torch.nn.Module) -> str:
 def save_atomic(obj: dict, path: Path) -> None:
     """The checkpoint, or the old file: never a half-written one, never a temporary left
     (a full disk included: the error is raised, the temporary removed)."""
-    try:
-        atomic_write(path, lambda tmp: torch.save(obj, tmp))
-    except RuntimeError as exc:  # torch's writer reports a full disk as a RuntimeError
-        raise TrainingError(f"cannot write the checkpoint {path}: "
-                            f"{str(exc).splitlines()[0][:200]}") from None
+    import io
+
+    buf = io.BytesIO()  # serialised in memory: a full disk is then an OSError (ENOSPC) of
+    torch.save(obj, buf)  # the write, not torch's own cryptic writer error
+    atomic_write(path, buf.getbuffer())
 
 
 def checkpoint(model, opt, mcfg: ModelConfig, tcfg: TrainConfig, rcfg: TrainRunConfig,
@@ -681,8 +681,8 @@ def run(rcfg: TrainRunConfig, overrides: dict | None = None, threads: int | None
         return 1
     except OSError as exc:  # a full disk, a folder gone: the old files stay as they were
         where = f" ({exc.filename})" if exc.filename else ""
-        print(f"parking-train: cannot write the run in {out}: {exc.strerror or exc}{where}",
-              file=sys.stderr)
+        print(f"parking-train: cannot write the run in {out}: {exc.strerror or exc}{where}; "
+              "the files already there are as they were", file=sys.stderr)
         return 1
     finally:
         restore()
