@@ -128,9 +128,13 @@ def test_interrupted_and_resumed_test_gives_the_same_report(tmp_path, capsys):
     # --resume of a finished test runs nothing and writes the same reports
     assert main(EXPERT + ["--resume", "--out", str(part)]) == 0
     assert _report(part) == _report(whole)
-    # without --resume the folder starts afresh
-    assert main(EXPERT + ["--max-tasks", "1", "--out", str(part)]) == 0
-    assert _lines(part) == 1
+    # without --resume a finished test is refused; --overwrite starts it afresh
+    before = (part / "tasks.jsonl").read_bytes()
+    assert main(EXPERT + ["--max-tasks", "1", "--out", str(part)]) == 2
+    assert "holds a test already" in capsys.readouterr().err
+    assert (part / "tasks.jsonl").read_bytes() == before
+    assert main(EXPERT + ["--max-tasks", "1", "--overwrite", "--out", str(part)]) == 0
+    assert _lines(part) == 1 and not (part / "summary.json").exists()
 
 
 def test_damaged_log_is_one_line(tmp_path, capsys):

@@ -100,12 +100,26 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+SIGNAL_TEST = ("--driver", "expert", "--slots", "3-9,2-1", "--starts", "3", "--workers", "2",
+               "--renderer", "tiny")
+
+
+@pytest.fixture(scope="module")
+def whole(tmp_path_factory):
+    """The uninterrupted test that an interrupted and resumed one must equal."""
+    out = tmp_path_factory.mktemp("whole") / "ev"
+    p = run("parking-eval", *SIGNAL_TEST, "--out", out)
+    assert p.returncode == 0, p.stderr[-2000:]
+    return out
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
-def test_a_signal_stops_the_test_its_workers_and_records_it(tmp_path, sig):
+def test_a_signal_stops_the_test_its_workers_and_records_it(tmp_path, sig, whole):
+    from test_eval_speed import _report
+
     out = tmp_path / "ev"
-    proc = popen("parking-eval", "--driver", "expert", "--out", out, "--slots", "3-9,2-1",
-                 "--starts", "6", "--workers", "2", "--renderer", "tiny")
+    proc = popen("parking-eval", *SIGNAL_TEST, "--out", out)
     log = out / "tasks.jsonl"
     deadline = time.time() + 240
     while time.time() < deadline and not (log.exists() and log.stat().st_size > 0):
@@ -124,8 +138,11 @@ def test_a_signal_stops_the_test_its_workers_and_records_it(tmp_path, sig):
     rec = json.loads((out / "run.json").read_text())
     assert rec["status"] == "interrupted" and rec["wall_s"] > 0
     assert rec["signal"] == signal.Signals(sig).name
-    done = log.read_text()
-    assert done and not (out / "summary.json").exists()
+    assert log.read_text() and not (out / "summary.json").exists()
+    p = run("parking-eval", *SIGNAL_TEST, "--out", out, "--resume")  # resumed: the same report
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert json.loads((out / "run.json").read_text())["status"] == "finished"
+    assert _report(out) == _report(whole)
 
 
 @pytest.mark.slow
