@@ -85,3 +85,22 @@ def test_parking_collect_drives_the_failures(tmp_path):
     assert p.returncode == 0, p.stderr
     assert "failures-s1000-2-2-w0-far-left: parked" in p.stdout  # 2-1 failed: 2-2 beside it
     assert (tmp_path / "data" / "failures" / "failures-s1000-2-2-w0-far-left.h5").exists()
+
+
+def test_each_dagger_round_draws_its_own_seeds(tmp_path):
+    """Round k's schedule (trainer.loop.pipeline.round_schedule) takes seeds from 1000 k:
+    two rounds never drive the same scene."""
+    import json
+
+    from trainer.loop.pipeline import round_schedule
+
+    assert round_schedule(tmp_path, 1) is None  # no test ran: nothing to drive
+    seeds = {}
+    for k in (1, 2):
+        (tmp_path / f"eval-{k - 1}").mkdir()
+        (tmp_path / f"eval-{k - 1}" / "tasks.jsonl").write_text(
+            "".join(json.dumps(r) + "\n" for r in RESULTS))
+        sched = load_custom_schedule(round_schedule(tmp_path, k))
+        seeds[k] = {r.seed for r in sched.routes}
+        assert all(lot.slot(r.target_slot).id in lot.TRAIN_SLOTS for r in sched.routes)
+    assert min(seeds[1]) >= 1000 and min(seeds[2]) >= 2000 and not seeds[1] & seeds[2]

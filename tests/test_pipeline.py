@@ -68,7 +68,7 @@ def test_the_recipe_end_to_end_with_one_dagger_round_stopped_and_resumed(tmp_pat
     expert = sorted(p.name for p in (out / "data" / "pipe").glob("*.h5"))
     assert expert == ["pipe-s501-2-4-w0-near-left.h5", "pipe-s501-2-4-w0-near-right.h5"]
     # the tiny policy fails its test task: DAgger drives the failure schedule, labelled
-    assert state["dagger-1"]["schedule"].endswith("eval-0/failures.toml")
+    assert state["dagger-1"]["schedule"].endswith("dagger-1-schedule/failures.toml")
     # the paper's split: the shadow failure on 3-9 is driven on 3-8 and 3-10, under the
     # weathers that put the shadow there (2 and 1), on fresh seeds
     dagger = sorted((out / "data" / "dagger-1").rglob("*.h5"))

@@ -315,13 +315,27 @@ def run_collect(a, out: Path, rec: dict) -> None:
         image_size=a.image_size, renderer=a.renderer, limit=a.limit, **collect_options(a)))
 
 
+def round_schedule(out: Path, k: int) -> Path | None:
+    """DAgger round k's schedule: the failures of ``eval-{k-1}`` moved onto the training
+    slots, on seeds of the round's own (from 1000 k: round 1 gets the seeds of the test's
+    own failures.toml, round 2 those from 2000, ...), so that no two rounds drive the same
+    scene. None when the test parked every task (or left no task log)."""
+    from trainer.evaluation.failures import DEFAULT_SEED_OFFSET, write_failure_schedule
+
+    log = out / f"eval-{k - 1}" / "tasks.jsonl"
+    if not log.is_file():
+        return None
+    results = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
+    folder = out / f"dagger-{k}-schedule"
+    folder.mkdir(parents=True, exist_ok=True)
+    return write_failure_schedule(folder, results, DEFAULT_SEED_OFFSET * k)
+
+
 def run_dagger(a, out: Path, k: int, rec: dict) -> None:
     from collector.cli import CollectConfig, run
     from scenarios.presets import ScheduleError, load_custom_schedule
-    from trainer.evaluation.failures import FAILURES_NAME
-
-    failures = out / f"eval-{k - 1}" / FAILURES_NAME
-    if failures.is_file():  # the failures, moved onto the training slots beside them
+    failures = round_schedule(out, k)
+    if failures is not None:  # the failures, moved onto the training slots beside them
         try:
             sched = load_custom_schedule(failures)  # refuses a held-out seed
         except ScheduleError as e:
