@@ -155,3 +155,22 @@ def test_a_full_disk_under_out_is_one_line_and_leaves_no_temporary(tmp_path):
         assert_one_line(p, 1, "No space left on device")
         assert temporaries(out) == [] and not (out / "summary.json").exists()
         os.unlink(disk / "filler")
+
+
+def test_the_recipe_refuses_it_too(tmp_path):
+    """A pipeline folder whose training stage left a checkpoint that would run code (a folder
+    shared by someone else): the recipe's test stage refuses it in one line."""
+    marker = tmp_path / "MARKER"
+    out = tmp_path / "pipe"
+    (out / "run-0").mkdir(parents=True)
+    write_evil(out / "run-0" / "last.pt", marker)
+    recipe = {"scenario": "gen2b", "schedule": None, "config": "cpu", "rounds": 0,
+              "dagger_mode": "finetune", "image_size": "400x300"}
+    done = {"status": "done", "wall_s": 1.0, "runs": 1}
+    (out / "pipeline.json").write_text(json.dumps(
+        {"recipe": recipe, "stages": {"collect": done, "train-0": done}}))
+    p = run("parking-pipeline", "--scenario", "gen2b", "--out", out, "--eval-slots", "3-9",
+            "--eval-starts", "1", "--renderer", "tiny")
+    assert p.returncode == 1 and "Traceback" not in p.stderr, p.stderr
+    assert REFUSED in p.stderr, p.stderr
+    assert not marker.exists()

@@ -355,9 +355,14 @@ def run_dagger(a, out: Path, k: int, rec: dict) -> None:
 
 
 def _checkpoint_epoch(path: Path) -> int:
-    import torch
+    """The epoch a checkpoint reached, read as data (a pickle that would run code, or a
+    corrupt file, is refused in one line)."""
+    from trainer.training.checkpoint import RESUME_KEYS, CheckpointError, load_checkpoint
 
-    return int(torch.load(path, map_location="cpu", weights_only=True)["epoch"])
+    try:
+        return int(load_checkpoint(path, RESUME_KEYS)["epoch"])
+    except CheckpointError as e:
+        raise PipelineError(str(e)) from None
 
 
 def run_train(a, out: Path, k: int, rec: dict, save=lambda: None) -> None:
