@@ -190,7 +190,8 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
              ["--scenario", "nope", "--out", str(tmp_path / "a")],
              ["--schedule", str(sched), "--out", str(tmp_path / "a"), "--rounds", "-1"],
              ["--schedule", str(sched), "--out", str(tmp_path / "a"), "--stop-after", "eval-3"],
-             ["--schedule", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "a")]]
+             ["--schedule", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "a")],
+             ["--schedule", str(sched), "--out", str(tmp_path / "a"), "--noise", "bogus"]]
     for argv in cases:
         assert main(argv) == 2, argv
         err = capsys.readouterr().err

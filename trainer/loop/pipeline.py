@@ -49,7 +49,7 @@ PROG = "parking-pipeline"
 STATE_NAME = "pipeline.json"
 HELD_OUT_STAGE = "held-out"
 # the options that define what the folder holds: a rerun must give the same ones
-RECIPE_KEYS = ("scenario", "schedule", "config", "rounds", "dagger_mode", "image_size")
+RECIPE_KEYS = ("scenario", "schedule", "config", "rounds", "dagger_mode", "image_size", "noise")
 
 
 class PipelineError(RuntimeError):
@@ -83,6 +83,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--limit", type=int, metavar="N", help="expert routes (default: all)")
     add_image_size_option(c)
     add_renderer_option(c, help="camera renderer of collection and test")
+    c.add_argument("--noise", metavar="SPEC",
+                   help="noise injection on the expert's executed command (DART): low, "
+                        "medium, high or steer=S,throttle=T[,hold=H][,p=P] (docs/collecting.md)")
     t = ap.add_argument_group("train")
     t.add_argument("--config", default="cpu", help="cpu, paper or a .toml file (default cpu)")
     t.add_argument("--epochs", type=int, help="epochs of train-0 (default: the config's)")
@@ -120,6 +123,13 @@ def stage_names(rounds: int, held_out: bool = False) -> list[str]:
 def check_args(a: argparse.Namespace) -> None:
     if (a.scenario is None) == (a.schedule is None):
         raise UsageError("give exactly one of --scenario NAME or --schedule FILE.toml")
+    if a.noise is not None:
+        from controls.noise import NoiseSpec, NoiseSpecError
+
+        try:
+            NoiseSpec.parse(a.noise)
+        except NoiseSpecError as e:
+            raise UsageError(f"--noise {a.noise!r}: {e}") from None
     from scenarios.presets import ScheduleError, get_schedule, load_custom_schedule
 
     what = f"--schedule {a.schedule}" if a.schedule else f"--scenario {a.scenario}"
@@ -301,9 +311,8 @@ def _schedule_kw(a) -> dict:
 
 
 def collect_options(a) -> dict:
-    """Extra CollectConfig fields of the recipe's collections (expert and DAgger): the hook
-    for collection options the recipe passes through (noise injection: ``--noise`` adds its
-    field here)."""
+    """Extra CollectConfig fields of the recipe's collections (expert and DAgger): none yet
+    that both take (``--noise`` is the expert collection's alone: see run_collect)."""
     return {}
 
 
@@ -312,7 +321,8 @@ def run_collect(a, out: Path, rec: dict) -> None:
 
     _call("parking-collect", run, lambda: CollectConfig(
         **_schedule_kw(a), driver="expert", headless=True, no_tui=True, out=str(out / "data"),
-        image_size=a.image_size, renderer=a.renderer, limit=a.limit, **collect_options(a)))
+        image_size=a.image_size, renderer=a.renderer, limit=a.limit, noise=a.noise,
+        **collect_options(a)))
 
 
 def round_schedule(out: Path, k: int) -> Path | None:
