@@ -11,7 +11,7 @@ import pytest
 from collector.cli import main
 from collector.dataset.routefile import RouteFile, validate_route_file
 from collector.loop import LoopConfig
-from collector.session import Outcome, RouteRules, RouteSession
+from collector.session import RouteEnd, RouteRules, RouteSession
 from collector.status import Requests, StatusBoard
 from controls.command import Command
 from controls.drivers import DriverConfig, DriverError, ReplayDriver, make_driver
@@ -74,7 +74,7 @@ def _noisy_session(tmp_path, name: str):
 def test_noisy_route_labels_are_the_experts_for_the_state_reached(tmp_path):
     spec, scene, session, clean = _noisy_session(tmp_path, "a")
     res = session.run()
-    assert res.outcome is Outcome.PARKED  # the expert still parks under the noise
+    assert res.end is RouteEnd.PARKED  # the expert still parks under the noise
     assert validate_route_file(res.path) == []
     with RouteFile(res.path) as rf:
         f = rf.load_frames()
