@@ -202,6 +202,14 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
     (out / "pipeline.json").write_text(json.dumps({"recipe": {"rounds": 3}, "stages": {}}))
     assert main(["--schedule", str(sched), "--out", str(out)]) == 2
     assert "other options" in capsys.readouterr().err
+    # a cut-short record: one line, and the file is left as it was
+    cut = tmp_path / "c"
+    cut.mkdir()
+    (cut / "pipeline.json").write_text('{"recipe": {"scen')
+    assert main(["--schedule", str(sched), "--out", str(cut)]) == 2
+    err = capsys.readouterr().err
+    assert "is damaged" in err and err.count("\n") == 1, err
+    assert (cut / "pipeline.json").read_text() == '{"recipe": {"scen'
 
 
 def test_data_stats_reads_version_1_routes(tmp_path):

@@ -184,7 +184,15 @@ class State:
     def __init__(self, out: Path, recipe: dict) -> None:
         self.path = out / STATE_NAME
         if self.path.is_file():
-            self.data = json.loads(self.path.read_text())
+            try:
+                self.data = json.loads(self.path.read_text())
+                if not isinstance(self.data, dict) or not isinstance(
+                        self.data.get("stages", {}), dict):
+                    raise ValueError("not a recipe record")
+            except (ValueError, UnicodeDecodeError):
+                raise UsageError(f"{self.path} is damaged (cut short or not a recipe's "
+                                 "record): move it aside to start the recipe again there, "
+                                 "or use another --out") from None
             old = self.data.get("recipe", {})
             diff = [k for k in RECIPE_KEYS if old.get(k) != recipe.get(k)]
             if diff:
