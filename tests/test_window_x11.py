@@ -101,7 +101,8 @@ def test_keyboard_driven_by_x_key_events_records_a_route(xserver, tmp_path):
                            "--out", str(out_dir)])
     wid = xserver.find_window(TITLE, proc)
     # the car stands 3.5 m in front of slot 2-2, aligned: reverse gear, back up, brake, wait
-    xserver.keys(wid, ("sleep", 1.0), ("key", "q"), ("sleep", 0.3), ("down", "w"),
+    # (the first 3 s: the program may still be starting its episode on a loaded machine)
+    xserver.keys(wid, ("sleep", 3.0), ("key", "q"), ("sleep", 0.3), ("down", "w"),
                  ("sleep", 2.2), ("up", "w"), ("down", "s"), ("sleep", 1.2), ("up", "s"))
     rc, out, err = finish(proc)
     assert rc == 0, err
