@@ -602,6 +602,67 @@ def main(argv: list[str] | None = None) -> int:
     return run(rcfg, over, args.threads, overwrite=args.overwrite)
 
 
+class _Refused(Exception):
+    """A run that cannot start: its one line and its exit code."""
+
+    def __init__(self, code: int, line: str) -> None:
+        super().__init__(line)
+        self.code = code
+
+
+def _check_run(rcfg: TrainRunConfig, overrides: dict | None, threads: int | None,
+               overwrite: bool) -> tuple[ModelConfig, TrainConfig]:
+    """The configs of a run, after every check that needs nothing written: the options
+    (exit 2), the checkpoint and the weights read as data (exit 1). Raises _Refused."""
+    try:
+        mcfg, tcfg = load_config(rcfg.config)
+        tcfg = replace(tcfg, **(overrides or {}))
+    except (ValueError, TypeError) as exc:
+        raise _Refused(2, str(exc)) from None
+    if not Path(rcfg.data).is_dir():
+        raise _Refused(2, f"--data {rcfg.data} is not a folder")
+    if rcfg.weights and not Path(rcfg.weights).is_file():
+        raise _Refused(2, f"--weights {rcfg.weights} does not exist")
+    if threads is not None and threads < 1:
+        raise _Refused(2, "--threads must be >= 1")
+    if rcfg.device == "cuda" and not torch.cuda.is_available():
+        raise _Refused(2, "--device cuda but no CUDA device is available")
+    if rcfg.resume and overwrite:
+        raise _Refused(2, "--resume continues a run, --overwrite discards it: give one")
+    if not rcfg.resume and not overwrite and _holds_run(Path(rcfg.out)):
+        raise _Refused(2, f"--out {rcfg.out} holds a run already: add --resume to continue "
+                          "it, --overwrite to start it again, or give another --out")
+    try:  # the checkpoint and the weights are read (as data) before anything is written
+        if rcfg.weights:
+            load_weights(rcfg.weights)
+        load_resume(rcfg, mcfg, tcfg)
+    except (TrainingError, CheckpointError) as exc:
+        raise _Refused(1, str(exc)) from None
+    return mcfg, tcfg
+
+
+def _interrupted(exc: Interrupted, out: Path, record: dict, wall: float, d: Dist,
+                 restore) -> int:
+    """One line, the summary marked ``interrupted``; the exit code 128 + signal."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # one line, whatever comes next
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    name = signal.Signals(exc.signum).name
+    if d.main:
+        try:
+            atomic_write(out / "summary.json", json.dumps(
+                {"status": "interrupted", "signal": name, "wall_s": wall, **record,
+                 "world_size": d.world}, indent=1))
+        except OSError:
+            pass
+        print(f"\nparking-train: interrupted by {name} after {wall:.1f} s; the last "
+              f"checkpoint (epoch {record.get('epoch', 0)}) is kept: continue with "
+              "--resume", file=sys.stderr)
+    outer = restore(exc.signum)
+    if outer is not None:  # called in-process (parking-pipeline): its handler decides
+        outer(exc.signum, None)
+    return 128 + exc.signum
+
+
 def run(rcfg: TrainRunConfig, overrides: dict | None = None, threads: int | None = None,
         overwrite: bool = False) -> int:
     """The command for a config built in Python (parking-pipeline's way in): ``overrides``
@@ -609,41 +670,13 @@ def run(rcfg: TrainRunConfig, overrides: dict | None = None, threads: int | None
     torch's threads, ``overwrite`` starts again in an ``out`` that holds a run. A mistake
     or a failure is one line on stderr; returns the exit code."""
     try:
-        mcfg, tcfg = load_config(rcfg.config)
-        tcfg = replace(tcfg, **(overrides or {}))
-    except (ValueError, TypeError) as exc:
+        mcfg, tcfg = _check_run(rcfg, overrides, threads, overwrite)
+    except _Refused as exc:
         print(f"parking-train: {exc}", file=sys.stderr)
-        return 2
-    if not Path(rcfg.data).is_dir():
-        print(f"parking-train: --data {rcfg.data} is not a folder", file=sys.stderr)
-        return 2
-    if rcfg.weights and not Path(rcfg.weights).is_file():
-        print(f"parking-train: --weights {rcfg.weights} does not exist", file=sys.stderr)
-        return 2
+        return exc.code
     if threads is not None:
-        if threads < 1:
-            print("parking-train: --threads must be >= 1", file=sys.stderr)
-            return 2
         torch.set_num_threads(threads)
-    if rcfg.device == "cuda" and not torch.cuda.is_available():
-        print("parking-train: --device cuda but no CUDA device is available", file=sys.stderr)
-        return 2
     out = rcfg.out
-    if rcfg.resume and overwrite:
-        print("parking-train: --resume continues a run, --overwrite discards it: give one",
-              file=sys.stderr)
-        return 2
-    if not rcfg.resume and not overwrite and _holds_run(Path(out)):
-        print(f"parking-train: --out {out} holds a run already: add --resume to continue it, "
-              "--overwrite to start it again, or give another --out", file=sys.stderr)
-        return 2
-    try:  # the checkpoint and the weights are read (as data) before anything is written
-        if rcfg.weights:
-            load_weights(rcfg.weights)
-        load_resume(rcfg, mcfg, tcfg)
-    except (TrainingError, CheckpointError) as exc:
-        print(f"parking-train: {exc}", file=sys.stderr)
-        return 1
     d = setup_dist("cuda" if rcfg.device != "cpu" and torch.cuda.is_available() else "cpu")
     lock = None
     if d.main:  # one training per --out (rank 0 holds it for all ranks)
@@ -662,24 +695,8 @@ def run(rcfg: TrainRunConfig, overrides: dict | None = None, threads: int | None
             _discard_run(Path(out))
         summary = train(rcfg, mcfg, tcfg, d, record)
     except Interrupted as exc:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)  # one line, whatever comes next
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        name = signal.Signals(exc.signum).name
-        wall = round(time.perf_counter() - t0, 2)
-        if d.main:
-            try:
-                atomic_write(Path(out) / "summary.json", json.dumps(
-                    {"status": "interrupted", "signal": name, "wall_s": wall, **record,
-                     "world_size": d.world}, indent=1))
-            except OSError:
-                pass
-            print(f"\nparking-train: interrupted by {name} after {wall:.1f} s; the last "
-                  f"checkpoint (epoch {record.get('epoch', 0)}) is kept: continue with "
-                  "--resume", file=sys.stderr)
-        outer = restore(exc.signum)
-        if outer is not None:  # called in-process (parking-pipeline): its handler decides
-            outer(exc.signum, None)
-        return 128 + exc.signum
+        return _interrupted(exc, Path(out), record, round(time.perf_counter() - t0, 2), d,
+                            restore)
     except (TrainingError, ValueError) as exc:
         print(f"parking-train: {exc}", file=sys.stderr)
         return 1
