@@ -104,6 +104,23 @@ def _connect(renderer: str):
         return _connect_loud(renderer)
 
 
+@contextlib.contextmanager
+def _signals_held():
+    """Hold SIGINT/SIGTERM while a C object is built; they are delivered (and handled) right after."""
+    import signal
+
+    held = {signal.SIGINT, signal.SIGTERM}
+    try:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    except (AttributeError, OSError, ValueError):  # no pthread_sigmask here: nothing to hold
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def _pygame_window_open() -> bool:
     """True when this process shows a pygame window (the EGL probe must then open one too)."""
     pg = sys.modules.get("pygame")
@@ -119,7 +136,8 @@ def _connect_loud(renderer: str):
 
     from scenarios.glprobe import probe_egl
 
-    client = bc.BulletClient(connection_mode=p.DIRECT)
+    with _signals_held():  # a signal mid-construction leaves a half-built client whose __del__ prints
+        client = bc.BulletClient(connection_mode=p.DIRECT)
     use_egl = False
     reason = ""
     if renderer in ("auto", "egl"):
