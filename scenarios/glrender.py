@@ -191,6 +191,22 @@ uniform vec3 sun;
 uniform vec4 target;       // centre x, y, half length (x), half width (y)
 uniform float ambient;
 uniform float diffuse;
+#ifdef CONDITION
+uniform vec3 sun_rgb;       // the sun's colour (scenarios.conditions)
+uniform vec3 amb_rgb;       // the ambient light's colour
+uniform vec3 sky_rgb;       // what wet ground reflects at grazing angles
+uniform vec3 eye;           // the camera's position (world), for highlights
+uniform float fog;          // extinction per metre
+uniform vec3 fog_rgb;
+uniform float wet;          // 0 dry .. 1 wet ground
+uniform float saturation;
+uniform float geo_unshade;  // 1 / SHADOW_FACTOR: the streetlights' geometry shadows undone
+uniform int n_lights;
+uniform int n_lamps;        // the first n_lamps lights are streetlights (lamp heads glow)
+uniform vec4 light_pos[MAX_LIGHTS];  // xyz, strength
+uniform vec4 light_dir[MAX_LIGHTS];  // the beam's axis, its sharpness (cos^w falloff)
+uniform vec3 light_rgb[MAX_LIGHTS];
+#endif
 #ifdef SHADOWS
 uniform mat4 light_static;  // world -> static shadow map [0,1]^3
 uniform mat4 light_ego;     // world -> ego shadow map [0,1]^3
@@ -215,14 +231,64 @@ float lit_by(sampler2DShadow map, mat4 m, float bias) {
 }
 #endif
 
+#ifdef CONDITION
+float puddle(vec2 p) {
+    // cheap smooth noise: a few crossed sines, stable in world space
+    float n = sin(p.x * 0.61 + sin(p.y * 0.37) * 2.1) * sin(p.y * 0.53 + sin(p.x * 0.29) * 1.7);
+    return smoothstep(0.35, 0.7, n);
+}
+
+vec3 shade(vec3 albedo, float d, int cls) {
+    vec3 n = normalize(v_nrm);
+    vec3 v = normalize(eye - v_world);
+    bool ground = v_world.z < 0.03 && n.z > 0.9;
+    float pud = 0.0;
+    if (ground && wet > 0.0) {
+        pud = puddle(v_world.xy) * wet;
+        albedo *= mix(1.0, 0.5, wet) * (1.0 - 0.35 * pud);
+    }
+    vec3 light = amb_rgb * ambient + sun_rgb * (diffuse * d);
+    vec3 lamps = vec3(0.0);
+    vec3 spec = vec3(0.0);
+    float gloss = ground ? wet * (0.35 + 0.65 * pud) : 0.0;
+    for (int i = 0; i < n_lights; ++i) {
+        if (cls == 5 && i >= n_lamps) continue;  // the ego's lights do not light the ego
+        vec3 L = light_pos[i].xyz - v_world;
+        float d2 = dot(L, L);
+        vec3 l = L * inversesqrt(d2);
+        if (i < n_lamps && d2 < 0.8) return light_rgb[i] * 1.6;  // the lamp head glows
+        float cone = pow(max(dot(-l, light_dir[i].xyz), 0.0), light_dir[i].w);
+        float e = light_pos[i].w * cone / (d2 + 1.0);
+        lamps += light_rgb[i] * (e * max(dot(n, l), 0.0));
+        if (gloss > 0.0)
+            spec += light_rgb[i] * (e * gloss * 3.0 * pow(max(dot(n, normalize(l + v)), 0.0), 60.0));
+    }
+    // the analytic lights saturate softly instead of clipping to white near the lamps
+    light += 1.5 * (1.0 - exp(-lamps / 1.5));
+    vec3 c = albedo * light + 1.2 * (1.0 - exp(-spec / 1.2));
+    if (gloss > 0.0)
+        c += sky_rgb * (gloss * 0.45 * pow(1.0 - max(dot(n, v), 0.0), 4.0));
+    float lum = dot(c, vec3(0.299, 0.587, 0.114));
+    c = mix(vec3(lum), c, saturation);
+    return mix(c, fog_rgb, 1.0 - exp(-fog * v_z));
+}
+#endif
+
 void main() {
     float cls = v_mat.x;
     if ((cls == 1.0 || cls == 2.0) && v_world.z < 0.03
         && abs(v_world.x - target.x) <= target.z && abs(v_world.y - target.y) <= target.w)
         cls = 7.0;
     float d = max(dot(normalize(v_nrm), sun), 0.0);
+#ifdef CONDITION
+    bool geo = v_mat.y < 0.5;  // a streetlight's geometry shadow: drawn as the asphalt
+#endif
 #ifdef SHADOWS
+#ifdef CONDITION
+    if (d > 0.0) {
+#else
     if (v_mat.y > 0.5 && d > 0.0) {
+#endif
         float slope = 1.0 - d;
         float lit = lit_by(shadow_static, light_static, 0.0008 + 0.002 * slope);
         vec2 e = v_world.xy - ego_xyr.xy;
@@ -231,7 +297,11 @@ void main() {
         d *= lit;
     }
 #endif
+#ifdef CONDITION
+    out_rgb = shade(geo ? v_col * geo_unshade : v_col, d, int(cls + 0.5));
+#else
     out_rgb = v_col * (ambient + diffuse * d);
+#endif
     out_class = cls / 255.0;
     out_depth = v_z;
 }
@@ -251,14 +321,40 @@ void main() { }
 """
 
 
+_DROPS_VS = """
+#version 330
+in vec2 in_pos;
+out vec2 v_uv;
+void main() { v_uv = in_pos * 0.5 + 0.5; gl_Position = vec4(in_pos, 0.0, 1.0); }
+"""
+
+_DROPS_FS = """
+#version 330
+uniform sampler2D drops;
+in vec2 v_uv;
+layout(location = 0) out vec4 out_rgba;
+void main() { out_rgba = texture(drops, v_uv); }
+"""
+
+MAX_LIGHTS = 16
+
+
 def _program(ctx, kind: str):
-    """'lit' (sun shadows), 'flat' (diffuse only) or 'shadow' (the depth-only map pass)."""
+    """'lit' (sun shadows), 'flat' (diffuse only), either with '+cond' (a condition's fog,
+    wet ground and analytic lights: scenarios.conditions), 'shadow' (the depth-only map
+    pass) or 'drops' (the lens-drop composite). Plain 'lit' and 'flat' are noon: their
+    source is exactly what drew noon before conditions existed."""
     if kind not in _Shared.programs:
         if kind == "shadow":
             prog = ctx.program(vertex_shader=_SHADOW_VS, fragment_shader=_SHADOW_FS)
+        elif kind == "drops":
+            prog = ctx.program(vertex_shader=_DROPS_VS, fragment_shader=_DROPS_FS)
         else:
-            fs = _FS.replace("#version 330", "#version 330\n#define SHADOWS", 1) \
-                if kind == "lit" else _FS
+            defines = ("#define SHADOWS\n" if kind.startswith("lit") else "") + \
+                (f"#define CONDITION\n#define MAX_LIGHTS {MAX_LIGHTS}\n"
+                 if kind.endswith("+cond") else "")
+            fs = _FS.replace("#version 330", "#version 330\n" + defines.rstrip("\n"), 1) \
+                if defines else _FS
             prog = ctx.program(vertex_shader=_VS, fragment_shader=fs)
         _Shared.programs[kind] = prog
     return _Shared.programs[kind]
@@ -431,7 +527,7 @@ class GLScene:
             self._vaos: dict = {}
             # Drawn front to back (the ego, obstacles, paint, shadows, ground) so the depth
             # test rejects hidden ground fragments early: llvmpipe is fill-rate bound here.
-            objects, paint, shadows, ground, casters = [], [], [], [], []
+            objects, paint, shadows, ground, casters, poles = [], [], [], [], [], []
             self.ego_verts = None
             shadow_ids = {int(b) for b in getattr(world, "shadow_bodies", [])}
             for body, shapes, pos, yaw, cls in world.visual_bodies:
@@ -441,8 +537,8 @@ class GLScene:
                     shadows.append(body_mesh(shapes, pos, yaw, cls, receives=False))
                 elif body in world.body_obstacle:
                     objects.append(body_mesh(shapes, pos, yaw, cls))
-                    if world.body_obstacle[body].kind != "pole":
-                        casters.append(objects[-1])
+                    (casters if world.body_obstacle[body].kind != "pole" else poles).append(
+                        objects[-1])
                 else:
                     (paint if pos[2] > 0.001 else ground).append(
                         (-pos[2], body_mesh(shapes, pos, yaw, cls)))
@@ -470,6 +566,13 @@ class GLScene:
             self._ego_data = self._upload(*indexed(self.ego_verts))
             self.static_casters = self._vao(*indexed(np.vstack(casters)), shadow=True) \
                 if casters else None
+            # Under a condition with its own sun (dusk) the poles cast map shadows too: the
+            # geometry shadow boxes belong to the weather's sun and are undone then.
+            self.pole_casters = self._vao(*indexed(np.vstack(poles)), shadow=True) \
+                if poles else None
+            self._cond_maps: dict = {}
+            self._drops: dict = {}
+            self._quad = None
             self.ego_caster = self._vao(*indexed(self.ego_verts), shadow=True)
             sun = np.asarray(world.weather.sun_direction, dtype=np.float64)
             self.sun = sun
@@ -506,9 +609,10 @@ class GLScene:
         buf, ib = self._upload(verts, index)
         return self.ctx.vertex_array(self.shadow_prog, [(buf, "3f 32x", "in_pos")], ib, 4)
 
-    def _use_program(self, shadows: bool):
-        """Select the lit or flat program and its vertex arrays (made on first use)."""
-        kind = "lit" if shadows else "flat"
+    def _use_program(self, shadows: bool, cond: bool = False):
+        """Select the lit or flat program (with a condition's shading or noon's) and its
+        vertex arrays (made on first use)."""
+        kind = ("lit" if shadows else "flat") + ("+cond" if cond else "")
         if kind not in self._vaos:
             prog = _program(self.ctx, kind)
             fmt = (["3f 3f 3f 2f", "in_pos", "in_nrm", "in_col", "in_mat"])
@@ -517,14 +621,47 @@ class GLScene:
         self.prog, self.static, self.ego = self._vaos[kind]
 
     # ------------------------------------------------------------- per-render state
+    def _condition(self):
+        from scenarios.conditions import condition
+
+        return condition(getattr(self.world, "condition", None))
+
+    def _sun_maps(self, cond) -> tuple:
+        """(sun, world -> static map matrix, static map) under ``cond``: the weather's own
+        for noon, else one made once per sun with the poles casting too."""
+        if cond.is_default:
+            return self.sun, self.light_static, self.map_static
+        sun = cond.sun_direction(self.sun)
+        key = tuple(np.round(sun, 9))
+        if key not in self._cond_maps:
+            ctx = self.ctx
+            cx, cy = (lot.LOT_X_MIN + lot.LOT_X_MAX) / 2, (lot.LOT_Y_MIN + lot.LOT_Y_MAX) / 2 + 3
+            M = _ortho_light(sun, np.array([cx, cy, 0.0]), 42.0, 42.0, 120.0)
+            tex = ctx.depth_texture((SHADOW_MAP, SHADOW_MAP))
+            tex.compare_func = "<="
+            tex.repeat_x = tex.repeat_y = False
+            tex.filter = (ctx.LINEAR, ctx.LINEAR)
+            fbo = ctx.framebuffer(depth_attachment=tex)
+            fbo.use()
+            fbo.clear(depth=1.0)
+            ctx.enable(ctx.DEPTH_TEST)
+            self.shadow_prog["light"].write(_mat(_tex_to_clip(M)))
+            self.shadow_prog["model"].write(_mat(np.eye(4)))
+            for vao in (self.static_casters, self.pole_casters):
+                if vao is not None:
+                    vao.render()
+            self._cond_maps[key] = (sun, M, tex, fbo)
+        return self._cond_maps[key][:3]
+
     def _ego_model(self, pose) -> np.ndarray:
         return ego_to_world_matrix(pose.x, pose.y, pose.yaw)
 
-    def _update_ego_shadow(self, pose) -> None:
-        key = (pose.x, pose.y, pose.yaw)
+    def _update_ego_shadow(self, pose, sun=None) -> None:
+        sun = self.sun if sun is None else sun
+        key = (pose.x, pose.y, pose.yaw, *map(float, sun))
         if key == self._ego_light_pose:
             return
-        self.light_ego = _ortho_light(self.sun, np.array([pose.x, pose.y, 0.0]),
+        self.light_ego = _ortho_light(sun, np.array([pose.x, pose.y, 0.0]),
                                       EGO_SHADOW_HALF, EGO_SHADOW_HALF, 20.0)
         self.fbo_ego.use()
         self.fbo_ego.clear(depth=1.0)
@@ -537,6 +674,8 @@ class GLScene:
         prog = self.prog
         prog["view_proj"].write(_mat(proj @ view))
         prog["view"].write(_mat(view))
+        if "eye" in prog:
+            prog["eye"].value = tuple(float(v) for v in np.linalg.inv(view)[:3, 3])
         if pose is not None:
             prog["model"].write(_mat(self._ego_model(pose)))
             self.ego.render()
@@ -564,41 +703,140 @@ class GLScene:
         return [(int(firsts[a]), int(firsts[b - 1] + counts[b - 1] - firsts[a]))
                 for a, b in zip(starts, ends)]
 
-    def _frame_uniforms(self, shadows: bool) -> None:
-        self._use_program(shadows)
+    def _frame_uniforms(self, shadows: bool, cond=None, pose=None) -> None:
+        """Every per-frame uniform; ``cond`` None or noon sets exactly noon's."""
+        noon = cond is None or cond.is_default
+        sun, light_static, map_static = (self.sun, self.light_static, self.map_static)
+        if not noon:  # the sun's map is made (once) before the frame's target is bound
+            sun, light_static, map_static = self._sun_maps(cond) if shadows else \
+                (cond.sun_direction(self.sun), self.light_static, self.map_static)
+        self._use_program(shadows, not noon)
         ex, ey = self._ego_light_pose[:2] if self._ego_light_pose else (0.0, 0.0)
-        values = {"sun": tuple(float(v) for v in self.sun),
-                  "ego_xyr": (float(ex), float(ey), EGO_SHADOW_HALF),
+        reach = EGO_SHADOW_HALF if noon else max(EGO_SHADOW_HALF, 2.5 + 1.6 / max(sun[2], 0.1)
+                                                 * math.hypot(sun[0], sun[1]))
+        values = {"sun": tuple(float(v) for v in sun),
+                  "ego_xyr": (float(ex), float(ey), reach),
                   "target": tuple(float(v) for v in self.target), "ambient": AMBIENT,
                   "diffuse": DIFFUSE, "shadow_static": 0, "shadow_ego": 1}
+        if not noon:
+            values.update(self._condition_uniforms(cond, pose))
         for name, value in values.items():
             if name in self.prog:
                 self.prog[name].value = value
-        for name, M in (("light_static", self.light_static), ("light_ego", self.light_ego)):
+        for name, M in (("light_static", light_static), ("light_ego", self.light_ego)):
             if name in self.prog:
                 self.prog[name].write(_mat(M))
-        self.map_static.use(location=0)
+        if not noon:
+            for name, rows in zip(("light_pos", "light_dir", "light_rgb"),
+                                  self._lights(cond, pose)):
+                if name in self.prog:
+                    self.prog[name].write(rows.tobytes())
+        map_static.use(location=0)
         self.map_ego.use(location=1)
+
+    def _condition_uniforms(self, cond, pose) -> dict:
+        from scenarios.world import SHADOW_FACTOR
+
+        n_lamps = len(lot.STREETLIGHTS) if cond.lamps > 0 else 0
+        n_ego = 4 if cond.headlights > 0 and pose is not None else 0
+        return {"ambient": cond.ambient, "diffuse": cond.diffuse, "sun_rgb": cond.sun_rgb,
+                "amb_rgb": cond.ambient_rgb, "sky_rgb": cond.sky_rgb, "fog": cond.fog,
+                "fog_rgb": cond.fog_rgb, "wet": cond.wet, "saturation": cond.saturation,
+                "geo_unshade": 1.0 / SHADOW_FACTOR, "n_lamps": n_lamps,
+                "n_lights": n_lamps + n_ego}
+
+    def _lights(self, cond, pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(position + strength, beam axis + sharpness, colour) rows of the analytic
+        lights: the streetlights (when lit), then the ego's two headlights and two reversing
+        lights (when lit), padded to MAX_LIGHTS. No shadows: each is a term of the shader."""
+        pos = np.zeros((MAX_LIGHTS, 4), np.float32)
+        axis = np.zeros((MAX_LIGHTS, 4), np.float32)
+        rgb = np.zeros((MAX_LIGHTS, 3), np.float32)
+        rows = []
+        if cond.lamps > 0:
+            for s in lot.STREETLIGHTS:
+                rows.append(((s.x, s.y, s.height), 150.0 * cond.lamps, (0.0, 0.0, -1.0), 6.0,
+                             (1.0, 0.86, 0.62)))
+        if cond.headlights > 0 and pose is not None:
+            half = self.world.ego_model.length / 2
+            c, s_ = math.cos(pose.yaw), math.sin(pose.yaw)
+            for x, z, tilt, sharp, power, sign in ((half, 0.65, 0.06, 40.0, 90.0, 1.0),
+                                                   (-half, 0.55, 0.35, 4.0, 3.0, -1.0)):
+                for y in (0.62, -0.62):
+                    wx, wy = pose.x + c * x - s_ * y, pose.y + s_ * x + c * y
+                    d = (sign * c * math.cos(tilt), sign * s_ * math.cos(tilt), -math.sin(tilt))
+                    col = (1.0, 0.97, 0.9) if sign > 0 else (1.0, 1.0, 1.0)
+                    rows.append(((wx, wy, z), power * cond.headlights, d, sharp, col))
+        for i, (p, power, d, sharp, col) in enumerate(rows[:MAX_LIGHTS]):
+            pos[i] = (*p, power)
+            axis[i] = (*d, sharp)
+            rgb[i] = col
+        return pos, axis, rgb
+
+    def _composite_drops(self, cameras, cond, width: int, height: int) -> None:
+        """Blend the seeded lens drops over the colour attachment: one textured quad, alpha
+        blended; depth and classes are not touched."""
+        from scenarios.conditions import lens_drops
+
+        key = (cond.name, tuple((c.width, c.height) for c in cameras), width)
+        if key not in self._drops:
+            seed = int(getattr(self.world.spec, "seed", 0))
+            tex = np.zeros((height, width, 4), np.float32)
+            y = 0
+            for i, cam in enumerate(cameras):
+                tex[y:y + cam.height, :cam.width] = lens_drops(seed, cam.width, cam.height,
+                                                               cond.drops, i)
+                y += cam.height
+            t = self.ctx.texture((width, height), 4, np.ascontiguousarray(tex).tobytes(),
+                                 dtype="f4")
+            t.repeat_x = t.repeat_y = False
+            self._drops[key] = t
+        if self._quad is None:
+            prog = _program(self.ctx, "drops")
+            quad = np.array([-1, -1, 1, -1, 1, 1, -1, -1, 1, 1, -1, 1], np.float32)
+            buf = self.ctx.buffer(quad.tobytes())
+            self._buffers.append(buf)
+            self._quad = (prog, self.ctx.vertex_array(prog, [(buf, "2f", "in_pos")]))
+        prog, vao = self._quad
+        _, f_rgb, _, _ = self._targets[(width, height)]
+        f_rgb.use()
+        f_rgb.viewport = (0, 0, width, height)
+        ctx = self.ctx
+        ctx.disable(ctx.DEPTH_TEST)
+        ctx.enable(ctx.BLEND)
+        ctx.blend_func = ctx.SRC_ALPHA, ctx.ONE_MINUS_SRC_ALPHA
+        self._drops[key].use(location=2)
+        prog["drops"].value = 2
+        vao.render()
+        ctx.disable(ctx.BLEND)
+        ctx.enable(ctx.DEPTH_TEST)
 
     # ------------------------------------------------------------- public
     def render_cameras(self, cameras: tuple[CameraSpec, ...], pose, shadows: bool = True,
-                       rgb_only: bool = False
+                       rgb_only: bool = False, lens: bool = True
                        ) -> list[tuple[np.ndarray, np.ndarray | None, np.ndarray | None]]:
         """(rgb, depth, classes) of every camera on the ego at ``pose``, drawn in one pass.
 
         ``rgb_only``: draw into the colour attachment alone (no class or depth target to
-        clear, write or read back); depth and classes are then None. The RGB is the same."""
+        clear, write or read back); depth and classes are then None. The RGB is the same.
+        The world's condition (scenarios.conditions) shades the RGB; under one without hard
+        shadows ``shadows`` is ignored. ``lens`` False leaves out the lens drops (rain) for
+        a view that is no camera lens (the window's chase view)."""
         width = max(c.width for c in cameras)
         height = sum(c.height for c in cameras)
         T_we = ego_to_world_matrix(pose.x, pose.y, pose.yaw)
         rgb = np.empty((height, width, 3), np.uint8)
         classes = None if rgb_only else np.empty((height, width), np.uint8)
         depth = None if rgb_only else np.empty((height, width), np.float32)
+        cond = self._condition()
+        shadows = shadows and cond.shadows
         with _context():
             if shadows:
-                self._update_ego_shadow(pose)
-            fbo = self._clear(width, height, cameras[0].far, rgb_only)
-            self._frame_uniforms(shadows)
+                self._update_ego_shadow(pose, None if cond.is_default
+                                        else cond.sun_direction(self.sun))
+                self._sun_maps(cond)
+            fbo = self._clear(width, height, cameras[0].far, rgb_only, cond.sky_rgb)
+            self._frame_uniforms(shadows, cond, pose)
             y = 0
             for cam in cameras:
                 view = np.linalg.inv(T_we @ cam.extrinsics())
@@ -606,6 +844,9 @@ class GLScene:
                 fbo.viewport = (0, y, cam.width, cam.height)
                 self._draw(view, proj, pose)
                 y += cam.height
+            if cond.drops and lens:
+                self._composite_drops(cameras, cond, width, height)
+                fbo.use()
             fbo.viewport = (0, 0, width, height)
             fbo.read_into(rgb, components=3, attachment=0)
             if not rgb_only:
@@ -622,7 +863,8 @@ class GLScene:
             y += cam.height
         return out
 
-    def _clear(self, width: int, height: int, far: float, rgb_only: bool = False):
+    def _clear(self, width: int, height: int, far: float, rgb_only: bool = False,
+               sky=SKY_RGB):
         """The (width, height) target, cleared: sky colour, class 0 (sky), depth ``far``.
 
         A framebuffer clear writes one value to every colour attachment, so each attachment
@@ -641,7 +883,7 @@ class GLScene:
                                   ctx.framebuffer([depth_m]))
         fbo, f_rgb, f_cls, f_depth = self._targets[key]
         f_rgb.use()
-        f_rgb.clear(*SKY_RGB, 1.0, depth=1.0)
+        f_rgb.clear(*sky, 1.0, depth=1.0)
         if rgb_only:
             self.ctx.enable(self.ctx.DEPTH_TEST)
             self.ctx.disable(self.ctx.CULL_FACE | self.ctx.BLEND)
@@ -658,15 +900,20 @@ class GLScene:
     def render_view(self, eye, target, up, width: int, height: int, vfov_deg: float,
                     pose=None, near: float = 0.05, far: float = 200.0,
                     shadows: bool = True) -> np.ndarray:
-        """RGB (H, W, 3) of a free camera (e.g. the driver's chase view); ego at ``pose``."""
+        """RGB (H, W, 3) of a free camera (e.g. the driver's chase view); ego at ``pose``.
+        Shaded under the world's condition, without lens drops (it is no camera lens)."""
         pose = pose if pose is not None else self.world.state
         f = height / (2 * math.tan(math.radians(vfov_deg) / 2))
         K = np.array([[f, 0, width / 2], [0, f, height / 2], [0, 0, 1]])
+        cond = self._condition()
+        shadows = shadows and cond.shadows
         with _context():
             if shadows:
-                self._update_ego_shadow(pose)
-            fbo = self._clear(width, height, far)
-            self._frame_uniforms(shadows)
+                self._update_ego_shadow(pose, None if cond.is_default
+                                        else cond.sun_direction(self.sun))
+                self._sun_maps(cond)
+            fbo = self._clear(width, height, far, sky=cond.sky_rgb)
+            self._frame_uniforms(shadows, cond, pose)
             fbo.viewport = (0, 0, width, height)
             self._draw(_look_at(eye, target, up), _gl_projection(K, width, height, near, far),
                        pose)
@@ -683,8 +930,15 @@ class GLScene:
                     fbo.release()
             for obj in (self.fbo_static, self.fbo_ego, self.map_static, self.map_ego):
                 obj.release()
+            for _, _, tex, fbo in self._cond_maps.values():
+                fbo.release()
+                tex.release()
+            for tex in self._drops.values():
+                tex.release()
+            if self._quad is not None:
+                self._quad[1].release()
             vaos = [v for _, *pair in self._vaos.values() for v in pair]
-            for vao in vaos + [self.static_casters, self.ego_caster]:
+            for vao in vaos + [self.static_casters, self.pole_casters, self.ego_caster]:
                 if vao is not None:
                     vao.release()
             for b in self._buffers:

@@ -15,6 +15,8 @@ import random
 from dataclasses import asdict, dataclass, field
 
 from scenarios import lot
+from scenarios.conditions import DEFAULT as DEFAULT_CONDITION
+from scenarios.conditions import check as check_condition
 from scenarios.weather import weather as get_weather
 
 
@@ -80,10 +82,12 @@ class SceneSpec:
     weather: int
     target_slot: str
     parked: tuple[ParkedCar, ...] = field(default_factory=tuple)
+    condition: str = DEFAULT_CONDITION  # light and weather (scenarios.conditions)
 
     def __post_init__(self) -> None:
         lot.parse_slot_id(self.target_slot)
         get_weather(self.weather)
+        check_condition(self.condition)
         if any(p.slot == self.target_slot for p in self.parked):
             raise ValueError(f"target slot {self.target_slot} holds a parked car")
 
@@ -98,6 +102,8 @@ class SceneSpec:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["parked"] = [dict(p, colour=list(p["colour"])) for p in d["parked"]]
+        if d["condition"] == DEFAULT_CONDITION:  # noon scenes serialise as they always did
+            del d["condition"]
         return d
 
     def to_json(self) -> str:
@@ -107,15 +113,20 @@ class SceneSpec:
     def from_dict(cls, d: dict) -> "SceneSpec":
         parked = tuple(ParkedCar(p["slot"], p["model"], float(p["yaw"]), tuple(p["colour"]))
                        for p in d["parked"])
-        return cls(int(d["seed"]), int(d["weather"]), str(d["target_slot"]), parked)
+        return cls(int(d["seed"]), int(d["weather"]), str(d["target_slot"]), parked,
+                   str(d.get("condition", DEFAULT_CONDITION)))
 
     @classmethod
     def from_json(cls, s: str) -> "SceneSpec":
         return cls.from_dict(json.loads(s))
 
 
-def generate_scene(seed: int, target_slot: str, weather: int = 0) -> SceneSpec:
-    """The scene for ``seed``: N = randint(21, 63) parked cars over the shuffled free slots."""
+def generate_scene(seed: int, target_slot: str, weather: int = 0,
+                   condition: str = DEFAULT_CONDITION) -> SceneSpec:
+    """The scene for ``seed``: N = randint(21, 63) parked cars over the shuffled free slots.
+
+    The condition does not draw from the seed's random stream: the same seed parks the same
+    cars under every condition."""
     target = lot.slot(target_slot).id
     get_weather(weather)
     rng = random.Random(int(seed))
@@ -128,7 +139,7 @@ def generate_scene(seed: int, target_slot: str, weather: int = 0) -> SceneSpec:
         yaw = rng.choice((0.0, math.pi))
         colour = rng.choice(CAR_COLOURS)
         parked.append(ParkedCar(sid, model, yaw, colour))
-    return SceneSpec(int(seed), int(weather), target, tuple(parked))
+    return SceneSpec(int(seed), int(weather), target, tuple(parked), check_condition(condition))
 
 
 @dataclass(frozen=True)

@@ -179,6 +179,9 @@ class ParkingWorld:
         self.spec = spec
         self.params = params or VehicleParams()
         self.weather = get_weather(spec.weather)
+        # How the GL cameras light the scene (scenarios.conditions); pybullet's renderers
+        # draw noon whatever it says (one warning, scenarios.sensors).
+        self.condition = getattr(spec, "condition", "noon")
         # 'gl' draws the cameras with moderngl (scenarios.glrender) and keeps pybullet's EGL
         # plugin for the other views; 'auto' is 'gl' where a GL context can be made.
         self.client, self.use_egl = _connect("auto" if renderer == "gl" else renderer)
@@ -347,6 +350,12 @@ class ParkingWorld:
         self.time = 0.0
         self._sync_ego()
         return self.state
+
+    def set_condition(self, name: str) -> None:
+        """Light and weather of the cameras from now on (scenarios.conditions); RGB only."""
+        from scenarios.conditions import check
+
+        self.condition = check(name)
 
     def set_shadows_visible(self, visible: bool) -> None:
         """Show or hide the sun shadows (hidden = moved below the ground), for comparisons."""
