@@ -67,10 +67,10 @@ class Condition:
 
 CONDITIONS: dict[str, Condition] = {c.name: c for c in (
     Condition("noon", "sunny noon, the paper's look (the default)"),
-    Condition("dusk", "low warm sun, long shadows, the streetlights coming on",
-              ambient=0.30, diffuse=0.85, sun_rgb=(1.0, 0.66, 0.40),
+    Condition("dusk", "low warm sun, long shadows",
+              ambient=0.38, diffuse=0.85, sun_rgb=(1.0, 0.66, 0.40),
               ambient_rgb=(0.78, 0.72, 0.95), sky_rgb=(0.93, 0.62, 0.45),
-              sun_altitude_deg=14.0, lamps=0.35, headlights=0.6),
+              sun_altitude_deg=14.0),
     Condition("night", "dark sky, lit streetlights, the ego's head- and reversing lights",
               ambient=0.07, diffuse=0.0, ambient_rgb=(0.55, 0.65, 1.0),
               sky_rgb=(0.02, 0.03, 0.06), shadows=False, lamps=1.0, headlights=1.0,
@@ -79,15 +79,16 @@ CONDITIONS: dict[str, Condition] = {c.name: c for c in (
               ambient=0.62, diffuse=0.30, sun_rgb=(0.95, 0.97, 1.0),
               ambient_rgb=(0.93, 0.95, 1.0), sky_rgb=(0.72, 0.74, 0.77),
               sun_altitude_deg=90.0, shadows=False, saturation=0.8),
-    Condition("rain", "dim grey light, wet asphalt with highlights, drops on the lenses",
+    Condition("rain", "dim grey light, wet asphalt with the headlights' highlights, drops "
+              "on the lenses",
               ambient=0.46, diffuse=0.22, sun_rgb=(0.9, 0.93, 1.0),
               ambient_rgb=(0.85, 0.88, 0.95), sky_rgb=(0.55, 0.58, 0.62),
-              sun_altitude_deg=90.0, shadows=False, lamps=0.45, headlights=0.5,
+              sun_altitude_deg=90.0, shadows=False, headlights=0.6,
               wet=1.0, drops=28, saturation=0.75),
     Condition("fog", "contrast falls with distance (about 40 m visibility)",
               ambient=0.58, diffuse=0.30, sky_rgb=(0.78, 0.80, 0.83),
               sun_altitude_deg=90.0, shadows=False, fog=0.075, fog_rgb=(0.78, 0.80, 0.83),
-              headlights=0.4, saturation=0.85),
+              saturation=0.85),
 )}
 NAMES = tuple(CONDITIONS)
 

@@ -201,11 +201,16 @@ uniform vec3 fog_rgb;
 uniform float wet;          // 0 dry .. 1 wet ground
 uniform float saturation;
 uniform float geo_unshade;  // 1 / SHADOW_FACTOR: the streetlights' geometry shadows undone
-uniform int n_lights;
-uniform int n_lamps;        // the first n_lamps lights are streetlights (lamp heads glow)
-uniform vec4 light_pos[MAX_LIGHTS];  // xyz, strength
-uniform vec4 light_dir[MAX_LIGHTS];  // the beam's axis, its sharpness (cos^w falloff)
-uniform vec3 light_rgb[MAX_LIGHTS];
+#ifdef LAMPS
+uniform sampler2D lamp_map; // the streetlights' summed light vector on the ground (world xy)
+uniform vec4 lamp_box;      // the map's corner (x, y) and 1 / its size (x, y)
+uniform vec3 lamp_rgb;
+#endif
+#ifdef HEADLIGHTS
+uniform vec4 light_pos[2];  // the ego's headlights, reversing lights: xyz, strength
+uniform vec4 light_dir[2];  // the beam's axis, the cosine where it ends
+uniform vec4 light_rgb[2];  // colour, the cosine where it is full
+#endif
 #endif
 #ifdef SHADOWS
 uniform mat4 light_static;  // world -> static shadow map [0,1]^3
@@ -232,45 +237,76 @@ float lit_by(sampler2DShadow map, mat4 m, float bias) {
 #endif
 
 #ifdef CONDITION
+#ifdef WET
+float tri(float x) { return abs(fract(x) - 0.5) * 4.0 - 1.0; }  // a cheap wave in [-1, 1]
+
 float puddle(vec2 p) {
-    // cheap smooth noise: a few crossed sines, stable in world space
-    float n = sin(p.x * 0.61 + sin(p.y * 0.37) * 2.1) * sin(p.y * 0.53 + sin(p.x * 0.29) * 1.7);
+    // crossed triangle waves, stable in world space: patches of standing water
+    float n = tri(p.x * 0.097 + tri(p.y * 0.059) * 0.35) * tri(p.y * 0.083 + tri(p.x * 0.047) * 0.3);
     return smoothstep(0.35, 0.7, n);
 }
 
+float pow64(float x) {
+    x *= x; x *= x; x *= x; x *= x; x *= x; return x * x;
+}
+#endif
+
+#ifdef HEADLIGHTS
+// One of the ego's beams (i = 0 headlights, 1 reversing lights): an analytic spot, no map.
+vec3 beam(int i, vec3 n, float self_lit, inout vec3 spec, vec3 v, float gloss) {
+    vec3 L = light_pos[i].xyz - v_world;
+    float d2 = dot(L, L);
+    vec3 l = L * inversesqrt(d2);
+    float cone = smoothstep(light_dir[i].w, light_rgb[i].w, dot(-l, light_dir[i].xyz));
+    float e = light_pos[i].w * cone * self_lit / (d2 + 1.0);
+#ifdef WET
+    spec += light_rgb[i].rgb * (e * gloss * 3.0 * pow64(max(dot(n, normalize(l + v)), 0.0)));
+#endif
+    return light_rgb[i].rgb * (e * max(dot(n, l), 0.0));
+}
+#endif
+
 vec3 shade(vec3 albedo, float d, int cls) {
     vec3 n = normalize(v_nrm);
-    vec3 v = normalize(eye - v_world);
-    bool ground = v_world.z < 0.03 && n.z > 0.9;
-    float pud = 0.0;
-    if (ground && wet > 0.0) {
-        pud = puddle(v_world.xy) * wet;
-        albedo *= mix(1.0, 0.5, wet) * (1.0 - 0.35 * pud);
-    }
     vec3 light = amb_rgb * ambient + sun_rgb * (diffuse * d);
-    vec3 lamps = vec3(0.0);
+    vec3 v = vec3(0.0);
+    float gloss = 0.0;
     vec3 spec = vec3(0.0);
-    float gloss = ground ? wet * (0.35 + 0.65 * pud) : 0.0;
-    for (int i = 0; i < n_lights; ++i) {
-        if (cls == 5 && i >= n_lamps) continue;  // the ego's lights do not light the ego
-        vec3 L = light_pos[i].xyz - v_world;
-        float d2 = dot(L, L);
-        vec3 l = L * inversesqrt(d2);
-        if (i < n_lamps && d2 < 0.8) return light_rgb[i] * 1.6;  // the lamp head glows
-        float cone = pow(max(dot(-l, light_dir[i].xyz), 0.0), light_dir[i].w);
-        float e = light_pos[i].w * cone / (d2 + 1.0);
-        lamps += light_rgb[i] * (e * max(dot(n, l), 0.0));
-        if (gloss > 0.0)
-            spec += light_rgb[i] * (e * gloss * 3.0 * pow(max(dot(n, normalize(l + v)), 0.0), 60.0));
+#ifdef WET
+    v = normalize(eye - v_world);
+    if (v_world.z < 0.03 && n.z > 0.9) {  // the ground is wet: darker, glossy, puddles
+        float pud = puddle(v_world.xy) * wet;
+        albedo *= mix(1.0, 0.5, wet) * (1.0 - 0.35 * pud);
+        gloss = wet * (0.35 + 0.65 * pud);
     }
-    // the analytic lights saturate softly instead of clipping to white near the lamps
-    light += 1.5 * (1.0 - exp(-lamps / 1.5));
-    vec3 c = albedo * light + 1.2 * (1.0 - exp(-spec / 1.2));
-    if (gloss > 0.0)
-        c += sky_rgb * (gloss * 0.45 * pow(1.0 - max(dot(n, v), 0.0), 4.0));
+#endif
+    vec3 lamps = vec3(0.0);
+#ifdef LAMPS
+    // the streetlights: their light vector at the ground, baked once per world
+    if (cls == 6 && v_world.z > 11.5) return lamp_rgb * 1.6;  // a lamp head glows
+    vec3 s = texture(lamp_map, (v_world.xy - lamp_box.xy) * lamp_box.zw).xyz;
+    lamps += lamp_rgb * max(dot(n, s), 0.0);
+#endif
+#ifdef HEADLIGHTS
+    float self_lit = cls == 5 ? 0.0 : 1.0;  // the ego's lights do not light the ego
+    lamps += beam(0, n, self_lit, spec, v, gloss) + beam(1, n, self_lit, spec, v, gloss);
+#endif
+    // the lights saturate softly instead of clipping to white near the lamps
+    light += lamps / (1.0 + lamps * (1.0 / 1.5));
+    vec3 c = albedo * light;
+#ifdef WET
+    if (gloss > 0.0) {
+        float f = 1.0 - max(dot(n, v), 0.0);
+        f *= f;
+        c += spec / (1.0 + spec * (1.0 / 1.2)) + sky_rgb * (gloss * 0.45 * f * f);
+    }
+#endif
     float lum = dot(c, vec3(0.299, 0.587, 0.114));
     c = mix(vec3(lum), c, saturation);
-    return mix(c, fog_rgb, 1.0 - exp(-fog * v_z));
+#ifdef FOG
+    c = mix(c, fog_rgb, 1.0 - exp(-fog * v_z));
+#endif
+    return c;
 }
 #endif
 
@@ -336,7 +372,15 @@ layout(location = 0) out vec4 out_rgba;
 void main() { out_rgba = texture(drops, v_uv); }
 """
 
-MAX_LIGHTS = 16
+# The streetlights at night (scenarios.conditions): a warm sodium-like colour, each lamp's
+# strength (irradiance x distance^2 straight below it) and its beam's cone (the cosines from
+# the vertical where it ends and where it is full); baked into one ground map.
+LAMP_RGB = (1.0, 0.86, 0.62)
+LAMP_POWER = 150.0
+LAMP_CONE = (0.47, 0.94)
+LAMP_MAP_BOX = (lot.LOT_X_MIN - 30.0, lot.LOT_Y_MIN - 30.0,
+                lot.LOT_X_MAX - lot.LOT_X_MIN + 60.0, lot.LOT_Y_MAX - lot.LOT_Y_MIN + 60.0)
+LAMP_MAP_TEXELS = 512
 
 
 def _program(ctx, kind: str):
@@ -350,11 +394,13 @@ def _program(ctx, kind: str):
         elif kind == "drops":
             prog = ctx.program(vertex_shader=_DROPS_VS, fragment_shader=_DROPS_FS)
         else:
-            defines = ("#define SHADOWS\n" if kind.startswith("lit") else "") + \
-                (f"#define CONDITION\n#define MAX_LIGHTS {MAX_LIGHTS}\n"
-                 if kind.endswith("+cond") else "")
-            fs = _FS.replace("#version 330", "#version 330\n" + defines.rstrip("\n"), 1) \
-                if defines else _FS
+            base, _, features = kind.partition("+cond")
+            defines = ["SHADOWS"] if base == "lit" else []
+            if "+cond" in kind:
+                defines += ["CONDITION"] + \
+                    [f for f in features.lstrip(":").split(",") if f]
+            fs = _FS.replace("#version 330", "#version 330\n" + "\n".join(
+                f"#define {d}" for d in defines), 1) if defines else _FS
             prog = ctx.program(vertex_shader=_VS, fragment_shader=fs)
         _Shared.programs[kind] = prog
     return _Shared.programs[kind]
@@ -572,6 +618,7 @@ class GLScene:
                 if poles else None
             self._cond_maps: dict = {}
             self._drops: dict = {}
+            self._lamps = None
             self._quad = None
             self.ego_caster = self._vao(*indexed(self.ego_verts), shadow=True)
             sun = np.asarray(world.weather.sun_direction, dtype=np.float64)
@@ -609,10 +656,16 @@ class GLScene:
         buf, ib = self._upload(verts, index)
         return self.ctx.vertex_array(self.shadow_prog, [(buf, "3f 32x", "in_pos")], ib, 4)
 
-    def _use_program(self, shadows: bool, cond: bool = False):
+    def _use_program(self, shadows: bool, cond=None):
         """Select the lit or flat program (with a condition's shading or noon's) and its
-        vertex arrays (made on first use)."""
-        kind = ("lit" if shadows else "flat") + ("+cond" if cond else "")
+        vertex arrays (made on first use). Each condition compiles only the features it uses
+        (fog, wet ground, analytic lights): llvmpipe pays for every instruction per pixel."""
+        kind = "lit" if shadows else "flat"
+        if cond is not None and not cond.is_default:
+            features = [name for name, on in (("FOG", cond.fog > 0), ("WET", cond.wet > 0),
+                                              ("LAMPS", cond.lamps > 0),
+                                              ("HEADLIGHTS", cond.headlights > 0)) if on]
+            kind += "+cond:" + ",".join(features)
         if kind not in self._vaos:
             prog = _program(self.ctx, kind)
             fmt = (["3f 3f 3f 2f", "in_pos", "in_nrm", "in_col", "in_mat"])
@@ -710,10 +763,15 @@ class GLScene:
         if not noon:  # the sun's map is made (once) before the frame's target is bound
             sun, light_static, map_static = self._sun_maps(cond) if shadows else \
                 (cond.sun_direction(self.sun), self.light_static, self.map_static)
-        self._use_program(shadows, not noon)
+        self._use_program(shadows, cond)
         ex, ey = self._ego_light_pose[:2] if self._ego_light_pose else (0.0, 0.0)
-        reach = EGO_SHADOW_HALF if noon else max(EGO_SHADOW_HALF, 2.5 + 1.6 / max(sun[2], 0.1)
-                                                 * math.hypot(sun[0], sun[1]))
+        reach = EGO_SHADOW_HALF
+        if not noon and shadows:  # a low sun: the disc around the ego's shadow, not the ego
+            h = math.hypot(sun[0], sun[1])
+            length = 1.6 * h / max(sun[2], 0.1)  # how far the ego's shadow reaches
+            if h > 1e-6:
+                ex, ey = ex - sun[0] / h * length / 2, ey - sun[1] / h * length / 2
+            reach = max(EGO_SHADOW_HALF, 2.6 + length / 2)
         values = {"sun": tuple(float(v) for v in sun),
                   "ego_xyr": (float(ex), float(ey), reach),
                   "target": tuple(float(v) for v in self.target), "ambient": AMBIENT,
@@ -737,40 +795,58 @@ class GLScene:
     def _condition_uniforms(self, cond, pose) -> dict:
         from scenarios.world import SHADOW_FACTOR
 
-        n_lamps = len(lot.STREETLIGHTS) if cond.lamps > 0 else 0
-        n_ego = 4 if cond.headlights > 0 and pose is not None else 0
-        return {"ambient": cond.ambient, "diffuse": cond.diffuse, "sun_rgb": cond.sun_rgb,
-                "amb_rgb": cond.ambient_rgb, "sky_rgb": cond.sky_rgb, "fog": cond.fog,
-                "fog_rgb": cond.fog_rgb, "wet": cond.wet, "saturation": cond.saturation,
-                "geo_unshade": 1.0 / SHADOW_FACTOR, "n_lamps": n_lamps,
-                "n_lights": n_lamps + n_ego}
+        out = {"ambient": cond.ambient, "diffuse": cond.diffuse, "sun_rgb": cond.sun_rgb,
+               "amb_rgb": cond.ambient_rgb, "sky_rgb": cond.sky_rgb, "fog": cond.fog,
+               "fog_rgb": cond.fog_rgb, "wet": cond.wet, "saturation": cond.saturation,
+               "geo_unshade": 1.0 / SHADOW_FACTOR}
+        if cond.lamps > 0:
+            x0, y0, sx, sy = LAMP_MAP_BOX
+            self._lamp_map().use(location=3)
+            out.update(lamp_map=3, lamp_box=(x0, y0, 1.0 / sx, 1.0 / sy),
+                       lamp_rgb=tuple(cond.lamps * c for c in LAMP_RGB))
+        return out
+
+    def _lamp_map(self):
+        """The streetlights' summed light vector on the ground, sum of e_i l_i over the
+        lamps (e_i: a lamp's irradiance at a surface facing it, l_i: the unit vector to it),
+        over LAMP_MAP_BOX: made once per scene, so any number of pools costs one texture
+        read per pixel. dot(normal, that vector) is exact on the ground, and close enough on
+        the low sides of the cars."""
+        if self._lamps is None:
+            x0, y0, sx, sy = LAMP_MAP_BOX
+            n = LAMP_MAP_TEXELS
+            gx, gy = np.meshgrid(x0 + (np.arange(n) + 0.5) * sx / n,
+                                 y0 + (np.arange(n) + 0.5) * sy / n)
+            acc = np.zeros((n, n, 3), np.float64)
+            for s in lot.STREETLIGHTS:
+                L = np.stack([s.x - gx, s.y - gy, np.full_like(gx, s.height)], axis=-1)
+                d2 = (L * L).sum(axis=-1)
+                lz = L[..., 2] / np.sqrt(d2)
+                t = np.clip((lz - LAMP_CONE[0]) / (LAMP_CONE[1] - LAMP_CONE[0]), 0.0, 1.0)
+                e = LAMP_POWER * t * t * (3 - 2 * t) / (d2 + 1.0)
+                acc += L / np.sqrt(d2)[..., None] * e[..., None]
+            tex = self.ctx.texture((n, n), 3, acc.astype(np.float32).tobytes(), dtype="f4")
+            tex.repeat_x = tex.repeat_y = False
+            tex.filter = (self.ctx.LINEAR, self.ctx.LINEAR)
+            self._lamps = tex
+        return self._lamps
 
     def _lights(self, cond, pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(position + strength, beam axis + sharpness, colour) rows of the analytic
-        lights: the streetlights (when lit), then the ego's two headlights and two reversing
-        lights (when lit), padded to MAX_LIGHTS. No shadows: each is a term of the shader."""
-        pos = np.zeros((MAX_LIGHTS, 4), np.float32)
-        axis = np.zeros((MAX_LIGHTS, 4), np.float32)
-        rgb = np.zeros((MAX_LIGHTS, 3), np.float32)
-        rows = []
-        if cond.lamps > 0:
-            for s in lot.STREETLIGHTS:
-                rows.append(((s.x, s.y, s.height), 150.0 * cond.lamps, (0.0, 0.0, -1.0), 6.0,
-                             (1.0, 0.86, 0.62)))
-        if cond.headlights > 0 and pose is not None:
-            half = self.world.ego_model.length / 2
-            c, s_ = math.cos(pose.yaw), math.sin(pose.yaw)
-            for x, z, tilt, sharp, power, sign in ((half, 0.65, 0.06, 40.0, 90.0, 1.0),
-                                                   (-half, 0.55, 0.35, 4.0, 3.0, -1.0)):
-                for y in (0.62, -0.62):
-                    wx, wy = pose.x + c * x - s_ * y, pose.y + s_ * x + c * y
-                    d = (sign * c * math.cos(tilt), sign * s_ * math.cos(tilt), -math.sin(tilt))
-                    col = (1.0, 0.97, 0.9) if sign > 0 else (1.0, 1.0, 1.0)
-                    rows.append(((wx, wy, z), power * cond.headlights, d, sharp, col))
-        for i, (p, power, d, sharp, col) in enumerate(rows[:MAX_LIGHTS]):
-            pos[i] = (*p, power)
-            axis[i] = (*d, sharp)
-            rgb[i] = col
+        """(position + strength, beam axis + cosine where it ends, colour + cosine where it
+        is full) of the ego's two analytic beams: the headlights (one source between the
+        two lamps) and the reversing lights. No shadows, no extra pass: a term each."""
+        pos, axis, rgb = (np.zeros((2, 4), np.float32) for _ in range(3))
+        if cond.headlights <= 0 or pose is None:
+            return pos, axis, rgb
+        half = self.world.ego_model.length / 2
+        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+        beams = ((half, 0.65, 0.06, (0.80, 0.985), 180.0, 1.0, (1.0, 0.97, 0.9)),
+                 (-half, 0.55, 0.35, (0.34, 0.906), 6.0, -1.0, (1.0, 1.0, 1.0)))
+        for i, (x, z, tilt, cone, power, sign, col) in enumerate(beams):
+            d = (sign * c * math.cos(tilt), sign * s * math.cos(tilt), -math.sin(tilt))
+            pos[i] = (pose.x + c * x, pose.y + s * x, z, power * cond.headlights)
+            axis[i] = (*d, cone[0])
+            rgb[i] = (*col, cone[1])
         return pos, axis, rgb
 
     def _composite_drops(self, cameras, cond, width: int, height: int) -> None:
@@ -933,8 +1009,9 @@ class GLScene:
             for _, _, tex, fbo in self._cond_maps.values():
                 fbo.release()
                 tex.release()
-            for tex in self._drops.values():
-                tex.release()
+            for tex in [*self._drops.values(), self._lamps]:
+                if tex is not None:
+                    tex.release()
             if self._quad is not None:
                 self._quad[1].release()
             vaos = [v for _, *pair in self._vaos.values() for v in pair]
