@@ -132,6 +132,22 @@ class LabelMaps:
         return out
 
 
+class _Warned:
+    condition = False
+
+
+def _noon_only(world: ParkingWorld) -> None:
+    """pybullet's renderers draw noon whatever the world's condition: say so, once a process."""
+    name = getattr(world, "condition", "noon")
+    if name != "noon" and not _Warned.condition:
+        import warnings
+
+        warnings.warn(f"condition {name!r} is drawn by the GL camera renderer only; pybullet's "
+                      f"renderer ({'egl' if world.use_egl else 'tiny'}) draws noon",
+                      RuntimeWarning, stacklevel=3)
+        _Warned.condition = True
+
+
 def choose_camera_renderer(world: ParkingWorld, renderer: str | None = None) -> str:
     """'gl', 'egl' or 'tiny': what draws the cameras of ``world``.
 
@@ -188,6 +204,7 @@ class CameraRig:
         return self._render_pybullet(cam, pose)
 
     def _render_pybullet(self, cam: CameraSpec, pose=None) -> CameraFrame:
+        _noon_only(self.world)
         pose = pose or self.world.state
         view = self.world.view_matrix(*pybullet_view(cam, pose))
         rgba, zbuf = self.world.camera_image(cam.width, cam.height, view, self._proj[cam.name],
@@ -227,6 +244,7 @@ class CameraRig:
         return {c.name: self.render_camera(c, pose) for c in self.cameras}
 
     def _render_pybullet_rgb(self, cam: CameraSpec, pose=None) -> CameraFrame:
+        _noon_only(self.world)
         pose = pose or self.world.state
         view = self.world.view_matrix(*pybullet_view(cam, pose))
         rgba, _ = self.world.camera_image(cam.width, cam.height, view, self._proj[cam.name],
