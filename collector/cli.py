@@ -79,6 +79,8 @@ class CollectConfig:
     #                              for human drivers, 0 (none) for the expert
     person: str | None = None  # --driver-name: who drives (stored with every route)
     no_rumble: bool = False  # no rumble pulses on the pad
+    condition: str | None = None  # every route under this light and weather
+    #                               (scenarios.conditions); None = as the schedule says
 
     def __post_init__(self) -> None:
         from controls.drivers import canonical_kind
@@ -141,6 +143,13 @@ class CollectConfig:
             raise UsageError("--driver keyboard reads the window's keys; drop --headless")
         self.shard_pair  # validates
         self.image_wh
+        if self.condition is not None:
+            from scenarios.conditions import UnknownConditionError, check
+
+            try:
+                check(self.condition)
+            except UnknownConditionError as e:
+                raise UsageError(f"--condition: {e}") from None
 
     @property
     def shard_pair(self) -> tuple[int, int]:
@@ -164,9 +173,13 @@ class CollectConfig:
 
 def load_schedule(cfg: CollectConfig) -> Schedule:
     """The schedule the config names. Raises ScheduleError (unknown name, bad TOML)."""
-    if cfg.schedule_file is not None:
-        return load_custom_schedule(cfg.schedule_file)
-    return get_schedule(cfg.scenario)
+    schedule = load_custom_schedule(cfg.schedule_file) if cfg.schedule_file is not None \
+        else get_schedule(cfg.scenario)
+    if cfg.condition is None:
+        return schedule
+    from scenarios.routes import with_condition
+
+    return Schedule(schedule.name, tuple(with_condition(r, cfg.condition) for r in schedule))
 
 
 def list_schedule(schedule: Schedule, as_json: bool = False, out=None) -> None:
@@ -254,6 +267,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--driver-name", dest="person", metavar="NAME",
                    help="who drives: stored with every route, per-driver statistics in the "
                         "dashboard and parking-data inspect (default: the driver kind)")
+    g.add_argument("--condition", metavar="NAME",
+                   help="every route under this light and weather: noon (the paper's), "
+                        "dusk, night, overcast, rain or fog (default: as the schedule says)")
     g.add_argument("--no-rumble", action="store_true",
                    help="no controller rumble (collision, parked, discarded)")
     add_renderer_option(g, help="camera renderer for the sensors (auto = moderngl where a GL "

@@ -312,7 +312,8 @@ class Collection:
                     break
                 self._poll_render(queue)
                 self.emit(f"[{position[r.route_id]}/{n_all}] {r.route_id} ({r.split}, slot "
-                          f"{r.target_slot}, seed {r.seed}, weather {r.weather}, {r.start})")
+                          f"{r.target_slot}, seed {r.seed}, weather {r.weather}, "
+                          f"{r.condition}, {r.start})")
                 result = self._drive(r, driver, loop, queue)
                 if result.end is RouteEnd.QUIT or result.quit_after:
                     self.summary.stopped_early = True
@@ -354,15 +355,17 @@ class Collection:
         self._poll_render(queue)
 
     def _drive(self, r: RouteSpec, driver, loop: LoopConfig, queue: RenderQueue):
-        scene = generate_scene(r.seed, r.target_slot, r.weather)
+        scene = generate_scene(r.seed, r.target_slot, r.weather, r.condition)
         path = route_path(self.folder, r)
         self.board.update_route(route_id=r.route_id, split=r.split, seed=r.seed,
-                                target_slot=r.target_slot, weather=r.weather, start=r.start,
+                                target_slot=r.target_slot, weather=r.weather,
+                                condition=r.condition, start=r.start,
                                 attempt=1, discarded=0)
         meta = {"route_id": r.route_id, "preset": self.schedule.name, "split": r.split,
                 "driver": self.cfg.driver_name, "driver_name": self.driver_label,
                 "image_size": "x".join(map(str, self.cfg.image_size)),
-                "shard": f"{self.cfg.shard[0]}/{self.cfg.shard[1]}"}
+                "shard": f"{self.cfg.shard[0]}/{self.cfg.shard[1]}",
+                "condition": r.condition}  # light and weather (scenarios.conditions)
         noise = getattr(driver, "noise_spec", "")  # controls/noise.py: a noisy expert
         if noise:
             meta["noise"] = noise
@@ -380,7 +383,8 @@ class Collection:
                                                           result.n_frames, result.discarded,
                                                           self.cfg.driver_name,
                                                           result.review_discards,
-                                                          self.driver_label)
+                                                          self.driver_label,
+                                                          condition=r.condition)
             self._save_manifest()
             self._publish_driver_stats()
             self.emit(f"{r.route_id}: parked in {result.park_time_s:.1f} s, position error "
@@ -394,7 +398,7 @@ class Collection:
             self.manifest.routes[r.route_id] = RouteEntry(
                 STATUS_DRIVE_ONLY, r.split, result.n_frames, result.discarded,
                 self.cfg.driver_name, result.review_discards, self.driver_label,
-                result.failed_as.value)
+                result.failed_as.value, condition=r.condition)
             self._save_manifest()
             self.board.update(kept_failed=self.summary.kept_failed)
             self.emit(f"{r.route_id}: failed ({result.reasons[-1]}), kept with its labels "

@@ -18,6 +18,7 @@ class RouteStatus:
     seed: int = 0
     target_slot: str = ""
     weather: int = 0
+    condition: str = "noon"  # light and weather (scenarios.conditions)
     start: str = ""
     attempt: int = 1  # 1 = first try; restarts count up
     discarded: int = 0  # attempts discarded on this route

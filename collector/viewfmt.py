@@ -63,8 +63,8 @@ def route_title(r: RouteStatus) -> str:
 
 
 def route_details(r: RouteStatus) -> str:
-    return (f"seed {r.seed}  weather {weather_label(r.weather)}  start {r.start or '-'}  "
-            f"attempt {r.attempt}")
+    return (f"seed {r.seed}  weather {weather_label(r.weather)}  {r.condition}  "
+            f"start {r.start or '-'}  attempt {r.attempt}")
 
 
 def driving_line(status) -> str:

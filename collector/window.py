@@ -108,7 +108,9 @@ def driver_view_rgb(world, cam: CameraSpec, pose=None, renderer: str = "pybullet
     if renderer == "gl":
         from scenarios import glrender
 
-        return glrender.scene_for(world).render_cameras((cam,), pose, False)[0][0]
+        # a chase view is no camera lens: no rain drops on it
+        return glrender.scene_for(world).render_cameras((cam,), pose, False,
+                                                        lens=cam.name != "chase")[0][0]
     view = world.view_matrix(*pybullet_view(cam, pose))
     proj = world.projection_matrix(cam.vfov_deg, cam.width / cam.height, cam.near, cam.far)
     with quiet_stdout():  # the first EGL render prints its banner on fd 1

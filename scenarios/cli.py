@@ -4,6 +4,7 @@ Examples::
 
     parking-scene --seed 3 --weather 0 --slot 3-9
     parking-scene --seed 12 --weather 1 --slot 3-10 --start-offset 4.8 --out scene_3-10
+    parking-scene --seed 3 --slot 3-9 --condition night --out scene_night
 
 Writes ``scene.json``, ``<camera>_rgb.png``, ``<camera>_depth.png`` (colourised, near =
 bright), ``<camera>_seg.png`` (colourised classes) for front/left/right/rear, ``bev.png``
@@ -30,6 +31,7 @@ class SceneConfig:
     start_offset: float = -8.0  # m, CARLA-frame offset from the goal along the aisle
     out: Path = Path("scene")
     renderer: str = "auto"
+    condition: str = "noon"  # light and weather of the cameras (scenarios.conditions)
 
 
 def draw_target(topview: np.ndarray, mapping: dict, slot_id: str, colour=(0, 230, 60)) -> None:
@@ -57,7 +59,7 @@ def render_scene(cfg: SceneConfig) -> list[Path]:
                                    colourise_depth, render_topview)
     from scenarios.world import ParkingWorld
 
-    spec = generate_scene(cfg.seed, cfg.slot, cfg.weather)
+    spec = generate_scene(cfg.seed, cfg.slot, cfg.weather, cfg.condition)
     cfg.out.mkdir(parents=True, exist_ok=True)
     written = []
     with ParkingWorld(spec, renderer=cfg.renderer) as world:
@@ -95,6 +97,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, required=True, help="scene seed (integer)")
     ap.add_argument("--weather", type=int, default=0, help="weather preset 0, 1 or 2")
     ap.add_argument("--slot", required=True, help="target slot id R-C, e.g. 3-9")
+    ap.add_argument("--condition", default="noon", metavar="NAME",
+                    help="light and weather: noon (default), dusk, night, overcast, rain, fog")
     ap.add_argument("--start-offset", type=float, default=-8.0,
                     help="start offset from the goal along the aisle (m, CARLA frame)")
     ap.add_argument("--out", type=Path, default=Path("scene"), help="output folder")
@@ -106,13 +110,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"parking-scene: {e}", file=sys.stderr)
         return 2
 
+    from scenarios.conditions import UnknownConditionError, check
     from scenarios.lot import UnknownSlotError, parse_slot_id
     from scenarios.weather import UnknownWeatherError, weather
 
     try:
         parse_slot_id(args.slot)
         weather(args.weather)
-    except (UnknownSlotError, UnknownWeatherError) as e:
+        check(args.condition)
+    except (UnknownSlotError, UnknownWeatherError, UnknownConditionError) as e:
         print(f"parking-scene: {e}", file=sys.stderr)
         return 2
     if args.out.exists() and not args.out.is_dir():
@@ -121,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         written = render_scene(SceneConfig(args.seed, args.weather, args.slot, args.start_offset,
-                                           args.out, args.renderer))
+                                           args.out, args.renderer, args.condition))
     except OSError as e:
         print(f"parking-scene: cannot write to {args.out}: {e.strerror}; choose a writable --out",
               file=sys.stderr)

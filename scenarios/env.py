@@ -17,7 +17,8 @@ reward +1), NTSR / TFR / NTFR (a wrong slot or a failure window, reward 0);
 ``truncated`` on TR (the time limit). Otherwise the reward is -0.001 x the distance to the
 goal. ``info["outcome"]`` names the verdict ("" while the episode runs).
 Reset options: ``target_slot``, ``start_offset`` (CARLA-frame metres, as the test protocol),
-``weather``, ``scene_seed``.
+``weather``, ``scene_seed``, ``condition`` (light and weather, scenarios.conditions: noon
+by default).
 """
 
 from __future__ import annotations
@@ -101,6 +102,7 @@ class E2EParkingEnv(gym.Env):
         offset = float(options.get("start_offset", rng.choice(lot.START_OFFSETS_CARLA)))
         weather = int(options.get("weather", 0))
         scene_seed = int(options.get("scene_seed", rng.integers(0, 2**31 - 1)))
+        condition = str(options.get("condition", "noon"))
         key = (scene_seed, target, weather)
         if key != self._scene_key:
             if self.world is not None:
@@ -110,9 +112,10 @@ class E2EParkingEnv(gym.Env):
                                       renderer=self.config.renderer)
             self.rig = CameraRig(self.world)
             self._scene_key = key
+        self.world.set_condition(condition)  # RGB only: the scene's geometry stays
         task = RouteSpec("env", "env", "test", scene_seed, target, weather, "flexible",
                          lot.start_pose(target, offset),
-                         speed_limit_kmh=self.config.speed_limit_kmh)
+                         speed_limit_kmh=self.config.speed_limit_kmh, condition=condition)
         self.runner = EpisodeRunner(self.world, task, self._driver,
                                     EpisodeRules(time_limit_s=self.config.time_limit_s))
         self._reverse = False

@@ -20,6 +20,10 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from scenarios import lot
+from scenarios.conditions import DEFAULT as DEFAULT_CONDITION
+from scenarios.conditions import NAMES as CONDITION_NAMES
+from scenarios.conditions import check as check_condition
+from scenarios.conditions import known as known_conditions
 from scenarios.split import HELD_OUT_SEEDS, HELD_OUT_TEXT
 from scenarios.weather import WEATHERS, weather as get_weather
 from scenarios.routes import (DEFAULT_SPEED_LIMIT_KMH, POSITION_OFFSETS_CARLA, POSITIONS,
@@ -59,8 +63,13 @@ class Recipe:
     val: tuple[str, ...] = ()
     slots: tuple[str, ...] | None = None
     edge: tuple[tuple[int, str], ...] = ()
+    condition: str = DEFAULT_CONDITION  # light and weather (scenarios.conditions)
 
     def __post_init__(self) -> None:
+        try:
+            check_condition(self.condition)
+        except ValueError as e:
+            raise ScheduleError(str(e)) from None
         if self.style not in STYLES:
             raise ScheduleError(f"style {self.style!r} unknown: use one of {', '.join(STYLES)}")
         for t in self.train + self.val:
@@ -104,14 +113,18 @@ def build_schedule(name: str, recipes: tuple[Recipe, ...],
                         used[id_token] += 1
                         if used[id_token] > 1:  # a start asked for twice: number the repeats
                             id_token = f"{id_token}-{used[id_token]}"
-                        route_id = make_route_id(rec.origin, seed, slot_id, rec.weather, id_token)
+                        # the pose is drawn from the noon id: one pose under every condition
+                        key = make_route_id(rec.origin, seed, slot_id, rec.weather, id_token)
+                        route_id = make_route_id(rec.origin, seed, slot_id, rec.weather, id_token,
+                                                 rec.condition)
                         start, pose = resolve_start("edge" if is_edge else token, slot_id,
-                                                    rec.style, key=route_id)
+                                                    rec.style, key=key)
                         routes.append(RouteSpec(
                             route_id=route_id, preset=name, split=split, seed=seed,
                             target_slot=slot_id, weather=rec.weather, start=start,
                             start_pose=pose, style=rec.style, speed_limit_kmh=speed_limit_kmh,
-                            index=len(routes), origin=rec.origin, group=rec.group))
+                            index=len(routes), origin=rec.origin, group=rec.group,
+                            condition=rec.condition))
     return Schedule(name, tuple(routes))
 
 
@@ -170,8 +183,31 @@ GEN2B = (
     Recipe("gen2b", "gen2", "shadow 3-10", (12, 28), 1, SIX, FLEX2, slots=("3-10",)),
 )
 
+# Beyond the paper: gen2b's slots, seeds and starts spread over five conditions
+# (scenarios.conditions), whole scenes at a time: seed s is driven under
+# SPREAD_CONDITIONS[s % 5]. Noon routes keep gen2b's ids; the others add the condition to
+# theirs and keep gen2b's start poses. Fog is left for the test (an unseen condition).
+SPREAD_CONDITIONS = ("noon", "dusk", "night", "overcast", "rain")
+
+
+def spread_over_conditions(recipes: tuple[Recipe, ...], names=SPREAD_CONDITIONS
+                           ) -> tuple[Recipe, ...]:
+    """Each recipe row split by seed over ``names`` (seed s under names[s % len(names)])."""
+    out = []
+    for rec in recipes:
+        for k, name in enumerate(names):
+            mine = tuple(s for s in rec.seeds if s % len(names) == k)
+            if mine:
+                out.append(replace(rec, seeds=mine, condition=name,
+                                   edge=tuple(e for e in rec.edge if e[0] in mine)))
+    return tuple(out)
+
+
+GEN2B_CONDITIONS = spread_over_conditions(GEN2B)
+
 PRESETS: dict[str, tuple[Recipe, ...]] = {
     "gen1a": GEN1A, "gen1b": GEN1B, "gen1c": GEN1C, "gen2a": GEN2A, "gen2b": GEN2B,
+    "gen2b-conditions": GEN2B_CONDITIONS,
 }
 PRESET_NAMES = tuple(PRESETS)
 TEST_NAME = "test"
@@ -180,7 +216,7 @@ SCHEDULE_NAMES = PRESET_NAMES + (TEST_NAME,)
 
 # --- the closed-loop test protocol (docs/original-pipeline.md, "Closed-loop test") --------
 def test_protocol(epochs: int = 1, initial_seed: int = 0, slots=None, starts=6, *,
-                  weather: int = 0, style: str = "gen2",
+                  weather: int = 0, style: str = "gen2", condition: str = DEFAULT_CONDITION,
                   speed_limit_kmh: float | None = DEFAULT_SPEED_LIMIT_KMH,
                   whole_car_inside: bool = False) -> Schedule:
     """One task per (epoch, slot, start): slot k of ``slots`` gets seed initial_seed + k.
@@ -198,6 +234,7 @@ def test_protocol(epochs: int = 1, initial_seed: int = 0, slots=None, starts=6, 
     try:
         slot_ids = tuple(lot.slot(s).id for s in slot_ids)
         get_weather(weather)
+        check_condition(condition)
     except ValueError as e:
         raise ScheduleError(str(e)) from None
     if isinstance(starts, int):
@@ -216,12 +253,13 @@ def test_protocol(epochs: int = 1, initial_seed: int = 0, slots=None, starts=6, 
             seed = initial_seed + k
             for pos in positions:
                 pose = _test_start(slot_id, POSITION_OFFSETS_CARLA[pos], whole_car_inside)
+                tag = "" if condition == DEFAULT_CONDITION else f"-{condition}"
                 routes.append(RouteSpec(
-                    route_id=f"test-e{epoch}-s{seed:03d}-{slot_id}-w{weather}-{pos}",
+                    route_id=f"test-e{epoch}-s{seed:03d}-{slot_id}-w{weather}{tag}-{pos}",
                     preset=TEST_NAME, split="test", seed=seed, target_slot=slot_id,
                     weather=weather, start=pos, start_pose=pose, style=style,
                     speed_limit_kmh=speed_limit_kmh, index=len(routes), origin=TEST_NAME,
-                    group=f"epoch {epoch}", epoch=epoch))
+                    group=f"epoch {epoch}", epoch=epoch, condition=condition))
     return Schedule(TEST_NAME, tuple(routes))
 
 
@@ -257,7 +295,7 @@ def get_schedule(name: str, **opts) -> Schedule:
 # --- custom TOML schedules ----------------------------------------------------------------
 _NAME_RE = re.compile(r"^[a-z0-9][a-z0-9_.]*(?:-[a-z0-9_.]+)*$")
 _TOP_KEYS = {"name", "style", "speed_limit_kmh", "block"}
-_BLOCK_KEYS = {"group", "slots", "seeds", "weathers", "train", "val", "style"}
+_BLOCK_KEYS = {"group", "slots", "seeds", "weathers", "train", "val", "style", "condition"}
 
 
 def load_custom_schedule(path) -> Schedule:
@@ -341,8 +379,11 @@ def parse_custom_schedule(doc: dict, where: str = "schedule",
         group = b.get("group", f"block {i}")
         if not isinstance(group, str):
             fail(f"{at}.group", "must be a string")
-        for w in weathers:
-            recipes.append(Recipe(name, b_style, group, seed_list, w, train, val, slots=slots))
+        names = _parse_conditions(b.get("condition", DEFAULT_CONDITION), f"{at}.condition", fail)
+        for c in names:
+            for w in weathers:
+                recipes.append(Recipe(name, b_style, group, seed_list, w, train, val,
+                                      slots=slots, condition=c))
     try:
         return build_schedule(name, tuple(recipes), speed_limit_kmh=limit)
     except RouteSpecError as e:
@@ -380,6 +421,19 @@ def _parse_seeds(v, field: str, fail) -> tuple[int, ...]:
     if held:
         fail(field, _held_out_message(held))
     return tuple(v)
+
+
+def _parse_conditions(v, field: str, fail) -> tuple[str, ...]:
+    """A condition name, or a list of them (the block's routes under each)."""
+    names = [v] if isinstance(v, str) else v
+    if not isinstance(names, list) or not names:
+        fail(field, f"must be a condition name or a list of them ({known_conditions()})")
+    for c in names:
+        if c not in CONDITION_NAMES:
+            fail(field, f"condition {c!r} unknown: known conditions are {known_conditions()}")
+    if len(set(names)) != len(names):
+        fail(field, "a condition is listed twice")
+    return tuple(names)
 
 
 def _parse_starts(v, field: str, fail) -> tuple[str, ...]:

@@ -21,7 +21,8 @@ car in front of its slot, aligned with it, ``ALIGNED_DISTANCE_M`` from the goal,
 straight reverse parks (practice of the last manoeuvre, and the window's keyboard test;
 the expert plans only from aisle starts and gives such a route up).
 
-Route ids are stable strings ``<origin>-s<seed>-<slot>-w<weather>-<start token>``, where the
+Route ids are stable strings ``<origin>-s<seed>-<slot>-w<weather>[-<condition>]-<start token>``
+(no condition for noon, so noon ids are what they always were), where the
 origin is the preset that first records the route: a preset that inherits routes from another
 (gen1b from gen1a, gen2b from gen2a) keeps their ids and poses, while its split may differ.
 """
@@ -35,6 +36,8 @@ from collections import Counter
 from dataclasses import asdict, dataclass, field, replace
 
 from scenarios import lot
+from scenarios.conditions import DEFAULT as DEFAULT_CONDITION
+from scenarios.conditions import check as check_condition
 from scenarios.weather import weather as get_weather
 from scenarios.vehicle import VehicleParams
 
@@ -76,6 +79,7 @@ class RouteSpec:
     origin: str = ""  # the preset that first records this route ("" = same as preset)
     group: str = ""  # the row of the paper's table (or custom block) it counts under
     epoch: int = 0  # closed-loop test epoch; 0 for collection routes
+    condition: str = DEFAULT_CONDITION  # light and weather (scenarios.conditions)
 
     def __post_init__(self) -> None:
         if not isinstance(self.route_id, str) or not self.route_id:
@@ -102,6 +106,10 @@ class RouteSpec:
                 raise RouteSpecError(f"{name} must be a non-negative integer, got {v!r}")
         if isinstance(self.weather, bool):
             raise RouteSpecError(f"weather must be an integer id, got {self.weather!r}")
+        try:
+            check_condition(self.condition)
+        except ValueError as e:
+            raise RouteSpecError(str(e)) from None
         if not isinstance(self.start_pose, lot.Pose2D):
             raise RouteSpecError("start_pose must be a scenarios.lot.Pose2D")
 
@@ -119,6 +127,8 @@ class RouteSpec:
         d = asdict(self)
         d["start_pose"] = {"x": self.start_pose.x, "y": self.start_pose.y,
                            "yaw": self.start_pose.yaw}
+        if d["condition"] == DEFAULT_CONDITION:  # noon routes serialise as they always did
+            del d["condition"]
         return d
 
     def to_json(self) -> str:
@@ -205,8 +215,32 @@ def resolve_start(token: str, slot_id: str, style: str, key: str) -> tuple[str, 
     raise RouteSpecError(f"start {token!r} unknown: use one of {', '.join(START_TOKENS)}")
 
 
-def make_route_id(origin: str, seed: int, slot_id: str, weather: int, token: str) -> str:
-    return f"{origin}-s{seed:03d}-{slot_id}-w{weather}-{token}"
+def make_route_id(origin: str, seed: int, slot_id: str, weather: int, token: str,
+                  condition: str = DEFAULT_CONDITION) -> str:
+    """``<origin>-s<seed>-<slot>-w<weather>[-<condition>]-<token>``: noon routes keep the
+    ids they always had; another condition is named after the weather."""
+    tag = "" if condition == DEFAULT_CONDITION else f"-{condition}"
+    return f"{origin}-s{seed:03d}-{slot_id}-w{weather}{tag}-{token}"
+
+
+def with_condition(route: RouteSpec, condition: str) -> RouteSpec:
+    """``route`` under another condition: the same scene and start pose, its id re-tagged
+    (``-w<weather>-`` then the condition, none for noon) so both can share a dataset."""
+    check_condition(condition)
+    if route.condition == condition:
+        return route
+    rid, mark = route.route_id, f"-w{route.weather}"
+    at = rid.find(mark + "-")
+    if at < 0:  # an id of another shape: the condition goes at its end
+        base = rid.removesuffix(f"-{route.condition}")
+        new_id = base if condition == DEFAULT_CONDITION else f"{base}-{condition}"
+    else:
+        head, tail = rid[:at + len(mark)], rid[at + len(mark) + 1:]
+        if route.condition != DEFAULT_CONDITION:
+            tail = tail.removeprefix(f"{route.condition}-")
+        tag = "" if condition == DEFAULT_CONDITION else f"-{condition}"
+        new_id = f"{head}{tag}-{tail}"
+    return replace(route, route_id=new_id, condition=condition)
 
 
 def pose_in_lot_along_aisle(p: lot.Pose2D, tol: float = 1e-9) -> bool:

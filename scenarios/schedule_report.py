@@ -5,6 +5,8 @@ Used by ``parking-collect --scenario NAME --list [--json]``; pure string buildin
 
 from __future__ import annotations
 
+from collections import Counter
+
 from scenarios.routes import SPLITS, Schedule
 
 
@@ -66,6 +68,9 @@ def schedule_table(schedule: Schedule) -> str:
         g_rows = [[g or "-", *(str(c[s]) for s in splits)] for g, c in groups.items()]
         lines += ["", *_render(["group", *splits], g_rows, right=set(range(1, 1 + n)))]
     lines += ["", totals_line(schedule)]
+    conds = Counter(r.condition for r in schedule.routes)
+    if set(conds) != {"noon"}:  # schedules of the paper (all noon) list as they always did
+        lines.append("conditions: " + ", ".join(f"{n} {c}" for c, n in conds.items()))
     return "\n".join(lines)
 
 

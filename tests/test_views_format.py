@@ -64,8 +64,9 @@ def test_route_lines():
                     start="far-left", attempt=3, speed_kmh=5.25, gear=-1, throttle=0.2,
                     brake=0.4, steer=-0.3, goal_distance_m=3.25, goal_angle_deg=-12.4)
     assert viewfmt.route_title(r) == "train-0007  slot 2-16  split train"
-    assert viewfmt.route_details(r) == ("seed 7  weather 1 (shadow on 3-10)  start far-left  "
-                                        "attempt 3")
+    assert viewfmt.route_details(r) == ("seed 7  weather 1 (shadow on 3-10)  noon  "
+                                        "start far-left  attempt 3")
+    assert "  night  " in viewfmt.route_details(RouteStatus(condition="night"))
     assert viewfmt.command_line(r) == ("  5.2 km/h  R  throttle 0.2  brake 0.4  steer -0.3")
     assert viewfmt.goal_line(r) == "goal 3.2 m  -12 deg"
     assert viewfmt.route_title(RouteStatus()) == "no route yet"

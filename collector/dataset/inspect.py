@@ -70,6 +70,7 @@ class RouteSummary:
     takeovers: int = 0  # takeover starts in the route
     labelled: int = 0  # frames with a known expert label
     label_agrees: int = 0  # labelled frames whose label equals the applied command
+    condition: str = "noon"  # light and weather it was recorded under (scenarios.conditions)
 
 
 def grid_values(channel: str) -> np.ndarray:
@@ -137,6 +138,7 @@ def summarise_route(path: Path) -> tuple[RouteSummary, dict[str, np.ndarray] | N
             hw = tuple(rf.camera("front").rgb.shape[1:3]) if rf.has_sensors else None
             n = rf.n_frames
             outcome = rf.outcome
+            condition = rf.condition
     except (RouteFileError, OSError, KeyError) as exc:
         return RouteSummary(str(path), "", "", "", "", "unreadable", 0, 0.0, size, None,
                             math.nan, math.nan, math.nan, False, str(exc)), None
@@ -144,7 +146,8 @@ def summarise_route(path: Path) -> tuple[RouteSummary, dict[str, np.ndarray] | N
     by = Counter(DRIVER_NAMES.get(int(c), "?") for c in fr["driver"])
     known = ~np.isnan(fr["label"]).any(axis=1)
     agrees = known & np.all(np.abs(np.nan_to_num(fr["label"]) - fr["command"]) < 1e-4, axis=1)
-    extra = dict(version=rf.version, outcome=outcome, frames_by_driver=dict(by),
+    extra = dict(version=rf.version, outcome=outcome, condition=condition,
+                 frames_by_driver=dict(by),
                  takeovers=int(np.count_nonzero(fr["takeover_event"] & TAKEOVER_START)),
                  labelled=int(known.sum()), label_agrees=int(agrees.sum()),
                  standstill=standstill(fr["speed_kmh"], fr["label"]))
@@ -200,6 +203,7 @@ def inspect_dataset(root: str | os.PathLike) -> dict:
         "length_s": _stats([r.duration_s for r in ok]),
         "splits": dict(Counter(r.split for r in ok)),
         "presets": dict(Counter(r.preset for r in ok)),
+        "conditions": dict(Counter(r.condition for r in ok)),
         "drivers": dict(Counter(r.driver for r in ok)),
         "frames_by_driver": dict(sum((Counter(r.frames_by_driver) for r in ok), Counter())),
         "takeovers": int(sum(r.takeovers for r in ok)),
@@ -284,6 +288,7 @@ def format_summary(s: dict) -> str:
            f"  length: mean {_num(lf['mean'], '.1f')} frames / {_num(ls['mean'], '.1f')} s, "
            f"min {_num(lf['min'], '.0f')}, max {_num(lf['max'], '.0f')} frames",
            f"  splits {s['splits']}  presets {s['presets']}  drivers {s['drivers']}",
+           f"  conditions {s.get('conditions') or '-'}",
            f"  status {s['statuses']}  images {s['image_sizes'] or '-'}  schema "
            f"{s['schema_versions']}",
            f"  frames by driver {s['frames_by_driver']}  takeovers {s['takeovers']}  failed "

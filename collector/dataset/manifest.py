@@ -11,13 +11,15 @@ Format::
     {"manifest_version": 1, "schema_version": 1, "preset": "gen2b", "updated": "...",
      "routes": {"<route id>": {"status": "complete", "split": "train", "n_frames": 143,
                                "discarded_attempts": 1, "driver": "auto",
-                               "outcome": "TSR"}, ...},
+                               "outcome": "TSR", "condition": "night"}, ...},
      "totals": {"complete": {"train": 2, "val": 0}, "drive_only": {...},
                 "failed": {"train": 1}}}
 
 ``outcome`` is "TSR" for a parked route and "CR" / "TR" for a failed model route kept for
 its labels (schema 2); those count in ``totals.failed`` as well as under their status.
-Entries of earlier manifests have no ``outcome``: they read as "TSR". A folder whose
+Entries of earlier manifests have no ``outcome``: they read as "TSR". ``condition`` (the
+light and weather, scenarios.conditions) is written only when it is not noon: an entry
+without it is a noon route. A folder whose
 manifest names an earlier readable schema version is still collected into (the
 collector writes version-2 files beside the version-1 ones; every reader reads both).
 """
@@ -56,6 +58,7 @@ class RouteEntry:
     review_discards: int = 0  # of discarded_attempts: parked, then discarded at review
     driver_name: str = ""  # who drove (--driver-name; default: the driver kind)
     outcome: str = Outcome.TSR.value  # the judge's Outcome: TSR parked; else a failed route kept
+    condition: str = "noon"  # light and weather (scenarios.conditions); absent = noon
 
     def __post_init__(self) -> None:
         if self.status not in STATUSES:
@@ -90,7 +93,7 @@ class Manifest:
             "schema_version": self.schema_version,
             "preset": self.preset,
             "updated": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-            "routes": {rid: vars(e) for rid, e in sorted(self.routes.items())},
+            "routes": {rid: _entry_json(e) for rid, e in sorted(self.routes.items())},
             "totals": self.totals(),
         }
         return json.dumps(doc, indent=1)
@@ -100,6 +103,14 @@ class Manifest:
         folder = Path(folder)
         atomic_write(folder / MANIFEST_NAME, self.to_json())
         return folder / MANIFEST_NAME
+
+
+def _entry_json(e: RouteEntry) -> dict:
+    """A route's entry; ``condition`` only when not noon (noon manifests read as before)."""
+    d = dict(vars(e))
+    if d.get("condition") == "noon":
+        del d["condition"]
+    return d
 
 
 def read_manifest_header(folder: str | os.PathLike) -> dict | None:
@@ -166,7 +177,7 @@ def entries_from_files(files) -> dict[str, RouteEntry]:
                                                  str(a["driver"]),
                                                  int(a.get("review_discards", 0)),
                                                  str(a.get("driver_name", a["driver"])),
-                                                 rf.outcome)
+                                                 rf.outcome, rf.condition)
     return out
 
 

@@ -533,6 +533,16 @@ class RouteFile:
         return json.loads(self.h5.attrs["route_spec"])
 
     @property
+    def condition(self) -> str:
+        """The light and weather it was recorded under (scenarios.conditions); files from
+        before conditions have no such attribute and are noon."""
+        v = self.h5.attrs.get("condition")
+        if v is None:
+            return str(json.loads(self.h5.attrs["route_spec"]).get("condition", "noon")) \
+                if "route_spec" in self.h5.attrs else "noon"
+        return v.decode() if isinstance(v, bytes) else str(v)
+
+    @property
     def outcome(self) -> str:
         """"TSR" for a parked route (every version-1 file), "CR" / "TR" for a kept failure."""
         return str(self.h5.attrs.get("outcome", Outcome.TSR))

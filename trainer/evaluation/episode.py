@@ -199,6 +199,6 @@ def run_episode(task: RouteSpec, driver, world: ParkingWorld | None = None,
 
 
 def make_world(task: RouteSpec, renderer: str = "auto") -> ParkingWorld:
-    spec = generate_scene(task.seed, task.target_slot, task.weather)
+    spec = generate_scene(task.seed, task.target_slot, task.weather, task.condition)
     return ParkingWorld(spec, VehicleParams(speed_limit_kmh=task.speed_limit_kmh),
                         renderer=renderer)

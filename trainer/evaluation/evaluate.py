@@ -64,6 +64,7 @@ class EvalConfig:
     time_limit_s: float = 30.0
     style: str = "gen2"  # expert parking style
     weather: int = 0  # the scenes' weather (scenarios/weather.py); the paper tests under 0
+    condition: str = "noon"  # light and weather (scenarios/conditions.py); the paper's: noon
     renderer: str = "auto"  # the cameras' renderer (the world's option)
     view: str = "agent"  # model: render only the model's crop ("full": whole cameras)
     resume: bool = False
@@ -86,6 +87,10 @@ class EvalConfig:
         if self.weather not in WEATHERS:
             raise ValueError(f"--weather {self.weather}: known weathers are "
                              f"{', '.join(str(w) for w in WEATHERS)}")
+        from scenarios.conditions import CONDITIONS, known
+
+        if self.condition not in CONDITIONS:
+            raise ValueError(f"--condition {self.condition!r}: known conditions are {known()}")
         if self.renderer not in RENDERERS:
             raise ValueError(f"--renderer must be one of {', '.join(RENDERERS)}")
         if self.view not in ("agent", "full"):
@@ -171,7 +176,8 @@ def schedule_for(cfg: EvalConfig):
 
     return test_protocol(epochs=cfg.epochs, initial_seed=cfg.initial_seed,
                          slots=cfg.slots, starts=cfg.starts, style=cfg.style,
-                         weather=cfg.weather, speed_limit_kmh=cfg.speed_limit_kmh).routes
+                         weather=cfg.weather, condition=cfg.condition,
+                         speed_limit_kmh=cfg.speed_limit_kmh).routes
 
 
 def run_protocol(cfg: EvalConfig, progress=None, done: dict | None = None,
@@ -251,6 +257,7 @@ def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
         "slots": slots, "starts": cfg.starts, "tasks": len(results),
         "speed_limit_kmh": cfg.speed_limit_kmh, "track_target": cfg.track_target,
         "renderer": cfg.renderer, "camera_view": cfg.view, "weather": cfg.weather,
+        "condition": cfg.condition,
         "wall_s": round(wall_s, 2), "workers": cfg.workers, "machine": platform.machine(),
         "cpus": os.cpu_count(),
     }
@@ -324,6 +331,9 @@ def parse_config(argv=None) -> EvalConfig:
     ap.add_argument("--weather", type=int, default=0,
                     help="the scenes' weather: 0 (default, the paper's test), 1 or 2 "
                          "(the sun moved: shadows on other slots)")
+    ap.add_argument("--condition", default="noon", metavar="NAME",
+                    help="light and weather of the scenes: noon (default, the paper's test), "
+                         "dusk, night, overcast, rain or fog (the GL cameras)")
     ap.add_argument("--time-limit", type=float, default=30.0, dest="time_limit_s",
                     help="s per episode before a timeout (TR); the paper's is 30")
     ap.add_argument("--resume", action="store_true",
@@ -348,6 +358,7 @@ def parse_config(argv=None) -> EvalConfig:
     return EvalConfig(a.checkpoint, a.driver, a.epochs, slots, a.starts,
                       a.speed_limit_kmh or None, a.workers, a.out, a.initial_seed,
                       not a.gt_target, a.time_limit_s, style=a.style, weather=a.weather,
+                      condition=a.condition,
                       renderer=a.renderer, view=a.view, resume=a.resume, max_tasks=a.max_tasks,
                       overwrite=a.overwrite)
 

@@ -31,6 +31,14 @@ DEFAULT_SEED_OFFSET = 1000
 _WEATHER = re.compile(r"-w(\d+)-")
 
 
+def _condition_of(route_id: str) -> str:
+    """The condition a test route id names after its weather (none: noon)."""
+    from scenarios.conditions import NAMES
+
+    m = re.search(r"-w\d+-([a-z]+)-", route_id)
+    return m.group(1) if m and m.group(1) in NAMES else "noon"
+
+
 def failed_tasks(results: list[dict]) -> list[tuple[str, str, int, int, str]]:
     """Distinct (slot, start, weather, test seed, outcome) of the non-TSR tasks, in order."""
     seen, out = set(), []
@@ -68,6 +76,9 @@ def failure_schedule(results: list[dict], seed_offset: int = DEFAULT_SEED_OFFSET
              "slots beside it", "# (same row, same start), each on a fresh scene seed "
              "(never a test scene or a held-out seed).", ""]
     seed = fresh_seed(seed_offset)
+    failed_ids = [r["route_id"] for r in results if r["outcome"] != Outcome.TSR]
+    cond = _condition_of(failed_ids[0]) if failed_ids else "noon"  # one test, one condition
+    cond_line = [] if cond == "noon" else [f'condition = "{cond}"']
     for slot, start, weather, test_seed, outcome in tasks:
         targets = training_targets(slot, weather)
         if not targets:  # a slot with no training slot beside it (rows 1 and 4)
@@ -80,7 +91,7 @@ def failure_schedule(results: list[dict], seed_offset: int = DEFAULT_SEED_OFFSET
             lines += ["[[block]]", f'group = "{outcome}"',
                       f"# failed: slot {slot}, start {start}, weather {weather}, test seed "
                       f"{test_seed}", f'slots = ["{t_slot}"]', f"seeds = [{seed}]",
-                      f"weathers = [{t_weather}]", f'train = ["{start}"]', ""]
+                      f"weathers = [{t_weather}]", *cond_line, f'train = ["{start}"]', ""]
             seed = fresh_seed(seed + 1)
     return "\n".join(lines)
 
