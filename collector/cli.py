@@ -177,9 +177,17 @@ def load_schedule(cfg: CollectConfig) -> Schedule:
         else get_schedule(cfg.scenario)
     if cfg.condition is None:
         return schedule
+    from dataclasses import replace
+
     from scenarios.routes import with_condition
 
-    return Schedule(schedule.name, tuple(with_condition(r, cfg.condition) for r in schedule))
+    # routes that differ only in their condition become one route (the first)
+    routes: dict[str, object] = {}
+    for r in schedule:
+        c = with_condition(r, cfg.condition)
+        routes.setdefault(c.route_id, c)
+    return Schedule(schedule.name, tuple(replace(r, index=i)
+                                         for i, r in enumerate(routes.values())))
 
 
 def list_schedule(schedule: Schedule, as_json: bool = False, out=None) -> None:

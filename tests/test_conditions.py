@@ -75,7 +75,8 @@ def test_rgb_only_gives_the_same_rgb(world):
         assert np.array_equal(full[cam.name].rgb, fast[cam.name].rgb)
 
 
-@pytest.mark.parametrize("name", ["rain", "dusk", "night"])
+@pytest.mark.parametrize("name", ["rain", pytest.param("dusk", marks=pytest.mark.slow),
+                                  pytest.param("night", marks=pytest.mark.slow)])
 def test_same_seed_and_pose_same_pixels(world, name):
     """A second world of the same scene (its own meshes, maps and drop texture) draws the
     same pixels; rain's drops follow the seed, so another seed's drops differ."""
