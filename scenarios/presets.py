@@ -207,11 +207,12 @@ GEN2B_CONDITIONS = spread_over_conditions(GEN2B)
 
 PRESETS: dict[str, tuple[Recipe, ...]] = {
     "gen1a": GEN1A, "gen1b": GEN1B, "gen1c": GEN1C, "gen2a": GEN2A, "gen2b": GEN2B,
-    "gen2b-conditions": GEN2B_CONDITIONS,
 }
-PRESET_NAMES = tuple(PRESETS)
+PRESET_NAMES = tuple(PRESETS)  # the paper's recipes
+# recipes beyond the paper's (built and listed like them)
+EXTRA_RECIPES: dict[str, tuple[Recipe, ...]] = {"gen2b-conditions": GEN2B_CONDITIONS}
 TEST_NAME = "test"
-SCHEDULE_NAMES = PRESET_NAMES + (TEST_NAME,)
+SCHEDULE_NAMES = PRESET_NAMES + tuple(EXTRA_RECIPES) + (TEST_NAME,)
 
 
 # --- the closed-loop test protocol (docs/original-pipeline.md, "Closed-loop test") --------
@@ -280,7 +281,8 @@ def get_schedule(name: str, **opts) -> Schedule:
             return test_protocol(**opts)
         except TypeError as e:
             raise ScheduleError(f"test protocol: {e}") from None
-    if key not in PRESETS:
+    recipes = PRESETS.get(key) or EXTRA_RECIPES.get(key)
+    if recipes is None:
         raise UnknownScheduleError(
             f"unknown scenario {name!r}: known scenarios are {', '.join(SCHEDULE_NAMES)}")
     unknown = sorted(set(opts) - {"speed_limit_kmh"})
@@ -289,7 +291,7 @@ def get_schedule(name: str, **opts) -> Schedule:
     limit = opts.get("speed_limit_kmh", DEFAULT_SPEED_LIMIT_KMH)
     if limit is not None and not (isinstance(limit, (int, float)) and limit > 0):
         raise ScheduleError(f"speed_limit_kmh must be a positive number or None, got {limit!r}")
-    return build_schedule(key, PRESETS[key], speed_limit_kmh=limit)
+    return build_schedule(key, recipes, speed_limit_kmh=limit)
 
 
 # --- custom TOML schedules ----------------------------------------------------------------
