@@ -257,8 +257,18 @@ vec3 beam(int i, vec3 n, float self_lit, inout vec3 spec, vec3 v, float gloss) {
     vec3 L = light_pos[i].xyz - v_world;
     float d2 = dot(L, L);
     vec3 l = L * inversesqrt(d2);
-    float cone = smoothstep(light_dir[i].w, light_rgb[i].w, dot(-l, light_dir[i].xyz));
-    float e = light_pos[i].w * cone * self_lit / (d2 + 1.0);
+    float cone = smoothstep(light_dir[i].w, light_rgb[i].w, dot(-l, light_dir[i].xyz)) * self_lit;
+    float e;
+    if (i == 0) {
+        // a low beam: its intensity grows towards the cut-off just below the horizon as
+        // 1 / (sin^3 + c) of the angle down, so the asphalt is lit evenly out to ~10 m and
+        // fades beyond; nothing above the cut-off, nothing steeply under the bumper
+        float lz = l.z;
+        e = light_pos[i].w * cone * smoothstep(0.45, 0.2, lz) * smoothstep(-0.03, 0.01, lz)
+            / ((lz * lz * lz + 2.2e-4) * d2);
+    } else {
+        e = light_pos[i].w * cone / (d2 + 1.0);
+    }
 #ifdef WET
     spec += light_rgb[i].rgb * (e * gloss * 3.0 * pow64(max(dot(n, normalize(l + v)), 0.0)));
 #endif
@@ -840,7 +850,7 @@ class GLScene:
             return pos, axis, rgb
         half = self.world.ego_model.length / 2
         c, s = math.cos(pose.yaw), math.sin(pose.yaw)
-        beams = ((half, 0.65, 0.06, (0.80, 0.985), 180.0, 1.0, (1.0, 0.97, 0.9)),
+        beams = ((half, 0.65, 0.0, (0.80, 0.96), 0.3, 1.0, (1.0, 0.97, 0.9)),
                  (-half, 0.55, 0.35, (0.34, 0.906), 6.0, -1.0, (1.0, 1.0, 1.0)))
         for i, (x, z, tilt, cone, power, sign, col) in enumerate(beams):
             d = (sign * c * math.cos(tilt), sign * s * math.cos(tilt), -math.sin(tilt))
