@@ -192,8 +192,8 @@ uniform vec4 target;       // centre x, y, half length (x), half width (y)
 uniform float ambient;
 uniform float diffuse;
 #ifdef CONDITION
-uniform vec3 sun_rgb;       // the sun's colour (scenarios.conditions)
-uniform vec3 amb_rgb;       // the ambient light's colour
+uniform vec3 sun_rgb;       // the sun's colour x its strength (scenarios.conditions)
+uniform vec3 amb_rgb;       // the ambient light's colour x its strength
 uniform vec3 sky_rgb;       // what wet ground reflects at grazing angles
 uniform vec3 eye;           // the camera's position (world), for highlights
 uniform float fog;          // extinction per metre
@@ -278,7 +278,7 @@ vec3 beam(int i, vec3 n, float self_lit, inout vec3 spec, vec3 v, float gloss) {
 
 vec3 shade(vec3 albedo, float d, int cls) {
     vec3 n = normalize(v_nrm);
-    vec3 light = amb_rgb * ambient + sun_rgb * (diffuse * d);
+    vec3 light = amb_rgb + sun_rgb * d;
     vec3 v = vec3(0.0);
     float gloss = 0.0;
     vec3 spec = vec3(0.0);
@@ -311,8 +311,10 @@ vec3 shade(vec3 albedo, float d, int cls) {
         c += spec / (1.0 + spec * (1.0 / 1.2)) + sky_rgb * (gloss * 0.45 * f * f);
     }
 #endif
+#ifdef SATURATION
     float lum = dot(c, vec3(0.299, 0.587, 0.114));
     c = mix(vec3(lum), c, saturation);
+#endif
 #ifdef FOG
     c = mix(c, fog_rgb, 1.0 - exp(-fog * v_z));
 #endif
@@ -391,6 +393,7 @@ LAMP_CONE = (0.47, 0.94)
 LAMP_MAP_BOX = (lot.LOT_X_MIN - 30.0, lot.LOT_Y_MIN - 30.0,
                 lot.LOT_X_MAX - lot.LOT_X_MIN + 60.0, lot.LOT_Y_MAX - lot.LOT_Y_MIN + 60.0)
 LAMP_MAP_TEXELS = 512
+DROP_TILE = 16  # px: the lens drops are drawn over the tiles that hold one
 
 
 def _program(ctx, kind: str):
@@ -629,7 +632,6 @@ class GLScene:
             self._cond_maps: dict = {}
             self._drops: dict = {}
             self._lamps = None
-            self._quad = None
             self.ego_caster = self._vao(*indexed(self.ego_verts), shadow=True)
             sun = np.asarray(world.weather.sun_direction, dtype=np.float64)
             self.sun = sun
@@ -674,6 +676,7 @@ class GLScene:
         if cond is not None and not cond.is_default:
             features = [name for name, on in (("FOG", cond.fog > 0), ("WET", cond.wet > 0),
                                               ("LAMPS", cond.lamps > 0),
+                                              ("SATURATION", cond.saturation != 1.0),
                                               ("HEADLIGHTS", cond.headlights > 0)) if on]
             kind += "+cond:" + ",".join(features)
         if kind not in self._vaos:
@@ -805,8 +808,9 @@ class GLScene:
     def _condition_uniforms(self, cond, pose) -> dict:
         from scenarios.world import SHADOW_FACTOR
 
-        out = {"ambient": cond.ambient, "diffuse": cond.diffuse, "sun_rgb": cond.sun_rgb,
-               "amb_rgb": cond.ambient_rgb, "sky_rgb": cond.sky_rgb, "fog": cond.fog,
+        out = {"ambient": cond.ambient, "diffuse": cond.diffuse,
+               "sun_rgb": tuple(cond.diffuse * c for c in cond.sun_rgb),
+               "amb_rgb": tuple(cond.ambient * c for c in cond.ambient_rgb), "sky_rgb": cond.sky_rgb, "fog": cond.fog,
                "fog_rgb": cond.fog_rgb, "wet": cond.wet, "saturation": cond.saturation,
                "geo_unshade": 1.0 / SHADOW_FACTOR}
         if cond.lamps > 0:
@@ -860,8 +864,9 @@ class GLScene:
         return pos, axis, rgb
 
     def _composite_drops(self, cameras, cond, width: int, height: int) -> None:
-        """Blend the seeded lens drops over the colour attachment: one textured quad, alpha
-        blended; depth and classes are not touched."""
+        """Blend the seeded lens drops over the colour attachment, alpha blended, drawn only
+        over the 16 x 16 pixel tiles that hold a drop (a few per cent of the image: a full
+        screen quad cost llvmpipe a fifth of a frame); depth and classes are not touched."""
         from scenarios.conditions import lens_drops
 
         key = (cond.name, tuple((c.width, c.height) for c in cameras), width)
@@ -873,17 +878,22 @@ class GLScene:
                 tex[y:y + cam.height, :cam.width] = lens_drops(seed, cam.width, cam.height,
                                                                cond.drops, i)
                 y += cam.height
-            t = self.ctx.texture((width, height), 4, np.ascontiguousarray(tex).tobytes(),
-                                 dtype="f4")
+            rgba = np.round(np.clip(tex, 0.0, 1.0) * 255).astype(np.uint8)
+            t = self.ctx.texture((width, height), 4, np.ascontiguousarray(rgba).tobytes())
             t.repeat_x = t.repeat_y = False
-            self._drops[key] = t
-        if self._quad is None:
+            quads = []
+            for y0 in range(0, height, DROP_TILE):
+                for x0 in range(0, width, DROP_TILE):
+                    if rgba[y0:y0 + DROP_TILE, x0:x0 + DROP_TILE, 3].any():
+                        x1, y1 = min(x0 + DROP_TILE, width), min(y0 + DROP_TILE, height)
+                        a, b = 2 * x0 / width - 1, 2 * x1 / width - 1
+                        c, d = 2 * y0 / height - 1, 2 * y1 / height - 1
+                        quads += [a, c, b, c, b, d, a, c, b, d, a, d]
             prog = _program(self.ctx, "drops")
-            quad = np.array([-1, -1, 1, -1, 1, 1, -1, -1, 1, 1, -1, 1], np.float32)
-            buf = self.ctx.buffer(quad.tobytes())
+            buf = self.ctx.buffer(np.array(quads, np.float32).tobytes())
             self._buffers.append(buf)
-            self._quad = (prog, self.ctx.vertex_array(prog, [(buf, "2f", "in_pos")]))
-        prog, vao = self._quad
+            self._drops[key] = (t, self.ctx.vertex_array(prog, [(buf, "2f", "in_pos")]), prog)
+        tex, vao, prog = self._drops[key]
         _, f_rgb, _, _ = self._targets[(width, height)]
         f_rgb.use()
         f_rgb.viewport = (0, 0, width, height)
@@ -891,7 +901,7 @@ class GLScene:
         ctx.disable(ctx.DEPTH_TEST)
         ctx.enable(ctx.BLEND)
         ctx.blend_func = ctx.SRC_ALPHA, ctx.ONE_MINUS_SRC_ALPHA
-        self._drops[key].use(location=2)
+        tex.use(location=2)
         prog["drops"].value = 2
         vao.render()
         ctx.disable(ctx.BLEND)
@@ -1019,11 +1029,11 @@ class GLScene:
             for _, _, tex, fbo in self._cond_maps.values():
                 fbo.release()
                 tex.release()
-            for tex in [*self._drops.values(), self._lamps]:
-                if tex is not None:
-                    tex.release()
-            if self._quad is not None:
-                self._quad[1].release()
+            for tex, vao, _ in self._drops.values():
+                vao.release()
+                tex.release()
+            if self._lamps is not None:
+                self._lamps.release()
             vaos = [v for _, *pair in self._vaos.values() for v in pair]
             for vao in vaos + [self.static_casters, self.pole_casters, self.ego_caster]:
                 if vao is not None:
