@@ -81,8 +81,8 @@ def driver_stats_text(status: Status) -> str:
 def route_text(status: Status) -> str:
     r = status.route
     lines = [viewfmt.route_title(r),
-             f"seed {r.seed}   weather {viewfmt.weather_label(r.weather)}   "
-             f"condition {r.condition}",
+             (f"seed {r.seed}   weather {viewfmt.weather_label(r.weather)}   "
+              f"condition {r.condition}"),
              f"start {r.start or '-'}   attempt {r.attempt}",
              f"discarded on this route {r.discarded}   route time {r.sim_time_s:.1f} s",
              viewfmt.command_line(r), viewfmt.goal_line(r)]

@@ -25,6 +25,12 @@ geometry boxes of :func:`scenarios.weather.shadow_boxes`: they are the specifica
 weather presets and the tests hold to, and ``set_shadows_visible(False)`` still removes
 them completely.
 
+Conditions (:mod:`scenarios.conditions`: dusk, night, overcast, rain, fog) shade the RGB in
+the same single pass with programs compiled for the features each uses (fog, wet ground,
+the streetlights as one baked ground light map, the ego's two beams as analytic spots), plus
+one blended draw of seeded lens drops for rain; ``noon`` draws with exactly the programs
+above. Depth and classes never depend on the condition.
+
 Classes, per pixel, from the surface drawn: every body's class, and ground or road points
 (below 3 cm) inside the target slot are ``target_slot``, as the label maps of
 :class:`scenarios.sensors.LabelMaps` define them.
@@ -242,7 +248,8 @@ float tri(float x) { return abs(fract(x) - 0.5) * 4.0 - 1.0; }  // a cheap wave 
 
 float puddle(vec2 p) {
     // crossed triangle waves, stable in world space: patches of standing water
-    float n = tri(p.x * 0.097 + tri(p.y * 0.059) * 0.35) * tri(p.y * 0.083 + tri(p.x * 0.047) * 0.3);
+    float n = tri(p.x * 0.097 + tri(p.y * 0.059) * 0.35)
+        * tri(p.y * 0.083 + tri(p.x * 0.047) * 0.3);
     return smoothstep(0.35, 0.7, n);
 }
 
@@ -810,7 +817,8 @@ class GLScene:
 
         out = {"ambient": cond.ambient, "diffuse": cond.diffuse,
                "sun_rgb": tuple(cond.diffuse * c for c in cond.sun_rgb),
-               "amb_rgb": tuple(cond.ambient * c for c in cond.ambient_rgb), "sky_rgb": cond.sky_rgb, "fog": cond.fog,
+               "amb_rgb": tuple(cond.ambient * c for c in cond.ambient_rgb),
+               "sky_rgb": cond.sky_rgb, "fog": cond.fog,
                "fog_rgb": cond.fog_rgb, "wet": cond.wet, "saturation": cond.saturation,
                "geo_unshade": 1.0 / SHADOW_FACTOR}
         if cond.lamps > 0:

@@ -11,11 +11,11 @@ import sys
 
 import numpy as np
 import pytest
+from collector_helpers import write_schedule
 
 from collector.cli import main
 from collector.dataset.inspect import inspect_dataset
 from collector.dataset.routefile import RouteFile, list_routes
-from collector_helpers import write_schedule
 from scenarios.presets import ScheduleError, get_schedule, parse_custom_schedule
 from scenarios.routes import RouteSpec, with_condition
 
@@ -103,7 +103,7 @@ def test_condition_for_a_whole_run_and_unknown_names(capsys, tmp_path):
             ["--driver", "expert"]
         p = subprocess.run([sys.executable, "-m", prog, *argv, "--condition", "sunset",
                             "--out", str(tmp_path / "x")], capture_output=True, text=True,
-                           timeout=120)
+                           timeout=120, check=False)
         assert p.returncode == 2, (prog, p.stderr)
         lines = [ln for ln in p.stderr.splitlines() if "pybullet build" not in ln]
         assert len(lines) == 1 and "known conditions are noon, dusk" in lines[0], p.stderr
