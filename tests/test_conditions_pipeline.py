@@ -126,3 +126,13 @@ def test_routes_under_a_condition_keep_their_scene_and_pose():
     t = get_schedule("test", condition="fog")
     assert t.routes[0].route_id == "test-e0-s000-2-1-w0-fog-far-left"
     assert t.routes[0].start_pose == get_schedule("test").routes[0].start_pose
+
+
+def test_a_failed_night_test_gives_a_night_failure_schedule():
+    from trainer.evaluation.failures import failure_schedule
+
+    results = [{"route_id": "test-e0-s000-2-3-w0-night-far-left", "outcome": "TR",
+                "slot": "2-3", "start": "far-left", "seed": 1}]
+    text = failure_schedule(results)
+    sched = parse_custom_schedule(__import__("tomllib").loads(text), where="failures.toml")
+    assert sched.routes and {r.condition for r in sched.routes} == {"night"}
