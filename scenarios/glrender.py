@@ -180,11 +180,17 @@ out vec3 v_nrm;
 out vec3 v_col;
 flat out vec2 v_mat;
 out float v_z;
+#ifdef SATURATION
+uniform float saturation;  // a condition's muted colours, per vertex: free per pixel
+#endif
 void main() {
     vec4 w = model * vec4(in_pos, 1.0);
     v_world = w.xyz;
     v_nrm = mat3(model) * in_nrm;
     v_col = in_col;
+#ifdef SATURATION
+    v_col = mix(vec3(dot(in_col, vec3(0.299, 0.587, 0.114))), in_col, saturation);
+#endif
     v_mat = in_mat;
     v_z = (view * w).z;
     gl_Position = view_proj * w;
@@ -205,7 +211,6 @@ uniform vec3 eye;           // the camera's position (world), for highlights
 uniform float fog;          // extinction per metre
 uniform vec3 fog_rgb;
 uniform float wet;          // 0 dry .. 1 wet ground
-uniform float saturation;
 uniform float geo_unshade;  // 1 / SHADOW_FACTOR: the streetlights' geometry shadows undone
 #ifdef LAMPS
 uniform sampler2D lamp_map; // the streetlights' summed light vector on the ground (world xy)
@@ -318,10 +323,6 @@ vec3 shade(vec3 albedo, float d, int cls) {
         c += spec / (1.0 + spec * (1.0 / 1.2)) + sky_rgb * (gloss * 0.45 * f * f);
     }
 #endif
-#ifdef SATURATION
-    float lum = dot(c, vec3(0.299, 0.587, 0.114));
-    c = mix(vec3(lum), c, saturation);
-#endif
 #ifdef FOG
     c = mix(c, fog_rgb, 1.0 - exp(-fog * v_z));
 #endif
@@ -419,9 +420,10 @@ def _program(ctx, kind: str):
             if "+cond" in kind:
                 defines += ["CONDITION"] + \
                     [f for f in features.lstrip(":").split(",") if f]
-            fs = _FS.replace("#version 330", "#version 330\n" + "\n".join(
-                f"#define {d}" for d in defines), 1) if defines else _FS
-            prog = ctx.program(vertex_shader=_VS, fragment_shader=fs)
+            head = "#version 330\n" + "\n".join(f"#define {d}" for d in defines)
+            fs = _FS.replace("#version 330", head, 1) if defines else _FS
+            vs = _VS.replace("#version 330", head, 1) if "SATURATION" in defines else _VS
+            prog = ctx.program(vertex_shader=vs, fragment_shader=fs)
         _Shared.programs[kind] = prog
     return _Shared.programs[kind]
 
