@@ -106,7 +106,7 @@ def _connect(renderer: str):
 
 @contextlib.contextmanager
 def _signals_held():
-    """Hold SIGINT/SIGTERM while a C object is built; they are delivered (and handled) right after."""
+    """Hold SIGINT/SIGTERM while a C object is built; they are delivered right after."""
     import signal
 
     held = {signal.SIGINT, signal.SIGTERM}
@@ -136,7 +136,8 @@ def _connect_loud(renderer: str):
 
     from scenarios.glprobe import probe_egl
 
-    with _signals_held():  # a signal mid-construction leaves a half-built client whose __del__ prints
+    # A signal mid-construction would leave a half-built client whose __del__ prints.
+    with _signals_held():
         client = bc.BulletClient(connection_mode=p.DIRECT)
     use_egl = False
     reason = ""
