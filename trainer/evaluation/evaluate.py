@@ -7,6 +7,8 @@ Examples::
     parking-eval --checkpoint runs/cpu/last.pt --slots 2-1,3-9 --starts 2 --out eval_cpu
     parking-eval --checkpoint runs/cpu/last.pt --gt-target          # no online tracking
     parking-eval --checkpoint runs/cpu/last.pt --out eval_cpu --resume   # after a kill
+    parking-eval --driver expert --ray --out eval_ray               # scenes as Ray tasks
+    parking-eval --checkpoint runs/cpu/last.pt --ray head:6379      # on a Ray cluster
 
 Writes to ``--out``: ``epoch_<k>.csv`` (original columns ``,TSR,TFR,NTSR,NTFR,CR,OR,TR,APE,
 AOE,APT,AIT``: a row per slot and ``Avg``), ``mean.csv``, ``std.csv``, ``summary.json`` (the
@@ -70,6 +72,7 @@ class EvalConfig:
     resume: bool = False
     max_tasks: int | None = None  # run at most this many (new) tasks, then stop
     overwrite: bool = False  # discard a test already in --out (else --resume or refused)
+    ray: str | None = None  # Ray tasks instead of the pool: "local" or a cluster's address
 
     def __post_init__(self) -> None:
         if (self.checkpoint is None) == (self.driver is None):
@@ -97,6 +100,9 @@ class EvalConfig:
             raise ValueError("--camera-view must be agent or full")
         if self.max_tasks is not None and self.max_tasks < 1:
             raise ValueError("--max-tasks must be >= 1")
+        if self.ray is not None and not self.ray.strip():
+            raise ValueError("--ray ADDRESS must not be empty (give --ray alone for a local "
+                             "Ray instance)")
 
 
 def default_workers() -> int:
@@ -161,6 +167,12 @@ class Interrupted(KeyboardInterrupt):
         self.signum = signum
 
 
+def _ray_group(cfg: EvalConfig, tasks_json: list[str]) -> list[dict]:
+    """Ray task: one scene's tasks, their results returned together (a retried task starts
+    the scene again, so no result is sent twice)."""
+    return list(_iter_group(cfg, tasks_json))
+
+
 def _run_group(args) -> int:
     """Worker: one scene's tasks, each result sent to the parent as it finishes."""
     cfg, tasks_json = args
@@ -205,7 +217,9 @@ def run_protocol(cfg: EvalConfig, progress=None, done: dict | None = None,
         return len(results) - len(done) < limit
 
     workers = min(cfg.workers, len(jobs))
-    if workers <= 1:
+    if cfg.ray is not None:
+        _run_on_ray(cfg, jobs, limit, take)
+    elif workers <= 1:
         for job in jobs:
             if not all(take(r) for r in _iter_group(*job)):
                 break
@@ -232,6 +246,28 @@ def run_protocol(cfg: EvalConfig, progress=None, done: dict | None = None,
                     break
     order = {t.route_id: i for i, t in enumerate(routes)}
     return sorted(results, key=lambda r: order[r["route_id"]])
+
+
+def _run_on_ray(cfg: EvalConfig, jobs: list[tuple], limit: int, take) -> None:
+    """The scenes as Ray tasks (scenarios/rayutil.py): with ``--max-tasks`` only the first
+    ``limit`` tasks in schedule order are sent, so the same tasks run whatever the cluster
+    size; results reach ``take`` (the log) a scene at a time, in schedule order within it."""
+    from scenarios.rayutil import ray_session, run_tasks
+
+    sent, left = [], limit
+    for c, tasks in jobs:
+        if left <= 0:
+            break
+        sent.append((c, tasks[:left]))
+        left -= len(sent[-1][1])
+    with ray_session(cfg.ray, cfg.workers) as ray:
+        results = run_tasks(ray, _ray_group, sent, name="scene")
+        try:
+            for group in results:
+                if not all(take(r) for r in group):
+                    break
+        finally:
+            results.close()
 
 
 # ------------------------------------------------------------------ reports
@@ -261,6 +297,8 @@ def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
         "wall_s": round(wall_s, 2), "workers": cfg.workers, "machine": platform.machine(),
         "cpus": os.cpu_count(),
     }
+    if cfg.ray is not None:  # where the tasks ran (not in the test's identity: same results)
+        summary["run"]["ray"] = cfg.ray
     from trainer.evaluation.failures import write_failure_schedule
 
     failures = write_failure_schedule(out, results)  # the next collection's schedule
@@ -343,6 +381,9 @@ def parse_config(argv=None) -> EvalConfig:
     ap.add_argument("--max-tasks", type=int, metavar="N",
                     help="stop after N more tasks (finish later with --resume)")
     add_renderer_option(ap)
+    from scenarios.rayutil import add_ray_option
+
+    add_ray_option(ap, "test's scenes")
     ap.add_argument("--camera-view", choices=("agent", "full"), default="agent", dest="view",
                     help="model: render only the model's crop of each camera (agent, "
                          "default) or the whole cameras (full: the slower path before)")
@@ -360,7 +401,7 @@ def parse_config(argv=None) -> EvalConfig:
                       not a.gt_target, a.time_limit_s, style=a.style, weather=a.weather,
                       condition=a.condition,
                       renderer=a.renderer, view=a.view, resume=a.resume, max_tasks=a.max_tasks,
-                      overwrite=a.overwrite)
+                      overwrite=a.overwrite, ray=a.ray)
 
 
 def main(argv=None) -> int:
@@ -376,6 +417,14 @@ def run(cfg: EvalConfig) -> int:
     """The command for a config built in Python (parking-pipeline's way in): the test run in
     ``cfg.out`` under its lock; a mistake or a failure is one line on stderr. Returns the
     exit code."""
+    if cfg.ray is not None:  # before anything is read or written: the extra is there
+        from scenarios.rayutil import require_ray
+
+        try:
+            require_ray()
+        except UsageError as e:
+            print(f"{PROG}: {e}", file=sys.stderr)
+            return 2
     if cfg.checkpoint is not None and not Path(cfg.checkpoint).is_file():
         print(f"{PROG}: checkpoint {cfg.checkpoint} does not exist; train one with "
               "parking-train or pass --driver expert", file=sys.stderr)

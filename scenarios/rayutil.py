@@ -1,0 +1,144 @@
+"""Ray as an optional backend: the one place that imports ``ray`` (lazily) and runs our work
+as Ray tasks, for ``parking-eval --ray``, ``parking-collect --ray`` and ``parking-pipeline
+--ray`` (docs/scaling.md).
+
+Why one helper in the world package: the collector and the trainer both farm work out, the
+collector must not import the trainer, and every package may import ``scenarios``. Ray
+itself is an extra (``pip install -e '.[ray]'``); without it ``--ray`` is one line and
+exit 2 (:func:`require_ray`), and nothing here imports it at module level.
+
+What every Ray run shares:
+
+- ``--ray`` alone starts a local Ray instance (``ray.init(num_cpus=N)``, N the command's
+  worker count) and stops it at the end; ``--ray ADDRESS`` joins a running cluster
+  (``ray start --head`` on one node, ``ray start --address HEAD:6379`` on the others) and
+  leaves it running;
+- a task whose worker process dies (SIGKILL, out of memory, a lost node) is run again once
+  (``max_retries=1``); an exception raised by our code is not retried: it is the result;
+- the run never hangs: when no task finishes for :func:`stall_timeout` seconds (a hung
+  worker, a cluster with no free CPU), the rest are cancelled and :class:`RayError` says so.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
+
+from scenarios.cliutil import UsageError
+
+INSTALL_HINT = "pip install -e '.[ray]'"
+LOCAL = "local"  # --ray without an address: a Ray instance of this run's own
+MAX_RETRIES = 1  # a task whose worker died is run once more
+STALL_ENV = "PARKING_RAY_STALL_S"  # seconds without a finished task before the run gives up
+DEFAULT_STALL_S = 1800.0  # a scene's six model tasks on a slow core take minutes, not half hours
+OBJECT_STORE_BYTES = 256 * 1024 * 1024  # local instance: results are small dicts
+
+
+class RayError(RuntimeError):
+    """A Ray run cannot start or go on (one line for the user, exit 1)."""
+
+
+def add_ray_option(p, what: str = "tasks") -> None:
+    """``--ray [ADDRESS]``: run ``what`` as Ray tasks (a local instance without ADDRESS)."""
+    p.add_argument("--ray", nargs="?", const=LOCAL, default=None, metavar="ADDRESS",
+                   help=f"run the {what} as Ray tasks: on a local Ray instance, or on the "
+                        f"cluster at ADDRESS (host:port of `ray start --head`); needs "
+                        f"{INSTALL_HINT}")
+
+
+def require_ray():
+    """The ``ray`` module, or a :class:`UsageError` that says how to install it."""
+    try:
+        import ray
+    except ImportError:
+        raise UsageError(f"--ray needs Ray, which is not installed here: {INSTALL_HINT}") \
+            from None
+    return ray
+
+
+def stall_timeout(environ=None) -> float:
+    """Seconds a run waits for the next task to finish (``PARKING_RAY_STALL_S``)."""
+    text = (os.environ if environ is None else environ).get(STALL_ENV, "").strip()
+    if not text:
+        return DEFAULT_STALL_S
+    try:
+        v = float(text)
+    except ValueError:
+        v = -1.0
+    if not v > 0:
+        raise UsageError(f"{STALL_ENV}={text!r}: give a positive number of seconds")
+    return v
+
+
+@contextmanager
+def ray_session(address: str, num_cpus: int):
+    """Ray, connected: a local instance of ``num_cpus`` CPUs (``address`` is :data:`LOCAL`)
+    that ends with the block, or the running cluster at ``address`` (left running). A Ray
+    already initialised in this process (a test's, a notebook's) is used as it is."""
+    ray = require_ray()
+    started = False
+    if not ray.is_initialized():
+        kw = dict(include_dashboard=False, log_to_driver=False, configure_logging=True,
+                  logging_level=logging.WARNING)
+        try:
+            if address == LOCAL:
+                ray.init(num_cpus=max(1, num_cpus), object_store_memory=OBJECT_STORE_BYTES,
+                         **kw)
+            else:
+                ray.init(address=address, **kw)
+        except Exception as e:  # noqa: BLE001 - Ray's many ways to fail to connect
+            where = "a local Ray instance" if address == LOCAL else f"Ray at {address}"
+            line = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            raise RayError(f"cannot start {where}: {line}") from None
+        started = True
+    try:
+        yield ray
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def run_tasks(ray, fn: Callable, jobs: Iterable[tuple], *, num_cpus: float = 1,
+              stall_s: float | None = None, name: str = "task") -> Iterator:
+    """Run ``fn(*job)`` for every job as a Ray task; yield each task's return value as it
+    finishes (in finishing order). A dead worker's task runs once more
+    (:data:`MAX_RETRIES`); when nothing finishes for ``stall_s`` seconds, or a task fails
+    for good, the remaining tasks are cancelled and :class:`RayError` is raised. Closing the
+    generator early (the caller stops) cancels the rest as well."""
+    from ray.exceptions import RayTaskError
+
+    stall_s = stall_timeout() if stall_s is None else stall_s
+    remote = ray.remote(num_cpus=num_cpus, max_retries=MAX_RETRIES,
+                        retry_exceptions=False)(fn)
+    pending = [remote.remote(*job) for job in jobs]
+    try:
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1, timeout=stall_s)
+            if not ready:
+                raise RayError(f"no Ray {name} finished in {stall_s:.0f} s ({len(pending)} "
+                               f"left): a hung worker, or a cluster without a free CPU; "
+                               f"see `ray status` (the wait is {STALL_ENV})")
+            try:
+                value = ray.get(ready[0])
+            except RayTaskError as e:  # our code raised in the worker: its own error
+                cause = e.cause if isinstance(e.cause, BaseException) else None
+                if cause is not None:
+                    raise cause from None
+                raise RayError(f"a Ray {name} failed: {str(e).splitlines()[0]}") from None
+            except Exception as e:  # noqa: BLE001 - worker died twice, node lost, ...
+                line = str(e).strip().splitlines()[0] if str(e).strip() else ""
+                raise RayError(f"a Ray {name} failed after {MAX_RETRIES} retry: "
+                               f"{type(e).__name__}{': ' + line if line else ''}") from None
+            yield value
+    finally:
+        for ref in pending:
+            try:
+                ray.cancel(ref, force=True)
+            except Exception:  # noqa: BLE001 - already finished or gone
+                pass
+
+
+__all__ = ["INSTALL_HINT", "LOCAL", "MAX_RETRIES", "RayError", "add_ray_option",
+           "ray_session", "require_ray", "run_tasks", "stall_timeout"]
