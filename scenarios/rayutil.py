@@ -24,7 +24,7 @@ from __future__ import annotations
 import logging
 import os
 from collections.abc import Callable, Iterable, Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 
 from scenarios.cliutil import UsageError
 
@@ -80,8 +80,8 @@ def ray_session(address: str, num_cpus: int):
     ray = require_ray()
     started = False
     if not ray.is_initialized():
-        kw = dict(include_dashboard=False, log_to_driver=False, configure_logging=True,
-                  logging_level=logging.WARNING)
+        kw = {"include_dashboard": False, "log_to_driver": False,
+              "logging_level": logging.WARNING}
         try:
             if address == LOCAL:
                 ray.init(num_cpus=max(1, num_cpus), object_store_memory=OBJECT_STORE_BYTES,
@@ -134,10 +134,8 @@ def run_tasks(ray, fn: Callable, jobs: Iterable[tuple], *, num_cpus: float = 1,
             yield value
     finally:
         for ref in pending:
-            try:
+            with suppress(Exception):  # already finished, or its worker gone
                 ray.cancel(ref, force=True)
-            except Exception:  # noqa: BLE001 - already finished or gone
-                pass
 
 
 __all__ = ["INSTALL_HINT", "LOCAL", "MAX_RETRIES", "RayError", "add_ray_option",
