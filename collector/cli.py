@@ -13,6 +13,7 @@ Examples::
     parking-collect --scenario test --list                           # the closed-loop test protocol
     parking-collect --scenario gen2b --driver expert --takeover      # the expert drives, the pad takes over
     parking-collect --scenario gen2b --driver model --checkpoint runs/x/best.pt --takeover
+    parking-collect --scenario gen2b --driver expert --headless --no-tui --ray   # Ray tasks
 
 Files go to OUT/<scenario>/ (default ./data/<scenario>/): one <route id>.h5 per route and a
 manifest.json. Run the same command again to resume (docs/collecting.md).
@@ -81,6 +82,7 @@ class CollectConfig:
     no_rumble: bool = False  # no rumble pulses on the pad
     condition: str | None = None  # every route under this light and weather
     #                               (scenarios.conditions); None = as the schedule says
+    ray: str | None = None  # one route per Ray task: "local" or a Ray cluster's address
 
     def __post_init__(self) -> None:
         from controls.drivers import canonical_kind
@@ -141,6 +143,8 @@ class CollectConfig:
                              "--headless")
         if self.driver == "keyboard" and self.headless:
             raise UsageError("--driver keyboard reads the window's keys; drop --headless")
+        if self.ray is not None:
+            self._check_ray()
         self.shard_pair  # validates
         self.image_wh
         if self.condition is not None:
@@ -150,6 +154,16 @@ class CollectConfig:
                 check(self.condition)
             except UnknownConditionError as e:
                 raise UsageError(f"--condition: {e}") from None
+
+    def _check_ray(self) -> None:
+        """--ray drives on workers with no window, pad or keyboard: the expert or a model."""
+        if not self.ray.strip():
+            raise UsageError("--ray ADDRESS must not be empty (give --ray alone for a local "
+                             "Ray instance)")
+        if self.driver not in ("expert", "model") or self.takeover or not self.headless:
+            raise UsageError("--ray drives routes on Ray workers: it goes with --driver "
+                             "expert (or auto) or --driver model, --headless, and no "
+                             "--takeover")
 
     @property
     def shard_pair(self) -> tuple[int, int]:
@@ -283,6 +297,10 @@ def build_parser() -> argparse.ArgumentParser:
     add_renderer_option(g, help="camera renderer for the sensors (auto = moderngl where a GL "
                                 "context can be made, else pybullet's EGL when it loads, else "
                                 "TinyRenderer)")
+    from scenarios.rayutil import add_ray_option
+
+    add_ray_option(g, "routes (one route per task, drive and sensors; the folder must be "
+                      "one every node can see)")
     return ap
 
 
@@ -410,6 +428,7 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
     from collector.status import Requests, StatusBoard
     from controls.device import DeviceError
     from controls.drivers import DriverError, make_driver
+    from scenarios.rayutil import RayError
 
     err = err or (lambda line: print(f"{PROG}: {line}", file=sys.stderr))
     try:
@@ -420,7 +439,7 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
     cfg = dataclasses.replace(cfg, renderer=renderer)
     dcfg, run_cfg = run_settings(cfg, _choose_driver(cfg), _choose_takeover_device(cfg))
     board, requests = StatusBoard(), Requests()
-    use_tui = not cfg.no_tui and sys.stdout.isatty()
+    use_tui = not cfg.no_tui and sys.stdout.isatty() and cfg.ray is None
     collection = Collection(schedule, run_cfg, board, requests,
                             echo=None if use_tui else echo)
     try:
@@ -436,9 +455,13 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
             "fix the disk) and run the same command again")
         return 1
     try:
-        summary = _drive(cfg, collection, driver, board, requests, use_tui,
-                         on_ctrl_c=lambda: err(collection.interrupt(dcfg.human)))
-    except (DeviceError, CollectError) as e:
+        if cfg.ray is not None:  # the driver here was built to check it; workers build theirs
+            getattr(driver, "close", lambda: None)()
+            summary = _drive_on_ray(cfg, collection, dcfg, err)
+        else:
+            summary = _drive(cfg, collection, driver, board, requests, use_tui,
+                             on_ctrl_c=lambda: err(collection.interrupt(dcfg.human)))
+    except (DeviceError, CollectError, RayError) as e:
         err(str(e))
         return 1
     except KeyboardInterrupt:
@@ -491,6 +514,15 @@ def _drive(cfg: CollectConfig, collection, driver, board, requests, use_tui: boo
         return work()
 
 
+def _drive_on_ray(cfg: CollectConfig, collection, dcfg, err):
+    """The prepared collection as Ray tasks (collector/raycollect.py), with the same
+    graceful first Ctrl-C (no new routes are taken; the ones running are dropped)."""
+    from collector.raycollect import run_on_ray
+
+    with _ctrl_c(lambda: err(collection.interrupt(False))):
+        return run_on_ray(collection, dcfg, cfg.ray)
+
+
 def _os_error(e: OSError) -> str:
     return os.strerror(e.errno) if e.errno else str(e).splitlines()[0][:120]
 
@@ -531,6 +563,14 @@ def main(argv: list[str] | None = None) -> int:
 def run(cfg: CollectConfig) -> int:
     """The command for a config built in Python (parking-pipeline's way in): the schedule
     loaded, listed or collected; a mistake is one line on stderr. Returns the exit code."""
+    if cfg.ray is not None and not cfg.list_only:
+        from scenarios.rayutil import require_ray
+
+        try:
+            require_ray()
+        except UsageError as e:
+            print(f"{PROG}: {e}", file=sys.stderr)
+            return 2
     try:
         schedule = load_schedule(cfg)
     except ScheduleError as e:  # a bad schedule file, a held-out seed

@@ -355,27 +355,18 @@ class Collection:
         self._poll_render(queue)
 
     def _drive(self, r: RouteSpec, driver, loop: LoopConfig, queue: RenderQueue):
-        scene = generate_scene(r.seed, r.target_slot, r.weather, r.condition)
-        path = route_path(self.folder, r)
-        self.board.update_route(route_id=r.route_id, split=r.split, seed=r.seed,
-                                target_slot=r.target_slot, weather=r.weather,
-                                condition=r.condition, start=r.start,
-                                attempt=1, discarded=0)
-        meta = {"route_id": r.route_id, "preset": self.schedule.name, "split": r.split,
-                "driver": self.cfg.driver_name, "driver_name": self.driver_label,
-                "image_size": "x".join(map(str, self.cfg.image_size)),
-                "shard": f"{self.cfg.shard[0]}/{self.cfg.shard[1]}",
-                "condition": r.condition}  # light and weather (scenarios.conditions)
-        noise = getattr(driver, "noise_spec", "")  # controls/noise.py: a noisy expert
-        if noise:
-            meta["noise"] = noise
-        session = RouteSession(r, scene, path, driver, rules=self.cfg.rules, loop=loop,
-                               board=self.board, requests=self.requests, meta=meta,
-                               window=self.window, on_event=self.emit,
-                               renderer=self.cfg.renderer)
-        result = session.run()
+        result = drive_route(r, self.folder, self.schedule.name, self.cfg, driver, loop,
+                             board=self.board, requests=self.requests, window=self.window,
+                             on_event=self.emit)
+        self._record(r, result, queue.submit)
+        return result
+
+    def _record(self, r: RouteSpec, result, submit) -> None:
+        """The bookkeeping of a driven route: summary, manifest, progress lines; a recorded
+        file goes to ``submit`` (the render queue) for its sensors."""
         self.summary.discarded += result.discarded
         self.summary.loop.merge(result.loop)
+        path = route_path(self.folder, r)
         if result.end is RouteEnd.PARKED:
             self.summary.driven += 1
             self.summary.frames += result.n_frames
@@ -391,7 +382,7 @@ class Collection:
                       f"{result.position_error_m:.3f} m, orientation error "
                       f"{result.orientation_error_deg:.2f} deg, {result.n_frames} frames, "
                       f"{result.attempts} attempt(s)")
-            queue.submit(path)
+            submit(path)
         elif result.end is RouteEnd.KEPT_FAILED:
             self.summary.kept_failed += 1
             self.summary.frames += result.n_frames
@@ -403,7 +394,7 @@ class Collection:
             self.board.update(kept_failed=self.summary.kept_failed)
             self.emit(f"{r.route_id}: failed ({result.reasons[-1]}), kept with its labels "
                       f"({result.n_frames} frames)")
-            queue.submit(path)
+            submit(path)
         elif result.end is RouteEnd.GAVE_UP:
             self.summary.gave_up.append(r.route_id)
             self.emit(f"{r.route_id}: given up after {result.attempts} attempt(s) "
@@ -411,4 +402,29 @@ class Collection:
         elif result.end is RouteEnd.SKIPPED:
             self.emit(f"{r.route_id}: skipped")
         self._publish()
-        return result
+
+
+def drive_route(r: RouteSpec, folder: Path, preset: str, cfg: CollectionConfig, driver,
+                loop: LoopConfig, board: StatusBoard | None = None,
+                requests: Requests | None = None, window=None, on_event=None):
+    """One route's session, from its scene to a recorded file (``<route>.h5``, drive_only,
+    when kept): the part of a collection that runs where the driver is (this process, or
+    a Ray worker: collector/raycollect.py). Returns the session's RouteResult."""
+    scene = generate_scene(r.seed, r.target_slot, r.weather, r.condition)
+    board = board or StatusBoard()
+    board.update_route(route_id=r.route_id, split=r.split, seed=r.seed,
+                       target_slot=r.target_slot, weather=r.weather,
+                       condition=r.condition, start=r.start, attempt=1, discarded=0)
+    meta = {"route_id": r.route_id, "preset": preset, "split": r.split,
+            "driver": cfg.driver_name, "driver_name": cfg.person or cfg.driver_name,
+            "image_size": "x".join(map(str, cfg.image_size)),
+            "shard": f"{cfg.shard[0]}/{cfg.shard[1]}",
+            "condition": r.condition}  # light and weather (scenarios.conditions)
+    noise = getattr(driver, "noise_spec", "")  # controls/noise.py: a noisy expert
+    if noise:
+        meta["noise"] = noise
+    session = RouteSession(r, scene, route_path(folder, r), driver, rules=cfg.rules,
+                           loop=loop, board=board, requests=requests or Requests(),
+                           meta=meta, window=window, on_event=on_event,
+                           renderer=cfg.renderer)
+    return session.run()
