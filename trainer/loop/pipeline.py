@@ -7,6 +7,7 @@ Examples::
     parking-pipeline --scenario gen2b --config cpu --out runs/gen2b-cpu
     parking-pipeline --scenario gen2b --config cpu --out runs/gen2b-cpu --rounds 2 --held-out
     parking-pipeline --schedule my.toml --config cpu --epochs 1 --out runs/x --stop-after train
+    parking-pipeline --scenario gen2b --config cpu --out runs/gen2b-cpu --rounds 2 --ray
 
 Stages, in order: ``collect`` (the expert, into OUT/data), ``train-0`` (OUT/run-0),
 ``eval-0`` (OUT/eval-0), then per DAgger round k = 1..R: ``dagger-k`` (the policy of
@@ -101,6 +102,10 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--held-out", action="store_true",
                    help="also test the last policy on the held-out scenes (seeds from 9000; "
                         "stage held-out, OUT/held-out)")
+    from scenarios.rayutil import add_ray_option
+
+    add_ray_option(ap, "recipe's rollouts and tests (parking-collect --ray, parking-eval "
+                       "--ray; training stays here, or under torchrun)")
     d = ap.add_argument_group("dagger")
     d.add_argument("--rounds", type=int, default=0, help="DAgger rounds (default 0)")
     d.add_argument("--dagger-mode", choices=("finetune", "scratch"), default="finetune",
@@ -123,6 +128,10 @@ def stage_names(rounds: int, held_out: bool = False) -> list[str]:
 def check_args(a: argparse.Namespace) -> None:
     if (a.scenario is None) == (a.schedule is None):
         raise UsageError("give exactly one of --scenario NAME or --schedule FILE.toml")
+    if a.ray is not None:  # before anything runs: the extra is installed
+        from scenarios.rayutil import require_ray
+
+        require_ray()
     if a.noise is not None:
         from controls.noise import NoiseSpec, NoiseSpecError
 
@@ -319,9 +328,9 @@ def _schedule_kw(a) -> dict:
 
 
 def collect_options(a) -> dict:
-    """Extra CollectConfig fields of the recipe's collections (expert and DAgger): none yet
-    that both take (``--noise`` is the expert collection's alone: see run_collect)."""
-    return {}
+    """Extra CollectConfig fields of the recipe's collections (expert and DAgger): ``ray``
+    (``--noise`` is the expert collection's alone: see run_collect)."""
+    return {"ray": a.ray} if getattr(a, "ray", None) is not None else {}
 
 
 def run_collect(a, out: Path, rec: dict) -> None:
@@ -417,7 +426,7 @@ def _eval_config(a, checkpoint: Path, dest: Path, initial_seed: int = 0):
         slots=tuple(a.eval_slots.split(",")) if a.eval_slots else None, starts=a.eval_starts,
         time_limit_s=a.time_limit, renderer=a.renderer, initial_seed=initial_seed,
         workers=a.eval_workers or default_workers(),
-        resume=(dest / "tasks.jsonl").is_file())
+        resume=(dest / "tasks.jsonl").is_file(), ray=getattr(a, "ray", None))
 
 
 def run_eval(a, out: Path, k: int, rec: dict) -> None:

@@ -1,0 +1,199 @@
+"""Ray as a backend (scenarios/rayutil.py): parking-eval, parking-collect and
+parking-pipeline with ``--ray``, on a real local Ray instance that this module starts once
+(ray.init(num_cpus=2) in the test process; the commands join it as their own drivers).
+
+The closed-loop test on Ray must give the process pool's report: docs/eval_expert is the
+pool's committed expert report, and its epoch-0 records are compared field by field (all
+but ait_s, the policy's wall time)."""
+
+from __future__ import annotations
+
+import gzip
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from reliability_helpers import ROOT, SHIPPED, assert_one_line, env, popen, run
+
+INSTALL = "pip install -e '.[ray]'"
+EXPERT_REPORT = ROOT / "docs" / "eval_expert" / "tasks.jsonl.gz"
+
+
+def _no_ray(module: str, *args: str) -> subprocess.CompletedProcess:
+    """``python -m module args`` in a process where ``import ray`` fails, as without the
+    extra (sys.modules["ray"] = None makes every import of it an ImportError)."""
+    code = ("import runpy, sys; sys.modules['ray'] = None; "
+            f"sys.argv = [{module!r}] + sys.argv[1:]; "
+            f"runpy.run_module({module!r}, run_name='__main__')")
+    return subprocess.run([sys.executable, "-c", code, *args], env=env(), cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize("module, args", [
+    ("trainer.evaluation.evaluate", ["--driver", "expert", "--slots", "2-1", "--starts", "1"]),
+    ("collector.cli", ["--scenario", "gen2b", "--driver", "expert", "--headless", "--no-tui",
+                       "--limit", "1"]),
+    ("trainer.loop.pipeline", ["--scenario", "gen2b", "--limit", "1"]),
+])
+def test_without_ray_it_is_one_line_and_exit_2(tmp_path, module, args):
+    p = _no_ray(module, *args, "--out", str(tmp_path / "out"), "--ray")
+    assert_one_line(p, 2, INSTALL)
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").rglob("*.h5"))
+    assert not (tmp_path / "out" / "tasks.jsonl").exists()
+
+
+# ------------------------------------------------------------------ the Ray instance
+@pytest.fixture(scope="module")
+def ray_address():
+    """One local Ray instance for the module; its workers import this checkout."""
+    ray = pytest.importorskip("ray")
+    old = os.environ.get("PYTHONPATH")
+    os.environ["PYTHONPATH"] = str(ROOT)  # the raylet, and so every worker, inherits it
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False,
+             object_store_memory=256 * 1024 * 1024)
+    try:
+        yield ray.get_runtime_context().gcs_address
+    finally:
+        ray.shutdown()
+        if old is None:
+            os.environ.pop("PYTHONPATH", None)
+        else:
+            os.environ["PYTHONPATH"] = old
+
+
+def _records(path: Path) -> dict[str, dict]:
+    opener = gzip.open if path.suffix == ".gz" else open
+    with opener(path, "rt") as f:
+        return {r["route_id"]: r for r in map(json.loads, f) if r}
+
+
+def _but_ait(r: dict) -> dict:
+    return {k: v for k, v in r.items() if k != "ait_s"}
+
+
+def _same_as_committed(out: Path) -> int:
+    """Every record of the test in ``out`` equals the committed pool report's record of the
+    same task, all fields but ait_s (NaN == NaN through JSON text). Returns the count."""
+    ref = _records(EXPERT_REPORT)
+    got = _records(out / "tasks.jsonl")
+    for rid, r in got.items():
+        assert json.dumps(_but_ait(r)) == json.dumps(_but_ait(ref[rid])), rid
+    return len(got)
+
+
+def test_eval_on_ray_gives_the_pools_records(tmp_path, ray_address):
+    out = tmp_path / "ev"
+    p = run("parking-eval", "--driver", "expert", "--slots", "2-1,2-3", "--starts", "2",
+            "--ray", ray_address, "--out", out, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert _same_as_committed(out) == 4
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["run"]["ray"] == ray_address and summary["TSR"] == 100.0
+    # --resume on a finished log runs nothing again and writes the same report
+    before = (out / "tasks.jsonl").read_text()
+    p = run("parking-eval", "--driver", "expert", "--slots", "2-1,2-3", "--starts", "2",
+            "--ray", ray_address, "--out", out, "--resume", timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert "resuming: 4/4 tasks done" in p.stderr
+    assert (out / "tasks.jsonl").read_text() == before
+
+
+@pytest.mark.slow
+def test_the_whole_expert_test_on_ray_is_the_pools_report(tmp_path, ray_address):
+    out = tmp_path / "ev"
+    p = run("parking-eval", "--driver", "expert", "--epochs", "1", "--ray", ray_address,
+            "--out", out, timeout=1200)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert _same_as_committed(out) == 96
+    ref = (ROOT / "docs" / "eval_expert" / "epoch_0.csv").read_text().splitlines()
+    got = (out / "epoch_0.csv").read_text().splitlines()
+    strip = [ln.rsplit(",", 1)[0] for ln in ref]  # AIT is the last column
+    assert [ln.rsplit(",", 1)[0] for ln in got] == strip
+
+
+@pytest.mark.slow
+def test_a_model_on_ray_gets_the_pools_outcomes(tmp_path, ray_address):
+    common = ("--checkpoint", SHIPPED, "--max-tasks", "3", "--renderer", "tiny")
+    p = run("parking-eval", *common, "--workers", "1", "--out", tmp_path / "pool",
+            timeout=900)
+    assert p.returncode == 0, p.stderr[-3000:]
+    p = run("parking-eval", *common, "--ray", ray_address, "--out", tmp_path / "ray",
+            timeout=900)
+    assert p.returncode == 0, p.stderr[-3000:]
+    pool, on_ray = _records(tmp_path / "pool" / "tasks.jsonl"), \
+        _records(tmp_path / "ray" / "tasks.jsonl")
+    assert list(pool) == list(on_ray) and len(pool) == 3
+    for rid in pool:
+        assert json.dumps(_but_ait(pool[rid])) == json.dumps(_but_ait(on_ray[rid])), rid
+
+
+@pytest.mark.slow
+def test_four_expert_routes_on_ray_in_two_shards_verify(tmp_path, ray_address):
+    data = tmp_path / "data"
+    for k in (1, 2):  # two shards, each its own run, into one folder and one manifest
+        p = run("parking-collect", "--scenario", "gen2b", "--driver", "expert", "--headless",
+                "--no-tui", "--limit", "2", "--shard", f"{k}/2", "--image-size", "64x48",
+                "--ray", ray_address, "--out", data, timeout=600)
+        assert p.returncode == 0, p.stderr[-3000:] + p.stdout[-2000:]
+    folder = data / "gen2b"
+    files = sorted(folder.glob("*.h5"))
+    assert len(files) == 4
+    manifest = json.loads((folder / "manifest.json").read_text())
+    assert sorted(manifest["routes"]) == sorted(f.stem for f in files)
+    assert all(e["status"] == "complete" for e in manifest["routes"].values())
+    p = run("parking-data", "verify", folder, timeout=300)
+    assert p.returncode == 0 and "4 file(s)" in p.stdout and "all good" in p.stdout, p.stdout
+
+
+def _ray_workers_running(name: str) -> list[int]:
+    """Pids of this machine's Ray worker processes that run task ``name`` now (Ray names a
+    busy worker's process ``ray::<function>``), among the descendants of this test."""
+    parents = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+                parents[int(d.name)] = int(stat.rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
+                pass
+    mine, frontier = set(), {os.getpid()}
+    while frontier:
+        frontier = {p for p, pp in parents.items() if pp in frontier} - mine
+        mine |= frontier
+    out = []
+    for pid in mine:
+        try:
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")[0].decode()
+        except OSError:
+            continue
+        if cmd.startswith(f"ray::{name}"):
+            out.append(pid)
+    return out
+
+
+@pytest.mark.slow
+def test_a_worker_killed_mid_task_is_retried_and_the_test_completes(tmp_path, ray_address):
+    out = tmp_path / "ev"
+    proc = popen("parking-eval", "--driver", "expert", "--slots", "2-1,2-3", "--starts", "3",
+                 "--ray", ray_address, "--out", out)
+    try:
+        deadline, busy = time.monotonic() + 120, []
+        while not busy and time.monotonic() < deadline and proc.poll() is None:
+            busy = _ray_workers_running("_ray_group")
+            time.sleep(0.2)
+        assert busy, "no Ray worker ran a scene"
+        time.sleep(2.0)  # mid-scene: the world is built and the expert drives
+        os.kill(busy[0], signal.SIGKILL)
+        _, err = proc.communicate(timeout=600)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err[-3000:]
+    assert _same_as_committed(out) == 6
