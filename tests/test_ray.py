@@ -177,19 +177,22 @@ def _ray_workers_running(name: str) -> list[int]:
     return out
 
 
-@pytest.mark.slow
 def test_a_worker_killed_mid_task_is_retried_and_the_test_completes(tmp_path, ray_address):
+    """SIGKILL to a worker 1.5 s into a scene (of about 6 s): its scene runs again on
+    another worker (max_retries=1), and the log has every task once, as the pool's."""
     out = tmp_path / "ev"
     proc = popen("parking-eval", "--driver", "expert", "--slots", "2-1,2-3", "--starts", "3",
                  "--ray", ray_address, "--out", out)
     try:
-        deadline, busy = time.monotonic() + 120, []
-        while not busy and time.monotonic() < deadline and proc.poll() is None:
+        deadline, killed = time.monotonic() + 120, None
+        while killed is None and time.monotonic() < deadline and proc.poll() is None:
             busy = _ray_workers_running("_ray_group")
-            time.sleep(0.2)
-        assert busy, "no Ray worker ran a scene"
-        time.sleep(2.0)  # mid-scene: the world is built and the expert drives
-        os.kill(busy[0], signal.SIGKILL)
+            time.sleep(1.5)  # mid-scene: the world is built and the expert drives
+            still = [pid for pid in busy if pid in _ray_workers_running("_ray_group")]
+            if still:
+                killed = still[0]
+                os.kill(killed, signal.SIGKILL)
+        assert killed is not None, "no Ray worker ran a scene"
         _, err = proc.communicate(timeout=600)
     finally:
         if proc.poll() is None:
