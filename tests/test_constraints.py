@@ -72,9 +72,9 @@ def test_the_command_is_one_line_per_problem_and_exit_1(tmp_path):
     wrong = tmp_path / "constraints.txt"
     wrong.write_text(text.replace(f"h5py=={cc.read_pins(text)['h5py']}", "h5py==0.0.1"))
     p = subprocess.run([sys.executable, str(ROOT / ".ci" / "check_constraints.py"),
-                        str(wrong), "--extras", "test"], capture_output=True, text=True,
+                        str(wrong), "--extras", "test"], capture_output=True, text=True, check=False,
                        timeout=60)
     assert p.returncode == 1, p.stderr
     lines = [ln for ln in p.stderr.splitlines() if "h5py" in ln]
-    assert lines == [f"check_constraints: h5py: {have} installed, the constraints file pins "
-                     "==0.0.1"], p.stderr
+    want = f"check_constraints: h5py: {have} installed, the constraints file pins ==0.0.1"
+    assert lines == [want], p.stderr

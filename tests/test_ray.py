@@ -18,7 +18,6 @@ import time
 from pathlib import Path
 
 import pytest
-
 from reliability_helpers import ROOT, SHIPPED, assert_one_line, env, popen, run
 
 INSTALL = "pip install -e '.[ray]'"
@@ -32,7 +31,7 @@ def _no_ray(module: str, *args: str) -> subprocess.CompletedProcess:
             f"sys.argv = [{module!r}] + sys.argv[1:]; "
             f"runpy.run_module({module!r}, run_name='__main__')")
     return subprocess.run([sys.executable, "-c", code, *args], env=env(), cwd=ROOT,
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=120, check=False)
 
 
 @pytest.mark.parametrize("module, args", [
