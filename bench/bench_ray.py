@@ -25,6 +25,7 @@ import json
 import os
 import platform
 import time
+from dataclasses import replace
 
 from trainer.evaluation.evaluate import EvalConfig, run_protocol
 
@@ -65,12 +66,12 @@ def main() -> None:
                                     "ray, instance up": []}
     n, ref = 0, None
     for rep in range(a.repeats):
-        for name in rows:
+        for name, rates in rows.items():
             if name == "ray, instance up":
                 ray.init(num_cpus=a.workers, include_dashboard=False, log_to_driver=False,
                          object_store_memory=256 * 1024 * 1024)
             try:
-                cfg = base if name == "pool" else EvalConfig(**{**base.__dict__, "ray": "local"})
+                cfg = base if name == "pool" else replace(base, ray="local")
                 wall, results = _timed(cfg)
             finally:
                 if ray.is_initialized():
@@ -78,7 +79,7 @@ def main() -> None:
             n = len(results)
             ref = ref or _key(results)
             assert _key(results) == ref, f"{name}: records differ from the pool's"
-            rows[name].append(n / wall * 60)
+            rates.append(n / wall * 60)
             print(f"  run {rep + 1} {name:18s} {wall:7.1f} s  {n / wall * 60:7.1f} tasks/min  "
                   f"(load {load()})", flush=True)
     pool = sum(rows["pool"]) / len(rows["pool"])

@@ -10,7 +10,6 @@ import subprocess
 from pathlib import Path
 
 import pytest
-
 from reliability_helpers import ROOT, env, run
 from synthroutes import make_dataset, write_tiny_config
 
