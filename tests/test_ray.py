@@ -118,8 +118,9 @@ def test_the_whole_expert_test_on_ray_is_the_pools_report(tmp_path, ray_address)
 
 @pytest.mark.slow
 def test_a_model_on_ray_gets_the_pools_outcomes(tmp_path, ray_address):
-    """The shipped policy on its first three tasks of scenes 1-2 (the committed 384-task
-    report has them as TSR, TSR, NTSR): two scenes, so Ray runs both of its CPUs."""
+    """The shipped policy on the first three tasks of scenes 1-2 (TinyRenderer: TR, TR and
+    NTSR here, 10 min in all on the 2 shared cores): two scenes, so Ray runs both CPUs. A
+    --max-tasks stop leaves the log in finishing order: compared by task."""
     common = ("--checkpoint", SHIPPED, "--initial-seed", "1", "--slots", "2-3,2-5",
               "--starts", "2", "--max-tasks", "3", "--renderer", "tiny")
     p = run("parking-eval", *common, "--workers", "1", "--out", tmp_path / "pool",
@@ -130,8 +131,7 @@ def test_a_model_on_ray_gets_the_pools_outcomes(tmp_path, ray_address):
     assert p.returncode == 0, p.stderr[-3000:]
     pool, on_ray = _records(tmp_path / "pool" / "tasks.jsonl"), \
         _records(tmp_path / "ray" / "tasks.jsonl")
-    assert list(pool) == list(on_ray) and len(pool) == 3
-    assert len({r["outcome"] for r in pool.values()}) >= 1
+    assert sorted(pool) == sorted(on_ray) and len(pool) == 3
     for rid in pool:
         assert json.dumps(_but_ait(pool[rid])) == json.dumps(_but_ait(on_ray[rid])), rid
 
