@@ -203,3 +203,22 @@ def test_a_worker_killed_mid_task_is_retried_and_the_test_completes(tmp_path, ra
             proc.wait()
     assert proc.returncode == 0, err[-3000:]
     assert _same_as_committed(out) == 6
+
+
+@pytest.mark.slow
+def test_the_recipe_runs_its_rollouts_and_tests_on_ray(tmp_path, ray_address):
+    """parking-pipeline --ray at test_pipeline's tiny size, one DAgger round: the expert's
+    collection, the model's DAgger routes and both tests run as Ray tasks."""
+    from collector_helpers import write_schedule
+    from test_pipeline import TWO_ROUTES, pipeline, tiny_args
+
+    out = tmp_path / "pipe"
+    pipeline(tiny_args(tmp_path, write_schedule(tmp_path, TWO_ROUTES, "pipe.toml"), out,
+                       "--rounds", "1", "--ray", ray_address))
+    state = json.loads((out / "pipeline.json").read_text())["stages"]
+    assert all(s["status"] == "done" for s in state.values()), state
+    assert len(list((out / "data" / "pipe").glob("*.h5"))) == 2
+    assert list((out / "data" / "dagger-1").rglob("*.h5"))
+    for k in (0, 1):
+        summary = json.loads((out / f"eval-{k}" / "summary.json").read_text())
+        assert summary["run"]["ray"] == ray_address and summary["run"]["tasks"] == 1
