@@ -1,6 +1,6 @@
 """Ray as a backend (scenarios/rayutil.py): parking-eval, parking-collect and
 parking-pipeline with ``--ray``, on a real local Ray instance that this module starts once
-(ray.init(num_cpus=2) in the test process; the commands join it as their own drivers).
+(``ray start --head --num-cpus 2`` as a child process; the commands join it as drivers).
 
 The closed-loop test on Ray must give the process pool's report: docs/eval_expert is the
 pool's committed expert report, and its epoch-0 records are compared field by field (all
@@ -12,8 +12,10 @@ import gzip
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -48,22 +50,43 @@ def test_without_ray_it_is_one_line_and_exit_2(tmp_path, module, args):
 
 
 # ------------------------------------------------------------------ the Ray instance
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
 @pytest.fixture(scope="module")
-def ray_address():
-    """One local Ray instance for the module; its workers import this checkout."""
-    ray = pytest.importorskip("ray")
-    old = os.environ.get("PYTHONPATH")
-    os.environ["PYTHONPATH"] = str(ROOT)  # the raylet, and so every worker, inherits it
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False,
-             object_store_memory=256 * 1024 * 1024)
+def ray_address(tmp_path_factory):
+    """One local Ray instance for the module: ``ray start --head --block`` as a child of
+    this test (not ray.init here: Ray's threads and gRPC would stay in the test process
+    for the tests after this module); its workers import this checkout."""
+    pytest.importorskip("ray")
+    ray_cli = Path(sys.executable).with_name("ray")
+    port = _free_port()
+    cmd = [str(ray_cli) if ray_cli.exists() else "ray", "start", "--head", "--block",
+           "--node-ip-address", "127.0.0.1", "--port", str(port), "--num-cpus", "2",
+           "--include-dashboard", "false", "--object-store-memory", str(256 * 1024 * 1024),
+           "--temp-dir", str(tmp_path_factory.mktemp("ray")), "--disable-usage-stats"]
+    head = subprocess.Popen(cmd, env={**env(), "RAY_USAGE_STATS_ENABLED": "0"},
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    seen = []
     try:
-        yield ray.get_runtime_context().gcs_address
+        for line in head.stdout:  # "Ray runtime started." once it is up, then it blocks
+            seen.append(line)
+            if "Ray runtime started" in line:
+                break
+        assert head.poll() is None, "".join(seen)[-3000:]
+        threading.Thread(target=head.stdout.read, daemon=True).start()  # never a full pipe
+        address = f"127.0.0.1:{port}"
+        yield address
     finally:
-        ray.shutdown()
-        if old is None:
-            os.environ.pop("PYTHONPATH", None)
-        else:
-            os.environ["PYTHONPATH"] = old
+        head.terminate()  # --block: it stops its own processes
+        try:
+            head.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            head.kill()
+            head.wait()
 
 
 def _records(path: Path) -> dict[str, dict]:
