@@ -126,6 +126,20 @@ def test_eval_on_ray_gives_the_pools_records(tmp_path, ray_address):
     assert (out / "tasks.jsonl").read_text() == before
 
 
+def test_a_run_that_stalls_stops_with_one_line(tmp_path, ray_address):
+    """No scene finishes within PARKING_RAY_STALL_S (1 s here, a scene takes several): the
+    run cancels its tasks and says so in one line, exit 1; it never hangs."""
+    out = tmp_path / "ev"
+    e = {**env(), "PARKING_RAY_STALL_S": "1"}
+    t = time.monotonic()
+    p = subprocess.run(["parking-eval", "--driver", "expert", "--slots", "2-1", "--starts", "6",
+                        "--ray", ray_address, "--out", str(out)], env=e, cwd=ROOT,
+                       capture_output=True, text=True, timeout=120, check=False)
+    assert_one_line(p, 1, "no Ray scene finished in 1 s")
+    assert time.monotonic() - t < 60
+    assert (out / "tasks.jsonl").read_text() == ""
+
+
 @pytest.mark.slow
 def test_the_whole_expert_test_on_ray_is_the_pools_report(tmp_path, ray_address):
     out = tmp_path / "ev"
