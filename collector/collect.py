@@ -375,7 +375,7 @@ class Collection:
                                                           self.cfg.driver_name,
                                                           result.review_discards,
                                                           self.driver_label,
-                                                          condition=r.condition)
+                                                          condition=r.condition, kind=r.kind)
             self._save_manifest()
             self._publish_driver_stats()
             self.emit(f"{r.route_id}: parked in {result.park_time_s:.1f} s, position error "
@@ -389,7 +389,7 @@ class Collection:
             self.manifest.routes[r.route_id] = RouteEntry(
                 STATUS_DRIVE_ONLY, r.split, result.n_frames, result.discarded,
                 self.cfg.driver_name, result.review_discards, self.driver_label,
-                result.failed_as.value, condition=r.condition)
+                result.failed_as.value, condition=r.condition, kind=r.kind)
             self._save_manifest()
             self.board.update(kept_failed=self.summary.kept_failed)
             self.emit(f"{r.route_id}: failed ({result.reasons[-1]}), kept with its labels "

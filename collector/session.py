@@ -107,7 +107,7 @@ class RouteResult:
 
 def target_frames(spec: RouteSpec, x: float, y: float, yaw: float):
     """The target slot's goal pose in the world and in the ego frame."""
-    g = lot.slot(spec.target_slot).goal
+    g = spec.goal  # the slot's centre, headed as the route's manoeuvre ends
     return (g.x, g.y, g.yaw), pose_in_frame(g.x, g.y, g.yaw, x, y, yaw)
 
 
@@ -172,7 +172,8 @@ class _Recorder:
 
             self.expert = Expert(world.spec, spec.target_slot, spec.start_pose,
                                  style=spec.style, speed_limit_kmh=spec.speed_limit_kmh,
-                                 params=world.params)
+                                 params=world.params,
+                                 manoeuvre=getattr(spec, "manoeuvre", lot.REVERSE_IN))
         self._seen = (0, 0)  # the driver's (takeovers, handbacks) at the last frame
 
     def on_control(self, runner: EpisodeRunner, d: Decision) -> None:
@@ -417,7 +418,7 @@ class RouteSession:
         s = world.state
         d = self.seat.decision
         cmd = d.command if d is not None else None
-        g = lot.slot(self.spec.target_slot).goal
+        g = self.spec.goal
         holding = runner.judge.holding
         in_window = holding is not None and holding[0] == "success"
         frozen = d is not None and d.freeze

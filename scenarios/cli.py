@@ -39,8 +39,8 @@ def draw_target(topview: np.ndarray, mapping: dict, slot_id: str, colour=(0, 230
     from scenarios.sensors import world_to_topview
 
     s = lot.slot(slot_id)
-    cols, rows = world_to_topview([s.x - lot.SLOT_LENGTH / 2, s.x + lot.SLOT_LENGTH / 2],
-                                  [s.y + lot.SLOT_WIDTH / 2, s.y - lot.SLOT_WIDTH / 2], mapping)
+    cols, rows = world_to_topview([s.x - s.length / 2, s.x + s.length / 2],
+                                  [s.y + s.width / 2, s.y - s.width / 2], mapping)
     c0, c1 = (int(round(v)) for v in cols)
     r0, r1 = (int(round(v)) for v in rows)
     for t in range(3):  # a 3-pixel frame

@@ -34,7 +34,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from scenarios import goal
+from scenarios import goal, lot
 from scenarios.clock import TICKS_PER_CONTROL
 
 # The closed-loop test protocol (docs/original-pipeline.md, "Closed-loop test")
@@ -190,7 +190,8 @@ class EpisodeRunner:
             world.reset(task.start_pose)
         self.judge = goal.EpisodeJudge(task.target_slot, world.spec.free_slots(),
                                        rules.time_limit_s, rules.out_of_lot_s, rules.hold_s,
-                                       rules.failure_window)
+                                       rules.failure_window,
+                                       getattr(task, "manoeuvre", lot.REVERSE_IN))
         self.boost = StallBoost() if rules.stall_boost else None
         self.loop_ticks = 0  # every tick(), frozen ones included
         self.physics_ticks = 0

@@ -665,7 +665,7 @@ class GLScene:
             self._ego_light_pose = None
             self.light_ego = np.eye(4)
         t = lot.slot(world.spec.target_slot)
-        self.target = (t.x, t.y, lot.SLOT_LENGTH / 2, lot.SLOT_WIDTH / 2)
+        self.target = (t.x, t.y, t.length / 2, t.width / 2)
 
     def _upload(self, verts: np.ndarray, index: np.ndarray) -> tuple:
         buf = self.ctx.buffer(np.ascontiguousarray(verts, dtype=np.float32).tobytes())

@@ -39,6 +39,24 @@ class Window:
 
 SUCCESS_WINDOW = Window(1.0, 0.6, 10.0)
 FAILURE_WINDOW = Window(2.0, 1.2, 20.0)
+# A parallel bay (6.5 m x 2.5 m) leaves the ego 0.9 m of play along it and 0.33 m across:
+# the success window keeps the whole car inside the paint (0.75 m, 0.35 m: a wheel may touch
+# the lane-side line) and nearly straight (8 deg: the corners move 0.3 m); the failure
+# window doubles it as the paper's does (2 x along, 2 x across, 2 x yaw).
+PARALLEL_SUCCESS_WINDOW = Window(0.75, 0.35, 8.0)
+PARALLEL_FAILURE_WINDOW = Window(1.5, 0.7, 16.0)
+# (slot kind, manoeuvre) -> (success, failure). Nose-in is judged with the paper's windows:
+# the slot and the car are the same, only the heading (and the final gear) differ.
+WINDOWS = {
+    (lot.PERPENDICULAR, lot.REVERSE_IN): (SUCCESS_WINDOW, FAILURE_WINDOW),
+    (lot.PERPENDICULAR, lot.NOSE_IN): (SUCCESS_WINDOW, FAILURE_WINDOW),
+    (lot.PARALLEL, lot.REVERSE_IN): (PARALLEL_SUCCESS_WINDOW, PARALLEL_FAILURE_WINDOW),
+}
+
+
+def windows(slot_id: str, manoeuvre: str = lot.REVERSE_IN) -> tuple[Window, Window]:
+    """(success, failure) windows of a slot's kind and a manoeuvre."""
+    return WINDOWS[(lot.slot_kind(slot_id), manoeuvre)]
 HOLD_TIME_S = 2.0  # a window must hold for more than this while stopped
 STOPPED_SPEED_KMH = 0.1
 
@@ -63,9 +81,10 @@ def closest_free_slot(x: float, y: float, free_slots) -> str:
     return lot.slot(best).id
 
 
-def is_stopped(speed_kmh: float, throttle: float, reverse: bool) -> bool:
-    """The paper's 'stopped' test for goal checks: no throttle, ~zero speed, reverse gear."""
-    return throttle == 0.0 and speed_kmh < STOPPED_SPEED_KMH and bool(reverse)
+def is_stopped(speed_kmh: float, throttle: float, reverse: bool, gear: int = -1) -> bool:
+    """The paper's 'stopped' test for goal checks: no throttle, ~zero speed, reverse gear
+    (``gear`` -1, the paper's); a nose-in route's ends in forward gear (``gear`` +1)."""
+    return throttle == 0.0 and speed_kmh < STOPPED_SPEED_KMH and bool(reverse) == (gear < 0)
 
 
 # --------------------------------------------------------------------------- episode judge
@@ -144,13 +163,25 @@ class EpisodeJudge:
     more than 10 s -> OR; then, only while stopped (no throttle, ~0 speed, reverse gear),
     against the closest free slot: success window held > 2 s -> TSR (target) / NTSR, else
     failure window (and not success) held > 2 s -> TFR / NTFR.
+
+    ``manoeuvre`` nose-in: stopped means in forward gear. A parallel target: the free slots
+    judged are the parallel ones among ``free_slots``, the windows are the parallel ones
+    (:data:`WINDOWS`), and the road counts as inside the lot.
     """
 
     def __init__(self, target_slot: str, free_slots, time_limit_s: float = EPISODE_TIME_LIMIT_S,
                  out_of_lot_s: float = OUT_OF_LOT_LIMIT_S, hold_s: float = HOLD_TIME_S,
-                 failure_window: bool = True) -> None:
+                 failure_window: bool = True, manoeuvre: str = lot.REVERSE_IN) -> None:
+        problem = lot.manoeuvre_problem(target_slot, manoeuvre)
+        if problem:
+            raise ValueError(problem)
         self.target = lot.slot(target_slot).id
-        self.free = [lot.slot(s).id for s in free_slots]
+        self.kind = lot.slot_kind(self.target)
+        self.manoeuvre = manoeuvre
+        self.gear = lot.final_gear(manoeuvre)
+        self.success_window, self.failure_window_ = windows(self.target, manoeuvre)
+        self.free = [lot.slot(s).id for s in free_slots
+                     if lot.slot_kind(s) == self.kind]
         if self.target not in self.free:
             self.free.append(self.target)
         self.time_limit_s = time_limit_s
@@ -176,19 +207,21 @@ class EpisodeJudge:
                                  collided_with=getattr(first, "name", str(first)))
         if t > self.time_limit_s:
             return EpisodeResult(Outcome.TR, t)
+        if not in_lot and self.kind == lot.PARALLEL and lot.on_road(x, y):
+            in_lot = True
         if not in_lot:
             self._outside_since = t if self._outside_since is None else self._outside_since
             if t - self._outside_since > self.out_of_lot_s:
                 return EpisodeResult(Outcome.OR, t)
         else:
             self._outside_since = None
-        if not is_stopped(speed_kmh, throttle, reverse):
+        if not is_stopped(speed_kmh, throttle, reverse, self.gear):
             self._hold = None
             return None
         sid = closest_free_slot(x, y, self.free)
         err = parking_error(x, y, yaw, sid)
-        kind = ("success" if SUCCESS_WINDOW.contains(err)
-                else "failure" if self.failure_window and FAILURE_WINDOW.contains(err)
+        kind = ("success" if self.success_window.contains(err)
+                else "failure" if self.failure_window and self.failure_window_.contains(err)
                 else None)
         if kind is None:
             self._hold = None

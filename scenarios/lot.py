@@ -8,6 +8,13 @@ World frame (used everywhere in the project, written once here):
 Slot ids are "R-C": row R (1..4), column C (1..16). A slot's long axis is along x
 (5.5 m), its width along y (3.1 m). Row 2 lies on the +x side of the main aisle,
 row 3 on the -x side; rows 1 and 4 only hold parked cars.
+
+Two slot kinds (docs/scenarios.md, "Slot kinds"): the 64 **perpendicular** slots above, and
+a row of 8 **parallel** slots "P-1" ... "P-8" along the road's far kerb (kerb-side bays of
+6.5 m x 2.5 m, long axis along x, P-1 at the smallest x). Every slot is (kind, centre pose,
+size); a route's goal pose is its slot's centre with the heading its manoeuvre asks for
+(:func:`goal_pose`): reversed in (the paper's, nose to the aisle; in a parallel bay facing
+-x) or nose-in (a perpendicular slot entered forwards: the same pose, heading flipped).
 """
 
 from __future__ import annotations
@@ -30,6 +37,10 @@ SLOT_WIDTH = 3.1  # m, along y
 AISLE_X = 285.6  # ego start line (aisle between rows 2 and 3)
 
 ROWS = (1, 2, 3, 4)
+PERPENDICULAR, PARALLEL = "perpendicular", "parallel"
+SLOT_KINDS = (PERPENDICULAR, PARALLEL)
+REVERSE_IN, NOSE_IN = "reverse-in", "nose-in"
+MANOEUVRES = (REVERSE_IN, NOSE_IN)
 COLUMNS = tuple(range(1, 17))
 
 # --- our frame ----------------------------------------------------------------------------
@@ -49,7 +60,26 @@ KERB_WIDTH = 0.3  # m
 
 TRAIN_SLOTS = tuple(f"{r}-{c}" for r in (2, 3) for c in range(2, 17, 2))
 TEST_SLOTS = tuple(f"{r}-{c}" for r in (2, 3) for c in range(1, 16, 2))
-ALL_SLOTS = tuple(f"{r}-{c}" for r in ROWS for c in COLUMNS)
+ALL_SLOTS = tuple(f"{r}-{c}" for r in ROWS for c in COLUMNS)  # the perpendicular slots
+
+# --- the parallel slots: kerb-side bays along the road's far edge -----------------------
+# Kerb-side parallel bays are commonly marked 6.0-6.7 m long and 2.0-2.5 m wide; ours are
+# 6.5 m x 2.5 m: 1.8 m longer and 0.65 m wider than the ego. The far kerb is a kerb like the
+# lot's; the road lane left between the bays and the lot edge is 6.35 m wide.
+PARALLEL_SLOT_LENGTH = 6.5  # m, along x
+PARALLEL_SLOT_WIDTH = 2.5  # m, along y
+PARALLEL_COUNT = 8
+FAR_KERB_Y = ROAD_Y_MAX  # kerb centre line along the road's far edge (y = 250)
+PARALLEL_Y = FAR_KERB_Y - KERB_WIDTH / 2 - PARALLEL_SLOT_WIDTH / 2  # 248.6
+PARALLEL_X_MIN = 259.0  # the -x end of bay P-1
+PARALLEL_X = tuple(PARALLEL_X_MIN + (i + 0.5) * PARALLEL_SLOT_LENGTH
+                   for i in range(PARALLEL_COUNT))  # 262.25 ... 307.75
+PARALLEL_SLOTS = tuple(f"P-{c}" for c in range(1, PARALLEL_COUNT + 1))
+PARALLEL_TRAIN_SLOTS = tuple(f"P-{c}" for c in range(2, PARALLEL_COUNT + 1, 2))
+PARALLEL_TEST_SLOTS = tuple(f"P-{c}" for c in range(1, PARALLEL_COUNT + 1, 2))
+# The road lane's centre line for parallel starts: 1.3 m beside a parked 2.0 m wide car.
+PARALLEL_LANE_Y = PARALLEL_Y - PARALLEL_SLOT_WIDTH / 2 - 2.2  # 245.15
+EVERY_SLOT = ALL_SLOTS + PARALLEL_SLOTS
 
 
 @dataclass(frozen=True)
@@ -66,11 +96,16 @@ class Pose2D:
 
 @dataclass(frozen=True)
 class Slot:
+    """A slot: kind, centre, size (its long axis is the world x axis for both kinds)."""
+
     id: str
-    row: int
-    col: int
+    row: int  # 1..4; 0 for a parallel slot
+    col: int  # 1..16; 1..8 for a parallel slot
     x: float
     y: float
+    kind: str = PERPENDICULAR
+    length: float = SLOT_LENGTH  # m, along x
+    width: float = SLOT_WIDTH  # m, along y
 
     @property
     def centre(self) -> tuple[float, float]:
@@ -78,36 +113,83 @@ class Slot:
 
     @property
     def goal_yaw(self) -> float:
-        """Yaw of a car reversed in, nose to the main aisle."""
+        """Yaw of a car reversed in: nose to the main aisle (perpendicular), or facing -x
+        along the far kerb (parallel, the way a car reversing in from the road lane ends)."""
+        if self.kind == PARALLEL:
+            return math.pi
         return math.pi if self.x > AISLE_X else 0.0
 
     @property
     def goal(self) -> Pose2D:
         return Pose2D(self.x, self.y, self.goal_yaw)
 
+    def goal_for(self, manoeuvre: str = REVERSE_IN) -> Pose2D:
+        """The goal pose of a manoeuvre: reverse-in's, or nose-in's with the heading flipped."""
+        if manoeuvre == REVERSE_IN:
+            return self.goal
+        if manoeuvre == NOSE_IN and self.kind == PERPENDICULAR:
+            return Pose2D(self.x, self.y, wrap_angle(self.goal_yaw + math.pi))
+        raise UnknownSlotError(manoeuvre_problem(self.id, manoeuvre))
+
 
 class UnknownSlotError(ValueError):
     pass
 
 
+def manoeuvre_problem(slot_id: str, manoeuvre: str) -> str:
+    """Why (slot, manoeuvre) is not a route's, in one line ("" when it is)."""
+    if manoeuvre not in MANOEUVRES:
+        return f"manoeuvre {manoeuvre!r} unknown: use one of {', '.join(MANOEUVRES)}"
+    if manoeuvre == NOSE_IN and str(slot_id).strip().upper().startswith("P"):
+        return f"slot {slot_id}: a parallel slot is parked reverse-in, not nose-in"
+    return ""
+
+
+def goal_pose(slot_id: str, manoeuvre: str = REVERSE_IN) -> Pose2D:
+    return slot(slot_id).goal_for(manoeuvre)
+
+
+def final_gear(manoeuvre: str = REVERSE_IN) -> int:
+    """The gear a car is parked in at the end of a manoeuvre: -1 reverse, +1 forward."""
+    return 1 if manoeuvre == NOSE_IN else -1
+
+
 def parse_slot_id(slot_id: str) -> tuple[int, int]:
+    text = str(slot_id).strip()
+    if text[:2].upper() == "P-":
+        try:
+            col = int(text[2:])
+        except ValueError:
+            col = -1
+        if not 1 <= col <= PARALLEL_COUNT:
+            raise UnknownSlotError(f"slot {slot_id!r} does not exist: parallel slots are "
+                                   f"P-1..P-{PARALLEL_COUNT}")
+        return 0, col
     try:
         r_s, c_s = str(slot_id).strip().split("-")
         row, col = int(r_s), int(c_s)
     except ValueError:
         raise UnknownSlotError(f"slot id {slot_id!r} is not of the form R-C (e.g. 2-4)") from None
     if row not in ROWS or col not in COLUMNS:
-        raise UnknownSlotError(f"slot {slot_id!r} does not exist: rows are 1..4, columns 1..16")
+        raise UnknownSlotError(f"slot {slot_id!r} does not exist: rows are 1..4, columns 1..16"
+                               f" (or a parallel slot P-1..P-{PARALLEL_COUNT})")
     return row, col
 
 
 def slot(slot_id: str) -> Slot:
     row, col = parse_slot_id(slot_id)
+    if row == 0:
+        return Slot(f"P-{col}", 0, col, PARALLEL_X[col - 1], PARALLEL_Y, PARALLEL,
+                    PARALLEL_SLOT_LENGTH, PARALLEL_SLOT_WIDTH)
     return Slot(f"{row}-{col}", row, col, ROW_X[row], COL_Y[col - 1])
 
 
-def all_slots() -> list[Slot]:
-    return [slot(s) for s in ALL_SLOTS]
+def slot_kind(slot_id: str) -> str:
+    return slot(slot_id).kind
+
+
+def all_slots(kind: str = PERPENDICULAR) -> list[Slot]:
+    return [slot(s) for s in (ALL_SLOTS if kind == PERPENDICULAR else PARALLEL_SLOTS)]
 
 
 def wrap_angle(a: float) -> float:
@@ -126,6 +208,11 @@ def axis_angle_error(yaw: float, slot_yaw: float) -> float:
 
 def in_lot(x: float, y: float) -> bool:
     return LOT_X_MIN <= x <= LOT_X_MAX and LOT_Y_MIN <= y <= LOT_Y_MAX
+
+
+def on_road(x: float, y: float) -> bool:
+    """On the road beside the lot (where the parallel slots are)."""
+    return ROAD_X_MIN <= x <= ROAD_X_MAX and ROAD_Y_MIN <= y <= ROAD_Y_MAX
 
 
 # --- the one CARLA conversion -------------------------------------------------------------
@@ -191,7 +278,15 @@ def slot_lines() -> list[tuple[float, float, float, float]]:
             segs.append((x0, by, x1, by))
         back_x = x1 if row in (1, 2) else x0
         segs.append((back_x, bounds[0], back_x, bounds[-1]))
-    return segs
+    return segs + parallel_slot_lines()
+
+
+def parallel_slot_lines() -> list[tuple[float, float, float, float]]:
+    """The parallel bays' paint: the ends of each bay across it, and the lane-side line."""
+    y0 = PARALLEL_Y - PARALLEL_SLOT_WIDTH / 2
+    y1 = PARALLEL_Y + PARALLEL_SLOT_WIDTH / 2
+    xs = [PARALLEL_X_MIN + i * PARALLEL_SLOT_LENGTH for i in range(PARALLEL_COUNT + 1)]
+    return [(x, y0, x, y1) for x in xs] + [(xs[0], y0, xs[-1], y0)]
 
 
 @dataclass(frozen=True)
@@ -225,4 +320,5 @@ def kerb_segments() -> list[tuple[float, float, float, float]]:
     for y in (LOT_Y_MIN, LOT_Y_MAX):
         segs.append((LOT_X_MIN, y, AISLE_X_MIN, y))
         segs.append((AISLE_X_MAX, y, LOT_X_MAX, y))
+    segs.append((ROAD_X_MIN, FAR_KERB_Y, ROAD_X_MAX, FAR_KERB_Y))  # the parallel bays' kerb
     return segs

@@ -17,8 +17,10 @@ import numpy as np
 from scenarios import lot
 from scenarios.geometry import box_corners
 
-# Map extent (world frame, m): the lot, its kerbs and the road beyond column 1.
-MAP_X = (lot.LOT_X_MIN - 2.0, lot.LOT_X_MAX + 2.0)
+# Map extent (world frame, m): the lot, its kerbs and the road beyond column 1 with the
+# parallel bays along its far kerb.
+MAP_X = (min(lot.LOT_X_MIN, lot.PARALLEL_X_MIN) - 2.0,
+         max(lot.LOT_X_MAX, lot.PARALLEL_X[-1] + lot.PARALLEL_SLOT_LENGTH / 2) + 2.0)
 MAP_Y = (lot.LOT_Y_MIN - 2.0, lot.ROAD_Y_MAX + 1.0)
 
 # Rectangles (x0, x1, y0, y1), world frame.
@@ -72,7 +74,7 @@ def box_polygon(x: float, y: float, yaw: float, half_length: float, half_width: 
 def target_box(slot_id: str) -> tuple[float, float, float, float, float]:
     """The target slot's outline as a box (x, y, yaw, half_length, half_width)."""
     t = lot.slot(slot_id)
-    return t.x, t.y, 0.0, lot.SLOT_LENGTH / 2, lot.SLOT_WIDTH / 2
+    return t.x, t.y, 0.0, t.length / 2, t.width / 2
 
 
 @dataclass(frozen=True)

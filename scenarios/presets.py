@@ -26,10 +26,10 @@ from scenarios.conditions import check as check_condition
 from scenarios.conditions import known as known_conditions
 from scenarios.split import HELD_OUT_SEEDS, HELD_OUT_TEXT
 from scenarios.weather import WEATHERS, weather as get_weather
-from scenarios.routes import (DEFAULT_SPEED_LIMIT_KMH, POSITION_OFFSETS_CARLA, POSITIONS,
-                              START_TOKENS, STYLES, RouteSpec, RouteSpecError, Schedule,
-                              make_route_id, resolve_start,
-                              whole_car_offset_limits)
+from scenarios.routes import (DEFAULT_SPEED_LIMIT_KMH, PARALLEL_POSITIONS,
+                              POSITION_OFFSETS_CARLA, POSITIONS, START_TOKENS, STYLES, RouteSpec,
+                              RouteSpecError, Schedule, make_route_id, parallel_start,
+                              resolve_start, whole_car_offset_limits)
 
 try:  # Python 3.11+
     import tomllib
@@ -64,6 +64,8 @@ class Recipe:
     slots: tuple[str, ...] | None = None
     edge: tuple[tuple[int, str], ...] = ()
     condition: str = DEFAULT_CONDITION  # light and weather (scenarios.conditions)
+    kind: str = lot.PERPENDICULAR  # the slot kind ``slots`` None binds seeds to
+    manoeuvre: str = lot.REVERSE_IN
 
     def __post_init__(self) -> None:
         try:
@@ -72,6 +74,16 @@ class Recipe:
             raise ScheduleError(str(e)) from None
         if self.style not in STYLES:
             raise ScheduleError(f"style {self.style!r} unknown: use one of {', '.join(STYLES)}")
+        if self.kind not in lot.SLOT_KINDS:
+            raise ScheduleError(f"slot kind {self.kind!r} unknown: use one of "
+                                + ", ".join(lot.SLOT_KINDS))
+        if self.manoeuvre not in lot.MANOEUVRES:
+            raise ScheduleError(lot.manoeuvre_problem("2-1", self.manoeuvre))
+        if self.kind == lot.PARALLEL and self.manoeuvre != lot.REVERSE_IN:
+            raise ScheduleError("a parallel slot is parked reverse-in, not nose-in")
+        for sid in self.slots or ():
+            if lot.slot_kind(sid) != self.kind:
+                raise ScheduleError(f"slot {sid} is not a {self.kind} slot (the block's kind)")
         for t in self.train + self.val:
             if t not in START_TOKENS:
                 raise ScheduleError(
@@ -82,7 +94,8 @@ class Recipe:
 
     def slots_for(self, seed: int) -> tuple[str, ...]:
         if self.slots is None:
-            return (lot.TRAIN_SLOTS[seed % len(lot.TRAIN_SLOTS)],)
+            pool = lot.TRAIN_SLOTS if self.kind == lot.PERPENDICULAR else lot.PARALLEL_TRAIN_SLOTS
+            return (pool[seed % len(pool)],)
         return self.slots
 
 
@@ -116,7 +129,7 @@ def build_schedule(name: str, recipes: tuple[Recipe, ...],
                         # the pose is drawn from the noon id: one pose under every condition
                         key = make_route_id(rec.origin, seed, slot_id, rec.weather, id_token)
                         route_id = make_route_id(rec.origin, seed, slot_id, rec.weather, id_token,
-                                                 rec.condition)
+                                                 rec.condition, rec.manoeuvre)
                         start, pose = resolve_start("edge" if is_edge else token, slot_id,
                                                     rec.style, key=key)
                         routes.append(RouteSpec(
@@ -124,7 +137,8 @@ def build_schedule(name: str, recipes: tuple[Recipe, ...],
                             target_slot=slot_id, weather=rec.weather, start=start,
                             start_pose=pose, style=rec.style, speed_limit_kmh=speed_limit_kmh,
                             index=len(routes), origin=rec.origin, group=rec.group,
-                            condition=rec.condition))
+                            condition=rec.condition,
+                            manoeuvre=rec.manoeuvre))
     return Schedule(name, tuple(routes))
 
 
@@ -205,8 +219,24 @@ def spread_over_conditions(recipes: tuple[Recipe, ...], names=SPREAD_CONDITIONS
 
 GEN2B_CONDITIONS = spread_over_conditions(GEN2B)
 
+
+# Beyond the paper (docs/scenarios.md, "Slot kinds"): the training slots parked nose-in
+# from the six aisle starts, and the parallel training bays (P-2, P-4, P-6, P-8) from the
+# four road-lane starts; seed s on slot s mod 16 (mod 4), validation on seeds of its own.
+NOSE_IN = (
+    Recipe("nose-in", "gen2", "seeds 0-31", seeds(0, 31), 0, SIX, FLEX2,
+           manoeuvre=lot.NOSE_IN),
+)
+PARALLEL = (
+    Recipe("parallel", "gen2", "seeds 0-23", seeds(0, 23), 0, PARALLEL_POSITIONS,
+           kind=lot.PARALLEL),
+    Recipe("parallel", "gen2", "seeds 24-31", seeds(24, 31), 0, (), PARALLEL_POSITIONS,
+           kind=lot.PARALLEL),
+)
+
 PRESETS: dict[str, tuple[Recipe, ...]] = {
     "gen1a": GEN1A, "gen1b": GEN1B, "gen1c": GEN1C, "gen2a": GEN2A, "gen2b": GEN2B,
+    "nose-in": NOSE_IN, "parallel": PARALLEL,
 }
 PRESET_NAMES = tuple(PRESETS)  # the paper's recipes
 # recipes beyond the paper's (built and listed like them)
@@ -219,14 +249,17 @@ SCHEDULE_NAMES = PRESET_NAMES + tuple(EXTRA_RECIPES) + (TEST_NAME,)
 def test_protocol(epochs: int = 1, initial_seed: int = 0, slots=None, starts=6, *,
                   weather: int = 0, style: str = "gen2", condition: str = DEFAULT_CONDITION,
                   speed_limit_kmh: float | None = DEFAULT_SPEED_LIMIT_KMH,
-                  whole_car_inside: bool = False) -> Schedule:
+                  whole_car_inside: bool = False, manoeuvre: str = lot.REVERSE_IN) -> Schedule:
     """One task per (epoch, slot, start): slot k of ``slots`` gets seed initial_seed + k.
 
     Every epoch repeats the same scenes (the paper's 4 epochs = 384 tasks). ``starts`` is
     a count (the first n of the six positions) or a sequence of position names. Starts are
     clamped to the lot by the edge rule (centre on the lot edge at worst, as the original);
     ``whole_car_inside`` instead keeps the whole car inside, Gen 2's reading of its tests.
+    ``manoeuvre`` nose-in: the same tasks parked forwards (route ids end in ``-nose-in``).
     """
+    if manoeuvre not in lot.MANOEUVRES:
+        raise ScheduleError(lot.manoeuvre_problem("2-1", manoeuvre))
     if not isinstance(epochs, int) or epochs < 1:
         raise ScheduleError(f"epochs must be a positive integer, got {epochs!r}")
     if not isinstance(initial_seed, int) or initial_seed < 0:
@@ -255,13 +288,76 @@ def test_protocol(epochs: int = 1, initial_seed: int = 0, slots=None, starts=6, 
             for pos in positions:
                 pose = _test_start(slot_id, POSITION_OFFSETS_CARLA[pos], whole_car_inside)
                 tag = "" if condition == DEFAULT_CONDITION else f"-{condition}"
+                tail = "" if manoeuvre == lot.REVERSE_IN else f"-{manoeuvre}"
                 routes.append(RouteSpec(
-                    route_id=f"test-e{epoch}-s{seed:03d}-{slot_id}-w{weather}{tag}-{pos}",
+                    route_id=f"test-e{epoch}-s{seed:03d}-{slot_id}-w{weather}{tag}-{pos}{tail}",
                     preset=TEST_NAME, split="test", seed=seed, target_slot=slot_id,
                     weather=weather, start=pos, start_pose=pose, style=style,
                     speed_limit_kmh=speed_limit_kmh, index=len(routes), origin=TEST_NAME,
-                    group=f"epoch {epoch}", epoch=epoch, condition=condition))
+                    group=f"epoch {epoch}", epoch=epoch, condition=condition,
+                    manoeuvre=manoeuvre))
     return Schedule(TEST_NAME, tuple(routes))
+
+
+def parallel_protocol(epochs: int = 1, initial_seed: int = 0, slots=None, starts=4, *,
+                      weather: int = 0, style: str = "gen2", condition: str = DEFAULT_CONDITION,
+                      speed_limit_kmh: float | None = DEFAULT_SPEED_LIMIT_KMH) -> Schedule:
+    """The parallel test: one task per (epoch, slot, start) on the parallel test slots
+    (``lot.PARALLEL_TEST_SLOTS``, P-1, P-3, P-5, P-7; training takes the even ones), slot k
+    on seed initial_seed + k, the four road-lane starts (``routes.PARALLEL_POSITIONS``)."""
+    if not isinstance(epochs, int) or epochs < 1:
+        raise ScheduleError(f"epochs must be a positive integer, got {epochs!r}")
+    if not isinstance(initial_seed, int) or initial_seed < 0:
+        raise ScheduleError(f"initial_seed must be a non-negative integer, got {initial_seed!r}")
+    try:
+        slot_ids = tuple(lot.slot(s).id for s in (slots or lot.PARALLEL_TEST_SLOTS))
+        get_weather(weather)
+    except ValueError as e:
+        raise ScheduleError(str(e)) from None
+    wrong = [s for s in slot_ids if lot.slot_kind(s) != lot.PARALLEL]
+    if wrong:
+        raise ScheduleError(f"slot {wrong[0]} is not a parallel slot (P-1..P-"
+                            f"{lot.PARALLEL_COUNT}): the parallel test parks parallel slots")
+    if isinstance(starts, int):
+        if not 1 <= starts <= len(PARALLEL_POSITIONS):
+            raise ScheduleError(f"parallel starts must be 1..{len(PARALLEL_POSITIONS)}, "
+                                f"got {starts}")
+        positions = PARALLEL_POSITIONS[:starts]
+    else:
+        positions = tuple(starts)
+    routes = []
+    tag = "" if condition == DEFAULT_CONDITION else f"-{condition}"
+    for epoch in range(epochs):
+        for k, slot_id in enumerate(slot_ids):
+            seed = initial_seed + k
+            for pos in positions:
+                routes.append(RouteSpec(
+                    route_id=f"test-e{epoch}-s{seed:03d}-{slot_id}-w{weather}{tag}-{pos}",
+                    preset=TEST_NAME, split="test", seed=seed, target_slot=slot_id,
+                    weather=weather, start=pos, start_pose=parallel_start(slot_id, pos),
+                    style=style, speed_limit_kmh=speed_limit_kmh, index=len(routes),
+                    origin=TEST_NAME, group=f"epoch {epoch}", epoch=epoch,
+                    condition=condition))
+    return Schedule(TEST_NAME, tuple(routes))
+
+
+# The closed-loop test's protocols (parking-eval --protocol): the paper's, the same slots
+# parked nose-in, and the parallel slots.
+PROTOCOLS = ("paper", lot.NOSE_IN, lot.PARALLEL)
+
+
+def protocol_schedule(protocol: str = "paper", **opts) -> Schedule:
+    """The test schedule of a protocol: ``opts`` as :func:`test_protocol` takes them (the
+    parallel one: slots, starts as a count up to 4)."""
+    if protocol == "paper":
+        return test_protocol(**opts)
+    if protocol == lot.NOSE_IN:
+        return test_protocol(**opts, manoeuvre=lot.NOSE_IN)
+    if protocol == lot.PARALLEL:
+        opts.pop("whole_car_inside", None)
+        return parallel_protocol(**opts)
+    raise UnknownScheduleError(f"protocol {protocol!r} unknown: use one of "
+                               + ", ".join(PROTOCOLS))
 
 
 def _test_start(slot_id: str, offset_carla: float, whole_car_inside: bool) -> lot.Pose2D:
@@ -297,7 +393,8 @@ def get_schedule(name: str, **opts) -> Schedule:
 # --- custom TOML schedules ----------------------------------------------------------------
 _NAME_RE = re.compile(r"^[a-z0-9][a-z0-9_.]*(?:-[a-z0-9_.]+)*$")
 _TOP_KEYS = {"name", "style", "speed_limit_kmh", "block"}
-_BLOCK_KEYS = {"group", "slots", "seeds", "weathers", "train", "val", "style", "condition"}
+_BLOCK_KEYS = {"group", "slots", "seeds", "weathers", "train", "val", "style", "condition",
+               "kind", "manoeuvre"}
 
 
 def load_custom_schedule(path) -> Schedule:
@@ -359,6 +456,7 @@ def parse_custom_schedule(doc: dict, where: str = "schedule",
         if b_style not in STYLES:
             fail(f"{at}.style", f"{b_style!r} unknown: use one of {', '.join(STYLES)}")
         seed_list = _parse_seeds(b.get("seeds"), f"{at}.seeds", fail)
+        kind, manoeuvre = _parse_kind(b, at, fail)
         slots = b.get("slots")
         if slots is not None:
             if not isinstance(slots, list) or not slots:
@@ -384,8 +482,12 @@ def parse_custom_schedule(doc: dict, where: str = "schedule",
         names = _parse_conditions(b.get("condition", DEFAULT_CONDITION), f"{at}.condition", fail)
         for c in names:
             for w in weathers:
-                recipes.append(Recipe(name, b_style, group, seed_list, w, train, val,
-                                      slots=slots, condition=c))
+                try:
+                    recipes.append(Recipe(name, b_style, group, seed_list, w, train, val,
+                                          slots=slots, condition=c, kind=kind,
+                                          manoeuvre=manoeuvre))
+                except ScheduleError as e:
+                    fail(at, str(e))
     try:
         return build_schedule(name, tuple(recipes), speed_limit_kmh=limit)
     except RouteSpecError as e:
@@ -393,6 +495,25 @@ def parse_custom_schedule(doc: dict, where: str = "schedule",
             raise ScheduleError(f"{where}: block: {e} (two blocks ask for the same route)") \
                 from None
         raise ScheduleError(f"{where}: {e}") from None
+
+
+def _parse_kind(b: dict, at: str, fail) -> tuple[str, str]:
+    """A block's slot kind (default: its slots', else perpendicular) and manoeuvre."""
+    kind = b.get("kind")
+    slots = b.get("slots")
+    if kind is None:
+        first = slots[0] if isinstance(slots, list) and slots else None
+        kind = (lot.PARALLEL if isinstance(first, str) and first.strip().upper()[:2] == "P-"
+                else lot.PERPENDICULAR)
+    if kind not in lot.SLOT_KINDS:
+        fail(f"{at}.kind", f"{kind!r} unknown: use one of {', '.join(lot.SLOT_KINDS)}")
+    manoeuvre = b.get("manoeuvre", lot.REVERSE_IN)
+    if manoeuvre not in lot.MANOEUVRES:
+        fail(f"{at}.manoeuvre", f"{manoeuvre!r} unknown: use one of "
+             + ", ".join(lot.MANOEUVRES))
+    if kind == lot.PARALLEL and manoeuvre != lot.REVERSE_IN:
+        fail(f"{at}.manoeuvre", "a parallel slot is parked reverse-in, not nose-in")
+    return kind, manoeuvre
 
 
 def _held_out_message(held: list[int]) -> str:

@@ -43,9 +43,15 @@ from scenarios.vehicle import VehicleParams
 
 POSITIONS = ("far-left", "middle-left", "near-left", "near-right", "middle-right", "far-right")
 POSITION_OFFSETS_CARLA = dict(zip(POSITIONS, lot.START_OFFSETS_CARLA))
-START_NAMES = POSITIONS + ("flexible", "edge", "aligned")
+# Parallel slots' starts: on the road lane (lot.PARALLEL_LANE_Y) heading -x, this far (m)
+# along +x from the slot's centre: from behind the bay (the car drives past it and reverses
+# in) to beside the car parked ahead of it (the classic start: reverse at once).
+PARALLEL_POSITIONS = ("far-behind", "behind", "alongside", "ahead")
+PARALLEL_OFFSETS = dict(zip(PARALLEL_POSITIONS, (14.0, 9.0, 0.0, -6.5)))
+START_NAMES = POSITIONS + ("flexible", "edge", "aligned") + PARALLEL_POSITIONS
 # Tokens a recipe may ask for: the names above, and a flexible start pinned to one half.
-START_TOKENS = POSITIONS + ("flexible", "flexible-left", "flexible-right", "edge", "aligned")
+START_TOKENS = (POSITIONS + ("flexible", "flexible-left", "flexible-right", "edge", "aligned")
+                + PARALLEL_POSITIONS)
 ALIGNED_DISTANCE_M = 3.5  # m from the goal along the slot's axis, towards the aisle
 
 SPLITS = ("train", "val", "test")
@@ -80,6 +86,7 @@ class RouteSpec:
     group: str = ""  # the row of the paper's table (or custom block) it counts under
     epoch: int = 0  # closed-loop test epoch; 0 for collection routes
     condition: str = DEFAULT_CONDITION  # light and weather (scenarios.conditions)
+    manoeuvre: str = lot.REVERSE_IN  # "reverse-in" | "nose-in" (files without it: reverse-in)
 
     def __post_init__(self) -> None:
         if not isinstance(self.route_id, str) or not self.route_id:
@@ -112,10 +119,28 @@ class RouteSpec:
             raise RouteSpecError(str(e)) from None
         if not isinstance(self.start_pose, lot.Pose2D):
             raise RouteSpecError("start_pose must be a scenarios.lot.Pose2D")
+        problem = lot.manoeuvre_problem(self.target_slot, self.manoeuvre)
+        if problem:
+            raise RouteSpecError(problem)
 
     @property
     def slot(self) -> lot.Slot:
         return lot.slot(self.target_slot)
+
+    @property
+    def slot_kind(self) -> str:
+        return self.slot.kind
+
+    @property
+    def kind(self) -> str:
+        """The route's kind for counts: "perpendicular reverse-in", "parallel reverse-in",
+        "perpendicular nose-in"."""
+        return f"{self.slot.kind} {self.manoeuvre}"
+
+    @property
+    def goal(self) -> lot.Pose2D:
+        """The goal pose: the slot's centre, headed as the manoeuvre ends."""
+        return self.slot.goal_for(self.manoeuvre)
 
     @property
     def start_offset_carla(self) -> float:
@@ -199,8 +224,24 @@ def edge_offset(slot_id: str, style: str) -> float:
     raise RouteSpecError(f"style {style!r} unknown: use one of {', '.join(STYLES)}")
 
 
+def parallel_start(slot_id: str, position: str) -> lot.Pose2D:
+    """A parallel slot's start: on the road lane heading -x, PARALLEL_OFFSETS[position] m
+    along +x from the slot, clamped so the whole car stays on the road."""
+    s = lot.slot(slot_id)
+    if s.kind != lot.PARALLEL:
+        raise RouteSpecError(f"start {position!r} is a parallel slot's; {slot_id} is not one")
+    half = VehicleParams().length / 2 + GEN2_EDGE_MARGIN
+    x = min(max(s.x + PARALLEL_OFFSETS[position], lot.ROAD_X_MIN + half), lot.ROAD_X_MAX - half)
+    return lot.Pose2D(x, lot.PARALLEL_LANE_Y, math.pi)
+
+
 def resolve_start(token: str, slot_id: str, style: str, key: str) -> tuple[str, lot.Pose2D]:
     """(start name, pose) for a start token; ``key`` seeds a flexible draw."""
+    if token in PARALLEL_OFFSETS:
+        return token, parallel_start(slot_id, token)
+    if lot.slot(slot_id).kind == lot.PARALLEL and token != "aligned":
+        raise RouteSpecError(f"start {token!r} is not a parallel slot's: use one of "
+                             + ", ".join(PARALLEL_POSITIONS) + " or aligned")
     if token in POSITION_OFFSETS_CARLA:
         return token, lot.start_pose(slot_id, POSITION_OFFSETS_CARLA[token], edge_rule=True)
     if token.startswith("flexible"):
@@ -208,7 +249,7 @@ def resolve_start(token: str, slot_id: str, style: str, key: str) -> tuple[str, 
         return "flexible", lot.start_pose(slot_id, flexible_offset(key, side), edge_rule=True)
     if token == "edge":
         return "edge", lot.start_pose(slot_id, edge_offset(slot_id, style), edge_rule=True)
-    if token == "aligned":
+    if token == "aligned":  # a parallel bay's: in front of it, in its line (free before P-1)
         g = lot.slot(slot_id).goal
         d = ALIGNED_DISTANCE_M
         return "aligned", lot.Pose2D(g.x + d * math.cos(g.yaw), g.y + d * math.sin(g.yaw), g.yaw)
@@ -216,11 +257,13 @@ def resolve_start(token: str, slot_id: str, style: str, key: str) -> tuple[str, 
 
 
 def make_route_id(origin: str, seed: int, slot_id: str, weather: int, token: str,
-                  condition: str = DEFAULT_CONDITION) -> str:
-    """``<origin>-s<seed>-<slot>-w<weather>[-<condition>]-<token>``: noon routes keep the
-    ids they always had; another condition is named after the weather."""
+                  condition: str = DEFAULT_CONDITION, manoeuvre: str = lot.REVERSE_IN) -> str:
+    """``<origin>-s<seed>-<slot>-w<weather>[-<condition>]-<token>[-<manoeuvre>]``: noon
+    reverse-in routes keep the ids they always had; another condition is named after the
+    weather, a nose-in at the end."""
     tag = "" if condition == DEFAULT_CONDITION else f"-{condition}"
-    return f"{origin}-s{seed:03d}-{slot_id}-w{weather}{tag}-{token}"
+    tail = "" if manoeuvre == lot.REVERSE_IN else f"-{manoeuvre}"
+    return f"{origin}-s{seed:03d}-{slot_id}-w{weather}{tag}-{token}{tail}"
 
 
 def with_condition(route: RouteSpec, condition: str) -> RouteSpec:
@@ -306,7 +349,7 @@ class Schedule:
 
     def counts_per_slot(self) -> dict[str, dict[str, int]]:
         """{slot: {split: routes}} in lot order of the slots present."""
-        order = {s: i for i, s in enumerate(lot.ALL_SLOTS)}
+        order = {s: i for i, s in enumerate(lot.EVERY_SLOT)}
         out: dict[str, dict[str, int]] = {}
         for r in sorted(self.routes, key=lambda r: order[r.target_slot]):
             c = out.setdefault(r.target_slot, {s: 0 for s in SPLITS})
@@ -320,6 +363,10 @@ class Schedule:
             c = out.setdefault(r.group, {s: 0 for s in SPLITS})
             c[r.split] += 1
         return out
+
+    def counts_per_kind(self) -> dict[str, int]:
+        """{route kind: routes} ("perpendicular reverse-in", ...), in order of appearance."""
+        return dict(Counter(r.kind for r in self.routes))
 
     def totals(self) -> dict[str, int]:
         c = Counter(r.split for r in self.routes)

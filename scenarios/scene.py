@@ -63,7 +63,7 @@ EGO_COLOUR = (0.15, 0.55, 0.85)
 class ParkedCar:
     slot: str
     model: str
-    yaw: float  # radians, world frame: 0 or pi
+    yaw: float  # radians, world frame: 0 or pi (parallel bays: pi)
     colour: tuple[float, float, float]
 
     @property
@@ -96,8 +96,9 @@ class SceneSpec:
         return frozenset(p.slot for p in self.parked)
 
     def free_slots(self) -> list[str]:
+        """Free slots of both kinds, perpendicular first (the judge keeps its target's kind)."""
         occ = self.occupied
-        return [s for s in lot.ALL_SLOTS if s not in occ]
+        return [s for s in lot.EVERY_SLOT if s not in occ]
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -121,14 +122,44 @@ class SceneSpec:
         return cls.from_dict(json.loads(s))
 
 
+PARALLEL_OCCUPANCY = 0.7  # chance that a parallel bay (not the target's neighbour) holds a car
+# The kerb's cars: the models up to 4.8 m (vans and pickups park in the lot), so that a free
+# 6.5 m bay between two of them is a gap of 8.2 m at least (1.75 ego lengths).
+KERB_MODELS = tuple(m for m in CAR_MODELS if m.length <= 4.8)
+
+
 def generate_scene(seed: int, target_slot: str, weather: int = 0,
                    condition: str = DEFAULT_CONDITION) -> SceneSpec:
-    """The scene for ``seed``: N = randint(21, 63) parked cars over the shuffled free slots.
+    """The scene for ``seed``: N = randint(21, 63) parked cars over the shuffled free slots,
+    then the parallel bays (:func:`kerb_cars`).
 
     The condition does not draw from the seed's random stream: the same seed parks the same
     cars under every condition."""
     target = lot.slot(target_slot).id
     get_weather(weather)
+    parked = _lot_cars(int(seed), target) + kerb_cars(int(seed), target)
+    return SceneSpec(int(seed), int(weather), target, tuple(parked), check_condition(condition))
+
+
+def kerb_cars(seed: int, target: str) -> list[ParkedCar]:
+    """The parallel bays' cars, drawn from their own RNG (so the lot's cars of a seed are
+    the ones they always were): each bay holds a car with probability PARALLEL_OCCUPANCY,
+    always when it neighbours a parallel target (the manoeuvre is between two cars); a
+    model of KERB_MODELS. All face -x, the far lane's way."""
+    rng = random.Random(f"kerb:{int(seed)}")
+    t = lot.slot(target)
+    near = {f"P-{t.col + d}" for d in (-1, 1)} if t.kind == lot.PARALLEL else set()
+    out = []
+    for sid in lot.PARALLEL_SLOTS:
+        draw = rng.random()
+        model = rng.choice(KERB_MODELS).name
+        colour = rng.choice(CAR_COLOURS)
+        if sid != t.id and (sid in near or draw < PARALLEL_OCCUPANCY):
+            out.append(ParkedCar(sid, model, math.pi, colour))
+    return out
+
+
+def _lot_cars(seed: int, target: str) -> list[ParkedCar]:
     rng = random.Random(int(seed))
     candidates = [s for s in lot.ALL_SLOTS if s != target]
     rng.shuffle(candidates)
@@ -139,7 +170,7 @@ def generate_scene(seed: int, target_slot: str, weather: int = 0,
         yaw = rng.choice((0.0, math.pi))
         colour = rng.choice(CAR_COLOURS)
         parked.append(ParkedCar(sid, model, yaw, colour))
-    return SceneSpec(int(seed), int(weather), target, tuple(parked), check_condition(condition))
+    return parked
 
 
 @dataclass(frozen=True)

@@ -67,6 +67,9 @@ def schedule_table(schedule: Schedule) -> str:
     if len(groups) > 1:
         g_rows = [[g or "-", *(str(c[s]) for s in splits)] for g, c in groups.items()]
         lines += ["", *_render(["group", *splits], g_rows, right=set(range(1, 1 + n)))]
+    kinds = schedule.counts_per_kind()
+    if set(kinds) - {"perpendicular reverse-in"}:  # the paper's recipes: one kind, no line
+        lines += ["", "kinds: " + ", ".join(f"{k} {n}" for k, n in kinds.items())]
     lines += ["", totals_line(schedule)]
     conds = Counter(r.condition for r in schedule.routes)
     if set(conds) != {"noon"}:  # schedules of the paper (all noon) list as they always did
@@ -84,5 +87,6 @@ def schedule_json(schedule: Schedule) -> dict:
         "test": t["test"],
         "groups": schedule.counts_per_group(),
         "slots": schedule.counts_per_slot(),
+        "kinds": schedule.counts_per_kind(),
         "routes": [r.to_dict() for r in schedule.routes],
     }

@@ -81,8 +81,7 @@ class LabelMaps:
                                        (lot.ROAD_X_MAX - lot.ROAD_X_MIN) / 2,
                                        (lot.ROAD_Y_MAX - lot.ROAD_Y_MIN) / 2))
         t = lot.slot(spec.target_slot)
-        self._fill(self.ground, TARGET_SLOT, (t.x, t.y, 0.0, lot.SLOT_LENGTH / 2,
-                                              lot.SLOT_WIDTH / 2))
+        self._fill(self.ground, TARGET_SLOT, (t.x, t.y, 0.0, t.length / 2, t.width / 2))
         for box in world.marking_boxes:
             self._fill(self.ground, MARKING, box)
         for i, (body, ob) in enumerate(world.body_obstacle.items()):
@@ -275,7 +274,7 @@ def bev_ground_truth(spec, pose, size: int = BEV_SIZE, res: float = BEV_RES) -> 
     reach = size * res / 2 * math.sqrt(2) + 3.5
     t = lot.slot(spec.target_slot)
     if math.hypot(t.x - pose.x, t.y - pose.y) < reach:
-        out[points_in_box(wx, wy, t.x, t.y, 0.0, lot.SLOT_LENGTH / 2, lot.SLOT_WIDTH / 2)] = 2
+        out[points_in_box(wx, wy, t.x, t.y, 0.0, t.length / 2, t.width / 2)] = 2
     for car in spec.parked:
         p = car.pose
         if math.hypot(p.x - pose.x, p.y - pose.y) > reach:

@@ -35,17 +35,20 @@ def fresh_seed(seed: int) -> int:
 
 
 def is_test_slot(slot_id: str) -> bool:
-    return lot.slot(slot_id).id in lot.TEST_SLOTS
+    """A slot of the paper's test, or a parallel test bay (the odd ones, P-1 ... P-7)."""
+    return lot.slot(slot_id).id in lot.TEST_SLOTS + lot.PARALLEL_TEST_SLOTS
 
 
 def training_neighbours(slot_id: str) -> tuple[str, ...]:
     """The training slots beside ``slot_id`` in its row (one or two); the slot itself when
     it is a training slot; none for a slot with no training slot beside it (rows 1, 4)."""
     s = lot.slot(slot_id)
-    if s.id in lot.TRAIN_SLOTS:
+    train = lot.PARALLEL_TRAIN_SLOTS if s.kind == lot.PARALLEL else lot.TRAIN_SLOTS
+    if s.id in train:
         return (s.id,)
-    side = (f"{s.row}-{s.col + d}" for d in (-1, 1))
-    return tuple(n for n in side if n in lot.TRAIN_SLOTS)
+    row = "P" if s.kind == lot.PARALLEL else s.row
+    side = (f"{row}-{s.col + d}" for d in (-1, 1))
+    return tuple(n for n in side if n in train)
 
 
 def training_targets(slot_id: str, weather: int) -> tuple[tuple[str, int], ...]:

@@ -142,3 +142,46 @@ def test_egl_that_fails_beside_the_window_falls_back_with_one_line(xserver, tmp_
     lines = [ln for ln in err.splitlines() if ln.startswith("parking-collect:")]
     assert len(lines) == 1 and "--renderer tiny" in lines[0], err
     assert "Traceback" not in err
+
+
+PARALLEL_SCHEDULE = """name = "kerb"
+[[block]]
+kind = "parallel"
+slots = ["P-1"]
+seeds = [0]
+train = ["aligned"]
+"""
+
+
+def test_keyboard_parks_a_parallel_bay_and_review_and_verify_accept_it(xserver, tmp_path):
+    """A human's keys (X events) park bay P-1, the first of the road's parallel bays: the
+    car stands in the bay's line 3.5 m in front of it (no car parks there), reverse gear,
+    back in between the kerb and the lane, brake; the judge (the parallel window, reverse
+    gear) parks it, the review screen shows it and keeps it, verify accepts the file."""
+    sched = tmp_path / "kerb.toml"
+    sched.write_text(PARALLEL_SCHEDULE)
+    out_dir = tmp_path / "data"
+    proc = start(xserver, ["--schedule", str(sched), "--driver", "keyboard", "--no-tui",
+                           "--limit", "1", "--time-limit", "30", "--max-attempts", "2",
+                           "--review", "2", "--out", str(out_dir)])
+    wid = xserver.find_window(TITLE, proc)
+    xserver.keys(wid, ("sleep", 3.0), ("key", "q"), ("sleep", 0.3), ("down", "w"),
+                 ("sleep", 2.2), ("up", "w"), ("down", "s"), ("sleep", 1.2), ("up", "s"))
+    rc, out, err = finish(proc)  # the review (2 s) keeps the route unless told otherwise
+    assert rc == 0, err
+    assert "kerb-s000-P-1-w0-aligned: parked" in out
+    path = out_dir / "kerb" / "kerb-s000-P-1-w0-aligned.h5"
+    with h5py.File(path, "r") as f:
+        assert f.attrs["status"] == "complete"
+        gear = f["frames/gear"][()]
+        pose = f["frames/pose"][()]
+        assert '"P-1"' in f.attrs["route_spec"]
+    assert (gear == -1).sum() > len(gear) // 2 and gear[-1] == -1
+    from scenarios import goal, lot
+
+    s = lot.slot("P-1")
+    err_ = goal.parking_error(pose[-1, 0], pose[-1, 1], pose[-1, 5], "P-1")
+    assert goal.PARALLEL_SUCCESS_WINDOW.contains(err_) and abs(pose[-1, 1] - s.y) < 0.35
+    v = subprocess.run([sys.executable, "-m", "collector.dataset.cli", "verify", str(path)],
+                       capture_output=True, text=True)
+    assert v.returncode == 0, v.stdout + v.stderr

@@ -41,9 +41,10 @@ def test_target_free_and_car_count_in_range():
         target = lot.TRAIN_SLOTS[seed % 16]
         spec = generate_scene(seed, target)
         assert target not in spec.occupied
-        assert 21 <= len(spec.parked) <= 63
+        in_lot = [p for p in spec.parked if p.slot in lot.ALL_SLOTS]  # not the kerb's bays
+        assert 21 <= len(in_lot) <= 63
         assert all(p.yaw in (0.0, math.pi) for p in spec.parked)
-        counts.add(len(spec.parked))
+        counts.add(len(in_lot))
         models |= {p.model for p in spec.parked}
     assert len(counts) > 10 and len(models) >= 5
 

@@ -39,6 +39,7 @@ import numpy as np
 
 from collector.dataset.routefile import (DRIVER_NAMES, TAKEOVER_START, RouteFile, RouteFileError,
                                          list_routes)
+from collector.dataset.manifest import DEFAULT_KIND, route_kind
 from controls.command import PAPER_GRID
 from scenarios import goal
 from scenarios.goal import Outcome
@@ -71,6 +72,7 @@ class RouteSummary:
     labelled: int = 0  # frames with a known expert label
     label_agrees: int = 0  # labelled frames whose label equals the applied command
     condition: str = "noon"  # light and weather it was recorded under (scenarios.conditions)
+    kind: str = DEFAULT_KIND  # slot kind and manoeuvre (RouteSpec.kind)
 
 
 def grid_values(channel: str) -> np.ndarray:
@@ -100,6 +102,18 @@ def precision(pose: np.ndarray, target: np.ndarray, speed_kmh: np.ndarray,
     else:
         apt = math.nan  # still moving at the end
     return dist, aoe, apt, goal.SUCCESS_WINDOW.contains(err)
+
+
+def _kind_parked(kind: str, pose: np.ndarray, target: np.ndarray) -> bool:
+    """Parked in the success window of the route's slot kind (the paper's for the lot)."""
+    if not len(pose):
+        return False
+    tx, ty, _ = (float(v) for v in target[-1])
+    err = goal.pose_error(float(pose[-1, 0]), float(pose[-1, 1]), float(pose[-1, 5]), tx, ty,
+                          0.0)
+    slot_kind, _, manoeuvre = kind.partition(" ")
+    success = goal.WINDOWS.get((slot_kind, manoeuvre), (goal.SUCCESS_WINDOW,))[0]
+    return success.contains(err)
 
 
 def standstill(speed_kmh: np.ndarray, label: np.ndarray | None = None) -> dict:
@@ -153,6 +167,9 @@ def summarise_route(path: Path) -> tuple[RouteSummary, dict[str, np.ndarray] | N
                  standstill=standstill(fr["speed_kmh"], fr["label"]))
     ape, aoe, apt, parked = precision(fr["pose"], fr["target_world"], fr["speed_kmh"],
                                       fr["time"])
+    extra["kind"] = route_kind(a.get("route_spec"))
+    if extra["kind"] != DEFAULT_KIND:
+        parked = _kind_parked(extra["kind"], fr["pose"], fr["target_world"])
     return RouteSummary(str(path), str(a.get("route_id", "")), str(a.get("split", "")),
                         str(a.get("preset", "")),
                         str(a.get("driver_name") or a.get("driver", "")),  # who drove
@@ -204,6 +221,7 @@ def inspect_dataset(root: str | os.PathLike) -> dict:
         "splits": dict(Counter(r.split for r in ok)),
         "presets": dict(Counter(r.preset for r in ok)),
         "conditions": dict(Counter(r.condition for r in ok)),
+        "kinds": dict(Counter(r.kind for r in ok)),
         "drivers": dict(Counter(r.driver for r in ok)),
         "frames_by_driver": dict(sum((Counter(r.frames_by_driver) for r in ok), Counter())),
         "takeovers": int(sum(r.takeovers for r in ok)),
@@ -289,6 +307,7 @@ def format_summary(s: dict) -> str:
            f"min {_num(lf['min'], '.0f')}, max {_num(lf['max'], '.0f')} frames",
            f"  splits {s['splits']}  presets {s['presets']}  drivers {s['drivers']}",
            f"  conditions {s.get('conditions') or '-'}",
+           f"  kinds {s['kinds']}",
            f"  status {s['statuses']}  images {s['image_sizes'] or '-'}  schema "
            f"{s['schema_versions']}",
            f"  frames by driver {s['frames_by_driver']}  takeovers {s['takeovers']}  failed "

@@ -48,6 +48,20 @@ class UnreadableManifest(ManifestError):
     """``manifest.json`` exists but cannot be read: rebuild it from the route files."""
 
 
+DEFAULT_KIND = "perpendicular reverse-in"  # a route file or manifest from before kinds
+
+
+def route_kind(route_spec_json) -> str:
+    """The kind of a stored route spec ("perpendicular reverse-in" when it has none)."""
+    try:
+        d = json.loads(route_spec_json)
+        from scenarios.lot import slot_kind
+
+        return f"{slot_kind(d['target_slot'])} {d.get('manoeuvre', 'reverse-in')}"
+    except (TypeError, ValueError, KeyError):
+        return DEFAULT_KIND
+
+
 @dataclass(frozen=True)
 class RouteEntry:
     status: str  # routefile.STATUS_COMPLETE | STATUS_DRIVE_ONLY
@@ -59,6 +73,7 @@ class RouteEntry:
     driver_name: str = ""  # who drove (--driver-name; default: the driver kind)
     outcome: str = Outcome.TSR.value  # the judge's Outcome: TSR parked; else a failed route kept
     condition: str = "noon"  # light and weather (scenarios.conditions); absent = noon
+    kind: str = DEFAULT_KIND  # the route's slot kind and manoeuvre (RouteSpec.kind)
 
     def __post_init__(self) -> None:
         if self.status not in STATUSES:
@@ -87,6 +102,13 @@ class Manifest:
                 out["failed"][e.split] = out["failed"].get(e.split, 0) + 1
         return out
 
+    def kinds(self) -> dict[str, int]:
+        """Routes per kind (slot kind and manoeuvre)."""
+        out: dict[str, int] = {}
+        for e in self.routes.values():
+            out[e.kind] = out.get(e.kind, 0) + 1
+        return dict(sorted(out.items()))
+
     def to_json(self) -> str:
         doc = {
             "manifest_version": MANIFEST_VERSION,
@@ -95,6 +117,7 @@ class Manifest:
             "updated": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
             "routes": {rid: _entry_json(e) for rid, e in sorted(self.routes.items())},
             "totals": self.totals(),
+            "kinds": self.kinds(),
         }
         return json.dumps(doc, indent=1)
 
@@ -177,7 +200,8 @@ def entries_from_files(files) -> dict[str, RouteEntry]:
                                                  str(a["driver"]),
                                                  int(a.get("review_discards", 0)),
                                                  str(a.get("driver_name", a["driver"])),
-                                                 rf.outcome, rf.condition)
+                                                 rf.outcome, rf.condition,
+                                                 route_kind(a.get("route_spec")))
     return out
 
 

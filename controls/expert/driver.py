@@ -30,7 +30,14 @@ def style_speeds(style: ExpertStyle, speed_limit_kmh: float | None) -> Speeds:
 
 
 class Expert:
-    """Parks ``target_slot`` from ``start_pose`` reversing in, nose to the aisle.
+    """Parks ``target_slot`` from ``start_pose`` reversing in, nose to the aisle (or as
+    ``manoeuvre`` says: nose-in, forwards).
+
+    A perpendicular reverse-in is planned by :func:`plan_route` (the paper's manoeuvre in the
+    style's shapes); a nose-in and a parallel slot by the re-planner's search from the start
+    (controls/expert/search.py: hybrid A* with Reeds-Shepp, its gear changes are the
+    multi-point corrections of a tight gap), with its last straight driven forwards for a
+    nose-in and a short reverse one into a parallel bay.
 
     ``act(state, t)`` must be called every 0.1 s with the true ego state; it returns a command
     already on the paper's grid. ``done`` turns True once the car stands in the slot; from
@@ -40,11 +47,16 @@ class Expert:
 
     def __init__(self, scene_spec: SceneSpec, target_slot: str, start_pose: lot.Pose2D,
                  style: str = "gen2", speed_limit_kmh: float | None = 7.5,
-                 params: VehicleParams = VehicleParams(), config: TrackerConfig = TrackerConfig()):
+                 params: VehicleParams = VehicleParams(), config: TrackerConfig = TrackerConfig(),
+                 manoeuvre: str = lot.REVERSE_IN):
         if speed_limit_kmh is not None and speed_limit_kmh <= 0:
             raise ValueError("speed_limit_kmh must be positive or None")
         self.scene = scene_spec
         self.slot = lot.slot(target_slot)
+        self.manoeuvre = manoeuvre
+        self.goal = self.slot.goal_for(manoeuvre)
+        self.final_gear = lot.final_gear(manoeuvre)
+        self.parallel = self.slot.kind == lot.PARALLEL
         self.start = start_pose
         self.style = get_style(style)
         self.speed_limit_kmh = speed_limit_kmh
@@ -53,20 +65,41 @@ class Expert:
         self.speeds = style_speeds(self.style, speed_limit_kmh)
         self._plan: Plan | None = None
         self._tracker: Tracker | None = None
+        self._presteer: list[Command] = []
         self._labeller = None
 
     def plan(self) -> Plan:
         """The checked manoeuvre (computed once). Raises PlanningError if none fits."""
+        if self._plan is None and self.parallel:
+            from controls.expert.search import plan_parallel
+
+            self._plan = plan_parallel(self.replanner(), VehicleState(
+                self.start.x, self.start.y, self.start.yaw))
+        if self._plan is None and self.manoeuvre != lot.REVERSE_IN:
+            self._plan = self.replanner().plan(
+                VehicleState(self.start.x, self.start.y, self.start.yaw), fast_path=False)
         if self._plan is None:
             self._plan = plan_route(obstacle_array(obstacles(self.scene)), self.start,
                                     self.slot.goal, self.style, self.params, self.speeds,
                                     self.config)
         return self._plan
 
+    def replanner(self):
+        """A re-planner to this expert's goal (its rasters are kept between plans)."""
+        from controls.expert.search import Replanner
+
+        return Replanner(obstacle_array(obstacles(self.scene)), self.goal, self.style,
+                         self.params, self.speeds, self.config, self.final_gear, self.parallel)
+
     def act(self, state: VehicleState, t: float = 0.0) -> Command:
         if self._tracker is None:
             self._tracker = Tracker(list(self.plan().legs), self.params, self.speeds,
                                     self.config)
+            # a searched plan (nose-in, parallel) may first turn the standing car's wheels,
+            # as its check drove it; the paper's start plans have none
+            self._presteer = list(self.plan().presteer)
+        if self._presteer:
+            return self._presteer.pop(0)
         return self._tracker.command(state)
 
     def label(self, state: VehicleState) -> Command:
@@ -121,7 +154,8 @@ class ExpertDriver:
         if not self._prebuilt:
             self.expert = Expert(world.spec, task.target_slot, task.start_pose,
                                  style=self.style or task.style,
-                                 speed_limit_kmh=task.speed_limit_kmh, params=world.params)
+                                 speed_limit_kmh=task.speed_limit_kmh, params=world.params,
+                                 manoeuvre=getattr(task, "manoeuvre", lot.REVERSE_IN))
 
         if self.label:
             return  # label plans from the state it is asked about

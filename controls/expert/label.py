@@ -123,6 +123,7 @@ class Labeller:
             self.initial_plan_s = time.perf_counter() - t0
             if plan is not None:
                 self._follow(plan.legs, plan.trajectory)
+                self._presteer = list(plan.presteer)  # a searched start plan's (nose-in)
         if self._retry_in > 0:
             self._retry_in -= 1
         if not self.in_tube(st):
@@ -145,8 +146,9 @@ class Labeller:
         ex = self.expert
         t0 = time.perf_counter()
         if self.replanner is None:
-            self.replanner = Replanner(obstacle_array(obstacles(ex.scene)), ex.slot.goal,
-                                       ex.style, ex.params, ex.speeds, ex.config)
+            self.replanner = Replanner(obstacle_array(obstacles(ex.scene)), ex.goal,
+                                       ex.style, ex.params, ex.speeds, ex.config,
+                                       ex.final_gear, ex.parallel)
         try:
             route = self.replanner.plan(st)
         except PlanningError:

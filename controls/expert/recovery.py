@@ -30,8 +30,8 @@ def simulate_from_state(scene_spec: SceneSpec, target_slot: str, state: VehicleS
                         style: str = "gen2", speed_limit_kmh: float | None = 7.5,
                         params: VehicleParams = VehicleParams(),
                         max_time: float = RECOVERY_TIME_S, driver: str = "label",
-                        expert: Expert | None = None,
-                        world=None) -> tuple[SimulatedRoute, Expert, float]:
+                        expert: Expert | None = None, world=None,
+                        manoeuvre: str = lot.REVERSE_IN) -> tuple[SimulatedRoute, Expert, float]:
     """Run one episode from ``state``; returns (result, expert, plan seconds).
 
     ``world``: None drives in a fresh :class:`KinematicWorld` (box collisions); a
@@ -46,7 +46,8 @@ def simulate_from_state(scene_spec: SceneSpec, target_slot: str, state: VehicleS
         raise ValueError(f"driver must be 'label' or 'act', got {driver!r}")
     start = lot.Pose2D(state.x, state.y, state.yaw)
     if expert is None:
-        expert = Expert(scene_spec, target_slot, start, style, speed_limit_kmh, params)
+        expert = Expert(scene_spec, target_slot, start, style, speed_limit_kmh, params,
+                        manoeuvre=manoeuvre)
     plan_s = 0.0
     if driver == "act":
         t0 = time.perf_counter()
@@ -64,7 +65,7 @@ def simulate_from_state(scene_spec: SceneSpec, target_slot: str, state: VehicleS
     else:
         world.state = state
     rec = _Record(state)
-    task = _Task(target_slot, start, style, speed_limit_kmh)
+    task = _Task(target_slot, start, style, speed_limit_kmh, expert.manoeuvre)
     runner = EpisodeRunner(world, task, ExpertDriver(expert=expert, label=driver == "label"),
                            EpisodeRules(time_limit_s=max_time, out_of_lot_s=OUT_OF_LOT_S),
                            hooks=[rec], reset_world=False)

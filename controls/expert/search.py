@@ -71,6 +71,7 @@ STEER_CHANGE_WEIGHT = 0.3
 HEURISTIC_WEIGHT = 2.0
 YAW_HEURISTIC = 1.0  # m per rad of heading error to the pre-goal
 PRE_GOAL = 1.6  # m of straight reverse into the slot at the end
+PARALLEL_PRE_GOAL = 0.4  # m, a parallel bay's: the cars before and behind leave no more
 RS_EVERY = 3  # try an analytic expansion every n expansions (and at the start)
 RS_RANGE = 14.0  # m, only this close to the pre-goal
 RS_TRIES = 4  # shortest Reeds-Shepp words collision-tested per analytic expansion
@@ -96,6 +97,8 @@ PRESTEER_STANDING = 0.05  # m/s: a car faster than this is rolling (its wheels t
 PARK_TOL = (0.25, 0.15, math.radians(3.0))  # |dx|, |dy|, yaw of a checked end pose
 MAX_CHECK_TIME = 60.0  # s of driving in the check
 BOUNDS = (lot.LOT_X_MIN - 1.0, lot.LOT_X_MAX + 1.0, lot.LOT_Y_MIN - 3.0, lot.ROAD_Y_MAX)
+# a parallel bay's search keeps to the road (the lot's end strip beside it included)
+ROAD_BOUNDS = (lot.ROAD_X_MIN, lot.ROAD_X_MAX, lot.ROAD_Y_MIN - 1.0, lot.ROAD_Y_MAX)
 REGION_GOAL, REGION_START = 22.0, 10.0  # m along the aisle around the goal / the start
 FIELD_REACH = 1.3  # m, covers the largest raster radius (circle + 0.45 m + cell slack)
 
@@ -393,7 +396,9 @@ def check_drive(legs: list[Leg], state: VehicleState, goal: lot.Pose2D, obstacle
             break
     if not tracker.done:
         return None, "not parked"
-    err = goal_rules.parking_error(st.x, st.y, st.yaw, _slot_of(goal))
+    # every slot's long axis is the world x axis: the error along / across it (as
+    # goal_rules.parking_error measures it), to the goal pose of either kind or manoeuvre
+    err = goal_rules.pose_error(st.x, st.y, st.yaw, goal.x, goal.y, 0.0)
     if not (err.longitudinal <= PARK_TOL[0] and err.lateral <= PARK_TOL[1]
             and err.yaw <= PARK_TOL[2]):
         return None, "off the goal"
@@ -430,18 +435,26 @@ def _slot_of(goal: lot.Pose2D) -> str:
 class HybridAStar:
     """The search for one goal among fixed obstacles (rasters are built per margin, lazily)."""
 
-    def __init__(self, obstacles: np.ndarray, goal: lot.Pose2D, params: VehicleParams):
+    def __init__(self, obstacles: np.ndarray, goal: lot.Pose2D, params: VehicleParams,
+                 final_gear: int = -1, parallel: bool = False):
         self.obs = obstacles
         self.goal = goal
         self.params = params
         self.field: DistanceField | None = None
         self.kmax = math.tan(SEARCH_STEER * params.max_steer_angle) / params.wheelbase
         self.radius = 1.0 / self.kmax
+        # the last straight into the slot: reverse (reverse-in, parallel) or forward (nose-in)
+        self.final_gear = -1 if final_gear < 0 else 1
+        self.parallel = parallel
+        self.bounds = ROAD_BOUNDS if parallel else BOUNDS
+        self.pre_len = PARALLEL_PRE_GOAL if parallel else PRE_GOAL
         gx, gy = rear_axle(goal.x, goal.y, goal.yaw, params)
         self.goal_axle = (float(gx), float(gy), goal.yaw)
-        # pre-goal: out of the slot along its axis, i.e. along the parked car's heading
-        self.pre_goal = (float(gx + PRE_GOAL * math.cos(goal.yaw)),
-                         float(gy + PRE_GOAL * math.sin(goal.yaw)), goal.yaw)
+        # pre-goal: out of the slot along its axis, the final straight's length back from
+        # the goal (reverse-in: along the parked car's heading; nose-in: against it)
+        back = -self.final_gear * self.pre_len
+        self.pre_goal = (float(gx + back * math.cos(goal.yaw)),
+                         float(gy + back * math.sin(goal.yaw)), goal.yaw)
         self._footprints: dict[float, Footprint] = {}
         ks = (-self.kmax, -self.kmax / 2, 0.0, self.kmax / 2, self.kmax)
         # long arcs, then short ones (tried where the long one of the same gear and curvature
@@ -453,18 +466,29 @@ class HybridAStar:
                  for d, c, ln in self.prims]
         self.local = np.stack(local)  # (P, S, 3)
 
-    def prepare(self, start_y: float) -> None:
-        """Distance field over the goal's part of the lot, grown to hold the start."""
-        y0 = max(min(self.goal.y - REGION_GOAL, start_y - REGION_START), BOUNDS[2])
-        y1 = min(max(self.goal.y + REGION_GOAL, start_y + REGION_START), BOUNDS[3])
+    def prepare(self, start_y: float, start_x: float | None = None) -> None:
+        """Distance field over the goal's part of the lot, grown to hold the start (along
+        the aisle, y; a parallel bay's: along the road, x)."""
+        b = self.bounds
+        if self.parallel:
+            sx = self.goal.x if start_x is None else start_x
+            x0 = max(min(self.goal.x - REGION_GOAL, sx - REGION_START), b[0])
+            x1 = min(max(self.goal.x + REGION_GOAL, sx + REGION_START), b[1])
+            f = self.field
+            if f is None or f.region[0] > x0 or f.region[1] < x1:
+                self.field = DistanceField(self.obs, (x0, x1, b[2], b[3]), FIELD_REACH)
+                self._footprints = {}
+            return
+        y0 = max(min(self.goal.y - REGION_GOAL, start_y - REGION_START), b[2])
+        y1 = min(max(self.goal.y + REGION_GOAL, start_y + REGION_START), b[3])
         f = self.field
         if f is None or f.region[2] > y0 or f.region[3] < y1:
-            self.field = DistanceField(self.obs, (BOUNDS[0], BOUNDS[1], y0, y1), FIELD_REACH)
+            self.field = DistanceField(self.obs, (b[0], b[1], y0, y1), FIELD_REACH)
             self._footprints = {}
 
     def footprint(self, margin: float) -> Footprint:
         if self.field is None:
-            self.prepare(self.goal.y)
+            self.prepare(self.goal.y, self.goal.x)
         if margin not in self._footprints:
             self._footprints[margin] = Footprint(self.obs, self.field, self.params, margin)
         return self._footprints[margin]
@@ -497,8 +521,8 @@ class HybridAStar:
             if seg.kind != "S":
                 cost += STEER_WEIGHT * abs(seg.length) * self.radius
             gear = g
-        if gear is not None and gear != -1:
-            cost += SWITCH_COST  # the final straight is driven in reverse
+        if gear is not None and gear != self.final_gear:
+            cost += SWITCH_COST  # the final straight's gear
         return cost
 
     def _analytic(self, node, fp: Footprint, tries: int, near_start=None):
@@ -523,15 +547,17 @@ class HybridAStar:
         return None
 
     def search(self, start: tuple[float, float, float], margin: float,
-               start_clearance: float, steer_change: float = STEER_CHANGE_WEIGHT
+               start_clearance: float, steer_change: float = STEER_CHANGE_WEIGHT,
+               max_expansions: int = MAX_EXPANSIONS
                ) -> tuple[list[tuple[int, float, float]], int]:
         """Segments (gear, steering curvature, length) from the rear-axle pose ``start`` to
         the goal (the final reverse straight included) and the expansions used."""
-        self.prepare(start[1])
+        self.prepare(start[1], start[0])
         fp = self.footprint(margin)
-        final = [(-1, 0.0, PRE_GOAL)]
+        final = [(self.final_gear, 0.0, self.pre_len)]
         gx, gy, gth = self.pre_goal
-        fin = np.stack(_arc(gx, gy, gth, -1, 0.0, np.linspace(0, PRE_GOAL, 9)), axis=1)
+        fin = np.stack(_arc(gx, gy, gth, self.final_gear, 0.0, np.linspace(0, self.pre_len, 9)),
+                       axis=1)
         if fp.collides(fin).any():
             raise PlanningError("the straight into the slot is blocked")
         # close to an obstacle: the first metres may use a smaller margin (see check_drive)
@@ -546,7 +572,7 @@ class HybridAStar:
         expansions = 0
         lx, ly, lth = self.local[:, :, 0], self.local[:, :, 1], self.local[:, :, 2]
         n_prims = len(self.prims)
-        while heap and expansions < MAX_EXPANSIONS:
+        while heap and expansions < max_expansions:
             f, _, ni, exact_h = heapq.heappop(heap)
             x, y, th, gear, g, _parent, prim, travelled = nodes[ni]
             key = self._key(x, y, th, prim is not None and prim[2] < STEP)
@@ -637,14 +663,17 @@ class Replanner:
     """Plans from a state at rest to ``goal``; keeps its rasters between calls."""
 
     def __init__(self, obstacles: np.ndarray, goal: lot.Pose2D, style: ExpertStyle,
-                 params: VehicleParams, speeds: Speeds, config: TrackerConfig = TrackerConfig()):
+                 params: VehicleParams, speeds: Speeds, config: TrackerConfig = TrackerConfig(),
+                 final_gear: int = -1, parallel: bool = False):
         self.obs = obstacles
         self.goal = goal
         self.style = style
         self.params = params
         self.speeds = speeds
         self.config = config
-        self.search = HybridAStar(obstacles, goal, params)
+        # today's manoeuvres (the fast path) are perpendicular reverse-ins only
+        self.fast_ok = final_gear < 0 and not parallel
+        self.search = HybridAStar(obstacles, goal, params, final_gear, parallel)
 
     def plan(self, state: VehicleState, fast_path: bool = True) -> Plan:
         p = self.params
@@ -653,7 +682,7 @@ class Replanner:
         if c0 < 0:
             raise PlanningError(f"the car at ({state.x:.2f}, {state.y:.2f}) overlaps an obstacle")
         reasons = []
-        if fast_path and abs(math.cos(state.yaw)) <= math.sin(math.radians(30.0)):
+        if fast_path and self.fast_ok and abs(math.cos(state.yaw)) <= math.sin(math.radians(30.0)):
             start = lot.Pose2D(state.x, state.y, state.yaw)
             for shape in candidates(self.style):
                 try:
@@ -692,3 +721,59 @@ class Replanner:
         raise PlanningError(
             f"no recovery from ({state.x:.2f}, {state.y:.2f}, {math.degrees(state.yaw):.0f} deg)"
             f" into ({self.goal.x:.2f}, {self.goal.y:.2f}): {'; '.join(reasons) or 'nothing'}")
+
+
+# --------------------------------------------------------------------------- parallel bays
+# Where the car stops beside the bay before reversing in: this far (m) past the goal along
+# the lane, in order (the first is the classic: the rear axle about level with the front
+# neighbour's), and the search's budget from there (the Reeds-Shepp shot usually lands at once).
+PARALLEL_STAGING = (5.5, 6.5, 4.5, 7.5, 3.5)
+STAGING_EXPANSIONS = 400
+# a tight gap: the classic stagings again with the search's full budget (multi-point)
+TIGHT_STAGING = (5.5, 6.5)
+STAGING_MARGINS = (0.3, 0.25, SAFETY_MARGIN)
+
+
+def plan_parallel(replanner: Replanner, state: VehicleState) -> Plan:
+    """A parallel bay from a road-lane start: drive forwards along the lane to a staging
+    pose beside the bay, then the search (reverse S-curve, and where the gap is tight the
+    gear changes of a multi-point correction) into it; every candidate is checked as it will
+    be driven. Falls back to the search from the start itself."""
+    p = replanner.params
+    goal = replanner.goal
+    c0 = clearance((state.x, state.y, state.yaw), replanner.obs, p)
+    if c0 < 0:
+        raise PlanningError(f"the car at ({state.x:.2f}, {state.y:.2f}) overlaps an obstacle")
+    ax = rear_axle(state.x, state.y, state.yaw, p)
+    hx, hy = math.cos(state.yaw), math.sin(state.yaw)
+    travel_goal = (goal.x - state.x) * hx + (goal.y - state.y) * hy  # goal ahead along lane
+    reasons = []
+    start_axle = (float(ax[0]), float(ax[1]), state.yaw)
+    tries = ([(d, STAGING_EXPANSIONS) for d in PARALLEL_STAGING]
+             + [(d, MAX_EXPANSIONS) for d in TIGHT_STAGING])
+    for d, budget in tries:
+        fwd = travel_goal + d
+        if fwd < 0.3:
+            continue
+        stage = (start_axle[0] + fwd * hx, start_axle[1] + fwd * hy, state.yaw)
+        for margin in STAGING_MARGINS:
+            try:
+                segs, n = replanner.search.search(stage, margin, 1.0, STEER_CHANGE_WEIGHT,
+                                                  budget)
+            except PlanningError as e:
+                reasons.append(f"staging {d} m, margin {margin}: {e}")
+                continue
+            legs = segments_to_legs(start_axle, [(1, 0.0, fwd)] + segs)
+            pre = presteer(legs, state, p)
+            poses, why = check_drive(legs, state, goal, replanner.obs, p, replanner.speeds,
+                                     replanner.config, SAFETY_MARGIN, c0, pre)
+            if poses is not None:
+                return Plan(tuple(legs), poses, SAFETY_MARGIN, "parallel", expansions=n,
+                            presteer=pre)
+            reasons.append(f"staging {d} m, margin {margin}: {why}")
+    try:
+        return replanner.plan(state, fast_path=False)
+    except PlanningError as e:
+        reasons.append(str(e))
+    raise PlanningError(f"no parallel manoeuvre into ({goal.x:.2f}, {goal.y:.2f}): "
+                        + "; ".join(reasons))

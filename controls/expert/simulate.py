@@ -100,11 +100,13 @@ class _Record:
 def simulate_route(scene_spec: SceneSpec, target_slot: str, start_pose: lot.Pose2D,
                    style: str = "gen2", speed_limit_kmh: float | None = 7.5,
                    params: VehicleParams = VehicleParams(), max_time: float = 30.0,
-                   expert: Expert | None = None) -> SimulatedRoute:
+                   expert: Expert | None = None,
+                   manoeuvre: str = lot.REVERSE_IN) -> SimulatedRoute:
     """Run one route with the expert (built here unless given) and score it."""
     if expert is None:
-        expert = Expert(scene_spec, target_slot, start_pose, style, speed_limit_kmh, params)
-    task = _Task(target_slot, start_pose, style, speed_limit_kmh)
+        expert = Expert(scene_spec, target_slot, start_pose, style, speed_limit_kmh, params,
+                        manoeuvre=manoeuvre)
+    task = _Task(target_slot, start_pose, style, speed_limit_kmh, expert.manoeuvre)
     world = KinematicWorld(scene_spec, params)
     rules = EpisodeRules(time_limit_s=max_time, out_of_lot_s=OUT_OF_LOT_S)
     world.reset(start_pose)
@@ -126,3 +128,4 @@ class _Task:
     start_pose: lot.Pose2D
     style: str
     speed_limit_kmh: float | None
+    manoeuvre: str = lot.REVERSE_IN

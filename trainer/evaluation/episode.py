@@ -140,12 +140,14 @@ class ModelDriver:
         self.K = self.rig.intrinsics()
         self.T = self.rig.extrinsics()
         self.slot = lot.slot(task.target_slot)
+        # the goal's heading: the slot's reverse-in one, flipped for a nose-in task
+        self.goal_yaw = self.slot.goal_for(getattr(task, "manoeuvre", lot.REVERSE_IN)).yaw
         self._target_world: tuple[float, float] | None = None
         self.ait_s = []
 
     def _target_ego(self, s) -> np.ndarray:
         gx, gy = (self.slot.x, self.slot.y) if self._target_world is None else self._target_world
-        x, y, yaw = pose_in_frame(gx, gy, self.slot.goal_yaw, s.x, s.y, s.yaw)
+        x, y, yaw = pose_in_frame(gx, gy, self.goal_yaw, s.x, s.y, s.yaw)
         return np.array([x, y, yaw], np.float32)
 
     def act(self, obs: Observation) -> Decision:

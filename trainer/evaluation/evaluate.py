@@ -9,6 +9,13 @@ Examples::
     parking-eval --checkpoint runs/cpu/last.pt --out eval_cpu --resume   # after a kill
     parking-eval --driver expert --ray --out eval_ray               # scenes as Ray tasks
     parking-eval --checkpoint runs/cpu/last.pt --ray head:6379      # on a Ray cluster
+    parking-eval --driver expert --protocol parallel --out eval_parallel   # 4 slots x 4
+    parking-eval --driver expert --protocol nose-in --out eval_nose_in     # 16 x 6, forwards
+
+Protocols (``--protocol``, docs/evaluation.md): ``paper`` (the default, the paper's 16 test
+slots x 6 aisle starts, reversed in), ``nose-in`` (the same tasks parked forwards) and
+``parallel`` (the parallel test slots P-1, P-3, P-5, P-7 x 4 road-lane starts; ``--starts``
+counts up to 4 there).
 
 Writes to ``--out``: ``epoch_<k>.csv`` (original columns ``,TSR,TFR,NTSR,NTFR,CR,OR,TR,APE,
 AOE,APT,AIT``: a row per slot and ``Avg``), ``mean.csv``, ``std.csv``, ``summary.json`` (the
@@ -73,8 +80,14 @@ class EvalConfig:
     max_tasks: int | None = None  # run at most this many (new) tasks, then stop
     overwrite: bool = False  # discard a test already in --out (else --resume or refused)
     ray: str | None = None  # Ray tasks instead of the pool: "local" or a cluster's address
+    protocol: str = "paper"  # scenarios.presets.PROTOCOLS: paper, nose-in, parallel
 
     def __post_init__(self) -> None:
+        from scenarios.presets import PROTOCOLS
+
+        if self.protocol not in PROTOCOLS:
+            raise ValueError(f"--protocol {self.protocol!r} unknown: use one of "
+                             f"{', '.join(PROTOCOLS)}")
         if (self.checkpoint is None) == (self.driver is None):
             raise ValueError("give exactly one of --checkpoint PATH or --driver expert")
         if self.driver is not None and self.driver != "expert":
@@ -186,6 +199,16 @@ def _run_group(args) -> int:
 def schedule_for(cfg: EvalConfig):
     from scenarios.presets import test_protocol
 
+    if cfg.protocol != "paper":
+        from scenarios.presets import protocol_schedule
+        from scenarios.routes import PARALLEL_POSITIONS
+
+        starts = cfg.starts if cfg.protocol != "parallel" else min(cfg.starts,
+                                                                    len(PARALLEL_POSITIONS))
+        return protocol_schedule(cfg.protocol, epochs=cfg.epochs, initial_seed=cfg.initial_seed,
+                                 slots=cfg.slots, starts=starts, style=cfg.style,
+                                 weather=cfg.weather, condition=cfg.condition,
+                                 speed_limit_kmh=cfg.speed_limit_kmh).routes
     return test_protocol(epochs=cfg.epochs, initial_seed=cfg.initial_seed,
                          slots=cfg.slots, starts=cfg.starts, style=cfg.style,
                          weather=cfg.weather, condition=cfg.condition,
@@ -293,7 +316,7 @@ def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
         "slots": slots, "starts": cfg.starts, "tasks": len(results),
         "speed_limit_kmh": cfg.speed_limit_kmh, "track_target": cfg.track_target,
         "renderer": cfg.renderer, "camera_view": cfg.view, "weather": cfg.weather,
-        "condition": cfg.condition,
+        "condition": cfg.condition, "protocol": cfg.protocol,
         "wall_s": round(wall_s, 2), "workers": cfg.workers, "machine": platform.machine(),
         "cpus": os.cpu_count(),
     }
@@ -304,7 +327,8 @@ def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
     failures = write_failure_schedule(out, results)  # the next collection's schedule
     summary["failure_schedule"] = failures.name if failures else None  # beside the reports
     atomic_write(out / "summary.json", json.dumps(summary, indent=2))
-    title = f"Closed-loop test: {cfg.driver or cfg.checkpoint}, {len(results)} tasks " \
+    proto = "" if cfg.protocol == "paper" else f" ({cfg.protocol} protocol)"
+    title = f"Closed-loop test{proto}: {cfg.driver or cfg.checkpoint}, {len(results)} tasks " \
             f"({cfg.epochs} epoch{'s' if cfg.epochs > 1 else ''}), speed limit " \
             f"{cfg.speed_limit_kmh} km/h"
     md = (f"# {title}\n\nRates in %, APE in m, AOE in deg, APT and AIT in s; mean over "
@@ -351,6 +375,9 @@ def parse_config(argv=None) -> EvalConfig:
     who = ap.add_mutually_exclusive_group(required=True)
     who.add_argument("--checkpoint", metavar="PATH", help="trained model checkpoint (.pt)")
     who.add_argument("--driver", choices=("expert",), help="evaluate the automatic expert")
+    ap.add_argument("--protocol", default="paper",
+                    help="the test: paper (default), nose-in (the paper's tasks parked "
+                         "forwards) or parallel (the parallel slots)")
     ap.add_argument("--epochs", type=int, default=1, help="test epochs (paper: 4)")
     ap.add_argument("--slots", help="comma-separated test slots (default: the 16 test slots)")
     ap.add_argument("--starts", type=int, default=6, help="start positions per slot (1..6)")
@@ -401,7 +428,7 @@ def parse_config(argv=None) -> EvalConfig:
                       not a.gt_target, a.time_limit_s, style=a.style, weather=a.weather,
                       condition=a.condition,
                       renderer=a.renderer, view=a.view, resume=a.resume, max_tasks=a.max_tasks,
-                      overwrite=a.overwrite, ray=a.ray)
+                      overwrite=a.overwrite, ray=a.ray, protocol=a.protocol)
 
 
 def main(argv=None) -> int:

@@ -43,7 +43,8 @@ def identity(cfg) -> dict:
             "starts": cfg.starts, "speed_limit_kmh": cfg.speed_limit_kmh,
             "initial_seed": cfg.initial_seed, "track_target": cfg.track_target,
             "time_limit_s": cfg.time_limit_s, "style": cfg.style, "renderer": cfg.renderer,
-            "weather": cfg.weather, "condition": getattr(cfg, "condition", "noon")}
+            "weather": cfg.weather, "condition": getattr(cfg, "condition", "noon"),
+            "protocol": getattr(cfg, "protocol", "paper")}
 
 
 class TaskLog:
@@ -84,6 +85,7 @@ class TaskLog:
                                   "--resume") from None
             before.setdefault("weather", 0)  # a log from before --weather: weather 0
             before.setdefault("condition", "noon")  # ... and from before --condition
+            before.setdefault("protocol", "paper")  # and from before --protocol
             wall_before = float(before.get("wall_s") or 0.0)
             for k in RECORD_KEYS:
                 before.pop(k, None)
