@@ -236,11 +236,11 @@ PARALLEL = (
 
 PRESETS: dict[str, tuple[Recipe, ...]] = {
     "gen1a": GEN1A, "gen1b": GEN1B, "gen1c": GEN1C, "gen2a": GEN2A, "gen2b": GEN2B,
-    "nose-in": NOSE_IN, "parallel": PARALLEL,
 }
 PRESET_NAMES = tuple(PRESETS)  # the paper's recipes
 # recipes beyond the paper's (built and listed like them)
-EXTRA_RECIPES: dict[str, tuple[Recipe, ...]] = {"gen2b-conditions": GEN2B_CONDITIONS}
+EXTRA_RECIPES: dict[str, tuple[Recipe, ...]] = {"gen2b-conditions": GEN2B_CONDITIONS,
+                                                 "nose-in": NOSE_IN, "parallel": PARALLEL}
 TEST_NAME = "test"
 SCHEDULE_NAMES = PRESET_NAMES + tuple(EXTRA_RECIPES) + (TEST_NAME,)
 

@@ -111,6 +111,9 @@ def test_every_start_inside_the_lot_heading_along_the_aisle_to_the_goal(name):
     s = get_schedule(name)
     for r in s:
         p = r.start_pose
+        if r.slot_kind == lot.PARALLEL:  # on the road lane, heading -x (tests/test_kinds.py)
+            assert lot.on_road(p.x, p.y) and p.y == lot.PARALLEL_LANE_Y, r.route_id
+            continue
         assert pose_in_lot_along_aisle(p), r.route_id
         assert lot.in_lot(p.x, p.y), r.route_id
         assert p.x == pytest.approx(lot.AISLE_X)
@@ -320,7 +323,8 @@ def test_get_schedule_options_and_errors():
     with pytest.raises(UnknownScheduleError) as e:
         get_schedule("gen3")
     assert str(e.value) == ("unknown scenario 'gen3': known scenarios are "
-                            "gen1a, gen1b, gen1c, gen2a, gen2b, gen2b-conditions, test")
+                            "gen1a, gen1b, gen1c, gen2a, gen2b, gen2b-conditions, nose-in, parallel, "
+                            "test")
     with pytest.raises(ScheduleError, match="unknown option 'epochs'"):
         get_schedule("gen1a", epochs=2)
     with pytest.raises(ScheduleError, match="speed_limit_kmh"):

@@ -135,8 +135,7 @@ def test_no_preset_draws_a_held_out_seed_and_the_test_may():
 
     for name in PRESET_NAMES:
         assert not [r for r in get_schedule(name) if r.seed in HELD_OUT_SEEDS], name
-        assert all(r.target_slot in lot.TRAIN_SLOTS + lot.PARALLEL_TRAIN_SLOTS
-                   for r in get_schedule(name)), name
+        assert all(r.target_slot in lot.TRAIN_SLOTS for r in get_schedule(name)), name
     held = test_protocol(initial_seed=HELD_OUT_SEEDS.start)  # parking-eval --initial-seed 9000
     assert {r.seed for r in held} == set(range(9000, 9016))
     with pytest.raises(ScheduleError, match="held-out range 9000-9999"):
