@@ -261,7 +261,15 @@ def closest_slot(x: float, y: float, slots: list[Slot] | None = None) -> Slot:
     return min(slots, key=lambda s: (s.x - x) ** 2 + (s.y - y) ** 2)
 
 
-def slot_lines() -> list[tuple[float, float, float, float]]:
+def has_bays(target_slot: str | None) -> bool:
+    """Whether a scene with this target has the parallel bays (their paint, kerb and cars).
+
+    Only a parallel target's scene has them: the paper's scenes stay exactly the lot they
+    always were (the same pixels, the same route files, the same model inputs)."""
+    return target_slot is not None and slot(target_slot).kind == PARALLEL
+
+
+def slot_lines(bays: bool = False) -> list[tuple[float, float, float, float]]:
     """Painted slot lines as (x0, y0, x1, y1) segments in the world frame.
 
     Per row: a separating line between neighbouring columns (at the midpoint of their
@@ -278,7 +286,7 @@ def slot_lines() -> list[tuple[float, float, float, float]]:
             segs.append((x0, by, x1, by))
         back_x = x1 if row in (1, 2) else x0
         segs.append((back_x, bounds[0], back_x, bounds[-1]))
-    return segs + parallel_slot_lines()
+    return segs + (parallel_slot_lines() if bays else [])
 
 
 def parallel_slot_lines() -> list[tuple[float, float, float, float]]:
@@ -311,8 +319,9 @@ STREETLIGHTS = (
 )
 
 
-def kerb_segments() -> list[tuple[float, float, float, float]]:
-    """Kerb centre lines (x0, y0, x1, y1): both long sides, and both ends except the aisle."""
+def kerb_segments(bays: bool = False) -> list[tuple[float, float, float, float]]:
+    """Kerb centre lines (x0, y0, x1, y1): both long sides, and both ends except the aisle;
+    with ``bays``, the parallel bays' kerb along the road's far edge too."""
     segs = [
         (LOT_X_MIN, LOT_Y_MIN, LOT_X_MIN, LOT_Y_MAX),
         (LOT_X_MAX, LOT_Y_MIN, LOT_X_MAX, LOT_Y_MAX),
@@ -320,5 +329,6 @@ def kerb_segments() -> list[tuple[float, float, float, float]]:
     for y in (LOT_Y_MIN, LOT_Y_MAX):
         segs.append((LOT_X_MIN, y, AISLE_X_MIN, y))
         segs.append((AISLE_X_MAX, y, LOT_X_MAX, y))
-    segs.append((ROAD_X_MIN, FAR_KERB_Y, ROAD_X_MAX, FAR_KERB_Y))  # the parallel bays' kerb
+    if bays:
+        segs.append((ROAD_X_MIN, FAR_KERB_Y, ROAD_X_MAX, FAR_KERB_Y))
     return segs

@@ -94,19 +94,23 @@ class Shape:
 
 
 def lot_shapes(parked=(), target_slot: str | None = None, shadows=(),
-               streetlights: bool = False) -> list[Shape]:
+               streetlights: bool = False, bays: bool | None = None) -> list[Shape]:
     """The static lot, bottom layer first: road, asphalt, ``shadows`` (world corner arrays,
     scenarios.weather.shadow_polygons), the target slot, slot paint, kerbs, the streetlights
-    (when asked) and the ``parked`` cars (scenarios.scene.ParkedCar) with their colours."""
+    (when asked) and the ``parked`` cars (scenarios.scene.ParkedCar) with their colours.
+    The parallel bays are drawn where the scene has them (``lot.has_bays`` of the target),
+    or as ``bays`` says."""
+    if bays is None:
+        bays = lot.has_bays(target_slot)
     out = [Shape("rect", "road", (ROAD_RECT,)), Shape("rect", "lot", (LOT_RECT,))]
     out += [Shape("polygon", "shadow", tuple(map(tuple, poly))) for poly in shadows]
     if target_slot is not None:
         out.append(Shape("polygon", "target",
                          tuple(map(tuple, box_corners_world(*target_box(target_slot))))))
     out += [Shape("line", "paint", ((x0, y0), (x1, y1)), width=1)
-            for x0, y0, x1, y1 in lot.slot_lines()]
+            for x0, y0, x1, y1 in lot.slot_lines(bays)]
     out += [Shape("line", "kerb", ((x0, y0), (x1, y1)), width=2)
-            for x0, y0, x1, y1 in lot.kerb_segments()]
+            for x0, y0, x1, y1 in lot.kerb_segments(bays)]
     if streetlights:
         out += [Shape("circle", "light", ((s.x, s.y),), radius_m=STREETLIGHT_RADIUS_M)
                 for s in lot.STREETLIGHTS]

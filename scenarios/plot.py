@@ -23,10 +23,10 @@ def pyplot():
 
 
 def draw_lot(ax, *, surface: bool = True, line_colour="white", kerbs: bool = True,
-             zorder: int = 1) -> None:
+             zorder: int = 1, bays: bool = False) -> None:
     """The lot's surface (grey rectangle), slot lines and kerbs: the shapes of the window's
-    map (scenarios.lotmap.lot_shapes), in world metres."""
-    for sh in lot_shapes():
+    map (scenarios.lotmap.lot_shapes), in world metres; the parallel bays with ``bays``."""
+    for sh in lot_shapes(bays=bays):
         if sh.layer == "lot" and surface:
             from matplotlib.patches import Rectangle
 

@@ -96,9 +96,11 @@ class SceneSpec:
         return frozenset(p.slot for p in self.parked)
 
     def free_slots(self) -> list[str]:
-        """Free slots of both kinds, perpendicular first (the judge keeps its target's kind)."""
+        """Free slots, perpendicular first, and the bays where the scene has them (the judge
+        keeps its target's kind)."""
         occ = self.occupied
-        return [s for s in lot.EVERY_SLOT if s not in occ]
+        slots = lot.EVERY_SLOT if lot.has_bays(self.target_slot) else lot.ALL_SLOTS
+        return [s for s in slots if s not in occ]
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -131,13 +133,16 @@ KERB_MODELS = tuple(m for m in CAR_MODELS if m.length <= 4.8)
 def generate_scene(seed: int, target_slot: str, weather: int = 0,
                    condition: str = DEFAULT_CONDITION) -> SceneSpec:
     """The scene for ``seed``: N = randint(21, 63) parked cars over the shuffled free slots,
-    then the parallel bays (:func:`kerb_cars`).
+    then, in a parallel target's scene only (``lot.has_bays``), the bays' cars
+    (:func:`kerb_cars`).
 
     The condition does not draw from the seed's random stream: the same seed parks the same
     cars under every condition."""
     target = lot.slot(target_slot).id
     get_weather(weather)
-    parked = _lot_cars(int(seed), target) + kerb_cars(int(seed), target)
+    parked = _lot_cars(int(seed), target)
+    if lot.has_bays(target):
+        parked += kerb_cars(int(seed), target)
     return SceneSpec(int(seed), int(weather), target, tuple(parked), check_condition(condition))
 
 
@@ -197,7 +202,7 @@ def obstacles(spec: SceneSpec) -> list[Obstacle]:
     for i, s in enumerate(lot.STREETLIGHTS):
         obs.append(Obstacle("pole", f"streetlight {i}", s.x, s.y, 0.0, s.pole_radius,
                             s.pole_radius, s.height))
-    for i, (x0, y0, x1, y1) in enumerate(lot.kerb_segments()):
+    for i, (x0, y0, x1, y1) in enumerate(lot.kerb_segments(lot.has_bays(spec.target_slot))):
         length = math.hypot(x1 - x0, y1 - y0)
         obs.append(Obstacle("kerb", f"kerb {i}", (x0 + x1) / 2, (y0 + y1) / 2,
                             math.atan2(y1 - y0, x1 - x0), length / 2, lot.KERB_WIDTH / 2,

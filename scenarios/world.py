@@ -296,7 +296,7 @@ class ParkingWorld:
                               cls=GROUND)
             for x, y, yaw, hl, hw in shadow_boxes(self.weather)]
         # Painted slot lines, one body per 16 segments.
-        segs = lot.slot_lines()
+        segs = lot.slot_lines(lot.has_bays(self.spec.target_slot))
         for x0, y0, x1, y1 in segs:
             length = math.hypot(x1 - x0, y1 - y0)
             yaw = math.atan2(y1 - y0, x1 - x0)

@@ -51,11 +51,18 @@ def test_a_parallel_slot_is_a_kind_with_its_own_size_and_goal():
         lot.slot("P-9")
 
 
-def test_the_kerb_cars_leave_the_lot_scene_of_a_seed_as_it_was():
+def test_only_a_parallel_targets_scene_has_the_bays():
+    # the paper's scenes are the lot they always were: no bay cars, paint or kerb
     spec = generate_scene(5, "2-4")
-    lot_cars = [p for p in spec.parked if p.slot in lot.ALL_SLOTS]
-    kerb = [p for p in spec.parked if p.slot in lot.PARALLEL_SLOTS]
-    assert 21 <= len(lot_cars) <= 63 and kerb and all(p.yaw == math.pi for p in kerb)
+    assert all(p.slot in lot.ALL_SLOTS for p in spec.parked) and 21 <= len(spec.parked) <= 63
+    assert set(spec.free_slots()) <= set(lot.ALL_SLOTS)
+    kerbs = [o for o in obstacles(spec) if o.kind == "kerb"]
+    assert len(kerbs) == len(lot.kerb_segments()) == len(lot.kerb_segments(True)) - 1
+    assert len(lot.slot_lines(True)) > len(lot.slot_lines())
+    bay = generate_scene(5, "P-3")
+    kerb = [p for p in bay.parked if p.slot in lot.PARALLEL_SLOTS]
+    assert kerb and all(p.yaw == math.pi for p in kerb)
+    assert len([o for o in obstacles(bay) if o.kind == "kerb"]) == len(kerbs) + 1
     # a parallel target: both neighbours are parked, the target is free
     spec = generate_scene(5, "P-3")
     assert {"P-2", "P-4"} <= spec.occupied and "P-3" in spec.free_slots()

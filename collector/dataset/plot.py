@@ -27,7 +27,7 @@ BEV_COLOURS = np.array([[40, 40, 40], [0, 0, 142], [0, 220, 60]], np.uint8)
 def plot_trajectories(paths: list[Path], out_png: Path) -> Path:
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 11))
-    draw_lot(ax)
+    draw_lot(ax, bays=True)  # the whole lot: the routes may be of either kind
     scene_drawn = False
     cmap = plt.get_cmap("tab10")
     for k, p in enumerate(paths):

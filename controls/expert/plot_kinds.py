@@ -24,7 +24,7 @@ GEAR_COLOURS = {1: "tab:blue", -1: "tab:red"}
 
 def _panel(ax, spec, s, start, manoeuvre: str, title: str, xlim, ylim):
     p = VehicleParams()
-    draw_lot(ax, surface=False, line_colour="0.75", kerbs=False, zorder=2)
+    draw_lot(ax, surface=False, line_colour="0.75", kerbs=False, zorder=2, bays=True)
     draw_obstacles_and_target(ax, spec, s)
     res = simulate_route(spec, s.id, start, manoeuvre=manoeuvre, max_time=40.0)
     tr = res.trajectory

@@ -351,7 +351,7 @@ def plot_trajectories(results: list[dict], path: Path) -> None:
     from scenarios.plot import draw_lot, draw_trajectory, finish, pyplot
 
     fig, ax = pyplot().subplots(figsize=(8, 11))
-    draw_lot(ax)
+    draw_lot(ax, bays=any(lot.has_bays(r["slot"]) for r in results))
     colours = {k: tuple(c / 255 for c in rgb) for k, rgb in OUTCOME_COLOURS.items()}
     for r in results:
         tr = r["trajectory"]
