@@ -104,3 +104,20 @@ def test_each_dagger_round_draws_its_own_seeds(tmp_path):
         seeds[k] = {r.seed for r in sched.routes}
         assert all(lot.slot(r.target_slot).id in lot.TRAIN_SLOTS for r in sched.routes)
     assert min(seeds[1]) >= 1000 and min(seeds[2]) >= 2000 and not seeds[1] & seeds[2]
+
+
+def test_failed_nose_in_and_parallel_tasks_keep_their_manoeuvre_and_kind(tmp_path):
+    nose = result(0, 0, "2-1", 0, "far-left", "CR")
+    nose["route_id"] += "-nose-in"  # scenarios.routes.make_route_id's nose-in tail
+    rev = result(0, 0, "2-1", 0, "far-left", "TR")  # the same slot and start, reverse-in
+    par = result(0, 2, "P-3", 0, "ahead", "TR")
+    text = failure_schedule([nose, rev, par])
+    path = tmp_path / "f.toml"
+    path.write_text(text)
+    routes = load_custom_schedule(path).routes
+    by = {(r.target_slot, r.manoeuvre) for r in routes}
+    assert ("2-2", lot.NOSE_IN) in by and ("2-2", lot.REVERSE_IN) in by
+    assert [r.route_id.endswith("-nose-in") for r in routes].count(True) >= 1
+    parallel = [r for r in routes if lot.slot_kind(r.target_slot) == lot.PARALLEL]
+    assert parallel and all(r.start == "ahead" and r.manoeuvre == lot.REVERSE_IN
+                            and r.target_slot in lot.PARALLEL_TRAIN_SLOTS for r in parallel)

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from collector.window import make_layout
+from tests.keytimeline import PARALLEL_PARK, PARALLEL_PARK_SCHEDULE
 from tests.xdisplay import XServer, require_tools
 
 TITLE = "parking-collect"
@@ -144,44 +145,45 @@ def test_egl_that_fails_beside_the_window_falls_back_with_one_line(xserver, tmp_
     assert "Traceback" not in err
 
 
-PARALLEL_SCHEDULE = """name = "kerb"
-[[block]]
-kind = "parallel"
-slots = ["P-1"]
-seeds = [0]
-train = ["aligned"]
-"""
-
-
 def test_keyboard_parks_a_parallel_bay_and_review_and_verify_accept_it(xserver, tmp_path):
-    """A human's keys (X events) park bay P-1, the first of the road's parallel bays: the
-    car stands in the bay's line 3.5 m in front of it (no car parks there), reverse gear,
-    back in between the kerb and the lane, brake; the judge (the parallel window, reverse
+    """A human's keys (X events) parallel park bay P-4 between the parked cars of P-3 and
+    P-5: the car starts in the road lane beside P-3 ("ahead"), reverse gear, back with right
+    lock, straight, left lock (a reverse S), brake (tests.keytimeline.PARALLEL_PARK, checked
+    offline in tests/test_keyboard_parallel.py); the judge (the parallel window, reverse
     gear) parks it, the review screen shows it and keeps it, verify accepts the file."""
     sched = tmp_path / "kerb.toml"
-    sched.write_text(PARALLEL_SCHEDULE)
+    sched.write_text(PARALLEL_PARK_SCHEDULE)
     out_dir = tmp_path / "data"
     proc = start(xserver, ["--schedule", str(sched), "--driver", "keyboard", "--no-tui",
-                           "--limit", "1", "--time-limit", "30", "--max-attempts", "2",
+                           "--limit", "1", "--time-limit", "40", "--max-attempts", "1",
                            "--review", "2", "--out", str(out_dir)])
     wid = xserver.find_window(TITLE, proc)
-    xserver.keys(wid, ("sleep", 3.0), ("key", "q"), ("sleep", 0.3), ("down", "w"),
-                 ("sleep", 2.2), ("up", "w"), ("down", "s"), ("sleep", 1.2), ("up", "s"))
+    # the loop catches up after a slow first frame by running ticks flat out (collector/
+    # loop.py): the keys wait for a rendered view, then 3 s more, so they meet a paced loop
+    deadline = time.monotonic() + 90
+    while view_pixels(xserver.screenshot(wid)).astype(float).std() < 20:
+        assert time.monotonic() < deadline and proc.poll() is None, "no rendered view"
+        time.sleep(0.25)
+    xserver.keys(wid, ("sleep", 3.0), *PARALLEL_PARK)
     rc, out, err = finish(proc)  # the review (2 s) keeps the route unless told otherwise
     assert rc == 0, err
-    assert "kerb-s000-P-1-w0-aligned: parked" in out
-    path = out_dir / "kerb" / "kerb-s000-P-1-w0-aligned.h5"
+    assert "kerb-s000-P-4-w0-ahead: parked" in out, out
+    path = out_dir / "kerb" / "kerb-s000-P-4-w0-ahead.h5"
     with h5py.File(path, "r") as f:
         assert f.attrs["status"] == "complete"
         gear = f["frames/gear"][()]
         pose = f["frames/pose"][()]
-        assert '"P-1"' in f.attrs["route_spec"]
-    assert (gear == -1).sum() > len(gear) // 2 and gear[-1] == -1
+        cmd = f["frames/command"][()]
+        assert '"P-4"' in f.attrs["route_spec"]
     from scenarios import goal, lot
 
-    s = lot.slot("P-1")
-    err_ = goal.parking_error(pose[-1, 0], pose[-1, 1], pose[-1, 5], "P-1")
-    assert goal.PARALLEL_SUCCESS_WINDOW.contains(err_) and abs(pose[-1, 1] - s.y) < 0.35
+    assert abs(pose[0, 1] - lot.PARALLEL_LANE_Y) < 0.05  # started in the lane
+    assert (gear == -1).sum() > len(gear) // 2 and gear[-1] == -1
+    assert cmd[:, 2].min() <= -0.7 and cmd[:, 2].max() >= 0.7  # right lock, then left lock
+    turned = np.abs(np.angle(np.exp(1j * (pose[:, 5] - np.pi))))
+    assert turned.max() > np.radians(30)  # a reverse S, not a straight reverse
+    err_ = goal.parking_error(pose[-1, 0], pose[-1, 1], pose[-1, 5], "P-4")
+    assert goal.PARALLEL_SUCCESS_WINDOW.contains(err_)
     v = subprocess.run([sys.executable, "-m", "collector.dataset.cli", "verify", str(path)],
                        capture_output=True, text=True)
     assert v.returncode == 0, v.stdout + v.stderr

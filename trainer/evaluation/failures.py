@@ -39,19 +39,37 @@ def _condition_of(route_id: str) -> str:
     return m.group(1) if m and m.group(1) in NAMES else "noon"
 
 
-def failed_tasks(results: list[dict]) -> list[tuple[str, str, int, int, str]]:
-    """Distinct (slot, start, weather, test seed, outcome) of the non-TSR tasks, in order."""
+def manoeuvre_of(result: dict) -> str:
+    """A task's manoeuvre: its record's, else the tail its route id carries (nose-in routes
+    end in "-nose-in", scenarios.routes.make_route_id), else reverse-in."""
+    from scenarios import lot
+
+    m = result.get("manoeuvre")
+    if m in lot.MANOEUVRES:
+        return m
+    tail = [m for m in lot.MANOEUVRES if m != lot.REVERSE_IN
+            and str(result["route_id"]).endswith(f"-{m}")]
+    return tail[0] if tail else lot.REVERSE_IN
+
+
+def failed_tasks(results: list[dict], manoeuvres: list[str] | None = None
+                 ) -> list[tuple[str, str, int, int, str]]:
+    """Distinct (slot, start, weather, test seed, outcome) of the non-TSR tasks, in order
+    (the manoeuvre: :func:`manoeuvre_of`; a task is the same task only in the same one; each
+    task's is appended to ``manoeuvres`` when given)."""
     seen, out = set(), []
+    manoeuvres = [] if manoeuvres is None else manoeuvres
     for r in results:
         if r["outcome"] == Outcome.TSR:
             continue
         m = _WEATHER.search(r["route_id"])
         weather = int(m.group(1)) if m else 0
-        key = (r["slot"], r["start"], weather)
+        key = (r["slot"], r["start"], weather, manoeuvre_of(r))
         if key in seen:  # the same task failed in another epoch
             continue
         seen.add(key)
         out.append((r["slot"], r["start"], weather, int(r["seed"]), r["outcome"]))
+        manoeuvres.append(key[3])
     return out
 
 
@@ -67,7 +85,8 @@ def failure_schedule(results: list[dict], seed_offset: int = DEFAULT_SEED_OFFSET
     (scenarios.split.HELD_OUT_SEEDS) and any (seed, slot) in ``test_scenes``."""
     from scenarios.split import fresh_seed, training_targets
 
-    tasks = failed_tasks(results)
+    manoeuvres: list[str] = []
+    tasks = failed_tasks(results, manoeuvres)
     if not tasks:
         return None
     test_scenes = test_scenes or set()
@@ -79,7 +98,8 @@ def failure_schedule(results: list[dict], seed_offset: int = DEFAULT_SEED_OFFSET
     failed_ids = [r["route_id"] for r in results if r["outcome"] != Outcome.TSR]
     cond = _condition_of(failed_ids[0]) if failed_ids else "noon"  # one test, one condition
     cond_line = [] if cond == "noon" else [f'condition = "{cond}"']
-    for slot, start, weather, test_seed, outcome in tasks:
+    for (slot, start, weather, test_seed, outcome), manoeuvre in zip(tasks, manoeuvres):
+        kind_lines = _kind_lines(slot, manoeuvre)
         targets = training_targets(slot, weather)
         if not targets:  # a slot with no training slot beside it (rows 1 and 4)
             lines += [f"# failed: slot {slot}, start {start}, weather {weather}: no training "
@@ -91,9 +111,21 @@ def failure_schedule(results: list[dict], seed_offset: int = DEFAULT_SEED_OFFSET
             lines += ["[[block]]", f'group = "{outcome}"',
                       f"# failed: slot {slot}, start {start}, weather {weather}, test seed "
                       f"{test_seed}", f'slots = ["{t_slot}"]', f"seeds = [{seed}]",
-                      f"weathers = [{t_weather}]", *cond_line, f'train = ["{start}"]', ""]
+                      f"weathers = [{t_weather}]", *cond_line, *kind_lines,
+                      f'train = ["{start}"]', ""]
             seed = fresh_seed(seed + 1)
     return "\n".join(lines)
+
+
+def _kind_lines(slot: str, manoeuvre: str | None) -> list[str]:
+    """A block's kind and manoeuvre lines: a parallel slot's kind, a nose-in's manoeuvre
+    (reverse-in into a perpendicular slot, the default, writes none: old files read alike)."""
+    from scenarios import lot
+
+    out = [f'kind = "{lot.PARALLEL}"'] if lot.slot_kind(slot) == lot.PARALLEL else []
+    if manoeuvre and manoeuvre != lot.REVERSE_IN:
+        out.append(f'manoeuvre = "{manoeuvre}"')
+    return out
 
 
 def write_failure_schedule(out: str | Path, results: list[dict],
