@@ -8,7 +8,13 @@ import tomllib
 
 from scenarios import goal, lot
 from scenarios.presets import parse_custom_schedule
-from tests.keytimeline import PARALLEL_PARK, PARALLEL_PARK_SCHEDULE, drive, edges, jittered
+from tests.keytimeline import (
+    PARALLEL_PARK,
+    PARALLEL_PARK_SCHEDULE,
+    drive,
+    edges,
+    jittered,
+)
 
 
 def route():
