@@ -145,7 +145,51 @@ def test_egl_that_fails_beside_the_window_falls_back_with_one_line(xserver, tmp_
     assert "Traceback" not in err
 
 
+PARALLEL_SCHEDULE = """name = "kerb"
+[[block]]
+kind = "parallel"
+slots = ["P-1"]
+seeds = [0]
+train = ["aligned"]
+"""
+
+
 def test_keyboard_parks_a_parallel_bay_and_review_and_verify_accept_it(xserver, tmp_path):
+    """A human's keys (X events) park bay P-1, the first of the road's parallel bays: the
+    car stands in the bay's line 3.5 m in front of it (no car parks there), reverse gear,
+    back in between the kerb and the lane, brake; the judge (the parallel window, reverse
+    gear) parks it, the review screen shows it and keeps it, verify accepts the file."""
+    sched = tmp_path / "kerb.toml"
+    sched.write_text(PARALLEL_SCHEDULE)
+    out_dir = tmp_path / "data"
+    proc = start(xserver, ["--schedule", str(sched), "--driver", "keyboard", "--no-tui",
+                           "--limit", "1", "--time-limit", "30", "--max-attempts", "2",
+                           "--review", "2", "--out", str(out_dir)])
+    wid = xserver.find_window(TITLE, proc)
+    xserver.keys(wid, ("sleep", 3.0), ("key", "q"), ("sleep", 0.3), ("down", "w"),
+                 ("sleep", 2.2), ("up", "w"), ("down", "s"), ("sleep", 1.2), ("up", "s"))
+    rc, out, err = finish(proc)  # the review (2 s) keeps the route unless told otherwise
+    assert rc == 0, err
+    assert "kerb-s000-P-1-w0-aligned: parked" in out
+    path = out_dir / "kerb" / "kerb-s000-P-1-w0-aligned.h5"
+    with h5py.File(path, "r") as f:
+        assert f.attrs["status"] == "complete"
+        gear = f["frames/gear"][()]
+        pose = f["frames/pose"][()]
+        assert '"P-1"' in f.attrs["route_spec"]
+    assert (gear == -1).sum() > len(gear) // 2 and gear[-1] == -1
+    from scenarios import goal, lot
+
+    s = lot.slot("P-1")
+    err_ = goal.parking_error(pose[-1, 0], pose[-1, 1], pose[-1, 5], "P-1")
+    assert goal.PARALLEL_SUCCESS_WINDOW.contains(err_) and abs(pose[-1, 1] - s.y) < 0.35
+    v = subprocess.run([sys.executable, "-m", "collector.dataset.cli", "verify", str(path)],
+                       capture_output=True, text=True)
+    assert v.returncode == 0, v.stdout + v.stderr
+
+
+@pytest.mark.slow
+def test_keyboard_parallel_parks_p4_with_a_reverse_s_from_the_lane(xserver, tmp_path):
     """A human's keys (X events) parallel park bay P-4 between the parked cars of P-3 and
     P-5: the car starts in the road lane beside P-3 ("ahead"), reverse gear, back with right
     lock, straight, left lock (a reverse S), brake (tests.keytimeline.PARALLEL_PARK, checked
@@ -167,6 +211,8 @@ def test_keyboard_parks_a_parallel_bay_and_review_and_verify_accept_it(xserver, 
     xserver.keys(wid, ("sleep", 3.0), *PARALLEL_PARK)
     rc, out, err = finish(proc)  # the review (2 s) keeps the route unless told otherwise
     assert rc == 0, err
+    # key holds are wall-clock seconds: a loop far behind real time (a loaded machine)
+    # turns them into other tick counts, and the line with "late ticks" says so
     assert "kerb-s000-P-4-w0-ahead: parked" in out, out
     path = out_dir / "kerb" / "kerb-s000-P-4-w0-ahead.h5"
     with h5py.File(path, "r") as f:
