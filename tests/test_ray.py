@@ -218,16 +218,16 @@ def _ray_workers_running(name: str) -> list[int]:
 
 
 def test_a_worker_killed_mid_task_is_retried_and_the_test_completes(tmp_path, ray_address):
-    """SIGKILL to a worker 1.5 s into a scene (of about 6 s): its scene runs again on
+    """SIGKILL to a worker 0.75 s into a scene (six tasks, several s): its scene runs again on
     another worker (max_retries=1), and the log has every task once, as the pool's."""
     out = tmp_path / "ev"
-    proc = popen("parking-eval", "--driver", "expert", "--slots", "2-1,2-3", "--starts", "3",
+    proc = popen("parking-eval", "--driver", "expert", "--slots", "2-1,2-3", "--starts", "6",
                  "--ray", ray_address, "--out", out)
     try:
         deadline, killed = time.monotonic() + 120, None
         while killed is None and time.monotonic() < deadline and proc.poll() is None:
             busy = _ray_workers_running("_ray_group")
-            time.sleep(1.5)  # mid-scene: the world is built and the expert drives
+            time.sleep(0.75)  # mid-scene: the world is built and the expert drives
             still = [pid for pid in busy if pid in _ray_workers_running("_ray_group")]
             if still:
                 killed = still[0]
@@ -239,7 +239,7 @@ def test_a_worker_killed_mid_task_is_retried_and_the_test_completes(tmp_path, ra
             proc.kill()
             proc.wait()
     assert proc.returncode == 0, err[-3000:]
-    assert _same_as_committed(out) == 6
+    assert _same_as_committed(out) == 12
 
 
 @pytest.mark.slow

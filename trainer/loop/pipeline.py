@@ -544,6 +544,8 @@ def run(a: argparse.Namespace) -> int:
             t0 = time.perf_counter()
             try:
                 _run_stage(a, out, state, name, rec)
+                if _STOPPED_BY is not None:  # the raise was swallowed (see _STOPPED_BY)
+                    raise Stopped(_STOPPED_BY)
                 rec["status"] = "done"
             except Stopped as e:
                 rec["stopped_by"] = str(e)
@@ -566,6 +568,9 @@ def run(a: argparse.Namespace) -> int:
 
 
 _MAIN_PID = None
+# The signal that stopped the recipe, kept beside the raise: a Stopped raised while Python
+# runs a weakref callback or a __del__ is printed and dropped, and the stage would go on.
+_STOPPED_BY: int | None = None
 
 
 def _on_sigterm(signum, frame) -> None:
@@ -576,7 +581,9 @@ def _on_sigterm(signum, frame) -> None:
         signal.signal(signum, signal.SIG_DFL)
         os.kill(os.getpid(), signum)
         return
+    global _STOPPED_BY
     signal.signal(signum, signal.SIG_IGN)  # a second SIGTERM must not cut the record short
+    _STOPPED_BY = signum
     raise Stopped(signum)
 
 
