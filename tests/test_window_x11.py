@@ -200,6 +200,7 @@ def test_keyboard_parallel_parks_p4_with_a_reverse_s_from_the_lane(xserver, tmp_
     out_dir = tmp_path / "data"
     proc = start(xserver, ["--schedule", str(sched), "--driver", "keyboard", "--no-tui",
                            "--limit", "1", "--time-limit", "40", "--max-attempts", "1",
+                           "--no-labels",  # the labeller's parallel re-plans stall the loop
                            "--review", "2", "--out", str(out_dir)])
     wid = xserver.find_window(TITLE, proc)
     # the loop catches up after a slow first frame by running ticks flat out (collector/
