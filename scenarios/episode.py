@@ -82,8 +82,9 @@ class Observation:
 class Collision:
     """An obstacle the ego's footprint touches (scenarios.scene.Obstacle's kind and name)."""
 
-    kind: str  # "vehicle", "pole", "kerb"
-    name: str  # e.g. "car 2-5"
+    kind: str  # "vehicle", "pole", "kerb"; a moving agent's: "pedestrian", "car"
+    name: str  # e.g. "car 2-5", "pedestrian 2"
+    moving: bool = False  # a moving agent (scenarios.agents): the judge's standing rule
 
 
 @dataclass(frozen=True)
@@ -188,6 +189,10 @@ class EpisodeRunner:
         self.hooks = list(hooks)
         if reset_world:
             world.reset(task.start_pose)
+        if hasattr(world, "set_agents"):  # the task's moving people and cars, from t = 0
+            from scenarios.agents import for_task
+
+            world.set_agents(for_task(task, world.spec))
         self.judge = goal.EpisodeJudge(task.target_slot, world.spec.free_slots(),
                                        rules.time_limit_s, rules.out_of_lot_s, rules.hold_s,
                                        rules.failure_window,

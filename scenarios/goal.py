@@ -155,6 +155,9 @@ class EpisodeResult:
     collided_with: str = ""
 
 
+STANDING_SPEED_KMH = 0.36  # 0.1 m/s: below it the ego stands (a moving agent's contact rule)
+
+
 class EpisodeJudge:
     """The closed-loop test's termination rules (docs/original-pipeline.md, "Closed-loop
     test"), fed once per tick.
@@ -163,6 +166,10 @@ class EpisodeJudge:
     more than 10 s -> OR; then, only while stopped (no throttle, ~0 speed, reverse gear),
     against the closest free slot: success window held > 2 s -> TSR (target) / NTSR, else
     failure window (and not success) held > 2 s -> TFR / NTFR.
+
+    A moving agent (scenarios.agents) that touches the ego is a collision only when the
+    contact begins while the ego moves; one that walks into a standing ego is excused
+    (``excused`` lists them) and the episode goes on.
 
     ``manoeuvre`` nose-in: stopped means in forward gear. A parallel target: the free slots
     judged are the parallel ones among ``free_slots``, the windows are the parallel ones
@@ -192,6 +199,31 @@ class EpisodeJudge:
         self.failure_window = failure_window
         self._outside_since: float | None = None
         self._hold: tuple[str, str, float] | None = None  # (kind, slot, since)
+        # moving agents touching the ego now, and whether each contact began while the ego
+        # stood (then it is the agent's, not the driver's: no CR while it lasts)
+        self._contacts: dict[str, bool] = {}
+        self.excused: list[tuple[float, str]] = []  # (t, agent) of every excused contact
+
+    def _judge_agent_contacts(self, t: float, speed_kmh: float, collisions) -> list:
+        """The collisions that count. A moving agent's contact that begins while the ego
+        stands (speed below ``STANDING_SPEED_KMH``) is excused for as long as it lasts: the
+        agent walked or drove into a standing car. One that begins while the ego moves
+        counts (CR), whoever moved more."""
+        counted, now = [], {}
+        for c in collisions:
+            if not getattr(c, "moving", False):
+                counted.append(c)
+                continue
+            excused = self._contacts.get(c.name)
+            if excused is None:
+                excused = abs(speed_kmh) < STANDING_SPEED_KMH
+                if excused:
+                    self.excused.append((round(t, 3), c.name))
+            now[c.name] = excused
+            if not excused:
+                counted.append(c)
+        self._contacts = now
+        return counted
 
     @property
     def holding(self) -> tuple[str, str, float] | None:
@@ -201,6 +233,7 @@ class EpisodeJudge:
     def update(self, t: float, x: float, y: float, yaw: float, speed_kmh: float,
                throttle: float, reverse: bool, collisions=(), in_lot: bool = True
                ) -> EpisodeResult | None:
+        collisions = self._judge_agent_contacts(t, speed_kmh, collisions)
         if collisions:
             first = collisions[0]
             return EpisodeResult(Outcome.CR, t,

@@ -31,6 +31,21 @@ class KinematicWorld:
         self.boxes = obstacle_array(self.obstacles)
         self.state = VehicleState()
         self.time = 0.0
+        self.agents: tuple = ()
+        self._static = self.boxes
+
+    def set_agents(self, agents) -> None:
+        """The task's moving agents (scenarios.agents); a parked car one replaces is gone."""
+        self.agents = tuple(agents)
+        gone = {f"car {a.replaces}" for a in self.agents if a.replaces}
+        keep = [i for i, o in enumerate(self.obstacles) if o.name not in gone]
+        self._static_obstacles = [self.obstacles[i] for i in keep]
+        self._static = self.boxes[keep]
+
+    def agent_poses(self, t: float | None = None) -> np.ndarray:
+        from scenarios.agents import poses_at
+
+        return poses_at(self.agents, self.time if t is None else t)
 
     def reset(self, pose: lot.Pose2D) -> VehicleState:
         self.state = VehicleState(pose.x, pose.y, pose.yaw)
@@ -50,10 +65,18 @@ class KinematicWorld:
         s = self.state
         pose = np.array([[s.x, s.y, s.yaw]])
         hl, hw = self.params.length / 2, self.params.width / 2
-        if not boxes_overlap_many(pose, hl, hw, self.boxes)[0]:
-            return ()
-        return tuple(Collision(o.kind, o.name) for o, row in zip(self.obstacles, self.boxes)
-                     if boxes_overlap_many(pose, hl, hw, row[None])[0])
+        hits: list[Collision] = []
+        if boxes_overlap_many(pose, hl, hw, self._static)[0]:
+            obs = getattr(self, "_static_obstacles", self.obstacles)
+            hits += [Collision(o.kind, o.name) for o, row in zip(obs, self._static)
+                     if boxes_overlap_many(pose, hl, hw, row[None])[0]]
+        for a in self.agents:
+            x, y, yaw, vis = a.pose_at(self.time)
+            if vis and boxes_overlap_many(pose, hl, hw,
+                                          np.array([[x, y, yaw, a.half_length,
+                                                     a.half_width]]))[0]:
+                hits.append(Collision(a.kind, a.name, moving=True))
+        return tuple(hits)
 
     def close(self) -> None:
         pass

@@ -20,6 +20,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from scenarios import lot
+from scenarios.agents import MAX_AGENTS
+from scenarios.agents import check_count as check_agents
 from scenarios.conditions import DEFAULT as DEFAULT_CONDITION
 from scenarios.conditions import NAMES as CONDITION_NAMES
 from scenarios.conditions import check as check_condition
@@ -66,10 +68,12 @@ class Recipe:
     condition: str = DEFAULT_CONDITION  # light and weather (scenarios.conditions)
     kind: str = lot.PERPENDICULAR  # the slot kind ``slots`` None binds seeds to
     manoeuvre: str = lot.REVERSE_IN
+    agents: int = 0  # moving people and cars per route (scenarios.agents)
 
     def __post_init__(self) -> None:
         try:
             check_condition(self.condition)
+            check_agents(self.agents)
         except ValueError as e:
             raise ScheduleError(str(e)) from None
         if self.style not in STYLES:
@@ -129,7 +133,7 @@ def build_schedule(name: str, recipes: tuple[Recipe, ...],
                         # the pose is drawn from the noon id: one pose under every condition
                         key = make_route_id(rec.origin, seed, slot_id, rec.weather, id_token)
                         route_id = make_route_id(rec.origin, seed, slot_id, rec.weather, id_token,
-                                                 rec.condition, rec.manoeuvre)
+                                                 rec.condition, rec.manoeuvre, rec.agents)
                         start, pose = resolve_start("edge" if is_edge else token, slot_id,
                                                     rec.style, key=key)
                         routes.append(RouteSpec(
@@ -138,7 +142,7 @@ def build_schedule(name: str, recipes: tuple[Recipe, ...],
                             start_pose=pose, style=rec.style, speed_limit_kmh=speed_limit_kmh,
                             index=len(routes), origin=rec.origin, group=rec.group,
                             condition=rec.condition,
-                            manoeuvre=rec.manoeuvre))
+                            manoeuvre=rec.manoeuvre, agents=rec.agents))
     return Schedule(name, tuple(routes))
 
 
@@ -234,13 +238,19 @@ PARALLEL = (
            kind=lot.PARALLEL),
 )
 
+# Moving agents (docs/scenarios.md, "Moving agents"): gen2b's seeds and starts with six
+# agents per route, the same train/val split and origins (ids: gen2b's with -a6 at the end).
+DYNAMIC_AGENTS = 6
+DYNAMIC = tuple(replace(rec, agents=DYNAMIC_AGENTS) for rec in GEN2B)
+
 PRESETS: dict[str, tuple[Recipe, ...]] = {
     "gen1a": GEN1A, "gen1b": GEN1B, "gen1c": GEN1C, "gen2a": GEN2A, "gen2b": GEN2B,
 }
 PRESET_NAMES = tuple(PRESETS)  # the paper's recipes
 # recipes beyond the paper's (built and listed like them)
 EXTRA_RECIPES: dict[str, tuple[Recipe, ...]] = {"gen2b-conditions": GEN2B_CONDITIONS,
-                                                 "nose-in": NOSE_IN, "parallel": PARALLEL}
+                                                 "nose-in": NOSE_IN, "parallel": PARALLEL,
+                                                 "dynamic": DYNAMIC}
 TEST_NAME = "test"
 SCHEDULE_NAMES = PRESET_NAMES + tuple(EXTRA_RECIPES) + (TEST_NAME,)
 
@@ -249,7 +259,8 @@ SCHEDULE_NAMES = PRESET_NAMES + tuple(EXTRA_RECIPES) + (TEST_NAME,)
 def test_protocol(epochs: int = 1, initial_seed: int = 0, slots=None, starts=6, *,
                   weather: int = 0, style: str = "gen2", condition: str = DEFAULT_CONDITION,
                   speed_limit_kmh: float | None = DEFAULT_SPEED_LIMIT_KMH,
-                  whole_car_inside: bool = False, manoeuvre: str = lot.REVERSE_IN) -> Schedule:
+                  whole_car_inside: bool = False, manoeuvre: str = lot.REVERSE_IN,
+                  agents: int = 0) -> Schedule:
     """One task per (epoch, slot, start): slot k of ``slots`` gets seed initial_seed + k.
 
     Every epoch repeats the same scenes (the paper's 4 epochs = 384 tasks). ``starts`` is
@@ -257,7 +268,12 @@ def test_protocol(epochs: int = 1, initial_seed: int = 0, slots=None, starts=6, 
     clamped to the lot by the edge rule (centre on the lot edge at worst, as the original);
     ``whole_car_inside`` instead keeps the whole car inside, Gen 2's reading of its tests.
     ``manoeuvre`` nose-in: the same tasks parked forwards (route ids end in ``-nose-in``).
+    ``agents``: moving people and cars per task (ids end in ``-a<N>``; the dynamic protocol).
     """
+    try:
+        check_agents(agents)
+    except ValueError as e:
+        raise ScheduleError(str(e)) from None
     if manoeuvre not in lot.MANOEUVRES:
         raise ScheduleError(lot.manoeuvre_problem("2-1", manoeuvre))
     if not isinstance(epochs, int) or epochs < 1:
@@ -289,13 +305,14 @@ def test_protocol(epochs: int = 1, initial_seed: int = 0, slots=None, starts=6, 
                 pose = _test_start(slot_id, POSITION_OFFSETS_CARLA[pos], whole_car_inside)
                 tag = "" if condition == DEFAULT_CONDITION else f"-{condition}"
                 tail = "" if manoeuvre == lot.REVERSE_IN else f"-{manoeuvre}"
+                tail += f"-a{agents}" if agents else ""
                 routes.append(RouteSpec(
                     route_id=f"test-e{epoch}-s{seed:03d}-{slot_id}-w{weather}{tag}-{pos}{tail}",
                     preset=TEST_NAME, split="test", seed=seed, target_slot=slot_id,
                     weather=weather, start=pos, start_pose=pose, style=style,
                     speed_limit_kmh=speed_limit_kmh, index=len(routes), origin=TEST_NAME,
                     group=f"epoch {epoch}", epoch=epoch, condition=condition,
-                    manoeuvre=manoeuvre))
+                    manoeuvre=manoeuvre, agents=agents))
     return Schedule(TEST_NAME, tuple(routes))
 
 
@@ -342,8 +359,9 @@ def parallel_protocol(epochs: int = 1, initial_seed: int = 0, slots=None, starts
 
 
 # The closed-loop test's protocols (parking-eval --protocol): the paper's, the same slots
-# parked nose-in, and the parallel slots.
-PROTOCOLS = ("paper", lot.NOSE_IN, lot.PARALLEL)
+# parked nose-in, the parallel slots, and the paper's tasks with six moving agents each.
+DYNAMIC_PROTOCOL = "dynamic"
+PROTOCOLS = ("paper", lot.NOSE_IN, lot.PARALLEL, DYNAMIC_PROTOCOL)
 
 
 def protocol_schedule(protocol: str = "paper", **opts) -> Schedule:
@@ -356,6 +374,8 @@ def protocol_schedule(protocol: str = "paper", **opts) -> Schedule:
     if protocol == lot.PARALLEL:
         opts.pop("whole_car_inside", None)
         return parallel_protocol(**opts)
+    if protocol == DYNAMIC_PROTOCOL:
+        return test_protocol(**opts, agents=DYNAMIC_AGENTS)
     raise UnknownScheduleError(f"protocol {protocol!r} unknown: use one of "
                                + ", ".join(PROTOCOLS))
 
@@ -394,7 +414,7 @@ def get_schedule(name: str, **opts) -> Schedule:
 _NAME_RE = re.compile(r"^[a-z0-9][a-z0-9_.]*(?:-[a-z0-9_.]+)*$")
 _TOP_KEYS = {"name", "style", "speed_limit_kmh", "block"}
 _BLOCK_KEYS = {"group", "slots", "seeds", "weathers", "train", "val", "style", "condition",
-               "kind", "manoeuvre"}
+               "kind", "manoeuvre", "agents"}
 
 
 def load_custom_schedule(path) -> Schedule:
@@ -480,12 +500,17 @@ def parse_custom_schedule(doc: dict, where: str = "schedule",
         if not isinstance(group, str):
             fail(f"{at}.group", "must be a string")
         names = _parse_conditions(b.get("condition", DEFAULT_CONDITION), f"{at}.condition", fail)
+        n_agents = b.get("agents", 0)
+        if isinstance(n_agents, bool) or not isinstance(n_agents, int) \
+                or not 0 <= n_agents <= MAX_AGENTS:
+            fail(f"{at}.agents", f"{n_agents!r} must be a count of moving agents, "
+                 f"0..{MAX_AGENTS}")
         for c in names:
             for w in weathers:
                 try:
                     recipes.append(Recipe(name, b_style, group, seed_list, w, train, val,
                                           slots=slots, condition=c, kind=kind,
-                                          manoeuvre=manoeuvre))
+                                          manoeuvre=manoeuvre, agents=n_agents))
                 except ScheduleError as e:
                     fail(at, str(e))
     try:

@@ -36,6 +36,7 @@ from collections import Counter
 from dataclasses import asdict, dataclass, field, replace
 
 from scenarios import lot
+from scenarios.agents import check_count as check_agents
 from scenarios.conditions import DEFAULT as DEFAULT_CONDITION
 from scenarios.conditions import check as check_condition
 from scenarios.weather import weather as get_weather
@@ -87,6 +88,7 @@ class RouteSpec:
     epoch: int = 0  # closed-loop test epoch; 0 for collection routes
     condition: str = DEFAULT_CONDITION  # light and weather (scenarios.conditions)
     manoeuvre: str = lot.REVERSE_IN  # "reverse-in" | "nose-in" (files without it: reverse-in)
+    agents: int = 0  # moving people and cars (scenarios.agents), 0..8; files without it: 0
 
     def __post_init__(self) -> None:
         if not isinstance(self.route_id, str) or not self.route_id:
@@ -122,6 +124,10 @@ class RouteSpec:
         problem = lot.manoeuvre_problem(self.target_slot, self.manoeuvre)
         if problem:
             raise RouteSpecError(problem)
+        try:
+            check_agents(self.agents)
+        except ValueError as e:
+            raise RouteSpecError(str(e)) from None
 
     @property
     def slot(self) -> lot.Slot:
@@ -154,6 +160,8 @@ class RouteSpec:
                            "yaw": self.start_pose.yaw}
         if d["condition"] == DEFAULT_CONDITION:  # noon routes serialise as they always did
             del d["condition"]
+        if not d["agents"]:  # so do routes without agents
+            del d["agents"]
         return d
 
     def to_json(self) -> str:
@@ -257,12 +265,14 @@ def resolve_start(token: str, slot_id: str, style: str, key: str) -> tuple[str, 
 
 
 def make_route_id(origin: str, seed: int, slot_id: str, weather: int, token: str,
-                  condition: str = DEFAULT_CONDITION, manoeuvre: str = lot.REVERSE_IN) -> str:
-    """``<origin>-s<seed>-<slot>-w<weather>[-<condition>]-<token>[-<manoeuvre>]``: noon
-    reverse-in routes keep the ids they always had; another condition is named after the
-    weather, a nose-in at the end."""
+                  condition: str = DEFAULT_CONDITION, manoeuvre: str = lot.REVERSE_IN,
+                  agents: int = 0) -> str:
+    """``<origin>-s<seed>-<slot>-w<weather>[-<condition>]-<token>[-<manoeuvre>][-a<N>]``:
+    noon reverse-in routes without agents keep the ids they always had; another condition
+    is named after the weather, a nose-in and the agent count at the end."""
     tag = "" if condition == DEFAULT_CONDITION else f"-{condition}"
     tail = "" if manoeuvre == lot.REVERSE_IN else f"-{manoeuvre}"
+    tail += f"-a{agents}" if agents else ""
     return f"{origin}-s{seed:03d}-{slot_id}-w{weather}{tag}-{token}{tail}"
 
 

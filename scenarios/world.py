@@ -24,6 +24,8 @@ import warnings
 import numpy as np
 
 from scenarios import lot
+from scenarios.agents import CAR as AGENT_CAR
+from scenarios.agents import GONE_Z, poses_at
 from scenarios.cliutil import RENDERERS  # the one list of renderers
 from scenarios.episode import Collision, StepResult  # the step type both worlds return
 from scenarios.scene import EGO_COLOUR, EGO_MODEL, CarModel, Obstacle, SceneSpec, obstacles
@@ -31,8 +33,9 @@ from scenarios.vehicle import VehicleParams, VehicleState, step as vehicle_step
 from scenarios.weather import shadow_boxes, weather as get_weather
 
 # Semantic classes of the camera segmentation (docs/world.md).
-CLASS_NAMES = ("sky", "ground", "road", "marking", "vehicle", "ego", "static", "target_slot")
-SKY, GROUND, ROAD, MARKING, VEHICLE, EGO, STATIC, TARGET_SLOT = range(8)
+CLASS_NAMES = ("sky", "ground", "road", "marking", "vehicle", "ego", "static", "target_slot",
+               "pedestrian")
+SKY, GROUND, ROAD, MARKING, VEHICLE, EGO, STATIC, TARGET_SLOT, PEDESTRIAN = range(9)
 
 ASPHALT = (0.36, 0.36, 0.37, 1)
 ROAD_ASPHALT = (0.25, 0.25, 0.26, 1)
@@ -42,6 +45,8 @@ KERB = (0.70, 0.70, 0.68, 1)
 POLE = (0.45, 0.47, 0.50, 1)
 LAMP = (0.95, 0.92, 0.75, 1)
 SHADOW_FACTOR = 0.45  # shadowed asphalt = asphalt x this
+SKIN = (0.80, 0.62, 0.50, 1)
+TROUSERS = (0.18, 0.20, 0.28, 1)
 GLASS = (0.12, 0.16, 0.22, 1)
 TYRE = (0.05, 0.05, 0.05, 1)
 
@@ -198,6 +203,13 @@ class ParkingWorld:
         self.camera_renderer = "egl" if self.use_egl else "tiny"  # set by CameraRig
         self.renderer = renderer
         self._gl_scene = None
+        # Moving agents of the current task (set_agents): their bodies, (body, shapes, class)
+        # for the GL meshes, and the parked car's body one of them replaces (hidden)
+        self.agents: tuple = ()
+        self.agent_bodies: list[int] = []
+        self.agent_visuals: list[tuple[int, list[dict], int]] = []
+        self.hidden_bodies: frozenset[int] = frozenset()
+        self._agents_synced_at: float | None = None
         self._build()
         if self.use_egl:
             # The OpenGL path lights from a point: put it far along the sun direction so the
@@ -217,17 +229,7 @@ class ParkingWorld:
         pb = self.client
         if len(shapes) > MAX_SHAPES:
             raise ValueError(f"at most {MAX_SHAPES} shapes per body (got {len(shapes)})")
-        kw: dict = {k: [] for k in ("shapeTypes", "halfExtents", "radii", "lengths",
-                                     "rgbaColors", "visualFramePositions",
-                                     "visualFrameOrientations")}
-        for s in shapes:
-            kw["shapeTypes"].append(s.get("type", pb.GEOM_BOX))
-            kw["halfExtents"].append(s.get("half", [0.1, 0.1, 0.1]))
-            kw["radii"].append(s.get("radius", 0.1))
-            kw["lengths"].append(s.get("length", 0.1))
-            kw["rgbaColors"].append(list(s["rgba"]))
-            kw["visualFramePositions"].append(list(s.get("pos", [0, 0, 0])))
-            kw["visualFrameOrientations"].append(list(s.get("orn", [0, 0, 0, 1])))
+        kw = self._shape_arrays(shapes)
         if len(shapes) == 1 and kw["shapeTypes"][0] == pb.GEOM_BOX:
             # single boxes (ground, paint, shadows) are matte: no specular glare on EGL
             vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=kw["halfExtents"][0],
@@ -245,6 +247,21 @@ class ParkingWorld:
         self.body_class[body] = cls
         self.visual_bodies.append((body, shapes, tuple(pos), float(yaw), cls))  # GL meshes
         return body
+
+    def _shape_arrays(self, shapes: list[dict]) -> dict:
+        """pybullet's createVisualShapeArray arguments for ``shapes``."""
+        kw: dict = {k: [] for k in ("shapeTypes", "halfExtents", "radii", "lengths",
+                                     "rgbaColors", "visualFramePositions",
+                                     "visualFrameOrientations")}
+        for s in shapes:
+            kw["shapeTypes"].append(s.get("type", self.client.GEOM_BOX))
+            kw["halfExtents"].append(s.get("half", [0.1, 0.1, 0.1]))
+            kw["radii"].append(s.get("radius", 0.1))
+            kw["lengths"].append(s.get("length", 0.1))
+            kw["rgbaColors"].append(list(s["rgba"]))
+            kw["visualFramePositions"].append(list(s.get("pos", [0, 0, 0])))
+            kw["visualFrameOrientations"].append(list(s.get("orn", [0, 0, 0, 1])))
+        return kw
 
     def _car_shapes(self, m: CarModel, colour) -> list[dict]:
         pb = self.client
@@ -267,6 +284,18 @@ class ParkingWorld:
                                "rgba": TYRE, "orn": wheel_orn,
                                "pos": [sx * m.length * 0.31, sy * (m.width / 2 - 0.1), r]})
         return shapes
+
+    @staticmethod
+    def _pedestrian_shapes(agent) -> list[dict]:
+        """Legs, torso and head as boxes (the GL meshes and pybullet's are the same)."""
+        h = agent.height
+        hl, hw = agent.half_length, agent.half_width
+        return [
+            {"half": [hl * 0.6, hw * 0.6, h * 0.24], "rgba": TROUSERS, "pos": [0, 0, h * 0.24]},
+            {"half": [hl * 0.8, hw, h * 0.17], "rgba": (*agent.colour, 1),
+             "pos": [0, 0, h * 0.48 + h * 0.17]},
+            {"half": [0.11, 0.1, 0.12], "rgba": SKIN, "pos": [0, 0, h - 0.12]},
+        ]
 
     def _build(self) -> None:
         pb = self.client
@@ -339,6 +368,8 @@ class ParkingWorld:
                                      collision={"half": [m.length / 2, m.width / 2, (z1 - z0) / 2],
                                                 "pos": [0, 0, (z0 + z1) / 2]})
         self._ego_radius = math.hypot(m.length / 2, m.width / 2)
+        self._near_index = np.arange(len(self._obstacle_bodies))
+        self._agent_radius = np.zeros(0)
 
     # ----------------------------------------------------------------- driving
     def _sync_ego(self) -> None:
@@ -351,6 +382,64 @@ class ParkingWorld:
         self.time = 0.0
         self._sync_ego()
         return self.state
+
+    def set_agents(self, agents) -> None:
+        """The moving agents of the task about to be driven (``scenarios.agents.for_task``):
+        the last task's bodies go, each agent gets a body with a collision box, and the
+        parked car an agent replaces (the leaving car) is hidden until the next call."""
+        pb = self.client
+        for body in self.agent_bodies:
+            pb.removeBody(body)
+            self.body_class.pop(body, None)
+        for body in self.hidden_bodies:  # the replaced parked cars come back
+            ob = self.body_obstacle[body]
+            pb.resetBasePositionAndOrientation(body, [ob.x, ob.y, 0.0],
+                                               pb.getQuaternionFromEuler([0, 0, ob.yaw]))
+        self.agents, self.agent_bodies, self.agent_visuals = tuple(agents), [], []
+        hidden = set()
+        for a in self.agents:
+            if a.kind == AGENT_CAR:
+                from scenarios.scene import CAR_MODEL_BY_NAME
+
+                shapes, cls = self._car_shapes(CAR_MODEL_BY_NAME[a.model], a.colour), VEHICLE
+            else:
+                shapes, cls = self._pedestrian_shapes(a), PEDESTRIAN
+            vis = pb.createVisualShapeArray(**self._shape_arrays(shapes))
+            col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[a.half_length, a.half_width,
+                                                                    a.height / 2],
+                                          collisionFramePosition=[0, 0, a.height / 2])
+            body = pb.createMultiBody(0, col, vis, [0, 0, GONE_Z])
+            self.body_class[body] = cls
+            self.agent_bodies.append(body)
+            self.agent_visuals.append((body, shapes, cls))
+            for b, ob in self.body_obstacle.items():
+                if a.replaces and ob.name == f"car {a.replaces}":
+                    hidden.add(b)
+                    pb.resetBasePositionAndOrientation(b, [ob.x, ob.y, GONE_Z], [0, 0, 0, 1])
+        self.hidden_bodies = frozenset(hidden)
+        keep = [i for i, b in enumerate(self.body_obstacle) if b not in hidden]
+        self._near_index = np.array(keep, dtype=int)
+        self._agents_synced_at = None
+        self._agent_radius = np.array([math.hypot(a.half_length, a.half_width)
+                                       for a in self.agents])
+
+    def agent_poses(self, t: float | None = None) -> np.ndarray:
+        """(N, 4) [x, y, yaw, visible] of the agents at ``t`` (default: now)."""
+        return poses_at(self.agents, self.time if t is None else t)
+
+    def sync_agents(self) -> None:
+        """Move the agents' pybullet bodies to their poses now (before pybullet renders;
+        collisions move only the agents near the ego)."""
+        if not self.agents or self._agents_synced_at == self.time:
+            return
+        for body, (x, y, yaw, vis) in zip(self.agent_bodies, self.agent_poses()):
+            self._place_agent(body, x, y, yaw, vis)
+        self._agents_synced_at = self.time
+
+    def _place_agent(self, body: int, x: float, y: float, yaw: float, visible) -> None:
+        pb = self.client
+        pb.resetBasePositionAndOrientation(body, [x, y, 0.0 if visible else GONE_Z],
+                                           pb.getQuaternionFromEuler([0, 0, yaw]))
 
     def set_condition(self, name: str) -> None:
         """Light and weather of the cameras from now on (scenarios.conditions); RGB only."""
@@ -386,14 +475,30 @@ class ParkingWorld:
     def collisions(self) -> tuple[Collision, ...]:
         """Obstacles the ego's box touches now (pybullet narrow phase on nearby bodies)."""
         s = self.state
-        d = np.hypot(self._obstacle_xy[:, 0] - s.x, self._obstacle_xy[:, 1] - s.y)
-        near = self._obstacle_bodies[d <= self._obstacle_radius + self._ego_radius + 0.05]
+        k = self._near_index
+        d = np.hypot(self._obstacle_xy[k, 0] - s.x, self._obstacle_xy[k, 1] - s.y)
+        near = self._obstacle_bodies[k[d <= self._obstacle_radius[k] + self._ego_radius + 0.05]]
         hits = []
         for body in near:
             if self.client.getClosestPoints(self.ego, int(body), 0.0):
                 ob = self.body_obstacle[int(body)]
                 hits.append(Collision(ob.kind, ob.name))
+        if self.agents:
+            hits += self._agent_collisions(s)
         return tuple(hits)
+
+    def _agent_collisions(self, s) -> list[Collision]:
+        """The agents the ego touches now: only those within reach are moved and tested."""
+        hits = []
+        for body, a, r in zip(self.agent_bodies, self.agents, self._agent_radius):
+            x, y, yaw, vis = a.pose_at(self.time)
+            if not vis or math.hypot(x - s.x, y - s.y) > r + self._ego_radius + 0.05:
+                continue
+            self._place_agent(body, x, y, yaw, vis)
+            self._agents_synced_at = None
+            if self.client.getClosestPoints(self.ego, body, 0.0):
+                hits.append(Collision(a.kind, a.name, moving=True))
+        return hits
 
     def in_lot(self) -> bool:
         return lot.in_lot(self.state.x, self.state.y)
@@ -417,6 +522,7 @@ class ParkingWorld:
         ``light_direction`` defaults to the weather's sun direction.
         """
         pb = self.client
+        self.sync_agents()
         if light_direction is None:
             light_direction = self.weather.sun_direction.tolist()
         renderer = pb.ER_BULLET_HARDWARE_OPENGL if self.use_egl else pb.ER_TINY_RENDERER

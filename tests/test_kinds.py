@@ -162,7 +162,7 @@ def test_schedules_take_a_kind_and_a_manoeuvre_per_block():
 
 
 def test_the_protocols_slots_starts_and_seeds():
-    assert PROTOCOLS == ("paper", "nose-in", "parallel")
+    assert PROTOCOLS == ("paper", "nose-in", "parallel", "dynamic")
     par = protocol_schedule("parallel")
     assert len(par) == 16 and {r.target_slot for r in par} == set(lot.PARALLEL_TEST_SLOTS)
     assert not set(lot.PARALLEL_TEST_SLOTS) & set(lot.PARALLEL_TRAIN_SLOTS)
