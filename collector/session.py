@@ -175,6 +175,8 @@ class _Recorder:
                                  params=world.params,
                                  manoeuvre=getattr(spec, "manoeuvre", lot.REVERSE_IN))
         self._seen = (0, 0)  # the driver's (takeovers, handbacks) at the last frame
+        self.agents = tuple(getattr(world, "agents", ()) or ())
+        writer.set_agents([a.to_dict() for a in self.agents])
 
     def on_control(self, runner: EpisodeRunner, d: Decision) -> None:
         world = runner.world
@@ -195,7 +197,8 @@ class _Recorder:
                      target_world=tw, target_ego=te, collision=False,
                      driver=DRIVER_CODES[driver_role(drv)], label=label,
                      takeover=bool(getattr(drv, "human_in", False)), takeover_event=event)
-        self.writer.add_frame(**frame)
+        agents = {"agents": world.agent_poses()} if self.agents else {}
+        self.writer.add_frame(**frame, **agents)
         if self.on_frame is not None:
             self.on_frame(frame)
 

@@ -68,7 +68,7 @@ class Agent:
     def pose_at(self, t: float) -> tuple[float, float, float, bool]:
         """(x, y, yaw, visible) at episode time ``t`` (s); after the script, its last."""
         tr = self.track
-        u = max(t, 0.0) / GRID_S
+        u = max(t, 0.0) / GRID_S + 1e-9  # a frame time k * 0.1 s lands on row k
         i = int(u)
         if i >= len(tr) - 1:
             x, y, yaw, vis = tr[-1]

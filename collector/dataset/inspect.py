@@ -73,6 +73,8 @@ class RouteSummary:
     label_agrees: int = 0  # labelled frames whose label equals the applied command
     condition: str = "noon"  # light and weather it was recorded under (scenarios.conditions)
     kind: str = DEFAULT_KIND  # slot kind and manoeuvre (RouteSpec.kind)
+    agents: dict = field(default_factory=dict)  # moving agents recorded: kind -> count
+    agent_frames: int = 0  # frames with an agent pose row (all of them when it has agents)
 
 
 def grid_values(channel: str) -> np.ndarray:
@@ -153,6 +155,8 @@ def summarise_route(path: Path) -> tuple[RouteSummary, dict[str, np.ndarray] | N
             n = rf.n_frames
             outcome = rf.outcome
             condition = rf.condition
+            agents = Counter(str(x.get("kind", "?")) for x in rf.agents)
+            agent_frames = int(rf.agent_poses().shape[0]) if agents else 0
     except (RouteFileError, OSError, KeyError) as exc:
         return RouteSummary(str(path), "", "", "", "", "unreadable", 0, 0.0, size, None,
                             math.nan, math.nan, math.nan, False, str(exc)), None
@@ -161,6 +165,7 @@ def summarise_route(path: Path) -> tuple[RouteSummary, dict[str, np.ndarray] | N
     known = ~np.isnan(fr["label"]).any(axis=1)
     agrees = known & np.all(np.abs(np.nan_to_num(fr["label"]) - fr["command"]) < 1e-4, axis=1)
     extra = dict(version=rf.version, outcome=outcome, condition=condition,
+                 agents=dict(agents), agent_frames=agent_frames,
                  frames_by_driver=dict(by),
                  takeovers=int(np.count_nonzero(fr["takeover_event"] & TAKEOVER_START)),
                  labelled=int(known.sum()), label_agrees=int(agrees.sum()),
@@ -222,6 +227,9 @@ def inspect_dataset(root: str | os.PathLike) -> dict:
         "presets": dict(Counter(r.preset for r in ok)),
         "conditions": dict(Counter(r.condition for r in ok)),
         "kinds": dict(Counter(r.kind for r in ok)),
+        "agents": {"routes": sum(1 for r in ok if r.agents),
+                   "by_kind": dict(sum((Counter(r.agents) for r in ok), Counter())),
+                   "frames_with_poses": int(sum(r.agent_frames for r in ok))},
         "drivers": dict(Counter(r.driver for r in ok)),
         "frames_by_driver": dict(sum((Counter(r.frames_by_driver) for r in ok), Counter())),
         "takeovers": int(sum(r.takeovers for r in ok)),
@@ -299,6 +307,14 @@ def _size(n: int) -> str:
     return str(n)
 
 
+def _agents_line(a: dict) -> str:
+    """"  moving agents: N routes, {kind: count}, poses on F frames" (or none)."""
+    if not a.get("routes"):
+        return "  moving agents: none"
+    return (f"  moving agents: {a['routes']} route(s), {a['by_kind']}, poses on "
+            f"{a['frames_with_poses']} frames")
+
+
 def format_summary(s: dict) -> str:
     lf, ls = s["length_frames"], s["length_s"]
     out = [f"dataset {s['root']}: {s['routes']} routes ({s['unreadable']} unreadable), "
@@ -308,6 +324,7 @@ def format_summary(s: dict) -> str:
            f"  splits {s['splits']}  presets {s['presets']}  drivers {s['drivers']}",
            f"  conditions {s.get('conditions') or '-'}",
            f"  kinds {s['kinds']}",
+           _agents_line(s.get("agents") or {}),
            f"  status {s['statuses']}  images {s['image_sizes'] or '-'}  schema "
            f"{s['schema_versions']}",
            f"  frames by driver {s['frames_by_driver']}  takeovers {s['takeovers']}  failed "

@@ -167,6 +167,8 @@ def render_route(path: str | os.PathLike, cameras: tuple[CameraSpec, ...] | None
             raise RerenderError(f"{path.name}: its scene_spec is not a pybullet scene "
                                 "(imported from CARLA?): nothing to render from") from None
         pose = rf.frames["pose"][()]
+        times = rf.frames["time"][()]
+        agents = replay_agents(rf.agents, rf.agent_poses())
     if cameras is None:
         default = "x".join(map(str, DEFAULT_IMAGE_SIZE))
         cameras = cameras_at(parse_image_size(attrs.get("image_size", default)))
@@ -174,9 +176,11 @@ def render_route(path: str | os.PathLike, cameras: tuple[CameraSpec, ...] | None
     with ParkingWorld(spec, renderer=renderer) as world, open_for_sensors(path) as sw:
         rig = CameraRig(world, cameras)
         sw.write_camera_params(rig.intrinsics(), rig.extrinsics())
+        world.set_agents(agents)
         for i in range(n):
             state = VehicleState(x=float(pose[i, 0]), y=float(pose[i, 1]), yaw=float(pose[i, 5]))
             world.set_state(state)  # the ego body shows in the side and rear cameras
+            world.time = float(times[i]) if not agents else i * REPLAY_GRID_S
             views = rig.render(state)
             sw.write_sensors(i, rgb=np.stack([views[c].rgb for c in CAMERA_NAMES]),
                              depth=np.stack([views[c].depth for c in CAMERA_NAMES]),
@@ -185,6 +189,25 @@ def render_route(path: str | os.PathLike, cameras: tuple[CameraSpec, ...] | None
             if progress:
                 progress(i + 1, n)
     return RenderResult(str(attrs["route_id"]), str(path), n, time.perf_counter() - t0)
+
+
+REPLAY_GRID_S = 0.1  # a replayed agent's track holds one recorded frame per 0.1 s
+
+
+def replay_agents(dicts: list[dict], poses: np.ndarray) -> tuple:
+    """The route's moving agents as recorded: each one's track is its recorded poses (one
+    per frame), so frame i shows them where they were at frame i, whatever the script
+    generator of this version would draw."""
+    if not dicts:
+        return ()
+    from scenarios.agents import GRID_S, Agent
+
+    assert abs(GRID_S - REPLAY_GRID_S) < 1e-12  # frames and tracks share the 10 Hz grid
+    return tuple(Agent(d["name"], d["kind"], d["role"], float(d["half_length"]),
+                       float(d["half_width"]), float(d["height"]), tuple(d["colour"]),
+                       d.get("model", ""), d.get("replaces", ""),
+                       track=np.asarray(poses[:, k, :], dtype=float))
+                 for k, d in enumerate(dicts))
 
 
 @dataclass

@@ -11,6 +11,10 @@ are still read, with those fields filled in by :func:`v1_defaults`:
     /frames/<field>   one row per 10 Hz frame (FRAME_FIELDS below)
     /sensors/<cam>/{rgb,depth,classes}, /sensors/intrinsics, /sensors/extrinsics,
     /sensors/bev      present and full when status == "complete"
+    /agents           routes with moving agents only: (n_frames, N, 4) f8, each agent's
+                      x, y, yaw, visible (1/0) at every frame; root attribute
+                      ``agents_json`` (a JSON list: name, kind, role, size, colour, model,
+                      replaces of each, in the dataset's order)
 
 Lifecycle of a write::
 
@@ -94,6 +98,7 @@ CAMERA_FIELDS = {"rgb": "u1", "depth": "f2", "classes": "u1"}
 IMAGE_COMPRESSION: dict[str, Any] = {"compression": "lzf"}
 
 REQUIRED_META = ("route_id", "preset", "split", "driver")
+AGENTS = "agents"  # the moving agents' poses per frame (routes with agents only)
 
 
 class RouteFileError(ValueError):
@@ -344,6 +349,19 @@ class RouteWriter(_StagedFile):
         self._frame_ds = {name: g[name] for name in FRAME_FIELDS}
         self._frame_capacity = 0
         self._sensors = _SensorSink(self.h5, 0, compression or IMAGE_COMPRESSION)
+        self._agents_ds = None
+
+    def set_agents(self, agents: list[dict]) -> None:
+        """Declare the route's moving agents (``Agent.to_dict()`` each) before the first
+        frame: every frame then needs ``agents=`` (N, 4) poses."""
+        if self.n_frames:
+            raise RouteFileError("set_agents: call it before the first frame")
+        if not agents:
+            return
+        n = len(agents)
+        self.h5.attrs["agents_json"] = _check_json("agents_json", json.dumps(list(agents)))
+        self._agents_ds = self.h5.create_dataset(AGENTS, (0, n, 4), "f8",
+                                                 maxshape=(None, n, 4), chunks=(256, n, 4))
 
     # -- drive ----------------------------------------------------------------------
     def add_frame(self, **fields: Any) -> int:
@@ -354,6 +372,15 @@ class RouteWriter(_StagedFile):
             self._v2_defaults = {k: v[0] for k, v in
                                  v1_defaults(1, str(self.h5.attrs["driver"])).items()}
         fields = {**self._v2_defaults, **fields}
+        agents = fields.pop("agents", None)
+        if (agents is None) != (self._agents_ds is None):
+            raise RouteFileError("add_frame: agents= is required exactly when the route has "
+                                 "agents (set_agents)")
+        if agents is not None:
+            agents = np.asarray(agents, dtype="f8")
+            if agents.shape != self._agents_ds.shape[1:]:
+                raise RouteFileError(f"add_frame: agents must have shape "
+                                     f"{self._agents_ds.shape[1:]}, got {agents.shape}")
         missing = FRAME_FIELDS.keys() - fields.keys()
         extra = fields.keys() - FRAME_FIELDS.keys()
         if missing or extra:
@@ -368,12 +395,17 @@ class RouteWriter(_StagedFile):
         ensure_space(self.partial, DRIVE_RESERVE_BYTES)
         if i >= self._frame_capacity:  # grown geometrically, cut back in finalize
             self._frame_capacity = max(2 * self._frame_capacity, 64)
-            for ds in self._frame_ds.values():
+            for ds in self._all_frame_datasets():
                 ds.resize(self._frame_capacity, axis=0)
         for name, v in rows.items():
             self._frame_ds[name][i] = v
+        if agents is not None:
+            self._agents_ds[i] = agents
         self.n_frames = i + 1
         return i
+
+    def _all_frame_datasets(self) -> list:
+        return list(self._frame_ds.values()) + ([self._agents_ds] if self._agents_ds else [])
 
     def set_outcome(self, outcome: Outcome | str) -> None:
         """How the drive ended: the judge's :class:`Outcome`, TSR (parked, the default) or a
@@ -398,7 +430,7 @@ class RouteWriter(_StagedFile):
             return self.path
         a = self.h5.attrs
         a["n_frames"] = self.n_frames
-        for ds in self._frame_ds.values():
+        for ds in self._all_frame_datasets():
             ds.resize(self.n_frames, axis=0)
         if self._sensors.written:
             if self._sensors.complete_for(self.n_frames):
@@ -566,6 +598,21 @@ class RouteFile:
         return out
 
     @property
+    def agents(self) -> list[dict]:
+        """The route's moving agents as recorded (``Agent.to_dict()``); [] without any."""
+        v = self.h5.attrs.get("agents_json")
+        if v is None:
+            return []
+        return json.loads(v.decode() if isinstance(v, bytes) else v)
+
+    def agent_poses(self) -> np.ndarray:
+        """(n_frames, N, 4) [x, y, yaw, visible] of the agents at every frame; (n, 0, 4)
+        for a route without agents."""
+        if AGENTS not in self.h5:
+            return np.zeros((self.n_frames, 0, 4))
+        return self.h5[AGENTS][()]
+
+    @property
     def has_sensors(self) -> bool:
         return "sensors" in self.h5 and "front" in self.h5["sensors"]
 
@@ -677,9 +724,44 @@ def validate_route_file(path: str | os.PathLike, require_complete: bool = False)
                 problems.append("/frames/target_ego disagrees with target_world and pose")
             if version > 1:
                 problems += _v2_frame_problems(g)
+        problems += _agent_problems(h5, n)
         if status == STATUS_COMPLETE or require_complete:
             problems += _validate_sensors(h5, n)
     return problems
+
+
+AGENT_KEYS = ("name", "kind", "half_length", "half_width", "height")
+
+
+def _agent_problems(h5, n: int) -> list[str]:
+    """The moving agents: the attribute and the dataset together, one pose row per frame
+    and agent, finite where the agent is visible, visible 0 or 1."""
+    has_attr, has_ds = "agents_json" in h5.attrs, AGENTS in h5
+    if not has_attr and not has_ds:
+        return []
+    if has_attr != has_ds:
+        return ["/agents and the agents_json attribute come together: one is missing"]
+    try:
+        agents = json.loads(h5.attrs["agents_json"])
+    except (TypeError, json.JSONDecodeError):
+        return ["agents_json is not JSON"]
+    if not isinstance(agents, list) or not all(
+            isinstance(a, dict) and all(k in a for k in AGENT_KEYS) for a in agents):
+        return [f"agents_json must be a list of agents with {', '.join(AGENT_KEYS)}"]
+    ds = h5[AGENTS]
+    if ds.shape != (n, len(agents), 4):
+        return [f"/agents shape {ds.shape} != {(n, len(agents), 4)} (frames, agents, "
+                "x y yaw visible): an agent pose is missing"]
+    v = ds[()]
+    vis = v[..., 3]
+    out = []
+    if not np.all(np.isin(vis, (0.0, 1.0))):
+        out.append("/agents visible column holds values other than 0 and 1")
+    bad = ~np.isfinite(v[..., :3]).all(axis=-1) & (vis == 1.0)
+    if bad.any():
+        out.append(f"/agents holds NaN or inf for a visible agent at "
+                   f"{int(bad.any(axis=1).sum())} frame(s)")
+    return out
 
 
 def _v2_frame_problems(g) -> list[str]:
