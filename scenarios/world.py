@@ -25,7 +25,7 @@ import numpy as np
 
 from scenarios import lot
 from scenarios.agents import CAR as AGENT_CAR
-from scenarios.agents import GONE_Z, poses_at
+from scenarios.agents import GONE_Z, GRID_S, poses_at
 from scenarios.cliutil import RENDERERS  # the one list of renderers
 from scenarios.episode import Collision, StepResult  # the step type both worlds return
 from scenarios.scene import EGO_COLOUR, EGO_MODEL, CarModel, Obstacle, SceneSpec, obstacles
@@ -422,6 +422,10 @@ class ParkingWorld:
         self._agents_synced_at = None
         self._agent_radius = np.array([math.hypot(a.half_length, a.half_width)
                                        for a in self.agents])
+        # every track as plain rows, and how near (squared) an agent's grid pose must be for
+        # a contact test: both radii, a grid step at 3 m/s and a margin
+        self._agent_rows = [[tuple(r) for r in a.track.tolist()] for a in self.agents]
+        self._agent_reach2 = ((self._agent_radius + self._ego_radius + 0.5) ** 2).tolist()
 
     def agent_poses(self, t: float | None = None) -> np.ndarray:
         """(N, 4) [x, y, yaw, visible] of the agents at ``t`` (default: now)."""
@@ -488,15 +492,27 @@ class ParkingWorld:
         return tuple(hits)
 
     def _agent_collisions(self, s) -> list[Collision]:
-        """The agents the ego touches now: only those within reach are moved and tested."""
+        """The agents the ego touches now. A plain-Python distance test on the tracks'
+        grid rows finds the agents within reach (the margin covers a grid step's motion);
+        only those are placed and tested by pybullet (numpy on six rows costs more)."""
+        u = self.time / GRID_S + 1e-9
         hits = []
-        for body, a, r in zip(self.agent_bodies, self.agents, self._agent_radius):
-            x, y, yaw, vis = a.pose_at(self.time)
-            if not vis or math.hypot(x - s.x, y - s.y) > r + self._ego_radius + 0.05:
+        for k, rows in enumerate(self._agent_rows):
+            i = min(int(u), len(rows) - 1)
+            x, y, _, vis = rows[i]
+            if vis < 0.5 or (x - s.x) ** 2 + (y - s.y) ** 2 > self._agent_reach2[k]:
                 continue
-            self._place_agent(body, x, y, yaw, vis)
+            j = min(i + 1, len(rows) - 1)
+            f = min(u - i, 1.0)
+            (x0, y0, a0, v0), (x1, y1, a1, v1) = rows[i], rows[j]
+            if v1 < 0.5:
+                continue
+            body = self.agent_bodies[k]
+            self._place_agent(body, x0 + (x1 - x0) * f, y0 + (y1 - y0) * f,
+                              a0 + (a1 - a0) * f, True)
             self._agents_synced_at = None
             if self.client.getClosestPoints(self.ego, body, 0.0):
+                a = self.agents[k]
                 hits.append(Collision(a.kind, a.name, moving=True))
         return hits
 
