@@ -234,3 +234,47 @@ def test_keyboard_parallel_parks_p4_with_a_reverse_s_from_the_lane(xserver, tmp_
     v = subprocess.run([sys.executable, "-m", "collector.dataset.cli", "verify", str(path)],
                        capture_output=True, text=True)
     assert v.returncode == 0, v.stdout + v.stderr
+
+
+DYNAMIC_SCHEDULE = """name = "busy"
+[[block]]
+slots = ["2-2"]
+seeds = [0]
+agents = 2
+train = ["aligned"]
+"""
+
+
+def test_keyboard_drives_a_dynamic_route_and_it_verifies_with_agent_poses(xserver, tmp_path):
+    """A human's keys (X events) back the car into 2-2 while two pedestrians cross the aisle
+    (one of them stops at its edge first), labels on as for any person: the route is
+    parked, its /agents dataset holds both agents' poses on every frame and they moved,
+    one came within 8 m of the car, and verify accepts the file."""
+    sched = tmp_path / "busy.toml"
+    sched.write_text(DYNAMIC_SCHEDULE)
+    out_dir = tmp_path / "data"
+    proc = start(xserver, ["--schedule", str(sched), "--driver", "keyboard", "--no-tui",
+                           "--limit", "1", "--time-limit", "30", "--max-attempts", "2",
+                           "--out", str(out_dir)])
+    wid = xserver.find_window(TITLE, proc)
+    xserver.keys(wid, ("sleep", 3.0), ("key", "q"), ("sleep", 0.3), ("down", "w"),
+                 ("sleep", 2.2), ("up", "w"), ("down", "s"), ("sleep", 1.2), ("up", "s"))
+    rc, out, err = finish(proc)
+    assert rc == 0, err
+    assert "busy-s000-2-2-w0-aligned-a2: parked" in out, out
+    path = out_dir / "busy" / "busy-s000-2-2-w0-aligned-a2.h5"
+    with h5py.File(path, "r") as f:
+        assert f.attrs["status"] == "complete"
+        n = int(f.attrs["n_frames"])
+        poses = f["agents"][()]
+        ego = f["frames/pose"][()]
+        kinds = [a["kind"] for a in __import__("json").loads(f.attrs["agents_json"])]
+    assert kinds == ["pedestrian", "pedestrian"]
+    assert poses.shape == (n, 2, 4) and np.isfinite(poses).all()
+    assert (np.abs(np.diff(poses[:, :, 0], axis=0)).sum(axis=0) > 1.0).all()  # both walked
+    gap = np.hypot(poses[:, :, 0] - ego[:, None, 0], poses[:, :, 1] - ego[:, None, 1])
+    assert gap.min() < 8.0
+    v = subprocess.run([sys.executable, "-m", "collector.dataset.cli", "verify", str(path)],
+                       capture_output=True, text=True)
+    assert v.returncode == 0, v.stdout + v.stderr
+    assert "all good" in v.stdout
