@@ -74,6 +74,10 @@ def schedule_table(schedule: Schedule) -> str:
     conds = Counter(r.condition for r in schedule.routes)
     if set(conds) != {"noon"}:  # schedules of the paper (all noon) list as they always did
         lines.append("conditions: " + ", ".join(f"{n} {c}" for c, n in conds.items()))
+    agents = Counter(r.agents for r in schedule.routes)
+    if set(agents) != {0}:  # schedules without moving agents list as they always did
+        lines.append("moving agents: " + ", ".join(
+            f"{n} routes with {k}" for k, n in sorted(agents.items())))
     return "\n".join(lines)
 
 

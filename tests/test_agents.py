@@ -233,3 +233,17 @@ def test_an_unknown_protocol_is_one_line_and_exit_2():
     assert out.returncode == 2
     lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "busy" in lines[0] and "dynamic" in lines[0], out.stderr
+
+
+def test_a_failed_dynamic_task_comes_back_as_a_route_with_agents():
+    import tomllib
+
+    from trainer.evaluation.failures import failure_schedule
+
+    text = failure_schedule([{"route_id": "test-e0-s000-2-1-w0-far-left-a6", "outcome": "CR",
+                              "slot": "2-1", "start": "far-left", "seed": 0}])
+    (route,) = parse_custom_schedule(tomllib.loads(text)).routes
+    assert route.agents == 6 and route.route_id.endswith("-far-left-a6")
+    paper = failure_schedule([{"route_id": "test-e0-s000-2-1-w0-far-left", "outcome": "CR",
+                               "slot": "2-1", "start": "far-left", "seed": 0}])
+    assert "agents" not in paper

@@ -52,6 +52,15 @@ def manoeuvre_of(result: dict) -> str:
     return tail[0] if tail else lot.REVERSE_IN
 
 
+_AGENTS = re.compile(r"-a(\d+)$")
+
+
+def agents_of(route_id: str) -> int:
+    """A task's moving agents: the ``-a<N>`` tail of its route id (none: 0)."""
+    m = _AGENTS.search(str(route_id))
+    return int(m.group(1)) if m else 0
+
+
 def failed_tasks(results: list[dict], manoeuvres: list[str] | None = None
                  ) -> list[tuple[str, str, int, int, str]]:
     """Distinct (slot, start, weather, test seed, outcome) of the non-TSR tasks, in order
@@ -98,6 +107,8 @@ def failure_schedule(results: list[dict], seed_offset: int = DEFAULT_SEED_OFFSET
     failed_ids = [r["route_id"] for r in results if r["outcome"] != Outcome.TSR]
     cond = _condition_of(failed_ids[0]) if failed_ids else "noon"  # one test, one condition
     cond_line = [] if cond == "noon" else [f'condition = "{cond}"']
+    n_agents = agents_of(failed_ids[0]) if failed_ids else 0  # one test, one agent count
+    cond_line += [f"agents = {n_agents}"] if n_agents else []
     for (slot, start, weather, test_seed, outcome), manoeuvre in zip(tasks, manoeuvres):
         kind_lines = _kind_lines(slot, manoeuvre)
         targets = training_targets(slot, weather)
