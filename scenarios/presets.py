@@ -500,11 +500,7 @@ def parse_custom_schedule(doc: dict, where: str = "schedule",
         if not isinstance(group, str):
             fail(f"{at}.group", "must be a string")
         names = _parse_conditions(b.get("condition", DEFAULT_CONDITION), f"{at}.condition", fail)
-        n_agents = b.get("agents", 0)
-        if isinstance(n_agents, bool) or not isinstance(n_agents, int) \
-                or not 0 <= n_agents <= MAX_AGENTS:
-            fail(f"{at}.agents", f"{n_agents!r} must be a count of moving agents, "
-                 f"0..{MAX_AGENTS}")
+        n_agents = _parse_agents(b.get("agents", 0), f"{at}.agents", fail)
         for c in names:
             for w in weathers:
                 try:
@@ -582,6 +578,13 @@ def _parse_conditions(v, field: str, fail) -> tuple[str, ...]:
     if len(set(names)) != len(names):
         fail(field, "a condition is listed twice")
     return tuple(names)
+
+
+def _parse_agents(v, field: str, fail) -> int:
+    """A block's count of moving agents per route, 0..MAX_AGENTS."""
+    if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= MAX_AGENTS:
+        fail(field, f"{v!r} must be a count of moving agents, 0..{MAX_AGENTS}")
+    return v
 
 
 def _parse_starts(v, field: str, fail) -> tuple[str, ...]:
