@@ -18,7 +18,8 @@ reward +1), NTSR / TFR / NTFR (a wrong slot or a failure window, reward 0);
 goal. ``info["outcome"]`` names the verdict ("" while the episode runs).
 Reset options: ``target_slot``, ``start_offset`` (CARLA-frame metres, as the test protocol),
 ``weather``, ``scene_seed``, ``condition`` (light and weather, scenarios.conditions: noon
-by default).
+by default), ``agents`` (moving people and cars, scenarios.agents: 0 by default;
+``info["agents"]`` holds their poses, (N, 4) x, y, yaw, visible).
 """
 
 from __future__ import annotations
@@ -103,6 +104,7 @@ class E2EParkingEnv(gym.Env):
         weather = int(options.get("weather", 0))
         scene_seed = int(options.get("scene_seed", rng.integers(0, 2**31 - 1)))
         condition = str(options.get("condition", "noon"))
+        agents = int(options.get("agents", 0))  # moving people and cars (scenarios.agents)
         key = (scene_seed, target, weather)
         if key != self._scene_key:
             if self.world is not None:
@@ -115,7 +117,8 @@ class E2EParkingEnv(gym.Env):
         self.world.set_condition(condition)  # RGB only: the scene's geometry stays
         task = RouteSpec("env", "env", "test", scene_seed, target, weather, "flexible",
                          lot.start_pose(target, offset),
-                         speed_limit_kmh=self.config.speed_limit_kmh, condition=condition)
+                         speed_limit_kmh=self.config.speed_limit_kmh, condition=condition,
+                         agents=agents)
         self.runner = EpisodeRunner(self.world, task, self._driver,
                                     EpisodeRules(time_limit_s=self.config.time_limit_s))
         self._reverse = False
@@ -161,7 +164,8 @@ class E2EParkingEnv(gym.Env):
         return {"time": self.world.time, "pose": (s.x, s.y, s.yaw), "speed_kmh": s.speed_kmh,
                 "collisions": [c.name for c in collisions], "parked": parked,
                 "in_lot": self.world.in_lot(), "position_error": err.distance,
-                "orientation_error_deg": err.yaw_deg}
+                "orientation_error_deg": err.yaw_deg,
+                "agents": self.world.agent_poses()}  # (N, 4) x, y, yaw, visible
 
     def render(self):
         if self.render_mode == "rgb_array" and self.rig is not None:

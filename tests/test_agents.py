@@ -247,3 +247,20 @@ def test_a_failed_dynamic_task_comes_back_as_a_route_with_agents():
     paper = failure_schedule([{"route_id": "test-e0-s000-2-1-w0-far-left", "outcome": "CR",
                                "slot": "2-1", "start": "far-left", "seed": 0}])
     assert "agents" not in paper
+
+
+def test_the_env_takes_agents_as_a_reset_option():
+    from scenarios.env import EnvConfig, make_env
+
+    env = make_env(config=EnvConfig(renderer="tiny"))
+    try:
+        _, info = env.reset(seed=0, options={"target_slot": "2-4", "start_offset": -8.0,
+                                             "scene_seed": 1, "agents": 2})
+        assert info["agents"].shape == (2, 4)
+        for _ in range(5):  # standing on the brake: the agents follow their script
+            _, _, term, trunc, info2 = env.step([0.0, 1.0, 0.0, 0.0])
+        assert np.allclose(info2["agents"], ag.poses_at(env.world.agents, 0.5))
+        _, info = env.reset(seed=0, options={"target_slot": "2-4", "scene_seed": 1})
+        assert info["agents"].shape == (0, 4)
+    finally:
+        env.close()
