@@ -598,27 +598,33 @@ class GLScene:
             objects, paint, shadows, ground, casters, poles = [], [], [], [], [], []
             self.ego_verts = None
             shadow_ids = {int(b) for b in getattr(world, "shadow_bodies", [])}
+            caster_bodies = []  # the body of each of ``casters``, in order
             for body, shapes, pos, yaw, cls in world.visual_bodies:
                 if body == world.ego:
                     self.ego_verts = body_mesh(shapes, pos, yaw, cls, world_frame=False)
                 elif body in shadow_ids:
-                    shadows.append(body_mesh(shapes, pos, yaw, cls, receives=False))
+                    shadows.append((body, body_mesh(shapes, pos, yaw, cls, receives=False)))
                 elif body in world.body_obstacle:
-                    objects.append(body_mesh(shapes, pos, yaw, cls))
-                    (casters if world.body_obstacle[body].kind != "pole" else poles).append(
-                        objects[-1])
+                    objects.append((body, body_mesh(shapes, pos, yaw, cls)))
+                    if world.body_obstacle[body].kind != "pole":
+                        casters.append(objects[-1][1])
+                        caster_bodies.append(body)
+                    else:
+                        poles.append(objects[-1][1])
                 else:
                     (paint if pos[2] > 0.001 else ground).append(
-                        (-pos[2], body_mesh(shapes, pos, yaw, cls)))
-            paint = [v for _, v in sorted(paint, key=lambda t: t[0])]
-            ground = [v for _, v in sorted(ground, key=lambda t: t[0])]
+                        (-pos[2], body, body_mesh(shapes, pos, yaw, cls)))
+            paint = [(b, v) for _, b, v in sorted(paint, key=lambda t: t[0])]
+            ground = [(b, v) for _, b, v in sorted(ground, key=lambda t: t[0])]
             self._buffers = []
             # One buffer in drawing order; each body is a chunk (first vertex, count,
-            # bounding sphere) so every camera draws only the bodies in its frustum.
-            parts = [(v, False) for v in objects + paint] + [(v, True) for v in shadows] + \
-                [(v, False) for v in ground]
+            # bounding sphere) so every camera draws only the bodies in its frustum, and
+            # each chunk knows its body (a parked car a moving agent replaces is not drawn).
+            parts = [(b, v, False) for b, v in objects + paint] + \
+                [(b, v, True) for b, v in shadows] + [(b, v, False) for b, v in ground]
+            self.chunk_body = np.array([b for b, _, _ in parts], dtype=np.int64)
             chunks, verts, index, first, base = [], [], [], 0, 0
-            for v, is_shadow in parts:
+            for _, v, is_shadow in parts:
                 lo, hi = v[:, :3].min(axis=0), v[:, :3].max(axis=0)
                 c = (lo + hi) / 2
                 u, i = indexed(v)
@@ -634,6 +640,16 @@ class GLScene:
             self._ego_data = self._upload(*indexed(self.ego_verts))
             self.static_casters = self._vao(*indexed(np.vstack(casters)), shadow=True) \
                 if casters else None
+            # (body, first index, count) of each caster in static_casters: the static map
+            # is redrawn without a hidden body's (the leaving car's parked twin)
+            sizes = np.array([len(v) for v in casters], dtype=np.int64)
+            self._caster_ranges = list(zip(caster_bodies, np.r_[0, np.cumsum(sizes)[:-1]],
+                                           sizes))
+            self._hidden: frozenset = frozenset()
+            self._agent_key: tuple = ((), ())
+            self._agent_ranges: list[tuple[int, int, int]] = []  # (first, count, class)
+            self._agent_data = None
+            self._agent_vaos: dict = {}
             # Under a condition with its own sun (dusk) the poles cast map shadows too: the
             # geometry shadow boxes belong to the weather's sun and are undone then.
             self.pole_casters = self._vao(*indexed(np.vstack(poles)), shadow=True) \
@@ -657,10 +673,7 @@ class GLScene:
             self.fbo_static.use()
             self.fbo_static.clear(depth=1.0)
             ctx.enable(ctx.DEPTH_TEST)
-            if self.static_casters is not None:
-                self.shadow_prog["light"].write(_mat(_tex_to_clip(self.light_static)))
-                self.shadow_prog["model"].write(_mat(np.eye(4)))
-                self.static_casters.render()
+            self._draw_static_map()
             self._targets: dict = {}
             self._ego_light_pose = None
             self.light_ego = np.eye(4)
@@ -694,6 +707,7 @@ class GLScene:
             self._vaos[kind] = (prog, *(self.ctx.vertex_array(prog, [(buf, *fmt)], ib, 4)
                                         for buf, ib in (self._static_data, self._ego_data)))
         self.prog, self.static, self.ego = self._vaos[kind]
+        self._kind = kind
 
     # ------------------------------------------------------------- per-render state
     def _condition(self):
@@ -722,11 +736,93 @@ class GLScene:
             ctx.enable(ctx.DEPTH_TEST)
             self.shadow_prog["light"].write(_mat(_tex_to_clip(M)))
             self.shadow_prog["model"].write(_mat(np.eye(4)))
-            for vao in (self.static_casters, self.pole_casters):
-                if vao is not None:
-                    vao.render()
+            self._render_casters()
+            if self.pole_casters is not None:
+                self.pole_casters.render()
             self._cond_maps[key] = (sun, M, tex, fbo)
         return self._cond_maps[key][:3]
+
+    def _draw_static_map(self) -> None:
+        """The noon sun's shadow map of the static casters (bound, cleared, drawn)."""
+        self.fbo_static.use()
+        self.fbo_static.clear(depth=1.0)
+        self.ctx.enable(self.ctx.DEPTH_TEST)
+        if self.static_casters is not None:
+            self.shadow_prog["light"].write(_mat(_tex_to_clip(self.light_static)))
+            self.shadow_prog["model"].write(_mat(np.eye(4)))
+            self._render_casters()
+
+    def _render_casters(self) -> None:
+        """The static casters into the bound shadow map, less the hidden bodies'."""
+        if self.static_casters is None:
+            return
+        if not self._hidden:
+            self.static_casters.render()  # noon's one draw call, as before agents
+            return
+        for body, first, count in self._caster_ranges:
+            if body not in self._hidden:
+                self.static_casters.render(first=int(first), vertices=int(count))
+
+    # ------------------------------------------------------------- moving agents
+    def _sync_agents(self) -> None:
+        """Follow ``world.set_agents``: the agents' meshes (body frame, one buffer) are made
+        again when the world's agent bodies change; when the hidden parked cars change, the
+        sun's shadow maps are redrawn without them. Call inside the context."""
+        world = self.world
+        # pybullet may reuse a removed body's id: the agents themselves are in the key too
+        key = (tuple(getattr(world, "agent_bodies", ())),
+               tuple(id(a) for a in getattr(world, "agents", ())))
+        if key != self._agent_key:
+            for vao in self._agent_vaos.values():
+                vao.release()
+            for b in self._agent_data or ():
+                self._buffers.remove(b)
+                b.release()
+            self._agent_vaos, self._agent_ranges, self._agent_data = {}, [], None
+            visuals = getattr(world, "agent_visuals", [])
+            if visuals:
+                meshes = [body_mesh(shapes, (0.0, 0.0, 0.0), 0.0, cls, world_frame=False)
+                          for _, shapes, cls in visuals]
+                verts, index, first, base = [], [], 0, 0
+                for (_, _, cls), v in zip(visuals, meshes):
+                    u, i = indexed(v)
+                    verts.append(u)
+                    index.append(i + base)
+                    self._agent_ranges.append((first, len(i), int(cls)))
+                    first += len(i)
+                    base += len(u)
+                self._agent_data = self._upload(np.vstack(verts), np.concatenate(index))
+            self._agent_key = key
+        hidden = frozenset(int(b) for b in getattr(world, "hidden_bodies", ()))
+        if hidden != self._hidden:
+            self._hidden = hidden
+            self._draw_static_map()
+            for _, _, tex, fbo in self._cond_maps.values():
+                fbo.release()
+                tex.release()
+            self._cond_maps = {}
+
+    def _agents_vao(self, kind: str):
+        """The agents' vertex array for the program ``kind`` (None without agents)."""
+        if self._agent_data is None:
+            return None
+        if kind not in self._agent_vaos:
+            buf, ib = self._agent_data
+            self._agent_vaos[kind] = self.ctx.vertex_array(
+                _program(self.ctx, kind), [(buf, "3f 3f 3f 2f", "in_pos", "in_nrm", "in_col",
+                                            "in_mat")], ib, 4)
+        return self._agent_vaos[kind]
+
+    def _draw_agents(self) -> None:
+        """Every visible agent at its pose at the world's time (model matrix per agent)."""
+        vao = self._agents_vao(self._kind)
+        if vao is None:
+            return
+        poses = self.world.agent_poses()
+        for (first, count, _), (x, y, yaw, vis) in zip(self._agent_ranges, poses):
+            if vis > 0.5:
+                self.prog["model"].write(_mat(ego_to_world_matrix(x, y, yaw)))
+                vao.render(first=first, vertices=count)
 
     def _ego_model(self, pose) -> np.ndarray:
         return ego_to_world_matrix(pose.x, pose.y, pose.yaw)
@@ -754,6 +850,8 @@ class GLScene:
         if pose is not None:
             prog["model"].write(_mat(self._ego_model(pose)))
             self.ego.render()
+        if self._agent_ranges:
+            self._draw_agents()
         prog["model"].write(_mat(np.eye(4)))
         for first, count in self._visible_ranges(proj @ view):
             self.static.render(first=first, vertices=count)
@@ -768,6 +866,8 @@ class GLScene:
         visible = (dist >= -ch[:, 5:6] * norms).all(axis=1)
         if not getattr(self.world, "shadows_visible", True):
             visible &= ch[:, 6] < 0.5
+        if self._hidden:  # the parked car a moving agent (the leaving car) replaces
+            visible &= ~np.isin(self.chunk_body, list(self._hidden))
         idx = np.flatnonzero(visible)
         if len(idx) == 0:
             return []
@@ -937,6 +1037,7 @@ class GLScene:
         cond = self._condition()
         shadows = shadows and cond.shadows
         with _context():
+            self._sync_agents()
             if shadows:
                 self._update_ego_shadow(pose, None if cond.is_default
                                         else cond.sun_direction(self.sun))
@@ -1014,6 +1115,7 @@ class GLScene:
         cond = self._condition()
         shadows = shadows and cond.shadows
         with _context():
+            self._sync_agents()
             if shadows:
                 self._update_ego_shadow(pose, None if cond.is_default
                                         else cond.sun_direction(self.sun))
@@ -1044,7 +1146,8 @@ class GLScene:
                 tex.release()
             if self._lamps is not None:
                 self._lamps.release()
-            vaos = [v for _, *pair in self._vaos.values() for v in pair]
+            vaos = [v for _, *pair in self._vaos.values() for v in pair] + \
+                list(self._agent_vaos.values())
             for vao in vaos + [self.static_casters, self.pole_casters, self.ego_caster]:
                 if vao is not None:
                     vao.release()

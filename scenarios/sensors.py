@@ -7,7 +7,9 @@ available, else TinyRenderer), with one warning. On pybullet's path the classes 
 back-projecting each pixel's depth into top-down label maps of the scene (:class:`LabelMaps`);
 the GL path draws the same classes straight from the surfaces.
 The BEV ground truth (200 x 200, 0.1 m, ego-centred; 0 background, 1 vehicle, 2 target
-slot) is computed from the scene geometry, not rendered.
+slot) is computed from the scene geometry, not rendered; moving agents (cars and pedestrians
+alike) are drawn into it as class 1 at their poses (docs/world.md, "Moving agents in the
+sensors").
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ CLASS_COLOURS = np.array([
     [0, 200, 255],  # ego
     [220, 220, 0],  # static
     [0, 220, 60],  # target slot
+    [220, 20, 60],  # pedestrian (a moving agent)
 ], dtype=np.uint8)
 
 BEV_SIZE = 200  # cells
@@ -114,8 +117,12 @@ class LabelMaps:
     def _index(v, origin: float, n: int):
         return np.clip(((np.asarray(v) - origin) / LABEL_RES).astype(np.int64), 0, n - 1)
 
-    def label(self, pts: np.ndarray, sky: np.ndarray, pose) -> np.ndarray:
-        """Classes of world points (N, 3); ``sky`` marks rays that hit nothing."""
+    def label(self, pts: np.ndarray, sky: np.ndarray, pose, agents=None) -> np.ndarray:
+        """Classes of world points (N, 3); ``sky`` marks rays that hit nothing.
+
+        ``agents``: (M, 7) [x, y, yaw, half length, half width, height, class] of the
+        visible moving agents now (:func:`agent_label_boxes`): a raised point inside one's
+        box is its class (they move, so they are not in the static maps)."""
         i = np.clip(((pts[:, 0] - self.x0) * (1 / LABEL_RES)).astype(np.int32), 0, self.nx - 1)
         j = np.clip(((pts[:, 1] - self.y0) * (1 / LABEL_RES)).astype(np.int32), 0, self.ny - 1)
         k = i * self.ny + j
@@ -123,6 +130,10 @@ class LabelMaps:
         raised = np.flatnonzero(pts[:, 2] >= GROUND_Z)
         out[raised] = self.object_class[self.objects.ravel()[k[raised]]]  # -1 -> STATIC
         rp = pts[raised]
+        for x, y, yaw, hl, hw, h, cls in (() if agents is None else agents):
+            inside = points_in_box(rp[:, 0], rp[:, 1], x, y, yaw, hl + 0.06, hw + 0.06) & \
+                (rp[:, 2] <= h + 0.05)
+            out[raised[inside]] = int(cls)
         ex, ey = world_to_ego(rp[:, 0], rp[:, 1], pose.x, pose.y, pose.yaw)
         hl, hw, hz = self.ego_half
         ego = (np.abs(ex) <= hl) & (np.abs(ey) <= hw) & (rp[:, 2] <= hz)
@@ -217,7 +228,8 @@ class CameraRig:
         x, y = ru * z, rv * z  # optical-frame coordinates; elementwise beats a (N,3)@(3,3) matmul
         pts = np.stack([T[i, 0] * x + T[i, 1] * y + T[i, 2] * z + T[i, 3] for i in range(3)],
                        axis=1)
-        classes = self.labels.label(pts, sky.ravel(), pose).reshape(cam.height, cam.width)
+        classes = self.labels.label(pts, sky.ravel(), pose, agent_label_boxes(self.world)
+                                    ).reshape(cam.height, cam.width)
         return CameraFrame(np.ascontiguousarray(rgba[..., :3]), depth, classes)
 
     def _camera_rays(self, cam: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
@@ -257,7 +269,33 @@ class CameraRig:
         return np.stack([c.extrinsics() for c in self.cameras]).astype(np.float32)
 
 
+def agent_label_boxes(world: ParkingWorld) -> np.ndarray | None:
+    """(M, 7) [x, y, yaw, half length, half width, height, class] of the world's visible
+    agents now (None without agents): how pybullet's path labels them."""
+    if not getattr(world, "agents", ()):
+        return None
+    rows = [(x, y, yaw, a.half_length, a.half_width, a.height, cls)
+            for a, (x, y, yaw, vis), (_, _, cls) in zip(world.agents, world.agent_poses(),
+                                                        world.agent_visuals) if vis > 0.5]
+    return np.array(rows, dtype=float).reshape(-1, 7)
+
+
 # --------------------------------------------------------------------------- BEV
+def agent_boxes(agents, poses) -> tuple[np.ndarray, set[str]]:
+    """(M, 5) [x, y, yaw, half length, half width] of the visible agents at ``poses``
+    ((N, 4) [x, y, yaw, visible], a route file's ``agents`` row or
+    ``ParkingWorld.agent_poses()``), and the slots of the parked cars they replace.
+    ``agents``: :class:`scenarios.agents.Agent` or their ``to_dict()`` (``agents_json``)."""
+    def get(a, name):
+        return a[name] if isinstance(a, dict) else getattr(a, name)
+
+    poses = np.asarray(poses, dtype=float).reshape(-1, 4)
+    rows = [(x, y, yaw, get(a, "half_length"), get(a, "half_width"))
+            for a, (x, y, yaw, vis) in zip(agents, poses) if vis > 0.5]
+    replaced = {get(a, "replaces") for a in agents if get(a, "replaces")}
+    return np.array(rows, dtype=float).reshape(-1, 5), replaced
+
+
 def bev_cell_centres(size: int = BEV_SIZE, res: float = BEV_RES) -> tuple[np.ndarray, np.ndarray]:
     """Ego-frame (x, y) of every BEV cell: row 0 is farthest ahead, column 0 farthest left."""
     half = size * res / 2
@@ -266,8 +304,16 @@ def bev_cell_centres(size: int = BEV_SIZE, res: float = BEV_RES) -> tuple[np.nda
     return ex, ey
 
 
-def bev_ground_truth(spec, pose, size: int = BEV_SIZE, res: float = BEV_RES) -> np.ndarray:
-    """(size, size) uint8: 0 background, 1 vehicle (parked cars), 2 target slot."""
+def bev_ground_truth(spec, pose, size: int = BEV_SIZE, res: float = BEV_RES, agents=(),
+                     agent_poses=None) -> np.ndarray:
+    """(size, size) uint8: 0 background, 1 vehicle (parked cars), 2 target slot.
+
+    ``agents`` with ``agent_poses`` (N, 4) (see :func:`agent_boxes`): the moving agents,
+    pedestrians too, are class 1 at their poses (the BEV's three classes are what the
+    trainer's head predicts: an agent is something to keep off, like a car), and a parked
+    car an agent replaces (the leaving car) is left out."""
+    boxes, replaced = agent_boxes(agents, agent_poses if agent_poses is not None
+                                  else np.zeros((len(agents), 4)))
     ex, ey = bev_cell_centres(size, res)
     wx, wy = ego_to_world(ex, ey, pose.x, pose.y, pose.yaw)
     out = np.zeros((size, size), dtype=np.uint8)
@@ -277,10 +323,13 @@ def bev_ground_truth(spec, pose, size: int = BEV_SIZE, res: float = BEV_RES) -> 
         out[points_in_box(wx, wy, t.x, t.y, 0.0, t.length / 2, t.width / 2)] = 2
     for car in spec.parked:
         p = car.pose
-        if math.hypot(p.x - pose.x, p.y - pose.y) > reach:
+        if math.hypot(p.x - pose.x, p.y - pose.y) > reach or car.slot in replaced:
             continue
         m = car.car_model
         out[points_in_box(wx, wy, p.x, p.y, p.yaw, m.length / 2, m.width / 2)] = 1
+    for x, y, yaw, hl, hw in boxes:
+        if math.hypot(x - pose.x, y - pose.y) <= reach:
+            out[points_in_box(wx, wy, x, y, yaw, hl, hw)] = 1
     return out
 
 
@@ -332,4 +381,5 @@ def sky_mask(classes: np.ndarray) -> np.ndarray:
 
 __all__ = ["CameraRig", "CameraFrame", "bev_ground_truth", "bev_cell_centres", "render_topview",
            "world_to_topview", "colourise_classes", "colourise_depth", "CLASS_COLOURS",
-           "MARKING", "BEV_SIZE", "BEV_RES", "choose_camera_renderer"]
+           "MARKING", "BEV_SIZE", "BEV_RES", "choose_camera_renderer", "agent_boxes",
+           "agent_label_boxes"]
