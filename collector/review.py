@@ -124,11 +124,12 @@ def _trajectory_map(window, world, info: ReviewInfo, scale: float):
     """The window's lot map with the trajectory, start dot and final footprint, scaled."""
     import pygame
 
-    from collector.window import AMBER, EGO
+    from collector.window import AMBER, EGO, draw_agents
     from scenarios.lotmap import box_polygon, world_to_map
 
-    surf = window._map_surface(world.spec).copy()
+    surf = window._map_surface(world.spec, getattr(world, "agents", ())).copy()
     s = window.layout.px_per_m
+    draw_agents(surf, world, s)  # where the moving agents are as the drive ends
     pts = [world_to_map(float(x), float(y), s) for x, y, _ in info.poses]
     if len(pts) > 1:
         pygame.draw.lines(surf, AMBER, False, pts, 3)

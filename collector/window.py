@@ -29,8 +29,8 @@ from scenarios import lot
 from scenarios.cameras import CAMERAS, CameraSpec, project_points, pybullet_view
 from scenarios.glprobe import apply_sdl_hints
 from scenarios.goal import HOLD_TIME_S
-from scenarios.lotmap import (MAP_X, MAP_Y, box_corners_world, box_polygon, lot_shapes,
-                              map_size, rect_to_map, target_box, world_to_map)
+from scenarios.lotmap import (MAP_X, MAP_Y, agent_shapes, box_corners_world, box_polygon,
+                              lot_shapes, map_size, rect_to_map, target_box, world_to_map)
 from scenarios.weather import shadow_polygons
 from scenarios.world import quiet_stdout
 from scenarios.weather import weather as get_weather
@@ -95,6 +95,43 @@ def make_layout(size: tuple[int, int]) -> Layout:
     map_rect = (view_w + (side_w - map_w) // 2, 86, map_w, map_h)
     return Layout((0, 0, view_w, view_h), (0, view_h, view_w, hud_h), (view_w, 0, side_w, h),
                   map_rect, px)
+
+
+def draw_map_shape(surf, sh, px_per_m: float, offset=(0, 0)) -> None:
+    """One :class:`scenarios.lotmap.Shape` onto a pygame surface holding the map at
+    ``offset`` (pixels): the one way the window's map and the review's draw a shape."""
+    import pygame
+
+    ox, oy = offset
+    if sh.kind == "rect":
+        c0, r0, c1, r1 = rect_to_map(sh.points[0], px_per_m)
+        pygame.draw.rect(surf, MAP_COLOURS[sh.layer],
+                         (c0 + ox, r0 + oy, c1 - c0 + 1, r1 - r0 + 1))
+        return
+    pts = [(c + ox, r + oy) for c, r in (world_to_map(float(x), float(y), px_per_m)
+                                         for x, y in sh.points)]
+    if sh.kind == "line":
+        pygame.draw.line(surf, MAP_COLOURS[sh.layer], *pts, sh.width)
+    elif sh.kind == "circle" and sh.colour is not None:  # a pedestrian: a dot, outlined
+        r = max(3, px_per_m * sh.radius_m)
+        pygame.draw.circle(surf, tuple(int(255 * c) for c in sh.colour), pts[0], r)
+        pygame.draw.circle(surf, (255, 255, 255), pts[0], r, 1)
+    elif sh.kind == "circle":
+        pygame.draw.circle(surf, MAP_COLOURS[sh.layer], pts[0], max(2, px_per_m * sh.radius_m))
+    elif sh.colour is not None:  # a car in its colour, outlined (a moving one in white)
+        pygame.draw.polygon(surf, tuple(int(255 * c) for c in sh.colour), pts)
+        edge = (255, 255, 255) if sh.layer == "agent_car" else (20, 20, 20)
+        pygame.draw.polygon(surf, edge, pts, 1)
+    else:
+        pygame.draw.polygon(surf, MAP_COLOURS[sh.layer], pts)
+
+
+def draw_agents(surf, world, px_per_m: float, offset=(0, 0)) -> None:
+    """The world's moving agents where they are now, on the map at ``offset``."""
+    agents = getattr(world, "agents", ())
+    if agents:
+        for sh in agent_shapes(agents, world.agent_poses()):
+            draw_map_shape(surf, sh, px_per_m, offset)
 
 
 def driver_view_rgb(world, cam: CameraSpec, pose=None, renderer: str = "pybullet") -> np.ndarray:
@@ -351,12 +388,15 @@ class DriverWindow:
             self._blit_text(label, (bx, ry + 2), 24, TEXT)
             self._bar((bx + 120, ry + 2, bw - 120, step - 14), value, lo, hi, colour, centred)
 
-    def _map_surface(self, spec):
-        if self._map_cache is None or self._map_cache[0] != spec:
-            self._map_cache = (spec, self._build_map(spec))
+    def _map_surface(self, spec, agents=()):
+        """The static map of ``spec``, less a parked car one of ``agents`` replaces (the
+        moving agents themselves are drawn on top each frame: :func:`draw_agents`)."""
+        key = (spec, tuple(id(a) for a in agents))
+        if self._map_cache is None or self._map_cache[0] != key:
+            self._map_cache = (key, self._build_map(spec, agents))
         return self._map_cache[1]
 
-    def _build_map(self, spec):
+    def _build_map(self, spec, agents=()):
         """The static lot: grass, road, asphalt, shadows, paint, kerbs, poles, parked cars."""
         import pygame
 
@@ -366,22 +406,10 @@ class DriverWindow:
         surf.fill(GRASS)
 
         shapes = lot_shapes(spec.parked, spec.target_slot,
-                            shadow_polygons(get_weather(spec.weather)), streetlights=True)
+                            shadow_polygons(get_weather(spec.weather)), streetlights=True,
+                            agents=agents)
         for sh in shapes:
-            if sh.kind == "rect":
-                c0, r0, c1, r1 = rect_to_map(sh.points[0], s)
-                pygame.draw.rect(surf, MAP_COLOURS[sh.layer], (c0, r0, c1 - c0 + 1, r1 - r0 + 1))
-                continue
-            pts = [world_to_map(float(x), float(y), s) for x, y in sh.points]
-            if sh.kind == "line":
-                pygame.draw.line(surf, MAP_COLOURS[sh.layer], *pts, sh.width)
-            elif sh.kind == "circle":
-                pygame.draw.circle(surf, MAP_COLOURS[sh.layer], pts[0], max(2, s * sh.radius_m))
-            elif sh.colour is not None:  # a parked car, in its colour, outlined
-                pygame.draw.polygon(surf, tuple(int(255 * c) for c in sh.colour), pts)
-                pygame.draw.polygon(surf, (20, 20, 20), pts, 1)
-            else:
-                pygame.draw.polygon(surf, MAP_COLOURS[sh.layer], pts)
+            draw_map_shape(surf, sh, s)
         # row labels at the lot's column-16 end, column numbers along rows 2 and 3
         font = self._font(16)
         for row, rx in lot.ROW_X.items():
@@ -409,8 +437,10 @@ class DriverWindow:
         self._blit_text(extra, (x, 62), 22, DIM)
         # the map with the ego on it
         mx, my, mw, mh = self.layout.map
-        self.screen.blit(self._map_surface(world.spec), (mx, my))
+        agents = getattr(world, "agents", ())
+        self.screen.blit(self._map_surface(world.spec, agents), (mx, my))
         s = self.layout.px_per_m
+        draw_agents(self.screen, world, s, (mx, my))
         st = world.state
         m = world.ego_model
         target = lot.slot(world.spec.target_slot)

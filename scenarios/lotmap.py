@@ -82,7 +82,8 @@ class Shape:
     """One thing on the top view, in the world frame (metres), bottom layer first.
 
     ``layer`` names what it is, so that each view picks its own colour: "road", "lot",
-    "shadow", "target", "paint" (slot lines), "kerb", "light" (a streetlight), "car".
+    "shadow", "target", "paint" (slot lines), "kerb", "light" (a streetlight), "car", and
+    the moving agents' "agent_car" (a box) and "pedestrian" (a dot), both in their colours.
     """
 
     kind: str  # "rect" (points = ((x0, x1, y0, y1),)) | "polygon" | "line" | "circle"
@@ -94,12 +95,16 @@ class Shape:
 
 
 def lot_shapes(parked=(), target_slot: str | None = None, shadows=(),
-               streetlights: bool = False, bays: bool | None = None) -> list[Shape]:
+               streetlights: bool = False, bays: bool | None = None, agents=(),
+               agent_poses=None) -> list[Shape]:
     """The static lot, bottom layer first: road, asphalt, ``shadows`` (world corner arrays,
     scenarios.weather.shadow_polygons), the target slot, slot paint, kerbs, the streetlights
     (when asked) and the ``parked`` cars (scenarios.scene.ParkedCar) with their colours.
     The parallel bays are drawn where the scene has them (``lot.has_bays`` of the target),
-    or as ``bays`` says."""
+    or as ``bays`` says. ``agents`` with ``agent_poses`` (N, 4): the moving agents on top
+    (:func:`agent_shapes`), and a parked car one of them replaces is left out."""
+    replaced = {_get(a, "replaces") for a in agents} - {""}
+    parked = [c for c in parked if c.slot not in replaced]
     if bays is None:
         bays = lot.has_bays(target_slot)
     out = [Shape("rect", "road", (ROAD_RECT,)), Shape("rect", "lot", (LOT_RECT,))]
@@ -119,4 +124,46 @@ def lot_shapes(parked=(), target_slot: str | None = None, shadows=(),
         corners = box_corners_world(p.x, p.y, p.yaw, m.length / 2, m.width / 2)
         out.append(Shape("polygon", "car", tuple(map(tuple, corners)),
                          colour=tuple(car.colour)))
+    if len(agents) and agent_poses is not None:
+        out += agent_shapes(agents, agent_poses)
     return out
+
+
+def _get(agent, name: str):
+    """An attribute of a :class:`scenarios.agents.Agent` or of its ``to_dict()``."""
+    return agent.get(name, "") if isinstance(agent, dict) else getattr(agent, name, "")
+
+
+def agent_shapes(agents, poses) -> list[Shape]:
+    """The visible moving agents at ``poses`` ((N, 4) [x, y, yaw, visible]: a route file's
+    ``agents`` row, or ``ParkingWorld.agent_poses()``): a car as its box ("agent_car"), a
+    pedestrian as a dot of its shoulder width ("pedestrian"), each in its own colour.
+    ``agents``: Agent objects or their dicts (a route file's ``agents_json``)."""
+    poses = np.asarray(poses, dtype=float).reshape(-1, 4)
+    out = []
+    for a, (x, y, yaw, vis) in zip(agents, poses):
+        if vis <= 0.5:
+            continue
+        colour = tuple(float(c) for c in _get(a, "colour"))
+        hl, hw = float(_get(a, "half_length")), float(_get(a, "half_width"))
+        if _get(a, "kind") == "pedestrian":
+            out.append(Shape("circle", "pedestrian", ((float(x), float(y)),),
+                             radius_m=max(hl, hw), colour=colour))
+        else:
+            corners = box_corners_world(x, y, yaw, hl, hw)
+            out.append(Shape("polygon", "agent_car", tuple(map(tuple, corners)),
+                             colour=colour))
+    return out
+
+
+def route_agents(rf) -> tuple[list[dict], np.ndarray]:
+    """(agent dicts, (n_frames, N, 4) poses) of a route file (a RouteFile or an open
+    h5py file): its ``agents_json`` attribute and ``agents`` dataset; ([], (n, 0, 4))
+    for a route without agents (every file written before agents existed)."""
+    import json
+
+    h5 = getattr(rf, "h5", rf)
+    if "agents" not in h5 or "agents_json" not in h5.attrs:
+        n = int(h5.attrs.get("n_frames", 0))
+        return [], np.zeros((n, 0, 4))
+    return list(json.loads(h5.attrs["agents_json"])), np.asarray(h5["agents"][()], dtype=float)

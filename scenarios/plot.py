@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from scenarios.geometry import box_corners
-from scenarios.lotmap import lot_shapes
+from scenarios.lotmap import agent_shapes, lot_shapes
 
 
 def pyplot():
@@ -52,6 +52,32 @@ def draw_outline(ax, x: float, y: float, yaw: float, half_length: float, half_wi
     """An oriented box as a closed line (``kw`` go to ``ax.plot``)."""
     c = box_corners(x, y, yaw, half_length, half_width)
     ax.plot(*np.vstack([c, c[:1]]).T, **kw)
+
+
+def draw_agents(ax, agents, poses, *, zorder: int = 6, alpha: float = 0.9) -> None:
+    """The moving agents at ``poses`` ((N, 4) [x, y, yaw, visible]) in their colours: a car
+    as its box, a pedestrian as a dot (scenarios.lotmap.agent_shapes), outlined in black."""
+    from matplotlib.patches import Circle, Polygon
+
+    for sh in agent_shapes(agents, poses):
+        if sh.kind == "circle":
+            ax.add_patch(Circle(sh.points[0], sh.radius_m, fc=sh.colour, ec="black", lw=0.6,
+                                alpha=alpha, zorder=zorder))
+        else:
+            ax.add_patch(Polygon(sh.points, closed=True, fc=sh.colour, ec="black", lw=0.6,
+                                 alpha=alpha, zorder=zorder))
+
+
+def draw_agent_tracks(ax, agents, poses, *, zorder: int = 3) -> None:
+    """Where each moving agent went: its visible poses over the frames ``poses``
+    (T, N, 4) as a thin line in its colour (dashed for a pedestrian)."""
+    poses = np.asarray(poses, dtype=float)
+    for k, a in enumerate(agents):
+        get = a.get if isinstance(a, dict) else lambda n, _a=a: getattr(_a, n)
+        seen = poses[:, k, 3] > 0.5
+        if seen.any():
+            ax.plot(poses[seen, k, 0], poses[seen, k, 1], color=tuple(get("colour")), lw=0.8,
+                    ls="--" if get("kind") == "pedestrian" else "-", zorder=zorder)
 
 
 def draw_trajectory(ax, x, y, colour, *, label=None, lw: float = 1.2, start_dot: bool = False,

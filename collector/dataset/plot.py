@@ -2,7 +2,8 @@
 
 - ``trajectories.png``: the lot (bounds, slot lines, kerbs) in the world frame, the parked
   cars of the first route's scene (when it has one), every route's trajectory (start dot,
-  final footprint) and its target slot.
+  final footprint) and its target slot; the first route's moving agents (a route file's
+  ``agents``, if it has any) as their tracks and where they were at its last frame.
 - ``contact_<route>_<frame>.png``: one frame of one complete route: the four cameras'
   RGB, depth (near bright) and classes in three rows, the BEV ground truth beside them.
 
@@ -19,7 +20,9 @@ import numpy as np
 
 from collector.dataset.routefile import CAMERA_NAMES, RouteFile, list_routes
 from scenarios import lot
-from scenarios.plot import draw_box, draw_lot, draw_trajectory, finish, pyplot
+from scenarios.lotmap import route_agents
+from scenarios.plot import (draw_agent_tracks, draw_agents, draw_box, draw_lot, draw_trajectory,
+                            finish, pyplot)
 
 BEV_COLOURS = np.array([[40, 40, 40], [0, 0, 142], [0, 220, 60]], np.uint8)
 
@@ -35,19 +38,26 @@ def plot_trajectories(paths: list[Path], out_png: Path) -> Path:
             fr = rf.load_frames()
             scene = rf.scene_spec
             rid = str(rf.attrs.get("route_id", p.stem))
+            agents, agent_poses = route_agents(rf)
         if not len(fr["pose"]):
             continue
         if not scene_drawn and "parked" in scene:
             from scenarios.scene import SceneSpec
 
             try:
+                replaced = {a.get("replaces") for a in agents}
                 for car in SceneSpec.from_dict(scene).parked:
+                    if car.slot in replaced:
+                        continue  # it drives off: drawn as a moving agent
                     m, ps = car.car_model, car.pose
                     draw_box(ax, ps.x, ps.y, ps.yaw, m.length / 2, m.width / 2, fc="#8899aa",
                              ec="none", zorder=2)
                 scene_drawn = True
             except (KeyError, TypeError, ValueError):
                 pass
+            if agents:
+                draw_agent_tracks(ax, agents, agent_poses)
+                draw_agents(ax, agents, agent_poses[-1])
         colour = cmap(k % 10)
         xy = fr["pose"][:, :2]
         tx, ty, tyaw = fr["target_world"][-1]

@@ -185,7 +185,8 @@ def render_route(path: str | os.PathLike, cameras: tuple[CameraSpec, ...] | None
             sw.write_sensors(i, rgb=np.stack([views[c].rgb for c in CAMERA_NAMES]),
                              depth=np.stack([views[c].depth for c in CAMERA_NAMES]),
                              classes=np.stack([views[c].classes for c in CAMERA_NAMES]),
-                             bev=bev_ground_truth(spec, state))
+                             bev=bev_ground_truth(spec, state, agents=agents,
+                                                  agent_poses=world.agent_poses()))
             if progress:
                 progress(i + 1, n)
     return RenderResult(str(attrs["route_id"]), str(path), n, time.perf_counter() - t0)

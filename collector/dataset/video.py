@@ -27,8 +27,8 @@ import numpy as np
 
 from collector.dataset.routefile import CAMERA_NAMES, RouteFile, RouteFileError, list_routes
 from scenarios.cliutil import atomic_write
-from scenarios.lotmap import (MAP_X, box_corners_world, lot_shapes, map_size, rect_to_map,
-                              world_to_map)
+from scenarios.lotmap import (MAP_X, agent_shapes, box_corners_world, lot_shapes, map_size,
+                              rect_to_map, route_agents, world_to_map)
 
 FPS = 10.0
 FOURCC = "mp4v"
@@ -84,10 +84,9 @@ def _box(x, y, yaw, hl, hw, px) -> np.ndarray:
     return _poly(box_corners_world(x, y, yaw, hl, hw), px)
 
 
-def top_view_background(scene: dict, target_slot: str) -> np.ndarray:
-    """The static lot (BGR): grass, road, asphalt, slot paint, kerbs, parked cars, target."""
-    import cv2
-
+def top_view_background(scene: dict, target_slot: str, agents=()) -> np.ndarray:
+    """The static lot (BGR): grass, road, asphalt, slot paint, kerbs, parked cars, target
+    (less a parked car one of the route's moving ``agents`` replaces: it is drawn moving)."""
     px, w = _map_geometry()
     img = np.full((MAP_H, w, 3), GRASS, np.uint8)
     try:
@@ -96,28 +95,48 @@ def top_view_background(scene: dict, target_slot: str) -> np.ndarray:
         parked = SceneSpec.from_dict(scene).parked
     except (KeyError, TypeError, ValueError):
         parked = ()
-    for sh in lot_shapes(parked, target_slot):
-        if sh.kind == "rect":
-            c0, r0, c1, r1 = (int(round(v)) for v in rect_to_map(sh.points[0], px))
-            cv2.rectangle(img, (c0, r0), (c1, r1), MAP_COLOURS[sh.layer], -1)
-        elif sh.kind == "line":
-            a, b = (_to_map(x, y, px) for x, y in sh.points)
-            cv2.line(img, a, b, MAP_COLOURS[sh.layer], sh.width)
-        elif sh.colour is not None:  # a parked car, in its colour (BGR), outlined
-            pts = _poly(sh.points, px)
-            cv2.fillPoly(img, [pts], tuple(int(255 * c) for c in reversed(sh.colour)))
-            cv2.polylines(img, [pts], True, (20, 20, 20), 1)
-        else:
-            cv2.fillPoly(img, [_poly(sh.points, px)], MAP_COLOURS[sh.layer])
+    for sh in lot_shapes(parked, target_slot, agents=agents):
+        _draw_shape(img, sh, px)
     return img
 
 
-def draw_top_view(bg: np.ndarray, poses: np.ndarray, k: int) -> np.ndarray:
-    """``bg`` with the trajectory up to frame ``k`` and the ego at frame ``k``."""
+def _draw_shape(img: np.ndarray, sh, px: float) -> None:
+    """One lotmap Shape into the BGR map ``img``."""
+    import cv2
+
+    if sh.kind == "rect":
+        c0, r0, c1, r1 = (int(round(v)) for v in rect_to_map(sh.points[0], px))
+        cv2.rectangle(img, (c0, r0), (c1, r1), MAP_COLOURS[sh.layer], -1)
+    elif sh.kind == "line":
+        a, b = (_to_map(x, y, px) for x, y in sh.points)
+        cv2.line(img, a, b, MAP_COLOURS[sh.layer], sh.width)
+    elif sh.kind == "circle":  # a pedestrian in its colour (a streetlight is not drawn)
+        if sh.colour is not None:
+            c = _to_map(*sh.points[0], px)
+            r = max(2, int(round(sh.radius_m * px)))
+            cv2.circle(img, c, r, tuple(int(255 * v) for v in reversed(sh.colour)), -1,
+                       cv2.LINE_AA)
+            cv2.circle(img, c, r, (255, 255, 255), 1, cv2.LINE_AA)
+    elif sh.colour is not None:  # a car, in its colour (BGR), outlined
+        pts = _poly(sh.points, px)
+        cv2.fillPoly(img, [pts], tuple(int(255 * c) for c in reversed(sh.colour)))
+        edge = (255, 255, 255) if sh.layer == "agent_car" else (20, 20, 20)
+        cv2.polylines(img, [pts], True, edge, 1)
+    else:
+        cv2.fillPoly(img, [_poly(sh.points, px)], MAP_COLOURS[sh.layer])
+
+
+def draw_top_view(bg: np.ndarray, poses: np.ndarray, k: int, agents=(),
+                  agent_poses=None) -> np.ndarray:
+    """``bg`` with the trajectory up to frame ``k``, the moving ``agents`` at
+    ``agent_poses[k]`` (the route file's ``agents``, if it has any) and the ego at frame k."""
     import cv2
 
     px, _ = _map_geometry()
     img = bg.copy()
+    if len(agents) and agent_poses is not None:
+        for sh in agent_shapes(agents, agent_poses[k]):
+            _draw_shape(img, sh, px)
     pts = np.array([_to_map(x, y, px) for x, y in poses[:k + 1, :2]], np.int32)
     if len(pts) > 1:
         cv2.polylines(img, [pts], False, TRAIL, 2, cv2.LINE_AA)
@@ -189,7 +208,8 @@ def route_frames(path: str | os.PathLike):
         route_id = str(a.get("route_id", Path(path).stem))
         rs = rf.route_spec
         slot = str(rs.get("target_slot") or rf.scene_spec.get("target_slot"))
-        bg = top_view_background(rf.scene_spec, slot)
+        agents, agent_poses = route_agents(rf)
+        bg = top_view_background(rf.scene_spec, slot, agents)
         cams = [rf.camera(c).rgb for c in CAMERA_NAMES] if rf.has_sensors else None
         blank = np.full((TILE_H, TILE_W, 3), (70, 70, 70), np.uint8)
         _label(blank, "no sensors (drive_only)", (40, TILE_H // 2), 0.6, DIM)
@@ -204,7 +224,7 @@ def route_frames(path: str | os.PathLike):
                 _label(t, name, (8, 20))
                 tiles.append(t)
             grid = np.vstack([np.hstack(tiles[:2]), np.hstack(tiles[2:])])
-            top = draw_top_view(bg, fr["pose"], k)
+            top = draw_top_view(bg, fr["pose"], k, agents, agent_poses)
             upper = np.hstack([grid, top])
             yield np.vstack([upper, draw_hud(upper.shape[1], fr, k, route_id, n)])
 
