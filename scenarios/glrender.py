@@ -150,9 +150,32 @@ def gl_error() -> str | None:
     return _Shared.error
 
 
+def egl_handles() -> tuple | None:
+    """The EGL (display, draw, read, context) current on this thread, None without one
+    (or without libEGL): what a world's pybullet plugin made current as it loaded."""
+    try:
+        egl = _Shared.egl or _EGL()
+    except OSError:
+        return None
+    _Shared.egl = _Shared.egl or egl
+    handles = egl.current()
+    return handles if handles[3] else None
+
+
+def make_current_if_none(handles: tuple | None) -> None:
+    """Make ``handles`` (a world's pybullet plugin context) current where no context is:
+    another world's close leaves none, and the plugin's GL calls (adding or removing
+    bodies, rendering) must not land in the moderngl context (they freed its buffers)."""
+    if handles is None or _Shared.egl is None:
+        return
+    if not _Shared.egl.current()[3]:
+        _Shared.egl.make_current(handles)
+
+
 @contextlib.contextmanager
-def _context():
-    """Make the moderngl context current; restore the previously current one afterwards."""
+def _context(host: tuple | None = None):
+    """Make the moderngl context current; restore the previously current one afterwards,
+    or, where none was, ``host`` (the world's own pybullet plugin context)."""
     ctx = _create_context()
     egl = _Shared.egl
     before = egl.current()
@@ -163,6 +186,8 @@ def _context():
     finally:
         if before[3] and before[3] != _Shared.mine[3]:
             egl.make_current(before)
+        elif not before[3] and host is not None:
+            egl.make_current(host)
 
 
 # --------------------------------------------------------------------------- shaders
@@ -589,7 +614,7 @@ class GLScene:
     def __init__(self, world) -> None:
         self.world = world
         ctx = _create_context()
-        with _context():
+        with _context(self._host()):
             self.shadow_prog = _program(ctx, "shadow")
             self.ctx = ctx
             self._vaos: dict = {}
@@ -680,6 +705,10 @@ class GLScene:
         t = lot.slot(world.spec.target_slot)
         self.target = (t.x, t.y, t.length / 2, t.width / 2)
 
+    def _host(self) -> tuple | None:
+        """The world's pybullet plugin context (see :func:`make_current_if_none`)."""
+        return getattr(self.world, "egl_handles", None)
+
     def _upload(self, verts: np.ndarray, index: np.ndarray) -> tuple:
         buf = self.ctx.buffer(np.ascontiguousarray(verts, dtype=np.float32).tobytes())
         ib = self.ctx.buffer(np.ascontiguousarray(index, dtype=np.uint32).tobytes())
@@ -707,7 +736,7 @@ class GLScene:
             self._vaos[kind] = (prog, *(self.ctx.vertex_array(prog, [(buf, *fmt)], ib, 4)
                                         for buf, ib in (self._static_data, self._ego_data)))
         self.prog, self.static, self.ego = self._vaos[kind]
-        self._kind = kind
+        self.agents_vao = self._agents_vao(kind)
 
     # ------------------------------------------------------------- per-render state
     def _condition(self):
@@ -815,7 +844,7 @@ class GLScene:
 
     def _draw_agents(self) -> None:
         """Every visible agent at its pose at the world's time (model matrix per agent)."""
-        vao = self._agents_vao(self._kind)
+        vao = self.agents_vao
         if vao is None:
             return
         poses = self.world.agent_poses()
@@ -1036,7 +1065,7 @@ class GLScene:
         depth = None if rgb_only else np.empty((height, width), np.float32)
         cond = self._condition()
         shadows = shadows and cond.shadows
-        with _context():
+        with _context(self._host()):
             self._sync_agents()
             if shadows:
                 self._update_ego_shadow(pose, None if cond.is_default
@@ -1114,7 +1143,7 @@ class GLScene:
         K = np.array([[f, 0, width / 2], [0, f, height / 2], [0, 0, 1]])
         cond = self._condition()
         shadows = shadows and cond.shadows
-        with _context():
+        with _context(self._host()):
             self._sync_agents()
             if shadows:
                 self._update_ego_shadow(pose, None if cond.is_default
@@ -1132,7 +1161,7 @@ class GLScene:
     def release(self) -> None:
         if self.ctx is None:
             return
-        with _context():
+        with _context(self._host()):
             for fbos in self._targets.values():
                 for fbo in fbos:
                     fbo.release()

@@ -192,6 +192,13 @@ class ParkingWorld:
         # plugin for the other views; 'auto' is 'gl' where a GL context can be made.
         self.client, self.use_egl = _connect("auto" if renderer == "gl" else renderer)
         self._plugin = getattr(self.client, '_egl_plugin', -1)
+        # The plugin's EGL context, current now: put back where another world's close left
+        # none current, before this plugin's GL calls (scenarios.glrender.make_current_if_none)
+        self.egl_handles = None
+        if self.use_egl:
+            from scenarios.glrender import egl_handles
+
+            self.egl_handles = egl_handles()
         self.body_class: dict[int, int] = {}
         self.marking_boxes: list[tuple[float, float, float, float, float]] = []
         self.ego_model = EGO_MODEL
@@ -388,6 +395,7 @@ class ParkingWorld:
         the last task's bodies go, each agent gets a body with a collision box, and the
         parked car an agent replaces (the leaving car) is hidden until the next call."""
         pb = self.client
+        self._own_egl()
         for body in self.agent_bodies:
             pb.removeBody(body)
             self.body_class.pop(body, None)
@@ -426,6 +434,13 @@ class ParkingWorld:
         # a contact test: both radii, a grid step at 3 m/s and a margin
         self._agent_rows = [[tuple(r) for r in a.track.tolist()] for a in self.agents]
         self._agent_reach2 = ((self._agent_radius + self._ego_radius + 0.5) ** 2).tolist()
+
+    def _own_egl(self) -> None:
+        """Before pybullet's plugin makes GL calls: its context current where none is."""
+        if self.egl_handles is not None:
+            from scenarios.glrender import make_current_if_none
+
+            make_current_if_none(self.egl_handles)
 
     def agent_poses(self, t: float | None = None) -> np.ndarray:
         """(N, 4) [x, y, yaw, visible] of the agents at ``t`` (default: now)."""
@@ -538,6 +553,7 @@ class ParkingWorld:
         ``light_direction`` defaults to the weather's sun direction.
         """
         pb = self.client
+        self._own_egl()
         self.sync_agents()
         if light_direction is None:
             light_direction = self.weather.sun_direction.tolist()
