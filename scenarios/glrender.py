@@ -44,7 +44,6 @@ whatever EGL context was current before (see :func:`_context`).
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import math
 import os
 import warnings
@@ -54,6 +53,8 @@ import numpy as np
 
 from scenarios import lot
 from scenarios.cameras import CameraSpec, ego_to_world_matrix
+from scenarios.eglcontext import EGL as _EGL
+from scenarios.eglcontext import shared_egl
 
 SKY_RGB = (0.70, 0.78, 0.88)
 AMBIENT = 0.42
@@ -72,29 +73,6 @@ class GLUnavailable(RuntimeError):
 
 
 # --------------------------------------------------------------------------- context
-class _EGL:
-    """ctypes access to the EGL current-context calls (to share the thread with pybullet)."""
-
-    def __init__(self) -> None:
-        lib = ctypes.CDLL("libEGL.so.1")
-        for name in ("eglGetCurrentContext", "eglGetCurrentDisplay"):
-            getattr(lib, name).restype = ctypes.c_void_p
-        lib.eglGetCurrentSurface.restype = ctypes.c_void_p
-        lib.eglGetCurrentSurface.argtypes = [ctypes.c_int]
-        lib.eglMakeCurrent.argtypes = [ctypes.c_void_p] * 4
-        lib.eglMakeCurrent.restype = ctypes.c_uint
-        self.lib = lib
-
-    def current(self) -> tuple:
-        g = self.lib
-        return (g.eglGetCurrentDisplay(), g.eglGetCurrentSurface(0x3059),  # EGL_DRAW
-                g.eglGetCurrentSurface(0x305A), g.eglGetCurrentContext())  # EGL_READ
-
-    def make_current(self, handles: tuple) -> None:
-        if handles[0] and handles[3]:
-            self.lib.eglMakeCurrent(*handles)
-
-
 class _Shared:
     ctx = None
     egl: _EGL | None = None
@@ -123,7 +101,7 @@ def _create_context():
     try:
         import moderngl
 
-        egl = _EGL()
+        egl = shared_egl()
         before = egl.current()
         ctx = moderngl.create_standalone_context(backend="egl", require=330)
         ctx.__enter__()  # make it current, then remember its handles
@@ -148,28 +126,6 @@ def gl_available() -> bool:
 
 def gl_error() -> str | None:
     return _Shared.error
-
-
-def egl_handles() -> tuple | None:
-    """The EGL (display, draw, read, context) current on this thread, None without one
-    (or without libEGL): what a world's pybullet plugin made current as it loaded."""
-    try:
-        egl = _Shared.egl or _EGL()
-    except OSError:
-        return None
-    _Shared.egl = _Shared.egl or egl
-    handles = egl.current()
-    return handles if handles[3] else None
-
-
-def make_current_if_none(handles: tuple | None) -> None:
-    """Make ``handles`` (a world's pybullet plugin context) current where no context is:
-    another world's close leaves none, and the plugin's GL calls (adding or removing
-    bodies, rendering) must not land in the moderngl context (they freed its buffers)."""
-    if handles is None or _Shared.egl is None:
-        return
-    if not _Shared.egl.current()[3]:
-        _Shared.egl.make_current(handles)
 
 
 @contextlib.contextmanager
@@ -706,7 +662,7 @@ class GLScene:
         self.target = (t.x, t.y, t.length / 2, t.width / 2)
 
     def _host(self) -> tuple | None:
-        """The world's pybullet plugin context (see :func:`make_current_if_none`)."""
+        """The world's pybullet plugin context (scenarios.eglcontext)."""
         return getattr(self.world, "egl_handles", None)
 
     def _upload(self, verts: np.ndarray, index: np.ndarray) -> tuple:

@@ -193,10 +193,10 @@ class ParkingWorld:
         self.client, self.use_egl = _connect("auto" if renderer == "gl" else renderer)
         self._plugin = getattr(self.client, '_egl_plugin', -1)
         # The plugin's EGL context, current now: put back where another world's close left
-        # none current, before this plugin's GL calls (scenarios.glrender.make_current_if_none)
+        # none current, before this plugin's GL calls (scenarios.eglcontext)
         self.egl_handles = None
         if self.use_egl:
-            from scenarios.glrender import egl_handles
+            from scenarios.eglcontext import egl_handles
 
             self.egl_handles = egl_handles()
         self.body_class: dict[int, int] = {}
@@ -438,7 +438,7 @@ class ParkingWorld:
     def _own_egl(self) -> None:
         """Before pybullet's plugin makes GL calls: its context current where none is."""
         if self.egl_handles is not None:
-            from scenarios.glrender import make_current_if_none
+            from scenarios.eglcontext import make_current_if_none
 
             make_current_if_none(self.egl_handles)
 
