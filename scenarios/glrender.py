@@ -1,4 +1,4 @@
-"""The cameras drawn with moderngl: RGB, metric planar depth and the 8 classes in one pass.
+"""The cameras drawn with moderngl: RGB, metric planar depth and the 9 classes in one pass.
 
 pybullet keeps the vehicle, the collisions and ``in_lot``; this module only draws. The
 scene's meshes are built once per world from the very shapes pybullet's bodies were made
@@ -30,6 +30,11 @@ the same single pass with programs compiled for the features each uses (fog, wet
 the streetlights as one baked ground light map, the ego's two beams as analytic spots), plus
 one blended draw of seeded lens drops for rain; ``noon`` draws with exactly the programs
 above. Depth and classes never depend on the condition.
+
+Moving agents (``world.set_agents``): each one's mesh in its body frame, drawn with its model
+matrix at the world's time in every program and view; invisible ones are skipped, they cast
+no shadows, and the parked car an agent replaces is left out of the static buffer's draws
+and of the sun's shadow maps (docs/world.md, "Moving agents in the sensors").
 
 Classes, per pixel, from the surface drawn: every body's class, and ground or road points
 (below 3 cm) inside the target slot are ``target_slot``, as the label maps of
