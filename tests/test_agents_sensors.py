@@ -235,3 +235,25 @@ def test_the_lot_map_draws_agents_and_the_video_shows_them(tmp_path):
         f.attrs["n_frames"] = 3
         dicts, p = route_agents(f)
     assert dicts == [] and p.shape == (3, 0, 4)
+
+
+def test_the_windows_map_draws_the_worlds_agents_where_they_are_now(world):
+    pygame = pytest.importorskip("pygame")
+    from collector.window import draw_agents
+    from scenarios.lotmap import world_to_map
+
+    px = 4.0
+    world.set_agents([_pedestrian(285.0, 230.0, walk=(0.0, -1.0))])
+    shots = {}
+    for t in (0.0, 5.0):
+        world.time = t
+        surf = pygame.Surface((400, 300))
+        surf.fill((0, 0, 0))
+        draw_agents(surf, world, px, offset=(0, 0))
+        shots[t] = pygame.surfarray.array3d(surf)  # (width, height, 3)
+    world.set_agents(())
+    for t, other, y in ((0.0, 5.0, 230.0), (5.0, 0.0, 225.0)):
+        c, r = (int(round(v)) for v in world_to_map(285.0, y, px))
+        assert 0 <= c < 400 and 0 <= r < 300
+        assert tuple(shots[t][c, r]) == (204, 51, 51)  # its colour (0.8, 0.2, 0.2)
+        assert not shots[other][c, r].any()
