@@ -5,10 +5,13 @@ Examples::
     parking-scene --seed 3 --weather 0 --slot 3-9
     parking-scene --seed 12 --weather 1 --slot 3-10 --start-offset 4.8 --out scene_3-10
     parking-scene --seed 3 --slot 3-9 --condition night --out scene_night
+    parking-scene --seed 3 --slot 3-9 --agents 6 --time 5 --out scene_busy
 
 Writes ``scene.json``, ``<camera>_rgb.png``, ``<camera>_depth.png`` (colourised, near =
 bright), ``<camera>_seg.png`` (colourised classes) for front/left/right/rear, ``bev.png``
 (the BEV ground truth) and ``topview.png`` (the whole lot from above, target marked).
+With ``--agents N`` the task's moving people and cars (scenarios.agents) stand where their
+script has them ``--time`` seconds into it; ``scene.json`` lists them with their poses.
 """
 
 from __future__ import annotations
@@ -32,6 +35,8 @@ class SceneConfig:
     out: Path = Path("scene")
     renderer: str = "auto"
     condition: str = "noon"  # light and weather of the cameras (scenarios.conditions)
+    agents: int = 0  # moving people and cars (scenarios.agents)
+    time_s: float = 0.0  # s into the task: where the agents are
 
 
 def draw_target(topview: np.ndarray, mapping: dict, slot_id: str, colour=(0, 230, 60)) -> None:
@@ -63,9 +68,14 @@ def render_scene(cfg: SceneConfig) -> list[Path]:
     cfg.out.mkdir(parents=True, exist_ok=True)
     written = []
     with ParkingWorld(spec, renderer=cfg.renderer) as world:
-        pose = world.reset(lot.start_pose(spec.target_slot, cfg.start_offset))
+        start = lot.start_pose(spec.target_slot, cfg.start_offset)
+        pose = world.reset(start)
+        agents = _place_agents(world, cfg, start)
         rig = CameraRig(world)
         doc = {"scene": spec.to_dict(), "start_pose": [pose.x, pose.y, pose.yaw],
+               **({"time_s": cfg.time_s, "agents": [
+                   {**a.to_dict(), "pose": p.tolist()}
+                   for a, p in zip(agents, world.agent_poses())]} if agents else {}),
                "renderer": rig.renderer,
                "cameras": {c.name: {"intrinsics": c.intrinsics().tolist(),
                                     "extrinsics_T_ego_from_camera": c.extrinsics().tolist()}
@@ -79,7 +89,7 @@ def render_scene(cfg: SceneConfig) -> list[Path]:
                 path = cfg.out / f"{name}_{kind}.png"
                 Image.fromarray(img).save(path)
                 written.append(path)
-        bev = bev_ground_truth(spec, pose)
+        bev = bev_ground_truth(spec, pose, agents=agents, agent_poses=world.agent_poses())
         palette = np.array([[30, 30, 30], [0, 0, 142], [0, 220, 60]], np.uint8)
         path = cfg.out / "bev.png"
         Image.fromarray(palette[bev]).save(path)
@@ -92,6 +102,21 @@ def render_scene(cfg: SceneConfig) -> list[Path]:
     return written
 
 
+def _place_agents(world, cfg: SceneConfig, pose) -> tuple:
+    """The moving agents of the task (this scene, this start, ``cfg.agents`` of them), at
+    ``cfg.time_s`` into it (the ego stays at its start)."""
+    if not cfg.agents:
+        return ()
+    from scenarios.agents import for_task
+    from scenarios.routes import RouteSpec
+
+    task = RouteSpec("scene", "scene", "test", cfg.seed, world.spec.target_slot, cfg.weather,
+                     "far-left", pose, condition=cfg.condition, agents=cfg.agents)
+    world.set_agents(for_task(task, world.spec))
+    world.time = cfg.time_s
+    return world.agents
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = Parser(prog="parking-scene", description=__doc__.split("\n")[0])
     ap.add_argument("--seed", type=int, required=True, help="scene seed (integer)")
@@ -101,6 +126,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="light and weather: noon (default), dusk, night, overcast, rain, fog")
     ap.add_argument("--start-offset", type=float, default=-8.0,
                     help="start offset from the goal along the aisle (m, CARLA frame)")
+    ap.add_argument("--agents", type=int, default=0, metavar="N",
+                    help="moving people and cars of the task, 0..8 (default 0)")
+    ap.add_argument("--time", type=float, default=0.0, metavar="S",
+                    help="with --agents: seconds into the task, where the agents are")
     ap.add_argument("--out", type=Path, default=Path("scene"), help="output folder")
     add_renderer_option(ap, help="camera renderer: auto = moderngl (gl) where a GL context can "
                                  "be made, else pybullet's EGL or TinyRenderer")
@@ -121,13 +150,20 @@ def main(argv: list[str] | None = None) -> int:
     except (UnknownSlotError, UnknownWeatherError, UnknownConditionError) as e:
         print(f"parking-scene: {e}", file=sys.stderr)
         return 2
+    from scenarios.agents import MAX_AGENTS
+
+    if not 0 <= args.agents <= MAX_AGENTS or not args.time >= 0:
+        print(f"parking-scene: --agents must be 0..{MAX_AGENTS} and --time >= 0 s (got "
+              f"{args.agents}, {args.time:g})", file=sys.stderr)
+        return 2
     if args.out.exists() and not args.out.is_dir():
         print(f"parking-scene: --out {args.out} exists and is not a folder; choose another path",
               file=sys.stderr)
         return 2
     try:
         written = render_scene(SceneConfig(args.seed, args.weather, args.slot, args.start_offset,
-                                           args.out, args.renderer, args.condition))
+                                           args.out, args.renderer, args.condition,
+                                           args.agents, args.time))
     except OSError as e:
         print(f"parking-scene: cannot write to {args.out}: {e.strerror}; choose a writable --out",
               file=sys.stderr)

@@ -264,3 +264,20 @@ def test_the_env_takes_agents_as_a_reset_option():
         assert info["agents"].shape == (0, 4)
     finally:
         env.close()
+
+
+def test_parking_scene_shows_a_tasks_agents_at_a_time(tmp_path, capsys):
+    from scenarios.cli import main as scene_main
+
+    out = tmp_path / "busy"
+    assert scene_main(["--seed", "3", "--slot", "3-9", "--agents", "6", "--time", "5",
+                       "--out", str(out)]) == 0
+    doc = json.loads((out / "scene.json").read_text())
+    assert doc["time_s"] == 5.0 and len(doc["agents"]) == 6
+    assert {a["kind"] for a in doc["agents"]} == {"pedestrian", "car"}
+    assert all(len(a["pose"]) == 4 for a in doc["agents"])
+    assert scene_main(["--seed", "3", "--slot", "3-9", "--agents", "9", "--out",
+                       str(tmp_path / "no")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--agents must be 0..8" in err[0]
+    assert not (tmp_path / "no").exists()
