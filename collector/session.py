@@ -158,7 +158,8 @@ NO_LABEL = (math.nan,) * 5
 class _Recorder:
     """Runner hook: one route-file frame at every control tick (10 Hz), before the step:
     the state, the applied command (after the start hold and the stall boost), who drove,
-    the takeover flag and events, and the labelling expert's label for the true state."""
+    the takeover flag and events, and the labelling expert's label for the true state (it
+    sees the world's moving agents and yields to them as the driving expert does)."""
 
     def __init__(self, writer: RouteWriter, spec: RouteSpec, on_frame=None, driver=None,
                  world=None, labels: bool = False) -> None:
@@ -186,7 +187,7 @@ class _Recorder:
         cmd = _as_tuple(runner.command)  # applied; the decision's unless held or boosted
         raw = _as_tuple(d.raw if d.raw is not None else d.command)
         drv = self.driver if self.driver is not None else runner.driver
-        label = NO_LABEL if self.expert is None else self.expert.label(s).as_tuple()
+        label = NO_LABEL if self.expert is None else self.expert.label(s, world).as_tuple()
         counts = (getattr(drv, "takeovers", 0), getattr(drv, "handbacks", 0))
         event = ((TAKEOVER_START if counts[0] > self._seen[0] else 0)
                  | (TAKEOVER_END if counts[1] > self._seen[1] else 0))

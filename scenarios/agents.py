@@ -207,11 +207,18 @@ def _column_lines() -> list[float]:
     return [(ys[i] + ys[i + 1]) / 2 for i in range(len(ys) - 1)]
 
 
+EGO_START_CLEAR = 2.45 + PEDESTRIAN_HALF[1] + 0.2  # m from the ego's start y: no crossing
+
+
 def _crossing_lines(start_y: float, target_y: float, d: float) -> list[float]:
     """Column lines a pedestrian may cross on: from 6 m behind the ego's start to 12 m
-    beyond its target, not the target's own two lines."""
+    beyond its target, not the target's own two lines, and not a line through the ego's
+    start box (within ``EGO_START_CLEAR`` of its y: that pedestrian walks into the car
+    standing at its start, which can neither move during the start hold nor get out of his
+    way by waiting)."""
     lo, hi = sorted((start_y - 6.0 * d, target_y + 12.0 * d))
-    lines = [y for y in _column_lines() if lo <= y <= hi and abs(y - target_y) > 2.0]
+    lines = [y for y in _column_lines() if lo <= y <= hi and abs(y - target_y) > 2.0
+             and abs(y - start_y) > EGO_START_CLEAR]
     return lines or [min(_column_lines(), key=lambda y: abs(abs(y - target_y) - 4.6))]
 
 

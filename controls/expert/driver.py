@@ -8,6 +8,8 @@ imports this module only when the expert is chosen.
 
 from __future__ import annotations
 
+import numpy as np
+
 from controls.command import Command
 from controls.expert.planner import Plan, PlanningError, plan_route
 from controls.expert.styles import ExpertStyle, get_style
@@ -67,6 +69,7 @@ class Expert:
         self._tracker: Tracker | None = None
         self._presteer: list[Command] = []
         self._labeller = None
+        self._yielder = None  # controls.expert.yielding.Yielder, once agents are seen
 
     def plan(self) -> Plan:
         """The checked manoeuvre (computed once). Raises PlanningError if none fits."""
@@ -91,7 +94,9 @@ class Expert:
         return Replanner(obstacle_array(obstacles(self.scene)), self.goal, self.style,
                          self.params, self.speeds, self.config, self.final_gear, self.parallel)
 
-    def act(self, state: VehicleState, t: float = 0.0) -> Command:
+    def act(self, state: VehicleState, t: float = 0.0, world=None) -> Command:
+        """The tracker's command; with a ``world`` that has moving agents, held back (a
+        brake) while one will enter the car's corridor (controls/expert/yielding.py)."""
         if self._tracker is None:
             self._tracker = Tracker(list(self.plan().legs), self.params, self.speeds,
                                     self.config)
@@ -100,20 +105,62 @@ class Expert:
             self._presteer = list(self.plan().presteer)
         if self._presteer:
             return self._presteer.pop(0)
-        return self._tracker.command(state)
+        cmd = self._tracker.command(state)
+        agents = getattr(world, "agents", ()) if world is not None else ()
+        if not agents:
+            return cmd
+        if self._yielder is None:
+            from controls.expert.yielding import Yielder
 
-    def label(self, state: VehicleState) -> Command:
+            self._yielder = Yielder(self.params, self.speeds)
+        cmd = self._yielder.hold(state, self._tracker, cmd, agents, world.time)
+        route = self.replan_around(self._yielder, state, agents, world.time)
+        if route is not None:
+            self._tracker = Tracker(list(route.legs), self.params, self.speeds, self.config)
+            self._presteer = list(route.presteer)
+        return cmd
+
+    def replan_around(self, yielder, state: VehicleState, agents, t: float):
+        """A plan from ``state`` around the agents that have blocked the standing car for
+        long (``yielder.blockers``), or None (none due, or none found: tried again later)."""
+        boxes = yielder.blockers(agents, t)
+        if boxes is None:
+            return None
+        from controls.expert.search import Replanner
+
+        obs = np.vstack([obstacle_array(obstacles(self.scene)), boxes])
+        try:
+            route = Replanner(obs, self.goal, self.style, self.params, self.speeds,
+                              self.config, self.final_gear, self.parallel).plan(state)
+        except PlanningError:
+            yielder.replanned(False, t)
+            return None
+        yielder.replanned(True, t)
+        return route
+
+    @property
+    def yields(self) -> int:
+        """How many times ``act`` held back for an agent (a stretch of held decisions)."""
+        return 0 if self._yielder is None else self._yielder.yields
+
+    @property
+    def yielded_to(self) -> list[str]:
+        """The agent each of ``act``'s yields was for, in order."""
+        return [] if self._yielder is None else list(self._yielder.yielded_to)
+
+    def label(self, state: VehicleState, world=None) -> Command:
         """The command the expert would give now from ``state`` (any pose, any driver).
 
         Keeps its own plan and tracker (``act`` is not disturbed); re-plans once the state has
         left the plan's tube (see controls/expert/label.py for the tolerances). Call it every
-        0.1 s. On the expert's own route it equals ``act``.
+        0.1 s. On the expert's own route it equals ``act``. With a ``world`` that has moving
+        agents it yields as ``act`` does (its own observer).
         """
         if self._labeller is None:
             from controls.expert.label import Labeller
 
             self._labeller = Labeller(self)
-        return self._labeller.label(state)
+        return self._labeller.label(state, world)
 
     @property
     def replans(self) -> list:
@@ -128,6 +175,7 @@ class Expert:
         """Back to the start of the route (the plan is kept)."""
         self._tracker = None
         self._labeller = None
+        self._yielder = None
 
 
 class ExpertDriver:
@@ -166,7 +214,26 @@ class ExpertDriver:
 
     def act(self, obs: Observation) -> Decision:
         if self.label:
-            cmd = self.expert.label(obs.state)
+            cmd = self.expert.label(obs.state, obs.world)
         else:
-            cmd = self.expert.act(obs.state, obs.t)
+            cmd = self.expert.act(obs.state, obs.t, obs.world)
         return Decision(cmd, cmd)  # the expert's command is already on the grid
+
+    @property
+    def yields(self) -> int:
+        """Yields to moving agents this episode (the label's when driving by the label)."""
+        if self.expert is None:
+            return 0
+        if self.label:
+            lab = self.expert._labeller
+            return 0 if lab is None or lab.yielder is None else lab.yielder.yields
+        return self.expert.yields
+
+    @property
+    def yielded_to(self) -> list[str]:
+        if self.expert is None:
+            return []
+        if self.label:
+            lab = self.expert._labeller
+            return [] if lab is None or lab.yielder is None else list(lab.yielder.yielded_to)
+        return self.expert.yielded_to

@@ -89,6 +89,7 @@ class Labeller:
         self._failed_at: tuple[float, float, float] | None = None
         self._retry_in = 0  # calls left before a rolling car is searched again
         self._pv: np.ndarray | None = None  # (T,) signed speed the check predicted, m/s
+        self.yielder = None  # controls.expert.yielding.Yielder, once agents are seen
 
     # ------------------------------------------------------------------ the tube
     def in_tube(self, st: VehicleState) -> bool:
@@ -111,7 +112,32 @@ class Labeller:
         return True
 
     # ------------------------------------------------------------------ the label
-    def label(self, st: VehicleState) -> Command:
+    def label(self, st: VehicleState, world=None) -> Command:
+        cmd = self._label(st)
+        agents = getattr(world, "agents", ()) if world is not None else ()
+        if not agents or self.tracker is None:
+            return cmd
+        return self._yield(st, cmd, agents, world.time)
+
+    def _yield(self, st: VehicleState, cmd: Command, agents, t: float) -> Command:
+        """The expert's yield on top of the label (controls/expert/yielding.py), and its
+        re-plan around agents that block the standing car for long."""
+        ex = self.expert
+        if self.yielder is None:
+            from controls.expert.yielding import Yielder
+
+            self.yielder = Yielder(ex.params, ex.speeds)
+        cmd = self.yielder.hold(st, self.tracker, cmd, agents, t)
+        t0 = time.perf_counter()
+        route = ex.replan_around(self.yielder, st, agents, t)
+        if route is not None:
+            self._follow(route.legs, route.trajectory)
+            self._presteer = list(route.presteer)
+            self.replans.append(Replan(time.perf_counter() - t0, "agents",
+                                       route.gear_changes, st.x, st.y, st.yaw))
+        return cmd
+
+    def _label(self, st: VehicleState) -> Command:
         ex = self.expert
         if self._first:
             self._first = False

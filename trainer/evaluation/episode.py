@@ -69,6 +69,12 @@ class TaskRecord:
     result: goal.EpisodeResult
     ait_s: float = math.nan  # mean policy call wall time
     trajectory: list = field(default_factory=list)  # 10 Hz [t, x, y, yaw, speed_kmh]
+    # a task with moving agents only (None: a task without, whose line has none of these)
+    agents: int | None = None  # how many moved (scenarios.agents.for_task)
+    yields: int | None = None  # the driver's yields to them (the expert's; None: not counted)
+    yielded_to: list | None = None  # the agent of each yield
+    collided_agent: str = ""  # the kind of agent a CR hit ("pedestrian" / "car"), else ""
+    excused: list | None = None  # [t, agent] of the contacts that began while the ego stood
 
     def to_dict(self) -> dict:
         """The task's line of the per-task log (``tasks.jsonl``), in its keys and order;
@@ -77,13 +83,17 @@ class TaskRecord:
         test's APE / AOE / APT average target successes), else NaN."""
         r = self.result
         tsr = r.outcome is Outcome.TSR
-        return {"route_id": self.route_id, "epoch": self.epoch, "slot": self.slot,
-                "start": self.start, "seed": self.seed, "outcome": r.outcome.value,
-                "time_s": r.time_s, "apt_s": r.park_time_s if tsr else math.nan,
-                "ape_m": r.position_error_m if tsr else math.nan,
-                "aoe_deg": r.orientation_error_deg if tsr else math.nan,
-                "ait_s": self.ait_s, "judged_slot": r.slot,
-                "collided_with": r.collided_with, "trajectory": self.trajectory}
+        d = {"route_id": self.route_id, "epoch": self.epoch, "slot": self.slot,
+             "start": self.start, "seed": self.seed, "outcome": r.outcome.value,
+             "time_s": r.time_s, "apt_s": r.park_time_s if tsr else math.nan,
+             "ape_m": r.position_error_m if tsr else math.nan,
+             "aoe_deg": r.orientation_error_deg if tsr else math.nan,
+             "ait_s": self.ait_s, "judged_slot": r.slot,
+             "collided_with": r.collided_with, "trajectory": self.trajectory}
+        if self.agents is not None:  # keys only on a task with agents (the paper's unchanged)
+            d.update(agents=self.agents, yields=self.yields, yielded_to=self.yielded_to,
+                     collided_agent=self.collided_agent, excused=self.excused)
+        return d
 
 
 CAMERA_VIEWS = ("agent", "full")
@@ -193,11 +203,29 @@ def run_episode(task: RouteSpec, driver, world: ParkingWorld | None = None,
         verdict = runner.run()
         ait = getattr(driver, "ait_s", None)  # a model's own inference time, else act's
         ait_s = float(np.mean(ait)) if ait else runner.mean_act_s
-        return TaskRecord(task.route_id, task.epoch, task.target_slot, task.start, task.seed,
-                          verdict, ait_s=ait_s, trajectory=traj.points)
+        rec = TaskRecord(task.route_id, task.epoch, task.target_slot, task.start, task.seed,
+                         verdict, ait_s=ait_s, trajectory=traj.points)
+        if getattr(task, "agents", 0):
+            _agent_fields(rec, driver, world, runner)
+        return rec
     finally:
         if own:
             world.close()
+
+
+def _agent_fields(rec: TaskRecord, driver, world, runner) -> None:
+    """What a task with moving agents adds to its record: how many moved, the driver's
+    yields (a driver that counts them: the expert), what kind of agent a CR hit, the
+    excused contacts."""
+    agents = tuple(getattr(world, "agents", ()))
+    rec.agents = len(agents)
+    if hasattr(driver, "yields"):
+        rec.yields = int(driver.yields)
+        rec.yielded_to = list(driver.yielded_to)
+    kinds = {a.name: a.kind for a in agents}  # a replaced parked car is gone: no clash
+    if rec.result.outcome is Outcome.CR:
+        rec.collided_agent = kinds.get(rec.result.collided_with, "")
+    rec.excused = [[round(float(t), 3), name] for t, name in runner.judge.excused]
 
 
 def make_world(task: RouteSpec, renderer: str = "auto") -> ParkingWorld:

@@ -326,6 +326,9 @@ def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
 
     failures = write_failure_schedule(out, results)  # the next collection's schedule
     summary["failure_schedule"] = failures.name if failures else None  # beside the reports
+    moving = agent_summary(results)
+    if moving is not None:
+        summary["agents"] = moving
     atomic_write(out / "summary.json", json.dumps(summary, indent=2))
     proto = "" if cfg.protocol == "paper" else f" ({cfg.protocol} protocol)"
     title = f"Closed-loop test{proto}: {cfg.driver or cfg.checkpoint}, {len(results)} tasks " \
@@ -333,11 +336,41 @@ def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
             f"{cfg.speed_limit_kmh} km/h"
     md = (f"# {title}\n\nRates in %, APE in m, AOE in deg, APT and AIT in s; mean over "
           f"epochs ± population std.\n\n" + format_markdown(mean, std if cfg.epochs > 1 else None))
+    if moving is not None:
+        md += "\n" + agent_lines(moving)
     atomic_write(out / "report.md", md)
     # the per-task log, now in schedule order
     atomic_write(out / "tasks.jsonl", "".join(json.dumps(r) + "\n" for r in results))
     plot_trajectories(results, out / "trajectories.png")
     return summary
+
+
+def agent_summary(results: list[dict]) -> dict | None:
+    """The moving agents' part of a test (tasks with agents only; None when it has none):
+    how many episodes had a yield (a driver that counts them), the yields, CRs with an
+    agent, excused contacts."""
+    rows = [r for r in results if "agents" in r]
+    if not rows:
+        return None
+    counted = [r for r in rows if r.get("yields") is not None]
+    return {"episodes": len(rows), "counted": len(counted),
+            "with_yield": sum(1 for r in counted if r["yields"] > 0),
+            "yields": sum(r["yields"] for r in counted),
+            "cr_agent": sum(1 for r in rows if r.get("collided_agent")),
+            "excused": sum(len(r.get("excused") or ()) for r in rows)}
+
+
+def agent_lines(m: dict) -> str:
+    """The report's lines on moving agents."""
+    if m["counted"]:
+        pct = 100.0 * m["with_yield"] / m["counted"]
+        yl = (f"{m['with_yield']} of {m['counted']} episodes had a yield ({pct:.1f} %), "
+              f"{m['yields']} yields in all")
+    else:
+        yl = "yields not counted (the driver does not count them)"
+    return (f"Moving agents: {m['episodes']} episodes with agents; {yl}; "
+            f"{m['cr_agent']} collisions with an agent; {m['excused']} excused contacts "
+            "(an agent walked into the standing ego).\n")
 
 
 def plot_trajectories(results: list[dict], path: Path) -> None:
