@@ -106,14 +106,14 @@ def test_expert_waits_for_a_crossing_pedestrian_then_parks():
 def test_without_its_observer_the_expert_hits_him():
     """The scene is a real test: the same expert, not shown the world, does not yield."""
     ped = crossing_pedestrian()
-    verdict, _, rows, _ = drive(Blind(), [ped])
+    verdict, _, _, _ = drive(Blind(), [ped])
     assert verdict.outcome is Outcome.CR and verdict.collided_with == "pedestrian 1"
 
 
 def test_the_label_brakes_for_him_and_equals_the_driving_expert():
     ped = crossing_pedestrian()
     spec = generate_scene(TASK.seed, TASK.target_slot, TASK.weather, TASK.condition)
-    make = dict(style=TASK.style, speed_limit_kmh=TASK.speed_limit_kmh)
+    make = {"style": TASK.style, "speed_limit_kmh": TASK.speed_limit_kmh}
     labeller = Expert(spec, TASK.target_slot, TASK.start_pose, **make)
     blind = Expert(spec, TASK.target_slot, TASK.start_pose, **make)
     seen = []
@@ -136,7 +136,7 @@ def test_the_label_brakes_for_him_and_equals_the_driving_expert():
 def test_driving_by_the_label_also_waits_and_parks():
     ped = crossing_pedestrian()
     driver = ExpertDriver(label=True)
-    verdict, runner, rows, _ = drive(driver, [ped])
+    verdict, _, rows, _ = drive(driver, [ped])
     assert verdict.outcome is Outcome.TSR
     assert driver.yields >= 1 and not touches(rows, ped)
 
@@ -157,7 +157,7 @@ def test_without_agents_the_commands_are_unchanged(label):
         cmds = []
 
         class Log:
-            def on_control(self, runner, d):
+            def on_control(self, runner, d, cmds=cmds):
                 c = d.command
                 cmds.append(tuple(round(float(getattr(c, k, 0.0)), 6)
                                   for k in ("throttle", "brake", "steer", "reverse")))

@@ -13,14 +13,21 @@ from where the car is, then the following legs), every ``SAMPLE_M``, for the dis
 can cover in the horizon (at its cruise speed or its speed now, whichever is higher), each
 grown by a margin: ``MARGIN_PEDESTRIAN`` (0.5 m) against a pedestrian, ``MARGIN_CAR``
 (0.8 m) against a car. The test is in space and time: the agent's predicted box at time
-``tau`` against the corridor boxes the ego can have reached by ``tau`` (distance
-``reach * tau`` plus ``REACH_NOW_M``). A car ahead that drives away at the ego's speed never
-meets it; a pedestrian who crosses the ego's way before it gets there does.
+``tau`` against the corridor boxes where the ego can be at ``tau`` if it goes on (the band
+:meth:`Yielder.band`: from its speed now, speeding up at ``ACCEL_LO`` .. ``ACCEL_HI`` to
+its cruise speed, the slow bound held at the leg's end; widened ``BAND_BEHIND_M`` behind
+and ``BAND_M`` ahead). A car ahead that drives away at the ego's speed never meets it; a
+pedestrian who crosses the ego's way just when it would get there does, and one who will
+have crossed before it gets there does not.
 
-**The hold**: a conflict whose nearest corridor box is within the ego's stopping distance
-plus ``GAP_M`` brakes fully (brake 1, the tracker's steer and gear); a farther one brakes
-just enough to stop ``GAP_M`` short of it (at least one brake step). A **yield** is one
-stretch of held decisions: ``yields`` counts them, ``yielded_to`` names the agents.
+**The hold**: from the conflicting boxes and the last predicted time the agent is in each,
+a speed cap: the ego reaches none of them (less ``GAP_M``) before the agent has left it;
+an agent still there at the horizon's end caps the speed at 0. A cap under ``CAP_STOP``,
+or a conflict within the stopping distance, brakes fully (brake 1, the tracker's steer and
+gear); above the cap it brakes just enough to come down to it by the conflict (at least
+one brake step); near the cap it coasts; under it the tracker's command stands. A
+**yield** is one stretch of held decisions (gaps under ``MERGE_S`` merged): ``yields``
+counts them, ``yielded_to`` names the agent each was first for.
 
 **Blocked**: the driver that holds while standing for ``BLOCKED_S`` (6 s) and whose
 blockers stand still asks for a re-plan with their boxes (grown by the margin and
@@ -52,6 +59,7 @@ RETRY_S = 3.0  # s before a failed re-plan is tried again
 STANDING = 0.1  # m/s: below this the ego, or an agent, stands
 CAP_STOP = 0.3  # m/s: a speed cap under this is a stop
 CAP_BAND = 0.15  # m/s around the cap driven as a coast
+MERGE_S = 1.0  # s: holds closer than this in time are one yield
 REPLAN_EXTRA_M = 0.15  # m the blockers grow beyond the margin as re-plan obstacles
 _TAUS = np.arange(0.0, HORIZON_S + 1e-9, STEP_S)
 
@@ -90,7 +98,8 @@ class Yielder:
         self.yields = 0
         self.yielded_to: list[str] = []  # the agents of each yield, in order (names)
         self.held = False  # the last decision was held
-        self._counted = False  # the current stretch of conflict has counted its yield
+        self._counted = False  # the current stretch of holds has counted its yield
+        self._held_at = -math.inf  # when a decision was last held
         self.conflict: Conflict | None = None
         self._since: float | None = None  # when the current hold began (world time)
         self._standing_since: float | None = None
@@ -113,7 +122,7 @@ class Yielder:
         cruise = self.speeds.forward if leg.direction > 0 else max(self.speeds.turn,
                                                                   self.speeds.straight)
         length = max(abs(state.v), cruise) * HORIZON_S + BAND_M
-        step = max(int(round(SAMPLE_M / (leg.s[1] - leg.s[0]))), 1) if len(leg.s) > 1 else 1
+        step = max(int(SAMPLE_M / (leg.s[1] - leg.s[0]) + 0.5), 1) if len(leg.s) > 1 else 1
         out, dist = [np.array([[state.x, state.y, state.yaw]])], [np.zeros(1)]
         covered = 0.0
         i0 = min(tracker._idx, len(leg.s) - 1)
@@ -192,13 +201,16 @@ class Yielder:
         standing = abs(state.v) < STANDING
         if not found:
             self.held, self.conflict, self._standing_since = False, None, None
-            self._counted = False
+            if t - self._held_at > MERGE_S:
+                self._counted = False  # the next hold is a new yield
             return cmd
         c = found[0]  # the tightest speed cap
         self.conflict = c
         out = self._slowed(state, cmd, c)
         self.held = out is not cmd
-        if self.held and not getattr(self, "_counted", False):
+        if self.held:
+            self._held_at = t
+        if self.held and not self._counted:
             self._counted = True  # one yield per stretch of conflict with a held command
             self.yields += 1
             self.yielded_to.append(c.agent)
