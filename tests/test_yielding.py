@@ -180,3 +180,60 @@ def test_in_the_pybullet_world_too():
     assert driver.yields >= 1 and runner.judge.excused == [] and not touches(rows, ped)
     blind, _, _, _ = drive(Blind(), [ped], world_cls=ParkingWorld)
     assert blind.outcome is Outcome.CR and blind.collided_with == "pedestrian 1"
+
+
+def standing_pedestrian(task=TASK, ahead: float = 6.0, x_stop: float = 284.6) -> Agent:
+    """Walks into the aisle from the row-2 side and stops there for good, left of the
+    ego's lane: the way stays blocked, the expert must go round him."""
+    p = task.start_pose
+    d = 1.0 if math.sin(p.yaw) >= 0 else -1.0
+    t = np.arange(0.0, 60.0, GRID_S)
+    x = np.minimum(lot.AISLE_X_MIN - 1.0 + SPEED * t, x_stop)
+    track = np.column_stack([x, np.full_like(t, p.y + d * ahead), np.zeros_like(t),
+                             np.ones_like(t)])
+    return Agent("pedestrian 1", PEDESTRIAN, "waiting", PEDESTRIAN_HALF[0],
+                 PEDESTRIAN_HALF[1], 1.75, (0.2, 0.35, 0.75), track=track)
+
+
+def test_a_pedestrian_who_stays_in_the_way_is_driven_round_after_the_wait():
+    from controls.expert.yielding import BLOCKED_S
+
+    ped = standing_pedestrian()
+    driver = ExpertDriver()
+    verdict, runner, rows, _ = drive(driver, [ped])
+    assert verdict.outcome is Outcome.TSR, verdict
+    assert driver.yields >= 1 and driver.expert._yielder.replans == 1
+    assert not touches(rows, ped) and runner.judge.excused == []
+    stood = rows[np.abs(rows[:, 4]) < 0.05]
+    waited = stood[stood[:, 0] > TEST_PROTOCOL.start_hold_s + 0.5]
+    assert len(waited) >= 10 * BLOCKED_S  # it waited the whole wait first
+
+
+PAPER_KEYS = ["route_id", "epoch", "slot", "start", "seed", "outcome", "time_s", "apt_s",
+              "ape_m", "aoe_deg", "ait_s", "judged_slot", "collided_with", "trajectory"]
+
+
+def test_the_task_log_counts_yields_on_a_dynamic_task_only():
+    """A paper task's line keeps its keys; a dynamic task's adds the agents' (pybullet)."""
+    from trainer.evaluation.episode import run_episode
+    from trainer.evaluation.evaluate import agent_lines, agent_summary
+
+    paper = protocol_schedule("paper", epochs=1).routes[0]
+    dyn = protocol_schedule("dynamic", epochs=1).routes[0]
+    assert dyn.agents == 6
+    a = run_episode(paper, ExpertDriver()).to_dict()
+    b = run_episode(dyn, ExpertDriver()).to_dict()
+    assert list(a) == PAPER_KEYS
+    assert list(b) == [*PAPER_KEYS, "agents", "yields", "yielded_to", "collided_agent",
+                       "excused"]
+    assert b["outcome"] == "TSR" and b["agents"] >= 1
+    assert b["yields"] == len(b["yielded_to"]) >= 1 and b["collided_agent"] == ""
+    m = agent_summary([a, b])
+    assert m == {"episodes": 1, "counted": 1, "with_yield": 1, "yields": b["yields"],
+                 "cr_agent": 0, "excused": len(b["excused"])}
+    assert "1 of 1 episodes had a yield (100.0 %)" in agent_lines(m)
+    assert agent_summary([a]) is None  # a paper test's report has no such line
+    hit = dict(b, outcome="CR", collided_agent="pedestrian", yields=None)
+    m = agent_summary([hit])
+    assert m["cr_agent"] == 1 and m["counted"] == 0
+    assert "not counted" in agent_lines(m)

@@ -97,6 +97,7 @@ class Yielder:
         self.speeds = speeds
         self.yields = 0
         self.yielded_to: list[str] = []  # the agents of each yield, in order (names)
+        self.replans = 0  # plans made around agents that blocked the way
         self.held = False  # the last decision was held
         self._counted = False  # the current stretch of holds has counted its yield
         self._held_at = -math.inf  # when a decision was last held
@@ -266,3 +267,4 @@ class Yielder:
         self._retry_at = t + (0.0 if ok else RETRY_S)
         if ok:
             self._standing_since = None
+            self.replans += 1
