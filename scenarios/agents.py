@@ -18,8 +18,9 @@ is the agent's, not the driver's, and does not end the episode.
 Scripts are drawn so that no agent touches another, a parked car or the ego's start box
 while it holds its start, and so that they meet the ego where it drives: pedestrians cross
 on the column lines between the ego's start and the slots beyond its target (not the
-target's own two lines, nor one through the ego's start box), inside the first ~10 s; the leaving and the aisle car go the ego's
-way, ahead of it (a head-on meeting in a 5.4 m aisle has no way out for either).
+target's own two lines, nor one through the ego's start box), inside the first ~10 s; the
+leaving and the aisle car go the ego's way, ahead of it (a head-on meeting in a 5.4 m
+aisle has no way out for either).
 """
 
 from __future__ import annotations

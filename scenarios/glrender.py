@@ -569,6 +569,34 @@ def _mat(M: np.ndarray) -> bytes:
 
 
 # --------------------------------------------------------------------------- scene
+def _split_bodies(world) -> tuple:
+    """The world's visual bodies as meshes by role: (ego vertices, objects, paint, shadows,
+    ground, casters, the body of each caster, poles); objects, paint, shadows and ground as
+    (body, vertices), paint and ground in drawing order (highest first)."""
+    objects, paint, shadows, ground, casters, poles = [], [], [], [], [], []
+    ego_verts = None
+    shadow_ids = {int(b) for b in getattr(world, "shadow_bodies", [])}
+    caster_bodies = []  # the body of each of ``casters``, in order
+    for body, shapes, pos, yaw, cls in world.visual_bodies:
+        if body == world.ego:
+            ego_verts = body_mesh(shapes, pos, yaw, cls, world_frame=False)
+        elif body in shadow_ids:
+            shadows.append((body, body_mesh(shapes, pos, yaw, cls, receives=False)))
+        elif body in world.body_obstacle:
+            objects.append((body, body_mesh(shapes, pos, yaw, cls)))
+            if world.body_obstacle[body].kind != "pole":
+                casters.append(objects[-1][1])
+                caster_bodies.append(body)
+            else:
+                poles.append(objects[-1][1])
+        else:
+            (paint if pos[2] > 0.001 else ground).append(
+                (-pos[2], body, body_mesh(shapes, pos, yaw, cls)))
+    paint = [(b, v) for _, b, v in sorted(paint, key=lambda t: t[0])]
+    ground = [(b, v) for _, b, v in sorted(ground, key=lambda t: t[0])]
+    return ego_verts, objects, paint, shadows, ground, casters, caster_bodies, poles
+
+
 class GLScene:
     """One world's meshes and shadow maps in the shared GL context."""
 
@@ -581,27 +609,8 @@ class GLScene:
             self._vaos: dict = {}
             # Drawn front to back (the ego, obstacles, paint, shadows, ground) so the depth
             # test rejects hidden ground fragments early: llvmpipe is fill-rate bound here.
-            objects, paint, shadows, ground, casters, poles = [], [], [], [], [], []
-            self.ego_verts = None
-            shadow_ids = {int(b) for b in getattr(world, "shadow_bodies", [])}
-            caster_bodies = []  # the body of each of ``casters``, in order
-            for body, shapes, pos, yaw, cls in world.visual_bodies:
-                if body == world.ego:
-                    self.ego_verts = body_mesh(shapes, pos, yaw, cls, world_frame=False)
-                elif body in shadow_ids:
-                    shadows.append((body, body_mesh(shapes, pos, yaw, cls, receives=False)))
-                elif body in world.body_obstacle:
-                    objects.append((body, body_mesh(shapes, pos, yaw, cls)))
-                    if world.body_obstacle[body].kind != "pole":
-                        casters.append(objects[-1][1])
-                        caster_bodies.append(body)
-                    else:
-                        poles.append(objects[-1][1])
-                else:
-                    (paint if pos[2] > 0.001 else ground).append(
-                        (-pos[2], body, body_mesh(shapes, pos, yaw, cls)))
-            paint = [(b, v) for _, b, v in sorted(paint, key=lambda t: t[0])]
-            ground = [(b, v) for _, b, v in sorted(ground, key=lambda t: t[0])]
+            (self.ego_verts, objects, paint, shadows, ground, casters, caster_bodies,
+             poles) = _split_bodies(world)
             self._buffers = []
             # One buffer in drawing order; each body is a chunk (first vertex, count,
             # bounding sphere) so every camera draws only the bodies in its frustum, and

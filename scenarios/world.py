@@ -519,7 +519,7 @@ class ParkingWorld:
                 continue
             j = min(i + 1, len(rows) - 1)
             f = min(u - i, 1.0)
-            (x0, y0, a0, v0), (x1, y1, a1, v1) = rows[i], rows[j]
+            (x0, y0, a0, _), (x1, y1, a1, v1) = rows[i], rows[j]
             if v1 < 0.5:
                 continue
             body = self.agent_bodies[k]

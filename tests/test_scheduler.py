@@ -323,8 +323,8 @@ def test_get_schedule_options_and_errors():
     with pytest.raises(UnknownScheduleError) as e:
         get_schedule("gen3")
     assert str(e.value) == ("unknown scenario 'gen3': known scenarios are "
-                            "gen1a, gen1b, gen1c, gen2a, gen2b, gen2b-conditions, nose-in, parallel, dynamic, "
-                            "test")
+                            "gen1a, gen1b, gen1c, gen2a, gen2b, gen2b-conditions, nose-in, "
+                            "parallel, dynamic, test")
     with pytest.raises(ScheduleError, match="unknown option 'epochs'"):
         get_schedule("gen1a", epochs=2)
     with pytest.raises(ScheduleError, match="speed_limit_kmh"):
