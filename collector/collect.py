@@ -414,7 +414,8 @@ def drive_route(r: RouteSpec, folder: Path, preset: str, cfg: CollectionConfig, 
     board = board or StatusBoard()
     board.update_route(route_id=r.route_id, split=r.split, seed=r.seed,
                        target_slot=r.target_slot, weather=r.weather,
-                       condition=r.condition, start=r.start, attempt=1, discarded=0)
+                       condition=r.condition, agents=r.agents, start=r.start, attempt=1,
+                       discarded=0)
     meta = {"route_id": r.route_id, "preset": preset, "split": r.split,
             "driver": cfg.driver_name, "driver_name": cfg.person or cfg.driver_name,
             "image_size": "x".join(map(str, cfg.image_size)),

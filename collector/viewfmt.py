@@ -63,7 +63,8 @@ def route_title(r: RouteStatus) -> str:
 
 
 def route_details(r: RouteStatus) -> str:
-    return (f"seed {r.seed}  weather {weather_label(r.weather)}  {r.condition}  "
+    agents = f"  {r.agents} agents" if getattr(r, "agents", 0) else ""
+    return (f"seed {r.seed}  weather {weather_label(r.weather)}  {r.condition}{agents}  "
             f"start {r.start or '-'}  attempt {r.attempt}")
 
 

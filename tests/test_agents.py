@@ -281,3 +281,11 @@ def test_parking_scene_shows_a_tasks_agents_at_a_time(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--agents must be 0..8" in err[0]
     assert not (tmp_path / "no").exists()
+
+
+def test_the_window_and_dashboard_line_names_the_agents():
+    from collector.status import RouteStatus
+    from collector.viewfmt import route_details
+
+    assert "6 agents" in route_details(RouteStatus(route_id="r", seed=1, agents=6))
+    assert "agents" not in route_details(RouteStatus(route_id="r", seed=1))
