@@ -194,13 +194,19 @@ def _draw(rng: random.Random, roles, task, spec) -> list[Agent]:
 
 def _touches_any(agent: Agent, others) -> bool:
     """Whether ``agent`` comes within 0.15 m of any of ``others`` while both are there."""
+    return _first_touched(agent, others) is not None
+
+
+def _first_touched(agent: Agent, others) -> Agent | None:
+    """The first of ``others`` that ``agent`` comes within 0.15 m of while both are there
+    (checked every 0.5 s of the script), else None."""
     every = 5
     a, av = agent.boxes()[::every], agent.track[::every, 3] > 0.5
     for o in others:
         both = av & (o.track[::every, 3] > 0.5)
         if both.any() and _pairs_overlap(a[both], o.boxes()[::every][both], 0.15).any():
-            return True
-    return False
+            return o
+    return None
 
 
 def _column_lines() -> list[float]:
@@ -334,12 +340,13 @@ def _timed(pts, t0: float, speeds) -> np.ndarray:
     return np.column_stack([x, y, yaw, visible])
 
 
-def _static_boxes(spec) -> np.ndarray:
+def _static_boxes(spec) -> tuple[np.ndarray, list[str]]:
+    """The scene's obstacle boxes (N, 5) and their names."""
+    from scenarios.kinematic import obstacle_array
     from scenarios.scene import obstacles
 
     obs = obstacles(spec)
-    return (np.array([[o.x, o.y, o.yaw, o.half_length, o.half_width] for o in obs],
-                     dtype=float).reshape(-1, 5), [o.name for o in obs])
+    return obstacle_array(obs), [o.name for o in obs]
 
 
 def _clear(agents, statics: tuple, ego: np.ndarray) -> bool:
@@ -353,20 +360,17 @@ def _problem(agents, statics: tuple, ego: np.ndarray) -> str:
     every = 5
     boxes_s, names = statics
     early = int(2.0 / GRID_S / every) + 1
-    sampled = [(a.boxes()[::every], a.track[::every, 3] > 0.5) for a in agents]
     for i, a in enumerate(agents):
-        boxes, vis = sampled[i]
+        boxes, vis = a.boxes()[::every], a.track[::every, 3] > 0.5
         keep = [k for k, name in enumerate(names) if name != f"car {a.replaces}"]
         if boxes_overlap_many(boxes[vis, :3], a.half_length, a.half_width,
                               boxes_s[keep]).any():
             return f"{a.name} touches the scene"
         if boxes_overlap_many(boxes[:early, :3], a.half_length, a.half_width, ego).any():
             return f"{a.name} touches the ego's start"
-        for j in range(i + 1, len(agents)):
-            bb, bvis = sampled[j]
-            both = vis & bvis
-            if both.any() and _pairs_overlap(boxes[both], bb[both], 0.15).any():
-                return f"{a.name} touches {agents[j].name}"
+        other = _first_touched(a, agents[i + 1:])
+        if other is not None:
+            return f"{a.name} touches {other.name}"
     return ""
 
 

@@ -53,6 +53,22 @@ def finish(proc, timeout=120):
     return proc.returncode, out, err
 
 
+def back_into_aligned_slot(xserver, tmp_path, schedule: str, out_dir):
+    """parking-collect with the keyboard on a schedule whose one route starts "aligned"
+    (3.5 m in front of its slot): reverse gear, back up, brake, wait, as X key events (the
+    first 3 s: the program may still be starting its episode on a loaded machine).
+    Returns (rc, stdout, stderr)."""
+    sched = tmp_path / "aligned.toml"
+    sched.write_text(schedule)
+    proc = start(xserver, ["--schedule", str(sched), "--driver", "keyboard", "--no-tui",
+                           "--limit", "1", "--time-limit", "30", "--max-attempts", "2",
+                           "--out", str(out_dir)])
+    wid = xserver.find_window(TITLE, proc)
+    xserver.keys(wid, ("sleep", 3.0), ("key", "q"), ("sleep", 0.3), ("down", "w"),
+                 ("sleep", 2.2), ("up", "w"), ("down", "s"), ("sleep", 1.2), ("up", "s"))
+    return finish(proc)
+
+
 def view_pixels(shot: np.ndarray) -> np.ndarray:
     x, y, w, h = make_layout((shot.shape[1], shot.shape[0])).view
     return shot[y:y + h, x:x + w]
@@ -94,18 +110,8 @@ def test_window_shows_the_driver_view_with_each_renderer(xserver, tmp_path, rend
 
 
 def test_keyboard_driven_by_x_key_events_records_a_route(xserver, tmp_path):
-    sched = tmp_path / "practice.toml"
-    sched.write_text(ALIGNED_SCHEDULE)
     out_dir = tmp_path / "data"
-    proc = start(xserver, ["--schedule", str(sched), "--driver", "keyboard", "--no-tui",
-                           "--limit", "1", "--time-limit", "30", "--max-attempts", "2",
-                           "--out", str(out_dir)])
-    wid = xserver.find_window(TITLE, proc)
-    # the car stands 3.5 m in front of slot 2-2, aligned: reverse gear, back up, brake, wait
-    # (the first 3 s: the program may still be starting its episode on a loaded machine)
-    xserver.keys(wid, ("sleep", 3.0), ("key", "q"), ("sleep", 0.3), ("down", "w"),
-                 ("sleep", 2.2), ("up", "w"), ("down", "s"), ("sleep", 1.2), ("up", "s"))
-    rc, out, err = finish(proc)
+    rc, out, err = back_into_aligned_slot(xserver, tmp_path, ALIGNED_SCHEDULE, out_dir)
     assert rc == 0, err
     assert "practice-s000-2-2-w0-aligned: parked" in out
     path = out_dir / "practice" / "practice-s000-2-2-w0-aligned.h5"
@@ -250,16 +256,8 @@ def test_keyboard_drives_a_dynamic_route_and_it_verifies_with_agent_poses(xserve
     (one of them stops at its edge first), labels on as for any person: the route is
     parked, its /agents dataset holds both agents' poses on every frame and they moved,
     one came within 8 m of the car, and verify accepts the file."""
-    sched = tmp_path / "busy.toml"
-    sched.write_text(DYNAMIC_SCHEDULE)
     out_dir = tmp_path / "data"
-    proc = start(xserver, ["--schedule", str(sched), "--driver", "keyboard", "--no-tui",
-                           "--limit", "1", "--time-limit", "30", "--max-attempts", "2",
-                           "--out", str(out_dir)])
-    wid = xserver.find_window(TITLE, proc)
-    xserver.keys(wid, ("sleep", 3.0), ("key", "q"), ("sleep", 0.3), ("down", "w"),
-                 ("sleep", 2.2), ("up", "w"), ("down", "s"), ("sleep", 1.2), ("up", "s"))
-    rc, out, err = finish(proc)
+    rc, out, err = back_into_aligned_slot(xserver, tmp_path, DYNAMIC_SCHEDULE, out_dir)
     assert rc == 0, err
     assert "busy-s000-2-2-w0-aligned-a2: parked" in out, out
     path = out_dir / "busy" / "busy-s000-2-2-w0-aligned-a2.h5"
