@@ -341,12 +341,13 @@ def _timed(pts, t0: float, speeds) -> np.ndarray:
 
 
 def _static_boxes(spec) -> tuple[np.ndarray, list[str]]:
-    """The scene's obstacle boxes (N, 5) and their names."""
-    from scenarios.kinematic import obstacle_array
+    """The scene's obstacle boxes (N, 5) and their names (kinematic.obstacle_array's
+    layout; not imported from there: kinematic -> episode -> agents would be a cycle)."""
     from scenarios.scene import obstacles
 
     obs = obstacles(spec)
-    return obstacle_array(obs), [o.name for o in obs]
+    return (np.array([[o.x, o.y, o.yaw, o.half_length, o.half_width] for o in obs],
+                     dtype=float).reshape(-1, 5), [o.name for o in obs])
 
 
 def _clear(agents, statics: tuple, ego: np.ndarray) -> bool:
