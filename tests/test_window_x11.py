@@ -64,6 +64,12 @@ def back_into_aligned_slot(xserver, tmp_path, schedule: str, out_dir):
                            "--limit", "1", "--time-limit", "30", "--max-attempts", "2",
                            "--out", str(out_dir)])
     wid = xserver.find_window(TITLE, proc)
+    # the keys wait for a rendered view (a slow first frame makes the loop run ticks flat
+    # out to catch up, collector/loop.py), then 3 s more, so they meet a paced loop
+    deadline = time.monotonic() + 90
+    while view_pixels(xserver.screenshot(wid)).astype(float).std() < 20:
+        assert time.monotonic() < deadline and proc.poll() is None, "no rendered view"
+        time.sleep(0.25)
     xserver.keys(wid, ("sleep", 3.0), ("key", "q"), ("sleep", 0.3), ("down", "w"),
                  ("sleep", 2.2), ("up", "w"), ("down", "s"), ("sleep", 1.2), ("up", "s"))
     return finish(proc)
