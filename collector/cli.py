@@ -74,6 +74,7 @@ class CollectConfig:
     max_attempts: int | None = None  # attempts per route before it is given up; 0 = no
     #                                  bound; None = 3 for the expert, no bound for humans
     image_size: str = "400x300"  # px of every recorded camera
+    sensors: str = "full"  # what the sensors record: a profile (scenarios.profiles) or none
     view: str = "chase"  # window's driver view: chase | front
     renderer: str = "auto"  # camera renderer of the sensors: auto | gl | egl | tiny
     review: float | None = None  # s of the review screen after a parked route; None = 4
@@ -147,6 +148,7 @@ class CollectConfig:
             self._check_ray()
         self.shard_pair  # validates
         self.image_wh
+        self.profile
         if self.condition is not None:
             from scenarios.conditions import UnknownConditionError, check
 
@@ -183,6 +185,23 @@ class CollectConfig:
             return parse_image_size(self.image_size)
         except ValueError as e:
             raise UsageError(f"--image-size: {e}") from None
+
+
+    @property
+    def profile(self):
+        """The sensor profile to record (None: drive only)."""
+        if self.sensors == "none":
+            return None
+        from scenarios.profiles import ProfileError, get_profile
+
+        try:
+            p = get_profile(self.sensors)
+        except ProfileError as e:
+            raise UsageError(f"--sensors: {e}") from None
+        if not p.is_full and self.image_size != "400x300":
+            raise UsageError("--image-size sizes the full rig; a model view (--sensors "
+                             f"{self.sensors}) has its own size: drop one of them")
+        return p
 
 
 def load_schedule(cfg: CollectConfig) -> Schedule:
@@ -280,6 +299,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="attempts before a route is given up (0 = no bound; default: "
                         "3 for the expert, no bound for humans)")
     add_image_size_option(g, help="recorded camera resolution (the paper's)")
+    g.add_argument("--sensors", default="full", metavar="PROFILE",
+                   help="what the sensors record: full (the paper's rig, default), cpu or "
+                        "paper (what that model config consumes: the crop's field of view "
+                        "at the model's pixel size, BEV at its grid), or none (drive only; "
+                        "render later with parking-data render --profile, or a later run)")
     g.add_argument("--view", choices=("chase", "front"), default="chase",
                    help="the window's driver view")
     g.add_argument("--review", type=float, metavar="S",
@@ -415,7 +439,8 @@ def run_settings(cfg: CollectConfig, kind: str, takeover: str | None):
                                paced=(dcfg.human and not cfg.fast) or cfg.realtime,
                                limit=cfg.limit, split=cfg.split, shard=cfg.shard_pair,
                                rules=rules, render_workers=cfg.render_workers,
-                               image_size=cfg.image_wh, renderer=cfg.renderer)
+                               image_size=cfg.image_wh, renderer=cfg.renderer,
+                               profile=cfg.profile)
     return dcfg, run_cfg
 
 

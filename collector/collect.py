@@ -39,6 +39,7 @@ from collector.render_queue import RenderQueue, remove_unfinished
 from collector.session import RouteEnd, RouteRules, RouteSession
 from collector.status import Requests, Status, StatusBoard
 from scenarios.clock import PHYSICS_HZ
+from scenarios.profiles import FULL, SensorProfile
 from scenarios.routes import RouteSpec, Schedule
 from scenarios.scene import generate_scene
 
@@ -67,10 +68,23 @@ class CollectionConfig:
     render_workers: int = 1  # 0 = render inline after each route
     image_size: tuple[int, int] = (400, 300)  # px of every recorded camera
     renderer: str = "auto"  # pybullet renderer of the sensor workers
+    # what the sensors record (scenarios.profiles); None: drive only, sensors rendered
+    # later (parking-data render, or a later run with a profile). Default: the full rig
+    # at image_size
+    profile: SensorProfile | None = FULL
     person: str = ""  # --driver-name: who drove (file attr and manifest driver_name)
 
     def __post_init__(self) -> None:
         check_counts(self.limit, self.render_workers)
+        if self.profile is not None and self.profile.is_full and \
+                (self.profile.width, self.profile.height) != self.image_size:
+            object.__setattr__(self, "profile", replace(
+                self.profile, width=self.image_size[0], height=self.image_size[1]))
+
+    @property
+    def recorded_size(self) -> tuple[int, int]:
+        p = self.profile
+        return self.image_size if p is None or p.is_full else (p.width, p.height)
 
 
 @dataclass
@@ -291,14 +305,15 @@ class Collection:
     def run(self, driver) -> Summary:
         cfg = self.cfg
         queue = RenderQueue(cfg.render_workers, cfg.renderer, on_done=self._rendered,
-                            on_error=self._render_failed)
+                            on_error=self._render_failed, profile=cfg.profile)
+        submit = queue.submit if cfg.profile is not None else (lambda path: None)
         loop = LoopConfig(PHYSICS_HZ, cfg.paced)
         self.board.update(scenario=self.schedule.name, driver=cfg.driver_name)
         aborted = False
         try:
             for r in self.routes:  # drives done before an earlier crash: sensors first
                 e = self.manifest.routes.get(r.route_id)
-                if e is not None and e.status == STATUS_DRIVE_ONLY:
+                if e is not None and e.status == STATUS_DRIVE_ONLY and cfg.profile is not None:
                     self.emit(f"{r.route_id}: drive recorded earlier, rendering its sensors")
                     queue.submit(route_path(self.folder, r))
             todo = [r for r in self.routes if r.route_id not in self.manifest.routes]
@@ -314,7 +329,7 @@ class Collection:
                 self.emit(f"[{position[r.route_id]}/{n_all}] {r.route_id} ({r.split}, slot "
                           f"{r.target_slot}, seed {r.seed}, weather {r.weather}, "
                           f"{r.condition}, {r.start})")
-                result = self._drive(r, driver, loop, queue)
+                result = self._drive(r, driver, loop, submit)
                 if result.end is RouteEnd.QUIT or result.quit_after:
                     self.summary.stopped_early = True
                     self.emit("stopping as asked")
@@ -354,11 +369,11 @@ class Collection:
             raise _StopRendering
         self._poll_render(queue)
 
-    def _drive(self, r: RouteSpec, driver, loop: LoopConfig, queue: RenderQueue):
+    def _drive(self, r: RouteSpec, driver, loop: LoopConfig, submit):
         result = drive_route(r, self.folder, self.schedule.name, self.cfg, driver, loop,
                              board=self.board, requests=self.requests, window=self.window,
                              on_event=self.emit)
-        self._record(r, result, queue.submit)
+        self._record(r, result, submit)
         return result
 
     def _record(self, r: RouteSpec, result, submit) -> None:
@@ -418,7 +433,7 @@ def drive_route(r: RouteSpec, folder: Path, preset: str, cfg: CollectionConfig, 
                        discarded=0)
     meta = {"route_id": r.route_id, "preset": preset, "split": r.split,
             "driver": cfg.driver_name, "driver_name": cfg.person or cfg.driver_name,
-            "image_size": "x".join(map(str, cfg.image_size)),
+            "image_size": "x".join(map(str, cfg.recorded_size)),
             "shard": f"{cfg.shard[0]}/{cfg.shard[1]}",
             "condition": r.condition}  # light and weather (scenarios.conditions)
     noise = getattr(driver, "noise_spec", "")  # controls/noise.py: a noisy expert

@@ -19,7 +19,8 @@ import time
 from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
 
-from collector.dataset.rerender import RenderResult, render_route
+from collector.dataset.rerender import RenderResult, WorldCache, render_route
+from scenarios.profiles import SensorProfile
 
 
 def _worker_init(parent_pid: int) -> None:
@@ -42,15 +43,30 @@ def _worker_init(parent_pid: int) -> None:
     os.close(devnull)
 
 
+_WORLDS: dict[str, WorldCache] = {}  # per process and renderer: a worker's kept world
+
+
+def render_kept(path: str, renderer: str = "auto",
+                profile: SensorProfile | None = None) -> RenderResult:
+    """:func:`render_route` with this process's kept world (its GL context, its renderer
+    probe and, for routes of the same scene, the scene itself), as a render worker runs it."""
+    cache = _WORLDS.get(renderer)
+    if cache is None:
+        cache = _WORLDS[renderer] = WorldCache(renderer)
+    return render_route(path, renderer=renderer, profile=profile, world_cache=cache)
+
+
 class RenderQueue:
-    """Routes waiting for their sensors, rendered by ``workers`` processes (0 = inline)."""
+    """Routes waiting for their sensors, rendered by ``workers`` processes (0 = inline)
+    at ``profile`` (scenarios.profiles; None = the profile each file records)."""
 
     def __init__(self, workers: int = 1, renderer: str = "auto", on_done=None,
-                 on_error=None) -> None:
+                 on_error=None, profile: SensorProfile | None = None) -> None:
         if workers < 0:
             raise ValueError("render workers must be >= 0")
         self.workers = workers
         self.renderer = renderer
+        self.profile = profile
         self.on_done = on_done or (lambda r: None)
         self.on_error = on_error or (lambda path, exc: None)
         self._pool: ProcessPoolExecutor | None = None
@@ -74,7 +90,7 @@ class RenderQueue:
                                              mp_context=multiprocessing.get_context("spawn"),
                                              initializer=_worker_init,
                                              initargs=(os.getpid(),))
-        self._pending[path] = self._pool.submit(render_route, path, renderer=self.renderer)
+        self._pending[path] = self._pool.submit(render_kept, path, self.renderer, self.profile)
 
     def __len__(self) -> int:
         return len(self._pending) + len(self._inline)
@@ -102,7 +118,7 @@ class RenderQueue:
         while self._inline:
             path = self._inline.pop(0)
             try:
-                res = render_route(path, renderer=self.renderer)
+                res = render_kept(path, self.renderer, self.profile)
             except Exception as e:  # noqa: BLE001 - reported; the route stays drive_only
                 self._finished(path, None, e)
             else:

@@ -41,6 +41,7 @@ import numpy as np
 
 from collector.dataset.routefile import CAMERA_NAMES, RouteFile, list_routes, open_for_sensors
 from scenarios.cameras import CAMERAS, CameraSpec
+from scenarios.profiles import SensorProfile, profile_of
 
 CAMERA_KEYS = ("x", "y", "z", "pitch_deg", "yaw_deg", "width", "height", "hfov_deg",
                "near", "far")
@@ -144,18 +145,22 @@ class RenderResult:
 
 def render_route(path: str | os.PathLike, cameras: tuple[CameraSpec, ...] | None = None,
                  renderer: str = "auto",
-                 progress: Callable[[int, int], None] | None = None) -> RenderResult:
+                 progress: Callable[[int, int], None] | None = None,
+                 profile: SensorProfile | None = None, world_cache=None) -> RenderResult:
     """Write the sensors of the route file at ``path`` (atomically, through
     :func:`open_for_sensors`): its recorded poses replayed in its own scene, seen by
-    ``cameras`` (default: the standard rig at the file's ``image_size``).
+    ``cameras`` or recorded at ``profile`` (scenarios.profiles; default: the profile the
+    file records, else the standard rig at its ``image_size``).
+
+    ``world_cache``: a :class:`WorldCache` that keeps the world, its GL context and its
+    renderer probe across routes (a render worker's); None builds and closes one here.
 
     Used by the collector (a ``drive_only`` file becomes ``complete``) and by
-    ``parking-data render`` (another camera configuration).
+    ``parking-data render`` (another camera configuration or profile).
     """
     from scenarios.scene import SceneSpec
-    from scenarios.sensors import CameraRig, bev_ground_truth
+    from scenarios.sensors import bev_ground_truth
     from scenarios.vehicle import VehicleState
-    from scenarios.world import ParkingWorld
 
     t0 = time.perf_counter()
     path = Path(path)
@@ -169,27 +174,88 @@ def render_route(path: str | os.PathLike, cameras: tuple[CameraSpec, ...] | None
         pose = rf.frames["pose"][()]
         times = rf.frames["time"][()]
         agents = replay_agents(rf.agents, rf.agent_poses())
+    if cameras is not None and profile is not None:
+        raise ValueError("give cameras or a profile, not both")
     if cameras is None:
-        default = "x".join(map(str, DEFAULT_IMAGE_SIZE))
-        cameras = cameras_at(parse_image_size(attrs.get("image_size", default)))
+        profile = profile or profile_of(attrs)
     n = len(pose)
-    with ParkingWorld(spec, renderer=renderer) as world, open_for_sensors(path) as sw:
-        rig = CameraRig(world, cameras)
-        sw.write_camera_params(rig.intrinsics(), rig.extrinsics())
-        world.set_agents(agents)
-        for i in range(n):
-            state = VehicleState(x=float(pose[i, 0]), y=float(pose[i, 1]), yaw=float(pose[i, 5]))
-            world.set_state(state)  # the ego body shows in the side and rear cameras
-            world.time = float(times[i]) if not agents else i * REPLAY_GRID_S
-            views = rig.render(state)
-            sw.write_sensors(i, rgb=np.stack([views[c].rgb for c in CAMERA_NAMES]),
-                             depth=np.stack([views[c].depth for c in CAMERA_NAMES]),
-                             classes=np.stack([views[c].classes for c in CAMERA_NAMES]),
-                             bev=bev_ground_truth(spec, state, agents=agents,
-                                                  agent_poses=world.agent_poses()))
-            if progress:
-                progress(i + 1, n)
+    own = world_cache is None
+    cache = WorldCache(renderer) if own else world_cache
+    try:
+        world = cache.world(spec)
+        with open_for_sensors(path) as sw:
+            drawn = profile.render_cameras() if profile is not None else cameras
+            rig = cache.rig(world, drawn)
+            if profile is not None:
+                recorded = profile.cameras()
+                sw.set_profile(profile.name, profile.bev_res,
+                               f"{profile.width}x{profile.height}")
+                sw.write_camera_params(np.stack([c.intrinsics() for c in recorded]
+                                                ).astype(np.float32), rig.extrinsics())
+            else:
+                sw.write_camera_params(rig.intrinsics(), rig.extrinsics())
+            world.set_agents(agents)
+            for i in range(n):
+                state = VehicleState(x=float(pose[i, 0]), y=float(pose[i, 1]),
+                                     yaw=float(pose[i, 5]))
+                world.set_state(state)  # the ego body shows in the side and rear cameras
+                world.time = float(times[i]) if not agents else i * REPLAY_GRID_S
+                views = rig.render(state)
+                rgb = np.stack([views[c].rgb for c in CAMERA_NAMES])
+                depth = np.stack([views[c].depth for c in CAMERA_NAMES])
+                classes = np.stack([views[c].classes for c in CAMERA_NAMES])
+                bev = bev_ground_truth(spec, state, agents=agents,
+                                       agent_poses=world.agent_poses())
+                if profile is not None:
+                    rgb, depth, classes = profile.reduce(rgb, depth, classes)
+                    bev = profile.bev(bev)
+                sw.write_sensors(i, rgb=rgb, depth=depth, classes=classes, bev=bev)
+                if progress:
+                    progress(i + 1, n)
+    finally:
+        if own:
+            cache.close()
     return RenderResult(str(attrs["route_id"]), str(path), n, time.perf_counter() - t0)
+
+
+class WorldCache:
+    """One scene's world and camera rig kept between routes of the same scene (a render
+    worker renders many routes; building a world and its GL context costs seconds)."""
+
+    def __init__(self, renderer: str = "auto") -> None:
+        self.renderer = renderer
+        self._key = None
+        self._world = None
+        self._rigs: dict = {}
+
+    def world(self, spec):
+        from scenarios.world import ParkingWorld
+
+        key = json_key(spec.to_dict())
+        if key != self._key:
+            self.close()
+            self._world = ParkingWorld(spec, renderer=self.renderer)
+            self._key = key
+        return self._world
+
+    def rig(self, world, cameras):
+        from scenarios.sensors import CameraRig
+
+        key = tuple(cameras)
+        if key not in self._rigs:
+            self._rigs[key] = CameraRig(world, cameras)
+        return self._rigs[key]
+
+    def close(self) -> None:
+        if self._world is not None:
+            self._world.close()
+        self._world, self._key, self._rigs = None, None, {}
+
+
+def json_key(d) -> str:
+    import json
+
+    return json.dumps(d, sort_keys=True, default=str)
 
 
 REPLAY_GRID_S = 0.1  # a replayed agent's track holds one recorded frame per 0.1 s

@@ -169,6 +169,7 @@ class _SensorSink:
         self.n_hint = n_frames_hint
         self.compression = dict(compression)
         self.written: set[int] = set()
+        self.bev_res = BEV_RES_M  # m per BEV cell (a model-view profile's grid is coarser)
         self._ds: list | None = None  # dataset handles, once created
         self.capacity = 0
 
@@ -186,7 +187,7 @@ class _SensorSink:
         g.create_dataset("bev", (n, *bev_hw), "u1", maxshape=(None, *bev_hw),
                          chunks=(1, *bev_hw), **self.compression)
         g.attrs["depth_clip_m"] = DEPTH_CLIP_M
-        g.attrs["bev_res_m"] = BEV_RES_M
+        g.attrs["bev_res_m"] = self.bev_res
         g.attrs["bev_classes"] = list(BEV_CLASSES)
 
     def _datasets(self) -> list:
@@ -469,6 +470,14 @@ class SensorWriter(_StagedFile):
 
     def write_camera_params(self, intrinsics, extrinsics) -> None:
         self._sensors.write_camera_params(intrinsics, extrinsics)
+
+    def set_profile(self, name: str, bev_res: float, image_size: str) -> None:
+        """The sensor profile (scenarios.profiles) these sensors are recorded at: the root
+        attributes ``sensor_profile`` and ``image_size`` ("WxH") and the BEV's cell size.
+        Call before the first frame."""
+        self.h5.attrs["sensor_profile"] = name
+        self.h5.attrs["image_size"] = image_size
+        self._sensors.bev_res = float(bev_res)
 
     def write_sensors(self, frame_index: int | None = None, *, rgb, depth, classes, bev) -> None:
         if frame_index is not None and not 0 <= frame_index < self.n_frames:
@@ -813,8 +822,10 @@ def _validate_sensors(h5: h5py.File, n: int) -> list[str]:
             hw = hw or ds.shape[1:3]
             if ds.shape[1:3] != hw:
                 out.append(f"/sensors/{cam}/{f} image size {ds.shape[1:3]} != {hw}")
-    if "bev" not in g or g["bev"].shape != (n, BEV_SIZE, BEV_SIZE):
-        out.append(f"/sensors/bev missing or not {(n, BEV_SIZE, BEV_SIZE)}")
+    res = float(g.attrs.get("bev_res_m", BEV_RES_M))
+    side = int(round(BEV_SIZE * BEV_RES_M / res)) if res > 0 else BEV_SIZE
+    if "bev" not in g or g["bev"].shape != (n, side, side):
+        out.append(f"/sensors/bev missing or not {(n, side, side)} (cells of {res:g} m)")
     return out
 
 

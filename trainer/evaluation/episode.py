@@ -96,16 +96,19 @@ class TaskRecord:
         return d
 
 
-CAMERA_VIEWS = ("agent", "full")
+CAMERA_VIEWS = ("model", "agent", "full")
 
 
 class ModelDriver:
     """A trained checkpoint: renders the four cameras, predicts, applies the first step.
 
-    ``view``: ``"agent"`` (default) renders only what the model consumes: each camera's
-    centre crop (:func:`trainer.training.observation.crop_cameras`), RGB alone; the policy's input
-    nearly the same as from the full-size render (a few edge pixels differ;
-    tests/test_eval_speed.py, docs/evaluation.md).
+    ``view``: ``"model"`` (default) renders what the model consumes at the size it consumes:
+    the model view of its config (:func:`trainer.training.observation.view_profile`, drawn
+    supersampled and reduced, RGB alone), as a model-view route records it.
+    ``"agent"`` renders each camera's centre crop at the crop's own pixel size
+    (:func:`trainer.training.observation.crop_cameras`), RGB alone, resized by the policy;
+    the policy's input nearly the same as from the full-size render (a few edge pixels
+    differ; tests/test_eval_speed.py, docs/evaluation.md).
     ``"full"`` renders the recorded cameras whole with depth and classes (the path before,
     kept to measure against). ``renderer``: None follows the world's option.
 
@@ -120,7 +123,7 @@ class ModelDriver:
     name = "model"
     ticks_per_act = TICKS_PER_CONTROL
 
-    def __init__(self, checkpoint: str, track_target: bool = True, view: str = "agent",
+    def __init__(self, checkpoint: str, track_target: bool = True, view: str = "model",
                  renderer: str | None = None, policy=None, threads: int | None = None) -> None:
         if view not in CAMERA_VIEWS:
             raise ValueError(f"view must be one of {', '.join(CAMERA_VIEWS)}, got {view!r}")
@@ -140,19 +143,27 @@ class ModelDriver:
         from scenarios.sensors import CameraRig
 
         cameras = CAMERAS
+        self.profile = None
         if self.view == "agent":
             from trainer.training.observation import crop_cameras
 
             cameras = crop_cameras(CAMERAS, self.policy.cfg)
+        elif self.view == "model":
+            from trainer.training.observation import view_profile
+
+            self.profile = view_profile(self.policy.cfg)
+            cameras = self.profile.render_cameras()
         if getattr(self, "rig", None) is None or self.rig.world is not world \
                 or self.rig.cameras != cameras:
             self.rig = CameraRig(world, cameras, renderer=self.renderer)
-        self.K = self.rig.intrinsics()
+        self.K = self.rig.intrinsics() if self.profile is None else np.stack(
+            [c.intrinsics() for c in self.profile.cameras()]).astype(np.float32)
         self.T = self.rig.extrinsics()
         self.slot = lot.slot(task.target_slot)
         # the goal's heading: the slot's reverse-in one, flipped for a nose-in task
         self.goal_yaw = self.slot.goal_for(getattr(task, "manoeuvre", lot.REVERSE_IN)).yaw
         self._target_world: tuple[float, float] | None = None
+        self._reverse = 0.0  # the gear the car is in: the last executed command's
         self.ait_s = []
 
     def _target_ego(self, s) -> np.ndarray:
@@ -162,10 +173,14 @@ class ModelDriver:
 
     def act(self, obs: Observation) -> Decision:
         s = obs.state
-        frames = self.rig.render(s, rgb_only=self.view == "agent")
-        obs = {"images": np.stack([frames[c.name].rgb for c in self.rig.cameras]),
+        frames = self.rig.render(s, rgb_only=self.view != "full")
+        images = np.stack([frames[c.name].rgb for c in self.rig.cameras])
+        if self.profile is not None:
+            images = self.profile.reduce(images)[0]
+        obs = {"images": images,
                "intrinsics": self.K, "extrinsics": self.T, "target_ego": self._target_ego(s),
-               "ego_motion": np.array([s.speed_kmh, s.accel, s.lateral_accel], np.float32)}
+               "ego_motion": np.array([s.speed_kmh, s.accel, s.lateral_accel, self._reverse],
+                                      np.float32)}
         commands, bev = self.policy.predict(obs)
         self.ait_s.append(self.policy.last_ait_s)
         if self.track_target:
@@ -173,6 +188,7 @@ class ModelDriver:
         throttle, brake, steer, reverse = (float(v) for v in commands[0])
         cmd = Command(min(max(throttle, 0.0), 1.0), min(max(brake, 0.0), 1.0),
                       min(max(steer, -1.0), 1.0), reverse > 0.5)
+        self._reverse = float(cmd.reverse)
         return Decision(cmd, cmd)
 
     def _track(self, bev: np.ndarray, s) -> None:

@@ -75,7 +75,8 @@ class EvalConfig:
     weather: int = 0  # the scenes' weather (scenarios/weather.py); the paper tests under 0
     condition: str = "noon"  # light and weather (scenarios/conditions.py); the paper's: noon
     renderer: str = "auto"  # the cameras' renderer (the world's option)
-    view: str = "agent"  # model: render only the model's crop ("full": whole cameras)
+    view: str = "model"  # model: render the model view ("agent": the crop at its own
+    #                      size; "full": whole cameras)
     resume: bool = False
     max_tasks: int | None = None  # run at most this many (new) tasks, then stop
     overwrite: bool = False  # discard a test already in --out (else --resume or refused)
@@ -109,8 +110,8 @@ class EvalConfig:
             raise ValueError(f"--condition {self.condition!r}: known conditions are {known()}")
         if self.renderer not in RENDERERS:
             raise ValueError(f"--renderer must be one of {', '.join(RENDERERS)}")
-        if self.view not in ("agent", "full"):
-            raise ValueError("--camera-view must be agent or full")
+        if self.view not in ("model", "agent", "full"):
+            raise ValueError("--camera-view must be model, agent or full")
         if self.max_tasks is not None and self.max_tasks < 1:
             raise ValueError("--max-tasks must be >= 1")
         if self.ray is not None and not self.ray.strip():
@@ -444,9 +445,11 @@ def parse_config(argv=None) -> EvalConfig:
     from scenarios.rayutil import add_ray_option
 
     add_ray_option(ap, "test's scenes")
-    ap.add_argument("--camera-view", choices=("agent", "full"), default="agent", dest="view",
-                    help="model: render only the model's crop of each camera (agent, "
-                         "default) or the whole cameras (full: the slower path before)")
+    ap.add_argument("--camera-view", choices=("model", "agent", "full"), default="model",
+                    dest="view",
+                    help="model: render the model's view, what it consumes at the size it "
+                         "consumes (model, default: docs/views.md), each camera's crop at the "
+                         "crop's size (agent), or the whole cameras (full: the slowest)")
     a = ap.parse_args(argv)
     slots = None
     if a.slots:

@@ -83,6 +83,8 @@ def config_key(cfg: ModelConfig, targets: str = "command") -> str:
     shape = {"version": CACHE_VERSION, **{f: getattr(cfg, f) for f in SHAPE_FIELDS}}
     if targets != "command":  # label tokens are other arrays; command keys stay as they were
         shape["targets"] = targets
+    if cfg.gear_input:  # a fourth motion column; keys without it stay as they were
+        shape["gear_input"] = True
     return hashlib.sha256(json.dumps(shape, sort_keys=True).encode()).hexdigest()[:12]
 
 
@@ -179,14 +181,14 @@ def build_entry(route: Path, cfg: ModelConfig, final: Path, targets: str = "comm
                     s[c]["depth"].read_direct(depth[ci], src_sel, np.s_[:k])
                 out["images"][a:b] = resize_images(rgb[:, :k], cfg)[0].transpose(0, 1).numpy()
                 out["depth"][a:b] = depth_bins(depth[:, :k], cfg).swapaxes(0, 1)
-                out["seg"][a:b] = bev_target(s["bev"][src_sel], cfg)
+                out["seg"][a:b] = bev_target(s["bev"][src_sel], cfg, meta_route.bev_res)
             for arr in out.values():
                 arr.flush()
             del out
         cmd = meta_route.commands
         np.save(tmp / "tokens.npy", np.stack([tk.control_sequence(cmd[t:t + tk.N_STEPS])
                                               for t in frames]).reshape(m, tk.SEQ_LEN))
-        np.save(tmp / "motion.npy", meta_route.ego_motion[frames].reshape(m, 3))
+        np.save(tmp / "motion.npy", meta_route.ego_motion[frames].reshape(m, cfg.n_motion))
         np.save(tmp / "target.npy", meta_route.targets[frames].reshape(m, 3))
         np.save(tmp / "intrinsics.npy", adjust_intrinsics(meta_route.intrinsics, cr))
         np.save(tmp / "extrinsics.npy", np.asarray(meta_route.extrinsics, np.float32))

@@ -45,6 +45,9 @@ class ModelConfig:
     bev_input_size: int = 256
     resnet_widths: tuple[int, int, int] = (64, 128, 256)
     motion_hidden: tuple[int, int] = (64, 128)
+    # the gear the car is in (the last executed command's reverse flag) as a fourth motion
+    # input beside speed and accelerations: which way the manoeuvre goes (issue 35)
+    gear_input: bool = False
     # transformers
     heads: int = 6
     encoder_layers: int = 4
@@ -76,6 +79,11 @@ class ModelConfig:
     @property
     def n_depth(self) -> int:
         return int(round((self.depth_max - self.depth_min) / self.depth_step))
+
+    @property
+    def n_motion(self) -> int:
+        """Ego-motion inputs: speed km/h, acc_x, acc_y (+ the gear the car is in)."""
+        return 3 + int(self.gear_input)
 
     @property
     def feature_size(self) -> int:

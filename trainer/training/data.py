@@ -134,6 +134,42 @@ class _Route:
     targets: np.ndarray  # (N, 3) ego frame
     intrinsics: np.ndarray
     extrinsics: np.ndarray
+    bev_res: float = 0.1  # m per recorded BEV cell
+
+
+def ego_motion_table(fr: dict[str, np.ndarray], cfg: ModelConfig) -> np.ndarray:
+    """(N, n_motion) ego-motion inputs of every frame: speed km/h, acc_x, acc_y and, with
+    ``gear_input``, the gear the car is in: the reverse flag of the command executed at the
+    frame before (forward at the first frame), what a driver knows of its own car."""
+    cols = [fr["speed_kmh"][:, None], fr["accel"][:, :2]]
+    if cfg.gear_input:
+        rev = (fr["command"][:, 3] > 0.5).astype(np.float32)
+        cols.append(np.concatenate([[0.0], rev[:-1]]).astype(np.float32)[:, None])
+    return np.concatenate(cols, axis=1)
+
+
+def recorded_bev_res(h5) -> float:
+    """m per cell of a route file's recorded BEV (0.1 m before sensor profiles)."""
+    return float(h5["sensors"].attrs.get("bev_res_m", 0.1)) if "sensors" in h5 else 0.1
+
+
+def check_view(path, attrs, cfg: ModelConfig) -> None:
+    """A route recorded at a model view (scenarios.profiles) trains only a model that crops
+    the same field of view: its pixels are that crop's, and the test renders the model's
+    own crop. Raises ValueError in one line otherwise. Full-rig routes train as before."""
+    from scenarios.profiles import profile_of
+
+    prof = profile_of(attrs)
+    if prof.is_full:
+        return
+    if prof.crop != cfg.image_crop or prof.bev_size * prof.bev_res < cfg.bev_size * cfg.bev_res:
+        raise ValueError(f"{path}: recorded at the model view {prof.name!r} (the centre "
+                         f"{prof.crop} px); this config crops {cfg.image_crop} px: record "
+                         "it at full size or at this config's view (--sensors)")
+    if prof.width < cfg.image_size:
+        raise ValueError(f"{path}: recorded at {prof.width} px ({prof.name!r}), fewer than "
+                         f"this config's image_size {cfg.image_size}: render it again "
+                         "(parking-data render --profile)")
 
 
 class RouteDataset(Dataset):
@@ -150,14 +186,15 @@ class RouteDataset(Dataset):
             with RouteFile(p) as rf:
                 if not rf.is_complete:
                     raise ValueError(f"{p}: route has no sensors yet (status {rf.status})")
+                check_view(p, rf.attrs, cfg)
                 fr = rf.load_frames()
                 n = rf.n_frames
                 targets = np.stack([target_in_ego(fr["pose"][i], fr["target_world"][i])
                                     for i in range(n)]) if n else np.zeros((0, 3), np.float32)
-                motion = np.concatenate([fr["speed_kmh"][:, None], fr["accel"][:, :2]], axis=1)
+                motion = ego_motion_table(fr, cfg)
                 self.routes.append(_Route(Path(p), frame_targets(fr, self.targets),
                                           motion.astype(np.float32), targets, rf.intrinsics,
-                                          rf.extrinsics))
+                                          rf.extrinsics, recorded_bev_res(rf.h5)))
             r = len(self.routes) - 1
             frames = sample_frames(n)
             if train:
@@ -193,7 +230,7 @@ class RouteDataset(Dataset):
             sample["images"] = normalise_images(photometric(
                 denormalise_images(sample["images"]), self.augment, self.seed, epoch, i))
         sample["depth"] = torch.from_numpy(depth_bins(depth, cfg))
-        sample["seg"] = torch.from_numpy(bev_target(s["bev"][t], cfg))
+        sample["seg"] = torch.from_numpy(bev_target(s["bev"][t], cfg, route.bev_res))
         sample["control_seq"] = torch.from_numpy(tk.control_sequence(route.commands[t:t + 4]))
         return sample
 

@@ -276,7 +276,8 @@ class ParkingModel(nn.Module):
         self.lift = LiftSplat(cfg)
         self.bev = BevEncoder(cfg.feat_channels + 1, cfg.resnet_widths)
         h1, h2 = cfg.motion_hidden
-        self.motion = nn.Sequential(nn.Linear(3, h1), nn.ReLU(inplace=True), nn.Linear(h1, h2),
+        self.motion = nn.Sequential(nn.Linear(cfg.n_motion, h1), nn.ReLU(inplace=True),
+                                    nn.Linear(h1, h2),
                                     nn.ReLU(inplace=True), nn.Linear(h2, cfg.n_tokens))
         self.enc_pos = nn.Parameter(torch.randn(1, cfg.n_tokens, d) * 0.02)
         self.encoder = nn.TransformerEncoder(

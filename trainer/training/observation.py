@@ -61,6 +61,19 @@ def crop_cameras(cameras, cfg: ModelConfig) -> tuple:
     return tuple(out)
 
 
+def view_profile(cfg: ModelConfig):
+    """The sensor profile (scenarios.profiles) that records what ``cfg`` consumes: the
+    named one of the same shape (``cpu``, ``paper``), else a ``view...`` profile."""
+    from scenarios.profiles import PROFILES, model_view
+
+    for p in PROFILES.values():
+        if not p.is_full and (p.crop, p.width, p.bev_size) == (cfg.image_crop, cfg.image_size,
+                                                               cfg.bev_size) \
+                and abs(p.bev_res - cfg.bev_res) < 1e-9:
+            return p
+    return model_view(cfg.image_crop, cfg.image_size, cfg.bev_size, cfg.bev_res)
+
+
 def adjust_intrinsics(k: np.ndarray, cr: CropResize) -> np.ndarray:
     """K (..., 3, 3) of the full image -> K of the cropped, resized image."""
     k = np.array(k, dtype=np.float32, copy=True)
@@ -160,4 +173,5 @@ def model_inputs(images: np.ndarray, intrinsics: np.ndarray, extrinsics: np.ndar
     return {"images": img, "intrinsics": k,
             "extrinsics": torch.as_tensor(np.asarray(extrinsics, dtype=np.float32)),
             "target": torch.as_tensor(np.asarray(target_ego, dtype=np.float32)[:3]),
-            "ego_motion": torch.as_tensor(np.asarray(ego_motion, dtype=np.float32)[:3])}
+            "ego_motion": torch.as_tensor(np.asarray(ego_motion, dtype=np.float32)
+                                          [:cfg.n_motion])}

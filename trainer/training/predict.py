@@ -54,7 +54,8 @@ def freeze_encoder(model, cfg: ModelConfig, device: torch.device):
     s = cfg.image_size
     k = torch.tensor([[s / 2, 0, s / 2], [0, s / 2, s / 2], [0, 0, 1]], dtype=torch.float32)
     ex = (torch.zeros(1, 4, 3, s, s), k.expand(1, 4, 3, 3).contiguous(),
-          torch.eye(4).expand(1, 4, 4, 4).contiguous(), torch.zeros(1, 3), torch.zeros(1, 3))
+          torch.eye(4).expand(1, 4, 4, 4).contiguous(), torch.zeros(1, 3),
+          torch.zeros(1, cfg.n_motion))
     ex = tuple(t.to(device) for t in ex)
     with torch.no_grad(), warnings.catch_warnings():
         warnings.simplefilter("ignore")
