@@ -60,6 +60,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--checkpoint", default=str(CHECKPOINT))
     ap.add_argument("--threads", help="PARKING_TORCH_THREADS for both (default: unset = 1)")
     ap.add_argument("--renderer", default="auto", choices=("auto", "gl", "egl", "tiny"))
+    ap.add_argument("--sensors", default="full",
+                    help="the collected route's sensor profile: full (400 x 300) or the "
+                         "model's view (cpu, paper, view...); issue 35's target: <= 1.5x "
+                         "at the model's view")
     args = ap.parse_args(argv)
     env = dict(os.environ)
     env.setdefault("PYTHONPATH", str(ROOT))
@@ -83,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
                    "--driver", "model", "--checkpoint", args.checkpoint,
                    "--headless", "--no-tui", "--out", str(tmp / "data"),
                    "--time-limit", "30", "--max-attempts", "1", "--render-workers", "0",
-                   "--renderer", args.renderer]
+                   "--renderer", args.renderer, "--sensors", args.sensors]
         c_wall, c_cpu, c_out = _run(collect, env)
         evaluate = [sys.executable, "-m", "trainer.evaluation.evaluate", "--checkpoint",
                     args.checkpoint, "--slots", slot, "--starts", "1", "--workers", "1",
@@ -108,12 +112,12 @@ def main(argv: list[str] | None = None) -> int:
           f"{1e3 * t.get('ait_s', float('nan')):.1f} ms")
     m = re.search(r"sensors rendered \((\d+) frames, ([\d.]+) frames/s\)", c_out)
     render_s = int(m.group(1)) / float(m.group(2)) if m and float(m.group(2)) > 0 else math.nan
-    print(f"collect (labels on, inline render): {c_wall:6.1f} s wall, {c_cpu:6.1f} s CPU, "
+    print(f"collect (labels on, inline render, sensors {args.sensors}): {c_wall:6.1f} s wall, {c_cpu:6.1f} s CPU, "
           f"route {outcome or 'TSR'}, {frames} frames; of the wall, the sensors' render "
           f"{render_s:.1f} s")
     print(f"eval (one task, 1 worker):          {e_wall:6.1f} s wall, {e_cpu:6.1f} s CPU")
     print(f"ratio collect / eval: {c_wall / e_wall:.2f}x wall, {c_cpu / e_cpu:.2f}x CPU "
-          "(target <= 2x)")
+          "(target <= 2x full size, <= 1.5x at the model's view)")
     return 0
 
 

@@ -284,15 +284,23 @@ class EpisodeRunner:
 
 @dataclass
 class Trajectory:
-    """Hook: the pose at every control tick (and the last pose), [t, x, y, yaw, speed]."""
+    """Hook: the pose at every control tick with the decision's command, [t, x, y, yaw,
+    speed, throttle, brake, steer, reverse], and the last pose, [t, x, y, yaw, speed]."""
 
     points: list = field(default_factory=list)
 
     def on_control(self, runner: EpisodeRunner, decision: Decision) -> None:
-        self.points.append(_point(runner.time, runner.world.state))
+        self.points.append(_point(runner.time, runner.world.state) + _command(decision))
 
     def on_end(self, runner: EpisodeRunner, verdict) -> None:
         self.points.append(_point(verdict.time_s, runner.world.state))
+
+
+def _command(decision: Decision) -> list[float]:
+    """[throttle, brake, steer, reverse] of a decision's command (what the driver chose)."""
+    c = decision.command
+    return [round(float(getattr(c, "throttle", 0.0)), 3), round(float(getattr(c, "brake", 0.0)), 3),
+            round(float(getattr(c, "steer", 0.0)), 3), float(bool(getattr(c, "reverse", False)))]
 
 
 def _point(t: float, s) -> list[float]:

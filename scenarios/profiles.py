@@ -14,7 +14,7 @@ times larger and reduced:
 - BEV: the block maximum of the 0.1 m ground truth (class priority target slot > vehicle >
   background), the reduction the training cache applies to a full route.
 
-So a model-view route is, within a small tolerance (docs/views.md, "Model-view sensors"),
+So a model-view route is, within a small tolerance (docs/collecting.md, "Sensors at the model's view"),
 the crop + resize of a full one, and the training cache takes it as it is.
 
 The named profiles are data: ``cpu`` and ``paper`` carry the image crop, image size and BEV
@@ -173,7 +173,7 @@ def get_profile(name: str) -> SensorProfile:
         return model_view(int(crop), int(size), int(n), float(res),
                           int(ss) if ss else None)
     raise ProfileError(f"sensor profile {name!r} unknown: use {', '.join(PROFILES)} or "
-                       "view<crop>-<size>px-bev<n>x<res>m[-ss<s>] (docs/views.md)")
+                       "view<crop>-<size>px-bev<n>x<res>m[-ss<s>] (docs/collecting.md)")
 
 
 def profile_of(attrs) -> SensorProfile:

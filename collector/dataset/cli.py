@@ -46,6 +46,7 @@ class DataConfig:
     quick: bool = False  # verify: skip reading sensor values
     frame: int | None = None  # plot: contact-sheet frame (None = middle)
     cameras: str | None = None  # render: camera TOML
+    profile: str | None = None  # render: sensor profile (instead of cameras)
     in_place: bool = False  # render: rewrite the files
     hfov_deg: float = 100.0  # import-carla: the images' horizontal FOV, deg
     overwrite: bool = False  # import-carla: replace existing route files
@@ -98,7 +99,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frame", type=int, default=None, help="contact-sheet frame (default: middle)")
     p = sub.add_parser("render", help="re-render the sensors at another camera config")
     p.add_argument("path")
-    p.add_argument("--cameras", required=True, help="camera TOML (docs/data-tools.md)")
+    w = p.add_mutually_exclusive_group(required=True)
+    w.add_argument("--cameras", help="camera TOML (docs/data-tools.md)")
+    w.add_argument("--profile", help="a sensor profile: full, cpu, paper or view... "
+                                     "(docs/collecting.md, \"Sensors at the model's view\")")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--out", default=None, help="new output folder (default PATH_rendered)")
     g.add_argument("--in-place", action="store_true", help="rewrite the files atomically")
@@ -124,6 +128,7 @@ def config_from_args(ns: argparse.Namespace) -> DataConfig:
     return DataConfig(verb=ns.verb, src=src, dst=getattr(ns, "dst", None) or getattr(ns, "out", None),
                       as_json=getattr(ns, "as_json", False), quick=getattr(ns, "quick", False),
                       frame=getattr(ns, "frame", None), cameras=getattr(ns, "cameras", None),
+                      profile=getattr(ns, "profile", None),
                       in_place=getattr(ns, "in_place", False),
                       hfov_deg=getattr(ns, "hfov_deg", 100.0),
                       overwrite=getattr(ns, "overwrite", False),
@@ -273,16 +278,23 @@ def _render(cfg: DataConfig) -> int:
     from collector.dataset.rerender import (CameraConfigError, load_cameras,
                                             render_dataset)
 
+    from scenarios.profiles import ProfileError, get_profile
+
     src = _need_path(cfg.src)
+    cams = profile = None
     try:
-        cams = load_cameras(cfg.cameras)
-    except CameraConfigError as exc:
+        if cfg.profile is not None:
+            profile = get_profile(cfg.profile)
+        else:
+            cams = load_cameras(cfg.cameras)
+    except (CameraConfigError, ProfileError) as exc:
         raise UsageError(str(exc)) from None
     out = None if cfg.in_place else (cfg.dst or str(src).rstrip("/") + "_rendered")
     if out is not None and Path(out).resolve() == src.resolve():
         raise UsageError("--out is the source itself: use --in-place to rewrite it")
     t0 = time.perf_counter()
-    res = render_dataset(src, cams, out=out, in_place=cfg.in_place, progress=print)
+    res = render_dataset(src, cams, out=out, in_place=cfg.in_place, progress=print,
+                         profile=profile)
     return _report_conversion(res, "render", time.perf_counter() - t0)
 
 

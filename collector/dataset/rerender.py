@@ -285,15 +285,27 @@ class RenderSummary:
     n_frames: int = 0
 
 
-def render_dataset(src: str | os.PathLike, cameras: tuple[CameraSpec, ...],
+def render_dataset(src: str | os.PathLike, cameras: tuple[CameraSpec, ...] | None,
                    out: str | os.PathLike | None = None, in_place: bool = False,
-                   progress: Callable[[str], None] | None = None) -> RenderSummary:
-    """Re-render every finished route under ``src`` into ``out`` (a new folder) or in place."""
+                   progress: Callable[[str], None] | None = None,
+                   profile: SensorProfile | None = None) -> RenderSummary:
+    """Re-render every finished route under ``src`` into ``out`` (a new folder) or in place,
+    seen by ``cameras`` or recorded at ``profile`` (one of the two); one world kept across
+    the routes of a scene."""
     src = Path(src)
     if in_place == (out is not None):
         raise ValueError("give exactly one of out and in_place")
     paths = [src] if src.is_file() else list_routes(src, include_drive_only=True)
     res = RenderSummary([], [])
+    worlds = WorldCache()
+    try:
+        _render_all(paths, src, cameras, profile, out, in_place, progress, res, worlds)
+    finally:
+        worlds.close()
+    return res
+
+
+def _render_all(paths, src, cameras, profile, out, in_place, progress, res, worlds) -> None:
     for p in paths:
         target = p
         if not in_place:
@@ -302,7 +314,8 @@ def render_dataset(src: str | os.PathLike, cameras: tuple[CameraSpec, ...],
             target.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(p, target)
         try:
-            res.n_frames += render_route(target, cameras).frames
+            res.n_frames += render_route(target, cameras, profile=profile,
+                                         world_cache=worlds).frames
             res.written.append(target)
             if progress:
                 progress(f"rendered {target}")
@@ -310,4 +323,3 @@ def render_dataset(src: str | os.PathLike, cameras: tuple[CameraSpec, ...],
             if not in_place:
                 target.unlink(missing_ok=True)
             res.failed.append((str(p), str(exc)))
-    return res

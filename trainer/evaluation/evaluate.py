@@ -330,6 +330,10 @@ def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
     moving = agent_summary(results)
     if moving is not None:
         summary["agents"] = moving
+    from trainer.evaluation import timeouts
+
+    stalls = timeouts.timeouts(results)
+    summary["timeouts"] = timeouts.summary(stalls)
     atomic_write(out / "summary.json", json.dumps(summary, indent=2))
     proto = "" if cfg.protocol == "paper" else f" ({cfg.protocol} protocol)"
     title = f"Closed-loop test{proto}: {cfg.driver or cfg.checkpoint}, {len(results)} tasks " \
@@ -339,6 +343,8 @@ def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
           f"epochs ± population std.\n\n" + format_markdown(mean, std if cfg.epochs > 1 else None))
     if moving is not None:
         md += "\n" + agent_lines(moving)
+    if stalls:
+        md += "\n" + timeouts.markdown(stalls)
     atomic_write(out / "report.md", md)
     # the per-task log, now in schedule order
     atomic_write(out / "tasks.jsonl", "".join(json.dumps(r) + "\n" for r in results))
@@ -448,7 +454,7 @@ def parse_config(argv=None) -> EvalConfig:
     ap.add_argument("--camera-view", choices=("model", "agent", "full"), default="model",
                     dest="view",
                     help="model: render the model's view, what it consumes at the size it "
-                         "consumes (model, default: docs/views.md), each camera's crop at the "
+                         "consumes (model, default: docs/collecting.md), each camera's crop at the "
                          "crop's size (agent), or the whole cameras (full: the slowest)")
     a = ap.parse_args(argv)
     slots = None

@@ -50,7 +50,8 @@ PROG = "parking-pipeline"
 STATE_NAME = "pipeline.json"
 HELD_OUT_STAGE = "held-out"
 # the options that define what the folder holds: a rerun must give the same ones
-RECIPE_KEYS = ("scenario", "schedule", "config", "rounds", "dagger_mode", "image_size", "noise")
+RECIPE_KEYS = ("scenario", "schedule", "config", "rounds", "dagger_mode", "image_size", "noise",
+               "sensors", "extra", "targets")
 
 
 class PipelineError(RuntimeError):
@@ -87,11 +88,24 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--noise", metavar="SPEC",
                    help="noise injection on the expert's executed command (DART): low, "
                         "medium, high or steer=S,throttle=T[,hold=H][,p=P] (docs/collecting.md)")
+    c.add_argument("--extra", action="append", default=[], metavar="FILE.toml[@NOISE]",
+                   help="another expert schedule collected beside the main one (into "
+                        "OUT/data/<its name>), with noise injection when @NOISE is given "
+                        "(e.g. recipes/dart.toml@medium); repeat for more")
+    c.add_argument("--sensors", metavar="PROFILE",
+                   help="what the collections record: model (what --config consumes, at "
+                        "its size: docs/collecting.md; the default), full (the paper's rig at "
+                        "--image-size; the default when --image-size is given), or a "
+                        "profile name (scenarios.profiles)")
     t = ap.add_argument_group("train")
     t.add_argument("--config", default="cpu", help="cpu, paper or a .toml file (default cpu)")
     t.add_argument("--epochs", type=int, help="epochs of train-0 (default: the config's)")
     t.add_argument("--threads", type=int, help="torch threads of the trainer")
     t.add_argument("--cache-dir", help="the trainer's cache folder")
+    t.add_argument("--targets", choices=("auto", "command", "label"), default="auto",
+                   help="what train-0 learns: the executed commands or the expert's labels "
+                        "(auto: labels when a collection injects noise, else commands; the "
+                        "DAgger rounds always learn labels)")
     e = ap.add_argument_group("eval")
     e.add_argument("--eval-slots", help="comma-separated test slots (default: the 16)")
     e.add_argument("--eval-starts", type=int, default=6, help="starts per slot (default 6)")
@@ -132,14 +146,32 @@ def check_args(a: argparse.Namespace) -> None:
         from scenarios.rayutil import require_ray
 
         require_ray()
-    if a.noise is not None:
-        from controls.noise import NoiseSpec, NoiseSpecError
+    from controls.noise import NoiseSpec, NoiseSpecError
 
+    if a.noise is not None:
         try:
             NoiseSpec.parse(a.noise)
         except NoiseSpecError as e:
             raise UsageError(f"--noise {a.noise!r}: {e}") from None
     from scenarios.presets import ScheduleError, get_schedule, load_custom_schedule
+
+    extras = []
+    for spec in a.extra:
+        path, _, noise = spec.partition("@")
+        if noise:
+            try:
+                NoiseSpec.parse(noise)
+            except NoiseSpecError as e:
+                raise UsageError(f"--extra {spec}: {e}") from None
+        try:
+            extra = load_custom_schedule(path)
+        except (ScheduleError, OSError, ValueError) as e:
+            raise UsageError(f"--extra {spec}: {str(e).splitlines()[0]}") from None
+        bad = schedule_problems(extra, test_scenes(a))
+        if bad:
+            raise UsageError(f"--extra {spec}: {split_message(bad)}")
+        extras.append(f"{Path(path).resolve()}@{noise}" if noise else str(Path(path).resolve()))
+    a.extra = extras
 
     what = f"--schedule {a.schedule}" if a.schedule else f"--scenario {a.scenario}"
     try:  # a held-out seed is refused here (scenarios.presets.build_schedule)
@@ -182,6 +214,32 @@ def check_args(a: argparse.Namespace) -> None:
         if not Path(a.config).is_file():
             raise UsageError(f"--config {a.config}: no such file")
         a.config = str(Path(a.config).resolve())
+    a.sensors = sensors_name(a)
+    if a.targets == "auto":
+        a.targets = "label" if a.noise or any("@" in e for e in a.extra) else "command"
+
+
+def sensors_name(a) -> str:
+    """The profile the recipe's collections record (``model``: the config's own view)."""
+    from scenarios.profiles import ProfileError, get_profile
+
+    if a.sensors is None:
+        a.sensors = "model" if a.image_size == "400x300" else "full"
+    if a.sensors == "model":
+        from trainer.training.config import load_config
+        from trainer.training.observation import view_profile
+
+        try:
+            return view_profile(load_config(a.config)[0]).name
+        except ValueError as e:
+            raise UsageError(f"--config {a.config}: {e}") from None
+    try:
+        p = get_profile(a.sensors)
+    except ProfileError as e:
+        raise UsageError(f"--sensors: {e}") from None
+    if not p.is_full and a.image_size != "400x300":
+        raise UsageError("--image-size sizes the full rig; drop it or use --sensors full")
+    return p.name
 
 
 # --------------------------------------------------------------------------------------
@@ -339,7 +397,14 @@ def run_collect(a, out: Path, rec: dict) -> None:
     _call("parking-collect", run, lambda: CollectConfig(
         **_schedule_kw(a), driver="expert", headless=True, no_tui=True, out=str(out / "data"),
         image_size=a.image_size, renderer=a.renderer, limit=a.limit, noise=a.noise,
-        **collect_options(a)))
+        sensors=a.sensors, render_workers=2, **collect_options(a)))
+    for spec in a.extra:  # the extra schedules, each into OUT/data/<its name>
+        path, _, noise = spec.partition("@")
+        _call("parking-collect", run, lambda: CollectConfig(
+            schedule_file=path, driver="expert", headless=True, no_tui=True,
+            out=str(out / "data"), image_size=a.image_size, renderer=a.renderer,
+            limit=a.limit, noise=noise or None, sensors=a.sensors, render_workers=2,
+            **collect_options(a)))
 
 
 def round_schedule(out: Path, k: int) -> Path | None:
@@ -378,7 +443,8 @@ def run_dagger(a, out: Path, k: int, rec: dict) -> None:
         **where, driver="model", checkpoint=str(out / f"run-{k - 1}" / "last.pt"),
         headless=True, no_tui=True, out=str(out / "data" / f"dagger-{k}"),
         image_size=a.image_size, renderer=a.renderer, max_attempts=1,
-        time_limit=a.dagger_time_limit, limit=a.dagger_limit, **collect_options(a)))
+        time_limit=a.dagger_time_limit, limit=a.dagger_limit, sensors=a.sensors,
+        render_workers=0, **collect_options(a)))
 
 
 def _checkpoint_epoch(path: Path) -> int:
@@ -414,7 +480,7 @@ def run_train(a, out: Path, k: int, rec: dict, save=lambda: None) -> None:
     _call("parking-train", run, lambda: TrainRunConfig(
         data=str(out / "data"), out=str(run_dir), config=a.config,
         resume=(run_dir / "last.pt").is_file(), cache_dir=a.cache_dir,
-        targets="label" if k > 0 else "command"),
+        targets="label" if k > 0 else a.targets),
         {"epochs": epochs} if epochs else {}, a.threads)
 
 
