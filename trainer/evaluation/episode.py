@@ -124,7 +124,8 @@ class ModelDriver:
     ticks_per_act = TICKS_PER_CONTROL
 
     def __init__(self, checkpoint: str, track_target: bool = True, view: str = "model",
-                 renderer: str | None = None, policy=None, threads: int | None = None) -> None:
+                 renderer: str | None = None, policy=None, threads: int | None = None,
+                 ensemble: float = 0.0) -> None:
         if view not in CAMERA_VIEWS:
             raise ValueError(f"view must be one of {', '.join(CAMERA_VIEWS)}, got {view!r}")
         if policy is None:
@@ -136,6 +137,7 @@ class ModelDriver:
         self.track_target = track_target
         self.view = view
         self.renderer = renderer
+        self.ensemble = ensemble  # > 0: temporal ensembling of the chunks (ensemble_step)
         self.ait_s = []
 
     def reset(self, task, world) -> None:
@@ -164,6 +166,7 @@ class ModelDriver:
         self.goal_yaw = self.slot.goal_for(getattr(task, "manoeuvre", lot.REVERSE_IN)).yaw
         self._target_world: tuple[float, float] | None = None
         self._reverse = 0.0  # the gear the car is in: the last executed command's
+        self._chunks: list[np.ndarray] = []  # the newest chunks, newest first
         self.ait_s = []
 
     def _target_ego(self, s) -> np.ndarray:
@@ -185,7 +188,12 @@ class ModelDriver:
         self.ait_s.append(self.policy.last_ait_s)
         if self.track_target:
             self._track(bev, s)
-        throttle, brake, steer, reverse = (float(v) for v in commands[0])
+        if self.ensemble > 0:
+            self._chunks = [commands, *self._chunks][:len(commands)]
+            now = ensemble_step(self._chunks, self.ensemble)
+        else:
+            now = commands[0]
+        throttle, brake, steer, reverse = (float(v) for v in now)
         cmd = Command(min(max(throttle, 0.0), 1.0), min(max(brake, 0.0), 1.0),
                       min(max(steer, -1.0), 1.0), reverse > 0.5)
         self._reverse = float(cmd.reverse)
@@ -204,6 +212,19 @@ class ModelDriver:
         ey = half - (cols.mean() + 0.5) * res  # column 0 = left
         wx, wy = ego_to_world(ex, ey, s.x, s.y, s.yaw)
         self._target_world = (float(wx), float(wy))
+
+
+def ensemble_step(chunks: list[np.ndarray], m: float) -> np.ndarray:
+    """The command for now from the chunks predicted at the last decisions (newest first;
+    chunk k predicted step k for now): weights exp(-m k); throttle, brake and steer
+    averaged, the gear by the weighted vote (ACT's temporal ensembling, with its weights
+    leaning on the newest chunk for m > 0)."""
+    steps = np.stack([c[k] for k, c in enumerate(chunks)])
+    w = np.exp(-m * np.arange(len(steps)))
+    w /= w.sum()
+    out = (w[:, None] * steps).sum(axis=0)
+    out[3] = float(out[3] > 0.5)
+    return out
 
 
 def run_episode(task: RouteSpec, driver, world: ParkingWorld | None = None,

@@ -78,6 +78,8 @@ class EvalConfig:
     view: str = "model"  # model: render the model view ("agent": the crop at its own
     #                      size; "full": whole cameras)
     resume: bool = False
+    ensemble: float = 0.0  # model: temporal ensembling of the predicted 4-step chunks
+    #                        (ACT), weight exp(-m k) of the chunk k decisions old; 0 = off
     max_tasks: int | None = None  # run at most this many (new) tasks, then stop
     overwrite: bool = False  # discard a test already in --out (else --resume or refused)
     ray: str | None = None  # Ray tasks instead of the pool: "local" or a cluster's address
@@ -129,7 +131,8 @@ _DRIVERS: dict = {}  # per process: one driver per config (a model is loaded onc
 
 
 def _make_driver(cfg: EvalConfig):
-    key = (cfg.driver, cfg.checkpoint, cfg.style, cfg.track_target, cfg.view, cfg.renderer)
+    key = (cfg.driver, cfg.checkpoint, cfg.style, cfg.track_target, cfg.view, cfg.renderer,
+           cfg.ensemble)
     if key in _DRIVERS:
         return _DRIVERS[key]
     if cfg.driver == "expert":
@@ -141,7 +144,8 @@ def _make_driver(cfg: EvalConfig):
         # (trainer.evaluation.episode.policy_threads): fair when several workers share cores
         from trainer.evaluation.episode import ModelDriver
 
-        driver = ModelDriver(cfg.checkpoint, track_target=cfg.track_target, view=cfg.view)
+        driver = ModelDriver(cfg.checkpoint, track_target=cfg.track_target, view=cfg.view,
+                             ensemble=cfg.ensemble)
     _DRIVERS.clear()
     _DRIVERS[key] = driver
     return driver
@@ -316,7 +320,8 @@ def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
         "driver": cfg.driver or "model", "checkpoint": cfg.checkpoint, "epochs": cfg.epochs,
         "slots": slots, "starts": cfg.starts, "tasks": len(results),
         "speed_limit_kmh": cfg.speed_limit_kmh, "track_target": cfg.track_target,
-        "renderer": cfg.renderer, "camera_view": cfg.view, "weather": cfg.weather,
+        "renderer": cfg.renderer, "camera_view": cfg.view, "ensemble": cfg.ensemble,
+        "weather": cfg.weather,
         "condition": cfg.condition, "protocol": cfg.protocol,
         "wall_s": round(wall_s, 2), "workers": cfg.workers, "machine": platform.machine(),
         "cpus": os.cpu_count(),
@@ -456,7 +461,14 @@ def parse_config(argv=None) -> EvalConfig:
                     help="model: render the model's view, what it consumes at the size it "
                          "consumes (model, default: docs/collecting.md), each camera's crop at the "
                          "crop's size (agent), or the whole cameras (full: the slowest)")
+    ap.add_argument("--ensemble", type=float, default=0.0, metavar="M",
+                    help="model: execute the predicted 4-step chunks with temporal "
+                         "ensembling (as ACT does): the mean of every chunk's step for now, "
+                         "weighted exp(-M k) for a chunk k decisions old (M >= 0: 0.5 leans "
+                         "on the newest; default: off, the newest chunk's first step)")
     a = ap.parse_args(argv)
+    if a.ensemble < 0:
+        raise ValueError("--ensemble must be >= 0 (0 = off)")
     slots = None
     if a.slots:
         from scenarios.lot import UnknownSlotError, slot
@@ -470,7 +482,8 @@ def parse_config(argv=None) -> EvalConfig:
                       not a.gt_target, a.time_limit_s, style=a.style, weather=a.weather,
                       condition=a.condition,
                       renderer=a.renderer, view=a.view, resume=a.resume, max_tasks=a.max_tasks,
-                      overwrite=a.overwrite, ray=a.ray, protocol=a.protocol)
+                      overwrite=a.overwrite, ray=a.ray, protocol=a.protocol,
+                      ensemble=a.ensemble)
 
 
 def main(argv=None) -> int:
