@@ -15,9 +15,12 @@ Examples::
     parking-data render data/gen2b --cameras cams.toml --in-place
     parking-data import-carla ~/e2e_parking/dataset data/carla   # original layout -> HDF5
     parking-data export-carla data/gen2b ~/e2e_parking/ours      # HDF5 -> original layout
+    parking-data export-lerobot data/gen2b exports/gen2b  # LeRobot v3.0 dataset (resumes)
+    parking-data view data/gen2b/ROUTE.h5                # the route in Rerun's viewer
+    parking-data view data/gen2b/ROUTE.h5 --save r.rrd   # ... or as a Rerun recording
 
 Exit codes: 0 success, 1 a check or conversion failed, 2 usage (bad path, bad option).
-See docs/data-tools.md.
+See docs/data-tools.md; export-lerobot and view: docs/interop.md (pip install -e '.[lerobot]').
 """
 
 from __future__ import annotations
@@ -53,6 +56,12 @@ class DataConfig:
     topdown_ppm: float | None = None  # import-carla: top-down px/m (None: from its size)
     route_ids: tuple[str, ...] = ()  # delete / restore
     video_all: bool = False  # video: src is a dataset, one video per route
+    split: str | None = None  # export-lerobot: only this split
+    limit: int | None = None  # export-lerobot: at most this many routes
+    pix_fmt: str = "yuv444p"  # export-lerobot: the videos' pixel format
+    include_failed: bool = False  # export-lerobot: also failed routes kept for labels
+    license: str = "mit"  # export-lerobot: the dataset card's licence
+    save: str | None = None  # view: write this .rrd instead of opening a viewer
 
 
 def _json_safe(v: Any) -> Any:
@@ -116,7 +125,38 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("export-carla", help="HDF5 route files -> original CARLA layout")
     p.add_argument("src")
     p.add_argument("dst")
+    p = sub.add_parser("export-lerobot",
+                       help="route files -> a LeRobot v3.0 dataset (one episode per route)")
+    p.add_argument("src", metavar="DATASET")
+    p.add_argument("dst", metavar="OUT", help="a new or empty folder (or the same OUT to "
+                                              "resume an interrupted export)")
+    p.add_argument("--split", choices=("train", "val"), help="only this split's routes")
+    p.add_argument("--limit", type=_positive_int, metavar="N",
+                   help="at most N routes (train first, then val, by route id)")
+    p.add_argument("--workers", type=_positive_int, default=1,
+                   help="processes exporting routes side by side (default 1; 2 on 2 cores)")
+    p.add_argument("--pix-fmt", choices=("yuv444p", "yuv420p"), default="yuv444p",
+                   dest="pix_fmt", help="the videos' pixel format: yuv444p (default, "
+                   "colours as recorded) or yuv420p (what browsers play; odd sizes padded)")
+    p.add_argument("--include-failed", action="store_true", dest="include_failed",
+                   help="also export failed routes kept for their labels")
+    p.add_argument("--license", default="mit", help="the dataset card's licence (default mit)")
+    p = sub.add_parser("view", help="a route in Rerun: cameras, classes, depth, BEV, top "
+                                    "view, commands (pip install -e '.[lerobot]')")
+    p.add_argument("path", metavar="ROUTE.h5")
+    p.add_argument("--save", metavar="FILE.rrd", default=None,
+                   help="write a Rerun recording instead of opening the viewer")
     return ap
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        v = 0
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a positive whole number")
+    return v
 
 
 def config_from_args(ns: argparse.Namespace) -> DataConfig:
@@ -130,7 +170,11 @@ def config_from_args(ns: argparse.Namespace) -> DataConfig:
                       workers=getattr(ns, "workers", 1),
                       topdown_ppm=getattr(ns, "topdown_ppm", None),
                       route_ids=tuple(getattr(ns, "route_ids", ()) or ()),
-                      video_all=getattr(ns, "video_all", False))
+                      video_all=getattr(ns, "video_all", False),
+                      split=getattr(ns, "split", None), limit=getattr(ns, "limit", None),
+                      pix_fmt=getattr(ns, "pix_fmt", "yuv444p"),
+                      include_failed=getattr(ns, "include_failed", False),
+                      license=getattr(ns, "license", "mit"), save=getattr(ns, "save", None))
 
 
 def _need_path(path: str, what: str = "dataset") -> Path:
@@ -311,6 +355,61 @@ def _export_carla(cfg: DataConfig) -> int:
     except CarlaFormatError as exc:
         raise UsageError(str(exc)) from None
     return _report_conversion(res, "export-carla", time.perf_counter() - t0)
+
+
+@verb("export-lerobot")
+def _export_lerobot(cfg: DataConfig) -> int:
+    from collector.dataset.lerobot import (ExportError, ExportOptions, MissingDependency,
+                                           export_lerobot)
+
+    src = _need_path(cfg.src)
+    opts = ExportOptions(split=cfg.split, limit=cfg.limit, workers=cfg.workers,
+                         pix_fmt=cfg.pix_fmt, include_failed=cfg.include_failed,
+                         license=cfg.license)
+    t0 = time.perf_counter()
+    try:
+        res = export_lerobot(src, cfg.dst, opts, progress=print)
+    except MissingDependency as exc:
+        raise UsageError(f"export-lerobot {exc}") from None
+    except ExportError as exc:
+        raise UsageError(str(exc)) from None
+    seconds = time.perf_counter() - t0
+    for p, why in res.skipped:
+        print(f"skipped {p}: {why}", file=sys.stderr)
+    for p, why in res.failed:
+        print(f"FAIL  {p}: {why}", file=sys.stderr)
+    if not res.episodes and not res.failed:
+        print(f"{cfg.src}: no route to export ({len(res.skipped)} skipped)", file=sys.stderr)
+        return 1
+    rate = res.frames / seconds if seconds > 0 and res.written else 0.0
+    state = ("complete" if res.complete else
+             f"incomplete: {len(res.failed)} failed; run the same command again to retry")
+    print(f"export-lerobot: {res.episodes} episode(s) ({res.written} written, {res.resumed} "
+          f"already there), {res.frames} frames, {len(res.skipped)} route(s) skipped, "
+          f"{len(res.failed)} failed in {seconds:.1f} s ({rate:.1f} frames/s); {cfg.dst} "
+          f"{state}")
+    return 0 if res.complete and not res.failed else 1
+
+
+@verb("view")
+def _view(cfg: DataConfig) -> int:
+    from collector.dataset.lerobot import MissingDependency
+    from collector.dataset.rerunview import ViewError, view_route
+
+    src = _need_path(cfg.src, "route")
+    if src.is_dir():
+        raise UsageError(f"{cfg.src} is a folder: give one route file")
+    try:
+        summary = view_route(src, save=cfg.save)
+    except MissingDependency as exc:
+        raise UsageError(f"view {exc}") from None
+    except ViewError as exc:
+        print(f"{PROG} view: {exc}", file=sys.stderr)
+        return 1
+    if cfg.save:
+        print(f"wrote {cfg.save} ({summary['frames']} frames, {len(summary['entities'])} "
+              "entities)")
+    return 0
 
 
 def run(cfg: DataConfig) -> int:
