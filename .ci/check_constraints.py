@@ -1,6 +1,6 @@
 """Check that this environment has exactly the versions of .ci/constraints.txt installed.
 
-Usage: ``python .ci/check_constraints.py [CONSTRAINTS] [--extras test,ray]``
+Usage: ``python .ci/check_constraints.py [CONSTRAINTS] [--extras test,ray,lerobot]``
 
 Walks the installed requirement tree of the project (``e2e-parking`` with the extras, the
 markers evaluated for this interpreter) and answers, for every distribution it reaches:
@@ -97,7 +97,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="check_constraints", description=__doc__.split("\n")[0])
     ap.add_argument("constraints", nargs="?",
                     default=str(Path(__file__).with_name("constraints.txt")))
-    ap.add_argument("--extras", default="test,ray", help="the project's extras installed")
+    ap.add_argument("--extras", default="test,ray,lerobot", help="the project's extras installed")
     a = ap.parse_args(argv)
     try:
         pins = read_pins(Path(a.constraints).read_text())

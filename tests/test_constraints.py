@@ -25,11 +25,13 @@ cc = _checker()
 
 
 def _needed() -> dict[str, set[str]]:
-    """What this environment's installed project needs (with the test extra), and Ray's
-    own tree when Ray is installed (the ray extra of an older install may be missing)."""
+    """What this environment's installed project needs (with the test extra), and the
+    trees of Ray and of the lerobot extra's packages where they are installed (the ray and
+    lerobot extras of an older install may be missing)."""
     need = cc.closure(cc.ROOT, {"test"}, cc._version_of, cc._requires_of)
-    if cc._version_of("ray") is not None:
-        need.update(cc.closure("ray", set(), cc._version_of, cc._requires_of))
+    for dist in ("ray", "pyarrow", "av", "rerun-sdk"):
+        if cc._version_of(dist) is not None:
+            need.update(cc.closure(dist, set(), cc._version_of, cc._requires_of))
     need.pop(cc.canonical(cc.ROOT), None)
     return need
 
@@ -38,7 +40,8 @@ def test_the_committed_file_pins_what_the_project_needs():
     pins = cc.read_pins(CONSTRAINTS.read_text())
     assert pins["torch"] == "2.13.0"  # the CPU wheel, no local label: never a CUDA build
     assert not [n for n in pins if n.startswith(("nvidia-", "cuda-", "triton"))]
-    assert {"ray", "pytest", "h5py", "textual", "pygame", "numpy"} <= set(pins)
+    assert {"ray", "pytest", "h5py", "textual", "pygame", "numpy", "pyarrow", "av",
+            "rerun-sdk"} <= set(pins)
     missing = sorted(set(_needed()) - set(pins))
     assert not missing, f"needed but not pinned: {missing} (run .ci/lock)"
 
