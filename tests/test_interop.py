@@ -295,7 +295,7 @@ def test_view_save_read_back_with_rerun(routes, tmp_path, capsys):
             assert got["/top/agents"] == set(range(n))
 
 
-def test_lerobots_own_loader_reads_the_export(exported):
+def test_lerobots_own_loader_reads_the_export(request):
     """The lines of docs/interop.md, "Load it with LeRobot". LeRobot imports torchvision,
     which does not load beside this machine's CPU torch wheel (torchvision::nms does not
     exist): skipped where it cannot import."""
@@ -304,7 +304,7 @@ def test_lerobots_own_loader_reads_the_export(exported):
     except Exception as exc:  # noqa: BLE001 - ImportError, or torchvision's RuntimeError
         pytest.skip(f"LeRobot does not import here ({type(exc).__name__}: "
                     f"{str(exc).splitlines()[0] if str(exc) else ''}); it needs torchvision")
-    _, _, out = exported
+    _, _, out = request.getfixturevalue("exported")
     ds = LeRobotDataset("local/parking", root=out)
     assert ds.num_episodes == 3
     item = ds[0]
