@@ -133,7 +133,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--split", choices=("train", "val"), help="only this split's routes")
     p.add_argument("--limit", type=_positive_int, metavar="N",
                    help="at most N routes (train first, then val, by route id)")
-    p.add_argument("--workers", type=_positive_int, default=1,
+    p.add_argument("--workers", type=_positive_int, default=1, metavar="N",
                    help="processes exporting routes side by side (default 1; 2 on 2 cores)")
     p.add_argument("--pix-fmt", choices=("yuv444p", "yuv420p"), default="yuv444p",
                    dest="pix_fmt", help="the videos' pixel format: yuv444p (default, "

@@ -559,8 +559,8 @@ def _episodes_table(plan: list[dict], records: list[dict]):
         put("labelled_frames", r["labelled"])
         for feat, st in r["stats"].items():
             for name, v in st.items():
-                put(f"stats/{feat}/{name}", np.asarray(v, float).reshape(-1).tolist()
-                    if name != "count" else [int(v[0])])
+                put(f"stats/{feat}/{name}", np.asarray(v, float).tolist()
+                    if name != "count" else [int(v[0])])  # an image's (3, 1, 1) as nested lists
     return pa.table(rows)
 
 
