@@ -125,7 +125,7 @@ class ModelDriver:
 
     def __init__(self, checkpoint: str, track_target: bool = True, view: str = "model",
                  renderer: str | None = None, policy=None, threads: int | None = None,
-                 ensemble: float = 0.0) -> None:
+                 ensemble: float = 0.0, track_gate: float = 0.0) -> None:
         if view not in CAMERA_VIEWS:
             raise ValueError(f"view must be one of {', '.join(CAMERA_VIEWS)}, got {view!r}")
         if policy is None:
@@ -138,6 +138,7 @@ class ModelDriver:
         self.view = view
         self.renderer = renderer
         self.ensemble = ensemble  # > 0: temporal ensembling of the chunks (ensemble_step)
+        self.track_gate = track_gate  # > 0: m a tracked target may move in one step
         self.ait_s = []
 
     def reset(self, task, world) -> None:
@@ -211,7 +212,12 @@ class ModelDriver:
         ex = half - (rows.mean() + 0.5) * res  # row 0 = ahead
         ey = half - (cols.mean() + 0.5) * res  # column 0 = left
         wx, wy = ego_to_world(ex, ey, s.x, s.y, s.yaw)
-        self._target_world = (float(wx), float(wy))
+        new = (float(wx), float(wy))
+        if self.track_gate > 0:  # a gated tracker: the slot seen beside it is not it
+            old = self._target_world or (self.slot.x, self.slot.y)
+            if math.hypot(new[0] - old[0], new[1] - old[1]) > self.track_gate:
+                return
+        self._target_world = new
 
 
 def ensemble_step(chunks: list[np.ndarray], m: float) -> np.ndarray:

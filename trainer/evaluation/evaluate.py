@@ -80,6 +80,8 @@ class EvalConfig:
     resume: bool = False
     ensemble: float = 0.0  # model: temporal ensembling of the predicted 4-step chunks
     #                        (ACT), weight exp(-m k) of the chunk k decisions old; 0 = off
+    track_gate: float = 0.0  # model: m the tracked target may move between decisions
+    #                          (a farther BEV centroid is ignored); 0 = off (the paper's)
     max_tasks: int | None = None  # run at most this many (new) tasks, then stop
     overwrite: bool = False  # discard a test already in --out (else --resume or refused)
     ray: str | None = None  # Ray tasks instead of the pool: "local" or a cluster's address
@@ -132,7 +134,7 @@ _DRIVERS: dict = {}  # per process: one driver per config (a model is loaded onc
 
 def _make_driver(cfg: EvalConfig):
     key = (cfg.driver, cfg.checkpoint, cfg.style, cfg.track_target, cfg.view, cfg.renderer,
-           cfg.ensemble)
+           cfg.ensemble, cfg.track_gate)
     if key in _DRIVERS:
         return _DRIVERS[key]
     if cfg.driver == "expert":
@@ -145,7 +147,7 @@ def _make_driver(cfg: EvalConfig):
         from trainer.evaluation.episode import ModelDriver
 
         driver = ModelDriver(cfg.checkpoint, track_target=cfg.track_target, view=cfg.view,
-                             ensemble=cfg.ensemble)
+                             ensemble=cfg.ensemble, track_gate=cfg.track_gate)
     _DRIVERS.clear()
     _DRIVERS[key] = driver
     return driver
@@ -321,6 +323,7 @@ def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
         "slots": slots, "starts": cfg.starts, "tasks": len(results),
         "speed_limit_kmh": cfg.speed_limit_kmh, "track_target": cfg.track_target,
         "renderer": cfg.renderer, "camera_view": cfg.view, "ensemble": cfg.ensemble,
+        "track_gate": cfg.track_gate,
         "weather": cfg.weather,
         "condition": cfg.condition, "protocol": cfg.protocol,
         "wall_s": round(wall_s, 2), "workers": cfg.workers, "machine": platform.machine(),
@@ -466,9 +469,14 @@ def parse_config(argv=None) -> EvalConfig:
                          "ensembling (as ACT does): the mean of every chunk's step for now, "
                          "weighted exp(-M k) for a chunk k decisions old (M >= 0: 0.5 leans "
                          "on the newest; default: off, the newest chunk's first step)")
+    ap.add_argument("--track-gate", type=float, default=0.0, metavar="M",
+                    help="model: a gated target tracker: the predicted BEV's target centroid "
+                         "is taken only within M m of the target tracked so far (the first: "
+                         "the true slot), so the slot beside it never takes its place "
+                         "(default: off, every centroid taken, as the paper tracks)")
     a = ap.parse_args(argv)
-    if a.ensemble < 0:
-        raise ValueError("--ensemble must be >= 0 (0 = off)")
+    if a.ensemble < 0 or a.track_gate < 0:
+        raise ValueError("--ensemble and --track-gate must be >= 0 (0 = off)")
     slots = None
     if a.slots:
         from scenarios.lot import UnknownSlotError, slot
@@ -483,7 +491,7 @@ def parse_config(argv=None) -> EvalConfig:
                       condition=a.condition,
                       renderer=a.renderer, view=a.view, resume=a.resume, max_tasks=a.max_tasks,
                       overwrite=a.overwrite, ray=a.ray, protocol=a.protocol,
-                      ensemble=a.ensemble)
+                      ensemble=a.ensemble, track_gate=a.track_gate)
 
 
 def main(argv=None) -> int:
