@@ -568,6 +568,9 @@ def _mat(M: np.ndarray) -> bytes:
     return np.asarray(M, dtype=np.float32).T.tobytes()  # GLSL matrices are column-major
 
 
+_IDENTITY = _mat(np.eye(4))
+
+
 # --------------------------------------------------------------------------- scene
 def _split_bodies(world) -> tuple:
     """The world's visual bodies as meshes by role: (ego vertices, objects, paint, shadows,
@@ -670,6 +673,7 @@ class GLScene:
             ctx.enable(ctx.DEPTH_TEST)
             self._draw_static_map()
             self._targets: dict = {}
+            self._cam_mats: dict = {}
             self._ego_light_pose = None
             self.light_ego = np.eye(4)
         t = lot.slot(world.spec.target_slot)
@@ -812,16 +816,40 @@ class GLScene:
                                             "in_mat")], ib, 4)
         return self._agent_vaos[kind]
 
-    def _draw_agents(self) -> None:
-        """Every visible agent at its pose at the world's time (model matrix per agent)."""
+    def _draw_agents(self, models) -> None:
+        """Every visible agent at its pose at the world's time (``models``: its model
+        matrix, from :meth:`_frame_models`)."""
         vao = self.agents_vao
         if vao is None:
             return
-        poses = self.world.agent_poses()
-        for (first, count, _), (x, y, yaw, vis) in zip(self._agent_ranges, poses):
-            if vis > 0.5:
-                self.prog["model"].write(_mat(ego_to_world_matrix(x, y, yaw)))
-                vao.render(first=first, vertices=count)
+        for first, count, model in models:
+            self.prog["model"].write(model)
+            vao.render(first=first, vertices=count)
+
+    def _frame_models(self, pose) -> tuple:
+        """(the ego's model matrix or None, [(first, count, model matrix)] of the visible
+        agents) as uniform bytes: the same for every camera of a render, made once."""
+        ego = None if pose is None else _mat(self._ego_model(pose))
+        agents = []
+        if self._agent_ranges:
+            for (first, count, _), (x, y, yaw, vis) in zip(self._agent_ranges,
+                                                         self.world.agent_poses()):
+                if vis > 0.5:
+                    agents.append((first, count, _mat(ego_to_world_matrix(x, y, yaw))))
+        return ego, agents
+
+    def _camera_matrices(self, cam: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
+        """(T_ego_from_camera, clip matrix) of ``cam``, made once per camera."""
+        mats = self._cam_mats.get(cam)
+        if mats is None:
+            mats = (cam.extrinsics(), _gl_projection(cam.intrinsics(), cam.width, cam.height,
+                                                     cam.near, cam.far))
+            for m in mats:
+                m.flags.writeable = False
+            if len(self._cam_mats) >= 64:  # a window resized over and over: stay small
+                self._cam_mats.clear()
+            self._cam_mats[cam] = mats
+        return mats
 
     def _ego_model(self, pose) -> np.ndarray:
         return ego_to_world_matrix(pose.x, pose.y, pose.yaw)
@@ -840,19 +868,23 @@ class GLScene:
         self.ego_caster.render()
         self._ego_light_pose = key
 
-    def _draw(self, view: np.ndarray, proj: np.ndarray, pose) -> None:
+    def _draw(self, view: np.ndarray, proj: np.ndarray, pose, models=None) -> None:
+        """One camera's draws; ``models``: :meth:`_frame_models` of ``pose`` (made here when
+        None)."""
+        ego_model, agent_models = self._frame_models(pose) if models is None else models
         prog = self.prog
-        prog["view_proj"].write(_mat(proj @ view))
+        clip = proj @ view
+        prog["view_proj"].write(_mat(clip))
         prog["view"].write(_mat(view))
         if "eye" in prog:
             prog["eye"].value = tuple(float(v) for v in np.linalg.inv(view)[:3, 3])
-        if pose is not None:
-            prog["model"].write(_mat(self._ego_model(pose)))
+        if ego_model is not None:
+            prog["model"].write(ego_model)
             self.ego.render()
         if self._agent_ranges:
-            self._draw_agents()
-        prog["model"].write(_mat(np.eye(4)))
-        for first, count in self._visible_ranges(proj @ view):
+            self._draw_agents(agent_models)
+        prog["model"].write(_IDENTITY)
+        for first, count in self._visible_ranges(clip):
             self.static.render(first=first, vertices=count)
 
     def _visible_ranges(self, clip: np.ndarray) -> list[tuple[int, int]]:
@@ -1043,12 +1075,13 @@ class GLScene:
                 self._sun_maps(cond)
             fbo = self._clear(width, height, cameras[0].far, rgb_only, cond.sky_rgb)
             self._frame_uniforms(shadows, cond, pose)
+            models = self._frame_models(pose)
             y = 0
             for cam in cameras:
-                view = np.linalg.inv(T_we @ cam.extrinsics())
-                proj = _gl_projection(cam.intrinsics(), cam.width, cam.height, cam.near, cam.far)
+                extrinsics, proj = self._camera_matrices(cam)
+                view = np.linalg.inv(T_we @ extrinsics)
                 fbo.viewport = (0, y, cam.width, cam.height)
-                self._draw(view, proj, pose)
+                self._draw(view, proj, pose, models)
                 y += cam.height
             if cond.drops and lens:
                 self._composite_drops(cameras, cond, width, height)

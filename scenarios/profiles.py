@@ -98,14 +98,15 @@ class SensorProfile:
         s = self.supersample
         if s == 1:
             return rgb, depth, classes
-        rgb = np.asarray(rgb)
-        *lead, hs, ws, c = rgb.shape
-        h, w = hs // s, ws // s
-        blocks = rgb.reshape(*lead, h, s, w, s, c).astype(np.uint16)
-        out = (blocks.sum(axis=(-4, -2)) + s * s // 2) // (s * s)
         pick = np.s_[..., s // 2::s, s // 2::s]
-        return (out.astype(np.uint8), None if depth is None else np.ascontiguousarray(depth[pick]),
+        return (box_mean(rgb, s), None if depth is None else np.ascontiguousarray(depth[pick]),
                 None if classes is None else np.ascontiguousarray(classes[pick]))
+
+    @property
+    def bev_block(self) -> int:
+        """0.1 m cells per side of one of this profile's BEV cells (1 for the full grid):
+        ``bev_ground_truth(..., block=)`` gives :meth:`bev` of the 0.1 m grid directly."""
+        return FULL_BEV[0] // self.bev_size
 
     def bev(self, full_bev: np.ndarray) -> np.ndarray:
         """A 0.1 m BEV (..., 200, 200) -> this profile's grid, by block maximum."""
@@ -123,6 +124,31 @@ class SensorProfile:
 def crop_hfov_deg(crop: int) -> float:
     """Field of view of the full rig's centre ``crop`` px square (same focal length)."""
     return math.degrees(2 * math.atan(crop / (2 * CAMERAS[0].focal)))
+
+
+def box_mean(rgb: np.ndarray, s: int) -> np.ndarray:
+    """(..., H s, W s, C) uint8 -> (..., H, W, C): the mean of each ``s x s`` block, rounded
+    half up (``(sum + s s // 2) // (s s)``). Summed exactly in uint16 (at most 64 x 255):
+    the ``s`` rows of a block first (whole contiguous rows), then its ``s`` columns, rather
+    than a sum over non-contiguous axes (eight times slower at the cpu profile's size)."""
+    rgb = np.asarray(rgb)
+    *lead, hs, ws, c = rgb.shape
+    h, w = hs // s, ws // s
+    rows = rgb.reshape(*lead, h, s, ws * c)
+    acc = rows[..., 0, :].astype(np.uint16)
+    for di in range(1, s):
+        acc += rows[..., di, :]
+    cols = acc.reshape(*lead, h, w, s, c)
+    out = cols[..., 0, :].copy()
+    for dj in range(1, s):
+        out += cols[..., dj, :]
+    n = s * s
+    out += n // 2
+    if n & (n - 1) == 0:  # a power of two: a shift is the floor division
+        out >>= n.bit_length() - 1
+    else:
+        out //= n
+    return out.astype(np.uint8)
 
 
 def reduce_bev(bev: np.ndarray, size: int) -> np.ndarray:

@@ -305,32 +305,116 @@ def bev_cell_centres(size: int = BEV_SIZE, res: float = BEV_RES) -> tuple[np.nda
 
 
 def bev_ground_truth(spec, pose, size: int = BEV_SIZE, res: float = BEV_RES, agents=(),
-                     agent_poses=None) -> np.ndarray:
+                     agent_poses=None, block: int = 1) -> np.ndarray:
     """(size, size) uint8: 0 background, 1 vehicle (parked cars), 2 target slot.
 
     ``agents`` with ``agent_poses`` (N, 4) (see :func:`agent_boxes`): the moving agents,
     pedestrians too, are class 1 at their poses (the BEV's three classes are what the
     trainer's head predicts: an agent is something to keep off, like a car), and a parked
-    car an agent replaces (the leaving car) is left out."""
+    car an agent replaces (the leaving car) is left out.
+
+    ``block`` > 1: the (size // block, size // block) grid of ``block * res`` m cells, each
+    the maximum of its ``block x block`` cells (class priority target slot > vehicle >
+    background): :func:`scenarios.profiles.reduce_bev` of the ``res`` grid, as a model-view
+    profile records it.
+
+    Each box is tested only on the cells of its bounding range in the grid (its extent in
+    the ego frame, one cell of margin), with the very arithmetic of a test over the whole
+    grid (cell centre -> world -> box frame), so the result is the same to the bit."""
     boxes, replaced = agent_boxes(agents, agent_poses if agent_poses is not None
                                   else np.zeros((len(agents), 4)))
-    ex, ey = bev_cell_centres(size, res)
-    wx, wy = ego_to_world(ex, ey, pose.x, pose.y, pose.yaw)
     out = np.zeros((size, size), dtype=np.uint8)
     reach = size * res / 2 * math.sqrt(2) + 3.5
     t = lot.slot(spec.target_slot)
-    if math.hypot(t.x - pose.x, t.y - pose.y) < reach:
-        out[points_in_box(wx, wy, t.x, t.y, 0.0, t.length / 2, t.width / 2)] = 2
-    for car in spec.parked:
-        p = car.pose
-        if math.hypot(p.x - pose.x, p.y - pose.y) > reach or car.slot in replaced:
+    cars = _scene_boxes(spec)
+    # rows in painting order: the target slot (2), the parked cars, the agents (1)
+    keep = [k for k, slot in enumerate(cars.slots) if slot not in replaced]
+    rows = np.concatenate([[[t.x, t.y, 0.0, t.length / 2, t.width / 2]], cars.boxes[keep],
+                           boxes])
+    i0, i1, j0, j1 = _bev_ranges(rows, pose, size, res)
+    live = np.flatnonzero((i1 > i0) & (j1 > j0))  # the boxes that reach the grid
+    if len(live) == 0:
+        return out if block == 1 else _block_max(out, block)
+    coords = _bev_coords(size, res)
+    n_cars = len(keep)
+    for k in live:
+        x, y, yaw, hl, hw = (float(v) for v in rows[k])
+        d = math.hypot(x - pose.x, y - pose.y)  # the same reach tests as ever
+        if (k == 0 and not d < reach) or (0 < k <= n_cars and d > reach) or \
+                (k > n_cars and not d <= reach):
             continue
-        m = car.car_model
-        out[points_in_box(wx, wy, p.x, p.y, p.yaw, m.length / 2, m.width / 2)] = 1
-    for x, y, yaw, hl, hw in boxes:
-        if math.hypot(x - pose.x, y - pose.y) <= reach:
-            out[points_in_box(wx, wy, x, y, yaw, hl, hw)] = 1
-    return out
+        a, b, e, f = int(i0[k]), int(i1[k]), int(j0[k]), int(j1[k])
+        ex, ey = coords[a:b, None], coords[None, e:f]
+        wx, wy = ego_to_world(ex, ey, pose.x, pose.y, pose.yaw)  # broadcast: (rows, cols)
+        out[a:b, e:f][points_in_box(wx, wy, x, y, yaw, hl, hw)] = 2 if k == 0 else 1
+    return out if block == 1 else _block_max(out, block)
+
+
+@dataclass(frozen=True)
+class _SceneBoxes:
+    slots: tuple[str, ...]
+    boxes: np.ndarray  # (M, 5) x, y, yaw, half length, half width of the parked cars
+
+
+_SCENE_BOXES: list = [None, None]  # the last scene spec and its boxes
+
+
+def _scene_boxes(spec) -> _SceneBoxes:
+    """The parked cars' boxes of ``spec`` (kept for the last spec: a route's every frame)."""
+    last, boxes = _SCENE_BOXES
+    if last is not spec:
+        rows = []
+        for car in spec.parked:
+            p, m = car.pose, car.car_model
+            rows.append((p.x, p.y, p.yaw, m.length / 2, m.width / 2))
+        boxes = _SceneBoxes(tuple(car.slot for car in spec.parked),
+                            np.array(rows, dtype=float).reshape(-1, 5))
+        _SCENE_BOXES[:] = [spec, boxes]
+    return boxes
+
+
+def _bev_coords(size: int, res: float) -> np.ndarray:
+    """The ego-frame coordinate of each BEV row (x) and column (y) centre, as
+    :func:`bev_cell_centres` makes them."""
+    key = (size, res)
+    if key not in _BEV_COORDS:
+        c = size * res / 2 - (np.arange(size) + 0.5) * res
+        c.flags.writeable = False
+        _BEV_COORDS[key] = c
+    return _BEV_COORDS[key]
+
+
+_BEV_COORDS: dict = {}
+
+
+def _bev_ranges(boxes: np.ndarray, pose, size: int, res: float):
+    """Row and column ranges [i0, i1) x [j0, j1) of the cells each box (M, 5) may cover:
+    its bounding rectangle in the ego frame, one cell of margin (far more than any
+    rounding), clipped to the grid; empty where it misses the grid."""
+    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+    dx, dy = boxes[:, 0] - pose.x, boxes[:, 1] - pose.y
+    cx, cy = c * dx + s * dy, -s * dx + c * dy
+    r = boxes[:, 2] - pose.yaw
+    cr, sr = np.abs(np.cos(r)), np.abs(np.sin(r))
+    hx = cr * boxes[:, 3] + sr * boxes[:, 4] + res
+    hy = sr * boxes[:, 3] + cr * boxes[:, 4] + res
+    half = size * res / 2
+    # cell k's centre is at half - (k + 0.5) res: the cells within [lo, hi]
+
+    def span(lo, hi):
+        k0 = np.floor((half - hi) / res - 0.5)
+        k1 = np.ceil((half - lo) / res - 0.5) + 1
+        return (np.clip(k0, 0, size).astype(np.int64), np.clip(k1, 0, size).astype(np.int64))
+
+    i0, i1 = span(cx - hx, cx + hx)
+    j0, j1 = span(cy - hy, cy + hy)
+    return i0, i1, j0, j1
+
+
+def _block_max(grid: np.ndarray, block: int) -> np.ndarray:
+    from scenarios.profiles import reduce_bev
+
+    return reduce_bev(grid, grid.shape[-1] // block)
 
 
 # --------------------------------------------------------------------------- top view

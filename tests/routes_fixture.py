@@ -42,18 +42,19 @@ class RecordError(RuntimeError):
 def record_route(path: Path, seed: int = 1, slot_id: str = "2-4", offset: float = -8.0,
                  max_frames: int | None = None, sensors: bool = True, split: str = "train",
                  preset: str = "fixture", image_size: tuple[int, int] = SMALL_SIZE,
-                 renderer: str = "auto", weather: int = 0) -> Path:
+                 renderer: str = "auto", weather: int = 0, agents: int = 0) -> Path:
     """Drive and record one route at ``path`` with the collector; returns ``path``.
 
     ``max_frames`` None drives until the judge says parked (the collector's default
     route); else the route is the first ``max_frames`` frames, kept as a failed ("TR")
     route. ``sensors`` False leaves the file ``drive_only``, as the collector does before
-    its render worker has run.
+    its render worker has run. ``agents``: how many moving agents the task asks for
+    (scenarios.agents.for_task).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     spec = RouteSpec(f"{preset}-{seed}-{slot_id}", preset, split, seed, slot_id, weather,
-                     "flexible", lot.start_pose(slot_id, offset))
+                     "flexible", lot.start_pose(slot_id, offset), agents=agents)
     if max_frames is None:
         rules = RouteRules(max_attempts=1)
     else:

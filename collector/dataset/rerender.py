@@ -195,6 +195,9 @@ def render_route(path: str | os.PathLike, cameras: tuple[CameraSpec, ...] | None
             else:
                 sw.write_camera_params(rig.intrinsics(), rig.extrinsics())
             world.set_agents(agents)
+            # the model grid straight from the geometry (= profile.bev of the 0.1 m grid)
+            block = 1 if profile is None else profile.bev_block
+            frames = FrameBlock(sw, n)
             for i in range(n):
                 state = VehicleState(x=float(pose[i, 0]), y=float(pose[i, 1]),
                                      yaw=float(pose[i, 5]))
@@ -205,17 +208,60 @@ def render_route(path: str | os.PathLike, cameras: tuple[CameraSpec, ...] | None
                 depth = np.stack([views[c].depth for c in CAMERA_NAMES])
                 classes = np.stack([views[c].classes for c in CAMERA_NAMES])
                 bev = bev_ground_truth(spec, state, agents=agents,
-                                       agent_poses=world.agent_poses())
+                                       agent_poses=world.agent_poses(), block=block)
                 if profile is not None:
                     rgb, depth, classes = profile.reduce(rgb, depth, classes)
-                    bev = profile.bev(bev)
-                sw.write_sensors(i, rgb=rgb, depth=depth, classes=classes, bev=bev)
+                frames.add(i, rgb, depth, classes, bev)
                 if progress:
                     progress(i + 1, n)
+            frames.flush()
     finally:
         if own:
             cache.close()
     return RenderResult(str(attrs["route_id"]), str(path), n, time.perf_counter() - t0)
+
+
+FRAME_BLOCK_BYTES = 64 * 1024 * 1024  # sensors held in memory before a write
+
+
+class FrameBlock:
+    """A route's rendered frames held in memory and written in blocks of consecutive frames
+    (:meth:`SensorWriter.write_frames`): one HDF5 write per dataset and block instead of one
+    per frame. A block holds up to ``FRAME_BLOCK_BYTES`` of frames: a whole model-view
+    route (76 kB a frame at the cpu profile), 17 frames of the full rig. The file is
+    the same as with per-frame writes; it is still published only by the writer's
+    ``finalize`` (an error before leaves the route as it was)."""
+
+    def __init__(self, writer, n_frames: int, max_bytes: int | None = None) -> None:
+        self.writer, self.n = writer, n_frames
+        self.max_bytes = FRAME_BLOCK_BYTES if max_bytes is None else max_bytes
+        self.arrays: tuple[np.ndarray, ...] | None = None
+        self.start = 0  # the first frame in the block
+        self.count = 0  # frames held
+
+    def add(self, index: int, rgb, depth, classes, bev) -> None:
+        if self.arrays is None:
+            frame = (rgb, depth, classes, bev)
+            per_frame = sum(np.asarray(a).nbytes for a in frame)
+            cap = max(1, min(self.n, self.max_bytes // max(per_frame, 1)))
+            self.arrays = tuple(np.empty((cap, *np.shape(a)), np.asarray(a).dtype)
+                                for a in frame)
+        if index != self.start + self.count:
+            raise ValueError(f"frame {index} out of order (expected "
+                             f"{self.start + self.count})")
+        for buf, a in zip(self.arrays, (rgb, depth, classes, bev)):
+            buf[self.count] = a
+        self.count += 1
+        if self.count == len(self.arrays[0]):
+            self.flush()
+
+    def flush(self) -> None:
+        if not self.count:
+            return
+        rgb, depth, classes, bev = (a[:self.count] for a in self.arrays)
+        self.writer.write_frames(self.start, rgb=rgb, depth=depth, classes=classes, bev=bev)
+        self.start += self.count
+        self.count = 0
 
 
 class WorldCache:

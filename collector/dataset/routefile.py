@@ -219,7 +219,9 @@ class _SensorSink:
                 del g[name]
             g.create_dataset(name, data=arr)
 
-    def write(self, index: int | None, rgb, depth, classes, bev) -> None:
+    def write(self, index: int | None, rgb, depth, classes, bev, start: int = 0) -> None:
+        """``index`` one frame's arrays (rgb (4,H,W,3)); None: consecutive frames from
+        ``start`` (rgb (N,4,H,W,3)), the whole route or a block of it."""
         rgb = np.asarray(rgb)
         depth = np.asarray(depth)
         classes = np.asarray(classes)
@@ -227,8 +229,8 @@ class _SensorSink:
         if index is None:  # whole arrays: rgb (N,4,H,W,3)
             if rgb.ndim != 5:
                 raise RouteFileError(f"whole-route rgb must be (N,4,H,W,3), got {rgb.shape}")
-            frames = range(rgb.shape[0])
-            sl = slice(0, rgb.shape[0])
+            frames = range(int(start), int(start) + rgb.shape[0])
+            sl = slice(int(start), int(start) + rgb.shape[0])
         else:
             if rgb.ndim != 4:
                 raise RouteFileError(f"per-frame rgb must be (4,H,W,3), got {rgb.shape}")
@@ -485,6 +487,19 @@ class SensorWriter(_StagedFile):
         if frame_index is None and np.asarray(rgb).shape[0] != self.n_frames:
             raise RouteFileError(f"whole-route sensors need {self.n_frames} frames")
         self._sensors.write(frame_index, rgb, depth, classes, bev)
+
+    def write_frames(self, start: int, *, rgb, depth, classes, bev) -> None:
+        """Frames ``start`` .. ``start + N - 1`` at once (arrays with a leading N axis, as
+        ``write_sensors(None, ...)`` takes the whole route): the same file as N per-frame
+        writes, in one HDF5 write per dataset."""
+        n = np.asarray(rgb).shape[0] if np.ndim(rgb) == 5 else -1
+        if n < 0:
+            raise RouteFileError(f"a block of frames needs rgb (N,4,H,W,3), got "
+                                 f"{np.shape(rgb)}")
+        if not (0 <= start and start + n <= self.n_frames):
+            raise RouteFileError(f"frames {start}..{start + n - 1} outside "
+                                 f"0..{self.n_frames - 1}")
+        self._sensors.write(None, rgb, depth, classes, bev, start=start)
 
     def finalize(self) -> Path:
         if self._done:
