@@ -196,4 +196,4 @@ def test_model_test_resumed_gives_the_same_report(tmp_path):
         torch.set_num_threads(threads)
     assert _report(tmp_path / "part") == _report(tmp_path / "whole")
     summary = json.loads((tmp_path / "part" / "summary.json").read_text())
-    assert summary["run"]["camera_view"] == "agent" and summary["run"]["tasks"] == 2
+    assert summary["run"]["camera_view"] == "model" and summary["run"]["tasks"] == 2
