@@ -604,6 +604,13 @@ def run(cfg: CollectConfig) -> int:
     if cfg.list_only:
         list_schedule(schedule, as_json=cfg.as_json)
         return 0
+    from scenarios.runfolder import FolderKindError, check
+
+    try:  # a folder another command wrote is never collected into (scenarios/runfolder.py)
+        check(cfg.out, "dataset")
+    except FolderKindError as e:
+        print(f"{PROG}: {e}", file=sys.stderr)
+        return 2
     try:
         return collect(cfg, schedule)
     except UsageError as e:

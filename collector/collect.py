@@ -187,6 +187,9 @@ class Collection:
         except LockedError as e:
             raise CollectError(str(e)) from None
         try:
+            from scenarios.runfolder import mark
+
+            mark(self.cfg.out, "dataset")  # the root says what it holds
             self._prepare_locked()
         except BaseException:
             self.close()

@@ -42,6 +42,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from scenarios import runfolder
 from scenarios.cliutil import (
     RENDERERS,
     Parser,
@@ -49,6 +50,7 @@ from scenarios.cliutil import (
     add_renderer_option,
     atomic_write,
 )
+from scenarios.runfolder import FolderKindError, Interrupted, catch_signals, ignore_signals
 
 PROG = "parking-eval"
 REPORTS = ("summary.json", "report.md", "mean.csv", "std.csv", "trajectories.png",
@@ -171,14 +173,6 @@ def _init_worker(results) -> None:
     # Ctrl-C reaches the whole process group: the parent alone answers it (one line) and
     # ends the pool; a worker's SIGTERM (the pool's terminate) ends it at once
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-class Interrupted(KeyboardInterrupt):
-    """SIGINT or SIGTERM in the parent: the test stops, its log is kept for --resume."""
-
-    def __init__(self, signum: int) -> None:
-        super().__init__(signum)
-        self.signum = signum
 
 
 def _ray_group(cfg: EvalConfig, tasks_json: list[str]) -> list[dict]:
@@ -493,8 +487,10 @@ def run(cfg: EvalConfig) -> int:
               "parking-train or pass --driver expert", file=sys.stderr)
         return 2
     out = Path(cfg.out)
-    if out.exists() and not out.is_dir():
-        print(f"{PROG}: --out {out} exists and is not a folder", file=sys.stderr)
+    try:  # a folder another command wrote is never tested into (scenarios/runfolder.py)
+        runfolder.check(out, "eval")
+    except FolderKindError as e:
+        print(f"{PROG}: {e}", file=sys.stderr)
         return 2
     if cfg.resume and cfg.overwrite:
         print(f"{PROG}: --resume continues the test in --out, --overwrite discards it: "
@@ -503,6 +499,19 @@ def run(cfg: EvalConfig) -> int:
     if not cfg.resume and not cfg.overwrite and holds_test(out):
         print(f"{PROG}: --out {out} holds a test already: add --resume to continue it, "
               "--overwrite to discard it, or give another --out", file=sys.stderr)
+        return 2
+    from scenarios.presets import ScheduleError
+    from scenarios.routes import PARALLEL_POSITIONS
+
+    if cfg.protocol == "parallel" and cfg.starts > len(PARALLEL_POSITIONS):
+        print(f"{PROG}: --starts {cfg.starts}: the parallel protocol has "
+              f"{len(PARALLEL_POSITIONS)} starts per slot (1..{len(PARALLEL_POSITIONS)})",
+              file=sys.stderr)
+        return 2
+    try:  # the tasks are made before anything is written: a bad slot or seed is one line
+        schedule_for(cfg)
+    except ScheduleError as e:
+        print(f"{PROG}: {str(e).splitlines()[0]}", file=sys.stderr)
         return 2
     if cfg.checkpoint is not None:  # read as data, checked, before anything is written
         from trainer.training.checkpoint import CheckpointError, load_checkpoint
@@ -528,8 +537,10 @@ def run(cfg: EvalConfig) -> int:
         print(f"{PROG}: {e}", file=sys.stderr)
         return 1
     try:
-        if cfg.overwrite:
-            discard_test(out)
+        runfolder.mark(out, "eval")
+        if cfg.overwrite and discard_test(out):
+            print(f"{PROG}: --overwrite: the earlier test's task log and reports in {out} "
+                  "are discarded (nothing else there)", file=sys.stderr)
         return _evaluate(cfg, out)
     except OSError as e:  # a full disk while writing the log or the reports
         print(f"\n{PROG}: cannot write the test's files in {out}: {e.strerror or e}"
@@ -550,24 +561,16 @@ def holds_test(out: Path) -> bool:
     return (out / "summary.json").exists() or (log.is_file() and log.stat().st_size > 0)
 
 
-def discard_test(out: Path) -> None:
+def discard_test(out: Path) -> bool:
     """--overwrite: the earlier test's reports go before the new test starts, so that the
-    folder never mixes two tests (its log and run.json are started again by TaskLog)."""
-    for p in [*(out / n for n in REPORTS), *out.glob("epoch_*.csv")]:
+    folder never mixes two tests (its log and run.json are started again by TaskLog).
+    Whether there was anything to discard."""
+    from trainer.evaluation.tasklog import LOG
+
+    gone = [p for p in [*(out / n for n in REPORTS), *out.glob("epoch_*.csv")] if p.exists()]
+    for p in gone:
         p.unlink(missing_ok=True)
-
-
-def _catch_signals():
-    """SIGINT / SIGTERM raise :class:`Interrupted` here; returns the undo."""
-    def handler(signum, frame):
-        raise Interrupted(signum)
-
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-
-    def restore() -> None:
-        for s, h in old.items():
-            signal.signal(s, h)
-    return restore
+    return bool(gone) or (out / LOG).is_file() and (out / LOG).stat().st_size > 0
 
 
 def _evaluate(cfg: EvalConfig, out: Path) -> int:
@@ -586,14 +589,13 @@ def _evaluate(cfg: EvalConfig, out: Path) -> int:
         return 2
     if cfg.resume:
         print(f"{PROG}: resuming: {len(log.done)}/{len(routes)} tasks done", file=sys.stderr)
-    restore = _catch_signals()
+    restore = catch_signals()
     try:
         results = run_protocol(cfg, progress, done=log.done, on_result=log.append)
     except Interrupted as e:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)  # one line, whatever comes next
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        ignore_signals()  # one line, whatever comes next
         wall = time.perf_counter() - t0
-        name = signal.Signals(e.signum).name
+        name = e.name
         log.close()
         try:
             log.mark("interrupted", wall, signal=name)
@@ -606,7 +608,13 @@ def _evaluate(cfg: EvalConfig, out: Path) -> int:
     except OSError:
         raise  # a full disk: main's one line
     except Exception as e:  # noqa: BLE001 - a broken checkpoint etc.: one line, exit 1
-        print(f"\n{PROG}: evaluation failed: {type(e).__name__}: {e}", file=sys.stderr)
+        line = f"evaluation failed: {type(e).__name__}: {e}".splitlines()[0]
+        log.close()
+        try:  # the record says so, with the line
+            log.mark("failed", time.perf_counter() - t0, error=line)
+        except OSError:
+            pass
+        print(f"\n{PROG}: {line}", file=sys.stderr)
         return 1
     finally:
         restore()

@@ -20,7 +20,7 @@ from scenarios.cliutil import atomic_write
 
 LOG = "tasks.jsonl"
 IDENTITY = "run.json"
-RECORD_KEYS = ("status", "wall_s", "signal")  # in run.json beside the identity: how it went
+RECORD_KEYS = ("status", "wall_s", "signal", "error")  # in run.json beside the identity: how it went
 
 
 class ResumeError(ValueError):
@@ -59,7 +59,7 @@ class TaskLog:
 
     def mark(self, status: str, wall_s: float, **extra) -> None:
         """run.json says how the test went: ``running``, ``interrupted`` (with the signal),
-        ``stopped`` (--max-tasks) or ``finished``, and its wall time over every run."""
+        ``stopped`` (--max-tasks), ``failed`` (with the error's line) or ``finished``, and its wall time over every run."""
         if self.ident is None:
             return
         rec = {**self.ident, "status": status,

@@ -43,6 +43,7 @@ import sys
 import time
 from pathlib import Path
 
+from scenarios import runfolder
 from scenarios.cliutil import (Parser, UsageError, add_image_size_option,
                                add_renderer_option, atomic_write)
 
@@ -187,6 +188,24 @@ def check_args(a: argparse.Namespace) -> None:
 # --------------------------------------------------------------------------------------
 # the state file
 # --------------------------------------------------------------------------------------
+STAGE_STATUSES = ("pending", "running", "done", "interrupted")
+
+
+def _check_record(data) -> None:
+    """ValueError unless ``data`` has the shape :class:`State` writes: a ``recipe`` object
+    and ``stages`` of ``{"status": ..., "wall_s": s, "runs": n, ...}`` (read before anything
+    is written, so that a damaged record is refused as it is)."""
+    if not isinstance(data, dict) or not isinstance(data.get("recipe", {}), dict) \
+            or not isinstance(data.get("stages", {}), dict):
+        raise ValueError("not a recipe record")
+    for rec in data.get("stages", {}).values():
+        if not isinstance(rec, dict) or rec.get("status") not in STAGE_STATUSES \
+                or not isinstance(rec.get("wall_s"), (int, float)) \
+                or isinstance(rec.get("wall_s"), bool) \
+                or not isinstance(rec.get("runs", 0), int):
+            raise ValueError("not a stage record")
+
+
 class State:
     """OUT/pipeline.json: the recipe's options and each stage's status and wall time."""
 
@@ -195,9 +214,7 @@ class State:
         if self.path.is_file():
             try:
                 self.data = json.loads(self.path.read_text())
-                if not isinstance(self.data, dict) or not isinstance(
-                        self.data.get("stages", {}), dict):
-                    raise ValueError("not a recipe record")
+                _check_record(self.data)
             except (ValueError, UnicodeDecodeError):
                 raise UsageError(f"{self.path} is damaged (cut short or not a recipe's "
                                  "record): move it aside to start the recipe again there, "
@@ -525,12 +542,12 @@ def _run_stage(a, out: Path, state: State, name: str, rec: dict) -> None:
 
 def run(a: argparse.Namespace) -> int:
     out = Path(a.out)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out} exists and is not a folder")
+    runfolder.check(out, "pipeline")  # another kind's folder, or files not ours: exit 2
     out.mkdir(parents=True, exist_ok=True)
     out = out.resolve()
     recipe = {k: getattr(a, k) for k in RECIPE_KEYS}
     state = State(out, recipe)
+    runfolder.mark(out, "pipeline")
     ran = False  # a stage ran in this invocation: the report is made again
     for name in stage_names(a.rounds, a.held_out):
         rec = state.stage(name)

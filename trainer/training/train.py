@@ -23,7 +23,6 @@ import hashlib
 import json
 import math
 import os
-import signal
 import sys
 import time
 import warnings
@@ -34,7 +33,9 @@ import torch
 import torch.distributed as dist
 from torch.utils.data import DataLoader
 
+from scenarios import runfolder
 from scenarios.cliutil import Parser, UsageError, atomic_write
+from scenarios.runfolder import FolderKindError, Interrupted, catch_signals, ignore_signals
 from trainer.training.checkpoint import (RESUME_KEYS, CheckpointError, corrupt,
                                          load_checkpoint, load_weights)
 from trainer.training.config import ModelConfig, TrainConfig, load_config
@@ -47,16 +48,6 @@ LOSS_KEYS = ("loss", "control", "seg", "depth")
 
 class TrainingError(RuntimeError):
     """A failure to report as one line with exit code 1."""
-
-
-class Interrupted(KeyboardInterrupt):
-    """SIGINT or SIGTERM: stop, record ``interrupted``, exit 128 + the signal number. A
-    KeyboardInterrupt, so that the loader's worker processes (which inherit the handler
-    when forked) end quietly, as torch's worker loop expects of Ctrl-C."""
-
-    def __init__(self, signum: int) -> None:
-        super().__init__(signum)
-        self.signum = signum
 
 
 @dataclass(frozen=True)
@@ -297,7 +288,8 @@ def train(rcfg: TrainRunConfig, mcfg: ModelConfig, tcfg: TrainConfig, d: Dist,
 # --------------------------------------------------------------------------------------
 def load_resume(rcfg: TrainRunConfig, mcfg: ModelConfig, tcfg: TrainConfig):
     """(checkpoint state or None, model config, train config): a resumed run takes both
-    configs from RUN/last.pt (only the number of epochs from the command line)."""
+    configs from RUN/last.pt (only the number of epochs from the command line: ``tcfg.epochs``,
+    which :func:`_check_run` sets to the checkpoint's own when --epochs is not given)."""
     if not rcfg.resume:
         return None, mcfg, tcfg
     ckpt_path = Path(rcfg.out) / "last.pt"
@@ -558,32 +550,16 @@ def _holds_run(out: Path) -> bool:
     return out.is_dir() and ((out / "last.pt").exists() or any(out.glob("best-e*.pt")))
 
 
-def _discard_run(out: Path) -> None:
+def _discard_run(out: Path) -> bool:
     """--overwrite: the earlier run's files go, so that none of them is mistaken for this
     run's (best-k checkpoints above all)."""
     import shutil
 
-    for p in [out / "last.pt", out / "summary.json", out / "metrics.csv", out / "config.json",
-              *out.glob("best-e*.pt")]:
-        p.unlink(missing_ok=True)
-    shutil.rmtree(out / "tb", ignore_errors=True)
-
-
-def _catch_signals():
-    """SIGINT and SIGTERM raise :class:`Interrupted` in the main thread; returns a function
-    that puts the old handlers back and returns the one a program that called :func:`main`
-    in-process had installed for ``signum`` (None for Python's defaults)."""
-    def handler(signum, frame):
-        raise Interrupted(signum)
-
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-
-    def restore(signum: int | None = None):
-        for s, h in old.items():
-            signal.signal(s, h)
-        h = old.get(signum)
-        return h if callable(h) and h is not signal.default_int_handler else None
-    return restore
+    gone = [p for p in [out / "last.pt", out / "summary.json", out / "metrics.csv",
+                        out / "config.json", *out.glob("best-e*.pt"), out / "tb"] if p.exists()]
+    for p in gone:
+        p.unlink(missing_ok=True) if not p.is_dir() else shutil.rmtree(p, ignore_errors=True)
+    return bool(gone)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -629,24 +605,32 @@ def _check_run(rcfg: TrainRunConfig, overrides: dict | None, threads: int | None
         raise _Refused(2, "--device cuda but no CUDA device is available")
     if rcfg.resume and overwrite:
         raise _Refused(2, "--resume continues a run, --overwrite discards it: give one")
+    try:  # a folder another command wrote is never trained into (scenarios/runfolder.py)
+        runfolder.check(rcfg.out, "train")
+    except FolderKindError as exc:
+        raise _Refused(2, str(exc)) from None
     if not rcfg.resume and not overwrite and _holds_run(Path(rcfg.out)):
         raise _Refused(2, f"--out {rcfg.out} holds a run already: add --resume to continue "
                           "it, --overwrite to start it again, or give another --out")
     try:  # the checkpoint and the weights are read (as data) before anything is written
         if rcfg.weights:
             load_weights(rcfg.weights)
-        load_resume(rcfg, mcfg, tcfg)
+        state, _, _ = load_resume(rcfg, mcfg, tcfg)
     except (TrainingError, CheckpointError) as exc:
         raise _Refused(1, str(exc)) from None
+    if state is not None and "epochs" not in (overrides or {}):
+        try:  # resume takes the epochs recorded in the checkpoint, not the config's default
+            tcfg = replace(tcfg, epochs=int(state["train_config"]["epochs"]))
+        except (KeyError, TypeError, ValueError):
+            raise _Refused(1, str(corrupt(Path(rcfg.out) / "last.pt"))) from None
     return mcfg, tcfg
 
 
 def _interrupted(exc: Interrupted, out: Path, record: dict, wall: float, d: Dist,
                  restore) -> int:
     """One line, the summary marked ``interrupted``; the exit code 128 + signal."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # one line, whatever comes next
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    name = signal.Signals(exc.signum).name
+    ignore_signals()  # one line, whatever comes next
+    name = exc.name
     if d.main:
         try:
             atomic_write(out / "summary.json", json.dumps(
@@ -689,10 +673,13 @@ def run(rcfg: TrainRunConfig, overrides: dict | None = None, threads: int | None
             return 1
     record: dict = {}
     t0 = time.perf_counter()
-    restore = _catch_signals()
+    restore = catch_signals()
     try:
-        if overwrite and d.main:
-            _discard_run(Path(out))
+        if d.main:
+            runfolder.mark(out, "train")
+        if overwrite and d.main and _discard_run(Path(out)):
+            print(f"parking-train: --overwrite: the earlier run's checkpoints, metrics and "
+                  f"summary in {out} are discarded (nothing else there)", file=sys.stderr)
         summary = train(rcfg, mcfg, tcfg, d, record)
     except Interrupted as exc:
         return _interrupted(exc, Path(out), record, round(time.perf_counter() - t0, 2), d,
