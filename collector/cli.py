@@ -589,13 +589,17 @@ def run(cfg: CollectConfig) -> int:
     """The command for a config built in Python (parking-pipeline's way in): the schedule
     loaded, listed or collected; a mistake is one line on stderr. Returns the exit code."""
     if cfg.ray is not None and not cfg.list_only:
-        from scenarios.rayutil import require_ray
+        from scenarios.rayutil import RayError, probe, require_ray
 
-        try:
+        try:  # a cluster that does not answer: one line, before Ray is even imported
+            probe(cfg.ray)
             require_ray()
         except UsageError as e:
             print(f"{PROG}: {e}", file=sys.stderr)
             return 2
+        except RayError as e:
+            print(f"{PROG}: {e}", file=sys.stderr)
+            return 1
     try:
         schedule = load_schedule(cfg)
     except ScheduleError as e:  # a bad schedule file, a held-out seed

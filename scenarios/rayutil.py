@@ -15,6 +15,9 @@ What every Ray run shares:
   leaves it running;
 - a task whose worker process dies (SIGKILL, out of memory, a lost node) is run again once
   (``max_retries=1``); an exception raised by our code is not retried: it is the result;
+- joining a cluster never hangs: an address that does not answer a TCP connection, or a
+  Ray there that does not let us in within :data:`CONNECT_TIMEOUT_S`, is one line
+  (:class:`RayError`, exit 1);
 - the run never hangs: when no task finishes for :func:`stall_timeout` seconds (a hung
   worker, a cluster with no free CPU), the rest are cancelled and :class:`RayError` says so.
 """
@@ -34,6 +37,7 @@ MAX_RETRIES = 1  # a task whose worker died is run once more
 STALL_ENV = "PARKING_RAY_STALL_S"  # seconds without a finished task before the run gives up
 DEFAULT_STALL_S = 1800.0  # a scene's six model tasks on a slow core take minutes, not half hours
 OBJECT_STORE_BYTES = 256 * 1024 * 1024  # local instance: results are small dicts
+CONNECT_TIMEOUT_S = 25.0  # an address that does not answer fails within this (one line)
 
 
 class RayError(RuntimeError):
@@ -72,6 +76,68 @@ def stall_timeout(environ=None) -> float:
     return v
 
 
+def _host_port(address: str) -> tuple[str, int] | None:
+    """(host, port) of ``host:port`` or ``ray://host:port``; None for ``auto``; a
+    :class:`UsageError` for anything else."""
+    text = address.strip()
+    if text == "auto":
+        return None
+    bare = text.split("://", 1)[1] if "://" in text else text
+    host, sep, port = bare.rpartition(":")
+    try:
+        n = int(port) if sep else -1
+    except ValueError:
+        n = -1
+    if not host or not 0 < n < 65536:
+        raise UsageError(f"--ray {address}: not an address: give HOST:PORT of `ray start "
+                       "--head` (port 1..65535), or --ray alone for a local instance")
+    return host.strip("[]"), n
+
+
+def probe(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+    """A TCP connection to the cluster's address, within ``timeout_s``: RayError (one line)
+    when nothing answers, before Ray's own retries (minutes) begin; UsageError for an
+    address that is not ``HOST:PORT``. Needs no Ray (it runs before Ray is imported)."""
+    import socket
+
+    if address == LOCAL:
+        return
+    hp = _host_port(address)
+    if hp is None:
+        return
+    try:
+        socket.create_connection(hp, timeout=min(timeout_s, 10.0)).close()
+    except OSError as e:
+        why = "no answer" if isinstance(e, TimeoutError) else (e.strerror or str(e))
+        raise RayError(f"cannot reach Ray at {address}: {why}; start the cluster there "
+                       "(`ray start --head`), or give --ray alone for a local instance") \
+            from None
+
+
+@contextmanager
+def _deadline(seconds: float, what: str):
+    """RayError when the block takes longer than ``seconds`` (SIGALRM, main thread only:
+    elsewhere the block runs unbounded)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def expired(signum, frame):
+        raise RayError(f"{what} did not answer in {seconds:.0f} s; check the address and "
+                       "`ray status` there")
+
+    old = signal.signal(signal.SIGALRM, expired)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+
+
 @contextmanager
 def ray_session(address: str, num_cpus: int):
     """Ray, connected: a local instance of ``num_cpus`` CPUs (``address`` is :data:`LOCAL`)
@@ -86,8 +152,14 @@ def ray_session(address: str, num_cpus: int):
             if address == LOCAL:
                 ray.init(num_cpus=max(1, num_cpus), object_store_memory=OBJECT_STORE_BYTES,
                          **kw)
-            else:
-                ray.init(address=address, **kw)
+            else:  # bounded: an address that does not answer is one line, not a hang
+                probe(address)
+                with _deadline(CONNECT_TIMEOUT_S, f"Ray at {address}"):
+                    ray.init(address=address, **kw)
+        except RayError:
+            with suppress(Exception):
+                ray.shutdown()
+            raise
         except Exception as e:  # noqa: BLE001 - Ray's many ways to fail to connect
             where = "a local Ray instance" if address == LOCAL else f"Ray at {address}"
             line = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
@@ -138,5 +210,5 @@ def run_tasks(ray, fn: Callable, jobs: Iterable[tuple], *, num_cpus: float = 1,
                 ray.cancel(ref, force=True)
 
 
-__all__ = ["INSTALL_HINT", "LOCAL", "MAX_RETRIES", "RayError", "add_ray_option",
+__all__ = ["CONNECT_TIMEOUT_S", "INSTALL_HINT", "LOCAL", "probe", "MAX_RETRIES", "RayError", "add_ray_option",
            "ray_session", "require_ray", "run_tasks", "stall_timeout"]

@@ -95,7 +95,18 @@ def infer_kind(folder: Path) -> str | None:
         return "train"
     if _has_routes(folder):
         return "dataset"
+    if names and all(_pipeline_part(folder / n) for n in names):
+        return "pipeline"
     return None
+
+
+def _pipeline_part(path: Path) -> bool:
+    """A folder a recipe makes, holding its own kind: OUT/data (a dataset), OUT/run-K (a
+    training run), OUT/eval-K and OUT/held-out (tests)."""
+    name = path.name
+    want = ("dataset" if name == "data" else "train" if name.startswith("run-")
+            else "eval" if name.startswith("eval-") or name == "held-out" else None)
+    return path.is_dir() and want is not None and folder_kind(path) in ("empty", want)
 
 
 def folder_kind(folder: str | os.PathLike) -> str | None:

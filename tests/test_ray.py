@@ -56,6 +56,25 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.parametrize("script, args", [
+    ("parking-eval", ["--driver", "expert", "--slots", "2-5", "--starts", "1"]),
+    ("parking-collect", ["--scenario", "gen2b", "--driver", "expert", "--headless", "--no-tui",
+                         "--limit", "1"]),
+    ("parking-pipeline", ["--scenario", "gen2b", "--limit", "1"]),
+])
+def test_an_address_that_does_not_answer_is_one_line_within_30_s(tmp_path, script, args):
+    port = _free_port()  # nothing listens there
+    t0 = time.monotonic()
+    p = run(script, *args, "--ray", f"127.0.0.1:{port}", "--out", tmp_path / "out",
+            timeout=60)
+    assert time.monotonic() - t0 <= 30
+    assert_one_line(p, 1, f"cannot reach Ray at 127.0.0.1:{port}")
+    assert not (tmp_path / "out").exists()
+    p = run(script, *args, "--ray", "127.0.0.1:99999", "--out", tmp_path / "out", timeout=60)
+    assert_one_line(p, 2, "--ray 127.0.0.1:99999: not an address")
+    assert not (tmp_path / "out").exists()
+
+
 @pytest.fixture(scope="module")
 def ray_address(tmp_path_factory):
     """One local Ray instance for the module: ``ray start --head --block`` as a child of

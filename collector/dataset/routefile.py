@@ -105,6 +105,81 @@ class RouteFileError(ValueError):
     """A route file that does not follow the schema (one line, user-facing)."""
 
 
+# --------------------------------------------------------------------------------------
+# the content checksum
+# --------------------------------------------------------------------------------------
+DIGEST_ATTR = "content_sha256"  # root attribute: SHA-256 of everything else in the file
+
+
+def _hash_attrs(h, obj) -> None:
+    for k in sorted(obj.attrs.keys()):
+        if obj.name == "/" and k == DIGEST_ATTR:
+            continue
+        v = obj.attrs[k]
+        h.update(k.encode() + b"\0")
+        if isinstance(v, (np.ndarray, np.generic)) and v.dtype.kind not in "OSU":
+            h.update(v.dtype.str.encode() + str(np.shape(v)).encode() + v.tobytes())
+        elif isinstance(v, bytes):
+            h.update(b"b" + v)
+        else:  # text, and arrays of text (the same in every numpy and h5py version)
+            h.update(repr(v.tolist() if isinstance(v, np.ndarray) else str(v)).encode())
+        h.update(b"\1")
+
+
+def content_digest(h5: h5py.File) -> str:
+    """SHA-256 of a route file's content: every group's and dataset's name and attributes
+    (the digest's own aside), every dataset's dtype, shape and filters, and its stored bytes
+    (chunk by chunk as written, compressed: no decompression; small datasets by value).
+    Raises OSError / RuntimeError / KeyError where the file's structure is damaged."""
+    import hashlib
+
+    h = hashlib.sha256()
+    names: list[str] = []
+    h5.visit(names.append)
+    _hash_attrs(h, h5)
+    for name in sorted(names):
+        obj = h5[name]
+        h.update(b"G" if isinstance(obj, h5py.Group) else b"D")
+        h.update(name.encode() + b"\0")
+        _hash_attrs(h, obj)
+        if not isinstance(obj, h5py.Dataset):
+            continue
+        h.update(obj.dtype.str.encode() + str(obj.shape).encode() + str(obj.chunks).encode()
+                 + str(obj.compression).encode())
+        if obj.chunks is None or obj.size == 0:
+            h.update(np.ascontiguousarray(obj[()]).tobytes())
+            continue
+        dsid = obj.id
+        chunks = sorted(dsid.get_chunk_info(i).chunk_offset
+                        for i in range(dsid.get_num_chunks()))
+        for off in chunks:
+            mask, raw = dsid.read_direct_chunk(off)
+            h.update(str((off, mask, len(raw))).encode() + raw)
+    return h.hexdigest()
+
+
+def seal(h5: h5py.File) -> None:
+    """Write the content checksum (the last thing a writer does before closing)."""
+    h5.flush()
+    h5.attrs[DIGEST_ATTR] = content_digest(h5)
+
+
+def check_digest(h5: h5py.File) -> str | None:
+    """``None`` when the content matches its checksum; ``"none"`` for a file written before
+    checksums; else the one-line problem."""
+    want = h5.attrs.get(DIGEST_ATTR)
+    if want is None:
+        return "none"
+    try:
+        have = content_digest(h5)
+    except (OSError, RuntimeError, KeyError, ValueError) as exc:
+        return f"content unreadable while checking its checksum ({str(exc).splitlines()[0]})"
+    if have != str(want):
+        return ("content checksum mismatch: the file's bytes changed after it was written "
+                "(a damaged copy or disk); restore it or collect / render it again")
+    return None
+
+
 def driver_code(driver_attr: str) -> int:
     """The per-frame driver code of a version-1 file, from its ``driver`` attribute."""
     return DRIVER_CODES["expert" if driver_attr == "auto" else
@@ -442,6 +517,7 @@ class RouteWriter(_StagedFile):
                               "the route is kept as drive_only", stacklevel=2)
                 del self.h5["sensors"]
                 a["status"] = STATUS_DRIVE_ONLY
+        seal(self.h5)
         self.h5.flush()
         self.h5.close()
         os.replace(self.partial, self.path)
@@ -495,6 +571,7 @@ class SensorWriter(_StagedFile):
                                  "camera parameters; the route stays drive_only")
         self._sensors.trim(self.n_frames)
         self.h5.attrs["status"] = STATUS_COMPLETE
+        seal(self.h5)
         self.h5.flush()
         self.h5.close()
         os.replace(self.work, self.path)

@@ -32,7 +32,8 @@ import numpy as np
 
 from collector.dataset.routefile import (BEV_CLASSES, CAMERA_FIELDS, CAMERA_NAMES, DEPTH_CLIP_M,
                                  PARTIAL_SUFFIX, RENDERING_SUFFIX, ROUTE_SUFFIX,
-                                 STATUS_COMPLETE, DRIVER_CODES, validate_route_file)
+                                 STATUS_COMPLETE, DRIVER_CODES, check_digest,
+                                 validate_route_file)
 from controls.command import PAPER_GRID, QuantGrid
 from scenarios.goal import Outcome
 
@@ -47,6 +48,7 @@ class FileReport:
     n_frames: int = 0
     status: str = ""
     outcome: str = Outcome.TSR.value
+    checksum: bool = True  # False: written before route files carried a content checksum
 
     @property
     def ok(self) -> bool:
@@ -168,7 +170,11 @@ def sensor_problems(h5: h5py.File, n: int, read_values: bool = True) -> list[str
         if ds.shape[0] < n:
             continue  # already reported by the schema check
         if ds.chunks is not None:
-            missing = _missing_chunks(ds, n)
+            try:
+                missing = _missing_chunks(ds, n)
+            except (OSError, RuntimeError, ValueError) as exc:  # a damaged chunk index
+                out.append(f"{name}: chunk index damaged ({str(exc).splitlines()[0]})")
+                continue
             if missing:
                 out.append(f"{name}: sensor frame missing (never written) at frame(s) "
                            f"{_frames_text(missing)}")
@@ -184,9 +190,19 @@ def sensor_problems(h5: h5py.File, n: int, read_values: bool = True) -> list[str
 
 # ------------------------------------------------------------------------- per file
 def verify_file(path: str | os.PathLike, quick: bool = False) -> FileReport:
-    """Everything wrong with one route file (empty problems when it holds)."""
+    """Everything wrong with one route file (empty problems when it holds). Never raises:
+    a file too damaged to read is a problem of its own."""
     path = Path(path)
     rep = FileReport(path)
+    try:
+        return _verify_file(path, quick, rep)
+    except Exception as exc:  # noqa: BLE001 - a damaged file's structure: one line, go on
+        rep.problems.append(f"damaged, unreadable structure ({type(exc).__name__}: "
+                            f"{str(exc).splitlines()[0] if str(exc) else ''})")
+        return rep
+
+
+def _verify_file(path: Path, quick: bool, rep: FileReport) -> FileReport:
     problems = validate_route_file(path)
     if problems and problems[0].startswith("not a readable HDF5 file"):
         rep.problems.append("cannot be opened as HDF5: the file is truncated or corrupt "
@@ -198,6 +214,10 @@ def verify_file(path: str | os.PathLike, quick: bool = False) -> FileReport:
             rep.status = str(h5.attrs.get("status", ""))
             rep.n_frames = int(h5.attrs.get("n_frames", 0))
             rep.outcome = str(h5.attrs.get("outcome", Outcome.TSR))
+            digest = check_digest(h5)  # the stored bytes against the checksum of the writer
+            rep.checksum = digest != "none"
+            if digest not in (None, "none"):
+                rep.problems.insert(0, digest)
             if problems:  # shapes or dtypes already wrong: value checks would mislead
                 return rep
             fr = h5["frames"]
@@ -280,7 +300,8 @@ def format_report(rep: VerifyReport) -> str:
         if f.ok:
             failed = (f", failed {f.outcome}, kept for its labels" if f.outcome != Outcome.TSR
                       else "")
-            lines.append(f"OK    {f.path}  ({f.n_frames} frames, {f.status}{failed})")
+            unsealed = "" if f.checksum else ", no checksum: written before checksums"
+            lines.append(f"OK    {f.path}  ({f.n_frames} frames, {f.status}{failed}{unsealed})")
         else:
             lines.append(f"FAIL  {f.path}")
             lines += [f"      - {p}" for p in f.problems]

@@ -475,13 +475,17 @@ def run(cfg: EvalConfig) -> int:
     ``cfg.out`` under its lock; a mistake or a failure is one line on stderr. Returns the
     exit code."""
     if cfg.ray is not None:  # before anything is read or written: the extra is there
-        from scenarios.rayutil import require_ray
+        from scenarios.rayutil import RayError, probe, require_ray
 
-        try:
+        try:  # a cluster that does not answer: one line, before Ray is even imported
+            probe(cfg.ray)
             require_ray()
         except UsageError as e:
             print(f"{PROG}: {e}", file=sys.stderr)
             return 2
+        except RayError as e:
+            print(f"{PROG}: {e}", file=sys.stderr)
+            return 1
     if cfg.checkpoint is not None and not Path(cfg.checkpoint).is_file():
         print(f"{PROG}: checkpoint {cfg.checkpoint} does not exist; train one with "
               "parking-train or pass --driver expert", file=sys.stderr)

@@ -129,9 +129,13 @@ def stage_names(rounds: int, held_out: bool = False) -> list[str]:
 def check_args(a: argparse.Namespace) -> None:
     if (a.scenario is None) == (a.schedule is None):
         raise UsageError("give exactly one of --scenario NAME or --schedule FILE.toml")
-    if a.ray is not None:  # before anything runs: the extra is installed
-        from scenarios.rayutil import require_ray
+    if a.ray is not None:  # before anything runs: the cluster answers, the extra is here
+        from scenarios.rayutil import RayError, probe, require_ray
 
+        try:
+            probe(a.ray)
+        except RayError as e:
+            raise PipelineError(str(e)) from None
         require_ray()
     if a.noise is not None:
         from controls.noise import NoiseSpec, NoiseSpecError
