@@ -183,6 +183,8 @@ def _read_toml(path: Path | str) -> dict[str, Any]:
             return tomllib.load(f)
     except FileNotFoundError:
         raise MappingError(f"{path}: no such file") from None
+    except UnicodeDecodeError:
+        raise MappingError(f"{path}: not a text file in UTF-8 (TOML is UTF-8)") from None
     except tomllib.TOMLDecodeError as e:
         raise MappingError(f"{path}: not valid TOML ({e})") from None
 

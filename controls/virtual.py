@@ -144,6 +144,8 @@ def load_script(path: Path | str) -> Script:
             data = tomllib.load(f)
     except FileNotFoundError:
         raise ScriptError(f"{p}: no such script file") from None
+    except UnicodeDecodeError:
+        raise ScriptError(f"{p}: not a text file in UTF-8 (TOML is UTF-8)") from None
     except tomllib.TOMLDecodeError as e:
         raise ScriptError(f"{p}: not valid TOML ({e})") from None
     return parse_script(data, str(p))

@@ -102,6 +102,9 @@ def render_scene(cfg: SceneConfig) -> list[Path]:
     return written
 
 
+MAX_TIME_S = 3600.0  # --time: an hour into a task (a task lasts a minute at most)
+
+
 def _place_agents(world, cfg: SceneConfig, pose) -> tuple:
     """The moving agents of the task (this scene, this start, ``cfg.agents`` of them), at
     ``cfg.time_s`` into it (the ego stays at its start)."""
@@ -152,9 +155,13 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from scenarios.agents import MAX_AGENTS
 
-    if not 0 <= args.agents <= MAX_AGENTS or not args.time >= 0:
-        print(f"parking-scene: --agents must be 0..{MAX_AGENTS} and --time >= 0 s (got "
-              f"{args.agents}, {args.time:g})", file=sys.stderr)
+    if not 0 <= args.agents <= MAX_AGENTS or not 0 <= args.time < MAX_TIME_S:
+        print(f"parking-scene: --agents must be 0..{MAX_AGENTS} and --time 0..{MAX_TIME_S:g} s "
+              f"(got {args.agents}, {args.time:g})", file=sys.stderr)
+        return 2
+    if args.time and not args.agents:  # the time only places the agents
+        print("parking-scene: --time places the moving agents: give --agents N with it",
+              file=sys.stderr)
         return 2
     if args.out.exists() and not args.out.is_dir():
         print(f"parking-scene: --out {args.out} exists and is not a folder; choose another path",

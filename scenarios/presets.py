@@ -435,6 +435,8 @@ def load_custom_schedule(path) -> Schedule:
         raise ScheduleError(f"{where}: cannot read: {e.strerror}") from None
     except tomllib.TOMLDecodeError as e:
         raise ScheduleError(f"{where}: not valid TOML: {e}") from None
+    except UnicodeDecodeError:
+        raise ScheduleError(f"{where}: not a text file in UTF-8 (TOML is UTF-8)") from None
     return parse_custom_schedule(doc, where=where, default_name=path.stem)
 
 

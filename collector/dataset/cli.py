@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from scenarios import runfolder
 from scenarios.cliutil import Parser, UsageError
 
 PROG = "parking-data"
@@ -281,6 +282,8 @@ def _render(cfg: DataConfig) -> int:
     out = None if cfg.in_place else (cfg.dst or str(src).rstrip("/") + "_rendered")
     if out is not None and Path(out).resolve() == src.resolve():
         raise UsageError("--out is the source itself: use --in-place to rewrite it")
+    if out is not None:  # a new folder of route files: a dataset (scenarios/runfolder.py)
+        runfolder.claim(out, "dataset")
     t0 = time.perf_counter()
     res = render_dataset(src, cams, out=out, in_place=cfg.in_place, progress=print)
     return _report_conversion(res, "render", time.perf_counter() - t0)
@@ -291,6 +294,7 @@ def _import_carla(cfg: DataConfig) -> int:
     from collector.dataset.carla import CarlaFormatError, import_carla
 
     src = _need_path(cfg.src, "CARLA dataset")
+    runfolder.claim(cfg.dst, "dataset", "DST")  # a folder another command wrote: exit 2
     t0 = time.perf_counter()
     try:
         res = import_carla(src, cfg.dst, cfg.hfov_deg, cfg.overwrite, workers=cfg.workers,
@@ -305,6 +309,7 @@ def _export_carla(cfg: DataConfig) -> int:
     from collector.dataset.carla import CarlaFormatError, export_carla
 
     src = _need_path(cfg.src)
+    runfolder.claim(cfg.dst, "carla-export", "DST")  # a folder another command wrote: exit 2
     t0 = time.perf_counter()
     try:
         res = export_carla(src, cfg.dst)

@@ -156,7 +156,8 @@ def summarise_route(path: Path) -> tuple[RouteSummary, dict[str, np.ndarray] | N
             outcome = rf.outcome
             condition = rf.condition
             agents = Counter(str(x.get("kind", "?")) for x in rf.agents)
-            agent_frames = int(rf.agent_poses().shape[0]) if agents else 0
+            poses = rf.agent_poses() if agents else None  # frames that hold agent poses
+            agent_frames = int(poses.shape[0]) if poses is not None and poses.shape[1] else 0
     except (RouteFileError, OSError, KeyError) as exc:
         return RouteSummary(str(path), "", "", "", "", "unreadable", 0, 0.0, size, None,
                             math.nan, math.nan, math.nan, False, str(exc)), None

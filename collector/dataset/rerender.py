@@ -29,6 +29,7 @@ defaults applied.
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import shutil
 import time
@@ -65,6 +66,8 @@ def _apply(cam: CameraSpec, table: dict, where: str) -> CameraSpec:
     for k, v in table.items():
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise CameraConfigError(f"{where}.{k} must be a number, got {v!r}")
+        if not math.isfinite(v):
+            raise CameraConfigError(f"{where}.{k} must be a finite number, got {v!r}")
         if k in INT_KEYS and (not isinstance(v, int) or v <= 0):
             raise CameraConfigError(f"{where}.{k} must be a positive integer, got {v!r}")
         kw[k] = v if k in INT_KEYS else float(v)
@@ -96,6 +99,9 @@ def parse_cameras(text: str) -> tuple[CameraSpec, ...]:
     for cam in CAMERAS:
         c = _apply(cam, defaults, "defaults")
         c = _apply(c, per_cam.get(cam.name, {}), f"cameras.{cam.name}")
+        if not 0 < c.near < c.far:  # else blank or clipped sensors
+            raise CameraConfigError(f"cameras.{cam.name}: near must be > 0 and far > near "
+                                    f"(m), got near {c.near:g} and far {c.far:g}")
         out.append(c)
     if len({(c.width, c.height) for c in out}) != 1:
         raise CameraConfigError("all four cameras need the same width and height "
@@ -105,9 +111,11 @@ def parse_cameras(text: str) -> tuple[CameraSpec, ...]:
 
 def load_cameras(path: str | os.PathLike) -> tuple[CameraSpec, ...]:
     try:
-        text = Path(path).read_text()
+        text = Path(path).read_text(encoding="utf-8")
     except OSError as exc:
         raise CameraConfigError(f"{path}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise CameraConfigError(f"{path}: not a text file in UTF-8 (TOML is UTF-8)") from None
     try:
         return parse_cameras(text)
     except CameraConfigError as exc:
@@ -270,6 +278,18 @@ def replay_agents(dicts: list[dict], poses: np.ndarray) -> tuple:
     from scenarios.agents import GRID_S, Agent
 
     assert abs(GRID_S - REPLAY_GRID_S) < 1e-12  # frames and tracks share the 10 Hz grid
+    if poses.ndim != 3 or poses.shape[1] != len(dicts):
+        raise RerenderError(f"/agents holds {poses.shape[1] if poses.ndim == 3 else '?'} "
+                            f"agents, agents_json {len(dicts)}: the file is damaged "
+                            "(parking-data verify)")
+    try:
+        return _agents(dicts, poses, Agent)
+    except (KeyError, TypeError, ValueError):
+        raise RerenderError("agents_json lacks an agent's name, kind, role, size or colour: "
+                            "the file is damaged (parking-data verify)") from None
+
+
+def _agents(dicts, poses, Agent) -> tuple:
     return tuple(Agent(d["name"], d["kind"], d["role"], float(d["half_length"]),
                        float(d["half_width"]), float(d["height"]), tuple(d["colour"]),
                        d.get("model", ""), d.get("replaces", ""),

@@ -689,14 +689,26 @@ class RouteFile:
         v = self.h5.attrs.get("agents_json")
         if v is None:
             return []
-        return json.loads(v.decode() if isinstance(v, bytes) else v)
+        try:
+            agents = json.loads(v.decode() if isinstance(v, bytes) else v)
+        except (TypeError, ValueError, UnicodeDecodeError):
+            raise RouteFileError(f"{self.path}: agents_json is not JSON (parking-data "
+                                 "verify names what else is wrong)") from None
+        if not isinstance(agents, list) or not all(isinstance(a, dict) for a in agents):
+            raise RouteFileError(f"{self.path}: agents_json is not a list of agents")
+        return agents
 
     def agent_poses(self) -> np.ndarray:
         """(n_frames, N, 4) [x, y, yaw, visible] of the agents at every frame; (n, 0, 4)
         for a route without agents."""
         if AGENTS not in self.h5:
             return np.zeros((self.n_frames, 0, 4))
-        return self.h5[AGENTS][()]
+        ds = self.h5[AGENTS]
+        if not isinstance(ds, h5py.Dataset) or ds.ndim != 3 or ds.shape[2] != 4 \
+                or ds.shape[0] != self.n_frames:
+            raise RouteFileError(f"{self.path}: /agents is not the (frames, agents, 4) "
+                                 "dataset of agent poses (parking-data verify)")
+        return ds[()].astype("f8")
 
     @property
     def has_sensors(self) -> bool:
@@ -817,6 +829,7 @@ def validate_route_file(path: str | os.PathLike, require_complete: bool = False)
 
 
 AGENT_KEYS = ("name", "kind", "half_length", "half_width", "height")
+AGENT_LIMIT_M = 1000.0  # |x|, |y| of a visible agent: the lot is some 60 m across
 
 
 def _agent_problems(h5, n: int) -> list[str]:
@@ -835,6 +848,10 @@ def _agent_problems(h5, n: int) -> list[str]:
             isinstance(a, dict) and all(k in a for k in AGENT_KEYS) for a in agents):
         return [f"agents_json must be a list of agents with {', '.join(AGENT_KEYS)}"]
     ds = h5[AGENTS]
+    if not isinstance(ds, h5py.Dataset):
+        return ["/agents is a group, not the (frames, agents, 4) dataset of agent poses"]
+    if np.dtype(ds.dtype) != np.dtype("f8"):  # an int16 yaw of -1.5708 reads back as -1
+        return [f"/agents dtype {ds.dtype} != f8"]
     if ds.shape != (n, len(agents), 4):
         return [f"/agents shape {ds.shape} != {(n, len(agents), 4)} (frames, agents, "
                 "x y yaw visible): an agent pose is missing"]
@@ -847,6 +864,15 @@ def _agent_problems(h5, n: int) -> list[str]:
     if bad.any():
         out.append(f"/agents holds NaN or inf for a visible agent at "
                    f"{int(bad.any(axis=1).sum())} frame(s)")
+    with np.errstate(invalid="ignore"):
+        far = (np.abs(v[..., :2]) > AGENT_LIMIT_M).any(axis=-1) & (vis == 1.0)
+        yaw = (np.abs(v[..., 2]) > 2 * np.pi + 1e-6) & (vis == 1.0)
+    if far.any():
+        out.append(f"/agents puts a visible agent more than {AGENT_LIMIT_M:g} m from the lot "
+                   f"at {int(far.any(axis=1).sum())} frame(s)")
+    if yaw.any():
+        out.append(f"/agents yaw outside [-2 pi, 2 pi] rad at {int(yaw.any(axis=1).sum())} "
+                   "frame(s)")
     return out
 
 
@@ -880,8 +906,10 @@ def _validate_sensors(h5: h5py.File, n: int) -> list[str]:
     g = h5["sensors"]
     out = []
     for name, shape in (("intrinsics", (4, 3, 3)), ("extrinsics", (4, 4, 4))):
-        if name not in g or g[name].shape != shape:
+        if name not in g or not isinstance(g[name], h5py.Dataset) or g[name].shape != shape:
             out.append(f"/sensors/{name} missing or not {shape}")
+        elif not np.isfinite(g[name][()]).all():  # a camera pose of inf renders nothing
+            out.append(f"/sensors/{name} holds NaN or inf: the camera geometry is not finite")
     hw = None
     for cam in CAMERA_NAMES:
         if cam not in g:

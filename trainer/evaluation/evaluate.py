@@ -541,7 +541,6 @@ def run(cfg: EvalConfig) -> int:
         print(f"{PROG}: {e}", file=sys.stderr)
         return 1
     try:
-        runfolder.mark(out, "eval")
         if cfg.overwrite and discard_test(out):
             print(f"{PROG}: --overwrite: the earlier test's task log and reports in {out} "
                   "are discarded (nothing else there)", file=sys.stderr)
@@ -591,6 +590,7 @@ def _evaluate(cfg: EvalConfig, out: Path) -> int:
     except ResumeError as e:
         print(f"{PROG}: {e}", file=sys.stderr)
         return 2
+    runfolder.mark(out, "eval")  # the folder says what it holds (scenarios/runfolder.py)
     if cfg.resume:
         print(f"{PROG}: resuming: {len(log.done)}/{len(routes)} tasks done", file=sys.stderr)
     restore = catch_signals()

@@ -80,7 +80,9 @@ class TaskLog:
                                   "this version can resume; start it again without --resume")
             try:
                 before = json.loads((out / IDENTITY).read_text())
-            except ValueError:
+                if not isinstance(before, dict):
+                    raise ValueError("not a test's record")
+            except ValueError:  # UnicodeDecodeError included
                 raise ResumeError(f"{out / IDENTITY} is damaged; start again without "
                                   "--resume") from None
             before.setdefault("weather", 0)  # a log from before --weather: weather 0
@@ -114,6 +116,22 @@ class TaskLog:
         self._f.close()
 
 
+NUMBER_FIELDS = ("time_s", "apt_s", "ape_m", "aoe_deg", "ait_s")  # a number or null
+
+
+def _bad_field(r: dict) -> str | None:
+    """What is wrong with a parsed task result (None when it reads as one)."""
+    from scenarios.goal import Outcome
+
+    if r.get("outcome") not in {o.value for o in Outcome}:
+        return f"has outcome {r.get('outcome')!r}, not one of {', '.join(o.value for o in Outcome)}"
+    for k in NUMBER_FIELDS:
+        v = r.get(k)
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
+            return f"has {k} {v!r}, not a number"
+    return None
+
+
 def read_log(path: Path, route_ids: set[str]) -> dict[str, dict]:
     """Finished tasks of a log by route id. The last line may be torn (the process was
     killed while writing it): it is dropped. Any other bad line is an error."""
@@ -130,6 +148,10 @@ def read_log(path: Path, route_ids: set[str]) -> dict[str, dict]:
                 break  # a torn last line
             raise ResumeError(f"{path}: line {n} is not a task result; the log is damaged, "
                               "start again without --resume") from None
+        bad = _bad_field(r)
+        if bad:
+            raise ResumeError(f"{path}: line {n} {bad}; the log is damaged, start again "
+                              "without --resume (or with --overwrite)")
         if rid not in route_ids:
             raise ResumeError(f"{path}: line {n} is task {rid}, which this test does not "
                               "have; use the same options or another --out")
