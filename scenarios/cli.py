@@ -160,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
               f"(got {args.agents}, {args.time:g})", file=sys.stderr)
         return 2
     if args.time and not args.agents:  # the time only places the agents
-        print("parking-scene: --time places the moving agents: give --agents N with it",
+        print("parking-scene: --time places the moving agents: give --agents N with it (or leave --time out)",
               file=sys.stderr)
         return 2
     if args.out.exists() and not args.out.is_dir():

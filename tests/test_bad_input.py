@@ -135,6 +135,22 @@ def test_resume_of_a_damaged_test_log_is_one_line(tmp_path, line, record):
 def test_scene_time_out_of_range_is_one_line(tmp_path, capsys, args, text):
     from scenarios.cli import main
 
-    rc = main(["--seed", "3", "--out", str(tmp_path / "s"), *args])
+    rc = main(["--seed", "3", "--slot", "3-9", "--out", str(tmp_path / "s"), *args])
     _one_line(capsys, 2, rc, text)
     assert not (tmp_path / "s").exists()
+
+
+def test_resume_records_and_compares_the_camera_view(tmp_path):
+    import dataclasses
+
+    from trainer.evaluation.evaluate import parse_config
+    from trainer.evaluation.tasklog import ResumeError, TaskLog
+
+    cfg = parse_config(["--driver", "expert", "--slots", "3-9", "--starts", "1",
+                        "--camera-view", "agent", "--out", str(tmp_path)])
+    log = TaskLog.open(tmp_path, cfg, ["a"], resume=False)
+    log.append({"route_id": "a", "outcome": "TSR"})
+    log.close()
+    assert json.loads((tmp_path / "run.json").read_text())["view"] == "agent"
+    with pytest.raises(ResumeError, match=r"other settings \(view\)"):
+        TaskLog.open(tmp_path, dataclasses.replace(cfg, view="full"), ["a"], resume=True)

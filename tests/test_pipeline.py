@@ -142,7 +142,8 @@ def test_a_test_slot_route_in_the_data_stops_before_training(tmp_path, capsys):
     assert "a.h5 (test slot 2-3)" in err and "b.h5 (held-out seed 9001)" in err
     state = json.loads((out / "pipeline.json").read_text())["stages"]
     assert state["collect"]["status"] == "done"
-    assert state["train-0"]["status"] == "interrupted" and not (out / "run-0").exists()
+    assert state["train-0"]["status"] == "failed" and not (out / "run-0").exists()
+    assert "2 routes may not be trained on" in state["train-0"]["error"]
 
 
 def test_the_record_survives_sigterm_mid_stage(tmp_path):

@@ -405,7 +405,8 @@ def parse_config(argv=None) -> EvalConfig:
     who.add_argument("--driver", choices=("expert",), help="evaluate the automatic expert")
     ap.add_argument("--protocol", default="paper",
                     help="the test: paper (default), nose-in (the paper's tasks parked "
-                         "forwards) or parallel (the parallel slots)")
+                         "forwards), parallel (the parallel slots) or dynamic (the paper's "
+                         "tasks with moving agents)")
     ap.add_argument("--epochs", type=int, default=1, help="test epochs (paper: 4)")
     ap.add_argument("--slots", help="comma-separated test slots (default: the 16 test slots)")
     ap.add_argument("--starts", type=int, default=6, help="start positions per slot (1..6)")

@@ -44,7 +44,8 @@ def identity(cfg) -> dict:
             "initial_seed": cfg.initial_seed, "track_target": cfg.track_target,
             "time_limit_s": cfg.time_limit_s, "style": cfg.style, "renderer": cfg.renderer,
             "weather": cfg.weather, "condition": getattr(cfg, "condition", "noon"),
-            "protocol": getattr(cfg, "protocol", "paper")}
+            "protocol": getattr(cfg, "protocol", "paper"),
+            "view": getattr(cfg, "view", "model")}
 
 
 class TaskLog:
@@ -88,6 +89,8 @@ class TaskLog:
             before.setdefault("weather", 0)  # a log from before --weather: weather 0
             before.setdefault("condition", "noon")  # ... and from before --condition
             before.setdefault("protocol", "paper")  # and from before --protocol
+            # a log from before the view was recorded cannot tell which it used
+            before.setdefault("view", ident["view"])
             wall_before = float(before.get("wall_s") or 0.0)
             for k in RECORD_KEYS:
                 before.pop(k, None)

@@ -192,7 +192,7 @@ def check_args(a: argparse.Namespace) -> None:
 # --------------------------------------------------------------------------------------
 # the state file
 # --------------------------------------------------------------------------------------
-STAGE_STATUSES = ("pending", "running", "done", "interrupted")
+STAGE_STATUSES = ("pending", "running", "done", "interrupted", "failed")
 
 
 def _check_record(data) -> None:
@@ -561,6 +561,7 @@ def run(a: argparse.Namespace) -> int:
             ran = True
             rec["status"], rec["runs"] = "running", rec["runs"] + 1
             rec.pop("stopped_by", None)
+            rec.pop("error", None)
             state.save()
             t0 = time.perf_counter()
             try:
@@ -571,12 +572,15 @@ def run(a: argparse.Namespace) -> int:
             except Stopped as e:
                 rec["stopped_by"] = str(e)
                 raise
+            except PipelineError as e:  # the record says so, with the line
+                rec["status"], rec["error"] = "failed", str(e)
+                raise
             except KeyboardInterrupt:  # SIGINT in a tool that does not catch it
                 rec["stopped_by"] = "SIGINT"
                 raise Stopped(signal.SIGINT) from None
             finally:  # the record survives an exception and a signal alike
                 rec["wall_s"] += time.perf_counter() - t0
-                if rec["status"] != "done":
+                if rec["status"] not in ("done", "failed"):
                     rec["status"] = "interrupted"
                 state.save()
             print(f"{PROG}: {name}: done in {rec['wall_s']:.1f} s", file=sys.stderr)
