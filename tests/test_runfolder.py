@@ -108,7 +108,8 @@ def test_eval_refuses_a_bad_schedule_before_making_the_folder(tmp_path):
     out = tmp_path / "ev"
     for args in (("--protocol", "parallel", "--slots", "2-5", "--starts", "1"),
                  ("--initial-seed", "-1", "--slots", "3-9", "--starts", "1"),
-                 ("--protocol", "parallel", "--starts", "5")):
+                 ("--protocol", "parallel", "--starts", "5"),
+                 ("--slots", "P-3", "--starts", "1")):  # a parallel slot in the paper's test
         p = run("parking-eval", "--driver", "expert", "--out", out, *args)
         assert_one_line(p, 2, "")
         assert not out.exists(), args

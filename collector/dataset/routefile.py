@@ -109,6 +109,7 @@ class RouteFileError(ValueError):
 # the content checksum
 # --------------------------------------------------------------------------------------
 DIGEST_ATTR = "content_sha256"  # root attribute: SHA-256 of everything else in the file
+DIGEST_BLOCK_ROWS = 16  # chunks' worth of rows read at once while hashing
 
 
 def _hash_attrs(h, obj) -> None:
@@ -128,8 +129,9 @@ def _hash_attrs(h, obj) -> None:
 
 def content_digest(h5: h5py.File) -> str:
     """SHA-256 of a route file's content: every group's and dataset's name and attributes
-    (the digest's own aside), every dataset's dtype, shape and filters, and its stored bytes
-    (chunk by chunk as written, compressed: no decompression; small datasets by value).
+    (the digest's own aside), every dataset's dtype, shape, chunking and compression, and
+    its values (read in blocks of rows, as a reader gets them: a damaged chunk either fails
+    to decompress or reads back otherwise).
     Raises OSError / RuntimeError / KeyError where the file's structure is damaged."""
     import hashlib
 
@@ -146,15 +148,16 @@ def content_digest(h5: h5py.File) -> str:
             continue
         h.update(obj.dtype.str.encode() + str(obj.shape).encode() + str(obj.chunks).encode()
                  + str(obj.compression).encode())
-        if obj.chunks is None or obj.size == 0:
-            h.update(np.ascontiguousarray(obj[()]).tobytes())
+        step = max(1, (obj.chunks or obj.shape or (1,))[0]) * max(1, DIGEST_BLOCK_ROWS)
+        if obj.ndim == 0 or obj.size == 0:
+            v = obj[()]
+            h.update(repr(v).encode() if obj.dtype.kind == "O"
+                     else np.ascontiguousarray(v).tobytes())
             continue
-        dsid = obj.id
-        chunks = sorted(dsid.get_chunk_info(i).chunk_offset
-                        for i in range(dsid.get_num_chunks()))
-        for off in chunks:
-            mask, raw = dsid.read_direct_chunk(off)
-            h.update(str((off, mask, len(raw))).encode() + raw)
+        for start in range(0, obj.shape[0], step):  # a block of rows at a time
+            block = obj[start:start + step]
+            h.update(repr(block.tolist()).encode() if block.dtype.kind == "O"
+                     else np.ascontiguousarray(block).tobytes())
     return h.hexdigest()
 
 

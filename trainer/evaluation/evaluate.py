@@ -513,6 +513,21 @@ def run(cfg: EvalConfig) -> int:
               f"{len(PARALLEL_POSITIONS)} starts per slot (1..{len(PARALLEL_POSITIONS)})",
               file=sys.stderr)
         return 2
+    from scenarios.lot import PARALLEL, slot
+
+    def kind(s):
+        try:
+            return slot(s).kind
+        except ValueError:  # an unknown slot: the schedule below names it
+            return None
+
+    wrong = [s for s in (cfg.slots or ()) if kind(s) is not None and (
+        kind(s) == PARALLEL) != (cfg.protocol == "parallel")]
+    if wrong:  # else the expert fails late, task by task, with CannotDrive
+        print(f"{PROG}: --slots {wrong[0]}: " + (
+            "a parallel slot: test it with --protocol parallel" if cfg.protocol != "parallel"
+            else "not a parallel slot: --protocol parallel tests P-1 ... P-N"), file=sys.stderr)
+        return 2
     try:  # the tasks are made before anything is written: a bad slot or seed is one line
         schedule_for(cfg)
     except ScheduleError as e:
