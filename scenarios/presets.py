@@ -511,6 +511,10 @@ def parse_custom_schedule(doc: dict, where: str = "schedule",
                                           manoeuvre=manoeuvre, agents=n_agents))
                 except ScheduleError as e:
                     fail(at, str(e))
+                try:  # the block's own routes: a start its slots cannot take names the block
+                    build_schedule(name, (recipes[-1],), speed_limit_kmh=limit)
+                except RouteSpecError as e:
+                    fail(at, str(e))
     try:
         return build_schedule(name, tuple(recipes), speed_limit_kmh=limit)
     except RouteSpecError as e:

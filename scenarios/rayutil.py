@@ -143,8 +143,15 @@ def ray_session(address: str, num_cpus: int):
     """Ray, connected: a local instance of ``num_cpus`` CPUs (``address`` is :data:`LOCAL`)
     that ends with the block, or the running cluster at ``address`` (left running). A Ray
     already initialised in this process (a test's, a notebook's) is used as it is."""
+    import signal
+    import threading
+
     ray = require_ray()
     started = False
+    # ray.init replaces SIGTERM with sys.exit(15): the command's own handlers (the record
+    # says "interrupted", exit 143 with one line) are put back once it has connected
+    main = threading.current_thread() is threading.main_thread()
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)} if main else {}
     if not ray.is_initialized():
         kw = {"include_dashboard": False, "log_to_driver": False,
               "logging_level": logging.WARNING}
@@ -164,6 +171,10 @@ def ray_session(address: str, num_cpus: int):
             where = "a local Ray instance" if address == LOCAL else f"Ray at {address}"
             line = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
             raise RayError(f"cannot start {where}: {line}") from None
+        finally:
+            for sig, h in handlers.items():
+                if h is not None:
+                    signal.signal(sig, h)
         started = True
     try:
         yield ray

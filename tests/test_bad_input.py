@@ -154,3 +154,13 @@ def test_resume_records_and_compares_the_camera_view(tmp_path):
     assert json.loads((tmp_path / "run.json").read_text())["view"] == "agent"
     with pytest.raises(ResumeError, match=r"other settings \(view\)"):
         TaskLog.open(tmp_path, dataclasses.replace(cfg, view="full"), ["a"], resume=True)
+
+
+def test_a_parallel_block_with_an_aisle_start_names_its_block(tmp_path, capsys):
+    from collector.cli import main
+
+    toml = tmp_path / "p.toml"
+    toml.write_text('name = "p"\n[[block]]\nslots = ["2-4"]\nseeds = [5]\ntrain = ["near-left"]\n'
+                    '[[block]]\nslots = ["P-2"]\nseeds = [7]\ntrain = ["far-left"]\n')
+    _one_line(capsys, 2, main(["--schedule", str(toml), "--list"]),
+              "block[1]: start 'far-left' is not a parallel slot's")

@@ -145,6 +145,27 @@ def test_eval_on_ray_gives_the_pools_records(tmp_path, ray_address):
     assert (out / "tasks.jsonl").read_text() == before
 
 
+def test_sigterm_on_ray_is_143_with_one_line_and_the_record_says_interrupted(tmp_path,
+                                                                             ray_address):
+    """ray.init puts in a SIGTERM handler of its own (sys.exit(15), no line); the test's
+    handler is put back once connected, so a SIGTERM mid-run is the pool's answer."""
+    out = tmp_path / "ev"
+    proc = popen("parking-eval", "--driver", "expert", "--slots", "2-1", "--starts", "6",
+                 "--ray", ray_address, "--out", out)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:  # connected: run.json says running
+        rec = out / "run.json"
+        if rec.is_file() and '"running"' in rec.read_text():
+            break
+        time.sleep(0.5)
+    time.sleep(3)  # into ray_session (the scenes submitted)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    p = subprocess.CompletedProcess(proc.args, proc.returncode, "", err)
+    assert_one_line(p, 143, "interrupted by SIGTERM")
+    assert json.loads((out / "run.json").read_text())["status"] == "interrupted"
+
+
 def test_a_run_that_stalls_stops_with_one_line(tmp_path, ray_address):
     """No scene finishes within PARKING_RAY_STALL_S (1 s here, a scene takes several): the
     run cancels its tasks and says so in one line, exit 1; it never hangs."""
