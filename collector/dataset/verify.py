@@ -214,7 +214,9 @@ def _verify_file(path: Path, quick: bool, rep: FileReport) -> FileReport:
             rep.status = str(h5.attrs.get("status", ""))
             rep.n_frames = int(h5.attrs.get("n_frames", 0))
             rep.outcome = str(h5.attrs.get("outcome", Outcome.TSR))
-            digest = check_digest(h5)  # the stored bytes against the checksum of the writer
+            # the content against the writer's checksum (--quick reads no sensor values, so
+            # it leaves the checksum out too)
+            digest = None if quick else check_digest(h5)
             rep.checksum = digest != "none"
             if digest not in (None, "none"):
                 rep.problems.insert(0, digest)
