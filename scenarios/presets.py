@@ -435,6 +435,8 @@ def load_custom_schedule(path) -> Schedule:
         raise ScheduleError(f"{where}: cannot read: {e.strerror}") from None
     except tomllib.TOMLDecodeError as e:
         raise ScheduleError(f"{where}: not valid TOML: {e}") from None
+    except UnicodeDecodeError:
+        raise ScheduleError(f"{where}: not a text file in UTF-8 (TOML is UTF-8)") from None
     return parse_custom_schedule(doc, where=where, default_name=path.stem)
 
 
@@ -508,6 +510,10 @@ def parse_custom_schedule(doc: dict, where: str = "schedule",
                                           slots=slots, condition=c, kind=kind,
                                           manoeuvre=manoeuvre, agents=n_agents))
                 except ScheduleError as e:
+                    fail(at, str(e))
+                try:  # the block's own routes: a start its slots cannot take names the block
+                    build_schedule(name, (recipes[-1],), speed_limit_kmh=limit)
+                except RouteSpecError as e:
                     fail(at, str(e))
     try:
         return build_schedule(name, tuple(recipes), speed_limit_kmh=limit)

@@ -56,6 +56,25 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.parametrize("script, args", [
+    ("parking-eval", ["--driver", "expert", "--slots", "2-5", "--starts", "1"]),
+    ("parking-collect", ["--scenario", "gen2b", "--driver", "expert", "--headless", "--no-tui",
+                         "--limit", "1"]),
+    ("parking-pipeline", ["--scenario", "gen2b", "--limit", "1"]),
+])
+def test_an_address_that_does_not_answer_is_one_line_within_30_s(tmp_path, script, args):
+    port = _free_port()  # nothing listens there
+    t0 = time.monotonic()
+    p = run(script, *args, "--ray", f"127.0.0.1:{port}", "--out", tmp_path / "out",
+            timeout=60)
+    assert time.monotonic() - t0 <= 30
+    assert_one_line(p, 1, f"cannot reach Ray at 127.0.0.1:{port}")
+    assert not (tmp_path / "out").exists()
+    p = run(script, *args, "--ray", "127.0.0.1:99999", "--out", tmp_path / "out", timeout=60)
+    assert_one_line(p, 2, "--ray 127.0.0.1:99999: not an address")
+    assert not (tmp_path / "out").exists()
+
+
 @pytest.fixture(scope="module")
 def ray_address(tmp_path_factory):
     """One local Ray instance for the module: ``ray start --head --block`` as a child of
@@ -124,6 +143,27 @@ def test_eval_on_ray_gives_the_pools_records(tmp_path, ray_address):
     assert p.returncode == 0, p.stderr[-3000:]
     assert "resuming: 4/4 tasks done" in p.stderr
     assert (out / "tasks.jsonl").read_text() == before
+
+
+def test_sigterm_on_ray_is_143_with_one_line_and_the_record_says_interrupted(tmp_path,
+                                                                             ray_address):
+    """ray.init puts in a SIGTERM handler of its own (sys.exit(15), no line); the test's
+    handler is put back once connected, so a SIGTERM mid-run is the pool's answer."""
+    out = tmp_path / "ev"
+    proc = popen("parking-eval", "--driver", "expert", "--slots", "2-1", "--starts", "6",
+                 "--ray", ray_address, "--out", out)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:  # connected: run.json says running
+        rec = out / "run.json"
+        if rec.is_file() and '"running"' in rec.read_text():
+            break
+        time.sleep(0.5)
+    time.sleep(3)  # into ray_session (the scenes submitted)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    p = subprocess.CompletedProcess(proc.args, proc.returncode, "", err)
+    assert_one_line(p, 143, "interrupted by SIGTERM")
+    assert json.loads((out / "run.json").read_text())["status"] == "interrupted"
 
 
 def test_a_run_that_stalls_stops_with_one_line(tmp_path, ray_address):

@@ -105,6 +105,84 @@ class RouteFileError(ValueError):
     """A route file that does not follow the schema (one line, user-facing)."""
 
 
+# --------------------------------------------------------------------------------------
+# the content checksum
+# --------------------------------------------------------------------------------------
+DIGEST_ATTR = "content_sha256"  # root attribute: SHA-256 of everything else in the file
+DIGEST_BLOCK_ROWS = 16  # chunks' worth of rows read at once while hashing
+
+
+def _hash_attrs(h, obj) -> None:
+    for k in sorted(obj.attrs.keys()):
+        if obj.name == "/" and k == DIGEST_ATTR:
+            continue
+        v = obj.attrs[k]
+        h.update(k.encode() + b"\0")
+        if isinstance(v, (np.ndarray, np.generic)) and v.dtype.kind not in "OSU":
+            h.update(v.dtype.str.encode() + str(np.shape(v)).encode() + v.tobytes())
+        elif isinstance(v, bytes):
+            h.update(b"b" + v)
+        else:  # text, and arrays of text (the same in every numpy and h5py version)
+            h.update(repr(v.tolist() if isinstance(v, np.ndarray) else str(v)).encode())
+        h.update(b"\1")
+
+
+def content_digest(h5: h5py.File) -> str:
+    """SHA-256 of a route file's content: every group's and dataset's name and attributes
+    (the digest's own aside), every dataset's dtype, shape, chunking and compression, and
+    its values (read in blocks of rows, as a reader gets them: a damaged chunk either fails
+    to decompress or reads back otherwise).
+    Raises OSError / RuntimeError / KeyError where the file's structure is damaged."""
+    import hashlib
+
+    h = hashlib.sha256()
+    names: list[str] = []
+    h5.visit(names.append)
+    _hash_attrs(h, h5)
+    for name in sorted(names):
+        obj = h5[name]
+        h.update(b"G" if isinstance(obj, h5py.Group) else b"D")
+        h.update(name.encode() + b"\0")
+        _hash_attrs(h, obj)
+        if not isinstance(obj, h5py.Dataset):
+            continue
+        h.update(obj.dtype.str.encode() + str(obj.shape).encode() + str(obj.chunks).encode()
+                 + str(obj.compression).encode())
+        step = max(1, (obj.chunks or obj.shape or (1,))[0]) * max(1, DIGEST_BLOCK_ROWS)
+        if obj.ndim == 0 or obj.size == 0:
+            v = obj[()]
+            h.update(repr(v).encode() if obj.dtype.kind == "O"
+                     else np.ascontiguousarray(v).tobytes())
+            continue
+        for start in range(0, obj.shape[0], step):  # a block of rows at a time
+            block = obj[start:start + step]
+            h.update(repr(block.tolist()).encode() if block.dtype.kind == "O"
+                     else np.ascontiguousarray(block).tobytes())
+    return h.hexdigest()
+
+
+def seal(h5: h5py.File) -> None:
+    """Write the content checksum (the last thing a writer does before closing)."""
+    h5.flush()
+    h5.attrs[DIGEST_ATTR] = content_digest(h5)
+
+
+def check_digest(h5: h5py.File) -> str | None:
+    """``None`` when the content matches its checksum; ``"none"`` for a file written before
+    checksums; else the one-line problem."""
+    want = h5.attrs.get(DIGEST_ATTR)
+    if want is None:
+        return "none"
+    try:
+        have = content_digest(h5)
+    except (OSError, RuntimeError, KeyError, ValueError) as exc:
+        return f"content unreadable while checking its checksum ({str(exc).splitlines()[0]})"
+    if have != str(want):
+        return ("content checksum mismatch: the file's bytes changed after it was written "
+                "(a damaged copy or disk); restore it or collect / render it again")
+    return None
+
+
 def driver_code(driver_attr: str) -> int:
     """The per-frame driver code of a version-1 file, from its ``driver`` attribute."""
     return DRIVER_CODES["expert" if driver_attr == "auto" else
@@ -444,6 +522,7 @@ class RouteWriter(_StagedFile):
                               "the route is kept as drive_only", stacklevel=2)
                 del self.h5["sensors"]
                 a["status"] = STATUS_DRIVE_ONLY
+        seal(self.h5)
         self.h5.flush()
         self.h5.close()
         os.replace(self.partial, self.path)
@@ -510,6 +589,7 @@ class SensorWriter(_StagedFile):
                                  "camera parameters; the route stays drive_only")
         self._sensors.trim(self.n_frames)
         self.h5.attrs["status"] = STATUS_COMPLETE
+        seal(self.h5)
         self.h5.flush()
         self.h5.close()
         os.replace(self.work, self.path)
@@ -627,14 +707,26 @@ class RouteFile:
         v = self.h5.attrs.get("agents_json")
         if v is None:
             return []
-        return json.loads(v.decode() if isinstance(v, bytes) else v)
+        try:
+            agents = json.loads(v.decode() if isinstance(v, bytes) else v)
+        except (TypeError, ValueError, UnicodeDecodeError):
+            raise RouteFileError(f"{self.path}: agents_json is not JSON (parking-data "
+                                 "verify names what else is wrong)") from None
+        if not isinstance(agents, list) or not all(isinstance(a, dict) for a in agents):
+            raise RouteFileError(f"{self.path}: agents_json is not a list of agents")
+        return agents
 
     def agent_poses(self) -> np.ndarray:
         """(n_frames, N, 4) [x, y, yaw, visible] of the agents at every frame; (n, 0, 4)
         for a route without agents."""
         if AGENTS not in self.h5:
             return np.zeros((self.n_frames, 0, 4))
-        return self.h5[AGENTS][()]
+        ds = self.h5[AGENTS]
+        if not isinstance(ds, h5py.Dataset) or ds.ndim != 3 or ds.shape[2] != 4 \
+                or ds.shape[0] != self.n_frames:
+            raise RouteFileError(f"{self.path}: /agents is not the (frames, agents, 4) "
+                                 "dataset of agent poses (parking-data verify)")
+        return ds[()].astype("f8")
 
     @property
     def has_sensors(self) -> bool:
@@ -755,6 +847,7 @@ def validate_route_file(path: str | os.PathLike, require_complete: bool = False)
 
 
 AGENT_KEYS = ("name", "kind", "half_length", "half_width", "height")
+AGENT_LIMIT_M = 1000.0  # |x|, |y| of a visible agent: the lot is some 60 m across
 
 
 def _agent_problems(h5, n: int) -> list[str]:
@@ -773,6 +866,10 @@ def _agent_problems(h5, n: int) -> list[str]:
             isinstance(a, dict) and all(k in a for k in AGENT_KEYS) for a in agents):
         return [f"agents_json must be a list of agents with {', '.join(AGENT_KEYS)}"]
     ds = h5[AGENTS]
+    if not isinstance(ds, h5py.Dataset):
+        return ["/agents is a group, not the (frames, agents, 4) dataset of agent poses"]
+    if np.dtype(ds.dtype) != np.dtype("f8"):  # an int16 yaw of -1.5708 reads back as -1
+        return [f"/agents dtype {ds.dtype} != f8"]
     if ds.shape != (n, len(agents), 4):
         return [f"/agents shape {ds.shape} != {(n, len(agents), 4)} (frames, agents, "
                 "x y yaw visible): an agent pose is missing"]
@@ -785,6 +882,15 @@ def _agent_problems(h5, n: int) -> list[str]:
     if bad.any():
         out.append(f"/agents holds NaN or inf for a visible agent at "
                    f"{int(bad.any(axis=1).sum())} frame(s)")
+    with np.errstate(invalid="ignore"):
+        far = (np.abs(v[..., :2]) > AGENT_LIMIT_M).any(axis=-1) & (vis == 1.0)
+        yaw = (np.abs(v[..., 2]) > 2 * np.pi + 1e-6) & (vis == 1.0)
+    if far.any():
+        out.append(f"/agents puts a visible agent more than {AGENT_LIMIT_M:g} m from the lot "
+                   f"at {int(far.any(axis=1).sum())} frame(s)")
+    if yaw.any():
+        out.append(f"/agents yaw outside [-2 pi, 2 pi] rad at {int(yaw.any(axis=1).sum())} "
+                   "frame(s)")
     return out
 
 
@@ -818,8 +924,10 @@ def _validate_sensors(h5: h5py.File, n: int) -> list[str]:
     g = h5["sensors"]
     out = []
     for name, shape in (("intrinsics", (4, 3, 3)), ("extrinsics", (4, 4, 4))):
-        if name not in g or g[name].shape != shape:
+        if name not in g or not isinstance(g[name], h5py.Dataset) or g[name].shape != shape:
             out.append(f"/sensors/{name} missing or not {shape}")
+        elif not np.isfinite(g[name][()]).all():  # a camera pose of inf renders nothing
+            out.append(f"/sensors/{name} holds NaN or inf: the camera geometry is not finite")
     hw = None
     for cam in CAMERA_NAMES:
         if cam not in g:
