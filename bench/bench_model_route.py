@@ -4,7 +4,7 @@
     python bench/bench_model_route.py --threads 0     # torch's default threads (before)
 
 Both sides drive the first task of the paper's test (slot 2-1, scene seed 0, the first
-start, weather 0) with ``docs/runs/gen2b-cpu/model.pt``, each as a fresh process, so each
+start, weather 0) with ``docs/runs/gen2b-gear/model.pt``, each as a fresh process, so each
 figure includes the process start, the torch import, the model load and its trace:
 
 - **collect**: ``parking-collect --scenario test --limit 1 --driver model`` with labels on
@@ -37,7 +37,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-CHECKPOINT = ROOT / "docs" / "runs" / "gen2b-cpu" / "model.pt"
+CHECKPOINT = ROOT / "docs" / "runs" / "gen2b-gear" / "model.pt"
 
 
 def _children_cpu() -> float:

@@ -2,7 +2,7 @@
 
     python bench/bench_ray.py                   # the expert's 96 tasks, 2 workers / 2 CPUs
     python bench/bench_ray.py --repeats 2       # pool, Ray, pool, Ray, ... (interleaved)
-    python bench/bench_ray.py --checkpoint docs/runs/gen2b-cpu/model.pt --slots 2-1 --starts 2
+    python bench/bench_ray.py --checkpoint docs/runs/gen2b-gear/model.pt --slots 2-1 --starts 2
 
 Three ways to run the same tasks, each timed as wall time of
 :func:`trainer.evaluation.evaluate.run_protocol` (what ``parking-eval`` spends on tasks):

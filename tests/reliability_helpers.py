@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED = ROOT / "docs" / "runs" / "gen2b-cpu" / "model.pt"
+SHIPPED = ROOT / "docs" / "runs" / "gen2b-gear" / "model.pt"
 CORRUPT = "is corrupt or not a parking checkpoint: retrain, or pick another file"
 REFUSED = "is refused: loading it would run code"
 BAD_KINDS = ("empty", "truncated", "random", "foreign")

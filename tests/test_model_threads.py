@@ -11,7 +11,7 @@ from controls.drivers import DriverConfig, DriverError
 from trainer.evaluation.episode import THREADS_ENV, policy_threads
 from trainer.evaluation.plugin import _model_driver, register
 
-CHECKPOINT = Path(__file__).resolve().parents[1] / "docs" / "runs" / "gen2b-cpu" / "model.pt"
+CHECKPOINT = Path(__file__).resolve().parents[1] / "docs" / "runs" / "gen2b-gear" / "model.pt"
 
 
 def test_policy_threads_default_and_override():

@@ -7,7 +7,7 @@ download and share, so every reader of this project (``parking-eval``, ``parking
 through :func:`load_data`: ``torch.load(..., weights_only=True)``, which rebuilds tensors,
 dicts, lists, tuples, strings and numbers only and refuses everything else before it runs.
 A parking checkpoint holds nothing else (the configs are stored as plain dicts), the shipped
-``docs/runs/gen2b-cpu/model.pt`` included, so no conversion is needed.
+``docs/runs/gen2b-gear/model.pt`` included, so no conversion is needed.
 
 Every failure is a :class:`CheckpointError` (a ``ValueError``) whose text is one line for
 the user: refused (the file needs code to load), or corrupt / not a parking checkpoint.
