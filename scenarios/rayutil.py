@@ -37,7 +37,8 @@ MAX_RETRIES = 1  # a task whose worker died is run once more
 STALL_ENV = "PARKING_RAY_STALL_S"  # seconds without a finished task before the run gives up
 DEFAULT_STALL_S = 1800.0  # a scene's six model tasks on a slow core take minutes, not half hours
 OBJECT_STORE_BYTES = 256 * 1024 * 1024  # local instance: results are small dicts
-CONNECT_TIMEOUT_S = 25.0  # an address that does not answer fails within this (one line)
+PROBE_S = 10.0  # s a refused address is tried again before it is one line
+CONNECT_TIMEOUT_S = 20.0  # an address that does not answer fails within this (one line)
 
 
 class RayError(RuntimeError):
@@ -105,13 +106,20 @@ def probe(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
     hp = _host_port(address)
     if hp is None:
         return
-    try:
-        socket.create_connection(hp, timeout=min(timeout_s, 10.0)).close()
-    except OSError as e:
-        why = "no answer" if isinstance(e, TimeoutError) else (e.strerror or str(e))
-        raise RayError(f"cannot reach Ray at {address}: {why}; start the cluster there "
-                       "(`ray start --head`), or give --ray alone for a local instance") \
-            from None
+    import time
+
+    end = time.monotonic() + min(timeout_s, PROBE_S)
+    while True:  # a head that has just started may not listen yet: retried until PROBE_S
+        try:
+            socket.create_connection(hp, timeout=max(0.1, end - time.monotonic())).close()
+            return
+        except OSError as e:
+            if isinstance(e, TimeoutError) or time.monotonic() + 0.5 >= end:
+                why = "no answer" if isinstance(e, TimeoutError) else (e.strerror or str(e))
+                raise RayError(f"cannot reach Ray at {address}: {why}; start the cluster "
+                               "there (`ray start --head`), or give --ray alone for a local "
+                               "instance") from None
+            time.sleep(0.5)
 
 
 @contextmanager

@@ -330,8 +330,9 @@ class _SensorSink:
             raise RouteFileError(f"image size {h}x{w} differs from the file's "
                                  f"{ds_all[0].shape[1:3]}")
         frame_bytes = len(CAMERA_NAMES) * h * w * 6 + int(np.prod(bev.shape[1:]))
-        ensure_space(self.h5.filename, DRIVE_RESERVE_BYTES + n * frame_bytes
-                     + SENSOR_RESERVE_FRAMES * frame_bytes)
+        # as before a frame's write: a block of frames compresses to far less than raw
+        ensure_space(self.h5.filename, DRIVE_RESERVE_BYTES
+                     + (1 + SENSOR_RESERVE_FRAMES) * frame_bytes)
         self._ensure(sl.stop)
         depth16 = np.clip(depth, 0.0, DEPTH_CLIP_M).astype("f2")
         for ci in range(len(CAMERA_NAMES)):

@@ -282,7 +282,8 @@ class State:
                                  "record): move it aside to start the recipe again there, "
                                  "or use another --out") from None
             old = self.data.get("recipe", {})
-            diff = [k for k in RECIPE_KEYS if old.get(k) != recipe.get(k)]
+            # a key the record lacks came after it was made: not compared
+            diff = [k for k in RECIPE_KEYS if k in old and old.get(k) != recipe.get(k)]
             if diff:
                 raise UsageError(f"{self.path} was made with other options ({', '.join(diff)}:"
                                  f" {', '.join(repr(old.get(k)) for k in diff)}); use another "
