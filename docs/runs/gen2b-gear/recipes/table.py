@@ -5,7 +5,7 @@ A = Path("/work/runs/abl")
 ROWS = [("r1-bc", "clean BC baseline (5 epochs, gen2b at the cpu view)"),
         ("r2-gear-hold", "+ gear input + hold_keep 5 (5 epochs)"),
         ("r3-dagger", "+ 1 DAgger round (49 routes), 2 epochs fine-tune on labels"),
-        ("r4-dart", "+ 128 DART routes (noise medium), 1 epoch fine-tune on labels")]
+        ("r4-dart", "+ 140 DART routes (noise medium), 1 epoch fine-tune on labels")]
 KEYS = ("TSR", "CR", "TR", "NTSR", "OR", "APE", "AOE", "APT")
 
 def wall(run):
