@@ -22,7 +22,10 @@ def env() -> dict:
     """This checkout first on the path (the console scripts import it), one torch thread."""
     return {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1",
             "EGL_PLATFORM": "surfaceless", "SDL_VIDEODRIVER": "dummy",
-            "SDL_AUDIODRIVER": "dummy"}
+            "SDL_AUDIODRIVER": "dummy",
+            # a local test cluster: Ray's token authentication (on by default where the
+            # node's address is not loopback) is for real clusters
+            "RAY_AUTH_MODE": "disabled"}
 
 
 def run(script: str, *args, timeout: float = 300, cwd: Path | None = None):
