@@ -310,3 +310,17 @@ def test_lerobots_own_loader_reads_the_export(request):
     item = ds[0]
     assert tuple(item["action"].shape) == (4,)
     assert tuple(item["observation.images.front"].shape) == (3, 36, 48)
+
+
+def test_image_stats_from_histograms_equal_the_float_figures():
+    """The export's image stats (per-channel histograms) equal min / max / mean / std
+    taken over a float copy of the same pixels."""
+    rng = np.random.default_rng(3)
+    frames = rng.integers(0, 256, (6, 17, 23, 3), dtype=np.uint8)
+    frames[..., 1] = frames[..., 1] // 4 + 60  # a channel that spans part of the range
+    v = frames.reshape(-1, 3).astype(np.float64) / 255.0
+    got = lr._image_stats(frames)
+    for key, want in (("min", v.min(0)), ("max", v.max(0)), ("mean", v.mean(0)),
+                      ("std", v.std(0))):
+        np.testing.assert_allclose(np.asarray(got[key]).reshape(3), want, atol=1e-12)
+    assert np.asarray(got["min"]).shape == (3, 1, 1) and got["count"] == [6]

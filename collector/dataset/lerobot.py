@@ -323,11 +323,23 @@ def _num_stats(a: np.ndarray) -> dict[str, Any]:
 
 def _image_stats(samples: np.ndarray) -> dict[str, Any]:
     """Per-channel stats of (K, H, W, 3) u1 frames in [0, 1], shaped (3, 1, 1) as
-    LeRobot's image stats are."""
-    v = samples.reshape(-1, 3).astype(np.float64) / 255.0
+    LeRobot's image stats are. Taken from each channel's 256-bin histogram: exact, and a
+    few times faster than the same figures over a float copy of the pixels."""
+    levels = np.arange(256, dtype=np.float64) / 255.0
+    mins, maxs, means, stds = [], [], [], []
+    for c in range(3):
+        hist = np.bincount(samples[..., c].ravel(), minlength=256).astype(np.float64)
+        seen = np.flatnonzero(hist)
+        total = hist.sum()
+        mean = float(hist @ levels / total)
+        var = float(hist @ (levels - mean) ** 2 / total)
+        mins.append(levels[seen[0]])
+        maxs.append(levels[seen[-1]])
+        means.append(mean)
+        stds.append(math.sqrt(max(var, 0.0)))
     shape = lambda x: [[[float(c)]] for c in x]  # noqa: E731
-    return {"min": shape(v.min(0)), "max": shape(v.max(0)), "mean": shape(v.mean(0)),
-            "std": shape(v.std(0)), "count": [int(len(samples))]}
+    return {"min": shape(mins), "max": shape(maxs), "mean": shape(means),
+            "std": shape(stds), "count": [int(len(samples))]}
 
 
 class _VideoWriter:

@@ -96,36 +96,55 @@ def _agent_strips(agents, poses) -> tuple[list[np.ndarray], list[str]]:
     return strips, labels
 
 
+class _Log:
+    """The recording stream with the entity paths logged so far (as Rerun names them:
+    with a leading slash) and the route's frame and time indexes."""
+
+    def __init__(self, rec, frames: np.ndarray, times: np.ndarray):
+        self.rec, self.frames, self.times = rec, frames, times
+        self.entities: set[str] = set()
+
+    def static(self, path: str, value) -> None:
+        self.rec.log(path, value, static=True)
+        self.entities.add("/" + path)
+
+    def at(self, i: int) -> None:
+        self.rec.set_time(TIMELINE, sequence=i)
+        self.rec.set_time("time", duration=float(self.times[i]))
+
+    def columns(self, path: str, values, idx=None) -> None:
+        import rerun as rr
+
+        idx = self.frames if idx is None else idx
+        self.rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, sequence=idx),
+                                             rr.TimeColumn("time", duration=self.times[idx])],
+                              columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
+        self.entities.add("/" + path)
+
+
 def log_route(rec, rf: RouteFile) -> dict:
     """Log the whole route into the recording stream ``rec``; returns what was logged:
     ``frames`` and ``entities`` (paths, as Rerun names them: with a leading slash)."""
-    import rerun as rr
-
     fr = rf.load_frames()
     n = rf.n_frames
-    frames = np.arange(n)
-    times = np.asarray(fr["time"], float)
-    entities: set[str] = set()
-
-    def static(path, value):
-        rec.log(path, value, static=True)
-        entities.add("/" + path)
-
-    def columns(path, values, idx=None):
-        idx = frames if idx is None else idx
-        rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, sequence=idx),
-                                        rr.TimeColumn("time", duration=times[idx])],
-                         columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
-        entities.add("/" + path)
-
-    # top view: the lot, the target, the path (static); the car and agents per frame
-    scene = rf.scene_spec
-    slot = str(rf.route_spec.get("target_slot", ""))
+    log = _Log(rec, np.arange(n), np.asarray(fr["time"], float))
     agents, poses = route_agents(rf)
+    _log_top_view(log, rf, fr["pose"], agents)
+    _log_frames(log, rf, fr["pose"], agents, poses)
+    if n:
+        _log_plots(log, fr)
+    return {"frames": n, "entities": sorted(log.entities), "agents": len(agents)}
+
+
+def _log_top_view(log: _Log, rf: RouteFile, pose: np.ndarray, agents) -> None:
+    """The static top view: the lot, the target and the car's path."""
+    import rerun as rr
+
+    slot = str(rf.route_spec.get("target_slot", ""))
     try:
         from scenarios.scene import SceneSpec
 
-        parked = SceneSpec.from_dict(scene).parked
+        parked = SceneSpec.from_dict(rf.scene_spec).parked
     except (KeyError, TypeError, ValueError):
         parked = ()
     strips, colours = [], []
@@ -136,27 +155,32 @@ def log_route(rec, rf: RouteFile) -> dict:
         if s is not None:
             strips.append(s)
             colours.append(LAYER_COLOURS.get(sh.layer, (200, 200, 200)))
-    static("top/lot", rr.LineStrips2D(strips, colors=colours, radii=0.05, draw_order=1.0))
+    log.static("top/lot", rr.LineStrips2D(strips, colors=colours, radii=0.05, draw_order=1.0))
     if slot:
         try:
-            static("top/target", rr.LineStrips2D([_closed(box_corners_world(*target_box(slot)))],
-                                                 colors=[LAYER_COLOURS["target"]], radii=0.12,
-                                                 labels=[f"target {slot}"], draw_order=2.0))
+            log.static("top/target", rr.LineStrips2D(
+                [_closed(box_corners_world(*target_box(slot)))],
+                colors=[LAYER_COLOURS["target"]], radii=0.12, labels=[f"target {slot}"],
+                draw_order=2.0))
         except ValueError:
             pass
-    pose = fr["pose"]
-    if n:
-        static("top/path", rr.LineStrips2D([_m(pose[:, :2])], colors=[(40, 180, 240)],
-                                           radii=0.08, draw_order=3.0))
-    has_sensors = rf.has_sensors
-    if has_sensors:
-        static("cameras", _annotation(rr, _class_names(), CLASS_COLOURS))
-        static("bev", _annotation(rr, BEV_CLASSES, BEV_COLOURS))
-    cams = {c: rf.camera(c) for c in CAMERA_NAMES} if has_sensors else {}
-    bev = rf.bev if has_sensors else None
-    for i in range(n):
-        rec.set_time(TIMELINE, sequence=i)
-        rec.set_time("time", duration=float(times[i]))
+    if len(pose):
+        log.static("top/path", rr.LineStrips2D([_m(pose[:, :2])], colors=[(40, 180, 240)],
+                                               radii=0.08, draw_order=3.0))
+
+
+def _log_frames(log: _Log, rf: RouteFile, pose: np.ndarray, agents, poses) -> None:
+    """Per frame: the car and the agents on the top view, the cameras and the BEV."""
+    import rerun as rr
+
+    rec = log.rec
+    cams = {c: rf.camera(c) for c in CAMERA_NAMES} if rf.has_sensors else {}
+    bev = rf.bev if rf.has_sensors else None
+    if cams:
+        log.static("cameras", _annotation(rr, _class_names(), CLASS_COLOURS))
+        log.static("bev", _annotation(rr, BEV_CLASSES, BEV_COLOURS))
+    for i in range(len(log.frames)):
+        log.at(i)
         x, y, yaw = float(pose[i, 0]), float(pose[i, 1]), float(pose[i, 5])
         rec.log("top/car", rr.LineStrips2D([_closed(box_corners_world(x, y, yaw, *EGO_HALF))],
                                            colors=[(230, 150, 40)], radii=0.1,
@@ -173,23 +197,26 @@ def log_route(rec, rf: RouteFile) -> dict:
             rec.log(f"cameras/{cam}/classes", rr.SegmentationImage(data.classes[i]))
         if bev is not None:
             rec.log("bev/classes", rr.SegmentationImage(bev[i]))
-    entities.add("/top/car")
+    log.entities.add("/top/car")
     if len(agents):
-        entities.add("/top/agents")
+        log.entities.add("/top/agents")
     for cam in cams:
-        entities |= {f"/cameras/{cam}/rgb", f"/cameras/{cam}/depth", f"/cameras/{cam}/classes"}
+        log.entities |= {f"/cameras/{cam}/rgb", f"/cameras/{cam}/depth",
+                         f"/cameras/{cam}/classes"}
     if bev is not None:
-        entities.add("/bev/classes")
-    if n:
+        log.entities.add("/bev/classes")
+
+
+def _log_plots(log: _Log, fr: dict) -> None:
+    """The commands, the known labels, the speed and who drove, as plots."""
+    for k, name in enumerate(COMMANDS):
+        log.columns(f"plots/command/{name}", fr["command"][:, k])
+    known = np.flatnonzero(~np.isnan(fr["label"][:, :4]).any(axis=1))
+    if known.size:
         for k, name in enumerate(COMMANDS):
-            columns(f"plots/command/{name}", fr["command"][:, k])
-        known = np.flatnonzero(~np.isnan(fr["label"][:, :4]).any(axis=1))
-        if known.size:
-            for k, name in enumerate(COMMANDS):
-                columns(f"plots/label/{name}", fr["label"][known, k], known)
-        columns("plots/speed_kmh", fr["speed_kmh"])
-        columns("plots/driver", fr["driver"])
-    return {"frames": n, "entities": sorted(entities), "agents": len(agents)}
+            log.columns(f"plots/label/{name}", fr["label"][known, k], known)
+    log.columns("plots/speed_kmh", fr["speed_kmh"])
+    log.columns("plots/driver", fr["driver"])
 
 
 def _class_names() -> tuple[str, ...]:
