@@ -468,53 +468,7 @@ def parse_custom_schedule(doc: dict, where: str = "schedule",
 
     recipes = []
     for i, b in enumerate(blocks):
-        at = f"block[{i}]"
-        if not isinstance(b, dict):
-            fail(at, "must be a table")
-        for k in b:
-            if k not in _BLOCK_KEYS:
-                fail(f"{at}.{k}", f"unknown field (known: {', '.join(sorted(_BLOCK_KEYS))})")
-        b_style = b.get("style", style)
-        if b_style not in STYLES:
-            fail(f"{at}.style", f"{b_style!r} unknown: use one of {', '.join(STYLES)}")
-        seed_list = _parse_seeds(b.get("seeds"), f"{at}.seeds", fail)
-        kind, manoeuvre = _parse_kind(b, at, fail)
-        slots = b.get("slots")
-        if slots is not None:
-            if not isinstance(slots, list) or not slots:
-                fail(f"{at}.slots", "must be a non-empty list of slot ids like \"2-4\"")
-            try:
-                slots = tuple(lot.slot(s).id for s in slots)
-            except ValueError as e:
-                fail(f"{at}.slots", str(e))
-        weathers = b.get("weathers", [0])
-        if not isinstance(weathers, list) or not weathers:
-            fail(f"{at}.weathers", "must be a non-empty list of weather ids")
-        for w in weathers:
-            if isinstance(w, bool) or not isinstance(w, int) or w not in WEATHERS:
-                fail(f"{at}.weathers", f"weather {w!r} unknown: known weathers are "
-                     + ", ".join(str(k) for k in WEATHERS))
-        train = _parse_starts(b.get("train", []), f"{at}.train", fail)
-        val = _parse_starts(b.get("val", []), f"{at}.val", fail)
-        if not train and not val:
-            fail(at, "asks for no routes: give train and/or val starts")
-        group = b.get("group", f"block {i}")
-        if not isinstance(group, str):
-            fail(f"{at}.group", "must be a string")
-        names = _parse_conditions(b.get("condition", DEFAULT_CONDITION), f"{at}.condition", fail)
-        n_agents = _parse_agents(b.get("agents", 0), f"{at}.agents", fail)
-        for c in names:
-            for w in weathers:
-                try:
-                    recipes.append(Recipe(name, b_style, group, seed_list, w, train, val,
-                                          slots=slots, condition=c, kind=kind,
-                                          manoeuvre=manoeuvre, agents=n_agents))
-                except ScheduleError as e:
-                    fail(at, str(e))
-                try:  # the block's own routes: a start its slots cannot take names the block
-                    build_schedule(name, (recipes[-1],), speed_limit_kmh=limit)
-                except RouteSpecError as e:
-                    fail(at, str(e))
+        recipes += _parse_block(b, i, name, style, limit, fail)
     try:
         return build_schedule(name, tuple(recipes), speed_limit_kmh=limit)
     except RouteSpecError as e:
@@ -522,6 +476,59 @@ def parse_custom_schedule(doc: dict, where: str = "schedule",
             raise ScheduleError(f"{where}: block: {e} (two blocks ask for the same route)") \
                 from None
         raise ScheduleError(f"{where}: {e}") from None
+
+
+def _parse_block(b, i: int, name: str, style: str, limit, fail) -> list[Recipe]:
+    """One ``[[block]]`` table -> its recipes (one per condition and weather)."""
+    at = f"block[{i}]"
+    if not isinstance(b, dict):
+        fail(at, "must be a table")
+    for k in b:
+        if k not in _BLOCK_KEYS:
+            fail(f"{at}.{k}", f"unknown field (known: {', '.join(sorted(_BLOCK_KEYS))})")
+    b_style = b.get("style", style)
+    if b_style not in STYLES:
+        fail(f"{at}.style", f"{b_style!r} unknown: use one of {', '.join(STYLES)}")
+    seed_list = _parse_seeds(b.get("seeds"), f"{at}.seeds", fail)
+    kind, manoeuvre = _parse_kind(b, at, fail)
+    slots = b.get("slots")
+    if slots is not None:
+        if not isinstance(slots, list) or not slots:
+            fail(f"{at}.slots", "must be a non-empty list of slot ids like \"2-4\"")
+        try:
+            slots = tuple(lot.slot(s).id for s in slots)
+        except ValueError as e:
+            fail(f"{at}.slots", str(e))
+    weathers = b.get("weathers", [0])
+    if not isinstance(weathers, list) or not weathers:
+        fail(f"{at}.weathers", "must be a non-empty list of weather ids")
+    for w in weathers:
+        if isinstance(w, bool) or not isinstance(w, int) or w not in WEATHERS:
+            fail(f"{at}.weathers", f"weather {w!r} unknown: known weathers are "
+                 + ", ".join(str(k) for k in WEATHERS))
+    train = _parse_starts(b.get("train", []), f"{at}.train", fail)
+    val = _parse_starts(b.get("val", []), f"{at}.val", fail)
+    if not train and not val:
+        fail(at, "asks for no routes: give train and/or val starts")
+    group = b.get("group", f"block {i}")
+    if not isinstance(group, str):
+        fail(f"{at}.group", "must be a string")
+    names = _parse_conditions(b.get("condition", DEFAULT_CONDITION), f"{at}.condition", fail)
+    n_agents = _parse_agents(b.get("agents", 0), f"{at}.agents", fail)
+    recipes = []
+    for c in names:
+        for w in weathers:
+            try:
+                recipes.append(Recipe(name, b_style, group, seed_list, w, train, val,
+                                      slots=slots, condition=c, kind=kind,
+                                      manoeuvre=manoeuvre, agents=n_agents))
+            except ScheduleError as e:
+                fail(at, str(e))
+            try:  # the block's own routes: a start its slots cannot take names the block
+                build_schedule(name, (recipes[-1],), speed_limit_kmh=limit)
+            except RouteSpecError as e:
+                fail(at, str(e))
+    return recipes
 
 
 def _parse_kind(b: dict, at: str, fail) -> tuple[str, str]:
