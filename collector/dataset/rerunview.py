@@ -155,18 +155,18 @@ def _log_top_view(log: _Log, rf: RouteFile, pose: np.ndarray, agents) -> None:
         if s is not None:
             strips.append(s)
             colours.append(LAYER_COLOURS.get(sh.layer, (200, 200, 200)))
-    log.static("top/lot", rr.LineStrips2D(strips, colors=colours, radii=0.05, draw_order=1.0))
+    log.static("top/lot", rr.LineStrips2D(strips, colors=colours, radii=0.15, draw_order=1.0))
     if slot:
         try:
             log.static("top/target", rr.LineStrips2D(
                 [_closed(box_corners_world(*target_box(slot)))],
-                colors=[LAYER_COLOURS["target"]], radii=0.12, labels=[f"target {slot}"],
+                colors=[LAYER_COLOURS["target"]], radii=0.3, labels=[f"target {slot}"],
                 draw_order=2.0))
         except ValueError:
             pass
     if len(pose):
         log.static("top/path", rr.LineStrips2D([_m(pose[:, :2])], colors=[(40, 180, 240)],
-                                               radii=0.08, draw_order=3.0))
+                                               radii=0.25, draw_order=3.0))
 
 
 def _log_frames(log: _Log, rf: RouteFile, pose: np.ndarray, agents, poses) -> None:
@@ -183,7 +183,7 @@ def _log_frames(log: _Log, rf: RouteFile, pose: np.ndarray, agents, poses) -> No
         log.at(i)
         x, y, yaw = float(pose[i, 0]), float(pose[i, 1]), float(pose[i, 5])
         rec.log("top/car", rr.LineStrips2D([_closed(box_corners_world(x, y, yaw, *EGO_HALF))],
-                                           colors=[(230, 150, 40)], radii=0.1,
+                                           colors=[(230, 150, 40)], radii=0.25,
                                            draw_order=5.0))
         if len(agents):
             s, labels = _agent_strips(agents, poses[i])
@@ -249,6 +249,7 @@ def view_route(path: str | os.PathLike, save: str | os.PathLike | None = None) -
                 raise ViewError(f"cannot open Rerun's viewer ({exc}); write a recording "
                                 "with --save FILE.rrd and open it with `rerun FILE.rrd`") from None
         try:
+            rec.send_blueprint(layout(rf.has_sensors))
             summary = log_route(rec, rf)
         except (KeyError, OSError) as exc:
             raise ViewError(f"{path}: {exc}") from None
@@ -257,6 +258,26 @@ def view_route(path: str | os.PathLike, save: str | os.PathLike | None = None) -
             if save is not None:
                 rec.disconnect()
     return summary
+
+
+def layout(has_sensors: bool):
+    """The viewer's default layout: the four cameras over the top view and the BEV on the
+    left, the commands and labels, and the speed, on the right (a drive-only route: the top
+    view and the plots)."""
+    import rerun.blueprint as rrb
+
+    top = rrb.Spatial2DView(origin="/top", name="top view", background=[30, 30, 30])
+    plots = rrb.Vertical(rrb.TimeSeriesView(origin="/plots/command", name="commands"),
+                         rrb.TimeSeriesView(origin="/plots/label", name="expert labels"),
+                         rrb.TimeSeriesView(origin="/plots/speed_kmh", name="speed km/h"))
+    if not has_sensors:
+        return rrb.Blueprint(rrb.Horizontal(top, plots, column_shares=[3, 2]),
+                             collapse_panels=True)
+    cams = rrb.Grid(*[rrb.Spatial2DView(origin=f"/cameras/{c}", contents=["$origin/rgb"],
+                                        name=c) for c in CAMERA_NAMES], grid_columns=2)
+    below = rrb.Horizontal(top, rrb.Spatial2DView(origin="/bev", name="BEV"))
+    return rrb.Blueprint(rrb.Horizontal(rrb.Vertical(cams, below, row_shares=[3, 2]), plots,
+                                        column_shares=[3, 2]), collapse_panels=True)
 
 
 def read_recording(path: str | os.PathLike) -> dict[str, set[int]]:
