@@ -456,6 +456,7 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
     from scenarios.rayutil import RayError
 
     err = err or (lambda line: print(f"{PROG}: {line}", file=sys.stderr))
+    held: list[str] = []  # a line said while the dashboard holds the terminal, shown after
     try:
         renderer = choose_renderer(cfg.renderer, window=not cfg.headless, warn=err)
     except RendererError as e:
@@ -467,6 +468,7 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
     use_tui = not cfg.no_tui and sys.stdout.isatty() and cfg.ray is None
     collection = Collection(schedule, run_cfg, board, requests,
                             echo=None if use_tui else echo)
+    said = held.append if use_tui else err
     try:
         collection.prepare()
         driver = make_driver(dcfg)
@@ -485,14 +487,14 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
             summary = _drive_on_ray(cfg, collection, dcfg, err)
         else:
             summary = _drive(cfg, collection, driver, board, requests, use_tui,
-                             on_ctrl_c=lambda: err(collection.interrupt(dcfg.human)))
+                             on_ctrl_c=lambda signum: said(collection.interrupt(signum)))
     except (DeviceError, CollectError, RayError) as e:
         err(str(e))
         return 1
     except KeyboardInterrupt:
-        err("interrupted: the current attempt was dropped; complete routes are kept, and "
-            "the same command resumes (renders what is left first)")
-        return 130
+        err(held[0] if held else "interrupted: the current attempt was dropped; complete "
+            "routes are kept, and the same command resumes (renders what is left first)")
+        return 128 + collection.summary.signum
     except OSError as e:  # a full disk or an I/O error while writing a route
         err(f"cannot write the dataset ({_os_error(e)}): the route in progress was "
             "dropped, earlier routes are intact; free space (or fix the disk) and run the "
@@ -500,10 +502,12 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
         return 1
     finally:
         collection.close()
+    for line in held:
+        err(line)
     for line in summary.lines():
         echo(line)
     if summary.interrupted:
-        return 130
+        return 128 + summary.signum
     return 1 if summary.render_failures else 0
 
 
@@ -534,7 +538,8 @@ def _drive(cfg: CollectConfig, collection, driver, board, requests, use_tui: boo
         resource_tracker.ensure_running()
         import pybullet  # noqa: F401 - its banner prints now, not over the dashboard
 
-        return run_dashboard(board, requests, work)
+        with _ctrl_c(on_ctrl_c):
+            return run_dashboard(board, requests, work, on_interrupt=on_ctrl_c)
     with _ctrl_c(on_ctrl_c):
         return work()
 
@@ -544,7 +549,7 @@ def _drive_on_ray(cfg: CollectConfig, collection, dcfg, err):
     graceful first Ctrl-C (no new routes are taken; the ones running are dropped)."""
     from collector.raycollect import run_on_ray
 
-    with _ctrl_c(lambda: err(collection.interrupt(False))):
+    with _ctrl_c(lambda signum: err(collection.interrupt(signum))):
         return run_on_ray(collection, dcfg, cfg.ray)
 
 
@@ -554,26 +559,27 @@ def _os_error(e: OSError) -> str:
 
 @contextlib.contextmanager
 def _ctrl_c(first):
-    """SIGINT: the first press calls ``first()`` (a graceful stop); the second raises
-    KeyboardInterrupt (stop at once). The previous handler comes back afterwards."""
+    """SIGINT or SIGTERM: the first calls ``first(signum)`` (stop now, cleanly); a second
+    raises KeyboardInterrupt (stop at once). The previous handlers come back afterwards."""
     presses = []
 
     def handler(signum, frame):
         presses.append(1)
         if len(presses) == 1:
-            first()
+            first(signum)
         else:
             raise KeyboardInterrupt
 
     try:
-        old = signal.signal(signal.SIGINT, handler)
+        old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     except ValueError:  # not the main thread: leave Ctrl-C as it is
         yield
         return
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, old)
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -10,6 +10,7 @@ is written (move it away). ``limit`` counts the routes *driven* in this run.
 
 from __future__ import annotations
 
+import signal
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -105,7 +106,8 @@ class Summary:
     render_failures: list[tuple[str, str]] = field(default_factory=list)
     loop: LoopStats = field(default_factory=LoopStats)
     stopped_early: bool = False
-    interrupted: bool = False  # Ctrl-C (exit code 130)
+    interrupted: bool = False  # Ctrl-C or SIGTERM (exit code 128 + signum: 130, 143)
+    signum: int = signal.SIGINT  # the signal that interrupted the run
 
     def lines(self) -> list[str]:
         splits = ", ".join(f"{s} {self.done.get(s, 0)}/{n}" for s, n in self.total.items())
@@ -294,16 +296,20 @@ class Collection:
                           rendered_routes=queue.routes_done)
 
     # ------------------------------------------------------------------ run
-    def interrupt(self, human: bool) -> str:
-        """The first Ctrl-C: a human's route ends normally, the expert's now; pending
-        renders are left to the next run. Returns the line to show."""
+    def interrupt(self, signum: int = signal.SIGINT) -> str:
+        """The first Ctrl-C (SIGINT, the dashboard's key) or SIGTERM: the run stops now,
+        for every driver (a person who wants to finish the route presses Esc first); the
+        attempt in progress is dropped, pending renders are left to the next run. Returns
+        the line to show."""
         self.interrupted = True
-        self.requests.post("quit" if human else "stop")
-        later = "routes waiting for their sensors are rendered on the next run"
-        if human:
-            return f"Ctrl-C: stopping after this route (Ctrl-C again: stop now); {later}"
-        return (f"Ctrl-C: stopping now, the route in progress is dropped (Ctrl-C again: "
-                f"stop at once); {later}")
+        self.summary.signum = signum
+        self.requests.post("stop")
+        name = "Ctrl-C" if signum == signal.SIGINT else signal.Signals(signum).name
+        line = (f"{name}: stopping now; the attempt in progress is dropped, complete routes "
+                "are kept, routes waiting for their sensors are rendered on the next run; "
+                "the same command resumes")
+        self.board.log(line)
+        return line
 
     def run(self, driver) -> Summary:
         cfg = self.cfg
@@ -326,7 +332,7 @@ class Collection:
             n_all = len(self.routes)
             position = {r.route_id: i for i, r in enumerate(self.routes, start=1)}
             for r in todo:
-                if self.interrupted:
+                if self.interrupted or self.requests.stopped.is_set():
                     break
                 self._poll_render(queue)
                 self.emit(f"[{position[r.route_id]}/{n_all}] {r.route_id} ({r.split}, slot "
@@ -368,9 +374,14 @@ class Collection:
         return self.summary
 
     def _wait_render(self, queue: RenderQueue) -> None:
-        if self.interrupted:
+        if self.interrupted or self.requests.stopped.is_set():
             raise _StopRendering
         self._poll_render(queue)
+        self.board.update_route(message=f"rendering the sensors: {len(queue)} route(s) left")
+        if self.window is not None:  # the window stays alive while the routes render
+            if self.window.draw_waiting(self.board.get()):
+                self.emit("window closed: the routes left render on the next run")
+                raise _StopRendering
 
     def _drive(self, r: RouteSpec, driver, loop: LoopConfig, submit):
         result = drive_route(r, self.folder, self.schedule.name, self.cfg, driver, loop,
@@ -399,7 +410,9 @@ class Collection:
             self.emit(f"{r.route_id}: parked in {result.park_time_s:.1f} s, position error "
                       f"{result.position_error_m:.3f} m, orientation error "
                       f"{result.orientation_error_deg:.2f} deg, {result.n_frames} frames, "
-                      f"{result.attempts} attempt(s)")
+                      f"{result.attempts} attempt(s)"
+                      + (f", {result.idle_s:.1f} s idle before the first input (not recorded)"
+                         if result.idle_s > 0 else ""))
             submit(path)
         elif result.end is RouteEnd.KEPT_FAILED:
             self.summary.kept_failed += 1

@@ -4,20 +4,24 @@
 
 The dashboard only reads :class:`~collector.status.Status` snapshots from a
 :class:`~collector.status.StatusBoard` (on a 0.2 s timer) and posts requests
-(``p`` pause, ``s`` skip route, ``q`` quit after the route). The collection itself runs
-in a thread worker; when it returns the dashboard shows "finished" and exits, and
-:func:`run_dashboard` returns its result (or re-raises its exception). All text comes from
+(``p`` pause, ``s`` skip route, ``q`` quit after the route; ``ctrl+c`` and ``ctrl+q``
+stop now: the attempt in progress is dropped). The collection itself runs in a thread
+worker; when it returns the dashboard shows "finished" and exits, and
+:func:`run_dashboard` returns its result (or re-raises its exception). The worker never
+outlives the dashboard: closed in any way, it posts "stop" and waits for the loop. All text comes from
 the pure helpers below and in :mod:`collector.viewfmt`.
 """
 
 from __future__ import annotations
 
+import signal
 import threading
 from typing import Callable
 
 from rich.table import Table
 from rich.text import Text
 from textual.app import App, ComposeResult
+from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
 from textual.widgets import Footer, Header, Log, ProgressBar, Static
 
@@ -26,6 +30,7 @@ from collector.status import Requests, Status, StatusBoard
 from scenarios import lot
 
 GRID_ROWS = (2, 3)  # the rows that hold target slots, as the lot lays them out
+WORKER_STOP_S = 10.0  # the most the closed dashboard waits for the stopped drive loop
 
 
 # ---------------------------------------------------------------- pure helpers
@@ -121,12 +126,17 @@ class CollectorDashboard(App):
         ("p", "request_pause", "Pause / resume"),
         ("s", "request_skip", "Skip route"),
         ("q", "request_quit", "Quit after route"),
+        # the terminal's Ctrl-C is a key here (textual's raw mode): the same stop as SIGINT
+        Binding("ctrl+c", "interrupt", "Stop now", priority=True),
+        Binding("ctrl+q", "interrupt", "Stop now", show=False, priority=True),
     ]
 
     def __init__(self, board: StatusBoard, requests: Requests,
                  worker: Callable[[], object] | None = None, refresh_s: float = 0.2,
-                 finish_delay_s: float = 1.0) -> None:
+                 finish_delay_s: float = 1.0,
+                 on_interrupt: Callable[[int], object] | None = None) -> None:
         super().__init__()
+        self.on_interrupt = on_interrupt  # the run's stop (Collection.interrupt), by signum
         self.board = board
         self.requests = requests
         self.refresh_s = refresh_s
@@ -165,8 +175,8 @@ class CollectorDashboard(App):
 
     def on_unmount(self) -> None:
         if self._work is not None and not self.worker_result.done.is_set():
-            # Closed (ctrl+q) while collecting: the loop stops after the route in progress.
-            self.requests.post("quit")
+            # closed while collecting: the loop stops now (run_dashboard waits for it)
+            self.requests.post("stop")
 
     # -------------------------------------------------------------- the worker
     def _run_work(self) -> None:
@@ -188,7 +198,7 @@ class CollectorDashboard(App):
         else:
             self.finished_text = f"failed: {self.worker_result.error}"
         self.query_one("#state", Static).update(self.finished_text)
-        if self.finish_delay_s > 0:
+        if self.finish_delay_s > 0 and not self.requests.stopped.is_set():
             self.set_timer(self.finish_delay_s, self.exit)
         else:
             self.exit()
@@ -201,6 +211,20 @@ class CollectorDashboard(App):
     def action_request_skip(self) -> None:
         self.requests.post("skip")
         self.notify("skipping this route", timeout=2)
+
+    def action_interrupt(self) -> None:
+        """Ctrl-C / ctrl+q: stop the run now (as SIGINT does); without a run, close."""
+        if self._work is None or self.worker_result.done.is_set():
+            self.exit()
+            return
+        if self.requests.stopped.is_set():
+            return
+        if self.on_interrupt is not None:
+            self.on_interrupt(signal.SIGINT)
+        else:
+            self.requests.post("stop")
+        self.query_one("#state", Static).update("stopping now: the attempt in progress is "
+                                                "dropped")
 
     def action_request_quit(self) -> None:
         self.requests.post("quit")
@@ -239,15 +263,24 @@ class CollectorDashboard(App):
 
 
 def run_dashboard(board: StatusBoard, requests: Requests, worker: Callable[[], object],
-                  finish_delay_s: float = 1.0, headless: bool = False) -> object:
+                  finish_delay_s: float = 1.0, headless: bool = False,
+                  on_interrupt: Callable[[int], object] | None = None) -> object:
     """Run the dashboard in this thread and ``worker`` in a thread; return its result.
 
-    If the dashboard is closed first (ctrl+q), the loop is asked to quit after the route
-    and this waits for it. The worker's exception, if any, is re-raised here.
+    Ctrl-C / ctrl+q in the dashboard call ``on_interrupt(SIGINT)`` (else post "stop").
+    However the dashboard ends (a key, a KeyboardInterrupt), a worker still running is
+    stopped ("stop") and waited for (at most WORKER_STOP_S), so the process never exits
+    with the loop still driving. The worker's exception, if any, is re-raised here.
     """
-    app = CollectorDashboard(board, requests, worker, finish_delay_s=finish_delay_s)
-    app.run(headless=headless)
-    app.worker_result.done.wait()
+    app = CollectorDashboard(board, requests, worker, finish_delay_s=finish_delay_s,
+                             on_interrupt=on_interrupt)
+    try:
+        app.run(headless=headless)
+    finally:
+        if not app.worker_result.done.is_set():
+            requests.post("stop")
+            if not app.worker_result.done.wait(WORKER_STOP_S):
+                raise RuntimeError(f"the drive loop did not stop in {WORKER_STOP_S:g} s")
     if app.worker_result.error is not None:
         raise app.worker_result.error
     return app.worker_result.result

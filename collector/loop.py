@@ -6,12 +6,18 @@ simulation and the recording follow ticks, not the wall clock): it runs the next
 without sleeping until it has caught up, so the data is the same paced or not and a slow
 tick only shows as lag. ``LoopStats`` reports the overruns and the worst lag.
 
+A ``stop`` event (:attr:`collector.status.Requests.stopped`: Ctrl-C, SIGTERM, the
+dashboard closed) ends the loop before its next tick, and a paced loop waits on it
+instead of sleeping, so a stop is seen within one tick however the tick function is
+busy with its own requests.
+
 Collaborators come in as arguments (the tick function, the clock and the sleep), so the
 loop is tested without pygame and without waiting.
 """
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -36,6 +42,7 @@ class LoopStats:
     max_lag_s: float = 0.0  # worst lateness of a tick's end behind its deadline
     busy_s: float = 0.0  # time spent inside tick()
     wall_s: float = 0.0
+    stopped: bool = False  # ended by the stop event, not by tick()
 
     @property
     def ticks_per_s(self) -> float:
@@ -52,14 +59,21 @@ class LoopStats:
 def run_fixed_rate(tick: Callable[[int], bool], config: LoopConfig, *,
                    clock: Callable[[], float] = time.perf_counter,
                    sleep: Callable[[float], None] = time.sleep,
-                   max_ticks: int | None = None) -> LoopStats:
-    """Call ``tick(k)`` for k = 0, 1, ... until it returns False (or ``max_ticks``)."""
+                   max_ticks: int | None = None,
+                   stop: threading.Event | None = None) -> LoopStats:
+    """Call ``tick(k)`` for k = 0, 1, ... until it returns False (or ``max_ticks``, or
+    ``stop`` is set: ``LoopStats.stopped``)."""
+    if stop is not None and sleep is time.sleep:
+        sleep = stop.wait  # a paced loop wakes at once when stopped
     period = 1.0 / config.hz
     stats = LoopStats()
     start = clock()
     k = 0
     try:
         while max_ticks is None or k < max_ticks:
+            if stop is not None and stop.is_set():
+                stats.stopped = True
+                break
             t0 = clock()
             go_on = tick(k)
             t1 = clock()

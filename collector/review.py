@@ -87,8 +87,10 @@ def review_choice(events) -> str | None:
 
 
 def run_review(info: ReviewInfo, seconds: float, *, driver=None, window=None, world=None,
-               status=None, paced: bool = True, script_t0: float = 0.0) -> str:
-    """Show the review until a choice or ``seconds`` (KEEP). Returns KEEP, DISCARD or QUIT.
+               status=None, paced: bool = True, script_t0: float = 0.0,
+               stop=None) -> str:
+    """Show the review until a choice or ``seconds`` (KEEP). Returns KEEP, DISCARD or QUIT
+    (the window closed, or the ``stop`` event set: Ctrl-C, SIGTERM).
 
     ``paced`` False (scripted runs, tests) steps the review clock without sleeping and
     draws only its first frame."""
@@ -100,6 +102,8 @@ def run_review(info: ReviewInfo, seconds: float, *, driver=None, window=None, wo
     start = time.perf_counter()
     pygame.event.clear()  # what was pressed while driving is not a review answer
     while t < seconds:
+        if stop is not None and stop.is_set():
+            return QUIT
         if poll is not None:
             poll(script_t0 + t)
         events = pygame.event.get()
@@ -115,7 +119,7 @@ def run_review(info: ReviewInfo, seconds: float, *, driver=None, window=None, wo
         if paced:
             delay = start + t - time.perf_counter()
             if delay > 0:
-                time.sleep(delay)
+                (stop.wait if stop is not None else time.sleep)(delay)
     return KEEP
 
 

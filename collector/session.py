@@ -26,6 +26,14 @@ flag and events, and the expert's label: a labelling :class:`controls.expert.Exp
 for the attempt answers ``label(state)`` on the true state at every recorded frame, for
 every driver (``RouteRules.labels``; off: NaN).
 
+A person's attempt starts at their first input: until then the world stands still (no
+physics, no frames, the attempt's clock at 0), and the wait is reported (the file's
+``idle_s``, a log line), not recorded. The expert and a model start at once.
+
+Stops: the "stop" request (Ctrl-C, SIGTERM, the dashboard closed) sets
+``Requests.stopped``; the paced loop and the review screen wake on it, the attempt in
+progress is dropped and the run ends.
+
 Pauses: the pause key or request freezes the world (no physics, no frames). A lost
 controller gives FULL_BRAKE; the car brakes to a stop (those braking frames are recorded,
 they are real driving) and then the route pauses until ``CONTROLLER_BACK``.
@@ -42,8 +50,8 @@ from typing import Any
 from collector.loop import LoopConfig, LoopStats, run_fixed_rate
 from collector.dataset.routefile import DRIVER_CODES, TAKEOVER_END, TAKEOVER_START, RouteWriter
 from collector.status import Requests, StatusBoard
-from controls.command import ControlEvent
-from controls.drivers import driver_role
+from controls.command import ControlEvent, is_input
+from controls.drivers import DeviceDriver, driver_role
 from scenarios import goal, lot
 from scenarios.clock import TICKS_PER_CONTROL
 from scenarios.episode import (START_HOLD_S, CannotDrive, Decision, EndedBy, EpisodeRules,
@@ -100,6 +108,7 @@ class RouteResult:
     position_error_m: float | None = None
     orientation_error_deg: float | None = None
     park_time_s: float | None = None  # sim time when the car came to rest in the slot
+    idle_s: float = 0.0  # s the parked attempt waited for the driver's first input
     failed_as: Outcome | None = None  # KEPT_FAILED: the judge's verdict (CR, TR, NTSR, ...)
     quit_after: bool = False  # the driver asked to stop after this route
     loop: LoopStats = field(default_factory=LoopStats)
@@ -113,7 +122,13 @@ def target_frames(spec: RouteSpec, x: float, y: float, yaw: float):
 
 class _Seat:
     """The collector's side of the driver's seat: pause (the driver's button or the
-    dashboard), quit-after-route and the controller lost / back lines, around any driver."""
+    dashboard), quit-after-route, the controller lost / back lines, and the wait for a
+    person's first input, around any driver.
+
+    A person's device (pad, keyboard, the virtual pad: a :class:`DeviceDriver`) holds the
+    world still until its first input (:func:`controls.command.is_input`): no physics, no
+    frames, the attempt's clock at 0; the wait is reported (``idle_s``), not recorded.
+    The expert and a model start at once."""
 
     def __init__(self, session: "RouteSession", driver) -> None:
         self.session = session
@@ -123,18 +138,30 @@ class _Seat:
         self.paused = False
         self.lost = False
         self.decision: Decision | None = None
+        self.waiting = False  # for a person's first input
+        self.idle_s = 0.0  # s waited for it in this attempt (loop ticks: wall s when paced)
 
     def reset(self, task, world) -> None:
         self.driver.reset(task, world)
+        self.waiting = isinstance(self.driver, DeviceDriver)
+        self.idle_s = 0.0
 
     def act(self, obs):
         d = self.driver.act(obs)
+        if self.waiting and not d.end and not d.freeze:
+            if is_input(d.command):
+                self.waiting = False
+                self.session.on_first_input(self.idle_s)
+            else:
+                self.idle_s += self.ticks_per_act * self.session.dt
+                d = replace(d, freeze=True)
         route_id = self.session.spec.route_id
         for ev in d.events:
             if ev is ControlEvent.PAUSE:
                 self.paused = not self.paused
-            elif ev is ControlEvent.QUIT_AFTER_ROUTE:
+            elif ev is ControlEvent.QUIT_AFTER_ROUTE:  # Esc: both views say so
                 self.session.quit_after = True
+                self.session.board.update(quit_requested=True)
             elif ev is ControlEvent.CONTROLLER_LOST:
                 self.lost = True
                 self.session.on_event(f"{route_id}: controller lost, braking; plug it back in")
@@ -249,6 +276,12 @@ class RouteSession:
         self.seat = _Seat(self, driver)
         self.review_discards = 0
 
+    def on_first_input(self, idle_s: float) -> None:
+        """A person's first input of the attempt: the recording starts here."""
+        if idle_s > 0:
+            self.on_event(f"{self.spec.route_id}: first input after {idle_s:.1f} s idle; "
+                          "recording from here")
+
     def _rumble(self, pattern: str) -> None:
         fn = getattr(self.driver, "rumble", None)
         if fn is not None:
@@ -264,7 +297,8 @@ class RouteSession:
         self.board.update_route(message="review: A keep, B discard")
         choice = review.run_review(info, self.rules.review_s, driver=self.driver,
                                    window=self.window, world=world, status=self.board.get(),
-                                   paced=self.loop.paced, script_t0=world.time)
+                                   paced=self.loop.paced, script_t0=world.time,
+                                   stop=self.requests.stopped)
         if choice == review.QUIT:  # window closed: keep the route, stop after it
             self.quit_after = True
             return review.KEEP
@@ -325,18 +359,19 @@ class RouteSession:
                     result.position_error_m = verdict.position_error_m
                     result.orientation_error_deg = verdict.orientation_error_deg
                     result.park_time_s = verdict.park_time_s
+                    result.idle_s = self.seat.idle_s
                     self.board.update_route(
                         final_position_error_m=verdict.position_error_m,
                         final_orientation_error_deg=verdict.orientation_error_deg,
                         final_park_time_s=verdict.park_time_s, message="parked")
                     break
+                if end in ("skip", "quit"):  # dropped, not a discarded attempt
+                    result.end = RouteEnd.SKIPPED if end == "skip" else RouteEnd.QUIT
+                    break
                 result.discarded += 1
                 result.reasons.append(end)
                 self.board.update(discarded_attempts=self.board.get().discarded_attempts + 1)
                 self.board.update_route(discarded=result.discarded)
-                if end in ("skip", "quit"):
-                    result.end = RouteEnd.SKIPPED if end == "skip" else RouteEnd.QUIT
-                    break
                 self.on_event(f"{self.spec.route_id}: attempt {result.attempts} discarded "
                               f"({end})")
                 if self.rules.max_attempts and result.attempts >= self.rules.max_attempts:
@@ -382,13 +417,17 @@ class RouteSession:
                     self._show(world, runner, writer.n_frames)
                 return going
 
-            stats = run_fixed_rate(tick, self.loop)
+            stats = run_fixed_rate(tick, self.loop, stop=self.requests.stopped)
+            if stats.stopped and not runner.done:  # Ctrl-C, SIGTERM: the run ends now
+                runner.stop("quit")
+                self.quit_now = True
             end = end_reason(runner.verdict, rules) if runner.verdict else "stopped"
             if end == "parked" and writer.n_frames > 0:
                 v = runner.verdict  # the driver's figures travel with the route
                 writer.h5.attrs["position_error_m"] = float(v.position_error_m)
                 writer.h5.attrs["orientation_error_deg"] = float(v.orientation_error_deg)
                 writer.h5.attrs["park_time_s"] = float(v.park_time_s)
+                writer.h5.attrs["idle_s"] = float(self.seat.idle_s)  # before the first input
                 writer.finalize()
                 return "parked", writer.n_frames, runner.verdict, stats
             outcome = runner.verdict.outcome if runner.verdict else None  # EndedBy: None
@@ -428,6 +467,7 @@ class RouteSession:
         frozen = d is not None and d.freeze
         message = ("controller lost: plug it back in" if self.seat.lost else
                    "paused" if self.seat.paused else
+                   "waiting for your first input (not recorded)" if self.seat.waiting else
                    "hold still" if in_window else "drive")
         status = self.board.update_route(
             sim_time_s=world.time, speed_kmh=s.speed_kmh,
@@ -438,7 +478,7 @@ class RouteSession:
             goal_angle_deg=math.degrees(lot.wrap_angle(s.yaw - g.yaw)),
             in_success_window=in_window,
             hold_s=(world.time - holding[2]) if in_window else 0.0,
-            paused=frozen, controller_lost=self.seat.lost, message=message, frames=n_frames,
+            paused=frozen and not self.seat.waiting, controller_lost=self.seat.lost, message=message, frames=n_frames,
             driving=driver_role(self.driver), takeovers=getattr(self.driver, "takeovers", 0))
         if hasattr(self.driver, "total_takeovers"):
             status = self.board.update(takeovers=self.driver.total_takeovers)

@@ -102,11 +102,15 @@ class StatusBoard:
 
 
 class Requests:
-    """Requests from a view to the drive loop (dashboard keys): pause, skip, quit."""
+    """Requests from a view to the drive loop (dashboard keys): pause, skip, quit, stop.
+
+    "stop" also sets :attr:`stopped`, the event every wait of the run honours (the paced
+    loop, the review screen, the render wait), so a stop is never left in the queue."""
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._pending: list[str] = []
+        self.stopped = threading.Event()
 
     def post(self, request: str) -> None:
         # stop: end the attempt now (dropped) and stop the run (the first Ctrl-C, expert)
@@ -114,6 +118,8 @@ class Requests:
             raise ValueError(f"unknown request {request!r}")
         with self._lock:
             self._pending.append(request)
+        if request == "stop":
+            self.stopped.set()
 
     def take(self) -> list[str]:
         with self._lock:

@@ -63,6 +63,7 @@ KERB = (175, 175, 170)
 SHADOW = (52, 53, 56)
 TARGET = (40, 190, 90)
 EGO = (40, 140, 220)
+POLE_GHOST = (200, 204, 210)  # a faded streetlight pole in the chase view
 MAP_COLOURS = {"road": ROAD, "lot": ASPHALT, "shadow": SHADOW, "target": TARGET,
                "paint": PAINT, "kerb": KERB, "light": KERB}  # the lot map's layers
 
@@ -134,12 +135,14 @@ def draw_agents(surf, world, px_per_m: float, offset=(0, 0)) -> None:
             draw_map_shape(surf, sh, px_per_m, offset)
 
 
-def driver_view_rgb(world, cam: CameraSpec, pose=None, renderer: str = "pybullet") -> np.ndarray:
+def driver_view_rgb(world, cam: CameraSpec, pose=None, renderer: str = "pybullet",
+                    hide=()) -> np.ndarray:
     """RGB (H, W, 3) uint8 of one camera on the ego: ``renderer`` "gl" draws it with the GL
     camera renderer (scenarios.glrender, no sun shadow map: a few ms), else the world's
     pybullet client renders it (tens of ms on a software renderer).
 
     Only the colour image: no depth conversion or class labels (those are for recording).
+    ``hide``: bodies left out (the GL renderer only: the chase view's occluders).
     """
     pose = pose or world.state
     if renderer == "gl":
@@ -147,7 +150,8 @@ def driver_view_rgb(world, cam: CameraSpec, pose=None, renderer: str = "pybullet
 
         # a chase view is no camera lens: no rain drops on it
         return glrender.scene_for(world).render_cameras((cam,), pose, False,
-                                                        lens=cam.name != "chase")[0][0]
+                                                        lens=cam.name != "chase",
+                                                        hide=hide)[0][0]
     view = world.view_matrix(*pybullet_view(cam, pose))
     proj = world.projection_matrix(cam.vfov_deg, cam.width / cam.height, cam.near, cam.far)
     with quiet_stdout():  # the first EGL render prints its banner on fd 1
@@ -180,6 +184,7 @@ class DriverWindow:
         self._view_surface = None
         self._view_time = -math.inf
         self._view_pose = None
+        self._still = None  # the last drawn frame, under draw_waiting's frames
         self.view_renders = 0  # driver-view renders so far (for benchmarks and tests)
 
     # ------------------------------------------------------------------ lifecycle
@@ -232,12 +237,34 @@ class DriverWindow:
         if self.screen is None:
             raise RuntimeError("open() the window before draw()")
         screen = self.screen
+        self._still = None
         screen.fill(BG)
         self._draw_view(world, frame)
         self._draw_banners(status)
         self._draw_hud(status)
         self._draw_side(world, status)
         pygame.display.flip()
+
+    def draw_waiting(self, status: Status) -> bool:
+        """One frame while no route is driven (its routes render at the end of a run): the
+        last drawn frame under the status's banners and message, with a clock that moves,
+        so the window never looks frozen; the window's events are pumped. Cheap (no
+        render): call it at 10 Hz or more. Returns True when the window was closed."""
+        import pygame
+
+        if self.screen is None:
+            return False
+        closed = bool(self.handle_window_events(pygame.event.get()))
+        if self._still is None:
+            self._still = self.screen.copy()
+        self.screen.blit(self._still, (0, 0))
+        self._draw_banners(status)
+        x, y, w, h = self.layout.view
+        dots = "." * (1 + int(time.perf_counter() * 2) % 3)
+        self._overlay((x + w - 190, y, 190, 26), (0, 0, 0), 140)
+        self._blit_text(f"rendering{dots}", (x + w - 180, y + 6), 22, AMBER)
+        pygame.display.flip()
+        return closed
 
     def _font(self, size: int):
         import pygame
@@ -276,8 +303,15 @@ class DriverWindow:
             # a quarter period of slack: draws paced at the view rate must not skip every other
             stale = now - self._view_time >= 0.75 * self.view_period
             if self._view_surface is None or (stale and pose != self._view_pose):
-                rgb = driver_view_rgb(world, self.camera, renderer=self.view_renderer)
+                ghosts = []
+                if self.view == "chase" and self.view_renderer == "gl":
+                    from collector.chase import occluders
+
+                    ghosts = occluders(world, self.camera, world.state)
+                rgb = driver_view_rgb(world, self.camera, renderer=self.view_renderer,
+                                      hide=frozenset(b for b, _ in ghosts))
                 self._view_surface = self._to_surface(rgb, (w, h))
+                self._draw_ghosts([uv for _, uv in ghosts], (w, h))
                 self._outline_target(world, (w, h))
                 self._view_time, self._view_pose = now, pose
                 self.view_renders += 1
@@ -295,6 +329,20 @@ class DriverWindow:
         self.view_renderer = "gl" if use_gl else "pybullet"
         if self.view_period is None:
             self.view_period = 1.0 / (30.0 if use_gl else 10.0)
+
+    def _draw_ghosts(self, outlines, size: tuple[int, int]) -> None:
+        """The faded poles (collector/chase.py): translucent, where they stand."""
+        import pygame
+
+        if not outlines:
+            return
+        scale = size[0] / self.camera.width
+        layer = pygame.Surface(size, pygame.SRCALPHA)
+        for uv in outlines:
+            poly = [(float(u * scale), float(v * scale)) for u, v in uv]
+            pygame.draw.polygon(layer, (*POLE_GHOST, 60), poly)
+            pygame.draw.polygon(layer, (*POLE_GHOST, 150), poly, 1)
+        self._view_surface.blit(layer, (0, 0))
 
     def _outline_target(self, world, size: tuple[int, int]) -> None:
         """Outline the target slot on the driver's view (drawn over, so seen through cars)."""

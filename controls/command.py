@@ -30,6 +30,14 @@ class Command:
 FULL_BRAKE = Command(throttle=0.0, brake=1.0, steer=0.0)
 
 
+def is_input(cmd: Command) -> bool:
+    """The driver touched a control: a pedal, the steering (on the recorded grid: a stick
+    resting inside its dead zone reads 0), reverse gear or the hand brake. A route's
+    recorded frames start at a person's first input (docs/collecting.md)."""
+    return bool(cmd.throttle > 0 or cmd.brake > 0 or cmd.steer != 0 or cmd.reverse
+                or cmd.hand_brake)
+
+
 class ControlEvent(enum.Enum):
     TOGGLE_REVERSE = "toggle_reverse"
     RESTART_ROUTE = "restart_route"  # discard this attempt, back to the start pose

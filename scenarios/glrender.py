@@ -868,9 +868,9 @@ class GLScene:
         self.ego_caster.render()
         self._ego_light_pose = key
 
-    def _draw(self, view: np.ndarray, proj: np.ndarray, pose, models=None) -> None:
+    def _draw(self, view: np.ndarray, proj: np.ndarray, pose, models=None, hide=()) -> None:
         """One camera's draws; ``models``: :meth:`_frame_models` of ``pose`` (made here when
-        None)."""
+        None); ``hide``: bodies not drawn."""
         ego_model, agent_models = self._frame_models(pose) if models is None else models
         prog = self.prog
         clip = proj @ view
@@ -884,10 +884,10 @@ class GLScene:
         if self._agent_ranges:
             self._draw_agents(agent_models)
         prog["model"].write(_IDENTITY)
-        for first, count in self._visible_ranges(clip):
+        for first, count in self._visible_ranges(clip, hide):
             self.static.render(first=first, vertices=count)
 
-    def _visible_ranges(self, clip: np.ndarray) -> list[tuple[int, int]]:
+    def _visible_ranges(self, clip: np.ndarray, hide=()) -> list[tuple[int, int]]:
         """Contiguous vertex ranges of the chunks whose bounding spheres meet the frustum."""
         ch = self.chunks
         planes = np.stack([clip[3] + clip[0], clip[3] - clip[0], clip[3] + clip[1],
@@ -897,8 +897,8 @@ class GLScene:
         visible = (dist >= -ch[:, 5:6] * norms).all(axis=1)
         if not getattr(self.world, "shadows_visible", True):
             visible &= ch[:, 6] < 0.5
-        if self._hidden:  # the parked car a moving agent (the leaving car) replaces
-            visible &= ~np.isin(self.chunk_body, list(self._hidden))
+        if self._hidden or hide:  # the parked car an agent replaces; the render's own
+            visible &= ~np.isin(self.chunk_body, list(self._hidden | set(hide)))
         idx = np.flatnonzero(visible)
         if len(idx) == 0:
             return []
@@ -1050,7 +1050,7 @@ class GLScene:
 
     # ------------------------------------------------------------- public
     def render_cameras(self, cameras: tuple[CameraSpec, ...], pose, shadows: bool = True,
-                       rgb_only: bool = False, lens: bool = True
+                       rgb_only: bool = False, lens: bool = True, hide=()
                        ) -> list[tuple[np.ndarray, np.ndarray | None, np.ndarray | None]]:
         """(rgb, depth, classes) of every camera on the ego at ``pose``, drawn in one pass.
 
@@ -1058,7 +1058,9 @@ class GLScene:
         clear, write or read back); depth and classes are then None. The RGB is the same.
         The world's condition (scenarios.conditions) shades the RGB; under one without hard
         shadows ``shadows`` is ignored. ``lens`` False leaves out the lens drops (rain) for
-        a view that is no camera lens (the window's chase view)."""
+        a view that is no camera lens (the window's chase view). ``hide``: bodies left out
+        of this render's draws (not of the shadow maps): what stands between the window's
+        chase camera and the car (collector/chase.py)."""
         width = max(c.width for c in cameras)
         height = sum(c.height for c in cameras)
         T_we = ego_to_world_matrix(pose.x, pose.y, pose.yaw)
@@ -1081,7 +1083,7 @@ class GLScene:
                 extrinsics, proj = self._camera_matrices(cam)
                 view = np.linalg.inv(T_we @ extrinsics)
                 fbo.viewport = (0, y, cam.width, cam.height)
-                self._draw(view, proj, pose, models)
+                self._draw(view, proj, pose, models, hide)
                 y += cam.height
             if cond.drops and lens:
                 self._composite_drops(cameras, cond, width, height)

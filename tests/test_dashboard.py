@@ -1,7 +1,9 @@
 """The textual dashboard driven for real under App.run_test(): progress, keys, worker."""
 
 import asyncio
+import signal
 import threading
+import time
 
 import pytest
 from textual.widgets import Log, ProgressBar, Static
@@ -127,3 +129,55 @@ def test_run_dashboard_reraises_the_workers_exception():
 
     with pytest.raises(OSError, match="disk full"):
         run_dashboard(StatusBoard(), Requests(), worker, finish_delay_s=0, headless=True)
+
+
+def paced_worker(requests: Requests, ticks: list):
+    """A drive loop as the collector runs it: real-time ticks until the stop event."""
+    from collector.loop import LoopConfig, run_fixed_rate
+
+    def work():
+        return run_fixed_rate(lambda k: ticks.append(k) is None, LoopConfig(100.0),
+                              stop=requests.stopped)
+    return work
+
+
+@pytest.mark.parametrize("key", ["ctrl+c", "ctrl+q"])
+def test_ctrl_c_and_ctrl_q_stop_the_running_loop_and_close(key):
+    requests, ticks, said = Requests(), [], []
+
+    async def go():
+        app = CollectorDashboard(StatusBoard(), requests, worker=paced_worker(requests, ticks),
+                                 finish_delay_s=5.0, on_interrupt=said.append)
+        async with app.run_test() as pilot:
+            await pilot.pause(0.3)
+            assert ticks and not requests.stopped.is_set()
+            await pilot.press(key)
+            assert said == [2]  # the run's stop, as SIGINT's (signal.SIGINT == 2)
+            requests.post("stop")  # what Collection.interrupt posts
+            t0 = asyncio.get_running_loop().time()
+            while app.is_running and asyncio.get_running_loop().time() - t0 < 3:
+                await pilot.pause(0.05)
+            assert not app.is_running  # no finish delay after a stop
+        return app
+
+    app = run(go())
+    assert app.worker_result.done.is_set() and app.worker_result.result.stopped
+
+
+def test_a_keyboard_interrupt_in_the_dashboard_never_leaves_the_loop_driving():
+    """A second Ctrl-C raises KeyboardInterrupt in the main thread, inside the dashboard:
+    the worker still pacing ticks is stopped and waited for before it goes on up."""
+    requests, ticks = Requests(), []
+    work = paced_worker(requests, ticks)
+    main = threading.main_thread().ident
+
+    def worker():
+        threading.Timer(0.5, signal.pthread_kill, (main, signal.SIGINT)).start()
+        return work()
+
+    with pytest.raises(KeyboardInterrupt):
+        run_dashboard(StatusBoard(), requests, worker, headless=True)
+    assert requests.stopped.is_set()
+    n = len(ticks)
+    time.sleep(0.1)
+    assert n and len(ticks) == n  # nothing ticks any more

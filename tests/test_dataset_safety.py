@@ -130,7 +130,7 @@ def test_ctrl_c_while_the_expert_drives_stops_at_once_with_130(tmp_path):
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=60)
     assert p.returncode == 130, err
-    assert "Ctrl-C: stopping now, the route in progress is dropped" in err
+    assert "Ctrl-C: stopping now; the attempt in progress is dropped" in err
     assert "Traceback" not in err
     folder = tmp_path / "gen2b"
     assert not list(folder.glob("*.partial")) and not list(folder.glob("*.h5"))
