@@ -72,7 +72,8 @@ class CollectConfig:
     render_workers: int = 1  # sensor-rendering processes; 0 = inline after each route
     time_limit: float = 60.0  # s of sim time per attempt before it restarts
     max_attempts: int | None = None  # attempts per route before it is given up; 0 = no
-    #                                  bound; None = 3 for the expert, no bound for humans
+    #                                  bound; None = 3 for the expert and the virtual pad,
+    #                                  no bound for a person
     image_size: str = "400x300"  # px of every recorded camera
     sensors: str = "full"  # what the sensors record: a profile (scenarios.profiles) or none
     view: str = "chase"  # window's driver view: chase | front
@@ -297,7 +298,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seconds per attempt before it restarts (default 60)")
     g.add_argument("--max-attempts", type=_non_negative_int, metavar="N",
                    help="attempts before a route is given up (0 = no bound; default: "
-                        "3 for the expert, no bound for humans)")
+                        "3 for the expert and the virtual pad, no bound for a person)")
     add_image_size_option(g, help="recorded camera resolution (the paper's)")
     g.add_argument("--sensors", default="full", metavar="PROFILE",
                    help="what the sensors record: full (the paper's rig, default), cpu or "
@@ -423,8 +424,10 @@ def run_settings(cfg: CollectConfig, kind: str, takeover: str | None):
     except DriverError as e:
         raise UsageError(str(e)) from None
     person = kind_role(kind) == "human"  # a person drives (not the expert or a model)
+    # a person has no bound; a script (the virtual pad) replays the same attempt: as the
+    # expert's, three are enough
     max_attempts = cfg.max_attempts if cfg.max_attempts is not None else (
-        0 if person else 3)
+        0 if person and kind != "virtual" else 3)
     model = dcfg.role == "model"
     labels = not cfg.no_labels
     # review after a parked route: for a person driving (not the expert or a model)

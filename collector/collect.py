@@ -128,6 +128,12 @@ class Summary:
         return out
 
 
+def shown_driver(recorded: str) -> str:
+    """The driver kind as the views say it: the expert's recorded "auto" is "expert"."""
+    kind, plus, rest = recorded.partition("+")
+    return ("expert" if kind == "auto" else kind) + plus + rest
+
+
 def disk_bytes(folder: Path) -> int:
     return sum(p.stat().st_size for p in folder.iterdir() if p.is_file())
 
@@ -317,7 +323,8 @@ class Collection:
                             on_error=self._render_failed, profile=cfg.profile)
         submit = queue.submit if cfg.profile is not None else (lambda path: None)
         loop = LoopConfig(PHYSICS_HZ, cfg.paced)
-        self.board.update(scenario=self.schedule.name, driver=cfg.driver_name)
+        self.board.update(scenario=self.schedule.name, driver=shown_driver(cfg.driver_name),
+                          run_started=self._t0)
         aborted = False
         try:
             for r in self.routes:  # drives done before an earlier crash: sensors first

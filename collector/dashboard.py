@@ -34,9 +34,19 @@ WORKER_STOP_S = 10.0  # the most the closed dashboard waits for the stopped driv
 
 
 # ---------------------------------------------------------------- pure helpers
-def slot_grid(slot_counts: dict, rows=GRID_ROWS, columns=lot.COLUMNS) -> list[list[str]]:
-    """Cells "done/total" (or "-") for each row of the lot, columns 1..16 left to right."""
-    return [[viewfmt.slot_cell(slot_counts.get(f"{r}-{c}")) for c in columns] for r in rows]
+def grid_rows(slot_counts: dict) -> tuple:
+    """The rows the grid shows: 2 and 3, and "P" (the kerb-side parallel bays P-1 ... P-8,
+    under columns 1-8) when any is scheduled."""
+    parallel = any(k.startswith("P-") and v[1] > 0 for k, v in slot_counts.items())
+    return GRID_ROWS + (("P",) if parallel else ())
+
+
+def slot_grid(slot_counts: dict, rows=None, columns=lot.COLUMNS) -> list[list[str]]:
+    """Cells "done/total" (or "-") for each row of the lot, columns 1..16 left to right
+    (the parallel row: its 8 bays, then blanks)."""
+    rows = grid_rows(slot_counts) if rows is None else rows
+    return [[viewfmt.slot_cell(slot_counts.get(f"{r}-{c}"))
+             if r != "P" or c <= lot.PARALLEL_COUNT else "" for c in columns] for r in rows]
 
 
 def slot_style(counts: tuple[int, int] | None) -> str:
@@ -54,7 +64,8 @@ def slot_table(slot_counts: dict) -> Table:
     table.add_column("row", justify="right", style="bold")
     for c in lot.COLUMNS:
         table.add_column(str(c), justify="center")
-    for r, cells in zip(GRID_ROWS, slot_grid(slot_counts)):
+    rows = grid_rows(slot_counts)
+    for r, cells in zip(rows, slot_grid(slot_counts, rows)):
         styled = [Text(cell, style=slot_style(slot_counts.get(f"{r}-{c}")))
                   for c, cell in zip(lot.COLUMNS, cells)]
         table.add_row(str(r), *styled)
@@ -69,7 +80,7 @@ def stats_text(status: Status) -> str:
             ("render", viewfmt.render_line(status)),
             ("disk", viewfmt.format_bytes(status.disk_bytes)),
             ("elapsed", viewfmt.format_duration(status.elapsed_s)),
-            ("ETA", viewfmt.format_duration(status.eta_s)))
+            ("ETA", viewfmt.eta_text(status)))
     return "\n".join(f"{k:<19}{v}" for k, v in rows)
 
 

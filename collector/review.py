@@ -153,13 +153,15 @@ def draw_review(window, world, status, info: ReviewInfo, remaining_s: float,
     """One review frame: the normal window, then the result panel over the driver's view."""
     import pygame
 
-    from collector.window import ACCENT, AMBER, DIM, GREEN, PANEL, RED, TEXT
+    from collector.window import ACCENT, AMBER, DIM, GREEN, MESSAGE_BAR_H, PANEL, RED, TEXT
 
     if status is not None:
         window.draw(world, status)  # flips; the panel is drawn over it and flipped again
     x, y, w, h = window.layout.view
     pad = 24
-    px, py, pw, ph = x + pad, y + pad, w - 2 * pad, h - 2 * pad
+    # the panel ends above the message bar (collector/window.py: its 44 px along the
+    # view's bottom), so its border never runs through the message's text
+    px, py, pw, ph = x + pad, y + pad, w - 2 * pad, h - pad - MESSAGE_BAR_H - 8
     window._overlay((px, py, pw, ph), (16, 18, 22), 252)
     pygame.draw.rect(window.screen, GREEN, (px, py, pw, ph), 2)
     cx = px + 20

@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import enum
 import math
+import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -478,9 +479,12 @@ class RouteSession:
             goal_angle_deg=math.degrees(lot.wrap_angle(s.yaw - g.yaw)),
             in_success_window=in_window,
             hold_s=(world.time - holding[2]) if in_window else 0.0,
-            paused=frozen and not self.seat.waiting, controller_lost=self.seat.lost, message=message, frames=n_frames,
+            paused=frozen and not self.seat.waiting, controller_lost=self.seat.lost,
+            message=message, frames=n_frames,
             driving=driver_role(self.driver), takeovers=getattr(self.driver, "takeovers", 0))
         if hasattr(self.driver, "total_takeovers"):
             status = self.board.update(takeovers=self.driver.total_takeovers)
+        if status.run_started is not None:  # elapsed runs on through the route
+            status = self.board.update(elapsed_s=time.perf_counter() - status.run_started)
         if self.window is not None:
             self.window.draw(world, status)

@@ -62,6 +62,8 @@ class Status:
     disk_bytes: int = 0
     eta_s: float | None = None
     elapsed_s: float = 0.0
+    run_started: float | None = None  # time.perf_counter() at the run's start: the drive
+    #                                   loop keeps elapsed_s running during a route
     paused: bool = False
     quit_requested: bool = False
     finished: bool = False

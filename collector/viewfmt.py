@@ -26,6 +26,14 @@ def format_duration(seconds: float | None) -> str:
     return f"{h}:{m:02d}:{sec:02d}" if h else f"{m}:{sec:02d}"
 
 
+def eta_text(status: Status) -> str:
+    """The ETA, or what it waits for: it is measured from the routes driven in this run."""
+    if status.eta_s is None and not status.finished and status.routes_this_run == 0 \
+            and sum(status.total.values()) > sum(status.done.values()):
+        return "after route 1"
+    return format_duration(status.eta_s)
+
+
 def format_bytes(n: int) -> str:
     """Binary units, three significant figures: 0 -> "0 B", 1536 -> "1.50 KiB"."""
     n = int(n)

@@ -30,7 +30,8 @@ from scenarios.cameras import CAMERAS, CameraSpec, project_points, pybullet_view
 from scenarios.glprobe import apply_sdl_hints
 from scenarios.goal import HOLD_TIME_S
 from scenarios.lotmap import (MAP_X, MAP_Y, agent_shapes, box_corners_world, box_polygon,
-                              lot_shapes, map_size, rect_to_map, target_box, world_to_map)
+                              heading_marker, lot_shapes, map_size, rect_to_map, target_box,
+                              world_to_map)
 from scenarios.weather import shadow_polygons
 from scenarios.world import quiet_stdout
 from scenarios.weather import weather as get_weather
@@ -63,6 +64,7 @@ KERB = (175, 175, 170)
 SHADOW = (52, 53, 56)
 TARGET = (40, 190, 90)
 EGO = (40, 140, 220)
+MESSAGE_BAR_H = 44  # px of the driver's next step along the bottom of the view
 POLE_GHOST = (200, 204, 210)  # a faded streetlight pole in the chase view
 MAP_COLOURS = {"road": ROAD, "lot": ASPHALT, "shadow": SHADOW, "target": TARGET,
                "paint": PAINT, "kerb": KERB, "light": KERB}  # the lot map's layers
@@ -113,8 +115,11 @@ def draw_map_shape(surf, sh, px_per_m: float, offset=(0, 0)) -> None:
                                          for x, y in sh.points)]
     if sh.kind == "line":
         pygame.draw.line(surf, MAP_COLOURS[sh.layer], *pts, sh.width)
-    elif sh.kind == "circle" and sh.colour is not None:  # a pedestrian: a dot, outlined
-        r = max(3, px_per_m * sh.radius_m)
+    elif sh.kind == "circle" and sh.colour is not None:
+        # a pedestrian: a dot in its colour, outlined, with a tick where it walks (a lamp
+        # post is a small grey dot)
+        r = max(5, px_per_m * sh.radius_m)
+        _draw_heading(surf, sh, px_per_m, offset)
         pygame.draw.circle(surf, tuple(int(255 * c) for c in sh.colour), pts[0], r)
         pygame.draw.circle(surf, (255, 255, 255), pts[0], r, 1)
     elif sh.kind == "circle":
@@ -123,8 +128,24 @@ def draw_map_shape(surf, sh, px_per_m: float, offset=(0, 0)) -> None:
         pygame.draw.polygon(surf, tuple(int(255 * c) for c in sh.colour), pts)
         edge = (255, 255, 255) if sh.layer == "agent_car" else (20, 20, 20)
         pygame.draw.polygon(surf, edge, pts, 1)
+        _draw_heading(surf, sh, px_per_m, offset)  # a moving car: its white nose
     else:
         pygame.draw.polygon(surf, MAP_COLOURS[sh.layer], pts)
+
+
+def _draw_heading(surf, sh, px_per_m: float, offset) -> None:
+    """A moving agent's heading (scenarios.lotmap.heading_marker), in white."""
+    import pygame
+
+    marker = heading_marker(sh)
+    if not marker:
+        return
+    pts = [(c + offset[0], r + offset[1])
+           for c, r in (world_to_map(float(x), float(y), px_per_m) for x, y in marker)]
+    if len(pts) == 2:
+        pygame.draw.line(surf, (255, 255, 255), *pts, 2)
+    else:
+        pygame.draw.polygon(surf, (255, 255, 255), pts)
 
 
 def draw_agents(surf, world, px_per_m: float, offset=(0, 0)) -> None:
@@ -289,6 +310,12 @@ class DriverWindow:
         self.screen.blit(surf, rect)
         return rect
 
+    def _blit_fit(self, text: str, pos, size: int, width: int, colour=TEXT):
+        """``text`` at the largest size up to ``size`` that fits ``width`` pixels."""
+        while size > 12 and self._font(size).size(text)[0] > width:
+            size -= 2
+        return self._blit_text(text, pos, size, colour)
+
     def _draw_view(self, world, frame) -> None:
         import pygame
 
@@ -377,8 +404,9 @@ class DriverWindow:
         r = status.route
         message = r.message or ("Finished: all routes done" if status.finished else "")
         if message:
-            self._overlay((x, y + h - 44, w, 44), (0, 0, 0), 170)
-            self._blit_text(message, (x + w // 2, y + h - 22), 30, TEXT, "center")
+            bar = MESSAGE_BAR_H
+            self._overlay((x, y + h - bar, w, bar), (0, 0, 0), 170)
+            self._blit_text(message, (x + w // 2, y + h - bar // 2), 30, TEXT, "center")
         text = viewfmt.banner(status)
         if text:
             colour = RED if r.controller_lost else AMBER
@@ -477,12 +505,13 @@ class DriverWindow:
         r = status.route
         pygame.draw.rect(self.screen, PANEL, (sx, sy, sw, sh))
         x = sx + 16
-        self._blit_text(viewfmt.route_title(r), (x, 12), 30, TEXT)
-        self._blit_text(viewfmt.route_details(r), (x, 42), 22, DIM)
+        fit = sw - 32  # the panel's text width: no line runs past its right edge
+        self._blit_fit(viewfmt.route_title(r), (x, 12), 30, fit, TEXT)
+        self._blit_fit(viewfmt.route_details(r), (x, 42), 22, fit, DIM)
         extra = f"scenario {status.scenario or '-'}  driver {status.driver or '-'}"
         if r.discarded:
             extra += f"  discarded {r.discarded}"
-        self._blit_text(extra, (x, 62), 22, DIM)
+        self._blit_fit(extra, (x, 62), 22, fit, DIM)
         # the map with the ego on it
         mx, my, mw, mh = self.layout.map
         agents = getattr(world, "agents", ())
@@ -526,6 +555,6 @@ class DriverWindow:
                         f"{status.discarded_attempts}", (x, y), 22, DIM)
         self._blit_text(f"render {viewfmt.render_line(status)}", (x, y + 22), 22, DIM)
         state = viewfmt.state_label(status)
-        self._blit_text(f"{state}   elapsed {viewfmt.format_duration(status.elapsed_s)}   "
-                        f"ETA {viewfmt.format_duration(status.eta_s)}",
-                        (x, sh - 30), 22, DIM)
+        self._blit_fit(f"{state}   elapsed {viewfmt.format_duration(status.elapsed_s)}   "
+                       f"ETA {viewfmt.eta_text(status)}", (x, sh - 30), 22, sw - 32,
+                       AMBER if status.quit_requested else DIM)

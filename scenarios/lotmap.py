@@ -10,6 +10,7 @@ projection the window and the video share (the plots stay in world metres).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -92,6 +93,7 @@ class Shape:
     width: int = 0  # px of a line; 0 = filled
     radius_m: float = 0.0  # a circle's
     colour: tuple[float, float, float] | None = None  # a parked car's own (RGB 0..1)
+    heading: float | None = None  # a moving agent's yaw (rad): views mark where it goes
 
 
 def lot_shapes(parked=(), target_slot: str | None = None, shadows=(),
@@ -148,12 +150,34 @@ def agent_shapes(agents, poses) -> list[Shape]:
         hl, hw = float(_get(a, "half_length")), float(_get(a, "half_width"))
         if _get(a, "kind") == "pedestrian":
             out.append(Shape("circle", "pedestrian", ((float(x), float(y)),),
-                             radius_m=max(hl, hw), colour=colour))
+                             radius_m=max(hl, hw), colour=colour, heading=float(yaw)))
         else:
             corners = box_corners_world(x, y, yaw, hl, hw)
             out.append(Shape("polygon", "agent_car", tuple(map(tuple, corners)),
-                             colour=colour))
+                             colour=colour, heading=float(yaw)))
     return out
+
+
+PEDESTRIAN_TICK_M = 1.2  # m, the heading tick of a pedestrian on a top view
+
+
+def heading_marker(sh: Shape) -> tuple:
+    """Where a moving agent heads, in the world frame: a car's nose (the front quarter of
+    its box, a polygon), a pedestrian's tick (a line from its centre, PEDESTRIAN_TICK_M
+    long); () for a shape without a heading."""
+    if sh.heading is None:
+        return ()
+    c, s = math.cos(sh.heading), math.sin(sh.heading)
+    if sh.kind == "circle":
+        (x, y), = sh.points
+        return ((x, y), (x + c * PEDESTRIAN_TICK_M, y + s * PEDESTRIAN_TICK_M))
+    pts = np.asarray(sh.points, dtype=float)
+    cx, cy = pts.mean(axis=0)
+    along = (pts - (cx, cy)) @ (c, s)
+    across = (pts - (cx, cy)) @ (-s, c)
+    hl, hw = float(along.max()), float(across.max())
+    return tuple(map(tuple, box_corners_world(cx + c * hl * 0.75, cy + s * hl * 0.75,
+                                              sh.heading, hl * 0.25, hw * 0.8)))
 
 
 def route_agents(rf) -> tuple[list[dict], np.ndarray]:

@@ -39,6 +39,9 @@ def test_run_settings_follow_the_driver():
                                         person=" ann "), "keyboard", None)
     assert (run.rules.max_attempts, run.rules.review_s, run.paced) == (0, DEFAULT_REVIEW_S, True)
     assert run.person == "ann"
+    _, run = run_settings(CollectConfig(scenario="gen1a", driver="virtual", script="s.toml"),
+                          "virtual", None)  # a script that never parks still ends
+    assert run.rules.max_attempts == 3
     _, run = run_settings(CollectConfig(scenario="gen1a", driver="keyboard", fast=True,
                                         review=0.0), "keyboard", None)
     assert not run.paced and run.rules.review_s == 0.0

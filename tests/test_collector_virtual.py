@@ -1,6 +1,7 @@
 """The virtual controller through the real pygame event queue: a route driven to a complete
 HDF5 file, restarts and time limits, and a controller lost mid-route."""
 
+import re
 import threading
 import time
 
@@ -54,6 +55,29 @@ def test_virtual_pad_drives_a_complete_route(capsys, tmp_path, route):
         assert rf.camera("rear").rgb.shape == (n, 36, 48, 3)
         assert rf.bev.shape == (n, 200, 200)
     assert "parked in" in out
+
+
+def test_recording_starts_at_the_first_input(capsys, tmp_path, route):
+    """A pad left untouched for 2 s: the world waits, nothing is recorded, the wait is
+    reported; the route is frame for frame the one driven at once."""
+    sched, spec, scene, expert = route
+    script = tmp_path / "late.toml"
+    script.write_text(re.sub(r"^t = ([0-9.]+)$", lambda m: f"t = {float(m[1]) + 2.0:.6f}",
+                             commands_to_script(expert.commands), flags=re.M))
+    rc = main(["--schedule", str(tmp_path / "tiny.toml"), "--driver", "virtual", "--script",
+               str(script), "--fast", "--limit", "1", "--sensors", "none",
+               "--out", str(tmp_path / "out"), *FAST_ARGS])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    [path] = list_routes(tmp_path / "out" / "tiny")
+    with RouteFile(path) as rf:
+        f = rf.load_frames()
+        n = rf.n_frames
+        assert f["time"][0] == 0.0  # the first frame is the first input's
+        assert np.allclose(f["command"], [c.as_tuple() for c in expert.commands[:n]])
+        assert rf.attrs["idle_s"] == pytest.approx(2.0, abs=0.02)
+        assert rf.attrs["park_time_s"] == pytest.approx(expert.park_time_s, abs=0.2)
+    assert "2.0 s idle before the first input (not recorded)" in out
 
 
 def test_restart_and_time_limit_discard_attempts(capsys, tmp_path, route):

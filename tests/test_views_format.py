@@ -82,6 +82,9 @@ def test_slot_grid_follows_the_lot_layout():
     assert grid[1][4] == "0/2"
     assert grid[1][0] == "-"  # nothing scheduled on 3-1
     assert sum(cell != "-" for row in grid for cell in row) == 3  # row 1 is not shown
+    parallel = slot_grid({**counts, "P-3": (1, 4)})  # the kerb-side bays: a row of 8
+    assert len(parallel) == 3 and parallel[2][2] == "1/4" and parallel[2][0] == "-"
+    assert parallel[2][8:] == [""] * 8
 
 
 def test_slot_style():

@@ -27,8 +27,8 @@ import numpy as np
 
 from collector.dataset.routefile import CAMERA_NAMES, RouteFile, RouteFileError, list_routes
 from scenarios.cliutil import atomic_write
-from scenarios.lotmap import (MAP_X, agent_shapes, box_corners_world, lot_shapes, map_size,
-                              rect_to_map, route_agents, world_to_map)
+from scenarios.lotmap import (MAP_X, agent_shapes, box_corners_world, heading_marker,
+                              lot_shapes, map_size, rect_to_map, route_agents, world_to_map)
 
 FPS = 10.0
 FOURCC = "mp4v"
@@ -113,7 +113,8 @@ def _draw_shape(img: np.ndarray, sh, px: float) -> None:
     elif sh.kind == "circle":  # a pedestrian in its colour (a streetlight is not drawn)
         if sh.colour is not None:
             c = _to_map(*sh.points[0], px)
-            r = max(2, int(round(sh.radius_m * px)))
+            r = max(4, int(round(sh.radius_m * px)))
+            _heading(img, sh, px)
             cv2.circle(img, c, r, tuple(int(255 * v) for v in reversed(sh.colour)), -1,
                        cv2.LINE_AA)
             cv2.circle(img, c, r, (255, 255, 255), 1, cv2.LINE_AA)
@@ -122,8 +123,21 @@ def _draw_shape(img: np.ndarray, sh, px: float) -> None:
         cv2.fillPoly(img, [pts], tuple(int(255 * c) for c in reversed(sh.colour)))
         edge = (255, 255, 255) if sh.layer == "agent_car" else (20, 20, 20)
         cv2.polylines(img, [pts], True, edge, 1)
+        _heading(img, sh, px)
     else:
         cv2.fillPoly(img, [_poly(sh.points, px)], MAP_COLOURS[sh.layer])
+
+
+def _heading(img, sh, px: float) -> None:
+    """A moving agent's heading (scenarios.lotmap.heading_marker), in white."""
+    import cv2
+
+    marker = heading_marker(sh)
+    if len(marker) == 2:
+        cv2.line(img, *(_to_map(x, y, px) for x, y in marker), (255, 255, 255), 2,
+                 cv2.LINE_AA)
+    elif marker:
+        cv2.fillPoly(img, [_poly(marker, px)], (255, 255, 255))
 
 
 def draw_top_view(bg: np.ndarray, poses: np.ndarray, k: int, agents=(),
@@ -149,12 +163,23 @@ def draw_top_view(bg: np.ndarray, poses: np.ndarray, k: int, agents=(),
     return img
 
 
-def _label(img, text, org, scale=0.55, colour=TEXT, thick=1):
+def _label(img, text, org, scale=0.55, colour=TEXT, thick=1, box=False):
+    """``text`` with a dark halo (``box``: on a dark box, for labels over camera images).
+
+    The halo is the same text at the same thickness, shifted a pixel each way: OpenCV's
+    glyph advance grows with the thickness, so a thicker dark copy drifts right of the
+    light text along the string and shows as ghost glyphs beside it."""
     import cv2
 
-    cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), thick + 2,
-                cv2.LINE_AA)
-    cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, colour, thick, cv2.LINE_AA)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    if box:
+        (w, h), base = cv2.getTextSize(text, font, scale, thick)
+        x, y = org
+        cv2.rectangle(img, (x - 4, y - h - 4), (x + w + 4, y + base + 2), (20, 20, 20), -1)
+    for dx, dy in ((-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)):
+        cv2.putText(img, text, (org[0] + dx, org[1] + dy), font, scale, (0, 0, 0), thick,
+                    cv2.LINE_AA)
+    cv2.putText(img, text, org, font, scale, colour, thick, cv2.LINE_AA)
 
 
 def _bar(img, x, y, w, h, value, lo, hi, colour, centred=False):
@@ -221,7 +246,7 @@ def route_frames(path: str | os.PathLike):
                 else:
                     t = cv2.resize(cams[i][k], (TILE_W, TILE_H), interpolation=cv2.INTER_AREA)
                     t = np.ascontiguousarray(t[..., ::-1])  # RGB -> BGR
-                _label(t, name, (8, 20))
+                _label(t, name, (8, 20), box=True)  # readable on a pale sky
                 tiles.append(t)
             grid = np.vstack([np.hstack(tiles[:2]), np.hstack(tiles[2:])])
             top = draw_top_view(bg, fr["pose"], k, agents, agent_poses)
