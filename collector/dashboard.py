@@ -73,15 +73,16 @@ def slot_table(slot_counts: dict) -> Table:
 
 
 def stats_text(status: Status) -> str:
-    rows = (("routes this run", str(status.routes_this_run)),
-            ("attempts discarded", str(status.discarded_attempts)),
+    # keys of 11 characters: every row fits a panel of a 100-column terminal
+    rows = (("this run", f"{status.routes_this_run} route(s)"),
+            ("discarded", f"{status.discarded_attempts} attempt(s)"),
             ("takeovers", str(status.takeovers)),
             ("failed kept", str(status.kept_failed)),
             ("render", viewfmt.render_line(status)),
             ("disk", viewfmt.format_bytes(status.disk_bytes)),
             ("elapsed", viewfmt.format_duration(status.elapsed_s)),
             ("ETA", viewfmt.eta_text(status)))
-    return "\n".join(f"{k:<19}{v}" for k, v in rows)
+    return "\n".join(f"{k:<12}{v}" for k, v in rows)
 
 
 def driver_stats_text(status: Status) -> str:
@@ -95,13 +96,14 @@ def driver_stats_text(status: Status) -> str:
 
 
 def route_text(status: Status) -> str:
+    # lines of at most 46 characters: the panel's width in a 100-column terminal
     r = status.route
-    lines = [viewfmt.route_title(r),
-             (f"seed {r.seed}   weather {viewfmt.weather_label(r.weather)}   "
-              f"condition {r.condition}"),
+    lines = [r.route_id or viewfmt.route_title(r),
+             f"slot {r.target_slot or '-'}   split {r.split or '-'}   seed {r.seed}",
+             f"weather {viewfmt.weather_label(r.weather)}   {r.condition}",
              f"start {r.start or '-'}   attempt {r.attempt}",
              f"discarded on this route {r.discarded}   route time {r.sim_time_s:.1f} s",
-             viewfmt.command_line(r), viewfmt.goal_line(r)]
+             f"{viewfmt.speed_line(r)}   {viewfmt.goal_line(r)}", viewfmt.pedal_line(r)]
     if viewfmt.driving_line(status):
         lines.append(viewfmt.driving_line(status))
     parked = viewfmt.parked_line(r)

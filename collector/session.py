@@ -50,6 +50,7 @@ from typing import Any
 
 from collector.loop import LoopConfig, LoopStats, run_fixed_rate
 from collector.dataset.routefile import DRIVER_CODES, TAKEOVER_END, TAKEOVER_START, RouteWriter
+from collector import viewfmt
 from collector.status import Requests, StatusBoard
 from controls.command import ControlEvent, is_input
 from controls.drivers import DeviceDriver, driver_role
@@ -275,7 +276,13 @@ class RouteSession:
         self.quit_now = False
         self.skip = False
         self.seat = _Seat(self, driver)
+        self._label = None  # the expert's label of the last recorded frame
         self.review_discards = 0
+
+    def _frame_recorded(self, frame: dict) -> None:
+        self._label = frame["label"]  # the expert's command here: the next-step hint
+        if self.on_frame is not None:
+            self.on_frame(frame)
 
     def on_first_input(self, idle_s: float) -> None:
         """A person's first input of the attempt: the recording starts here."""
@@ -395,8 +402,8 @@ class RouteSession:
         try:
             runner = EpisodeRunner(world, spec, self.seat, runner_rules)  # CannotDrive
             writer = RouteWriter(self.path, self.scene.to_json(), spec.to_json(), meta)
-            runner.hooks.append(_Recorder(writer, spec, self.on_frame, self.driver, world,
-                                          labels=rules.labels))
+            runner.hooks.append(_Recorder(writer, spec, self._frame_recorded, self.driver,
+                                          world, labels=rules.labels))
             pg = None
             if self.pump_events:
                 import pygame as pg
@@ -469,7 +476,9 @@ class RouteSession:
         message = ("controller lost: plug it back in" if self.seat.lost else
                    "paused" if self.seat.paused else
                    "waiting for your first input (not recorded)" if self.seat.waiting else
-                   "hold still" if in_window else "drive")
+                   "hold still" if in_window else
+                   viewfmt.next_step(self._label, -1 if (cmd is not None and cmd.reverse) else 1,
+                                     cmd.steer if cmd else 0.0))
         status = self.board.update_route(
             sim_time_s=world.time, speed_kmh=s.speed_kmh,
             gear=-1 if (cmd is not None and cmd.reverse) else 1,

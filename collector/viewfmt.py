@@ -87,9 +87,43 @@ def driving_line(status) -> str:
     return line
 
 
+def speed_line(r: RouteStatus) -> str:
+    return f"{r.speed_kmh:5.1f} km/h  {gear_label(r.gear)}"
+
+
+def pedal_line(r: RouteStatus) -> str:
+    return f"throttle {r.throttle:.1f}  brake {r.brake:.1f}  steer {r.steer:+.1f}"
+
+
 def command_line(r: RouteStatus) -> str:
-    return (f"{r.speed_kmh:5.1f} km/h  {gear_label(r.gear)}  throttle {r.throttle:.1f}  "
-            f"brake {r.brake:.1f}  steer {r.steer:+.1f}")
+    return f"{speed_line(r)}  {pedal_line(r)}"
+
+
+STEER_HINT = 0.15  # |steer| below this is "straight" for the next-step hint
+
+
+def next_step(label, gear: int, steer: float) -> str:
+    """The driver's next step, named as a manoeuvre, from the expert's label for the state
+    (its command there: throttle, brake, steer, reverse, ...): "stop" when it brakes; the
+    gear it drives in ("reverse", "forward") when the car is in the other one; which way
+    to steer, or "straighten" when the driver steers and it does not. "drive" without a
+    label (labels off)."""
+    if label is None or any(math.isnan(float(v)) for v in label[:4]):
+        return "drive"
+    throttle, brake, want_steer, reverse = (float(v) for v in label[:4])
+    if brake > 0 and throttle <= 0:
+        return "stop"
+    parts = []
+    direction = "reverse" if reverse >= 0.5 else "forward"
+    if (gear < 0) != (reverse >= 0.5):
+        parts.append(direction)
+    if want_steer >= STEER_HINT:
+        parts.append("steer left")
+    elif want_steer <= -STEER_HINT:
+        parts.append("steer right")
+    elif abs(steer) >= STEER_HINT:
+        parts.append("straighten")
+    return ", ".join(parts) or direction
 
 
 def goal_line(r: RouteStatus) -> str:

@@ -101,5 +101,29 @@ def test_stats_and_header_text():
                elapsed_s=61, eta_s=None)
     text = stats_text(s)
     assert "queue 3  12.5 frames/s  rendered 1" in text
-    assert "2.00 KiB" in text and "1:01" in text and "ETA                --" in text
+    assert "2.00 KiB" in text and "1:01" in text and "ETA         --" in text
     assert header_text(s) == "scenario gen2b   driver auto   collecting"
+
+
+def test_next_step_names_the_manoeuvre_from_the_experts_label():
+    nan = float("nan")
+    # label: the expert's (throttle, brake, steer, reverse, hand brake) for the state
+    assert viewfmt.next_step((0.2, 0.0, -0.5, 1.0, 0.0), gear=1, steer=0.0) == \
+        "reverse, steer right"
+    assert viewfmt.next_step((0.2, 0.0, 0.0, 1.0, 0.0), gear=-1, steer=0.4) == "straighten"
+    assert viewfmt.next_step((0.0, 0.6, 0.0, 1.0, 0.0), gear=-1, steer=0.0) == "stop"
+    assert viewfmt.next_step((0.3, 0.0, 0.4, 0.0, 0.0), gear=1, steer=0.4) == "steer left"
+    assert viewfmt.next_step((0.3, 0.0, 0.0, 0.0, 0.0), gear=-1, steer=0.0) == "forward"
+    assert viewfmt.next_step((0.3, 0.0, 0.0, 1.0, 0.0), gear=-1, steer=0.0) == "reverse"
+    assert viewfmt.next_step((nan,) * 5, gear=1, steer=0.0) == "drive"  # labels off
+    assert viewfmt.next_step(None, gear=1, steer=0.0) == "drive"
+
+
+def test_eta_waits_for_the_first_route_and_the_driver_is_named():
+    from collector.collect import shown_driver
+
+    s = Status(total={"train": 3}, done={"train": 0})
+    assert viewfmt.eta_text(s) == "after route 1"
+    assert viewfmt.eta_text(Status(total={"train": 3}, routes_this_run=1, eta_s=75)) == "1:15"
+    assert (shown_driver("auto"), shown_driver("auto+takeover"), shown_driver("keyboard")) == \
+        ("expert", "expert+takeover", "keyboard")
