@@ -80,7 +80,9 @@ class StatusBoard:
     LOG_LINES = 50
 
     def __init__(self, status: Status | None = None) -> None:
-        self._lock = threading.Lock()
+        # re-entrant: a signal handler (Ctrl-C's line to the log) may run in the main
+        # thread while it holds the lock (the dashboard's refresh)
+        self._lock = threading.RLock()
         self._status = status or Status()
 
     def get(self) -> Status:
@@ -110,7 +112,7 @@ class Requests:
     loop, the review screen, the render wait), so a stop is never left in the queue."""
 
     def __init__(self) -> None:
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()  # re-entrant: posted from a signal handler too
         self._pending: list[str] = []
         self.stopped = threading.Event()
 

@@ -64,6 +64,7 @@ KERB = (175, 175, 170)
 SHADOW = (52, 53, 56)
 TARGET = (40, 190, 90)
 EGO = (40, 140, 220)
+VEHICLE_CLASS = 4  # scenarios.world.CLASS_NAMES.index("vehicle")
 MESSAGE_BAR_H = 44  # px of the driver's next step along the bottom of the view
 POLE_GHOST = (200, 204, 210)  # a faded streetlight pole in the chase view
 MAP_COLOURS = {"road": ROAD, "lot": ASPHALT, "shadow": SHADOW, "target": TARGET,
@@ -156,14 +157,12 @@ def draw_agents(surf, world, px_per_m: float, offset=(0, 0)) -> None:
             draw_map_shape(surf, sh, px_per_m, offset)
 
 
-def driver_view_rgb(world, cam: CameraSpec, pose=None, renderer: str = "pybullet",
-                    hide=()) -> np.ndarray:
+def driver_view_rgb(world, cam: CameraSpec, pose=None, renderer: str = "pybullet") -> np.ndarray:
     """RGB (H, W, 3) uint8 of one camera on the ego: ``renderer`` "gl" draws it with the GL
     camera renderer (scenarios.glrender, no sun shadow map: a few ms), else the world's
     pybullet client renders it (tens of ms on a software renderer).
 
     Only the colour image: no depth conversion or class labels (those are for recording).
-    ``hide``: bodies left out (the GL renderer only: the chase view's occluders).
     """
     pose = pose or world.state
     if renderer == "gl":
@@ -171,8 +170,7 @@ def driver_view_rgb(world, cam: CameraSpec, pose=None, renderer: str = "pybullet
 
         # a chase view is no camera lens: no rain drops on it
         return glrender.scene_for(world).render_cameras((cam,), pose, False,
-                                                        lens=cam.name != "chase",
-                                                        hide=hide)[0][0]
+                                                        lens=cam.name != "chase")[0][0]
     view = world.view_matrix(*pybullet_view(cam, pose))
     proj = world.projection_matrix(cam.vfov_deg, cam.width / cam.height, cam.near, cam.far)
     with quiet_stdout():  # the first EGL render prints its banner on fd 1
@@ -335,11 +333,18 @@ class DriverWindow:
                     from collector.chase import occluders
 
                     ghosts = occluders(world, self.camera, world.state)
-                rgb = driver_view_rgb(world, self.camera, renderer=self.view_renderer,
-                                      hide=frozenset(b for b, _ in ghosts))
+                classes = None
+                if self.view_renderer == "gl":
+                    from scenarios import glrender
+
+                    rgb, _, classes = glrender.scene_for(world).render_cameras(
+                        (self.camera,), world.state, False, lens=self.view != "chase",
+                        hide=frozenset(b for b, _ in ghosts))[0]
+                else:
+                    rgb = driver_view_rgb(world, self.camera, renderer=self.view_renderer)
                 self._view_surface = self._to_surface(rgb, (w, h))
                 self._draw_ghosts([uv for _, uv in ghosts], (w, h))
-                self._outline_target(world, (w, h))
+                self._outline_target(world, (w, h), classes)
                 self._view_time, self._view_pose = now, pose
                 self.view_renders += 1
         self.screen.blit(self._view_surface, (x, y))
@@ -371,8 +376,10 @@ class DriverWindow:
             pygame.draw.polygon(layer, (*POLE_GHOST, 150), poly, 1)
         self._view_surface.blit(layer, (0, 0))
 
-    def _outline_target(self, world, size: tuple[int, int]) -> None:
-        """Outline the target slot on the driver's view (drawn over, so seen through cars)."""
+    def _outline_target(self, world, size: tuple[int, int], classes=None) -> None:
+        """Outline the target slot on the driver's view. Over a car (``classes``: the GL
+        view's class image) it is drawn faint: seen through the car, where the slot's paint
+        is hidden, yet not painted on the roof of the car in front of a parallel bay."""
         import pygame
 
         corners = box_corners_world(*target_box(world.spec.target_slot))
@@ -382,7 +389,22 @@ class DriverWindow:
             return  # partly behind the camera: nothing sensible to draw
         scale = size[0] / self.camera.width
         poly = [(float(u * scale), float(v * scale)) for u, v, _ in uvz]
-        pygame.draw.polygon(self._view_surface, TARGET, poly, 3)
+        if classes is None:
+            pygame.draw.polygon(self._view_surface, TARGET, poly, 3)
+            return
+        layer = pygame.Surface(size, pygame.SRCALPHA)
+        box = pygame.draw.polygon(layer, (*TARGET, 255), poly, 3).clip(layer.get_rect())
+        if box.width and box.height:  # only the outline's box: a few ms less a render
+            rows = np.minimum((np.arange(box.top, box.bottom) / scale).astype(int),
+                              classes.shape[0] - 1)
+            cols = np.minimum((np.arange(box.left, box.right) / scale).astype(int),
+                              classes.shape[1] - 1)
+            on_car = classes[rows[:, None], cols[None, :]] == VEHICLE_CLASS  # (h, w)
+            alpha = pygame.surfarray.pixels_alpha(layer)  # (w, h)
+            part = alpha[box.left:box.right, box.top:box.bottom]
+            part[on_car.T & (part > 0)] = 60
+            del alpha, part  # unlock the surface before blitting it
+        self._view_surface.blit(layer, (0, 0))
 
     @staticmethod
     def _to_surface(rgb: np.ndarray, size: tuple[int, int]):

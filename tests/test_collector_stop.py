@@ -105,7 +105,8 @@ def check_stopped(term: Terminal, folder, rc: int | None, expected: int, took_s:
     assert rc == expected, f"exit {rc} (wanted {expected}) after {took_s:.1f} s:\n{text[-3000:]}"
     assert took_s < STOP_WITHIN_S, f"took {took_s:.2f} s to stop"
     assert "Traceback" not in text, text[-3000:]
-    said = [ln for ln in text.splitlines() if ln.lstrip().startswith("parking-collect:")]
+    said = [ln for ln in text.splitlines()
+            if "parking-collect:" in ln and "warning" not in ln]
     assert len(said) == 1 and "stopping now; the attempt in progress is dropped" in said[0], \
         said
     assert not list(folder.glob("*.partial")), list(folder.iterdir())
