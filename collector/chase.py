@@ -25,6 +25,7 @@ import numpy as np
 from scenarios.cameras import CameraSpec, project_points
 
 EGO_CLASS = 5  # scenarios.world.CLASS_NAMES.index("ego")
+CAMERA_CLEARANCE_M = 0.5  # m: a pole this close to the camera is faded (it fills the view)
 GHOST_MARGIN_M = 0.05  # m added to a pole's radius for the overlap test (the lamp's bracket)
 
 
@@ -63,6 +64,9 @@ def occluders(world, cam: CameraSpec, pose) -> list[tuple[int, np.ndarray]]:
     out = []
     for body, ob in getattr(world, "body_obstacle", {}).items():
         if ob.kind != "pole":
+            continue
+        if math.hypot(ob.x - eye[0], ob.y - eye[1]) < ob.half_width + CAMERA_CLEARANCE_M:
+            out.append((body, np.zeros((0, 2))))  # the camera stands in it: no ghost
             continue
         outline = project_points(_pole_outline(ob.x, ob.y, ob.half_width + GHOST_MARGIN_M,
                                                ob.height, eye), cam, pose)

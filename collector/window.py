@@ -371,6 +371,8 @@ class DriverWindow:
         scale = size[0] / self.camera.width
         layer = pygame.Surface(size, pygame.SRCALPHA)
         for uv in outlines:
+            if len(uv) < 3:
+                continue  # the camera stands in that pole: nothing to outline
             poly = [(float(u * scale), float(v * scale)) for u, v in uv]
             pygame.draw.polygon(layer, (*POLE_GHOST, 60), poly)
             pygame.draw.polygon(layer, (*POLE_GHOST, 150), poly, 1)

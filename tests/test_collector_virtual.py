@@ -69,8 +69,9 @@ def test_recording_starts_at_the_first_input(capsys, tmp_path, route):
                "--out", str(tmp_path / "out"), *FAST_ARGS])
     out, err = capsys.readouterr()
     assert rc == 0, err
-    [path] = list_routes(tmp_path / "out" / "tiny")
-    with RouteFile(path) as rf:
+    routes = sorted((tmp_path / "out" / "tiny").glob("*.h5"))  # drive_only: no sensors
+    assert len(routes) == 1, out
+    with RouteFile(routes[0]) as rf:
         f = rf.load_frames()
         n = rf.n_frames
         assert f["time"][0] == 0.0  # the first frame is the first input's

@@ -164,20 +164,28 @@ def test_ctrl_c_and_ctrl_q_stop_the_running_loop_and_close(key):
     assert app.worker_result.done.is_set() and app.worker_result.result.stopped
 
 
-def test_a_keyboard_interrupt_in_the_dashboard_never_leaves_the_loop_driving():
-    """A second Ctrl-C raises KeyboardInterrupt in the main thread, inside the dashboard:
-    the worker still pacing ticks is stopped and waited for before it goes on up."""
-    requests, ticks = Requests(), []
+def test_a_second_ctrl_c_in_the_dashboard_never_leaves_the_loop_driving():
+    """parking-collect's handler (collector.cli): a second SIGINT raises KeyboardInterrupt
+    in the main thread, inside the dashboard; the worker still pacing ticks is stopped
+    and waited for before it goes on up."""
+    from collector.cli import _ctrl_c
+
+    requests, ticks, first = Requests(), [], []
     work = paced_worker(requests, ticks)
     main = threading.main_thread().ident
 
+    def press_twice():
+        signal.pthread_kill(main, signal.SIGINT)
+        time.sleep(0.2)
+        signal.pthread_kill(main, signal.SIGINT)
+
     def worker():
-        threading.Timer(0.5, signal.pthread_kill, (main, signal.SIGINT)).start()
+        threading.Timer(0.5, press_twice).start()
         return work()
 
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(KeyboardInterrupt), _ctrl_c(first.append):
         run_dashboard(StatusBoard(), requests, worker, headless=True)
-    assert requests.stopped.is_set()
+    assert first == [signal.SIGINT] and requests.stopped.is_set()
     n = len(ticks)
     time.sleep(0.1)
     assert n and len(ticks) == n  # nothing ticks any more

@@ -4,6 +4,7 @@ draw, in which order, and the projection the window and the video share."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from scenarios import lot
 from scenarios.lotmap import (box_corners_world, lot_shapes, map_size, rect_to_map,
@@ -39,3 +40,23 @@ def test_the_projection_turns_the_lot_and_keeps_the_map_in_view():
     assert c1 < c16  # column 1 on the left
     c0, r0, c1, r1 = rect_to_map((lot.LOT_X_MIN, lot.LOT_X_MAX, lot.LOT_Y_MIN, lot.LOT_Y_MAX), s)
     assert c0 < c1 and r0 < r1  # top-left first
+
+
+def test_a_moving_agent_shows_where_it_heads():
+    import math
+
+    from scenarios.lotmap import PEDESTRIAN_TICK_M, Shape, agent_shapes, heading_marker
+
+    car = {"kind": "car", "colour": (1, 1, 1), "half_length": 2.3, "half_width": 0.9}
+    walker = {"kind": "pedestrian", "colour": (1, 0, 0), "half_length": 0.25,
+              "half_width": 0.25}
+    yaw = math.radians(30)
+    shapes = agent_shapes([car, walker], [[10.0, 20.0, yaw, 1.0], [5.0, 5.0, -yaw, 1.0]])
+    nose = np.asarray(heading_marker(shapes[0]))
+    ahead = (nose - (10.0, 20.0)) @ (math.cos(yaw), math.sin(yaw))
+    assert len(nose) == 4 and ahead.min() > 1.0 and ahead.max() <= 2.3 + 1e-9  # its front
+    (x0, y0), (x1, y1) = heading_marker(shapes[1])
+    assert (x0, y0) == (5.0, 5.0)
+    assert (x1 - 5.0, y1 - 5.0) == pytest.approx(
+        (PEDESTRIAN_TICK_M * math.cos(-yaw), PEDESTRIAN_TICK_M * math.sin(-yaw)))
+    assert heading_marker(Shape("circle", "light", ((0.0, 0.0),), radius_m=0.15)) == ()

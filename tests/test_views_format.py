@@ -127,3 +127,17 @@ def test_eta_waits_for_the_first_route_and_the_driver_is_named():
     assert viewfmt.eta_text(Status(total={"train": 3}, routes_this_run=1, eta_s=75)) == "1:15"
     assert (shown_driver("auto"), shown_driver("auto+takeover"), shown_driver("keyboard")) == \
         ("expert", "expert+takeover", "keyboard")
+
+
+def test_video_labels_have_no_ghost_glyphs():
+    """The dark halo lies under the light text: it ends where the text ends (a thicker
+    dark copy used to drift right along the string, "76/155" + a dark "5")."""
+    import numpy as np
+
+    from collector.dataset.video import _label
+
+    img = np.full((40, 400, 3), 90, np.uint8)
+    _label(img, "t  12.3 s  frame 76/155  goal 4.2 m", (10, 28), 0.5, (240, 240, 240))
+    light = np.flatnonzero((img > 200).all(axis=2).any(axis=0))
+    dark = np.flatnonzero((img < 40).all(axis=2).any(axis=0))
+    assert dark.max() <= light.max() + 3 and dark.min() >= light.min() - 3
