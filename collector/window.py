@@ -64,7 +64,7 @@ KERB = (175, 175, 170)
 SHADOW = (52, 53, 56)
 TARGET = (40, 190, 90)
 EGO = (40, 140, 220)
-VEHICLE_CLASS = 4  # scenarios.world.CLASS_NAMES.index("vehicle")
+CAR_CLASSES = (4, 5)  # scenarios.world.CLASS_NAMES: "vehicle", "ego"
 MESSAGE_BAR_H = 44  # px of the driver's next step along the bottom of the view
 POLE_GHOST = (200, 204, 210)  # a faded streetlight pole in the chase view
 MAP_COLOURS = {"road": ROAD, "lot": ASPHALT, "shadow": SHADOW, "target": TARGET,
@@ -135,7 +135,8 @@ def draw_map_shape(surf, sh, px_per_m: float, offset=(0, 0)) -> None:
 
 
 def _draw_heading(surf, sh, px_per_m: float, offset) -> None:
-    """A moving agent's heading (scenarios.lotmap.heading_marker), in white."""
+    """A moving agent's heading (scenarios.lotmap.heading_marker): white, or black on a
+    light car (a white moving car keeps a visible nose)."""
     import pygame
 
     marker = heading_marker(sh)
@@ -146,7 +147,8 @@ def _draw_heading(surf, sh, px_per_m: float, offset) -> None:
     if len(pts) == 2:
         pygame.draw.line(surf, (255, 255, 255), *pts, 2)
     else:
-        pygame.draw.polygon(surf, (255, 255, 255), pts)
+        light = sh.colour is not None and sum(sh.colour) / 3 > 0.6
+        pygame.draw.polygon(surf, (20, 20, 20) if light else (255, 255, 255), pts)
 
 
 def draw_agents(surf, world, px_per_m: float, offset=(0, 0)) -> None:
@@ -374,7 +376,7 @@ class DriverWindow:
             if len(uv) < 3:
                 continue  # the camera stands in that pole: nothing to outline
             poly = [(float(u * scale), float(v * scale)) for u, v in uv]
-            pygame.draw.polygon(layer, (*POLE_GHOST, 60), poly)
+            pygame.draw.polygon(layer, (*POLE_GHOST, 40), poly)
             pygame.draw.polygon(layer, (*POLE_GHOST, 150), poly, 1)
         self._view_surface.blit(layer, (0, 0))
 
@@ -401,7 +403,7 @@ class DriverWindow:
                               classes.shape[0] - 1)
             cols = np.minimum((np.arange(box.left, box.right) / scale).astype(int),
                               classes.shape[1] - 1)
-            on_car = classes[rows[:, None], cols[None, :]] == VEHICLE_CLASS  # (h, w)
+            on_car = np.isin(classes[rows[:, None], cols[None, :]], CAR_CLASSES)  # (h, w)
             alpha = pygame.surfarray.pixels_alpha(layer)  # (w, h)
             part = alpha[box.left:box.right, box.top:box.bottom]
             part[on_car.T & (part > 0)] = 60

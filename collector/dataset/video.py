@@ -136,8 +136,9 @@ def _heading(img, sh, px: float) -> None:
     if len(marker) == 2:
         cv2.line(img, *(_to_map(x, y, px) for x, y in marker), (255, 255, 255), 2,
                  cv2.LINE_AA)
-    elif marker:
-        cv2.fillPoly(img, [_poly(marker, px)], (255, 255, 255))
+    elif marker:  # black on a light car, so a white moving car keeps a visible nose
+        light = sh.colour is not None and sum(sh.colour) / 3 > 0.6
+        cv2.fillPoly(img, [_poly(marker, px)], (20, 20, 20) if light else (255, 255, 255))
 
 
 def draw_top_view(bg: np.ndarray, poses: np.ndarray, k: int, agents=(),

@@ -124,6 +124,7 @@ def screen_png(app, path: Path) -> None:
     """The app's screen as a PNG: each cell's background and glyph in its colours."""
     from PIL import Image, ImageDraw, ImageFont
     from rich.console import Console
+    from rich.segment import ControlType
 
     w, h = app.size
     console = Console(width=w, height=h, file=io.StringIO(), force_terminal=True,
@@ -136,6 +137,11 @@ def screen_png(app, path: Path) -> None:
     draw = ImageDraw.Draw(img)
     x = y = 0
     for seg in console._record_buffer:
+        if seg.control:  # the compositor places each line with a cursor move
+            for code in seg.control:
+                if code[0] == ControlType.CURSOR_MOVE_TO:
+                    x, y = code[1], code[2]
+            continue
         style = seg.style
         fg = style.color.get_truecolor() if style and style.color else (220, 220, 220)
         bg = style.bgcolor.get_truecolor() if style and style.bgcolor else None
