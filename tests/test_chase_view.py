@@ -76,11 +76,15 @@ def test_forty_expert_routes_show_the_car_in_every_frame():
     assert len(routes) == 40
     worst, plain_worst, frames = (None, 0.0), 0.0, 0
     for spec in routes:
-        for k, faded, plain in chase_hidden(spec):
+        rows = chase_hidden(spec)
+        for k, faded, plain in rows:
             frames += 1
             plain_worst = max(plain_worst, plain)
             if faded > worst[1]:
                 worst = ((spec.route_id, k), faded)
+        print(f"{spec.route_id}: {len(rows)} frames, worst hidden "
+              f"{max(r[1] for r in rows):.1%} (without the fade {max(r[2] for r in rows):.1%})",
+              flush=True)
     print(f"\n{len(routes)} routes, {frames} frames: worst hidden {worst[1]:.1%} at {worst[0]} "
           f"(without the fade {plain_worst:.1%})")
     assert worst[1] <= MAX_HIDDEN, worst
