@@ -352,7 +352,9 @@ class Collection:
                     break
             if len(queue) and not self.interrupted:
                 self.emit(f"waiting for {len(queue)} route(s) to render")
-            queue.drain(on_wait=lambda: self._wait_render(queue))
+            # with a window: a frame every 20 ms or so (no frame later than 100 ms)
+            queue.drain(on_wait=lambda: self._wait_render(queue),
+                        every_s=0.02 if self.window is not None else 0.05)
             self._poll_render(queue)
         except _StopRendering:
             aborted = True

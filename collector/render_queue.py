@@ -129,14 +129,14 @@ class RenderQueue:
                 exc = fut.exception()
                 self._finished(path, None if exc else fut.result(), exc)
 
-    def drain(self, on_wait=None) -> None:
-        """Wait for every queued route."""
+    def drain(self, on_wait=None, every_s: float = 0.05) -> None:
+        """Wait for every queued route, calling ``on_wait`` every ``every_s`` seconds."""
         while len(self):
             self.poll()
             if len(self):
                 if on_wait:
                     on_wait()
-                time.sleep(0.05)
+                time.sleep(every_s)
 
     def abort(self) -> int:
         """Stop now: cancel queued renders and end the workers (their routes stay

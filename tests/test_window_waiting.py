@@ -75,6 +75,7 @@ def test_the_window_keeps_its_frame_rate_while_routes_render(xserver, tmp_path):
     assert times[-1] - times[0] > 1.0, "the render took no time: nothing was measured"
     gaps = [b - a for a, b in zip(times, times[1:])]
     late = max(gaps)
-    assert late <= MAX_GAP_S, f"a frame came {late * 1e3:.0f} ms after the one before " \
-                              f"(of {len(gaps)} while rendering)"
+    at = gaps.index(late)
+    assert late <= MAX_GAP_S, f"frame {at + 1} came {late * 1e3:.0f} ms after the one " \
+                              f"before (of {len(gaps)} while rendering; 0 = the route's last)"
     assert "rendering the sensors: 1 route(s) left" in {m for _, _, m in waiting[1:]}
