@@ -53,10 +53,12 @@ def finish(proc, timeout=120):
     return proc.returncode, out, err
 
 
-def back_into_aligned_slot(xserver, tmp_path, schedule: str, out_dir):
+def back_into_aligned_slot(xserver, tmp_path, schedule: str, out_dir, tap_first=False):
     """parking-collect with the keyboard on a schedule whose one route starts "aligned"
     (3.5 m in front of its slot): reverse gear, back up, brake, wait, as X key events (the
     first 3 s: the program may still be starting its episode on a loaded machine).
+    ``tap_first``: a steering tap before those 3 s, the first input, so the scene (its
+    moving agents) starts then, as it did before recording waited for the first input.
     Returns (rc, stdout, stderr)."""
     sched = tmp_path / "aligned.toml"
     sched.write_text(schedule)
@@ -70,6 +72,8 @@ def back_into_aligned_slot(xserver, tmp_path, schedule: str, out_dir):
     while view_pixels(xserver.screenshot(wid)).astype(float).std() < 20:
         assert time.monotonic() < deadline and proc.poll() is None, "no rendered view"
         time.sleep(0.25)
+    if tap_first:
+        xserver.keys(wid, ("key", "a"))
     xserver.keys(wid, ("sleep", 3.0), ("key", "q"), ("sleep", 0.3), ("down", "w"),
                  ("sleep", 2.2), ("up", "w"), ("down", "s"), ("sleep", 1.2), ("up", "s"))
     return finish(proc)
@@ -263,7 +267,8 @@ def test_keyboard_drives_a_dynamic_route_and_it_verifies_with_agent_poses(xserve
     parked, its /agents dataset holds both agents' poses on every frame and they moved,
     one came within 8 m of the car, and verify accepts the file."""
     out_dir = tmp_path / "data"
-    rc, out, err = back_into_aligned_slot(xserver, tmp_path, DYNAMIC_SCHEDULE, out_dir)
+    rc, out, err = back_into_aligned_slot(xserver, tmp_path, DYNAMIC_SCHEDULE, out_dir,
+                                          tap_first=True)
     assert rc == 0, err
     assert "busy-s000-2-2-w0-aligned-a2: parked" in out, out
     path = out_dir / "busy" / "busy-s000-2-2-w0-aligned-a2.h5"
