@@ -8,8 +8,8 @@ The dashboard only reads :class:`~collector.status.Status` snapshots from a
 stop now: the attempt in progress is dropped). The collection itself runs in a thread
 worker; when it returns the dashboard shows "finished" and exits, and
 :func:`run_dashboard` returns its result (or re-raises its exception). The worker never
-outlives the dashboard: closed in any way, it posts "stop" and waits for the loop. All text comes from
-the pure helpers below and in :mod:`collector.viewfmt`.
+outlives the dashboard: closed in any way, it posts "stop" and waits for the loop. All
+text comes from the pure helpers below and in :mod:`collector.viewfmt`.
 """
 
 from __future__ import annotations

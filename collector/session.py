@@ -477,7 +477,8 @@ class RouteSession:
                    "paused" if self.seat.paused else
                    "waiting for your first input (not recorded)" if self.seat.waiting else
                    "hold still" if in_window else
-                   viewfmt.next_step(self._label, -1 if (cmd is not None and cmd.reverse) else 1,
+                   viewfmt.next_step(self._label,
+                                     -1 if (cmd is not None and cmd.reverse) else 1,
                                      cmd.steer if cmd else 0.0))
         status = self.board.update_route(
             sim_time_s=world.time, speed_kmh=s.speed_kmh,

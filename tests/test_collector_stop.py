@@ -102,7 +102,8 @@ def wait_for_view(xserver, term: Terminal, timeout_s: float = 120.0) -> int:
 
 def check_stopped(term: Terminal, folder, rc: int | None, expected: int, took_s: float):
     text = term.text()
-    assert rc == expected, f"exit {rc} (wanted {expected}) after {took_s:.1f} s:\n{text[-3000:]}"
+    assert rc == expected, \
+        f"exit {rc} (wanted {expected}) after {took_s:.1f} s:\n{text[-3000:]}"
     assert took_s < STOP_WITHIN_S, f"took {took_s:.2f} s to stop"
     assert "Traceback" not in text, text[-3000:]
     said = [ln for ln in text.splitlines()
