@@ -122,7 +122,9 @@ STOPS = {  # how the stop is given: the signal to the process, or the key in the
 }
 
 
-@pytest.mark.parametrize("stop", ["SIGINT", "ctrl+c key", "SIGTERM"])
+# the default suite takes one of each: a person's SIGINT and key, the expert's SIGTERM
+@pytest.mark.parametrize("stop", ["SIGINT", "ctrl+c key",
+                                  pytest.param("SIGTERM", marks=pytest.mark.slow)])
 def test_a_person_mid_attempt_stops_at_once(xserver, tmp_path, stop):
     term = Terminal(["--scenario", "gen2b", "--driver", "keyboard", "--limit", "2",
                      "--out", str(tmp_path)], xserver.env())
@@ -141,7 +143,8 @@ def test_a_person_mid_attempt_stops_at_once(xserver, tmp_path, stop):
         term.close()
 
 
-@pytest.mark.parametrize("stop", ["ctrl+c key", "SIGTERM"])
+@pytest.mark.parametrize("stop", [pytest.param("ctrl+c key", marks=pytest.mark.slow),
+                                  "SIGTERM"])
 def test_the_expert_stops_at_once(xserver, tmp_path, stop):
     term = Terminal(["--scenario", "gen2b", "--driver", "expert", "--realtime", "--limit", "2",
                      "--out", str(tmp_path)], xserver.env())
