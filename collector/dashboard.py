@@ -4,20 +4,24 @@
 
 The dashboard only reads :class:`~collector.status.Status` snapshots from a
 :class:`~collector.status.StatusBoard` (on a 0.2 s timer) and posts requests
-(``p`` pause, ``s`` skip route, ``q`` quit after the route). The collection itself runs
-in a thread worker; when it returns the dashboard shows "finished" and exits, and
-:func:`run_dashboard` returns its result (or re-raises its exception). All text comes from
-the pure helpers below and in :mod:`collector.viewfmt`.
+(``p`` pause, ``s`` skip route, ``q`` quit after the route; ``ctrl+c`` and ``ctrl+q``
+stop now: the attempt in progress is dropped). The collection itself runs in a thread
+worker; when it returns the dashboard shows "finished" and exits, and
+:func:`run_dashboard` returns its result (or re-raises its exception). The worker never
+outlives the dashboard: closed in any way, it posts "stop" and waits for the loop. All
+text comes from the pure helpers below and in :mod:`collector.viewfmt`.
 """
 
 from __future__ import annotations
 
+import signal
 import threading
 from typing import Callable
 
 from rich.table import Table
 from rich.text import Text
 from textual.app import App, ComposeResult
+from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
 from textual.widgets import Footer, Header, Log, ProgressBar, Static
 
@@ -26,12 +30,23 @@ from collector.status import Requests, Status, StatusBoard
 from scenarios import lot
 
 GRID_ROWS = (2, 3)  # the rows that hold target slots, as the lot lays them out
+WORKER_STOP_S = 10.0  # the most the closed dashboard waits for the stopped drive loop
 
 
 # ---------------------------------------------------------------- pure helpers
-def slot_grid(slot_counts: dict, rows=GRID_ROWS, columns=lot.COLUMNS) -> list[list[str]]:
-    """Cells "done/total" (or "-") for each row of the lot, columns 1..16 left to right."""
-    return [[viewfmt.slot_cell(slot_counts.get(f"{r}-{c}")) for c in columns] for r in rows]
+def grid_rows(slot_counts: dict) -> tuple:
+    """The rows the grid shows: 2 and 3, and "P" (the kerb-side parallel bays P-1 ... P-8,
+    under columns 1-8) when any is scheduled."""
+    parallel = any(k.startswith("P-") and v[1] > 0 for k, v in slot_counts.items())
+    return GRID_ROWS + (("P",) if parallel else ())
+
+
+def slot_grid(slot_counts: dict, rows=None, columns=lot.COLUMNS) -> list[list[str]]:
+    """Cells "done/total" (or "-") for each row of the lot, columns 1..16 left to right
+    (the parallel row: its 8 bays, then blanks)."""
+    rows = grid_rows(slot_counts) if rows is None else rows
+    return [[viewfmt.slot_cell(slot_counts.get(f"{r}-{c}"))
+             if r != "P" or c <= lot.PARALLEL_COUNT else "" for c in columns] for r in rows]
 
 
 def slot_style(counts: tuple[int, int] | None) -> str:
@@ -49,7 +64,8 @@ def slot_table(slot_counts: dict) -> Table:
     table.add_column("row", justify="right", style="bold")
     for c in lot.COLUMNS:
         table.add_column(str(c), justify="center")
-    for r, cells in zip(GRID_ROWS, slot_grid(slot_counts)):
+    rows = grid_rows(slot_counts)
+    for r, cells in zip(rows, slot_grid(slot_counts, rows)):
         styled = [Text(cell, style=slot_style(slot_counts.get(f"{r}-{c}")))
                   for c, cell in zip(lot.COLUMNS, cells)]
         table.add_row(str(r), *styled)
@@ -57,15 +73,16 @@ def slot_table(slot_counts: dict) -> Table:
 
 
 def stats_text(status: Status) -> str:
-    rows = (("routes this run", str(status.routes_this_run)),
-            ("attempts discarded", str(status.discarded_attempts)),
+    # keys of 11 characters: every row fits a panel of a 100-column terminal
+    rows = (("this run", f"{status.routes_this_run} route(s)"),
+            ("discarded", f"{status.discarded_attempts} attempt(s)"),
             ("takeovers", str(status.takeovers)),
             ("failed kept", str(status.kept_failed)),
             ("render", viewfmt.render_line(status)),
             ("disk", viewfmt.format_bytes(status.disk_bytes)),
             ("elapsed", viewfmt.format_duration(status.elapsed_s)),
-            ("ETA", viewfmt.format_duration(status.eta_s)))
-    return "\n".join(f"{k:<19}{v}" for k, v in rows)
+            ("ETA", viewfmt.eta_text(status)))
+    return "\n".join(f"{k:<12}{v}" for k, v in rows)
 
 
 def driver_stats_text(status: Status) -> str:
@@ -79,13 +96,14 @@ def driver_stats_text(status: Status) -> str:
 
 
 def route_text(status: Status) -> str:
+    # lines of at most 46 characters: the panel's width in a 100-column terminal
     r = status.route
-    lines = [viewfmt.route_title(r),
-             (f"seed {r.seed}   weather {viewfmt.weather_label(r.weather)}   "
-              f"condition {r.condition}"),
+    lines = [r.route_id or viewfmt.route_title(r),
+             f"slot {r.target_slot or '-'}   split {r.split or '-'}   seed {r.seed}",
+             f"weather {viewfmt.weather_label(r.weather)}   {r.condition}",
              f"start {r.start or '-'}   attempt {r.attempt}",
              f"discarded on this route {r.discarded}   route time {r.sim_time_s:.1f} s",
-             viewfmt.command_line(r), viewfmt.goal_line(r)]
+             f"{viewfmt.speed_line(r)}   {viewfmt.goal_line(r)}", viewfmt.pedal_line(r)]
     if viewfmt.driving_line(status):
         lines.append(viewfmt.driving_line(status))
     parked = viewfmt.parked_line(r)
@@ -121,12 +139,17 @@ class CollectorDashboard(App):
         ("p", "request_pause", "Pause / resume"),
         ("s", "request_skip", "Skip route"),
         ("q", "request_quit", "Quit after route"),
+        # the terminal's Ctrl-C is a key here (textual's raw mode): the same stop as SIGINT
+        Binding("ctrl+c", "interrupt", "Stop now", priority=True),
+        Binding("ctrl+q", "interrupt", "Stop now", show=False, priority=True),
     ]
 
     def __init__(self, board: StatusBoard, requests: Requests,
                  worker: Callable[[], object] | None = None, refresh_s: float = 0.2,
-                 finish_delay_s: float = 1.0) -> None:
+                 finish_delay_s: float = 1.0,
+                 on_interrupt: Callable[[int], object] | None = None) -> None:
         super().__init__()
+        self.on_interrupt = on_interrupt  # the run's stop (Collection.interrupt), by signum
         self.board = board
         self.requests = requests
         self.refresh_s = refresh_s
@@ -165,8 +188,8 @@ class CollectorDashboard(App):
 
     def on_unmount(self) -> None:
         if self._work is not None and not self.worker_result.done.is_set():
-            # Closed (ctrl+q) while collecting: the loop stops after the route in progress.
-            self.requests.post("quit")
+            # closed while collecting: the loop stops now (run_dashboard waits for it)
+            self.requests.post("stop")
 
     # -------------------------------------------------------------- the worker
     def _run_work(self) -> None:
@@ -188,7 +211,7 @@ class CollectorDashboard(App):
         else:
             self.finished_text = f"failed: {self.worker_result.error}"
         self.query_one("#state", Static).update(self.finished_text)
-        if self.finish_delay_s > 0:
+        if self.finish_delay_s > 0 and not self.requests.stopped.is_set():
             self.set_timer(self.finish_delay_s, self.exit)
         else:
             self.exit()
@@ -201,6 +224,20 @@ class CollectorDashboard(App):
     def action_request_skip(self) -> None:
         self.requests.post("skip")
         self.notify("skipping this route", timeout=2)
+
+    def action_interrupt(self) -> None:
+        """Ctrl-C / ctrl+q: stop the run now (as SIGINT does); without a run, close."""
+        if self._work is None or self.worker_result.done.is_set():
+            self.exit()
+            return
+        if self.requests.stopped.is_set():
+            return
+        if self.on_interrupt is not None:
+            self.on_interrupt(signal.SIGINT)
+        else:
+            self.requests.post("stop")
+        self.query_one("#state", Static).update("stopping now: the attempt in progress is "
+                                                "dropped")
 
     def action_request_quit(self) -> None:
         self.requests.post("quit")
@@ -239,15 +276,24 @@ class CollectorDashboard(App):
 
 
 def run_dashboard(board: StatusBoard, requests: Requests, worker: Callable[[], object],
-                  finish_delay_s: float = 1.0, headless: bool = False) -> object:
+                  finish_delay_s: float = 1.0, headless: bool = False,
+                  on_interrupt: Callable[[int], object] | None = None) -> object:
     """Run the dashboard in this thread and ``worker`` in a thread; return its result.
 
-    If the dashboard is closed first (ctrl+q), the loop is asked to quit after the route
-    and this waits for it. The worker's exception, if any, is re-raised here.
+    Ctrl-C / ctrl+q in the dashboard call ``on_interrupt(SIGINT)`` (else post "stop").
+    However the dashboard ends (a key, a KeyboardInterrupt), a worker still running is
+    stopped ("stop") and waited for (at most WORKER_STOP_S), so the process never exits
+    with the loop still driving. The worker's exception, if any, is re-raised here.
     """
-    app = CollectorDashboard(board, requests, worker, finish_delay_s=finish_delay_s)
-    app.run(headless=headless)
-    app.worker_result.done.wait()
+    app = CollectorDashboard(board, requests, worker, finish_delay_s=finish_delay_s,
+                             on_interrupt=on_interrupt)
+    try:
+        app.run(headless=headless)
+    finally:
+        if not app.worker_result.done.is_set():
+            requests.post("stop")
+            if not app.worker_result.done.wait(WORKER_STOP_S):
+                raise RuntimeError(f"the drive loop did not stop in {WORKER_STOP_S:g} s")
     if app.worker_result.error is not None:
         raise app.worker_result.error
     return app.worker_result.result

@@ -87,8 +87,10 @@ def review_choice(events) -> str | None:
 
 
 def run_review(info: ReviewInfo, seconds: float, *, driver=None, window=None, world=None,
-               status=None, paced: bool = True, script_t0: float = 0.0) -> str:
-    """Show the review until a choice or ``seconds`` (KEEP). Returns KEEP, DISCARD or QUIT.
+               status=None, paced: bool = True, script_t0: float = 0.0,
+               stop=None) -> str:
+    """Show the review until a choice or ``seconds`` (KEEP). Returns KEEP, DISCARD or QUIT
+    (the window closed, or the ``stop`` event set: Ctrl-C, SIGTERM).
 
     ``paced`` False (scripted runs, tests) steps the review clock without sleeping and
     draws only its first frame."""
@@ -100,6 +102,8 @@ def run_review(info: ReviewInfo, seconds: float, *, driver=None, window=None, wo
     start = time.perf_counter()
     pygame.event.clear()  # what was pressed while driving is not a review answer
     while t < seconds:
+        if stop is not None and stop.is_set():
+            return QUIT
         if poll is not None:
             poll(script_t0 + t)
         events = pygame.event.get()
@@ -115,7 +119,7 @@ def run_review(info: ReviewInfo, seconds: float, *, driver=None, window=None, wo
         if paced:
             delay = start + t - time.perf_counter()
             if delay > 0:
-                time.sleep(delay)
+                (stop.wait if stop is not None else time.sleep)(delay)
     return KEEP
 
 
@@ -149,13 +153,15 @@ def draw_review(window, world, status, info: ReviewInfo, remaining_s: float,
     """One review frame: the normal window, then the result panel over the driver's view."""
     import pygame
 
-    from collector.window import ACCENT, AMBER, DIM, GREEN, PANEL, RED, TEXT
+    from collector.window import ACCENT, AMBER, DIM, GREEN, MESSAGE_BAR_H, PANEL, RED, TEXT
 
     if status is not None:
         window.draw(world, status)  # flips; the panel is drawn over it and flipped again
     x, y, w, h = window.layout.view
     pad = 24
-    px, py, pw, ph = x + pad, y + pad, w - 2 * pad, h - 2 * pad
+    # the panel ends above the message bar (collector/window.py: its 44 px along the
+    # view's bottom), so its border never runs through the message's text
+    px, py, pw, ph = x + pad, y + pad, w - 2 * pad, h - pad - MESSAGE_BAR_H - 8
     window._overlay((px, py, pw, ph), (16, 18, 22), 252)
     pygame.draw.rect(window.screen, GREEN, (px, py, pw, ph), 2)
     cx = px + 20
