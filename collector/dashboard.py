@@ -91,6 +91,8 @@ def route_text(status: Status) -> str:
     parked = viewfmt.parked_line(r)
     if parked:
         lines.append(parked)
+    if viewfmt.labels_line(r):
+        lines.append(viewfmt.labels_line(r))
     if r.message:
         lines.append(f"> {r.message}")
     return "\n".join(lines)

@@ -24,7 +24,9 @@ episode judge (:class:`scenarios.goal.EpisodeJudge`, the closed-loop test's own)
 Every frame records who drove (human, expert, model), the applied command, the takeover
 flag and events, and the expert's label: a labelling :class:`controls.expert.Expert` built
 for the attempt answers ``label(state)`` on the true state at every recorded frame, for
-every driver (``RouteRules.labels``; off: NaN).
+every driver (``RouteRules.labels``; off: NaN). A paced loop computes them beside itself,
+in a worker process (collector/labels.py), and writes each when it comes; a parked or kept
+attempt is finalised only once all its labels are written.
 
 Pauses: the pause key or request freezes the world (no physics, no frames). A lost
 controller gives FULL_BRAKE; the car brakes to a stop (those braking frames are recorded,
@@ -39,6 +41,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from collector.labels import NO_LABEL, make_labels
 from collector.loop import LoopConfig, LoopStats, run_fixed_rate
 from collector.dataset.routefile import DRIVER_CODES, TAKEOVER_END, TAKEOVER_START, RouteWriter
 from collector.status import Requests, StatusBoard
@@ -63,6 +66,7 @@ class RouteRules:
     hold_s: float = goal.HOLD_TIME_S  # s stopped in the success window to count as parked
     review_s: float = 0.0  # s of the review screen after a parked route (humans); 0 = none
     labels: bool = True  # record the expert's label at every frame (off: NaN)
+    labels_beside: bool | None = None  # labels in a worker process; None: when paced
     keep_failed: bool = False  # keep an attempt ending in a collision / the time limit
     test_protocol: bool = False  # the closed-loop test's start hold and stall boost (model)
 
@@ -152,7 +156,6 @@ def _as_tuple(c) -> tuple[float, ...]:
             float(c.hand_brake))
 
 
-NO_LABEL = (math.nan,) * 5
 
 
 class _Recorder:
@@ -162,19 +165,14 @@ class _Recorder:
     sees the world's moving agents and yields to them as the driving expert does)."""
 
     def __init__(self, writer: RouteWriter, spec: RouteSpec, on_frame=None, driver=None,
-                 world=None, labels: bool = False) -> None:
+                 world=None, labels=None) -> None:
         self.writer = writer
         self.spec = spec
         self.on_frame = on_frame
         self.driver = driver
-        self.expert = None
-        if labels:
-            from controls.expert import Expert
-
-            self.expert = Expert(world.spec, spec.target_slot, spec.start_pose,
-                                 style=spec.style, speed_limit_kmh=spec.speed_limit_kmh,
-                                 params=world.params,
-                                 manoeuvre=getattr(spec, "manoeuvre", lot.REVERSE_IN))
+        self.labels = labels  # collector.labels: inline or beside the loop; None: off
+        if labels is not None:
+            labels.start(world.spec, spec, world.params, getattr(world, "agents", ()) or ())
         self._seen = (0, 0)  # the driver's (takeovers, handbacks) at the last frame
         self.agents = tuple(getattr(world, "agents", ()) or ())
         writer.set_agents([a.to_dict() for a in self.agents])
@@ -187,7 +185,8 @@ class _Recorder:
         cmd = _as_tuple(runner.command)  # applied; the decision's unless held or boosted
         raw = _as_tuple(d.raw if d.raw is not None else d.command)
         drv = self.driver if self.driver is not None else runner.driver
-        label = NO_LABEL if self.expert is None else self.expert.label(s, world).as_tuple()
+        label = None if self.labels is None else self.labels.feed(self.writer.n_frames, s, world)
+        label = NO_LABEL if label is None else label  # beside the loop: written when it comes
         counts = (getattr(drv, "takeovers", 0), getattr(drv, "handbacks", 0))
         event = ((TAKEOVER_START if counts[0] > self._seen[0] else 0)
                  | (TAKEOVER_END if counts[1] > self._seen[1] else 0))
@@ -248,6 +247,7 @@ class RouteSession:
         self.skip = False
         self.seat = _Seat(self, driver)
         self.review_discards = 0
+        self.labels = None  # collector.labels, made at the first attempt with labels on
 
     def _rumble(self, pattern: str) -> None:
         fn = getattr(self.driver, "rumble", None)
@@ -359,8 +359,12 @@ class RouteSession:
         try:
             runner = EpisodeRunner(world, spec, self.seat, runner_rules)  # CannotDrive
             writer = RouteWriter(self.path, self.scene.to_json(), spec.to_json(), meta)
+            if rules.labels and self.labels is None:  # a paced loop labels beside itself
+                beside = rules.labels_beside
+                self.labels = make_labels(self.loop.paced if beside is None else beside)
+            labels = self.labels if rules.labels else None
             runner.hooks.append(_Recorder(writer, spec, self.on_frame, self.driver, world,
-                                          labels=rules.labels))
+                                          labels=labels))
             pg = None
             if self.pump_events:
                 import pygame as pg
@@ -378,6 +382,8 @@ class RouteSession:
                 if feed is not None:
                     feed(events)
                 going = runner.tick()
+                if labels is not None and labels.beside and k % TICKS_PER_CONTROL == 0:
+                    self._store_labels(writer, labels.ready())
                 if k % TICKS_PER_CONTROL == 0 or not going:
                     self._show(world, runner, writer.n_frames)
                 return going
@@ -389,12 +395,14 @@ class RouteSession:
                 writer.h5.attrs["position_error_m"] = float(v.position_error_m)
                 writer.h5.attrs["orientation_error_deg"] = float(v.orientation_error_deg)
                 writer.h5.attrs["park_time_s"] = float(v.park_time_s)
+                self._finish_labels(writer, labels, world)
                 writer.finalize()
                 return "parked", writer.n_frames, runner.verdict, stats
             outcome = runner.verdict.outcome if runner.verdict else None  # EndedBy: None
             if rules.keep_failed and outcome is not None and outcome.kept_failed \
                     and writer.n_frames > 0:
                 writer.set_outcome(outcome)
+                self._finish_labels(writer, labels, world)
                 writer.finalize()
                 return "kept", writer.n_frames, runner.verdict, stats
             writer.discard()
@@ -403,6 +411,28 @@ class RouteSession:
             if writer is not None:
                 writer.discard()
             raise
+
+    def _store_labels(self, writer: RouteWriter, done) -> None:
+        for index, label in done:
+            writer.set_label(index, label)
+        self.board.update_route(labels_pending=self.labels.pending)
+
+    def _finish_labels(self, writer: RouteWriter, labels, world: ParkingWorld) -> None:
+        """Wait for the labels still to come (beside the loop) and write them: the route is
+        not finalised before. The window and the dashboard count the frames left."""
+        if labels is None or not labels.beside:
+            return
+        self._store_labels(writer, labels.ready())
+        pg = None
+        if self.window is not None:
+            import pygame as pg
+        while labels.pending:
+            status = self.board.update_route(message=f"labelling: {labels.pending} frames left")
+            if self.window is not None:
+                pg.event.pump()
+                self.window.draw(world, status)
+            self._store_labels(writer, labels.wait(0.1))
+        self.board.update_route(message="")
 
     def _take_requests(self, runner: EpisodeRunner) -> None:
         for req in self.requests.take():

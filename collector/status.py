@@ -39,6 +39,7 @@ class RouteStatus:
     frames: int = 0  # 10 Hz frames recorded in this attempt
     driving: str = ""  # who holds the car now: human | expert | model
     takeovers: int = 0  # takeovers in this attempt (--takeover)
+    labels_pending: int = 0  # frames recorded whose label is still being computed
     # filled when the route is parked
     final_position_error_m: float | None = None
     final_orientation_error_deg: float | None = None

@@ -79,6 +79,11 @@ def driving_line(status) -> str:
     return line
 
 
+def labels_line(r: RouteStatus) -> str:
+    """How far the labels beside the drive loop lag behind it ("" when they keep up)."""
+    return f"labels: {r.labels_pending} frames to label" if r.labels_pending > 0 else ""
+
+
 def command_line(r: RouteStatus) -> str:
     return (f"{r.speed_kmh:5.1f} km/h  {gear_label(r.gear)}  throttle {r.throttle:.1f}  "
             f"brake {r.brake:.1f}  steer {r.steer:+.1f}")

@@ -376,6 +376,8 @@ class DriverWindow:
         if r.driving:  # who drives, and the takeovers (--takeover)
             self._blit_text(viewfmt.driving_line(status), (x + 12, y + 4), 20,
                             AMBER if r.driving == "human" and r.takeovers else DIM)
+        if r.labels_pending:  # the labels beside the loop lag behind it
+            self._blit_text(viewfmt.labels_line(r), (x + 12, y + h - 24), 20, AMBER)
         # pedal and steer bars
         bx = x + 290
         bw = w - bx - 20

@@ -260,6 +260,6 @@ def test_the_checks_see_the_imports():
     assert len(sources) > 50
     assert "scenarios.episode" in edges["collector.session"]
     assert "collector.dataset.routefile" in edges["collector.session"]
-    assert "controls.expert" in edges["collector.session"]  # inside _Recorder.__init__
+    assert "controls.expert" in edges["collector.labels"]  # inside labelling_expert
     assert _cycles({"a": {"b": 1}, "b": {"c": 1}, "c": {"a": 1}, "d": {"a": 1}},
                    {"a", "b", "c", "d"}) == [["a", "b", "c"]]

@@ -486,6 +486,13 @@ class RouteWriter(_StagedFile):
         self.n_frames = i + 1
         return i
 
+    def set_label(self, index: int, label) -> None:
+        """The expert's label of frame ``index``, once it is known (labels computed beside
+        the drive loop come after their frame: collector/labels.py)."""
+        if not 0 <= index < self.n_frames:
+            raise RouteFileError(f"set_label: no frame {index} (the route has {self.n_frames})")
+        self._frame_ds["label"][index] = np.asarray(label, dtype=FRAME_FIELDS["label"][0])
+
     def _all_frame_datasets(self) -> list:
         return list(self._frame_ds.values()) + ([self._agents_ds] if self._agents_ds else [])
 

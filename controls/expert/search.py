@@ -44,17 +44,19 @@ import math
 
 import numpy as np
 
-from controls.command import PAPER_GRID, Command, QuantGrid, quantise
 from controls.expert import reeds_shepp as rs
+from controls.expert.check import (PLATEAU, check_drive, presteer,  # noqa: F401 - re-exported
+                                   reference_collides)
+from controls.expert.collision import (DistanceField, Footprint, _near,  # noqa: F401
+                                       clearance, overlap_grown)
 from controls.expert.path import DS, Leg
 from controls.expert.planner import (SAFETY_MARGIN, Plan, PlanningError, build_legs,
                                      candidates, rear_axle)
 from controls.expert.styles import ExpertStyle
-from controls.expert.tracker import DECISION_DT, Speeds, Tracker, TrackerConfig
-from scenarios import goal as goal_rules
+from controls.expert.tracker import Speeds, TrackerConfig
 from scenarios import lot
 from scenarios.geometry import boxes_overlap_many
-from scenarios.vehicle import VehicleParams, VehicleState, step
+from scenarios.vehicle import VehicleParams, VehicleState
 
 SEARCH_STEER = 0.6  # largest |steer| the search plans with (the grid allows 0.7)
 STEP = 0.75  # m, arc length of one expansion
@@ -83,158 +85,14 @@ MAX_EXPANSIONS = 6000
 ATTEMPTS = ((0.3, STEER_CHANGE_WEIGHT), (SAFETY_MARGIN, STEER_CHANGE_WEIGHT),
             (0.45, STEER_CHANGE_WEIGHT), (SAFETY_MARGIN, 3.0), (0.3, 3.0))
 MARGINS = tuple(sorted({m for m, _ in ATTEMPTS}))
-# A start closer to an obstacle than the margin: for the first PLATEAU metres the rear axle
-# drives, the car must keep the start's clearance (the search) or a quarter of it (the check: room
-# for the tracker's errors); then the margin grows with the distance up to the full one.
-PLATEAU = 3.0  # m
+# a close start's margin grows by this past PLATEAU m (controls/expert/check.py)
 SEARCH_GROWTH = 0.1  # m of margin per m driven, search
-CHECK_GROWTH = 0.05  # m of margin per m driven, check
-START_SLACK = 0.25
-RASTER_RES = 0.1  # m
 SCREEN_MARGIN = 0.1  # m, reference footprints of today's manoeuvres, before their check
-PRESTEER_DEG = 5.0  # wheel-angle error of a standing start that is steered out first
-PRESTEER_STANDING = 0.05  # m/s: a car faster than this is rolling (its wheels turn on the go)
-PARK_TOL = (0.25, 0.15, math.radians(3.0))  # |dx|, |dy|, yaw of a checked end pose
-MAX_CHECK_TIME = 60.0  # s of driving in the check
 BOUNDS = (lot.LOT_X_MIN - 1.0, lot.LOT_X_MAX + 1.0, lot.LOT_Y_MIN - 3.0, lot.ROAD_Y_MAX)
 # a parallel bay's search keeps to the road (the lot's end strip beside it included)
 ROAD_BOUNDS = (lot.ROAD_X_MIN, lot.ROAD_X_MAX, lot.ROAD_Y_MIN - 1.0, lot.ROAD_Y_MAX)
 REGION_GOAL, REGION_START = 22.0, 10.0  # m along the aisle around the goal / the start
 FIELD_REACH = 1.3  # m, covers the largest raster radius (circle + 0.45 m + cell slack)
-
-
-# --------------------------------------------------------------------------- geometry helpers
-def clearance(pose, obstacles: np.ndarray, params: VehicleParams, cap: float = 1.0) -> float:
-    """Largest margin (<= cap, to 1 mm) by which the footprint at ``pose`` can grow without
-    touching an obstacle; negative (-1) if it already overlaps one."""
-    p = np.asarray(pose, dtype=float)[None]
-    hl, hw = params.length / 2, params.width / 2
-    if boxes_overlap_many(p, hl, hw, obstacles)[0]:
-        return -1.0
-    if not boxes_overlap_many(p, hl + cap, hw + cap, obstacles)[0]:
-        return cap
-    lo, hi = 0.0, cap
-    while hi - lo > 1e-3:
-        mid = (lo + hi) / 2
-        if boxes_overlap_many(p, hl + mid, hw + mid, obstacles)[0]:
-            hi = mid
-        else:
-            lo = mid
-    return lo
-
-
-def _box_distance(px, py, box) -> np.ndarray:
-    x, y, yaw, hl, hw = box
-    c, s = math.cos(yaw), math.sin(yaw)
-    dx, dy = px - x, py - y
-    lx, ly = np.abs(c * dx + s * dy) - hl, np.abs(-s * dx + c * dy) - hw
-    return np.hypot(np.maximum(lx, 0.0), np.maximum(ly, 0.0))
-
-
-class DistanceField:
-    """Distance (m) from each 0.1 m cell centre to the nearest obstacle box, exact up to
-    ``reach`` (farther cells hold ``inf``), over ``region`` (x0, x1, y0, y1) of the lot."""
-
-    def __init__(self, obstacles: np.ndarray, region: tuple[float, float, float, float],
-                 reach: float, res: float = RASTER_RES):
-        x0, x1, y0, y1 = region
-        self.region = region
-        self.x0, self.y0, self.res = x0, y0, res
-        nx, ny = int(math.ceil((x1 - x0) / res)), int(math.ceil((y1 - y0) / res))
-        self.dist = np.full((nx, ny), np.inf, dtype=np.float32)
-        for box in obstacles:
-            x, y, yaw, hl, hw = box
-            ext = abs(hl * math.cos(yaw)) + abs(hw * math.sin(yaw)) + reach
-            eyt = abs(hl * math.sin(yaw)) + abs(hw * math.cos(yaw)) + reach
-            i0, i1 = max(int((x - ext - x0) / res), 0), min(int((x + ext - x0) / res) + 2, nx)
-            j0, j1 = max(int((y - eyt - y0) / res), 0), min(int((y + eyt - y0) / res) + 2, ny)
-            if i0 >= i1 or j0 >= j1:
-                continue
-            cx = x0 + (np.arange(i0, i1) + 0.5) * res
-            cy = y0 + (np.arange(j0, j1) + 0.5) * res
-            d = _box_distance(cx[:, None], cy[None, :], box)
-            np.minimum(self.dist[i0:i1, j0:j1], d, out=self.dist[i0:i1, j0:j1])
-
-
-class Raster:
-    """Cells whose centre lies within ``radius`` of an obstacle box; outside the field's
-    region counts as blocked."""
-
-    def __init__(self, field: DistanceField, radius: float):
-        self.x0, self.y0, self.res = field.x0, field.y0, field.res
-        self.blocked = field.dist <= radius
-
-    def hits(self, px: np.ndarray, py: np.ndarray) -> np.ndarray:
-        i = np.floor((px - self.x0) / self.res).astype(np.int64)
-        j = np.floor((py - self.y0) / self.res).astype(np.int64)
-        nx, ny = self.blocked.shape
-        inside = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
-        out = ~inside
-        out[inside] = self.blocked[i[inside], j[inside]]
-        return out
-
-
-class Footprint:
-    """Collision test of rear-axle poses on two rasters, exact boxes only where they disagree.
-
-    Certainly free: none of 12 circles covering the footprint (grown by the margin) has an
-    obstacle within its radius. Certainly hit: a point of the centre line at least half a
-    width from the ends has an obstacle within half a width plus the margin (that disc lies
-    inside the grown footprint). Both rasters allow for a point's offset inside its cell.
-    """
-
-    ROWS, COLS = 2, 6
-    SPINE = 5
-
-    def __init__(self, obstacles: np.ndarray, field: DistanceField, params: VehicleParams,
-                 margin: float):
-        self.obs = obstacles
-        self.params = params
-        self.margin = margin
-        a, b = params.length / (2 * self.COLS), params.width / (2 * self.ROWS)
-        r = math.hypot(a, b)
-        off = params.rear_axle_offset
-        along = -params.length / 2 + a * (1 + 2 * np.arange(self.COLS)) + off
-        across = -params.width / 2 + b * (1 + 2 * np.arange(self.ROWS))
-        self.ox = np.repeat(along, self.ROWS)
-        self.oy = np.tile(across, self.COLS)
-        half = params.width / 2
-        self.spine = np.linspace(-params.length / 2 + half, params.length / 2 - half,
-                                 self.SPINE) + off
-        slack = RASTER_RES / math.sqrt(2)  # a point is within this of its cell's centre
-        self.raster = Raster(field, r + margin + slack)
-        self.inner = Raster(field, max(half + margin - slack, 0.0))
-        self.reach = math.hypot(params.length / 2, params.width / 2) + margin
-
-    def centres(self, poses: np.ndarray) -> np.ndarray:
-        off = self.params.rear_axle_offset
-        return np.stack([poses[:, 0] + off * np.cos(poses[:, 2]),
-                         poses[:, 1] + off * np.sin(poses[:, 2]), poses[:, 2]], axis=1)
-
-    def collides(self, poses: np.ndarray, margin: float | None = None) -> np.ndarray:
-        """(N,) bool for rear-axle poses (N, 3), footprint grown by ``margin``."""
-        margin = self.margin if margin is None else margin
-        c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
-        out = np.zeros(len(poses), dtype=bool)
-        if margin > self.margin + 1e-12:
-            flagged = np.ones(len(poses), dtype=bool)  # the rasters only vouch for their own
-        else:
-            px = poses[:, 0:1] + c * self.ox - s * self.oy
-            py = poses[:, 1:2] + s * self.ox + c * self.oy
-            flagged = self.raster.hits(px.ravel(), py.ravel()).reshape(px.shape).any(axis=1)
-            if margin == self.margin and flagged.any():
-                sure = self.inner.hits((poses[:, 0:1] + c * self.spine).ravel(),
-                                       (poses[:, 1:2] + s * self.spine).ravel())
-                sure = sure.reshape(len(poses), -1).any(axis=1) & flagged
-                out |= sure
-                flagged &= ~sure
-        if flagged.any():
-            p = self.params
-            idx = np.flatnonzero(flagged)
-            cen = self.centres(poses[idx])
-            near = _near(self.obs, cen, self.reach + max(margin - self.margin, 0.0))
-            out[idx] = boxes_overlap_many(cen, p.length / 2 + margin, p.width / 2 + margin, near)
-        return out
 
 
 # --------------------------------------------------------------------------- path -> legs
@@ -302,127 +160,6 @@ def _make(cur: dict) -> Leg:
 
 
 # --------------------------------------------------------------------------- the check
-def overlap_grown(centres: np.ndarray, grow: np.ndarray, params: VehicleParams,
-                  obstacles: np.ndarray) -> np.ndarray:
-    """``boxes_overlap_many`` with the footprint at each pose grown by its own ``grow`` (N,)."""
-    return boxes_overlap_many(centres, params.length / 2, params.width / 2, obstacles,
-                              grow=np.broadcast_to(np.asarray(grow, dtype=float),
-                                                   (len(np.atleast_2d(centres)),)))
-
-
-def _near(obstacles: np.ndarray, poses: np.ndarray, reach: float) -> np.ndarray:
-    """The obstacle rows that can touch a footprint at ``poses`` grown by ``reach``."""
-    if len(obstacles) == 0:
-        return obstacles
-    lo, hi = poses[:, :2].min(axis=0), poses[:, :2].max(axis=0)
-    dx = np.maximum(np.maximum(lo[0] - obstacles[:, 0], obstacles[:, 0] - hi[0]), 0.0)
-    dy = np.maximum(np.maximum(lo[1] - obstacles[:, 1], obstacles[:, 1] - hi[1]), 0.0)
-    return obstacles[np.hypot(dx, dy) <= np.hypot(obstacles[:, 3], obstacles[:, 4]) + reach]
-
-
-def presteer(legs: list[Leg], state: VehicleState, params: VehicleParams,
-             grid: QuantGrid = PAPER_GRID) -> tuple[Command, ...]:
-    """Commands that turn the wheels of a standing car to the first leg's starting angle
-    (brake held), when they are more than PRESTEER_DEG off: a car that stopped with the
-    wheels turned would otherwise start on the wrong curve, close to whatever it stands by.
-    A rolling car gets none: holding the brake there would be a stop, and the check drives
-    the wheels' slew from the true state anyway."""
-    if abs(state.v) > PRESTEER_STANDING:
-        return ()
-    leg = legs[0]
-    k0 = float(leg.curvature[min(5, len(leg.curvature) - 1)])
-    wheel = math.atan(leg.direction * params.wheelbase * k0)
-    q = quantise(Command(steer=max(min(wheel / params.max_steer_angle, grid.steer_max),
-                                   -grid.steer_max)), grid).steer
-    off = abs(state.wheel_angle - q * params.max_steer_angle)
-    if off < math.radians(PRESTEER_DEG):
-        return ()
-    n = int(math.ceil(off / (params.steer_rate * DECISION_DT)))
-    return (quantise(Command(brake=1.0, steer=q, reverse=leg.direction < 0), grid),) * n
-
-
-def check_drive(legs: list[Leg], state: VehicleState, goal: lot.Pose2D, obstacles: np.ndarray,
-                params: VehicleParams, speeds: Speeds, config: TrackerConfig,
-                margin: float = SAFETY_MARGIN, start_clearance: float | None = None,
-                pre: tuple[Command, ...] = ()) -> tuple[np.ndarray | None, str]:
-    """Drive ``pre`` then ``legs`` from ``state`` with a fresh tracker; (poses, "") when
-    parked without touching the margin, else (None, reason). The sweep is tested every
-    second of driving, so a colliding candidate is dropped early."""
-    tracker = Tracker(list(legs), params, speeds, config)
-    st = state
-    ticks = max(int(round(DECISION_DT / params.dt)), 1)
-    hl, hw = params.length / 2, params.width / 2
-    c0 = margin if start_clearance is None else min(margin, START_SLACK * start_clearance)
-    reach = math.hypot(hl, hw) + margin
-    off = params.rear_axle_offset
-    poses = [(st.x, st.y, st.yaw)]
-    for cmd in pre:
-        for _ in range(ticks):
-            st = step(params, st, cmd.throttle, cmd.brake, cmd.steer, cmd.reverse,
-                      cmd.hand_brake)
-            poses.append((st.x, st.y, st.yaw))
-    checked = 0
-    travelled = 0.0
-    prev_axle = (st.x - off * math.cos(st.yaw), st.y - off * math.sin(st.yaw))
-    n_dec = int(MAX_CHECK_TIME / DECISION_DT)
-    for k in range(n_dec + 1):
-        done = k == n_dec
-        if not done:
-            cmd = tracker.command(st)
-            done = tracker.done
-            if not done:
-                for _ in range(ticks):
-                    st = step(params, st, cmd.throttle, cmd.brake, cmd.steer, cmd.reverse,
-                              cmd.hand_brake)
-                    poses.append((st.x, st.y, st.yaw))
-        if len(poses) > checked and (done or len(poses) - checked >= 30):
-            chunk = np.array(poses[checked:])
-            ax = chunk[:, 0] - off * np.cos(chunk[:, 2])
-            ay = chunk[:, 1] - off * np.sin(chunk[:, 2])
-            seg = np.hypot(np.diff(np.concatenate([[prev_axle[0]], ax])),
-                           np.diff(np.concatenate([[prev_axle[1]], ay])))
-            trav = travelled + np.cumsum(seg)
-            travelled, prev_axle = float(trav[-1]), (float(ax[-1]), float(ay[-1]))
-            near = _near(obstacles, chunk, reach)
-            if c0 >= margin or trav[0] >= PLATEAU + (margin - c0) / CHECK_GROWTH:
-                hit = boxes_overlap_many(chunk, hl + margin, hw + margin, near).any()
-            else:  # the margin grows from a close start
-                need = np.minimum(margin, c0 + CHECK_GROWTH * np.maximum(trav - PLATEAU, 0.0))
-                hit = overlap_grown(chunk, need, params, near).any()
-            if hit:
-                return None, "collision"
-            checked = len(poses)
-        if done:
-            break
-    if not tracker.done:
-        return None, "not parked"
-    # every slot's long axis is the world x axis: the error along / across it (as
-    # goal_rules.parking_error measures it), to the goal pose of either kind or manoeuvre
-    err = goal_rules.pose_error(st.x, st.y, st.yaw, goal.x, goal.y, 0.0)
-    if not (err.longitudinal <= PARK_TOL[0] and err.lateral <= PARK_TOL[1]
-            and err.yaw <= PARK_TOL[2]):
-        return None, "off the goal"
-    return np.array(poses), ""
-
-
-def reference_collides(legs: list[Leg], obstacles: np.ndarray, params: VehicleParams,
-                       margin: float, skip: float = 1.0) -> bool:
-    """Cheap screen before a check: the reference footprints (every ~0.2 m, from ``skip`` m
-    on, where a close start's own margin rule no longer matters) against the boxes."""
-    poses = []
-    for leg in legs:
-        poses.append(leg.car_poses(params)[::10])
-    arr = np.concatenate(poses)
-    travelled = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(arr[:, :2], axis=0).T))])
-    arr = arr[travelled >= skip]
-    if len(arr) == 0:
-        return False
-    return bool(boxes_overlap_many(arr, params.length / 2 + margin, params.width / 2 + margin,
-                                   obstacles).any())
-
-
-_SLOT_BY_GOAL: dict = {}
-
 
 def _slot_of(goal: lot.Pose2D) -> str:
     key = (round(goal.x, 3), round(goal.y, 3))

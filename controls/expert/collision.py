@@ -1,0 +1,173 @@
+"""Collision tests of the expert's search and check: the footprint's clearance, the distance
+field and its rasters, and the separating-axis tests of footprints against obstacle boxes.
+
+Poses are tested on two rasters of one distance field (0.1 m cells over the goal's part of
+the lot, built once per expert): certainly free (12 circles covering the grown footprint)
+or certainly hit (discs on the centre line inside it); only the poses in between get the
+exact box test (:class:`Footprint`). Both rasters are conservative, so the answer is always
+the exact test's.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from scenarios.geometry import boxes_overlap_many
+from scenarios.vehicle import VehicleParams
+
+RASTER_RES = 0.1  # m
+
+
+def clearance(pose, obstacles: np.ndarray, params: VehicleParams, cap: float = 1.0) -> float:
+    """Largest margin (<= cap, to 1 mm) by which the footprint at ``pose`` can grow without
+    touching an obstacle; negative (-1) if it already overlaps one."""
+    p = np.asarray(pose, dtype=float)[None]
+    hl, hw = params.length / 2, params.width / 2
+    if boxes_overlap_many(p, hl, hw, obstacles)[0]:
+        return -1.0
+    if not boxes_overlap_many(p, hl + cap, hw + cap, obstacles)[0]:
+        return cap
+    lo, hi = 0.0, cap
+    while hi - lo > 1e-3:
+        mid = (lo + hi) / 2
+        if boxes_overlap_many(p, hl + mid, hw + mid, obstacles)[0]:
+            hi = mid
+        else:
+            lo = mid
+    return lo
+
+
+def _box_distance(px, py, box) -> np.ndarray:
+    x, y, yaw, hl, hw = box
+    c, s = math.cos(yaw), math.sin(yaw)
+    dx, dy = px - x, py - y
+    lx, ly = np.abs(c * dx + s * dy) - hl, np.abs(-s * dx + c * dy) - hw
+    return np.hypot(np.maximum(lx, 0.0), np.maximum(ly, 0.0))
+
+
+class DistanceField:
+    """Distance (m) from each 0.1 m cell centre to the nearest obstacle box, exact up to
+    ``reach`` (farther cells hold ``inf``), over ``region`` (x0, x1, y0, y1) of the lot."""
+
+    def __init__(self, obstacles: np.ndarray, region: tuple[float, float, float, float],
+                 reach: float, res: float = RASTER_RES):
+        x0, x1, y0, y1 = region
+        self.region = region
+        self.x0, self.y0, self.res = x0, y0, res
+        nx, ny = int(math.ceil((x1 - x0) / res)), int(math.ceil((y1 - y0) / res))
+        self.dist = np.full((nx, ny), np.inf, dtype=np.float32)
+        for box in obstacles:
+            x, y, yaw, hl, hw = box
+            ext = abs(hl * math.cos(yaw)) + abs(hw * math.sin(yaw)) + reach
+            eyt = abs(hl * math.sin(yaw)) + abs(hw * math.cos(yaw)) + reach
+            i0, i1 = max(int((x - ext - x0) / res), 0), min(int((x + ext - x0) / res) + 2, nx)
+            j0, j1 = max(int((y - eyt - y0) / res), 0), min(int((y + eyt - y0) / res) + 2, ny)
+            if i0 >= i1 or j0 >= j1:
+                continue
+            cx = x0 + (np.arange(i0, i1) + 0.5) * res
+            cy = y0 + (np.arange(j0, j1) + 0.5) * res
+            d = _box_distance(cx[:, None], cy[None, :], box)
+            np.minimum(self.dist[i0:i1, j0:j1], d, out=self.dist[i0:i1, j0:j1])
+
+
+class Raster:
+    """Cells whose centre lies within ``radius`` of an obstacle box; outside the field's
+    region counts as blocked."""
+
+    def __init__(self, field: DistanceField, radius: float):
+        self.x0, self.y0, self.res = field.x0, field.y0, field.res
+        self.blocked = field.dist <= radius
+
+    def hits(self, px: np.ndarray, py: np.ndarray) -> np.ndarray:
+        i = np.floor((px - self.x0) / self.res).astype(np.int64)
+        j = np.floor((py - self.y0) / self.res).astype(np.int64)
+        nx, ny = self.blocked.shape
+        inside = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
+        out = ~inside
+        out[inside] = self.blocked[i[inside], j[inside]]
+        return out
+
+
+class Footprint:
+    """Collision test of rear-axle poses on two rasters, exact boxes only where they disagree.
+
+    Certainly free: none of 12 circles covering the footprint (grown by the margin) has an
+    obstacle within its radius. Certainly hit: a point of the centre line at least half a
+    width from the ends has an obstacle within half a width plus the margin (that disc lies
+    inside the grown footprint). Both rasters allow for a point's offset inside its cell.
+    """
+
+    ROWS, COLS = 2, 6
+    SPINE = 5
+
+    def __init__(self, obstacles: np.ndarray, field: DistanceField, params: VehicleParams,
+                 margin: float):
+        self.obs = obstacles
+        self.params = params
+        self.margin = margin
+        a, b = params.length / (2 * self.COLS), params.width / (2 * self.ROWS)
+        r = math.hypot(a, b)
+        off = params.rear_axle_offset
+        along = -params.length / 2 + a * (1 + 2 * np.arange(self.COLS)) + off
+        across = -params.width / 2 + b * (1 + 2 * np.arange(self.ROWS))
+        self.ox = np.repeat(along, self.ROWS)
+        self.oy = np.tile(across, self.COLS)
+        half = params.width / 2
+        self.spine = np.linspace(-params.length / 2 + half, params.length / 2 - half,
+                                 self.SPINE) + off
+        slack = RASTER_RES / math.sqrt(2)  # a point is within this of its cell's centre
+        self.raster = Raster(field, r + margin + slack)
+        self.inner = Raster(field, max(half + margin - slack, 0.0))
+        self.reach = math.hypot(params.length / 2, params.width / 2) + margin
+
+    def centres(self, poses: np.ndarray) -> np.ndarray:
+        off = self.params.rear_axle_offset
+        return np.stack([poses[:, 0] + off * np.cos(poses[:, 2]),
+                         poses[:, 1] + off * np.sin(poses[:, 2]), poses[:, 2]], axis=1)
+
+    def collides(self, poses: np.ndarray, margin: float | None = None) -> np.ndarray:
+        """(N,) bool for rear-axle poses (N, 3), footprint grown by ``margin``."""
+        margin = self.margin if margin is None else margin
+        c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
+        out = np.zeros(len(poses), dtype=bool)
+        if margin > self.margin + 1e-12:
+            flagged = np.ones(len(poses), dtype=bool)  # the rasters only vouch for their own
+        else:
+            px = poses[:, 0:1] + c * self.ox - s * self.oy
+            py = poses[:, 1:2] + s * self.ox + c * self.oy
+            flagged = self.raster.hits(px.ravel(), py.ravel()).reshape(px.shape).any(axis=1)
+            if margin == self.margin and flagged.any():
+                sure = self.inner.hits((poses[:, 0:1] + c * self.spine).ravel(),
+                                       (poses[:, 1:2] + s * self.spine).ravel())
+                sure = sure.reshape(len(poses), -1).any(axis=1) & flagged
+                out |= sure
+                flagged &= ~sure
+        if flagged.any():
+            p = self.params
+            idx = np.flatnonzero(flagged)
+            cen = self.centres(poses[idx])
+            near = _near(self.obs, cen, self.reach + max(margin - self.margin, 0.0))
+            out[idx] = boxes_overlap_many(cen, p.length / 2 + margin, p.width / 2 + margin, near)
+        return out
+
+
+
+def overlap_grown(centres: np.ndarray, grow: np.ndarray, params: VehicleParams,
+                  obstacles: np.ndarray) -> np.ndarray:
+    """``boxes_overlap_many`` with the footprint at each pose grown by its own ``grow`` (N,)."""
+    return boxes_overlap_many(centres, params.length / 2, params.width / 2, obstacles,
+                              grow=np.broadcast_to(np.asarray(grow, dtype=float),
+                                                   (len(np.atleast_2d(centres)),)))
+
+
+def _near(obstacles: np.ndarray, poses: np.ndarray, reach: float) -> np.ndarray:
+    """The obstacle rows that can touch a footprint at ``poses`` grown by ``reach``."""
+    if len(obstacles) == 0:
+        return obstacles
+    lo, hi = poses[:, :2].min(axis=0), poses[:, :2].max(axis=0)
+    dx = np.maximum(np.maximum(lo[0] - obstacles[:, 0], obstacles[:, 0] - hi[0]), 0.0)
+    dy = np.maximum(np.maximum(lo[1] - obstacles[:, 1], obstacles[:, 1] - hi[1]), 0.0)
+    return obstacles[np.hypot(dx, dy) <= np.hypot(obstacles[:, 3], obstacles[:, 4]) + reach]
+
