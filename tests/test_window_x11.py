@@ -6,6 +6,7 @@ itself, as a separate process, under ``SDL_VIDEODRIVER=x11`` with key events fro
 server. See docs/views.md ("On a real X display").
 """
 
+import re
 import subprocess
 import sys
 import time
@@ -212,8 +213,7 @@ def test_keyboard_parallel_parks_p4_with_a_reverse_s_from_the_lane(xserver, tmp_
     out_dir = tmp_path / "data"
     proc = start(xserver, ["--schedule", str(sched), "--driver", "keyboard", "--no-tui",
                            "--limit", "1", "--time-limit", "40", "--max-attempts", "1",
-                           "--no-labels",  # the labeller's parallel re-plans stall the loop
-                           "--review", "2", "--out", str(out_dir)])
+                           "--review", "2", "--out", str(out_dir)])  # labels on
     wid = xserver.find_window(TITLE, proc)
     # the loop catches up after a slow first frame by running ticks flat out (collector/
     # loop.py): the keys wait for a rendered view, then 3 s more, so they meet a paced loop
@@ -227,13 +227,19 @@ def test_keyboard_parallel_parks_p4_with_a_reverse_s_from_the_lane(xserver, tmp_
     # key holds are wall-clock seconds: a loop far behind real time (a loaded machine)
     # turns them into other tick counts, and the line with "late ticks" says so
     assert "kerb-s000-P-4-w0-ahead: parked" in out, out
+    # the labeller re-plans the parallel manoeuvre beside the loop (collector/labels.py):
+    # the window keeps its rate
+    late = re.search(r"(\d+) late ticks \(worst (\d+) ms\)", out)
+    assert late is None or (int(late[1]) <= 5 and int(late[2]) <= 100), late[0]
     path = out_dir / "kerb" / "kerb-s000-P-4-w0-ahead.h5"
     with h5py.File(path, "r") as f:
         assert f.attrs["status"] == "complete"
         gear = f["frames/gear"][()]
         pose = f["frames/pose"][()]
         cmd = f["frames/command"][()]
+        label = f["frames/label"][()]
         assert '"P-4"' in f.attrs["route_spec"]
+    assert not np.isnan(label).any()  # every frame labelled before the route was complete
     from scenarios import goal, lot
 
     assert abs(pose[0, 1] - lot.PARALLEL_LANE_Y) < 0.05  # started in the lane

@@ -74,20 +74,21 @@ class DistanceField:
 
 class Raster:
     """Cells whose centre lies within ``radius`` of an obstacle box; outside the field's
-    region counts as blocked."""
+    region counts as blocked (a border of blocked cells, so a look-up needs no mask)."""
 
     def __init__(self, field: DistanceField, radius: float):
         self.x0, self.y0, self.res = field.x0, field.y0, field.res
-        self.blocked = field.dist <= radius
+        nx, ny = field.dist.shape
+        self.blocked = np.ones((nx + 2, ny + 2), dtype=bool)
+        self.blocked[1:-1, 1:-1] = field.dist <= radius
+        self.hi = (nx + 1, ny + 1)
 
     def hits(self, px: np.ndarray, py: np.ndarray) -> np.ndarray:
-        i = np.floor((px - self.x0) / self.res).astype(np.int64)
-        j = np.floor((py - self.y0) / self.res).astype(np.int64)
-        nx, ny = self.blocked.shape
-        inside = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
-        out = ~inside
-        out[inside] = self.blocked[i[inside], j[inside]]
-        return out
+        i = np.floor((px - self.x0) / self.res)
+        j = np.floor((py - self.y0) / self.res)
+        i = np.clip(i + 1, 0, self.hi[0], out=i).astype(np.intp)
+        j = np.clip(j + 1, 0, self.hi[1], out=j).astype(np.intp)
+        return self.blocked[i, j]
 
 
 class Footprint:
@@ -100,27 +101,36 @@ class Footprint:
     """
 
     ROWS, COLS = 2, 6
+    FINE_ROWS, FINE_COLS = 3, 10  # the second, finer cover (``fine``)
     SPINE = 5
 
     def __init__(self, obstacles: np.ndarray, field: DistanceField, params: VehicleParams,
-                 margin: float):
+                 margin: float, fine: bool = False):
         self.obs = obstacles
         self.params = params
         self.margin = margin
-        a, b = params.length / (2 * self.COLS), params.width / (2 * self.ROWS)
-        r = math.hypot(a, b)
-        off = params.rear_axle_offset
-        along = -params.length / 2 + a * (1 + 2 * np.arange(self.COLS)) + off
-        across = -params.width / 2 + b * (1 + 2 * np.arange(self.ROWS))
-        self.ox = np.repeat(along, self.ROWS)
-        self.oy = np.tile(across, self.COLS)
+        slack = RASTER_RES / math.sqrt(2)  # a point is within this of its cell's centre
+        self.ox, self.oy, r = self._cover(params, self.ROWS, self.COLS)
+        self.raster = Raster(field, r + margin + slack)
+        # fine: the poses the 12 circles flag are tested again on 30 smaller ones (a thinner
+        # band round each obstacle) before the exact test; same answers, fewer box tests
+        self.fine = None
+        if fine:
+            self.fx, self.fy, rf = self._cover(params, self.FINE_ROWS, self.FINE_COLS)
+            self.fine = Raster(field, rf + margin + slack)
         half = params.width / 2
         self.spine = np.linspace(-params.length / 2 + half, params.length / 2 - half,
-                                 self.SPINE) + off
-        slack = RASTER_RES / math.sqrt(2)  # a point is within this of its cell's centre
-        self.raster = Raster(field, r + margin + slack)
+                                 self.SPINE) + params.rear_axle_offset
         self.inner = Raster(field, max(half + margin - slack, 0.0))
         self.reach = math.hypot(params.length / 2, params.width / 2) + margin
+
+    @staticmethod
+    def _cover(params: VehicleParams, rows: int, cols: int):
+        """Centres (rear-axle frame) and radius of rows x cols circles covering the car."""
+        a, b = params.length / (2 * cols), params.width / (2 * rows)
+        along = -params.length / 2 + a * (1 + 2 * np.arange(cols)) + params.rear_axle_offset
+        across = -params.width / 2 + b * (1 + 2 * np.arange(rows))
+        return np.repeat(along, rows), np.tile(across, cols), math.hypot(a, b)
 
     def centres(self, poses: np.ndarray) -> np.ndarray:
         off = self.params.rear_axle_offset
@@ -138,6 +148,12 @@ class Footprint:
             px = poses[:, 0:1] + c * self.ox - s * self.oy
             py = poses[:, 1:2] + s * self.ox + c * self.oy
             flagged = self.raster.hits(px.ravel(), py.ravel()).reshape(px.shape).any(axis=1)
+            if self.fine is not None and margin == self.margin and flagged.any():
+                idx = np.flatnonzero(flagged)
+                ci, si = c[idx], s[idx]
+                fx = poses[idx, 0:1] + ci * self.fx - si * self.fy
+                fy = poses[idx, 1:2] + si * self.fx + ci * self.fy
+                flagged[idx] = self.fine.hits(fx.ravel(), fy.ravel()).reshape(fx.shape).any(1)
             if margin == self.margin and flagged.any():
                 sure = self.inner.hits((poses[:, 0:1] + c * self.spine).ravel(),
                                        (poses[:, 1:2] + s * self.spine).ravel())

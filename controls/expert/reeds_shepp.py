@@ -223,8 +223,43 @@ def length(path) -> float:
 
 
 def shortest_length(x: float, y: float, phi: float) -> float:
-    """Length (normalised) of the shortest word, unverified: a distance estimate."""
+    """Length (normalised) of the shortest word, unverified: a distance estimate. The same
+    words and sums as :func:`shortest_length_of_words`, without building them."""
+    best = math.inf
+    xb = x * math.cos(phi) + y * math.sin(phi)
+    yb = x * math.sin(phi) - y * math.cos(phi)
+    for fn, order, back in _LENGTH_WORDS:
+        px, py = (xb, yb) if back else (x, y)
+        for sx, sy, sphi in _SYMMETRIES:
+            r = fn(sx * px, sy * py, sphi * phi)
+            if r is not None:
+                total = sum(abs(v) for v in order(*r))
+                if total < best:
+                    best = total
+    return best
+
+
+def shortest_length_of_words(x: float, y: float, phi: float) -> float:
+    """:func:`shortest_length` from the words themselves (the search's reference)."""
     return min((length(p) for p in candidates(x, y, phi, verify=False)), default=math.inf)
+
+
+# the words of candidates(), in its order: (base word, segment lengths, on the time-flipped
+# and reflected pose), and the four symmetric uses of each (signs of x, y, phi)
+_SYMMETRIES = ((1, 1, 1), (-1, 1, -1), (1, -1, -1), (-1, -1, 1))
+_LENGTH_WORDS = (
+    (_lp_sp_lp, lambda t, u, v: (t, u, v), False),
+    (_lp_sp_rp, lambda t, u, v: (t, u, v), False),
+    (_lp_rm_l, lambda t, u, v: (t, u, v), False),
+    (_lp_rm_l, lambda t, u, v: (v, u, t), True),
+    (_lp_rup_lum_rm, lambda t, u, v: (t, u, -u, v), False),
+    (_lp_rum_lum_rp, lambda t, u, v: (t, u, u, v), False),
+    (_lp_rm_sm_lm, lambda t, u, v: (t, -HALF_PI, u, v), False),
+    (_lp_rm_sm_rm, lambda t, u, v: (t, -HALF_PI, u, v), False),
+    (_lp_rm_sm_lm, lambda t, u, v: (v, u, -HALF_PI, t), True),
+    (_lp_rm_sm_rm, lambda t, u, v: (v, u, -HALF_PI, t), True),
+    (_lp_rm_s_lm_rp, lambda t, u, v: (t, -HALF_PI, u, -HALF_PI, v), False),
+)
 
 
 def paths_between(start: tuple[float, float, float], goal: tuple[float, float, float],

@@ -80,6 +80,12 @@ RS_TRIES = 4  # shortest Reeds-Shepp words collision-tested per analytic expansi
 RS_FIRST_TRIES = 12  # from the start itself
 RS_EARLY = 10  # analytic expansions at each of the first n expansions
 MAX_EXPANSIONS = 6000
+SHOT_CHUNK = 16  # poses of a Reeds-Shepp shot collision-tested at a time, from its end
+# the search's speed-ups of issue 36 (the same plans, faster); False gives the search as it
+# was, for bench/bench_planner.py and the comparison test
+SPEEDUPS = True
+SEARCHES_KEPT = 512  # searches remembered per process (HybridAStar.search), then forgotten
+_SEARCHES: dict = {}
 # (margin, steer-change weight) of the searches, tried in order while the check fails: a
 # wider berth first, then smoother steering (the tracker lags on a full-lock reversal)
 ATTEMPTS = ((0.3, STEER_CHANGE_WEIGHT), (SAFETY_MARGIN, STEER_CHANGE_WEIGHT),
@@ -104,6 +110,39 @@ def _arc(x, y, th, d, c, s):
     lx, ly = np.sin(dth) / c, (1 - np.cos(dth)) / c
     ct, st = math.cos(th), math.sin(th)
     return x + ct * lx - st * ly, y + st * lx + ct * ly, th + dth
+
+
+def sample_path(start: tuple[float, float, float], segments, spacing: float) -> np.ndarray:
+    """:func:`sample_segments` in one pass of array arithmetic (the same poses to rounding):
+    each segment's start from the closed-form end of the one before, then every sample."""
+    x, y, th = start
+    rows = []
+    for d, c, length in segments:
+        n = max(int(math.ceil(length / spacing)), 1)
+        rows.append((x, y, th, d, c, length, n))
+        if abs(c) < 1e-12:
+            x, y = x + d * length * math.cos(th), y + d * length * math.sin(th)
+        else:
+            dth = d * c * length
+            lx, ly = math.sin(dth) / c, (1 - math.cos(dth)) / c
+            x, y = (x + math.cos(th) * lx - math.sin(th) * ly,
+                    y + math.sin(th) * lx + math.cos(th) * ly)
+            th = th + dth
+    if not rows:
+        return np.zeros((0, 3))
+    seg = np.array(rows)
+    n = seg[:, 6].astype(np.intp)
+    k = np.repeat(seg, n, axis=0)
+    first = np.repeat(np.cumsum(n) - n, n)
+    s = (np.arange(len(k)) - first + 1) * (k[:, 5] / k[:, 6])  # the arc length along each
+    x0, y0, th0, d, c = k[:, 0], k[:, 1], k[:, 2], k[:, 3], k[:, 4]
+    straight = np.abs(c) < 1e-12
+    cs = np.where(straight, 1.0, c)
+    dth = np.where(straight, 0.0, d * c * s)
+    lx = np.where(straight, d * s, np.sin(dth) / cs)
+    ly = np.where(straight, 0.0, (1 - np.cos(dth)) / cs)
+    ct, st = np.cos(th0), np.sin(th0)
+    return np.stack([x0 + ct * lx - st * ly, y0 + st * lx + ct * ly, th0 + dth], axis=1)
 
 
 def sample_segments(start: tuple[float, float, float], segments, spacing: float) -> np.ndarray:
@@ -173,8 +212,11 @@ class HybridAStar:
     """The search for one goal among fixed obstacles (rasters are built per margin, lazily)."""
 
     def __init__(self, obstacles: np.ndarray, goal: lot.Pose2D, params: VehicleParams,
-                 final_gear: int = -1, parallel: bool = False):
+                 final_gear: int = -1, parallel: bool = False, fast: bool | None = None):
         self.obs = obstacles
+        self.fast = SPEEDUPS if fast is None else fast  # False: the search before issue 36
+        self._scene_key = (obstacles.tobytes(), obstacles.shape, goal, params, final_gear,
+                           parallel)
         self.goal = goal
         self.params = params
         self.field: DistanceField | None = None
@@ -227,7 +269,8 @@ class HybridAStar:
         if self.field is None:
             self.prepare(self.goal.y, self.goal.x)
         if margin not in self._footprints:
-            self._footprints[margin] = Footprint(self.obs, self.field, self.params, margin)
+            self._footprints[margin] = Footprint(self.obs, self.field, self.params, margin,
+                                                 fine=self.fast)
         return self._footprints[margin]
 
     @staticmethod
@@ -245,8 +288,8 @@ class HybridAStar:
         px, py, pth = self.pre_goal
         c, s = math.cos(th), math.sin(th)
         dx, dy = (px - x) / self.radius, (py - y) / self.radius
-        return self.radius * rs.shortest_length(c * dx + s * dy, -s * dx + c * dy,
-                                                rs.mod2pi(pth - th))
+        length = rs.shortest_length if self.fast else rs.shortest_length_of_words
+        return self.radius * length(c * dx + s * dy, -s * dx + c * dy, rs.mod2pi(pth - th))
 
     def _rs_cost(self, path, last_gear):
         cost, gear = 0.0, last_gear
@@ -272,6 +315,12 @@ class HybridAStar:
             segs = [(1 if sg.length > 0 else -1,
                      {"L": self.kmax, "R": -self.kmax, "S": 0.0}[sg.kind],
                      abs(sg.length) * self.radius) for sg in path]
+            if self.fast:
+                hit = self._shot_hits(sample_path((x, y, th), segs, STEP / SAMPLES_PER_STEP),
+                                      (x, y), fp, near_start)
+                if not hit:
+                    return segs
+                continue
             poses = sample_segments((x, y, th), segs, STEP / SAMPLES_PER_STEP)
             if near_start is None:
                 hit = fp.collides(poses).any()
@@ -283,13 +332,56 @@ class HybridAStar:
                 return segs
         return None
 
+    def _shot_hits(self, poses: np.ndarray, xy, fp: Footprint, near_start) -> bool:
+        """Whether a Reeds-Shepp shot's poses hit, tested from its end (in the slot, where
+        shots hit most) back to its start in chunks: the first hit ends the test."""
+        dist = None
+        if near_start is not None:
+            step_len = np.hypot(*np.diff(np.vstack([xy, poses[:, :2]]), axis=0).T)
+            dist = near_start[0] + np.cumsum(step_len)
+        hi = len(poses)
+        while hi > 0:
+            lo = max(hi - SHOT_CHUNK, 0)
+            part = poses[lo:hi]
+            if dist is None:
+                hit = fp.collides(part).any()
+            else:
+                hit = self._collides_near_start(part, dist[lo:hi], fp, near_start[1]).any()
+            if hit:
+                return True
+            hi = lo
+        return False
+
     def search(self, start: tuple[float, float, float], margin: float,
                start_clearance: float, steer_change: float = STEER_CHANGE_WEIGHT,
                max_expansions: int = MAX_EXPANSIONS
                ) -> tuple[list[tuple[int, float, float]], int]:
         """Segments (gear, steering curvature, length) from the rear-axle pose ``start`` to
-        the goal (the final reverse straight included) and the expansions used."""
+        the goal (the final reverse straight included) and the expansions used.
+
+        A pure function of its arguments, the obstacles, the goal and the distance field's
+        region: with the speed-ups on, its answers (a PlanningError too) are kept for the
+        process (``_SEARCHES``), so the tasks that share a search (a parallel bay's starts
+        share its stagings; the labeller's first plan is the driver's) make it once."""
         self.prepare(start[1], start[0])
+        if not self.fast:
+            return self._search(start, margin, start_clearance, steer_change, max_expansions)
+        key = (self._scene_key, self.field.region, tuple(map(float, start)), margin,
+               start_clearance, steer_change, max_expansions)
+        if key not in _SEARCHES:
+            if len(_SEARCHES) >= SEARCHES_KEPT:
+                _SEARCHES.clear()
+            try:
+                _SEARCHES[key] = self._search(start, margin, start_clearance, steer_change,
+                                              max_expansions)
+            except PlanningError as e:
+                _SEARCHES[key] = e
+        found = _SEARCHES[key]
+        if isinstance(found, PlanningError):
+            raise PlanningError(str(found))
+        return list(found[0]), found[1]
+
+    def _search(self, start, margin, start_clearance, steer_change, max_expansions):
         fp = self.footprint(margin)
         final = [(self.final_gear, 0.0, self.pre_len)]
         gx, gy, gth = self.pre_goal
@@ -469,6 +561,9 @@ STAGING_EXPANSIONS = 400
 # a tight gap: the classic stagings again with the search's full budget (multi-point)
 TIGHT_STAGING = (5.5, 6.5)
 STAGING_MARGINS = (0.3, 0.25, SAFETY_MARGIN)
+# the tight stagings search at the check's own margin only: every wider one has just failed
+# from all five stagings (before issue 36 they were searched again at each, 6000 expansions)
+TIGHT_MARGINS = (SAFETY_MARGIN,)
 
 
 def plan_parallel(replanner: Replanner, state: VehicleState) -> Plan:
@@ -488,12 +583,17 @@ def plan_parallel(replanner: Replanner, state: VehicleState) -> Plan:
     start_axle = (float(ax[0]), float(ax[1]), state.yaw)
     tries = ([(d, STAGING_EXPANSIONS) for d in PARALLEL_STAGING]
              + [(d, MAX_EXPANSIONS) for d in TIGHT_STAGING])
+    fast = replanner.search.fast
     for d, budget in tries:
         fwd = travel_goal + d
         if fwd < 0.3:
             continue
+        # to the micrometre: the starts along the lane share the staging's searches
         stage = (start_axle[0] + fwd * hx, start_axle[1] + fwd * hy, state.yaw)
-        for margin in STAGING_MARGINS:
+        if fast:
+            stage = (round(stage[0], 6), round(stage[1], 6), stage[2])
+        margins = TIGHT_MARGINS if budget > STAGING_EXPANSIONS and fast else STAGING_MARGINS
+        for margin in margins:
             try:
                 segs, n = replanner.search.search(stage, margin, 1.0, STEER_CHANGE_WEIGHT,
                                                   budget)
