@@ -82,3 +82,28 @@ def test_model_route_labels_beside_the_loop_equal_the_loops(tmp_path):
     spec = load_custom_schedule(write_schedule(tmp_path, ONE_ROUTE)).routes[0]
     _same_labels(tmp_path, spec, lambda: make_driver(DriverConfig("model", checkpoint=str(ckpt))),
                  time_limit_s=30, keep_failed=True)
+
+
+def test_window_and_dashboard_count_the_frames_still_to_label():
+    import pygame
+
+    from collector.dashboard import route_text
+    from collector.status import RouteStatus, Status
+    from collector.window import DriverWindow
+    from scenarios import lot
+    from scenarios.world import ParkingWorld
+
+    def status(n):
+        return Status(route=RouteStatus(route_id="r", target_slot="2-10", labels_pending=n))
+
+    assert "labels: 37 frames to label" in route_text(status(37))
+    assert "to label" not in route_text(status(0))
+    with ParkingWorld(generate_scene(4, "2-10", 0), renderer="tiny") as world:
+        world.reset(lot.start_pose("2-10", -4.8))
+        with DriverWindow(size=(1280, 720), view="chase") as win:
+            x, y, w, h = win.layout.hud
+            shots = []
+            for n in (0, 37):
+                win.draw(world, status(n))
+                shots.append(pygame.surfarray.array3d(win.screen)[x:x + 280, y + h - 28:y + h])
+            assert (shots[0] != shots[1]).any()  # the HUD's count

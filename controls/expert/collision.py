@@ -101,7 +101,7 @@ class Footprint:
     """
 
     ROWS, COLS = 2, 6
-    FINE_ROWS, FINE_COLS = 3, 10  # the second, finer cover (``fine``)
+    FINE_ROWS, FINE_COLS = 4, 16  # the second, finer cover (``fine``)
     SPINE = 5
 
     def __init__(self, obstacles: np.ndarray, field: DistanceField, params: VehicleParams,
@@ -112,12 +112,15 @@ class Footprint:
         slack = RASTER_RES / math.sqrt(2)  # a point is within this of its cell's centre
         self.ox, self.oy, r = self._cover(params, self.ROWS, self.COLS)
         self.raster = Raster(field, r + margin + slack)
-        # fine: the poses the 12 circles flag are tested again on 30 smaller ones (a thinner
-        # band round each obstacle) before the exact test; same answers, fewer box tests
+        # fine: the poses the 12 circles flag are tested again on 64 smaller ones (a thinner
+        # band round each obstacle) before the exact test; each covers its cell of the box
+        # grown by the margin, corners included, so the answers stay the exact test's
         self.fine = None
-        if fine:
-            self.fx, self.fy, rf = self._cover(params, self.FINE_ROWS, self.FINE_COLS)
-            self.fine = Raster(field, rf + margin + slack)
+        if fine:  # conservative for the exact test's box, grown with square corners
+            self.fx, self.fy, _ = self._cover(params, self.FINE_ROWS, self.FINE_COLS)
+            a = params.length / (2 * self.FINE_COLS) + margin
+            b = params.width / (2 * self.FINE_ROWS) + margin
+            self.fine = Raster(field, math.hypot(a, b) + slack)
         half = params.width / 2
         self.spine = np.linspace(-params.length / 2 + half, params.length / 2 - half,
                                  self.SPINE) + params.rear_axle_offset
