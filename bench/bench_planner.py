@@ -83,12 +83,12 @@ def recovery_plans(n: int):
         yield f"state {i}", make
 
 
-def row(name: str, tasks) -> dict:
+def row(name: str, tasks, verbose: bool = False) -> dict:
     """Each task: today's search as a run meets it (the searches of the tasks before kept,
     as one parking-eval worker keeps them), then cold (none kept), then the old search."""
     old, new, warm, same = [], [], [], 0
     search._SEARCHES.clear()
-    for _task, make in tasks:
+    for task, make in tasks:
         t_warm, _ = _timed(make, True)
         kept = dict(search._SEARCHES)
         search._SEARCHES.clear()
@@ -100,6 +100,9 @@ def row(name: str, tasks) -> dict:
         new.append(t_new)
         warm.append(t_warm)
         same += same_plan(p_old, p_new)
+        if verbose:
+            print(f"  {task}: before {t_old:.2f} s, now {t_new:.2f} s cold, {t_warm:.2f} s "
+                  f"in a run{'' if same_plan(p_old, p_new) else ', another plan'}", flush=True)
     return {"set": name, "n": len(new), "old": old, "new": new, "warm": warm, "same": same}
 
 
@@ -111,12 +114,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--protocols", nargs="*", default=["parallel", "nose-in"])
     ap.add_argument("--recovery", type=int, default=100, help="recovery states (0: none)")
+    ap.add_argument("--verbose", action="store_true", help="one line per plan")
     a = ap.parse_args(argv)
     print(f"machine: {platform.processor() or platform.machine()}, python "
           f"{sys.version.split()[0]}")
-    rows = [row(p, protocol_plans(p)) for p in a.protocols]
+    rows = [row(p, protocol_plans(p), a.verbose) for p in a.protocols]
     if a.recovery:
-        rows.append(row("recovery", recovery_plans(a.recovery)))
+        rows.append(row("recovery", recovery_plans(a.recovery), a.verbose))
     print(f"{'plans':<10} {'n':>4}  {'before: p50 / p95 / max s':>26}  "
           f"{'now, cold':>20}  {'now, in a run':>20}  {'ratio':>7}  same plans")
     for r in rows:

@@ -48,6 +48,7 @@ def _same_labels(tmp_path, spec, make_driver, **rules):
     return res_in, inside, pending
 
 
+@pytest.mark.slow  # about 60 s: the labels re-plan the parallel bay, twice
 def test_keyboard_parallel_park_labels_beside_the_loop_equal_the_loops(tmp_path):
     import pygame
 

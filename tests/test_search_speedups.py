@@ -56,9 +56,8 @@ def test_parallel_plan_is_the_old_searchs_and_a_remembered_search_the_same():
 def test_recovery_replans_are_the_old_searchs():
     spec = generate_scene(3, "2-7", 0)
     start = lot.start_pose("2-7", 6.0)
-    g = lot.slot("2-7")
-    for st in (VehicleState(g.x + 0.8, g.y + 4.0, g.goal.yaw + 0.4),
-               VehicleState(g.x - 1.5, g.y + 5.5, 0.3, v=0.8)):
+    for st in (VehicleState(start.x, start.y, start.yaw + 0.5),  # askew in the aisle
+               VehicleState(start.x + 0.3, start.y - 2.0, start.yaw - 0.4, v=0.8)):
         plans = []
         for fast in (False, True):
             search.SPEEDUPS = fast

@@ -22,8 +22,9 @@ rest (any heading, in the aisle, half in a slot, past it, close to a kerb or a n
    Poses are tested on two rasters of one distance field (0.1 m cells over the goal's
    part of the lot, built once per expert): certainly free (12 circles covering the grown
    footprint) or certainly hit (discs on the centre line inside it); only the poses in
-   between get the exact box test. Deterministic: no clock, no RNG, expansion limits.
-3. **The check**, for both: the legs are driven the way they will be driven (a fresh
+   between get the exact box test (controls/expert/collision.py). Deterministic: no
+   clock, no RNG, expansion limits; ``SPEEDUPS`` (issue 36) makes the same plans faster.
+3. **The check** (controls/expert/check.py), for both: the legs are driven the way they will be driven (a fresh
    :class:`~controls.expert.tracker.Tracker` in ``scenarios.vehicle.step`` from the true
    state) and every tick's footprint is tested against the obstacle boxes with the
    planner's separating-axis test and its 0.2 m margin, as ``plan_route`` does. The one
