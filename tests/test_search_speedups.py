@@ -6,12 +6,12 @@ import pytest
 
 from controls.expert import Expert, reeds_shepp as rs
 from controls.expert import search
-from controls.expert.collision import DistanceField, Footprint
+from controls.expert.collision import DistanceField, Raster
 from scenarios import lot
 from scenarios.kinematic import obstacle_array
 from scenarios.presets import protocol_schedule
 from scenarios.scene import generate_scene, obstacles
-from scenarios.vehicle import VehicleParams, VehicleState
+from scenarios.vehicle import VehicleState
 
 
 def _plan(route, fast: bool, keep: bool = False):
@@ -69,7 +69,7 @@ def test_recovery_replans_are_the_old_searchs():
         _same(*plans)
 
 
-def test_fast_heuristic_and_footprint_answer_as_the_old_ones():
+def test_fast_heuristic_and_raster_answer_as_the_old_ones():
     rng = np.random.default_rng(0)
     for x, y, phi in rng.uniform(-6, 6, (500, 3)):
         assert rs.shortest_length(x, y, phi) == rs.shortest_length_of_words(x, y, phi)
@@ -77,10 +77,13 @@ def test_fast_heuristic_and_footprint_answer_as_the_old_ones():
     obs = obstacle_array(obstacles(spec))
     s = lot.slot("P-5")
     field = DistanceField(obs, (s.x - 12, s.x + 12, s.y - 4, s.y + 8), 1.3)
-    p = VehicleParams()
-    poses = np.column_stack([rng.uniform(s.x - 10, s.x + 10, 4000),
-                             rng.uniform(s.y - 3, s.y + 7, 4000), rng.uniform(-np.pi, np.pi, 4000)])
-    for m in (0.2, 0.3):
-        old = Footprint(obs, field, p, m).collides(poses)
-        new = Footprint(obs, field, p, m, fine=True).collides(poses)
-        assert np.array_equal(old, new) and 0 < old.sum() < len(poses)
+    raster = Raster(field, 0.8)
+    px, py = rng.uniform(s.x - 14, s.x + 14, 20000), rng.uniform(s.y - 6, s.y + 10, 20000)
+    i = np.floor((px - field.x0) / field.res).astype(np.int64)
+    j = np.floor((py - field.y0) / field.res).astype(np.int64)
+    nx, ny = field.dist.shape
+    inside = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
+    old = ~inside  # the look-up before the border: outside the region is blocked
+    old[inside] = field.dist[i[inside], j[inside]] <= 0.8
+    assert np.array_equal(raster.hits(px, py), old) and 0 < old.sum() < len(px)
+    assert (~inside).any()

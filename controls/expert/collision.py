@@ -86,8 +86,8 @@ class Raster:
     def hits(self, px: np.ndarray, py: np.ndarray) -> np.ndarray:
         i = np.floor((px - self.x0) / self.res)
         j = np.floor((py - self.y0) / self.res)
-        i = np.clip(i + 1, 0, self.hi[0], out=i).astype(np.intp)
-        j = np.clip(j + 1, 0, self.hi[1], out=j).astype(np.intp)
+        i = np.maximum(np.minimum(i + 1, self.hi[0]), 0).astype(np.intp)
+        j = np.maximum(np.minimum(j + 1, self.hi[1]), 0).astype(np.intp)
         return self.blocked[i, j]
 
 
@@ -101,26 +101,16 @@ class Footprint:
     """
 
     ROWS, COLS = 2, 6
-    FINE_ROWS, FINE_COLS = 4, 16  # the second, finer cover (``fine``)
     SPINE = 5
 
     def __init__(self, obstacles: np.ndarray, field: DistanceField, params: VehicleParams,
-                 margin: float, fine: bool = False):
+                 margin: float):
         self.obs = obstacles
         self.params = params
         self.margin = margin
         slack = RASTER_RES / math.sqrt(2)  # a point is within this of its cell's centre
         self.ox, self.oy, r = self._cover(params, self.ROWS, self.COLS)
         self.raster = Raster(field, r + margin + slack)
-        # fine: the poses the 12 circles flag are tested again on 64 smaller ones (a thinner
-        # band round each obstacle) before the exact test; each covers its cell of the box
-        # grown by the margin, corners included, so the answers stay the exact test's
-        self.fine = None
-        if fine:  # conservative for the exact test's box, grown with square corners
-            self.fx, self.fy, _ = self._cover(params, self.FINE_ROWS, self.FINE_COLS)
-            a = params.length / (2 * self.FINE_COLS) + margin
-            b = params.width / (2 * self.FINE_ROWS) + margin
-            self.fine = Raster(field, math.hypot(a, b) + slack)
         half = params.width / 2
         self.spine = np.linspace(-params.length / 2 + half, params.length / 2 - half,
                                  self.SPINE) + params.rear_axle_offset
@@ -151,12 +141,6 @@ class Footprint:
             px = poses[:, 0:1] + c * self.ox - s * self.oy
             py = poses[:, 1:2] + s * self.ox + c * self.oy
             flagged = self.raster.hits(px.ravel(), py.ravel()).reshape(px.shape).any(axis=1)
-            if self.fine is not None and margin == self.margin and flagged.any():
-                idx = np.flatnonzero(flagged)
-                ci, si = c[idx], s[idx]
-                fx = poses[idx, 0:1] + ci * self.fx - si * self.fy
-                fy = poses[idx, 1:2] + si * self.fx + ci * self.fy
-                flagged[idx] = self.fine.hits(fx.ravel(), fy.ravel()).reshape(fx.shape).any(1)
             if margin == self.margin and flagged.any():
                 sure = self.inner.hits((poses[:, 0:1] + c * self.spine).ravel(),
                                        (poses[:, 1:2] + s * self.spine).ravel())
@@ -170,7 +154,6 @@ class Footprint:
             near = _near(self.obs, cen, self.reach + max(margin - self.margin, 0.0))
             out[idx] = boxes_overlap_many(cen, p.length / 2 + margin, p.width / 2 + margin, near)
         return out
-
 
 
 def overlap_grown(centres: np.ndarray, grow: np.ndarray, params: VehicleParams,

@@ -270,8 +270,7 @@ class HybridAStar:
         if self.field is None:
             self.prepare(self.goal.y, self.goal.x)
         if margin not in self._footprints:
-            self._footprints[margin] = Footprint(self.obs, self.field, self.params, margin,
-                                                 fine=self.fast)
+            self._footprints[margin] = Footprint(self.obs, self.field, self.params, margin)
         return self._footprints[margin]
 
     @staticmethod
