@@ -9,8 +9,8 @@ model at real time) hands the states to a worker process instead:
 - :class:`InlineLabels` calls the expert in the loop and answers at once (flat-out runs:
   no loop to hold up, and no process to start per route);
 - :class:`BesideLabels` sends each frame's state and sim time to a worker process (spawned
-  once per collector process, kept for its routes) that runs the same expert on the same
-  sequence of states, and answers later; :meth:`BesideLabels.ready` collects what has come
+  once per collector process, kept for its routes, at a lower CPU priority than the loop)
+  that runs the same expert on the same sequence of states, and answers later; :meth:`BesideLabels.ready` collects what has come
   back without waiting, :attr:`BesideLabels.pending` counts the frames still to label (the
   window and the dashboard show it) and :meth:`BesideLabels.wait` waits for them: a route is
   not finalised until its labels are written.
@@ -25,9 +25,11 @@ from __future__ import annotations
 import atexit
 import math
 import multiprocessing as mp
+import os
 import queue
 
 NO_LABEL = (math.nan,) * 5
+WORKER_NICE = 10  # the label worker's niceness above the collector's
 
 
 def labelling_expert(scene_spec, spec, params):
@@ -76,6 +78,7 @@ class InlineLabels:
 def _serve(inbox, outbox, current) -> None:
     """The worker: one expert per attempt (``start``), a label per ``state`` in order; the
     states of an attempt that is no longer ``current`` are dropped unlabelled."""
+    os.nice(WORKER_NICE)  # background work: the drive loop and the window come first
     expert = world = None
     epoch = -1
     while True:
