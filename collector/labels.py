@@ -10,10 +10,11 @@ model at real time) hands the states to a worker process instead:
   no loop to hold up, and no process to start per route);
 - :class:`BesideLabels` sends each frame's state and sim time to a worker process (spawned
   once per collector process, kept for its routes, at a lower CPU priority than the loop)
-  that runs the same expert on the same sequence of states, and answers later; :meth:`BesideLabels.ready` collects what has come
-  back without waiting, :attr:`BesideLabels.pending` counts the frames still to label (the
-  window and the dashboard show it) and :meth:`BesideLabels.wait` waits for them: a route is
-  not finalised until its labels are written.
+  that runs the same expert on the same sequence of states, and answers later;
+  :meth:`BesideLabels.ready` collects what has come back without waiting,
+  :attr:`BesideLabels.pending` counts the frames still to label (the window and the
+  dashboard show it) and :meth:`BesideLabels.wait` waits for them: a route is not
+  finalised until its labels are written.
 
 The label depends only on the sequence of (state, sim time) and on the route's scene,
 spec and agents (the expert has no clock and no RNG; the agents follow their scripts in
