@@ -156,8 +156,6 @@ def _as_tuple(c) -> tuple[float, ...]:
             float(c.hand_brake))
 
 
-
-
 class _Recorder:
     """Runner hook: one route-file frame at every control tick (10 Hz), before the step:
     the state, the applied command (after the start hold and the stall boost), who drove,
