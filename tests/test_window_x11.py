@@ -207,7 +207,9 @@ def test_keyboard_parallel_parks_p4_with_a_reverse_s_from_the_lane(xserver, tmp_
     P-5: the car starts in the road lane beside P-3 ("ahead"), reverse gear, back with right
     lock, straight, left lock (a reverse S), brake (tests.keytimeline.PARALLEL_PARK, checked
     offline in tests/test_keyboard_parallel.py); the judge (the parallel window, reverse
-    gear) parks it, the review screen shows it and keeps it, verify accepts the file."""
+    gear) parks it, the review screen shows it and keeps it, verify accepts the file. Labels
+    on: the labeller's parallel re-plans run beside the loop, which keeps its rate (at most
+    5 late ticks, none over 100 ms), and every frame has its label."""
     sched = tmp_path / "kerb.toml"
     sched.write_text(PARALLEL_PARK_SCHEDULE)
     out_dir = tmp_path / "data"
