@@ -74,7 +74,7 @@ class Expert:
     def plan(self) -> Plan:
         """The checked manoeuvre (computed once). Raises PlanningError if none fits."""
         if self._plan is None and self.parallel:
-            from controls.expert.search import plan_parallel
+            from controls.expert.parallel import plan_parallel
 
             self._plan = plan_parallel(self.replanner(), VehicleState(
                 self.start.x, self.start.y, self.start.yaw))
