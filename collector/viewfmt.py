@@ -95,6 +95,11 @@ def pedal_line(r: RouteStatus) -> str:
     return f"throttle {r.throttle:.1f}  brake {r.brake:.1f}  steer {r.steer:+.1f}"
 
 
+def labels_line(r: RouteStatus) -> str:
+    """How far the labels beside the drive loop lag behind it ("" when they keep up)."""
+    return f"labels: {r.labels_pending} frames to label" if r.labels_pending > 0 else ""
+
+
 def command_line(r: RouteStatus) -> str:
     return f"{speed_line(r)}  {pedal_line(r)}"
 
