@@ -22,205 +22,21 @@ manifest.json. Run the same command again to resume (docs/collecting.md).
 from __future__ import annotations
 
 import argparse
-import contextlib
 import dataclasses
 import json
 import os
-import signal
 import sys
 import warnings
-from dataclasses import dataclass
 
-from scenarios.cliutil import (Parser, UsageError, add_image_size_option,
-                               add_renderer_option)
-from scenarios.presets import SCHEDULE_NAMES, ScheduleError, get_schedule, load_custom_schedule
+from collector.command import PROG, RECORDED_KINDS, CollectConfig, load_schedule, run
+from scenarios.cliutil import Parser, UsageError, add_image_size_option, add_renderer_option
+from scenarios.presets import SCHEDULE_NAMES
 from scenarios.routes import Schedule
+from scenarios.runfolder import as_interrupted, graceful_sigint
 from scenarios.schedule_report import schedule_json, schedule_table
 
-PROG = "parking-collect"
-
-
-
-# the kind a route file's "driver" attribute (and the manifest) records: the expert's has
-# always been "auto", and the data on disk keeps that name (routefile reads it as the expert)
-RECORDED_KINDS = {"expert": "auto"}
-
-
-@dataclass(frozen=True)
-class CollectConfig:
-    scenario: str | None = None  # a built-in scenario name (SCHEDULE_NAMES)
-    schedule_file: str | None = None  # a custom TOML schedule instead of a scenario
-    list_only: bool = False  # print the schedule and exit
-    as_json: bool = False  # with list_only: JSON instead of the table
-    driver: str | None = None  # gamepad | keyboard | virtual | expert (alias auto) | a
-    #                            registered kind (model); None = gamepad if one
-    #                            is connected, else keyboard (needs the window)
-    script: str | None = None  # virtual driver's script file (or the virtual takeover pad's)
-    checkpoint: str | None = None  # --driver model: the trained policy
-    takeover: bool = False  # a pad / keyboard may take over from the driver
-    takeover_device: str | None = None  # gamepad | keyboard | virtual; None = as --driver's default
-    no_labels: bool = False  # do not compute the expert's per-frame label
-    noise: str | None = None  # --driver expert: perturb the executed command (controls/noise.py)
-    out: str = "data"  # dataset root; files go to out/<scenario>/
-    limit: int | None = None  # routes driven in this run
-    split: str | None = None  # only this split
-    shard: str = "1/1"  # K/N: the K-th of N interleaved shares of the schedule
-    headless: bool = False  # no pygame window
-    no_tui: bool = False  # plain progress lines instead of the textual dashboard
-    fast: bool = False  # human-style drivers unpaced (scripted runs, tests)
-    realtime: bool = False  # the expert paced to real time (to watch it)
-    render_workers: int = 1  # sensor-rendering processes; 0 = inline after each route
-    time_limit: float = 60.0  # s of sim time per attempt before it restarts
-    max_attempts: int | None = None  # attempts per route before it is given up; 0 = no
-    #                                  bound; None = 3 for the expert, no bound for humans
-    image_size: str = "400x300"  # px of every recorded camera
-    sensors: str = "full"  # what the sensors record: a profile (scenarios.profiles) or none
-    view: str = "chase"  # window's driver view: chase | front
-    renderer: str = "auto"  # camera renderer of the sensors: auto | gl | egl | tiny
-    review: float | None = None  # s of the review screen after a parked route; None = 4
-    #                              for human drivers, 0 (none) for the expert
-    person: str | None = None  # --driver-name: who drives (stored with every route)
-    no_rumble: bool = False  # no rumble pulses on the pad
-    condition: str | None = None  # every route under this light and weather
-    #                               (scenarios.conditions); None = as the schedule says
-    ray: str | None = None  # one route per Ray task: "local" or a Ray cluster's address
-
-    def __post_init__(self) -> None:
-        from controls.drivers import canonical_kind
-
-        if self.driver is not None:  # "auto" is the expert's old name: silently the expert
-            object.__setattr__(self, "driver", canonical_kind(self.driver))
-        if (self.scenario is None) == (self.schedule_file is None):
-            raise UsageError("give exactly one of --scenario NAME or --schedule FILE.toml")
-        if self.as_json and not self.list_only:
-            raise UsageError("--json only applies to --list")
-        from collector.collect import check_counts
-
-        try:
-            check_counts(self.limit, self.render_workers)
-        except ValueError as e:
-            raise UsageError(str(e)) from None
-        if not self.time_limit > 0:
-            raise UsageError("--time-limit must be a positive number of seconds")
-        if self.max_attempts is not None and self.max_attempts < 0:
-            raise UsageError("--max-attempts must be >= 0 (0 = no bound)")
-        if self.review is not None and not (self.review >= 0 and self.review < 1e6):
-            raise UsageError("--review must be >= 0 seconds (0 = no review)")
-        if self.person is not None and not self.person.strip():
-            raise UsageError("--driver-name must not be empty")
-        if self.fast and self.realtime:
-            raise UsageError("--fast and --realtime exclude each other")
-        virtual = self.driver == "virtual" or self.takeover_device == "virtual"
-        if virtual != (self.script is not None):
-            raise UsageError("--driver virtual (or --takeover-device virtual) needs --script "
-                             "FILE (and --script needs one of them)")
-        if self.takeover_device is not None and not self.takeover:
-            raise UsageError("--takeover-device goes with --takeover")
-        if self.noise is not None:
-            if self.driver not in ("expert", "auto") or self.takeover:
-                raise UsageError("--noise goes with --driver expert (or auto), without "
-                                 "--takeover")
-            from controls.noise import NoiseSpec, NoiseSpecError
-
-            try:
-                NoiseSpec.parse(self.noise)
-            except NoiseSpecError as e:
-                raise UsageError(f"--{e}") from None
-        from controls.drivers import driver_kinds
-
-        if self.driver is not None and self.driver not in driver_kinds():
-            hint = (": the model driver is the trainer's plugin (entry point group "
-                    "parking.drivers): pip install -e . installs it" if self.driver == "model"
-                    else "")
-            raise UsageError(f"--driver {self.driver!r} unknown: use one of "
-                             f"{', '.join(driver_kinds())}{hint}")
-        if self.takeover and self.driver in (None, "gamepad", "keyboard", "virtual"):
-            raise UsageError("--takeover is for a driver that is not a person: --driver expert "
-                             "or --driver model")
-        if (self.driver == "model") != (self.checkpoint is not None):
-            raise UsageError("--driver model needs --checkpoint FILE (and --checkpoint needs it)")
-        if self.takeover_device == "keyboard" and self.headless:
-            raise UsageError("--takeover-device keyboard reads the window's keys; drop "
-                             "--headless")
-        if self.driver == "keyboard" and self.headless:
-            raise UsageError("--driver keyboard reads the window's keys; drop --headless")
-        if self.ray is not None:
-            self._check_ray()
-        self.shard_pair  # validates
-        self.image_wh
-        self.profile
-        if self.condition is not None:
-            from scenarios.conditions import UnknownConditionError, check
-
-            try:
-                check(self.condition)
-            except UnknownConditionError as e:
-                raise UsageError(f"--condition: {e}") from None
-
-    def _check_ray(self) -> None:
-        """--ray drives on workers with no window, pad or keyboard: the expert or a model."""
-        if not self.ray.strip():
-            raise UsageError("--ray ADDRESS must not be empty (give --ray alone for a local "
-                             "Ray instance)")
-        if self.driver not in ("expert", "model") or self.takeover or not self.headless:
-            raise UsageError("--ray drives routes on Ray workers: it goes with --driver "
-                             "expert (or auto) or --driver model, --headless, and no "
-                             "--takeover")
-
-    @property
-    def shard_pair(self) -> tuple[int, int]:
-        try:
-            k, n = (int(v) for v in self.shard.split("/"))
-        except ValueError:
-            raise UsageError(f"--shard {self.shard!r} must look like K/N, e.g. 2/4") from None
-        if not (n >= 1 and 1 <= k <= n):
-            raise UsageError(f"--shard {self.shard}: need 1 <= K <= N")
-        return k, n
-
-    @property
-    def image_wh(self) -> tuple[int, int]:
-        from collector.dataset.rerender import parse_image_size
-
-        try:
-            return parse_image_size(self.image_size)
-        except ValueError as e:
-            raise UsageError(f"--image-size: {e}") from None
-
-
-    @property
-    def profile(self):
-        """The sensor profile to record (None: drive only)."""
-        if self.sensors == "none":
-            return None
-        from scenarios.profiles import ProfileError, get_profile
-
-        try:
-            p = get_profile(self.sensors)
-        except ProfileError as e:
-            raise UsageError(f"--sensors: {e}") from None
-        if not p.is_full and self.image_size != "400x300":
-            raise UsageError("--image-size sizes the full rig; a model view (--sensors "
-                             f"{self.sensors}) has its own size: drop one of them")
-        return p
-
-
-def load_schedule(cfg: CollectConfig) -> Schedule:
-    """The schedule the config names. Raises ScheduleError (unknown name, bad TOML)."""
-    schedule = load_custom_schedule(cfg.schedule_file) if cfg.schedule_file is not None \
-        else get_schedule(cfg.scenario)
-    if cfg.condition is None:
-        return schedule
-    from dataclasses import replace
-
-    from scenarios.routes import with_condition
-
-    # routes that differ only in their condition become one route (the first)
-    routes: dict[str, object] = {}
-    for r in schedule:
-        c = with_condition(r, cfg.condition)
-        routes.setdefault(c.route_id, c)
-    return Schedule(schedule.name, tuple(replace(r, index=i)
-                                         for i, r in enumerate(routes.values())))
+__all__ = ["CollectConfig", "RECORDED_KINDS", "build_parser", "collect", "load_schedule",
+           "main", "parse_config", "run", "run_settings"]
 
 
 def list_schedule(schedule: Schedule, as_json: bool = False, out=None) -> None:
@@ -243,9 +59,6 @@ def _non_negative_int(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from controls.drivers import driver_kinds
-    from scenarios.routes import SPLITS
-
     ap = Parser(prog=PROG, description=__doc__.split("\n\n")[0],
                 formatter_class=argparse.RawDescriptionHelpFormatter,
                 epilog=__doc__.split("\n\n", 2)[2])
@@ -257,7 +70,14 @@ def build_parser() -> argparse.ArgumentParser:
                     help="print the schedule (per-slot table and totals) and exit")
     ap.add_argument("--json", action="store_true", dest="as_json",
                     help="with --list: print one JSON object with every route")
-    g = ap.add_argument_group("collecting")
+    _add_collecting_options(ap.add_argument_group("collecting"))
+    return ap
+
+
+def _add_collecting_options(g) -> None:
+    from controls.drivers import driver_kinds
+    from scenarios.routes import SPLITS
+
     g.add_argument("--driver", metavar="KIND",
                    help="who drives: " + ", ".join(driver_kinds()) + " (default: gamepad "
                         "when one is connected, else keyboard; model: a trained policy, "
@@ -325,7 +145,6 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_ray_option(g, "routes (one route per task, drive and sensors; the folder must be "
                       "one every node can see)")
-    return ap
 
 
 def parse_config(argv: list[str] | None = None) -> CollectConfig:
@@ -489,10 +308,10 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
     except (DeviceError, CollectError, RayError) as e:
         err(str(e))
         return 1
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:  # the second Ctrl-C, or a signal the caller turned
         err("interrupted: the current attempt was dropped; complete routes are kept, and "
             "the same command resumes (renders what is left first)")
-        return 130
+        return as_interrupted(e).exit_code
     except OSError as e:  # a full disk or an I/O error while writing a route
         err(f"cannot write the dataset ({_os_error(e)}): the route in progress was "
             "dropped, earlier routes are intact; free space (or fix the disk) and run the "
@@ -535,7 +354,7 @@ def _drive(cfg: CollectConfig, collection, driver, board, requests, use_tui: boo
         import pybullet  # noqa: F401 - its banner prints now, not over the dashboard
 
         return run_dashboard(board, requests, work)
-    with _ctrl_c(on_ctrl_c):
+    with graceful_sigint(on_ctrl_c):
         return work()
 
 
@@ -544,36 +363,12 @@ def _drive_on_ray(cfg: CollectConfig, collection, dcfg, err):
     graceful first Ctrl-C (no new routes are taken; the ones running are dropped)."""
     from collector.raycollect import run_on_ray
 
-    with _ctrl_c(lambda: err(collection.interrupt(False))):
+    with graceful_sigint(lambda: err(collection.interrupt(False))):
         return run_on_ray(collection, dcfg, cfg.ray)
 
 
 def _os_error(e: OSError) -> str:
     return os.strerror(e.errno) if e.errno else str(e).splitlines()[0][:120]
-
-
-@contextlib.contextmanager
-def _ctrl_c(first):
-    """SIGINT: the first press calls ``first()`` (a graceful stop); the second raises
-    KeyboardInterrupt (stop at once). The previous handler comes back afterwards."""
-    presses = []
-
-    def handler(signum, frame):
-        presses.append(1)
-        if len(presses) == 1:
-            first()
-        else:
-            raise KeyboardInterrupt
-
-    try:
-        old = signal.signal(signal.SIGINT, handler)
-    except ValueError:  # not the main thread: leave Ctrl-C as it is
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, old)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -583,43 +378,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{PROG}: {e}", file=sys.stderr)
         return 2
     return run(cfg)
-
-
-def run(cfg: CollectConfig) -> int:
-    """The command for a config built in Python (parking-pipeline's way in): the schedule
-    loaded, listed or collected; a mistake is one line on stderr. Returns the exit code."""
-    if cfg.ray is not None and not cfg.list_only:
-        from scenarios.rayutil import RayError, probe, require_ray
-
-        try:  # a cluster that does not answer: one line, before Ray is even imported
-            probe(cfg.ray)
-            require_ray()
-        except UsageError as e:
-            print(f"{PROG}: {e}", file=sys.stderr)
-            return 2
-        except RayError as e:
-            print(f"{PROG}: {e}", file=sys.stderr)
-            return 1
-    try:
-        schedule = load_schedule(cfg)
-    except ScheduleError as e:  # a bad schedule file, a held-out seed
-        print(f"{PROG}: {e}", file=sys.stderr)
-        return 2
-    if cfg.list_only:
-        list_schedule(schedule, as_json=cfg.as_json)
-        return 0
-    from scenarios.runfolder import FolderKindError, check
-
-    try:  # a folder another command wrote is never collected into (scenarios/runfolder.py)
-        check(cfg.out, "dataset")
-    except FolderKindError as e:
-        print(f"{PROG}: {e}", file=sys.stderr)
-        return 2
-    try:
-        return collect(cfg, schedule)
-    except UsageError as e:
-        print(f"{PROG}: {e}", file=sys.stderr)
-        return 2
 
 
 if __name__ == "__main__":

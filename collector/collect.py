@@ -59,7 +59,7 @@ def check_counts(limit: int | None, render_workers: int) -> None:
 @dataclass(frozen=True)
 class CollectionConfig:
     out: Path  # the dataset root; files go to out / schedule name
-    driver_name: str  # recorded in every file (the expert's kind as "auto", collector/cli.py)
+    driver_name: str  # recorded in every file (the expert's kind as "auto", collector/command.py)
     paced: bool  # real time (humans) or flat out (expert)
     limit: int | None = None  # routes driven in this run; None = all
     split: str | None = None  # "train" | "val" | None = both

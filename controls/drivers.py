@@ -38,7 +38,7 @@ from scenarios.goal import STOPPED_SPEED_KMH
 
 DRIVERS = ("gamepad", "keyboard", "virtual", "expert")  # built in; more via register_driver
 # other spellings of a kind, accepted silently: "auto" was the expert's first name (and stays
-# the name route files record for it, see collector/cli.py)
+# the name route files record for it, see collector/command.py)
 ALIASES = {"auto": "expert"}
 ROLES = ("human", "expert", "model")  # who drives a frame (the route file's driver codes)
 

@@ -159,36 +159,68 @@ def ray_session(address: str, num_cpus: int):
     # ray.init replaces SIGTERM with sys.exit(15): the command's own handlers (the record
     # says "interrupted", exit 143 with one line) are put back once it has connected
     main = threading.current_thread() is threading.main_thread()
-    handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)} if main else {}
+    stops = (signal.SIGINT, signal.SIGTERM)
+    handlers = {s: signal.getsignal(s) for s in stops} if main else {}
+    # ... and its core worker's C++ handler aborts the process on a SIGTERM (exit -6, no
+    # line): the signals are held back while it connects, and arrive once ours are back
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, stops) if main else None
     if not ray.is_initialized():
-        kw = {"include_dashboard": False, "log_to_driver": False,
-              "logging_level": logging.WARNING}
         try:
-            if address == LOCAL:
-                ray.init(num_cpus=max(1, num_cpus), object_store_memory=OBJECT_STORE_BYTES,
-                         **kw)
-            else:  # bounded: an address that does not answer is one line, not a hang
-                probe(address)
-                with _deadline(CONNECT_TIMEOUT_S, f"Ray at {address}"):
-                    ray.init(address=address, **kw)
-        except RayError:
-            with suppress(Exception):
-                ray.shutdown()
+            _connect(ray, address, num_cpus)
+        except BaseException:
+            _put_back(handlers, mask)
             raise
-        except Exception as e:  # noqa: BLE001 - Ray's many ways to fail to connect
-            where = "a local Ray instance" if address == LOCAL else f"Ray at {address}"
-            line = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-            raise RayError(f"cannot start {where}: {line}") from None
-        finally:
-            for sig, h in handlers.items():
-                if h is not None:
-                    signal.signal(sig, h)
         started = True
     try:
+        _put_back(handlers, mask)  # a signal held back arrives here: the command's own
         yield ray
     finally:
         if started:
             ray.shutdown()
+
+
+def _connect(ray, address: str, num_cpus: int) -> None:
+    """ray.init on a local instance or the cluster at ``address``, bounded; every way it
+    fails is a :class:`RayError` (one line), a SIGTERM Ray's handler turned into
+    sys.exit(15) an Interrupted."""
+    import signal
+
+    kw = {"include_dashboard": False, "log_to_driver": False, "logging_level": logging.WARNING}
+    try:
+        if address == LOCAL:
+            ray.init(num_cpus=max(1, num_cpus), object_store_memory=OBJECT_STORE_BYTES,
+                     **kw)
+        else:  # bounded: an address that does not answer is one line, not a hang
+            probe(address)
+            with _deadline(CONNECT_TIMEOUT_S, f"Ray at {address}"):
+                ray.init(address=address, **kw)
+    except RayError:
+        with suppress(Exception):
+            ray.shutdown()
+        raise
+    except SystemExit as e:  # Ray's own SIGTERM handler, in force while it connects
+        if e.code != signal.SIGTERM:
+            raise
+        with suppress(Exception):
+            ray.shutdown()
+        from scenarios.runfolder import Interrupted
+
+        raise Interrupted(signal.SIGTERM) from None
+    except Exception as e:  # noqa: BLE001 - Ray's many ways to fail to connect
+        where = "a local Ray instance" if address == LOCAL else f"Ray at {address}"
+        line = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise RayError(f"cannot start {where}: {line}") from None
+
+
+def _put_back(handlers: dict, mask) -> None:
+    """The command's signal handlers back in, then the signals let through again."""
+    import signal
+
+    for sig, h in handlers.items():
+        if h is not None:
+            signal.signal(sig, h)
+    if mask is not None:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
 
 
 def run_tasks(ray, fn: Callable, jobs: Iterable[tuple], *, num_cpus: float = 1,

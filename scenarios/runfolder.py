@@ -1,5 +1,6 @@
-"""What every command that writes an output folder shares: the folder's kind, the refusal
-of a folder of another kind, and the signals that end a run.
+"""A run's life cycle, written once for every command that writes an output folder: the
+folder's kind, the refusal of a folder of another kind, ``--overwrite`` and ``--resume``
+against what is there, the signals that end a run, and the state its record says.
 
 **A folder says what made it.** ``parking-collect`` (a dataset), ``parking-train`` (a
 training run), ``parking-eval`` (a closed-loop test), ``parking-pipeline`` (a recipe),
@@ -9,14 +10,22 @@ export) leave ``.parking-kind.json`` in the folder they write (``{"kind": ..., "
 
 - a folder that does not exist, or holds nothing (a lock file aside), is theirs;
 - a folder with their own marker, or (written before the marker) whose files are of their
-  own kind, is theirs: resume and ``--overwrite`` are the command's own business;
+  own kind, is theirs;
 - anything else (another kind's marker or files, or files no command of ours wrote) is
   refused in one line (:class:`FolderKindError`, a :class:`UsageError`: exit 2), and
   nothing in it is touched.
 
-**Signals.** :func:`catch_signals` makes SIGINT and SIGTERM raise :class:`Interrupted` in
-the main thread (exit code ``128 + signal``: 130, 143); the command records the run as
-``interrupted`` on its way out.
+**Overwrite and resume.** :func:`check_start` refuses, in one line, a folder of the
+command's own kind that holds results (:data:`RESULTS`) unless ``--resume`` continues them
+or ``--overwrite`` discards them (never both); :func:`discard` removes only the files that
+kind writes (:data:`OWN_FILES`), nothing else in the folder.
+
+**Signals and the record.** :func:`catch_signals` (or the :func:`signals` block) makes
+SIGINT and SIGTERM raise :class:`Interrupted` in the main thread (exit code ``128 +
+signal``: 130, 143; a forked child that inherited the handler dies of the signal as it
+would have without it); :func:`interrupted` and :func:`failed` write the record's state
+(:data:`RUNNING`, :data:`FINISHED`, :data:`INTERRUPTED`, :data:`FAILED`) and say the one
+line on the way out.
 
 It lives in the world package because every command's package imports it; it imports
 nothing of ours but :mod:`scenarios.cliutil`.
@@ -27,6 +36,8 @@ from __future__ import annotations
 import json
 import os
 import signal
+import sys
+from contextlib import contextmanager, suppress
 from pathlib import Path
 
 from scenarios.cliutil import UsageError, atomic_write
@@ -162,10 +173,69 @@ def claim(folder: str | os.PathLike, kind: str, option: str = "--out") -> str:
     return have
 
 
-# --------------------------------------------------------------------------- signals
+# ---------------------------------------------------------------- overwrite and resume
+# kind -> the files of a run of that kind that a fresh run would overwrite (a training run
+# stopped before its first checkpoint holds nothing worth keeping); an empty file is none
+RESULTS = {"train": ("last.pt", "best-e*.pt"), "eval": ("summary.json", "tasks.jsonl")}
+# kind -> the files --overwrite discards: what that kind writes, nothing else (a test's task
+# log and run.json are started again by the test itself)
+OWN_FILES = {"train": ("last.pt", "summary.json", "metrics.csv", "config.json", "best-e*.pt",
+                       "tb"),
+             "eval": ("summary.json", "report.md", "mean.csv", "std.csv", "trajectories.png",
+                      "failures.toml", "epoch_*.csv")}
+# kind -> what a refusal calls its results
+_RESULT_WORD = {"train": "a run", "eval": "a test"}
+
+
+def _matches(folder: Path, patterns) -> list[Path]:
+    return sorted({p for pat in patterns for p in folder.glob(pat)})
+
+
+def holds_results(folder: str | os.PathLike, kind: str) -> bool:
+    """Whether ``folder`` holds results of a ``kind`` run (:data:`RESULTS`, not empty)."""
+    folder = Path(folder)
+    return folder.is_dir() and any(p.is_file() and p.stat().st_size > 0
+                                   for p in _matches(folder, RESULTS[kind]))
+
+
+def check_start(folder: str | os.PathLike, kind: str, *, resume: bool, overwrite: bool,
+                option: str = "--out") -> str:
+    """Every refusal before a run writes anything, in one line (:class:`FolderKindError`,
+    exit 2): another kind's folder (:func:`check`), ``--resume`` with ``--overwrite``, and
+    results of this kind that neither continues nor discards. Returns :func:`check`'s."""
+    have = check(folder, kind, option)
+    word = _RESULT_WORD.get(kind, "a run")
+    if resume and overwrite:
+        raise FolderKindError(f"--resume continues {word} in {option}, --overwrite discards "
+                              "it: give one")
+    if not resume and not overwrite and kind in RESULTS and holds_results(folder, kind):
+        raise FolderKindError(f"{option} {folder} holds {word} already: add --resume to "
+                              f"continue it, --overwrite to discard it, or give another "
+                              f"{option}")
+    return have
+
+
+def discard(folder: str | os.PathLike, kind: str) -> list[Path]:
+    """--overwrite: the files a ``kind`` run wrote in ``folder`` go (:data:`OWN_FILES`),
+    so that none is mistaken for the new run's; nothing else there is touched. Returns
+    what went (the command says so in one line)."""
+    import shutil
+
+    folder = Path(folder)
+    gone = _matches(folder, OWN_FILES[kind]) if folder.is_dir() else []
+    for p in gone:
+        shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
+    return gone
+
+
+# ------------------------------------------------------------------ signals and the record
+RUNNING, FINISHED, INTERRUPTED, FAILED = "running", "finished", "interrupted", "failed"
+
+
 class Interrupted(KeyboardInterrupt):
     """SIGINT or SIGTERM arrived during a run: the command records it and exits with
-    ``128 + signum`` (130, 143)."""
+    ``128 + signum`` (130, 143). A BaseException, so that no ``except Exception`` on its
+    way up swallows it."""
 
     def __init__(self, signum: int) -> None:
         super().__init__(signal.Signals(signum).name)
@@ -180,18 +250,47 @@ class Interrupted(KeyboardInterrupt):
         return 128 + self.signum
 
 
+# The last signal caught, kept beside the raise: an Interrupted raised while Python runs a
+# weakref callback or a __del__ is printed and dropped, and the run would go on.
+_caught: list[int] = []
+
+
+def caught() -> int | None:
+    """The signal caught since the handlers went in (None when none came)."""
+    return _caught[-1] if _caught else None
+
+
+def as_interrupted(exc: KeyboardInterrupt) -> Interrupted:
+    """The :class:`Interrupted` a KeyboardInterrupt stands for: a library that catches our
+    raise in its C code (Ray's ``ray.wait``) raises a plain KeyboardInterrupt instead; the
+    signal caught is the one that came (SIGINT when none was)."""
+    if isinstance(exc, Interrupted):
+        return exc
+    return Interrupted(caught() or signal.SIGINT)
+
+
 def catch_signals():
     """SIGINT and SIGTERM raise :class:`Interrupted` in the main thread; returns a function
     that puts the old handlers back and returns the one a program that called the command
-    in-process had installed for ``signum`` (None for Python's defaults). Off the main
-    thread nothing changes (the undo does nothing)."""
+    in-process had installed for ``signum`` (None for Python's defaults). A forked child (a
+    loader or render worker) that inherits the handler dies of the signal as it would have
+    without it. Off the main thread nothing changes (the undo does nothing)."""
+    pid = os.getpid()
+
     def handler(signum, frame):
+        if os.getpid() != pid:
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+            return
+        _caught.append(signum)
+        ignore_signals()  # a second signal must not cut the record short
         raise Interrupted(signum)
 
     try:
         old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     except ValueError:  # not the main thread
         old = {}
+    _caught.clear()
 
     def restore(signum: int | None = None):
         for s, h in old.items():
@@ -199,6 +298,42 @@ def catch_signals():
         h = old.get(signum)
         return h if callable(h) and h is not signal.default_int_handler else None
     return restore
+
+
+@contextmanager
+def signals():
+    """The block under :func:`catch_signals`; the old handlers come back after it."""
+    restore = catch_signals()
+    try:
+        yield restore
+    finally:
+        restore()
+
+
+@contextmanager
+def graceful_sigint(first):
+    """SIGINT in the block: the first press calls ``first()`` (a graceful stop: the run ends
+    its work in hand and says so), the second raises :class:`Interrupted` (stop at once).
+    The previous handler comes back afterwards; off the main thread nothing changes."""
+    presses = []
+
+    def handler(signum, frame):
+        presses.append(signum)
+        if len(presses) == 1:
+            first()
+        else:
+            _caught.append(signum)
+            raise Interrupted(signum)
+
+    try:
+        old = signal.signal(signal.SIGINT, handler)
+    except ValueError:  # not the main thread: leave Ctrl-C as it is
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 def ignore_signals() -> None:
@@ -210,5 +345,28 @@ def ignore_signals() -> None:
         pass
 
 
-__all__ = ["FolderKindError", "Interrupted", "KINDS", "MARKER", "catch_signals", "check",
-           "claim", "describe", "folder_kind", "ignore_signals", "infer_kind", "mark"]
+def interrupted(exc: Interrupted, prog: str, record, line: str) -> int:
+    """The way out of a run a signal stopped: no second signal cuts it short, ``record(
+    INTERRUPTED, signal=NAME)`` writes the record's state (a full disk leaves it as it
+    was), and ``prog: interrupted by NAME LINE`` is the one line. Returns the exit code."""
+    ignore_signals()
+    with suppress(OSError):
+        record(INTERRUPTED, signal=exc.name)
+    print(f"\n{prog}: interrupted by {exc.name} {line}", file=sys.stderr)
+    return exc.exit_code
+
+
+def failed(prog: str, record, line: str, code: int = 1) -> int:
+    """The way out of a run that failed: ``record(FAILED, error=LINE)`` (a full disk
+    leaves it as it was) and the one line. Returns ``code``."""
+    with suppress(OSError):
+        record(FAILED, error=line)
+    print(f"\n{prog}: {line}", file=sys.stderr)
+    return code
+
+
+__all__ = ["FAILED", "FINISHED", "FolderKindError", "INTERRUPTED", "Interrupted", "KINDS",
+           "MARKER", "OWN_FILES", "RESULTS", "RUNNING", "as_interrupted", "catch_signals",
+           "caught", "check", "check_start", "claim", "describe", "discard", "failed",
+           "folder_kind", "graceful_sigint", "holds_results", "ignore_signals", "infer_kind",
+           "interrupted", "mark", "signals"]

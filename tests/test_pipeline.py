@@ -175,7 +175,7 @@ def test_the_record_survives_sigterm_mid_stage(tmp_path):
         if p.poll() is None:
             p.kill()
     last = [ln for ln in lines if ln.strip()][-1]
-    assert last.startswith("parking-pipeline: stopped by SIGTERM") and "interrupted" in last
+    assert last.startswith("parking-pipeline: interrupted by SIGTERM while a stage ran")
     rec = json.loads((out / "pipeline.json").read_text())["stages"]["collect"]
     assert rec["status"] == "interrupted" and rec["stopped_by"] == "SIGTERM"
     assert rec["wall_s"] >= 1.5 and rec["runs"] == 1

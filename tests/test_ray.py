@@ -151,26 +151,44 @@ def test_eval_on_ray_gives_the_pools_records(tmp_path, ray_address):
     assert (out / "tasks.jsonl").read_text() == before
 
 
-@pytest.mark.slow  # fails today (exit -15: the signal is not turned into 143 on Ray): issue 39
 def test_sigterm_on_ray_is_143_with_one_line_and_the_record_says_interrupted(tmp_path,
                                                                              ray_address):
     """ray.init puts in a SIGTERM handler of its own (sys.exit(15), no line); the test's
-    handler is put back once connected, so a SIGTERM mid-run is the pool's answer."""
+    handlers are in from its first check to its last report and put back once Ray has
+    connected, so a SIGTERM mid-run is one line, 143, and the record says interrupted."""
     out = tmp_path / "ev"
-    proc = popen("parking-eval", "--driver", "expert", "--slots", "2-1", "--starts", "6",
-                 "--ray", ray_address, "--out", out)
+    proc = popen("parking-eval", "--driver", "expert", "--slots", "2-1,2-3,2-5,2-7",
+                 "--starts", "6", "--ray", ray_address, "--out", out)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:  # connected: run.json says running
         rec = out / "run.json"
         if rec.is_file() and '"running"' in rec.read_text():
             break
-        time.sleep(0.5)
-    time.sleep(3)  # into ray_session (the scenes submitted)
+        time.sleep(0.2)
+    time.sleep(1)  # into ray_session (the scenes submitted; 24 tasks take far longer)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     p = subprocess.CompletedProcess(proc.args, proc.returncode, "", err)
     assert_one_line(p, 143, "interrupted by SIGTERM")
-    assert json.loads((out / "run.json").read_text())["status"] == "interrupted"
+    rec = json.loads((out / "run.json").read_text())
+    assert rec["status"] == "interrupted" and rec["signal"] == "SIGTERM"
+    assert len((out / "tasks.jsonl").read_text().splitlines()) < 24
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_signal_while_the_address_is_probed_is_one_line_and_nothing_is_written(
+        tmp_path, sig, code):
+    """The probe tries a refused address for 10 s: a signal then is the test's own line."""
+    out = tmp_path / "ev"
+    proc = popen("parking-eval", "--driver", "expert", "--slots", "2-5", "--starts", "1",
+                 "--ray", f"127.0.0.1:{_free_port()}", "--out", out)
+    time.sleep(3)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    p = subprocess.CompletedProcess(proc.args, proc.returncode, "", err)
+    assert_one_line(p, code, f"interrupted by {signal.Signals(sig).name} before the test "
+                             "started; nothing was written")
+    assert not out.exists()
 
 
 def test_a_run_that_stalls_stops_with_one_line(tmp_path, ray_address):

@@ -50,11 +50,9 @@ from scenarios.cliutil import (
     add_renderer_option,
     atomic_write,
 )
-from scenarios.runfolder import FolderKindError, Interrupted, catch_signals, ignore_signals
+from scenarios.runfolder import FolderKindError
 
 PROG = "parking-eval"
-REPORTS = ("summary.json", "report.md", "mean.csv", "std.csv", "trajectories.png",
-           "failures.toml")  # with epoch_<k>.csv: what a finished test writes
 OUTCOME_COLOURS = {"TSR": (30, 200, 70), "TFR": (250, 200, 0), "NTSR": (0, 170, 255),
                    "NTFR": (120, 120, 255), "CR": (230, 30, 30), "OR": (255, 120, 0),
                    "TR": (200, 0, 200)}
@@ -501,7 +499,25 @@ def main(argv=None) -> int:
 def run(cfg: EvalConfig) -> int:
     """The command for a config built in Python (parking-pipeline's way in): the test run in
     ``cfg.out`` under its lock; a mistake or a failure is one line on stderr. Returns the
-    exit code."""
+    exit code. SIGINT / SIGTERM from the first check to the last report are one line and
+    130 / 143 (scenarios/runfolder.py), the Ray probe and connection included."""
+    with runfolder.signals():
+        try:
+            code = _checked(cfg)
+            return code if code is not None else _locked(cfg, Path(cfg.out))
+        except KeyboardInterrupt as e:  # before the test's record exists: nothing to mark
+            return runfolder.interrupted(runfolder.as_interrupted(e), PROG, lambda *a, **k: None,
+                                         "before the test started; nothing was written")
+
+
+def _refused(line: str, code: int = 2) -> int:
+    print(f"{PROG}: {line}", file=sys.stderr)
+    return code
+
+
+def _checked(cfg: EvalConfig) -> int | None:
+    """Every check that needs nothing written: the exit code of the first that fails (its
+    one line said), or None."""
     if cfg.ray is not None:  # before anything is read or written: the extra is there
         from scenarios.rayutil import RayError, probe, require_ray
 
@@ -509,38 +525,38 @@ def run(cfg: EvalConfig) -> int:
             probe(cfg.ray)
             require_ray()
         except UsageError as e:
-            print(f"{PROG}: {e}", file=sys.stderr)
-            return 2
+            return _refused(str(e))
         except RayError as e:
-            print(f"{PROG}: {e}", file=sys.stderr)
-            return 1
+            return _refused(str(e), 1)
     if cfg.checkpoint is not None and not Path(cfg.checkpoint).is_file():
-        print(f"{PROG}: checkpoint {cfg.checkpoint} does not exist; train one with "
-              "parking-train or pass --driver expert", file=sys.stderr)
-        return 2
-    out = Path(cfg.out)
-    try:  # a folder another command wrote is never tested into (scenarios/runfolder.py)
-        runfolder.check(out, "eval")
+        return _refused(f"checkpoint {cfg.checkpoint} does not exist; train one with "
+                        "parking-train or pass --driver expert")
+    try:  # another kind's folder, --resume with --overwrite, a test neither continues
+        runfolder.check_start(cfg.out, "eval", resume=cfg.resume, overwrite=cfg.overwrite)
     except FolderKindError as e:
-        print(f"{PROG}: {e}", file=sys.stderr)
-        return 2
-    if cfg.resume and cfg.overwrite:
-        print(f"{PROG}: --resume continues the test in --out, --overwrite discards it: "
-              "give one", file=sys.stderr)
-        return 2
-    if not cfg.resume and not cfg.overwrite and holds_test(out):
-        print(f"{PROG}: --out {out} holds a test already: add --resume to continue it, "
-              "--overwrite to discard it, or give another --out", file=sys.stderr)
-        return 2
+        return _refused(str(e))
+    line = _protocol_problem(cfg)
+    if line is not None:
+        return _refused(line)
+    if cfg.checkpoint is not None:  # read as data, checked, before anything is written
+        from trainer.training.checkpoint import CheckpointError, load_checkpoint
+
+        try:
+            load_checkpoint(cfg.checkpoint)
+        except CheckpointError as e:
+            return _refused(str(e), 1)
+    return None
+
+
+def _protocol_problem(cfg: EvalConfig) -> str | None:
+    """What is wrong with the test's starts, slots or schedule (None: nothing)."""
+    from scenarios.lot import PARALLEL, slot
     from scenarios.presets import ScheduleError
     from scenarios.routes import PARALLEL_POSITIONS
 
     if cfg.protocol == "parallel" and cfg.starts > len(PARALLEL_POSITIONS):
-        print(f"{PROG}: --starts {cfg.starts}: the parallel protocol has "
-              f"{len(PARALLEL_POSITIONS)} starts per slot (1..{len(PARALLEL_POSITIONS)})",
-              file=sys.stderr)
-        return 2
-    from scenarios.lot import PARALLEL, slot
+        return (f"--starts {cfg.starts}: the parallel protocol has {len(PARALLEL_POSITIONS)} "
+                f"starts per slot (1..{len(PARALLEL_POSITIONS)})")
 
     def kind(s):
         try:
@@ -551,42 +567,37 @@ def run(cfg: EvalConfig) -> int:
     wrong = [s for s in (cfg.slots or ()) if kind(s) is not None and (
         kind(s) == PARALLEL) != (cfg.protocol == "parallel")]
     if wrong:  # else the expert fails late, task by task, with CannotDrive
-        print(f"{PROG}: --slots {wrong[0]}: " + (
+        return f"--slots {wrong[0]}: " + (
             "a parallel slot: test it with --protocol parallel" if cfg.protocol != "parallel"
-            else "not a parallel slot: --protocol parallel tests P-1 ... P-N"), file=sys.stderr)
-        return 2
+            else "not a parallel slot: --protocol parallel tests P-1 ... P-N")
     try:  # the tasks are made before anything is written: a bad slot or seed is one line
         schedule_for(cfg)
     except ScheduleError as e:
-        print(f"{PROG}: {str(e).splitlines()[0]}", file=sys.stderr)
-        return 2
-    if cfg.checkpoint is not None:  # read as data, checked, before anything is written
-        from trainer.training.checkpoint import CheckpointError, load_checkpoint
+        return str(e).splitlines()[0]
+    return None
 
-        try:
-            load_checkpoint(cfg.checkpoint)
-        except CheckpointError as e:
-            print(f"{PROG}: {e}", file=sys.stderr)
-            return 1
+
+def _locked(cfg: EvalConfig, out: Path) -> int:
+    """The test in ``out`` (made if missing), under its lock."""
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / ".write_test"
         probe.write_text("")
         probe.unlink()
     except OSError as e:
-        print(f"{PROG}: cannot write to --out {out}: {e.strerror}", file=sys.stderr)
-        return 1
+        return _refused(f"cannot write to --out {out}: {e.strerror}", 1)
     from collector.dataset.lock import FolderLock, LockedError
 
     try:  # one test per --out
         lock = FolderLock(out, PROG).acquire()
     except LockedError as e:
-        print(f"{PROG}: {e}", file=sys.stderr)
-        return 1
+        return _refused(str(e), 1)
     try:
-        if cfg.overwrite and discard_test(out):
-            print(f"{PROG}: --overwrite: the earlier test's task log and reports in {out} "
-                  "are discarded (nothing else there)", file=sys.stderr)
+        if cfg.overwrite:
+            earlier = runfolder.holds_results(out, "eval")
+            if runfolder.discard(out, "eval") or earlier:
+                print(f"{PROG}: --overwrite: the earlier test's task log and reports in "
+                      f"{out} are discarded (nothing else there)", file=sys.stderr)
         return _evaluate(cfg, out)
     except OSError as e:  # a full disk while writing the log or the reports
         print(f"\n{PROG}: cannot write the test's files in {out}: {e.strerror or e}"
@@ -595,28 +606,6 @@ def run(cfg: EvalConfig) -> int:
         return 1
     finally:
         lock.release()
-
-
-def holds_test(out: Path) -> bool:
-    """Whether ``out`` holds results of a test: reports, or a non-empty task log."""
-    from trainer.evaluation.tasklog import LOG
-
-    if not out.is_dir():
-        return False
-    log = out / LOG
-    return (out / "summary.json").exists() or (log.is_file() and log.stat().st_size > 0)
-
-
-def discard_test(out: Path) -> bool:
-    """--overwrite: the earlier test's reports go before the new test starts, so that the
-    folder never mixes two tests (its log and run.json are started again by TaskLog).
-    Whether there was anything to discard."""
-    from trainer.evaluation.tasklog import LOG
-
-    gone = [p for p in [*(out / n for n in REPORTS), *out.glob("epoch_*.csv")] if p.exists()]
-    for p in gone:
-        p.unlink(missing_ok=True)
-    return bool(gone) or (out / LOG).is_file() and (out / LOG).stat().st_size > 0
 
 
 def _evaluate(cfg: EvalConfig, out: Path) -> int:
@@ -636,45 +625,35 @@ def _evaluate(cfg: EvalConfig, out: Path) -> int:
     runfolder.mark(out, "eval")  # the folder says what it holds (scenarios/runfolder.py)
     if cfg.resume:
         print(f"{PROG}: resuming: {len(log.done)}/{len(routes)} tasks done", file=sys.stderr)
-    restore = catch_signals()
+    def record(status: str, **extra) -> None:  # run.json's state (scenarios/runfolder.py)
+        log.mark(status, time.perf_counter() - t0, **extra)
+
     try:
         results = run_protocol(cfg, progress, done=log.done, on_result=log.append)
-    except Interrupted as e:
-        ignore_signals()  # one line, whatever comes next
-        wall = time.perf_counter() - t0
-        name = e.name
         log.close()
-        try:
-            log.mark("interrupted", wall, signal=name)
-        except OSError:
-            pass
-        print(f"\n{PROG}: interrupted by {name} after {wall:.1f} s: {len(log.done)}/"
-              f"{len(routes)} tasks in {out / 'tasks.jsonl'}; finish with --resume",
-              file=sys.stderr)
-        return 128 + e.signum
+        print("", file=sys.stderr)
+        if len(results) < len(routes):
+            record("stopped")
+            print(f"{PROG}: stopped after --max-tasks {cfg.max_tasks}: {len(results)}/"
+                  f"{len(routes)} tasks in {out / 'tasks.jsonl'}; finish with --resume",
+                  file=sys.stderr)
+            return 0
+        summary = write_reports(cfg, results, time.perf_counter() - t0)
+        record(runfolder.FINISHED)
+    except KeyboardInterrupt as e:  # a signal while the tasks run or the reports are written
+        log.close()
+        return runfolder.interrupted(
+            runfolder.as_interrupted(e), PROG, record,
+            f"after {time.perf_counter() - t0:.1f} s: {len(log.done)}/{len(routes)} tasks in "
+            f"{out / 'tasks.jsonl'}; finish with --resume")
     except OSError:
-        raise  # a full disk: main's one line
+        raise  # a full disk: run's one line
     except Exception as e:  # noqa: BLE001 - a broken checkpoint etc.: one line, exit 1
-        line = f"evaluation failed: {type(e).__name__}: {e}".splitlines()[0]
         log.close()
-        try:  # the record says so, with the line
-            log.mark("failed", time.perf_counter() - t0, error=line)
-        except OSError:
-            pass
-        print(f"\n{PROG}: {line}", file=sys.stderr)
-        return 1
+        return runfolder.failed(PROG, record,
+                                f"evaluation failed: {type(e).__name__}: {e}".splitlines()[0])
     finally:
-        restore()
         log.close()
-    print("", file=sys.stderr)
-    if len(results) < len(routes):
-        log.mark("stopped", time.perf_counter() - t0)
-        print(f"{PROG}: stopped after --max-tasks {cfg.max_tasks}: {len(results)}/"
-              f"{len(routes)} tasks in {out / 'tasks.jsonl'}; finish with --resume",
-              file=sys.stderr)
-        return 0
-    summary = write_reports(cfg, results, time.perf_counter() - t0)
-    log.mark("finished", time.perf_counter() - t0)
     print((out / "report.md").read_text())
     print(f"reports in {out}/  (TSR {summary['TSR']:.2f} %, {len(results)} tasks, "
           f"{time.perf_counter() - t0:.1f} s)")

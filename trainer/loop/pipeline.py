@@ -36,7 +36,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import shutil
 import signal
 import sys
@@ -46,30 +45,14 @@ from pathlib import Path
 from scenarios import runfolder
 from scenarios.cliutil import (Parser, UsageError, add_image_size_option,
                                add_renderer_option, atomic_write)
+from trainer.loop.recipe import (HELD_OUT_STAGE, PipelineConfig, PipelineError, make_config,
+                                 schedule_problems, split_message, stage_names, test_scenes)
 
 PROG = "parking-pipeline"
 STATE_NAME = "pipeline.json"
-HELD_OUT_STAGE = "held-out"
 # the options that define what the folder holds: a rerun must give the same ones
 RECIPE_KEYS = ("scenario", "schedule", "config", "rounds", "dagger_mode", "image_size", "noise",
                "sensors", "extra", "targets")
-
-
-class PipelineError(RuntimeError):
-    """A stage failed or refused its input: one line, exit 1."""
-
-
-class Stopped(BaseException):
-    """SIGTERM or SIGINT arrived while a stage ran. A BaseException, so that no tool's
-    ``except Exception`` swallows it on its way to the stage's record."""
-
-    def __init__(self, signum: int) -> None:
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
-
-    @property
-    def exit_code(self) -> int:
-        return 128 + self.signum
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -131,120 +114,6 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--dagger-time-limit", type=float, default=30.0,
                    help="s of sim time per model-driven route (default 30)")
     return ap
-
-
-def stage_names(rounds: int, held_out: bool = False) -> list[str]:
-    names = ["collect", "train-0", "eval-0"]
-    for k in range(1, rounds + 1):
-        names += [f"dagger-{k}", f"train-{k}", f"eval-{k}"]
-    return names + ([HELD_OUT_STAGE] if held_out else []) + ["report"]
-
-
-def check_args(a: argparse.Namespace) -> None:
-    if (a.scenario is None) == (a.schedule is None):
-        raise UsageError("give exactly one of --scenario NAME or --schedule FILE.toml")
-    if a.ray is not None:  # before anything runs: the cluster answers, the extra is here
-        from scenarios.rayutil import RayError, probe, require_ray
-
-        try:
-            probe(a.ray)
-        except RayError as e:
-            raise PipelineError(str(e)) from None
-        require_ray()
-    from controls.noise import NoiseSpec, NoiseSpecError
-
-    if a.noise is not None:
-        try:
-            NoiseSpec.parse(a.noise)
-        except NoiseSpecError as e:
-            raise UsageError(f"--noise {a.noise!r}: {e}") from None
-    from scenarios.presets import ScheduleError, get_schedule, load_custom_schedule
-
-    extras = []
-    for spec in a.extra:
-        path, _, noise = spec.partition("@")
-        if noise:
-            try:
-                NoiseSpec.parse(noise)
-            except NoiseSpecError as e:
-                raise UsageError(f"--extra {spec}: {e}") from None
-        try:
-            extra = load_custom_schedule(path)
-        except (ScheduleError, OSError, ValueError) as e:
-            raise UsageError(f"--extra {spec}: {str(e).splitlines()[0]}") from None
-        bad = schedule_problems(extra, test_scenes(a))
-        if bad:
-            raise UsageError(f"--extra {spec}: {split_message(bad)}")
-        extras.append(f"{Path(path).resolve()}@{noise}" if noise else str(Path(path).resolve()))
-    a.extra = extras
-
-    what = f"--schedule {a.schedule}" if a.schedule else f"--scenario {a.scenario}"
-    try:  # a held-out seed is refused here (scenarios.presets.build_schedule)
-        sched = load_custom_schedule(a.schedule) if a.schedule else get_schedule(a.scenario)
-    except (ScheduleError, OSError, ValueError) as e:
-        line = str(e).splitlines()[0] if str(e) else type(e).__name__
-        raise UsageError(line if (a.schedule or a.scenario) in line else f"{what}: {line}") \
-            from None
-    for name in ("rounds",):
-        if getattr(a, name) < 0:
-            raise UsageError(f"--{name} must be >= 0")
-    for name in ("limit", "epochs", "dagger_epochs", "dagger_limit", "threads",
-                 "eval_workers"):
-        v = getattr(a, name)
-        if v is not None and v < 1:
-            raise UsageError(f"--{name.replace('_', '-')} must be >= 1")
-    if a.eval_starts < 1 or a.eval_starts > 6 or a.eval_epochs < 1:
-        raise UsageError("--eval-starts must be 1..6 and --eval-epochs >= 1")
-    if not (a.time_limit > 0 and a.dagger_time_limit > 0):
-        raise UsageError("--time-limit and --dagger-time-limit must be > 0 s")
-    if a.eval_slots:
-        from scenarios.lot import UnknownSlotError, slot
-
-        try:
-            a.eval_slots = ",".join(slot(s).id for s in a.eval_slots.split(",") if s.strip())
-        except UnknownSlotError as e:
-            raise UsageError(f"--eval-slots: {e}") from None
-    bad = schedule_problems(sched, test_scenes(a))
-    if bad:  # refused before anything is collected
-        raise UsageError(f"{what}: {split_message(bad)}")
-    if a.stop_after is not None:
-        alias = {"train": "train-0", "eval": "eval-0"}
-        a.stop_after = alias.get(a.stop_after, a.stop_after)
-        if a.stop_after not in stage_names(a.rounds, a.held_out):
-            raise UsageError(f"--stop-after {a.stop_after}: not a stage of this recipe "
-                             f"({', '.join(stage_names(a.rounds, a.held_out))})")
-    if a.schedule:
-        a.schedule = str(Path(a.schedule).resolve())
-    if a.config.endswith(".toml"):
-        if not Path(a.config).is_file():
-            raise UsageError(f"--config {a.config}: no such file")
-        a.config = str(Path(a.config).resolve())
-    a.sensors = sensors_name(a)
-    if a.targets == "auto":
-        a.targets = "label" if a.noise or any("@" in e for e in a.extra) else "command"
-
-
-def sensors_name(a) -> str:
-    """The profile the recipe's collections record (``model``: the config's own view)."""
-    from scenarios.profiles import ProfileError, get_profile
-
-    if a.sensors is None:
-        a.sensors = "model" if a.image_size == "400x300" else "full"
-    if a.sensors == "model":
-        from trainer.training.config import load_config
-        from trainer.training.observation import view_profile
-
-        try:
-            return view_profile(load_config(a.config)[0]).name
-        except ValueError as e:
-            raise UsageError(f"--config {a.config}: {e}") from None
-    try:
-        p = get_profile(a.sensors)
-    except ProfileError as e:
-        raise UsageError(f"--sensors: {e}") from None
-    if not p.is_full and a.image_size != "400x300":
-        raise UsageError("--image-size sizes the full rig; drop it or use --sensors full")
-    return p.name
 
 
 # --------------------------------------------------------------------------------------
@@ -328,7 +197,7 @@ def _call(what: str, run, make_cfg, *args) -> None:
     except SystemExit as e:  # a tool that still exits from inside
         rc = e.code if isinstance(e.code, int) else 1
     if rc in (128 + signal.SIGINT, 128 + signal.SIGTERM):
-        raise Stopped(rc - 128)
+        raise runfolder.Interrupted(runfolder.caught() or rc - 128)
     if rc:
         raise PipelineError(f"{what} exited with {rc}")
 
@@ -336,35 +205,6 @@ def _call(what: str, run, make_cfg, *args) -> None:
 # --------------------------------------------------------------------------------------
 # the honest test: the split and the held-out scenes (scenarios/split.py)
 # --------------------------------------------------------------------------------------
-def test_scenes(a: argparse.Namespace) -> set[tuple[int, str]]:
-    """The (seed, target slot) scenes of the test protocol (and of this recipe's test)."""
-    from scenarios.presets import test_protocol
-
-    scenes = {(r.seed, r.target_slot) for r in test_protocol(epochs=1).routes}
-    slots = a.eval_slots.split(",") if a.eval_slots else None
-    scenes |= {(r.seed, r.target_slot) for r in test_protocol(epochs=1, slots=slots).routes}
-    return scenes
-
-
-def split_message(bad: list[tuple[str, str]]) -> str:
-    """One line for the routes that break the honest test: how many, the first few, why."""
-    from scenarios.split import HELD_OUT_TEXT, name_some
-
-    return (f"{len(bad)} route{'s' if len(bad) != 1 else ''} may not be trained on: "
-            + name_some([f"{name} ({why})" for name, why in bad])
-            + f" (the paper's split trains on the even slots only; seeds {HELD_OUT_TEXT} and "
-              "test scenes are the test's)")
-
-
-def schedule_problems(schedule, scenes: set[tuple[int, str]]) -> list[tuple[str, str]]:
-    """(route id, why) for each route of a schedule that training may not see: on a test
-    slot, on a held-out seed, or a test-protocol scene."""
-    from scenarios.split import split_problem
-
-    return [(r.route_id, why) for r in schedule.routes
-            if (why := split_problem(r.seed, r.target_slot, scenes))]
-
-
 def check_no_test_scene(data: Path, scenes: set[tuple[int, str]]) -> None:
     """Raise PipelineError naming the routes under ``data`` that training may not see: on a
     test slot, on a held-out seed, or a test-protocol scene (every route file, failed ones
@@ -403,30 +243,30 @@ def data_stats(data: Path, include_failed: bool) -> dict:
 # --------------------------------------------------------------------------------------
 # the stages
 # --------------------------------------------------------------------------------------
-def _schedule_kw(a) -> dict:
-    return {"schedule_file": a.schedule} if a.schedule else {"scenario": a.scenario}
+def _schedule_kw(cfg: PipelineConfig) -> dict:
+    return {"schedule_file": cfg.schedule} if cfg.schedule else {"scenario": cfg.scenario}
 
 
-def collect_options(a) -> dict:
+def collect_options(cfg: PipelineConfig) -> dict:
     """Extra CollectConfig fields of the recipe's collections (expert and DAgger): ``ray``
     (``--noise`` is the expert collection's alone: see run_collect)."""
-    return {"ray": a.ray} if getattr(a, "ray", None) is not None else {}
+    return {"ray": cfg.ray} if cfg.ray is not None else {}
 
 
-def run_collect(a, out: Path, rec: dict) -> None:
-    from collector.cli import CollectConfig, run
+def run_collect(cfg: PipelineConfig, out: Path, rec: dict) -> None:
+    from collector.command import CollectConfig, run
 
     _call("parking-collect", run, lambda: CollectConfig(
-        **_schedule_kw(a), driver="expert", headless=True, no_tui=True, out=str(out / "data"),
-        image_size=a.image_size, renderer=a.renderer, limit=a.limit, noise=a.noise,
-        sensors=a.sensors, render_workers=2, **collect_options(a)))
-    for spec in a.extra:  # the extra schedules, each into OUT/data/<its name>
+        **_schedule_kw(cfg), driver="expert", headless=True, no_tui=True, out=str(out / "data"),
+        image_size=cfg.image_size, renderer=cfg.renderer, limit=cfg.limit, noise=cfg.noise,
+        sensors=cfg.sensors, render_workers=2, **collect_options(cfg)))
+    for spec in cfg.extra:  # the extra schedules, each into OUT/data/<its name>
         path, _, noise = spec.partition("@")
         _call("parking-collect", run, lambda: CollectConfig(
             schedule_file=path, driver="expert", headless=True, no_tui=True,
-            out=str(out / "data"), image_size=a.image_size, renderer=a.renderer,
-            limit=a.limit, noise=noise or None, sensors=a.sensors, render_workers=2,
-            **collect_options(a)))
+            out=str(out / "data"), image_size=cfg.image_size, renderer=cfg.renderer,
+            limit=cfg.limit, noise=noise or None, sensors=cfg.sensors, render_workers=2,
+            **collect_options(cfg)))
 
 
 def round_schedule(out: Path, k: int) -> Path | None:
@@ -445,8 +285,8 @@ def round_schedule(out: Path, k: int) -> Path | None:
     return write_failure_schedule(folder, results, DEFAULT_SEED_OFFSET * k)
 
 
-def run_dagger(a, out: Path, k: int, rec: dict) -> None:
-    from collector.cli import CollectConfig, run
+def run_dagger(cfg: PipelineConfig, out: Path, k: int, rec: dict) -> None:
+    from collector.command import CollectConfig, run
     from scenarios.presets import ScheduleError, load_custom_schedule
     failures = round_schedule(out, k)
     if failures is not None:  # the failures, moved onto the training slots beside them
@@ -454,19 +294,19 @@ def run_dagger(a, out: Path, k: int, rec: dict) -> None:
             sched = load_custom_schedule(failures)  # refuses a held-out seed
         except ScheduleError as e:
             raise PipelineError(str(e).splitlines()[0]) from None
-        bad = schedule_problems(sched, test_scenes(a))
+        bad = schedule_problems(sched, test_scenes(cfg))
         if bad:  # e.g. written by an older parking-eval, on the failed test slots
             raise PipelineError(f"{failures}: {split_message(bad)}")
         where = {"schedule_file": str(failures)}
     else:
-        where = _schedule_kw(a)
+        where = _schedule_kw(cfg)
     rec["schedule"] = next(iter(where.values()))
     _call("parking-collect", run, lambda: CollectConfig(
         **where, driver="model", checkpoint=str(out / f"run-{k - 1}" / "last.pt"),
         headless=True, no_tui=True, out=str(out / "data" / f"dagger-{k}"),
-        image_size=a.image_size, renderer=a.renderer, max_attempts=1,
-        time_limit=a.dagger_time_limit, limit=a.dagger_limit, sensors=a.sensors,
-        render_workers=0, **collect_options(a)))
+        image_size=cfg.image_size, renderer=cfg.renderer, max_attempts=1,
+        time_limit=cfg.dagger_time_limit, limit=cfg.dagger_limit, sensors=cfg.sensors,
+        render_workers=0, **collect_options(cfg)))
 
 
 def _checkpoint_epoch(path: Path) -> int:
@@ -480,51 +320,52 @@ def _checkpoint_epoch(path: Path) -> int:
         raise PipelineError(str(e)) from None
 
 
-def run_train(a, out: Path, k: int, rec: dict, save=lambda: None) -> None:
+def run_train(cfg: PipelineConfig, out: Path, k: int, rec: dict, save=lambda: None) -> None:
     from trainer.training.train import TrainRunConfig, run
 
-    check_no_test_scene(out / "data", test_scenes(a))
+    check_no_test_scene(out / "data", test_scenes(cfg))
     run_dir = out / f"run-{k}"
-    epochs = a.epochs if k == 0 else (a.dagger_epochs or a.epochs)
-    if k > 0 and a.dagger_mode == "finetune":
+    epochs = cfg.epochs if k == 0 else (cfg.dagger_epochs or cfg.epochs)
+    if k > 0 and cfg.dagger_mode == "finetune":
         if "seeded_from" not in rec:  # the previous policy, continued on the new data
             prev = out / f"run-{k - 1}" / "last.pt"
             run_dir.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(prev, run_dir / "last.pt")
             from trainer.training.config import load_config
 
-            more = epochs or load_config(a.config)[1].epochs
+            more = epochs or load_config(cfg.config)[1].epochs
             rec["seeded_from"] = str(prev)
             rec["epochs_to"] = _checkpoint_epoch(run_dir / "last.pt") + more
             save()  # a kill from here on resumes the fine-tuning, never re-seeds it
         epochs = rec["epochs_to"]
     rec["data"] = data_stats(out / "data", include_failed=k > 0)
     _call("parking-train", run, lambda: TrainRunConfig(
-        data=str(out / "data"), out=str(run_dir), config=a.config,
-        resume=(run_dir / "last.pt").is_file(), cache_dir=a.cache_dir,
-        targets="label" if k > 0 else a.targets),
-        {"epochs": epochs} if epochs else {}, a.threads)
+        data=str(out / "data"), out=str(run_dir), config=cfg.config,
+        resume=(run_dir / "last.pt").is_file(), cache_dir=cfg.cache_dir,
+        targets="label" if k > 0 else cfg.targets),
+        {"epochs": epochs} if epochs else {}, cfg.threads)
 
 
-def _eval_config(a, checkpoint: Path, dest: Path, initial_seed: int = 0):
+def _eval_config(cfg: PipelineConfig, checkpoint: Path, dest: Path, initial_seed: int = 0):
     from trainer.evaluation.evaluate import EvalConfig, default_workers
 
     return EvalConfig(
-        checkpoint=str(checkpoint), out=str(dest), epochs=a.eval_epochs,
-        slots=tuple(a.eval_slots.split(",")) if a.eval_slots else None, starts=a.eval_starts,
-        time_limit_s=a.time_limit, renderer=a.renderer, initial_seed=initial_seed,
-        workers=a.eval_workers or default_workers(),
-        resume=(dest / "tasks.jsonl").is_file(), ray=getattr(a, "ray", None))
+        checkpoint=str(checkpoint), out=str(dest), epochs=cfg.eval_epochs,
+        slots=tuple(cfg.eval_slots.split(",")) if cfg.eval_slots else None,
+        starts=cfg.eval_starts,
+        time_limit_s=cfg.time_limit, renderer=cfg.renderer, initial_seed=initial_seed,
+        workers=cfg.eval_workers or default_workers(),
+        resume=(dest / "tasks.jsonl").is_file(), ray=cfg.ray)
 
 
-def run_eval(a, out: Path, k: int, rec: dict) -> None:
+def run_eval(cfg: PipelineConfig, out: Path, k: int, rec: dict) -> None:
     from trainer.evaluation.evaluate import run
 
-    _call("parking-eval", run, lambda: _eval_config(a, out / f"run-{k}" / "last.pt",
+    _call("parking-eval", run, lambda: _eval_config(cfg, out / f"run-{k}" / "last.pt",
                                                     out / f"eval-{k}"))
 
 
-def run_held_out(a, out: Path, rec: dict) -> None:
+def run_held_out(cfg: PipelineConfig, out: Path, rec: dict) -> None:
     """The last policy on the held-out scenes: the same slots and starts, on seeds from 9000
     (parking-eval --initial-seed 9000), which no schedule of the recipe may draw."""
     from scenarios.split import HELD_OUT_SEEDS
@@ -532,13 +373,13 @@ def run_held_out(a, out: Path, rec: dict) -> None:
 
     rec["initial_seed"] = HELD_OUT_SEEDS.start
     _call("parking-eval", run, lambda: _eval_config(
-        a, out / f"run-{a.rounds}" / "last.pt", out / HELD_OUT_STAGE, HELD_OUT_SEEDS.start))
+        cfg, out / f"run-{cfg.rounds}" / "last.pt", out / HELD_OUT_STAGE, HELD_OUT_SEEDS.start))
 
 
-def run_report(a, out: Path, state: State) -> dict:
+def run_report(cfg: PipelineConfig, out: Path, state: State) -> dict:
     stages = state.data["stages"]
     cum, timeline = 0.0, []
-    for name in stage_names(a.rounds, a.held_out)[:-1]:
+    for name in stage_names(cfg.rounds, cfg.held_out)[:-1]:
         cum += stages[name]["wall_s"]
         timeline.append({"stage": name, "wall_s": round(stages[name]["wall_s"], 2),
                          "cumulative_s": round(cum, 2)})
@@ -549,7 +390,7 @@ def run_report(a, out: Path, state: State) -> dict:
             c += t["wall_s"]
         compute_at[t["stage"]] = round(c, 2)
     rounds = []
-    for k in range(a.rounds + 1):
+    for k in range(cfg.rounds + 1):
         summary = json.loads((out / f"eval-{k}" / "summary.json").read_text())
         data = stages[f"train-{k}"].get("data", {})
         rounds.append({"round": k, "checkpoint": str(out / f"run-{k}" / "last.pt"),
@@ -563,9 +404,9 @@ def run_report(a, out: Path, state: State) -> dict:
     report = {"recipe": state.data["recipe"], "rounds": rounds, "stages": timeline,
               "total_wall_s": round(cum, 2)}
     held = None
-    if a.held_out:
+    if cfg.held_out:
         hs = json.loads((out / HELD_OUT_STAGE / "summary.json").read_text())
-        held = {"round": a.rounds, "TSR": hs.get("TSR"), "CR": hs.get("CR"),
+        held = {"round": cfg.rounds, "TSR": hs.get("TSR"), "CR": hs.get("CR"),
                 "tasks": hs["run"]["tasks"], "initial_seed": stages[HELD_OUT_STAGE].get(
                     "initial_seed")}
         report["held_out"] = held
@@ -588,39 +429,41 @@ def run_report(a, out: Path, state: State) -> dict:
     atomic_write(out / "report.md", "\n".join(md) + "\n")
     from trainer.loop.curves import plot_curves
 
-    plot_curves([{"series": f"parking-pipeline ({a.dagger_mode})", "label": f"round {r['round']}",
+    plot_curves([{"series": f"parking-pipeline ({cfg.dagger_mode})", "label": f"round {r['round']}",
                   "wall_s": r["compute_s_to_here"], "expert_frames": r["expert_frames_used"] or 0,
                   "TSR": r["TSR"] or 0.0, "tasks": r["tasks"]} for r in rounds],
                 out / "report.png", title=f"parking-pipeline {out.name}")
     return report
 
 
-def _run_stage(a, out: Path, state: State, name: str, rec: dict) -> None:
+def _run_stage(cfg: PipelineConfig, out: Path, state: State, name: str, rec: dict) -> None:
     kind, _, k = name.partition("-")
     if name == "collect":
-        run_collect(a, out, rec)
+        run_collect(cfg, out, rec)
     elif name == HELD_OUT_STAGE:
-        run_held_out(a, out, rec)
+        run_held_out(cfg, out, rec)
     elif kind == "dagger":
-        run_dagger(a, out, int(k), rec)
+        run_dagger(cfg, out, int(k), rec)
     elif kind == "train":
-        run_train(a, out, int(k), rec, state.save)
+        run_train(cfg, out, int(k), rec, state.save)
     elif kind == "eval":
-        run_eval(a, out, int(k), rec)
+        run_eval(cfg, out, int(k), rec)
     else:
-        run_report(a, out, state)
+        run_report(cfg, out, state)
 
 
-def run(a: argparse.Namespace) -> int:
-    out = Path(a.out)
+def run(cfg: PipelineConfig) -> int:
+    out = Path(cfg.out)
     runfolder.check(out, "pipeline")  # another kind's folder, or files not ours: exit 2
     out.mkdir(parents=True, exist_ok=True)
     out = out.resolve()
-    recipe = {k: getattr(a, k) for k in RECIPE_KEYS}
+    # as JSON gives them back (a tuple is a list there)
+    recipe = {k: list(v) if isinstance(v, tuple) else v
+              for k, v in ((k, getattr(cfg, k)) for k in RECIPE_KEYS)}
     state = State(out, recipe)
     runfolder.mark(out, "pipeline")
     ran = False  # a stage ran in this invocation: the report is made again
-    for name in stage_names(a.rounds, a.held_out):
+    for name in stage_names(cfg.rounds, cfg.held_out):
         rec = state.stage(name)
         if rec["status"] == "done" and not (name == "report" and ran):
             print(f"{PROG}: {name}: done ({rec['wall_s']:.1f} s), skipped", file=sys.stderr)
@@ -632,26 +475,24 @@ def run(a: argparse.Namespace) -> int:
             state.save()
             t0 = time.perf_counter()
             try:
-                _run_stage(a, out, state, name, rec)
-                if _STOPPED_BY is not None:  # the raise was swallowed (see _STOPPED_BY)
-                    raise Stopped(_STOPPED_BY)
+                _run_stage(cfg, out, state, name, rec)
+                if runfolder.caught() is not None:  # the raise was swallowed on its way
+                    raise runfolder.Interrupted(runfolder.caught())
                 rec["status"] = "done"
-            except Stopped as e:
-                rec["stopped_by"] = str(e)
-                raise
             except PipelineError as e:  # the record says so, with the line
-                rec["status"], rec["error"] = "failed", str(e)
+                rec["status"], rec["error"] = runfolder.FAILED, str(e)
                 raise
-            except KeyboardInterrupt:  # SIGINT in a tool that does not catch it
-                rec["stopped_by"] = "SIGINT"
-                raise Stopped(signal.SIGINT) from None
+            except KeyboardInterrupt as e:  # a signal, or SIGINT in a tool that let it by
+                sig = runfolder.as_interrupted(e)
+                rec["stopped_by"] = sig.name
+                raise sig from None
             finally:  # the record survives an exception and a signal alike
                 rec["wall_s"] += time.perf_counter() - t0
-                if rec["status"] not in ("done", "failed"):
-                    rec["status"] = "interrupted"
+                if rec["status"] not in ("done", runfolder.FAILED):
+                    rec["status"] = runfolder.INTERRUPTED
                 state.save()
             print(f"{PROG}: {name}: done in {rec['wall_s']:.1f} s", file=sys.stderr)
-        if name == a.stop_after:
+        if name == cfg.stop_after:
             print(f"{PROG}: stopped after {name}; run the same command to go on",
                   file=sys.stderr)
             return 0
@@ -659,53 +500,26 @@ def run(a: argparse.Namespace) -> int:
     return 0
 
 
-_MAIN_PID = None
-# The signal that stopped the recipe, kept beside the raise: a Stopped raised while Python
-# runs a weakref callback or a __del__ is printed and dropped, and the stage would go on.
-_STOPPED_BY: int | None = None
-
-
-def _on_sigterm(signum, frame) -> None:
-    """SIGTERM in the recipe's process: raise :class:`Stopped`, so that the stage's record
-    is written on the way out. A forked child (a loader or cache worker) inherits this
-    handler: it dies of the signal as it would have without it."""
-    if os.getpid() != _MAIN_PID:
-        signal.signal(signum, signal.SIG_DFL)
-        os.kill(os.getpid(), signum)
-        return
-    global _STOPPED_BY
-    signal.signal(signum, signal.SIG_IGN)  # a second SIGTERM must not cut the record short
-    _STOPPED_BY = signum
-    raise Stopped(signum)
-
-
 def main(argv: list[str] | None = None) -> int:
-    global _MAIN_PID
-    old, a = None, None
-    try:
-        a = build_parser().parse_args(argv)
-        check_args(a)
+    """SIGTERM (SIGINT) stops the stage in progress; its record says interrupted
+    (scenarios/runfolder.py)."""
+    cfg = None
+    with runfolder.signals():
         try:
-            _MAIN_PID = os.getpid()
-            old = signal.signal(signal.SIGTERM, _on_sigterm)
-        except ValueError:  # not the main thread: leave SIGTERM as it is
-            pass
-        return run(a)
-    except UsageError as e:
-        print(f"{PROG}: {e}", file=sys.stderr)
-        return 2
-    except PipelineError as e:
-        print(f"{PROG}: {e}", file=sys.stderr)
-        return 1
-    except (Stopped, KeyboardInterrupt) as e:
-        sig = e if isinstance(e, Stopped) else Stopped(signal.SIGINT)
-        where = f"in {Path(a.out) / STATE_NAME} " if a is not None else ""
-        print(f"\n{PROG}: stopped by {sig}; the stage in progress is recorded as interrupted "
-              f"{where}with its wall time; run the same command to go on", file=sys.stderr)
-        return sig.exit_code
-    finally:
-        if old is not None:
-            signal.signal(signal.SIGTERM, old)
+            cfg = make_config(build_parser().parse_args(argv))
+            return run(cfg)
+        except UsageError as e:
+            print(f"{PROG}: {e}", file=sys.stderr)
+            return 2
+        except PipelineError as e:
+            print(f"{PROG}: {e}", file=sys.stderr)
+            return 1
+        except KeyboardInterrupt as e:
+            where = f"in {Path(cfg.out) / STATE_NAME} " if cfg is not None else ""
+            return runfolder.interrupted(
+                runfolder.as_interrupted(e), PROG, lambda *_, **__: None,
+                f"while a stage ran: it is recorded as interrupted {where}with its wall "
+                "time; run the same command to go on")
 
 
 if __name__ == "__main__":

@@ -35,7 +35,7 @@ from torch.utils.data import DataLoader
 
 from scenarios import runfolder
 from scenarios.cliutil import Parser, UsageError, atomic_write
-from scenarios.runfolder import FolderKindError, Interrupted, catch_signals, ignore_signals
+from scenarios.runfolder import FolderKindError
 from trainer.training.checkpoint import (RESUME_KEYS, CheckpointError, corrupt,
                                          load_checkpoint, load_weights)
 from trainer.training.config import ModelConfig, TrainConfig, load_config
@@ -544,24 +544,6 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _holds_run(out: Path) -> bool:
-    """Whether ``out`` holds results a fresh run would overwrite: a checkpoint (a run
-    stopped before its first checkpoint holds nothing worth keeping, and starts again)."""
-    return out.is_dir() and ((out / "last.pt").exists() or any(out.glob("best-e*.pt")))
-
-
-def _discard_run(out: Path) -> bool:
-    """--overwrite: the earlier run's files go, so that none of them is mistaken for this
-    run's (best-k checkpoints above all)."""
-    import shutil
-
-    gone = [p for p in [out / "last.pt", out / "summary.json", out / "metrics.csv",
-                        out / "config.json", *out.glob("best-e*.pt"), out / "tb"] if p.exists()]
-    for p in gone:
-        p.unlink(missing_ok=True) if not p.is_dir() else shutil.rmtree(p, ignore_errors=True)
-    return bool(gone)
-
-
 def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
@@ -603,15 +585,10 @@ def _check_run(rcfg: TrainRunConfig, overrides: dict | None, threads: int | None
         raise _Refused(2, "--threads must be >= 1")
     if rcfg.device == "cuda" and not torch.cuda.is_available():
         raise _Refused(2, "--device cuda but no CUDA device is available")
-    if rcfg.resume and overwrite:
-        raise _Refused(2, "--resume continues a run, --overwrite discards it: give one")
-    try:  # a folder another command wrote is never trained into (scenarios/runfolder.py)
-        runfolder.check(rcfg.out, "train")
+    try:  # another kind's folder, --resume with --overwrite, a run neither continues
+        runfolder.check_start(rcfg.out, "train", resume=rcfg.resume, overwrite=overwrite)
     except FolderKindError as exc:
         raise _Refused(2, str(exc)) from None
-    if not rcfg.resume and not overwrite and _holds_run(Path(rcfg.out)):
-        raise _Refused(2, f"--out {rcfg.out} holds a run already: add --resume to continue "
-                          "it, --overwrite to start it again, or give another --out")
     try:  # the checkpoint and the weights are read (as data) before anything is written
         if rcfg.weights:
             load_weights(rcfg.weights)
@@ -626,25 +603,30 @@ def _check_run(rcfg: TrainRunConfig, overrides: dict | None, threads: int | None
     return mcfg, tcfg
 
 
-def _interrupted(exc: Interrupted, out: Path, record: dict, wall: float, d: Dist,
+def _record(out: Path, record: dict, wall: float, d: Dist):
+    """The summary of a run a signal stopped (rank 0 writes it)."""
+    def write(status: str, **extra) -> None:
+        atomic_write(out / "summary.json", json.dumps(
+            {"status": status, **extra, "wall_s": wall, **record, "world_size": d.world},
+            indent=1))
+    return write
+
+
+def _interrupted(exc: KeyboardInterrupt, out: Path, record: dict, wall: float, d: Dist,
                  restore) -> int:
     """One line, the summary marked ``interrupted``; the exit code 128 + signal."""
-    ignore_signals()  # one line, whatever comes next
-    name = exc.name
+    exc = runfolder.as_interrupted(exc)
+    line = (f"after {wall:.1f} s; the last checkpoint (epoch {record.get('epoch', 0)}) is "
+            "kept: continue with --resume")
     if d.main:
-        try:
-            atomic_write(out / "summary.json", json.dumps(
-                {"status": "interrupted", "signal": name, "wall_s": wall, **record,
-                 "world_size": d.world}, indent=1))
-        except OSError:
-            pass
-        print(f"\nparking-train: interrupted by {name} after {wall:.1f} s; the last "
-              f"checkpoint (epoch {record.get('epoch', 0)}) is kept: continue with "
-              "--resume", file=sys.stderr)
+        code = runfolder.interrupted(exc, "parking-train", _record(out, record, wall, d), line)
+    else:  # rank 0 says it
+        runfolder.ignore_signals()
+        code = exc.exit_code
     outer = restore(exc.signum)
     if outer is not None:  # called in-process (parking-pipeline): its handler decides
         outer(exc.signum, None)
-    return 128 + exc.signum
+    return code
 
 
 def run(rcfg: TrainRunConfig, overrides: dict | None = None, threads: int | None = None,
@@ -673,18 +655,18 @@ def run(rcfg: TrainRunConfig, overrides: dict | None = None, threads: int | None
             return 1
     record: dict = {}
     t0 = time.perf_counter()
-    restore = catch_signals()
+    restore = runfolder.catch_signals()
     try:
         if d.main:
             runfolder.mark(out, "train")
-        if overwrite and d.main and _discard_run(Path(out)):
+        if overwrite and d.main and runfolder.discard(out, "train"):
             print(f"parking-train: --overwrite: the earlier run's checkpoints, metrics and "
                   f"summary in {out} are discarded (nothing else there)", file=sys.stderr)
         summary = train(rcfg, mcfg, tcfg, d, record)
-    except Interrupted as exc:
+    except KeyboardInterrupt as exc:
         return _interrupted(exc, Path(out), record, round(time.perf_counter() - t0, 2), d,
                             restore)
-    except (TrainingError, ValueError) as exc:
+    except (TrainingError, ValueError) as exc:  # the files there stay as they were
         print(f"parking-train: {exc}", file=sys.stderr)
         return 1
     except OSError as exc:  # a full disk, a folder gone: the old files stay as they were
