@@ -228,6 +228,22 @@ def discard(folder: str | os.PathLike, kind: str) -> list[Path]:
     return gone
 
 
+def given_options(parser, argv: list[str]) -> set[str]:
+    """The ``dest`` of every option ``argv`` gives (``--opt``, ``--opt=V`` or an
+    abbreviation argparse accepts): what ``--resume`` takes from the command line; every
+    other setting comes from the run's record, never from today's defaults."""
+    opts = {o: a.dest for a in parser._actions for o in a.option_strings if o.startswith("--")}
+    given = set()
+    for token in argv:
+        if not token.startswith("--"):
+            continue
+        name = token.split("=", 1)[0]
+        hits = [name] if name in opts else [o for o in opts if o.startswith(name)]
+        if len(hits) == 1:
+            given.add(opts[hits[0]])
+    return given
+
+
 # ------------------------------------------------------------------ signals and the record
 RUNNING, FINISHED, INTERRUPTED, FAILED = "running", "finished", "interrupted", "failed"
 
@@ -368,5 +384,5 @@ def failed(prog: str, record, line: str, code: int = 1) -> int:
 __all__ = ["FAILED", "FINISHED", "FolderKindError", "INTERRUPTED", "Interrupted", "KINDS",
            "MARKER", "OWN_FILES", "RESULTS", "RUNNING", "as_interrupted", "catch_signals",
            "caught", "check", "check_start", "claim", "describe", "discard", "failed",
-           "folder_kind", "graceful_sigint", "holds_results", "ignore_signals", "infer_kind",
+           "folder_kind", "given_options", "graceful_sigint", "holds_results", "ignore_signals", "infer_kind",
            "interrupted", "mark", "signals"]

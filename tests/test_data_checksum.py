@@ -113,3 +113,39 @@ def test_fuzz_damaged_copies_never_pass_never_traceback(tiny, tmp_path):
         assert content(path) == original, path
     assert p.returncode == (0 if len(passed) == N_COPIES else 1)
     assert f"{N_COPIES} file(s)" in p.stdout
+
+
+def _flipped(tiny, folder):
+    """A copy of the tiny route with one pixel changed in place (shapes and ranges hold)."""
+    bad = folder / "bad.h5"
+    folder.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(tiny, bad)
+    with h5py.File(bad, "r+") as h5:
+        px = h5["sensors/front/rgb"][1]
+        px[0, 0, 0] ^= 1
+        h5["sensors/front/rgb"][1] = px
+    return bad
+
+
+def test_the_training_cache_refuses_a_route_whose_bytes_changed(tiny, tmp_path):
+    from collector.dataset.routefile import RouteFileError
+    from trainer.training.cache import ensure_cache
+    from trainer.training.config import load_config
+
+    bad = _flipped(tiny, tmp_path / "ds")
+    with pytest.raises(RouteFileError) as e:
+        ensure_cache([bad], load_config("cpu")[0], tmp_path / "cache", log=None, workers=1)
+    line = str(e.value)
+    assert "\n" not in line and str(bad) in line and "checksum mismatch" in line
+    assert not [p for p in (tmp_path / "cache").iterdir() if p.is_dir()]
+
+
+def test_render_refuses_a_route_whose_bytes_changed_and_leaves_it_as_it_was(tiny, tmp_path):
+    bad = _flipped(tiny, tmp_path / "ds")
+    before = bad.read_bytes()
+    p = run("parking-data", "render", tmp_path / "ds", "--out", tmp_path / "out",
+            "--profile", "cpu", timeout=120)
+    assert p.returncode == 1 and "Traceback" not in p.stderr, p.stderr[-3000:]
+    fails = [ln for ln in p.stderr.splitlines() if ln.startswith("FAIL")]
+    assert len(fails) == 1 and str(bad) in fails[0] and "checksum mismatch" in fails[0]
+    assert bad.read_bytes() == before and not list((tmp_path / "out").rglob("*.h5"))

@@ -372,7 +372,13 @@ def render_dataset(src: str | os.PathLike, cameras: tuple[CameraSpec, ...] | Non
 
 
 def _render_all(paths, src, cameras, profile, out, in_place, progress, res, worlds) -> None:
+    from collector.dataset.routefile import digest_problem
+
     for p in paths:
+        why = digest_problem(p)
+        if why is not None:  # damaged bytes are never rendered on (nor copied)
+            res.failed.append((str(p), why.removeprefix(f"{p}: ")))
+            continue
         target = p
         if not in_place:
             rel = p.name if src.is_file() else p.relative_to(src)

@@ -155,7 +155,10 @@ def content_digest(h5: h5py.File) -> str:
                      else np.ascontiguousarray(v).tobytes())
             continue
         for start in range(0, obj.shape[0], step):  # a block of rows at a time
-            block = obj[start:start + step]
+            try:
+                block = obj[start:start + step]
+            except (OSError, RuntimeError, ValueError) as exc:  # a damaged chunk: named
+                raise OSError(f"dataset {name}: {str(exc).splitlines()[0]}") from exc
             h.update(repr(block.tolist()).encode() if block.dtype.kind == "O"
                      else np.ascontiguousarray(block).tobytes())
     return h.hexdigest()
@@ -181,6 +184,19 @@ def check_digest(h5: h5py.File) -> str | None:
         return ("content checksum mismatch: the file's bytes changed after it was written "
                 "(a damaged copy or disk); restore it or collect / render it again")
     return None
+
+
+def digest_problem(path: str | os.PathLike) -> str | None:
+    """What the route file at ``path`` says against its own checksum, as the one line that
+    names it (``ROUTE: content checksum mismatch ...``); None when it matches or was
+    written before checksums (verify says "no checksum" for those). For the readers that
+    build on a route's values: the training cache and ``parking-data render``."""
+    try:
+        with h5py.File(path, "r") as h5:
+            why = check_digest(h5)
+    except (OSError, RuntimeError, KeyError, ValueError) as exc:
+        why = f"cannot be opened ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
+    return None if why in (None, "none") else f"{path}: {why}"
 
 
 def driver_code(driver_attr: str) -> int:

@@ -39,7 +39,7 @@ import queue
 import signal
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from scenarios import runfolder
@@ -468,6 +468,7 @@ def parse_config(argv=None) -> EvalConfig:
                          "the true slot), so the slot beside it never takes its place "
                          "(default: off, every centroid taken, as the paper tracks)")
     a = ap.parse_args(argv)
+    given = runfolder.given_options(ap, sys.argv[1:] if argv is None else list(argv))
     if a.ensemble < 0 or a.track_gate < 0:
         raise ValueError("--ensemble and --track-gate must be >= 0 (0 = off)")
     slots = None
@@ -478,13 +479,46 @@ def parse_config(argv=None) -> EvalConfig:
             slots = tuple(slot(s).id for s in a.slots.split(",") if s.strip())
         except UnknownSlotError as e:
             raise ValueError(str(e)) from None
-    return EvalConfig(a.checkpoint, a.driver, a.epochs, slots, a.starts,
-                      a.speed_limit_kmh or None, a.workers, a.out, a.initial_seed,
-                      not a.gt_target, a.time_limit_s, style=a.style, weather=a.weather,
-                      condition=a.condition,
-                      renderer=a.renderer, view=a.view, resume=a.resume, max_tasks=a.max_tasks,
-                      overwrite=a.overwrite, ray=a.ray, protocol=a.protocol,
-                      ensemble=a.ensemble, track_gate=a.track_gate)
+    cfg = EvalConfig(a.checkpoint, a.driver, a.epochs, slots, a.starts,
+                     a.speed_limit_kmh or None, a.workers, a.out, a.initial_seed,
+                     not a.gt_target, a.time_limit_s, style=a.style, weather=a.weather,
+                     condition=a.condition,
+                     renderer=a.renderer, view=a.view, resume=a.resume, max_tasks=a.max_tasks,
+                     overwrite=a.overwrite, ray=a.ray, protocol=a.protocol,
+                     ensemble=a.ensemble, track_gate=a.track_gate)
+    return with_recorded(cfg, given) if cfg.resume else cfg
+
+
+# option dest -> the run.json key (and EvalConfig field) a --resume takes from the record
+# when the command line does not give it
+RECORDED_OPTIONS = {"epochs": "epochs", "slots": "slots", "starts": "starts",
+                    "speed_limit_kmh": "speed_limit_kmh", "initial_seed": "initial_seed",
+                    "gt_target": "track_target", "time_limit_s": "time_limit_s",
+                    "style": "style", "weather": "weather", "condition": "condition",
+                    "renderer": "renderer", "view": "view", "protocol": "protocol"}
+
+
+def with_recorded(cfg: EvalConfig, given: set[str]) -> EvalConfig:
+    """--resume: the settings the command line leaves out come from --out's run.json (the
+    test's record), not from today's defaults. No record, or a damaged one: as it is (the
+    task log refuses it in one line)."""
+    from trainer.evaluation.tasklog import IDENTITY
+
+    try:
+        rec = json.loads((Path(cfg.out) / IDENTITY).read_text())
+    except (OSError, ValueError):
+        return cfg
+    if not isinstance(rec, dict):
+        return cfg
+    take = {key: rec[key] for dest, key in RECORDED_OPTIONS.items()
+            if dest not in given and key in rec}
+    if isinstance(take.get("slots"), list):
+        take["slots"] = tuple(take["slots"])
+    try:
+        return replace(cfg, **take)
+    except (TypeError, ValueError):
+        raise ValueError(f"{Path(cfg.out) / IDENTITY} is damaged (its settings do not "
+                         "read); start again without --resume") from None
 
 
 def main(argv=None) -> int:

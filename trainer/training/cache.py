@@ -144,7 +144,14 @@ def clean_stale(cache_dir: Path) -> list[Path]:
 
 
 def build_entry(route: Path, cfg: ModelConfig, final: Path, targets: str = "command") -> int:
-    """Convert one route file into the entry folder ``final``; returns its sample count."""
+    """Convert one route file into the entry folder ``final``; returns its sample count. A
+    route whose content does not match its checksum is refused in one line that names it
+    (a RouteFileError): the cache never trains on damaged bytes."""
+    from collector.dataset.routefile import RouteFileError, digest_problem
+
+    why = digest_problem(route)
+    if why is not None:
+        raise RouteFileError(f"training cache: {why}")
     src = RouteDataset([route], cfg, train=False, targets=targets)  # frame table: targets, motion, commands
     meta_route = src.routes[0]
     frames = [t for _, t in src.index]
