@@ -1,14 +1,15 @@
-"""The cost of the route file's content checksum (``content_sha256``): what finalising a
-route costs with it (``routefile.seal``), what ``parking-data verify`` adds to check it
-(``routefile.check_digest``), against the read of every sensor chunk that verify already
-does (today's cost).
+"""The cost of the route file's content checksum (``content_sha256``) against no checksum,
+both measured in this run: writing a route with it (``routefile.seal`` at finalize, as
+RouteWriter does) against the same write with the seal left out (a route as written
+before checksums), and reading a route with the check (``routefile.check_digest``, what
+``parking-data verify``, the training cache and ``render`` add) against the read of every
+sensor chunk alone (what verify did before).
 
-    python bench/bench_checksum.py [--frames 60] [--size 400x300]
+    python bench/bench_checksum.py [--frames 60] [--size 400x300] [--repeat 3]
 
-Writes one synthetic complete route (tests/synthroutes.py's frames, lzf as the writers
-use) and prints ms per route and per frame for: writing it (with the checksum, as
-RouteWriter does now), computing the checksum alone, and decompressing every sensor
-chunk (verify's value read). Not run in CI.
+Writes synthetic complete routes (tests/synthroutes.py's frames, lzf as the writers use)
+and prints the best of ``--repeat`` runs in ms per route and per frame, and the ratios.
+Not run in CI.
 """
 
 from __future__ import annotations
@@ -18,46 +19,65 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from unittest import mock
 
 import h5py
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
-from collector.dataset.routefile import content_digest  # noqa: E402
+from collector.dataset import routefile  # noqa: E402
 from synthroutes import make_route  # noqa: E402
+
+SENSORS = [f"sensors/{c}/{f}" for c in ("front", "left", "right", "rear")
+           for f in ("rgb", "depth", "classes")] + ["sensors/bev"]
+
+
+def _write(path: Path, n: int, h: int, w: int, checksum: bool) -> float:
+    path.unlink(missing_ok=True)
+    t0 = time.perf_counter()
+    if checksum:
+        make_route(path, n_frames=n, h=h, w=w)
+    else:  # the baseline: the seal left out, as before checksums (flushed all the same)
+        with mock.patch.object(routefile, "seal", lambda h5: h5.flush()):
+            make_route(path, n_frames=n, h=h, w=w)
+    return time.perf_counter() - t0
+
+
+def _read(path: Path, checksum: bool) -> float:
+    t0 = time.perf_counter()
+    with h5py.File(path, "r") as h5:
+        for name in SENSORS:  # every sensor chunk decompressed: verify's read
+            h5[name][()]
+        if checksum:
+            assert routefile.check_digest(h5) is None
+    return time.perf_counter() - t0
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--frames", type=int, default=60)
     ap.add_argument("--size", default="400x300")
+    ap.add_argument("--repeat", type=int, default=3)
     a = ap.parse_args()
     w, h = (int(v) for v in a.size.split("x"))
+    n = a.frames
+    best = {}
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "route.h5"
-        t0 = time.perf_counter()
-        make_route(path, n_frames=a.frames, h=h, w=w)
-        write_s = time.perf_counter() - t0
-        with h5py.File(path, "r") as h5:
-            t0 = time.perf_counter()
-            content_digest(h5)
-            digest_s = time.perf_counter() - t0
-            t0 = time.perf_counter()
-            for name in ("front", "left", "right", "rear"):
-                for f in ("rgb", "depth", "classes"):
-                    h5["sensors"][name][f][()]
-            h5["sensors/bev"][()]
-            read_s = time.perf_counter() - t0
+        for _ in range(a.repeat):  # interleaved, so that load on the machine hits both
+            for ck in (False, True):
+                best[("write", ck)] = min(best.get(("write", ck), 1e9),
+                                          _write(path, n, h, w, ck))
+            for ck in (False, True):
+                best[("read", ck)] = min(best.get(("read", ck), 1e9), _read(path, ck))
         size = path.stat().st_size
-    n = a.frames
-    print(f"route: {n} frames at {w}x{h}, {size / 1e6:.1f} MB")
-    for what, s in (("write (synthetic frames, with the checksum)", write_s),
-                    ("checksum alone (seal / verify)", digest_s),
-                    ("decompress every sensor chunk (verify today)", read_s)):
-        print(f"{what:48s} {s * 1e3:9.1f} ms  {s * 1e3 / n:7.2f} ms/frame")
-    print(f"checksum / write: {digest_s / write_s:.1%}; checksum / verify's read: "
-          f"{digest_s / read_s:.1%}")
+    print(f"route: {n} frames at {w}x{h}, {size / 1e6:.1f} MB; best of {a.repeat}")
+    for (what, ck), s in sorted(best.items()):
+        label = f"{what} {'with the checksum' if ck else 'without (baseline)'}"
+        print(f"{label:32s} {s * 1e3:9.1f} ms  {s * 1e3 / n:7.2f} ms/frame")
+    for what in ("write", "read"):
+        print(f"{what}: with / without = {best[(what, True)] / best[(what, False)]:.2f}x")
 
 
 if __name__ == "__main__":

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import torch
 
-# what a checkpoint made by parking-train holds (trainer.training.train.checkpoint)
+# what a checkpoint made by parking-train holds (trainer.training.runlog.checkpoint)
 POLICY_KEYS = ("model", "model_config")
 RESUME_KEYS = ("model", "model_config", "optimizer", "train_config", "step", "epoch", "best")
 
