@@ -32,7 +32,7 @@ from collector.command import PROG, RECORDED_KINDS, CollectConfig, load_schedule
 from scenarios.cliutil import Parser, UsageError, add_image_size_option, add_renderer_option
 from scenarios.presets import SCHEDULE_NAMES
 from scenarios.routes import Schedule
-from scenarios.runfolder import as_interrupted, graceful_sigint
+from scenarios.runfolder import as_interrupted, graceful_sigint, signals
 from scenarios.schedule_report import schedule_json, schedule_table
 
 __all__ = ["CollectConfig", "RECORDED_KINDS", "build_parser", "collect", "load_schedule",
@@ -309,9 +309,10 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
         err(str(e))
         return 1
     except KeyboardInterrupt as e:  # the second Ctrl-C, or a signal the caller turned
-        err("interrupted: the current attempt was dropped; complete routes are kept, and "
-            "the same command resumes (renders what is left first)")
-        return as_interrupted(e).exit_code
+        sig = as_interrupted(e)
+        err(f"interrupted by {sig.name}: the current attempt was dropped; complete routes "
+            "are kept, and the same command resumes (renders what is left first)")
+        return sig.exit_code
     except OSError as e:  # a full disk or an I/O error while writing a route
         err(f"cannot write the dataset ({_os_error(e)}): the route in progress was "
             "dropped, earlier routes are intact; free space (or fix the disk) and run the "
@@ -363,8 +364,8 @@ def _drive_on_ray(cfg: CollectConfig, collection, dcfg, err):
     graceful first Ctrl-C (no new routes are taken; the ones running are dropped)."""
     from collector.raycollect import run_on_ray
 
-    with graceful_sigint(lambda: err(collection.interrupt(False))):
-        return run_on_ray(collection, dcfg, cfg.ray)
+    with signals(), graceful_sigint(lambda: err(collection.interrupt(False))):
+        return run_on_ray(collection, dcfg, cfg.ray)  # SIGTERM: Interrupted, exit 143
 
 
 def _os_error(e: OSError) -> str:

@@ -76,6 +76,7 @@ def test_render_to_new_folder(route, tmp_path):
         for k in fa:
             assert np.array_equal(fa[k], fb[k], equal_nan=fa[k].dtype.kind == "f"), k  # not re-driven
         assert b.camera("front").rgb.shape == (17, 30, 40, 3)
+        assert b.attrs["image_size"] == "40x30"  # the root says the size rendered (Smaller)
         assert b.intrinsics[0, 0, 0] == pytest.approx(40 / (2 * math.tan(math.radians(45))))
         assert b.extrinsics[3, 0, 3] == pytest.approx(-2.4)
         assert np.array_equal(a.bev[()], b.bev[()])  # BEV does not depend on the cameras
@@ -92,6 +93,7 @@ def test_render_in_place(route, tmp_path):
     assert main(["render", str(ds), "--cameras", str(toml), "--in-place"]) == 0
     with RouteFile(ds / "train" / "r.h5") as rf:
         assert rf.camera("rear").depth.shape == (17, 24, 32)
+        assert rf.attrs["image_size"] == "32x24"
     assert not list(ds.rglob("*.rendering"))
     assert verify_dataset(ds).ok
 

@@ -191,6 +191,24 @@ def test_a_signal_while_the_address_is_probed_is_one_line_and_nothing_is_written
     assert not out.exists()
 
 
+def test_sigterm_while_collecting_on_ray_is_143_with_one_line(tmp_path, ray_address):
+    """parking-collect --ray: SIGTERM once the routes run on the workers is one line and
+    143 (not Ray's silent exit 15); no route file is left half-written."""
+    data = tmp_path / "data"
+    proc = popen("parking-collect", "--scenario", "gen2b", "--driver", "expert", "--headless",
+                 "--no-tui", "--limit", "4", "--image-size", "64x48", "--ray", ray_address,
+                 "--out", data)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (data / "gen2b").is_dir():
+        time.sleep(0.2)  # the dataset is prepared: Ray is joined next
+    time.sleep(4)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    p = subprocess.CompletedProcess(proc.args, proc.returncode, "", err)
+    assert_one_line(p, 143, "interrupted by SIGTERM")
+    assert not list(data.rglob("*.h5.tmp*"))
+
+
 def test_a_run_that_stalls_stops_with_one_line(tmp_path, ray_address):
     """No scene finishes within PARKING_RAY_STALL_S (1 s here, a scene takes several): the
     run cancels its tasks and says so in one line, exit 1; it never hangs."""

@@ -564,7 +564,7 @@ class SensorWriter(_StagedFile):
         self.n_frames = int(self.h5.attrs["n_frames"])
         self.h5.attrs["status"] = STATUS_DRIVE_ONLY
         self._sensors = _SensorSink(self.h5, self.n_frames, compression or IMAGE_COMPRESSION)
-        self._done = False
+        self._done = self._profiled = False
 
     def write_camera_params(self, intrinsics, extrinsics) -> None:
         self._sensors.write_camera_params(intrinsics, extrinsics)
@@ -575,6 +575,7 @@ class SensorWriter(_StagedFile):
         Call before the first frame."""
         self.h5.attrs["sensor_profile"] = name
         self.h5.attrs["image_size"] = image_size
+        self._profiled = True
         self._sensors.bev_res = float(bev_res)
 
     def write_sensors(self, frame_index: int | None = None, *, rgb, depth, classes, bev) -> None:
@@ -605,6 +606,9 @@ class SensorWriter(_StagedFile):
             raise RouteFileError(f"{self.path.name}: sensors missing for some frames or the "
                                  "camera parameters; the route stays drive_only")
         self._sensors.trim(self.n_frames)
+        if not self._profiled:  # cameras of a TOML: the root says the size they recorded
+            h, w = self.h5[f"sensors/{CAMERA_NAMES[0]}/rgb"].shape[1:3]
+            self.h5.attrs["image_size"] = f"{w}x{h}"
         self.h5.attrs["status"] = STATUS_COMPLETE
         seal(self.h5)
         self.h5.flush()
