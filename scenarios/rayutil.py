@@ -162,8 +162,11 @@ def ray_session(address: str, num_cpus: int):
     stops = (signal.SIGINT, signal.SIGTERM)
     handlers = {s: signal.getsignal(s) for s in stops} if main else {}
     # ... and its core worker's C++ handler aborts the process on a SIGTERM (exit -6, no
-    # line): the signals are held back while it connects, and arrive once ours are back
-    mask = signal.pthread_sigmask(signal.SIG_BLOCK, stops) if main else None
+    # line): the signals are held back while it joins a cluster, and arrive once ours are
+    # back. Not for a local instance: the processes it starts would inherit the blocked
+    # signals (and ignore ray.shutdown's SIGTERM)
+    hold = main and address != LOCAL and not ray.is_initialized()
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, stops) if hold else None
     if not ray.is_initialized():
         try:
             _connect(ray, address, num_cpus)
