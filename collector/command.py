@@ -1,6 +1,8 @@
 """parking-collect as a typed API: :class:`CollectConfig` (every option of the command,
 checked in ``__post_init__``) and :func:`run`, which ``parking-collect`` (collector/cli.py,
-argv to a config) and ``parking-pipeline`` (a config built in Python) both call.
+argv to a config) and ``parking-pipeline`` (a config built in Python) both call; then
+:func:`collect`, the run of a loaded schedule: the driver and renderer chosen, the
+collection prepared and driven in the window, the dashboard, plain lines or on Ray.
 
 Example::
 
@@ -11,12 +13,18 @@ Example::
 
 from __future__ import annotations
 
+import dataclasses
+import json
+import os
 import sys
+import warnings
 from dataclasses import dataclass
 
 from scenarios.cliutil import UsageError
 from scenarios.presets import ScheduleError, get_schedule, load_custom_schedule
 from scenarios.routes import Schedule
+from scenarios.runfolder import as_interrupted, graceful_sigint, signals
+from scenarios.schedule_report import schedule_json, schedule_table
 
 PROG = "parking-collect"
 
@@ -202,6 +210,234 @@ def load_schedule(cfg: CollectConfig) -> Schedule:
                                          for i, r in enumerate(routes.values())))
 
 
+def list_schedule(schedule: Schedule, as_json: bool = False, out=None) -> None:
+    out = sys.stdout if out is None else out
+    if as_json:
+        out.write(json.dumps(schedule_json(schedule)) + "\n")
+    else:
+        out.write(schedule_table(schedule) + "\n")
+
+
+def _pad_or_keyboard(explicit: str | None, headless: bool, no_pad: str) -> str:
+    """The device asked for, else a connected game controller, else the keyboard (which
+    needs the window: ``no_pad`` is the one line when --headless leaves none)."""
+    if explicit is not None:
+        return explicit
+    from controls.drivers import gamepad_connected
+
+    if gamepad_connected():
+        return "gamepad"
+    if headless:
+        raise UsageError(no_pad)
+    return "keyboard"
+
+
+def _choose_takeover_device(cfg: CollectConfig) -> str | None:
+    if not cfg.takeover:
+        return None
+    return _pad_or_keyboard(cfg.takeover_device, cfg.headless,
+                            "--takeover: no game controller found and --headless leaves no "
+                            "keyboard: plug a controller in or drop --headless")
+
+
+def _choose_driver(cfg: CollectConfig) -> str:
+    return _pad_or_keyboard(cfg.driver, cfg.headless,
+                            "no game controller found and --headless leaves no keyboard: plug "
+                            "a controller in, or pass --driver expert / --driver virtual")
+
+
+def no_display_reason() -> str | None:
+    """Why a pygame window cannot be shown here, or None (Linux: X11 / Wayland / a forced
+    SDL video driver such as ``dummy``)."""
+    if not sys.platform.startswith("linux"):
+        return None
+    if any(os.environ.get(k) for k in ("DISPLAY", "WAYLAND_DISPLAY", "SDL_VIDEODRIVER")):
+        return None
+    return "no display for the pygame window (DISPLAY is not set)"
+
+
+class RendererError(RuntimeError):
+    """No renderer that was asked for can run here."""
+
+
+def choose_renderer(asked: str, window: bool, warn) -> str:
+    """The renderer option to run with, after pybullet's EGL is probed in a child process.
+
+    pybullet's EGL plugin ends the whole process from C when it cannot make its context
+    current, so it is tried in a child (beside a hidden window when the driver's window
+    will open) before this process relies on it. "egl" that cannot run is a
+    :class:`RendererError`; "auto" and "gl" (moderngl cameras) go on, with one warning line,
+    and pybullet's own views (the window's, a fallback camera) use TinyRenderer.
+    """
+    if asked == "tiny":
+        return "tiny"
+    from scenarios.glprobe import probe_egl
+
+    ok, why = probe_egl()  # headless: the render workers (the answer is inherited)
+    if ok and window:
+        ok, why = probe_egl(window=True)
+        why = f"beside the window: {why}" if not ok else why
+    if ok:
+        return asked
+    if asked == "egl":
+        raise RendererError(f"the EGL renderer cannot render here ({why}); install libegl1 "
+                            "libgl1-mesa-dri, or pass --renderer tiny")
+    warn(f"warning: EGL renderer unavailable ({why}); using TinyRenderer (slower) for "
+         "pybullet's views")
+    warnings.filterwarnings("ignore", message="pybullet EGL renderer unavailable")
+    return asked
+
+
+def run_settings(cfg: CollectConfig, kind: str, takeover: str | None):
+    """The rules of a run: the driver's and the collection's settings that follow from the
+    config, the driver kind and the takeover device chosen (no I/O, so testable alone).
+
+    A person driving gets no attempt bound and the review screen; the expert three attempts
+    and no review; a model keeps its failed routes when they carry labels and drives the
+    test protocol's rules unless someone may take over. Returns ``(DriverConfig,
+    CollectionConfig)``; a driver setting that cannot go together is a UsageError.
+    """
+    from collector.collect import CollectionConfig
+    from collector.review import DEFAULT_REVIEW_S
+    from collector.session import RouteRules
+    from controls.drivers import DriverConfig, DriverError, kind_role
+
+    try:
+        dcfg = DriverConfig(kind, cfg.script, checkpoint=cfg.checkpoint, takeover=takeover,
+                            rumble=not cfg.no_rumble, noise=cfg.noise)
+    except DriverError as e:
+        raise UsageError(str(e)) from None
+    person = kind_role(kind) == "human"  # a person drives (not the expert or a model)
+    max_attempts = cfg.max_attempts if cfg.max_attempts is not None else (
+        0 if person else 3)
+    model = dcfg.role == "model"
+    labels = not cfg.no_labels
+    # review after a parked route: for a person driving (not the expert or a model)
+    review_s = (cfg.review if cfg.review is not None else DEFAULT_REVIEW_S) if person else 0.0
+    rules = RouteRules(time_limit_s=cfg.time_limit, max_attempts=max_attempts, labels=labels,
+                       keep_failed=model and labels,
+                       test_protocol=model and dcfg.takeover is None, review_s=review_s)
+    run_cfg = CollectionConfig(out=cfg.out,
+                               driver_name=(RECORDED_KINDS.get(kind, kind)
+                                            + ("+takeover" if cfg.takeover else "")),
+                               person=(cfg.person or "").strip(),
+                               paced=(dcfg.human and not cfg.fast) or cfg.realtime,
+                               limit=cfg.limit, split=cfg.split, shard=cfg.shard_pair,
+                               rules=rules, render_workers=cfg.render_workers,
+                               image_size=cfg.image_wh, renderer=cfg.renderer,
+                               profile=cfg.profile)
+    return dcfg, run_cfg
+
+
+def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int:
+    """The collection run of a parsed config (after --list handling). Returns the exit code."""
+    if not cfg.headless and (reason := no_display_reason()):
+        raise UsageError(f"{reason}: run it on a desktop, or collect without a window with "
+                         "--driver expert --headless")
+    from collector.collect import CollectError, Collection
+    from collector.status import Requests, StatusBoard
+    from controls.device import DeviceError
+    from controls.drivers import DriverError, make_driver
+    from scenarios.rayutil import RayError
+
+    err = err or (lambda line: print(f"{PROG}: {line}", file=sys.stderr))
+    try:
+        renderer = choose_renderer(cfg.renderer, window=not cfg.headless, warn=err)
+    except RendererError as e:
+        err(str(e))
+        return 1
+    cfg = dataclasses.replace(cfg, renderer=renderer)
+    dcfg, run_cfg = run_settings(cfg, _choose_driver(cfg), _choose_takeover_device(cfg))
+    board, requests = StatusBoard(), Requests()
+    use_tui = not cfg.no_tui and sys.stdout.isatty() and cfg.ray is None
+    collection = Collection(schedule, run_cfg, board, requests,
+                            echo=None if use_tui else echo)
+    try:
+        collection.prepare()
+        driver = make_driver(dcfg)
+    except (CollectError, DriverError) as e:
+        collection.close()
+        err(str(e))
+        return 1
+    except OSError as e:
+        collection.close()
+        err(f"cannot write the dataset ({_os_error(e)}); nothing was changed: free space (or "
+            "fix the disk) and run the same command again")
+        return 1
+    try:
+        if cfg.ray is not None:  # the driver here was built to check it; workers build theirs
+            getattr(driver, "close", lambda: None)()
+            summary = _drive_on_ray(cfg, collection, dcfg, err)
+        else:
+            summary = _drive(cfg, collection, driver, board, requests, use_tui,
+                             on_ctrl_c=lambda: err(collection.interrupt(dcfg.human)))
+    except (DeviceError, CollectError, RayError) as e:
+        err(str(e))
+        return 1
+    except KeyboardInterrupt as e:  # the second Ctrl-C, or a signal the caller turned
+        sig = as_interrupted(e)
+        err(f"interrupted by {sig.name}: the current attempt was dropped; complete routes "
+            "are kept, and the same command resumes (renders what is left first)")
+        return sig.exit_code
+    except OSError as e:  # a full disk or an I/O error while writing a route
+        err(f"cannot write the dataset ({_os_error(e)}): the route in progress was "
+            "dropped, earlier routes are intact; free space (or fix the disk) and run the "
+            "same command again")
+        return 1
+    finally:
+        collection.close()
+    for line in summary.lines():
+        echo(line)
+    if summary.interrupted:
+        return 130
+    return 1 if summary.render_failures else 0
+
+
+def _drive(cfg: CollectConfig, collection, driver, board, requests, use_tui: bool, on_ctrl_c):
+    """Drive the prepared collection: in the dashboard, or with plain lines and a graceful
+    first Ctrl-C. Returns the run's summary."""
+    def work():
+        window = None
+        if not cfg.headless:
+            from collector.window import DriverWindow
+
+            window = DriverWindow(view=cfg.view).open()
+        collection.window = window
+        try:
+            return collection.run(driver)
+        finally:
+            if window is not None:
+                window.close()
+
+    if use_tui:
+        from multiprocessing import resource_tracker
+
+        from collector.dashboard import run_dashboard
+
+        # Render workers need multiprocessing's resource tracker, which starts by passing
+        # sys.stderr's descriptor on; inside the TUI sys.stderr is textual's capture
+        # object, so start the tracker now, while it is still the real stream.
+        resource_tracker.ensure_running()
+        import pybullet  # noqa: F401 - its banner prints now, not over the dashboard
+
+        return run_dashboard(board, requests, work)
+    with graceful_sigint(on_ctrl_c):
+        return work()
+
+
+def _drive_on_ray(cfg: CollectConfig, collection, dcfg, err):
+    """The prepared collection as Ray tasks (collector/raycollect.py), with the same
+    graceful first Ctrl-C (no new routes are taken; the ones running are dropped)."""
+    from collector.raycollect import run_on_ray
+
+    with signals(), graceful_sigint(lambda: err(collection.interrupt(False))):
+        return run_on_ray(collection, dcfg, cfg.ray)  # SIGTERM: Interrupted, exit 143
+
+
+def _os_error(e: OSError) -> str:
+    return os.strerror(e.errno) if e.errno else str(e).splitlines()[0][:120]
+
+
 def run(cfg: CollectConfig) -> int:
     """The command for a config built in Python (parking-pipeline's way in): the schedule
     loaded, listed or collected; a mistake is one line on stderr. Returns the exit code."""
@@ -223,8 +459,6 @@ def run(cfg: CollectConfig) -> int:
         print(f"{PROG}: {e}", file=sys.stderr)
         return 2
     if cfg.list_only:
-        from collector.cli import list_schedule
-
         list_schedule(schedule, as_json=cfg.as_json)
         return 0
     from scenarios.runfolder import FolderKindError, check
@@ -235,12 +469,12 @@ def run(cfg: CollectConfig) -> int:
         print(f"{PROG}: {e}", file=sys.stderr)
         return 2
     try:
-        from collector.cli import collect  # the drive loop's wiring (window, dashboard, Ray)
-
         return collect(cfg, schedule)
     except UsageError as e:
         print(f"{PROG}: {e}", file=sys.stderr)
         return 2
 
 
-__all__ = ["CollectConfig", "PROG", "RECORDED_KINDS", "load_schedule", "run"]
+__all__ = ["CollectConfig", "PROG", "RECORDED_KINDS", "RendererError", "choose_renderer",
+           "collect", "list_schedule", "load_schedule", "no_display_reason", "run",
+           "run_settings"]

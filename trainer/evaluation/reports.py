@@ -9,18 +9,15 @@ import math
 import os
 import platform
 from pathlib import Path
-from typing import TYPE_CHECKING
-
 from scenarios.cliutil import atomic_write
-
-if TYPE_CHECKING:
-    from trainer.evaluation.evaluate import EvalConfig
 
 OUTCOME_COLOURS = {"TSR": (30, 200, 70), "TFR": (250, 200, 0), "NTSR": (0, 170, 255),
                    "NTFR": (120, 120, 255), "CR": (230, 30, 30), "OR": (255, 120, 0),
                    "TR": (200, 0, 200)}
 
-def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
+def write_reports(cfg, results: list[dict], wall_s: float) -> dict:
+    """The reports of a finished test in ``cfg.out`` (``cfg``: its EvalConfig, from
+    trainer/evaluation/evaluate.py, which imports this module); returns the summary."""
     from trainer.evaluation.metrics import (COLUMNS, TaskResult, epoch_tables, format_csv,
                                  format_markdown, mean_std, non_target_rate)
 

@@ -14,16 +14,11 @@ import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
-
 import torch
 import torch.distributed as dist
 
 from scenarios.cliutil import atomic_write
 from trainer.training.config import ModelConfig, TrainConfig
-
-if TYPE_CHECKING:
-    from trainer.training.train import TrainData, TrainRunConfig
 
 LOSS_KEYS = ("loss", "control", "seg", "depth")  # what metrics.csv logs per step
 
@@ -80,7 +75,7 @@ def save_atomic(obj: dict, path: Path) -> None:
     atomic_write(path, buf.getbuffer())
 
 
-def checkpoint(model, opt, mcfg: ModelConfig, tcfg: TrainConfig, rcfg: TrainRunConfig,
+def checkpoint(model, opt, mcfg: ModelConfig, tcfg: TrainConfig, rcfg,
                step: int, epoch: int, best: list, val_loss: float | None) -> dict:
     return {"model": model.state_dict(), "optimizer": opt.state_dict(),
             "model_config": mcfg.to_dict(), "train_config": tcfg.to_dict(),
@@ -126,8 +121,8 @@ class RunLog:
         self.writer = self.csv_file = self.rows = self.progress = None
         self.sums, self.count = torch.zeros(len(LOSS_KEYS)), 0
 
-    def start(self, mcfg: ModelConfig, rcfg: TrainRunConfig, data: TrainData,
-              device: torch.device) -> None:
+    def start(self, mcfg: ModelConfig, rcfg, data, device: torch.device) -> None:
+        """``rcfg``: the run's TrainRunConfig, ``data``: its TrainData (train.py)."""
         d, tcfg, out, step = self.d, self.tcfg, self.out, self.step0
         steps_per_epoch = len(data.loader)
         if d.main:
@@ -196,7 +191,7 @@ class RunLog:
 
 
 def save_checkpoints(out: Path, model, opt, mcfg: ModelConfig, tcfg: TrainConfig,
-                     rcfg: TrainRunConfig, step: int, epoch: int, best: list,
+                     rcfg, step: int, epoch: int, best: list,
                      val_loss: float | None) -> list:
     """RUN/last.pt after every epoch, and the best-k files; returns the new best list."""
     ck = checkpoint(model, opt, mcfg, tcfg, rcfg, step, epoch + 1, best, val_loss)
