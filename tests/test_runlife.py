@@ -140,3 +140,32 @@ def test_a_forked_child_dies_of_the_signal_and_the_parent_gets_interrupted():
         for s, h in old.items():
             signal.signal(s, h)
     assert code == 143 and states == [("interrupted", {"signal": "SIGTERM"})]
+
+
+def test_the_recipe_is_a_checked_frozen_config(tmp_path):
+    """parking-pipeline's options become a PipelineConfig: the aliases resolved, paths made
+    absolute, the targets and the sensors chosen; a mistake is a UsageError (one line)."""
+    import dataclasses
+
+    from scenarios.cliutil import UsageError
+    from trainer.loop.pipeline import build_parser
+    from trainer.loop.recipe import PipelineConfig, make_config
+
+    cfg = make_config(build_parser().parse_args(
+        ["--scenario", "gen2b", "--out", str(tmp_path / "p"), "--stop-after", "train",
+         "--noise", "low", "--eval-slots", "2-5"]))
+    assert isinstance(cfg, PipelineConfig) and cfg.stop_after == "train-0"
+    assert cfg.targets == "label" and cfg.sensors == "cpu" and cfg.extra == ()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.rounds = 2
+    with pytest.raises(UsageError, match="--stop-after train-3: not a stage"):
+        make_config(build_parser().parse_args(
+            ["--scenario", "gen2b", "--out", str(tmp_path / "p"), "--stop-after", "train-3"]))
+
+
+def test_the_collector_is_called_through_its_typed_api(capsys):
+    from collector import cli, command
+
+    assert cli.run is command.run and cli.CollectConfig is command.CollectConfig
+    assert command.run(command.CollectConfig(scenario="gen2b", list_only=True)) == 0
+    assert "352 routes" in capsys.readouterr().out
