@@ -169,3 +169,24 @@ def test_the_collector_is_called_through_its_typed_api(capsys):
     assert cli.run is command.run and cli.CollectConfig is command.CollectConfig
     assert command.run(command.CollectConfig(scenario="gen2b", list_only=True)) == 0
     assert "352 routes" in capsys.readouterr().out
+
+
+def test_train_resume_takes_the_recorded_targets_and_epochs(tmp_path):
+    """parking-train --resume without --targets (or --epochs) goes on learning what the run
+    learnt, for as many epochs as it was given: the checkpoint's run config, not today's
+    defaults (command, the config's epochs)."""
+    from synthroutes import make_dataset, write_tiny_config
+
+    from trainer.training.checkpoint import load_data
+
+    data = make_dataset(tmp_path / "data", n_train=1, n_val=1, n_frames=16, h=48, w=64)
+    cfg = write_tiny_config(tmp_path)
+    out = tmp_path / "run"
+    p = run("parking-train", "--data", data, "--config", cfg, "--epochs", 1, "--targets",
+            "label", "--out", out, "--cache-dir", tmp_path / "cache")
+    assert p.returncode == 0, p.stderr[-2000:]
+    p = run("parking-train", "--data", data, "--config", cfg, "--epochs", 2, "--out", out,
+            "--resume", "--cache-dir", tmp_path / "cache")
+    assert p.returncode == 0 and "Traceback" not in p.stderr, p.stderr[-2000:]
+    state = load_data(out / "last.pt")
+    assert state["run_config"]["targets"] == "label" and state["epoch"] == 2

@@ -57,8 +57,9 @@ class TrainRunConfig:
     device: str = "auto"  # auto | cpu | cuda
     cache: bool = True  # read samples from the training cache (trainer/training/cache.py)
     cache_dir: str | None = None  # None = trainer.training.cache.default_cache_dir()
-    targets: str = "command"  # learn the applied "command" or the expert's "label"; label
-    #                           training also reads the failed routes kept for their labels
+    targets: str | None = "command"  # learn the applied "command" or the expert's "label";
+    #                           label training also reads the failed routes kept for their
+    #                           labels; None: the resumed checkpoint's (a new run: command)
     skip_bad: bool = False  # train on without the route files that cannot be read
 
 
@@ -318,9 +319,10 @@ def build_parser() -> argparse.ArgumentParser:
                     "torch's; 1 is fastest for the cpu preset on a shared 2-core machine)")
     ap.add_argument("--cache-dir", help="training cache folder (default "
                     "$XDG_CACHE_HOME/e2e-parking/train-cache, else ~/.cache/...)")
-    ap.add_argument("--targets", choices=("command", "label"), default="command",
+    ap.add_argument("--targets", choices=("command", "label"), default=None,
                     help="learn the applied commands (default) or the expert's labels "
-                         "(label: also the failed routes kept for their labels)")
+                         "(label: also the failed routes kept for their labels); --resume "
+                         "without it: what the run learnt")
     ap.add_argument("--no-cache", action="store_true",
                     help="read and preprocess the route files at every sample instead")
     return ap
@@ -351,9 +353,10 @@ class _Refused(Exception):
 
 
 def _check_run(rcfg: TrainRunConfig, overrides: dict | None, threads: int | None,
-               overwrite: bool) -> tuple[ModelConfig, TrainConfig]:
+               overwrite: bool) -> tuple[ModelConfig, TrainConfig, TrainRunConfig]:
     """The configs of a run, after every check that needs nothing written: the options
-    (exit 2), the checkpoint and the weights read as data (exit 1). Raises _Refused."""
+    (exit 2), the checkpoint and the weights read as data (exit 1); a resumed run's epochs
+    and targets, when not given, are the checkpoint's. Raises _Refused."""
     try:
         mcfg, tcfg = load_config(rcfg.config)
         tcfg = replace(tcfg, **(overrides or {}))
@@ -382,7 +385,11 @@ def _check_run(rcfg: TrainRunConfig, overrides: dict | None, threads: int | None
             tcfg = replace(tcfg, epochs=int(state["train_config"]["epochs"]))
         except (KeyError, TypeError, ValueError):
             raise _Refused(1, str(corrupt(Path(rcfg.out) / "last.pt"))) from None
-    return mcfg, tcfg
+    if rcfg.targets is None:  # not given: a resumed run learns what it learnt
+        recorded = state.get("run_config") if state is not None else None
+        targets = recorded.get("targets") if isinstance(recorded, dict) else None
+        rcfg = replace(rcfg, targets=targets if targets in ("command", "label") else "command")
+    return mcfg, tcfg, rcfg
 
 
 def _record(out: Path, record: dict, wall: float, d: Dist):
@@ -418,7 +425,7 @@ def run(rcfg: TrainRunConfig, overrides: dict | None = None, threads: int | None
     torch's threads, ``overwrite`` starts again in an ``out`` that holds a run. A mistake
     or a failure is one line on stderr; returns the exit code."""
     try:
-        mcfg, tcfg = _check_run(rcfg, overrides, threads, overwrite)
+        mcfg, tcfg, rcfg = _check_run(rcfg, overrides, threads, overwrite)
     except _Refused as exc:
         print(f"parking-train: {exc}", file=sys.stderr)
         return exc.code
