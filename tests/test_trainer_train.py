@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import torch
 
+from collector.dataset.routefile import seal
 from trainer.training.predict import Policy
 from trainer.training.train import main
 from synthroutes import (extrinsics, intrinsics, make_dataset, make_route,
@@ -151,8 +152,9 @@ def test_the_split_line_counts_routes_on_test_slots(tmp_path):
 def test_nan_loss_stops_with_a_clear_message(tmp_path, capsys):
     d = tmp_path / "bad"
     p = make_route(d / "r.h5", n_frames=16, h=60, w=80)
-    with h5py.File(p, "r+") as h5:
+    with h5py.File(p, "r+") as h5:  # written so (sealed), not damaged after: the cache reads it
         h5["frames/speed_kmh"][:] = float("inf")
+        seal(h5)
     with pytest.warns(UserWarning):
         rc = main(["--data", str(d), "--config", str(write_tiny_config(tmp_path)), "--epochs",
                    "1", "--out", str(tmp_path / "run")])
