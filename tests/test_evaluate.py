@@ -146,10 +146,15 @@ def test_other_weather_is_the_same_scenes_under_another_sun(tmp_path, capsys):
     tasks = [json.loads(line) for line in (out / "tasks.jsonl").read_text().splitlines()]
     assert len(tasks) == 2 and all(t["route_id"].startswith("test-e0-s000-3-9-w1-")
                                    for t in tasks)
-    # a resume under another weather is refused, one line, exit 2
+    # a resume without --weather is the recorded test's (weather 1), not the default's
     capsys.readouterr()
     assert main(["--driver", "expert", "--slots", "3-9", "--starts", "2", "--resume",
-                 "--workers", "1", "--out", str(out)]) != 0
+                 "--workers", "1", "--out", str(out)]) == 0
+    assert "resuming: 2/2 tasks done" in capsys.readouterr().err
+    assert json.loads((out / "summary.json").read_text())["run"]["weather"] == 1
+    # ... and one under another weather, given, is refused: one line, exit 2
+    assert main(["--driver", "expert", "--slots", "3-9", "--starts", "2", "--resume",
+                 "--weather", "0", "--workers", "1", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "weather" in err[0]
     assert main(["--driver", "expert", "--weather", "7"]) == 2
