@@ -104,7 +104,7 @@ def _add_collecting_options(g) -> None:
                    help="seconds per attempt before it restarts (default 60)")
     g.add_argument("--max-attempts", type=_non_negative_int, metavar="N",
                    help="attempts before a route is given up (0 = no bound; default: "
-                        "3 for the expert, no bound for humans)")
+                        "3 for the expert and the virtual pad, no bound for a person)")
     add_image_size_option(g, help="recorded camera resolution (the paper's)")
     g.add_argument("--sensors", default="full", metavar="PROFILE",
                    help="what the sensors record: full (the paper's rig, default), cpu or "

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from scenarios.cliutil import UsageError
 from scenarios.presets import ScheduleError, get_schedule, load_custom_schedule
 from scenarios.routes import Schedule
-from scenarios.runfolder import as_interrupted, graceful_sigint, signals
+from scenarios.runfolder import graceful_sigint
 from scenarios.schedule_report import schedule_json, schedule_table
 
 PROG = "parking-collect"
@@ -59,7 +59,8 @@ class CollectConfig:
     render_workers: int = 1  # sensor-rendering processes; 0 = inline after each route
     time_limit: float = 60.0  # s of sim time per attempt before it restarts
     max_attempts: int | None = None  # attempts per route before it is given up; 0 = no
-    #                                  bound; None = 3 for the expert, no bound for humans
+    #                                  bound; None = 3 for the expert and the virtual pad,
+    #                                  no bound for a person
     image_size: str = "400x300"  # px of every recorded camera
     sensors: str = "full"  # what the sensors record: a profile (scenarios.profiles) or none
     view: str = "chase"  # window's driver view: chase | front
@@ -308,8 +309,10 @@ def run_settings(cfg: CollectConfig, kind: str, takeover: str | None):
     except DriverError as e:
         raise UsageError(str(e)) from None
     person = kind_role(kind) == "human"  # a person drives (not the expert or a model)
+    # a person has no bound; a script (the virtual pad) replays the same attempt: as the
+    # expert's, three are enough
     max_attempts = cfg.max_attempts if cfg.max_attempts is not None else (
-        0 if person else 3)
+        0 if person and kind != "virtual" else 3)
     model = dcfg.role == "model"
     labels = not cfg.no_labels
     # review after a parked route: for a person driving (not the expert or a model)
@@ -341,6 +344,7 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
     from scenarios.rayutil import RayError
 
     err = err or (lambda line: print(f"{PROG}: {line}", file=sys.stderr))
+    held: list[str] = []  # a line said while the dashboard holds the terminal, shown after
     try:
         renderer = choose_renderer(cfg.renderer, window=not cfg.headless, warn=err)
     except RendererError as e:
@@ -352,6 +356,7 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
     use_tui = not cfg.no_tui and sys.stdout.isatty() and cfg.ray is None
     collection = Collection(schedule, run_cfg, board, requests,
                             echo=None if use_tui else echo)
+    said = held.append if use_tui else err
     try:
         collection.prepare()
         driver = make_driver(dcfg)
@@ -370,15 +375,14 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
             summary = _drive_on_ray(cfg, collection, dcfg, err)
         else:
             summary = _drive(cfg, collection, driver, board, requests, use_tui,
-                             on_ctrl_c=lambda: err(collection.interrupt(dcfg.human)))
+                             on_ctrl_c=lambda signum: said(collection.interrupt(signum)))
     except (DeviceError, CollectError, RayError) as e:
         err(str(e))
         return 1
-    except KeyboardInterrupt as e:  # the second Ctrl-C, or a signal the caller turned
-        sig = as_interrupted(e)
-        err(f"interrupted by {sig.name}: the current attempt was dropped; complete routes "
-            "are kept, and the same command resumes (renders what is left first)")
-        return sig.exit_code
+    except KeyboardInterrupt:
+        err(held[0] if held else "interrupted: the current attempt was dropped; complete "
+            "routes are kept, and the same command resumes (renders what is left first)")
+        return 128 + collection.summary.signum
     except OSError as e:  # a full disk or an I/O error while writing a route
         err(f"cannot write the dataset ({_os_error(e)}): the route in progress was "
             "dropped, earlier routes are intact; free space (or fix the disk) and run the "
@@ -386,10 +390,12 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
         return 1
     finally:
         collection.close()
+    for line in held:
+        err(line)
     for line in summary.lines():
         echo(line)
     if summary.interrupted:
-        return 130
+        return 128 + summary.signum
     return 1 if summary.render_failures else 0
 
 
@@ -420,7 +426,8 @@ def _drive(cfg: CollectConfig, collection, driver, board, requests, use_tui: boo
         resource_tracker.ensure_running()
         import pybullet  # noqa: F401 - its banner prints now, not over the dashboard
 
-        return run_dashboard(board, requests, work)
+        with graceful_sigint(on_ctrl_c):
+            return run_dashboard(board, requests, work, on_interrupt=on_ctrl_c)
     with graceful_sigint(on_ctrl_c):
         return work()
 
@@ -430,8 +437,8 @@ def _drive_on_ray(cfg: CollectConfig, collection, dcfg, err):
     graceful first Ctrl-C (no new routes are taken; the ones running are dropped)."""
     from collector.raycollect import run_on_ray
 
-    with signals(), graceful_sigint(lambda: err(collection.interrupt(False))):
-        return run_on_ray(collection, dcfg, cfg.ray)  # SIGTERM: Interrupted, exit 143
+    with graceful_sigint(lambda signum: err(collection.interrupt(signum))):
+        return run_on_ray(collection, dcfg, cfg.ray)
 
 
 def _os_error(e: OSError) -> str:

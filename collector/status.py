@@ -62,6 +62,8 @@ class Status:
     disk_bytes: int = 0
     eta_s: float | None = None
     elapsed_s: float = 0.0
+    run_started: float | None = None  # time.perf_counter() at the run's start: the drive
+    #                                   loop keeps elapsed_s running during a route
     paused: bool = False
     quit_requested: bool = False
     finished: bool = False
@@ -78,7 +80,9 @@ class StatusBoard:
     LOG_LINES = 50
 
     def __init__(self, status: Status | None = None) -> None:
-        self._lock = threading.Lock()
+        # re-entrant: a signal handler (Ctrl-C's line to the log) may run in the main
+        # thread while it holds the lock (the dashboard's refresh)
+        self._lock = threading.RLock()
         self._status = status or Status()
 
     def get(self) -> Status:
@@ -102,11 +106,15 @@ class StatusBoard:
 
 
 class Requests:
-    """Requests from a view to the drive loop (dashboard keys): pause, skip, quit."""
+    """Requests from a view to the drive loop (dashboard keys): pause, skip, quit, stop.
+
+    "stop" also sets :attr:`stopped`, the event every wait of the run honours (the paced
+    loop, the review screen, the render wait), so a stop is never left in the queue."""
 
     def __init__(self) -> None:
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()  # re-entrant: posted from a signal handler too
         self._pending: list[str] = []
+        self.stopped = threading.Event()
 
     def post(self, request: str) -> None:
         # stop: end the attempt now (dropped) and stop the run (the first Ctrl-C, expert)
@@ -114,6 +122,8 @@ class Requests:
             raise ValueError(f"unknown request {request!r}")
         with self._lock:
             self._pending.append(request)
+        if request == "stop":
+            self.stopped.set()
 
     def take(self) -> list[str]:
         with self._lock:

@@ -26,6 +26,14 @@ def format_duration(seconds: float | None) -> str:
     return f"{h}:{m:02d}:{sec:02d}" if h else f"{m}:{sec:02d}"
 
 
+def eta_text(status: Status) -> str:
+    """The ETA, or what it waits for: it is measured from the routes driven in this run."""
+    if status.eta_s is None and not status.finished and status.routes_this_run == 0 \
+            and sum(status.total.values()) > sum(status.done.values()):
+        return "after route 1"
+    return format_duration(status.eta_s)
+
+
 def format_bytes(n: int) -> str:
     """Binary units, three significant figures: 0 -> "0 B", 1536 -> "1.50 KiB"."""
     n = int(n)
@@ -79,9 +87,43 @@ def driving_line(status) -> str:
     return line
 
 
+def speed_line(r: RouteStatus) -> str:
+    return f"{r.speed_kmh:5.1f} km/h  {gear_label(r.gear)}"
+
+
+def pedal_line(r: RouteStatus) -> str:
+    return f"throttle {r.throttle:.1f}  brake {r.brake:.1f}  steer {r.steer:+.1f}"
+
+
 def command_line(r: RouteStatus) -> str:
-    return (f"{r.speed_kmh:5.1f} km/h  {gear_label(r.gear)}  throttle {r.throttle:.1f}  "
-            f"brake {r.brake:.1f}  steer {r.steer:+.1f}")
+    return f"{speed_line(r)}  {pedal_line(r)}"
+
+
+STEER_HINT = 0.15  # |steer| below this is "straight" for the next-step hint
+
+
+def next_step(label, gear: int, steer: float) -> str:
+    """The driver's next step, named as a manoeuvre, from the expert's label for the state
+    (its command there: throttle, brake, steer, reverse, ...): "stop" when it brakes; the
+    gear it drives in ("reverse", "forward") when the car is in the other one; which way
+    to steer, or "straighten" when the driver steers and it does not. "drive" without a
+    label (labels off)."""
+    if label is None or any(math.isnan(float(v)) for v in label[:4]):
+        return "drive"
+    throttle, brake, want_steer, reverse = (float(v) for v in label[:4])
+    if brake > 0 and throttle <= 0:
+        return "stop"
+    parts = []
+    direction = "reverse" if reverse >= 0.5 else "forward"
+    if (gear < 0) != (reverse >= 0.5):
+        parts.append(direction)
+    if want_steer >= STEER_HINT:
+        parts.append("steer left")
+    elif want_steer <= -STEER_HINT:
+        parts.append("steer right")
+    elif abs(steer) >= STEER_HINT:
+        parts.append("straighten")
+    return ", ".join(parts) or direction
 
 
 def goal_line(r: RouteStatus) -> str:

@@ -30,7 +30,8 @@ from scenarios.cameras import CAMERAS, CameraSpec, project_points, pybullet_view
 from scenarios.glprobe import apply_sdl_hints
 from scenarios.goal import HOLD_TIME_S
 from scenarios.lotmap import (MAP_X, MAP_Y, agent_shapes, box_corners_world, box_polygon,
-                              lot_shapes, map_size, rect_to_map, target_box, world_to_map)
+                              heading_marker, lot_shapes, map_size, rect_to_map, target_box,
+                              world_to_map)
 from scenarios.weather import shadow_polygons
 from scenarios.world import quiet_stdout
 from scenarios.weather import weather as get_weather
@@ -63,6 +64,9 @@ KERB = (175, 175, 170)
 SHADOW = (52, 53, 56)
 TARGET = (40, 190, 90)
 EGO = (40, 140, 220)
+CAR_CLASSES = (4, 5)  # scenarios.world.CLASS_NAMES: "vehicle", "ego"
+MESSAGE_BAR_H = 44  # px of the driver's next step along the bottom of the view
+POLE_GHOST = (200, 204, 210)  # a faded streetlight pole in the chase view
 MAP_COLOURS = {"road": ROAD, "lot": ASPHALT, "shadow": SHADOW, "target": TARGET,
                "paint": PAINT, "kerb": KERB, "light": KERB}  # the lot map's layers
 
@@ -112,8 +116,11 @@ def draw_map_shape(surf, sh, px_per_m: float, offset=(0, 0)) -> None:
                                          for x, y in sh.points)]
     if sh.kind == "line":
         pygame.draw.line(surf, MAP_COLOURS[sh.layer], *pts, sh.width)
-    elif sh.kind == "circle" and sh.colour is not None:  # a pedestrian: a dot, outlined
-        r = max(3, px_per_m * sh.radius_m)
+    elif sh.kind == "circle" and sh.colour is not None:
+        # a pedestrian: a dot in its colour, outlined, with a tick where it walks (a lamp
+        # post is a small grey dot)
+        r = max(5, px_per_m * sh.radius_m)
+        _draw_heading(surf, sh, px_per_m, offset)
         pygame.draw.circle(surf, tuple(int(255 * c) for c in sh.colour), pts[0], r)
         pygame.draw.circle(surf, (255, 255, 255), pts[0], r, 1)
     elif sh.kind == "circle":
@@ -122,8 +129,26 @@ def draw_map_shape(surf, sh, px_per_m: float, offset=(0, 0)) -> None:
         pygame.draw.polygon(surf, tuple(int(255 * c) for c in sh.colour), pts)
         edge = (255, 255, 255) if sh.layer == "agent_car" else (20, 20, 20)
         pygame.draw.polygon(surf, edge, pts, 1)
+        _draw_heading(surf, sh, px_per_m, offset)  # a moving car: its white nose
     else:
         pygame.draw.polygon(surf, MAP_COLOURS[sh.layer], pts)
+
+
+def _draw_heading(surf, sh, px_per_m: float, offset) -> None:
+    """A moving agent's heading (scenarios.lotmap.heading_marker): white, or black on a
+    light car (a white moving car keeps a visible nose)."""
+    import pygame
+
+    marker = heading_marker(sh)
+    if not marker:
+        return
+    pts = [(c + offset[0], r + offset[1])
+           for c, r in (world_to_map(float(x), float(y), px_per_m) for x, y in marker)]
+    if len(pts) == 2:
+        pygame.draw.line(surf, (255, 255, 255), *pts, 2)
+    else:
+        light = sh.colour is not None and sum(sh.colour) / 3 > 0.6
+        pygame.draw.polygon(surf, (20, 20, 20) if light else (255, 255, 255), pts)
 
 
 def draw_agents(surf, world, px_per_m: float, offset=(0, 0)) -> None:
@@ -180,6 +205,7 @@ class DriverWindow:
         self._view_surface = None
         self._view_time = -math.inf
         self._view_pose = None
+        self._still = None  # the last drawn frame, under draw_waiting's frames
         self.view_renders = 0  # driver-view renders so far (for benchmarks and tests)
 
     # ------------------------------------------------------------------ lifecycle
@@ -232,12 +258,34 @@ class DriverWindow:
         if self.screen is None:
             raise RuntimeError("open() the window before draw()")
         screen = self.screen
+        self._still = None
         screen.fill(BG)
         self._draw_view(world, frame)
         self._draw_banners(status)
         self._draw_hud(status)
         self._draw_side(world, status)
         pygame.display.flip()
+
+    def draw_waiting(self, status: Status) -> bool:
+        """One frame while no route is driven (its routes render at the end of a run): the
+        last drawn frame under the status's banners and message, with a clock that moves,
+        so the window never looks frozen; the window's events are pumped. Cheap (no
+        render): call it at 10 Hz or more. Returns True when the window was closed."""
+        import pygame
+
+        if self.screen is None:
+            return False
+        closed = bool(self.handle_window_events(pygame.event.get()))
+        if self._still is None:
+            self._still = self.screen.copy()
+        self.screen.blit(self._still, (0, 0))
+        self._draw_banners(status)
+        x, y, w, h = self.layout.view
+        dots = "." * (1 + int(time.perf_counter() * 2) % 3)
+        self._overlay((x + w - 190, y, 190, 26), (0, 0, 0), 140)
+        self._blit_text(f"rendering{dots}", (x + w - 180, y + 6), 22, AMBER)
+        pygame.display.flip()
+        return closed
 
     def _font(self, size: int):
         import pygame
@@ -262,6 +310,12 @@ class DriverWindow:
         self.screen.blit(surf, rect)
         return rect
 
+    def _blit_fit(self, text: str, pos, size: int, width: int, colour=TEXT):
+        """``text`` at the largest size up to ``size`` that fits ``width`` pixels."""
+        while size > 12 and self._font(size).size(text)[0] > width:
+            size -= 2
+        return self._blit_text(text, pos, size, colour)
+
     def _draw_view(self, world, frame) -> None:
         import pygame
 
@@ -276,9 +330,23 @@ class DriverWindow:
             # a quarter period of slack: draws paced at the view rate must not skip every other
             stale = now - self._view_time >= 0.75 * self.view_period
             if self._view_surface is None or (stale and pose != self._view_pose):
-                rgb = driver_view_rgb(world, self.camera, renderer=self.view_renderer)
+                ghosts = []
+                if self.view == "chase" and self.view_renderer == "gl":
+                    from collector.chase import occluders
+
+                    ghosts = occluders(world, self.camera, world.state)
+                classes = None
+                if self.view_renderer == "gl":
+                    from scenarios import glrender
+
+                    rgb, _, classes = glrender.scene_for(world).render_cameras(
+                        (self.camera,), world.state, False, lens=self.view != "chase",
+                        hide=frozenset(b for b, _ in ghosts))[0]
+                else:
+                    rgb = driver_view_rgb(world, self.camera, renderer=self.view_renderer)
                 self._view_surface = self._to_surface(rgb, (w, h))
-                self._outline_target(world, (w, h))
+                self._draw_ghosts([uv for _, uv in ghosts], (w, h))
+                self._outline_target(world, (w, h), classes)
                 self._view_time, self._view_pose = now, pose
                 self.view_renders += 1
         self.screen.blit(self._view_surface, (x, y))
@@ -296,8 +364,26 @@ class DriverWindow:
         if self.view_period is None:
             self.view_period = 1.0 / (30.0 if use_gl else 10.0)
 
-    def _outline_target(self, world, size: tuple[int, int]) -> None:
-        """Outline the target slot on the driver's view (drawn over, so seen through cars)."""
+    def _draw_ghosts(self, outlines, size: tuple[int, int]) -> None:
+        """The faded poles (collector/chase.py): translucent, where they stand."""
+        import pygame
+
+        if not outlines:
+            return
+        scale = size[0] / self.camera.width
+        layer = pygame.Surface(size, pygame.SRCALPHA)
+        for uv in outlines:
+            if len(uv) < 3:
+                continue  # the camera stands in that pole: nothing to outline
+            poly = [(float(u * scale), float(v * scale)) for u, v in uv]
+            pygame.draw.polygon(layer, (*POLE_GHOST, 40), poly)
+            pygame.draw.polygon(layer, (*POLE_GHOST, 150), poly, 1)
+        self._view_surface.blit(layer, (0, 0))
+
+    def _outline_target(self, world, size: tuple[int, int], classes=None) -> None:
+        """Outline the target slot on the driver's view. Over a car (``classes``: the GL
+        view's class image) it is drawn faint: seen through the car, where the slot's paint
+        is hidden, yet not painted on the roof of the car in front of a parallel bay."""
         import pygame
 
         corners = box_corners_world(*target_box(world.spec.target_slot))
@@ -307,7 +393,22 @@ class DriverWindow:
             return  # partly behind the camera: nothing sensible to draw
         scale = size[0] / self.camera.width
         poly = [(float(u * scale), float(v * scale)) for u, v, _ in uvz]
-        pygame.draw.polygon(self._view_surface, TARGET, poly, 3)
+        if classes is None:
+            pygame.draw.polygon(self._view_surface, TARGET, poly, 3)
+            return
+        layer = pygame.Surface(size, pygame.SRCALPHA)
+        box = pygame.draw.polygon(layer, (*TARGET, 255), poly, 3).clip(layer.get_rect())
+        if box.width and box.height:  # only the outline's box: a few ms less a render
+            rows = np.minimum((np.arange(box.top, box.bottom) / scale).astype(int),
+                              classes.shape[0] - 1)
+            cols = np.minimum((np.arange(box.left, box.right) / scale).astype(int),
+                              classes.shape[1] - 1)
+            on_car = np.isin(classes[rows[:, None], cols[None, :]], CAR_CLASSES)  # (h, w)
+            alpha = pygame.surfarray.pixels_alpha(layer)  # (w, h)
+            part = alpha[box.left:box.right, box.top:box.bottom]
+            part[on_car.T & (part > 0)] = 60
+            del alpha, part  # unlock the surface before blitting it
+        self._view_surface.blit(layer, (0, 0))
 
     @staticmethod
     def _to_surface(rgb: np.ndarray, size: tuple[int, int]):
@@ -329,8 +430,9 @@ class DriverWindow:
         r = status.route
         message = r.message or ("Finished: all routes done" if status.finished else "")
         if message:
-            self._overlay((x, y + h - 44, w, 44), (0, 0, 0), 170)
-            self._blit_text(message, (x + w // 2, y + h - 22), 30, TEXT, "center")
+            bar = MESSAGE_BAR_H
+            self._overlay((x, y + h - bar, w, bar), (0, 0, 0), 170)
+            self._blit_text(message, (x + w // 2, y + h - bar // 2), 30, TEXT, "center")
         text = viewfmt.banner(status)
         if text:
             colour = RED if r.controller_lost else AMBER
@@ -429,12 +531,13 @@ class DriverWindow:
         r = status.route
         pygame.draw.rect(self.screen, PANEL, (sx, sy, sw, sh))
         x = sx + 16
-        self._blit_text(viewfmt.route_title(r), (x, 12), 30, TEXT)
-        self._blit_text(viewfmt.route_details(r), (x, 42), 22, DIM)
+        fit = sw - 32  # the panel's text width: no line runs past its right edge
+        self._blit_fit(viewfmt.route_title(r), (x, 12), 30, fit, TEXT)
+        self._blit_fit(viewfmt.route_details(r), (x, 42), 22, fit, DIM)
         extra = f"scenario {status.scenario or '-'}  driver {status.driver or '-'}"
         if r.discarded:
             extra += f"  discarded {r.discarded}"
-        self._blit_text(extra, (x, 62), 22, DIM)
+        self._blit_fit(extra, (x, 62), 22, fit, DIM)
         # the map with the ego on it
         mx, my, mw, mh = self.layout.map
         agents = getattr(world, "agents", ())
@@ -478,6 +581,6 @@ class DriverWindow:
                         f"{status.discarded_attempts}", (x, y), 22, DIM)
         self._blit_text(f"render {viewfmt.render_line(status)}", (x, y + 22), 22, DIM)
         state = viewfmt.state_label(status)
-        self._blit_text(f"{state}   elapsed {viewfmt.format_duration(status.elapsed_s)}   "
-                        f"ETA {viewfmt.format_duration(status.eta_s)}",
-                        (x, sh - 30), 22, DIM)
+        self._blit_fit(f"{state}   elapsed {viewfmt.format_duration(status.elapsed_s)}   "
+                       f"ETA {viewfmt.eta_text(status)}", (x, sh - 30), 22, sw - 32,
+                       AMBER if status.quit_requested else DIM)

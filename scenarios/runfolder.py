@@ -328,28 +328,30 @@ def signals():
 
 @contextmanager
 def graceful_sigint(first):
-    """SIGINT in the block: the first press calls ``first()`` (a graceful stop: the run ends
-    its work in hand and says so), the second raises :class:`Interrupted` (stop at once).
-    The previous handler comes back afterwards; off the main thread nothing changes."""
+    """SIGINT or SIGTERM in the block: the first calls ``first(signum)`` (stop now,
+    cleanly: the run ends its work in hand and says so), a second raises
+    :class:`Interrupted` (stop at once). The previous handlers come back afterwards; off
+    the main thread nothing changes."""
     presses = []
 
     def handler(signum, frame):
         presses.append(signum)
         if len(presses) == 1:
-            first()
+            first(signum)
         else:
             _caught.append(signum)
             raise Interrupted(signum)
 
     try:
-        old = signal.signal(signal.SIGINT, handler)
+        old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     except ValueError:  # not the main thread: leave Ctrl-C as it is
         yield
         return
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, old)
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 def ignore_signals() -> None:

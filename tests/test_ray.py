@@ -192,8 +192,9 @@ def test_a_signal_while_the_address_is_probed_is_one_line_and_nothing_is_written
 
 
 def test_sigterm_while_collecting_on_ray_is_143_with_one_line(tmp_path, ray_address):
-    """parking-collect --ray: SIGTERM once the routes run on the workers is one line and
-    143 (not Ray's silent exit 15); no route file is left half-written."""
+    """parking-collect --ray: SIGTERM once the routes run on the workers stops the run
+    cleanly (as Ctrl-C does): one line and 143, not Ray's silent exit 15; no route file is
+    left half-written."""
     data = tmp_path / "data"
     proc = popen("parking-collect", "--scenario", "gen2b", "--driver", "expert", "--headless",
                  "--no-tui", "--limit", "4", "--image-size", "64x48", "--ray", ray_address,
@@ -205,7 +206,7 @@ def test_sigterm_while_collecting_on_ray_is_143_with_one_line(tmp_path, ray_addr
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     p = subprocess.CompletedProcess(proc.args, proc.returncode, "", err)
-    assert_one_line(p, 143, "interrupted by SIGTERM")
+    assert_one_line(p, 143, "SIGTERM: stopping now")
     assert not list(data.rglob("*.h5.tmp*"))
 
 

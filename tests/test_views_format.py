@@ -82,6 +82,9 @@ def test_slot_grid_follows_the_lot_layout():
     assert grid[1][4] == "0/2"
     assert grid[1][0] == "-"  # nothing scheduled on 3-1
     assert sum(cell != "-" for row in grid for cell in row) == 3  # row 1 is not shown
+    parallel = slot_grid({**counts, "P-3": (1, 4)})  # the kerb-side bays: a row of 8
+    assert len(parallel) == 3 and parallel[2][2] == "1/4" and parallel[2][0] == "-"
+    assert parallel[2][8:] == [""] * 8
 
 
 def test_slot_style():
@@ -98,5 +101,43 @@ def test_stats_and_header_text():
                elapsed_s=61, eta_s=None)
     text = stats_text(s)
     assert "queue 3  12.5 frames/s  rendered 1" in text
-    assert "2.00 KiB" in text and "1:01" in text and "ETA                --" in text
+    assert "2.00 KiB" in text and "1:01" in text and "ETA         --" in text
     assert header_text(s) == "scenario gen2b   driver auto   collecting"
+
+
+def test_next_step_names_the_manoeuvre_from_the_experts_label():
+    nan = float("nan")
+    # label: the expert's (throttle, brake, steer, reverse, hand brake) for the state
+    assert viewfmt.next_step((0.2, 0.0, -0.5, 1.0, 0.0), gear=1, steer=0.0) == \
+        "reverse, steer right"
+    assert viewfmt.next_step((0.2, 0.0, 0.0, 1.0, 0.0), gear=-1, steer=0.4) == "straighten"
+    assert viewfmt.next_step((0.0, 0.6, 0.0, 1.0, 0.0), gear=-1, steer=0.0) == "stop"
+    assert viewfmt.next_step((0.3, 0.0, 0.4, 0.0, 0.0), gear=1, steer=0.4) == "steer left"
+    assert viewfmt.next_step((0.3, 0.0, 0.0, 0.0, 0.0), gear=-1, steer=0.0) == "forward"
+    assert viewfmt.next_step((0.3, 0.0, 0.0, 1.0, 0.0), gear=-1, steer=0.0) == "reverse"
+    assert viewfmt.next_step((nan,) * 5, gear=1, steer=0.0) == "drive"  # labels off
+    assert viewfmt.next_step(None, gear=1, steer=0.0) == "drive"
+
+
+def test_eta_waits_for_the_first_route_and_the_driver_is_named():
+    from collector.collect import shown_driver
+
+    s = Status(total={"train": 3}, done={"train": 0})
+    assert viewfmt.eta_text(s) == "after route 1"
+    assert viewfmt.eta_text(Status(total={"train": 3}, routes_this_run=1, eta_s=75)) == "1:15"
+    assert (shown_driver("auto"), shown_driver("auto+takeover"), shown_driver("keyboard")) == \
+        ("expert", "expert+takeover", "keyboard")
+
+
+def test_video_labels_have_no_ghost_glyphs():
+    """The dark halo lies under the light text: it ends where the text ends (a thicker
+    dark copy used to drift right along the string, "76/155" + a dark "5")."""
+    import numpy as np
+
+    from collector.dataset.video import _label
+
+    img = np.full((40, 400, 3), 90, np.uint8)
+    _label(img, "t  12.3 s  frame 76/155  goal 4.2 m", (10, 28), 0.5, (240, 240, 240))
+    light = np.flatnonzero((img > 200).all(axis=2).any(axis=0))
+    dark = np.flatnonzero((img < 40).all(axis=2).any(axis=0))
+    assert dark.max() <= light.max() + 3 and dark.min() >= light.min() - 3
