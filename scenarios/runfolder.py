@@ -386,5 +386,5 @@ def failed(prog: str, record, line: str, code: int = 1) -> int:
 __all__ = ["FAILED", "FINISHED", "FolderKindError", "INTERRUPTED", "Interrupted", "KINDS",
            "MARKER", "OWN_FILES", "RESULTS", "RUNNING", "as_interrupted", "catch_signals",
            "caught", "check", "check_start", "claim", "describe", "discard", "failed",
-           "folder_kind", "given_options", "graceful_sigint", "holds_results", "ignore_signals", "infer_kind",
-           "interrupted", "mark", "signals"]
+           "folder_kind", "given_options", "graceful_sigint", "holds_results",
+           "ignore_signals", "infer_kind", "interrupted", "mark", "signals"]
