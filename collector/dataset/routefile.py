@@ -155,7 +155,10 @@ def content_digest(h5: h5py.File) -> str:
                      else np.ascontiguousarray(v).tobytes())
             continue
         for start in range(0, obj.shape[0], step):  # a block of rows at a time
-            block = obj[start:start + step]
+            try:
+                block = obj[start:start + step]
+            except (OSError, RuntimeError, ValueError) as exc:  # a damaged chunk: named
+                raise OSError(f"dataset {name}: {str(exc).splitlines()[0]}") from exc
             h.update(repr(block.tolist()).encode() if block.dtype.kind == "O"
                      else np.ascontiguousarray(block).tobytes())
     return h.hexdigest()
@@ -181,6 +184,19 @@ def check_digest(h5: h5py.File) -> str | None:
         return ("content checksum mismatch: the file's bytes changed after it was written "
                 "(a damaged copy or disk); restore it or collect / render it again")
     return None
+
+
+def digest_problem(path: str | os.PathLike) -> str | None:
+    """What the route file at ``path`` says against its own checksum, as the one line that
+    names it (``ROUTE: content checksum mismatch ...``); None when it matches or was
+    written before checksums (verify says "no checksum" for those). For the readers that
+    build on a route's values: the training cache and ``parking-data render``."""
+    try:
+        with h5py.File(path, "r") as h5:
+            why = check_digest(h5)
+    except (OSError, RuntimeError, KeyError, ValueError) as exc:
+        why = f"cannot be opened ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
+    return None if why in (None, "none") else f"{path}: {why}"
 
 
 def driver_code(driver_attr: str) -> int:
@@ -555,7 +571,7 @@ class SensorWriter(_StagedFile):
         self.n_frames = int(self.h5.attrs["n_frames"])
         self.h5.attrs["status"] = STATUS_DRIVE_ONLY
         self._sensors = _SensorSink(self.h5, self.n_frames, compression or IMAGE_COMPRESSION)
-        self._done = False
+        self._done = self._profiled = False
 
     def write_camera_params(self, intrinsics, extrinsics) -> None:
         self._sensors.write_camera_params(intrinsics, extrinsics)
@@ -566,6 +582,7 @@ class SensorWriter(_StagedFile):
         Call before the first frame."""
         self.h5.attrs["sensor_profile"] = name
         self.h5.attrs["image_size"] = image_size
+        self._profiled = True
         self._sensors.bev_res = float(bev_res)
 
     def write_sensors(self, frame_index: int | None = None, *, rgb, depth, classes, bev) -> None:
@@ -596,6 +613,9 @@ class SensorWriter(_StagedFile):
             raise RouteFileError(f"{self.path.name}: sensors missing for some frames or the "
                                  "camera parameters; the route stays drive_only")
         self._sensors.trim(self.n_frames)
+        if not self._profiled:  # cameras of a TOML: the root says the size they recorded
+            h, w = self.h5[f"sensors/{CAMERA_NAMES[0]}/rgb"].shape[1:3]
+            self.h5.attrs["image_size"] = f"{w}x{h}"
         self.h5.attrs["status"] = STATUS_COMPLETE
         seal(self.h5)
         self.h5.flush()

@@ -31,15 +31,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import multiprocessing as mp
 import os
-import platform
 import queue
 import signal
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from scenarios import runfolder
@@ -48,16 +46,11 @@ from scenarios.cliutil import (
     Parser,
     UsageError,
     add_renderer_option,
-    atomic_write,
 )
-from scenarios.runfolder import FolderKindError, Interrupted, catch_signals, ignore_signals
+from scenarios.runfolder import FolderKindError
+from trainer.evaluation.reports import write_reports
 
 PROG = "parking-eval"
-REPORTS = ("summary.json", "report.md", "mean.csv", "std.csv", "trajectories.png",
-           "failures.toml")  # with epoch_<k>.csv: what a finished test writes
-OUTCOME_COLOURS = {"TSR": (30, 200, 70), "TFR": (250, 200, 0), "NTSR": (0, 170, 255),
-                   "NTFR": (120, 120, 255), "CR": (230, 30, 30), "OR": (255, 120, 0),
-                   "TR": (200, 0, 200)}
 
 
 @dataclass(frozen=True)
@@ -294,121 +287,6 @@ def _run_on_ray(cfg: EvalConfig, jobs: list[tuple], limit: int, take) -> None:
             results.close()
 
 
-# ------------------------------------------------------------------ reports
-def write_reports(cfg: EvalConfig, results: list[dict], wall_s: float) -> dict:
-    from trainer.evaluation.metrics import (COLUMNS, TaskResult, epoch_tables, format_csv,
-                                 format_markdown, mean_std, non_target_rate)
-
-    out = Path(cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
-    slots = list(dict.fromkeys(r["slot"] for r in results))
-    tasks = [TaskResult.from_record(r) for r in results]
-    tables = epoch_tables(tasks, slots)
-    for k, table in enumerate(tables):
-        atomic_write(out / f"epoch_{k}.csv", format_csv(table))
-    mean, std = mean_std(tables)
-    atomic_write(out / "mean.csv", format_csv(mean))
-    atomic_write(out / "std.csv", format_csv(std))
-    avg = mean["Avg"]
-    summary = {c: (None if math.isnan(avg[c]) else avg[c]) for c in COLUMNS}
-    summary["NTR"] = non_target_rate(avg)
-    summary["run"] = {
-        "driver": cfg.driver or "model", "checkpoint": cfg.checkpoint, "epochs": cfg.epochs,
-        "slots": slots, "starts": cfg.starts, "tasks": len(results),
-        "speed_limit_kmh": cfg.speed_limit_kmh, "track_target": cfg.track_target,
-        "renderer": cfg.renderer, "camera_view": cfg.view, "ensemble": cfg.ensemble,
-        "track_gate": cfg.track_gate,
-        "weather": cfg.weather,
-        "condition": cfg.condition, "protocol": cfg.protocol,
-        "wall_s": round(wall_s, 2), "workers": cfg.workers, "machine": platform.machine(),
-        "cpus": os.cpu_count(),
-    }
-    if cfg.ray is not None:  # where the tasks ran (not in the test's identity: same results)
-        summary["run"]["ray"] = cfg.ray
-    from trainer.evaluation.failures import write_failure_schedule
-
-    failures = write_failure_schedule(out, results)  # the next collection's schedule
-    summary["failure_schedule"] = failures.name if failures else None  # beside the reports
-    moving = agent_summary(results)
-    if moving is not None:
-        summary["agents"] = moving
-    from trainer.evaluation import timeouts
-
-    stalls = timeouts.timeouts(results)
-    summary["timeouts"] = timeouts.summary(stalls)
-    atomic_write(out / "summary.json", json.dumps(summary, indent=2))
-    proto = "" if cfg.protocol == "paper" else f" ({cfg.protocol} protocol)"
-    title = f"Closed-loop test{proto}: {cfg.driver or cfg.checkpoint}, {len(results)} tasks " \
-            f"({cfg.epochs} epoch{'s' if cfg.epochs > 1 else ''}), speed limit " \
-            f"{cfg.speed_limit_kmh} km/h"
-    md = (f"# {title}\n\nRates in %, APE in m, AOE in deg, APT and AIT in s; mean over "
-          f"epochs ± population std.\n\n" + format_markdown(mean, std if cfg.epochs > 1 else None))
-    if moving is not None:
-        md += "\n" + agent_lines(moving)
-    if stalls:
-        md += "\n" + timeouts.markdown(stalls)
-    atomic_write(out / "report.md", md)
-    # the per-task log, now in schedule order
-    atomic_write(out / "tasks.jsonl", "".join(json.dumps(r) + "\n" for r in results))
-    plot_trajectories(results, out / "trajectories.png")
-    return summary
-
-
-def agent_summary(results: list[dict]) -> dict | None:
-    """The moving agents' part of a test (tasks with agents only; None when it has none):
-    how many episodes had a yield (a driver that counts them), the yields, CRs with an
-    agent, excused contacts."""
-    rows = [r for r in results if "agents" in r]
-    if not rows:
-        return None
-    counted = [r for r in rows if r.get("yields") is not None]
-    return {"episodes": len(rows), "counted": len(counted),
-            "with_yield": sum(1 for r in counted if r["yields"] > 0),
-            "yields": sum(r["yields"] for r in counted),
-            "cr_agent": sum(1 for r in rows if r.get("collided_agent")),
-            "excused": sum(len(r.get("excused") or ()) for r in rows)}
-
-
-def agent_lines(m: dict) -> str:
-    """The report's lines on moving agents."""
-    if m["counted"]:
-        pct = 100.0 * m["with_yield"] / m["counted"]
-        yl = (f"{m['with_yield']} of {m['counted']} episodes had a yield ({pct:.1f} %), "
-              f"{m['yields']} yields in all")
-    else:
-        yl = "yields not counted (the driver does not count them)"
-    return (f"Moving agents: {m['episodes']} episodes with agents; {yl}; "
-            f"{m['cr_agent']} collisions with an agent; {m['excused']} excused contacts "
-            "(an agent walked into the standing ego).\n")
-
-
-def plot_trajectories(results: list[dict], path: Path) -> None:
-    """Every task's path on the top view of the lot, coloured by outcome (end: open dot).
-    Drawn in memory and written atomically, like every report."""
-    import io
-
-    from matplotlib.lines import Line2D
-
-    from scenarios import lot
-    from scenarios.plot import draw_lot, draw_trajectory, finish, pyplot
-
-    fig, ax = pyplot().subplots(figsize=(8, 11))
-    draw_lot(ax, bays=any(lot.has_bays(r["slot"]) for r in results))
-    colours = {k: tuple(c / 255 for c in rgb) for k, rgb in OUTCOME_COLOURS.items()}
-    for r in results:
-        tr = r["trajectory"]
-        draw_trajectory(ax, [q[1] for q in tr], [q[2] for q in tr], colours[r["outcome"]],
-                        end_dot=True)
-    handles = [Line2D([], [], color=colours[k], lw=4,
-                      label=f"{k} ({sum(r['outcome'] == k for r in results)})")
-               for k in OUTCOME_COLOURS]
-    buf = io.BytesIO()
-    finish(fig, ax, buf, title=f"{len(results)} task(s) by outcome",
-           xlim=(lot.LOT_X_MIN - 3, lot.LOT_X_MAX + 3), ylim=(lot.LOT_Y_MIN - 3, lot.LOT_Y_MAX + 3),
-           legend={"handles": handles, "fontsize": 7, "loc": "upper right"})
-    atomic_write(path, buf.getvalue())
-
-
 # ------------------------------------------------------------------ CLI
 def parse_config(argv=None) -> EvalConfig:
     ap = Parser(prog=PROG, description=__doc__.split("\n")[0],
@@ -470,6 +348,7 @@ def parse_config(argv=None) -> EvalConfig:
                          "the true slot), so the slot beside it never takes its place "
                          "(default: off, every centroid taken, as the paper tracks)")
     a = ap.parse_args(argv)
+    given = runfolder.given_options(ap, sys.argv[1:] if argv is None else list(argv))
     if a.ensemble < 0 or a.track_gate < 0:
         raise ValueError("--ensemble and --track-gate must be >= 0 (0 = off)")
     slots = None
@@ -480,13 +359,46 @@ def parse_config(argv=None) -> EvalConfig:
             slots = tuple(slot(s).id for s in a.slots.split(",") if s.strip())
         except UnknownSlotError as e:
             raise ValueError(str(e)) from None
-    return EvalConfig(a.checkpoint, a.driver, a.epochs, slots, a.starts,
-                      a.speed_limit_kmh or None, a.workers, a.out, a.initial_seed,
-                      not a.gt_target, a.time_limit_s, style=a.style, weather=a.weather,
-                      condition=a.condition,
-                      renderer=a.renderer, view=a.view, resume=a.resume, max_tasks=a.max_tasks,
-                      overwrite=a.overwrite, ray=a.ray, protocol=a.protocol,
-                      ensemble=a.ensemble, track_gate=a.track_gate)
+    cfg = EvalConfig(a.checkpoint, a.driver, a.epochs, slots, a.starts,
+                     a.speed_limit_kmh or None, a.workers, a.out, a.initial_seed,
+                     not a.gt_target, a.time_limit_s, style=a.style, weather=a.weather,
+                     condition=a.condition,
+                     renderer=a.renderer, view=a.view, resume=a.resume, max_tasks=a.max_tasks,
+                     overwrite=a.overwrite, ray=a.ray, protocol=a.protocol,
+                     ensemble=a.ensemble, track_gate=a.track_gate)
+    return with_recorded(cfg, given) if cfg.resume else cfg
+
+
+# option dest -> the run.json key (and EvalConfig field) a --resume takes from the record
+# when the command line does not give it
+RECORDED_OPTIONS = {"epochs": "epochs", "slots": "slots", "starts": "starts",
+                    "speed_limit_kmh": "speed_limit_kmh", "initial_seed": "initial_seed",
+                    "gt_target": "track_target", "time_limit_s": "time_limit_s",
+                    "style": "style", "weather": "weather", "condition": "condition",
+                    "renderer": "renderer", "view": "view", "protocol": "protocol"}
+
+
+def with_recorded(cfg: EvalConfig, given: set[str]) -> EvalConfig:
+    """--resume: the settings the command line leaves out come from --out's run.json (the
+    test's record), not from today's defaults. No record, or a damaged one: as it is (the
+    task log refuses it in one line)."""
+    from trainer.evaluation.tasklog import IDENTITY
+
+    try:
+        rec = json.loads((Path(cfg.out) / IDENTITY).read_text())
+    except (OSError, ValueError):
+        return cfg
+    if not isinstance(rec, dict):
+        return cfg
+    take = {key: rec[key] for dest, key in RECORDED_OPTIONS.items()
+            if dest not in given and key in rec}
+    if isinstance(take.get("slots"), list):
+        take["slots"] = tuple(take["slots"])
+    try:
+        return replace(cfg, **take)
+    except (TypeError, ValueError):
+        raise ValueError(f"{Path(cfg.out) / IDENTITY} is damaged (its settings do not "
+                         "read); start again without --resume") from None
 
 
 def main(argv=None) -> int:
@@ -501,7 +413,25 @@ def main(argv=None) -> int:
 def run(cfg: EvalConfig) -> int:
     """The command for a config built in Python (parking-pipeline's way in): the test run in
     ``cfg.out`` under its lock; a mistake or a failure is one line on stderr. Returns the
-    exit code."""
+    exit code. SIGINT / SIGTERM from the first check to the last report are one line and
+    130 / 143 (scenarios/runfolder.py), the Ray probe and connection included."""
+    with runfolder.signals():
+        try:
+            code = _checked(cfg)
+            return code if code is not None else _locked(cfg, Path(cfg.out))
+        except KeyboardInterrupt as e:  # before the test's record exists: nothing to mark
+            return runfolder.interrupted(runfolder.as_interrupted(e), PROG, lambda *a, **k: None,
+                                         "before the test started; nothing was written")
+
+
+def _refused(line: str, code: int = 2) -> int:
+    print(f"{PROG}: {line}", file=sys.stderr)
+    return code
+
+
+def _checked(cfg: EvalConfig) -> int | None:
+    """Every check that needs nothing written: the exit code of the first that fails (its
+    one line said), or None."""
     if cfg.ray is not None:  # before anything is read or written: the extra is there
         from scenarios.rayutil import RayError, probe, require_ray
 
@@ -509,38 +439,38 @@ def run(cfg: EvalConfig) -> int:
             probe(cfg.ray)
             require_ray()
         except UsageError as e:
-            print(f"{PROG}: {e}", file=sys.stderr)
-            return 2
+            return _refused(str(e))
         except RayError as e:
-            print(f"{PROG}: {e}", file=sys.stderr)
-            return 1
+            return _refused(str(e), 1)
     if cfg.checkpoint is not None and not Path(cfg.checkpoint).is_file():
-        print(f"{PROG}: checkpoint {cfg.checkpoint} does not exist; train one with "
-              "parking-train or pass --driver expert", file=sys.stderr)
-        return 2
-    out = Path(cfg.out)
-    try:  # a folder another command wrote is never tested into (scenarios/runfolder.py)
-        runfolder.check(out, "eval")
+        return _refused(f"checkpoint {cfg.checkpoint} does not exist; train one with "
+                        "parking-train or pass --driver expert")
+    try:  # another kind's folder, --resume with --overwrite, a test neither continues
+        runfolder.check_start(cfg.out, "eval", resume=cfg.resume, overwrite=cfg.overwrite)
     except FolderKindError as e:
-        print(f"{PROG}: {e}", file=sys.stderr)
-        return 2
-    if cfg.resume and cfg.overwrite:
-        print(f"{PROG}: --resume continues the test in --out, --overwrite discards it: "
-              "give one", file=sys.stderr)
-        return 2
-    if not cfg.resume and not cfg.overwrite and holds_test(out):
-        print(f"{PROG}: --out {out} holds a test already: add --resume to continue it, "
-              "--overwrite to discard it, or give another --out", file=sys.stderr)
-        return 2
+        return _refused(str(e))
+    line = _protocol_problem(cfg)
+    if line is not None:
+        return _refused(line)
+    if cfg.checkpoint is not None:  # read as data, checked, before anything is written
+        from trainer.training.checkpoint import CheckpointError, load_checkpoint
+
+        try:
+            load_checkpoint(cfg.checkpoint)
+        except CheckpointError as e:
+            return _refused(str(e), 1)
+    return None
+
+
+def _protocol_problem(cfg: EvalConfig) -> str | None:
+    """What is wrong with the test's starts, slots or schedule (None: nothing)."""
+    from scenarios.lot import PARALLEL, slot
     from scenarios.presets import ScheduleError
     from scenarios.routes import PARALLEL_POSITIONS
 
     if cfg.protocol == "parallel" and cfg.starts > len(PARALLEL_POSITIONS):
-        print(f"{PROG}: --starts {cfg.starts}: the parallel protocol has "
-              f"{len(PARALLEL_POSITIONS)} starts per slot (1..{len(PARALLEL_POSITIONS)})",
-              file=sys.stderr)
-        return 2
-    from scenarios.lot import PARALLEL, slot
+        return (f"--starts {cfg.starts}: the parallel protocol has {len(PARALLEL_POSITIONS)} "
+                f"starts per slot (1..{len(PARALLEL_POSITIONS)})")
 
     def kind(s):
         try:
@@ -551,42 +481,37 @@ def run(cfg: EvalConfig) -> int:
     wrong = [s for s in (cfg.slots or ()) if kind(s) is not None and (
         kind(s) == PARALLEL) != (cfg.protocol == "parallel")]
     if wrong:  # else the expert fails late, task by task, with CannotDrive
-        print(f"{PROG}: --slots {wrong[0]}: " + (
+        return f"--slots {wrong[0]}: " + (
             "a parallel slot: test it with --protocol parallel" if cfg.protocol != "parallel"
-            else "not a parallel slot: --protocol parallel tests P-1 ... P-N"), file=sys.stderr)
-        return 2
+            else "not a parallel slot: --protocol parallel tests P-1 ... P-N")
     try:  # the tasks are made before anything is written: a bad slot or seed is one line
         schedule_for(cfg)
     except ScheduleError as e:
-        print(f"{PROG}: {str(e).splitlines()[0]}", file=sys.stderr)
-        return 2
-    if cfg.checkpoint is not None:  # read as data, checked, before anything is written
-        from trainer.training.checkpoint import CheckpointError, load_checkpoint
+        return str(e).splitlines()[0]
+    return None
 
-        try:
-            load_checkpoint(cfg.checkpoint)
-        except CheckpointError as e:
-            print(f"{PROG}: {e}", file=sys.stderr)
-            return 1
+
+def _locked(cfg: EvalConfig, out: Path) -> int:
+    """The test in ``out`` (made if missing), under its lock."""
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / ".write_test"
         probe.write_text("")
         probe.unlink()
     except OSError as e:
-        print(f"{PROG}: cannot write to --out {out}: {e.strerror}", file=sys.stderr)
-        return 1
+        return _refused(f"cannot write to --out {out}: {e.strerror}", 1)
     from collector.dataset.lock import FolderLock, LockedError
 
     try:  # one test per --out
         lock = FolderLock(out, PROG).acquire()
     except LockedError as e:
-        print(f"{PROG}: {e}", file=sys.stderr)
-        return 1
+        return _refused(str(e), 1)
     try:
-        if cfg.overwrite and discard_test(out):
-            print(f"{PROG}: --overwrite: the earlier test's task log and reports in {out} "
-                  "are discarded (nothing else there)", file=sys.stderr)
+        if cfg.overwrite:
+            earlier = runfolder.holds_results(out, "eval")
+            if runfolder.discard(out, "eval") or earlier:
+                print(f"{PROG}: --overwrite: the earlier test's task log and reports in "
+                      f"{out} are discarded (nothing else there)", file=sys.stderr)
         return _evaluate(cfg, out)
     except OSError as e:  # a full disk while writing the log or the reports
         print(f"\n{PROG}: cannot write the test's files in {out}: {e.strerror or e}"
@@ -595,28 +520,6 @@ def run(cfg: EvalConfig) -> int:
         return 1
     finally:
         lock.release()
-
-
-def holds_test(out: Path) -> bool:
-    """Whether ``out`` holds results of a test: reports, or a non-empty task log."""
-    from trainer.evaluation.tasklog import LOG
-
-    if not out.is_dir():
-        return False
-    log = out / LOG
-    return (out / "summary.json").exists() or (log.is_file() and log.stat().st_size > 0)
-
-
-def discard_test(out: Path) -> bool:
-    """--overwrite: the earlier test's reports go before the new test starts, so that the
-    folder never mixes two tests (its log and run.json are started again by TaskLog).
-    Whether there was anything to discard."""
-    from trainer.evaluation.tasklog import LOG
-
-    gone = [p for p in [*(out / n for n in REPORTS), *out.glob("epoch_*.csv")] if p.exists()]
-    for p in gone:
-        p.unlink(missing_ok=True)
-    return bool(gone) or (out / LOG).is_file() and (out / LOG).stat().st_size > 0
 
 
 def _evaluate(cfg: EvalConfig, out: Path) -> int:
@@ -636,45 +539,35 @@ def _evaluate(cfg: EvalConfig, out: Path) -> int:
     runfolder.mark(out, "eval")  # the folder says what it holds (scenarios/runfolder.py)
     if cfg.resume:
         print(f"{PROG}: resuming: {len(log.done)}/{len(routes)} tasks done", file=sys.stderr)
-    restore = catch_signals()
+    def record(status: str, **extra) -> None:  # run.json's state (scenarios/runfolder.py)
+        log.mark(status, time.perf_counter() - t0, **extra)
+
     try:
         results = run_protocol(cfg, progress, done=log.done, on_result=log.append)
-    except Interrupted as e:
-        ignore_signals()  # one line, whatever comes next
-        wall = time.perf_counter() - t0
-        name = e.name
         log.close()
-        try:
-            log.mark("interrupted", wall, signal=name)
-        except OSError:
-            pass
-        print(f"\n{PROG}: interrupted by {name} after {wall:.1f} s: {len(log.done)}/"
-              f"{len(routes)} tasks in {out / 'tasks.jsonl'}; finish with --resume",
-              file=sys.stderr)
-        return 128 + e.signum
+        print("", file=sys.stderr)
+        if len(results) < len(routes):
+            record("stopped")
+            print(f"{PROG}: stopped after --max-tasks {cfg.max_tasks}: {len(results)}/"
+                  f"{len(routes)} tasks in {out / 'tasks.jsonl'}; finish with --resume",
+                  file=sys.stderr)
+            return 0
+        summary = write_reports(cfg, results, time.perf_counter() - t0)
+        record(runfolder.FINISHED)
+    except KeyboardInterrupt as e:  # a signal while the tasks run or the reports are written
+        log.close()
+        return runfolder.interrupted(
+            runfolder.as_interrupted(e), PROG, record,
+            f"after {time.perf_counter() - t0:.1f} s: {len(log.done)}/{len(routes)} tasks in "
+            f"{out / 'tasks.jsonl'}; finish with --resume")
     except OSError:
-        raise  # a full disk: main's one line
+        raise  # a full disk: run's one line
     except Exception as e:  # noqa: BLE001 - a broken checkpoint etc.: one line, exit 1
-        line = f"evaluation failed: {type(e).__name__}: {e}".splitlines()[0]
         log.close()
-        try:  # the record says so, with the line
-            log.mark("failed", time.perf_counter() - t0, error=line)
-        except OSError:
-            pass
-        print(f"\n{PROG}: {line}", file=sys.stderr)
-        return 1
+        return runfolder.failed(PROG, record,
+                                f"evaluation failed: {type(e).__name__}: {e}".splitlines()[0])
     finally:
-        restore()
         log.close()
-    print("", file=sys.stderr)
-    if len(results) < len(routes):
-        log.mark("stopped", time.perf_counter() - t0)
-        print(f"{PROG}: stopped after --max-tasks {cfg.max_tasks}: {len(results)}/"
-              f"{len(routes)} tasks in {out / 'tasks.jsonl'}; finish with --resume",
-              file=sys.stderr)
-        return 0
-    summary = write_reports(cfg, results, time.perf_counter() - t0)
-    log.mark("finished", time.perf_counter() - t0)
     print((out / "report.md").read_text())
     print(f"reports in {out}/  (TSR {summary['TSR']:.2f} %, {len(results)} tasks, "
           f"{time.perf_counter() - t0:.1f} s)")

@@ -18,15 +18,11 @@ metrics.csv, tb/ (TensorBoard), summary.json.
 from __future__ import annotations
 
 import argparse
-import csv
-import hashlib
 import json
-import math
-import os
 import sys
 import time
 import warnings
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import torch
@@ -35,15 +31,16 @@ from torch.utils.data import DataLoader
 
 from scenarios import runfolder
 from scenarios.cliutil import Parser, UsageError, atomic_write
-from scenarios.runfolder import FolderKindError, Interrupted, catch_signals, ignore_signals
+from scenarios.runfolder import FolderKindError
 from trainer.training.checkpoint import (RESUME_KEYS, CheckpointError, corrupt,
                                          load_checkpoint, load_weights)
 from trainer.training.config import ModelConfig, TrainConfig, load_config
 from trainer.training.config import get_lr as config_lr
 from trainer.training.data import EpochSampler, RouteDataset, split_problems, split_routes
 from trainer.training.model import build_model, compute_loss
+from trainer.training.runlog import (LOSS_KEYS, Dist, RunLog, all_mean, save_checkpoints,
+                                     setup_dist, write_summary)
 
-LOSS_KEYS = ("loss", "control", "seg", "depth")
 
 
 class TrainingError(RuntimeError):
@@ -60,99 +57,10 @@ class TrainRunConfig:
     device: str = "auto"  # auto | cpu | cuda
     cache: bool = True  # read samples from the training cache (trainer/training/cache.py)
     cache_dir: str | None = None  # None = trainer.training.cache.default_cache_dir()
-    targets: str = "command"  # learn the applied "command" or the expert's "label"; label
-    #                           training also reads the failed routes kept for their labels
+    targets: str | None = "command"  # learn the applied "command" or the expert's "label";
+    #                           label training also reads the failed routes kept for their
+    #                           labels; None: the resumed checkpoint's (a new run: command)
     skip_bad: bool = False  # train on without the route files that cannot be read
-
-
-# --------------------------------------------------------------------------------------
-# distributed helpers
-# --------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Dist:
-    rank: int = 0
-    world: int = 1
-    local_rank: int = 0
-
-    @property
-    def main(self) -> bool:
-        return self.rank == 0
-
-
-def setup_dist(device_kind: str) -> Dist:
-    if "WORLD_SIZE" not in os.environ or int(os.environ["WORLD_SIZE"]) <= 1:
-        return Dist()
-    backend = "nccl" if device_kind == "cuda" else "gloo"
-    dist.init_process_group(backend)
-    return Dist(dist.get_rank(), dist.get_world_size(), int(os.environ.get("LOCAL_RANK", 0)))
-
-
-def all_mean(values: torch.Tensor, d: Dist) -> torch.Tensor:
-    if d.world > 1:
-        values = values.clone()
-        dist.all_reduce(values)
-        values /= d.world
-    return values
-
-
-def param_digest(model: torch.nn.Module) -> str:
-    h = hashlib.sha256()
-    for name, p in sorted(model.state_dict(keep_vars=True).items()):
-        if isinstance(p, torch.nn.Parameter):
-            h.update(name.encode())
-            h.update(p.detach().cpu().contiguous().numpy().tobytes())
-    return h.hexdigest()
-
-
-# --------------------------------------------------------------------------------------
-# checkpoints
-# --------------------------------------------------------------------------------------
-def save_atomic(obj: dict, path: Path) -> None:
-    """The checkpoint, or the old file: never a half-written one, never a temporary left
-    (a full disk included: the error is raised, the temporary removed)."""
-    import io
-
-    buf = io.BytesIO()  # serialised in memory: a full disk is then an OSError (ENOSPC) of
-    torch.save(obj, buf)  # the write, not torch's own cryptic writer error
-    atomic_write(path, buf.getbuffer())
-
-
-def checkpoint(model, opt, mcfg: ModelConfig, tcfg: TrainConfig, rcfg: TrainRunConfig,
-               step: int, epoch: int, best: list, val_loss: float | None) -> dict:
-    return {"model": model.state_dict(), "optimizer": opt.state_dict(),
-            "model_config": mcfg.to_dict(), "train_config": tcfg.to_dict(),
-            "run_config": asdict(rcfg), "step": step, "epoch": epoch, "best": best,
-            "val_loss": val_loss}
-
-
-# --------------------------------------------------------------------------------------
-# progress
-# --------------------------------------------------------------------------------------
-class Progress:
-    """One-line bar with ETA on a terminal; a plain line every ``every`` steps otherwise."""
-
-    def __init__(self, total_steps: int, start_step: int, every: int, stream=sys.stderr):
-        self.total, self.start, self.every, self.stream = total_steps, start_step, every, stream
-        self.t0 = time.perf_counter()
-        self.tty = stream.isatty()
-
-    def update(self, step: int, epoch: int, epochs: int, loss: float) -> None:
-        done = step - self.start
-        if not self.tty and step % self.every and step != self.total:
-            return
-        rate = done / max(1e-9, time.perf_counter() - self.t0)
-        eta = (self.total - step) / rate if rate > 0 else float("inf")
-        eta_s = time.strftime("%H:%M:%S", time.gmtime(eta)) if math.isfinite(eta) else "?"
-        frac = step / max(1, self.total)
-        bar = "#" * int(24 * frac) + "." * (24 - int(24 * frac))
-        line = (f"epoch {epoch + 1}/{epochs} [{bar}] step {step}/{self.total} "
-                f"loss {loss:.4f} {rate:.2f} it/s eta {eta_s}")
-        self.stream.write(("\r" + line) if self.tty else line + "\n")
-        self.stream.flush()
-
-    def close(self) -> None:
-        if self.tty:
-            self.stream.write("\n")
 
 
 # --------------------------------------------------------------------------------------
@@ -383,131 +291,6 @@ def check_finite(vals: torch.Tensor, step: int, epoch: int) -> None:
             "stopping. Lower --lr or check the data (run parking-data verify)")
 
 
-class RunLog:
-    """Rank 0's console line, metrics.csv and TensorBoard; the other ranks' calls do nothing."""
-
-    def __init__(self, out: Path, d: Dist, tcfg: TrainConfig, step: int, resumed: bool):
-        self.out, self.d, self.tcfg, self.step0, self.resumed = out, d, tcfg, step, resumed
-        self.writer = self.csv_file = self.rows = self.progress = None
-        self.sums, self.count = torch.zeros(len(LOSS_KEYS)), 0
-
-    def start(self, mcfg: ModelConfig, rcfg: TrainRunConfig, data: TrainData,
-              device: torch.device) -> None:
-        d, tcfg, out, step = self.d, self.tcfg, self.out, self.step0
-        steps_per_epoch = len(data.loader)
-        if d.main:
-            out.mkdir(parents=True, exist_ok=True)
-            from torch.utils.tensorboard import SummaryWriter
-            self.writer = SummaryWriter(str(out / "tb"), purge_step=step if step else None)
-            new_csv = not (out / "metrics.csv").exists() or not self.resumed
-            if not new_csv:  # drop rows a killed run logged after its last checkpoint
-                _truncate_csv(out / "metrics.csv", step)
-            self.csv_file = open(out / "metrics.csv", "w" if new_csv else "a", newline="")
-            self.rows = csv.writer(self.csv_file)
-            if new_csv:
-                self.rows.writerow(["step", "epoch", "split", *LOSS_KEYS, "lr", "samples_per_s"])
-            atomic_write(out / "config.json", json.dumps(
-                {"model": mcfg.to_dict(), "train": tcfg.to_dict(), "run": asdict(rcfg),
-                 "world_size": d.world}, indent=1))
-            print(f"parking-train: {len(data.train_ds)} train / "
-                  f"{len(data.val_ds) if data.val_ds else 0} val "
-                  f"samples, {steps_per_epoch} steps/epoch x {tcfg.epochs} epochs, world "
-                  f"{d.world}, device {device}", file=sys.stderr)
-            self.progress = Progress(steps_per_epoch * tcfg.epochs, step, tcfg.log_every)
-
-    def start_epoch(self) -> None:
-        self.t_epoch, self.sums, self.count = time.perf_counter(), torch.zeros(len(LOSS_KEYS)), 0
-        self.t_log, self.n_log = time.perf_counter(), 0
-
-    def train_step(self, step: int, epoch: int, vals: torch.Tensor, lr: float,
-                   samples: int) -> None:
-        self.sums += vals
-        self.count += 1
-        self.n_log += samples
-        if not self.d.main:
-            return
-        self.progress.update(step, epoch, self.tcfg.epochs, float(vals[0]))
-        if step % self.tcfg.log_every == 0:
-            sps = self.n_log / max(1e-9, time.perf_counter() - self.t_log)
-            self.rows.writerow([step, epoch, "train", *[f"{float(v):.6f}" for v in vals],
-                                f"{lr:.3e}", f"{sps:.1f}"])
-            for k, v in zip(LOSS_KEYS, vals):
-                self.writer.add_scalar(f"train/{k}", float(v), step)
-            self.writer.add_scalar("train/lr", lr, step)
-            self.writer.add_scalar("train/samples_per_s", sps, step)
-            self.t_log, self.n_log = time.perf_counter(), 0
-
-    def end_epoch(self, step: int, epoch: int, lr: float, val_loss: float | None) -> None:
-        if not self.d.main:
-            return
-        train_mean = (self.sums / max(1, self.count)).tolist()
-        sps = self.count * self.tcfg.batch_size * self.d.world / (time.perf_counter()
-                                                                  - self.t_epoch)
-        self.rows.writerow([step, epoch, "epoch_train", *[f"{v:.6f}" for v in train_mean],
-                            f"{lr:.3e}", f"{sps:.1f}"])
-        if val_loss is not None:
-            self.rows.writerow([step, epoch, "val", f"{val_loss:.6f}", "", "", "", "", ""])
-            self.writer.add_scalar("val/loss", val_loss, step)
-        self.csv_file.flush()
-        self.writer.flush()
-
-    def close(self) -> None:
-        if self.progress:
-            self.progress.close()
-        if self.writer:
-            self.writer.close()
-        if self.csv_file:
-            self.csv_file.close()
-
-
-def save_checkpoints(out: Path, model, opt, mcfg: ModelConfig, tcfg: TrainConfig,
-                     rcfg: TrainRunConfig, step: int, epoch: int, best: list,
-                     val_loss: float | None) -> list:
-    """RUN/last.pt after every epoch, and the best-k files; returns the new best list."""
-    ck = checkpoint(model, opt, mcfg, tcfg, rcfg, step, epoch + 1, best, val_loss)
-    if val_loss is not None and tcfg.keep_best:
-        best = _update_best(out, ck, best, val_loss, epoch + 1, tcfg.keep_best)
-        ck["best"] = best
-    save_atomic(ck, out / "last.pt")
-    return best
-
-
-def write_summary(out: Path, model, step: int, tcfg: TrainConfig, val_loss: float | None,
-                  d: Dist) -> dict:
-    """The run's summary with every rank's parameter digest (RUN/summary.json on rank 0)."""
-    summary = {"status": "finished", "step": step, "epochs": tcfg.epochs,
-               "val_loss": val_loss, "world_size": d.world}
-    digests = [param_digest(model)]
-    if d.world > 1:
-        digests = [None] * d.world
-        dist.all_gather_object(digests, param_digest(model))
-    summary["param_digests"] = digests
-    if d.main:
-        atomic_write(out / "summary.json", json.dumps(summary, indent=1))
-    return summary
-
-
-def _truncate_csv(path: Path, step: int) -> None:
-    import io
-
-    with open(path, newline="") as f:
-        kept = [r for i, r in enumerate(csv.reader(f)) if i == 0 or (r and int(r[0]) <= step)]
-    text = io.StringIO(newline="")
-    csv.writer(text).writerows(kept)
-    atomic_write(path, text.getvalue())  # the old rows or the kept ones, never fewer
-
-
-def _update_best(out: Path, ck: dict, best: list, val: float, epoch: int, k: int) -> list:
-    """Keep the k lowest validation losses as best-eEEE-<val>.pt files."""
-    name = f"best-e{epoch:03d}-{val:.4f}.pt"
-    best = sorted(best + [[val, name]])
-    if name in [b[1] for b in best[:k]]:
-        save_atomic({**ck, "best": best[:k]}, out / name)
-    for _, old in best[k:]:
-        (out / old).unlink(missing_ok=True)
-    return best[:k]
-
-
 # --------------------------------------------------------------------------------------
 # command line
 # --------------------------------------------------------------------------------------
@@ -536,30 +319,13 @@ def build_parser() -> argparse.ArgumentParser:
                     "torch's; 1 is fastest for the cpu preset on a shared 2-core machine)")
     ap.add_argument("--cache-dir", help="training cache folder (default "
                     "$XDG_CACHE_HOME/e2e-parking/train-cache, else ~/.cache/...)")
-    ap.add_argument("--targets", choices=("command", "label"), default="command",
+    ap.add_argument("--targets", choices=("command", "label"), default=None,
                     help="learn the applied commands (default) or the expert's labels "
-                         "(label: also the failed routes kept for their labels)")
+                         "(label: also the failed routes kept for their labels); --resume "
+                         "without it: what the run learnt")
     ap.add_argument("--no-cache", action="store_true",
                     help="read and preprocess the route files at every sample instead")
     return ap
-
-
-def _holds_run(out: Path) -> bool:
-    """Whether ``out`` holds results a fresh run would overwrite: a checkpoint (a run
-    stopped before its first checkpoint holds nothing worth keeping, and starts again)."""
-    return out.is_dir() and ((out / "last.pt").exists() or any(out.glob("best-e*.pt")))
-
-
-def _discard_run(out: Path) -> bool:
-    """--overwrite: the earlier run's files go, so that none of them is mistaken for this
-    run's (best-k checkpoints above all)."""
-    import shutil
-
-    gone = [p for p in [out / "last.pt", out / "summary.json", out / "metrics.csv",
-                        out / "config.json", *out.glob("best-e*.pt"), out / "tb"] if p.exists()]
-    for p in gone:
-        p.unlink(missing_ok=True) if not p.is_dir() else shutil.rmtree(p, ignore_errors=True)
-    return bool(gone)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -587,9 +353,10 @@ class _Refused(Exception):
 
 
 def _check_run(rcfg: TrainRunConfig, overrides: dict | None, threads: int | None,
-               overwrite: bool) -> tuple[ModelConfig, TrainConfig]:
+               overwrite: bool) -> tuple[ModelConfig, TrainConfig, TrainRunConfig]:
     """The configs of a run, after every check that needs nothing written: the options
-    (exit 2), the checkpoint and the weights read as data (exit 1). Raises _Refused."""
+    (exit 2), the checkpoint and the weights read as data (exit 1); a resumed run's epochs
+    and targets, when not given, are the checkpoint's. Raises _Refused."""
     try:
         mcfg, tcfg = load_config(rcfg.config)
         tcfg = replace(tcfg, **(overrides or {}))
@@ -603,15 +370,10 @@ def _check_run(rcfg: TrainRunConfig, overrides: dict | None, threads: int | None
         raise _Refused(2, "--threads must be >= 1")
     if rcfg.device == "cuda" and not torch.cuda.is_available():
         raise _Refused(2, "--device cuda but no CUDA device is available")
-    if rcfg.resume and overwrite:
-        raise _Refused(2, "--resume continues a run, --overwrite discards it: give one")
-    try:  # a folder another command wrote is never trained into (scenarios/runfolder.py)
-        runfolder.check(rcfg.out, "train")
+    try:  # another kind's folder, --resume with --overwrite, a run neither continues
+        runfolder.check_start(rcfg.out, "train", resume=rcfg.resume, overwrite=overwrite)
     except FolderKindError as exc:
         raise _Refused(2, str(exc)) from None
-    if not rcfg.resume and not overwrite and _holds_run(Path(rcfg.out)):
-        raise _Refused(2, f"--out {rcfg.out} holds a run already: add --resume to continue "
-                          "it, --overwrite to start it again, or give another --out")
     try:  # the checkpoint and the weights are read (as data) before anything is written
         if rcfg.weights:
             load_weights(rcfg.weights)
@@ -623,28 +385,37 @@ def _check_run(rcfg: TrainRunConfig, overrides: dict | None, threads: int | None
             tcfg = replace(tcfg, epochs=int(state["train_config"]["epochs"]))
         except (KeyError, TypeError, ValueError):
             raise _Refused(1, str(corrupt(Path(rcfg.out) / "last.pt"))) from None
-    return mcfg, tcfg
+    if rcfg.targets is None:  # not given: a resumed run learns what it learnt
+        recorded = state.get("run_config") if state is not None else None
+        targets = recorded.get("targets") if isinstance(recorded, dict) else None
+        rcfg = replace(rcfg, targets=targets if targets in ("command", "label") else "command")
+    return mcfg, tcfg, rcfg
 
 
-def _interrupted(exc: Interrupted, out: Path, record: dict, wall: float, d: Dist,
+def _record(out: Path, record: dict, wall: float, d: Dist):
+    """The summary of a run a signal stopped (rank 0 writes it)."""
+    def write(status: str, **extra) -> None:
+        atomic_write(out / "summary.json", json.dumps(
+            {"status": status, **extra, "wall_s": wall, **record, "world_size": d.world},
+            indent=1))
+    return write
+
+
+def _interrupted(exc: KeyboardInterrupt, out: Path, record: dict, wall: float, d: Dist,
                  restore) -> int:
     """One line, the summary marked ``interrupted``; the exit code 128 + signal."""
-    ignore_signals()  # one line, whatever comes next
-    name = exc.name
+    exc = runfolder.as_interrupted(exc)
+    line = (f"after {wall:.1f} s; the last checkpoint (epoch {record.get('epoch', 0)}) is "
+            "kept: continue with --resume")
     if d.main:
-        try:
-            atomic_write(out / "summary.json", json.dumps(
-                {"status": "interrupted", "signal": name, "wall_s": wall, **record,
-                 "world_size": d.world}, indent=1))
-        except OSError:
-            pass
-        print(f"\nparking-train: interrupted by {name} after {wall:.1f} s; the last "
-              f"checkpoint (epoch {record.get('epoch', 0)}) is kept: continue with "
-              "--resume", file=sys.stderr)
+        code = runfolder.interrupted(exc, "parking-train", _record(out, record, wall, d), line)
+    else:  # rank 0 says it
+        runfolder.ignore_signals()
+        code = exc.exit_code
     outer = restore(exc.signum)
     if outer is not None:  # called in-process (parking-pipeline): its handler decides
         outer(exc.signum, None)
-    return 128 + exc.signum
+    return code
 
 
 def run(rcfg: TrainRunConfig, overrides: dict | None = None, threads: int | None = None,
@@ -654,7 +425,7 @@ def run(rcfg: TrainRunConfig, overrides: dict | None = None, threads: int | None
     torch's threads, ``overwrite`` starts again in an ``out`` that holds a run. A mistake
     or a failure is one line on stderr; returns the exit code."""
     try:
-        mcfg, tcfg = _check_run(rcfg, overrides, threads, overwrite)
+        mcfg, tcfg, rcfg = _check_run(rcfg, overrides, threads, overwrite)
     except _Refused as exc:
         print(f"parking-train: {exc}", file=sys.stderr)
         return exc.code
@@ -673,18 +444,18 @@ def run(rcfg: TrainRunConfig, overrides: dict | None = None, threads: int | None
             return 1
     record: dict = {}
     t0 = time.perf_counter()
-    restore = catch_signals()
+    restore = runfolder.catch_signals()
     try:
         if d.main:
             runfolder.mark(out, "train")
-        if overwrite and d.main and _discard_run(Path(out)):
+        if overwrite and d.main and runfolder.discard(out, "train"):
             print(f"parking-train: --overwrite: the earlier run's checkpoints, metrics and "
                   f"summary in {out} are discarded (nothing else there)", file=sys.stderr)
         summary = train(rcfg, mcfg, tcfg, d, record)
-    except Interrupted as exc:
+    except KeyboardInterrupt as exc:
         return _interrupted(exc, Path(out), record, round(time.perf_counter() - t0, 2), d,
                             restore)
-    except (TrainingError, ValueError) as exc:
+    except (TrainingError, ValueError) as exc:  # the files there stay as they were
         print(f"parking-train: {exc}", file=sys.stderr)
         return 1
     except OSError as exc:  # a full disk, a folder gone: the old files stay as they were
