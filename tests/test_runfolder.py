@@ -115,6 +115,17 @@ def test_eval_refuses_a_bad_schedule_before_making_the_folder(tmp_path):
         assert not out.exists(), args
 
 
+def test_eval_starts_default_to_all_of_the_protocols():
+    """``--starts`` left out means every start of the protocol: 6, and 4 for parallel (the
+    parallel test's own command, ``--protocol parallel`` alone, is not refused)."""
+    from trainer.evaluation.evaluate import parse_config
+
+    assert parse_config(["--driver", "expert"]).starts == 6
+    assert parse_config(["--driver", "expert", "--protocol", "parallel"]).starts == 4
+    assert parse_config(["--driver", "expert", "--protocol", "parallel",
+                         "--starts", "2"]).starts == 2
+
+
 @pytest.mark.parametrize("record", [
     {"recipe": [], "stages": {}},
     {"recipe": {}, "stages": {"collect": "done"}},

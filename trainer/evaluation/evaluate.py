@@ -301,7 +301,9 @@ def parse_config(argv=None) -> EvalConfig:
                          "tasks with moving agents)")
     ap.add_argument("--epochs", type=int, default=1, help="test epochs (paper: 4)")
     ap.add_argument("--slots", help="comma-separated test slots (default: the 16 test slots)")
-    ap.add_argument("--starts", type=int, default=6, help="start positions per slot (1..6)")
+    ap.add_argument("--starts", type=int, default=None,
+                    help="start positions per slot (default: all of the protocol's: 6; "
+                         "parallel: 4)")
     ap.add_argument("--speed-limit", type=float, default=7.5, dest="speed_limit_kmh",
                     help="km/h, both directions (0 = none; original: 12/10)")
     ap.add_argument("--workers", type=int, default=default_workers(),
@@ -359,7 +361,8 @@ def parse_config(argv=None) -> EvalConfig:
             slots = tuple(slot(s).id for s in a.slots.split(",") if s.strip())
         except UnknownSlotError as e:
             raise ValueError(str(e)) from None
-    cfg = EvalConfig(a.checkpoint, a.driver, a.epochs, slots, a.starts,
+    starts = a.starts if a.starts is not None else _all_starts(a.protocol)
+    cfg = EvalConfig(a.checkpoint, a.driver, a.epochs, slots, starts,
                      a.speed_limit_kmh or None, a.workers, a.out, a.initial_seed,
                      not a.gt_target, a.time_limit_s, style=a.style, weather=a.weather,
                      condition=a.condition,
@@ -460,6 +463,13 @@ def _checked(cfg: EvalConfig) -> int | None:
         except CheckpointError as e:
             return _refused(str(e), 1)
     return None
+
+
+def _all_starts(protocol: str) -> int:
+    """How many starts per slot a protocol has (what ``--starts`` defaults to)."""
+    from scenarios.routes import PARALLEL_POSITIONS
+
+    return len(PARALLEL_POSITIONS) if protocol == "parallel" else 6
 
 
 def _protocol_problem(cfg: EvalConfig) -> str | None:
