@@ -301,9 +301,7 @@ def parse_config(argv=None) -> EvalConfig:
                          "tasks with moving agents)")
     ap.add_argument("--epochs", type=int, default=1, help="test epochs (paper: 4)")
     ap.add_argument("--slots", help="comma-separated test slots (default: the 16 test slots)")
-    ap.add_argument("--starts", type=int, default=None,
-                    help="start positions per slot (default: all of the protocol's: 6; "
-                         "parallel: 4)")
+    ap.add_argument("--starts", type=int, help="starts per slot (default: all: 6, parallel 4)")
     ap.add_argument("--speed-limit", type=float, default=7.5, dest="speed_limit_kmh",
                     help="km/h, both directions (0 = none; original: 12/10)")
     ap.add_argument("--workers", type=int, default=default_workers(),
@@ -361,8 +359,8 @@ def parse_config(argv=None) -> EvalConfig:
             slots = tuple(slot(s).id for s in a.slots.split(",") if s.strip())
         except UnknownSlotError as e:
             raise ValueError(str(e)) from None
-    starts = a.starts if a.starts is not None else _all_starts(a.protocol)
-    cfg = EvalConfig(a.checkpoint, a.driver, a.epochs, slots, starts,
+    cfg = EvalConfig(a.checkpoint, a.driver, a.epochs, slots,
+                     a.starts if a.starts is not None else _all_starts(a.protocol),
                      a.speed_limit_kmh or None, a.workers, a.out, a.initial_seed,
                      not a.gt_target, a.time_limit_s, style=a.style, weather=a.weather,
                      condition=a.condition,
