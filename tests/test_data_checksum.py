@@ -149,3 +149,26 @@ def test_render_refuses_a_route_whose_bytes_changed_and_leaves_it_as_it_was(tiny
     fails = [ln for ln in p.stderr.splitlines() if ln.startswith("FAIL")]
     assert len(fails) == 1 and str(bad) in fails[0] and "checksum mismatch" in fails[0]
     assert bad.read_bytes() == before and not list((tmp_path / "out").rglob("*.h5"))
+
+
+def test_a_mismatch_names_the_dataset_that_changed(tiny, tmp_path):
+    """The route's per-object checksums name what changed: here one pixel of the front
+    camera, and a damaged per-object record is found too."""
+    from collector.dataset.routefile import PARTS_ATTR
+
+    bad = tmp_path / "bad.h5"
+    shutil.copyfile(tiny, bad)
+    with h5py.File(bad, "r+") as h5:
+        assert PARTS_ATTR in h5.attrs
+        px = h5["sensors/front/rgb"][1]
+        px[0, 0, 0] ^= 1
+        h5["sensors/front/rgb"][1] = px
+    rep = verify_file(bad)
+    assert not rep.ok
+    assert "checksum mismatch in /sensors/front/rgb:" in rep.problems[0], rep.problems
+    parts = tmp_path / "parts.h5"
+    shutil.copyfile(tiny, parts)
+    with h5py.File(parts, "r+") as h5:
+        h5.attrs[PARTS_ATTR] = h5.attrs[PARTS_ATTR].replace("a", "b", 1)
+    rep = verify_file(parts)
+    assert not rep.ok and PARTS_ATTR in rep.problems[0], rep.problems

@@ -109,12 +109,34 @@ class RouteFileError(ValueError):
 # the content checksum
 # --------------------------------------------------------------------------------------
 DIGEST_ATTR = "content_sha256"  # root attribute: SHA-256 of everything else in the file
+PARTS_ATTR = "content_sha256_parts"  # root attribute: JSON {object name: its own SHA-256}
 DIGEST_BLOCK_ROWS = 16  # chunks' worth of rows read at once while hashing
+_OWN_ATTRS = (DIGEST_ATTR, PARTS_ATTR)  # the checksums' own attributes, not hashed
+
+
+class _Hashes:
+    """The file's SHA-256 and, fed the same bytes, one per object (``"/"``: the root's
+    attributes): the whole says whether anything changed, a part says where."""
+
+    def __init__(self) -> None:
+        import hashlib
+
+        self._new = hashlib.sha256
+        self.whole = hashlib.sha256()
+        self.parts: dict[str, Any] = {}
+        self.part = self.parts.setdefault("/", hashlib.sha256())
+
+    def begin(self, name: str) -> None:
+        self.part = self.parts.setdefault(name, self._new())
+
+    def update(self, b: bytes) -> None:
+        self.whole.update(b)
+        self.part.update(b)
 
 
 def _hash_attrs(h, obj) -> None:
     for k in sorted(obj.attrs.keys()):
-        if obj.name == "/" and k == DIGEST_ATTR:
+        if obj.name == "/" and k in _OWN_ATTRS:
             continue
         v = obj.attrs[k]
         h.update(k.encode() + b"\0")
@@ -127,63 +149,88 @@ def _hash_attrs(h, obj) -> None:
         h.update(b"\1")
 
 
-def content_digest(h5: h5py.File) -> str:
-    """SHA-256 of a route file's content: every group's and dataset's name and attributes
-    (the digest's own aside), every dataset's dtype, shape, chunking and compression, and
-    its values (read in blocks of rows, as a reader gets them: a damaged chunk either fails
-    to decompress or reads back otherwise).
-    Raises OSError / RuntimeError / KeyError where the file's structure is damaged."""
-    import hashlib
+def _hash_dataset(h: _Hashes, name: str, obj) -> None:
+    h.update(obj.dtype.str.encode() + str(obj.shape).encode() + str(obj.chunks).encode()
+             + str(obj.compression).encode())
+    step = max(1, (obj.chunks or obj.shape or (1,))[0]) * max(1, DIGEST_BLOCK_ROWS)
+    if obj.ndim == 0 or obj.size == 0:
+        v = obj[()]
+        h.update(repr(v).encode() if obj.dtype.kind == "O"
+                 else np.ascontiguousarray(v).tobytes())
+        return
+    for start in range(0, obj.shape[0], step):  # a block of rows at a time
+        try:
+            block = obj[start:start + step]
+        except (OSError, RuntimeError, ValueError) as exc:  # a damaged chunk: named
+            raise OSError(f"dataset {name}: {str(exc).splitlines()[0]}") from exc
+        h.update(repr(block.tolist()).encode() if block.dtype.kind == "O"
+                 else np.ascontiguousarray(block).tobytes())
 
-    h = hashlib.sha256()
+
+def content_digests(h5: h5py.File) -> tuple[str, dict[str, str]]:
+    """SHA-256 of a route file's content: every group's and dataset's name and attributes
+    (the checksums' own aside), every dataset's dtype, shape, chunking and compression, and
+    its values (read in blocks of rows, as a reader gets them: a damaged chunk either fails
+    to decompress or reads back otherwise); and the same per object, which names what
+    changed. Raises OSError / RuntimeError / KeyError where the file's structure is damaged."""
+    h = _Hashes()
     names: list[str] = []
     h5.visit(names.append)
     _hash_attrs(h, h5)
     for name in sorted(names):
         obj = h5[name]
+        h.begin(name)
         h.update(b"G" if isinstance(obj, h5py.Group) else b"D")
         h.update(name.encode() + b"\0")
         _hash_attrs(h, obj)
-        if not isinstance(obj, h5py.Dataset):
-            continue
-        h.update(obj.dtype.str.encode() + str(obj.shape).encode() + str(obj.chunks).encode()
-                 + str(obj.compression).encode())
-        step = max(1, (obj.chunks or obj.shape or (1,))[0]) * max(1, DIGEST_BLOCK_ROWS)
-        if obj.ndim == 0 or obj.size == 0:
-            v = obj[()]
-            h.update(repr(v).encode() if obj.dtype.kind == "O"
-                     else np.ascontiguousarray(v).tobytes())
-            continue
-        for start in range(0, obj.shape[0], step):  # a block of rows at a time
-            try:
-                block = obj[start:start + step]
-            except (OSError, RuntimeError, ValueError) as exc:  # a damaged chunk: named
-                raise OSError(f"dataset {name}: {str(exc).splitlines()[0]}") from exc
-            h.update(repr(block.tolist()).encode() if block.dtype.kind == "O"
-                     else np.ascontiguousarray(block).tobytes())
-    return h.hexdigest()
+        if isinstance(obj, h5py.Dataset):
+            _hash_dataset(h, name, obj)
+    return h.whole.hexdigest(), {k: v.hexdigest() for k, v in h.parts.items()}
+
+
+def content_digest(h5: h5py.File) -> str:
+    """The file's content checksum (see :func:`content_digests`)."""
+    return content_digests(h5)[0]
 
 
 def seal(h5: h5py.File) -> None:
-    """Write the content checksum (the last thing a writer does before closing)."""
+    """Write the content checksums (the last thing a writer does before closing)."""
     h5.flush()
-    h5.attrs[DIGEST_ATTR] = content_digest(h5)
+    whole, parts = content_digests(h5)
+    h5.attrs[DIGEST_ATTR] = whole
+    h5.attrs[PARTS_ATTR] = json.dumps(parts, sort_keys=True)
 
 
 def check_digest(h5: h5py.File) -> str | None:
     """``None`` when the content matches its checksum; ``"none"`` for a file written before
-    checksums; else the one-line problem."""
+    checksums; else the one-line problem, naming the datasets (or groups, or ``/`` for the
+    root's attributes) whose content changed where the file has per-object checksums."""
     want = h5.attrs.get(DIGEST_ATTR)
     if want is None:
         return "none"
     try:
-        have = content_digest(h5)
+        have, parts = content_digests(h5)
     except (OSError, RuntimeError, KeyError, ValueError) as exc:
         return f"content unreadable while checking its checksum ({str(exc).splitlines()[0]})"
-    if have != str(want):
-        return ("content checksum mismatch: the file's bytes changed after it was written "
-                "(a damaged copy or disk); restore it or collect / render it again")
-    return None
+    recorded = h5.attrs.get(PARTS_ATTR)
+    try:
+        want_parts = json.loads(recorded) if recorded is not None else {}
+    except (TypeError, ValueError):
+        want_parts = None
+    if have == str(want):
+        if recorded is not None and want_parts != parts:
+            return (f"the per-object checksums ({PARTS_ATTR}) are damaged; the content "
+                    "matches its checksum: restore the file or render it again")
+        return None
+    want_parts = want_parts or {}
+    changed = sorted(set(parts) ^ set(want_parts)
+                     | {k for k in parts if k in want_parts and parts[k] != want_parts[k]})
+    where = ""
+    if want_parts and changed:
+        shown = ", ".join("/" + k.lstrip("/") for k in changed[:4])
+        where = f" in {shown}" + (f" and {len(changed) - 4} more" if len(changed) > 4 else "")
+    return (f"content checksum mismatch{where}: the file's bytes changed after it was "
+            "written (a damaged copy or disk); restore it or collect / render it again")
 
 
 def digest_problem(path: str | os.PathLike) -> str | None:
