@@ -228,7 +228,8 @@ def test_the_lot_map_draws_agents_and_the_video_shows_them(tmp_path):
     c, r = video._to_map(285.0, 230.0, px)
     assert not np.array_equal(shown[r, c], plain[r, c])
     changed = np.argwhere((shown != plain).any(axis=-1))
-    assert np.abs(changed - [r, c]).max() <= 4
+    from scenarios.lotmap import PEDESTRIAN_TICK_M  # the dot and its heading tick, no more
+    assert np.abs(changed - [r, c]).max() <= max(4, int(np.ceil(PEDESTRIAN_TICK_M * px)) + 2)
     # a route file without agents draws none
     h5py = pytest.importorskip("h5py")
     with h5py.File(tmp_path / "old.h5", "w") as f:

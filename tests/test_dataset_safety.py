@@ -187,7 +187,8 @@ def test_a_full_disk_drops_the_route_and_keeps_the_earlier_ones(tiny_fs):
     before = {p.name: p.read_bytes() for p in folder.glob("*.h5")}
     assert len(before) == 1
     filler = tiny_fs / "filler"
-    with open(filler, "wb") as f:  # fill the disk but for a few kB
+    with open(filler, "wb", buffering=0) as f:  # fill the disk but for a few kB (unbuffered:
+        # nothing left to flush at close)
         try:
             while True:
                 f.write(b"\0" * 65536)

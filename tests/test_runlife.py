@@ -101,10 +101,10 @@ def test_graceful_sigint_then_interrupted_and_the_handler_comes_back():
     calls = []
     old = signal.getsignal(signal.SIGINT)
     with pytest.raises(runfolder.Interrupted) as e:
-        with runfolder.graceful_sigint(lambda: calls.append("first")):
+        with runfolder.graceful_sigint(lambda signum: calls.append(signum)):
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(0.05)
-            assert calls == ["first"]
+            assert calls == [signal.SIGINT]
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(1)
     assert e.value.exit_code == 130 and signal.getsignal(signal.SIGINT) is old

@@ -18,7 +18,7 @@ MAX_GAP_S = 0.100
 
 CHILD = r"""
 import json, sys, time
-from collector.cli import CollectConfig, choose_renderer, load_schedule, run_settings
+from collector.command import CollectConfig, choose_renderer, load_schedule, run_settings
 from collector.collect import Collection
 from collector.window import DriverWindow
 from controls.drivers import make_driver

@@ -216,7 +216,7 @@ PAPER_KEYS = ["route_id", "epoch", "slot", "start", "seed", "outcome", "time_s",
 def test_the_task_log_counts_yields_on_a_dynamic_task_only():
     """A paper task's line keeps its keys; a dynamic task's adds the agents' (pybullet)."""
     from trainer.evaluation.episode import run_episode
-    from trainer.evaluation.evaluate import agent_lines, agent_summary
+    from trainer.evaluation.reports import agent_lines, agent_summary
 
     paper = protocol_schedule("paper", epochs=1).routes[0]
     dyn = protocol_schedule("dynamic", epochs=1).routes[0]
