@@ -37,6 +37,7 @@ import json
 import os
 import shutil
 import warnings
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator, Mapping
@@ -109,29 +110,30 @@ class RouteFileError(ValueError):
 # the content checksum
 # --------------------------------------------------------------------------------------
 DIGEST_ATTR = "content_sha256"  # root attribute: SHA-256 of everything else in the file
-PARTS_ATTR = "content_sha256_parts"  # root attribute: JSON {object name: its own SHA-256}
+PARTS_ATTR = "content_sha256_parts"  # root attribute: JSON {object name: its CRC-32}
 DIGEST_BLOCK_ROWS = 16  # chunks' worth of rows read at once while hashing
 _OWN_ATTRS = (DIGEST_ATTR, PARTS_ATTR)  # the checksums' own attributes, not hashed
 
 
 class _Hashes:
-    """The file's SHA-256 and, fed the same bytes, one per object (``"/"``: the root's
-    attributes): the whole says whether anything changed, a part says where."""
+    """The file's SHA-256 and, fed the same bytes, a CRC-32 per object (``"/"``: the root's
+    attributes): the whole says whether anything changed, a part says where (a CRC: the
+    SHA-256 already guards the content, and a second SHA-256 would double the cost)."""
 
     def __init__(self) -> None:
         import hashlib
 
-        self._new = hashlib.sha256
         self.whole = hashlib.sha256()
-        self.parts: dict[str, Any] = {}
-        self.part = self.parts.setdefault("/", hashlib.sha256())
+        self.parts: dict[str, int] = {"/": 0}
+        self.name = "/"
 
     def begin(self, name: str) -> None:
-        self.part = self.parts.setdefault(name, self._new())
+        self.name = name
+        self.parts.setdefault(name, 0)
 
     def update(self, b: bytes) -> None:
         self.whole.update(b)
-        self.part.update(b)
+        self.parts[self.name] = zlib.crc32(b, self.parts[self.name])
 
 
 def _hash_attrs(h, obj) -> None:
@@ -185,7 +187,7 @@ def content_digests(h5: h5py.File) -> tuple[str, dict[str, str]]:
         _hash_attrs(h, obj)
         if isinstance(obj, h5py.Dataset):
             _hash_dataset(h, name, obj)
-    return h.whole.hexdigest(), {k: v.hexdigest() for k, v in h.parts.items()}
+    return h.whole.hexdigest(), {k: f"{v:08x}" for k, v in h.parts.items()}
 
 
 def content_digest(h5: h5py.File) -> str:
