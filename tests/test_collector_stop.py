@@ -25,19 +25,11 @@ import time
 import pytest
 
 from collector.window import make_layout
-from tests.xdisplay import XServer, require_tools
+from tests.xdisplay import xserver  # noqa: F401 - the fixture
 
 COLLECT = [sys.executable, "-m", "collector.cli"]
 STOP_WITHIN_S = 2.0
 ANSI = re.compile(r"\x1b\[[0-9;?<>=]*[A-Za-z~]|\x1b[()][A-Z0-9]|\x1b[=>]|\x1b\][^\x07]*\x07")
-
-
-@pytest.fixture(scope="module")
-def xserver():
-    require_tools()
-    x = XServer()
-    yield x
-    x.close()
 
 
 class Terminal:

@@ -12,7 +12,7 @@ import sys
 
 import pytest
 
-from tests.xdisplay import XServer, require_tools
+from tests.xdisplay import xserver  # noqa: F401 - the fixture
 
 MAX_GAP_S = 0.100
 
@@ -50,14 +50,6 @@ finally:
     collection.close()
 json.dump({"frames": frames, "rendered": summary.rendered}, open(sys.argv[1], "w"))
 """
-
-
-@pytest.fixture(scope="module")
-def xserver():
-    require_tools()
-    x = XServer()
-    yield x
-    x.close()
 
 
 def test_the_window_keeps_its_frame_rate_while_routes_render(xserver, tmp_path):

@@ -17,7 +17,7 @@ import pytest
 
 from collector.window import make_layout
 from tests.keytimeline import PARALLEL_PARK, PARALLEL_PARK_SCHEDULE
-from tests.xdisplay import XServer, require_tools
+from tests.xdisplay import xserver  # noqa: F401 - the fixture
 
 TITLE = "parking-collect"
 COLLECT = [sys.executable, "-m", "collector.cli"]
@@ -29,14 +29,6 @@ slots = ["2-2"]
 seeds = [0]
 train = ["aligned"]
 """
-
-
-@pytest.fixture(scope="module")
-def xserver():
-    require_tools()
-    x = XServer()
-    yield x
-    x.close()
 
 
 def start(xserver, args, **env):

@@ -118,3 +118,12 @@ def read_xwd(data: bytes) -> np.ndarray:
         return ((word & mask) >> shift).astype(np.uint8)
 
     return np.stack([channel(red_mask), channel(green_mask), channel(blue_mask)], axis=-1)
+
+
+@pytest.fixture(scope="module")
+def xserver():
+    """One Xvfb for the module's tests (skipped where Xvfb or xdotool is missing)."""
+    require_tools()
+    x = XServer()
+    yield x
+    x.close()
