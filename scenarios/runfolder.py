@@ -50,7 +50,9 @@ KINDS = {
     "eval": ("parking-eval", "a closed-loop test"),
     "pipeline": ("parking-pipeline", "a recipe's folder"),
     "carla-export": ("parking-data export-carla", "a CARLA export"),
+    "lerobot-export": ("parking-data export-lerobot", "a LeRobot export"),
 }
+EXPORT_PLAN = ".parking-export"  # export-lerobot's state folder (its plan): its marker
 # files a folder may hold and still count as empty: locks, write probes, the marker
 _IGNORED = {MARKER, ".lock", ".manifest.lock", ".write_test", ".write-test"}
 
@@ -90,6 +92,8 @@ def infer_kind(folder: Path) -> str | None:
     """The kind of a folder written before the marker, from the files only its kind writes
     (None when none of ours is recognised)."""
     names = set(os.listdir(folder))
+    if EXPORT_PLAN in names:
+        return "lerobot-export"
     if "pipeline.json" in names:
         return "pipeline"
     if "last.pt" in names or any(n.startswith("best-e") and n.endswith(".pt") for n in names):

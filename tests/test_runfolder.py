@@ -115,6 +115,20 @@ def test_eval_refuses_a_bad_schedule_before_making_the_folder(tmp_path):
         assert not out.exists(), args
 
 
+def test_a_lerobot_export_is_named_in_another_commands_refusal(tmp_path):
+    """export-lerobot's folder (its plan file is its marker) is refused as what it is."""
+    out = tmp_path / "export"
+    out.mkdir()
+    (out / runfolder.EXPORT_PLAN).mkdir()
+    (out / runfolder.EXPORT_PLAN / "plan.json").write_text("{}")
+    (out / "README.md").write_text("a dataset card\n")
+    before = snapshot(out)
+    p = run("parking-eval", "--driver", "expert", "--out", out, "--slots", "2-1",
+            "--starts", "1")
+    assert_one_line(p, 2, "a LeRobot export")
+    assert snapshot(out) == before
+
+
 def test_eval_starts_default_to_all_of_the_protocols():
     """``--starts`` left out means every start of the protocol: 6, and 4 for parallel (the
     parallel test's own command, ``--protocol parallel`` alone, is not refused)."""

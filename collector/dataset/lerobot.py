@@ -41,6 +41,7 @@ import numpy as np
 from collector.dataset.routefile import (CAMERA_NAMES, DRIVER_CODES, STATUS_COMPLETE,
                                          STATUS_DRIVE_ONLY, RouteFile, RouteFileError,
                                          list_routes)
+from scenarios import runfolder
 from scenarios.cliutil import atomic_write
 
 CODEBASE_VERSION = "v3.0"
@@ -50,7 +51,7 @@ DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
 EPISODES_PATH = "meta/episodes/chunk-000/file-000.parquet"
 TASKS_PATH = "meta/tasks.parquet"
-STATE_DIR = ".parking-export"
+STATE_DIR = runfolder.EXPORT_PLAN  # the export's state and its folder's marker
 PLAN_VERSION = 1
 INSTALL_HINT = "pip install -e '.[lerobot]'"
 ROBOT_TYPE = "parking_car"
