@@ -10,6 +10,7 @@ is written (move it away). ``limit`` counts the routes *driven* in this run.
 
 from __future__ import annotations
 
+import os
 import signal
 import time
 from dataclasses import dataclass, field, replace
@@ -184,9 +185,9 @@ class Collection:
     def prepare(self) -> None:
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
-            probe = self.folder / ".write-test"
+            probe = self.folder / f".write-test-{os.getpid()}"  # its own: shards share --out
             probe.write_bytes(b"")
-            probe.unlink()
+            probe.unlink(missing_ok=True)
         except OSError as e:
             raise CollectError(f"cannot write to --out {self.cfg.out}: "
                                f"{e.strerror or e}") from None

@@ -62,7 +62,7 @@ class FolderKindError(UsageError):
 
 
 def _ignored(name: str) -> bool:
-    return name in _IGNORED or name.startswith(".lock.shard-")
+    return name in _IGNORED or name.startswith((".lock.shard-", ".write-test-", ".write_test-"))
 
 
 def _json(path: Path):

@@ -503,9 +503,9 @@ def _locked(cfg: EvalConfig, out: Path) -> int:
     """The test in ``out`` (made if missing), under its lock."""
     try:
         out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".write_test"
+        probe = out / f".write_test-{os.getpid()}"  # its own: two tests may meet here
         probe.write_text("")
-        probe.unlink()
+        probe.unlink(missing_ok=True)
     except OSError as e:
         return _refused(f"cannot write to --out {out}: {e.strerror}", 1)
     from collector.dataset.lock import FolderLock, LockedError
