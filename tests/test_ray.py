@@ -302,20 +302,23 @@ def _ray_workers_running(name: str) -> list[int]:
 
 
 def test_a_worker_killed_mid_task_is_retried_and_the_test_completes(tmp_path, ray_address):
-    """SIGKILL to a worker 0.75 s into a scene (six tasks, several s): its scene runs again on
+    """SIGKILL to a worker while it runs a scene (six tasks): its scene runs again on
     another worker (max_retries=1), and the log has every task once, as the pool's."""
     out = tmp_path / "ev"
     proc = popen("parking-eval", "--driver", "expert", "--slots", "2-1,2-3", "--starts", "6",
                  "--ray", ray_address, "--out", out)
     try:
         deadline, killed = time.monotonic() + 120, None
+        # a worker is mid-scene while Ray names its process ray::_ray_group: it is killed the
+        # first time one is seen (a scene lasts well under a second on a fast machine, so a
+        # pause to see it twice could miss every scene: CI's "no Ray worker ran a scene")
         while killed is None and time.monotonic() < deadline and proc.poll() is None:
             busy = _ray_workers_running("_ray_group")
-            time.sleep(0.75)  # mid-scene: the world is built and the expert drives
-            still = [pid for pid in busy if pid in _ray_workers_running("_ray_group")]
-            if still:
-                killed = still[0]
+            if busy:
+                killed = busy[0]
                 os.kill(killed, signal.SIGKILL)
+            else:
+                time.sleep(0.01)
         assert killed is not None, "no Ray worker ran a scene"
         _, err = proc.communicate(timeout=600)
     finally:
