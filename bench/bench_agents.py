@@ -17,13 +17,13 @@ from __future__ import annotations
 import argparse
 import time
 
-from scenarios import agents as ag
-from scenarios import goal
-from scenarios.episode import EpisodeRules, EpisodeRunner
-from scenarios.kinematic import KinematicWorld
-from scenarios.presets import protocol_schedule
-from scenarios.scene import generate_scene
-from scenarios.world import ParkingWorld
+from scenarios.core import agents as ag
+from scenarios.core import goal
+from scenarios.sim.episode import EpisodeRules, EpisodeRunner
+from scenarios.sim.kinematic import KinematicWorld
+from scenarios.tasks.presets import protocol_schedule
+from scenarios.core.scene import generate_scene
+from scenarios.sim.world import ParkingWorld
 
 TASK = protocol_schedule("dynamic").routes[7]
 

@@ -31,10 +31,10 @@ from collector.dataset.routefile import RouteFile  # noqa: E402
 from collector.session import RouteRules, RouteSession  # noqa: E402
 from collector.status import Requests, StatusBoard  # noqa: E402
 from controls.expert import Expert  # noqa: E402
-from scenarios.presets import get_schedule  # noqa: E402
-from scenarios.scene import generate_scene  # noqa: E402
-from scenarios.vehicle import VehicleParams  # noqa: E402
-from scenarios.world import ParkingWorld  # noqa: E402
+from scenarios.tasks.presets import get_schedule  # noqa: E402
+from scenarios.core.scene import generate_scene  # noqa: E402
+from scenarios.core.vehicle import VehicleParams  # noqa: E402
+from scenarios.sim.world import ParkingWorld  # noqa: E402
 
 
 def bare_loop(spec, scene) -> float:

@@ -1,5 +1,5 @@
 """Conditions benchmark: the four cameras at 400 x 300 (RGB + depth + classes) under every
-condition of scenarios/conditions.py, against noon in the same run.
+condition of scenarios/core/conditions.py, against noon in the same run.
 
     python bench/bench_conditions.py [--frames 60] [--rounds 3]
 
@@ -21,13 +21,13 @@ os.environ.setdefault("EGL_PLATFORM", "surfaceless")
 
 from dataclasses import replace  # noqa: E402
 
-from scenarios import lot  # noqa: E402
-from scenarios.cameras import CAMERAS  # noqa: E402
-from scenarios.conditions import NAMES  # noqa: E402
-from scenarios.scene import generate_scene  # noqa: E402
-from scenarios.sensors import CameraRig  # noqa: E402
-from scenarios.vehicle import VehicleState  # noqa: E402
-from scenarios.world import ParkingWorld  # noqa: E402
+from scenarios.core import lot  # noqa: E402
+from scenarios.render.cameras import CAMERAS  # noqa: E402
+from scenarios.core.conditions import NAMES  # noqa: E402
+from scenarios.core.scene import generate_scene  # noqa: E402
+from scenarios.render.sensors import CameraRig  # noqa: E402
+from scenarios.core.vehicle import VehicleState  # noqa: E402
+from scenarios.sim.world import ParkingWorld  # noqa: E402
 
 SPEC = generate_scene(3, "3-9", 0)  # 58 parked cars: a crowded lot
 

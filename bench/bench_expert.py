@@ -6,7 +6,7 @@
 
 Per route: ``plan`` = Expert.plan() (candidate legs + closed-loop sweep check), ``drive`` =
 simulate_route with that plan (10 Hz expert + 30 Hz physics + per-tick collision and goal
-checks). Baseline, measured in the same run: as many physics ticks of scenarios.vehicle.step
+checks). Baseline, measured in the same run: as many physics ticks of scenarios.core.vehicle.step
 with a constant command and the same per-tick collision check, i.e. what any driver costs
 in this loop. The ratio says what the expert adds on top.
 """
@@ -22,11 +22,11 @@ import time
 import numpy as np
 
 from controls.expert import Expert, simulate_route
-from scenarios import presets
-from scenarios.geometry import boxes_overlap_many
-from scenarios.kinematic import obstacle_array
-from scenarios.scene import generate_scene, obstacles
-from scenarios.vehicle import VehicleParams, VehicleState, step
+from scenarios.tasks import presets
+from scenarios.core.geometry import boxes_overlap_many
+from scenarios.sim.kinematic import obstacle_array
+from scenarios.core.scene import generate_scene, obstacles
+from scenarios.core.vehicle import VehicleParams, VehicleState, step
 
 
 def baseline_ticks(spec, start, n_ticks: int, params: VehicleParams) -> float:

@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     load0 = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        from scenarios.presets import get_schedule
+        from scenarios.tasks.presets import get_schedule
 
         first = get_schedule("test").routes[0]
         one = get_schedule("test", slots=(first.target_slot,), starts=1).routes[0]

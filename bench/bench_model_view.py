@@ -37,12 +37,12 @@ from collector.loop import LoopConfig  # noqa: E402
 from collector.session import RouteRules, RouteSession  # noqa: E402
 from collector.status import Requests, StatusBoard  # noqa: E402
 from controls.expert.driver import ExpertDriver  # noqa: E402
-from scenarios import profiles as profiles_mod  # noqa: E402
-from scenarios import sensors  # noqa: E402
-from scenarios.clock import CONTROL_HZ, PHYSICS_HZ  # noqa: E402
-from scenarios.presets import get_schedule  # noqa: E402
-from scenarios.profiles import FULL, get_profile  # noqa: E402
-from scenarios.scene import generate_scene  # noqa: E402
+from scenarios.render import profiles as profiles_mod  # noqa: E402
+from scenarios.render import sensors  # noqa: E402
+from scenarios.core.clock import CONTROL_HZ, PHYSICS_HZ  # noqa: E402
+from scenarios.tasks.presets import get_schedule  # noqa: E402
+from scenarios.render.profiles import FULL, get_profile  # noqa: E402
+from scenarios.core.scene import generate_scene  # noqa: E402
 
 TARGET_FPS = 150.0
 

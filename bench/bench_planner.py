@@ -30,9 +30,9 @@ import numpy as np
 from controls.expert import Expert
 from controls.expert import search
 from controls.expert.planner import PlanningError
-from scenarios.presets import protocol_schedule
-from scenarios.scene import generate_scene
-from scenarios.vehicle import VehicleParams
+from scenarios.tasks.presets import protocol_schedule
+from scenarios.core.scene import generate_scene
+from scenarios.core.vehicle import VehicleParams
 
 
 def _timed(make_plan, fast: bool):

@@ -41,11 +41,11 @@ from controls.expert.planner import obstacle_array
 from controls.expert.recovery import simulate_from_state
 from controls.expert.simulate import NO_PLAN
 from controls.expert.search import clearance
-from scenarios import goal, lot
-from scenarios.geometry import boxes_overlap_many
-from scenarios.routes import POSITION_OFFSETS_CARLA, POSITIONS
-from scenarios.scene import generate_scene, obstacles
-from scenarios.vehicle import VehicleParams, VehicleState, step
+from scenarios.core import goal, lot
+from scenarios.core.geometry import boxes_overlap_many
+from scenarios.tasks.routes import POSITION_OFFSETS_CARLA, POSITIONS
+from scenarios.core.scene import generate_scene, obstacles
+from scenarios.core.vehicle import VehicleParams, VehicleState, step
 
 KINDS = ("route", "in_slot", "past", "near", "route")
 POS_RANGE = 1.5  # m
@@ -202,7 +202,7 @@ def run_states(a: argparse.Namespace, cache: dict, params) -> list[dict]:
             return None
         key = spec.to_json()
         if key not in worlds:
-            from scenarios.world import ParkingWorld
+            from scenarios.sim.world import ParkingWorld
 
             worlds[key] = ParkingWorld(spec, params, renderer="tiny")
         return worlds[key]

@@ -14,12 +14,12 @@ from __future__ import annotations
 import argparse
 import time
 
-from scenarios import goal, lot
-from scenarios.episode import Decision, EpisodeRules, EpisodeRunner, Stop
-from scenarios.kinematic import KinematicWorld
-from scenarios.routes import RouteSpec
-from scenarios.scene import generate_scene
-from scenarios.world import ParkingWorld
+from scenarios.core import goal, lot
+from scenarios.sim.episode import Decision, EpisodeRules, EpisodeRunner, Stop
+from scenarios.sim.kinematic import KinematicWorld
+from scenarios.tasks.routes import RouteSpec
+from scenarios.core.scene import generate_scene
+from scenarios.sim.world import ParkingWorld
 
 CMD = Stop(0.0, 0.0, 0.2, False)  # standing still, wheels turned: no verdict, no collision
 

@@ -30,12 +30,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from collector.dashboard import CollectorDashboard  # noqa: E402
 from collector.status import Requests, RouteStatus, Status, StatusBoard  # noqa: E402
 from collector.window import DriverWindow, driver_view_rgb  # noqa: E402
-from scenarios import lot  # noqa: E402
-from scenarios.cameras import CAMERAS  # noqa: E402
-from scenarios.scene import generate_scene  # noqa: E402
-from scenarios.sensors import CameraRig  # noqa: E402
-from scenarios.vehicle import VehicleState  # noqa: E402
-from scenarios.world import ParkingWorld, quiet_stdout  # noqa: E402
+from scenarios.core import lot  # noqa: E402
+from scenarios.render.cameras import CAMERAS  # noqa: E402
+from scenarios.core.scene import generate_scene  # noqa: E402
+from scenarios.render.sensors import CameraRig  # noqa: E402
+from scenarios.core.vehicle import VehicleState  # noqa: E402
+from scenarios.sim.world import ParkingWorld, quiet_stdout  # noqa: E402
 
 TARGET = "2-10"
 
@@ -183,7 +183,7 @@ def main(argv=None) -> int:
                                      yaw=-math.pi / 2, v=1.2))
         w = bench_window(world, args.n, args.screenshots)
         print(f"renderer: {'EGL' if world.use_egl else 'TinyRenderer'}")
-        from scenarios import glrender
+        from scenarios.render import glrender
 
         rates = {"pybullet": bench_view_rate(world, "pybullet")}
         if glrender.gl_available():

@@ -5,7 +5,7 @@
 State ticks: vehicle model + pose sync + pybullet collision query, the drive loop's
 per-tick cost; baseline = the pure vehicle model alone (no pybullet), same run.
 Camera frames: all four cameras (RGB + depth + classes) on a full scene while driving the
-aisle, at 400 x 300 and at the model's 112 x 112: the moderngl renderer (scenarios/glrender.py,
+aisle, at 400 x 300 and at the model's 112 x 112: the moderngl renderer (scenarios/render/glrender.py,
 with and without sun shadow maps) beside pybullet's EGL and TinyRenderer paths in the same run
 (the baselines; ratios printed). Driver's chase view (480 x 360 RGB): GL against pybullet EGL.
 Targets (2-core machine): >= 2000 state ticks/s; four cameras >= 50 frames/s at 400 x 300 and
@@ -23,12 +23,12 @@ os.environ.setdefault("EGL_PLATFORM", "surfaceless")
 
 from dataclasses import replace  # noqa: E402
 
-from scenarios import lot  # noqa: E402
-from scenarios.cameras import CAMERAS  # noqa: E402
-from scenarios.scene import generate_scene  # noqa: E402
-from scenarios.sensors import CameraRig  # noqa: E402
-from scenarios.vehicle import VehicleParams, VehicleState, step  # noqa: E402
-from scenarios.world import ParkingWorld  # noqa: E402
+from scenarios.core import lot  # noqa: E402
+from scenarios.render.cameras import CAMERAS  # noqa: E402
+from scenarios.core.scene import generate_scene  # noqa: E402
+from scenarios.render.sensors import CameraRig  # noqa: E402
+from scenarios.core.vehicle import VehicleParams, VehicleState, step  # noqa: E402
+from scenarios.sim.world import ParkingWorld  # noqa: E402
 
 SPEC = generate_scene(3, "3-9", 0)  # 58 parked cars: a crowded lot
 
@@ -69,7 +69,7 @@ def camera_fps(world: ParkingWorld, renderer: str, frames: int, size=(400, 300),
 
 def chase_fps(world: ParkingWorld, renderer: str, frames: int) -> float:
     from collector.window import CHASE_CAMERA, driver_view_rgb
-    from scenarios import glrender
+    from scenarios.render import glrender
 
     draw = glrender.driver_view_rgb if renderer == "gl" else driver_view_rgb
     world.reset(lot.Pose2D(lot.AISLE_X, 236.0, -1.5708))
@@ -92,7 +92,7 @@ def main() -> None:
     pure, world = state_ticks(a.ticks)
     print(f"state ticks/s: world {world:,.0f} (target >= 2000) | pure vehicle model {pure:,.0f}"
           f" | ratio world/pure {world / pure:.2f}")
-    from scenarios import glrender
+    from scenarios.render import glrender
 
     with ParkingWorld(SPEC, renderer="auto") as w:
         have_gl = glrender.gl_available()

@@ -22,9 +22,9 @@ import math
 
 import numpy as np
 
-from scenarios.cameras import CameraSpec, project_points
+from scenarios.render.cameras import CameraSpec, project_points
 
-EGO_CLASS = 5  # scenarios.world.CLASS_NAMES.index("ego")
+EGO_CLASS = 5  # scenarios.sim.world.CLASS_NAMES.index("ego")
 CAMERA_CLEARANCE_M = 0.5  # m: a pole this close to the camera is faded (it fills the view)
 GHOST_MARGIN_M = 0.05  # m added to a pole's radius for the overlap test (the lamp's bracket)
 

@@ -26,8 +26,8 @@ import sys
 
 from collector.command import (PROG, RECORDED_KINDS, CollectConfig, collect, load_schedule,
                                run, run_settings)
-from scenarios.cliutil import Parser, UsageError, add_image_size_option, add_renderer_option
-from scenarios.presets import SCHEDULE_NAMES
+from scenarios.tools.cliutil import Parser, UsageError, add_image_size_option, add_renderer_option
+from scenarios.tasks.presets import SCHEDULE_NAMES
 
 # the typed API lives in collector/command.py; these names stay importable from here
 __all__ = ["CollectConfig", "RECORDED_KINDS", "build_parser", "collect", "load_schedule",
@@ -63,7 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add_collecting_options(g) -> None:
     from controls.drivers import driver_kinds
-    from scenarios.routes import SPLITS
+    from scenarios.tasks.routes import SPLITS
 
     g.add_argument("--driver", metavar="KIND",
                    help="who drives: " + ", ".join(driver_kinds()) + " (default: gamepad "
@@ -128,7 +128,7 @@ def _add_collecting_options(g) -> None:
     add_renderer_option(g, help="camera renderer for the sensors (auto = moderngl where a GL "
                                 "context can be made, else pybullet's EGL when it loads, else "
                                 "TinyRenderer)")
-    from scenarios.rayutil import add_ray_option
+    from scenarios.tools.rayutil import add_ray_option
 
     add_ray_option(g, "routes (one route per task, drive and sensors; the folder must be "
                       "one every node can see)")

@@ -40,10 +40,10 @@ from collector.dataset.rerender import RenderResult
 from collector.render_queue import RenderQueue, remove_unfinished
 from collector.session import RouteEnd, RouteRules, RouteSession
 from collector.status import Requests, Status, StatusBoard
-from scenarios.clock import PHYSICS_HZ
-from scenarios.profiles import FULL, SensorProfile
-from scenarios.routes import RouteSpec, Schedule
-from scenarios.scene import generate_scene
+from scenarios.core.clock import PHYSICS_HZ
+from scenarios.render.profiles import FULL, SensorProfile
+from scenarios.tasks.routes import RouteSpec, Schedule
+from scenarios.core.scene import generate_scene
 
 
 class CollectError(RuntimeError):
@@ -70,7 +70,7 @@ class CollectionConfig:
     render_workers: int = 1  # 0 = render inline after each route
     image_size: tuple[int, int] = (400, 300)  # px of every recorded camera
     renderer: str = "auto"  # pybullet renderer of the sensor workers
-    # what the sensors record (scenarios.profiles); None: drive only, sensors rendered
+    # what the sensors record (scenarios.render.profiles); None: drive only, sensors rendered
     # later (parking-data render, or a later run with a profile). Default: the full rig
     # at image_size
     profile: SensorProfile | None = FULL
@@ -196,7 +196,7 @@ class Collection:
         except LockedError as e:
             raise CollectError(str(e)) from None
         try:
-            from scenarios.runfolder import mark
+            from scenarios.tools.runfolder import mark
 
             mark(self.cfg.out, "dataset")  # the root says what it holds
             self._prepare_locked()
@@ -461,7 +461,7 @@ def drive_route(r: RouteSpec, folder: Path, preset: str, cfg: CollectionConfig, 
             "driver": cfg.driver_name, "driver_name": cfg.person or cfg.driver_name,
             "image_size": "x".join(map(str, cfg.recorded_size)),
             "shard": f"{cfg.shard[0]}/{cfg.shard[1]}",
-            "condition": r.condition}  # light and weather (scenarios.conditions)
+            "condition": r.condition}  # light and weather (scenarios.core.conditions)
     noise = getattr(driver, "noise_spec", "")  # controls/noise.py: a noisy expert
     if noise:
         meta["noise"] = noise

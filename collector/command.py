@@ -20,11 +20,11 @@ import sys
 import warnings
 from dataclasses import dataclass
 
-from scenarios.cliutil import UsageError
-from scenarios.presets import ScheduleError, get_schedule, load_custom_schedule
-from scenarios.routes import Schedule
-from scenarios.runfolder import graceful_sigint
-from scenarios.schedule_report import schedule_json, schedule_table
+from scenarios.tools.cliutil import UsageError
+from scenarios.tasks.presets import ScheduleError, get_schedule, load_custom_schedule
+from scenarios.tasks.routes import Schedule
+from scenarios.tools.runfolder import graceful_sigint
+from scenarios.tasks.schedule_report import schedule_json, schedule_table
 
 PROG = "parking-collect"
 
@@ -62,7 +62,7 @@ class CollectConfig:
     #                                  bound; None = 3 for the expert and the virtual pad,
     #                                  no bound for a person
     image_size: str = "400x300"  # px of every recorded camera
-    sensors: str = "full"  # what the sensors record: a profile (scenarios.profiles) or none
+    sensors: str = "full"  # what the sensors record: a profile (scenarios.render.profiles) or none
     view: str = "chase"  # window's driver view: chase | front
     renderer: str = "auto"  # camera renderer of the sensors: auto | gl | egl | tiny
     review: float | None = None  # s of the review screen after a parked route; None = 4
@@ -70,7 +70,7 @@ class CollectConfig:
     person: str | None = None  # --driver-name: who drives (stored with every route)
     no_rumble: bool = False  # no rumble pulses on the pad
     condition: str | None = None  # every route under this light and weather
-    #                               (scenarios.conditions); None = as the schedule says
+    #                               (scenarios.core.conditions); None = as the schedule says
     ray: str | None = None  # one route per Ray task: "local" or a Ray cluster's address
 
     def __post_init__(self) -> None:
@@ -138,7 +138,7 @@ class CollectConfig:
         self.image_wh
         self.profile
         if self.condition is not None:
-            from scenarios.conditions import UnknownConditionError, check
+            from scenarios.core.conditions import UnknownConditionError, check
 
             try:
                 check(self.condition)
@@ -180,7 +180,7 @@ class CollectConfig:
         """The sensor profile to record (None: drive only)."""
         if self.sensors == "none":
             return None
-        from scenarios.profiles import ProfileError, get_profile
+        from scenarios.render.profiles import ProfileError, get_profile
 
         try:
             p = get_profile(self.sensors)
@@ -200,7 +200,7 @@ def load_schedule(cfg: CollectConfig) -> Schedule:
         return schedule
     from dataclasses import replace
 
-    from scenarios.routes import with_condition
+    from scenarios.tasks.routes import with_condition
 
     # routes that differ only in their condition become one route (the first)
     routes: dict[str, object] = {}
@@ -272,7 +272,7 @@ def choose_renderer(asked: str, window: bool, warn) -> str:
     """
     if asked == "tiny":
         return "tiny"
-    from scenarios.glprobe import probe_egl
+    from scenarios.sim.glprobe import probe_egl
 
     ok, why = probe_egl()  # headless: the render workers (the answer is inherited)
     if ok and window:
@@ -341,7 +341,7 @@ def collect(cfg: CollectConfig, schedule: Schedule, echo=print, err=None) -> int
     from collector.status import Requests, StatusBoard
     from controls.device import DeviceError
     from controls.drivers import DriverError, make_driver
-    from scenarios.rayutil import RayError
+    from scenarios.tools.rayutil import RayError
 
     err = err or (lambda line: print(f"{PROG}: {line}", file=sys.stderr))
     held: list[str] = []  # a line said while the dashboard holds the terminal, shown after
@@ -449,7 +449,7 @@ def run(cfg: CollectConfig) -> int:
     """The command for a config built in Python (parking-pipeline's way in): the schedule
     loaded, listed or collected; a mistake is one line on stderr. Returns the exit code."""
     if cfg.ray is not None and not cfg.list_only:
-        from scenarios.rayutil import RayError, probe, require_ray
+        from scenarios.tools.rayutil import RayError, probe, require_ray
 
         try:  # a cluster that does not answer: one line, before Ray is even imported
             probe(cfg.ray)
@@ -468,9 +468,9 @@ def run(cfg: CollectConfig) -> int:
     if cfg.list_only:
         list_schedule(schedule, as_json=cfg.as_json)
         return 0
-    from scenarios.runfolder import FolderKindError, check
+    from scenarios.tools.runfolder import FolderKindError, check
 
-    try:  # a folder another command wrote is never collected into (scenarios/runfolder.py)
+    try:  # a folder another command wrote is never collected into (scenarios/tools/runfolder.py)
         check(cfg.out, "dataset")
     except FolderKindError as e:
         print(f"{PROG}: {e}", file=sys.stderr)

@@ -27,7 +27,7 @@ from textual.widgets import Footer, Header, Log, ProgressBar, Static
 
 from collector import viewfmt
 from collector.status import Requests, Status, StatusBoard
-from scenarios import lot
+from scenarios.core import lot
 
 GRID_ROWS = (2, 3)  # the rows that hold target slots, as the lot lays them out
 WORKER_STOP_S = 10.0  # the most the closed dashboard waits for the stopped drive loop

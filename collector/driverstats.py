@@ -40,7 +40,7 @@ def route_figures(rf: RouteFile) -> tuple[float, float, float]:
     if "position_error_m" in a:
         return (float(a["position_error_m"]), abs(float(a["orientation_error_deg"])),
                 float(a["park_time_s"]))
-    from scenarios.goal import pose_error
+    from scenarios.core.goal import pose_error
 
     f = rf.frames
     x, y, _, _, _, yaw = f["pose"][-1]
@@ -55,8 +55,8 @@ _EXPERT_CACHE: dict[str, tuple[float, float, float] | None] = {}
 def expert_figures(route_spec: dict, scene_spec: dict) -> tuple[float, float, float] | None:
     """The expert's (position error, orientation error, time to park) on a route, or None."""
     from controls.expert import simulate_route
-    from scenarios.routes import RouteSpec
-    from scenarios.scene import SceneSpec
+    from scenarios.tasks.routes import RouteSpec
+    from scenarios.core.scene import SceneSpec
 
     key = str(route_spec.get("route_id")) + str(route_spec.get("seed"))
     if key in _EXPERT_CACHE:

@@ -36,7 +36,7 @@ WORKER_NICE = 10  # the label worker's niceness above the collector's
 def labelling_expert(scene_spec, spec, params):
     """The expert that labels an attempt of route ``spec`` (a fresh one per attempt)."""
     from controls.expert import Expert
-    from scenarios import lot
+    from scenarios.core import lot
 
     return Expert(scene_spec, spec.target_slot, spec.start_pose, style=spec.style,
                   speed_limit_kmh=spec.speed_limit_kmh, params=params,

@@ -22,12 +22,12 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from scenarios.clock import PHYSICS_HZ
+from scenarios.core.clock import PHYSICS_HZ
 
 
 @dataclass(frozen=True)
 class LoopConfig:
-    hz: float = PHYSICS_HZ  # ticks per second (scenarios.clock)
+    hz: float = PHYSICS_HZ  # ticks per second (scenarios.core.clock)
     paced: bool = True  # sleep to real time (human drivers) or run flat out (expert)
 
     def __post_init__(self) -> None:

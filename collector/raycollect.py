@@ -20,7 +20,7 @@ from pathlib import Path
 from collector.collect import Collection, Summary, drive_route, route_path
 from collector.dataset.routefile import STATUS_DRIVE_ONLY
 from collector.loop import LoopConfig
-from scenarios.clock import PHYSICS_HZ
+from scenarios.core.clock import PHYSICS_HZ
 
 _DRIVERS: dict = {}  # per worker process: the driver of a config, built once
 
@@ -54,7 +54,7 @@ def ray_route(kind: str, payload: str, folder: str, preset: str, cfg, dcfg) -> t
     route; "render" (payload: a drive_only file) renders one. Returns ``(kind, payload,
     RouteResult | None, RenderResult | None, render error | None)``."""
     from collector.session import RouteEnd
-    from scenarios.routes import RouteSpec
+    from scenarios.tasks.routes import RouteSpec
 
     if kind == "render":
         return (kind, payload, None, *_render(payload, cfg.renderer))
@@ -70,7 +70,7 @@ def ray_route(kind: str, payload: str, folder: str, preset: str, cfg, dcfg) -> t
 def run_on_ray(col: Collection, dcfg, address: str, num_cpus: int | None = None) -> Summary:
     """Collect ``col``'s routes (prepared: the lock is held) as Ray tasks; the summary of
     the run, as :meth:`Collection.run` gives it. The lock is released at the end."""
-    from scenarios.rayutil import ray_session, run_tasks
+    from scenarios.tools.rayutil import ray_session, run_tasks
 
     folder = str(col.folder.resolve())
     renders = [str(route_path(col.folder.resolve(), r)) for r in col.routes

@@ -20,7 +20,7 @@ from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
 
 from collector.dataset.rerender import RenderResult, WorldCache, render_route
-from scenarios.profiles import SensorProfile
+from scenarios.render.profiles import SensorProfile
 
 
 def _worker_init(parent_pid: int) -> None:
@@ -58,7 +58,7 @@ def render_kept(path: str, renderer: str = "auto",
 
 class RenderQueue:
     """Routes waiting for their sensors, rendered by ``workers`` processes (0 = inline)
-    at ``profile`` (scenarios.profiles; None = the profile each file records)."""
+    at ``profile`` (scenarios.render.profiles; None = the profile each file records)."""
 
     def __init__(self, workers: int = 1, renderer: str = "auto", on_done=None,
                  on_error=None, profile: SensorProfile | None = None) -> None:

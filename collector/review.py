@@ -129,7 +129,7 @@ def _trajectory_map(window, world, info: ReviewInfo, scale: float):
     import pygame
 
     from collector.window import AMBER, EGO, draw_agents
-    from scenarios.lotmap import box_polygon, world_to_map
+    from scenarios.render.lotmap import box_polygon, world_to_map
 
     surf = window._map_surface(world.spec, getattr(world, "agents", ())).copy()
     s = window.layout.px_per_m

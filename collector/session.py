@@ -1,9 +1,9 @@
 """One route's life cycle: attempts from the start pose until the car is parked.
 
-Each attempt is one episode of :class:`scenarios.episode.EpisodeRunner` (the loop every
+Each attempt is one episode of :class:`scenarios.sim.episode.EpisodeRunner` (the loop every
 driver shares), paced by :func:`collector.loop.run_fixed_rate`. A runner hook records
 every control tick (10 Hz) into a :class:`RouteWriter` (``<route>.h5.partial``). The
-episode judge (:class:`scenarios.goal.EpisodeJudge`, the closed-loop test's own) ends it:
+episode judge (:class:`scenarios.core.goal.EpisodeJudge`, the closed-loop test's own) ends it:
 
 - **parked** (TSR: stopped, in reverse, in the target slot's success window for more than
   ``hold_s``) -> the file is finalised (atomic rename, status ``drive_only`` until its
@@ -57,16 +57,16 @@ from collector import viewfmt
 from collector.status import Requests, StatusBoard
 from controls.command import ControlEvent, is_input
 from controls.drivers import DeviceDriver, driver_role
-from scenarios import goal, lot
-from scenarios.clock import TICKS_PER_CONTROL
-from scenarios.episode import (START_HOLD_S, CannotDrive, Decision, EndedBy, EpisodeRules,
+from scenarios.core import goal, lot
+from scenarios.core.clock import TICKS_PER_CONTROL
+from scenarios.sim.episode import (START_HOLD_S, CannotDrive, Decision, EndedBy, EpisodeRules,
                                EpisodeRunner)
-from scenarios.geometry import pose_in_frame
-from scenarios.goal import Outcome
-from scenarios.routes import RouteSpec
-from scenarios.scene import SceneSpec
-from scenarios.vehicle import VehicleParams
-from scenarios.world import ParkingWorld
+from scenarios.core.geometry import pose_in_frame
+from scenarios.core.goal import Outcome
+from scenarios.tasks.routes import RouteSpec
+from scenarios.core.scene import SceneSpec
+from scenarios.core.vehicle import VehicleParams
+from scenarios.sim.world import ParkingWorld
 
 
 @dataclass(frozen=True)
@@ -92,7 +92,7 @@ class RouteRules:
 
 
 class RouteEnd(enum.Enum):
-    """How a route's session ended (not the judge's :class:`~scenarios.goal.Outcome` of an
+    """How a route's session ended (not the judge's :class:`~scenarios.core.goal.Outcome` of an
     attempt: a parked route is a TSR attempt, a kept failed one any other verdict)."""
 
     PARKED = "parked"

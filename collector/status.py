@@ -18,8 +18,8 @@ class RouteStatus:
     seed: int = 0
     target_slot: str = ""
     weather: int = 0
-    condition: str = "noon"  # light and weather (scenarios.conditions)
-    agents: int = 0  # moving people and cars asked for (scenarios.agents)
+    condition: str = "noon"  # light and weather (scenarios.core.conditions)
+    agents: int = 0  # moving people and cars asked for (scenarios.core.agents)
     start: str = ""
     attempt: int = 1  # 1 = first try; restarts count up
     discarded: int = 0  # attempts discarded on this route

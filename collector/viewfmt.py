@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 from collector.status import RouteStatus, Status
-from scenarios.weather import WEATHERS
+from scenarios.core.weather import WEATHERS
 
 CONTROLLER_LOST = "Controller lost - car braking, route paused: reconnect to resume"
 PAUSED = "Paused - press p in the dashboard to resume"

@@ -8,7 +8,7 @@
     window.close()
 
 The window holds no collection logic: it draws a :class:`~collector.status.Status` and
-the ego of a :class:`~scenarios.world.ParkingWorld`, and turns window events into the
+the ego of a :class:`~scenarios.sim.world.ParkingWorld`, and turns window events into the
 same request names the dashboard posts. The driver's view is rendered by pybullet (the
 expensive part: tens of ms with a software renderer), so it is rendered at a reduced
 size and at most ``view_hz`` times a second; between renders the last image is reused.
@@ -25,16 +25,16 @@ import numpy as np
 
 from collector import viewfmt
 from collector.status import Status
-from scenarios import lot
-from scenarios.cameras import CAMERAS, CameraSpec, project_points, pybullet_view
-from scenarios.glprobe import apply_sdl_hints
-from scenarios.goal import HOLD_TIME_S
-from scenarios.lotmap import (MAP_X, MAP_Y, agent_shapes, box_corners_world, box_polygon,
+from scenarios.core import lot
+from scenarios.render.cameras import CAMERAS, CameraSpec, project_points, pybullet_view
+from scenarios.sim.glprobe import apply_sdl_hints
+from scenarios.core.goal import HOLD_TIME_S
+from scenarios.render.lotmap import (MAP_X, MAP_Y, agent_shapes, box_corners_world, box_polygon,
                               heading_marker, lot_shapes, map_size, rect_to_map, target_box,
                               world_to_map)
-from scenarios.weather import shadow_polygons
-from scenarios.world import quiet_stdout
-from scenarios.weather import weather as get_weather
+from scenarios.core.weather import shadow_polygons
+from scenarios.sim.world import quiet_stdout
+from scenarios.core.weather import weather as get_weather
 
 VIEWS = ("chase", "front")
 
@@ -64,7 +64,7 @@ KERB = (175, 175, 170)
 SHADOW = (52, 53, 56)
 TARGET = (40, 190, 90)
 EGO = (40, 140, 220)
-CAR_CLASSES = (4, 5)  # scenarios.world.CLASS_NAMES: "vehicle", "ego"
+CAR_CLASSES = (4, 5)  # scenarios.sim.world.CLASS_NAMES: "vehicle", "ego"
 MESSAGE_BAR_H = 44  # px of the driver's next step along the bottom of the view
 POLE_GHOST = (200, 204, 210)  # a faded streetlight pole in the chase view
 MAP_COLOURS = {"road": ROAD, "lot": ASPHALT, "shadow": SHADOW, "target": TARGET,
@@ -102,7 +102,7 @@ def make_layout(size: tuple[int, int]) -> Layout:
 
 
 def draw_map_shape(surf, sh, px_per_m: float, offset=(0, 0)) -> None:
-    """One :class:`scenarios.lotmap.Shape` onto a pygame surface holding the map at
+    """One :class:`scenarios.render.lotmap.Shape` onto a pygame surface holding the map at
     ``offset`` (pixels): the one way the window's map and the review's draw a shape."""
     import pygame
 
@@ -135,7 +135,7 @@ def draw_map_shape(surf, sh, px_per_m: float, offset=(0, 0)) -> None:
 
 
 def _draw_heading(surf, sh, px_per_m: float, offset) -> None:
-    """A moving agent's heading (scenarios.lotmap.heading_marker): white, or black on a
+    """A moving agent's heading (scenarios.render.lotmap.heading_marker): white, or black on a
     light car (a white moving car keeps a visible nose)."""
     import pygame
 
@@ -161,14 +161,14 @@ def draw_agents(surf, world, px_per_m: float, offset=(0, 0)) -> None:
 
 def driver_view_rgb(world, cam: CameraSpec, pose=None, renderer: str = "pybullet") -> np.ndarray:
     """RGB (H, W, 3) uint8 of one camera on the ego: ``renderer`` "gl" draws it with the GL
-    camera renderer (scenarios.glrender, no sun shadow map: a few ms), else the world's
+    camera renderer (scenarios.render.glrender, no sun shadow map: a few ms), else the world's
     pybullet client renders it (tens of ms on a software renderer).
 
     Only the colour image: no depth conversion or class labels (those are for recording).
     """
     pose = pose or world.state
     if renderer == "gl":
-        from scenarios import glrender
+        from scenarios.render import glrender
 
         # a chase view is no camera lens: no rain drops on it
         return glrender.scene_for(world).render_cameras((cam,), pose, False,
@@ -337,7 +337,7 @@ class DriverWindow:
                     ghosts = occluders(world, self.camera, world.state)
                 classes = None
                 if self.view_renderer == "gl":
-                    from scenarios import glrender
+                    from scenarios.render import glrender
 
                     rgb, _, classes = glrender.scene_for(world).render_cameras(
                         (self.camera,), world.state, False, lens=self.view != "chase",
@@ -356,7 +356,7 @@ class DriverWindow:
         pygame.draw.rect(self.screen, PANEL, (x, y, w, h), 1)
 
     def _choose_view_renderer(self, world) -> None:
-        from scenarios.sensors import choose_camera_renderer
+        from scenarios.render.sensors import choose_camera_renderer
 
         use_gl = getattr(world, "renderer", "auto") in ("auto", "gl") and \
             choose_camera_renderer(world) == "gl"

@@ -22,9 +22,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from controls.command import PAPER_GRID, Command, ControlEvent, QuantGrid, quantise
-from scenarios.clock import FRAME_MS
+from scenarios.core.clock import FRAME_MS
 
-DEFAULT_FRAME_MS = FRAME_MS  # one physics tick (scenarios.clock)
+DEFAULT_FRAME_MS = FRAME_MS  # one physics tick (scenarios.core.clock)
 
 
 class DeviceError(RuntimeError):

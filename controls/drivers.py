@@ -1,4 +1,4 @@
-"""Who drives, behind the episode runner's one driver interface (:mod:`scenarios.episode`).
+"""Who drives, behind the episode runner's one driver interface (:mod:`scenarios.sim.episode`).
 
 - :class:`DeviceDriver`: a human device (gamepad, keyboard) or the scripted virtual pad,
   read every physics tick (30 Hz). The loop hands it the pygame events it took from the
@@ -32,9 +32,9 @@ from typing import Any, Callable, Sequence
 
 from controls.command import Command, ControlEvent
 from controls.device import DEFAULT_FRAME_MS, ControlDevice, DeviceError
-from scenarios.clock import TICKS_PER_CONTROL
-from scenarios.episode import Decision, Observation
-from scenarios.goal import STOPPED_SPEED_KMH
+from scenarios.core.clock import TICKS_PER_CONTROL
+from scenarios.sim.episode import Decision, Observation
+from scenarios.core.goal import STOPPED_SPEED_KMH
 
 DRIVERS = ("gamepad", "keyboard", "virtual", "expert")  # built in; more via register_driver
 # other spellings of a kind, accepted silently: "auto" was the expert's first name (and stays

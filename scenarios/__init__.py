@@ -4,23 +4,23 @@ Importing the package registers the Gymnasium environment ``E2EParking-v0``.
 Heavy modules (pybullet) load lazily: ``from scenarios import ParkingWorld`` imports them.
 """
 
-from scenarios import lot
-from scenarios.lot import Pose2D, slot, start_pose
-from scenarios.scene import SceneSpec, generate_scene
-from scenarios.weather import WEATHERS
+from scenarios.core import lot
+from scenarios.core.lot import Pose2D, slot, start_pose
+from scenarios.core.scene import SceneSpec, generate_scene
+from scenarios.core.weather import WEATHERS
 
 
 def __getattr__(name):
     if name in ("Collision", "StepResult"):
-        from scenarios import episode
+        from scenarios.sim import episode
 
         return getattr(episode, name)
     if name == "ParkingWorld":
-        from scenarios import world
+        from scenarios.sim import world
 
         return getattr(world, name)
     if name in ("CameraRig", "bev_ground_truth"):
-        from scenarios import sensors
+        from scenarios.render import sensors
 
         return getattr(sensors, name)
     raise AttributeError(name)

@@ -10,7 +10,7 @@ Examples::
 Writes ``scene.json``, ``<camera>_rgb.png``, ``<camera>_depth.png`` (colourised, near =
 bright), ``<camera>_seg.png`` (colourised classes) for front/left/right/rear, ``bev.png``
 (the BEV ground truth) and ``topview.png`` (the whole lot from above, target marked).
-With ``--agents N`` the task's moving people and cars (scenarios.agents) stand where their
+With ``--agents N`` the task's moving people and cars (scenarios.core.agents) stand where their
 script has them ``--time`` seconds into it; ``scene.json`` lists them with their poses.
 """
 
@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scenarios.cliutil import Parser, UsageError, add_renderer_option
+from scenarios.tools.cliutil import Parser, UsageError, add_renderer_option
 
 
 @dataclass(frozen=True)
@@ -34,14 +34,14 @@ class SceneConfig:
     start_offset: float = -8.0  # m, CARLA-frame offset from the goal along the aisle
     out: Path = Path("scene")
     renderer: str = "auto"
-    condition: str = "noon"  # light and weather of the cameras (scenarios.conditions)
-    agents: int = 0  # moving people and cars (scenarios.agents)
+    condition: str = "noon"  # light and weather of the cameras (scenarios.core.conditions)
+    agents: int = 0  # moving people and cars (scenarios.core.agents)
     time_s: float = 0.0  # s into the task: where the agents are
 
 
 def draw_target(topview: np.ndarray, mapping: dict, slot_id: str, colour=(0, 230, 60)) -> None:
-    from scenarios import lot
-    from scenarios.sensors import world_to_topview
+    from scenarios.core import lot
+    from scenarios.render.sensors import world_to_topview
 
     s = lot.slot(slot_id)
     cols, rows = world_to_topview([s.x - s.length / 2, s.x + s.length / 2],
@@ -58,11 +58,11 @@ def draw_target(topview: np.ndarray, mapping: dict, slot_id: str, colour=(0, 230
 def render_scene(cfg: SceneConfig) -> list[Path]:
     from PIL import Image
 
-    from scenarios import lot
-    from scenarios.scene import generate_scene
-    from scenarios.sensors import (CameraRig, bev_ground_truth, colourise_classes,
+    from scenarios.core import lot
+    from scenarios.core.scene import generate_scene
+    from scenarios.render.sensors import (CameraRig, bev_ground_truth, colourise_classes,
                                    colourise_depth, render_topview)
-    from scenarios.world import ParkingWorld
+    from scenarios.sim.world import ParkingWorld
 
     spec = generate_scene(cfg.seed, cfg.slot, cfg.weather, cfg.condition)
     cfg.out.mkdir(parents=True, exist_ok=True)
@@ -110,8 +110,8 @@ def _place_agents(world, cfg: SceneConfig, pose) -> tuple:
     ``cfg.time_s`` into it (the ego stays at its start)."""
     if not cfg.agents:
         return ()
-    from scenarios.agents import for_task
-    from scenarios.routes import RouteSpec
+    from scenarios.core.agents import for_task
+    from scenarios.tasks.routes import RouteSpec
 
     task = RouteSpec("scene", "scene", "test", cfg.seed, world.spec.target_slot, cfg.weather,
                      "far-left", pose, condition=cfg.condition, agents=cfg.agents)
@@ -142,9 +142,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"parking-scene: {e}", file=sys.stderr)
         return 2
 
-    from scenarios.conditions import UnknownConditionError, check
-    from scenarios.lot import UnknownSlotError, parse_slot_id
-    from scenarios.weather import UnknownWeatherError, weather
+    from scenarios.core.conditions import UnknownConditionError, check
+    from scenarios.core.lot import UnknownSlotError, parse_slot_id
+    from scenarios.core.weather import UnknownWeatherError, weather
 
     try:
         parse_slot_id(args.slot)
@@ -153,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
     except (UnknownSlotError, UnknownWeatherError, UnknownConditionError) as e:
         print(f"parking-scene: {e}", file=sys.stderr)
         return 2
-    from scenarios.agents import MAX_AGENTS
+    from scenarios.core.agents import MAX_AGENTS
 
     if not 0 <= args.agents <= MAX_AGENTS or not 0 <= args.time < MAX_TIME_S:
         print(f"parking-scene: --agents must be 0..{MAX_AGENTS} and --time 0..{MAX_TIME_S:g} s "

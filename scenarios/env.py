@@ -9,16 +9,16 @@ Observation (Dict):
                  yaw rate rad/s, gear (+1 forward / -1 reverse)
     ``target``   (3,) float32: target slot centre x, y (m) and slot yaw (rad) in the ego frame
 Action (Box(4)): throttle 0..1, brake 0..1, steer -1..1, reverse (> 0.5 selects reverse).
-Each episode is a :class:`scenarios.episode.EpisodeRunner` episode, judged by
-:class:`scenarios.goal.EpisodeJudge` exactly as the closed-loop test and the collector are:
+Each episode is a :class:`scenarios.sim.episode.EpisodeRunner` episode, judged by
+:class:`scenarios.core.goal.EpisodeJudge` exactly as the closed-loop test and the collector are:
 ``terminated`` on its verdicts CR (collision, reward -1), OR (out of the lot > 10 s,
 reward -1), TSR (parked in the target: stopped in its success window for more than 2 s,
 reward +1), NTSR / TFR / NTFR (a wrong slot or a failure window, reward 0);
 ``truncated`` on TR (the time limit). Otherwise the reward is -0.001 x the distance to the
 goal. ``info["outcome"]`` names the verdict ("" while the episode runs).
 Reset options: ``target_slot``, ``start_offset`` (CARLA-frame metres, as the test protocol),
-``weather``, ``scene_seed``, ``condition`` (light and weather, scenarios.conditions: noon
-by default), ``agents`` (moving people and cars, scenarios.agents: 0 by default;
+``weather``, ``scene_seed``, ``condition`` (light and weather, scenarios.core.conditions: noon
+by default), ``agents`` (moving people and cars, scenarios.core.agents: 0 by default;
 ``info["agents"]`` holds their poses, (N, 4) x, y, yaw, visible).
 """
 
@@ -30,17 +30,17 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from scenarios import goal, lot
-from scenarios.cameras import CAMERAS
-from scenarios.clock import CONTROL_HZ, TICKS_PER_CONTROL
-from scenarios.episode import Decision, EpisodeRules, EpisodeRunner, Stop
-from scenarios.goal import Outcome
-from scenarios.routes import RouteSpec
-from scenarios.geometry import pose_in_frame
-from scenarios.scene import generate_scene
-from scenarios.sensors import CameraRig
-from scenarios.vehicle import VehicleParams
-from scenarios.world import ParkingWorld
+from scenarios.core import goal, lot
+from scenarios.render.cameras import CAMERAS
+from scenarios.core.clock import CONTROL_HZ, TICKS_PER_CONTROL
+from scenarios.sim.episode import Decision, EpisodeRules, EpisodeRunner, Stop
+from scenarios.core.goal import Outcome
+from scenarios.tasks.routes import RouteSpec
+from scenarios.core.geometry import pose_in_frame
+from scenarios.core.scene import generate_scene
+from scenarios.render.sensors import CameraRig
+from scenarios.core.vehicle import VehicleParams
+from scenarios.sim.world import ParkingWorld
 
 
 REWARDS = {Outcome.TSR: 1.0, Outcome.CR: -1.0, Outcome.OR: -1.0}  # other verdicts: 0
@@ -104,7 +104,7 @@ class E2EParkingEnv(gym.Env):
         weather = int(options.get("weather", 0))
         scene_seed = int(options.get("scene_seed", rng.integers(0, 2**31 - 1)))
         condition = str(options.get("condition", "noon"))
-        agents = int(options.get("agents", 0))  # moving people and cars (scenarios.agents)
+        agents = int(options.get("agents", 0))  # moving people and cars (scenarios.core.agents)
         key = (scene_seed, target, weather)
         if key != self._scene_key:
             if self.world is not None:

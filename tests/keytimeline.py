@@ -7,7 +7,7 @@ key names. :func:`drive` turns it into pygame KEYDOWN / KEYUP events at the phys
 edge falls in (30 Hz, the collector loop's rate: a human device is read every tick), feeds
 them to :class:`controls.Keyboard` through the collector's :class:`controls.drivers.
 DeviceDriver`, and runs the episode in the kinematic world (the vehicle model, the scene's
-boxes as obstacles) under :class:`scenarios.goal.EpisodeJudge` with the collector's rules
+boxes as obstacles) under :class:`scenarios.core.goal.EpisodeJudge` with the collector's rules
 (no failure window). So a sequence for the X test is designed and checked here first, and
 :func:`jittered` moves every edge to show it does not hang on one exact timing.
 """
@@ -20,11 +20,11 @@ import pygame
 
 from controls import Keyboard
 from controls.drivers import DeviceDriver
-from scenarios import goal
-from scenarios.episode import EpisodeRules, EpisodeRunner
-from scenarios.kinematic import KinematicWorld
-from scenarios.scene import generate_scene
-from scenarios.vehicle import VehicleParams
+from scenarios.core import goal
+from scenarios.sim.episode import EpisodeRules, EpisodeRunner
+from scenarios.sim.kinematic import KinematicWorld
+from scenarios.core.scene import generate_scene
+from scenarios.core.vehicle import VehicleParams
 
 KEYS = {"q": pygame.K_q, "w": pygame.K_w, "s": pygame.K_s, "a": pygame.K_a, "d": pygame.K_d,
         "Left": pygame.K_LEFT, "Right": pygame.K_RIGHT, "Up": pygame.K_UP,

@@ -27,10 +27,10 @@ from collector.loop import LoopConfig
 from collector.session import RouteEnd, RouteResult, RouteRules, RouteSession
 from collector.status import Requests, StatusBoard
 from controls.expert.driver import ExpertDriver
-from scenarios import lot
-from scenarios.clock import CONTROL_HZ, PHYSICS_HZ
-from scenarios.routes import RouteSpec
-from scenarios.scene import generate_scene
+from scenarios.core import lot
+from scenarios.core.clock import CONTROL_HZ, PHYSICS_HZ
+from scenarios.tasks.routes import RouteSpec
+from scenarios.core.scene import generate_scene
 
 SMALL_SIZE = (64, 48)  # px of every camera: small and fast; the schema allows any H x W
 
@@ -49,7 +49,7 @@ def record_route(path: Path, seed: int = 1, slot_id: str = "2-4", offset: float 
     route); else the route is the first ``max_frames`` frames, kept as a failed ("TR")
     route. ``sensors`` False leaves the file ``drive_only``, as the collector does before
     its render worker has run. ``agents``: how many moving agents the task asks for
-    (scenarios.agents.for_task).
+    (scenarios.core.agents.for_task).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -82,7 +82,7 @@ def collect(out: Path, schedule_path: Path, limit: int, image_size=(48, 36),
     """One :class:`collector.collect.Collection` run of the schedule file with the expert
     (flat out, sensors rendered inline): what ``parking-collect --driver expert`` does."""
     from collector.collect import Collection, CollectionConfig
-    from scenarios.presets import load_custom_schedule
+    from scenarios.tasks.presets import load_custom_schedule
 
     cfg = CollectionConfig(out=out, driver_name="auto", paced=False, limit=limit,
                            render_workers=0, image_size=image_size, renderer=renderer)

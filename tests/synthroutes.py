@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from collector.dataset.routefile import BEV_RES_M, BEV_SIZE, CAMERA_NAMES, RouteWriter
-from scenarios import lot
-from scenarios.geometry import pose_in_frame
+from scenarios.core import lot
+from scenarios.core.geometry import pose_in_frame
 
 # docs/original-pipeline.md, "Cameras", CARLA vehicle frame: x, y, z, pitch, yaw (deg)
 CARLA_RIG = {"front": (1.5, 0.0, 1.5, 0.0, 0.0), "left": (0.0, -0.8, 1.5, -40.0, -90.0),

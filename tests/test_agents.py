@@ -21,13 +21,13 @@ from collector_helpers import write_schedule
 from collector.cli import main as collect_main
 from collector.dataset.inspect import inspect_dataset
 from collector.dataset.routefile import RouteFile, list_routes, validate_route_file
-from scenarios import agents as ag
-from scenarios import lot
-from scenarios.episode import Decision, EpisodeRules, EpisodeRunner, Stop
-from scenarios.presets import (PROTOCOLS, ScheduleError, get_schedule, parse_custom_schedule,
+from scenarios.core import agents as ag
+from scenarios.core import lot
+from scenarios.sim.episode import Decision, EpisodeRules, EpisodeRunner, Stop
+from scenarios.tasks.presets import (PROTOCOLS, ScheduleError, get_schedule, parse_custom_schedule,
                                protocol_schedule)
-from scenarios.scene import generate_scene
-from scenarios.world import ParkingWorld
+from scenarios.core.scene import generate_scene
+from scenarios.sim.world import ParkingWorld
 
 os.environ.setdefault("EGL_PLATFORM", "surfaceless")
 
@@ -51,7 +51,7 @@ def test_the_same_task_moves_its_agents_the_same_way_in_a_fresh_process():
     assert _digest(first) == _digest(ag.for_task(task, spec))
     code = ("import sys; sys.path.insert(0, 'tests');"
             "from test_agents import DYN, _digest; from scenarios import agents as ag;"
-            "from scenarios.scene import generate_scene; t = DYN.routes[7];"
+            "from scenarios.core.scene import generate_scene; t = DYN.routes[7];"
             "print(_digest(ag.for_task(t, generate_scene(t.seed, t.target_slot))))")
     env = {**os.environ, "PYTHONHASHSEED": "12345"}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
@@ -190,7 +190,7 @@ train = ["near-left"]
     assert spec["agents"] == 2 and [d["kind"] for d in dicts] == ["pedestrian", "pedestrian"]
     assert poses.shape == (n, 2, 4) and np.isfinite(poses).all()
     # the recorded poses are the script's at each frame's time
-    from scenarios.routes import RouteSpec
+    from scenarios.tasks.routes import RouteSpec
 
     script = ag.for_task(RouteSpec.from_dict(spec), generate_scene(1, "2-4"))
     for k in (0, n // 2, n - 1):

@@ -14,14 +14,14 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from scenarios import lot
-from scenarios.agents import CAR, PEDESTRIAN, Agent
-from scenarios.cameras import CAMERAS
-from scenarios.scene import generate_scene
-from scenarios.sensors import CameraRig, bev_ground_truth
-from scenarios.vehicle import VehicleState
-from scenarios.world import PEDESTRIAN as PED_CLASS
-from scenarios.world import VEHICLE, ParkingWorld
+from scenarios.core import lot
+from scenarios.core.agents import CAR, PEDESTRIAN, Agent
+from scenarios.render.cameras import CAMERAS
+from scenarios.core.scene import generate_scene
+from scenarios.render.sensors import CameraRig, bev_ground_truth
+from scenarios.core.vehicle import VehicleState
+from scenarios.sim.world import PEDESTRIAN as PED_CLASS
+from scenarios.sim.world import VEHICLE, ParkingWorld
 
 os.environ.setdefault("EGL_PLATFORM", "surfaceless")
 
@@ -54,7 +54,7 @@ def world():
 
 @pytest.fixture(scope="module")
 def gl():
-    glrender = pytest.importorskip("scenarios.glrender")
+    glrender = pytest.importorskip("scenarios.render.glrender")
     if not glrender.gl_available():
         pytest.skip(f"no GL context here: {glrender.gl_error()}")
     return glrender
@@ -174,7 +174,7 @@ def test_pybullets_renderer_labels_a_pedestrian_too(world):
 
 def _cell(pose, wx: float, wy: float) -> tuple[int, int]:
     """The BEV cell (row, column) of a world point (row 0 10 m ahead, column 0 10 m left)."""
-    from scenarios.geometry import world_to_ego
+    from scenarios.core.geometry import world_to_ego
 
     ex, ey = world_to_ego(wx, wy, pose.x, pose.y, pose.yaw)
     return int((10.0 - ex) / 0.1), int((10.0 - ey) / 0.1)
@@ -200,7 +200,7 @@ def test_the_bev_holds_agents_and_leaves_out_the_replaced_car(world):
 
 
 def test_the_lot_map_draws_agents_and_the_video_shows_them(tmp_path):
-    from scenarios.lotmap import agent_shapes, lot_shapes, route_agents
+    from scenarios.render.lotmap import agent_shapes, lot_shapes, route_agents
 
     spec = generate_scene(SEED, TARGET)
     car = next(c for c in spec.parked if lot.slot(c.slot).row == 3)
@@ -228,7 +228,7 @@ def test_the_lot_map_draws_agents_and_the_video_shows_them(tmp_path):
     c, r = video._to_map(285.0, 230.0, px)
     assert not np.array_equal(shown[r, c], plain[r, c])
     changed = np.argwhere((shown != plain).any(axis=-1))
-    from scenarios.lotmap import PEDESTRIAN_TICK_M  # the dot and its heading tick, no more
+    from scenarios.render.lotmap import PEDESTRIAN_TICK_M  # the dot and its heading tick, no more
     assert np.abs(changed - [r, c]).max() <= max(4, int(np.ceil(PEDESTRIAN_TICK_M * px)) + 2)
     # a route file without agents draws none
     h5py = pytest.importorskip("h5py")
@@ -241,7 +241,7 @@ def test_the_lot_map_draws_agents_and_the_video_shows_them(tmp_path):
 def test_the_windows_map_draws_the_worlds_agents_where_they_are_now(world):
     pygame = pytest.importorskip("pygame")
     from collector.window import draw_agents
-    from scenarios.lotmap import world_to_map
+    from scenarios.render.lotmap import world_to_map
 
     px = 4.0
     world.set_agents([_pedestrian(285.0, 230.0, walk=(0.0, -1.0))])

@@ -16,13 +16,13 @@ import pytest
 from collector.chase import hidden_fraction, occluders
 from collector.window import CHASE_CAMERA
 from controls.drivers import DriverConfig, make_driver
-from scenarios import glrender
-from scenarios.episode import EpisodeRules, EpisodeRunner, Trajectory
-from scenarios.goal import Outcome
-from scenarios.presets import get_schedule
-from scenarios.scene import generate_scene
-from scenarios.vehicle import VehicleParams
-from scenarios.world import ParkingWorld
+from scenarios.render import glrender
+from scenarios.sim.episode import EpisodeRules, EpisodeRunner, Trajectory
+from scenarios.core.goal import Outcome
+from scenarios.tasks.presets import get_schedule
+from scenarios.core.scene import generate_scene
+from scenarios.core.vehicle import VehicleParams
+from scenarios.sim.world import ParkingWorld
 
 MAX_HIDDEN = 0.20
 Pose = namedtuple("Pose", "x y yaw")

@@ -1,4 +1,4 @@
-"""scenarios.cliutil's atomic write: the old file or the complete new one, never a part."""
+"""scenarios.tools.cliutil's atomic write: the old file or the complete new one, never a part."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import os
 
 import pytest
 
-from scenarios.cliutil import atomic_write
+from scenarios.tools.cliutil import atomic_write
 
 
 def test_text_bytes_and_a_writer(tmp_path):

@@ -3,7 +3,7 @@
 import pytest
 
 from collector.cli import build_parser, main
-from scenarios.cliutil import UsageError
+from scenarios.tools.cliutil import UsageError
 
 
 @pytest.mark.parametrize("opt", ["--limit", "--render-workers", "--max-attempts"])

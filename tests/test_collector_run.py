@@ -9,8 +9,8 @@ import pytest
 from collector.cli import main
 from collector.dataset.routefile import RouteFile, list_routes, validate_route_file
 from controls.command import PAPER_GRID
-from scenarios import goal
-from scenarios.presets import load_custom_schedule
+from scenarios.core import goal
+from scenarios.tasks.presets import load_custom_schedule
 from collector_helpers import FAST_ARGS, write_schedule
 
 

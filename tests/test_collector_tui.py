@@ -4,8 +4,8 @@ while textual has replaced sys.stdout / sys.stderr (two crashes found by running
 from collector.dashboard import run_dashboard
 from collector.render_queue import RenderQueue
 from collector.status import Requests, StatusBoard
-from scenarios.scene import SceneSpec
-from scenarios.world import ParkingWorld
+from scenarios.core.scene import SceneSpec
+from scenarios.sim.world import ParkingWorld
 
 
 def test_world_and_render_pool_start_inside_the_dashboard(tmp_path):

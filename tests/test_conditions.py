@@ -1,4 +1,4 @@
-"""Light and weather conditions (scenarios/conditions.py) in the GL renderer, on real worlds:
+"""Light and weather conditions (scenarios/core/conditions.py) in the GL renderer, on real worlds:
 RGB changes with the condition, depth and classes do not, same seed and pose = same pixels,
 a night is dark outside the streetlights' pools."""
 
@@ -10,18 +10,18 @@ import warnings
 import numpy as np
 import pytest
 
-from scenarios import conditions, lot
-from scenarios.cameras import CAMERAS, ego_to_world_matrix
-from scenarios.scene import SceneSpec, generate_scene
-from scenarios.vehicle import VehicleState
-from scenarios.world import GROUND, ROAD, TARGET_SLOT, ParkingWorld
+from scenarios.core import conditions, lot
+from scenarios.render.cameras import CAMERAS, ego_to_world_matrix
+from scenarios.core.scene import SceneSpec, generate_scene
+from scenarios.core.vehicle import VehicleState
+from scenarios.sim.world import GROUND, ROAD, TARGET_SLOT, ParkingWorld
 
 os.environ.setdefault("EGL_PLATFORM", "surfaceless")
-glrender = pytest.importorskip("scenarios.glrender")
+glrender = pytest.importorskip("scenarios.render.glrender")
 if not glrender.gl_available():
     pytest.skip(f"no GL context here: {glrender.gl_error()}", allow_module_level=True)
 
-from scenarios.sensors import CameraRig  # noqa: E402
+from scenarios.render.sensors import CameraRig  # noqa: E402
 
 SEED, SLOT = 3, "3-9"
 POSE = lot.Pose2D(lot.AISLE_X, 222.0, -1.5708)  # down the aisle, between streetlights
@@ -161,7 +161,7 @@ def test_scene_spec_records_the_condition_only_when_not_noon():
 
 
 def test_pybullet_renderer_keeps_noon_and_says_so_once():
-    from scenarios import sensors
+    from scenarios.render import sensors
 
     sensors._Warned.condition = False  # once a process: this test's process may have said it
     with ParkingWorld(generate_scene(SEED, SLOT, 0, "night"), renderer="tiny") as w:

@@ -16,8 +16,8 @@ from collector_helpers import write_schedule
 from collector.cli import main
 from collector.dataset.inspect import inspect_dataset
 from collector.dataset.routefile import RouteFile, list_routes
-from scenarios.presets import ScheduleError, get_schedule, parse_custom_schedule
-from scenarios.routes import RouteSpec, with_condition
+from scenarios.tasks.presets import ScheduleError, get_schedule, parse_custom_schedule
+from scenarios.tasks.routes import RouteSpec, with_condition
 
 os.environ.setdefault("EGL_PLATFORM", "surfaceless")
 
@@ -38,7 +38,7 @@ ARGS = ["--driver", "expert", "--headless", "--no-tui", "--image-size", "48x36",
 
 
 def _gl_or_skip():
-    from scenarios import glrender
+    from scenarios.render import glrender
 
     if not glrender.gl_available():
         pytest.skip(f"no GL context here: {glrender.gl_error()}")

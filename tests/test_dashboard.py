@@ -165,10 +165,10 @@ def test_ctrl_c_and_ctrl_q_stop_the_running_loop_and_close(key):
 
 
 def test_a_second_ctrl_c_in_the_dashboard_never_leaves_the_loop_driving():
-    """parking-collect's handler (scenarios/runfolder.py graceful_sigint): a second SIGINT
+    """parking-collect's handler (scenarios/tools/runfolder.py graceful_sigint): a second SIGINT
     raises KeyboardInterrupt in the main thread, inside the dashboard; the worker still
     pacing ticks is stopped and waited for before it goes on up."""
-    from scenarios.runfolder import graceful_sigint as _ctrl_c
+    from scenarios.tools.runfolder import graceful_sigint as _ctrl_c
 
     requests, ticks, first = Requests(), [], []
     work = paced_worker(requests, ticks)

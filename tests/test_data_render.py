@@ -12,7 +12,7 @@ from collector.dataset.cli import main
 from collector.dataset.rerender import CameraConfigError, parse_cameras
 from collector.dataset.routefile import RouteFile
 from collector.dataset.verify import verify_dataset
-from scenarios.cameras import CAMERAS
+from scenarios.render.cameras import CAMERAS
 
 CAMS_TOML = """
 [defaults]

@@ -17,14 +17,14 @@ from collector.status import Requests, StatusBoard
 from controls.drivers import ReplayDriver
 from controls.expert.driver import ExpertDriver
 from controls.expert import simulate_route
-from scenarios import lot
-from scenarios.clock import PHYSICS_HZ, TICKS_PER_CONTROL
+from scenarios.core import lot
+from scenarios.core.clock import PHYSICS_HZ, TICKS_PER_CONTROL
 from scenarios.env import E2EParkingEnv, EnvConfig
-from scenarios.episode import EpisodeRules, EpisodeRunner, Stop
-from scenarios.goal import Outcome
-from scenarios.kinematic import KinematicWorld
-from scenarios.routes import RouteSpec
-from scenarios.scene import generate_scene
+from scenarios.sim.episode import EpisodeRules, EpisodeRunner, Stop
+from scenarios.core.goal import Outcome
+from scenarios.sim.kinematic import KinematicWorld
+from scenarios.tasks.routes import RouteSpec
+from scenarios.core.scene import generate_scene
 from trainer.evaluation.episode import run_episode
 
 SEED, TARGET, OFFSET = 0, "2-4", -4.8  # 2-3 and 2-5 are free in this scene
@@ -129,7 +129,7 @@ def test_freeze_stops_physics_and_end_ends_the_episode():
             self.k = 0
 
         def act(self, obs):
-            from scenarios.episode import Decision
+            from scenarios.sim.episode import Decision
 
             self.k += 1
             if self.k <= 5:

@@ -13,14 +13,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from scenarios import glrender
-from scenarios.cameras import CAMERAS
+from scenarios.render import glrender
+from scenarios.render.cameras import CAMERAS
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 def _world():
-    from scenarios.presets import test_protocol
+    from scenarios.tasks.presets import test_protocol
     from trainer.evaluation.episode import make_world
 
     task = test_protocol(slots=("2-3",), starts=1).routes[0]
@@ -32,7 +32,7 @@ def _world():
 def test_cropped_cameras_give_the_policy_nearly_the_same_input(preset):
     import torch
 
-    from scenarios.sensors import CameraRig
+    from scenarios.render.sensors import CameraRig
     from trainer.training.config import MODEL_PRESETS
     from trainer.training.observation import crop_cameras, model_inputs
 

@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from scenarios import goal, lot
-from scenarios.episode import StallBoost
+from scenarios.core import goal, lot
+from scenarios.sim.episode import StallBoost
 from trainer.evaluation.metrics import TaskResult, epoch_tables, format_csv, mean_std, non_target_rate, \
     slot_table
 from controls.command import Command

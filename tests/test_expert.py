@@ -1,7 +1,7 @@
 """The automatic expert: path maths, tracker quantisation, planner, and representative routes.
 
-Routes are driven in the kinematic model (scenarios.vehicle.step, the world's own mover) and
-scored with the paper's success rule (scenarios.goal) by controls.expert.simulate_route.
+Routes are driven in the kinematic model (scenarios.core.vehicle.step, the world's own mover) and
+scored with the paper's success rule (scenarios.core.goal) by controls.expert.simulate_route.
 """
 
 from __future__ import annotations
@@ -17,11 +17,12 @@ from controls.expert.path import DS, integrate, make_leg
 from controls.expert.planner import (build_legs, drive, obstacle_array, plan_route, rear_axle)
 from controls.expert.styles import GEN1, GEN2, TurnShape
 from controls.expert.tracker import Speeds, Tracker
-from scenarios import lot, routes
-from scenarios.geometry import boxes_overlap_many
-from scenarios.goal import Outcome
-from scenarios.scene import generate_scene, obstacles
-from scenarios.vehicle import VehicleParams, VehicleState, step
+from scenarios.core import lot
+from scenarios.tasks import routes
+from scenarios.core.geometry import boxes_overlap_many
+from scenarios.core.goal import Outcome
+from scenarios.core.scene import generate_scene, obstacles
+from scenarios.core.vehicle import VehicleParams, VehicleState, step
 
 P = VehicleParams()
 SPEEDS = Speeds(2.0, 1.3, 1.8, 0.3)

@@ -13,8 +13,8 @@ import statistics
 import pytest
 
 from controls.expert import simulate_route
-from scenarios import presets
-from scenarios.scene import generate_scene
+from scenarios.tasks import presets
+from scenarios.core.scene import generate_scene
 
 
 def run_schedule(schedule):

@@ -20,10 +20,10 @@ from controls.expert.planner import obstacle_array
 from controls.expert.recovery import simulate_from_state
 from controls.expert.search import Replanner
 from controls.expert.tracker import Tracker
-from scenarios import lot
-from scenarios.goal import Outcome
-from scenarios.scene import generate_scene, obstacles
-from scenarios.vehicle import VehicleParams, VehicleState, step
+from scenarios.core import lot
+from scenarios.core.goal import Outcome
+from scenarios.core.scene import generate_scene, obstacles
+from scenarios.core.vehicle import VehicleParams, VehicleState, step
 
 P = VehicleParams()
 

@@ -4,11 +4,11 @@ the failed test slots (the paper's split), on fresh scene seeds, never held-out 
 import subprocess
 import sys
 
-from scenarios import lot
-from scenarios.presets import load_custom_schedule
-from scenarios.presets import test_protocol as protocol_schedule
-from scenarios.split import HELD_OUT_SEEDS
-from scenarios.weather import WEATHERS
+from scenarios.core import lot
+from scenarios.tasks.presets import load_custom_schedule
+from scenarios.tasks.presets import test_protocol as protocol_schedule
+from scenarios.tasks.split import HELD_OUT_SEEDS
+from scenarios.core.weather import WEATHERS
 from trainer.evaluation.failures import failed_tasks, failure_schedule, write_failure_schedule
 
 
@@ -108,7 +108,7 @@ def test_each_dagger_round_draws_its_own_seeds(tmp_path):
 
 def test_failed_nose_in_and_parallel_tasks_keep_their_manoeuvre_and_kind(tmp_path):
     nose = result(0, 0, "2-1", 0, "far-left", "CR")
-    nose["route_id"] += "-nose-in"  # scenarios.routes.make_route_id's nose-in tail
+    nose["route_id"] += "-nose-in"  # scenarios.tasks.routes.make_route_id's nose-in tail
     rev = result(0, 0, "2-1", 0, "far-left", "TR")  # the same slot and start, reverse-in
     par = result(0, 2, "P-3", 0, "ahead", "TR")
     text = failure_schedule([nose, rev, par])

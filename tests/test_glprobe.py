@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from scenarios import glprobe
+from scenarios.sim import glprobe
 
 # libglvnd finds no EGL vendor library: the plugin then fails at its first render
 NO_EGL = {"__EGL_VENDOR_LIBRARY_FILENAMES": "/dev/null"}
@@ -31,7 +31,7 @@ def test_probe_answers_and_caches_in_the_environment(monkeypatch):
 
 
 def test_a_failing_egl_is_one_reason_line_not_an_exit():
-    p = run(["-c", "from scenarios.glprobe import probe_egl; ok, why = probe_egl(); "
+    p = run(["-c", "from scenarios.sim.glprobe import probe_egl; ok, why = probe_egl(); "
                    "print('RESULT', ok, why)"], **NO_EGL)
     assert p.returncode == 0, p.stderr
     line = [ln for ln in p.stdout.splitlines() if ln.startswith("RESULT")][0]
@@ -40,9 +40,9 @@ def test_a_failing_egl_is_one_reason_line_not_an_exit():
 
 def test_world_falls_back_to_tiny_with_one_warning():
     code = ("import warnings; warnings.simplefilter('always')\n"
-            "from scenarios.scene import generate_scene\n"
-            "from scenarios.world import ParkingWorld\n"
-            "from scenarios.sensors import CameraRig\n"
+            "from scenarios.core.scene import generate_scene\n"
+            "from scenarios.sim.world import ParkingWorld\n"
+            "from scenarios.render.sensors import CameraRig\n"
             "w = ParkingWorld(generate_scene(1, '2-4', 0))\n"
             "w2 = ParkingWorld(generate_scene(2, '2-4', 0))\n"
             "f = CameraRig(w).render()['front']\n"

@@ -1,4 +1,4 @@
-"""The moderngl camera renderer (scenarios/glrender.py) against pybullet's, on real worlds."""
+"""The moderngl camera renderer (scenarios/render/glrender.py) against pybullet's, on real worlds."""
 
 from __future__ import annotations
 
@@ -11,18 +11,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from scenarios import lot
-from scenarios.cameras import CAMERAS
-from scenarios.scene import generate_scene
-from scenarios.vehicle import VehicleState
-from scenarios.world import SKY, ParkingWorld
+from scenarios.core import lot
+from scenarios.render.cameras import CAMERAS
+from scenarios.core.scene import generate_scene
+from scenarios.core.vehicle import VehicleState
+from scenarios.sim.world import SKY, ParkingWorld
 
 os.environ.setdefault("EGL_PLATFORM", "surfaceless")
-glrender = pytest.importorskip("scenarios.glrender")
+glrender = pytest.importorskip("scenarios.render.glrender")
 if not glrender.gl_available():
     pytest.skip(f"no GL context here: {glrender.gl_error()}", allow_module_level=True)
 
-from scenarios.sensors import CameraRig  # noqa: E402
+from scenarios.render.sensors import CameraRig  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -134,7 +134,7 @@ def test_sun_shadows_only_darken():
 
 
 def test_driver_view_rgb():
-    from scenarios.cameras import CameraSpec
+    from scenarios.render.cameras import CameraSpec
 
     chase = CameraSpec("chase", x=-6.5, y=0.0, z=5.0, pitch_deg=30.0, yaw_deg=0.0,
                        width=160, height=120, hfov_deg=75.0, near=0.1, far=80.0)
@@ -156,9 +156,9 @@ def test_pybullet_renderers_never_load_gl_and_auto_falls_back_once():
         "warnings.simplefilter('always')\n"
         "block = sys.argv[1] == 'block'\n"
         "if block: sys.modules['moderngl'] = None\n"
-        "from scenarios.scene import generate_scene\n"
-        "from scenarios.world import ParkingWorld\n"
-        "from scenarios.sensors import CameraRig\n"
+        "from scenarios.core.scene import generate_scene\n"
+        "from scenarios.sim.world import ParkingWorld\n"
+        "from scenarios.render.sensors import CameraRig\n"
         "with warnings.catch_warnings(record=True) as caught:\n"
         "    with ParkingWorld(generate_scene(3, '3-9', 0), renderer=sys.argv[2]) as w:\n"
         "        rigs = [CameraRig(w), CameraRig(w)]\n"

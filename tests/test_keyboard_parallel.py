@@ -6,8 +6,8 @@ import math
 import random
 import tomllib
 
-from scenarios import goal, lot
-from scenarios.presets import parse_custom_schedule
+from scenarios.core import goal, lot
+from scenarios.tasks.presets import parse_custom_schedule
 from tests.keytimeline import (
     PARALLEL_PARK,
     PARALLEL_PARK_SCHEDULE,

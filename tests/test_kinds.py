@@ -14,11 +14,11 @@ from collector.cli import main as collect_main
 from collector.dataset.inspect import inspect_dataset
 from collector.dataset.routefile import RouteFile, list_routes
 from controls.expert.driver import ExpertDriver
-from scenarios import goal, lot
-from scenarios.presets import (PROTOCOLS, ScheduleError, parse_custom_schedule,
+from scenarios.core import goal, lot
+from scenarios.tasks.presets import (PROTOCOLS, ScheduleError, parse_custom_schedule,
                                protocol_schedule)
-from scenarios.routes import RouteSpec
-from scenarios.scene import generate_scene, obstacles
+from scenarios.tasks.routes import RouteSpec
+from scenarios.core.scene import generate_scene, obstacles
 from trainer.evaluation.episode import make_world, run_episode
 from trainer.evaluation.evaluate import main as eval_main
 from collector_helpers import FAST_ARGS, write_schedule

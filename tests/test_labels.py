@@ -14,8 +14,8 @@ from collector.session import RouteEnd, RouteRules, RouteSession
 from collector.status import Requests, StatusBoard
 from controls.expert import ExpertDriver
 from controls.noise import NoiseSpec, NoisyDriver
-from scenarios.presets import load_custom_schedule, parse_custom_schedule
-from scenarios.scene import generate_scene
+from scenarios.tasks.presets import load_custom_schedule, parse_custom_schedule
+from scenarios.core.scene import generate_scene
 from tests.collector_helpers import write_schedule
 from tests.keytimeline import PARALLEL_PARK, PARALLEL_PARK_SCHEDULE, _Timed
 from tests.test_noise import ONE_ROUTE
@@ -91,8 +91,8 @@ def test_window_and_dashboard_count_the_frames_still_to_label():
     from collector.dashboard import route_text
     from collector.status import RouteStatus, Status
     from collector.window import DriverWindow
-    from scenarios import lot
-    from scenarios.world import ParkingWorld
+    from scenarios.core import lot
+    from scenarios.sim.world import ParkingWorld
 
     def status(n):
         return Status(route=RouteStatus(route_id="r", target_slot="2-10", labels_pending=n))

@@ -45,6 +45,18 @@ ROOMS: dict[str, frozenset[str]] = {
     "trainer.loop": frozenset({"trainer.training", "trainer.evaluation"}),
 }
 
+# The world's rooms (docs/architecture.md, "The world's rooms"): which other rooms each may
+# import. The package's face (scenarios/__init__.py), scenarios.env and scenarios.cli stand on
+# top, in no room; no room imports them.
+WORLD_ROOMS: dict[str, frozenset[str]] = {
+    "scenarios.tools": frozenset(),
+    "scenarios.core": frozenset(),
+    "scenarios.tasks": frozenset({"scenarios.core"}),
+    "scenarios.sim": frozenset({"scenarios.tools", "scenarios.core"}),
+    "scenarios.render": frozenset({"scenarios.core", "scenarios.sim"}),
+}
+WORLD_TOP = frozenset({"scenarios", "scenarios.env", "scenarios.cli"})
+
 
 def _module_name(path: Path) -> str:
     parts = list(path.relative_to(ROOT).with_suffix("").parts)
@@ -160,6 +172,66 @@ def test_the_trainers_rooms_import_only_downwards():
                     pytrace=False)
 
 
+def _world_room(mod: str) -> str | None:
+    return next((r for r in WORLD_ROOMS if mod == r or mod.startswith(r + ".")), None)
+
+
+def _world_room_errors(edges: dict[str, dict[str, int]], sources: dict[str, Path]) -> list[str]:
+    bad = []
+    for mod, targets in sorted(edges.items()):
+        room = _world_room(mod)
+        if room is None:
+            continue
+        for imported, line in sorted(targets.items(), key=lambda kv: kv[1]):
+            if imported in WORLD_TOP:
+                bad.append(f"{_where(sources, mod, line)}: {room} imports {imported} (the top)")
+                continue
+            other = _world_room(imported)
+            if imported.startswith("scenarios") and other is None:
+                bad.append(f"{_where(sources, mod, line)}: {room} imports {imported} (no room)")
+            elif other not in (None, room) and other not in WORLD_ROOMS[room]:
+                bad.append(f"{_where(sources, mod, line)}: {room} imports {imported}")
+    return bad
+
+
+def test_the_worlds_rooms_import_only_downwards():
+    sources, edges = _graph()
+    unroomed = sorted(m for m in sources if m.startswith("scenarios")
+                      and _world_room(m) is None and m not in WORLD_TOP)
+    assert not unroomed, f"modules of scenarios/ in no room of WORLD_ROOMS: {unroomed}"
+    bad = _world_room_errors(edges, sources)
+    if bad:
+        pytest.fail("the world's rooms (docs/architecture.md):\n" + "\n".join(bad),
+                    pytrace=False)
+
+
+def test_the_world_rooms_check_fails_on_an_import_up():
+    """The check is not empty: an edge from core up to sim, and one from a room to the face,
+    are both reported."""
+    sources = {"scenarios.core.lot": Path(ROOT / "scenarios/core/lot.py"),
+               "scenarios.tasks.routes": Path(ROOT / "scenarios/tasks/routes.py")}
+    edges = {"scenarios.core.lot": {"scenarios.sim.world": 3},
+             "scenarios.tasks.routes": {"scenarios": 5, "scenarios.core.lot": 6}}
+    bad = _world_room_errors(edges, sources)
+    assert len(bad) == 2 and "core imports scenarios.sim.world" in bad[0], bad
+    assert "(the top)" in bad[1]
+
+
+def _documented_world_rooms() -> dict[str, frozenset[str]]:
+    text = DOC.read_text()
+    section = text.split("### The world's rooms", 1)[1].split("\n#", 1)[0]
+    table = {}
+    for row in re.finditer(r"^\| `scenarios/(\w+)/` \|.*\| ([^|]+) \|$", section, re.M):
+        cell = row.group(2).strip()
+        table[f"scenarios.{row.group(1)}"] = frozenset(
+            () if cell == "none" else (f"scenarios.{r}" for r in re.findall(r"`(\w+)`", cell)))
+    return table
+
+
+def test_the_world_rooms_table_is_the_documented_one():
+    assert _documented_world_rooms() == WORLD_ROOMS
+
+
 def _cycles(edges: dict[str, dict[str, int]], nodes: set[str]) -> list[list[str]]:
     """The strongly connected components of more than one module (Tarjan), sorted."""
     index: dict[str, int] = {}
@@ -258,7 +330,7 @@ def test_the_checks_see_the_imports():
     submodule, the package table; else the tests above would pass on nothing."""
     sources, edges = _graph()
     assert len(sources) > 50
-    assert "scenarios.episode" in edges["collector.session"]
+    assert "scenarios.sim.episode" in edges["collector.session"]
     assert "collector.dataset.routefile" in edges["collector.session"]
     assert "controls.expert" in edges["collector.labels"]  # inside labelling_expert
     assert _cycles({"a": {"b": 1}, "b": {"c": 1}, "c": {"a": 1}, "d": {"a": 1}},

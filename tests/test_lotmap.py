@@ -1,4 +1,4 @@
-"""The lot's one top-view map (scenarios.lotmap): what the window, the video and the plots
+"""The lot's one top-view map (scenarios.render.lotmap): what the window, the video and the plots
 draw, in which order, and the projection the window and the video share."""
 
 from __future__ import annotations
@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from scenarios import lot
-from scenarios.lotmap import (box_corners_world, lot_shapes, map_size, rect_to_map,
+from scenarios.core import lot
+from scenarios.render.lotmap import (box_corners_world, lot_shapes, map_size, rect_to_map,
                               target_box, world_to_map)
-from scenarios.scene import generate_scene
-from scenarios.weather import shadow_polygons, weather
+from scenarios.core.scene import generate_scene
+from scenarios.core.weather import shadow_polygons, weather
 
 
 def test_the_shapes_come_bottom_layer_first():
@@ -45,7 +45,7 @@ def test_the_projection_turns_the_lot_and_keeps_the_map_in_view():
 def test_a_moving_agent_shows_where_it_heads():
     import math
 
-    from scenarios.lotmap import PEDESTRIAN_TICK_M, Shape, agent_shapes, heading_marker
+    from scenarios.render.lotmap import PEDESTRIAN_TICK_M, Shape, agent_shapes, heading_marker
 
     car = {"kind": "car", "colour": (1, 1, 1), "half_length": 2.3, "half_width": 0.9}
     walker = {"kind": "pedestrian", "colour": (1, 0, 0), "half_length": 0.25,

@@ -2,7 +2,7 @@
 
 Each fast path is checked against the code it replaced, copied here verbatim as the
 reference (``_old_*``): the BEV ground truth on real scenes with the real moving agents of
-:mod:`scenarios.agents` (to the bit, at the 200 x 200 grid, other grids, and the model grid
+:mod:`scenarios.core.agents` (to the bit, at the 200 x 200 grid, other grids, and the model grid
 through ``block``), :meth:`SensorProfile.reduce` (rounding included) on real GL-drawn images
 and on edge-case arrays, and whole route files rendered by :func:`render_route` (the
 frames buffered and written in blocks) against the old per-frame loop (every dataset,
@@ -23,19 +23,19 @@ from collector.dataset.rerender import (REPLAY_GRID_S, FrameBlock, WorldCache, r
                                         replay_agents)
 from collector.dataset.routefile import (CAMERA_NAMES, RouteFile, RouteFileError,
                                          open_for_sensors, rendering_path)
-from scenarios import lot
-from scenarios.agents import for_task, poses_at
-from scenarios.geometry import ego_to_world, points_in_box
-from scenarios.profiles import FULL, get_profile, model_view, profile_of, reduce_bev
-from scenarios.routes import RouteSpec
-from scenarios.scene import SceneSpec, generate_scene
-from scenarios.sensors import agent_boxes, bev_cell_centres, bev_ground_truth
-from scenarios.vehicle import VehicleState
+from scenarios.core import lot
+from scenarios.core.agents import for_task, poses_at
+from scenarios.core.geometry import ego_to_world, points_in_box
+from scenarios.render.profiles import FULL, get_profile, model_view, profile_of, reduce_bev
+from scenarios.tasks.routes import RouteSpec
+from scenarios.core.scene import SceneSpec, generate_scene
+from scenarios.render.sensors import agent_boxes, bev_cell_centres, bev_ground_truth
+from scenarios.core.vehicle import VehicleState
 
 
 # --------------------------------------------------------------------------- references
 def _old_bev_ground_truth(spec, pose, size=200, res=0.1, agents=(), agent_poses=None):
-    """scenarios.sensors.bev_ground_truth before: every box tested on the whole grid."""
+    """scenarios.render.sensors.bev_ground_truth before: every box tested on the whole grid."""
     boxes, replaced = agent_boxes(agents, agent_poses if agent_poses is not None
                                   else np.zeros((len(agents), 4)))
     ex, ey = bev_cell_centres(size, res)

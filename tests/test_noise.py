@@ -18,11 +18,11 @@ from controls.drivers import DriverConfig, DriverError, ReplayDriver, make_drive
 from controls.expert.driver import ExpertDriver
 from controls.expert import Expert
 from controls.noise import NoiseSpec, NoiseSpecError, NoisyDriver, perturb
-from scenarios.episode import EpisodeRules, EpisodeRunner
-from scenarios.presets import load_custom_schedule
-from scenarios.scene import generate_scene
-from scenarios.vehicle import VehicleParams
-from scenarios.world import ParkingWorld
+from scenarios.sim.episode import EpisodeRules, EpisodeRunner
+from scenarios.tasks.presets import load_custom_schedule
+from scenarios.core.scene import generate_scene
+from scenarios.core.vehicle import VehicleParams
+from scenarios.sim.world import ParkingWorld
 from collector_helpers import FAST_ARGS, write_schedule
 
 ONE_ROUTE = """\

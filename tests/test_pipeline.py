@@ -14,7 +14,7 @@ from collector_helpers import write_schedule
 from synthroutes import write_tiny_config
 
 from collector.dataset.routefile import DRIVER_CODES
-from scenarios import presets
+from scenarios.tasks import presets
 from trainer.loop.pipeline import main
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,4 +1,4 @@
-"""Sensors at the model's view (scenarios/profiles.py, issue 35), at a tiny size.
+"""Sensors at the model's view (scenarios/render/profiles.py, issue 35), at a tiny size.
 
 - a model-view render equals the crop + resize of a full render within the documented
   tolerance (docs/collecting.md, "Sensors at the model's view");
@@ -22,7 +22,7 @@ import pytest
 
 from collector.dataset.rerender import render_route
 from collector.dataset.routefile import CAMERA_NAMES, validate_route_file
-from scenarios.profiles import (FULL, PROFILES, ProfileError, get_profile, model_view,
+from scenarios.render.profiles import (FULL, PROFILES, ProfileError, get_profile, model_view,
                                 profile_of, reduce_bev)
 from trainer.training.config import CPU, MODEL_PRESETS, ModelConfig
 from trainer.training.observation import (bev_target, depth_bins, resize_images,
@@ -171,7 +171,7 @@ def test_a_collection_records_at_the_profile_or_drives_only(tmp_path):
 
     from collector.collect import Collection, CollectionConfig
     from controls.expert.driver import ExpertDriver
-    from scenarios.presets import load_custom_schedule
+    from scenarios.tasks.presets import load_custom_schedule
 
     sched = load_custom_schedule(write_schedule(tmp_path))
     for name, prof in (("view", TINY_VIEW), ("none", None)):

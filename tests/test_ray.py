@@ -1,4 +1,4 @@
-"""Ray as a backend (scenarios/rayutil.py): parking-eval, parking-collect and
+"""Ray as a backend (scenarios/tools/rayutil.py): parking-eval, parking-collect and
 parking-pipeline with ``--ray``, on a real local Ray instance that this module starts once
 (``ray start --head --num-cpus 2`` as a child process; the commands join it as drivers).
 

@@ -1,4 +1,4 @@
-"""Every output folder knows its kind (scenarios/runfolder.py): each command refuses a
+"""Every output folder knows its kind (scenarios/tools/runfolder.py): each command refuses a
 folder another command wrote, or files none of ours wrote, in one line with exit 2, and
 leaves every byte there as it was; resume takes its settings from what was recorded."""
 
@@ -9,7 +9,7 @@ import json
 import pytest
 
 from reliability_helpers import assert_one_line, run, snapshot
-from scenarios import runfolder
+from scenarios.tools import runfolder
 from synthroutes import make_dataset, write_tiny_config
 
 EVAL_TASKS = ("--slots", "3-9", "--starts", "1", "--renderer", "tiny", "--time-limit", "20")

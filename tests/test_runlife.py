@@ -1,4 +1,4 @@
-"""A run's life cycle, written once (scenarios/runfolder.py): overwrite discards only its own
+"""A run's life cycle, written once (scenarios/tools/runfolder.py): overwrite discards only its own
 kind's files, resume takes the recorded settings, signals become 130 / 143 and the record's
 state, a failed run's record says failed with its line. Real folders, real signals, the real
 commands."""
@@ -14,7 +14,7 @@ import time
 import pytest
 import torch
 from reliability_helpers import SHIPPED, assert_one_line, run, snapshot
-from scenarios import runfolder
+from scenarios.tools import runfolder
 
 EXPERT = ("--driver", "expert", "--slots", "2-5", "--workers", "1")
 
@@ -51,7 +51,7 @@ def test_check_start_refuses_in_one_line(tmp_path):
 
 
 def test_given_options_reads_abbreviations_and_equals():
-    from scenarios.cliutil import Parser
+    from scenarios.tools.cliutil import Parser
 
     ap = Parser(prog="x")
     ap.add_argument("--camera-view", dest="view")
@@ -147,7 +147,7 @@ def test_the_recipe_is_a_checked_frozen_config(tmp_path):
     absolute, the targets and the sensors chosen; a mistake is a UsageError (one line)."""
     import dataclasses
 
-    from scenarios.cliutil import UsageError
+    from scenarios.tools.cliutil import UsageError
     from trainer.loop.pipeline import build_parser
     from trainer.loop.recipe import PipelineConfig, make_config
 

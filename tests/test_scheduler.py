@@ -9,12 +9,12 @@ from collections import Counter, defaultdict
 
 import pytest
 
-from scenarios import lot
-from scenarios.presets import (PRESET_NAMES, SCHEDULE_NAMES, ScheduleError, UnknownScheduleError,
+from scenarios.core import lot
+from scenarios.tasks.presets import (PRESET_NAMES, SCHEDULE_NAMES, ScheduleError, UnknownScheduleError,
                                get_schedule)
-from scenarios.routes import (FLEX_MAX, FLEX_MIN, POSITION_OFFSETS_CARLA, POSITIONS, RouteSpec,
+from scenarios.tasks.routes import (FLEX_MAX, FLEX_MIN, POSITION_OFFSETS_CARLA, POSITIONS, RouteSpec,
                               RouteSpecError, Schedule, pose_in_lot_along_aisle)
-from scenarios.vehicle import VehicleParams
+from scenarios.core.vehicle import VehicleParams
 
 # The paper's table "tab:trajectories", typed in: {preset: {row: (train, val)}}.
 PAPER_TOTALS = {"gen1a": (96, 32), "gen1b": (192, 64), "gen1c": (216, 72),
@@ -196,7 +196,7 @@ def test_route_ids_unique_and_identical_across_runs(schedules):
 
 def test_route_ids_and_poses_identical_in_a_fresh_interpreter(schedules):
     # a different hash seed must not change ids or flexible poses
-    code = ("import json; from scenarios.presets import get_schedule; "
+    code = ("import json; from scenarios.tasks.presets import get_schedule; "
             "print(json.dumps([(r.route_id, r.start_pose.to_list()) "
             "for r in get_schedule('gen2b')]))")
     env = {**os.environ, "PYTHONHASHSEED": "12345"}

@@ -7,9 +7,9 @@ import sys
 import pytest
 
 from collector.cli import main
-from scenarios.presets import PRESET_NAMES, SCHEDULE_NAMES, get_schedule
-from scenarios.routes import RouteSpec
-from scenarios.schedule_report import compact_ints
+from scenarios.tasks.presets import PRESET_NAMES, SCHEDULE_NAMES, get_schedule
+from scenarios.tasks.routes import RouteSpec
+from scenarios.tasks.schedule_report import compact_ints
 
 
 def run(capsys, *argv):

@@ -2,9 +2,9 @@
 
 import pytest
 
-from scenarios import lot
-from scenarios.presets import ScheduleError, load_custom_schedule
-from scenarios.routes import FLEX_MAX, FLEX_MIN, pose_in_lot_along_aisle
+from scenarios.core import lot
+from scenarios.tasks.presets import ScheduleError, load_custom_schedule
+from scenarios.tasks.routes import FLEX_MAX, FLEX_MIN, pose_in_lot_along_aisle
 
 GOOD = """
 name = "edge-practice"
@@ -129,9 +129,9 @@ def test_a_held_out_seed_is_refused_by_parking_collect_in_one_line(tmp_path):
 
 
 def test_no_preset_draws_a_held_out_seed_and_the_test_may():
-    from scenarios.presets import PRESET_NAMES, build_schedule, get_schedule, Recipe
-    from scenarios.presets import test_protocol
-    from scenarios.split import HELD_OUT_SEEDS
+    from scenarios.tasks.presets import PRESET_NAMES, build_schedule, get_schedule, Recipe
+    from scenarios.tasks.presets import test_protocol
+    from scenarios.tasks.split import HELD_OUT_SEEDS
 
     for name in PRESET_NAMES:
         assert not [r for r in get_schedule(name) if r.seed in HELD_OUT_SEEDS], name

@@ -5,10 +5,10 @@ import math
 
 import pytest
 
-from scenarios import lot
-from scenarios.presets import ScheduleError, get_schedule, test_protocol as make_protocol
-from scenarios.routes import GEN2_EDGE_MARGIN, POSITIONS, pose_in_lot_along_aisle
-from scenarios.vehicle import VehicleParams
+from scenarios.core import lot
+from scenarios.tasks.presets import ScheduleError, get_schedule, test_protocol as make_protocol
+from scenarios.tasks.routes import GEN2_EDGE_MARGIN, POSITIONS, pose_in_lot_along_aisle
+from scenarios.core.vehicle import VehicleParams
 
 
 def task(r):

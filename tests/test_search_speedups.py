@@ -7,11 +7,11 @@ import pytest
 from controls.expert import Expert, reeds_shepp as rs
 from controls.expert import search
 from controls.expert.collision import DistanceField, Raster
-from scenarios import lot
-from scenarios.kinematic import obstacle_array
-from scenarios.presets import protocol_schedule
-from scenarios.scene import generate_scene, obstacles
-from scenarios.vehicle import VehicleState
+from scenarios.core import lot
+from scenarios.sim.kinematic import obstacle_array
+from scenarios.tasks.presets import protocol_schedule
+from scenarios.core.scene import generate_scene, obstacles
+from scenarios.core.vehicle import VehicleState
 
 
 def _plan(route, fast: bool, keep: bool = False):

@@ -15,12 +15,12 @@ from collector.dataset.routefile import (DRIVER_CODES, TAKEOVER_END, TAKEOVER_ST
 from collector.dataset.verify import verify_file as verify_path
 from collector.loop import LoopConfig
 from collector.session import RouteEnd, RouteRules, RouteSession
-from scenarios.goal import Outcome
+from scenarios.core.goal import Outcome
 from collector.status import Requests, StatusBoard
 from controls.drivers import DriverConfig, DriverError, make_driver
 from controls.expert.driver import ExpertDriver
-from scenarios.presets import load_custom_schedule
-from scenarios.scene import generate_scene
+from scenarios.tasks.presets import load_custom_schedule
+from scenarios.core.scene import generate_scene
 from collector_helpers import FAST_ARGS, write_schedule
 
 # the pad brakes hard at 2 s (a takeover), lets go and presses X (hand back) at 3 s

@@ -1,11 +1,11 @@
 """Time-outs sorted by what the car did in its last 10 s (trainer/evaluation/timeouts.py),
-and the test's trajectory carrying each decision's command (scenarios/episode.py)."""
+and the test's trajectory carrying each decision's command (scenarios/sim/episode.py)."""
 
 from __future__ import annotations
 
 import math
 
-from scenarios import lot
+from scenarios.core import lot
 from trainer.evaluation import timeouts as to
 
 
@@ -67,7 +67,7 @@ def test_only_time_outs_are_listed_and_the_markdown_counts_each_class():
 
 def test_the_trajectory_records_each_decisions_command():
     from controls.command import Command
-    from scenarios.episode import Decision, Trajectory
+    from scenarios.sim.episode import Decision, Trajectory
 
     class _Runner:
         time = 0.5

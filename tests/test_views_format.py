@@ -7,7 +7,7 @@ import pytest
 from collector import viewfmt
 from collector.dashboard import header_text, route_text, slot_grid, slot_style, stats_text
 from collector.status import RouteStatus, Status
-from scenarios import lot
+from scenarios.core import lot
 
 
 @pytest.mark.parametrize("seconds, text", [(None, "--"), (math.inf, "--"), (0, "0:00"),

@@ -9,11 +9,11 @@ import pytest
 from collector import window as W
 from collector.status import RouteStatus, Status
 from collector.window import DriverWindow, make_layout
-from scenarios.lotmap import world_to_map
-from scenarios import lot
-from scenarios.scene import generate_scene
-from scenarios.vehicle import VehicleState
-from scenarios.world import ParkingWorld
+from scenarios.render.lotmap import world_to_map
+from scenarios.core import lot
+from scenarios.core.scene import generate_scene
+from scenarios.core.vehicle import VehicleState
+from scenarios.sim.world import ParkingWorld
 
 TARGET = "2-10"
 

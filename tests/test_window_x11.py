@@ -135,7 +135,7 @@ def test_keyboard_driven_by_x_key_events_records_a_route(xserver, tmp_path):
 def test_egl_that_fails_beside_the_window_falls_back_with_one_line(xserver, tmp_path):
     # SDL's GL-texture window surface (its default on X11) is what broke EGL: force it back.
     bad = {"SDL_FRAMEBUFFER_ACCELERATION": "1"}
-    probe = subprocess.run([sys.executable, "-m", "scenarios.glprobe", "--window"],
+    probe = subprocess.run([sys.executable, "-m", "scenarios.sim.glprobe", "--window"],
                            env=xserver.env(**bad), capture_output=True, text=True)
     if probe.returncode == 0:
         pytest.skip("this display's GL runs EGL beside SDL's GL window surface")
@@ -187,7 +187,7 @@ def test_keyboard_parks_a_parallel_bay_and_review_and_verify_accept_it(xserver, 
         pose = f["frames/pose"][()]
         assert '"P-1"' in f.attrs["route_spec"]
     assert (gear == -1).sum() > len(gear) // 2 and gear[-1] == -1
-    from scenarios import goal, lot
+    from scenarios.core import goal, lot
 
     s = lot.slot("P-1")
     err_ = goal.parking_error(pose[-1, 0], pose[-1, 1], pose[-1, 5], "P-1")
@@ -238,7 +238,7 @@ def test_keyboard_parallel_parks_p4_with_a_reverse_s_from_the_lane(xserver, tmp_
         label = f["frames/label"][()]
         assert '"P-4"' in f.attrs["route_spec"]
     assert not np.isnan(label).any()  # every frame labelled before the route was complete
-    from scenarios import goal, lot
+    from scenarios.core import goal, lot
 
     assert abs(pose[0, 1] - lot.PARALLEL_LANE_Y) < 0.05  # started in the lane
     assert (gear == -1).sum() > len(gear) // 2 and gear[-1] == -1

@@ -5,12 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from scenarios import goal, lot
-from scenarios.cameras import CAMERAS, project_points
-from scenarios.scene import SceneSpec, generate_scene
-from scenarios.sensors import CameraRig, bev_ground_truth, render_topview, world_to_topview
-from scenarios.vehicle import VehicleParams, VehicleState, step
-from scenarios.world import GROUND, MARKING, TARGET_SLOT, VEHICLE, ParkingWorld
+from scenarios.core import goal, lot
+from scenarios.render.cameras import CAMERAS, project_points
+from scenarios.core.scene import SceneSpec, generate_scene
+from scenarios.render.sensors import CameraRig, bev_ground_truth, render_topview, world_to_topview
+from scenarios.core.vehicle import VehicleParams, VehicleState, step
+from scenarios.sim.world import GROUND, MARKING, TARGET_SLOT, VEHICLE, ParkingWorld
 
 
 @pytest.fixture(scope="module")

@@ -18,15 +18,15 @@ import numpy as np
 import pytest
 
 from controls.expert.driver import Expert, ExpertDriver
-from scenarios import lot
-from scenarios.agents import GRID_S, PEDESTRIAN, PEDESTRIAN_HALF, Agent
-from scenarios.episode import TEST_PROTOCOL, EpisodeRunner
-from scenarios.geometry import boxes_overlap
-from scenarios.goal import Outcome
-from scenarios.kinematic import KinematicWorld
-from scenarios.presets import protocol_schedule
-from scenarios.scene import generate_scene
-from scenarios.vehicle import VehicleParams
+from scenarios.core import lot
+from scenarios.core.agents import GRID_S, PEDESTRIAN, PEDESTRIAN_HALF, Agent
+from scenarios.sim.episode import TEST_PROTOCOL, EpisodeRunner
+from scenarios.core.geometry import boxes_overlap
+from scenarios.core.goal import Outcome
+from scenarios.sim.kinematic import KinematicWorld
+from scenarios.tasks.presets import protocol_schedule
+from scenarios.core.scene import generate_scene
+from scenarios.core.vehicle import VehicleParams
 
 TASK = protocol_schedule("paper", epochs=1).routes[0]  # 2-1 from far-left
 SPEED = 1.2  # m/s, the pedestrian's
@@ -48,7 +48,7 @@ class Blind(ExpertDriver):
     """The expert without its observer: ``act`` is not shown the world."""
 
     def act(self, obs):
-        from scenarios.episode import Decision
+        from scenarios.sim.episode import Decision
 
         cmd = self.expert.act(obs.state, obs.t)
         return Decision(cmd, cmd)
@@ -171,7 +171,7 @@ def test_without_agents_the_commands_are_unchanged(label):
 
 def test_in_the_pybullet_world_too():
     """The real world: its agent body and contacts; the expert waits, parks, no contact."""
-    from scenarios.world import ParkingWorld
+    from scenarios.sim.world import ParkingWorld
 
     ped = crossing_pedestrian()
     driver = ExpertDriver()

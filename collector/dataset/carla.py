@@ -12,7 +12,7 @@ Layout (docs/original-pipeline.md, "CARLA dataset layout"; the paper's released 
 
 Train / val are separate ``<map>`` folders (``Town04_Opt`` / ``Town04_Opt_Val``); a map
 name ending in ``_val`` (any case) is the val split. Every CARLA-frame value goes through
-the one conversion, :func:`scenarios.lot.from_carla` / :func:`scenarios.lot.to_carla`.
+the one conversion, :func:`scenarios.core.lot.from_carla` / :func:`scenarios.core.lot.to_carla`.
 The full field mapping, and what has no counterpart either way, is in docs/data-tools.md.
 
 The top-down raster is read the way the original loader reads it: greyscale by PIL's
@@ -43,10 +43,10 @@ import numpy as np
 
 from collector.dataset.routefile import (CAMERA_NAMES, DRIVER_CODES, RouteFile, RouteWriter,
                                  list_routes)
-from scenarios import lot
-from scenarios.cameras import CAMERAS
-from scenarios.geometry import points_in_box, pose_in_frame
-from scenarios.sensors import BEV_RES, BEV_SIZE, bev_cell_centres
+from scenarios.core import lot
+from scenarios.render.cameras import CAMERAS
+from scenarios.core.geometry import points_in_box, pose_in_frame
+from scenarios.render.sensors import BEV_RES, BEV_SIZE, bev_cell_centres
 
 G = 9.81  # m/s^2: CARLA's accelerometer includes gravity on z, our accel does not
 DEPTH_CODE_MAX = 2 ** 24 - 1
@@ -492,9 +492,9 @@ def _scene_raster(rf: RouteFile):
     """A function frame -> 500 x 500 vehicle mask rendered from the route's pybullet scene
     (the full 100 m view the generator writes), or None when the route has no such scene
     (imported from CARLA): then the stored 20 m BEV is placed in the centre."""
-    from scenarios.scene import SceneSpec
-    from scenarios.sensors import bev_ground_truth
-    from scenarios.vehicle import VehicleState
+    from scenarios.core.scene import SceneSpec
+    from scenarios.render.sensors import bev_ground_truth
+    from scenarios.core.vehicle import VehicleState
 
     try:
         spec = SceneSpec.from_dict(rf.scene_spec)

@@ -35,8 +35,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from scenarios import runfolder
-from scenarios.cliutil import Parser, UsageError
+from scenarios.tools import runfolder
+from scenarios.tools.cliutil import Parser, UsageError
 
 PROG = "parking-data"
 
@@ -323,7 +323,7 @@ def _render(cfg: DataConfig) -> int:
     from collector.dataset.rerender import (CameraConfigError, load_cameras,
                                             render_dataset)
 
-    from scenarios.profiles import ProfileError, get_profile
+    from scenarios.render.profiles import ProfileError, get_profile
 
     src = _need_path(cfg.src)
     cams = profile = None
@@ -337,7 +337,7 @@ def _render(cfg: DataConfig) -> int:
     out = None if cfg.in_place else (cfg.dst or str(src).rstrip("/") + "_rendered")
     if out is not None and Path(out).resolve() == src.resolve():
         raise UsageError("--out is the source itself: use --in-place to rewrite it")
-    if out is not None:  # a new folder of route files: a dataset (scenarios/runfolder.py)
+    if out is not None:  # a new folder of route files: a dataset (scenarios/tools/runfolder.py)
         runfolder.claim(out, "dataset")
     t0 = time.perf_counter()
     res = render_dataset(src, cams, out=out, in_place=cfg.in_place, progress=print,

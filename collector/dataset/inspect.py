@@ -8,16 +8,16 @@ frame against the recorded target (``target_world``):
 
 - position error (m): distance from the footprint centre to the target (APE);
 - orientation error (deg): axis angle between the car and the slot (AOE, either
-  direction along the slot counts, :func:`scenarios.lot.axis_angle_error`);
+  direction along the slot counts, :func:`scenarios.core.lot.axis_angle_error`);
 - parking time (s): the time the car came to rest for good (last frame moving faster than
-  :data:`scenarios.goal.STOPPED_SPEED_KMH`, plus one frame), the APT of the paper;
-- parked: the final pose inside the success window (:data:`scenarios.goal.SUCCESS_WINDOW`).
+  :data:`scenarios.core.goal.STOPPED_SPEED_KMH`, plus one frame), the APT of the paper;
+- parked: the final pose inside the success window (:data:`scenarios.core.goal.SUCCESS_WINDOW`).
 
 The dataset summary averages these over routes, next to frame counts and lengths, splits,
 presets, drivers, command ranges and histograms on the paper's grid, and disk size.
 
 **Standstills** (issue 24, :func:`standstill`): the share of standing frames (speed below
-:data:`scenarios.goal.STOPPED_SPEED_KMH`) and their runs, split into the run that ends the
+:data:`scenarios.core.goal.STOPPED_SPEED_KMH`) and their runs, split into the run that ends the
 route (the final hold in the slot), the one that starts it, and those in between (a gear
 change, a car that stopped mid-manoeuvre); and the share of labelled frames whose label is
 a full stop (brake 1, no throttle). Behaviour cloning learns "standing means stay
@@ -41,8 +41,8 @@ from collector.dataset.routefile import (DRIVER_NAMES, TAKEOVER_START, RouteFile
                                          list_routes)
 from collector.dataset.manifest import DEFAULT_KIND, route_kind
 from controls.command import PAPER_GRID
-from scenarios import goal
-from scenarios.goal import Outcome
+from scenarios.core import goal
+from scenarios.core.goal import Outcome
 
 COMMAND_CHANNELS = ("throttle", "brake", "steer")
 
@@ -71,7 +71,7 @@ class RouteSummary:
     takeovers: int = 0  # takeover starts in the route
     labelled: int = 0  # frames with a known expert label
     label_agrees: int = 0  # labelled frames whose label equals the applied command
-    condition: str = "noon"  # light and weather it was recorded under (scenarios.conditions)
+    condition: str = "noon"  # light and weather it was recorded under (scenarios.core.conditions)
     kind: str = DEFAULT_KIND  # slot kind and manoeuvre (RouteSpec.kind)
     agents: dict = field(default_factory=dict)  # moving agents recorded: kind -> count
     agent_frames: int = 0  # frames with an agent pose row (all of them when it has agents)

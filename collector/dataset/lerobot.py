@@ -41,8 +41,8 @@ import numpy as np
 from collector.dataset.routefile import (CAMERA_NAMES, DRIVER_CODES, STATUS_COMPLETE,
                                          STATUS_DRIVE_ONLY, RouteFile, RouteFileError,
                                          list_routes)
-from scenarios import runfolder
-from scenarios.cliutil import atomic_write
+from scenarios.tools import runfolder
+from scenarios.tools.cliutil import atomic_write
 
 CODEBASE_VERSION = "v3.0"
 FPS = 10
@@ -96,7 +96,7 @@ def require(*modules: str) -> None:
 def task_text(route_spec: dict) -> str:
     """The episode's task in words: "reverse into slot 2-2", "drive nose-in into slot
     3-5", "parallel park in bay P-3"."""
-    from scenarios import lot
+    from scenarios.core import lot
 
     slot = str(route_spec.get("target_slot", "?"))
     manoeuvre = str(route_spec.get("manoeuvre", lot.REVERSE_IN))
@@ -164,7 +164,7 @@ def _route_entry(path: Path, src: Path) -> dict:
             "sensor_profile": str(a.get("sensor_profile", "full")),
             "start": str(spec.get("start", "")), "noise": str(a.get("noise", "")),
         }
-    from scenarios.lot import slot_kind
+    from scenarios.core.lot import slot_kind
 
     try:
         entry["kind"] = f"{slot_kind(entry['slot'])} {entry['manoeuvre']}"

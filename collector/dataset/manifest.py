@@ -1,7 +1,7 @@
 """The dataset manifest: ``<out>/<scenario>/manifest.json``, one per dataset folder.
 
 The route files are the truth; the manifest is their index (schema version, preset, one
-entry per route with its status), rewritten atomically (``scenarios.cliutil.atomic_write``)
+entry per route with its status), rewritten atomically (``scenarios.tools.cliutil.atomic_write``)
 after every route event, so a reader never sees half a manifest. On a rerun the collector
 rebuilds it from the files, so folders of several shards merge by copying: the next run
 in the merged folder (``parking-collect ... --limit 0``) rewrites the manifest.
@@ -18,7 +18,7 @@ Format::
 ``outcome`` is "TSR" for a parked route and "CR" / "TR" for a failed model route kept for
 its labels (schema 2); those count in ``totals.failed`` as well as under their status.
 Entries of earlier manifests have no ``outcome``: they read as "TSR". ``condition`` (the
-light and weather, scenarios.conditions) is written only when it is not noon: an entry
+light and weather, scenarios.core.conditions) is written only when it is not noon: an entry
 without it is a noon route. A folder whose
 manifest names an earlier readable schema version is still collected into (the
 collector writes version-2 files beside the version-1 ones; every reader reads both).
@@ -33,8 +33,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from collector.dataset.routefile import READABLE_VERSIONS, SCHEMA_VERSION, STATUSES
-from scenarios.cliutil import atomic_write
-from scenarios.goal import Outcome
+from scenarios.tools.cliutil import atomic_write
+from scenarios.core.goal import Outcome
 
 MANIFEST_NAME = "manifest.json"
 MANIFEST_VERSION = 1
@@ -55,7 +55,7 @@ def route_kind(route_spec_json) -> str:
     """The kind of a stored route spec ("perpendicular reverse-in" when it has none)."""
     try:
         d = json.loads(route_spec_json)
-        from scenarios.lot import slot_kind
+        from scenarios.core.lot import slot_kind
 
         return f"{slot_kind(d['target_slot'])} {d.get('manoeuvre', 'reverse-in')}"
     except (TypeError, ValueError, KeyError):
@@ -72,7 +72,7 @@ class RouteEntry:
     review_discards: int = 0  # of discarded_attempts: parked, then discarded at review
     driver_name: str = ""  # who drove (--driver-name; default: the driver kind)
     outcome: str = Outcome.TSR.value  # the judge's Outcome: TSR parked; else a failed route kept
-    condition: str = "noon"  # light and weather (scenarios.conditions); absent = noon
+    condition: str = "noon"  # light and weather (scenarios.core.conditions); absent = noon
     kind: str = DEFAULT_KIND  # the route's slot kind and manoeuvre (RouteSpec.kind)
 
     def __post_init__(self) -> None:

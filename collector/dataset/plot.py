@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 
 from collector.dataset.routefile import CAMERA_NAMES, RouteFile, list_routes
-from scenarios import lot
-from scenarios.lotmap import route_agents
-from scenarios.plot import (draw_agent_tracks, draw_agents, draw_box, draw_lot, draw_trajectory,
+from scenarios.core import lot
+from scenarios.render.lotmap import route_agents
+from scenarios.render.plot import (draw_agent_tracks, draw_agents, draw_box, draw_lot, draw_trajectory,
                             finish, pyplot)
 
 BEV_COLOURS = np.array([[40, 40, 40], [0, 0, 142], [0, 220, 60]], np.uint8)
@@ -42,7 +42,7 @@ def plot_trajectories(paths: list[Path], out_png: Path) -> Path:
         if not len(fr["pose"]):
             continue
         if not scene_drawn and "parked" in scene:
-            from scenarios.scene import SceneSpec
+            from scenarios.core.scene import SceneSpec
 
             try:
                 replaced = {a.get("replaces") for a in agents}
@@ -76,7 +76,7 @@ def plot_trajectories(paths: list[Path], out_png: Path) -> Path:
 
 
 def plot_contact_sheet(path: Path, out_png: Path, frame: int | None = None) -> Path:
-    from scenarios.sensors import colourise_classes, colourise_depth
+    from scenarios.render.sensors import colourise_classes, colourise_depth
 
     plt = pyplot()
     with RouteFile(path) as rf:

@@ -6,7 +6,7 @@ intrinsics and extrinsics, and the BEV ground truth) is replaced. By default the
 a copy of the dataset in a new folder; ``--in-place`` rewrites the files through
 :func:`collector.dataset.routefile.open_for_sensors` (work on a copy, atomic replace).
 
-Camera TOML (every key optional; units as in :class:`scenarios.cameras.CameraSpec`,
+Camera TOML (every key optional; units as in :class:`scenarios.render.cameras.CameraSpec`,
 ego frame x forward, y left, z up; pitch positive looks down, yaw positive looks left)::
 
     [defaults]            # applied to all four cameras
@@ -41,8 +41,8 @@ from typing import Callable
 import numpy as np
 
 from collector.dataset.routefile import CAMERA_NAMES, RouteFile, list_routes, open_for_sensors
-from scenarios.cameras import CAMERAS, CameraSpec
-from scenarios.profiles import SensorProfile, profile_of
+from scenarios.render.cameras import CAMERAS, CameraSpec
+from scenarios.render.profiles import SensorProfile, profile_of
 
 CAMERA_KEYS = ("x", "y", "z", "pitch_deg", "yaw_deg", "width", "height", "hfov_deg",
                "near", "far")
@@ -157,7 +157,7 @@ def render_route(path: str | os.PathLike, cameras: tuple[CameraSpec, ...] | None
                  profile: SensorProfile | None = None, world_cache=None) -> RenderResult:
     """Write the sensors of the route file at ``path`` (atomically, through
     :func:`open_for_sensors`): its recorded poses replayed in its own scene, seen by
-    ``cameras`` or recorded at ``profile`` (scenarios.profiles; default: the profile the
+    ``cameras`` or recorded at ``profile`` (scenarios.render.profiles; default: the profile the
     file records, else the standard rig at its ``image_size``).
 
     ``world_cache``: a :class:`WorldCache` that keeps the world, its GL context and its
@@ -166,9 +166,9 @@ def render_route(path: str | os.PathLike, cameras: tuple[CameraSpec, ...] | None
     Used by the collector (a ``drive_only`` file becomes ``complete``) and by
     ``parking-data render`` (another camera configuration or profile).
     """
-    from scenarios.scene import SceneSpec
-    from scenarios.sensors import bev_ground_truth
-    from scenarios.vehicle import VehicleState
+    from scenarios.core.scene import SceneSpec
+    from scenarios.render.sensors import bev_ground_truth
+    from scenarios.core.vehicle import VehicleState
 
     t0 = time.perf_counter()
     path = Path(path)
@@ -283,7 +283,7 @@ class WorldCache:
         self._rigs: dict = {}
 
     def world(self, spec):
-        from scenarios.world import ParkingWorld
+        from scenarios.sim.world import ParkingWorld
 
         key = json_key(spec.to_dict())
         if key != self._key:
@@ -293,7 +293,7 @@ class WorldCache:
         return self._world
 
     def rig(self, world, cameras):
-        from scenarios.sensors import CameraRig
+        from scenarios.render.sensors import CameraRig
 
         key = tuple(cameras)
         if key not in self._rigs:
@@ -321,7 +321,7 @@ def replay_agents(dicts: list[dict], poses: np.ndarray) -> tuple:
     generator of this version would draw."""
     if not dicts:
         return ()
-    from scenarios.agents import GRID_S, Agent
+    from scenarios.core.agents import GRID_S, Agent
 
     assert abs(GRID_S - REPLAY_GRID_S) < 1e-12  # frames and tracks share the 10 Hz grid
     if poses.ndim != 3 or poses.shape[1] != len(dicts):

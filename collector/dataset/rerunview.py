@@ -18,7 +18,7 @@ route's seconds beside it). The entities (docs/interop.md, "The Rerun view"):
     plots/label/<c>                the expert's label, on the frames that have one
     plots/speed_kmh, plots/driver  per frame: speed; who drove (0 human, 1 expert, 2 model)
 
-The top view uses the window's map projection (:func:`scenarios.lotmap.world_to_map` at
+The top view uses the window's map projection (:func:`scenarios.render.lotmap.world_to_map` at
 1 px per metre): the aisle runs across, column 1 of the lot on the left, row 1 on top.
 A drive-only route (no sensors) has the top view and the plots only.
 """
@@ -32,14 +32,14 @@ import numpy as np
 
 from collector.dataset.routefile import (BEV_CLASSES, CAMERA_NAMES, DEPTH_CLIP_M,
                                          RouteFile, RouteFileError)
-from scenarios.lotmap import box_corners_world, lot_shapes, route_agents, target_box, world_to_map
+from scenarios.render.lotmap import box_corners_world, lot_shapes, route_agents, target_box, world_to_map
 
 APP_ID = "parking-route"
 TIMELINE = "frame"
 JPEG_QUALITY = 90
 COMMANDS = ("throttle", "brake", "steer", "reverse")
 EGO_HALF = (4.69 / 2, 1.85 / 2)  # the ego car's half length and width (m), as the video draws it
-CLASS_COLOURS = {  # scenarios.world.CLASS_NAMES, in order
+CLASS_COLOURS = {  # scenarios.sim.world.CLASS_NAMES, in order
     "sky": (135, 185, 235), "ground": (95, 120, 70), "road": (70, 70, 75),
     "marking": (240, 240, 230), "vehicle": (40, 90, 220), "ego": (230, 150, 40),
     "static": (150, 150, 150), "target_slot": (60, 200, 60), "pedestrian": (220, 40, 160)}
@@ -142,7 +142,7 @@ def _log_top_view(log: _Log, rf: RouteFile, pose: np.ndarray, agents) -> None:
 
     slot = str(rf.route_spec.get("target_slot", ""))
     try:
-        from scenarios.scene import SceneSpec
+        from scenarios.core.scene import SceneSpec
 
         parked = SceneSpec.from_dict(rf.scene_spec).parked
     except (KeyError, TypeError, ValueError):
@@ -220,7 +220,7 @@ def _log_plots(log: _Log, fr: dict) -> None:
 
 
 def _class_names() -> tuple[str, ...]:
-    from scenarios.world import CLASS_NAMES
+    from scenarios.sim.world import CLASS_NAMES
 
     return CLASS_NAMES
 

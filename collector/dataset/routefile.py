@@ -45,8 +45,8 @@ from typing import Any, Iterator, Mapping
 import h5py
 import numpy as np
 
-from scenarios.clock import CONTROL_HZ
-from scenarios.goal import Outcome
+from scenarios.core.clock import CONTROL_HZ
+from scenarios.core.goal import Outcome
 
 SCHEMA_VERSION = 2
 READABLE_VERSIONS = (1, 2)  # this module reads both; it writes SCHEMA_VERSION
@@ -626,7 +626,7 @@ class SensorWriter(_StagedFile):
         self._sensors.write_camera_params(intrinsics, extrinsics)
 
     def set_profile(self, name: str, bev_res: float, image_size: str) -> None:
-        """The sensor profile (scenarios.profiles) these sensors are recorded at: the root
+        """The sensor profile (scenarios.render.profiles) these sensors are recorded at: the root
         attributes ``sensor_profile`` and ``image_size`` ("WxH") and the BEV's cell size.
         Call before the first frame."""
         self.h5.attrs["sensor_profile"] = name
@@ -747,7 +747,7 @@ class RouteFile:
 
     @property
     def condition(self) -> str:
-        """The light and weather it was recorded under (scenarios.conditions); files from
+        """The light and weather it was recorded under (scenarios.core.conditions); files from
         before conditions have no such attribute and are noon."""
         v = self.h5.attrs.get("condition")
         if v is None:

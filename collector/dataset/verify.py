@@ -35,7 +35,7 @@ from collector.dataset.routefile import (BEV_CLASSES, CAMERA_FIELDS, CAMERA_NAME
                                  STATUS_COMPLETE, DRIVER_CODES, check_digest,
                                  validate_route_file)
 from controls.command import PAPER_GRID, QuantGrid
-from scenarios.goal import Outcome
+from scenarios.core.goal import Outcome
 
 UNLABELLED = 255  # camera classes of imported data that had no semantic camera
 GRID_TOL = 1e-4  # commands are stored as float32: 0.1 is 0.100000001
@@ -132,7 +132,7 @@ BLOCK = 16  # frames read at once by the value checks
 
 def _value_problems(name: str, ds: h5py.Dataset, n: int) -> list[str]:
     """Range checks of one sensor dataset, read in blocks (decompresses every chunk)."""
-    from scenarios.world import CLASS_NAMES
+    from scenarios.sim.world import CLASS_NAMES
 
     bad_frames: list[int] = []
     bad_values: set[int] = set()

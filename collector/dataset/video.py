@@ -12,7 +12,7 @@ Each video frame is one recorded frame (10 Hz, so the video plays in real time a
 
 Written with OpenCV's ``VideoWriter`` (``mp4v``). A drive-only route (no sensors yet) gets
 grey camera tiles that say so. The top view is the window's map: the
-same projection and shapes (:mod:`scenarios.lotmap`: column 1 left, row 1 at the top).
+same projection and shapes (:mod:`scenarios.render.lotmap`: column 1 left, row 1 at the top).
 """
 
 from __future__ import annotations
@@ -26,8 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from collector.dataset.routefile import CAMERA_NAMES, RouteFile, RouteFileError, list_routes
-from scenarios.cliutil import atomic_write
-from scenarios.lotmap import (MAP_X, agent_shapes, box_corners_world, heading_marker,
+from scenarios.tools.cliutil import atomic_write
+from scenarios.render.lotmap import (MAP_X, agent_shapes, box_corners_world, heading_marker,
                               lot_shapes, map_size, rect_to_map, route_agents, world_to_map)
 
 FPS = 10.0
@@ -90,7 +90,7 @@ def top_view_background(scene: dict, target_slot: str, agents=()) -> np.ndarray:
     px, w = _map_geometry()
     img = np.full((MAP_H, w, 3), GRASS, np.uint8)
     try:
-        from scenarios.scene import SceneSpec
+        from scenarios.core.scene import SceneSpec
 
         parked = SceneSpec.from_dict(scene).parked
     except (KeyError, TypeError, ValueError):
@@ -129,7 +129,7 @@ def _draw_shape(img: np.ndarray, sh, px: float) -> None:
 
 
 def _heading(img, sh, px: float) -> None:
-    """A moving agent's heading (scenarios.lotmap.heading_marker), in white."""
+    """A moving agent's heading (scenarios.render.lotmap.heading_marker), in white."""
     import cv2
 
     marker = heading_marker(sh)

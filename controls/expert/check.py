@@ -1,5 +1,5 @@
 """The check of a re-plan: its legs driven the way they will be driven (a fresh tracker in
-``scenarios.vehicle.step`` from the true state), every tick's footprint against the obstacle
+``scenarios.core.vehicle.step`` from the true state), every tick's footprint against the obstacle
 boxes with the planner's margin; the standing car's pre-steer; the cheap reference screen
 before a check. See controls/expert/search.py for where they are used.
 """
@@ -15,10 +15,10 @@ from controls.expert.collision import _near, overlap_grown
 from controls.expert.path import Leg
 from controls.expert.planner import SAFETY_MARGIN
 from controls.expert.tracker import DECISION_DT, Speeds, Tracker, TrackerConfig
-from scenarios import goal as goal_rules
-from scenarios import lot
-from scenarios.geometry import boxes_overlap_many
-from scenarios.vehicle import VehicleParams, VehicleState, step
+from scenarios.core import goal as goal_rules
+from scenarios.core import lot
+from scenarios.core.geometry import boxes_overlap_many
+from scenarios.core.vehicle import VehicleParams, VehicleState, step
 
 # A start closer to an obstacle than the margin: for the first PLATEAU metres the rear axle
 # drives, the car must keep the start's clearance (the search) or a quarter of it (the check: room

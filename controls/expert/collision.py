@@ -14,8 +14,8 @@ import math
 
 import numpy as np
 
-from scenarios.geometry import boxes_overlap_many
-from scenarios.vehicle import VehicleParams
+from scenarios.core.geometry import boxes_overlap_many
+from scenarios.core.vehicle import VehicleParams
 
 RASTER_RES = 0.1  # m
 

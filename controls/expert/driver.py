@@ -1,7 +1,7 @@
 """The automatic expert driver: plans once, then tracks at 10 Hz with the true ego state.
 
 :class:`Expert` is the planner and tracker; :class:`ExpertDriver` puts it behind the episode
-runner's driver interface (scenarios.episode). Both live here so that the expert's own
+runner's driver interface (scenarios.sim.episode). Both live here so that the expert's own
 kinematic check (controls/expert/simulate.py) needs nothing of controls.drivers, which
 imports this module only when the expert is chosen.
 """
@@ -14,12 +14,12 @@ from controls.command import Command
 from controls.expert.planner import Plan, PlanningError, plan_route
 from controls.expert.styles import ExpertStyle, get_style
 from controls.expert.tracker import Speeds, Tracker, TrackerConfig
-from scenarios import lot
-from scenarios.clock import TICKS_PER_CONTROL
-from scenarios.episode import CannotDrive, Decision, Observation
-from scenarios.kinematic import obstacle_array
-from scenarios.scene import SceneSpec, obstacles
-from scenarios.vehicle import VehicleParams, VehicleState
+from scenarios.core import lot
+from scenarios.core.clock import TICKS_PER_CONTROL
+from scenarios.sim.episode import CannotDrive, Decision, Observation
+from scenarios.sim.kinematic import obstacle_array
+from scenarios.core.scene import SceneSpec, obstacles
+from scenarios.core.vehicle import VehicleParams, VehicleState
 
 SPEED_MARGIN = 0.97  # stay this fraction under the route's speed limit
 

@@ -43,9 +43,9 @@ import numpy as np
 from controls.command import Command, quantise
 from controls.expert.planner import PlanningError, obstacle_array
 from controls.expert.tracker import Tracker
-from scenarios.lot import wrap_angle
-from scenarios.scene import obstacles
-from scenarios.vehicle import VehicleState
+from scenarios.core.lot import wrap_angle
+from scenarios.core.scene import obstacles
+from scenarios.core.vehicle import VehicleState
 
 TUBE_POSITION = 0.3  # m, footprint centre from the nearest predicted pose
 TUBE_HEADING = math.radians(10.0)  # from that pose's yaw

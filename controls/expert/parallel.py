@@ -10,7 +10,7 @@ from controls.expert.collision import clearance
 from controls.expert.planner import SAFETY_MARGIN, Plan, PlanningError, rear_axle
 from controls.expert.search import (MAX_EXPANSIONS, STEER_CHANGE_WEIGHT, Replanner,
                                     segments_to_legs)
-from scenarios.vehicle import VehicleState
+from scenarios.core.vehicle import VehicleState
 
 # Where the car stops beside the bay before reversing in: this far (m) past the goal along
 # the lane, in order (the first is the classic: the rear axle about level with the front

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenarios.vehicle import VehicleParams
+from scenarios.core.vehicle import VehicleParams
 
 DS = 0.02  # m between reference points
 

@@ -29,10 +29,10 @@ from controls.expert.path import (DS, Leg, integrate, lane_change_profile, offse
                                   turn_profile)
 from controls.expert.styles import ExpertStyle, TurnShape
 from controls.expert.tracker import DECISION_DT, Speeds, Tracker, TrackerConfig
-from scenarios import lot
-from scenarios.geometry import boxes_overlap_many
-from scenarios.kinematic import obstacle_array  # noqa: F401 - re-exported for the expert
-from scenarios.vehicle import VehicleParams, VehicleState, step
+from scenarios.core import lot
+from scenarios.core.geometry import boxes_overlap_many
+from scenarios.sim.kinematic import obstacle_array  # noqa: F401 - re-exported for the expert
+from scenarios.core.vehicle import VehicleParams, VehicleState, step
 
 MIN_FINAL_STRAIGHT = 1.2  # m of straight reverse the heading needs to settle in the slot
 MIN_LANE_CHANGE = 2.5  # m of forward drive needed to drift sideways
@@ -116,7 +116,7 @@ def build_legs(start: lot.Pose2D, goal: lot.Pose2D, shape: TurnShape,
     if abs(math.cos(start.yaw)) > math.sin(MAX_START_SKEW):
         raise PlanningError(
             f"start yaw {math.degrees(start.yaw):.1f} deg does not head along the aisle "
-            "(+-90 deg): the expert starts from an aisle pose (scenarios.lot.start_pose)")
+            "(+-90 deg): the expert starts from an aisle pose (scenarios.core.lot.start_pose)")
     p_s = rear_axle(start.x, start.y, start.yaw, params)
     lane_heading = math.copysign(math.pi / 2, math.sin(start.yaw))
     h = np.array([math.cos(lane_heading), math.sin(lane_heading)])

@@ -11,19 +11,19 @@ import sys
 import numpy as np
 
 from controls.expert.simulate import simulate_route
-from scenarios import lot
-from scenarios.geometry import box_corners
-from scenarios.lotmap import target_box
-from scenarios.plot import draw_lot, draw_outline, draw_trajectory, finish, pyplot
-from scenarios.scene import generate_scene, obstacles
-from scenarios.vehicle import VehicleParams
+from scenarios.core import lot
+from scenarios.core.geometry import box_corners
+from scenarios.render.lotmap import target_box
+from scenarios.render.plot import draw_lot, draw_outline, draw_trajectory, finish, pyplot
+from scenarios.core.scene import generate_scene, obstacles
+from scenarios.core.vehicle import VehicleParams
 
 STYLE_COLOURS = {"gen1": "tab:orange", "gen2": "tab:blue"}
 
 
 def draw_obstacles_and_target(ax, spec, s) -> None:
     """The scene's obstacle boxes (cars grey, poles black, kerbs dark) and the target slot
-    ``s`` (a :class:`scenarios.lot.Slot`) in green, on a matplotlib axis."""
+    ``s`` (a :class:`scenarios.core.lot.Slot`) in green, on a matplotlib axis."""
     for o in obstacles(spec):
         c = box_corners(o.x, o.y, o.yaw, o.half_length, o.half_width)
         colour = {"vehicle": "0.45", "pole": "k", "kerb": "0.2"}[o.kind]

@@ -13,11 +13,11 @@ import numpy as np
 
 from controls.expert.plot import draw_obstacles_and_target
 from controls.expert.simulate import simulate_route
-from scenarios import lot
-from scenarios.plot import draw_lot, draw_outline, draw_trajectory, pyplot
-from scenarios.routes import parallel_start
-from scenarios.scene import generate_scene
-from scenarios.vehicle import VehicleParams
+from scenarios.core import lot
+from scenarios.render.plot import draw_lot, draw_outline, draw_trajectory, pyplot
+from scenarios.tasks.routes import parallel_start
+from scenarios.core.scene import generate_scene
+from scenarios.core.vehicle import VehicleParams
 
 GEAR_COLOURS = {1: "tab:blue", -1: "tab:red"}
 

@@ -18,11 +18,11 @@ import numpy as np
 from controls.expert.driver import Expert
 from controls.expert.plot import draw_obstacles_and_target
 from controls.expert.recovery import simulate_from_state
-from scenarios import lot
-from scenarios.geometry import box_corners
-from scenarios.plot import draw_lot
-from scenarios.scene import generate_scene
-from scenarios.vehicle import VehicleParams, VehicleState
+from scenarios.core import lot
+from scenarios.core.geometry import box_corners
+from scenarios.render.plot import draw_lot
+from scenarios.core.scene import generate_scene
+from scenarios.core.vehicle import VehicleParams, VehicleState
 
 GEAR_COLOURS = {False: "tab:blue", True: "tab:orange"}  # reverse flag -> colour
 

@@ -1,6 +1,6 @@
 """Drive a route from an arbitrary state in the kinematic model, judged like the closed-loop
-test: the one episode runner (:class:`scenarios.episode.EpisodeRunner`) in a
-:class:`scenarios.kinematic.KinematicWorld`, as :func:`simulate_route`.
+test: the one episode runner (:class:`scenarios.sim.episode.EpisodeRunner`) in a
+:class:`scenarios.sim.kinematic.KinematicWorld`, as :func:`simulate_route`.
 
 ``driver="label"`` drives with :meth:`Expert.label` (re-plans from wherever the car is);
 ``driver="act"`` with today's :meth:`Expert.act` (one plan from the start pose, made as if
@@ -17,11 +17,11 @@ from controls.expert.driver import Expert, ExpertDriver
 from controls.expert.planner import PlanningError
 from controls.expert.simulate import (OUT_OF_LOT_S, SimulatedRoute, _Record, _Task,
                                       judged_route)
-from scenarios import lot
-from scenarios.episode import EpisodeRules, EpisodeRunner
-from scenarios.kinematic import KinematicWorld
-from scenarios.scene import SceneSpec
-from scenarios.vehicle import VehicleParams, VehicleState
+from scenarios.core import lot
+from scenarios.sim.episode import EpisodeRules, EpisodeRunner
+from scenarios.sim.kinematic import KinematicWorld
+from scenarios.core.scene import SceneSpec
+from scenarios.core.vehicle import VehicleParams, VehicleState
 
 RECOVERY_TIME_S = 45.0  # s, episode limit from a recovery start
 
@@ -35,7 +35,7 @@ def simulate_from_state(scene_spec: SceneSpec, target_slot: str, state: VehicleS
     """Run one episode from ``state``; returns (result, expert, plan seconds).
 
     ``world``: None drives in a fresh :class:`KinematicWorld` (box collisions); a
-    :class:`scenarios.world.ParkingWorld` of the same scene drives in pybullet (its
+    :class:`scenarios.sim.world.ParkingWorld` of the same scene drives in pybullet (its
     collisions by object), reused across calls.
 
     ``expert`` defaults to one whose route starts at ``state``'s pose. Plan seconds:

@@ -25,7 +25,7 @@ rest (any heading, in the aisle, half in a slot, past it, close to a kerb or a n
    between get the exact box test (controls/expert/collision.py). Deterministic: no
    clock, no RNG, expansion limits; ``SPEEDUPS`` (issue 36) makes the same plans faster.
 3. **The check** (controls/expert/check.py), for both: the legs are driven the way they will be driven (a fresh
-   :class:`~controls.expert.tracker.Tracker` in ``scenarios.vehicle.step`` from the true
+   :class:`~controls.expert.tracker.Tracker` in ``scenarios.core.vehicle.step`` from the true
    state) and every tick's footprint is tested against the obstacle boxes with the
    planner's separating-axis test and its 0.2 m margin, as ``plan_route`` does. The one
    exception is a start closer than that to an obstacle: for the first 3 m the rear axle
@@ -55,9 +55,9 @@ from controls.expert.planner import (SAFETY_MARGIN, Plan, PlanningError, build_l
                                      candidates, rear_axle)
 from controls.expert.styles import ExpertStyle
 from controls.expert.tracker import Speeds, TrackerConfig
-from scenarios import lot
-from scenarios.geometry import boxes_overlap_many
-from scenarios.vehicle import VehicleParams, VehicleState
+from scenarios.core import lot
+from scenarios.core.geometry import boxes_overlap_many
+from scenarios.core.vehicle import VehicleParams, VehicleState
 
 SEARCH_STEER = 0.6  # largest |steer| the search plans with (the grid allows 0.7)
 STEP = 0.75  # m, arc length of one expansion

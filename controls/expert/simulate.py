@@ -1,9 +1,9 @@
 """Drive the expert through one route in the kinematic model, with the paper's episode rules.
 
-The loop is :class:`scenarios.episode.EpisodeRunner` in a
-:class:`scenarios.kinematic.KinematicWorld` (no pybullet); the closed-loop test's own judge
-(:class:`scenarios.goal.EpisodeJudge`) decides, every 30 Hz tick, and its
-:class:`scenarios.goal.Outcome` is the result's: collision with any obstacle box (margin 0)
+The loop is :class:`scenarios.sim.episode.EpisodeRunner` in a
+:class:`scenarios.sim.kinematic.KinematicWorld` (no pybullet); the closed-loop test's own judge
+(:class:`scenarios.core.goal.EpisodeJudge`) decides, every 30 Hz tick, and its
+:class:`scenarios.core.goal.Outcome` is the result's: collision with any obstacle box (margin 0)
 -> CR; time > ``max_time`` -> TR; centre outside the lot for > 10 s -> OR; then, only while
 stopped (no throttle, ~0 speed, reverse gear), the closest free slot's success window held
 for more than 2 s -> TSR (target slot) or NTSR, else its failure window held for more than
@@ -22,12 +22,12 @@ import numpy as np
 
 from controls.command import Command
 from controls.expert.driver import Expert, ExpertDriver
-from scenarios import lot
-from scenarios.goal import EpisodeResult, Outcome
-from scenarios.episode import CannotDrive, Decision, EpisodeRules, EpisodeRunner
-from scenarios.kinematic import KinematicWorld
-from scenarios.scene import SceneSpec
-from scenarios.vehicle import VehicleParams
+from scenarios.core import lot
+from scenarios.core.goal import EpisodeResult, Outcome
+from scenarios.sim.episode import CannotDrive, Decision, EpisodeRules, EpisodeRunner
+from scenarios.sim.kinematic import KinematicWorld
+from scenarios.core.scene import SceneSpec
+from scenarios.core.vehicle import VehicleParams
 
 OUT_OF_LOT_S = 10.0
 NO_PLAN = "no_plan"  # the outcome's name when the expert had no plan (no episode)
@@ -36,7 +36,7 @@ NO_PLAN = "no_plan"  # the outcome's name when the expert had no plan (no episod
 @dataclass
 class SimulatedRoute:
     """The expert check's answer: the judge's verdict and figures (the fields of
-    :class:`scenarios.goal.EpisodeResult`, figures for TSR / NTSR only) and what the
+    :class:`scenarios.core.goal.EpisodeResult`, figures for TSR / NTSR only) and what the
     kinematic run recorded."""
 
     outcome: Outcome | None  # the judge's verdict; None: the expert had no plan

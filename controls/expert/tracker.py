@@ -21,11 +21,11 @@ import numpy as np
 
 from controls.command import PAPER_GRID, Command, QuantGrid, quantise
 from controls.expert.path import Leg
-from scenarios.clock import CONTROL_DT
-from scenarios.lot import wrap_angle
-from scenarios.vehicle import VehicleParams, VehicleState
+from scenarios.core.clock import CONTROL_DT
+from scenarios.core.lot import wrap_angle
+from scenarios.core.vehicle import VehicleParams, VehicleState
 
-DECISION_DT = CONTROL_DT  # s, commands are decided at 10 Hz (scenarios.clock)
+DECISION_DT = CONTROL_DT  # s, commands are decided at 10 Hz (scenarios.core.clock)
 SETTLE_LENGTH = 0.8  # m after a turn still driven at the turn speed
 
 

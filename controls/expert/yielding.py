@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from controls.command import PAPER_GRID, Command, quantise
-from scenarios.agents import PEDESTRIAN
+from scenarios.core.agents import PEDESTRIAN
 
 HORIZON_S = 3.0  # s of agent motion predicted
 STEP_S = 0.25  # s between predicted poses

@@ -1,10 +1,10 @@
 """One closed-loop test episode in the pybullet world, for a model or the expert.
 
 Protocol (docs/original-pipeline.md, "Closed-loop test"): the loop is
-:class:`scenarios.episode.EpisodeRunner` under :data:`scenarios.episode.TEST_PROTOCOL`:
+:class:`scenarios.sim.episode.EpisodeRunner` under :data:`scenarios.sim.episode.TEST_PROTOCOL`:
 physics at 30 Hz; zero control for the first second, then the driver acts at 10 Hz (the
 model applies the first of its four predicted steps); the route's speed limit is the
-car's governor; the stall boost; termination by :class:`scenarios.goal.EpisodeJudge`
+car's governor; the stall boost; termination by :class:`scenarios.core.goal.EpisodeJudge`
 against the closest free slot.
 
 This module imports no torch: :class:`ModelDriver` loads :mod:`trainer.training.predict` (and torch)
@@ -19,15 +19,15 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from controls.command import Command
-from scenarios import goal, lot
-from scenarios.goal import Outcome
-from scenarios.clock import TICKS_PER_CONTROL
-from scenarios.episode import TEST_PROTOCOL, Decision, EpisodeRunner, Observation, Trajectory
-from scenarios.geometry import pose_in_frame
-from scenarios.routes import RouteSpec
-from scenarios.scene import generate_scene
-from scenarios.vehicle import VehicleParams
-from scenarios.world import ParkingWorld
+from scenarios.core import goal, lot
+from scenarios.core.goal import Outcome
+from scenarios.core.clock import TICKS_PER_CONTROL
+from scenarios.sim.episode import TEST_PROTOCOL, Decision, EpisodeRunner, Observation, Trajectory
+from scenarios.core.geometry import pose_in_frame
+from scenarios.tasks.routes import RouteSpec
+from scenarios.core.scene import generate_scene
+from scenarios.core.vehicle import VehicleParams
+from scenarios.sim.world import ParkingWorld
 
 THREADS_ENV = "PARKING_TORCH_THREADS"  # torch threads of a process that drives a model
 
@@ -58,7 +58,7 @@ def policy_threads(environ=None) -> int | None:
 
 @dataclass
 class TaskRecord:
-    """One test task: which task, the judge's :class:`scenarios.goal.EpisodeResult`, the
+    """One test task: which task, the judge's :class:`scenarios.core.goal.EpisodeResult`, the
     driver's mean call time and the 10 Hz trajectory."""
 
     route_id: str
@@ -70,7 +70,7 @@ class TaskRecord:
     ait_s: float = math.nan  # mean policy call wall time
     trajectory: list = field(default_factory=list)  # 10 Hz [t, x, y, yaw, speed_kmh]
     # a task with moving agents only (None: a task without, whose line has none of these)
-    agents: int | None = None  # how many moved (scenarios.agents.for_task)
+    agents: int | None = None  # how many moved (scenarios.core.agents.for_task)
     yields: int | None = None  # the driver's yields to them (the expert's; None: not counted)
     yielded_to: list | None = None  # the agent of each yield
     collided_agent: str = ""  # the kind of agent a CR hit ("pedestrian" / "car"), else ""
@@ -142,8 +142,8 @@ class ModelDriver:
         self.ait_s = []
 
     def reset(self, task, world) -> None:
-        from scenarios.cameras import CAMERAS
-        from scenarios.sensors import CameraRig
+        from scenarios.render.cameras import CAMERAS
+        from scenarios.render.sensors import CameraRig
 
         cameras = CAMERAS
         self.profile = None
@@ -201,7 +201,7 @@ class ModelDriver:
         return Decision(cmd, cmd)
 
     def _track(self, bev: np.ndarray, s) -> None:
-        from scenarios.geometry import ego_to_world
+        from scenarios.core.geometry import ego_to_world
 
         rows, cols = np.nonzero(bev == 2)
         if len(rows) == 0:

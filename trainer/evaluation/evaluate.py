@@ -40,14 +40,14 @@ import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from scenarios import runfolder
-from scenarios.cliutil import (
+from scenarios.tools import runfolder
+from scenarios.tools.cliutil import (
     RENDERERS,
     Parser,
     UsageError,
     add_renderer_option,
 )
-from scenarios.runfolder import FolderKindError
+from scenarios.tools.runfolder import FolderKindError
 from trainer.evaluation.reports import write_reports
 
 PROG = "parking-eval"
@@ -67,8 +67,8 @@ class EvalConfig:
     track_target: bool = True
     time_limit_s: float = 30.0
     style: str = "gen2"  # expert parking style
-    weather: int = 0  # the scenes' weather (scenarios/weather.py); the paper tests under 0
-    condition: str = "noon"  # light and weather (scenarios/conditions.py); the paper's: noon
+    weather: int = 0  # the scenes' weather (scenarios/core/weather.py); the paper tests under 0
+    condition: str = "noon"  # light and weather (scenarios/core/conditions.py); the paper's: noon
     renderer: str = "auto"  # the cameras' renderer (the world's option)
     view: str = "model"  # model: render the model view ("agent": the crop at its own
     #                      size; "full": whole cameras)
@@ -80,10 +80,10 @@ class EvalConfig:
     max_tasks: int | None = None  # run at most this many (new) tasks, then stop
     overwrite: bool = False  # discard a test already in --out (else --resume or refused)
     ray: str | None = None  # Ray tasks instead of the pool: "local" or a cluster's address
-    protocol: str = "paper"  # scenarios.presets.PROTOCOLS: paper, nose-in, parallel
+    protocol: str = "paper"  # scenarios.tasks.presets.PROTOCOLS: paper, nose-in, parallel
 
     def __post_init__(self) -> None:
-        from scenarios.presets import PROTOCOLS
+        from scenarios.tasks.presets import PROTOCOLS
 
         if self.protocol not in PROTOCOLS:
             raise ValueError(f"--protocol {self.protocol!r} unknown: use one of "
@@ -98,12 +98,12 @@ class EvalConfig:
             raise ValueError("--speed-limit must be positive (or 0 for none)")
         if not self.time_limit_s > 0:
             raise ValueError("--time-limit must be positive")
-        from scenarios.weather import WEATHERS
+        from scenarios.core.weather import WEATHERS
 
         if self.weather not in WEATHERS:
             raise ValueError(f"--weather {self.weather}: known weathers are "
                              f"{', '.join(str(w) for w in WEATHERS)}")
-        from scenarios.conditions import CONDITIONS, known
+        from scenarios.core.conditions import CONDITIONS, known
 
         if self.condition not in CONDITIONS:
             raise ValueError(f"--condition {self.condition!r}: known conditions are {known()}")
@@ -150,7 +150,7 @@ def _make_driver(cfg: EvalConfig):
 
 def _iter_group(cfg: EvalConfig, tasks_json: list[str]):
     """All tasks of one scene (one slot and epoch), reusing the world; yields each result."""
-    from scenarios.routes import RouteSpec
+    from scenarios.tasks.routes import RouteSpec
     from trainer.evaluation.episode import make_world, run_episode
 
     tasks = [RouteSpec.from_json(t) for t in tasks_json]
@@ -191,11 +191,11 @@ def _run_group(args) -> int:
 
 
 def schedule_for(cfg: EvalConfig):
-    from scenarios.presets import test_protocol
+    from scenarios.tasks.presets import test_protocol
 
     if cfg.protocol != "paper":
-        from scenarios.presets import protocol_schedule
-        from scenarios.routes import PARALLEL_POSITIONS
+        from scenarios.tasks.presets import protocol_schedule
+        from scenarios.tasks.routes import PARALLEL_POSITIONS
 
         starts = cfg.starts if cfg.protocol != "parallel" else min(cfg.starts,
                                                                     len(PARALLEL_POSITIONS))
@@ -266,10 +266,10 @@ def run_protocol(cfg: EvalConfig, progress=None, done: dict | None = None,
 
 
 def _run_on_ray(cfg: EvalConfig, jobs: list[tuple], limit: int, take) -> None:
-    """The scenes as Ray tasks (scenarios/rayutil.py): with ``--max-tasks`` only the first
+    """The scenes as Ray tasks (scenarios/tools/rayutil.py): with ``--max-tasks`` only the first
     ``limit`` tasks in schedule order are sent, so the same tasks run whatever the cluster
     size; results reach ``take`` (the log) a scene at a time, in schedule order within it."""
-    from scenarios.rayutil import ray_session, run_tasks
+    from scenarios.tools.rayutil import ray_session, run_tasks
 
     sent, left = [], limit
     for c, tasks in jobs:
@@ -309,7 +309,7 @@ def parse_config(argv=None) -> EvalConfig:
     ap.add_argument("--out", default="eval_out", help="report folder")
     ap.add_argument("--initial-seed", type=int, default=0,
                     help="scene seed of the first test slot (default 0, the paper's test; "
-                         "9000: the held-out scenes, scenarios/split.py)")
+                         "9000: the held-out scenes, scenarios/tasks/split.py)")
     ap.add_argument("--gt-target", action="store_true",
                     help="model: ground-truth target every step instead of online tracking")
     ap.add_argument("--style", choices=("gen1", "gen2"), default="gen2",
@@ -329,7 +329,7 @@ def parse_config(argv=None) -> EvalConfig:
     ap.add_argument("--max-tasks", type=int, metavar="N",
                     help="stop after N more tasks (finish later with --resume)")
     add_renderer_option(ap)
-    from scenarios.rayutil import add_ray_option
+    from scenarios.tools.rayutil import add_ray_option
 
     add_ray_option(ap, "test's scenes")
     ap.add_argument("--camera-view", choices=("model", "agent", "full"), default="model",
@@ -353,7 +353,7 @@ def parse_config(argv=None) -> EvalConfig:
         raise ValueError("--ensemble and --track-gate must be >= 0 (0 = off)")
     slots = None
     if a.slots:
-        from scenarios.lot import UnknownSlotError, slot
+        from scenarios.core.lot import UnknownSlotError, slot
 
         try:
             slots = tuple(slot(s).id for s in a.slots.split(",") if s.strip())
@@ -415,7 +415,7 @@ def run(cfg: EvalConfig) -> int:
     """The command for a config built in Python (parking-pipeline's way in): the test run in
     ``cfg.out`` under its lock; a mistake or a failure is one line on stderr. Returns the
     exit code. SIGINT / SIGTERM from the first check to the last report are one line and
-    130 / 143 (scenarios/runfolder.py), the Ray probe and connection included."""
+    130 / 143 (scenarios/tools/runfolder.py), the Ray probe and connection included."""
     with runfolder.signals():
         try:
             code = _checked(cfg)
@@ -434,7 +434,7 @@ def _checked(cfg: EvalConfig) -> int | None:
     """Every check that needs nothing written: the exit code of the first that fails (its
     one line said), or None."""
     if cfg.ray is not None:  # before anything is read or written: the extra is there
-        from scenarios.rayutil import RayError, probe, require_ray
+        from scenarios.tools.rayutil import RayError, probe, require_ray
 
         try:  # a cluster that does not answer: one line, before Ray is even imported
             probe(cfg.ray)
@@ -465,16 +465,16 @@ def _checked(cfg: EvalConfig) -> int | None:
 
 def _all_starts(protocol: str) -> int:
     """How many starts per slot a protocol has (what ``--starts`` defaults to)."""
-    from scenarios.routes import PARALLEL_POSITIONS
+    from scenarios.tasks.routes import PARALLEL_POSITIONS
 
     return len(PARALLEL_POSITIONS) if protocol == "parallel" else 6
 
 
 def _protocol_problem(cfg: EvalConfig) -> str | None:
     """What is wrong with the test's starts, slots or schedule (None: nothing)."""
-    from scenarios.lot import PARALLEL, slot
-    from scenarios.presets import ScheduleError
-    from scenarios.routes import PARALLEL_POSITIONS
+    from scenarios.core.lot import PARALLEL, slot
+    from scenarios.tasks.presets import ScheduleError
+    from scenarios.tasks.routes import PARALLEL_POSITIONS
 
     if cfg.protocol == "parallel" and cfg.starts > len(PARALLEL_POSITIONS):
         return (f"--starts {cfg.starts}: the parallel protocol has {len(PARALLEL_POSITIONS)} "
@@ -544,10 +544,10 @@ def _evaluate(cfg: EvalConfig, out: Path) -> int:
     except ResumeError as e:
         print(f"{PROG}: {e}", file=sys.stderr)
         return 2
-    runfolder.mark(out, "eval")  # the folder says what it holds (scenarios/runfolder.py)
+    runfolder.mark(out, "eval")  # the folder says what it holds (scenarios/tools/runfolder.py)
     if cfg.resume:
         print(f"{PROG}: resuming: {len(log.done)}/{len(routes)} tasks done", file=sys.stderr)
-    def record(status: str, **extra) -> None:  # run.json's state (scenarios/runfolder.py)
+    def record(status: str, **extra) -> None:  # run.json's state (scenarios/tools/runfolder.py)
         log.mark(status, time.perf_counter() - t0, **extra)
 
     try:

@@ -3,7 +3,7 @@ schedule that ``parking-collect --schedule`` accepts.
 
 ``parking-eval`` writes ``failures.toml`` beside its reports when any task ended in
 anything but TSR. Each distinct failed task (slot, start, weather) becomes routes on the
-**training slots beside it** (same row, same start: the paper's split, scenarios/split.py),
+**training slots beside it** (same row, same start: the paper's split, scenarios/tasks/split.py),
 each **on a fresh scene seed**: the test's slots, seeds and scenes never reach training (the
 honest-generalisation rule of docs/evaluation.md). A failure in the streetlight's shadow
 (3-9 under weather 0) becomes routes on 3-8 and 3-10 under the weathers that put the shadow
@@ -21,8 +21,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from scenarios.cliutil import atomic_write
-from scenarios.goal import Outcome
+from scenarios.tools.cliutil import atomic_write
+from scenarios.core.goal import Outcome
 
 FAILURES_NAME = "failures.toml"
 SCHEDULE_NAME = "failures"  # the route-id prefix of the collected routes
@@ -33,7 +33,7 @@ _WEATHER = re.compile(r"-w(\d+)-")
 
 def _condition_of(route_id: str) -> str:
     """The condition a test route id names after its weather (none: noon)."""
-    from scenarios.conditions import NAMES
+    from scenarios.core.conditions import NAMES
 
     m = re.search(r"-w\d+-([a-z]+)-", route_id)
     return m.group(1) if m and m.group(1) in NAMES else "noon"
@@ -41,8 +41,8 @@ def _condition_of(route_id: str) -> str:
 
 def manoeuvre_of(result: dict) -> str:
     """A task's manoeuvre: its record's, else the tail its route id carries (nose-in routes
-    end in "-nose-in", scenarios.routes.make_route_id), else reverse-in."""
-    from scenarios import lot
+    end in "-nose-in", scenarios.tasks.routes.make_route_id), else reverse-in."""
+    from scenarios.core import lot
 
     m = result.get("manoeuvre")
     if m in lot.MANOEUVRES:
@@ -89,10 +89,10 @@ def failure_schedule(results: list[dict], seed_offset: int = DEFAULT_SEED_OFFSET
     Each failed task becomes one route per training slot beside it (the paper's split:
     never the test slot itself), with the same start and a fresh seed each;
     a failure in the streetlight's shadow (3-9 under weather 0) becomes routes on 3-8 and
-    3-10 under the weathers that put the shadow there (scenarios.split.training_targets).
+    3-10 under the weathers that put the shadow there (scenarios.tasks.split.training_targets).
     Fresh seeds count up from ``seed_offset``, skip the held-out range
-    (scenarios.split.HELD_OUT_SEEDS) and any (seed, slot) in ``test_scenes``."""
-    from scenarios.split import fresh_seed, training_targets
+    (scenarios.tasks.split.HELD_OUT_SEEDS) and any (seed, slot) in ``test_scenes``."""
+    from scenarios.tasks.split import fresh_seed, training_targets
 
     manoeuvres: list[str] = []
     tasks = failed_tasks(results, manoeuvres)
@@ -131,7 +131,7 @@ def failure_schedule(results: list[dict], seed_offset: int = DEFAULT_SEED_OFFSET
 def _kind_lines(slot: str, manoeuvre: str | None) -> list[str]:
     """A block's kind and manoeuvre lines: a parallel slot's kind, a nose-in's manoeuvre
     (reverse-in into a perpendicular slot, the default, writes none: old files read alike)."""
-    from scenarios import lot
+    from scenarios.core import lot
 
     out = [f'kind = "{lot.PARALLEL}"'] if lot.slot_kind(slot) == lot.PARALLEL else []
     if manoeuvre and manoeuvre != lot.REVERSE_IN:
@@ -142,7 +142,7 @@ def _kind_lines(slot: str, manoeuvre: str | None) -> list[str]:
 def write_failure_schedule(out: str | Path, results: list[dict],
                            seed_offset: int = DEFAULT_SEED_OFFSET) -> Path | None:
     """Write ``out/failures.toml`` (or remove a stale one when nothing failed)."""
-    from scenarios.presets import test_protocol
+    from scenarios.tasks.presets import test_protocol
 
     path = Path(out) / FAILURES_NAME
     scenes = {(r.seed, r.target_slot) for r in test_protocol(epochs=1).routes}

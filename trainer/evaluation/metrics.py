@@ -1,7 +1,7 @@
 """The closed-loop test's metrics (docs/original-pipeline.md, "Closed-loop test"), pure
 functions over task results.
 
-Per slot: the rates of the judge's outcomes (:class:`scenarios.goal.Outcome`) TSR, TFR,
+Per slot: the rates of the judge's outcomes (:class:`scenarios.core.goal.Outcome`) TSR, TFR,
 NTSR, NTFR, CR, OR, TR in % of the slot's tasks (they sum to 100); APE (m), AOE (deg) and
 APT (s), the mean ``position_error_m``, ``orientation_error_deg`` and ``park_time_s`` of the
 slot's target successes only (NaN when it has none); AIT (s) the mean wall time of one policy call. The ``Avg`` row averages
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenarios.goal import Outcome
+from scenarios.core.goal import Outcome
 
 RATES = tuple(o.value for o in Outcome)  # the rate columns: TSR, TFR, NTSR, NTFR, CR, OR, TR
 ERRORS = ("APE", "AOE", "APT")
@@ -26,7 +26,7 @@ COLUMNS = RATES + ERRORS + ("AIT",)
 
 @dataclass(frozen=True)
 class TaskResult:
-    """One task's verdict and figures, named as in :class:`scenarios.goal.EpisodeResult`."""
+    """One task's verdict and figures, named as in :class:`scenarios.core.goal.EpisodeResult`."""
 
     epoch: int
     slot: str

@@ -9,7 +9,7 @@ import math
 import os
 import platform
 from pathlib import Path
-from scenarios.cliutil import atomic_write
+from scenarios.tools.cliutil import atomic_write
 
 OUTCOME_COLOURS = {"TSR": (30, 200, 70), "TFR": (250, 200, 0), "NTSR": (0, 170, 255),
                    "NTFR": (120, 120, 255), "CR": (230, 30, 30), "OR": (255, 120, 0),
@@ -111,8 +111,8 @@ def plot_trajectories(results: list[dict], path: Path) -> None:
 
     from matplotlib.lines import Line2D
 
-    from scenarios import lot
-    from scenarios.plot import draw_lot, draw_trajectory, finish, pyplot
+    from scenarios.core import lot
+    from scenarios.render.plot import draw_lot, draw_trajectory, finish, pyplot
 
     fig, ax = pyplot().subplots(figsize=(8, 11))
     draw_lot(ax, bays=any(lot.has_bays(r["slot"]) for r in results))

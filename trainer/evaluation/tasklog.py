@@ -16,7 +16,7 @@ import json
 import os
 from pathlib import Path
 
-from scenarios.cliutil import atomic_write
+from scenarios.tools.cliutil import atomic_write
 
 LOG = "tasks.jsonl"
 IDENTITY = "run.json"
@@ -124,7 +124,7 @@ NUMBER_FIELDS = ("time_s", "apt_s", "ape_m", "aoe_deg", "ait_s")  # a number or 
 
 def _bad_field(r: dict) -> str | None:
     """What is wrong with a parsed task result (None when it reads as one)."""
-    from scenarios.goal import Outcome
+    from scenarios.core.goal import Outcome
 
     if r.get("outcome") not in {o.value for o in Outcome}:
         return f"has outcome {r.get('outcome')!r}, not one of {', '.join(o.value for o in Outcome)}"

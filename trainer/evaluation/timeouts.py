@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 
-from scenarios import lot
+from scenarios.core import lot
 
 WINDOW_S = 10.0
 STILL_PATH_M = 0.3

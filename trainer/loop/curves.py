@@ -45,7 +45,7 @@ def plot_curves(points: list[dict], path: str | Path, title: str = "",
                 target: float | None = 90.0) -> Path:
     """Two panels (TSR vs wall hours, TSR vs expert frames), a line per series in the
     order of first appearance; each point labelled."""
-    from scenarios.plot import pyplot
+    from scenarios.render.plot import pyplot
 
     plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)

@@ -21,7 +21,7 @@ and when it ends, fails or is stopped: run the same command again to skip the fi
 stages and continue the interrupted one (the collector, the trainer and the evaluator
 resume their own work). It runs from an empty folder in one command.
 
-The honest test (scenarios/split.py): training sees only the paper's training slots (the
+The honest test (scenarios/tasks/split.py): training sees only the paper's training slots (the
 even ones) and never a held-out seed (9000-9999). A schedule that breaks the rule is
 refused before anything runs (exit 2); before every training stage, and before each DAgger
 collection, a route that breaks it, or a test-protocol scene, is refused with one line
@@ -42,8 +42,8 @@ import sys
 import time
 from pathlib import Path
 
-from scenarios import runfolder
-from scenarios.cliutil import (Parser, UsageError, add_image_size_option,
+from scenarios.tools import runfolder
+from scenarios.tools.cliutil import (Parser, UsageError, add_image_size_option,
                                add_renderer_option, atomic_write)
 from trainer.loop.recipe import (HELD_OUT_STAGE, PipelineConfig, PipelineError, make_config,
                                  schedule_problems, split_message, stage_names, test_scenes)
@@ -80,7 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="what the collections record: model (what --config consumes, at "
                         "its size: docs/collecting.md; the default), full (the paper's rig at "
                         "--image-size; the default when --image-size is given), or a "
-                        "profile name (scenarios.profiles)")
+                        "profile name (scenarios.render.profiles)")
     t = ap.add_argument_group("train")
     t.add_argument("--config", default="cpu", help="cpu, paper or a .toml file (default cpu)")
     t.add_argument("--epochs", type=int, help="epochs of train-0 (default: the config's)")
@@ -100,7 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--held-out", action="store_true",
                    help="also test the last policy on the held-out scenes (seeds from 9000; "
                         "stage held-out, OUT/held-out)")
-    from scenarios.rayutil import add_ray_option
+    from scenarios.tools.rayutil import add_ray_option
 
     add_ray_option(ap, "recipe's rollouts and tests (parking-collect --ray, parking-eval "
                        "--ray; training stays here, or under torchrun)")
@@ -203,7 +203,7 @@ def _call(what: str, run, make_cfg, *args) -> None:
 
 
 # --------------------------------------------------------------------------------------
-# the honest test: the split and the held-out scenes (scenarios/split.py)
+# the honest test: the split and the held-out scenes (scenarios/tasks/split.py)
 # --------------------------------------------------------------------------------------
 def check_no_test_scene(data: Path, scenes: set[tuple[int, str]]) -> None:
     """Raise PipelineError naming the routes under ``data`` that training may not see: on a
@@ -287,7 +287,7 @@ def round_schedule(out: Path, k: int) -> Path | None:
 
 def run_dagger(cfg: PipelineConfig, out: Path, k: int, rec: dict) -> None:
     from collector.command import CollectConfig, run
-    from scenarios.presets import ScheduleError, load_custom_schedule
+    from scenarios.tasks.presets import ScheduleError, load_custom_schedule
     failures = round_schedule(out, k)
     if failures is not None:  # the failures, moved onto the training slots beside them
         try:
@@ -368,7 +368,7 @@ def run_eval(cfg: PipelineConfig, out: Path, k: int, rec: dict) -> None:
 def run_held_out(cfg: PipelineConfig, out: Path, rec: dict) -> None:
     """The last policy on the held-out scenes: the same slots and starts, on seeds from 9000
     (parking-eval --initial-seed 9000), which no schedule of the recipe may draw."""
-    from scenarios.split import HELD_OUT_SEEDS
+    from scenarios.tasks.split import HELD_OUT_SEEDS
     from trainer.evaluation.evaluate import run
 
     rec["initial_seed"] = HELD_OUT_SEEDS.start
@@ -502,7 +502,7 @@ def run(cfg: PipelineConfig) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """SIGTERM (SIGINT) stops the stage in progress; its record says interrupted
-    (scenarios/runfolder.py)."""
+    (scenarios/tools/runfolder.py)."""
     cfg = None
     with runfolder.signals():
         try:

@@ -1,6 +1,6 @@
 """parking-pipeline's recipe: its options as a config dataclass (:class:`PipelineConfig`),
 checked before anything runs (:func:`make_config`), its stages, and the honest test's
-checks on the schedules it trains on (scenarios/split.py). The stages themselves run in
+checks on the schedules it trains on (scenarios/tasks/split.py). The stages themselves run in
 trainer/loop/pipeline.py."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from scenarios.cliutil import UsageError
+from scenarios.tools.cliutil import UsageError
 
 HELD_OUT_STAGE = "held-out"
 
@@ -70,7 +70,7 @@ def make_config(ns: argparse.Namespace) -> PipelineConfig:
     if (cfg.scenario is None) == (cfg.schedule is None):
         raise UsageError("give exactly one of --scenario NAME or --schedule FILE.toml")
     if cfg.ray is not None:  # before anything runs: the cluster answers, the extra is here
-        from scenarios.rayutil import RayError, probe, require_ray
+        from scenarios.tools.rayutil import RayError, probe, require_ray
 
         try:
             probe(cfg.ray)
@@ -107,7 +107,7 @@ def _check_counts(cfg: PipelineConfig) -> None:
 def _checked_extras(cfg: PipelineConfig) -> tuple[str, ...]:
     """--extra FILE.toml[@NOISE], each read and checked against the split; absolute."""
     from controls.noise import NoiseSpec, NoiseSpecError
-    from scenarios.presets import ScheduleError, load_custom_schedule
+    from scenarios.tasks.presets import ScheduleError, load_custom_schedule
 
     extras = []
     for spec in cfg.extra:
@@ -131,7 +131,7 @@ def _checked_extras(cfg: PipelineConfig) -> tuple[str, ...]:
 def _eval_slots(cfg: PipelineConfig) -> str | None:
     if not cfg.eval_slots:
         return cfg.eval_slots
-    from scenarios.lot import UnknownSlotError, slot
+    from scenarios.core.lot import UnknownSlotError, slot
 
     try:
         return ",".join(slot(s).id for s in cfg.eval_slots.split(",") if s.strip())
@@ -141,7 +141,7 @@ def _eval_slots(cfg: PipelineConfig) -> str | None:
 
 def _check_schedule(cfg: PipelineConfig) -> None:
     """The recipe's schedule reads (a held-out seed is refused there) and keeps the split."""
-    from scenarios.presets import ScheduleError, get_schedule, load_custom_schedule
+    from scenarios.tasks.presets import ScheduleError, get_schedule, load_custom_schedule
 
     what = f"--schedule {cfg.schedule}" if cfg.schedule else f"--scenario {cfg.scenario}"
     try:
@@ -181,7 +181,7 @@ def _resolved(cfg: PipelineConfig) -> PipelineConfig:
 def sensors_name(cfg: PipelineConfig) -> str:
     """The profile the recipe's collections record (``model``: the config's own view; no
     --sensors: model at the default --image-size, else full)."""
-    from scenarios.profiles import ProfileError, get_profile
+    from scenarios.render.profiles import ProfileError, get_profile
 
     sensors = cfg.sensors
     if sensors is None:
@@ -204,11 +204,11 @@ def sensors_name(cfg: PipelineConfig) -> str:
 
 
 # --------------------------------------------------------------------------------------
-# the honest test: the split and the held-out scenes (scenarios/split.py)
+# the honest test: the split and the held-out scenes (scenarios/tasks/split.py)
 # --------------------------------------------------------------------------------------
 def test_scenes(cfg: PipelineConfig) -> set[tuple[int, str]]:
     """The (seed, target slot) scenes of the test protocol (and of this recipe's test)."""
-    from scenarios.presets import test_protocol
+    from scenarios.tasks.presets import test_protocol
 
     scenes = {(r.seed, r.target_slot) for r in test_protocol(epochs=1).routes}
     slots = cfg.eval_slots.split(",") if cfg.eval_slots else None
@@ -218,7 +218,7 @@ def test_scenes(cfg: PipelineConfig) -> set[tuple[int, str]]:
 
 def split_message(bad: list[tuple[str, str]]) -> str:
     """One line for the routes that break the honest test: how many, the first few, why."""
-    from scenarios.split import HELD_OUT_TEXT, name_some
+    from scenarios.tasks.split import HELD_OUT_TEXT, name_some
 
     return (f"{len(bad)} route{'s' if len(bad) != 1 else ''} may not be trained on: "
             + name_some([f"{name} ({why})" for name, why in bad])
@@ -229,7 +229,7 @@ def split_message(bad: list[tuple[str, str]]) -> str:
 def schedule_problems(schedule, scenes: set[tuple[int, str]]) -> list[tuple[str, str]]:
     """(route id, why) for each route of a schedule that training may not see: on a test
     slot, on a held-out seed, or a test-protocol scene."""
-    from scenarios.split import split_problem
+    from scenarios.tasks.split import split_problem
 
     return [(r.route_id, why) for r in schedule.routes
             if (why := split_problem(r.seed, r.target_slot, scenes))]

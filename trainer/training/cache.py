@@ -57,7 +57,7 @@ import torch
 from torch.utils.data import Dataset
 
 from collector.dataset.routefile import CAMERA_NAMES
-from scenarios.cliutil import atomic_write
+from scenarios.tools.cliutil import atomic_write
 from trainer.training import tokens as tk
 from trainer.training.augment import keep_frames, photometric
 from trainer.training.config import ModelConfig
@@ -267,7 +267,7 @@ def entry_problem(entry: Path) -> str | None:
         return None
     have = file_records(entry)
     if not files:  # built before checksums were recorded: record them now
-        from scenarios.cliutil import atomic_write
+        from scenarios.tools.cliutil import atomic_write
 
         try:
             atomic_write(entry / "meta.json", json.dumps({**meta, "files": have}))

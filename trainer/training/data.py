@@ -28,7 +28,7 @@ import torch
 from torch.utils.data import Dataset, Sampler
 
 from collector.dataset.routefile import CAMERA_NAMES, RouteFile, list_routes
-from scenarios.geometry import pose_in_frame
+from scenarios.core.geometry import pose_in_frame
 from trainer.training import tokens as tk
 from trainer.training.augment import keep_frames, photometric
 from trainer.training.config import ModelConfig
@@ -72,9 +72,9 @@ def route_target(path) -> tuple[int | None, str | None]:
 
 def split_problems(paths, scenes: set[tuple[int, str]] = frozenset()) -> list[tuple[Path, str]]:
     """(route, why) for each route that breaks the honest test's rules: it targets a test
-    slot (the paper trains on the even slots only), a held-out seed (scenarios/split.py) or
+    slot (the paper trains on the even slots only), a held-out seed (scenarios/tasks/split.py) or
     one of the test ``scenes`` (seed, slot)."""
-    from scenarios.split import split_problem
+    from scenarios.tasks.split import split_problem
 
     bad = []
     for p in paths:
@@ -154,10 +154,10 @@ def recorded_bev_res(h5) -> float:
 
 
 def check_view(path, attrs, cfg: ModelConfig) -> None:
-    """A route recorded at a model view (scenarios.profiles) trains only a model that crops
+    """A route recorded at a model view (scenarios.render.profiles) trains only a model that crops
     the same field of view: its pixels are that crop's, and the test renders the model's
     own crop. Raises ValueError in one line otherwise. Full-rig routes train as before."""
-    from scenarios.profiles import profile_of
+    from scenarios.render.profiles import profile_of
 
     prof = profile_of(attrs)
     if prof.is_full:

@@ -62,9 +62,9 @@ def crop_cameras(cameras, cfg: ModelConfig) -> tuple:
 
 
 def view_profile(cfg: ModelConfig):
-    """The sensor profile (scenarios.profiles) that records what ``cfg`` consumes: the
+    """The sensor profile (scenarios.render.profiles) that records what ``cfg`` consumes: the
     named one of the same shape (``cpu``, ``paper``), else a ``view...`` profile."""
-    from scenarios.profiles import PROFILES, model_view
+    from scenarios.render.profiles import PROFILES, model_view
 
     for p in PROFILES.values():
         if not p.is_full and (p.crop, p.width, p.bev_size) == (cfg.image_crop, cfg.image_size,

@@ -17,7 +17,7 @@ from pathlib import Path
 import torch
 import torch.distributed as dist
 
-from scenarios.cliutil import atomic_write
+from scenarios.tools.cliutil import atomic_write
 from trainer.training.config import ModelConfig, TrainConfig
 
 LOSS_KEYS = ("loss", "control", "seg", "depth")  # what metrics.csv logs per step

@@ -29,9 +29,9 @@ import torch
 import torch.distributed as dist
 from torch.utils.data import DataLoader
 
-from scenarios import runfolder
-from scenarios.cliutil import Parser, UsageError, atomic_write
-from scenarios.runfolder import FolderKindError
+from scenarios.tools import runfolder
+from scenarios.tools.cliutil import Parser, UsageError, atomic_write
+from scenarios.tools.runfolder import FolderKindError
 from trainer.training.checkpoint import (RESUME_KEYS, CheckpointError, corrupt,
                                          load_checkpoint, load_weights)
 from trainer.training.config import ModelConfig, TrainConfig, load_config
@@ -264,8 +264,8 @@ class TrainData:
 
 def split_line(paths) -> str:
     """One line: how many of the routes read target a test slot (or a held-out seed); 0
-    under the paper's split, which parking-pipeline enforces (scenarios/split.py)."""
-    from scenarios.split import name_some
+    under the paper's split, which parking-pipeline enforces (scenarios/tasks/split.py)."""
+    from scenarios.tasks.split import name_some
 
     bad = split_problems(paths)
     line = (f"parking-train: {len(bad)} of {len(paths)} routes target test slots or held-out "

@@ -12,12 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
-from scenarios import glrender
-from scenarios.agents import for_task
-from scenarios.presets import protocol_schedule
-from scenarios.scene import generate_scene
-from scenarios.sensors import CameraRig, colourise_classes
-from scenarios.world import ParkingWorld
+from scenarios.render import glrender
+from scenarios.core.agents import for_task
+from scenarios.tasks.presets import protocol_schedule
+from scenarios.core.scene import generate_scene
+from scenarios.render.sensors import CameraRig, colourise_classes
+from scenarios.sim.world import ParkingWorld
 
 OUT = Path(__file__).resolve().parent
 

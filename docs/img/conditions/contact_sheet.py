@@ -1,5 +1,5 @@
 """Renders the contact sheet of docs/world.md: the four cameras and the chase view under
-every condition (scenarios.conditions), one pose, the GL renderer.
+every condition (scenarios.core.conditions), one pose, the GL renderer.
 
     EGL_PLATFORM=surfaceless python docs/img/conditions/contact_sheet.py
 """
@@ -12,12 +12,13 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from collector.window import CHASE_CAMERA
-from scenarios import glrender, lot
-from scenarios.cameras import CAMERAS
-from scenarios.conditions import NAMES
-from scenarios.scene import generate_scene
-from scenarios.sensors import CameraRig
-from scenarios.world import ParkingWorld
+from scenarios.render import glrender
+from scenarios.core import lot
+from scenarios.render.cameras import CAMERAS
+from scenarios.core.conditions import NAMES
+from scenarios.core.scene import generate_scene
+from scenarios.render.sensors import CameraRig
+from scenarios.sim.world import ParkingWorld
 
 OUT = Path(__file__).resolve().parent
 SEED, SLOT, OFFSET = 3, "3-9", -4.8

@@ -14,9 +14,9 @@ os.environ.setdefault("EGL_PLATFORM", "surfaceless")
 
 from collector.status import RouteStatus, Status  # noqa: E402
 from collector.window import DriverWindow  # noqa: E402
-from scenarios import lot  # noqa: E402
-from scenarios.scene import generate_scene  # noqa: E402
-from scenarios.world import ParkingWorld  # noqa: E402
+from scenarios.core import lot  # noqa: E402
+from scenarios.core.scene import generate_scene  # noqa: E402
+from scenarios.sim.world import ParkingWorld  # noqa: E402
 
 OUT = Path(__file__).resolve().parent
 

@@ -12,12 +12,13 @@ import numpy as np
 from PIL import Image
 
 from collector.window import CHASE_CAMERA, driver_view_rgb
-from scenarios import glrender, lot
-from scenarios.cameras import CAMERAS
-from scenarios.scene import generate_scene
-from scenarios.sensors import CameraRig, colourise_classes
-from scenarios.vehicle import VehicleState
-from scenarios.world import ParkingWorld
+from scenarios.render import glrender
+from scenarios.core import lot
+from scenarios.render.cameras import CAMERAS
+from scenarios.core.scene import generate_scene
+from scenarios.render.sensors import CameraRig, colourise_classes
+from scenarios.core.vehicle import VehicleState
+from scenarios.sim.world import ParkingWorld
 
 OUT = Path(__file__).resolve().parent
 

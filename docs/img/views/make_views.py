@@ -23,13 +23,13 @@ from collector.dashboard import CollectorDashboard
 from collector.status import Requests, RouteStatus, Status, StatusBoard
 from collector.window import DriverWindow
 from controls.drivers import DriverConfig, make_driver
-from scenarios import lot
-from scenarios.episode import EpisodeRules, EpisodeRunner, Trajectory
-from scenarios.presets import get_schedule
-from scenarios.routes import with_condition
-from scenarios.scene import generate_scene
-from scenarios.vehicle import VehicleParams
-from scenarios.world import ParkingWorld
+from scenarios.core import lot
+from scenarios.sim.episode import EpisodeRules, EpisodeRunner, Trajectory
+from scenarios.tasks.presets import get_schedule
+from scenarios.tasks.routes import with_condition
+from scenarios.core.scene import generate_scene
+from scenarios.core.vehicle import VehicleParams
+from scenarios.sim.world import ParkingWorld
 
 # (file, schedule, route index, fraction of the route's ticks, condition or None)
 CASES = (("window_gen2b.png", "gen2b", 0, 1.0, None),

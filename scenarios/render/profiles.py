@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenarios.cameras import CAMERAS, CameraSpec
+from scenarios.render.cameras import CAMERAS, CameraSpec
 
 FULL_SIZE = (CAMERAS[0].width, CAMERAS[0].height)  # px of the paper's rig (400 x 300)
 FULL_BEV = (200, 0.1)  # cells per side, m per cell

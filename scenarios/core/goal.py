@@ -11,7 +11,7 @@ import enum
 import math
 from dataclasses import dataclass
 
-from scenarios import lot
+from scenarios.core import lot
 
 
 @dataclass(frozen=True)
@@ -167,7 +167,7 @@ class EpisodeJudge:
     against the closest free slot: success window held > 2 s -> TSR (target) / NTSR, else
     failure window (and not success) held > 2 s -> TFR / NTFR.
 
-    A moving agent (scenarios.agents) that touches the ego is a collision only when the
+    A moving agent (scenarios.core.agents) that touches the ego is a collision only when the
     contact begins while the ego moves; one that walks into a standing ego is excused
     (``excused`` lists them) and the episode goes on.
 

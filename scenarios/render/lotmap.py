@@ -1,7 +1,7 @@
 """The lot's top-view map: one projection and one list of what is drawn on it.
 
 Three top views show the same lot: the collector's window (pygame), ``parking-data render``'s
-video (OpenCV) and the matplotlib plots (scenarios/plot.py, the expert's). They used to
+video (OpenCV) and the matplotlib plots (scenarios/render/plot.py, the expert's). They used to
 each know where the road, the asphalt, the slot paint, the kerbs, the target and the parked
 cars are and in which order they go; :func:`lot_shapes` says it once, in the world frame, and
 each one only turns a :class:`Shape` into its own pixels. :func:`world_to_map` is the map
@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenarios import lot
-from scenarios.geometry import box_corners
+from scenarios.core import lot
+from scenarios.core.geometry import box_corners
 
 # Map extent (world frame, m): the lot, its kerbs and the road beyond column 1 with the
 # parallel bays along its far kerb.
@@ -55,7 +55,7 @@ def rect_to_map(rect, px_per_m: float) -> tuple[float, float, float, float]:
 
 
 # Corner order of the map's polygons: front-left, front-right, rear-right, rear-left
-# (scenarios.geometry.box_corners goes front-left, rear-left, rear-right, front-right).
+# (scenarios.core.geometry.box_corners goes front-left, rear-left, rear-right, front-right).
 _MAP_ORDER = [0, 3, 2, 1]
 
 
@@ -100,8 +100,8 @@ def lot_shapes(parked=(), target_slot: str | None = None, shadows=(),
                streetlights: bool = False, bays: bool | None = None, agents=(),
                agent_poses=None) -> list[Shape]:
     """The static lot, bottom layer first: road, asphalt, ``shadows`` (world corner arrays,
-    scenarios.weather.shadow_polygons), the target slot, slot paint, kerbs, the streetlights
-    (when asked) and the ``parked`` cars (scenarios.scene.ParkedCar) with their colours.
+    scenarios.core.weather.shadow_polygons), the target slot, slot paint, kerbs, the streetlights
+    (when asked) and the ``parked`` cars (scenarios.core.scene.ParkedCar) with their colours.
     The parallel bays are drawn where the scene has them (``lot.has_bays`` of the target),
     or as ``bays`` says. ``agents`` with ``agent_poses`` (N, 4): the moving agents on top
     (:func:`agent_shapes`), and a parked car one of them replaces is left out."""
@@ -132,7 +132,7 @@ def lot_shapes(parked=(), target_slot: str | None = None, shadows=(),
 
 
 def _get(agent, name: str):
-    """An attribute of a :class:`scenarios.agents.Agent` or of its ``to_dict()``."""
+    """An attribute of a :class:`scenarios.core.agents.Agent` or of its ``to_dict()``."""
     return agent.get(name, "") if isinstance(agent, dict) else getattr(agent, name, "")
 
 

@@ -1,13 +1,14 @@
 """The pybullet parking world: the lot, one scene's parked cars, shadows, and the ego car.
 
-The ego moves by :func:`scenarios.vehicle.step` (30 Hz); pybullet holds the geometry,
+The ego moves by :func:`scenarios.core.vehicle.step` (30 Hz); pybullet holds the geometry,
 answers collision queries (which object was hit) and renders the cameras
-(:mod:`scenarios.sensors`). Each world owns its own pybullet client, so several worlds
+(:mod:`scenarios.render.sensors`). Each world owns its own pybullet client, so several worlds
 can live in one process.
 
 Example::
 
-    from scenarios import ParkingWorld, generate_scene, lot
+    from scenarios import ParkingWorld, generate_scene
+    from scenarios.core import lot
     world = ParkingWorld(generate_scene(seed=3, target_slot="2-4"))
     world.reset(lot.start_pose("2-4", -8.0))
     result = world.step(throttle=0.3)
@@ -23,14 +24,14 @@ import warnings
 
 import numpy as np
 
-from scenarios import lot
-from scenarios.agents import CAR as AGENT_CAR
-from scenarios.agents import GONE_Z, GRID_S, poses_at
-from scenarios.cliutil import RENDERERS  # the one list of renderers
-from scenarios.episode import Collision, StepResult  # the step type both worlds return
-from scenarios.scene import EGO_COLOUR, EGO_MODEL, CarModel, Obstacle, SceneSpec, obstacles
-from scenarios.vehicle import VehicleParams, VehicleState, step as vehicle_step
-from scenarios.weather import shadow_boxes, weather as get_weather
+from scenarios.core import lot
+from scenarios.core.agents import CAR as AGENT_CAR
+from scenarios.core.agents import GONE_Z, GRID_S, poses_at
+from scenarios.tools.cliutil import RENDERERS  # the one list of renderers
+from scenarios.sim.episode import Collision, StepResult  # the step type both worlds return
+from scenarios.core.scene import EGO_COLOUR, EGO_MODEL, CarModel, Obstacle, SceneSpec, obstacles
+from scenarios.core.vehicle import VehicleParams, VehicleState, step as vehicle_step
+from scenarios.core.weather import shadow_boxes, weather as get_weather
 
 # Semantic classes of the camera segmentation (docs/world.md).
 CLASS_NAMES = ("sky", "ground", "road", "marking", "vehicle", "ego", "static", "target_slot",
@@ -139,7 +140,7 @@ def _connect_loud(renderer: str):
     import pybullet as p
     import pybullet_utils.bullet_client as bc
 
-    from scenarios.glprobe import probe_egl
+    from scenarios.sim.glprobe import probe_egl
 
     # A signal mid-construction would leave a half-built client whose __del__ prints.
     with _signals_held():
@@ -185,25 +186,25 @@ class ParkingWorld:
         self.spec = spec
         self.params = params or VehicleParams()
         self.weather = get_weather(spec.weather)
-        # How the GL cameras light the scene (scenarios.conditions); pybullet's renderers
-        # draw noon whatever it says (one warning, scenarios.sensors).
+        # How the GL cameras light the scene (scenarios.core.conditions); pybullet's renderers
+        # draw noon whatever it says (one warning, scenarios.render.sensors).
         self.condition = getattr(spec, "condition", "noon")
-        # 'gl' draws the cameras with moderngl (scenarios.glrender) and keeps pybullet's EGL
+        # 'gl' draws the cameras with moderngl (scenarios.render.glrender) and keeps pybullet's EGL
         # plugin for the other views; 'auto' is 'gl' where a GL context can be made.
         self.client, self.use_egl = _connect("auto" if renderer == "gl" else renderer)
         self._plugin = getattr(self.client, '_egl_plugin', -1)
         # The plugin's EGL context, current now: put back where another world's close left
-        # none current, before this plugin's GL calls (scenarios.eglcontext)
+        # none current, before this plugin's GL calls (scenarios.sim.eglcontext)
         self.egl_handles = None
         if self.use_egl:
-            from scenarios.eglcontext import egl_handles
+            from scenarios.sim.eglcontext import egl_handles
 
             self.egl_handles = egl_handles()
         self.body_class: dict[int, int] = {}
         self.marking_boxes: list[tuple[float, float, float, float, float]] = []
         self.ego_model = EGO_MODEL
         self.body_obstacle: dict[int, Obstacle] = {}
-        # (body, shapes, base position, yaw, class) of every body: scenarios.glrender
+        # (body, shapes, base position, yaw, class) of every body: scenarios.render.glrender
         # builds its meshes from exactly these shapes
         self.visual_bodies: list[tuple[int, list[dict], tuple, float, int]] = []
         self.shadows_visible = True
@@ -391,7 +392,7 @@ class ParkingWorld:
         return self.state
 
     def set_agents(self, agents) -> None:
-        """The moving agents of the task about to be driven (``scenarios.agents.for_task``):
+        """The moving agents of the task about to be driven (``scenarios.core.agents.for_task``):
         the last task's bodies go, each agent gets a body with a collision box, and the
         parked car an agent replaces (the leaving car) is hidden until the next call."""
         pb = self.client
@@ -407,7 +408,7 @@ class ParkingWorld:
         hidden = set()
         for a in self.agents:
             if a.kind == AGENT_CAR:
-                from scenarios.scene import CAR_MODEL_BY_NAME
+                from scenarios.core.scene import CAR_MODEL_BY_NAME
 
                 shapes, cls = self._car_shapes(CAR_MODEL_BY_NAME[a.model], a.colour), VEHICLE
             else:
@@ -438,7 +439,7 @@ class ParkingWorld:
     def _own_egl(self) -> None:
         """Before pybullet's plugin makes GL calls: its context current where none is."""
         if self.egl_handles is not None:
-            from scenarios.eglcontext import make_current_if_none
+            from scenarios.sim.eglcontext import make_current_if_none
 
             make_current_if_none(self.egl_handles)
 
@@ -461,8 +462,8 @@ class ParkingWorld:
                                            pb.getQuaternionFromEuler([0, 0, yaw]))
 
     def set_condition(self, name: str) -> None:
-        """Light and weather of the cameras from now on (scenarios.conditions); RGB only."""
-        from scenarios.conditions import check
+        """Light and weather of the cameras from now on (scenarios.core.conditions); RGB only."""
+        from scenarios.core.conditions import check
 
         self.condition = check(name)
 

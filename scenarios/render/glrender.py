@@ -14,18 +14,18 @@ two colour attachments:
   fragment shader, cleared to the far plane for the sky.
 
 The projection is built from the documented ``K`` and ``T_ego_from_camera``
-(:mod:`scenarios.cameras`) unchanged; the clip-space y axis is flipped so the framebuffer's
+(:mod:`scenarios.render.cameras`) unchanged; the clip-space y axis is flipped so the framebuffer's
 first row is the image's top row.
 
 Lighting: ambient + Lambert diffuse from the weather's sun direction; sun shadows of the
 parked cars, the ego and the kerbs by shadow mapping (one orthographic 2048 x 2048 map of
 the static scene per world, one 512 x 512 map around the ego per render, 2 x 2
 percentage-closer filtering). The streetlights' (poles' and lamp heads') shadows remain the
-geometry boxes of :func:`scenarios.weather.shadow_boxes`: they are the specification the
+geometry boxes of :func:`scenarios.core.weather.shadow_boxes`: they are the specification the
 weather presets and the tests hold to, and ``set_shadows_visible(False)`` still removes
 them completely.
 
-Conditions (:mod:`scenarios.conditions`: dusk, night, overcast, rain, fog) shade the RGB in
+Conditions (:mod:`scenarios.core.conditions`: dusk, night, overcast, rain, fog) shade the RGB in
 the same single pass with programs compiled for the features each uses (fog, wet ground,
 the streetlights as one baked ground light map, the ego's two beams as analytic spots), plus
 one blended draw of seeded lens drops for rain; ``noon`` draws with exactly the programs
@@ -38,7 +38,7 @@ and of the sun's shadow maps (docs/world.md, "Moving agents in the sensors").
 
 Classes, per pixel, from the surface drawn: every body's class, and ground or road points
 (below 3 cm) inside the target slot are ``target_slot``, as the label maps of
-:class:`scenarios.sensors.LabelMaps` define them.
+:class:`scenarios.render.sensors.LabelMaps` define them.
 
 One EGL context serves the process (``EGL_PLATFORM=surfaceless``: Mesa llvmpipe here). It
 coexists with pybullet's eglRenderer plugin: pybullet's plugin expects its own context to
@@ -56,10 +56,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenarios import lot
-from scenarios.cameras import CameraSpec, ego_to_world_matrix
-from scenarios.eglcontext import EGL as _EGL
-from scenarios.eglcontext import shared_egl
+from scenarios.core import lot
+from scenarios.render.cameras import CameraSpec, ego_to_world_matrix
+from scenarios.sim.eglcontext import EGL as _EGL
+from scenarios.sim.eglcontext import shared_egl
 
 SKY_RGB = (0.70, 0.78, 0.88)
 AMBIENT = 0.42
@@ -190,7 +190,7 @@ uniform vec4 target;       // centre x, y, half length (x), half width (y)
 uniform float ambient;
 uniform float diffuse;
 #ifdef CONDITION
-uniform vec3 sun_rgb;       // the sun's colour x its strength (scenarios.conditions)
+uniform vec3 sun_rgb;       // the sun's colour x its strength (scenarios.core.conditions)
 uniform vec3 amb_rgb;       // the ambient light's colour x its strength
 uniform vec3 sky_rgb;       // what wet ground reflects at grazing angles
 uniform vec3 eye;           // the camera's position (world), for highlights
@@ -378,7 +378,7 @@ layout(location = 0) out vec4 out_rgba;
 void main() { out_rgba = texture(drops, v_uv); }
 """
 
-# The streetlights at night (scenarios.conditions): a warm sodium-like colour, each lamp's
+# The streetlights at night (scenarios.core.conditions): a warm sodium-like colour, each lamp's
 # strength (irradiance x distance^2 straight below it) and its beam's cone (the cosines from
 # the vertical where it ends and where it is full); baked into one ground map.
 LAMP_RGB = (1.0, 0.86, 0.62)
@@ -392,7 +392,7 @@ DROP_TILE = 16  # px: the lens drops are drawn over the tiles that hold one
 
 def _program(ctx, kind: str):
     """'lit' (sun shadows), 'flat' (diffuse only), either with '+cond' (a condition's fog,
-    wet ground and analytic lights: scenarios.conditions), 'shadow' (the depth-only map
+    wet ground and analytic lights: scenarios.core.conditions), 'shadow' (the depth-only map
     pass) or 'drops' (the lens-drop composite). Plain 'lit' and 'flat' are noon: their
     source is exactly what drew noon before conditions existed."""
     if kind not in _Shared.programs:
@@ -680,7 +680,7 @@ class GLScene:
         self.target = (t.x, t.y, t.length / 2, t.width / 2)
 
     def _host(self) -> tuple | None:
-        """The world's pybullet plugin context (scenarios.eglcontext)."""
+        """The world's pybullet plugin context (scenarios.sim.eglcontext)."""
         return getattr(self.world, "egl_handles", None)
 
     def _upload(self, verts: np.ndarray, index: np.ndarray) -> tuple:
@@ -714,7 +714,7 @@ class GLScene:
 
     # ------------------------------------------------------------- per-render state
     def _condition(self):
-        from scenarios.conditions import condition
+        from scenarios.core.conditions import condition
 
         return condition(getattr(self.world, "condition", None))
 
@@ -946,7 +946,7 @@ class GLScene:
         self.map_ego.use(location=1)
 
     def _condition_uniforms(self, cond, pose) -> dict:
-        from scenarios.world import SHADOW_FACTOR
+        from scenarios.sim.world import SHADOW_FACTOR
 
         out = {"ambient": cond.ambient, "diffuse": cond.diffuse,
                "sun_rgb": tuple(cond.diffuse * c for c in cond.sun_rgb),
@@ -1008,7 +1008,7 @@ class GLScene:
         """Blend the seeded lens drops over the colour attachment, alpha blended, drawn only
         over the 16 x 16 pixel tiles that hold a drop (a few per cent of the image: a full
         screen quad cost llvmpipe a fifth of a frame); depth and classes are not touched."""
-        from scenarios.conditions import lens_drops
+        from scenarios.core.conditions import lens_drops
 
         key = (cond.name, tuple((c.width, c.height) for c in cameras), width)
         if key not in self._drops:
@@ -1056,7 +1056,7 @@ class GLScene:
 
         ``rgb_only``: draw into the colour attachment alone (no class or depth target to
         clear, write or read back); depth and classes are then None. The RGB is the same.
-        The world's condition (scenarios.conditions) shades the RGB; under one without hard
+        The world's condition (scenarios.core.conditions) shades the RGB; under one without hard
         shadows ``shadows`` is ignored. ``lens`` False leaves out the lens drops (rain) for
         a view that is no camera lens (the window's chase view). ``hide``: bodies left out
         of this render's draws (not of the shadow maps): what stands between the window's

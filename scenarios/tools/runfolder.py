@@ -28,7 +28,7 @@ would have without it); :func:`interrupted` and :func:`failed` write the record'
 line on the way out.
 
 It lives in the world package because every command's package imports it; it imports
-nothing of ours but :mod:`scenarios.cliutil`.
+nothing of ours but :mod:`scenarios.tools.cliutil`.
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ import sys
 from contextlib import contextmanager, suppress
 from pathlib import Path
 
-from scenarios.cliutil import UsageError, atomic_write
+from scenarios.tools.cliutil import UsageError, atomic_write
 
 MARKER = ".parking-kind.json"
 # kind -> (the command that writes it, what it is called in a refusal)

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-from scenarios.clock import PHYSICS_DT
+from scenarios.core.clock import PHYSICS_DT
 
 G = 9.81
 
@@ -39,7 +39,7 @@ class VehicleParams:
     max_brake_decel: float = 8.0  # m/s^2 at brake 1
     hand_brake_decel: float = 4.0  # m/s^2
     c_rr: float = 0.015  # rolling-resistance coefficient
-    dt: float = PHYSICS_DT  # s, physics tick (scenarios.clock)
+    dt: float = PHYSICS_DT  # s, physics tick (scenarios.core.clock)
     speed_limit_kmh: float | None = None  # governor, both directions
 
     def __post_init__(self) -> None:

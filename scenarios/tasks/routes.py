@@ -16,7 +16,7 @@ own seeded RNG, on the left half [-8, -1.6] or the right half [+1.6, +8]); ``edg
 column-1 lot edge: in the Gen 1 style the car's centre sits on the edge with half the car
 on the road, in the Gen 2 style the whole car is inside, its rear bumper
 ``GEN2_EDGE_MARGIN`` metres from the edge). All these poses come from
-:func:`scenarios.lot.start_pose`. One more start is not on the aisle line: ``aligned``, the
+:func:`scenarios.core.lot.start_pose`. One more start is not on the aisle line: ``aligned``, the
 car in front of its slot, aligned with it, ``ALIGNED_DISTANCE_M`` from the goal, so a
 straight reverse parks (practice of the last manoeuvre, and the window's keyboard test;
 the expert plans only from aisle starts and gives such a route up).
@@ -35,12 +35,12 @@ import random
 from collections import Counter
 from dataclasses import asdict, dataclass, field, replace
 
-from scenarios import lot
-from scenarios.agents import check_count as check_agents
-from scenarios.conditions import DEFAULT as DEFAULT_CONDITION
-from scenarios.conditions import check as check_condition
-from scenarios.weather import weather as get_weather
-from scenarios.vehicle import VehicleParams
+from scenarios.core import lot
+from scenarios.core.agents import check_count as check_agents
+from scenarios.core.conditions import DEFAULT as DEFAULT_CONDITION
+from scenarios.core.conditions import check as check_condition
+from scenarios.core.weather import weather as get_weather
+from scenarios.core.vehicle import VehicleParams
 
 POSITIONS = ("far-left", "middle-left", "near-left", "near-right", "middle-right", "far-right")
 POSITION_OFFSETS_CARLA = dict(zip(POSITIONS, lot.START_OFFSETS_CARLA))
@@ -77,7 +77,7 @@ class RouteSpec:
     split: str  # "train" | "val" | "test"
     seed: int  # scene seed (parked cars)
     target_slot: str  # slot id "R-C"
-    weather: int  # weather preset id (scenarios.weather.WEATHERS)
+    weather: int  # weather preset id (scenarios.core.weather.WEATHERS)
     start: str  # one of START_NAMES
     start_pose: lot.Pose2D  # world frame: m, m, rad
     style: str = "gen2"  # parking style, "gen1" | "gen2"
@@ -86,9 +86,9 @@ class RouteSpec:
     origin: str = ""  # the preset that first records this route ("" = same as preset)
     group: str = ""  # the row of the paper's table (or custom block) it counts under
     epoch: int = 0  # closed-loop test epoch; 0 for collection routes
-    condition: str = DEFAULT_CONDITION  # light and weather (scenarios.conditions)
+    condition: str = DEFAULT_CONDITION  # light and weather (scenarios.core.conditions)
     manoeuvre: str = lot.REVERSE_IN  # "reverse-in" | "nose-in" (files without it: reverse-in)
-    agents: int = 0  # moving people and cars (scenarios.agents), 0..8; files without it: 0
+    agents: int = 0  # moving people and cars (scenarios.core.agents), 0..8; files without it: 0
 
     def __post_init__(self) -> None:
         if not isinstance(self.route_id, str) or not self.route_id:
@@ -120,7 +120,7 @@ class RouteSpec:
         except ValueError as e:
             raise RouteSpecError(str(e)) from None
         if not isinstance(self.start_pose, lot.Pose2D):
-            raise RouteSpecError("start_pose must be a scenarios.lot.Pose2D")
+            raise RouteSpecError("start_pose must be a scenarios.core.lot.Pose2D")
         problem = lot.manoeuvre_problem(self.target_slot, self.manoeuvre)
         if problem:
             raise RouteSpecError(problem)

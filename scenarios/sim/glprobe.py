@@ -18,7 +18,7 @@ GLX context current in the same thread makes the EGL plugin's make-current fail
 The headless result is cached for the process and, through the environment variable
 :data:`PROBE_ENV`, for every child process started after it (the render workers).
 
-Run by hand: ``python -m scenarios.glprobe [--window]`` prints ``egl ok`` or the reason.
+Run by hand: ``python -m scenarios.sim.glprobe [--window]`` prints ``egl ok`` or the reason.
 """
 
 from __future__ import annotations
@@ -68,7 +68,7 @@ def probe_egl(window: bool = False, timeout_s: float = TIMEOUT_S) -> tuple[bool,
 
 
 def _run_child(window: bool, timeout_s: float) -> tuple[bool, str]:
-    cmd = [sys.executable, "-m", "scenarios.glprobe"] + (["--window"] if window else [])
+    cmd = [sys.executable, "-m", "scenarios.sim.glprobe"] + (["--window"] if window else [])
     env = dict(os.environ)
     env.setdefault("EGL_PLATFORM", "surfaceless")
     env.pop(PROBE_ENV, None)
@@ -125,7 +125,7 @@ def _child(window: bool) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m scenarios.glprobe",
+    ap = argparse.ArgumentParser(prog="python -m scenarios.sim.glprobe",
                                  description="render one image with pybullet's EGL plugin")
     ap.add_argument("--window", action="store_true",
                     help="open a hidden pygame window first, as the driver's window does")

@@ -11,7 +11,7 @@ pedestrians, alternately crossing and waiting (docs/scenarios.md, "Moving agents
 Agents are **scripted**, not reactive: each one's motion is a track of poses on a fixed
 time grid (``GRID_S``), a pure function of the episode's time. They do not see the ego:
 a pedestrian walks into a car that stands in its way. The judge's rule
-(:class:`scenarios.goal.EpisodeJudge`): a contact that begins while the ego is moving is a
+(:class:`scenarios.core.goal.EpisodeJudge`): a contact that begins while the ego is moving is a
 collision (CR, ``collided_with`` names the agent); one that begins while the ego stands
 is the agent's, not the driver's, and does not end the episode.
 
@@ -31,8 +31,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from scenarios import lot
-from scenarios.geometry import boxes_overlap_many
+from scenarios.core import lot
+from scenarios.core.geometry import boxes_overlap_many
 
 PEDESTRIAN, CAR = "pedestrian", "car"
 AGENT_KINDS = (PEDESTRIAN, CAR)
@@ -62,7 +62,7 @@ class Agent:
     half_width: float
     height: float
     colour: tuple[float, float, float]
-    model: str = ""  # a car's scenarios.scene.CarModel name
+    model: str = ""  # a car's scenarios.core.scene.CarModel name
     replaces: str = ""  # the parked car's slot this agent is (the leaving car)
     track: np.ndarray = field(default_factory=lambda: np.zeros((1, 4)), repr=False)
 
@@ -301,7 +301,7 @@ def _leaving_car(rng: random.Random, spec, start_y: float, target, d: float,
 def _aisle_car(rng: random.Random, start_y: float, d: float) -> Agent | None:
     """A car in the aisle 9-14 m ahead of the ego that sets off its way at 2-3 m/s and
     leaves the lot; none where the ego starts too near the lot's end for one."""
-    from scenarios.scene import CAR_COLOURS, CAR_MODEL_BY_NAME
+    from scenarios.core.scene import CAR_COLOURS, CAR_MODEL_BY_NAME
 
     model = CAR_MODEL_BY_NAME[rng.choice(("sedan", "hatchback", "suv", "coupe"))]
     colour = rng.choice(CAR_COLOURS)
@@ -343,7 +343,7 @@ def _timed(pts, t0: float, speeds) -> np.ndarray:
 def _static_boxes(spec) -> tuple[np.ndarray, list[str]]:
     """The scene's obstacle boxes (N, 5) and their names (kinematic.obstacle_array's
     layout; not imported from there: kinematic -> episode -> agents would be a cycle)."""
-    from scenarios.scene import obstacles
+    from scenarios.core.scene import obstacles
 
     obs = obstacles(spec)
     return (np.array([[o.x, o.y, o.yaw, o.half_length, o.half_width] for o in obs],

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from scenarios.geometry import box_corners
-from scenarios.lotmap import agent_shapes, lot_shapes
+from scenarios.core.geometry import box_corners
+from scenarios.render.lotmap import agent_shapes, lot_shapes
 
 
 def pyplot():
@@ -25,7 +25,7 @@ def pyplot():
 def draw_lot(ax, *, surface: bool = True, line_colour="white", kerbs: bool = True,
              zorder: int = 1, bays: bool = False) -> None:
     """The lot's surface (grey rectangle), slot lines and kerbs: the shapes of the window's
-    map (scenarios.lotmap.lot_shapes), in world metres; the parallel bays with ``bays``."""
+    map (scenarios.render.lotmap.lot_shapes), in world metres; the parallel bays with ``bays``."""
     for sh in lot_shapes(bays=bays):
         if sh.layer == "lot" and surface:
             from matplotlib.patches import Rectangle
@@ -56,7 +56,7 @@ def draw_outline(ax, x: float, y: float, yaw: float, half_length: float, half_wi
 
 def draw_agents(ax, agents, poses, *, zorder: int = 6, alpha: float = 0.9) -> None:
     """The moving agents at ``poses`` ((N, 4) [x, y, yaw, visible]) in their colours: a car
-    as its box, a pedestrian as a dot (scenarios.lotmap.agent_shapes), outlined in black."""
+    as its box, a pedestrian as a dot (scenarios.render.lotmap.agent_shapes), outlined in black."""
     from matplotlib.patches import Circle, Polygon
 
     for sh in agent_shapes(agents, poses):

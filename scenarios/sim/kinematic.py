@@ -1,6 +1,6 @@
 """The world without pybullet: the vehicle model and box collisions, for fast route checks.
 
-Same interface as :class:`scenarios.world.ParkingWorld` for the episode runner (``reset``,
+Same interface as :class:`scenarios.sim.world.ParkingWorld` for the episode runner (``reset``,
 ``step``, ``state``, ``time``, ``params``, ``spec``), but collisions are the footprint box
 against the scene's obstacle boxes (margin 0) and nothing renders. The expert's route
 check (:func:`controls.expert.simulate.simulate_route`) drives in it.
@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from scenarios import lot
-from scenarios.episode import Collision, StepResult
-from scenarios.geometry import boxes_overlap_many
-from scenarios.scene import SceneSpec, obstacles
-from scenarios.vehicle import VehicleParams, VehicleState, step as vehicle_step
+from scenarios.core import lot
+from scenarios.sim.episode import Collision, StepResult
+from scenarios.core.geometry import boxes_overlap_many
+from scenarios.core.scene import SceneSpec, obstacles
+from scenarios.core.vehicle import VehicleParams, VehicleState, step as vehicle_step
 
 
 def obstacle_array(obs) -> np.ndarray:
@@ -35,7 +35,7 @@ class KinematicWorld:
         self._static = self.boxes
 
     def set_agents(self, agents) -> None:
-        """The task's moving agents (scenarios.agents); a parked car one replaces is gone."""
+        """The task's moving agents (scenarios.core.agents); a parked car one replaces is gone."""
         self.agents = tuple(agents)
         gone = {f"car {a.replaces}" for a in self.agents if a.replaces}
         keep = [i for i, o in enumerate(self.obstacles) if o.name not in gone]
@@ -43,7 +43,7 @@ class KinematicWorld:
         self._static = self.boxes[keep]
 
     def agent_poses(self, t: float | None = None) -> np.ndarray:
-        from scenarios.agents import poses_at
+        from scenarios.core.agents import poses_at
 
         return poses_at(self.agents, self.time if t is None else t)
 

@@ -29,7 +29,7 @@ import os
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager, suppress
 
-from scenarios.cliutil import UsageError
+from scenarios.tools.cliutil import UsageError
 
 INSTALL_HINT = "pip install -e '.[ray]'"
 LOCAL = "local"  # --ray without an address: a Ray instance of this run's own
@@ -206,7 +206,7 @@ def _connect(ray, address: str, num_cpus: int) -> None:
             raise
         with suppress(Exception):
             ray.shutdown()
-        from scenarios.runfolder import Interrupted
+        from scenarios.tools.runfolder import Interrupted
 
         raise Interrupted(signal.SIGTERM) from None
     except Exception as e:  # noqa: BLE001 - Ray's many ways to fail to connect

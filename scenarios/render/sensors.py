@@ -1,7 +1,7 @@
 """Sensors: the four cameras (RGB, metric depth, semantic classes), the BEV ground truth,
 and the lot's top view.
 
-Camera images come from moderngl (:mod:`scenarios.glrender`: all cameras, RGB + depth +
+Camera images come from moderngl (:mod:`scenarios.render.glrender`: all cameras, RGB + depth +
 classes, in one pass) where a GL context can be made, else from pybullet (EGL when
 available, else TinyRenderer), with one warning. On pybullet's path the classes come from
 back-projecting each pixel's depth into top-down label maps of the scene (:class:`LabelMaps`);
@@ -19,10 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenarios import lot
-from scenarios.cameras import CAMERAS, CameraSpec, ego_to_world_matrix, pybullet_view
-from scenarios.geometry import ego_to_world, points_in_box, world_to_ego
-from scenarios.world import (EGO, GROUND, MARKING, ROAD, SKY, STATIC, TARGET_SLOT,
+from scenarios.core import lot
+from scenarios.render.cameras import CAMERAS, CameraSpec, ego_to_world_matrix, pybullet_view
+from scenarios.core.geometry import ego_to_world, points_in_box, world_to_ego
+from scenarios.sim.world import (EGO, GROUND, MARKING, ROAD, SKY, STATIC, TARGET_SLOT,
                              ParkingWorld, quiet_stdout)
 
 # Colours of the classes for colourised segmentation images (docs/world.md).
@@ -47,7 +47,7 @@ BEV_CLASSES = ("background", "vehicle", "target_slot")
 class CameraFrame:
     rgb: np.ndarray  # (H, W, 3) uint8
     depth: np.ndarray  # (H, W) float32, metres along the optical axis
-    classes: np.ndarray  # (H, W) uint8, scenarios.world.CLASS_NAMES
+    classes: np.ndarray  # (H, W) uint8, scenarios.sim.world.CLASS_NAMES
 
 
 def _projection_matrix(cam: CameraSpec) -> list[float]:
@@ -167,7 +167,7 @@ def choose_camera_renderer(world: ParkingWorld, renderer: str | None = None) -> 
     """
     renderer = renderer or getattr(world, "renderer", "auto")
     if renderer in ("auto", "gl"):
-        from scenarios import glrender
+        from scenarios.render import glrender
 
         if glrender.gl_available():
             return "gl"
@@ -196,7 +196,7 @@ class CameraRig:
         self._rays: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self._light = world.weather.sun_direction.tolist()
         if self.renderer == "gl":
-            from scenarios import glrender
+            from scenarios.render import glrender
 
             self._gl = glrender.scene_for(world)
             self.labels = None
@@ -285,7 +285,7 @@ def agent_boxes(agents, poses) -> tuple[np.ndarray, set[str]]:
     """(M, 5) [x, y, yaw, half length, half width] of the visible agents at ``poses``
     ((N, 4) [x, y, yaw, visible], a route file's ``agents`` row or
     ``ParkingWorld.agent_poses()``), and the slots of the parked cars they replace.
-    ``agents``: :class:`scenarios.agents.Agent` or their ``to_dict()`` (``agents_json``)."""
+    ``agents``: :class:`scenarios.core.agents.Agent` or their ``to_dict()`` (``agents_json``)."""
     def get(a, name):
         return a[name] if isinstance(a, dict) else getattr(a, name)
 
@@ -315,7 +315,7 @@ def bev_ground_truth(spec, pose, size: int = BEV_SIZE, res: float = BEV_RES, age
 
     ``block`` > 1: the (size // block, size // block) grid of ``block * res`` m cells, each
     the maximum of its ``block x block`` cells (class priority target slot > vehicle >
-    background): :func:`scenarios.profiles.reduce_bev` of the ``res`` grid, as a model-view
+    background): :func:`scenarios.render.profiles.reduce_bev` of the ``res`` grid, as a model-view
     profile records it.
 
     Each box is tested only on the cells of its bounding range in the grid (its extent in
@@ -412,7 +412,7 @@ def _bev_ranges(boxes: np.ndarray, pose, size: int, res: float):
 
 
 def _block_max(grid: np.ndarray, block: int) -> np.ndarray:
-    from scenarios.profiles import reduce_bev
+    from scenarios.render.profiles import reduce_bev
 
     return reduce_bev(grid, grid.shape[-1] // block)
 

@@ -9,7 +9,7 @@ a test become routes on the training slots beside them (:func:`training_targets`
 **The held-out scenes.** The seeds :data:`HELD_OUT_SEEDS` (9000-9999) are reserved for
 testing on scenes no model has seen: ``parking-eval --initial-seed 9000`` puts the test's
 16 slots on seeds 9000-9015. No preset, custom schedule, failure schedule or DAgger round
-may draw from the range: :func:`scenarios.presets.build_schedule` refuses one that does,
+may draw from the range: :func:`scenarios.tasks.presets.build_schedule` refuses one that does,
 and :func:`fresh_seed` steps over it. The test protocol itself is the one schedule allowed
 on these seeds.
 
@@ -18,8 +18,8 @@ Imports nothing but the lot and the weathers, so every package may use it.
 
 from __future__ import annotations
 
-from scenarios import lot
-from scenarios.weather import WEATHERS
+from scenarios.core import lot
+from scenarios.core.weather import WEATHERS
 
 HELD_OUT_SEEDS = range(9000, 10000)  # reserved: only the test (parking-eval) draws from it
 HELD_OUT_TEXT = f"{HELD_OUT_SEEDS.start}-{HELD_OUT_SEEDS.stop - 1}"

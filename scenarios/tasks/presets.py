@@ -1,11 +1,11 @@
 """The paper's five dataset recipes, the closed-loop test protocol and custom TOML schedules.
 
 Presets are data: each is a tuple of :class:`Recipe` rows (Python constants below), and one
-builder turns any tuple of recipes into a :class:`~scenarios.routes.Schedule`. Custom TOML
+builder turns any tuple of recipes into a :class:`~scenarios.tasks.routes.Schedule`. Custom TOML
 schedules parse into the same recipes. docs/scenarios.md explains every row and how it maps
 onto the paper's tables ("tab:trajectories", "tab:weather_settings").
 
-    >>> from scenarios.presets import get_schedule, test_protocol
+    >>> from scenarios.tasks.presets import get_schedule, test_protocol
     >>> s = get_schedule("gen2b"); len(s.train), len(s.val)
     (248, 104)
     >>> len(test_protocol(epochs=4))
@@ -19,16 +19,16 @@ from collections import Counter
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from scenarios import lot
-from scenarios.agents import MAX_AGENTS
-from scenarios.agents import check_count as check_agents
-from scenarios.conditions import DEFAULT as DEFAULT_CONDITION
-from scenarios.conditions import NAMES as CONDITION_NAMES
-from scenarios.conditions import check as check_condition
-from scenarios.conditions import known as known_conditions
-from scenarios.split import HELD_OUT_SEEDS, HELD_OUT_TEXT
-from scenarios.weather import WEATHERS, weather as get_weather
-from scenarios.routes import (DEFAULT_SPEED_LIMIT_KMH, PARALLEL_POSITIONS,
+from scenarios.core import lot
+from scenarios.core.agents import MAX_AGENTS
+from scenarios.core.agents import check_count as check_agents
+from scenarios.core.conditions import DEFAULT as DEFAULT_CONDITION
+from scenarios.core.conditions import NAMES as CONDITION_NAMES
+from scenarios.core.conditions import check as check_condition
+from scenarios.core.conditions import known as known_conditions
+from scenarios.tasks.split import HELD_OUT_SEEDS, HELD_OUT_TEXT
+from scenarios.core.weather import WEATHERS, weather as get_weather
+from scenarios.tasks.routes import (DEFAULT_SPEED_LIMIT_KMH, PARALLEL_POSITIONS,
                               POSITION_OFFSETS_CARLA, POSITIONS, START_TOKENS, STYLES, RouteSpec,
                               RouteSpecError, Schedule, make_route_id, parallel_start,
                               resolve_start, whole_car_offset_limits)
@@ -65,10 +65,10 @@ class Recipe:
     val: tuple[str, ...] = ()
     slots: tuple[str, ...] | None = None
     edge: tuple[tuple[int, str], ...] = ()
-    condition: str = DEFAULT_CONDITION  # light and weather (scenarios.conditions)
+    condition: str = DEFAULT_CONDITION  # light and weather (scenarios.core.conditions)
     kind: str = lot.PERPENDICULAR  # the slot kind ``slots`` None binds seeds to
     manoeuvre: str = lot.REVERSE_IN
-    agents: int = 0  # moving people and cars per route (scenarios.agents)
+    agents: int = 0  # moving people and cars per route (scenarios.core.agents)
 
     def __post_init__(self) -> None:
         try:
@@ -112,7 +112,7 @@ def build_schedule(name: str, recipes: tuple[Recipe, ...],
                    speed_limit_kmh: float | None = DEFAULT_SPEED_LIMIT_KMH) -> Schedule:
     """Expand recipes in order: per recipe, per seed, per slot, train starts then val starts.
 
-    A seed of the held-out range (scenarios.split.HELD_OUT_SEEDS) is refused: those scenes
+    A seed of the held-out range (scenarios.tasks.split.HELD_OUT_SEEDS) is refused: those scenes
     are kept for the test (``parking-eval --initial-seed 9000``), never for collection."""
     routes: list[RouteSpec] = []
     for rec in recipes:
@@ -202,7 +202,7 @@ GEN2B = (
 )
 
 # Beyond the paper: gen2b's slots, seeds and starts spread over five conditions
-# (scenarios.conditions), whole scenes at a time: seed s is driven under
+# (scenarios.core.conditions), whole scenes at a time: seed s is driven under
 # SPREAD_CONDITIONS[s % 5]. Noon routes keep gen2b's ids; the others add the condition to
 # theirs and keep gen2b's start poses. Fog is left for the test (an unseen condition).
 SPREAD_CONDITIONS = ("noon", "dusk", "night", "overcast", "rain")

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from collections import Counter
 
-from scenarios.routes import SPLITS, Schedule
+from scenarios.tasks.routes import SPLITS, Schedule
 
 
 def compact_ints(values, min_run: int = 3) -> str:

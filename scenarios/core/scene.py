@@ -14,10 +14,10 @@ import math
 import random
 from dataclasses import asdict, dataclass, field
 
-from scenarios import lot
-from scenarios.conditions import DEFAULT as DEFAULT_CONDITION
-from scenarios.conditions import check as check_condition
-from scenarios.weather import weather as get_weather
+from scenarios.core import lot
+from scenarios.core.conditions import DEFAULT as DEFAULT_CONDITION
+from scenarios.core.conditions import check as check_condition
+from scenarios.core.weather import weather as get_weather
 
 
 @dataclass(frozen=True)
@@ -82,7 +82,7 @@ class SceneSpec:
     weather: int
     target_slot: str
     parked: tuple[ParkedCar, ...] = field(default_factory=tuple)
-    condition: str = DEFAULT_CONDITION  # light and weather (scenarios.conditions)
+    condition: str = DEFAULT_CONDITION  # light and weather (scenarios.core.conditions)
 
     def __post_init__(self) -> None:
         lot.parse_slot_id(self.target_slot)

@@ -7,7 +7,7 @@ model), the expert's route check in the kinematic model and the Gymnasium env::
     runner = EpisodeRunner(world, task, driver, EpisodeRules(), hooks=[recorder])
     verdict = runner.run()             # unpaced; or call runner.tick() from a paced loop
 
-One ``tick()`` is one physics tick of ``scenarios.clock``. The driver is asked for a
+One ``tick()`` is one physics tick of ``scenarios.core.clock``. The driver is asked for a
 decision every ``driver.ticks_per_act`` ticks (3 = 10 Hz for the expert and a model, 1
 for human devices) and its command is held in between. What the decision says:
 
@@ -16,9 +16,9 @@ for human devices) and its command is held in between. What the decision says:
   the car has stopped); the episode clock stands still;
 - ``Decision.end``: the episode ends now with this reason (restart, skip, quit).
 
-After each physics step :class:`scenarios.goal.EpisodeJudge`, the only judge, decides:
+After each physics step :class:`scenarios.core.goal.EpisodeJudge`, the only judge, decides:
 collision, time limit, out of the lot, parked in the target or a wrong slot, stopped in a
-failure window. Its verdict, a :class:`~scenarios.goal.EpisodeResult`, ends the episode.
+failure window. Its verdict, a :class:`~scenarios.core.goal.EpisodeResult`, ends the episode.
 
 Hooks (any object with some of these methods) see the loop without changing it:
 ``on_control(runner, decision)`` at every control tick before the step (the recorder's
@@ -34,8 +34,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from scenarios import goal, lot
-from scenarios.clock import TICKS_PER_CONTROL
+from scenarios.core import goal, lot
+from scenarios.core.clock import TICKS_PER_CONTROL
 
 # The closed-loop test protocol (docs/original-pipeline.md, "Closed-loop test")
 START_HOLD_S = 1.0  # zero control for the first second
@@ -80,18 +80,18 @@ class Observation:
 
 @dataclass(frozen=True)
 class Collision:
-    """An obstacle the ego's footprint touches (scenarios.scene.Obstacle's kind and name)."""
+    """An obstacle the ego's footprint touches (scenarios.core.scene.Obstacle's kind and name)."""
 
     kind: str  # "vehicle", "pole", "kerb"; a moving agent's: "pedestrian", "car"
     name: str  # e.g. "car 2-5", "pedestrian 2"
-    moving: bool = False  # a moving agent (scenarios.agents): the judge's standing rule
+    moving: bool = False  # a moving agent (scenarios.core.agents): the judge's standing rule
 
 
 @dataclass(frozen=True)
 class StepResult:
     """What one ``world.step(command)`` gives back, in either world (pybullet or kinematic)."""
 
-    state: Any  # scenarios.vehicle.VehicleState
+    state: Any  # scenarios.core.vehicle.VehicleState
     collisions: tuple[Collision, ...]
     in_lot: bool
 
@@ -173,11 +173,11 @@ def _boosted(cmd):
 
 
 class EpisodeRunner:
-    """Drives one episode of ``task`` (a :class:`scenarios.routes.RouteSpec`) in ``world``.
+    """Drives one episode of ``task`` (a :class:`scenarios.tasks.routes.RouteSpec`) in ``world``.
 
-    ``world`` is a :class:`scenarios.world.ParkingWorld` or any object with its ``reset``,
+    ``world`` is a :class:`scenarios.sim.world.ParkingWorld` or any object with its ``reset``,
     ``step``, ``state``, ``time``, ``params`` and ``spec`` (the kinematic world of
-    :mod:`scenarios.kinematic`). ``reset_world=False`` keeps the world's current pose.
+    :mod:`scenarios.sim.kinematic`). ``reset_world=False`` keeps the world's current pose.
     """
 
     def __init__(self, world, task, driver: Driver, rules: EpisodeRules = EpisodeRules(),
@@ -190,7 +190,7 @@ class EpisodeRunner:
         if reset_world:
             world.reset(task.start_pose)
         if hasattr(world, "set_agents"):  # the task's moving people and cars, from t = 0
-            from scenarios.agents import for_task
+            from scenarios.core.agents import for_task
 
             world.set_agents(for_task(task, world.spec))
         self.judge = goal.EpisodeJudge(task.target_slot, world.spec.free_slots(),

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenarios import lot
+from scenarios.core import lot
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
-RENDERERS = ("auto", "gl", "egl", "tiny")  # the camera renderers (scenarios.world)
+RENDERERS = ("auto", "gl", "egl", "tiny")  # the camera renderers (scenarios.sim.world)
 EXIT_USAGE = 2
 
 
