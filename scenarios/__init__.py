@@ -1,4 +1,7 @@
-"""The parking world: lot, scenes per seed, weather and shadows, vehicle, sensors, presets.
+"""The parking world, in five rooms (docs/architecture.md, "The world's rooms"): ``tools``
+(the shared command-line and Ray tools), ``core`` (the model of the lot), ``tasks`` (what to
+drive), ``sim`` (the pybullet and kinematic worlds, the episode runner) and ``render`` (cameras,
+sensors, the GL renderer, top views).
 
 Importing the package registers the Gymnasium environment ``E2EParking-v0``.
 Heavy modules (pybullet) load lazily: ``from scenarios import ParkingWorld`` imports them.
