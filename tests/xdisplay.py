@@ -70,8 +70,11 @@ class XServer:
                 if title == name:
                     return int(wid, 16)
             if proc is not None and proc.poll() is not None:
+                said = proc.stderr.read() if proc.stderr is not None else ""
+                said = said.decode(errors="replace") if isinstance(said, bytes) else said
                 raise RuntimeError(f"the program ended (exit {proc.returncode}) before its "
-                                   f"window {name!r} appeared")
+                                   f"window {name!r} appeared; its stderr ends:\n"
+                                   f"{(said or '(not captured)')[-3000:]}")
             time.sleep(0.1)
         raise TimeoutError(f"no window titled {name!r} in {timeout_s:g} s")
 
