@@ -1,7 +1,7 @@
 """The cost of the route file's content checksum (``content_sha256``) against no checksum,
-both measured in this run: writing a route with it (``routefile.seal`` at finalize, as
+both measured in this run: writing a route with it (``checksum.seal`` at finalize, as
 RouteWriter does) against the same write with the seal left out (a route as written
-before checksums), and reading a route with the check (``routefile.check_digest``, what
+before checksums), and reading a route with the check (``checksum.check_digest``, what
 ``parking-data verify``, the training cache and ``render`` add) against the read of every
 sensor chunk alone (what verify did before).
 
@@ -27,6 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
 from collector.dataset import routefile  # noqa: E402
+from collector.dataset import checksum as checksum_mod  # noqa: E402
 from synthroutes import make_route  # noqa: E402
 
 SENSORS = [f"sensors/{c}/{f}" for c in ("front", "left", "right", "rear")
@@ -50,7 +51,7 @@ def _read(path: Path, checksum: bool) -> float:
         for name in SENSORS:  # every sensor chunk decompressed: verify's read
             h5[name][()]
         if checksum:
-            assert routefile.check_digest(h5) is None
+            assert checksum_mod.check_digest(h5) is None
     return time.perf_counter() - t0
 
 

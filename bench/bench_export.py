@@ -24,6 +24,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from collector.dataset import lerobot as lr  # noqa: E402
+from collector.dataset import lerobot_format  # noqa: E402
 from collector.dataset.routefile import CAMERA_NAMES, RouteFile  # noqa: E402
 
 GEN2B_ROUTES = 352
@@ -36,9 +37,9 @@ def read_only(base: Path, plan: list[dict]) -> int:
         with RouteFile(base / e["path"]) as rf:
             rf.load_frames()
             n = rf.n_frames
-            for lo in range(0, n, lr.READ_BLOCK):
+            for lo in range(0, n, lerobot_format.READ_BLOCK):
                 for cam in CAMERA_NAMES:
-                    rf.camera(cam).rgb[lo:min(n, lo + lr.READ_BLOCK)]
+                    rf.camera(cam).rgb[lo:min(n, lo + lerobot_format.READ_BLOCK)]
             n_total += n
     return n_total
 
@@ -50,9 +51,9 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--repeat", type=int, default=1)
     a = ap.parse_args(argv)
-    lr.require("pyarrow", "av")
+    lerobot_format.require("pyarrow", "av")
     src = Path(a.dataset)
-    opts = lr.ExportOptions(limit=a.limit, workers=a.workers)
+    opts = lerobot_format.ExportOptions(limit=a.limit, workers=a.workers)
     plan, skipped = lr.plan_export(src, opts)
     if not plan:
         print(f"{src}: no route to export ({len(skipped)} skipped)", file=sys.stderr)

@@ -31,7 +31,7 @@ from pathlib import Path
 os.environ.setdefault("EGL_PLATFORM", "surfaceless")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from collector.dataset import routefile  # noqa: E402
+from collector.dataset import routewriter  # noqa: E402
 from collector.dataset.rerender import WorldCache, render_route  # noqa: E402
 from collector.loop import LoopConfig  # noqa: E402
 from collector.session import RouteRules, RouteSession  # noqa: E402
@@ -85,7 +85,7 @@ class PartTimer:
         self.wrap(sensors.CameraRig, "render", "cameras")
         self.wrap(sensors, "bev_ground_truth", "BEV ground truth")
         self.wrap(profiles_mod.SensorProfile, "reduce", "reduce")
-        self.wrap(routefile.SensorWriter, "write_frames", "HDF5 writes")
+        self.wrap(routewriter.SensorWriter, "write_frames", "HDF5 writes")
         return self
 
     def __exit__(self, *exc) -> None:

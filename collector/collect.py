@@ -28,13 +28,8 @@ from collector.dataset.manifest import (
     entries_from_files,
     save_merged,
 )
-from collector.dataset.routefile import (
-    ROUTE_SUFFIX,
-    STATUS_COMPLETE,
-    STATUS_DRIVE_ONLY,
-    RouteFile,
-    validate_route_file,
-)
+from collector.dataset.routefile import ROUTE_SUFFIX, STATUS_COMPLETE, STATUS_DRIVE_ONLY, RouteFile
+from collector.dataset.schemacheck import validate_route_file
 from collector.loop import LoopConfig, LoopStats
 from collector.dataset.rerender import RenderResult
 from collector.render_queue import RenderQueue, remove_unfinished

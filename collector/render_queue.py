@@ -1,7 +1,7 @@
 """Sensor rendering after the drive: the scene is static, so every camera frame is a function
 of the recorded pose. :func:`collector.dataset.rerender.render_route` rebuilds the route's
 world, puts the ego at each recorded pose (``world.set_state``), renders the four cameras and
-the BEV ground truth and writes them through :func:`collector.dataset.routefile.open_for_sensors` (a ``.rendering`` copy,
+the BEV ground truth and writes them through :func:`collector.dataset.routewriter.open_for_sensors` (a ``.rendering`` copy,
 published atomically), turning a ``drive_only`` file into a ``complete`` one.
 
 :class:`RenderQueue` runs it in worker processes (``spawn``: no pygame, no parent pybullet

@@ -52,7 +52,8 @@ from typing import Any
 
 from collector.labels import NO_LABEL, make_labels
 from collector.loop import LoopConfig, LoopStats, run_fixed_rate
-from collector.dataset.routefile import DRIVER_CODES, TAKEOVER_END, TAKEOVER_START, RouteWriter
+from collector.dataset.routefile import DRIVER_CODES, TAKEOVER_END, TAKEOVER_START
+from collector.dataset.routewriter import RouteWriter
 from collector import viewfmt
 from collector.status import Requests, StatusBoard
 from controls.command import ControlEvent, is_input

@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from collector.dataset.routefile import BEV_RES_M, BEV_SIZE, CAMERA_NAMES, RouteWriter
+from collector.dataset.routefile import BEV_RES_M, BEV_SIZE, CAMERA_NAMES
+from collector.dataset.routewriter import RouteWriter
 from scenarios.core import lot
 from scenarios.core.geometry import pose_in_frame
 

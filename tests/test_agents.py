@@ -20,7 +20,8 @@ from collector_helpers import write_schedule
 
 from collector.cli import main as collect_main
 from collector.dataset.inspect import inspect_dataset
-from collector.dataset.routefile import RouteFile, list_routes, validate_route_file
+from collector.dataset.routefile import RouteFile, list_routes
+from collector.dataset.schemacheck import validate_route_file
 from scenarios.core import agents as ag
 from scenarios.core import lot
 from scenarios.sim.episode import Decision, EpisodeRules, EpisodeRunner, Stop

@@ -10,7 +10,8 @@ import time
 import h5py
 import numpy as np
 
-from collector.dataset.routefile import RouteFile, list_routes, validate_route_file
+from collector.dataset.routefile import RouteFile, list_routes
+from collector.dataset.schemacheck import validate_route_file
 from scenarios.tasks.presets import load_custom_schedule
 from collector_helpers import FAST_ARGS, write_schedule
 

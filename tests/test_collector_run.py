@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from collector.cli import main
-from collector.dataset.routefile import RouteFile, list_routes, validate_route_file
+from collector.dataset.routefile import RouteFile, list_routes
+from collector.dataset.schemacheck import validate_route_file
 from controls.command import PAPER_GRID
 from scenarios.core import goal
 from scenarios.tasks.presets import load_custom_schedule

@@ -11,7 +11,8 @@ import pytest
 from collector.cli import main
 from controls.drivers import DriverConfig, make_driver
 from collector.loop import LoopConfig
-from collector.dataset.routefile import RouteFile, list_routes, validate_route_file
+from collector.dataset.routefile import RouteFile, list_routes
+from collector.dataset.schemacheck import validate_route_file
 from collector.session import RouteEnd, RouteRules, RouteSession
 from collector.status import Requests, StatusBoard
 from controls.command import FULL_BRAKE

@@ -13,7 +13,8 @@ import h5py
 import numpy as np
 import pytest
 
-from collector.dataset.routefile import DIGEST_ATTR, RouteFile, content_digest
+from collector.dataset.checksum import DIGEST_ATTR, content_digest
+from collector.dataset.routefile import RouteFile
 from collector.dataset.verify import format_report, verify_dataset, verify_file
 from reliability_helpers import run
 from synthroutes import make_route
@@ -154,7 +155,7 @@ def test_render_refuses_a_route_whose_bytes_changed_and_leaves_it_as_it_was(tiny
 def test_a_mismatch_names_the_dataset_that_changed(tiny, tmp_path):
     """The route's per-object checksums name what changed: here one pixel of the front
     camera, and a damaged per-object record is found too."""
-    from collector.dataset.routefile import PARTS_ATTR
+    from collector.dataset.checksum import PARTS_ATTR
 
     bad = tmp_path / "bad.h5"
     shutil.copyfile(tiny, bad)

@@ -22,6 +22,8 @@ import pyarrow.parquet as pq  # noqa: E402
 
 from collector.cli import main as collect_main  # noqa: E402
 from collector.dataset import lerobot as lr  # noqa: E402
+from collector.dataset import lerobot_episode  # noqa: E402
+from collector.dataset import lerobot_format  # noqa: E402
 from collector.dataset.cli import main as data_main  # noqa: E402
 from collector.dataset.rerunview import read_recording  # noqa: E402
 from collector.dataset.routefile import CAMERA_NAMES, RouteFile, list_routes  # noqa: E402
@@ -86,7 +88,7 @@ def test_the_export_follows_lerobot_v3_read_with_pyarrow_and_pyav(exported):
     assert info["codebase_version"] == "v3.0" and info["fps"] == 10
     assert info["total_episodes"] == 3 and info["total_frames"] == sum(lengths.values())
     assert info["splits"] == {"train": "0:2", "val": "2:3"}  # the files' (the manifest's)
-    assert info["features"]["observation.state"]["names"] == list(lr.STATE_NAMES)
+    assert info["features"]["observation.state"]["names"] == list(lerobot_format.STATE_NAMES)
     assert info["features"]["action"]["names"] == ["throttle", "brake", "steer", "reverse"]
     eps = pq.read_table(out / "meta" / "episodes" / "chunk-000" / "file-000.parquet").to_pylist()
     tasks = pq.read_table(out / "meta" / "tasks.parquet").to_pylist()
@@ -175,7 +177,7 @@ def test_an_interrupted_export_resumes_and_a_foreign_folder_is_refused(routes, t
                                                                        monkeypatch, capsys):
     data, _ = routes
     out = tmp_path / "lerobot"
-    real = lr.export_episode
+    real = lerobot_episode.export_episode
     calls = []
 
     def stop_at_second(*a, **kw):
@@ -251,12 +253,12 @@ def test_odd_camera_sizes(tmp_path, pix_fmt, video_hw):
 
     src = make_route(tmp_path / "d" / "r.h5", n_frames=12, h=35, w=47)
     out = tmp_path / "out"
-    res = lr.export_lerobot(src.parent, out, lr.ExportOptions(pix_fmt=pix_fmt))
+    res = lr.export_lerobot(src.parent, out, lerobot_format.ExportOptions(pix_fmt=pix_fmt))
     assert res.complete and res.episodes == 1
     info = json.loads((out / "meta" / "info.json").read_text())
     feat = info["features"]["observation.images.front"]
     assert feat["shape"] == [*video_hw, 3] and feat["info"]["video.pix_fmt"] == pix_fmt
-    frames, _ = _decode(lr.video_file(out, 0, "observation.images.front"))
+    frames, _ = _decode(lerobot_format.video_file(out, 0, "observation.images.front"))
     with RouteFile(src) as rf:
         rgb = rf.camera("front").rgb[()]
     assert len(frames) == 12 and frames[0].shape == (*video_hw, 3)
@@ -319,7 +321,7 @@ def test_image_stats_from_histograms_equal_the_float_figures():
     frames = rng.integers(0, 256, (6, 17, 23, 3), dtype=np.uint8)
     frames[..., 1] = frames[..., 1] // 4 + 60  # a channel that spans part of the range
     v = frames.reshape(-1, 3).astype(np.float64) / 255.0
-    got = lr._image_stats(frames)
+    got = lerobot_episode._image_stats(frames)
     for key, want in (("min", v.min(0)), ("max", v.max(0)), ("mean", v.mean(0)),
                       ("std", v.std(0))):
         np.testing.assert_allclose(np.asarray(got[key]).reshape(3), want, atol=1e-12)

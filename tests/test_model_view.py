@@ -21,8 +21,8 @@ import pytest
 from collector.dataset import rerender
 from collector.dataset.rerender import (REPLAY_GRID_S, FrameBlock, WorldCache, render_route,
                                         replay_agents)
-from collector.dataset.routefile import (CAMERA_NAMES, RouteFile, RouteFileError,
-                                         open_for_sensors, rendering_path)
+from collector.dataset.routefile import CAMERA_NAMES, RouteFile, RouteFileError, rendering_path
+from collector.dataset.routewriter import open_for_sensors
 from scenarios.core import lot
 from scenarios.core.agents import for_task, poses_at
 from scenarios.core.geometry import ego_to_world, points_in_box

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from collector.cli import main
-from collector.dataset.routefile import RouteFile, validate_route_file
+from collector.dataset.routefile import RouteFile
+from collector.dataset.schemacheck import validate_route_file
 from collector.loop import LoopConfig
 from collector.session import RouteEnd, RouteRules, RouteSession
 from collector.status import Requests, StatusBoard

@@ -21,7 +21,8 @@ import numpy as np
 import pytest
 
 from collector.dataset.rerender import render_route
-from collector.dataset.routefile import CAMERA_NAMES, validate_route_file
+from collector.dataset.routefile import CAMERA_NAMES
+from collector.dataset.schemacheck import validate_route_file
 from scenarios.render.profiles import (FULL, PROFILES, ProfileError, get_profile, model_view,
                                 profile_of, reduce_bev)
 from trainer.training.config import CPU, MODEL_PRESETS, ModelConfig

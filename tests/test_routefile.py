@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from collector.dataset import routefile as rfm
-from collector.dataset.routefile import (RouteFile, RouteFileError, RouteWriter, list_routes,
-                                 open_for_sensors, validate_route_file)
+from collector.dataset.routefile import RouteFile, RouteFileError, list_routes
+from collector.dataset.routewriter import RouteWriter, open_for_sensors
+from collector.dataset.schemacheck import validate_route_file
 from synthroutes import bev_label, drive_frames, extrinsics, intrinsics, make_route
 
 META = {"route_id": "r1", "preset": "gen1a", "split": "train", "driver": "auto"}

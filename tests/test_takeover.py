@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from collector.dataset.routefile import (DRIVER_CODES, TAKEOVER_END, TAKEOVER_START, RouteFile,
-                                         list_routes, validate_route_file)
+                                         list_routes)
+from collector.dataset.schemacheck import validate_route_file
 from collector.dataset.verify import verify_file as verify_path
 from collector.loop import LoopConfig
 from collector.session import RouteEnd, RouteRules, RouteSession

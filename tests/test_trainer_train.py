@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import torch
 
-from collector.dataset.routefile import seal
+from collector.dataset.checksum import seal
 from trainer.training.predict import Policy
 from trainer.training.train import main
 from synthroutes import (extrinsics, intrinsics, make_dataset, make_route,

@@ -41,8 +41,8 @@ from typing import Any
 import cv2
 import numpy as np
 
-from collector.dataset.routefile import (CAMERA_NAMES, DRIVER_CODES, RouteFile, RouteWriter,
-                                 list_routes)
+from collector.dataset.routefile import CAMERA_NAMES, DRIVER_CODES, RouteFile, list_routes
+from collector.dataset.routewriter import RouteWriter
 from scenarios.core import lot
 from scenarios.render.cameras import CAMERAS
 from scenarios.core.geometry import points_in_box, pose_in_frame

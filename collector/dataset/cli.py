@@ -376,8 +376,8 @@ def _export_carla(cfg: DataConfig) -> int:
 
 @verb("export-lerobot")
 def _export_lerobot(cfg: DataConfig) -> int:
-    from collector.dataset.lerobot import (ExportError, ExportOptions, MissingDependency,
-                                           export_lerobot)
+    from collector.dataset.lerobot import export_lerobot
+    from collector.dataset.lerobot_format import ExportError, ExportOptions, MissingDependency
 
     src = _need_path(cfg.src)
     opts = ExportOptions(split=cfg.split, limit=cfg.limit, workers=cfg.workers,
@@ -410,7 +410,7 @@ def _export_lerobot(cfg: DataConfig) -> int:
 
 @verb("view")
 def _view(cfg: DataConfig) -> int:
-    from collector.dataset.lerobot import MissingDependency
+    from collector.dataset.lerobot_format import MissingDependency
     from collector.dataset.rerunview import ViewError, view_route
 
     src = _need_path(cfg.src, "route")

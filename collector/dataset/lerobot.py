@@ -21,77 +21,31 @@ where it stopped and ``--workers N`` export routes side by side. The metadata fi
 options) and one record per finished episode (its stats and metadata): a rerun with the
 same selection resumes from them; a folder that holds anything else is refused.
 
-The optional packages (pyarrow, av) are imported here only, inside the functions that
+The export is four modules: this one (the plan, resume, the workers),
+:mod:`collector.dataset.lerobot_format` (the layout's paths and names, the options),
+:mod:`collector.dataset.lerobot_episode` (one episode's data file, videos and stats) and
+:mod:`collector.dataset.lerobot_meta` (``meta/`` and the dataset card).
+
+The optional packages (pyarrow, av) are imported in these modules only, inside the functions that
 need them: without them the command says what to install and exits 2.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import os
-from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
-import numpy as np
-
-from collector.dataset.routefile import (CAMERA_NAMES, DRIVER_CODES, STATUS_COMPLETE,
-                                         STATUS_DRIVE_ONLY, RouteFile, RouteFileError,
-                                         list_routes)
-from scenarios.tools import runfolder
+from collector.dataset.lerobot_episode import export_episode
+from collector.dataset.lerobot_format import (FPS, PIX_FMTS, PLAN_VERSION, STATE_DIR,
+                                              VIDEO_KEYS, ExportError, ExportOptions,
+                                              data_file, record_path, require, video_file)
+from collector.dataset.lerobot_meta import finish
+from collector.dataset.routefile import (STATUS_COMPLETE, STATUS_DRIVE_ONLY, RouteFile,
+                                         RouteFileError, list_routes)
 from scenarios.tools.cliutil import atomic_write
-
-CODEBASE_VERSION = "v3.0"
-FPS = 10
-CHUNKS_SIZE = 1000  # files per chunk folder (LeRobot's default)
-DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
-VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
-EPISODES_PATH = "meta/episodes/chunk-000/file-000.parquet"
-TASKS_PATH = "meta/tasks.parquet"
-STATE_DIR = runfolder.EXPORT_PLAN  # the export's state and its folder's marker
-PLAN_VERSION = 1
-INSTALL_HINT = "pip install -e '.[lerobot]'"
-ROBOT_TYPE = "parking_car"
-LICENSE = "mit"
-
-# observation.state, component by component (ego frame: x forward, y left, z up)
-STATE_NAMES = ("speed_kmh", "accel_x_mps2", "accel_y_mps2", "accel_z_mps2", "gear",
-               "target_x_m", "target_y_m", "target_yaw_rad")
-ACTION_NAMES = ("throttle", "brake", "steer", "reverse")  # the applied command
-DRIVER_NAMES = tuple(sorted(DRIVER_CODES, key=DRIVER_CODES.get))  # code -> name
-VIDEO_KEYS = tuple(f"observation.images.{cam}" for cam in CAMERA_NAMES)
-PIX_FMTS = ("yuv444p", "yuv420p")
-DEFAULT_CRF = 10  # libx264 quality: decoded frames >= 40 dB PSNR on 48 x 36 renders
-GOP = 2  # a key frame every 2 frames, as LeRobot encodes (fast random access)
-READ_BLOCK = 64  # frames read from the route file at a time
-STATS_SAMPLES = 16  # frames per episode the image stats are taken from
-
-
-class ExportError(RuntimeError):
-    """The export cannot go on (one line, user-facing)."""
-
-
-class MissingDependency(ExportError):
-    """An optional package of the ``lerobot`` extra is not installed."""
-
-
-def require(*modules: str) -> None:
-    """Import ``modules`` or raise MissingDependency naming what to install."""
-    import importlib
-
-    missing = []
-    for m in modules:
-        try:
-            importlib.import_module(m)
-        except ImportError:
-            missing.append(m)
-    if missing:
-        raise MissingDependency(f"needs {', '.join(missing)}, not installed here: "
-                                f"{INSTALL_HINT}")
-
 
 def task_text(route_spec: dict) -> str:
     """The episode's task in words: "reverse into slot 2-2", "drive nose-in into slot
@@ -109,22 +63,6 @@ def task_text(route_spec: dict) -> str:
     if manoeuvre == lot.NOSE_IN:
         return f"drive nose-in into slot {slot}"
     return f"reverse into slot {slot}"
-
-
-@dataclass(frozen=True)
-class ExportOptions:
-    split: str | None = None  # only this split (the route files' own, as the manifest)
-    limit: int | None = None  # at most this many routes (in the plan's order)
-    workers: int = 1  # processes exporting routes side by side
-    pix_fmt: str = "yuv444p"  # yuv420p: what browsers play (odd sizes padded)
-    crf: int = DEFAULT_CRF
-    include_failed: bool = False  # also routes a model failed (kept for their labels)
-    license: str = LICENSE
-
-    def plan_key(self) -> dict:
-        """The options that change what is written (a resume must use the same)."""
-        return {"split": self.split, "limit": self.limit, "pix_fmt": self.pix_fmt,
-                "crf": self.crf, "include_failed": self.include_failed}
 
 
 @dataclass
@@ -233,22 +171,6 @@ def plan_export(src: str | os.PathLike, opts: ExportOptions) -> tuple[list[dict]
     return entries, skipped
 
 
-def _file_of(ep: int) -> dict[str, int]:
-    return {"chunk_index": ep // CHUNKS_SIZE, "file_index": ep % CHUNKS_SIZE}
-
-
-def data_file(out: Path, ep: int) -> Path:
-    return out / DATA_PATH.format(**_file_of(ep))
-
-
-def video_file(out: Path, ep: int, key: str) -> Path:
-    return out / VIDEO_PATH.format(video_key=key, **_file_of(ep))
-
-
-def _record_path(out: Path, ep: int) -> Path:
-    return out / STATE_DIR / "episodes" / f"{ep:06d}.json"
-
-
 def _prepare_out(out: Path, src: Path, plan: list[dict], opts: ExportOptions) -> None:
     """Refuse a folder that holds something else; write or check the plan."""
     state = out / STATE_DIR / "plan.json"
@@ -284,7 +206,7 @@ def _leftovers(out: Path) -> None:
 
 
 def _episode_done(out: Path, e: dict) -> dict | None:
-    rec = _record_path(out, e["episode_index"])
+    rec = record_path(out, e["episode_index"])
     if not rec.is_file():
         return None
     try:
@@ -296,406 +218,6 @@ def _episode_done(out: Path, e: dict) -> dict | None:
     if doc.get("route_id") != e["route_id"] or not all(f.is_file() for f in files):
         return None
     return doc
-
-
-# --------------------------------------------------------------------------------------
-# one episode
-# --------------------------------------------------------------------------------------
-def state_vector(fr: dict[str, np.ndarray]) -> np.ndarray:
-    """(N, 8) float32 observation.state in STATE_NAMES order."""
-    return np.column_stack([fr["speed_kmh"], fr["accel"][:, :3], fr["gear"],
-                            fr["target_ego"][:, :3]]).astype(np.float32)
-
-
-def _num_stats(a: np.ndarray) -> dict[str, Any]:
-    """min, max, mean, std, count of a (N, D) or (N,) array, per component; NaN rows
-    (unknown labels) left out. Counts are the frames each figure is taken over."""
-    a = np.asarray(a, dtype=np.float64)
-    if a.ndim == 1:
-        a = a[:, None]
-    ok = ~np.isnan(a).any(axis=1)
-    v = a[ok]
-    if not len(v):
-        nan = [math.nan] * a.shape[1]
-        return {"min": nan, "max": nan, "mean": nan, "std": nan, "count": [0]}
-    return {"min": v.min(0).tolist(), "max": v.max(0).tolist(), "mean": v.mean(0).tolist(),
-            "std": v.std(0).tolist(), "count": [int(len(v))]}
-
-
-def _image_stats(samples: np.ndarray) -> dict[str, Any]:
-    """Per-channel stats of (K, H, W, 3) u1 frames in [0, 1], shaped (3, 1, 1) as
-    LeRobot's image stats are. Taken from each channel's 256-bin histogram: exact, and a
-    few times faster than the same figures over a float copy of the pixels."""
-    levels = np.arange(256, dtype=np.float64) / 255.0
-    mins, maxs, means, stds = [], [], [], []
-    for c in range(3):
-        hist = np.bincount(samples[..., c].ravel(), minlength=256).astype(np.float64)
-        seen = np.flatnonzero(hist)
-        total = hist.sum()
-        mean = float(hist @ levels / total)
-        var = float(hist @ (levels - mean) ** 2 / total)
-        mins.append(levels[seen[0]])
-        maxs.append(levels[seen[-1]])
-        means.append(mean)
-        stds.append(math.sqrt(max(var, 0.0)))
-    shape = lambda x: [[[float(c)]] for c in x]  # noqa: E731
-    return {"min": shape(mins), "max": shape(maxs), "mean": shape(means),
-            "std": shape(stds), "count": [int(len(samples))]}
-
-
-class _VideoWriter:
-    """One camera's MP4 (H.264, no B-frames, a key frame every GOP frames, pts = frame
-    index at 1/fps): decodable by PyAV, torchcodec and Rerun without re-encoding."""
-
-    def __init__(self, path: Path, h: int, w: int, pix_fmt: str, crf: int):
-        import av
-
-        self.path = path
-        self.pad = (h % 2, w % 2) if pix_fmt == "yuv420p" else (0, 0)
-        self.h, self.w = h + self.pad[0], w + self.pad[1]
-        self.tmp = path.with_name(path.name + ".partial")
-        self.tmp.parent.mkdir(parents=True, exist_ok=True)
-        self.container = av.open(str(self.tmp), "w", format="mp4")
-        s = self.container.add_stream("libx264", rate=FPS)
-        s.width, s.height, s.pix_fmt = self.w, self.h, pix_fmt
-        s.options = {"crf": str(crf), "bf": "0", "g": str(GOP), "preset": "veryfast"}
-        self.stream = s
-        self.n = 0
-        self._av = av
-
-    def write(self, frames: np.ndarray) -> None:
-        if any(self.pad):
-            frames = np.pad(frames, ((0, 0), (0, self.pad[0]), (0, self.pad[1]), (0, 0)),
-                            mode="edge")
-        for f in frames:
-            vf = self._av.VideoFrame.from_ndarray(np.ascontiguousarray(f), format="rgb24")
-            vf.pts = self.n
-            self.n += 1
-            for pkt in self.stream.encode(vf):
-                self.container.mux(pkt)
-
-    def close(self) -> None:
-        for pkt in self.stream.encode():
-            self.container.mux(pkt)
-        self.container.close()
-        os.replace(self.tmp, self.path)
-
-    def abort(self) -> None:
-        try:
-            self.container.close()
-        except Exception:  # noqa: BLE001 - the file goes anyway
-            pass
-        self.tmp.unlink(missing_ok=True)
-
-
-def frame_table(fr: dict[str, np.ndarray], e: dict):
-    """The episode's frames as a pyarrow table (the data file's columns)."""
-    import pyarrow as pa
-
-    n = len(fr["time"])
-
-    def vec(a: np.ndarray, d: int):
-        a = np.ascontiguousarray(a, dtype=np.float32).reshape(n, d)
-        return pa.FixedSizeListArray.from_arrays(pa.array(a.reshape(-1), pa.float32()), d)
-
-    label = fr["label"][:, :4]
-    known = ~np.isnan(label).any(axis=1)
-    ep, start = e["episode_index"], e["from_index"]
-    return pa.table({
-        "observation.state": vec(state_vector(fr), len(STATE_NAMES)),
-        "action": vec(fr["command"][:, :4], len(ACTION_NAMES)),
-        "expert_label": vec(label, len(ACTION_NAMES)),
-        "expert_label_known": pa.array(known, pa.bool_()),
-        "driver": pa.array(fr["driver"].astype(np.int64), pa.int64()),
-        "takeover": pa.array(fr["takeover"].astype(bool), pa.bool_()),
-        "timestamp": pa.array(np.arange(n, dtype=np.float32) / FPS, pa.float32()),
-        "frame_index": pa.array(np.arange(n, dtype=np.int64), pa.int64()),
-        "episode_index": pa.array(np.full(n, ep, np.int64), pa.int64()),
-        "index": pa.array(np.arange(start, start + n, dtype=np.int64), pa.int64()),
-        "task_index": pa.array(np.full(n, e["task_index"], np.int64), pa.int64()),
-    })
-
-
-def export_episode(src_base: str, out: str, e: dict, pix_fmt: str, crf: int) -> dict:
-    """Write one route's episode (data file, four videos) and its record; returns the
-    record. Runs in a worker process with ``--workers``."""
-    import pyarrow.parquet as pq
-
-    out_p = Path(out)
-    ep = e["episode_index"]
-    path = Path(src_base) / e["path"]
-    with RouteFile(path) as rf:
-        fr = rf.load_frames()
-        n = rf.n_frames
-        if n != e["n_frames"]:
-            raise ExportError(f"{path}: {n} frames, the plan says {e['n_frames']}")
-        h, w = e["image_hw"]
-        writers = [_VideoWriter(video_file(out_p, ep, k), h, w, pix_fmt, crf)
-                   for k in VIDEO_KEYS]
-        pick = set(np.linspace(0, n - 1, min(STATS_SAMPLES, n)).round().astype(int).tolist())
-        samples: dict[str, list] = {k: [] for k in VIDEO_KEYS}
-        try:
-            for lo in range(0, n, READ_BLOCK):
-                hi = min(n, lo + READ_BLOCK)
-                for cam, key, wr in zip(CAMERA_NAMES, VIDEO_KEYS, writers):
-                    block = rf.camera(cam).rgb[lo:hi]
-                    wr.write(block)
-                    samples[key] += [block[i - lo] for i in range(lo, hi) if i in pick]
-            for wr in writers:
-                wr.close()
-        except BaseException:
-            for wr in writers:
-                wr.abort()
-            raise
-    table = frame_table(fr, e)
-    target = data_file(out_p, ep)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(target.name + ".partial")
-    pq.write_table(table, tmp, compression="snappy")
-    os.replace(tmp, target)
-    cols = {"observation.state": state_vector(fr), "action": fr["command"][:, :4],
-            "expert_label": fr["label"][:, :4], "expert_label_known":
-            (~np.isnan(fr["label"][:, :4]).any(axis=1)).astype(float),
-            "driver": fr["driver"], "takeover": fr["takeover"].astype(float),
-            "timestamp": np.arange(n) / FPS, "frame_index": np.arange(n),
-            "episode_index": np.full(n, ep), "index": np.arange(e["from_index"],
-                                                                  e["from_index"] + n),
-            "task_index": np.full(n, e["task_index"])}
-    stats = {k: _num_stats(v) for k, v in cols.items()}
-    stats.update({k: _image_stats(np.stack(v)) for k, v in samples.items()})
-    record = {"episode_index": ep, "route_id": e["route_id"], "length": n, "stats": stats,
-              "video_hw": [writers[0].h, writers[0].w],
-              "drivers": dict(Counter(DRIVER_NAMES[int(c)] if 0 <= int(c) < len(DRIVER_NAMES)
-                                      else "?" for c in fr["driver"])),
-              "labelled": int((~np.isnan(fr["label"][:, :4]).any(axis=1)).sum())}
-    atomic_write(_record_path(out_p, ep), json.dumps(record))
-    return record
-
-
-# --------------------------------------------------------------------------------------
-# the metadata, once every episode is there
-# --------------------------------------------------------------------------------------
-def aggregate(stats_list: list[dict]) -> dict:
-    """Dataset stats from the episodes': min of mins, max of maxes, the count-weighted
-    mean, and the pooled std (within-episode variance plus the spread of the means)."""
-    out = {}
-    for key in stats_list[0]:
-        parts = [s[key] for s in stats_list if s[key]["count"][0] > 0]
-        if not parts:
-            out[key] = stats_list[0][key]
-            continue
-        cnt = np.array([p["count"][0] for p in parts], float)
-        mean = np.array([p["mean"] for p in parts], float)
-        std = np.array([p["std"] for p in parts], float)
-        w = (cnt / cnt.sum()).reshape((-1,) + (1,) * (mean.ndim - 1))
-        m = (w * mean).sum(0)
-        var = (w * (std ** 2 + (mean - m) ** 2)).sum(0)
-        out[key] = {"min": np.min([p["min"] for p in parts], 0).tolist(),
-                    "max": np.max([p["max"] for p in parts], 0).tolist(),
-                    "mean": m.tolist(), "std": np.sqrt(var).tolist(),
-                    "count": [int(cnt.sum())]}
-    return out
-
-
-def features(video_hw: tuple[int, int], pix_fmt: str) -> dict:
-    """info.json's features: what each column and video holds."""
-    h, w = video_hw
-    vid = {"dtype": "video", "shape": [h, w, 3], "names": ["height", "width", "channels"],
-           "info": {"video.height": h, "video.width": w, "video.codec": "h264",
-                    "video.pix_fmt": pix_fmt, "video.is_depth_map": False,
-                    "video.fps": FPS, "video.channels": 3, "has_audio": False}}
-    out: dict[str, Any] = {k: json.loads(json.dumps(vid)) for k in VIDEO_KEYS}
-    out.update({
-        "observation.state": {"dtype": "float32", "shape": [len(STATE_NAMES)],
-                              "names": list(STATE_NAMES)},
-        "action": {"dtype": "float32", "shape": [len(ACTION_NAMES)],
-                   "names": list(ACTION_NAMES)},
-        "expert_label": {"dtype": "float32", "shape": [len(ACTION_NAMES)],
-                         "names": list(ACTION_NAMES)},
-        "expert_label_known": {"dtype": "bool", "shape": [1], "names": None},
-        "driver": {"dtype": "int64", "shape": [1],
-                   "names": [f"{i} {n}" for i, n in enumerate(DRIVER_NAMES)]},
-        "takeover": {"dtype": "bool", "shape": [1], "names": None},
-        "timestamp": {"dtype": "float32", "shape": [1], "names": None},
-        "frame_index": {"dtype": "int64", "shape": [1], "names": None},
-        "episode_index": {"dtype": "int64", "shape": [1], "names": None},
-        "index": {"dtype": "int64", "shape": [1], "names": None},
-        "task_index": {"dtype": "int64", "shape": [1], "names": None},
-    })
-    return out
-
-
-def _splits(plan: list[dict]) -> dict[str, str]:
-    out: dict[str, list[int]] = {}
-    for e in plan:
-        out.setdefault(e["split"], []).append(e["episode_index"])
-    return {s: f"{min(v)}:{max(v) + 1}" for s, v in out.items()}
-
-
-def _write_parquet(path: Path, table) -> None:
-    import pyarrow.parquet as pq
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write(path, lambda tmp: pq.write_table(table, tmp), suffix=".parquet")
-
-
-def _episodes_table(plan: list[dict], records: list[dict]):
-    import pyarrow as pa
-
-    rows: dict[str, list] = {}
-
-    def put(k, v):
-        rows.setdefault(k, []).append(v)
-
-    for e, r in zip(plan, records):
-        ep, n = e["episode_index"], r["length"]
-        put("episode_index", ep)
-        put("tasks", [e["task"]])
-        put("length", n)
-        f = _file_of(ep)
-        put("data/chunk_index", f["chunk_index"])
-        put("data/file_index", f["file_index"])
-        put("dataset_from_index", e["from_index"])
-        put("dataset_to_index", e["from_index"] + n)
-        for k in VIDEO_KEYS:
-            put(f"videos/{k}/chunk_index", f["chunk_index"])
-            put(f"videos/{k}/file_index", f["file_index"])
-            put(f"videos/{k}/from_timestamp", 0.0)
-            put(f"videos/{k}/to_timestamp", n / FPS)
-        put("meta/episodes/chunk_index", 0)
-        put("meta/episodes/file_index", 0)
-        for key in ("route_id", "split", "preset", "seed", "slot", "manoeuvre", "kind",
-                    "weather", "condition", "agents", "agents_json", "outcome", "driver",
-                    "driver_name", "sensor_profile", "start", "noise"):
-            put(key, e[key])
-        put("source", e["path"])
-        put("labelled_frames", r["labelled"])
-        for feat, st in r["stats"].items():
-            for name, v in st.items():
-                put(f"stats/{feat}/{name}", np.asarray(v, float).tolist()
-                    if name != "count" else [int(v[0])])  # an image's (3, 1, 1) as nested lists
-    return pa.table(rows)
-
-
-def _tasks_table(plan: list[dict]):
-    """meta/tasks.parquet as pandas writes LeRobot's: the task text is the frame's index
-    (named "task"), ``task_index`` its one column."""
-    import pyarrow as pa
-
-    tasks = sorted({e["task"] for e in plan})
-    table = pa.table({"task_index": pa.array(range(len(tasks)), pa.int64()),
-                      "task": pa.array(tasks, pa.string())})
-    pandas_meta = {"index_columns": ["task"], "column_indexes": [], "columns": [
-        {"name": "task_index", "field_name": "task_index", "pandas_type": "int64",
-         "numpy_type": "int64", "metadata": None},
-        {"name": "task", "field_name": "task", "pandas_type": "unicode",
-         "numpy_type": "object", "metadata": None}],
-        "creator": {"library": "pyarrow", "version": pa.__version__},
-        "pandas_version": "2.2.0"}
-    return table.replace_schema_metadata({b"pandas": json.dumps(pandas_meta).encode()})
-
-
-def finish(out: Path, plan: list[dict], records: list[dict], opts: ExportOptions) -> None:
-    """meta/info.json, stats.json, tasks.parquet, the episodes file and the card."""
-    video_hw = tuple(records[0]["video_hw"])
-    total = sum(r["length"] for r in records)
-    info = {
-        "codebase_version": CODEBASE_VERSION, "robot_type": ROBOT_TYPE,
-        "total_episodes": len(plan), "total_frames": total,
-        "total_tasks": len({e["task"] for e in plan}), "chunks_size": CHUNKS_SIZE,
-        "data_files_size_in_mb": 100, "video_files_size_in_mb": 500, "fps": FPS,
-        "splits": _splits(plan), "data_path": DATA_PATH, "video_path": VIDEO_PATH,
-        "features": features(video_hw, opts.pix_fmt),
-    }
-    _write_parquet(out / TASKS_PATH, _tasks_table(plan))
-    _write_parquet(out / EPISODES_PATH, _episodes_table(plan, records))
-    atomic_write(out / "meta" / "stats.json",
-                 json.dumps(_finite(aggregate([r["stats"] for r in records])), indent=1))
-    atomic_write(out / "meta" / "info.json", json.dumps(info, indent=4))
-    atomic_write(out / "README.md", dataset_card(info, plan, records, opts))
-
-
-def _finite(v):
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, dict):
-        return {k: _finite(x) for k, x in v.items()}
-    if isinstance(v, list):
-        return [_finite(x) for x in v]
-    return v
-
-
-def dataset_card(info: dict, plan: list[dict], records: list[dict],
-                 opts: ExportOptions) -> str:
-    """README.md: the Hub's YAML header (licence, task category, tags, the parquet files
-    as the default config), then the recipe, the counts and the features."""
-    c = lambda key: dict(sorted(Counter(e[key] for e in plan).items()))  # noqa: E731
-    drivers: Counter = Counter()
-    for r in records:
-        drivers.update(r["drivers"])
-    labelled = sum(r["labelled"] for r in records)
-    h, w = info["features"][VIDEO_KEYS[0]]["shape"][:2]
-    lines = [
-        "---",
-        f"license: {opts.license}",
-        "task_categories:",
-        "- robotics",
-        "tags:",
-        "- LeRobot",
-        "- autonomous-driving",
-        "- parking",
-        "- simulation",
-        "configs:",
-        "- config_name: default",
-        "  data_files: data/*/*.parquet",
-        "---",
-        "",
-        "# Parking routes (e2e-parking)",
-        "",
-        "Routes recorded in the e2e-parking toolkit's pybullet parking lot, exported with "
-        "`parking-data export-lerobot` (LeRobot dataset format v3.0). One episode per route "
-        f"at {FPS} frames/s.",
-        "",
-        f"- **Recipe** (the schedules the routes come from): {c('preset')}",
-        f"- **Episodes**: {info['total_episodes']}, **frames**: {info['total_frames']}, "
-        f"**tasks**: {info['total_tasks']}",
-        f"- **Splits** (episode ranges): {info['splits']}",
-        f"- **Kinds**: {c('kind')}; **conditions**: {c('condition')}",
-        f"- **Routes with moving agents**: {sum(1 for e in plan if e['agents'])}",
-        f"- **Who drove** (frames): {dict(sorted(drivers.items()))}; expert labels on "
-        f"{labelled} of {info['total_frames']} frames",
-        f"- **Cameras**: {', '.join(CAMERA_NAMES)}, {w}x{h} px, H.264 {opts.pix_fmt}",
-        f"- **Licence**: {opts.license}",
-        "",
-        "## Features",
-        "",
-        "| feature | shape | what |",
-        "|---|---|---|",
-    ]
-    for k in VIDEO_KEYS:
-        lines.append(f"| `{k}` | {h} x {w} x 3 | camera video |")
-    lines += [
-        f"| `observation.state` | {len(STATE_NAMES)} | {', '.join(STATE_NAMES)} "
-        "(ego frame: x forward, y left) |",
-        f"| `action` | 4 | {', '.join(ACTION_NAMES)}: the command the car received |",
-        "| `expert_label` | 4 | the expert's command for this state (NaN where unknown) |",
-        "| `expert_label_known` | 1 | the frame has an expert label |",
-        f"| `driver` | 1 | who drove the frame: {', '.join(f'{i} {n}' for i, n in enumerate(DRIVER_NAMES))} |",
-        "| `takeover` | 1 | a person took over from the driver |",
-        "",
-        "Per episode (meta/episodes): route_id, split, seed, slot, manoeuvre, kind, weather, "
-        "condition, agents (count and `agents_json`), outcome, driver.",
-        "",
-        "## Load",
-        "",
-        "```python",
-        "from lerobot.datasets.lerobot_dataset import LeRobotDataset",
-        "ds = LeRobotDataset(\"local/parking\", root=\"PATH/TO/THIS/FOLDER\")",
-        "frame = ds[0]  # observation.images.front, observation.state, action, ...",
-        "```",
-        "",
-    ]
-    return "\n".join(lines)
 
 
 # --------------------------------------------------------------------------------------
@@ -768,4 +290,3 @@ def export_lerobot(src: str | os.PathLike, out: str | os.PathLike,
         finish(out, plan, [records[e["episode_index"]] for e in plan], opts)
         res.complete = True
     return res
-

@@ -15,7 +15,8 @@ from pathlib import Path
 from collector.dataset.lock import FolderLock
 from collector.dataset.manifest import (MANIFEST_NAME, Manifest, back_up_damaged,
                                         entries_from_files)
-from collector.dataset.routefile import ROUTE_SUFFIX, RouteFile, validate_route_file
+from collector.dataset.routefile import ROUTE_SUFFIX, RouteFile
+from collector.dataset.schemacheck import validate_route_file
 
 
 class RepairError(RuntimeError):

@@ -4,7 +4,7 @@ The recorded poses are replayed in the route's own scene (rebuilt from its ``sce
 so nothing is re-driven: only /sensors (four cameras' RGB, depth, classes, their
 intrinsics and extrinsics, and the BEV ground truth) is replaced. By default the result is
 a copy of the dataset in a new folder; ``--in-place`` rewrites the files through
-:func:`collector.dataset.routefile.open_for_sensors` (work on a copy, atomic replace).
+:func:`collector.dataset.routewriter.open_for_sensors` (work on a copy, atomic replace).
 
 Camera TOML (every key optional; units as in :class:`scenarios.render.cameras.CameraSpec`,
 ego frame x forward, y left, z up; pitch positive looks down, yaw positive looks left)::
@@ -40,7 +40,8 @@ from typing import Callable
 
 import numpy as np
 
-from collector.dataset.routefile import CAMERA_NAMES, RouteFile, list_routes, open_for_sensors
+from collector.dataset.routefile import CAMERA_NAMES, RouteFile, list_routes
+from collector.dataset.routewriter import open_for_sensors
 from scenarios.render.cameras import CAMERAS, CameraSpec
 from scenarios.render.profiles import SensorProfile, profile_of
 
@@ -372,7 +373,7 @@ def render_dataset(src: str | os.PathLike, cameras: tuple[CameraSpec, ...] | Non
 
 
 def _render_all(paths, src, cameras, profile, out, in_place, progress, res, worlds) -> None:
-    from collector.dataset.routefile import digest_problem
+    from collector.dataset.checksum import digest_problem
 
     for p in paths:
         why = digest_problem(p)

@@ -227,7 +227,7 @@ def _class_names() -> tuple[str, ...]:
 
 def view_route(path: str | os.PathLike, save: str | os.PathLike | None = None) -> dict:
     """Show the route in a spawned Rerun viewer, or write it to ``save`` (.rrd)."""
-    from collector.dataset.lerobot import require
+    from collector.dataset.lerobot_format import require
 
     require("rerun")
     import rerun as rr

@@ -1,6 +1,6 @@
 """``parking-data verify``: check every route file of a dataset, one report per file.
 
-On top of the schema check of :func:`collector.dataset.routefile.validate_route_file` (schema
+On top of the schema check of :func:`collector.dataset.schemacheck.validate_route_file` (schema
 version, root attributes, datasets, shapes, dtypes, NaN / inf, strictly increasing time,
 target_ego consistent with pose) this reads every frame and checks
 
@@ -30,10 +30,11 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from collector.dataset.checksum import check_digest
 from collector.dataset.routefile import (BEV_CLASSES, CAMERA_FIELDS, CAMERA_NAMES, DEPTH_CLIP_M,
-                                 PARTIAL_SUFFIX, RENDERING_SUFFIX, ROUTE_SUFFIX,
-                                 STATUS_COMPLETE, DRIVER_CODES, check_digest,
-                                 validate_route_file)
+                                         DRIVER_CODES, PARTIAL_SUFFIX, RENDERING_SUFFIX,
+                                         ROUTE_SUFFIX, STATUS_COMPLETE)
+from collector.dataset.schemacheck import validate_route_file
 from controls.command import PAPER_GRID, QuantGrid
 from scenarios.core.goal import Outcome
 

@@ -147,7 +147,8 @@ def build_entry(route: Path, cfg: ModelConfig, final: Path, targets: str = "comm
     """Convert one route file into the entry folder ``final``; returns its sample count. A
     route whose content does not match its checksum is refused in one line that names it
     (a RouteFileError): the cache never trains on damaged bytes."""
-    from collector.dataset.routefile import RouteFileError, digest_problem
+    from collector.dataset.checksum import digest_problem
+    from collector.dataset.routefile import RouteFileError
 
     why = digest_problem(route)
     if why is not None:
