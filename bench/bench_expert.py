@@ -24,13 +24,12 @@ import numpy as np
 from controls.expert import Expert, simulate_route
 from scenarios.tasks import presets
 from scenarios.core.geometry import boxes_overlap_many
-from scenarios.sim.kinematic import obstacle_array
-from scenarios.core.scene import generate_scene, obstacles
+from scenarios.core.scene import generate_scene, obstacle_boxes, obstacles
 from scenarios.core.vehicle import VehicleParams, VehicleState, step
 
 
 def baseline_ticks(spec, start, n_ticks: int, params: VehicleParams) -> float:
-    obs = obstacle_array(obstacles(spec))
+    obs = obstacle_boxes(obstacles(spec))
     st = VehicleState(start.x, start.y, start.yaw)
     t0 = time.perf_counter()
     for _ in range(n_ticks):

@@ -37,14 +37,13 @@ import time
 import numpy as np
 
 from controls.expert import Expert, simulate_route
-from controls.expert.planner import obstacle_array
 from controls.expert.recovery import simulate_from_state
 from controls.expert.simulate import NO_PLAN
 from controls.expert.search import clearance
 from scenarios.core import goal, lot
 from scenarios.core.geometry import boxes_overlap_many
 from scenarios.tasks.routes import POSITION_OFFSETS_CARLA, POSITIONS
-from scenarios.core.scene import generate_scene, obstacles
+from scenarios.core.scene import generate_scene, obstacle_boxes, obstacles
 from scenarios.core.vehicle import VehicleParams, VehicleState, step
 
 KINDS = ("route", "in_slot", "past", "near", "route")
@@ -83,7 +82,7 @@ def draw_state(i: int, cache: dict, params: VehicleParams):
     kind = KINDS[i % len(KINDS)]
     rng = random.Random(i)
     spec = generate_scene(lot.TEST_SLOTS.index(slot_id), slot_id, weather)
-    obs = obstacle_array(obstacles(spec))
+    obs = obstacle_boxes(obstacles(spec))
     tr = _route(cache, slot_id, pos, params)
     route_start = lot.start_pose(slot_id, POSITION_OFFSETS_CARLA[pos])
     s = lot.slot(slot_id)

@@ -15,7 +15,8 @@ import argparse
 import time
 
 from scenarios.core import goal, lot
-from scenarios.sim.episode import Decision, EpisodeRules, EpisodeRunner, Stop
+from scenarios.sim.episode import EpisodeRules, EpisodeRunner
+from scenarios.core.types import Decision, Stop
 from scenarios.sim.kinematic import KinematicWorld
 from scenarios.tasks.routes import RouteSpec
 from scenarios.core.scene import generate_scene

@@ -59,8 +59,8 @@ from controls.command import ControlEvent, is_input
 from controls.drivers import DeviceDriver, driver_role
 from scenarios.core import goal, lot
 from scenarios.core.clock import TICKS_PER_CONTROL
-from scenarios.sim.episode import (START_HOLD_S, CannotDrive, Decision, EndedBy, EpisodeRules,
-                               EpisodeRunner)
+from scenarios.sim.episode import START_HOLD_S, EndedBy, EpisodeRules, EpisodeRunner
+from scenarios.core.types import CannotDrive, Decision
 from scenarios.core.geometry import pose_in_frame
 from scenarios.core.goal import Outcome
 from scenarios.tasks.routes import RouteSpec

@@ -33,7 +33,7 @@ from typing import Any, Callable, Sequence
 from controls.command import Command, ControlEvent
 from controls.device import DEFAULT_FRAME_MS, ControlDevice, DeviceError
 from scenarios.core.clock import TICKS_PER_CONTROL
-from scenarios.sim.episode import Decision, Observation
+from scenarios.core.types import Decision, Observation
 from scenarios.core.goal import STOPPED_SPEED_KMH
 
 DRIVERS = ("gamepad", "keyboard", "virtual", "expert")  # built in; more via register_driver

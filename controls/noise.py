@@ -41,7 +41,7 @@ import zlib
 from dataclasses import dataclass, replace
 
 from controls.command import Command, quantise
-from scenarios.sim.episode import CannotDrive, Decision, Observation
+from scenarios.core.types import CannotDrive, Decision, Observation
 
 LEVELS = {"low": "steer=0.1,throttle=0.05", "medium": "steer=0.2,throttle=0.1",
           "high": "steer=0.3,throttle=0.15"}

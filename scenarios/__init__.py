@@ -7,14 +7,11 @@ Heavy modules (pybullet) load lazily: ``from scenarios import ParkingWorld`` imp
 from scenarios.core import lot
 from scenarios.core.lot import Pose2D, slot, start_pose
 from scenarios.core.scene import SceneSpec, generate_scene
+from scenarios.core.types import Collision, StepResult, World
 from scenarios.core.weather import WEATHERS
 
 
 def __getattr__(name):
-    if name in ("Collision", "StepResult"):
-        from scenarios.sim import episode
-
-        return getattr(episode, name)
     if name == "ParkingWorld":
         from scenarios.sim import world
 
@@ -39,4 +36,4 @@ def _register() -> None:
 _register()
 
 __all__ = ["lot", "Pose2D", "slot", "start_pose", "SceneSpec", "generate_scene", "WEATHERS",
-           "ParkingWorld", "CameraRig", "bev_ground_truth"]
+           "Collision", "StepResult", "World", "ParkingWorld", "CameraRig", "bev_ground_truth"]

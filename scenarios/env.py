@@ -33,7 +33,8 @@ from gymnasium import spaces
 from scenarios.core import goal, lot
 from scenarios.render.cameras import CAMERAS
 from scenarios.core.clock import CONTROL_HZ, TICKS_PER_CONTROL
-from scenarios.sim.episode import Decision, EpisodeRules, EpisodeRunner, Stop
+from scenarios.sim.episode import EpisodeRules, EpisodeRunner
+from scenarios.core.types import Decision, Stop
 from scenarios.core.goal import Outcome
 from scenarios.tasks.routes import RouteSpec
 from scenarios.core.geometry import pose_in_frame

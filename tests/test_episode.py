@@ -20,7 +20,8 @@ from controls.expert import simulate_route
 from scenarios.core import lot
 from scenarios.core.clock import PHYSICS_HZ, TICKS_PER_CONTROL
 from scenarios.env import E2EParkingEnv, EnvConfig
-from scenarios.sim.episode import EpisodeRules, EpisodeRunner, Stop
+from scenarios.sim.episode import EpisodeRules, EpisodeRunner
+from scenarios.core.types import Stop
 from scenarios.core.goal import Outcome
 from scenarios.sim.kinematic import KinematicWorld
 from scenarios.tasks.routes import RouteSpec
@@ -129,7 +130,7 @@ def test_freeze_stops_physics_and_end_ends_the_episode():
             self.k = 0
 
         def act(self, obs):
-            from scenarios.sim.episode import Decision
+            from scenarios.core.types import Decision
 
             self.k += 1
             if self.k <= 5:

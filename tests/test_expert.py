@@ -14,14 +14,14 @@ import pytest
 from controls.command import Command, quantise
 from controls.expert import Expert, PlanningError, UnknownStyleError, simulate_route
 from controls.expert.path import DS, integrate, make_leg
-from controls.expert.planner import (build_legs, drive, obstacle_array, plan_route, rear_axle)
+from controls.expert.planner import build_legs, drive, plan_route, rear_axle
 from controls.expert.styles import GEN1, GEN2, TurnShape
 from controls.expert.tracker import Speeds, Tracker
 from scenarios.core import lot
 from scenarios.tasks import routes
 from scenarios.core.geometry import boxes_overlap_many
 from scenarios.core.goal import Outcome
-from scenarios.core.scene import generate_scene, obstacles
+from scenarios.core.scene import generate_scene, obstacle_boxes, obstacles
 from scenarios.core.vehicle import VehicleParams, VehicleState, step
 
 P = VehicleParams()
@@ -130,7 +130,7 @@ def test_tracker_holds_brake_in_reverse_once_done():
 def test_planner_rejects_a_blocked_aisle():
     spec = generate_scene(2, "2-9")
     start = lot.start_pose("2-9", -8.0)
-    obs = obstacle_array(obstacles(spec))
+    obs = obstacle_boxes(obstacles(spec))
     s = lot.slot("2-9")
     # a pole on the aisle centre, level with the slot: every manoeuvre passes through it
     blocked = np.vstack([obs, [[lot.AISLE_X, s.y, 0.0, 0.3, 0.3]]])
@@ -149,7 +149,7 @@ def test_planner_check_sweep_is_the_driven_sweep():
     assert done and np.array_equal(poses, plan.trajectory)
     margin = plan.margin
     assert not boxes_overlap_many(poses, P.length / 2 + margin, P.width / 2 + margin,
-                                  obstacle_array(obstacles(spec))).any()
+                                  obstacle_boxes(obstacles(spec))).any()
 
 
 def test_simulate_route_reports_a_collision_with_the_object_name():

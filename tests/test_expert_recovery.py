@@ -16,13 +16,12 @@ from controls.command import Command, quantise
 from controls.expert import Expert, PlanningError, simulate_route
 from controls.expert import reeds_shepp as rs
 from controls.expert.label import TUBE_POSITION
-from controls.expert.planner import obstacle_array
 from controls.expert.recovery import simulate_from_state
 from controls.expert.search import Replanner
 from controls.expert.tracker import Tracker
 from scenarios.core import lot
 from scenarios.core.goal import Outcome
-from scenarios.core.scene import generate_scene, obstacles
+from scenarios.core.scene import generate_scene, obstacle_boxes, obstacles
 from scenarios.core.vehicle import VehicleParams, VehicleState, step
 
 P = VehicleParams()
@@ -102,7 +101,7 @@ def test_boxed_in_across_the_aisle_is_a_clear_planning_error():
     # parked cars at both ends 0.55 m away: no turn fits with the planner's margin
     spec, s = _scene("3-9"), lot.slot("3-9")
     st = VehicleState(lot.AISLE_X, s.y - 3.0, 0.0)
-    rp = Replanner(obstacle_array(obstacles(spec)), s.goal, _route_expert(spec, "3-9").style,
+    rp = Replanner(obstacle_boxes(obstacles(spec)), s.goal, _route_expert(spec, "3-9").style,
                    P, _route_expert(spec, "3-9").speeds)
     with pytest.raises(PlanningError, match="no recovery from") as e:
         rp.plan(st)
@@ -160,7 +159,7 @@ def test_label_off_the_tube_while_rolling_is_a_fresh_plans_first_command():
     off = VehicleState(x + TUBE_POSITION + 0.3, y, yaw, v)  # rolling 0.6 m off
     cmd = ex.label(off)
     assert len(ex.replans) == 1 and ex.replans[0].source in ("fast", "search")
-    route = Replanner(obstacle_array(obstacles(spec)), lot.slot("2-7").goal, ex.style, P,
+    route = Replanner(obstacle_boxes(obstacles(spec)), lot.slot("2-7").goal, ex.style, P,
                       ex.speeds).plan(off)
     assert route.presteer == ()  # a rolling car's wheels are not turned with the brake held
     assert cmd == Tracker(list(route.legs), P, ex.speeds).command(off)

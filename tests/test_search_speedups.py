@@ -8,9 +8,8 @@ from controls.expert import Expert, reeds_shepp as rs
 from controls.expert import search
 from controls.expert.collision import DistanceField, Raster
 from scenarios.core import lot
-from scenarios.sim.kinematic import obstacle_array
 from scenarios.tasks.presets import protocol_schedule
-from scenarios.core.scene import generate_scene, obstacles
+from scenarios.core.scene import generate_scene, obstacle_boxes, obstacles
 from scenarios.core.vehicle import VehicleState
 
 
@@ -74,7 +73,7 @@ def test_fast_heuristic_and_raster_answer_as_the_old_ones():
     for x, y, phi in rng.uniform(-6, 6, (500, 3)):
         assert rs.shortest_length(x, y, phi) == rs.shortest_length_of_words(x, y, phi)
     spec = generate_scene(2, "P-5", 0)
-    obs = obstacle_array(obstacles(spec))
+    obs = obstacle_boxes(obstacles(spec))
     s = lot.slot("P-5")
     field = DistanceField(obs, (s.x - 12, s.x + 12, s.y - 4, s.y + 8), 1.3)
     raster = Raster(field, 0.8)

@@ -67,7 +67,8 @@ def test_only_time_outs_are_listed_and_the_markdown_counts_each_class():
 
 def test_the_trajectory_records_each_decisions_command():
     from controls.command import Command
-    from scenarios.sim.episode import Decision, Trajectory
+    from scenarios.sim.episode import Trajectory
+    from scenarios.core.types import Decision
 
     class _Runner:
         time = 0.5

@@ -48,7 +48,7 @@ class Blind(ExpertDriver):
     """The expert without its observer: ``act`` is not shown the world."""
 
     def act(self, obs):
-        from scenarios.sim.episode import Decision
+        from scenarios.core.types import Decision
 
         cmd = self.expert.act(obs.state, obs.t)
         return Decision(cmd, cmd)

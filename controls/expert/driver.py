@@ -16,9 +16,8 @@ from controls.expert.styles import ExpertStyle, get_style
 from controls.expert.tracker import Speeds, Tracker, TrackerConfig
 from scenarios.core import lot
 from scenarios.core.clock import TICKS_PER_CONTROL
-from scenarios.sim.episode import CannotDrive, Decision, Observation
-from scenarios.sim.kinematic import obstacle_array
-from scenarios.core.scene import SceneSpec, obstacles
+from scenarios.core.types import CannotDrive, Decision, Observation
+from scenarios.core.scene import SceneSpec, obstacle_boxes, obstacles
 from scenarios.core.vehicle import VehicleParams, VehicleState
 
 SPEED_MARGIN = 0.97  # stay this fraction under the route's speed limit
@@ -82,7 +81,7 @@ class Expert:
             self._plan = self.replanner().plan(
                 VehicleState(self.start.x, self.start.y, self.start.yaw), fast_path=False)
         if self._plan is None:
-            self._plan = plan_route(obstacle_array(obstacles(self.scene)), self.start,
+            self._plan = plan_route(obstacle_boxes(obstacles(self.scene)), self.start,
                                     self.slot.goal, self.style, self.params, self.speeds,
                                     self.config)
         return self._plan
@@ -91,7 +90,7 @@ class Expert:
         """A re-planner to this expert's goal (its rasters are kept between plans)."""
         from controls.expert.search import Replanner
 
-        return Replanner(obstacle_array(obstacles(self.scene)), self.goal, self.style,
+        return Replanner(obstacle_boxes(obstacles(self.scene)), self.goal, self.style,
                          self.params, self.speeds, self.config, self.final_gear, self.parallel)
 
     def act(self, state: VehicleState, t: float = 0.0, world=None) -> Command:
@@ -128,7 +127,7 @@ class Expert:
             return None
         from controls.expert.search import Replanner
 
-        obs = np.vstack([obstacle_array(obstacles(self.scene)), boxes])
+        obs = np.vstack([obstacle_boxes(obstacles(self.scene)), boxes])
         try:
             route = Replanner(obs, self.goal, self.style, self.params, self.speeds,
                               self.config, self.final_gear, self.parallel).plan(state)

@@ -41,10 +41,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from controls.command import Command, quantise
-from controls.expert.planner import PlanningError, obstacle_array
+from controls.expert.planner import PlanningError
 from controls.expert.tracker import Tracker
 from scenarios.core.lot import wrap_angle
-from scenarios.core.scene import obstacles
+from scenarios.core.scene import obstacle_boxes, obstacles
 from scenarios.core.vehicle import VehicleState
 
 TUBE_POSITION = 0.3  # m, footprint centre from the nearest predicted pose
@@ -172,7 +172,7 @@ class Labeller:
         ex = self.expert
         t0 = time.perf_counter()
         if self.replanner is None:
-            self.replanner = Replanner(obstacle_array(obstacles(ex.scene)), ex.goal,
+            self.replanner = Replanner(obstacle_boxes(obstacles(ex.scene)), ex.goal,
                                        ex.style, ex.params, ex.speeds, ex.config,
                                        ex.final_gear, ex.parallel)
         try:

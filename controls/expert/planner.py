@@ -31,7 +31,6 @@ from controls.expert.styles import ExpertStyle, TurnShape
 from controls.expert.tracker import DECISION_DT, Speeds, Tracker, TrackerConfig
 from scenarios.core import lot
 from scenarios.core.geometry import boxes_overlap_many
-from scenarios.sim.kinematic import obstacle_array  # noqa: F401 - re-exported for the expert
 from scenarios.core.vehicle import VehicleParams, VehicleState, step
 
 MIN_FINAL_STRAIGHT = 1.2  # m of straight reverse the heading needs to settle in the slot

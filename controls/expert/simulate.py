@@ -24,7 +24,8 @@ from controls.command import Command
 from controls.expert.driver import Expert, ExpertDriver
 from scenarios.core import lot
 from scenarios.core.goal import EpisodeResult, Outcome
-from scenarios.sim.episode import CannotDrive, Decision, EpisodeRules, EpisodeRunner
+from scenarios.sim.episode import EpisodeRules, EpisodeRunner
+from scenarios.core.types import CannotDrive, Decision
 from scenarios.sim.kinematic import KinematicWorld
 from scenarios.core.scene import SceneSpec
 from scenarios.core.vehicle import VehicleParams

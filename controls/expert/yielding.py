@@ -44,6 +44,7 @@ import numpy as np
 
 from controls.command import PAPER_GRID, Command, quantise
 from scenarios.core.agents import PEDESTRIAN
+from scenarios.core.geometry import boxes_overlap_pairs
 
 HORIZON_S = 3.0  # s of agent motion predicted
 STEP_S = 0.25  # s between predicted poses
@@ -73,20 +74,6 @@ class Conflict:
 
 def _margin(agent) -> float:
     return MARGIN_PEDESTRIAN if agent.kind == PEDESTRIAN else MARGIN_CAR
-
-
-def _pairs_overlap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Elementwise separating-axis test of boxes ``a`` and ``b`` (..., 5): x, y, yaw, hl, hw
-    (broadcast)."""
-    dx, dy = b[..., 0] - a[..., 0], b[..., 1] - a[..., 1]
-    ac, as_ = np.cos(a[..., 2]), np.sin(a[..., 2])
-    bc, bs = np.cos(b[..., 2]), np.sin(b[..., 2])
-    sep = np.zeros(np.broadcast(dx, ac, bc).shape, dtype=bool)
-    for nx, ny in ((ac, as_), (-as_, ac), (bc, bs), (-bs, bc)):
-        ra = a[..., 3] * np.abs(ac * nx + as_ * ny) + a[..., 4] * np.abs(-as_ * nx + ac * ny)
-        rb = b[..., 3] * np.abs(bc * nx + bs * ny) + b[..., 4] * np.abs(-bs * nx + bc * ny)
-        sep |= np.abs(dx * nx + dy * ny) > ra + rb
-    return ~sep
 
 
 class Yielder:
@@ -183,7 +170,7 @@ class Yielder:
                              np.full_like(_TAUS, a.half_width)], axis=1)  # (K, 5)
             boxes = np.column_stack([poses, np.full(len(poses), hl + m),
                                      np.full(len(poses), hw + m)])  # (M, 5)
-            hit = _pairs_overlap(boxes[:, None, :], pred[None, :, :])  # (M, K)
+            hit = boxes_overlap_pairs(boxes[:, None, :], pred[None, :, :])  # (M, K)
             hit &= (dist[:, None] >= lo[None, :]) & (dist[:, None] <= hi[None, :])
             if hit.any():
                 rows = np.flatnonzero(hit.any(axis=1))

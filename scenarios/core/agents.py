@@ -32,7 +32,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from scenarios.core import lot
-from scenarios.core.geometry import boxes_overlap_many
+from scenarios.core.geometry import boxes_overlap_many, boxes_overlap_pairs
+from scenarios.core.scene import CAR_COLOURS, CAR_MODEL_BY_NAME, obstacle_boxes, obstacles
 
 PEDESTRIAN, CAR = "pedestrian", "car"
 AGENT_KINDS = (PEDESTRIAN, CAR)
@@ -204,7 +205,7 @@ def _first_touched(agent: Agent, others) -> Agent | None:
     a, av = agent.boxes()[::every], agent.track[::every, 3] > 0.5
     for o in others:
         both = av & (o.track[::every, 3] > 0.5)
-        if both.any() and _pairs_overlap(a[both], o.boxes()[::every][both], 0.15).any():
+        if both.any() and boxes_overlap_pairs(a[both], o.boxes()[::every][both], 0.15).any():
             return o
     return None
 
@@ -301,8 +302,6 @@ def _leaving_car(rng: random.Random, spec, start_y: float, target, d: float,
 def _aisle_car(rng: random.Random, start_y: float, d: float) -> Agent | None:
     """A car in the aisle 9-14 m ahead of the ego that sets off its way at 2-3 m/s and
     leaves the lot; none where the ego starts too near the lot's end for one."""
-    from scenarios.core.scene import CAR_COLOURS, CAR_MODEL_BY_NAME
-
     model = CAR_MODEL_BY_NAME[rng.choice(("sedan", "hatchback", "suv", "coupe"))]
     colour = rng.choice(CAR_COLOURS)
     gap = rng.uniform(9.0, 14.0)
@@ -341,13 +340,9 @@ def _timed(pts, t0: float, speeds) -> np.ndarray:
 
 
 def _static_boxes(spec) -> tuple[np.ndarray, list[str]]:
-    """The scene's obstacle boxes (N, 5) and their names (kinematic.obstacle_array's
-    layout; not imported from there: kinematic -> episode -> agents would be a cycle)."""
-    from scenarios.core.scene import obstacles
-
+    """The scene's obstacle boxes (N, 5) and their names."""
     obs = obstacles(spec)
-    return (np.array([[o.x, o.y, o.yaw, o.half_length, o.half_width] for o in obs],
-                     dtype=float).reshape(-1, 5), [o.name for o in obs])
+    return obstacle_boxes(obs), [o.name for o in obs]
 
 
 def _clear(agents, statics: tuple, ego: np.ndarray) -> bool:
@@ -374,17 +369,3 @@ def _problem(agents, statics: tuple, ego: np.ndarray) -> str:
             return f"{a.name} touches {other.name}"
     return ""
 
-
-def _pairs_overlap(a: np.ndarray, b: np.ndarray, margin: float) -> np.ndarray:
-    """Row-wise separating-axis test of boxes a[k] and b[k] (K, 5), both grown by margin."""
-    ax, ay, ayaw, ahl, ahw = (a[:, i] for i in range(5))
-    bx, by, byaw, bhl, bhw = (b[:, i] for i in range(5))
-    ahl, ahw, bhl, bhw = ahl + margin, ahw + margin, bhl + margin, bhw + margin
-    dx, dy = bx - ax, by - ay
-    ac, as_, bc, bs = np.cos(ayaw), np.sin(ayaw), np.cos(byaw), np.sin(byaw)
-    sep = np.zeros(len(a), dtype=bool)
-    for nx, ny in ((ac, as_), (-as_, ac), (bc, bs), (-bs, bc)):
-        ra = ahl * np.abs(ac * nx + as_ * ny) + ahw * np.abs(-as_ * nx + ac * ny)
-        rb = bhl * np.abs(bc * nx + bs * ny) + bhw * np.abs(-bs * nx + bc * ny)
-        sep |= np.abs(dx * nx + dy * ny) > ra + rb
-    return ~sep

@@ -1,6 +1,10 @@
 """Planar geometry on oriented boxes: frame transforms, point-in-box, box overlap.
 
-Pure numpy. A box is (x, y, yaw, half_length, half_width) in the world frame.
+Pure numpy. A box is (x, y, yaw, half_length, half_width) in the world frame. The box
+overlap (a separating-axis test) is written here and nowhere else, in three forms: two
+boxes (:func:`boxes_overlap`), poses against a set of boxes (:func:`boxes_overlap_many`:
+the planner's, the route check's and the kinematic world's) and boxes against boxes
+element by element (:func:`boxes_overlap_pairs`: the agents' scripts, the expert's yield).
 """
 
 from __future__ import annotations
@@ -89,3 +93,21 @@ def boxes_overlap_many(poses: np.ndarray, hl: float, hw: float, obs: np.ndarray,
         rb = ohl * np.abs(oc * nx + os_ * ny) + ohw * np.abs(-os_ * nx + oc * ny)
         sep |= np.abs(dx * nx + dy * ny) > ra + rb
     return (~sep).any(axis=1)
+
+
+def boxes_overlap_pairs(a: np.ndarray, b: np.ndarray, margin: float = 0.0) -> np.ndarray:
+    """Element-wise separating-axis test of boxes ``a[...]`` and ``b[...]`` (..., 5), the
+    leading axes broadcast (``a[:, None]`` against ``b[None]``: every pair); ``margin`` grows
+    both boxes. Returns the broadcast shape, bool."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    ahl, ahw = a[..., 3] + margin, a[..., 4] + margin
+    bhl, bhw = b[..., 3] + margin, b[..., 4] + margin
+    dx, dy = b[..., 0] - a[..., 0], b[..., 1] - a[..., 1]
+    ac, as_ = np.cos(a[..., 2]), np.sin(a[..., 2])
+    bc, bs = np.cos(b[..., 2]), np.sin(b[..., 2])
+    sep = np.zeros(np.broadcast(dx, ac, bc).shape, dtype=bool)
+    for nx, ny in ((ac, as_), (-as_, ac), (bc, bs), (-bs, bc)):
+        ra = ahl * np.abs(ac * nx + as_ * ny) + ahw * np.abs(-as_ * nx + ac * ny)
+        rb = bhl * np.abs(bc * nx + bs * ny) + bhw * np.abs(-bs * nx + bc * ny)
+        sep |= np.abs(dx * nx + dy * ny) > ra + rb
+    return ~sep

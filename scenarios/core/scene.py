@@ -13,6 +13,9 @@ import json
 import math
 import random
 from dataclasses import asdict, dataclass, field
+from typing import Iterable
+
+import numpy as np
 
 from scenarios.core import lot
 from scenarios.core.conditions import DEFAULT as DEFAULT_CONDITION
@@ -193,6 +196,7 @@ class Obstacle:
 
 
 def obstacles(spec: SceneSpec) -> list[Obstacle]:
+    """The scene's obstacles: its parked cars, the streetlights' poles and the kerbs."""
     obs = []
     for p in spec.parked:
         m = p.car_model
@@ -208,3 +212,11 @@ def obstacles(spec: SceneSpec) -> list[Obstacle]:
                             math.atan2(y1 - y0, x1 - x0), length / 2, lot.KERB_WIDTH / 2,
                             lot.KERB_HEIGHT))
     return obs
+
+
+def obstacle_boxes(obs: Iterable[Obstacle]) -> np.ndarray:
+    """(N, 5) [x, y, yaw, half_length, half_width] of obstacles, in their order: the box
+    layout of :mod:`scenarios.core.geometry` (the kinematic world, the agents' scripts and
+    the expert's planner all check against these)."""
+    return np.array([[o.x, o.y, o.yaw, o.half_length, o.half_width] for o in obs],
+                    dtype=float).reshape(-1, 5)

@@ -24,7 +24,9 @@ Hooks (any object with some of these methods) see the loop without changing it:
 ``on_control(runner, decision)`` at every control tick before the step (the recorder's
 10 Hz frame, a trajectory sample), ``on_tick(runner, step)`` after each physics step, and
 ``on_end(runner, verdict)`` once. The runner imports nothing outside ``scenarios``: a
-command is anything with ``throttle, brake, steer, reverse, hand_brake``.
+command is anything with ``throttle, brake, steer, reverse, hand_brake``. The types it
+speaks (``Decision``, ``Observation``, ``Driver``, ``World``, ``Stop``) are
+:mod:`scenarios.core.types`.
 """
 
 from __future__ import annotations
@@ -32,10 +34,11 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Protocol
 
 from scenarios.core import goal, lot
+from scenarios.core.agents import for_task
 from scenarios.core.clock import TICKS_PER_CONTROL
+from scenarios.core.types import Decision, Driver, Observation, Stop, World
 
 # The closed-loop test protocol (docs/original-pipeline.md, "Closed-loop test")
 START_HOLD_S = 1.0  # zero control for the first second
@@ -43,72 +46,6 @@ STALL_STEPS = 10  # control steps of standstill before the boost
 BOOST_STEPS = 10
 BOOST_THROTTLE = 0.3
 STALL_SPEED_KMH = 2.0
-
-
-class CannotDrive(Exception):
-    """Raised by a driver's ``reset`` when it cannot drive this task (one line why)."""
-
-
-@dataclass(frozen=True)
-class Stop:
-    """A command of all zeros (the hold at the start, a driver with nothing to say)."""
-
-    throttle: float = 0.0
-    brake: float = 0.0
-    steer: float = 0.0
-    reverse: bool = False
-    hand_brake: bool = False
-
-
-@dataclass(frozen=True)
-class Decision:
-    command: Any = Stop()  # throttle, brake, steer, reverse, hand_brake
-    raw: Any = None  # what the device asked for before quantisation (recorded)
-    freeze: bool = False  # no physics, no frame this tick
-    end: str = ""  # non-empty: end the episode now, with this reason
-    events: tuple = ()  # the driver's discrete events, for hooks (controls.ControlEvent)
-
-
-@dataclass(frozen=True)
-class Observation:
-    """What a driver may look at: the world (cameras render from it), its state, the time."""
-
-    world: Any
-    state: Any
-    t: float  # s on the driver's clock (0 when it takes control)
-
-
-@dataclass(frozen=True)
-class Collision:
-    """An obstacle the ego's footprint touches (scenarios.core.scene.Obstacle's kind and name)."""
-
-    kind: str  # "vehicle", "pole", "kerb"; a moving agent's: "pedestrian", "car"
-    name: str  # e.g. "car 2-5", "pedestrian 2"
-    moving: bool = False  # a moving agent (scenarios.core.agents): the judge's standing rule
-
-
-@dataclass(frozen=True)
-class StepResult:
-    """What one ``world.step(command)`` gives back, in either world (pybullet or kinematic)."""
-
-    state: Any  # scenarios.core.vehicle.VehicleState
-    collisions: tuple[Collision, ...]
-    in_lot: bool
-
-    @property
-    def collided(self) -> bool:
-        return bool(self.collisions)
-
-
-class Driver(Protocol):
-    """Anything that drives: a human device, the scripted pad, the expert, a model."""
-
-    name: str
-    ticks_per_act: int  # physics ticks per decision
-
-    def reset(self, task, world) -> None: ...
-
-    def act(self, obs: Observation) -> Decision: ...
 
 
 @dataclass(frozen=True)
@@ -175,12 +112,12 @@ def _boosted(cmd):
 class EpisodeRunner:
     """Drives one episode of ``task`` (a :class:`scenarios.tasks.routes.RouteSpec`) in ``world``.
 
-    ``world`` is a :class:`scenarios.sim.world.ParkingWorld` or any object with its ``reset``,
-    ``step``, ``state``, ``time``, ``params`` and ``spec`` (the kinematic world of
-    :mod:`scenarios.sim.kinematic`). ``reset_world=False`` keeps the world's current pose.
+    ``world`` is a :class:`scenarios.core.types.World`: the pybullet
+    :class:`scenarios.sim.world.ParkingWorld` or the kinematic world of
+    :mod:`scenarios.sim.kinematic`. ``reset_world=False`` keeps the world's current pose.
     """
 
-    def __init__(self, world, task, driver: Driver, rules: EpisodeRules = EpisodeRules(),
+    def __init__(self, world: World, task, driver: Driver, rules: EpisodeRules = EpisodeRules(),
                  hooks=(), reset_world: bool = True) -> None:
         self.world = world
         self.task = task
@@ -189,10 +126,7 @@ class EpisodeRunner:
         self.hooks = list(hooks)
         if reset_world:
             world.reset(task.start_pose)
-        if hasattr(world, "set_agents"):  # the task's moving people and cars, from t = 0
-            from scenarios.core.agents import for_task
-
-            world.set_agents(for_task(task, world.spec))
+        world.set_agents(for_task(task, world.spec))  # its moving people and cars, from t = 0
         self.judge = goal.EpisodeJudge(task.target_slot, world.spec.free_slots(),
                                        rules.time_limit_s, rules.out_of_lot_s, rules.hold_s,
                                        rules.failure_window,

@@ -11,16 +11,10 @@ from __future__ import annotations
 import numpy as np
 
 from scenarios.core import lot
-from scenarios.sim.episode import Collision, StepResult
+from scenarios.core.types import Collision, StepResult
 from scenarios.core.geometry import boxes_overlap_many
-from scenarios.core.scene import SceneSpec, obstacles
+from scenarios.core.scene import SceneSpec, obstacle_boxes, obstacles
 from scenarios.core.vehicle import VehicleParams, VehicleState, step as vehicle_step
-
-
-def obstacle_array(obs) -> np.ndarray:
-    """(N, 5) [x, y, yaw, half_length, half_width] of obstacle boxes."""
-    return np.array([[o.x, o.y, o.yaw, o.half_length, o.half_width] for o in obs],
-                    dtype=float).reshape(-1, 5)
 
 
 class KinematicWorld:
@@ -28,7 +22,7 @@ class KinematicWorld:
         self.spec = spec
         self.params = params or VehicleParams()
         self.obstacles = obstacles(spec)
-        self.boxes = obstacle_array(self.obstacles)
+        self.boxes = obstacle_boxes(self.obstacles)
         self.state = VehicleState()
         self.time = 0.0
         self.agents: tuple = ()

@@ -28,7 +28,7 @@ from scenarios.core import lot
 from scenarios.core.agents import CAR as AGENT_CAR
 from scenarios.core.agents import GONE_Z, GRID_S, poses_at
 from scenarios.tools.cliutil import RENDERERS  # the one list of renderers
-from scenarios.sim.episode import Collision, StepResult  # the step type both worlds return
+from scenarios.core.types import Collision, StepResult  # the step type both worlds return
 from scenarios.core.scene import EGO_COLOUR, EGO_MODEL, CarModel, Obstacle, SceneSpec, obstacles
 from scenarios.core.vehicle import VehicleParams, VehicleState, step as vehicle_step
 from scenarios.core.weather import shadow_boxes, weather as get_weather

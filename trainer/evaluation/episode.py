@@ -22,7 +22,8 @@ from controls.command import Command
 from scenarios.core import goal, lot
 from scenarios.core.goal import Outcome
 from scenarios.core.clock import TICKS_PER_CONTROL
-from scenarios.sim.episode import TEST_PROTOCOL, Decision, EpisodeRunner, Observation, Trajectory
+from scenarios.sim.episode import TEST_PROTOCOL, EpisodeRunner, Trajectory
+from scenarios.core.types import Decision, Observation
 from scenarios.core.geometry import pose_in_frame
 from scenarios.tasks.routes import RouteSpec
 from scenarios.core.scene import generate_scene
