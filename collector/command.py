@@ -21,7 +21,8 @@ import warnings
 from dataclasses import dataclass
 
 from scenarios.tools.cliutil import UsageError
-from scenarios.tasks.presets import ScheduleError, get_schedule, load_custom_schedule
+from scenarios.tasks.presets import ScheduleError, get_schedule
+from scenarios.tasks.custom import load_custom_schedule
 from scenarios.tasks.routes import Schedule
 from scenarios.tools.runfolder import graceful_sigint
 from scenarios.tasks.schedule_report import schedule_json, schedule_table

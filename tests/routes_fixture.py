@@ -82,7 +82,7 @@ def collect(out: Path, schedule_path: Path, limit: int, image_size=(48, 36),
     """One :class:`collector.collect.Collection` run of the schedule file with the expert
     (flat out, sensors rendered inline): what ``parking-collect --driver expert`` does."""
     from collector.collect import Collection, CollectionConfig
-    from scenarios.tasks.presets import load_custom_schedule
+    from scenarios.tasks.custom import load_custom_schedule
 
     cfg = CollectionConfig(out=out, driver_name="auto", paced=False, limit=limit,
                            render_workers=0, image_size=image_size, renderer=renderer)

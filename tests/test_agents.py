@@ -25,8 +25,8 @@ from scenarios.core import agents as ag
 from scenarios.core import lot
 from scenarios.sim.episode import EpisodeRules, EpisodeRunner
 from scenarios.core.types import Decision, Stop
-from scenarios.tasks.presets import (PROTOCOLS, ScheduleError, get_schedule, parse_custom_schedule,
-                               protocol_schedule)
+from scenarios.tasks.presets import PROTOCOLS, ScheduleError, get_schedule, protocol_schedule
+from scenarios.tasks.custom import parse_custom_schedule
 from scenarios.core.scene import generate_scene
 from scenarios.sim.world import ParkingWorld
 

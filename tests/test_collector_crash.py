@@ -11,7 +11,7 @@ import h5py
 import numpy as np
 
 from collector.dataset.routefile import RouteFile, list_routes, validate_route_file
-from scenarios.tasks.presets import load_custom_schedule
+from scenarios.tasks.custom import load_custom_schedule
 from collector_helpers import FAST_ARGS, write_schedule
 
 

@@ -13,7 +13,7 @@ from controls import drivers
 from controls.expert import simulate_route
 from controls.gamepad import Gamepad, PadHandle
 from controls.rumble import PATTERNS, Rumbler
-from scenarios.tasks.presets import load_custom_schedule
+from scenarios.tasks.custom import load_custom_schedule
 from scenarios.core.scene import generate_scene
 from collector_helpers import FAST_ARGS, commands_to_script, write_schedule
 

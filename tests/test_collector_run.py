@@ -10,7 +10,7 @@ from collector.cli import main
 from collector.dataset.routefile import RouteFile, list_routes, validate_route_file
 from controls.command import PAPER_GRID
 from scenarios.core import goal
-from scenarios.tasks.presets import load_custom_schedule
+from scenarios.tasks.custom import load_custom_schedule
 from collector_helpers import FAST_ARGS, write_schedule
 
 

@@ -16,7 +16,7 @@ from collector.session import RouteEnd, RouteRules, RouteSession
 from collector.status import Requests, StatusBoard
 from controls.command import FULL_BRAKE
 from controls.expert import simulate_route
-from scenarios.tasks.presets import load_custom_schedule
+from scenarios.tasks.custom import load_custom_schedule
 from scenarios.core.scene import generate_scene
 from collector_helpers import FAST_ARGS, commands_to_script, write_schedule
 

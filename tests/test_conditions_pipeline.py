@@ -16,7 +16,8 @@ from collector_helpers import write_schedule
 from collector.cli import main
 from collector.dataset.inspect import inspect_dataset
 from collector.dataset.routefile import RouteFile, list_routes
-from scenarios.tasks.presets import ScheduleError, get_schedule, parse_custom_schedule
+from scenarios.tasks.presets import ScheduleError, get_schedule
+from scenarios.tasks.custom import parse_custom_schedule
 from scenarios.tasks.routes import RouteSpec, with_condition
 
 os.environ.setdefault("EGL_PLATFORM", "surfaceless")

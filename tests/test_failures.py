@@ -5,7 +5,7 @@ import subprocess
 import sys
 
 from scenarios.core import lot
-from scenarios.tasks.presets import load_custom_schedule
+from scenarios.tasks.custom import load_custom_schedule
 from scenarios.tasks.presets import test_protocol as protocol_schedule
 from scenarios.tasks.split import HELD_OUT_SEEDS
 from scenarios.core.weather import WEATHERS

@@ -7,7 +7,7 @@ import random
 import tomllib
 
 from scenarios.core import goal, lot
-from scenarios.tasks.presets import parse_custom_schedule
+from scenarios.tasks.custom import parse_custom_schedule
 from tests.keytimeline import (
     PARALLEL_PARK,
     PARALLEL_PARK_SCHEDULE,

@@ -15,8 +15,8 @@ from collector.dataset.inspect import inspect_dataset
 from collector.dataset.routefile import RouteFile, list_routes
 from controls.expert.driver import ExpertDriver
 from scenarios.core import goal, lot
-from scenarios.tasks.presets import (PROTOCOLS, ScheduleError, parse_custom_schedule,
-                               protocol_schedule)
+from scenarios.tasks.presets import PROTOCOLS, ScheduleError, protocol_schedule
+from scenarios.tasks.custom import parse_custom_schedule
 from scenarios.tasks.routes import RouteSpec
 from scenarios.core.scene import generate_scene, obstacles
 from trainer.evaluation.episode import make_world, run_episode
@@ -49,6 +49,32 @@ def test_a_parallel_slot_is_a_kind_with_its_own_size_and_goal():
         lot.goal_pose("P-3", "nose-in")
     with pytest.raises(lot.UnknownSlotError, match="P-1..P-8"):
         lot.slot("P-9")
+
+
+def test_a_parking_kind_is_one_value_checked_once():
+    K = lot.ParkingKind
+    assert [(k.slot_kind, k.manoeuvre, k.final_gear, k.is_parallel) for k in K] == [
+        ("perpendicular", "reverse-in", -1, False), ("perpendicular", "nose-in", 1, False),
+        ("parallel", "reverse-in", -1, True)]
+    # its value is the kind's name that counts, manifests and route kinds write
+    assert K.of("parallel") == "parallel reverse-in" and f"{K.NOSE_IN}" == "perpendicular nose-in"
+    assert K.for_slot("P-3") is K.PARALLEL and K.for_slot("3-9", "nose-in") is K.NOSE_IN
+    for args, field, words in ((("parallel", "nose-in"), "manoeuvre", "not nose-in"),
+                               (("diagonal",), "kind", "slot kind 'diagonal' unknown"),
+                               (("perpendicular", "sideways"), "manoeuvre", "'sideways' unknown")):
+        with pytest.raises(lot.ParkingKindError, match=words) as e:
+            K.of(*args)
+        assert e.value.field == field
+    with pytest.raises(ValueError, match="slot P-3: a parallel slot is parked reverse-in"):
+        K.for_slot("P-3", "nose-in")
+    # the judge's windows are one pair per kind, found by the kind's name too
+    assert goal.WINDOWS["parallel reverse-in"] == goal.windows("P-1")
+    assert goal.windows("3-9", "nose-in") == goal.WINDOWS[K.REVERSE_IN]
+    # a route reads its kind from what route files store: the slot and the manoeuvre
+    spec = protocol_schedule("nose-in").routes[0]
+    d = json.loads(spec.to_json())
+    assert d["manoeuvre"] == "nose-in" and "parking" not in d
+    assert RouteSpec.from_dict(d).parking is K.NOSE_IN and spec.kind == "perpendicular nose-in"
 
 
 def test_only_a_parallel_targets_scene_has_the_bays():

@@ -14,7 +14,7 @@ from collector.session import RouteEnd, RouteRules, RouteSession
 from collector.status import Requests, StatusBoard
 from controls.expert import ExpertDriver
 from controls.noise import NoiseSpec, NoisyDriver
-from scenarios.tasks.presets import load_custom_schedule, parse_custom_schedule
+from scenarios.tasks.custom import load_custom_schedule, parse_custom_schedule
 from scenarios.core.scene import generate_scene
 from tests.collector_helpers import write_schedule
 from tests.keytimeline import PARALLEL_PARK, PARALLEL_PARK_SCHEDULE, _Timed

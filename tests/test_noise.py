@@ -19,7 +19,7 @@ from controls.expert.driver import ExpertDriver
 from controls.expert import Expert
 from controls.noise import NoiseSpec, NoiseSpecError, NoisyDriver, perturb
 from scenarios.sim.episode import EpisodeRules, EpisodeRunner
-from scenarios.tasks.presets import load_custom_schedule
+from scenarios.tasks.custom import load_custom_schedule
 from scenarios.core.scene import generate_scene
 from scenarios.core.vehicle import VehicleParams
 from scenarios.sim.world import ParkingWorld

@@ -171,7 +171,7 @@ def test_a_collection_records_at_the_profile_or_drives_only(tmp_path):
 
     from collector.collect import Collection, CollectionConfig
     from controls.expert.driver import ExpertDriver
-    from scenarios.tasks.presets import load_custom_schedule
+    from scenarios.tasks.custom import load_custom_schedule
 
     sched = load_custom_schedule(write_schedule(tmp_path))
     for name, prof in (("view", TINY_VIEW), ("none", None)):

@@ -3,7 +3,8 @@
 import pytest
 
 from scenarios.core import lot
-from scenarios.tasks.presets import ScheduleError, load_custom_schedule
+from scenarios.tasks.presets import ScheduleError
+from scenarios.tasks.custom import load_custom_schedule
 from scenarios.tasks.routes import FLEX_MAX, FLEX_MIN, pose_in_lot_along_aisle
 
 GOOD = """

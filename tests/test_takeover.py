@@ -19,7 +19,7 @@ from scenarios.core.goal import Outcome
 from collector.status import Requests, StatusBoard
 from controls.drivers import DriverConfig, DriverError, make_driver
 from controls.expert.driver import ExpertDriver
-from scenarios.tasks.presets import load_custom_schedule
+from scenarios.tasks.custom import load_custom_schedule
 from scenarios.core.scene import generate_scene
 from collector_helpers import FAST_ARGS, write_schedule
 

@@ -113,8 +113,7 @@ def _kind_parked(kind: str, pose: np.ndarray, target: np.ndarray) -> bool:
     tx, ty, _ = (float(v) for v in target[-1])
     err = goal.pose_error(float(pose[-1, 0]), float(pose[-1, 1]), float(pose[-1, 5]), tx, ty,
                           0.0)
-    slot_kind, _, manoeuvre = kind.partition(" ")
-    success = goal.WINDOWS.get((slot_kind, manoeuvre), (goal.SUCCESS_WINDOW,))[0]
+    success = goal.WINDOWS.get(kind, (goal.SUCCESS_WINDOW,))[0]  # a ParkingKind's name
     return success.contains(err)
 
 

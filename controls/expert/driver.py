@@ -56,8 +56,7 @@ class Expert:
         self.slot = lot.slot(target_slot)
         self.manoeuvre = manoeuvre
         self.goal = self.slot.goal_for(manoeuvre)
-        self.final_gear = lot.final_gear(manoeuvre)
-        self.parallel = self.slot.kind == lot.PARALLEL
+        self.parking = lot.ParkingKind.for_slot(target_slot, manoeuvre)
         self.start = start_pose
         self.style = get_style(style)
         self.speed_limit_kmh = speed_limit_kmh
@@ -72,12 +71,12 @@ class Expert:
 
     def plan(self) -> Plan:
         """The checked manoeuvre (computed once). Raises PlanningError if none fits."""
-        if self._plan is None and self.parallel:
+        if self._plan is None and self.parking.is_parallel:
             from controls.expert.parallel import plan_parallel
 
             self._plan = plan_parallel(self.replanner(), VehicleState(
                 self.start.x, self.start.y, self.start.yaw))
-        if self._plan is None and self.manoeuvre != lot.REVERSE_IN:
+        if self._plan is None and self.parking is lot.ParkingKind.NOSE_IN:
             self._plan = self.replanner().plan(
                 VehicleState(self.start.x, self.start.y, self.start.yaw), fast_path=False)
         if self._plan is None:
@@ -91,7 +90,7 @@ class Expert:
         from controls.expert.search import Replanner
 
         return Replanner(obstacle_boxes(obstacles(self.scene)), self.goal, self.style,
-                         self.params, self.speeds, self.config, self.final_gear, self.parallel)
+                         self.params, self.speeds, self.config, self.parking)
 
     def act(self, state: VehicleState, t: float = 0.0, world=None) -> Command:
         """The tracker's command; with a ``world`` that has moving agents, held back (a
@@ -130,7 +129,7 @@ class Expert:
         obs = np.vstack([obstacle_boxes(obstacles(self.scene)), boxes])
         try:
             route = Replanner(obs, self.goal, self.style, self.params, self.speeds,
-                              self.config, self.final_gear, self.parallel).plan(state)
+                              self.config, self.parking).plan(state)
         except PlanningError:
             yielder.replanned(False, t)
             return None

@@ -174,7 +174,7 @@ class Labeller:
         if self.replanner is None:
             self.replanner = Replanner(obstacle_boxes(obstacles(ex.scene)), ex.goal,
                                        ex.style, ex.params, ex.speeds, ex.config,
-                                       ex.final_gear, ex.parallel)
+                                       ex.parking)
         try:
             route = self.replanner.plan(st)
         except PlanningError:

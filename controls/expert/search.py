@@ -213,19 +213,19 @@ class HybridAStar:
     """The search for one goal among fixed obstacles (rasters are built per margin, lazily)."""
 
     def __init__(self, obstacles: np.ndarray, goal: lot.Pose2D, params: VehicleParams,
-                 final_gear: int = -1, parallel: bool = False, fast: bool | None = None):
+                 parking: lot.ParkingKind = lot.ParkingKind.REVERSE_IN,
+                 fast: bool | None = None):
         self.obs = obstacles
         self.fast = SPEEDUPS if fast is None else fast  # False: the search before issue 36
-        self._scene_key = (obstacles.tobytes(), obstacles.shape, goal, params, final_gear,
-                           parallel)
+        self._scene_key = (obstacles.tobytes(), obstacles.shape, goal, params, parking)
         self.goal = goal
         self.params = params
         self.field: DistanceField | None = None
         self.kmax = math.tan(SEARCH_STEER * params.max_steer_angle) / params.wheelbase
         self.radius = 1.0 / self.kmax
         # the last straight into the slot: reverse (reverse-in, parallel) or forward (nose-in)
-        self.final_gear = -1 if final_gear < 0 else 1
-        self.parallel = parallel
+        self.final_gear = parking.final_gear
+        self.parallel = parallel = parking.is_parallel
         self.bounds = ROAD_BOUNDS if parallel else BOUNDS
         self.pre_len = PARALLEL_PRE_GOAL if parallel else PRE_GOAL
         gx, gy = rear_axle(goal.x, goal.y, goal.yaw, params)
@@ -493,7 +493,7 @@ class Replanner:
 
     def __init__(self, obstacles: np.ndarray, goal: lot.Pose2D, style: ExpertStyle,
                  params: VehicleParams, speeds: Speeds, config: TrackerConfig = TrackerConfig(),
-                 final_gear: int = -1, parallel: bool = False):
+                 parking: lot.ParkingKind = lot.ParkingKind.REVERSE_IN):
         self.obs = obstacles
         self.goal = goal
         self.style = style
@@ -501,8 +501,8 @@ class Replanner:
         self.speeds = speeds
         self.config = config
         # today's manoeuvres (the fast path) are perpendicular reverse-ins only
-        self.fast_ok = final_gear < 0 and not parallel
-        self.search = HybridAStar(obstacles, goal, params, final_gear, parallel)
+        self.fast_ok = parking is lot.ParkingKind.REVERSE_IN
+        self.search = HybridAStar(obstacles, goal, params, parking)
 
     def plan(self, state: VehicleState, fast_path: bool = True) -> Plan:
         p = self.params

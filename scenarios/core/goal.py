@@ -45,18 +45,19 @@ FAILURE_WINDOW = Window(2.0, 1.2, 20.0)
 # window doubles it as the paper's does (2 x along, 2 x across, 2 x yaw).
 PARALLEL_SUCCESS_WINDOW = Window(0.75, 0.35, 8.0)
 PARALLEL_FAILURE_WINDOW = Window(1.5, 0.7, 16.0)
-# (slot kind, manoeuvre) -> (success, failure). Nose-in is judged with the paper's windows:
-# the slot and the car are the same, only the heading (and the final gear) differ.
+# parking kind -> (success, failure). Nose-in is judged with the paper's windows: the slot
+# and the car are the same, only the heading (and the final gear) differ. The keys are str
+# enums: a kind's name ("parallel reverse-in") finds its windows too.
 WINDOWS = {
-    (lot.PERPENDICULAR, lot.REVERSE_IN): (SUCCESS_WINDOW, FAILURE_WINDOW),
-    (lot.PERPENDICULAR, lot.NOSE_IN): (SUCCESS_WINDOW, FAILURE_WINDOW),
-    (lot.PARALLEL, lot.REVERSE_IN): (PARALLEL_SUCCESS_WINDOW, PARALLEL_FAILURE_WINDOW),
+    lot.ParkingKind.REVERSE_IN: (SUCCESS_WINDOW, FAILURE_WINDOW),
+    lot.ParkingKind.NOSE_IN: (SUCCESS_WINDOW, FAILURE_WINDOW),
+    lot.ParkingKind.PARALLEL: (PARALLEL_SUCCESS_WINDOW, PARALLEL_FAILURE_WINDOW),
 }
 
 
 def windows(slot_id: str, manoeuvre: str = lot.REVERSE_IN) -> tuple[Window, Window]:
     """(success, failure) windows of a slot's kind and a manoeuvre."""
-    return WINDOWS[(lot.slot_kind(slot_id), manoeuvre)]
+    return WINDOWS[lot.ParkingKind.for_slot(slot_id, manoeuvre)]
 HOLD_TIME_S = 2.0  # a window must hold for more than this while stopped
 STOPPED_SPEED_KMH = 0.1
 
@@ -171,7 +172,8 @@ class EpisodeJudge:
     contact begins while the ego moves; one that walks into a standing ego is excused
     (``excused`` lists them) and the episode goes on.
 
-    ``manoeuvre`` nose-in: stopped means in forward gear. A parallel target: the free slots
+    The target's :class:`scenarios.core.lot.ParkingKind` (its slot's kind and ``manoeuvre``)
+    sets the rest. Nose-in: stopped means in forward gear. A parallel target: the free slots
     judged are the parallel ones among ``free_slots``, the windows are the parallel ones
     (:data:`WINDOWS`), and the road counts as inside the lot.
     """
@@ -179,16 +181,12 @@ class EpisodeJudge:
     def __init__(self, target_slot: str, free_slots, time_limit_s: float = EPISODE_TIME_LIMIT_S,
                  out_of_lot_s: float = OUT_OF_LOT_LIMIT_S, hold_s: float = HOLD_TIME_S,
                  failure_window: bool = True, manoeuvre: str = lot.REVERSE_IN) -> None:
-        problem = lot.manoeuvre_problem(target_slot, manoeuvre)
-        if problem:
-            raise ValueError(problem)
+        self.parking = lot.ParkingKind.for_slot(target_slot, manoeuvre)  # ValueError if none
         self.target = lot.slot(target_slot).id
-        self.kind = lot.slot_kind(self.target)
-        self.manoeuvre = manoeuvre
-        self.gear = lot.final_gear(manoeuvre)
-        self.success_window, self.failure_window_ = windows(self.target, manoeuvre)
+        self.gear = self.parking.final_gear
+        self.success_window, self.failure_window_ = WINDOWS[self.parking]
         self.free = [lot.slot(s).id for s in free_slots
-                     if lot.slot_kind(s) == self.kind]
+                     if lot.slot_kind(s) == self.parking.slot_kind]
         if self.target not in self.free:
             self.free.append(self.target)
         self.time_limit_s = time_limit_s
@@ -240,7 +238,7 @@ class EpisodeJudge:
                                  collided_with=getattr(first, "name", str(first)))
         if t > self.time_limit_s:
             return EpisodeResult(Outcome.TR, t)
-        if not in_lot and self.kind == lot.PARALLEL and lot.on_road(x, y):
+        if not in_lot and self.parking.is_parallel and lot.on_road(x, y):
             in_lot = True
         if not in_lot:
             self._outside_since = t if self._outside_since is None else self._outside_since

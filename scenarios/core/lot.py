@@ -15,10 +15,15 @@ a row of 8 **parallel** slots "P-1" ... "P-8" along the road's far kerb (kerb-si
 size); a route's goal pose is its slot's centre with the heading its manoeuvre asks for
 (:func:`goal_pose`): reversed in (the paper's, nose to the aisle; in a parallel bay facing
 -x) or nose-in (a perpendicular slot entered forwards: the same pose, heading flipped).
+
+The slot's kind and the manoeuvre together are one value, a :class:`ParkingKind`
+(perpendicular reverse-in, perpendicular nose-in, parallel reverse-in), checked once here
+and read by the judge, the recipes, the routes and the expert.
 """
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass
 
@@ -125,33 +130,93 @@ class Slot:
 
     def goal_for(self, manoeuvre: str = REVERSE_IN) -> Pose2D:
         """The goal pose of a manoeuvre: reverse-in's, or nose-in's with the heading flipped."""
-        if manoeuvre == REVERSE_IN:
-            return self.goal
-        if manoeuvre == NOSE_IN and self.kind == PERPENDICULAR:
+        if ParkingKind.for_slot(self.id, manoeuvre).manoeuvre == NOSE_IN:
             return Pose2D(self.x, self.y, wrap_angle(self.goal_yaw + math.pi))
-        raise UnknownSlotError(manoeuvre_problem(self.id, manoeuvre))
+        return self.goal
 
 
 class UnknownSlotError(ValueError):
     pass
 
 
-def manoeuvre_problem(slot_id: str, manoeuvre: str) -> str:
-    """Why (slot, manoeuvre) is not a route's, in one line ("" when it is)."""
-    if manoeuvre not in MANOEUVRES:
-        return f"manoeuvre {manoeuvre!r} unknown: use one of {', '.join(MANOEUVRES)}"
-    if manoeuvre == NOSE_IN and str(slot_id).strip().upper().startswith("P"):
-        return f"slot {slot_id}: a parallel slot is parked reverse-in, not nose-in"
-    return ""
+class ParkingKindError(UnknownSlotError):
+    """A slot kind and a manoeuvre that make no :class:`ParkingKind` (one line why);
+    ``field`` names the wrong one: "kind" or "manoeuvre"."""
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(message)
+        self.field = field
+
+
+class ParkingKind(str, enum.Enum):
+    """How a route parks: the slot's kind and the manoeuvre, as one value.
+
+    A ``str`` enum whose value is the route's kind as counts and manifests write it
+    (``ParkingKind.NOSE_IN == "perpendicular nose-in"``). Route files, schedules and task
+    logs keep the slot and the manoeuvre as they always did ("reverse-in", "nose-in");
+    :meth:`of` and :meth:`for_slot` read them, and are the one check of the pair.
+    """
+
+    REVERSE_IN = "perpendicular reverse-in"  # the paper's: reversed in, nose to the aisle
+    NOSE_IN = "perpendicular nose-in"  # the same slot entered forwards
+    PARALLEL = "parallel reverse-in"  # a kerb-side bay, reversed in from the road lane
+
+    def __str__(self) -> str:
+        return self.value
+
+    def __format__(self, spec: str) -> str:
+        return format(self.value, spec)
+
+    # the manoeuvre's default is written out: in this class body REVERSE_IN is the member
+    @classmethod
+    def of(cls, slot_kind: str = PERPENDICULAR, manoeuvre: str = "reverse-in") -> "ParkingKind":
+        """The kind of (slot kind, manoeuvre); :class:`ParkingKindError` when there is none."""
+        if slot_kind not in SLOT_KINDS:
+            raise ParkingKindError("kind", f"slot kind {slot_kind!r} unknown: use one of "
+                                   + ", ".join(SLOT_KINDS))
+        if manoeuvre not in MANOEUVRES:
+            raise ParkingKindError("manoeuvre", f"manoeuvre {manoeuvre!r} unknown: use one of "
+                                   + ", ".join(MANOEUVRES))
+        for k in cls:
+            if k.slot_kind == slot_kind and k.manoeuvre == manoeuvre:
+                return k
+        allowed = ", ".join(k.manoeuvre for k in cls if k.slot_kind == slot_kind)
+        raise ParkingKindError("manoeuvre", f"a {slot_kind} slot is parked {allowed}, "
+                               f"not {manoeuvre}")
+
+    @classmethod
+    def for_slot(cls, slot_id: str, manoeuvre: str = "reverse-in") -> "ParkingKind":
+        """The kind of a manoeuvre into slot ``slot_id`` (an unknown slot: UnknownSlotError)."""
+        kind = slot(slot_id).kind
+        try:
+            return cls.of(kind, manoeuvre)
+        except ParkingKindError as e:
+            if e.field == "kind" or manoeuvre not in MANOEUVRES:
+                raise
+            raise ParkingKindError(e.field, f"slot {slot_id}: {e}") from None
+
+    @property
+    def slot_kind(self) -> str:
+        """PERPENDICULAR or PARALLEL."""
+        return self.value.split(" ")[0]
+
+    @property
+    def manoeuvre(self) -> str:
+        """REVERSE_IN or NOSE_IN: the name route files and schedules store."""
+        return self.value.split(" ")[1]
+
+    @property
+    def final_gear(self) -> int:
+        """The gear the car is parked in at the end: -1 reverse, +1 forward (nose-in)."""
+        return 1 if self.manoeuvre == NOSE_IN else -1
+
+    @property
+    def is_parallel(self) -> bool:
+        return self.slot_kind == PARALLEL
 
 
 def goal_pose(slot_id: str, manoeuvre: str = REVERSE_IN) -> Pose2D:
     return slot(slot_id).goal_for(manoeuvre)
-
-
-def final_gear(manoeuvre: str = REVERSE_IN) -> int:
-    """The gear a car is parked in at the end of a manoeuvre: -1 reverse, +1 forward."""
-    return 1 if manoeuvre == NOSE_IN else -1
 
 
 def parse_slot_id(slot_id: str) -> tuple[int, int]:

@@ -87,6 +87,7 @@ class World(Protocol):
     params: VehicleParams
     state: VehicleState
     time: float
+    agents: tuple[Agent, ...]  # the task's moving agents (set_agents); the expert yields to them
 
     def reset(self, pose: Pose2D) -> VehicleState: ...
 

@@ -1,8 +1,8 @@
-"""The paper's five dataset recipes, the closed-loop test protocol and custom TOML schedules.
+"""The paper's five dataset recipes, the ones beyond it and the closed-loop test protocols.
 
 Presets are data: each is a tuple of :class:`Recipe` rows (Python constants below), and one
 builder turns any tuple of recipes into a :class:`~scenarios.tasks.routes.Schedule`. Custom TOML
-schedules parse into the same recipes. docs/scenarios.md explains every row and how it maps
+schedules (:mod:`scenarios.tasks.custom`) parse into the same recipes. docs/scenarios.md explains every row and how it maps
 onto the paper's tables ("tab:trajectories", "tab:weather_settings").
 
     >>> from scenarios.tasks.presets import get_schedule, test_protocol
@@ -14,29 +14,19 @@ onto the paper's tables ("tab:trajectories", "tab:weather_settings").
 
 from __future__ import annotations
 
-import re
 from collections import Counter
 from dataclasses import dataclass, replace
-from pathlib import Path
 
 from scenarios.core import lot
-from scenarios.core.agents import MAX_AGENTS
 from scenarios.core.agents import check_count as check_agents
 from scenarios.core.conditions import DEFAULT as DEFAULT_CONDITION
-from scenarios.core.conditions import NAMES as CONDITION_NAMES
 from scenarios.core.conditions import check as check_condition
-from scenarios.core.conditions import known as known_conditions
-from scenarios.tasks.split import HELD_OUT_SEEDS, HELD_OUT_TEXT
-from scenarios.core.weather import WEATHERS, weather as get_weather
+from scenarios.core.weather import weather as get_weather
 from scenarios.tasks.routes import (DEFAULT_SPEED_LIMIT_KMH, PARALLEL_POSITIONS,
-                              POSITION_OFFSETS_CARLA, POSITIONS, START_TOKENS, STYLES, RouteSpec,
-                              RouteSpecError, Schedule, make_route_id, parallel_start,
-                              resolve_start, whole_car_offset_limits)
-
-try:  # Python 3.11+
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    tomllib = None
+                                    POSITION_OFFSETS_CARLA, POSITIONS, START_TOKENS, STYLES,
+                                    RouteSpec, Schedule, make_route_id, parallel_start,
+                                    resolve_start, whole_car_offset_limits)
+from scenarios.tasks.split import HELD_OUT_SEEDS, HELD_OUT_TEXT
 
 
 class ScheduleError(ValueError):
@@ -66,8 +56,7 @@ class Recipe:
     slots: tuple[str, ...] | None = None
     edge: tuple[tuple[int, str], ...] = ()
     condition: str = DEFAULT_CONDITION  # light and weather (scenarios.core.conditions)
-    kind: str = lot.PERPENDICULAR  # the slot kind ``slots`` None binds seeds to
-    manoeuvre: str = lot.REVERSE_IN
+    parking: lot.ParkingKind = lot.ParkingKind.REVERSE_IN  # its slot kind binds ``slots`` None
     agents: int = 0  # moving people and cars per route (scenarios.core.agents)
 
     def __post_init__(self) -> None:
@@ -78,16 +67,12 @@ class Recipe:
             raise ScheduleError(str(e)) from None
         if self.style not in STYLES:
             raise ScheduleError(f"style {self.style!r} unknown: use one of {', '.join(STYLES)}")
-        if self.kind not in lot.SLOT_KINDS:
-            raise ScheduleError(f"slot kind {self.kind!r} unknown: use one of "
-                                + ", ".join(lot.SLOT_KINDS))
-        if self.manoeuvre not in lot.MANOEUVRES:
-            raise ScheduleError(lot.manoeuvre_problem("2-1", self.manoeuvre))
-        if self.kind == lot.PARALLEL and self.manoeuvre != lot.REVERSE_IN:
-            raise ScheduleError("a parallel slot is parked reverse-in, not nose-in")
+        if not isinstance(self.parking, lot.ParkingKind):
+            raise ScheduleError(f"parking {self.parking!r} is not a scenarios.core.lot.ParkingKind")
+        kind = self.parking.slot_kind
         for sid in self.slots or ():
-            if lot.slot_kind(sid) != self.kind:
-                raise ScheduleError(f"slot {sid} is not a {self.kind} slot (the block's kind)")
+            if lot.slot_kind(sid) != kind:
+                raise ScheduleError(f"slot {sid} is not a {kind} slot (the block's kind)")
         for t in self.train + self.val:
             if t not in START_TOKENS:
                 raise ScheduleError(
@@ -98,7 +83,7 @@ class Recipe:
 
     def slots_for(self, seed: int) -> tuple[str, ...]:
         if self.slots is None:
-            pool = lot.TRAIN_SLOTS if self.kind == lot.PERPENDICULAR else lot.PARALLEL_TRAIN_SLOTS
+            pool = lot.PARALLEL_TRAIN_SLOTS if self.parking.is_parallel else lot.TRAIN_SLOTS
             return (pool[seed % len(pool)],)
         return self.slots
 
@@ -118,7 +103,7 @@ def build_schedule(name: str, recipes: tuple[Recipe, ...],
     for rec in recipes:
         held = [s for s in rec.seeds if s in HELD_OUT_SEEDS]
         if held:
-            raise ScheduleError(f"{name}: {rec.group}: {_held_out_message(held)}")
+            raise ScheduleError(f"{name}: {rec.group}: {held_out_message(held)}")
         edge = set(rec.edge)
         for seed in rec.seeds:
             for slot_id in rec.slots_for(seed):
@@ -133,7 +118,8 @@ def build_schedule(name: str, recipes: tuple[Recipe, ...],
                         # the pose is drawn from the noon id: one pose under every condition
                         key = make_route_id(rec.origin, seed, slot_id, rec.weather, id_token)
                         route_id = make_route_id(rec.origin, seed, slot_id, rec.weather, id_token,
-                                                 rec.condition, rec.manoeuvre, rec.agents)
+                                                 rec.condition, rec.parking.manoeuvre,
+                                                 rec.agents)
                         start, pose = resolve_start("edge" if is_edge else token, slot_id,
                                                     rec.style, key=key)
                         routes.append(RouteSpec(
@@ -142,7 +128,7 @@ def build_schedule(name: str, recipes: tuple[Recipe, ...],
                             start_pose=pose, style=rec.style, speed_limit_kmh=speed_limit_kmh,
                             index=len(routes), origin=rec.origin, group=rec.group,
                             condition=rec.condition,
-                            manoeuvre=rec.manoeuvre, agents=rec.agents))
+                            manoeuvre=rec.parking.manoeuvre, agents=rec.agents))
     return Schedule(name, tuple(routes))
 
 
@@ -229,13 +215,13 @@ GEN2B_CONDITIONS = spread_over_conditions(GEN2B)
 # four road-lane starts; seed s on slot s mod 16 (mod 4), validation on seeds of its own.
 NOSE_IN = (
     Recipe("nose-in", "gen2", "seeds 0-31", seeds(0, 31), 0, SIX, FLEX2,
-           manoeuvre=lot.NOSE_IN),
+           parking=lot.ParkingKind.NOSE_IN),
 )
 PARALLEL = (
     Recipe("parallel", "gen2", "seeds 0-23", seeds(0, 23), 0, PARALLEL_POSITIONS,
-           kind=lot.PARALLEL),
+           parking=lot.ParkingKind.PARALLEL),
     Recipe("parallel", "gen2", "seeds 24-31", seeds(24, 31), 0, (), PARALLEL_POSITIONS,
-           kind=lot.PARALLEL),
+           parking=lot.ParkingKind.PARALLEL),
 )
 
 # Moving agents (docs/scenarios.md, "Moving agents"): gen2b's seeds and starts with six
@@ -274,8 +260,10 @@ def test_protocol(epochs: int = 1, initial_seed: int = 0, slots=None, starts=6, 
         check_agents(agents)
     except ValueError as e:
         raise ScheduleError(str(e)) from None
-    if manoeuvre not in lot.MANOEUVRES:
-        raise ScheduleError(lot.manoeuvre_problem("2-1", manoeuvre))
+    try:
+        parking = lot.ParkingKind.of(lot.PERPENDICULAR, manoeuvre)
+    except ValueError as e:
+        raise ScheduleError(str(e)) from None
     if not isinstance(epochs, int) or epochs < 1:
         raise ScheduleError(f"epochs must be a positive integer, got {epochs!r}")
     if not isinstance(initial_seed, int) or initial_seed < 0:
@@ -304,7 +292,7 @@ def test_protocol(epochs: int = 1, initial_seed: int = 0, slots=None, starts=6, 
             for pos in positions:
                 pose = _test_start(slot_id, POSITION_OFFSETS_CARLA[pos], whole_car_inside)
                 tag = "" if condition == DEFAULT_CONDITION else f"-{condition}"
-                tail = "" if manoeuvre == lot.REVERSE_IN else f"-{manoeuvre}"
+                tail = "" if parking is lot.ParkingKind.REVERSE_IN else f"-{manoeuvre}"
                 tail += f"-a{agents}" if agents else ""
                 routes.append(RouteSpec(
                     route_id=f"test-e{epoch}-s{seed:03d}-{slot_id}-w{weather}{tag}-{pos}{tail}",
@@ -410,205 +398,8 @@ def get_schedule(name: str, **opts) -> Schedule:
     return build_schedule(key, recipes, speed_limit_kmh=limit)
 
 
-# --- custom TOML schedules ----------------------------------------------------------------
-_NAME_RE = re.compile(r"^[a-z0-9][a-z0-9_.]*(?:-[a-z0-9_.]+)*$")
-_TOP_KEYS = {"name", "style", "speed_limit_kmh", "block"}
-_BLOCK_KEYS = {"group", "slots", "seeds", "weathers", "train", "val", "style", "condition",
-               "kind", "manoeuvre", "agents"}
-
-
-def load_custom_schedule(path) -> Schedule:
-    """Build a schedule from a TOML file (format in docs/scenarios.md).
-
-    Raises :class:`ScheduleError` with one line naming the file, the field and the value.
-    """
-    path = Path(path)
-    where = str(path)
-    if tomllib is None:  # pragma: no cover
-        raise ScheduleError("custom schedules need Python 3.11 (tomllib)")
-    try:
-        with path.open("rb") as f:
-            doc = tomllib.load(f)
-    except FileNotFoundError:
-        raise ScheduleError(f"{where}: no such file") from None
-    except OSError as e:
-        raise ScheduleError(f"{where}: cannot read: {e.strerror}") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ScheduleError(f"{where}: not valid TOML: {e}") from None
-    except UnicodeDecodeError:
-        raise ScheduleError(f"{where}: not a text file in UTF-8 (TOML is UTF-8)") from None
-    return parse_custom_schedule(doc, where=where, default_name=path.stem)
-
-
-def parse_custom_schedule(doc: dict, where: str = "schedule",
-                          default_name: str = "custom") -> Schedule:
-    """The TOML document (already parsed) -> Schedule; see :func:`load_custom_schedule`."""
-    def fail(field: str, msg: str):
-        raise ScheduleError(f"{where}: {field}: {msg}")
-
-    for k in doc:
-        if k not in _TOP_KEYS:
-            fail(k, f"unknown field (known: {', '.join(sorted(_TOP_KEYS))})")
-    name = doc.get("name", default_name)
-    if not isinstance(name, str) or not _NAME_RE.match(name):
-        fail("name", f"{name!r} must be lower-case letters, digits, '-', '_' or '.'")
-    if name in SCHEDULE_NAMES:
-        fail("name", f"{name!r} is a built-in scenario; pick another name")
-    style = doc.get("style", "gen2")
-    if style not in STYLES:
-        fail("style", f"{style!r} unknown: use one of {', '.join(STYLES)}")
-    limit = doc.get("speed_limit_kmh", DEFAULT_SPEED_LIMIT_KMH)
-    if limit is False:
-        limit = None
-    elif isinstance(limit, bool) or not isinstance(limit, (int, float)) or not limit > 0:
-        fail("speed_limit_kmh", f"{limit!r} must be a positive number (km/h) or false")
-    blocks = doc.get("block")
-    if not isinstance(blocks, list) or not blocks:
-        fail("block", "add at least one [[block]] table")
-
-    recipes = []
-    for i, b in enumerate(blocks):
-        recipes += _parse_block(b, i, name, style, limit, fail)
-    try:
-        return build_schedule(name, tuple(recipes), speed_limit_kmh=limit)
-    except RouteSpecError as e:
-        if "appears twice" in str(e):
-            raise ScheduleError(f"{where}: block: {e} (two blocks ask for the same route)") \
-                from None
-        raise ScheduleError(f"{where}: {e}") from None
-
-
-def _parse_block(b, i: int, name: str, style: str, limit, fail) -> list[Recipe]:
-    """One ``[[block]]`` table -> its recipes (one per condition and weather)."""
-    at = f"block[{i}]"
-    if not isinstance(b, dict):
-        fail(at, "must be a table")
-    for k in b:
-        if k not in _BLOCK_KEYS:
-            fail(f"{at}.{k}", f"unknown field (known: {', '.join(sorted(_BLOCK_KEYS))})")
-    b_style = b.get("style", style)
-    if b_style not in STYLES:
-        fail(f"{at}.style", f"{b_style!r} unknown: use one of {', '.join(STYLES)}")
-    seed_list = _parse_seeds(b.get("seeds"), f"{at}.seeds", fail)
-    kind, manoeuvre = _parse_kind(b, at, fail)
-    slots = b.get("slots")
-    if slots is not None:
-        if not isinstance(slots, list) or not slots:
-            fail(f"{at}.slots", "must be a non-empty list of slot ids like \"2-4\"")
-        try:
-            slots = tuple(lot.slot(s).id for s in slots)
-        except ValueError as e:
-            fail(f"{at}.slots", str(e))
-    weathers = b.get("weathers", [0])
-    if not isinstance(weathers, list) or not weathers:
-        fail(f"{at}.weathers", "must be a non-empty list of weather ids")
-    for w in weathers:
-        if isinstance(w, bool) or not isinstance(w, int) or w not in WEATHERS:
-            fail(f"{at}.weathers", f"weather {w!r} unknown: known weathers are "
-                 + ", ".join(str(k) for k in WEATHERS))
-    train = _parse_starts(b.get("train", []), f"{at}.train", fail)
-    val = _parse_starts(b.get("val", []), f"{at}.val", fail)
-    if not train and not val:
-        fail(at, "asks for no routes: give train and/or val starts")
-    group = b.get("group", f"block {i}")
-    if not isinstance(group, str):
-        fail(f"{at}.group", "must be a string")
-    names = _parse_conditions(b.get("condition", DEFAULT_CONDITION), f"{at}.condition", fail)
-    n_agents = _parse_agents(b.get("agents", 0), f"{at}.agents", fail)
-    recipes = []
-    for c in names:
-        for w in weathers:
-            try:
-                recipes.append(Recipe(name, b_style, group, seed_list, w, train, val,
-                                      slots=slots, condition=c, kind=kind,
-                                      manoeuvre=manoeuvre, agents=n_agents))
-            except ScheduleError as e:
-                fail(at, str(e))
-            try:  # the block's own routes: a start its slots cannot take names the block
-                build_schedule(name, (recipes[-1],), speed_limit_kmh=limit)
-            except RouteSpecError as e:
-                fail(at, str(e))
-    return recipes
-
-
-def _parse_kind(b: dict, at: str, fail) -> tuple[str, str]:
-    """A block's slot kind (default: its slots', else perpendicular) and manoeuvre."""
-    kind = b.get("kind")
-    slots = b.get("slots")
-    if kind is None:
-        first = slots[0] if isinstance(slots, list) and slots else None
-        kind = (lot.PARALLEL if isinstance(first, str) and first.strip().upper()[:2] == "P-"
-                else lot.PERPENDICULAR)
-    if kind not in lot.SLOT_KINDS:
-        fail(f"{at}.kind", f"{kind!r} unknown: use one of {', '.join(lot.SLOT_KINDS)}")
-    manoeuvre = b.get("manoeuvre", lot.REVERSE_IN)
-    if manoeuvre not in lot.MANOEUVRES:
-        fail(f"{at}.manoeuvre", f"{manoeuvre!r} unknown: use one of "
-             + ", ".join(lot.MANOEUVRES))
-    if kind == lot.PARALLEL and manoeuvre != lot.REVERSE_IN:
-        fail(f"{at}.manoeuvre", "a parallel slot is parked reverse-in, not nose-in")
-    return kind, manoeuvre
-
-
-def _held_out_message(held: list[int]) -> str:
+def held_out_message(held: list[int]) -> str:
     shown = ", ".join(str(s) for s in held[:3]) + (f" and {len(held) - 3} more"
                                                    if len(held) > 3 else "")
     return (f"seed{'s' if len(held) > 1 else ''} {shown} in the held-out range {HELD_OUT_TEXT}"
             " (reserved for the test: parking-eval --initial-seed 9000)")
-
-
-def _parse_seeds(v, field: str, fail) -> tuple[int, ...]:
-    """A list of seeds, or {first = a, last = b} (inclusive)."""
-    if isinstance(v, dict):
-        if set(v) != {"first", "last"}:
-            fail(field, "a seed range is {first = N, last = M}")
-        a, b = v["first"], v["last"]
-        if not all(isinstance(x, int) and not isinstance(x, bool) for x in (a, b)) or a > b:
-            fail(field, f"range {a!r}..{b!r} must be integers with first <= last")
-        v = list(range(a, b + 1))
-    if not isinstance(v, list) or not v:
-        fail(field, "must be a non-empty list of seeds or {first = N, last = M}")
-    for s in v:
-        if isinstance(s, bool) or not isinstance(s, int) or s < 0:
-            fail(field, f"seed {s!r} must be a non-negative integer")
-    dup = [s for s, n in Counter(v).items() if n > 1]
-    if dup:
-        fail(field, f"seed {dup[0]} is listed twice")
-    held = [s for s in v if s in HELD_OUT_SEEDS]
-    if held:
-        fail(field, _held_out_message(held))
-    return tuple(v)
-
-
-def _parse_conditions(v, field: str, fail) -> tuple[str, ...]:
-    """A condition name, or a list of them (the block's routes under each)."""
-    names = [v] if isinstance(v, str) else v
-    if not isinstance(names, list) or not names:
-        fail(field, f"must be a condition name or a list of them ({known_conditions()})")
-    for c in names:
-        if c not in CONDITION_NAMES:
-            fail(field, f"condition {c!r} unknown: known conditions are {known_conditions()}")
-    if len(set(names)) != len(names):
-        fail(field, "a condition is listed twice")
-    return tuple(names)
-
-
-def _parse_agents(v, field: str, fail) -> int:
-    """A block's count of moving agents per route, 0..MAX_AGENTS."""
-    if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= MAX_AGENTS:
-        fail(field, f"{v!r} must be a count of moving agents, 0..{MAX_AGENTS}")
-    return v
-
-
-def _parse_starts(v, field: str, fail) -> tuple[str, ...]:
-    """Start names, or an integer n = n flexible starts alternating left and right."""
-    if isinstance(v, int) and not isinstance(v, bool):
-        if v < 0:
-            fail(field, f"count {v} must be >= 0")
-        return tuple(("flexible-left", "flexible-right")[i % 2] for i in range(v))
-    if not isinstance(v, list):
-        fail(field, "must be a list of start names or a count of flexible starts")
-    for t in v:
-        if t not in START_TOKENS:
-            fail(field, f"start {t!r} unknown: use one of {', '.join(START_TOKENS)}")
-    return tuple(v)

@@ -121,9 +121,10 @@ class RouteSpec:
             raise RouteSpecError(str(e)) from None
         if not isinstance(self.start_pose, lot.Pose2D):
             raise RouteSpecError("start_pose must be a scenarios.core.lot.Pose2D")
-        problem = lot.manoeuvre_problem(self.target_slot, self.manoeuvre)
-        if problem:
-            raise RouteSpecError(problem)
+        try:
+            lot.ParkingKind.for_slot(self.target_slot, self.manoeuvre)
+        except ValueError as e:
+            raise RouteSpecError(str(e)) from None
         try:
             check_agents(self.agents)
         except ValueError as e:
@@ -138,10 +139,15 @@ class RouteSpec:
         return self.slot.kind
 
     @property
+    def parking(self) -> lot.ParkingKind:
+        """How the route parks: its slot's kind and its manoeuvre, one value."""
+        return lot.ParkingKind.for_slot(self.target_slot, self.manoeuvre)
+
+    @property
     def kind(self) -> str:
         """The route's kind for counts: "perpendicular reverse-in", "parallel reverse-in",
-        "perpendicular nose-in"."""
-        return f"{self.slot.kind} {self.manoeuvre}"
+        "perpendicular nose-in" (its :attr:`parking`'s name)."""
+        return self.parking.value
 
     @property
     def goal(self) -> lot.Pose2D:

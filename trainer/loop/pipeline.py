@@ -287,7 +287,8 @@ def round_schedule(out: Path, k: int) -> Path | None:
 
 def run_dagger(cfg: PipelineConfig, out: Path, k: int, rec: dict) -> None:
     from collector.command import CollectConfig, run
-    from scenarios.tasks.presets import ScheduleError, load_custom_schedule
+    from scenarios.tasks.presets import ScheduleError
+    from scenarios.tasks.custom import load_custom_schedule
     failures = round_schedule(out, k)
     if failures is not None:  # the failures, moved onto the training slots beside them
         try:

@@ -107,7 +107,8 @@ def _check_counts(cfg: PipelineConfig) -> None:
 def _checked_extras(cfg: PipelineConfig) -> tuple[str, ...]:
     """--extra FILE.toml[@NOISE], each read and checked against the split; absolute."""
     from controls.noise import NoiseSpec, NoiseSpecError
-    from scenarios.tasks.presets import ScheduleError, load_custom_schedule
+    from scenarios.tasks.presets import ScheduleError
+    from scenarios.tasks.custom import load_custom_schedule
 
     extras = []
     for spec in cfg.extra:
@@ -141,7 +142,8 @@ def _eval_slots(cfg: PipelineConfig) -> str | None:
 
 def _check_schedule(cfg: PipelineConfig) -> None:
     """The recipe's schedule reads (a held-out seed is refused there) and keeps the split."""
-    from scenarios.tasks.presets import ScheduleError, get_schedule, load_custom_schedule
+    from scenarios.tasks.presets import ScheduleError, get_schedule
+    from scenarios.tasks.custom import load_custom_schedule
 
     what = f"--schedule {cfg.schedule}" if cfg.schedule else f"--scenario {cfg.scenario}"
     try:
