@@ -335,3 +335,15 @@ def test_the_checks_see_the_imports():
     assert "controls.expert" in edges["collector.labels"]  # inside labelling_expert
     assert _cycles({"a": {"b": 1}, "b": {"c": 1}, "c": {"a": 1}, "d": {"a": 1}},
                    {"a", "b", "c", "d"}) == [["a", "b", "c"]]
+
+
+def test_the_worlds_and_the_drivers_speak_the_core_types_not_the_runner():
+    """Both worlds and the drivers import scenarios.core.types (Collision, StepResult,
+    Decision, Observation, ...), never the episode runner that uses them."""
+    sources, edges = _graph()
+    speakers = ("scenarios.sim.world", "scenarios.sim.kinematic", "controls.drivers",
+                "controls.noise", "controls.expert.driver")
+    bad = [f"{_where(sources, m, edges[m]['scenarios.sim.episode'])}: {m} imports the runner"
+           for m in speakers if "scenarios.sim.episode" in edges[m]]
+    assert not bad, "\n".join(bad)
+    assert all("scenarios.core.types" in edges[m] for m in speakers)
