@@ -2,8 +2,9 @@
 
 Presets are data: each is a tuple of :class:`Recipe` rows (Python constants below), and one
 builder turns any tuple of recipes into a :class:`~scenarios.tasks.routes.Schedule`. Custom TOML
-schedules (:mod:`scenarios.tasks.custom`) parse into the same recipes. docs/scenarios.md explains every row and how it maps
-onto the paper's tables ("tab:trajectories", "tab:weather_settings").
+schedules (:mod:`scenarios.tasks.custom`) parse into the same recipes. docs/scenarios.md
+explains every row and how it maps onto the paper's tables ("tab:trajectories",
+"tab:weather_settings").
 
     >>> from scenarios.tasks.presets import get_schedule, test_protocol
     >>> s = get_schedule("gen2b"); len(s.train), len(s.val)
@@ -68,7 +69,7 @@ class Recipe:
         if self.style not in STYLES:
             raise ScheduleError(f"style {self.style!r} unknown: use one of {', '.join(STYLES)}")
         if not isinstance(self.parking, lot.ParkingKind):
-            raise ScheduleError(f"parking {self.parking!r} is not a scenarios.core.lot.ParkingKind")
+            raise ScheduleError(f"parking {self.parking!r} is not a lot.ParkingKind")
         kind = self.parking.slot_kind
         for sid in self.slots or ():
             if lot.slot_kind(sid) != kind:
