@@ -1,20 +1,27 @@
 """The world without pybullet: the vehicle model and box collisions, for fast route checks.
 
-Same interface as :class:`scenarios.sim.world.ParkingWorld` for the episode runner (``reset``,
-``step``, ``state``, ``time``, ``params``, ``spec``), but collisions are the footprint box
-against the scene's obstacle boxes (margin 0) and nothing renders. The expert's route
+Same interface as :class:`scenarios.sim.world.ParkingWorld` for the episode runner and the
+drivers (:class:`scenarios.core.types.World`: ``reset``, ``step``, ``state``, ``time``,
+``params``, ``spec``, the agents), but collisions are the footprint box against the scene's
+obstacle boxes (margin 0) and nothing renders. The expert's route
 check (:func:`controls.expert.simulate.simulate_route`) drives in it.
 """
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any, Iterable
+
 import numpy as np
 
 from scenarios.core import lot
-from scenarios.core.types import Collision, StepResult
 from scenarios.core.geometry import boxes_overlap_many
 from scenarios.core.scene import SceneSpec, obstacle_boxes, obstacles
+from scenarios.core.types import Collision, StepResult
 from scenarios.core.vehicle import VehicleParams, VehicleState, step as vehicle_step
+
+if TYPE_CHECKING:
+    from scenarios.core.agents import Agent
+    from scenarios.core.types import Command
 
 
 class KinematicWorld:
@@ -25,10 +32,10 @@ class KinematicWorld:
         self.boxes = obstacle_boxes(self.obstacles)
         self.state = VehicleState()
         self.time = 0.0
-        self.agents: tuple = ()
+        self.agents: tuple[Agent, ...] = ()
         self._static = self.boxes
 
-    def set_agents(self, agents) -> None:
+    def set_agents(self, agents: Iterable[Agent]) -> None:
         """The task's moving agents (scenarios.core.agents); a parked car one replaces is gone."""
         self.agents = tuple(agents)
         gone = {f"car {a.replaces}" for a in self.agents if a.replaces}
@@ -46,7 +53,7 @@ class KinematicWorld:
         self.time = 0.0
         return self.state
 
-    def step(self, command) -> StepResult:
+    def step(self, command: Command) -> StepResult:
         c = command
         self.state = vehicle_step(self.params, self.state, c.throttle, c.brake, c.steer,
                                   c.reverse, c.hand_brake)
@@ -78,5 +85,5 @@ class KinematicWorld:
     def __enter__(self) -> "KinematicWorld":
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: Any) -> None:
         self.close()
