@@ -141,11 +141,13 @@ class UnknownSlotError(ValueError):
 
 class ParkingKindError(UnknownSlotError):
     """A slot kind and a manoeuvre that make no :class:`ParkingKind` (one line why);
-    ``field`` names the wrong one: "kind" or "manoeuvre"."""
+    ``field`` names the wrong one, "kind" or "manoeuvre", and ``detail`` says what is wrong
+    with it (for a message that names the field itself: a schedule's ``block[0].kind``)."""
 
-    def __init__(self, field: str, message: str) -> None:
+    def __init__(self, field: str, message: str, detail: str = "") -> None:
         super().__init__(message)
         self.field = field
+        self.detail = detail or message
 
 
 class ParkingKind(str, enum.Enum):
@@ -172,11 +174,11 @@ class ParkingKind(str, enum.Enum):
     def of(cls, slot_kind: str = PERPENDICULAR, manoeuvre: str = "reverse-in") -> "ParkingKind":
         """The kind of (slot kind, manoeuvre); :class:`ParkingKindError` when there is none."""
         if slot_kind not in SLOT_KINDS:
-            raise ParkingKindError("kind", f"slot kind {slot_kind!r} unknown: use one of "
-                                   + ", ".join(SLOT_KINDS))
+            detail = f"{slot_kind!r} unknown: use one of {', '.join(SLOT_KINDS)}"
+            raise ParkingKindError("kind", f"slot kind {detail}", detail)
         if manoeuvre not in MANOEUVRES:
-            raise ParkingKindError("manoeuvre", f"manoeuvre {manoeuvre!r} unknown: use one of "
-                                   + ", ".join(MANOEUVRES))
+            detail = f"{manoeuvre!r} unknown: use one of {', '.join(MANOEUVRES)}"
+            raise ParkingKindError("manoeuvre", f"manoeuvre {detail}", detail)
         for k in cls:
             if k.slot_kind == slot_kind and k.manoeuvre == manoeuvre:
                 return k

@@ -166,7 +166,7 @@ def _parse_kind(b: dict, at: str, fail) -> lot.ParkingKind:
     try:
         return lot.ParkingKind.of(kind, b.get("manoeuvre", lot.REVERSE_IN))
     except lot.ParkingKindError as e:
-        fail(f"{at}.{e.field}", str(e))
+        fail(f"{at}.{e.field}", e.detail)
         raise  # fail raised already
 
 
