@@ -24,9 +24,10 @@ from collector.dataset.routefile import RouteFile, list_routes
 from collector.dataset.schemacheck import validate_route_file
 from scenarios.core import agents as ag
 from scenarios.core import lot
-from scenarios.sim.episode import Decision, EpisodeRules, EpisodeRunner, Stop
-from scenarios.tasks.presets import (PROTOCOLS, ScheduleError, get_schedule, parse_custom_schedule,
-                               protocol_schedule)
+from scenarios.sim.episode import EpisodeRules, EpisodeRunner
+from scenarios.core.types import Decision, Stop
+from scenarios.tasks.presets import PROTOCOLS, ScheduleError, get_schedule, protocol_schedule
+from scenarios.tasks.custom import parse_custom_schedule
 from scenarios.core.scene import generate_scene
 from scenarios.sim.world import ParkingWorld
 

@@ -11,7 +11,7 @@ from collector.dataset.routefile import RouteFile, list_routes
 from collector.dataset.schemacheck import validate_route_file
 from controls.command import PAPER_GRID
 from scenarios.core import goal
-from scenarios.tasks.presets import load_custom_schedule
+from scenarios.tasks.custom import load_custom_schedule
 from collector_helpers import FAST_ARGS, write_schedule
 
 

@@ -16,9 +16,8 @@ from controls.expert.styles import ExpertStyle, get_style
 from controls.expert.tracker import Speeds, Tracker, TrackerConfig
 from scenarios.core import lot
 from scenarios.core.clock import TICKS_PER_CONTROL
-from scenarios.sim.episode import CannotDrive, Decision, Observation
-from scenarios.sim.kinematic import obstacle_array
-from scenarios.core.scene import SceneSpec, obstacles
+from scenarios.core.types import CannotDrive, Decision, Observation
+from scenarios.core.scene import SceneSpec, obstacle_boxes, obstacles
 from scenarios.core.vehicle import VehicleParams, VehicleState
 
 SPEED_MARGIN = 0.97  # stay this fraction under the route's speed limit
@@ -57,8 +56,7 @@ class Expert:
         self.slot = lot.slot(target_slot)
         self.manoeuvre = manoeuvre
         self.goal = self.slot.goal_for(manoeuvre)
-        self.final_gear = lot.final_gear(manoeuvre)
-        self.parallel = self.slot.kind == lot.PARALLEL
+        self.parking = lot.ParkingKind.for_slot(target_slot, manoeuvre)
         self.start = start_pose
         self.style = get_style(style)
         self.speed_limit_kmh = speed_limit_kmh
@@ -73,16 +71,16 @@ class Expert:
 
     def plan(self) -> Plan:
         """The checked manoeuvre (computed once). Raises PlanningError if none fits."""
-        if self._plan is None and self.parallel:
+        if self._plan is None and self.parking.is_parallel:
             from controls.expert.parallel import plan_parallel
 
             self._plan = plan_parallel(self.replanner(), VehicleState(
                 self.start.x, self.start.y, self.start.yaw))
-        if self._plan is None and self.manoeuvre != lot.REVERSE_IN:
+        if self._plan is None and self.parking is lot.ParkingKind.NOSE_IN:
             self._plan = self.replanner().plan(
                 VehicleState(self.start.x, self.start.y, self.start.yaw), fast_path=False)
         if self._plan is None:
-            self._plan = plan_route(obstacle_array(obstacles(self.scene)), self.start,
+            self._plan = plan_route(obstacle_boxes(obstacles(self.scene)), self.start,
                                     self.slot.goal, self.style, self.params, self.speeds,
                                     self.config)
         return self._plan
@@ -91,8 +89,8 @@ class Expert:
         """A re-planner to this expert's goal (its rasters are kept between plans)."""
         from controls.expert.search import Replanner
 
-        return Replanner(obstacle_array(obstacles(self.scene)), self.goal, self.style,
-                         self.params, self.speeds, self.config, self.final_gear, self.parallel)
+        return Replanner(obstacle_boxes(obstacles(self.scene)), self.goal, self.style,
+                         self.params, self.speeds, self.config, self.parking)
 
     def act(self, state: VehicleState, t: float = 0.0, world=None) -> Command:
         """The tracker's command; with a ``world`` that has moving agents, held back (a
@@ -128,10 +126,10 @@ class Expert:
             return None
         from controls.expert.search import Replanner
 
-        obs = np.vstack([obstacle_array(obstacles(self.scene)), boxes])
+        obs = np.vstack([obstacle_boxes(obstacles(self.scene)), boxes])
         try:
             route = Replanner(obs, self.goal, self.style, self.params, self.speeds,
-                              self.config, self.final_gear, self.parallel).plan(state)
+                              self.config, self.parking).plan(state)
         except PlanningError:
             yielder.replanned(False, t)
             return None
