@@ -29,7 +29,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from collector.dashboard import CollectorDashboard  # noqa: E402
 from collector.status import Requests, RouteStatus, Status, StatusBoard  # noqa: E402
-from collector.window import DriverWindow, driver_view_rgb  # noqa: E402
+from collector.window import DriverWindow  # noqa: E402
+from scenarios.render.choice import driver_view_rgb  # noqa: E402
 from scenarios.core import lot  # noqa: E402
 from scenarios.render.cameras import CAMERAS  # noqa: E402
 from scenarios.core.scene import generate_scene  # noqa: E402
@@ -183,10 +184,10 @@ def main(argv=None) -> int:
                                      yaw=-math.pi / 2, v=1.2))
         w = bench_window(world, args.n, args.screenshots)
         print(f"renderer: {'EGL' if world.use_egl else 'TinyRenderer'}")
-        from scenarios.render import glrender
+        from scenarios.render import gl
 
         rates = {"pybullet": bench_view_rate(world, "pybullet")}
-        if glrender.gl_available():
+        if gl.gl_available():
             rates["gl"] = bench_view_rate(world, "gl")
         for name, r in rates.items():
             print(f"driver view, {name:8s} renderer: one view {r['one_view_ms']:6.2f} ms, "

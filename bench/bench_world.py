@@ -5,7 +5,7 @@
 State ticks: vehicle model + pose sync + pybullet collision query, the drive loop's
 per-tick cost; baseline = the pure vehicle model alone (no pybullet), same run.
 Camera frames: all four cameras (RGB + depth + classes) on a full scene while driving the
-aisle, at 400 x 300 and at the model's 112 x 112: the moderngl renderer (scenarios/render/glrender.py,
+aisle, at 400 x 300 and at the model's 112 x 112: the moderngl renderer (scenarios/render/gl/,
 with and without sun shadow maps) beside pybullet's EGL and TinyRenderer paths in the same run
 (the baselines; ratios printed). Driver's chase view (480 x 360 RGB): GL against pybullet EGL.
 Targets (2-core machine): >= 2000 state ticks/s; four cameras >= 50 frames/s at 400 x 300 and
@@ -68,10 +68,12 @@ def camera_fps(world: ParkingWorld, renderer: str, frames: int, size=(400, 300),
 
 
 def chase_fps(world: ParkingWorld, renderer: str, frames: int) -> float:
-    from collector.window import CHASE_CAMERA, driver_view_rgb
-    from scenarios.render import glrender
+    from collector.window import CHASE_CAMERA
+    from scenarios.render.choice import driver_view_rgb
 
-    draw = glrender.driver_view_rgb if renderer == "gl" else driver_view_rgb
+    def draw(world, cam):
+        return driver_view_rgb(world, cam, renderer="gl" if renderer == "gl" else "pybullet",
+                               shadows=True)
     world.reset(lot.Pose2D(lot.AISLE_X, 236.0, -1.5708))
     draw(world, CHASE_CAMERA)
     t = time.perf_counter()
@@ -92,10 +94,10 @@ def main() -> None:
     pure, world = state_ticks(a.ticks)
     print(f"state ticks/s: world {world:,.0f} (target >= 2000) | pure vehicle model {pure:,.0f}"
           f" | ratio world/pure {world / pure:.2f}")
-    from scenarios.render import glrender
+    from scenarios.render import gl
 
     with ParkingWorld(SPEC, renderer="auto") as w:
-        have_gl = glrender.gl_available()
+        have_gl = gl.gl_available()
         pb = "egl" if w.use_egl else "tiny"
         for size, target in (((400, 300), 50), ((112, 112), 100)):
             tiny = camera_fps(w, "tiny", max(3, a.frames // 4), size)
@@ -116,7 +118,7 @@ def main() -> None:
             print(f"driver chase view 480x360 RGB frames/s: GL {gl:.1f} (target >= 30) | "
                   f"pybullet {pb} {old:.1f} | ratio {gl / old:.2f}")
         else:
-            print(f"no GL context ({glrender.gl_error()}): GL rows skipped")
+            print(f"no GL context ({gl.gl_error()}): GL rows skipped")
 
 
 if __name__ == "__main__":

@@ -108,8 +108,9 @@ def hidden_fraction(scene, world, cam: CameraSpec, pose, hide=()) -> tuple[float
     against the car drawn with every other body left out. (0.0, 0) when the car is not in
     the view at all."""
     everything = frozenset(int(b) for b in scene.chunk_body)
-    _, _, alone = scene.render_cameras((cam,), pose, False, lens=False, hide=everything)[0]
-    _, _, seen = scene.render_cameras((cam,), pose, False, lens=False, hide=hide)[0]
+    moment = world.moment(pose)
+    _, _, alone = scene.render_cameras((cam,), moment, False, lens=False, hide=everything)[0]
+    _, _, seen = scene.render_cameras((cam,), moment, False, lens=False, hide=hide)[0]
     ref = int((alone == EGO_CLASS).sum())
     if ref == 0:
         return 0.0, 0

@@ -26,14 +26,14 @@ import numpy as np
 from collector import viewfmt
 from collector.status import Status
 from scenarios.core import lot
-from scenarios.render.cameras import CAMERAS, CameraSpec, project_points, pybullet_view
+from scenarios.render.cameras import CAMERAS, CameraSpec, project_points
+from scenarios.render.choice import driver_view_rgb, gl_scene, view_renderer
 from scenarios.sim.glprobe import apply_sdl_hints
 from scenarios.core.goal import HOLD_TIME_S
 from scenarios.render.lotmap import (MAP_X, MAP_Y, agent_shapes, box_corners_world, box_polygon,
                               heading_marker, lot_shapes, map_size, rect_to_map, target_box,
                               world_to_map)
 from scenarios.core.weather import shadow_polygons
-from scenarios.sim.world import quiet_stdout
 from scenarios.core.weather import weather as get_weather
 
 VIEWS = ("chase", "front")
@@ -157,27 +157,6 @@ def draw_agents(surf, world, px_per_m: float, offset=(0, 0)) -> None:
     if agents:
         for sh in agent_shapes(agents, world.agent_poses()):
             draw_map_shape(surf, sh, px_per_m, offset)
-
-
-def driver_view_rgb(world, cam: CameraSpec, pose=None, renderer: str = "pybullet") -> np.ndarray:
-    """RGB (H, W, 3) uint8 of one camera on the ego: ``renderer`` "gl" draws it with the GL
-    camera renderer (scenarios.render.glrender, no sun shadow map: a few ms), else the world's
-    pybullet client renders it (tens of ms on a software renderer).
-
-    Only the colour image: no depth conversion or class labels (those are for recording).
-    """
-    pose = pose or world.state
-    if renderer == "gl":
-        from scenarios.render import glrender
-
-        # a chase view is no camera lens: no rain drops on it
-        return glrender.scene_for(world).render_cameras((cam,), pose, False,
-                                                        lens=cam.name != "chase")[0][0]
-    view = world.view_matrix(*pybullet_view(cam, pose))
-    proj = world.projection_matrix(cam.vfov_deg, cam.width / cam.height, cam.near, cam.far)
-    with quiet_stdout():  # the first EGL render prints its banner on fd 1
-        rgba, _ = world.camera_image(cam.width, cam.height, view, proj)
-    return np.ascontiguousarray(rgba[..., :3])
 
 
 class DriverWindow:
@@ -337,10 +316,8 @@ class DriverWindow:
                     ghosts = occluders(world, self.camera, world.state)
                 classes = None
                 if self.view_renderer == "gl":
-                    from scenarios.render import glrender
-
-                    rgb, _, classes = glrender.scene_for(world).render_cameras(
-                        (self.camera,), world.state, False, lens=self.view != "chase",
+                    rgb, _, classes = gl_scene(world).render_cameras(
+                        (self.camera,), world.moment(), False, lens=self.view != "chase",
                         hide=frozenset(b for b, _ in ghosts))[0]
                 else:
                     rgb = driver_view_rgb(world, self.camera, renderer=self.view_renderer)
@@ -356,11 +333,8 @@ class DriverWindow:
         pygame.draw.rect(self.screen, PANEL, (x, y, w, h), 1)
 
     def _choose_view_renderer(self, world) -> None:
-        from scenarios.render.sensors import choose_camera_renderer
-
-        use_gl = getattr(world, "renderer", "auto") in ("auto", "gl") and \
-            choose_camera_renderer(world) == "gl"
-        self.view_renderer = "gl" if use_gl else "pybullet"
+        self.view_renderer = view_renderer(world)
+        use_gl = self.view_renderer == "gl"
         if self.view_period is None:
             self.view_period = 1.0 / (30.0 if use_gl else 10.0)
 

@@ -54,10 +54,12 @@ def world():
 
 @pytest.fixture(scope="module")
 def gl():
-    glrender = pytest.importorskip("scenarios.render.glrender")
-    if not glrender.gl_available():
-        pytest.skip(f"no GL context here: {glrender.gl_error()}")
-    return glrender
+    gl = pytest.importorskip("scenarios.render.gl")
+    if not gl.gl_available():
+        pytest.skip(f"no GL context here: {gl.gl_error()}")
+    from scenarios.render import choice
+
+    return choice
 
 
 def _render(world, pose=START, cams=FRONT, renderer="gl"):

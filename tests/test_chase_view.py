@@ -16,7 +16,8 @@ import pytest
 from collector.chase import hidden_fraction, occluders
 from collector.window import CHASE_CAMERA
 from controls.drivers import DriverConfig, make_driver
-from scenarios.render import glrender
+from scenarios.render import gl
+from scenarios.render.choice import gl_scene
 from scenarios.sim.episode import EpisodeRules, EpisodeRunner, Trajectory
 from scenarios.core.goal import Outcome
 from scenarios.tasks.presets import get_schedule
@@ -33,8 +34,8 @@ CAMERA = dataclasses.replace(CHASE_CAMERA, width=CHASE_CAMERA.width // 2,
 
 @pytest.fixture(scope="module", autouse=True)
 def needs_gl():
-    if not glrender.gl_available():
-        pytest.skip(f"no GL context here ({glrender.gl_error()})")
+    if not gl.gl_available():
+        pytest.skip(f"no GL context here ({gl.gl_error()})")
 
 
 def chase_hidden(spec, every: int = 1, last: int | None = None):
@@ -50,7 +51,7 @@ def chase_hidden(spec, every: int = 1, last: int | None = None):
         frames = list(range(0, len(poses), every))
         if last:
             frames = sorted(set(frames) | set(range(len(poses) - last, len(poses))))
-        scene_gl = glrender.scene_for(world)
+        scene_gl = gl_scene(world)
         out = []
         for k in frames:
             hide = frozenset(b for b, _ in occluders(world, CAMERA, poses[k]))

@@ -17,9 +17,9 @@ from scenarios.core.vehicle import VehicleState
 from scenarios.sim.world import GROUND, ROAD, TARGET_SLOT, ParkingWorld
 
 os.environ.setdefault("EGL_PLATFORM", "surfaceless")
-glrender = pytest.importorskip("scenarios.render.glrender")
-if not glrender.gl_available():
-    pytest.skip(f"no GL context here: {glrender.gl_error()}", allow_module_level=True)
+gl = pytest.importorskip("scenarios.render.gl")
+if not gl.gl_available():
+    pytest.skip(f"no GL context here: {gl.gl_error()}", allow_module_level=True)
 
 from scenarios.render.sensors import CameraRig  # noqa: E402
 
@@ -161,9 +161,9 @@ def test_scene_spec_records_the_condition_only_when_not_noon():
 
 
 def test_pybullet_renderer_keeps_noon_and_says_so_once():
-    from scenarios.render import sensors
+    from scenarios.render import choice
 
-    sensors._Warned.condition = False  # once a process: this test's process may have said it
+    choice.forget_warnings()  # once a process: this test's process may have said it
     with ParkingWorld(generate_scene(SEED, SLOT, 0, "night"), renderer="tiny") as w:
         with warnings.catch_warnings(record=True) as got:
             warnings.simplefilter("always")

@@ -38,10 +38,10 @@ ARGS = ["--driver", "expert", "--headless", "--no-tui", "--image-size", "48x36",
 
 
 def _gl_or_skip():
-    from scenarios.render import glrender
+    from scenarios.render import gl
 
-    if not glrender.gl_available():
-        pytest.skip(f"no GL context here: {glrender.gl_error()}")
+    if not gl.gl_available():
+        pytest.skip(f"no GL context here: {gl.gl_error()}")
 
 
 def test_a_block_with_a_condition_is_collected_and_recorded(capsys, tmp_path):

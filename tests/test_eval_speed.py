@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from scenarios.render import glrender
+from scenarios.render import gl
 from scenarios.render.cameras import CAMERAS
 
 REPO = Path(__file__).resolve().parents[1]
@@ -27,7 +27,7 @@ def _world():
     return make_world(task), task
 
 
-@pytest.mark.skipif(not glrender.gl_available(), reason="no GL context")
+@pytest.mark.skipif(not gl.gl_available(), reason="no GL context")
 @pytest.mark.parametrize("preset", ["cpu", "paper"])
 def test_cropped_cameras_give_the_policy_nearly_the_same_input(preset):
     import torch

@@ -1,4 +1,4 @@
-"""The moderngl camera renderer (scenarios/render/glrender.py) against pybullet's, on real worlds."""
+"""The moderngl camera renderer (scenarios/render/gl/) against pybullet's, on real worlds."""
 
 from __future__ import annotations
 
@@ -18,9 +18,10 @@ from scenarios.core.vehicle import VehicleState
 from scenarios.sim.world import SKY, ParkingWorld
 
 os.environ.setdefault("EGL_PLATFORM", "surfaceless")
-glrender = pytest.importorskip("scenarios.render.glrender")
-if not glrender.gl_available():
-    pytest.skip(f"no GL context here: {glrender.gl_error()}", allow_module_level=True)
+gl = pytest.importorskip("scenarios.render.gl")
+if not gl.gl_available():
+    pytest.skip(f"no GL context here: {gl.gl_error()}", allow_module_level=True)
+from scenarios.render import choice  # noqa: E402
 
 from scenarios.render.sensors import CameraRig  # noqa: E402
 
@@ -140,11 +141,11 @@ def test_driver_view_rgb():
                        width=160, height=120, hfov_deg=75.0, near=0.1, far=80.0)
     with ParkingWorld(generate_scene(3, "3-9", 0)) as w:
         w.reset(lot.start_pose("3-9", -4.8))
-        rgb = glrender.driver_view_rgb(w, chase)
+        rgb = choice.driver_view_rgb(w, chase, renderer="gl")
         assert rgb.shape == (120, 160, 3) and rgb.dtype == np.uint8
         assert len(np.unique(rgb.reshape(-1, 3), axis=0)) > 20
         eye = [lot.AISLE_X, 230.0, 20.0]
-        top = glrender.render_view(w, eye, [lot.AISLE_X, 225.0, 0.0], [0, 0, 1], 64, 48, 60.0)
+        top = choice.render_view(w, eye, [lot.AISLE_X, 225.0, 0.0], [0, 0, 1], 64, 48, 60.0)
         assert top.shape == (48, 64, 3)
 
 

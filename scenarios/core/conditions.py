@@ -2,7 +2,7 @@
 
 A condition is a second axis next to the sun presets of :mod:`scenarios.core.weather`: the weather
 keeps placing the streetlights' geometry shadows (the paper's protocol, under ``noon``), the
-condition says how the GL camera renderer (:mod:`scenarios.render.glrender`) lights and shades the
+condition says how the GL camera renderer (:mod:`scenarios.render.gl`) lights and shades the
 scene. It changes RGB only: depth and the semantic classes are the scene's geometry and do
 not depend on it. ``noon`` is the paper's look, drawn by exactly the programs that drew every
 committed image; every other condition is drawn by the same single pass with a few uniforms

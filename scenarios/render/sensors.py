@@ -1,9 +1,10 @@
 """Sensors: the four cameras (RGB, metric depth, semantic classes), the BEV ground truth,
 and the lot's top view.
 
-Camera images come from moderngl (:mod:`scenarios.render.glrender`: all cameras, RGB + depth +
-classes, in one pass) where a GL context can be made, else from pybullet (EGL when
-available, else TinyRenderer), with one warning. On pybullet's path the classes come from
+Camera images come from moderngl (:mod:`scenarios.render.gl`: all cameras, RGB + depth +
+classes, in one pass, drawn from the world's scene drawing) where a GL context can be made,
+else from pybullet (EGL when available, else TinyRenderer), with one warning
+(:mod:`scenarios.render.choice` chooses). On pybullet's path the classes come from
 back-projecting each pixel's depth into top-down label maps of the scene (:class:`LabelMaps`);
 the GL path draws the same classes straight from the surfaces.
 The BEV ground truth (200 x 200, 0.1 m, ego-centred; 0 background, 1 vehicle, 2 target
@@ -16,14 +17,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from scenarios.core import lot
 from scenarios.render.cameras import CAMERAS, CameraSpec, ego_to_world_matrix, pybullet_view
 from scenarios.core.geometry import ego_to_world, points_in_box, world_to_ego
-from scenarios.sim.world import (EGO, GROUND, MARKING, ROAD, SKY, STATIC, TARGET_SLOT,
-                             ParkingWorld, quiet_stdout)
+from scenarios.core.drawing import EGO, GROUND, MARKING, ROAD, SKY, STATIC, TARGET_SLOT
+from scenarios.render.choice import camera_renderer, gl_scene, noon_only
+from scenarios.sim.stdout import quiet_stdout
+
+if TYPE_CHECKING:
+    from scenarios.sim.world import ParkingWorld
 
 # Colours of the classes for colourised segmentation images (docs/world.md).
 CLASS_COLOURS = np.array([
@@ -47,12 +53,14 @@ BEV_CLASSES = ("background", "vehicle", "target_slot")
 class CameraFrame:
     rgb: np.ndarray  # (H, W, 3) uint8
     depth: np.ndarray  # (H, W) float32, metres along the optical axis
-    classes: np.ndarray  # (H, W) uint8, scenarios.sim.world.CLASS_NAMES
+    classes: np.ndarray  # (H, W) uint8, scenarios.core.drawing.CLASS_NAMES
 
 
 def _projection_matrix(cam: CameraSpec) -> list[float]:
-    return ParkingWorld.projection_matrix(cam.vfov_deg, cam.width / cam.height, cam.near,
-                                          cam.far)
+    import pybullet as p
+
+    return p.computeProjectionMatrixFOV(cam.vfov_deg, cam.width / cam.height, cam.near,
+                                        cam.far)
 
 
 LABEL_RES = 0.05  # m per cell of the label maps
@@ -70,7 +78,7 @@ class LabelMaps:
     under EGL and TinyRenderer.
     """
 
-    def __init__(self, world: ParkingWorld) -> None:
+    def __init__(self, world: "ParkingWorld") -> None:
         x0, x1, y0, y1 = TOPVIEW_BOUNDS
         self.x0, self.y0 = x0 - 8.0, y0 - 8.0
         self.nx = int((x1 + 8.0 - self.x0) / LABEL_RES)
@@ -142,63 +150,26 @@ class LabelMaps:
         return out
 
 
-class _Warned:
-    condition = False
-
-
-def _noon_only(world: ParkingWorld) -> None:
-    """pybullet's renderers draw noon whatever the world's condition: say so, once a process."""
-    name = getattr(world, "condition", "noon")
-    if name != "noon" and not _Warned.condition:
-        import warnings
-
-        warnings.warn(f"condition {name!r} is drawn by the GL camera renderer only; pybullet's "
-                      f"renderer ({'egl' if world.use_egl else 'tiny'}) draws noon",
-                      RuntimeWarning, stacklevel=3)
-        _Warned.condition = True
-
-
-def choose_camera_renderer(world: ParkingWorld, renderer: str | None = None) -> str:
-    """'gl', 'egl' or 'tiny': what draws the cameras of ``world``.
-
-    ``renderer`` (default: the world's own option) 'auto' takes GL where a context can be
-    made, else pybullet's renderer with one warning; 'gl' requires GL; 'egl' / 'tiny' never
-    touch GL.
-    """
-    renderer = renderer or getattr(world, "renderer", "auto")
-    if renderer in ("auto", "gl"):
-        from scenarios.render import glrender
-
-        if glrender.gl_available():
-            return "gl"
-        if renderer == "gl":
-            raise RuntimeError(f"the GL renderer was requested but {glrender.gl_error()}")
-        glrender.warn_fallback(glrender.gl_error() or "no context")
-    return "egl" if world.use_egl else "tiny"
-
-
 class CameraRig:
     """Renders a set of cameras mounted on the ego of a :class:`ParkingWorld`.
 
-    ``renderer``: None follows the world's option (see :func:`choose_camera_renderer`).
+    ``renderer``: None follows the world's option (:func:`scenarios.render.choice.camera_renderer`).
     ``sun_shadows``: shadow-mapped sun shadows on the GL path (the geometry shadows of the
     streetlights are drawn on every path).
     """
 
-    def __init__(self, world: ParkingWorld, cameras: tuple[CameraSpec, ...] = CAMERAS,
+    def __init__(self, world: "ParkingWorld", cameras: tuple[CameraSpec, ...] = CAMERAS,
                  renderer: str | None = None, sun_shadows: bool = True) -> None:
         self.world = world
         self.cameras = cameras
         self.sun_shadows = sun_shadows
-        self.renderer = choose_camera_renderer(world, renderer)
+        self.renderer = camera_renderer(world, renderer)
         world.camera_renderer = self.renderer
         self._proj = {c.name: _projection_matrix(c) for c in cameras}
         self._rays: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self._light = world.weather.sun_direction.tolist()
         if self.renderer == "gl":
-            from scenarios.render import glrender
-
-            self._gl = glrender.scene_for(world)
+            self._gl = gl_scene(world)
             self.labels = None
             return
         self._gl = None
@@ -208,13 +179,13 @@ class CameraRig:
 
     def render_camera(self, cam: CameraSpec, pose=None) -> CameraFrame:
         if self._gl is not None:
-            rgb, depth, classes = self._gl.render_cameras((cam,), pose or self.world.state,
+            rgb, depth, classes = self._gl.render_cameras((cam,), self.world.moment(pose),
                                                           self.sun_shadows)[0]
             return CameraFrame(rgb, depth, classes)
         return self._render_pybullet(cam, pose)
 
     def _render_pybullet(self, cam: CameraSpec, pose=None) -> CameraFrame:
-        _noon_only(self.world)
+        noon_only(self.world)
         pose = pose or self.world.state
         view = self.world.view_matrix(*pybullet_view(cam, pose))
         rgba, zbuf = self.world.camera_image(cam.width, cam.height, view, self._proj[cam.name],
@@ -247,7 +218,7 @@ class CameraRig:
         that saves work: the GL path then neither draws nor reads them back, pybullet's
         skips the labelling."""
         if self._gl is not None:  # every camera in one pass
-            frames = self._gl.render_cameras(self.cameras, pose or self.world.state,
+            frames = self._gl.render_cameras(self.cameras, self.world.moment(pose),
                                              self.sun_shadows, rgb_only=rgb_only)
             return {c.name: CameraFrame(*f) for c, f in zip(self.cameras, frames)}
         if rgb_only:
@@ -255,7 +226,7 @@ class CameraRig:
         return {c.name: self.render_camera(c, pose) for c in self.cameras}
 
     def _render_pybullet_rgb(self, cam: CameraSpec, pose=None) -> CameraFrame:
-        _noon_only(self.world)
+        noon_only(self.world)
         pose = pose or self.world.state
         view = self.world.view_matrix(*pybullet_view(cam, pose))
         rgba, _ = self.world.camera_image(cam.width, cam.height, view, self._proj[cam.name],
@@ -269,14 +240,15 @@ class CameraRig:
         return np.stack([c.extrinsics() for c in self.cameras]).astype(np.float32)
 
 
-def agent_label_boxes(world: ParkingWorld) -> np.ndarray | None:
+def agent_label_boxes(world: "ParkingWorld") -> np.ndarray | None:
     """(M, 7) [x, y, yaw, half length, half width, height, class] of the world's visible
     agents now (None without agents): how pybullet's path labels them."""
     if not getattr(world, "agents", ()):
         return None
     rows = [(x, y, yaw, a.half_length, a.half_width, a.height, cls)
-            for a, (x, y, yaw, vis), (_, _, cls) in zip(world.agents, world.agent_poses(),
-                                                        world.agent_visuals) if vis > 0.5]
+            for a, (x, y, yaw, vis), cls in zip(world.agents, world.agent_poses(),
+                                                (d.cls for d in world.agent_drawings))
+            if vis > 0.5]
     return np.array(rows, dtype=float).reshape(-1, 7)
 
 
@@ -422,7 +394,7 @@ TOPVIEW_BOUNDS = (lot.LOT_X_MIN - 4.0, lot.LOT_X_MAX + 4.0, lot.LOT_Y_MIN - 4.0,
                   lot.ROAD_Y_MAX + 1.0)
 
 
-def render_topview(world: ParkingWorld, px_per_m: float = 10.0) -> tuple[np.ndarray, dict]:
+def render_topview(world: "ParkingWorld", px_per_m: float = 10.0) -> tuple[np.ndarray, dict]:
     """An orthographic image of the whole lot from above (world x to the right, y up).
 
     Returns (rgb, mapping) where mapping holds the bounds and scale to draw on it.
@@ -465,5 +437,5 @@ def sky_mask(classes: np.ndarray) -> np.ndarray:
 
 __all__ = ["CameraRig", "CameraFrame", "bev_ground_truth", "bev_cell_centres", "render_topview",
            "world_to_topview", "colourise_classes", "colourise_depth", "CLASS_COLOURS",
-           "MARKING", "BEV_SIZE", "BEV_RES", "choose_camera_renderer", "agent_boxes",
+           "MARKING", "BEV_SIZE", "BEV_RES", "agent_boxes",
            "agent_label_boxes"]

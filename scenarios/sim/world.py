@@ -25,33 +25,21 @@ import warnings
 import numpy as np
 
 from scenarios.core import lot
-from scenarios.core.agents import CAR as AGENT_CAR
 from scenarios.core.agents import GONE_Z, GRID_S, poses_at
 from scenarios.tools.cliutil import RENDERERS  # the one list of renderers
 from scenarios.sim.episode import Collision, StepResult  # the step type both worlds return
-from scenarios.core.scene import EGO_COLOUR, EGO_MODEL, CarModel, Obstacle, SceneSpec, obstacles
+from scenarios.core.bodies import (EGO_COLLISION_Z, SHADOW_FACTOR, SHADOW_Z,  # noqa: F401
+                                   agent_body, scene_drawing)
+from scenarios.core.drawing import (CLASS_NAMES, EGO, GROUND, MARKING, PEDESTRIAN,  # noqa: F401
+                                    ROAD, SKY, STATIC, TARGET_SLOT, VEHICLE, AgentBody, Body,
+                                    Box, Moment, Role, SceneDrawing, ego_pose)
+from scenarios.core.scene import EGO_MODEL, Obstacle, SceneSpec, obstacles
 from scenarios.core.vehicle import VehicleParams, VehicleState, step as vehicle_step
 from scenarios.core.weather import shadow_boxes, weather as get_weather
+from scenarios.sim.stdout import quiet_stdout
 
-# Semantic classes of the camera segmentation (docs/world.md).
-CLASS_NAMES = ("sky", "ground", "road", "marking", "vehicle", "ego", "static", "target_slot",
-               "pedestrian")
-SKY, GROUND, ROAD, MARKING, VEHICLE, EGO, STATIC, TARGET_SLOT, PEDESTRIAN = range(9)
+_quiet_stdout = quiet_stdout
 
-ASPHALT = (0.36, 0.36, 0.37, 1)
-ROAD_ASPHALT = (0.25, 0.25, 0.26, 1)
-GRASS = (0.33, 0.42, 0.27, 1)
-PAINT = (0.93, 0.93, 0.90, 1)
-KERB = (0.70, 0.70, 0.68, 1)
-POLE = (0.45, 0.47, 0.50, 1)
-LAMP = (0.95, 0.92, 0.75, 1)
-SHADOW_FACTOR = 0.45  # shadowed asphalt = asphalt x this
-SKIN = (0.80, 0.62, 0.50, 1)
-TROUSERS = (0.18, 0.20, 0.28, 1)
-GLASS = (0.12, 0.16, 0.22, 1)
-TYRE = (0.05, 0.05, 0.05, 1)
-
-EGO_COLLISION_Z = (0.08, 1.45)  # m, bottom and top of the ego's collision box
 # Renderers: auto (GL cameras where a context can be made, else pybullet's), gl (moderngl
 # cameras, required), egl / tiny (pybullet's EGL plugin or TinyRenderer for everything).
 MAX_SHAPES = 16  # pybullet's limit of shapes in one visual shape array (more crashes it)
@@ -62,47 +50,6 @@ class _RendererChoice:
 
     egl_ok: bool | None = None
     warned = False
-
-
-@contextlib.contextmanager
-def _quiet_stdout():
-    """Silence C-level stdout (pybullet and its EGL plugin print banners on fd 1).
-
-    Works on file descriptor 1 itself, not on ``sys.stdout`` (which a TUI or a test
-    runner may have replaced); where fd 1 cannot be duplicated it silences nothing.
-    """
-    try:
-        sys.stdout.flush()
-    except (AttributeError, OSError, ValueError):
-        pass
-    try:
-        saved = os.dup(1)
-    except OSError:
-        yield
-        return
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 1)
-        yield
-    finally:
-        _libc_fflush()
-        os.dup2(saved, 1)
-        os.close(saved)
-        os.close(devnull)
-
-
-def _libc_fflush() -> None:
-    try:
-        import ctypes
-
-        ctypes.CDLL(None).fflush(None)
-    except (OSError, AttributeError):
-        pass
-
-
-def quiet_stdout():
-    """Public alias: wrap calls into pybullet that print to the C stdout."""
-    return _quiet_stdout()
 
 
 def _connect(renderer: str):
@@ -189,7 +136,7 @@ class ParkingWorld:
         # How the GL cameras light the scene (scenarios.core.conditions); pybullet's renderers
         # draw noon whatever it says (one warning, scenarios.render.sensors).
         self.condition = getattr(spec, "condition", "noon")
-        # 'gl' draws the cameras with moderngl (scenarios.render.glrender) and keeps pybullet's EGL
+        # 'gl' draws the cameras with moderngl (scenarios.render.gl) and keeps pybullet's EGL
         # plugin for the other views; 'auto' is 'gl' where a GL context can be made.
         self.client, self.use_egl = _connect("auto" if renderer == "gl" else renderer)
         self._plugin = getattr(self.client, '_egl_plugin', -1)
@@ -204,18 +151,18 @@ class ParkingWorld:
         self.marking_boxes: list[tuple[float, float, float, float, float]] = []
         self.ego_model = EGO_MODEL
         self.body_obstacle: dict[int, Obstacle] = {}
-        # (body, shapes, base position, yaw, class) of every body: scenarios.render.glrender
-        # builds its meshes from exactly these shapes
-        self.visual_bodies: list[tuple[int, list[dict], tuple, float, int]] = []
+        self.shadow_bodies: list[int] = []
+        # What a renderer draws (scenarios.core.drawing): the bodies pybullet's are made of
+        self.drawing: SceneDrawing = scene_drawing(spec)
         self.shadows_visible = True
         self.camera_renderer = "egl" if self.use_egl else "tiny"  # set by CameraRig
         self.renderer = renderer
-        self._gl_scene = None
-        # Moving agents of the current task (set_agents): their bodies, (body, shapes, class)
-        # for the GL meshes, and the parked car's body one of them replaces (hidden)
+        self._kept: dict = {}  # keep(): what renders this world, released on close
+        # Moving agents of the current task (set_agents): their bodies, their shapes for a
+        # renderer, and the parked car's body one of them replaces (hidden)
         self.agents: tuple = ()
         self.agent_bodies: list[int] = []
-        self.agent_visuals: list[tuple[int, list[dict], int]] = []
+        self.agent_drawings: tuple[AgentBody, ...] = ()
         self.hidden_bodies: frozenset[int] = frozenset()
         self._agents_synced_at: float | None = None
         self._build()
@@ -232,13 +179,13 @@ class ParkingWorld:
         self._sync_ego()
 
     # ----------------------------------------------------------------- building
-    def _visual_body(self, shapes: list[dict], pos, yaw: float = 0.0, cls: int = GROUND,
-                     collision: dict | None = None) -> int:
+    def _make_body(self, body: Body) -> int:
+        """The pybullet body of one body of the scene drawing (its id is the body's key)."""
         pb = self.client
-        if len(shapes) > MAX_SHAPES:
-            raise ValueError(f"at most {MAX_SHAPES} shapes per body (got {len(shapes)})")
-        kw = self._shape_arrays(shapes)
-        if len(shapes) == 1 and kw["shapeTypes"][0] == pb.GEOM_BOX:
+        if len(body.shapes) > MAX_SHAPES:
+            raise ValueError(f"at most {MAX_SHAPES} shapes per body (got {len(body.shapes)})")
+        kw = self._shape_arrays(body.shapes)
+        if len(body.shapes) == 1 and kw["shapeTypes"][0] == pb.GEOM_BOX:
             # single boxes (ground, paint, shadows) are matte: no specular glare on EGL
             vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=kw["halfExtents"][0],
                                        rgbaColor=kw["rgbaColors"][0], specularColor=[0, 0, 0],
@@ -247,134 +194,52 @@ class ParkingWorld:
         else:
             vis = pb.createVisualShapeArray(**kw)
         col = -1
-        if collision is not None:
-            col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=collision["half"],
-                                          collisionFramePosition=collision.get("pos", [0, 0, 0]))
-        body = pb.createMultiBody(0, col, vis, list(pos),
-                                  pb.getQuaternionFromEuler([0, 0, yaw]))
-        self.body_class[body] = cls
-        self.visual_bodies.append((body, shapes, tuple(pos), float(yaw), cls))  # GL meshes
-        return body
+        if body.collision is not None:
+            col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=list(body.collision.half),
+                                          collisionFramePosition=list(body.collision.pos))
+        made = pb.createMultiBody(0, col, vis, list(body.pos),
+                                  pb.getQuaternionFromEuler([0, 0, body.yaw]))
+        if made != body.key:
+            raise RuntimeError(f"pybullet numbered body {body.key} as {made}: a world's client "
+                               "must be fresh")
+        self.body_class[made] = body.cls
+        return made
 
-    def _shape_arrays(self, shapes: list[dict]) -> dict:
+    def _shape_arrays(self, shapes) -> dict:
         """pybullet's createVisualShapeArray arguments for ``shapes``."""
+        pb = self.client
         kw: dict = {k: [] for k in ("shapeTypes", "halfExtents", "radii", "lengths",
                                      "rgbaColors", "visualFramePositions",
                                      "visualFrameOrientations")}
         for s in shapes:
-            kw["shapeTypes"].append(s.get("type", self.client.GEOM_BOX))
-            kw["halfExtents"].append(s.get("half", [0.1, 0.1, 0.1]))
-            kw["radii"].append(s.get("radius", 0.1))
-            kw["lengths"].append(s.get("length", 0.1))
-            kw["rgbaColors"].append(list(s["rgba"]))
-            kw["visualFramePositions"].append(list(s.get("pos", [0, 0, 0])))
-            kw["visualFrameOrientations"].append(list(s.get("orn", [0, 0, 0, 1])))
+            box = isinstance(s, Box)
+            kw["shapeTypes"].append(pb.GEOM_BOX if box else pb.GEOM_CYLINDER)
+            kw["halfExtents"].append(list(s.half) if box else [0.1, 0.1, 0.1])
+            kw["radii"].append(0.1 if box else s.radius)
+            kw["lengths"].append(0.1 if box else s.length)
+            kw["rgbaColors"].append(list(s.rgba))
+            kw["visualFramePositions"].append(list(s.pos))
+            kw["visualFrameOrientations"].append(list(s.orn))
         return kw
-
-    def _car_shapes(self, m: CarModel, colour) -> list[dict]:
-        pb = self.client
-        rgba = (*colour, 1)
-        body_h = (m.body_height - m.ground_clearance) / 2
-        cab_h = (m.cabin_height - m.body_height) / 2
-        shapes = [
-            {"half": [m.length / 2, m.width / 2, body_h], "rgba": rgba,
-             "pos": [0, 0, m.ground_clearance + body_h]},
-            {"half": [m.length * m.cabin_length / 2, m.width * 0.42, cab_h], "rgba": GLASS,
-             "pos": [m.length * m.cabin_offset, 0, m.body_height + cab_h]},
-            {"half": [m.length * m.cabin_length / 2 - 0.05, m.width * 0.43, 0.04], "rgba": rgba,
-             "pos": [m.length * m.cabin_offset, 0, m.cabin_height - 0.02]},
-        ]
-        r = 0.34
-        wheel_orn = pb.getQuaternionFromEuler([math.pi / 2, 0, 0])
-        for sx in (1, -1):
-            for sy in (1, -1):
-                shapes.append({"type": pb.GEOM_CYLINDER, "radius": r, "length": 0.22,
-                               "rgba": TYRE, "orn": wheel_orn,
-                               "pos": [sx * m.length * 0.31, sy * (m.width / 2 - 0.1), r]})
-        return shapes
-
-    @staticmethod
-    def _pedestrian_shapes(agent) -> list[dict]:
-        """Legs, torso and head as boxes (the GL meshes and pybullet's are the same)."""
-        h = agent.height
-        hl, hw = agent.half_length, agent.half_width
-        return [
-            {"half": [hl * 0.6, hw * 0.6, h * 0.24], "rgba": TROUSERS, "pos": [0, 0, h * 0.24]},
-            {"half": [hl * 0.8, hw, h * 0.17], "rgba": (*agent.colour, 1),
-             "pos": [0, 0, h * 0.48 + h * 0.17]},
-            {"half": [0.11, 0.1, 0.12], "rgba": SKIN, "pos": [0, 0, h - 0.12]},
-        ]
 
     def _build(self) -> None:
         pb = self.client
         pb.setGravity(0, 0, 0)
-        cx, cy = (lot.LOT_X_MIN + lot.LOT_X_MAX) / 2, (lot.LOT_Y_MIN + lot.LOT_Y_MAX) / 2
-        # Ground around the lot, the lot's asphalt, the road beside it.
-        self._visual_body([{"half": [120, 120, 0.05], "rgba": GRASS}], [cx, cy, -0.06])
-        self._visual_body([{"half": [(lot.LOT_X_MAX - lot.LOT_X_MIN) / 2,
-                                      (lot.LOT_Y_MAX - lot.LOT_Y_MIN) / 2, 0.005],
-                            "rgba": ASPHALT}], [cx, cy, -0.005])
-        road_c = [(lot.ROAD_X_MIN + lot.ROAD_X_MAX) / 2, (lot.ROAD_Y_MIN + lot.ROAD_Y_MAX) / 2]
-        road_half = [(lot.ROAD_X_MAX - lot.ROAD_X_MIN) / 2, (lot.ROAD_Y_MAX - lot.ROAD_Y_MIN) / 2]
-        dash_x = np.arange(lot.ROAD_X_MIN + 2, lot.ROAD_X_MAX - 2, 6.0)
-        dashes = [{"half": [1.5, 0.08, 0.002], "rgba": PAINT,
-                   "pos": [x - road_c[0], 0, 0.002]} for x in dash_x]
-        self.marking_boxes += [(float(x), road_c[1], 0.0, 1.5, 0.08) for x in dash_x]
-        self._visual_body([{"half": [*road_half, 0.005], "rgba": ROAD_ASPHALT,
-                            "pos": [0, 0, -0.005]}], [*road_c, 0.0], cls=ROAD)
-        for d in dashes:
-            self._visual_body([{"half": d["half"], "rgba": PAINT}],
-                              [d["pos"][0] + road_c[0], road_c[1], 0.002], cls=MARKING)
-        # Sun shadows as ground geometry (shadowed asphalt), under the paint.
-        # (pybullet's EGL path cannot load procedural meshes, and the shadows are rectangles)
-        shade = tuple(c * SHADOW_FACTOR for c in ASPHALT[:3]) + (1,)
-        self.shadow_bodies = [
-            self._visual_body([{"half": [hl, hw, 0.0015], "rgba": shade}], [x, y, 0.003], yaw,
-                              cls=GROUND)
-            for x, y, yaw, hl, hw in shadow_boxes(self.weather)]
-        # Painted slot lines, one body per 16 segments.
-        segs = lot.slot_lines(lot.has_bays(self.spec.target_slot))
-        for x0, y0, x1, y1 in segs:
-            length = math.hypot(x1 - x0, y1 - y0)
-            yaw = math.atan2(y1 - y0, x1 - x0)
-            self.marking_boxes.append(((x0 + x1) / 2, (y0 + y1) / 2, yaw, length / 2 + 0.06,
-                                       0.06))
-            self._visual_body([{"half": [length / 2 + 0.06, 0.06, 0.002], "rgba": PAINT}],
-                              [(x0 + x1) / 2, (y0 + y1) / 2, 0.006], yaw, cls=MARKING)
-        # Obstacles: kerbs, streetlights, parked cars (each its own body, for "which was hit").
-        for ob in obstacles(self.spec):
-            if ob.kind == "kerb":
-                half = [ob.half_length, ob.half_width, ob.height / 2]
-                body = self._visual_body([{"half": half, "rgba": KERB}], [ob.x, ob.y, ob.height / 2],
-                                         ob.yaw, STATIC, collision={"half": half})
-            elif ob.kind == "pole":
-                light = lot.STREETLIGHTS[int(ob.name.split()[-1])]
-                hx, hy, hz = (v / 2 for v in light.head_size)
-                shapes = [{"type": pb.GEOM_CYLINDER, "radius": light.pole_radius,
-                           "length": light.height, "rgba": POLE, "pos": [0, 0, light.height / 2]},
-                          {"half": [hx, hy, hz], "rgba": LAMP, "pos": [0, 0, light.height]}]
-                body = self._visual_body(shapes, [ob.x, ob.y, 0], 0.0, STATIC,
-                                         collision={"half": [ob.half_length, ob.half_width,
-                                                             light.height / 2],
-                                                    "pos": [0, 0, light.height / 2]})
-            else:
-                car = next(p for p in self.spec.parked if f"car {p.slot}" == ob.name)
-                m = car.car_model
-                body = self._visual_body(self._car_shapes(m, car.colour), [ob.x, ob.y, 0], ob.yaw,
-                                         VEHICLE, collision={"half": [m.length / 2, m.width / 2,
-                                                                      m.height / 2],
-                                                             "pos": [0, 0, m.height / 2]})
-            self.body_obstacle[body] = ob
+        by_name = {ob.name: ob for ob in obstacles(self.spec)}
+        for body in self.drawing.bodies:
+            made = self._make_body(body)
+            if body.role is Role.SHADOW:
+                self.shadow_bodies.append(made)
+            elif body.obstacle:
+                self.body_obstacle[made] = by_name[body.obstacle]
+            elif body.role is Role.EGO:
+                self.ego = made
+        self.marking_boxes = list(self.drawing.markings)
         self._obstacle_bodies = np.array(list(self.body_obstacle), dtype=int)
         self._obstacle_xy = np.array([[o.x, o.y] for o in self.body_obstacle.values()])
         self._obstacle_radius = np.array([math.hypot(o.half_length, o.half_width)
                                           for o in self.body_obstacle.values()])
-        # The ego car.
         m = EGO_MODEL
-        z0, z1 = EGO_COLLISION_Z
-        self.ego = self._visual_body(self._car_shapes(m, EGO_COLOUR), [0, 0, 0], 0.0, EGO,
-                                     collision={"half": [m.length / 2, m.width / 2, (z1 - z0) / 2],
-                                                "pos": [0, 0, (z0 + z1) / 2]})
         self._ego_radius = math.hypot(m.length / 2, m.width / 2)
         self._near_index = np.arange(len(self._obstacle_bodies))
         self._agent_radius = np.zeros(0)
@@ -404,23 +269,17 @@ class ParkingWorld:
             ob = self.body_obstacle[body]
             pb.resetBasePositionAndOrientation(body, [ob.x, ob.y, 0.0],
                                                pb.getQuaternionFromEuler([0, 0, ob.yaw]))
-        self.agents, self.agent_bodies, self.agent_visuals = tuple(agents), [], []
+        self.agents, self.agent_bodies = tuple(agents), []
+        self.agent_drawings = tuple(agent_body(a) for a in self.agents)
         hidden = set()
-        for a in self.agents:
-            if a.kind == AGENT_CAR:
-                from scenarios.core.scene import CAR_MODEL_BY_NAME
-
-                shapes, cls = self._car_shapes(CAR_MODEL_BY_NAME[a.model], a.colour), VEHICLE
-            else:
-                shapes, cls = self._pedestrian_shapes(a), PEDESTRIAN
-            vis = pb.createVisualShapeArray(**self._shape_arrays(shapes))
+        for a, drawn in zip(self.agents, self.agent_drawings):
+            vis = pb.createVisualShapeArray(**self._shape_arrays(drawn.shapes))
             col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[a.half_length, a.half_width,
                                                                     a.height / 2],
                                           collisionFramePosition=[0, 0, a.height / 2])
             body = pb.createMultiBody(0, col, vis, [0, 0, GONE_Z])
-            self.body_class[body] = cls
+            self.body_class[body] = drawn.cls
             self.agent_bodies.append(body)
-            self.agent_visuals.append((body, shapes, cls))
             for b, ob in self.body_obstacle.items():
                 if a.replaces and ob.name == f"car {a.replaces}":
                     hidden.add(b)
@@ -472,8 +331,22 @@ class ParkingWorld:
         self.shadows_visible = bool(visible)
         for body, (x, y, yaw, _, _) in zip(self.shadow_bodies, shadow_boxes(self.weather)):
             self.client.resetBasePositionAndOrientation(
-                body, [x, y, 0.003 if visible else -1.0],
+                body, [x, y, SHADOW_Z if visible else -1.0],
                 self.client.getQuaternionFromEuler([0, 0, yaw]))
+
+    def moment(self, pose=None) -> Moment:
+        """What a renderer draws now (scenarios.core.drawing): the ego at ``pose`` (default:
+        its state), the agents at the world's time, the condition, the shadows shown."""
+        return Moment(ego_pose(self.state if pose is None else pose), self.condition,
+                      self.agent_drawings, self.agent_poses(), self.hidden_bodies,
+                      self.shadows_visible)
+
+    def keep(self, name: str, make):
+        """The object ``make()`` built on the first call with ``name`` (a renderer's scene
+        of this world), kept until :meth:`close`, which calls its ``release()``."""
+        if name not in self._kept:
+            self._kept[name] = make()
+        return self._kept[name]
 
     def set_state(self, state: VehicleState) -> None:
         """Place the ego at a recorded state (re-rendering, tests)."""
@@ -577,9 +450,9 @@ class ParkingWorld:
         }
 
     def close(self) -> None:
-        if self._gl_scene is not None:
-            self._gl_scene.release()
-            self._gl_scene = None
+        kept, self._kept = self._kept, {}
+        for obj in kept.values():
+            obj.release()
         try:
             with _quiet_stdout():
                 self.client.disconnect()

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scenarios.render import glrender
+from scenarios.render.choice import render_view
 from scenarios.core.agents import for_task
 from scenarios.tasks.presets import protocol_schedule
 from scenarios.core.scene import generate_scene
@@ -38,8 +38,7 @@ def main() -> None:
     p = r.start_pose
     c, s = math.cos(p.yaw), math.sin(p.yaw)
     eye = [p.x - 7.0 * c, p.y - 7.0 * s, 4.0]
-    chase = glrender.render_view(w, eye, [p.x + 6.0 * c, p.y + 6.0 * s, 0.5], [0, 0, 1],
-                                 640, 360, 60)
+    chase = render_view(w, eye, [p.x + 6.0 * c, p.y + 6.0 * s, 0.5], [0, 0, 1], 640, 360, 60)
     cv2.imwrite(str(OUT / "chase.png"), chase[..., ::-1])
     bg = video.top_view_background(w.spec.to_dict(), r.target_slot, w.agents)
     ego = np.zeros((1, 6))

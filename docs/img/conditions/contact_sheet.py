@@ -12,7 +12,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from collector.window import CHASE_CAMERA
-from scenarios.render import glrender
+from scenarios.render.choice import gl_scene
 from scenarios.core import lot
 from scenarios.render.cameras import CAMERAS
 from scenarios.core.conditions import NAMES
@@ -37,8 +37,8 @@ def main() -> None:
         for name in NAMES:
             w.set_condition(name)
             frames = rig.render()
-            chase = glrender.scene_for(w).render_cameras((CHASE_CAMERA,), w.state, False,
-                                                        rgb_only=True, lens=False)[0][0]
+            chase = gl_scene(w).render_cameras((CHASE_CAMERA,), w.moment(), False,
+                                               rgb_only=True, lens=False)[0][0]
             tiles = [small(frames[c.name].rgb, 200) for c in CAMERAS] + [small(chase, 200)]
             row = np.hstack([np.pad(t, ((0, 0), (0, 3), (0, 0)), constant_values=255)
                              for t in tiles])

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from collector.window import CHASE_CAMERA, driver_view_rgb
-from scenarios.render import glrender
+from collector.window import CHASE_CAMERA
+from scenarios.render.choice import driver_view_rgb
 from scenarios.core import lot
 from scenarios.render.cameras import CAMERAS
 from scenarios.core.scene import generate_scene
@@ -47,7 +47,7 @@ def main() -> None:
             rows.append(np.full((4, rows[-1].shape[1], 3), 255, np.uint8))
         Image.fromarray(np.vstack(rows[:-1])).save(OUT / "cameras_old_new.png", optimize=True)
         a = driver_view_rgb(w, CHASE_CAMERA)
-        b = glrender.driver_view_rgb(w, CHASE_CAMERA)
+        b = driver_view_rgb(w, CHASE_CAMERA, renderer="gl", shadows=True)
         Image.fromarray(np.hstack([half(a), gap(180), half(b)])).save(OUT / "chase_old_new.png",
                                                                       optimize=True)
     # Shadows: weather 1 (streetlight shadow on 3-10), the left camera over row 3.
