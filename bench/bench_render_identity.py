@@ -1,0 +1,157 @@
+"""Pixel identity of the renderer before and after a change: the four cameras' RGB, depth
+and classes and the BEV of a sample of recorded routes, drawn by two source trees.
+
+    python bench/bench_render_identity.py --base /path/to/old/tree [--data data/full/gen2b]
+        [--routes 6] [--frames 3] [--out /tmp/identity]
+
+Each tree renders in a process of its own (PYTHONPATH set to it), through the API both
+have: a ParkingWorld of the route's scene, a CameraRig at the route's image size, the
+recorded poses, ``bev_ground_truth``. Drawn per route: the GL path under the route's own
+condition and under one other condition (night, rain, dusk, fog, overcast in turn), and
+on the first two routes pybullet's TinyRenderer. This tree also draws the GL frames from
+the states alone (scenarios/render/replay.py, no world). Every array is compared to the
+bit; the output lists each comparison and the count of differing values.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+OTHER_CONDITIONS = ("night", "rain", "dusk", "fog", "overcast")
+NAMES = ("front", "left", "right", "rear")
+
+
+def _sample(data: Path, n_routes: int) -> list[Path]:
+    paths = sorted(data.glob("gen2b-*.h5"))
+    if not paths:
+        sys.exit(f"no gen2b-*.h5 routes under {data}")
+    step = max(1, len(paths) // n_routes)
+    return paths[::step][:n_routes]
+
+
+def _frames(n: int, k: int) -> list[int]:
+    return sorted({int(round(i * (n - 1) / max(k - 1, 1))) for i in range(k)})
+
+
+def worker(out: Path, routes: list[str], n_frames: int, replay: bool) -> None:
+    """Render the sample with the tree on sys.path; one npz of every array."""
+    import h5py
+
+    from scenarios.core.scene import SceneSpec
+    from scenarios.core.vehicle import VehicleState
+    from scenarios.render.cameras import CAMERAS
+    from scenarios.render.sensors import CameraRig, bev_ground_truth
+    from scenarios.sim.world import ParkingWorld
+
+    arrays: dict[str, np.ndarray] = {}
+    for r, path in enumerate(routes):
+        with h5py.File(path, "r") as h:
+            spec = SceneSpec.from_json(h.attrs["scene_spec"])
+            pose = h["frames/pose"][()]
+            w, hgt = (int(v) for v in str(h.attrs["image_size"]).split("x"))
+        cams = tuple(c.__class__(**{**c.__dict__, "width": w, "height": hgt}) for c in CAMERAS)
+        picks = _frames(len(pose), n_frames)
+        states = [VehicleState(x=float(pose[i, 0]), y=float(pose[i, 1]), yaw=float(pose[i, 5]))
+                  for i in picks]
+        conds = (spec.condition, OTHER_CONDITIONS[r % len(OTHER_CONDITIONS)])
+        renderers = ("gl", "tiny") if r < 2 else ("gl",)
+        for renderer in renderers:
+            with ParkingWorld(spec, renderer=renderer) as world:
+                rig = CameraRig(world, cams, renderer=renderer)
+                for cond in conds if renderer == "gl" else conds[:1]:
+                    world.set_condition(cond)
+                    for i, s in zip(picks, states):
+                        world.set_state(s)
+                        views = rig.render(s)
+                        key = f"r{r}/{renderer}/{cond}/f{i}"
+                        for c in NAMES:
+                            for f in ("rgb", "depth", "classes"):
+                                arrays[f"{key}/{c}/{f}"] = getattr(views[c], f)
+                        arrays[f"{key}/bev"] = bev_ground_truth(spec, s)
+        if replay:
+            from scenarios.render.replay import StateRenderer
+
+            for cond in conds:
+                with StateRenderer(spec, cams, condition=cond) as sr:
+                    for i, s in zip(picks, states):
+                        views = sr.render(s)
+                        key = f"r{r}/replay/{cond}/f{i}"
+                        for c in NAMES:
+                            for f in ("rgb", "depth", "classes"):
+                                arrays[f"{key}/{c}/{f}"] = getattr(views[c], f)
+                        arrays[f"{key}/bev"] = sr.bev(s)
+    np.savez_compressed(out, **arrays)
+
+
+def _run(tree: Path, out: Path, routes: list[Path], frames: int, replay: bool) -> float:
+    env = dict(os.environ, PYTHONPATH=str(tree), EGL_PLATFORM="surfaceless")
+    cmd = [sys.executable, __file__, "--worker", str(out), "--frames", str(frames)] + \
+        (["--replay"] if replay else []) + [str(p) for p in routes]
+    t = time.perf_counter()
+    subprocess.run(cmd, env=env, check=True, cwd=tree)
+    return time.perf_counter() - t
+
+
+def compare(base: dict, new: dict) -> tuple[int, int, list[str]]:
+    """(arrays compared, arrays equal, lines); the replay's arrays against the base's GL."""
+    lines, total, same = [], 0, 0
+    for key in sorted(new.files):
+        ref_key = key.replace("/replay/", "/gl/")
+        if ref_key not in base.files:
+            lines.append(f"{key}: no counterpart in the base")
+            continue
+        a, b = base[ref_key], new[key]
+        total += 1
+        if a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b):
+            same += 1
+        else:
+            n = int((a != b).sum()) if a.shape == b.shape else -1
+            lines.append(f"{key}: DIFFERS ({n} values)")
+    return total, same, lines
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--base", type=Path, help="the old source tree")
+    ap.add_argument("--data", type=Path, default=Path("data/full/gen2b"))
+    ap.add_argument("--routes", type=int, default=6)
+    ap.add_argument("--frames", type=int, default=3)
+    ap.add_argument("--out", type=Path, default=Path("/tmp/render_identity"))
+    ap.add_argument("--worker", type=Path, help=argparse.SUPPRESS)
+    ap.add_argument("--replay", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("paths", nargs="*", help=argparse.SUPPRESS)
+    a = ap.parse_args()
+    if a.worker:
+        worker(a.worker, a.paths, a.frames, a.replay)
+        return
+    if a.base is None:
+        ap.error("--base (the old source tree) is required")
+    here = Path(__file__).resolve().parents[1]
+    routes = _sample(a.data, a.routes)
+    a.out.mkdir(parents=True, exist_ok=True)
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cpus, "
+          f"python {platform.python_version()}")
+    print(f"routes: {', '.join(p.name for p in routes)}; {a.frames} frames each")
+    t_base = _run(a.base.resolve(), a.out / "base.npz", routes, a.frames, False)
+    t_new = _run(here, a.out / "new.npz", routes, a.frames, True)
+    base, new = np.load(a.out / "base.npz"), np.load(a.out / "new.npz")
+    total, same, lines = compare(base, new)
+    for ln in lines:
+        print(ln)
+    kinds = sorted({k.split("/")[1] for k in new.files})
+    print(f"compared {total} arrays ({', '.join(kinds)}): {same} identical, "
+          f"{total - same} differ")
+    print(f"time: base {t_base:.1f} s, new {t_new:.1f} s (new also draws the replay)")
+    sys.exit(0 if same == total and not lines else 1)
+
+
+if __name__ == "__main__":
+    main()
