@@ -56,6 +56,13 @@ WORLD_ROOMS: dict[str, frozenset[str]] = {
     "scenarios.render": frozenset({"scenarios.core", "scenarios.sim"}),
 }
 WORLD_TOP = frozenset({"scenarios", "scenarios.env", "scenarios.cli"})
+# Of a room it may import, the modules a room may use, where not all: the renderer draws a
+# description (scenarios/core/drawing.py), never the pybullet world; it needs only the EGL
+# context and the quiet C stdout of the simulation's room.
+WORLD_ROOM_MODULES: dict[tuple[str, str], frozenset[str]] = {
+    ("scenarios.render", "scenarios.sim"): frozenset({"scenarios.sim.eglcontext",
+                                                      "scenarios.sim.stdout"}),
+}
 
 
 def _module_name(path: Path) -> str:
@@ -191,6 +198,9 @@ def _world_room_errors(edges: dict[str, dict[str, int]], sources: dict[str, Path
                 bad.append(f"{_where(sources, mod, line)}: {room} imports {imported} (no room)")
             elif other not in (None, room) and other not in WORLD_ROOMS[room]:
                 bad.append(f"{_where(sources, mod, line)}: {room} imports {imported}")
+            elif imported not in WORLD_ROOM_MODULES.get((room, other), {imported}):
+                bad.append(f"{_where(sources, mod, line)}: {room} imports {imported} (of "
+                           f"{other} only {', '.join(sorted(WORLD_ROOM_MODULES[room, other]))})")
     return bad
 
 
@@ -209,12 +219,15 @@ def test_the_world_rooms_check_fails_on_an_import_up():
     """The check is not empty: an edge from core up to sim, and one from a room to the face,
     are both reported."""
     sources = {"scenarios.core.lot": Path(ROOT / "scenarios/core/lot.py"),
-               "scenarios.tasks.routes": Path(ROOT / "scenarios/tasks/routes.py")}
+               "scenarios.tasks.routes": Path(ROOT / "scenarios/tasks/routes.py"),
+               "scenarios.render.sensors": Path(ROOT / "scenarios/render/sensors.py")}
     edges = {"scenarios.core.lot": {"scenarios.sim.world": 3},
-             "scenarios.tasks.routes": {"scenarios": 5, "scenarios.core.lot": 6}}
+             "scenarios.tasks.routes": {"scenarios": 5, "scenarios.core.lot": 6},
+             "scenarios.render.sensors": {"scenarios.sim.stdout": 7, "scenarios.sim.world": 8}}
     bad = _world_room_errors(edges, sources)
-    assert len(bad) == 2 and "core imports scenarios.sim.world" in bad[0], bad
-    assert "(the top)" in bad[1]
+    assert len(bad) == 3 and "core imports scenarios.sim.world" in bad[0], bad
+    assert "render imports scenarios.sim.world (of scenarios.sim only" in bad[1], bad
+    assert "(the top)" in bad[2]
 
 
 def _documented_world_rooms() -> dict[str, frozenset[str]]:
