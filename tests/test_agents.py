@@ -50,7 +50,7 @@ def test_the_same_task_moves_its_agents_the_same_way_in_a_fresh_process():
                                        "waiting"]
     assert _digest(first) == _digest(ag.for_task(task, spec))
     code = ("import sys; sys.path.insert(0, 'tests');"
-            "from test_agents import DYN, _digest; from scenarios import agents as ag;"
+            "from test_agents import DYN, _digest; from scenarios.core import agents as ag;"
             "from scenarios.core.scene import generate_scene; t = DYN.routes[7];"
             "print(_digest(ag.for_task(t, generate_scene(t.seed, t.target_slot))))")
     env = {**os.environ, "PYTHONHASHSEED": "12345"}
