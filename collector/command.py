@@ -17,7 +17,6 @@ import dataclasses
 import json
 import os
 import sys
-import warnings
 from dataclasses import dataclass
 
 from scenarios.tools.cliutil import UsageError
@@ -262,31 +261,20 @@ class RendererError(RuntimeError):
 
 
 def choose_renderer(asked: str, window: bool, warn) -> str:
-    """The renderer option to run with, after pybullet's EGL is probed in a child process.
+    """The renderer option to run with (:func:`scenarios.render.choice.preflight`: pybullet's
+    EGL probed in a child process, beside a hidden window when the driver's window will
+    open). "egl" that cannot run is a :class:`RendererError`; "auto" and "gl" go on with one
+    warning line, and pybullet's own views use TinyRenderer."""
+    from scenarios.render.choice import preflight
 
-    pybullet's EGL plugin ends the whole process from C when it cannot make its context
-    current, so it is tried in a child (beside a hidden window when the driver's window
-    will open) before this process relies on it. "egl" that cannot run is a
-    :class:`RendererError`; "auto" and "gl" (moderngl cameras) go on, with one warning line,
-    and pybullet's own views (the window's, a fallback camera) use TinyRenderer.
-    """
-    if asked == "tiny":
-        return "tiny"
-    from scenarios.sim.glprobe import probe_egl
-
-    ok, why = probe_egl()  # headless: the render workers (the answer is inherited)
-    if ok and window:
-        ok, why = probe_egl(window=True)
-        why = f"beside the window: {why}" if not ok else why
-    if ok:
-        return asked
-    if asked == "egl":
-        raise RendererError(f"the EGL renderer cannot render here ({why}); install libegl1 "
-                            "libgl1-mesa-dri, or pass --renderer tiny")
-    warn(f"warning: EGL renderer unavailable ({why}); using TinyRenderer (slower) for "
-         "pybullet's views")
-    warnings.filterwarnings("ignore", message="pybullet EGL renderer unavailable")
-    return asked
+    try:
+        renderer, why = preflight(asked, window)
+    except RuntimeError as exc:
+        raise RendererError(str(exc)) from None
+    if why is not None:
+        warn(f"warning: EGL renderer unavailable ({why}); using TinyRenderer (slower) for "
+             "pybullet's views")
+    return renderer
 
 
 def run_settings(cfg: CollectConfig, kind: str, takeover: str | None):

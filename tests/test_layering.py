@@ -57,11 +57,12 @@ WORLD_ROOMS: dict[str, frozenset[str]] = {
 }
 WORLD_TOP = frozenset({"scenarios", "scenarios.env", "scenarios.cli"})
 # Of a room it may import, the modules a room may use, where not all: the renderer draws a
-# description (scenarios/core/drawing.py), never the pybullet world; it needs only the EGL
-# context and the quiet C stdout of the simulation's room.
+# description (scenarios/core/drawing.py), never the pybullet world; of the simulation's room
+# it needs only the EGL context, the EGL probe and the console (quiet stdout, warnings once).
 WORLD_ROOM_MODULES: dict[tuple[str, str], frozenset[str]] = {
     ("scenarios.render", "scenarios.sim"): frozenset({"scenarios.sim.eglcontext",
-                                                      "scenarios.sim.stdout"}),
+                                                      "scenarios.sim.glprobe",
+                                                      "scenarios.sim.console"}),
 }
 
 
@@ -223,7 +224,7 @@ def test_the_world_rooms_check_fails_on_an_import_up():
                "scenarios.render.sensors": Path(ROOT / "scenarios/render/sensors.py")}
     edges = {"scenarios.core.lot": {"scenarios.sim.world": 3},
              "scenarios.tasks.routes": {"scenarios": 5, "scenarios.core.lot": 6},
-             "scenarios.render.sensors": {"scenarios.sim.stdout": 7, "scenarios.sim.world": 8}}
+             "scenarios.render.sensors": {"scenarios.sim.console": 7, "scenarios.sim.world": 8}}
     bad = _world_room_errors(edges, sources)
     assert len(bad) == 3 and "core imports scenarios.sim.world" in bad[0], bad
     assert "render imports scenarios.sim.world (of scenarios.sim only" in bad[1], bad

@@ -1,5 +1,7 @@
 """Which renderer draws a world's cameras and views, chosen in one place.
 
+- :func:`preflight`: before any world, whether pybullet's EGL can run here (probed in a
+  child process) and so which option a command runs with;
 - :func:`camera_renderer`: 'gl' (moderngl, :mod:`scenarios.render.gl`) where a headless GL
   context can be made, else pybullet's renderer of the world ('egl' when its plugin loaded,
   else 'tiny'), with one warning a process; 'gl' asked and no context is an error.
@@ -8,36 +10,51 @@
   and released when the world closes; :func:`driver_view_rgb` and :func:`render_view` draw
   one view with whichever renderer was chosen.
 
-The world's own option (``ParkingWorld(renderer=...)``) is what ``None`` means below.
+The world's own option (``ParkingWorld(renderer=...)``) is what ``None`` means below. The
+warnings are said once a process (:func:`scenarios.sim.console.warn_once`, the one memory
+the world's EGL fallback shares).
 """
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 
 from scenarios.render.cameras import CameraSpec, pybullet_view
+from scenarios.sim.console import forget_warnings, quiet_stdout, warn_once
 
 GL = "gl"
 PYBULLET = "pybullet"
 
 
-class _Warned:
-    """The warnings said once a process (by key)."""
-
-    said: set[str] = set()
+__all__ = ["preflight", "camera_renderer", "view_renderer", "noon_only", "gl_scene", "driver_view_rgb",
+           "render_view", "forget_warnings"]
 
 
-def warn_once(key: str, message: str) -> None:
-    if key not in _Warned.said:
-        _Warned.said.add(key)
-        warnings.warn(message, RuntimeWarning, stacklevel=3)
+def preflight(asked: str, window: bool = False) -> tuple[str, str | None]:
+    """(the renderer option to run with, why pybullet's EGL cannot run here or None), before
+    any world is made.
 
+    pybullet's EGL plugin ends the whole process from C when it cannot make its context
+    current, so it is tried in a child (beside a hidden window when the driver's window will
+    open) before this process relies on it. 'egl' that cannot run is a RuntimeError;
+    'auto' and 'gl' go on (pybullet's own views then use TinyRenderer), and the world's own
+    warning of it is not said again."""
+    if asked == "tiny":
+        return "tiny", None
+    from scenarios.sim.console import mark_said
+    from scenarios.sim.glprobe import probe_egl
 
-def forget_warnings() -> None:
-    """Say every warning again (tests that check one)."""
-    _Warned.said.clear()
+    ok, why = probe_egl()  # headless: the render workers (the answer is inherited)
+    if ok and window:
+        ok, why = probe_egl(window=True)
+        why = f"beside the window: {why}" if not ok else why
+    if ok:
+        return asked, None
+    if asked == "egl":
+        raise RuntimeError(f"the EGL renderer cannot render here ({why}); install libegl1 "
+                           "libgl1-mesa-dri, or pass --renderer tiny")
+    mark_said("egl")  # the caller says it in its own words
+    return asked, why
 
 
 def pybullet_renderer(world) -> str:
@@ -76,7 +93,7 @@ def noon_only(world) -> None:
     name = getattr(world, "condition", "noon")
     if name != "noon":
         warn_once("condition", f"condition {name!r} is drawn by the GL camera renderer only; "
-                  f"pybullet's renderer ({pybullet_renderer(world)}) draws noon")
+                  f"pybullet's renderer ({pybullet_renderer(world)}) draws noon", stacklevel=4)
 
 
 def gl_scene(world):
@@ -97,8 +114,6 @@ def driver_view_rgb(world, cam: CameraSpec, pose=None, renderer: str = PYBULLET,
     if renderer == GL:
         return gl_scene(world).render_cameras((cam,), world.moment(pose), shadows,
                                               lens=cam.name != "chase", hide=hide)[0][0]
-    from scenarios.sim.stdout import quiet_stdout
-
     view = world.view_matrix(*pybullet_view(cam, pose))
     proj = world.projection_matrix(cam.vfov_deg, cam.width / cam.height, cam.near, cam.far)
     with quiet_stdout():  # the first EGL render prints its banner on fd 1

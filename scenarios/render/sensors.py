@@ -26,7 +26,7 @@ from scenarios.render.cameras import CAMERAS, CameraSpec, ego_to_world_matrix, p
 from scenarios.core.geometry import ego_to_world, points_in_box, world_to_ego
 from scenarios.core.drawing import EGO, GROUND, MARKING, ROAD, SKY, STATIC, TARGET_SLOT
 from scenarios.render.choice import camera_renderer, gl_scene, noon_only
-from scenarios.sim.stdout import quiet_stdout
+from scenarios.sim.console import quiet_stdout
 
 if TYPE_CHECKING:
     from scenarios.sim.world import ParkingWorld

@@ -20,7 +20,6 @@ import contextlib
 import math
 import os
 import sys
-import warnings
 
 import numpy as np
 
@@ -36,7 +35,7 @@ from scenarios.core.drawing import (CLASS_NAMES, EGO, GROUND, MARKING, PEDESTRIA
 from scenarios.core.scene import EGO_MODEL, Obstacle, SceneSpec, obstacles
 from scenarios.core.vehicle import VehicleParams, VehicleState, step as vehicle_step
 from scenarios.core.weather import shadow_boxes, weather as get_weather
-from scenarios.sim.stdout import quiet_stdout
+from scenarios.sim.console import quiet_stdout, warn_once
 
 _quiet_stdout = quiet_stdout
 
@@ -46,10 +45,9 @@ MAX_SHAPES = 16  # pybullet's limit of shapes in one visual shape array (more cr
 
 
 class _RendererChoice:
-    """Process-wide memory of whether EGL loaded (tried once) and whether we warned."""
+    """Process-wide memory of whether EGL loaded (tried once)."""
 
     egl_ok: bool | None = None
-    warned = False
 
 
 def _connect(renderer: str):
@@ -115,11 +113,10 @@ def _connect_loud(renderer: str):
         client.disconnect()
         raise RuntimeError(f"the EGL renderer was requested but cannot render here ({reason}); "
                            "install libegl1 libgl1-mesa-dri, or use --renderer tiny")
-    if renderer == "auto" and not use_egl and not _RendererChoice.warned:
-        warnings.warn(f"pybullet EGL renderer unavailable ({reason}); falling back to "
-                      "TinyRenderer (slower; apt-get install libegl1 libgl1-mesa-dri)",
-                      RuntimeWarning, stacklevel=3)
-        _RendererChoice.warned = True
+    if renderer == "auto" and not use_egl:
+        warn_once("egl", f"pybullet EGL renderer unavailable ({reason}); falling back to "
+                  "TinyRenderer (slower; apt-get install libegl1 libgl1-mesa-dri)",
+                  stacklevel=4)
     return client, use_egl
 
 

@@ -1,10 +1,35 @@
-"""Silence the C-level stdout that pybullet and its EGL plugin print banners on."""
+"""What the world and its renderers say on the console: pybullet's banners on the C-level
+stdout silenced, and each of their warnings said once a process (one memory for all:
+pybullet's EGL falling back to TinyRenderer, the GL renderer falling back to pybullet's,
+a condition pybullet's renderers draw as noon)."""
 
 from __future__ import annotations
 
 import contextlib
 import os
 import sys
+import warnings
+
+
+class _Said:
+    keys: set[str] = set()
+
+
+def warn_once(key: str, message: str, stacklevel: int = 3) -> None:
+    """A RuntimeWarning ``message``, unless the warning ``key`` was said in this process."""
+    if key not in _Said.keys:
+        _Said.keys.add(key)
+        warnings.warn(message, RuntimeWarning, stacklevel=stacklevel)
+
+
+def mark_said(key: str) -> None:
+    """The warning ``key`` was said another way (a command's own line): not again."""
+    _Said.keys.add(key)
+
+
+def forget_warnings() -> None:
+    """Say every warning again (tests that check one)."""
+    _Said.keys.clear()
 
 
 @contextlib.contextmanager
