@@ -167,7 +167,6 @@ def render_route(path: str | os.PathLike, cameras: tuple[CameraSpec, ...] | None
     ``parking-data render`` (another camera configuration or profile).
     """
     from scenarios.core.scene import SceneSpec
-    from scenarios.render.sensors import bev_ground_truth
     from scenarios.core.vehicle import VehicleState
 
     t0 = time.perf_counter()
@@ -190,33 +189,28 @@ def render_route(path: str | os.PathLike, cameras: tuple[CameraSpec, ...] | None
     own = world_cache is None
     cache = WorldCache(renderer) if own else world_cache
     try:
-        world = cache.world(spec)
         with open_for_sensors(path) as sw:
             drawn = profile.render_cameras() if profile is not None else cameras
-            rig = cache.rig(world, drawn)
+            draw = cache.drawer(spec, drawn, agents)
             if profile is not None:
                 recorded = profile.cameras()
                 sw.set_profile(profile.name, profile.bev_res,
                                f"{profile.width}x{profile.height}")
                 sw.write_camera_params(np.stack([c.intrinsics() for c in recorded]
-                                                ).astype(np.float32), rig.extrinsics())
+                                                ).astype(np.float32), draw.extrinsics())
             else:
-                sw.write_camera_params(rig.intrinsics(), rig.extrinsics())
-            world.set_agents(agents)
+                sw.write_camera_params(draw.intrinsics(), draw.extrinsics())
             # the model grid straight from the geometry (= profile.bev of the 0.1 m grid)
             block = 1 if profile is None else profile.bev_block
             frames = FrameBlock(sw, n)
             for i in range(n):
                 state = VehicleState(x=float(pose[i, 0]), y=float(pose[i, 1]),
                                      yaw=float(pose[i, 5]))
-                world.set_state(state)  # the ego body shows in the side and rear cameras
-                world.time = float(times[i]) if not agents else i * REPLAY_GRID_S
-                views = rig.render(state)
+                views, bev = draw.frame(state, float(times[i]) if not agents
+                                        else i * REPLAY_GRID_S, block)
                 rgb = np.stack([views[c].rgb for c in CAMERA_NAMES])
                 depth = np.stack([views[c].depth for c in CAMERA_NAMES])
                 classes = np.stack([views[c].classes for c in CAMERA_NAMES])
-                bev = bev_ground_truth(spec, state, agents=agents,
-                                       agent_poses=world.agent_poses(), block=block)
                 if profile is not None:
                     rgb, depth, classes = profile.reduce(rgb, depth, classes)
                 frames.add(i, rgb, depth, classes, bev)
@@ -273,20 +267,30 @@ class FrameBlock:
 
 
 class WorldCache:
-    """One scene's world and camera rig kept between routes of the same scene (a render
-    worker renders many routes; building a world and its GL context costs seconds)."""
+    """One scene's renderer kept between routes of the same scene (a render worker renders
+    many routes; building a scene's meshes and GL context costs seconds): the GL renderer
+    of the route's states alone (scenarios.render.replay, no world) where a GL context can
+    be made and the renderer option allows it, else a pybullet world and its camera rig."""
 
     def __init__(self, renderer: str = "auto") -> None:
         self.renderer = renderer
         self._key = None
         self._world = None
+        self._states = None
         self._rigs: dict = {}
+
+    def _use_gl(self) -> bool:
+        if self.renderer not in ("auto", "gl"):
+            return False
+        from scenarios.render.gl import gl_available
+
+        return gl_available()  # 'gl' without a context: the world's rig says why
 
     def world(self, spec):
         from scenarios.sim.world import ParkingWorld
 
         key = json_key(spec.to_dict())
-        if key != self._key:
+        if key != self._key or self._world is None:
             self.close()
             self._world = ParkingWorld(spec, renderer=self.renderer)
             self._key = key
@@ -300,10 +304,65 @@ class WorldCache:
             self._rigs[key] = CameraRig(world, cameras)
         return self._rigs[key]
 
+    def drawer(self, spec, cameras, agents) -> "_StatesDrawer | _WorldDrawer":
+        """What draws a route of ``spec`` seen by ``cameras`` with its ``agents``."""
+        if not self._use_gl():
+            world = self.world(spec)
+            world.set_agents(agents)
+            return _WorldDrawer(spec, world, self.rig(world, cameras), agents)
+        from scenarios.render.replay import StateRenderer
+
+        key = (json_key(spec.to_dict()), tuple(cameras))
+        if self._states is None or self._states[0] != key:
+            self.close()
+            self._states = (key, StateRenderer(spec, cameras))
+        renderer = self._states[1]
+        renderer.set_agents(agents)
+        return _StatesDrawer(renderer, agents)
+
     def close(self) -> None:
         if self._world is not None:
             self._world.close()
-        self._world, self._key, self._rigs = None, None, {}
+        if self._states is not None:
+            self._states[1].close()
+        self._world, self._key, self._rigs, self._states = None, None, {}, None
+
+
+class _WorldDrawer:
+    """A route's frames on a pybullet world and its camera rig."""
+
+    def __init__(self, spec, world, rig, agents) -> None:
+        self.spec, self.world, self.rig, self.agents = spec, world, rig, agents
+        self.intrinsics, self.extrinsics = rig.intrinsics, rig.extrinsics
+
+    def frame(self, state, t: float, block: int):
+        from scenarios.render.sensors import bev_ground_truth
+
+        self.world.set_state(state)  # the ego body shows in the side and rear cameras
+        self.world.time = t
+        views = self.rig.render(state)
+        return views, bev_ground_truth(self.spec, state, agents=self.agents,
+                                       agent_poses=self.world.agent_poses(), block=block)
+
+
+class _StatesDrawer:
+    """A route's frames from its states alone (scenarios.render.replay.StateRenderer)."""
+
+    def __init__(self, renderer, agents) -> None:
+        self.renderer, self.agents = renderer, agents
+
+    def intrinsics(self) -> np.ndarray:
+        return np.stack([c.intrinsics() for c in self.renderer.cameras]).astype(np.float32)
+
+    def extrinsics(self) -> np.ndarray:
+        return np.stack([c.extrinsics() for c in self.renderer.cameras]).astype(np.float32)
+
+    def frame(self, state, t: float, block: int):
+        from scenarios.core.agents import poses_at
+
+        at = poses_at(self.agents, t)  # what a world at time t holds
+        return (self.renderer.render(state, at),
+                self.renderer.bev(state, at, block=block))
 
 
 def json_key(d) -> str:
