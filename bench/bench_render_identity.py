@@ -7,8 +7,10 @@ and classes and the BEV of a sample of recorded routes, drawn by two source tree
 Each tree renders in a process of its own (PYTHONPATH set to it), through the API both
 have: a ParkingWorld of the route's scene, a CameraRig at the route's image size, the
 recorded poses, ``bev_ground_truth``. Drawn per route: the GL path under the route's own
-condition and under one other condition (night, rain, dusk, fog, overcast in turn), and
-on the first two routes pybullet's TinyRenderer. This tree also draws the GL frames from
+condition and under one other condition (night, rain, dusk, fog, overcast in turn), on
+the first two routes pybullet's TinyRenderer, and on the first three the GL path with the
+task's moving agents (``scenarios.core.agents.for_task`` with 4 agents: the leaving car
+among them, so a parked car is hidden) at each frame's time. This tree also draws the GL frames from
 the states alone (scenarios/render/replay.py, no world). Every array is compared to the
 bit; the output lists each comparison and the count of differing values.
 """
@@ -43,9 +45,13 @@ def _frames(n: int, k: int) -> list[int]:
 
 def worker(out: Path, routes: list[str], n_frames: int, replay: bool) -> None:
     """Render the sample with the tree on sys.path; one npz of every array."""
+    import json
+
     import h5py
 
+    from scenarios.core.agents import for_task
     from scenarios.core.scene import SceneSpec
+    from scenarios.tasks.routes import RouteSpec
     from scenarios.core.vehicle import VehicleState
     from scenarios.render.cameras import CAMERAS
     from scenarios.render.sensors import CameraRig, bev_ground_truth
@@ -55,6 +61,7 @@ def worker(out: Path, routes: list[str], n_frames: int, replay: bool) -> None:
     for r, path in enumerate(routes):
         with h5py.File(path, "r") as h:
             spec = SceneSpec.from_json(h.attrs["scene_spec"])
+            task = RouteSpec.from_dict({**json.loads(h.attrs["route_spec"]), "agents": 4})
             pose = h["frames/pose"][()]
             w, hgt = (int(v) for v in str(h.attrs["image_size"]).split("x"))
         cams = tuple(c.__class__(**{**c.__dict__, "width": w, "height": hgt}) for c in CAMERAS)
@@ -62,32 +69,42 @@ def worker(out: Path, routes: list[str], n_frames: int, replay: bool) -> None:
         states = [VehicleState(x=float(pose[i, 0]), y=float(pose[i, 1]), yaw=float(pose[i, 5]))
                   for i in picks]
         conds = (spec.condition, OTHER_CONDITIONS[r % len(OTHER_CONDITIONS)])
+        agents = for_task(task, spec) if r < 3 else ()
         renderers = ("gl", "tiny") if r < 2 else ("gl",)
         for renderer in renderers:
             with ParkingWorld(spec, renderer=renderer) as world:
                 rig = CameraRig(world, cams, renderer=renderer)
-                for cond in conds if renderer == "gl" else conds[:1]:
+                runs = [(c, ()) for c in (conds if renderer == "gl" else conds[:1])]
+                runs += [(conds[0], agents)] if renderer == "gl" and agents else []
+                for cond, moving in runs:
                     world.set_condition(cond)
+                    world.set_agents(moving)
                     for i, s in zip(picks, states):
                         world.set_state(s)
+                        world.time = i / 30.0
                         views = rig.render(s)
-                        key = f"r{r}/{renderer}/{cond}/f{i}"
+                        key = f"r{r}/{renderer}/{cond}{'+agents' if moving else ''}/f{i}"
                         for c in NAMES:
                             for f in ("rgb", "depth", "classes"):
                                 arrays[f"{key}/{c}/{f}"] = getattr(views[c], f)
-                        arrays[f"{key}/bev"] = bev_ground_truth(spec, s)
+                        arrays[f"{key}/bev"] = bev_ground_truth(
+                            spec, s, agents=moving, agent_poses=world.agent_poses())
         if replay:
             from scenarios.render.replay import StateRenderer
 
-            for cond in conds:
-                with StateRenderer(spec, cams, condition=cond) as sr:
+            from scenarios.core.agents import poses_at
+
+            runs = [(c, ()) for c in conds] + ([(conds[0], agents)] if agents else [])
+            for cond, moving in runs:
+                with StateRenderer(spec, cams, moving, condition=cond) as sr:
                     for i, s in zip(picks, states):
-                        views = sr.render(s)
-                        key = f"r{r}/replay/{cond}/f{i}"
+                        at = poses_at(moving, i / 30.0)
+                        views = sr.render(s, at)
+                        key = f"r{r}/replay/{cond}{'+agents' if moving else ''}/f{i}"
                         for c in NAMES:
                             for f in ("rgb", "depth", "classes"):
                                 arrays[f"{key}/{c}/{f}"] = getattr(views[c], f)
-                        arrays[f"{key}/bev"] = sr.bev(s)
+                        arrays[f"{key}/bev"] = sr.bev(s, at)
     np.savez_compressed(out, **arrays)
 
 

@@ -102,14 +102,16 @@ def _ground(out: _Bodies, spec: SceneSpec) -> None:
     out.add([Box(((lot.LOT_X_MAX - lot.LOT_X_MIN) / 2, (lot.LOT_Y_MAX - lot.LOT_Y_MIN) / 2,
                   0.005), ASPHALT)], (cx, cy, -0.005))
     road_c = [(lot.ROAD_X_MIN + lot.ROAD_X_MAX) / 2, (lot.ROAD_Y_MIN + lot.ROAD_Y_MAX) / 2]
-    road_half = [(lot.ROAD_X_MAX - lot.ROAD_X_MIN) / 2, (lot.ROAD_Y_MAX - lot.ROAD_Y_MIN) / 2]
+    road_hx, road_hy = (lot.ROAD_X_MAX - lot.ROAD_X_MIN) / 2, (lot.ROAD_Y_MAX - lot.ROAD_Y_MIN) / 2
     dash_x = [float(x) for x in np.arange(lot.ROAD_X_MIN + 2, lot.ROAD_X_MAX - 2, 6.0)]
     out.markings += [(x, road_c[1], 0.0, 1.5, 0.08) for x in dash_x]
-    out.add([Box((*road_half, 0.005), ROAD_ASPHALT, (0, 0, -0.005))], (*road_c, 0.0), cls=ROAD)
+    out.add([Box((road_hx, road_hy, 0.005), ROAD_ASPHALT, (0, 0, -0.005))], (*road_c, 0.0),
+            cls=ROAD)
     for x in dash_x:
         out.add([Box((1.5, 0.08, 0.002), PAINT)], ((x - road_c[0]) + road_c[0], road_c[1], 0.002),
                 cls=MARKING, role=Role.PAINT)
-    shade = tuple(c * SHADOW_FACTOR for c in ASPHALT[:3]) + (1,)
+    shade = (ASPHALT[0] * SHADOW_FACTOR, ASPHALT[1] * SHADOW_FACTOR,
+             ASPHALT[2] * SHADOW_FACTOR, 1)
     for x, y, yaw, hl, hw in shadow_boxes(get_weather(spec.weather)):
         out.add([Box((hl, hw, 0.0015), shade)], (x, y, SHADOW_Z), yaw, role=Role.SHADOW)
     for x0, y0, x1, y1 in lot.slot_lines(lot.has_bays(spec.target_slot)):
@@ -154,6 +156,6 @@ def scene_drawing(spec: SceneSpec) -> SceneDrawing:
             collision=CollisionBox((m.length / 2, m.width / 2, (z1 - z0) / 2),
                                    (0, 0, (z0 + z1) / 2)))
     t = lot.slot(spec.target_slot)
-    sun = tuple(float(v) for v in get_weather(spec.weather).sun_direction)
-    return SceneDrawing(tuple(out.bodies), sun, (t.x, t.y, t.length / 2, t.width / 2),
+    sx, sy, sz = (float(v) for v in get_weather(spec.weather).sun_direction)
+    return SceneDrawing(tuple(out.bodies), (sx, sy, sz), (t.x, t.y, t.length / 2, t.width / 2),
                         m.length, int(getattr(spec, "seed", 0)), tuple(out.markings))

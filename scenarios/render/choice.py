@@ -26,8 +26,8 @@ GL = "gl"
 PYBULLET = "pybullet"
 
 
-__all__ = ["preflight", "camera_renderer", "view_renderer", "noon_only", "gl_scene", "driver_view_rgb",
-           "render_view", "forget_warnings"]
+__all__ = ["preflight", "camera_renderer", "view_renderer", "noon_only", "gl_scene",
+           "driver_view_rgb", "render_view", "forget_warnings"]
 
 
 def preflight(asked: str, window: bool = False) -> tuple[str, str | None]:

@@ -36,7 +36,7 @@ class StateRenderer:
     def __init__(self, spec, cameras: tuple[CameraSpec, ...] = CAMERAS, agents=(),
                  condition: str | None = None, sun_shadows: bool = True) -> None:
         self.spec, self.cameras, self.sun_shadows = spec, tuple(cameras), sun_shadows
-        self.condition = condition or getattr(spec, "condition", "noon")
+        self.condition: str = condition or str(getattr(spec, "condition", "noon"))
         self.drawing = scene_drawing(spec)
         self.scene = GLScene(self.drawing)
         self.set_agents(agents)

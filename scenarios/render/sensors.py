@@ -52,8 +52,8 @@ BEV_CLASSES = ("background", "vehicle", "target_slot")
 @dataclass
 class CameraFrame:
     rgb: np.ndarray  # (H, W, 3) uint8
-    depth: np.ndarray  # (H, W) float32, metres along the optical axis
-    classes: np.ndarray  # (H, W) uint8, scenarios.core.drawing.CLASS_NAMES
+    depth: np.ndarray | None  # (H, W) float32, metres along the optical axis (None: RGB only)
+    classes: np.ndarray | None  # (H, W) uint8, scenarios.core.drawing.CLASS_NAMES
 
 
 def _projection_matrix(cam: CameraSpec) -> list[float]:

@@ -82,9 +82,8 @@ def sources(key: ProgramKey) -> tuple[str, str]:
     """(vertex, fragment) source of ``key``: the version, the defines, the file's text."""
     head = ["#version 330"] + [f"#define {k} {v!r}" for k, v in CONSTANTS.items()] + \
         [f"#define {d}" for d in key.defines()]
-    base = _FILES[key.pass_]
-    return tuple("\n".join(head) + "\n" + shader_file(f"{base}_{stage}")
-                 for stage in ("vertex", "fragment"))
+    base, top = _FILES[key.pass_], "\n".join(head) + "\n"
+    return top + shader_file(f"{base}_vertex"), top + shader_file(f"{base}_fragment")
 
 
 class Programs:

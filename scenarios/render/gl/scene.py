@@ -83,7 +83,7 @@ class GLScene:
             self._hidden: frozenset = frozenset()
             self._agents: tuple = ()
             self._agent_ranges: list[tuple[int, int, int]] = []  # (first, count, class)
-            self._agent_data = None
+            self._agent_data: tuple | None = None
             self._agent_vaos: dict = {}
             self._cond_maps: dict = {}
             self._drops: dict = {}
@@ -95,7 +95,7 @@ class GLScene:
             self.map_static, self.fbo_static = shadowmaps.depth_map(ctx, shadowmaps.SHADOW_MAP)
             self.map_ego, self.fbo_ego = shadowmaps.depth_map(ctx, shadowmaps.EGO_SHADOW_MAP)
             self._draw_static_map()
-            self._ego_light_pose = None
+            self._ego_light_pose: tuple | None = None
             self.light_ego = np.eye(4)
         self.target = drawing.target
 
@@ -169,7 +169,7 @@ class GLScene:
     def _draw_static_map(self) -> None:
         """The noon sun's shadow map of the static casters (bound, cleared, drawn)."""
         shadowmaps.draw_map(self.ctx, self.shadow_prog, self.fbo_static, self.light_static,
-                         IDENTITY, self._render_casters)
+                            IDENTITY, self._render_casters)
 
     def _render_casters(self) -> None:
         """The static casters into the bound shadow map, less the hidden bodies'."""
@@ -189,7 +189,7 @@ class GLScene:
             return
         self.light_ego = shadowmaps.ego_light(sun, pose.x, pose.y)
         shadowmaps.draw_map(self.ctx, self.shadow_prog, self.fbo_ego, self.light_ego,
-                         matrix_bytes(self._ego_model(pose)), self.ego_caster.render)
+                            matrix_bytes(self._ego_model(pose)), self.ego_caster.render)
         self._ego_light_pose = key
 
     # ------------------------------------------------------------- moving agents
