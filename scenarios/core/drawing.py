@@ -107,13 +107,6 @@ class SceneDrawing:
     seed: int = 0  # the scene's seed: the lens drops' pattern
     markings: tuple[tuple[float, float, float, float, float], ...] = ()  # x, y, yaw, hl, hw
 
-    def body(self, key: int) -> Body:
-        return self.bodies[key]
-
-    @property
-    def ego(self) -> Body:
-        return next(b for b in self.bodies if b.role is Role.EGO)
-
 
 @dataclass(frozen=True)
 class EgoPose:
