@@ -12,7 +12,9 @@ the first two routes pybullet's TinyRenderer, and on the first three the GL path
 task's moving agents (``scenarios.core.agents.for_task`` with 4 agents: the leaving car
 among them, so a parked car is hidden) at each frame's time. This tree also draws the GL frames from
 the states alone (scenarios/render/replay.py, no world). Every array is compared to the
-bit; the output lists each comparison and the count of differing values.
+bit; the output lists each comparison and the count of differing values. Speed: each
+tree also times ``--timed`` renders of the four cameras (GL, noon, the first route's first
+pose, after one warm-up render); the ratio new / base is printed.
 """
 
 from __future__ import annotations
@@ -43,7 +45,17 @@ def _frames(n: int, k: int) -> list[int]:
     return sorted({int(round(i * (n - 1) / max(k - 1, 1))) for i in range(k)})
 
 
-def worker(out: Path, routes: list[str], n_frames: int, replay: bool) -> None:
+def timed_renders(rig, world, state, n: int) -> float:
+    """Seconds per render of the rig's cameras at ``state`` (after one warm-up)."""
+    world.set_state(state)
+    rig.render(state)
+    t = time.perf_counter()
+    for _ in range(n):
+        rig.render(state)
+    return (time.perf_counter() - t) / max(n, 1)
+
+
+def worker(out: Path, routes: list[str], n_frames: int, replay: bool, n_timed: int) -> None:
     """Render the sample with the tree on sys.path; one npz of every array."""
     import json
 
@@ -74,6 +86,9 @@ def worker(out: Path, routes: list[str], n_frames: int, replay: bool) -> None:
         for renderer in renderers:
             with ParkingWorld(spec, renderer=renderer) as world:
                 rig = CameraRig(world, cams, renderer=renderer)
+                if r == 0 and renderer == "gl" and n_timed:
+                    arrays["timing/gl_s"] = np.array(timed_renders(rig, world, states[0],
+                                                                   n_timed))
                 runs = [(c, ()) for c in (conds if renderer == "gl" else conds[:1])]
                 runs += [(conds[0], agents)] if renderer == "gl" and agents else []
                 for cond, moving in runs:
@@ -108,9 +123,11 @@ def worker(out: Path, routes: list[str], n_frames: int, replay: bool) -> None:
     np.savez_compressed(out, **arrays)
 
 
-def _run(tree: Path, out: Path, routes: list[Path], frames: int, replay: bool) -> float:
+def _run(tree: Path, out: Path, routes: list[Path], frames: int, replay: bool,
+         timed: int) -> float:
     env = dict(os.environ, PYTHONPATH=str(tree), EGL_PLATFORM="surfaceless")
-    cmd = [sys.executable, __file__, "--worker", str(out), "--frames", str(frames)] + \
+    cmd = [sys.executable, __file__, "--worker", str(out), "--frames", str(frames),
+           "--timed", str(timed)] + \
         (["--replay"] if replay else []) + [str(p) for p in routes]
     t = time.perf_counter()
     subprocess.run(cmd, env=env, check=True, cwd=tree)
@@ -120,7 +137,7 @@ def _run(tree: Path, out: Path, routes: list[Path], frames: int, replay: bool) -
 def compare(base: dict, new: dict) -> tuple[int, int, list[str]]:
     """(arrays compared, arrays equal, lines); the replay's arrays against the base's GL."""
     lines, total, same = [], 0, 0
-    for key in sorted(new.files):
+    for key in sorted(k for k in new.files if not k.startswith("timing/")):
         ref_key = key.replace("/replay/", "/gl/")
         if ref_key not in base.files:
             lines.append(f"{key}: no counterpart in the base")
@@ -142,12 +159,13 @@ def main() -> None:
     ap.add_argument("--routes", type=int, default=6)
     ap.add_argument("--frames", type=int, default=3)
     ap.add_argument("--out", type=Path, default=Path("/tmp/render_identity"))
+    ap.add_argument("--timed", type=int, default=20, help="timed GL renders per tree")
     ap.add_argument("--worker", type=Path, help=argparse.SUPPRESS)
     ap.add_argument("--replay", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("paths", nargs="*", help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.worker:
-        worker(a.worker, a.paths, a.frames, a.replay)
+        worker(a.worker, a.paths, a.frames, a.replay, a.timed)
         return
     if a.base is None:
         ap.error("--base (the old source tree) is required")
@@ -157,16 +175,20 @@ def main() -> None:
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cpus, "
           f"python {platform.python_version()}")
     print(f"routes: {', '.join(p.name for p in routes)}; {a.frames} frames each")
-    t_base = _run(a.base.resolve(), a.out / "base.npz", routes, a.frames, False)
-    t_new = _run(here, a.out / "new.npz", routes, a.frames, True)
+    t_base = _run(a.base.resolve(), a.out / "base.npz", routes, a.frames, False, a.timed)
+    t_new = _run(here, a.out / "new.npz", routes, a.frames, True, a.timed)
     base, new = np.load(a.out / "base.npz"), np.load(a.out / "new.npz")
     total, same, lines = compare(base, new)
     for ln in lines:
         print(ln)
-    kinds = sorted({k.split("/")[1] for k in new.files})
+    kinds = sorted({k.split("/")[1] for k in new.files if not k.startswith("timing/")})
     print(f"compared {total} arrays ({', '.join(kinds)}): {same} identical, "
           f"{total - same} differ")
     print(f"time: base {t_base:.1f} s, new {t_new:.1f} s (new also draws the replay)")
+    if "timing/gl_s" in base.files and "timing/gl_s" in new.files:
+        tb, tn = float(base["timing/gl_s"]), float(new["timing/gl_s"])
+        print(f"four cameras on GL, {a.timed} renders: base {tb * 1e3:.1f} ms, new "
+              f"{tn * 1e3:.1f} ms a render; ratio new/base {tn / tb:.2f}")
     sys.exit(0 if same == total and not lines else 1)
 
 
