@@ -26,7 +26,9 @@ import numpy as np
 CLASS_NAMES = ("sky", "ground", "road", "marking", "vehicle", "ego", "static", "target_slot",
                "pedestrian")
 SKY, GROUND, ROAD, MARKING, VEHICLE, EGO, STATIC, TARGET_SLOT, PEDESTRIAN = range(9)
-GROUND_Z = 0.03  # m: a ground or road point below this inside the target slot is target_slot
+# m: a point below this is on the ground (paint, shadows): inside the target slot it is
+# target_slot on every renderer (the GL shaders and pybullet's label maps)
+GROUND_Z = 0.03
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]  # x, y, z, w

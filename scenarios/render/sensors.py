@@ -24,7 +24,8 @@ import numpy as np
 from scenarios.core import lot
 from scenarios.render.cameras import CAMERAS, CameraSpec, ego_to_world_matrix, pybullet_view
 from scenarios.core.geometry import ego_to_world, points_in_box, world_to_ego
-from scenarios.core.drawing import EGO, GROUND, MARKING, ROAD, SKY, STATIC, TARGET_SLOT
+from scenarios.core.drawing import (EGO, GROUND, GROUND_Z, MARKING, ROAD, SKY, STATIC,
+                                    TARGET_SLOT)
 from scenarios.render.choice import camera_renderer, gl_scene, noon_only
 from scenarios.sim.console import quiet_stdout
 
@@ -64,7 +65,6 @@ def _projection_matrix(cam: CameraSpec) -> list[float]:
 
 
 LABEL_RES = 0.05  # m per cell of the label maps
-GROUND_Z = 0.03  # m, points below this are on the ground (paint, shadows)
 
 
 class LabelMaps:
