@@ -9,6 +9,8 @@ scene is drawn again from its spec alone.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Iterable
+
 import math
 
 import numpy as np
@@ -20,6 +22,9 @@ from scenarios.core.drawing import (EGO, GROUND, MARKING, PEDESTRIAN, ROAD, STAT
 from scenarios.core.scene import (CAR_MODEL_BY_NAME, EGO_COLOUR, EGO_MODEL, CarModel,
                                   SceneSpec, obstacles)
 from scenarios.core.weather import shadow_boxes, weather as get_weather
+
+if TYPE_CHECKING:
+    from scenarios.core.agents import Agent
 
 ASPHALT = (0.36, 0.36, 0.37, 1)
 ROAD_ASPHALT = (0.25, 0.25, 0.26, 1)
@@ -40,7 +45,7 @@ EGO_COLLISION_Z = (0.08, 1.45)  # m, bottom and top of the ego's collision box
 SHADOW_Z = 0.003  # m, where the geometry shadows lie (under the paint)
 
 
-def car_shapes(m: CarModel, colour) -> tuple[Shape, ...]:
+def car_shapes(m: CarModel, colour: tuple[float, float, float]) -> tuple[Shape, ...]:
     """Body, cabin glass, roof and four wheels of a car model in its body frame."""
     rgba = (*colour, 1)
     body_h = (m.body_height - m.ground_clearance) / 2
@@ -60,7 +65,7 @@ def car_shapes(m: CarModel, colour) -> tuple[Shape, ...]:
     return tuple(shapes)
 
 
-def pedestrian_shapes(agent) -> tuple[Shape, ...]:
+def pedestrian_shapes(agent: Agent) -> tuple[Shape, ...]:
     """Legs, torso and head as boxes (the cameras and pybullet's body are the same)."""
     h = agent.height
     hl, hw = agent.half_length, agent.half_width
@@ -69,7 +74,7 @@ def pedestrian_shapes(agent) -> tuple[Shape, ...]:
             Box((0.11, 0.1, 0.12), SKIN, (0, 0, h - 0.12)))
 
 
-def agent_body(agent) -> AgentBody:
+def agent_body(agent: Agent) -> AgentBody:
     """A moving agent (:class:`scenarios.core.agents.Agent`) as the shapes it is drawn of."""
     from scenarios.core.agents import CAR
 
@@ -86,10 +91,12 @@ class _Bodies:
         self.bodies: list[Body] = []
         self.markings: list[tuple[float, float, float, float, float]] = []
 
-    def add(self, shapes, pos, yaw: float = 0.0, cls: int = GROUND, role: Role = Role.GROUND,
-            obstacle: str = "", collision: CollisionBox | None = None) -> Body:
-        body = Body(len(self.bodies), tuple(shapes), tuple(pos), float(yaw), cls, role,
-                    obstacle, collision)
+    def add(self, shapes: Iterable[Shape], pos: tuple[float, float, float], yaw: float = 0.0,
+            cls: int = GROUND, role: Role = Role.GROUND, obstacle: str = "",
+            collision: CollisionBox | None = None) -> Body:
+        x, y, z = pos
+        body = Body(len(self.bodies), tuple(shapes), (float(x), float(y), float(z)), float(yaw),
+                    cls, role, obstacle, collision)
         self.bodies.append(body)
         return body
 
@@ -105,7 +112,7 @@ def _ground(out: _Bodies, spec: SceneSpec) -> None:
     road_hx, road_hy = (lot.ROAD_X_MAX - lot.ROAD_X_MIN) / 2, (lot.ROAD_Y_MAX - lot.ROAD_Y_MIN) / 2
     dash_x = [float(x) for x in np.arange(lot.ROAD_X_MIN + 2, lot.ROAD_X_MAX - 2, 6.0)]
     out.markings += [(x, road_c[1], 0.0, 1.5, 0.08) for x in dash_x]
-    out.add([Box((road_hx, road_hy, 0.005), ROAD_ASPHALT, (0, 0, -0.005))], (*road_c, 0.0),
+    out.add([Box((road_hx, road_hy, 0.005), ROAD_ASPHALT, (0, 0, -0.005))], (road_c[0], road_c[1], 0.0),
             cls=ROAD)
     for x in dash_x:
         out.add([Box((1.5, 0.08, 0.002), PAINT)], ((x - road_c[0]) + road_c[0], road_c[1], 0.002),
@@ -132,7 +139,7 @@ def _obstacles(out: _Bodies, spec: SceneSpec) -> None:
         elif ob.kind == "pole":
             light = lot.STREETLIGHTS[int(ob.name.split()[-1])]
             hx, hy, hz = (v / 2 for v in light.head_size)
-            shapes = [Cylinder(light.pole_radius, light.height, POLE, (0, 0, light.height / 2)),
+            shapes: list[Shape] = [Cylinder(light.pole_radius, light.height, POLE, (0, 0, light.height / 2)),
                       Box((hx, hy, hz), LAMP, (0, 0, light.height))]
             out.add(shapes, (ob.x, ob.y, 0), 0.0, STATIC, Role.POLE, ob.name,
                     CollisionBox((ob.half_length, ob.half_width, light.height / 2),

@@ -17,6 +17,8 @@ Units: metres and radians, world frame (docs/world.md); colours RGBA in [0, 1].
 
 from __future__ import annotations
 
+from typing import Any
+
 import enum
 from dataclasses import dataclass, field
 
@@ -130,6 +132,6 @@ class Moment:
     shadows_visible: bool = True
 
 
-def ego_pose(pose) -> EgoPose:
+def ego_pose(pose: Any) -> EgoPose:
     """Any pose with x, y, yaw (a VehicleState, a Pose2D) as the ego's pose of a moment."""
     return EgoPose(float(pose.x), float(pose.y), float(pose.yaw))

@@ -6,6 +6,7 @@ a condition pybullet's renderers draw as noon)."""
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Iterator
 import os
 import sys
 import warnings
@@ -33,7 +34,7 @@ def forget_warnings() -> None:
 
 
 @contextlib.contextmanager
-def quiet_stdout():
+def quiet_stdout() -> Iterator[None]:
     """Silence C-level stdout (pybullet and its EGL plugin print banners on fd 1).
 
     Works on file descriptor 1 itself, not on ``sys.stdout`` (which a TUI or a test
