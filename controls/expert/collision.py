@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 
+from controls.expert import kernels
 from scenarios.geometry import boxes_overlap_many
 from scenarios.vehicle import VehicleParams
 
@@ -104,10 +105,11 @@ class Footprint:
     SPINE = 5
 
     def __init__(self, obstacles: np.ndarray, field: DistanceField, params: VehicleParams,
-                 margin: float):
-        self.obs = obstacles
+                 margin: float, compiled: bool = True):
+        self.obs = np.ascontiguousarray(obstacles, dtype=float)
         self.params = params
         self.margin = margin
+        self.compiled = compiled  # False: the numpy test (the search before issue 36)
         slack = RASTER_RES / math.sqrt(2)  # a point is within this of its cell's centre
         self.ox, self.oy, r = self._cover(params, self.ROWS, self.COLS)
         self.raster = Raster(field, r + margin + slack)
@@ -133,6 +135,8 @@ class Footprint:
     def collides(self, poses: np.ndarray, margin: float | None = None) -> np.ndarray:
         """(N,) bool for rear-axle poses (N, 3), footprint grown by ``margin``."""
         margin = self.margin if margin is None else margin
+        if self.compiled:
+            return self._collides_compiled(poses, margin)
         c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
         out = np.zeros(len(poses), dtype=bool)
         if margin > self.margin + 1e-12:
@@ -154,6 +158,39 @@ class Footprint:
             near = _near(self.obs, cen, self.reach + max(margin - self.margin, 0.0))
             out[idx] = boxes_overlap_many(cen, p.length / 2 + margin, p.width / 2 + margin, near)
         return out
+
+
+    def _mode(self, margin: float) -> int:
+        """The rasters that vouch at ``margin`` (kernels.footprint_hits): 2 both, 1 the outer."""
+        if margin > self.margin + 1e-12:
+            return 0
+        return 2 if margin == self.margin else 1
+
+    def _kernel_args(self) -> tuple:
+        return (self.ox, self.oy, self.raster.blocked, self.spine, self.inner.blocked,
+                self.raster.x0, self.raster.y0, self.raster.res)
+
+    def _collides_compiled(self, poses: np.ndarray, margin: float) -> np.ndarray:
+        poses = np.ascontiguousarray(poses, dtype=float)
+        out = np.empty(len(poses), dtype=bool)
+        p = self.params
+        kernels.footprint_hits(poses, 0, len(poses), out, *self._kernel_args(),
+                               self._mode(margin), p.rear_axle_offset, p.length / 2 + margin,
+                               p.width / 2 + margin, self.obs,
+                               self.reach + max(margin - self.margin, 0.0))
+        return out
+
+    def shot_args(self) -> tuple:
+        """The footprint as the shot kernels take it (kernels.shot_hits, after the chunk)."""
+        p = self.params
+        return (*self._kernel_args(), p.rear_axle_offset, p.length / 2 + self.margin,
+                p.width / 2 + self.margin, self.obs, self.reach)
+
+    def shot_hits(self, poses: np.ndarray, chunk: int) -> bool:
+        """Whether any of a shot's poses hits at the footprint's margin, tested from the end
+        in chunks (the first hit ends the test): ``collides`` chunk by chunk, compiled."""
+        return bool(kernels.shot_hits(np.ascontiguousarray(poses, dtype=float), chunk,
+                                      *self.shot_args()))
 
 
 def overlap_grown(centres: np.ndarray, grow: np.ndarray, params: VehicleParams,

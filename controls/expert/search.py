@@ -45,6 +45,7 @@ import math
 
 import numpy as np
 
+from controls.expert import kernels
 from controls.expert import reeds_shepp as rs
 from controls.expert.check import (PLATEAU, check_drive, presteer,  # noqa: F401 - re-exported
                                    reference_collides)
@@ -114,36 +115,10 @@ def _arc(x, y, th, d, c, s):
 
 
 def sample_path(start: tuple[float, float, float], segments, spacing: float) -> np.ndarray:
-    """:func:`sample_segments` in one pass of array arithmetic (the same poses to rounding):
-    each segment's start from the closed-form end of the one before, then every sample."""
-    x, y, th = start
-    rows = []
-    for d, c, length in segments:
-        n = max(int(math.ceil(length / spacing)), 1)
-        rows.append((x, y, th, d, c, length, n))
-        if abs(c) < 1e-12:
-            x, y = x + d * length * math.cos(th), y + d * length * math.sin(th)
-        else:
-            dth = d * c * length
-            lx, ly = math.sin(dth) / c, (1 - math.cos(dth)) / c
-            x, y = (x + math.cos(th) * lx - math.sin(th) * ly,
-                    y + math.sin(th) * lx + math.cos(th) * ly)
-            th = th + dth
-    if not rows:
-        return np.zeros((0, 3))
-    seg = np.array(rows)
-    n = seg[:, 6].astype(np.intp)
-    k = np.repeat(seg, n, axis=0)
-    first = np.repeat(np.cumsum(n) - n, n)
-    s = (np.arange(len(k)) - first + 1) * (k[:, 5] / k[:, 6])  # the arc length along each
-    x0, y0, th0, d, c = k[:, 0], k[:, 1], k[:, 2], k[:, 3], k[:, 4]
-    straight = np.abs(c) < 1e-12
-    cs = np.where(straight, 1.0, c)
-    dth = np.where(straight, 0.0, d * c * s)
-    lx = np.where(straight, d * s, np.sin(dth) / cs)
-    ly = np.where(straight, 0.0, (1 - np.cos(dth)) / cs)
-    ct, st = np.cos(th0), np.sin(th0)
-    return np.stack([x0 + ct * lx - st * ly, y0 + st * lx + ct * ly, th0 + dth], axis=1)
+    """:func:`sample_segments` in one compiled pass (the same poses to rounding): each
+    segment's start from the closed-form end of the one before, then every sample."""
+    segs = np.asarray(segments, dtype=float).reshape(-1, 3)
+    return kernels.sample_path(float(start[0]), float(start[1]), float(start[2]), segs, spacing)
 
 
 def sample_segments(start: tuple[float, float, float], segments, spacing: float) -> np.ndarray:
@@ -270,7 +245,8 @@ class HybridAStar:
         if self.field is None:
             self.prepare(self.goal.y, self.goal.x)
         if margin not in self._footprints:
-            self._footprints[margin] = Footprint(self.obs, self.field, self.params, margin)
+            self._footprints[margin] = Footprint(self.obs, self.field, self.params, margin,
+                                                 compiled=self.fast)
         return self._footprints[margin]
 
     @staticmethod
@@ -307,6 +283,8 @@ class HybridAStar:
 
     def _analytic(self, node, fp: Footprint, tries: int, near_start=None):
         x, y, th, gear = node
+        if self.fast:
+            return self._analytic_fast(node, fp, tries, near_start)
         paths = rs.paths_between((x, y, th), self.pre_goal, self.radius)
         if not paths:
             return None
@@ -315,12 +293,6 @@ class HybridAStar:
             segs = [(1 if sg.length > 0 else -1,
                      {"L": self.kmax, "R": -self.kmax, "S": 0.0}[sg.kind],
                      abs(sg.length) * self.radius) for sg in path]
-            if self.fast:
-                hit = self._shot_hits(sample_path((x, y, th), segs, STEP / SAMPLES_PER_STEP),
-                                      (x, y), fp, near_start)
-                if not hit:
-                    return segs
-                continue
             poses = sample_segments((x, y, th), segs, STEP / SAMPLES_PER_STEP)
             if near_start is None:
                 hit = fp.collides(poses).any()
@@ -332,22 +304,44 @@ class HybridAStar:
                 return segs
         return None
 
+    def _analytic_fast(self, node, fp: Footprint, tries: int, near_start):
+        """:meth:`_analytic` on the words as arrays: costs, order and (away from a close
+        start) every shot's sampling and test compiled (controls/expert/kernels.py)."""
+        x, y, th, gear = node
+        kinds, lens, nseg = rs.words_between((x, y, th), self.pre_goal, self.radius)
+        if len(nseg) == 0:
+            return None
+        costs = kernels.word_costs(lens, nseg, kinds, self.radius, gear or 0, self.final_gear,
+                                   REVERSE_WEIGHT, SWITCH_COST, STEER_WEIGHT)
+        order = np.argsort(costs, kind="stable")
+        curv = (self.kmax, -self.kmax, 0.0)
+
+        def segs(i):
+            return [(1 if lens[i, j] > 0 else -1, curv[kinds[i, j]],
+                     abs(float(lens[i, j])) * self.radius) for j in range(nseg[i])]
+        if near_start is None:
+            i = kernels.first_free_word(x, y, th, kinds, lens, nseg, order, tries, self.radius,
+                                        self.kmax, STEP / SAMPLES_PER_STEP, SHOT_CHUNK,
+                                        *fp.shot_args())
+            return None if i < 0 else segs(i)
+        for i in order[:tries]:
+            s = segs(i)
+            if not self._shot_hits(sample_path((x, y, th), s, STEP / SAMPLES_PER_STEP),
+                                   (x, y), fp, near_start):
+                return s
+        return None
+
     def _shot_hits(self, poses: np.ndarray, xy, fp: Footprint, near_start) -> bool:
         """Whether a Reeds-Shepp shot's poses hit, tested from its end (in the slot, where
         shots hit most) back to its start in chunks: the first hit ends the test."""
-        dist = None
-        if near_start is not None:
-            step_len = np.hypot(*np.diff(np.vstack([xy, poses[:, :2]]), axis=0).T)
-            dist = near_start[0] + np.cumsum(step_len)
+        if near_start is None:
+            return fp.shot_hits(poses, SHOT_CHUNK)
+        step_len = np.hypot(*np.diff(np.vstack([xy, poses[:, :2]]), axis=0).T)
+        dist = near_start[0] + np.cumsum(step_len)
         hi = len(poses)
         while hi > 0:
             lo = max(hi - SHOT_CHUNK, 0)
-            part = poses[lo:hi]
-            if dist is None:
-                hit = fp.collides(part).any()
-            else:
-                hit = self._collides_near_start(part, dist[lo:hi], fp, near_start[1]).any()
-            if hit:
+            if self._collides_near_start(poses[lo:hi], dist[lo:hi], fp, near_start[1]).any():
                 return True
             hi = lo
         return False
