@@ -76,10 +76,23 @@ class InlineLabels:
         return []
 
 
+def background() -> None:
+    """Lower this process below the drive loop: nice +10, and on Linux the idle scheduling
+    class, which stays below the loop however nice the collector itself runs (a collector
+    under ``nice -n 19`` would leave a nice +10 worker at its own 19, sharing the cores
+    evenly with the loop and the window)."""
+    os.nice(WORKER_NICE)
+    if hasattr(os, "SCHED_IDLE"):
+        try:
+            os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+        except OSError:  # a sandbox that refuses it: nice alone
+            pass
+
+
 def _serve(inbox, outbox, current) -> None:
     """The worker: one expert per attempt (``start``), a label per ``state`` in order; the
     states of an attempt that is no longer ``current`` are dropped unlabelled."""
-    os.nice(WORKER_NICE)  # background work: the drive loop and the window come first
+    background()
     expert = world = None
     epoch = -1
     while True:

@@ -430,6 +430,10 @@ class RouteSession:
                     self._show(world, runner, writer.n_frames)
                 return going
 
+            if self.window is not None and self.loop.paced:
+                # the first frame (its GL scene is built then: 0.5-0.9 s) is on the screen
+                # before the paced loop's clock starts, so no tick waits for it
+                self._show(world, runner, writer.n_frames)
             stats = run_fixed_rate(tick, self.loop, stop=self.requests.stopped)
             if stats.stopped and not runner.done:  # Ctrl-C, SIGTERM: the run ends now
                 runner.stop("quit")
