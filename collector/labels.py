@@ -93,6 +93,9 @@ def _serve(inbox, outbox, current) -> None:
     """The worker: one expert per attempt (``start``), a label per ``state`` in order; the
     states of an attempt that is no longer ``current`` are dropped unlabelled."""
     background()
+    from controls.expert.kernels import warm
+
+    warm()  # the search's compiled kernels loaded (or compiled) before the first label
     expert = world = None
     epoch = -1
     while True:
