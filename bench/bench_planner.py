@@ -13,7 +13,8 @@ bench/bench_recovery.py (state i as that bench draws it: perturbed, standing or 
 search of another task kept: the time a single plan takes); now in a run (the searches of
 the tasks before kept, as in one parking-eval worker: a parallel bay's four starts share
 their stagings); the ratio of the total times (before / now, cold) and how many plans are
-the same (the same legs, to 1e-9 m).
+the same (the same legs, to 1e-9 m). The compiled kernels (controls/expert/kernels.py) are
+loaded first, once, and that time is printed on its own.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from controls.expert import Expert
-from controls.expert import search
+from controls.expert import kernels, search
 from controls.expert.planner import PlanningError
 from scenarios.presets import protocol_schedule
 from scenarios.scene import generate_scene
@@ -118,6 +119,8 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     print(f"machine: {platform.processor() or platform.machine()}, python "
           f"{sys.version.split()[0]}")
+    # once per process, before the first plan (the label worker does the same)
+    print(f"compiled kernels loaded in {kernels.warm():.2f} s (compiled on a fresh checkout)")
     rows = [row(p, protocol_plans(p), a.verbose) for p in a.protocols]
     if a.recovery:
         rows.append(row("recovery", recovery_plans(a.recovery), a.verbose))

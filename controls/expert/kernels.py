@@ -233,6 +233,69 @@ def first_free_word(x, y, th, kinds, lens, nseg, order, tries, radius, kmax, spa
     return -1
 
 
+@njit(cache=True)
+def child_poses(x, y, th, local):
+    """The search's primitives (``local``: (P, S, 3) poses from the origin) from (x, y, th):
+    (P * S, 3) world poses, as ``HybridAStar._children`` computes them."""
+    n_p, n_s = local.shape[0], local.shape[1]
+    c, s = math.cos(th), math.sin(th)
+    out = np.empty((n_p * n_s, 3))
+    for k in range(n_p):
+        for j in range(n_s):
+            lx, ly = local[k, j, 0], local[k, j, 1]
+            out[k * n_s + j, 0] = x + c * lx - s * ly
+            out[k * n_s + j, 1] = y + s * lx + c * ly
+            out[k * n_s + j, 2] = th + local[k, j, 2]
+    return out
+
+
+@njit(cache=True)
+def _cell_key(v, res):
+    return int(math.floor(v / res))
+
+
+@njit(cache=True)
+def child_costs(poses, hit, prims, gear, g, has_prev, prev_d, prev_c, steer_change, kmax,
+                reverse_weight, steer_weight, switch_cost, xy_res, yaw_bins, fine_xy_res,
+                fine_yaw_bins):
+    """``HybridAStar._children`` on the poses of :func:`child_poses` and their hits: which
+    children are free (a short arc only where the long one of its gear and curvature hits),
+    their cost so far and closed-set cells (x, y, yaw bin; fine cells for short arcs)."""
+    n_p = prims.shape[0]
+    n_s = poses.shape[0] // n_p
+    n_long = n_p // 2
+    hits = np.zeros(n_p, np.bool_)
+    for k in range(n_p):
+        for j in range(n_s):
+            if hit[k * n_s + j]:
+                hits[k] = True
+                break
+    free = np.zeros(n_p, np.bool_)
+    cost = np.zeros(n_p)
+    ix = np.zeros(n_p, np.int64)
+    iy = np.zeros(n_p, np.int64)
+    iyaw = np.zeros(n_p, np.int64)
+    two_pi = 2 * math.pi
+    for k in range(n_p):
+        if hits[k] or (k >= n_long and not hits[k - n_long]):
+            continue
+        free[k] = True
+        d, cv, ln = prims[k, 0], prims[k, 1], prims[k, 2]
+        c = ln * (1.0 if d > 0 else reverse_weight)
+        c += steer_weight * abs(cv) / kmax * ln
+        if gear != 0 and d != gear:
+            c += switch_cost
+        if has_prev and d == prev_d:
+            c += steer_change * abs(cv - prev_c) / kmax
+        cost[k] = g + c
+        res, bins = (fine_xy_res, fine_yaw_bins) if k >= n_long else (xy_res, yaw_bins)
+        last = k * n_s + n_s - 1
+        ix[k] = _cell_key(poses[last, 0], res)
+        iy[k] = _cell_key(poses[last, 1], res)
+        iyaw[k] = int(math.floor((poses[last, 2] % two_pi) / two_pi * bins)) % bins
+    return free, cost, ix, iy, iyaw
+
+
 def warm() -> float:
     """Run every kernel once (loading it from the cache, or compiling it); seconds taken."""
     t0 = time.perf_counter()
@@ -252,4 +315,11 @@ def warm() -> float:
     costs = word_costs(lens, nseg, kinds, 3.0, 0, -1, 1.2, 3.0, 0.15)
     first_free_word(0.0, 0.0, 0.0, kinds, lens, nseg, np.argsort(costs, kind="stable"), 4, 3.0,
                     0.3, 0.25, 4, *fp)
+    local = np.zeros((4, 2, 3))
+    local[:, :, 0] = 0.5
+    children = child_poses(0.0, 0.0, 0.0, local)
+    child_costs(children, np.zeros(len(children), dtype=bool),
+                np.array([[1.0, 0.0, 0.75], [-1.0, 0.1, 0.75], [1.0, 0.0, 0.3],
+                          [-1.0, 0.1, 0.3]]), 0, 0.0, False, 0.0, 0.0, 0.3, 0.3, 1.2, 0.15,
+                3.0, 0.4, 36, 0.2, 72)
     return time.perf_counter() - t0

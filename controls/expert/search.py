@@ -220,6 +220,7 @@ class HybridAStar:
         local = [np.stack(_arc(0.0, 0.0, 0.0, d, c, ln * frac), axis=1)
                  for d, c, ln in self.prims]
         self.local = np.stack(local)  # (P, S, 3)
+        self.prim_table = np.array(self.prims, dtype=float)  # (P, 3): gear, curvature, length
 
     def prepare(self, start_y: float, start_x: float | None = None) -> None:
         """Distance field over the goal's part of the lot, grown to hold the start (along
@@ -393,8 +394,6 @@ class HybridAStar:
         best_g: dict = {self._key(x0, y0, th0): 0.0}
         counter = 1
         expansions = 0
-        lx, ly, lth = self.local[:, :, 0], self.local[:, :, 1], self.local[:, :, 2]
-        n_prims = len(self.prims)
         while heap and expansions < max_expansions:
             f, _, ni, exact_h = heapq.heappop(heap)
             x, y, th, gear, g, _parent, prim, travelled = nodes[ni]
@@ -417,37 +416,66 @@ class HybridAStar:
                 if tail is not None:
                     return self._segments(nodes, ni) + tail + final, expansions
             # children: every primitive from this node, tested in one batch
-            c, s = math.cos(th), math.sin(th)
-            wx, wy = x + c * lx - s * ly, y + s * lx + c * ly
-            wth = th + lth
-            poses = np.stack([wx, wy, wth], axis=2).reshape(-1, 3)
-            if travelled >= free_after:
-                hit = fp.collides(poses)
-            else:  # close start: the margin grows from its clearance with the distance driven
-                hit = self._collides_near_start(poses, (travelled + self.sample_s).ravel(), fp,
-                                                start_clearance)
-            hit = hit.reshape(n_prims, -1).any(axis=1)
-            n_long = n_prims // 2
-            for k, (d, cv, ln) in enumerate(self.prims):
-                if hit[k] or (k >= n_long and not hit[k - n_long]):
-                    continue
-                nx_, ny_, nth = (float(wx[k, -1]), float(wy[k, -1]), float(wth[k, -1]))
-                cost = ln * (1.0 if d > 0 else REVERSE_WEIGHT)
-                cost += STEER_WEIGHT * abs(cv) / self.kmax * ln
-                if gear is not None and d != gear:
-                    cost += SWITCH_COST
-                if prim is not None and d == prim[0]:
-                    cost += steer_change * abs(cv - prim[1]) / self.kmax
-                ng = g + cost
-                nkey = self._key(nx_, ny_, nth, k >= n_long)
+            children = self._children_fast if self.fast else self._children
+            for nkey, ng, nx_, ny_, nth, k in children(nodes[ni], fp, free_after,
+                                                       start_clearance, steer_change):
                 if nkey in closed or best_g.get(nkey, math.inf) <= ng:
                     continue
                 best_g[nkey] = ng
+                d, cv, ln = self.prims[k]
                 nodes.append((nx_, ny_, nth, d, ng, ni, (d, cv, ln), travelled + ln))
                 heapq.heappush(heap, (ng + HEURISTIC_WEIGHT * self._h(nx_, ny_, nth),
                                       counter, len(nodes) - 1, False))
                 counter += 1
         raise PlanningError(f"search found no path ({expansions} expansions)")
+
+    def _child_hits(self, poses, travelled, fp, free_after, start_clearance) -> np.ndarray:
+        if travelled >= free_after:
+            return fp.collides(poses)
+        # close start: the margin grows from its clearance with the distance driven
+        return self._collides_near_start(poses, (travelled + self.sample_s).ravel(), fp,
+                                         start_clearance)
+
+    def _children(self, node, fp, free_after, start_clearance, steer_change):
+        """(key, cost so far, x, y, yaw, primitive) of a node's free children, in order."""
+        x, y, th, gear, g, _parent, prim, travelled = node
+        lx, ly, lth = self.local[:, :, 0], self.local[:, :, 1], self.local[:, :, 2]
+        c, s = math.cos(th), math.sin(th)
+        wx, wy = x + c * lx - s * ly, y + s * lx + c * ly
+        wth = th + lth
+        poses = np.stack([wx, wy, wth], axis=2).reshape(-1, 3)
+        hit = self._child_hits(poses, travelled, fp, free_after, start_clearance)
+        hit = hit.reshape(len(self.prims), -1).any(axis=1)
+        n_long = len(self.prims) // 2
+        out = []
+        for k, (d, cv, ln) in enumerate(self.prims):
+            if hit[k] or (k >= n_long and not hit[k - n_long]):
+                continue
+            nx_, ny_, nth = (float(wx[k, -1]), float(wy[k, -1]), float(wth[k, -1]))
+            cost = ln * (1.0 if d > 0 else REVERSE_WEIGHT)
+            cost += STEER_WEIGHT * abs(cv) / self.kmax * ln
+            if gear is not None and d != gear:
+                cost += SWITCH_COST
+            if prim is not None and d == prim[0]:
+                cost += steer_change * abs(cv - prim[1]) / self.kmax
+            out.append((self._key(nx_, ny_, nth, k >= n_long), g + cost, nx_, ny_, nth, k))
+        return out
+
+    def _children_fast(self, node, fp, free_after, start_clearance, steer_change):
+        """:meth:`_children` with the poses, costs and cells compiled (the same numbers)."""
+        x, y, th, gear, g, _parent, prim, travelled = node
+        poses = kernels.child_poses(x, y, th, self.local)
+        hit = self._child_hits(poses, travelled, fp, free_after, start_clearance)
+        free, cost, ix, iy, iyaw = kernels.child_costs(
+            poses, hit, self.prim_table, gear or 0, g, prim is not None,
+            float(prim[0]) if prim is not None else 0.0, prim[1] if prim is not None else 0.0,
+            steer_change, self.kmax, REVERSE_WEIGHT, STEER_WEIGHT, SWITCH_COST,
+            XY_RES, YAW_BINS, FINE_XY_RES, FINE_YAW_BINS)
+        n_long = len(self.prims) // 2
+        ends = poses[self.local.shape[1] - 1::self.local.shape[1]].tolist()
+        cost, ix, iy, iyaw = cost.tolist(), ix.tolist(), iy.tolist(), iyaw.tolist()
+        return [((k >= n_long, ix[k], iy[k], iyaw[k]), cost[k], *ends[k], k)
+                for k in np.flatnonzero(free).tolist()]
 
     def _collides_near_start(self, poses: np.ndarray, dist: np.ndarray, fp: Footprint,
                              c0: float) -> np.ndarray:
