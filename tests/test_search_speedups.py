@@ -6,12 +6,12 @@ import pytest
 
 from controls.expert import Expert, reeds_shepp as rs
 from controls.expert import search
-from controls.expert.collision import DistanceField, Raster
+from controls.expert.collision import DistanceField, Footprint, Raster
 from scenarios import lot
 from scenarios.kinematic import obstacle_array
 from scenarios.presets import protocol_schedule
 from scenarios.scene import generate_scene, obstacles
-from scenarios.vehicle import VehicleState
+from scenarios.vehicle import VehicleParams, VehicleState
 
 
 def _plan(route, fast: bool, keep: bool = False):
@@ -87,3 +87,44 @@ def test_fast_heuristic_and_raster_answer_as_the_old_ones():
     old[inside] = field.dist[i[inside], j[inside]] <= 0.8
     assert np.array_equal(raster.hits(px, py), old) and 0 < old.sum() < len(px)
     assert (~inside).any()
+
+
+@pytest.mark.parametrize("seed, slot", [(2, "P-5"), (3, "2-7")])
+def test_compiled_footprint_and_shots_answer_as_numpy_does(seed, slot):
+    """controls/expert/kernels.py against the NumPy footprint test (the search before issue
+    36), pose by pose: at the footprint's own margin (both rasters), a smaller one (the outer
+    raster only) and a larger one (no raster); and a shot's chunked test from its end."""
+    rng = np.random.default_rng(seed)
+    obs = obstacle_array(obstacles(generate_scene(seed, slot, 0)))
+    s = lot.slot(slot)
+    field = DistanceField(obs, (s.x - 12, s.x + 12, s.y - 8, s.y + 8), 1.3)
+    params = VehicleParams()
+    hits = 0
+    for margin in (0.2, 0.3):
+        old = Footprint(obs, field, params, margin, compiled=False)
+        new = Footprint(obs, field, params, margin)
+        for grow in (None, 0.1, 0.45):
+            for _ in range(60):
+                poses = np.column_stack([rng.uniform(s.x - 8, s.x + 8, 40),
+                                         rng.uniform(s.y - 5, s.y + 5, 40),
+                                         rng.uniform(-4, 4, 40)])
+                want = old.collides(poses, grow)
+                assert np.array_equal(new.collides(poses, grow), want)
+                hits += int(want.sum())
+                chunked = any(old.collides(poses[max(hi - 16, 0):hi]).any()
+                              for hi in range(40, 0, -16))
+                assert new.shot_hits(poses, 16) == chunked
+    assert 0 < hits < 2 * 3 * 60 * 40  # both answers met
+
+
+def test_compiled_words_are_the_verified_words():
+    """reeds_shepp.words (compiled) verify: every word ends on its target (to 1e-6)."""
+    rng = np.random.default_rng(1)
+    for x, y, phi in rng.uniform(-6, 6, (300, 3)):
+        paths = rs.candidates(x, y, phi)
+        assert paths and all(abs(s.length) > rs.ZERO for p in paths for s in p)
+        for p in paths:
+            ex, ey, ephi = rs.end_pose(p)
+            assert abs(ex - x) < 1e-6 and abs(ey - y) < 1e-6
+            assert abs(rs.mod2pi(ephi - phi)) < 1e-6
+        assert min(rs.length(p) for p in paths) >= rs.shortest_length(x, y, phi) - 1e-9

@@ -23,7 +23,9 @@ rest (any heading, in the aisle, half in a slot, past it, close to a kerb or a n
    part of the lot, built once per expert): certainly free (12 circles covering the grown
    footprint) or certainly hit (discs on the centre line inside it); only the poses in
    between get the exact box test (controls/expert/collision.py). Deterministic: no
-   clock, no RNG, expansion limits; ``SPEEDUPS`` (issue 36) makes the same plans faster.
+   clock, no RNG, expansion limits; ``SPEEDUPS`` (issue 36) makes the same plans faster,
+   its inner loops compiled (controls/expert/kernels.py: the footprint test, the shots,
+   a node's children).
 3. **The check** (controls/expert/check.py), for both: the legs are driven the way they will be driven (a fresh
    :class:`~controls.expert.tracker.Tracker` in ``scenarios.vehicle.step`` from the true
    state) and every tick's footprint is tested against the obstacle boxes with the
