@@ -23,7 +23,9 @@ rest (any heading, in the aisle, half in a slot, past it, close to a kerb or a n
    part of the lot, built once per expert): certainly free (12 circles covering the grown
    footprint) or certainly hit (discs on the centre line inside it); only the poses in
    between get the exact box test (controls/expert/collision.py). Deterministic: no
-   clock, no RNG, expansion limits; ``SPEEDUPS`` (issue 36) makes the same plans faster.
+   clock, no RNG, expansion limits; ``SPEEDUPS`` (issue 36) makes the same plans faster,
+   its inner loops compiled (controls/expert/kernels.py: the footprint test, the shots,
+   a node's children).
 3. **The check** (controls/expert/check.py), for both: the legs are driven the way they will be driven (a fresh
    :class:`~controls.expert.tracker.Tracker` in ``scenarios.core.vehicle.step`` from the true
    state) and every tick's footprint is tested against the obstacle boxes with the
@@ -45,6 +47,7 @@ import math
 
 import numpy as np
 
+from controls.expert import kernels
 from controls.expert import reeds_shepp as rs
 from controls.expert.check import (PLATEAU, check_drive, presteer,  # noqa: F401 - re-exported
                                    reference_collides)
@@ -114,36 +117,10 @@ def _arc(x, y, th, d, c, s):
 
 
 def sample_path(start: tuple[float, float, float], segments, spacing: float) -> np.ndarray:
-    """:func:`sample_segments` in one pass of array arithmetic (the same poses to rounding):
-    each segment's start from the closed-form end of the one before, then every sample."""
-    x, y, th = start
-    rows = []
-    for d, c, length in segments:
-        n = max(int(math.ceil(length / spacing)), 1)
-        rows.append((x, y, th, d, c, length, n))
-        if abs(c) < 1e-12:
-            x, y = x + d * length * math.cos(th), y + d * length * math.sin(th)
-        else:
-            dth = d * c * length
-            lx, ly = math.sin(dth) / c, (1 - math.cos(dth)) / c
-            x, y = (x + math.cos(th) * lx - math.sin(th) * ly,
-                    y + math.sin(th) * lx + math.cos(th) * ly)
-            th = th + dth
-    if not rows:
-        return np.zeros((0, 3))
-    seg = np.array(rows)
-    n = seg[:, 6].astype(np.intp)
-    k = np.repeat(seg, n, axis=0)
-    first = np.repeat(np.cumsum(n) - n, n)
-    s = (np.arange(len(k)) - first + 1) * (k[:, 5] / k[:, 6])  # the arc length along each
-    x0, y0, th0, d, c = k[:, 0], k[:, 1], k[:, 2], k[:, 3], k[:, 4]
-    straight = np.abs(c) < 1e-12
-    cs = np.where(straight, 1.0, c)
-    dth = np.where(straight, 0.0, d * c * s)
-    lx = np.where(straight, d * s, np.sin(dth) / cs)
-    ly = np.where(straight, 0.0, (1 - np.cos(dth)) / cs)
-    ct, st = np.cos(th0), np.sin(th0)
-    return np.stack([x0 + ct * lx - st * ly, y0 + st * lx + ct * ly, th0 + dth], axis=1)
+    """:func:`sample_segments` in one compiled pass (the same poses to rounding): each
+    segment's start from the closed-form end of the one before, then every sample."""
+    segs = np.asarray(segments, dtype=float).reshape(-1, 3)
+    return kernels.sample_path(float(start[0]), float(start[1]), float(start[2]), segs, spacing)
 
 
 def sample_segments(start: tuple[float, float, float], segments, spacing: float) -> np.ndarray:
@@ -199,15 +176,6 @@ def _make(cur: dict) -> Leg:
                np.unwrap(heading), k, np.concatenate(cur["s"]))
 
 
-# --------------------------------------------------------------------------- the check
-
-def _slot_of(goal: lot.Pose2D) -> str:
-    key = (round(goal.x, 3), round(goal.y, 3))
-    if key not in _SLOT_BY_GOAL:
-        _SLOT_BY_GOAL[key] = lot.closest_slot(goal.x, goal.y).id
-    return _SLOT_BY_GOAL[key]
-
-
 # --------------------------------------------------------------------------- hybrid A*
 class HybridAStar:
     """The search for one goal among fixed obstacles (rasters are built per margin, lazily)."""
@@ -245,6 +213,7 @@ class HybridAStar:
         local = [np.stack(_arc(0.0, 0.0, 0.0, d, c, ln * frac), axis=1)
                  for d, c, ln in self.prims]
         self.local = np.stack(local)  # (P, S, 3)
+        self.prim_table = np.array(self.prims, dtype=float)  # (P, 3): gear, curvature, length
 
     def prepare(self, start_y: float, start_x: float | None = None) -> None:
         """Distance field over the goal's part of the lot, grown to hold the start (along
@@ -270,7 +239,8 @@ class HybridAStar:
         if self.field is None:
             self.prepare(self.goal.y, self.goal.x)
         if margin not in self._footprints:
-            self._footprints[margin] = Footprint(self.obs, self.field, self.params, margin)
+            self._footprints[margin] = Footprint(self.obs, self.field, self.params, margin,
+                                                 compiled=self.fast)
         return self._footprints[margin]
 
     @staticmethod
@@ -307,6 +277,8 @@ class HybridAStar:
 
     def _analytic(self, node, fp: Footprint, tries: int, near_start=None):
         x, y, th, gear = node
+        if self.fast:
+            return self._analytic_fast(node, fp, tries, near_start)
         paths = rs.paths_between((x, y, th), self.pre_goal, self.radius)
         if not paths:
             return None
@@ -315,12 +287,6 @@ class HybridAStar:
             segs = [(1 if sg.length > 0 else -1,
                      {"L": self.kmax, "R": -self.kmax, "S": 0.0}[sg.kind],
                      abs(sg.length) * self.radius) for sg in path]
-            if self.fast:
-                hit = self._shot_hits(sample_path((x, y, th), segs, STEP / SAMPLES_PER_STEP),
-                                      (x, y), fp, near_start)
-                if not hit:
-                    return segs
-                continue
             poses = sample_segments((x, y, th), segs, STEP / SAMPLES_PER_STEP)
             if near_start is None:
                 hit = fp.collides(poses).any()
@@ -332,22 +298,44 @@ class HybridAStar:
                 return segs
         return None
 
+    def _analytic_fast(self, node, fp: Footprint, tries: int, near_start):
+        """:meth:`_analytic` on the words as arrays: costs, order and (away from a close
+        start) every shot's sampling and test compiled (controls/expert/kernels.py)."""
+        x, y, th, gear = node
+        kinds, lens, nseg = rs.words_between((x, y, th), self.pre_goal, self.radius)
+        if len(nseg) == 0:
+            return None
+        costs = kernels.word_costs(lens, nseg, kinds, self.radius, gear or 0, self.final_gear,
+                                   REVERSE_WEIGHT, SWITCH_COST, STEER_WEIGHT)
+        order = np.argsort(costs, kind="stable")
+        curv = (self.kmax, -self.kmax, 0.0)
+
+        def segs(i):
+            return [(1 if lens[i, j] > 0 else -1, curv[kinds[i, j]],
+                     abs(float(lens[i, j])) * self.radius) for j in range(nseg[i])]
+        if near_start is None:
+            i = kernels.first_free_word(x, y, th, kinds, lens, nseg, order, tries, self.radius,
+                                        self.kmax, STEP / SAMPLES_PER_STEP, SHOT_CHUNK,
+                                        *fp.shot_args())
+            return None if i < 0 else segs(i)
+        for i in order[:tries]:
+            s = segs(i)
+            if not self._shot_hits(sample_path((x, y, th), s, STEP / SAMPLES_PER_STEP),
+                                   (x, y), fp, near_start):
+                return s
+        return None
+
     def _shot_hits(self, poses: np.ndarray, xy, fp: Footprint, near_start) -> bool:
         """Whether a Reeds-Shepp shot's poses hit, tested from its end (in the slot, where
         shots hit most) back to its start in chunks: the first hit ends the test."""
-        dist = None
-        if near_start is not None:
-            step_len = np.hypot(*np.diff(np.vstack([xy, poses[:, :2]]), axis=0).T)
-            dist = near_start[0] + np.cumsum(step_len)
+        if near_start is None:
+            return fp.shot_hits(poses, SHOT_CHUNK)
+        step_len = np.hypot(*np.diff(np.vstack([xy, poses[:, :2]]), axis=0).T)
+        dist = near_start[0] + np.cumsum(step_len)
         hi = len(poses)
         while hi > 0:
             lo = max(hi - SHOT_CHUNK, 0)
-            part = poses[lo:hi]
-            if dist is None:
-                hit = fp.collides(part).any()
-            else:
-                hit = self._collides_near_start(part, dist[lo:hi], fp, near_start[1]).any()
-            if hit:
+            if self._collides_near_start(poses[lo:hi], dist[lo:hi], fp, near_start[1]).any():
                 return True
             hi = lo
         return False
@@ -399,8 +387,6 @@ class HybridAStar:
         best_g: dict = {self._key(x0, y0, th0): 0.0}
         counter = 1
         expansions = 0
-        lx, ly, lth = self.local[:, :, 0], self.local[:, :, 1], self.local[:, :, 2]
-        n_prims = len(self.prims)
         while heap and expansions < max_expansions:
             f, _, ni, exact_h = heapq.heappop(heap)
             x, y, th, gear, g, _parent, prim, travelled = nodes[ni]
@@ -423,37 +409,66 @@ class HybridAStar:
                 if tail is not None:
                     return self._segments(nodes, ni) + tail + final, expansions
             # children: every primitive from this node, tested in one batch
-            c, s = math.cos(th), math.sin(th)
-            wx, wy = x + c * lx - s * ly, y + s * lx + c * ly
-            wth = th + lth
-            poses = np.stack([wx, wy, wth], axis=2).reshape(-1, 3)
-            if travelled >= free_after:
-                hit = fp.collides(poses)
-            else:  # close start: the margin grows from its clearance with the distance driven
-                hit = self._collides_near_start(poses, (travelled + self.sample_s).ravel(), fp,
-                                                start_clearance)
-            hit = hit.reshape(n_prims, -1).any(axis=1)
-            n_long = n_prims // 2
-            for k, (d, cv, ln) in enumerate(self.prims):
-                if hit[k] or (k >= n_long and not hit[k - n_long]):
-                    continue
-                nx_, ny_, nth = (float(wx[k, -1]), float(wy[k, -1]), float(wth[k, -1]))
-                cost = ln * (1.0 if d > 0 else REVERSE_WEIGHT)
-                cost += STEER_WEIGHT * abs(cv) / self.kmax * ln
-                if gear is not None and d != gear:
-                    cost += SWITCH_COST
-                if prim is not None and d == prim[0]:
-                    cost += steer_change * abs(cv - prim[1]) / self.kmax
-                ng = g + cost
-                nkey = self._key(nx_, ny_, nth, k >= n_long)
+            children = self._children_fast if self.fast else self._children
+            for nkey, ng, nx_, ny_, nth, k in children(nodes[ni], fp, free_after,
+                                                       start_clearance, steer_change):
                 if nkey in closed or best_g.get(nkey, math.inf) <= ng:
                     continue
                 best_g[nkey] = ng
+                d, cv, ln = self.prims[k]
                 nodes.append((nx_, ny_, nth, d, ng, ni, (d, cv, ln), travelled + ln))
                 heapq.heappush(heap, (ng + HEURISTIC_WEIGHT * self._h(nx_, ny_, nth),
                                       counter, len(nodes) - 1, False))
                 counter += 1
         raise PlanningError(f"search found no path ({expansions} expansions)")
+
+    def _child_hits(self, poses, travelled, fp, free_after, start_clearance) -> np.ndarray:
+        if travelled >= free_after:
+            return fp.collides(poses)
+        # close start: the margin grows from its clearance with the distance driven
+        return self._collides_near_start(poses, (travelled + self.sample_s).ravel(), fp,
+                                         start_clearance)
+
+    def _children(self, node, fp, free_after, start_clearance, steer_change):
+        """(key, cost so far, x, y, yaw, primitive) of a node's free children, in order."""
+        x, y, th, gear, g, _parent, prim, travelled = node
+        lx, ly, lth = self.local[:, :, 0], self.local[:, :, 1], self.local[:, :, 2]
+        c, s = math.cos(th), math.sin(th)
+        wx, wy = x + c * lx - s * ly, y + s * lx + c * ly
+        wth = th + lth
+        poses = np.stack([wx, wy, wth], axis=2).reshape(-1, 3)
+        hit = self._child_hits(poses, travelled, fp, free_after, start_clearance)
+        hit = hit.reshape(len(self.prims), -1).any(axis=1)
+        n_long = len(self.prims) // 2
+        out = []
+        for k, (d, cv, ln) in enumerate(self.prims):
+            if hit[k] or (k >= n_long and not hit[k - n_long]):
+                continue
+            nx_, ny_, nth = (float(wx[k, -1]), float(wy[k, -1]), float(wth[k, -1]))
+            cost = ln * (1.0 if d > 0 else REVERSE_WEIGHT)
+            cost += STEER_WEIGHT * abs(cv) / self.kmax * ln
+            if gear is not None and d != gear:
+                cost += SWITCH_COST
+            if prim is not None and d == prim[0]:
+                cost += steer_change * abs(cv - prim[1]) / self.kmax
+            out.append((self._key(nx_, ny_, nth, k >= n_long), g + cost, nx_, ny_, nth, k))
+        return out
+
+    def _children_fast(self, node, fp, free_after, start_clearance, steer_change):
+        """:meth:`_children` with the poses, costs and cells compiled (the same numbers)."""
+        x, y, th, gear, g, _parent, prim, travelled = node
+        poses = kernels.child_poses(x, y, th, self.local)
+        hit = self._child_hits(poses, travelled, fp, free_after, start_clearance)
+        free, cost, ix, iy, iyaw = kernels.child_costs(
+            poses, hit, self.prim_table, gear or 0, g, prim is not None,
+            float(prim[0]) if prim is not None else 0.0, prim[1] if prim is not None else 0.0,
+            steer_change, self.kmax, REVERSE_WEIGHT, STEER_WEIGHT, SWITCH_COST,
+            XY_RES, YAW_BINS, FINE_XY_RES, FINE_YAW_BINS)
+        n_long = len(self.prims) // 2
+        ends = poses[self.local.shape[1] - 1::self.local.shape[1]].tolist()
+        cost, ix, iy, iyaw = cost.tolist(), ix.tolist(), iy.tolist(), iyaw.tolist()
+        return [((k >= n_long, ix[k], iy[k], iyaw[k]), cost[k], *ends[k], k)
+                for k in np.flatnonzero(free).tolist()]
 
     def _collides_near_start(self, poses: np.ndarray, dist: np.ndarray, fp: Footprint,
                              c0: float) -> np.ndarray:
