@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import h5py  # noqa: E402
 
 from controls.expert.driver import ExpertDriver  # noqa: E402
-from collector.loop import LoopConfig  # noqa: E402
+from collector.pacing import PacingConfig  # noqa: E402
 from collector.dataset.rerender import parse_image_size  # noqa: E402
 from collector.render_queue import RenderQueue  # noqa: E402
 from collector.dataset.routefile import RouteFile  # noqa: E402
@@ -58,7 +58,7 @@ def drive(spec, scene, path: Path, image_size: str, window=None):
     meta = {"route_id": spec.route_id, "preset": spec.preset, "split": spec.split,
             "driver": "auto", "image_size": image_size}
     s = RouteSession(spec, scene, path, ExpertDriver(), rules=RouteRules(),
-                     loop=LoopConfig(30.0, paced=False), board=StatusBoard(),
+                     loop=PacingConfig(30.0, paced=False), board=StatusBoard(),
                      requests=Requests(), meta=meta, window=window)
     res = s.run()
     assert res.path is not None, res.reasons

@@ -33,7 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from collector.dataset import routewriter  # noqa: E402
 from collector.dataset.rerender import WorldCache, render_route  # noqa: E402
-from collector.loop import LoopConfig  # noqa: E402
+from collector.pacing import PacingConfig  # noqa: E402
 from collector.session import RouteRules, RouteSession  # noqa: E402
 from collector.status import Requests, StatusBoard  # noqa: E402
 from controls.expert.driver import ExpertDriver  # noqa: E402
@@ -55,7 +55,7 @@ def drive(spec, path: Path, max_frames: int | None) -> Path:
     rules = RouteRules() if max_frames is None else RouteRules(
         time_limit_s=(max_frames - 1) / CONTROL_HZ, max_attempts=1, keep_failed=True)
     res = RouteSession(spec, scene, path, ExpertDriver(), rules=rules,
-                       loop=LoopConfig(PHYSICS_HZ, paced=False), board=StatusBoard(),
+                       loop=PacingConfig(PHYSICS_HZ, paced=False), board=StatusBoard(),
                        requests=Requests(), meta=meta).run()
     if res.path is None:
         sys.exit(f"{spec.route_id}: the expert did not keep the route ({res.end.value})")

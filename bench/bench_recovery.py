@@ -42,7 +42,7 @@ from controls.expert.simulate import NO_PLAN
 from controls.expert.search import clearance
 from scenarios.core import goal, lot
 from scenarios.core.geometry import boxes_overlap_many
-from scenarios.tasks.routes import POSITION_OFFSETS_CARLA, POSITIONS
+from scenarios.tasks.taskspec import POSITION_OFFSETS_CARLA, POSITIONS
 from scenarios.core.scene import generate_scene, obstacle_boxes, obstacles
 from scenarios.core.vehicle import VehicleParams, VehicleState, step
 

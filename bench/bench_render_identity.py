@@ -63,7 +63,7 @@ def worker(out: Path, routes: list[str], n_frames: int, replay: bool, n_timed: i
 
     from scenarios.core.agents import for_task
     from scenarios.core.scene import SceneSpec
-    from scenarios.tasks.routes import RouteSpec
+    from scenarios.tasks.taskspec import TaskSpec
     from scenarios.core.vehicle import VehicleState
     from scenarios.render.cameras import CAMERAS
     from scenarios.render.sensors import CameraRig, bev_ground_truth
@@ -73,7 +73,7 @@ def worker(out: Path, routes: list[str], n_frames: int, replay: bool, n_timed: i
     for r, path in enumerate(routes):
         with h5py.File(path, "r") as h:
             spec = SceneSpec.from_json(h.attrs["scene_spec"])
-            task = RouteSpec.from_dict({**json.loads(h.attrs["route_spec"]), "agents": 4})
+            task = TaskSpec.from_dict({**json.loads(h.attrs["route_spec"]), "agents": 4})
             pose = h["frames/pose"][()]
             w, hgt = (int(v) for v in str(h.attrs["image_size"]).split("x"))
         cams = tuple(c.__class__(**{**c.__dict__, "width": w, "height": hgt}) for c in CAMERAS)

@@ -18,7 +18,7 @@ from scenarios.core import goal, lot
 from scenarios.sim.episode import EpisodeRules, EpisodeRunner
 from scenarios.core.types import Decision, Stop
 from scenarios.sim.kinematic import KinematicWorld
-from scenarios.tasks.routes import RouteSpec
+from scenarios.tasks.taskspec import TaskSpec
 from scenarios.core.scene import generate_scene
 from scenarios.sim.world import ParkingWorld
 
@@ -62,7 +62,7 @@ def runner(world, ticks: int) -> float:
     return time.perf_counter() - t0
 
 
-TASK = RouteSpec("bench", "bench", "test", 3, "2-4", 0, "far-left", lot.start_pose("2-4", -8.0))
+TASK = TaskSpec("bench", "bench", "test", 3, "2-4", 0, "far-left", lot.start_pose("2-4", -8.0))
 
 
 def main() -> None:

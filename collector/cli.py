@@ -24,13 +24,13 @@ from __future__ import annotations
 import argparse
 import sys
 
-from collector.command import (PROG, RECORDED_KINDS, CollectConfig, collect, load_schedule,
+from collector.command import (PROG, RECORDED_DRIVER_KINDS, CollectConfig, collect, load_schedule,
                                run, run_settings)
 from scenarios.tools.cliutil import Parser, UsageError, add_image_size_option, add_renderer_option
 from scenarios.tasks.presets import SCHEDULE_NAMES
 
 # the typed API lives in collector/command.py; these names stay importable from here
-__all__ = ["CollectConfig", "RECORDED_KINDS", "build_parser", "collect", "load_schedule",
+__all__ = ["CollectConfig", "RECORDED_DRIVER_KINDS", "build_parser", "collect", "load_schedule",
            "main", "parse_config", "run", "run_settings"]
 
 
@@ -63,7 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add_collecting_options(g) -> None:
     from controls.drivers import driver_kinds
-    from scenarios.tasks.routes import SPLITS
+    from scenarios.tasks.taskspec import SPLITS
 
     g.add_argument("--driver", metavar="KIND",
                    help="who drives: " + ", ".join(driver_kinds()) + " (default: gamepad "
@@ -121,7 +121,7 @@ def _add_collecting_options(g) -> None:
                    help="who drives: stored with every route, per-driver statistics in the "
                         "dashboard and parking-data inspect (default: the driver kind)")
     g.add_argument("--condition", metavar="NAME",
-                   help="every route under this light and weather: noon (the paper's), "
+                   help="every route under this light and sky: noon (the paper's), "
                         "dusk, night, overcast, rain or fog (default: as the schedule says)")
     g.add_argument("--no-rumble", action="store_true",
                    help="no controller rumble (collision, parked, discarded)")

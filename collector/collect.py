@@ -30,14 +30,14 @@ from collector.dataset.manifest import (
 )
 from collector.dataset.routefile import ROUTE_SUFFIX, STATUS_COMPLETE, STATUS_DRIVE_ONLY, RouteFile
 from collector.dataset.schemacheck import validate_route_file
-from collector.loop import LoopConfig, LoopStats
+from collector.pacing import PacingConfig, PacingStats
 from collector.dataset.rerender import RenderResult
 from collector.render_queue import RenderQueue, remove_unfinished
 from collector.session import RouteEnd, RouteRules, RouteSession
 from collector.status import Requests, Status, StatusBoard
 from scenarios.core.clock import PHYSICS_HZ
 from scenarios.render.profiles import FULL, SensorProfile
-from scenarios.tasks.routes import RouteSpec, Schedule
+from scenarios.tasks.taskspec import TaskSpec, Schedule
 from scenarios.core.scene import generate_scene
 
 
@@ -100,7 +100,7 @@ class Summary:
     seconds: float = 0.0
     disk_bytes: int = 0
     render_failures: list[tuple[str, str]] = field(default_factory=list)
-    loop: LoopStats = field(default_factory=LoopStats)
+    loop: PacingStats = field(default_factory=PacingStats)
     stopped_early: bool = False
     interrupted: bool = False  # Ctrl-C or SIGTERM (exit code 128 + signum: 130, 143)
     signum: int = signal.SIGINT  # the signal that interrupted the run
@@ -134,7 +134,7 @@ def disk_bytes(folder: Path) -> int:
     return sum(p.stat().st_size for p in folder.iterdir() if p.is_file())
 
 
-def route_path(folder: Path, spec: RouteSpec) -> Path:
+def route_path(folder: Path, spec: TaskSpec) -> Path:
     return folder / f"{spec.route_id}{ROUTE_SUFFIX}"
 
 
@@ -318,7 +318,7 @@ class Collection:
         queue = RenderQueue(cfg.render_workers, cfg.renderer, on_done=self._rendered,
                             on_error=self._render_failed, profile=cfg.profile)
         submit = queue.submit if cfg.profile is not None else (lambda path: None)
-        loop = LoopConfig(PHYSICS_HZ, cfg.paced)
+        loop = PacingConfig(PHYSICS_HZ, cfg.paced)
         self.board.update(scenario=self.schedule.name, driver=shown_driver(cfg.driver_name),
                           run_started=self._t0)
         aborted = False
@@ -388,14 +388,14 @@ class Collection:
                 self.emit("window closed: the routes left render on the next run")
                 raise _StopRendering
 
-    def _drive(self, r: RouteSpec, driver, loop: LoopConfig, submit):
+    def _drive(self, r: TaskSpec, driver, loop: PacingConfig, submit):
         result = drive_route(r, self.folder, self.schedule.name, self.cfg, driver, loop,
                              board=self.board, requests=self.requests, window=self.window,
                              on_event=self.emit)
         self._record(r, result, submit)
         return result
 
-    def _record(self, r: RouteSpec, result, submit) -> None:
+    def _record(self, r: TaskSpec, result, submit) -> None:
         """The bookkeeping of a driven route: summary, manifest, progress lines; a recorded
         file goes to ``submit`` (the render queue) for its sensors."""
         self.summary.discarded += result.discarded
@@ -440,8 +440,8 @@ class Collection:
         self._publish()
 
 
-def drive_route(r: RouteSpec, folder: Path, preset: str, cfg: CollectionConfig, driver,
-                loop: LoopConfig, board: StatusBoard | None = None,
+def drive_route(r: TaskSpec, folder: Path, preset: str, cfg: CollectionConfig, driver,
+                loop: PacingConfig, board: StatusBoard | None = None,
                 requests: Requests | None = None, window=None, on_event=None):
     """One route's session, from its scene to a recorded file (``<route>.h5``, drive_only,
     when kept): the part of a collection that runs where the driver is (this process, or
@@ -456,7 +456,7 @@ def drive_route(r: RouteSpec, folder: Path, preset: str, cfg: CollectionConfig, 
             "driver": cfg.driver_name, "driver_name": cfg.person or cfg.driver_name,
             "image_size": "x".join(map(str, cfg.recorded_size)),
             "shard": f"{cfg.shard[0]}/{cfg.shard[1]}",
-            "condition": r.condition}  # light and weather (scenarios.core.conditions)
+            "condition": r.condition}  # light and sky (scenarios.core.conditions)
     noise = getattr(driver, "noise_spec", "")  # controls/noise.py: a noisy expert
     if noise:
         meta["noise"] = noise

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from scenarios.tools.cliutil import UsageError
 from scenarios.tasks.presets import ScheduleError, get_schedule
 from scenarios.tasks.custom import load_custom_schedule
-from scenarios.tasks.routes import Schedule
+from scenarios.tasks.taskspec import Schedule
 from scenarios.tools.runfolder import graceful_sigint
 from scenarios.tasks.schedule_report import schedule_json, schedule_table
 
@@ -30,7 +30,7 @@ PROG = "parking-collect"
 
 # the kind a route file's "driver" attribute (and the manifest) records: the expert's has
 # always been "auto", and the data on disk keeps that name (routefile reads it as the expert)
-RECORDED_KINDS = {"expert": "auto"}
+RECORDED_DRIVER_KINDS = {"expert": "auto"}
 
 
 @dataclass(frozen=True)
@@ -69,15 +69,15 @@ class CollectConfig:
     #                              for human drivers, 0 (none) for the expert
     person: str | None = None  # --driver-name: who drives (stored with every route)
     no_rumble: bool = False  # no rumble pulses on the pad
-    condition: str | None = None  # every route under this light and weather
+    condition: str | None = None  # every route under this light and sky
     #                               (scenarios.core.conditions); None = as the schedule says
     ray: str | None = None  # one route per Ray task: "local" or a Ray cluster's address
 
     def __post_init__(self) -> None:
-        from controls.drivers import canonical_kind
+        from controls.drivers import canonical_driver_kind
 
         if self.driver is not None:  # "auto" is the expert's old name: silently the expert
-            object.__setattr__(self, "driver", canonical_kind(self.driver))
+            object.__setattr__(self, "driver", canonical_driver_kind(self.driver))
         if (self.scenario is None) == (self.schedule_file is None):
             raise UsageError("give exactly one of --scenario NAME or --schedule FILE.toml")
         if self.as_json and not self.list_only:
@@ -200,7 +200,7 @@ def load_schedule(cfg: CollectConfig) -> Schedule:
         return schedule
     from dataclasses import replace
 
-    from scenarios.tasks.routes import with_condition
+    from scenarios.tasks.taskspec import with_condition
 
     # routes that differ only in their condition become one route (the first)
     routes: dict[str, object] = {}
@@ -290,14 +290,14 @@ def run_settings(cfg: CollectConfig, kind: str, takeover: str | None):
     from collector.collect import CollectionConfig
     from collector.review import DEFAULT_REVIEW_S
     from collector.session import RouteRules
-    from controls.drivers import DriverConfig, DriverError, kind_role
+    from controls.drivers import DriverConfig, DriverError, driver_kind_role
 
     try:
         dcfg = DriverConfig(kind, cfg.script, checkpoint=cfg.checkpoint, takeover=takeover,
                             rumble=not cfg.no_rumble, noise=cfg.noise)
     except DriverError as e:
         raise UsageError(str(e)) from None
-    person = kind_role(kind) == "human"  # a person drives (not the expert or a model)
+    person = driver_kind_role(kind) == "human"  # a person drives (not the expert or a model)
     # a person has no bound; a script (the virtual pad) replays the same attempt: as the
     # expert's, three are enough
     max_attempts = cfg.max_attempts if cfg.max_attempts is not None else (
@@ -310,7 +310,7 @@ def run_settings(cfg: CollectConfig, kind: str, takeover: str | None):
                        keep_failed=model and labels,
                        test_protocol=model and dcfg.takeover is None, review_s=review_s)
     run_cfg = CollectionConfig(out=cfg.out,
-                               driver_name=(RECORDED_KINDS.get(kind, kind)
+                               driver_name=(RECORDED_DRIVER_KINDS.get(kind, kind)
                                             + ("+takeover" if cfg.takeover else "")),
                                person=(cfg.person or "").strip(),
                                paced=(dcfg.human and not cfg.fast) or cfg.realtime,
@@ -471,6 +471,6 @@ def run(cfg: CollectConfig) -> int:
         return 2
 
 
-__all__ = ["CollectConfig", "PROG", "RECORDED_KINDS", "RendererError", "choose_renderer",
+__all__ = ["CollectConfig", "PROG", "RECORDED_DRIVER_KINDS", "RendererError", "choose_renderer",
            "collect", "list_schedule", "load_schedule", "no_display_reason", "run",
            "run_settings"]

@@ -55,14 +55,14 @@ _EXPERT_CACHE: dict[str, tuple[float, float, float] | None] = {}
 def expert_figures(route_spec: dict, scene_spec: dict) -> tuple[float, float, float] | None:
     """The expert's (position error, orientation error, time to park) on a route, or None."""
     from controls.expert import simulate_route
-    from scenarios.tasks.routes import RouteSpec
+    from scenarios.tasks.taskspec import TaskSpec
     from scenarios.core.scene import SceneSpec
 
     key = str(route_spec.get("route_id")) + str(route_spec.get("seed"))
     if key in _EXPERT_CACHE:
         return _EXPERT_CACHE[key]
     try:
-        spec = RouteSpec.from_dict(route_spec)
+        spec = TaskSpec.from_dict(route_spec)
         scene = SceneSpec.from_dict(scene_spec)
         res = simulate_route(scene, spec.target_slot, spec.start_pose, spec.style,
                              spec.speed_limit_kmh)

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from collector.collect import Collection, Summary, drive_route, route_path
 from collector.dataset.routefile import STATUS_DRIVE_ONLY
-from collector.loop import LoopConfig
+from collector.pacing import PacingConfig
 from scenarios.core.clock import PHYSICS_HZ
 
 _DRIVERS: dict = {}  # per worker process: the driver of a config, built once
@@ -50,17 +50,17 @@ def _render(path: str, renderer: str):
 
 
 def ray_route(kind: str, payload: str, folder: str, preset: str, cfg, dcfg) -> tuple:
-    """Ray task: ``kind`` "drive" (payload: the route spec's JSON) drives and renders one
+    """Ray task: ``kind`` "drive" (payload: the task spec's JSON) drives and renders one
     route; "render" (payload: a drive_only file) renders one. Returns ``(kind, payload,
     RouteResult | None, RenderResult | None, render error | None)``."""
     from collector.session import RouteEnd
-    from scenarios.tasks.routes import RouteSpec
+    from scenarios.tasks.taskspec import TaskSpec
 
     if kind == "render":
         return (kind, payload, None, *_render(payload, cfg.renderer))
-    spec = RouteSpec.from_json(payload)
+    spec = TaskSpec.from_json(payload)
     result = drive_route(spec, Path(folder), preset, cfg, _driver(dcfg),
-                         LoopConfig(PHYSICS_HZ, False))
+                         PacingConfig(PHYSICS_HZ, False))
     if result.end in (RouteEnd.PARKED, RouteEnd.KEPT_FAILED):
         return (kind, payload, result,
                 *_render(str(route_path(Path(folder), spec)), cfg.renderer))

@@ -1,7 +1,7 @@
 """One route's life cycle: attempts from the start pose until the car is parked.
 
 Each attempt is one episode of :class:`scenarios.sim.episode.EpisodeRunner` (the loop every
-driver shares), paced by :func:`collector.loop.run_fixed_rate`. A runner hook records
+driver shares), paced by :func:`collector.pacing.run_fixed_rate`. A runner hook records
 every control tick (10 Hz) into a :class:`RouteWriter` (``<route>.h5.partial``). The
 episode judge (:class:`scenarios.core.goal.EpisodeJudge`, the closed-loop test's own) ends it:
 
@@ -51,7 +51,7 @@ from pathlib import Path
 from typing import Any
 
 from collector.labels import NO_LABEL, make_labels
-from collector.loop import LoopConfig, LoopStats, run_fixed_rate
+from collector.pacing import PacingConfig, PacingStats, run_fixed_rate
 from collector.dataset.routefile import DRIVER_CODES, TAKEOVER_END, TAKEOVER_START
 from collector.dataset.routewriter import RouteWriter
 from collector import viewfmt
@@ -64,7 +64,7 @@ from scenarios.sim.episode import START_HOLD_S, EndedBy, EpisodeRules, EpisodeRu
 from scenarios.core.types import CannotDrive, Decision
 from scenarios.core.geometry import pose_in_frame
 from scenarios.core.goal import Outcome
-from scenarios.tasks.routes import RouteSpec
+from scenarios.tasks.taskspec import TaskSpec
 from scenarios.core.scene import SceneSpec
 from scenarios.core.vehicle import VehicleParams
 from scenarios.sim.world import ParkingWorld
@@ -118,10 +118,10 @@ class RouteResult:
     idle_s: float = 0.0  # s the parked attempt waited for the driver's first input
     failed_as: Outcome | None = None  # KEPT_FAILED: the judge's verdict (CR, TR, NTSR, ...)
     quit_after: bool = False  # the driver asked to stop after this route
-    loop: LoopStats = field(default_factory=LoopStats)
+    loop: PacingStats = field(default_factory=PacingStats)
 
 
-def target_frames(spec: RouteSpec, x: float, y: float, yaw: float):
+def target_frames(spec: TaskSpec, x: float, y: float, yaw: float):
     """The target slot's goal pose in the world and in the ego frame."""
     g = spec.goal  # the slot's centre, headed as the route's manoeuvre ends
     return (g.x, g.y, g.yaw), pose_in_frame(g.x, g.y, g.yaw, x, y, yaw)
@@ -192,7 +192,7 @@ class _Recorder:
     the takeover flag and events, and the labelling expert's label for the true state (it
     sees the world's moving agents and yields to them as the driving expert does)."""
 
-    def __init__(self, writer: RouteWriter, spec: RouteSpec, on_frame=None, driver=None,
+    def __init__(self, writer: RouteWriter, spec: TaskSpec, on_frame=None, driver=None,
                  world=None, labels=None) -> None:
         self.writer = writer
         self.spec = spec
@@ -249,8 +249,8 @@ def end_reason(verdict, rules: RouteRules) -> str:
 class RouteSession:
     """Drives one route until it is parked, skipped, given up or quit."""
 
-    def __init__(self, spec: RouteSpec, scene: SceneSpec, path: Path, driver, *,
-                 rules: RouteRules, loop: LoopConfig, board: StatusBoard, requests: Requests,
+    def __init__(self, spec: TaskSpec, scene: SceneSpec, path: Path, driver, *,
+                 rules: RouteRules, loop: PacingConfig, board: StatusBoard, requests: Requests,
                  meta: dict[str, Any], window=None, pump_events: bool = False,
                  on_event=None, on_frame=None, renderer: str = "auto") -> None:
         self.spec = spec

@@ -18,7 +18,7 @@ class RouteStatus:
     seed: int = 0
     target_slot: str = ""
     weather: int = 0
-    condition: str = "noon"  # light and weather (scenarios.core.conditions)
+    condition: str = "noon"  # light and sky (scenarios.core.conditions)
     agents: int = 0  # moving people and cars asked for (scenarios.core.agents)
     start: str = ""
     attempt: int = 1  # 1 = first try; restarts count up

@@ -87,7 +87,7 @@ def register_driver(kind: str, factory: Callable[["DriverConfig"], Any], *, role
     _REGISTRY[kind] = DriverKind(factory, role, needs_checkpoint, help)
 
 
-def canonical_kind(kind: str) -> str:
+def canonical_driver_kind(kind: str) -> str:
     """The kind an alias stands for (``auto`` -> ``expert``); any other name as it is."""
     return ALIASES.get(kind, kind)
 
@@ -98,9 +98,9 @@ def driver_kinds() -> tuple[str, ...]:
     return DRIVERS + tuple(k for k in _REGISTRY if k not in DRIVERS)
 
 
-def kind_role(kind: str) -> str:
+def driver_kind_role(kind: str) -> str:
     load_plugins()
-    kind = canonical_kind(kind)
+    kind = canonical_driver_kind(kind)
     if kind in _REGISTRY:
         return _REGISTRY[kind].role
     return "expert" if kind == "expert" else "human"
@@ -130,7 +130,7 @@ class DriverConfig:
     noise: str | None = None  # the expert's executed commands perturbed (controls/noise.py)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "kind", canonical_kind(self.kind))
+        object.__setattr__(self, "kind", canonical_driver_kind(self.kind))
         if self.kind not in driver_kinds():
             hint = (" (it comes with the trainer: install the package with its training "
                     "extras and run the parking-collect console script)"
@@ -139,7 +139,7 @@ class DriverConfig:
                               f"{', '.join(driver_kinds())}{hint}")
         if self.takeover not in (None, "gamepad", "keyboard", "virtual"):
             raise DriverError(f"unknown takeover device {self.takeover!r}")
-        if self.takeover is not None and kind_role(self.kind) == "human":
+        if self.takeover is not None and driver_kind_role(self.kind) == "human":
             raise DriverError("--takeover goes with a driver that is not a person "
                               "(--driver expert or model)")
         wants_script = self.kind == "virtual" or self.takeover == "virtual"
@@ -164,11 +164,11 @@ class DriverConfig:
     @property
     def human(self) -> bool:
         """Human-style drivers are paced to real time by default (a takeover is human)."""
-        return kind_role(self.kind) == "human" or self.takeover is not None
+        return driver_kind_role(self.kind) == "human" or self.takeover is not None
 
     @property
     def role(self) -> str:
-        return kind_role(self.kind)
+        return driver_kind_role(self.kind)
 
 
 class DeviceDriver:
@@ -416,6 +416,6 @@ def gamepad_connected() -> bool:
     return pygame.joystick.get_count() > 0
 
 
-__all__ = ["DRIVERS", "ALIASES", "ROLES", "canonical_kind", "DriverConfig", "DriverError",
+__all__ = ["DRIVERS", "ALIASES", "ROLES", "canonical_driver_kind", "DriverConfig", "DriverError",
            "DeviceDriver", "TakeoverDriver", "ReplayDriver", "make_driver", "register_driver",
-           "driver_kinds", "driver_role", "kind_role", "gamepad_connected", "Command"]
+           "driver_kinds", "driver_role", "driver_kind_role", "gamepad_connected", "Command"]

@@ -30,7 +30,7 @@ hold in the slot), so the expert can still come to rest and park.
 
 **Seeding.** Each attempt draws from ``numpy.random.default_rng((seed, slot, start,
 attempt))`` with the route's scene seed, its target slot's row and column, its start index
-and the attempt number of that route in this run: the same route spec gives the same noisy
+and the attempt number of that route in this run: the same task spec gives the same noisy
 route, whatever was collected before it.
 """
 

@@ -34,7 +34,7 @@ class SceneConfig:
     start_offset: float = -8.0  # m, CARLA-frame offset from the goal along the aisle
     out: Path = Path("scene")
     renderer: str = "auto"
-    condition: str = "noon"  # light and weather of the cameras (scenarios.core.conditions)
+    condition: str = "noon"  # light and sky of the cameras (scenarios.core.conditions)
     agents: int = 0  # moving people and cars (scenarios.core.agents)
     time_s: float = 0.0  # s into the task: where the agents are
 
@@ -111,9 +111,9 @@ def _place_agents(world, cfg: SceneConfig, pose) -> tuple:
     if not cfg.agents:
         return ()
     from scenarios.core.agents import for_task
-    from scenarios.tasks.routes import RouteSpec
+    from scenarios.tasks.taskspec import TaskSpec
 
-    task = RouteSpec("scene", "scene", "test", cfg.seed, world.spec.target_slot, cfg.weather,
+    task = TaskSpec("scene", "scene", "test", cfg.seed, world.spec.target_slot, cfg.weather,
                      "far-left", pose, condition=cfg.condition, agents=cfg.agents)
     world.set_agents(for_task(task, world.spec))
     world.time = cfg.time_s
@@ -123,10 +123,10 @@ def _place_agents(world, cfg: SceneConfig, pose) -> tuple:
 def main(argv: list[str] | None = None) -> int:
     ap = Parser(prog="parking-scene", description=__doc__.split("\n")[0])
     ap.add_argument("--seed", type=int, required=True, help="scene seed (integer)")
-    ap.add_argument("--weather", type=int, default=0, help="weather preset 0, 1 or 2")
+    ap.add_argument("--weather", type=int, default=0, help="weather setting 0, 1 or 2")
     ap.add_argument("--slot", required=True, help="target slot id R-C, e.g. 3-9")
     ap.add_argument("--condition", default="noon", metavar="NAME",
-                    help="light and weather: noon (default), dusk, night, overcast, rain, fog")
+                    help="light and sky: noon (default), dusk, night, overcast, rain, fog")
     ap.add_argument("--start-offset", type=float, default=-8.0,
                     help="start offset from the goal along the aisle (m, CARLA frame)")
     ap.add_argument("--agents", type=int, default=0, metavar="N",

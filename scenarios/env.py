@@ -17,7 +17,7 @@ reward +1), NTSR / TFR / NTFR (a wrong slot or a failure window, reward 0);
 ``truncated`` on TR (the time limit). Otherwise the reward is -0.001 x the distance to the
 goal. ``info["outcome"]`` names the verdict ("" while the episode runs).
 Reset options: ``target_slot``, ``start_offset`` (CARLA-frame metres, as the test protocol),
-``weather``, ``scene_seed``, ``condition`` (light and weather, scenarios.core.conditions: noon
+``weather``, ``scene_seed``, ``condition`` (light and sky, scenarios.core.conditions: noon
 by default), ``agents`` (moving people and cars, scenarios.core.agents: 0 by default;
 ``info["agents"]`` holds their poses, (N, 4) x, y, yaw, visible).
 """
@@ -36,7 +36,7 @@ from scenarios.core.clock import CONTROL_HZ, TICKS_PER_CONTROL
 from scenarios.sim.episode import EpisodeRules, EpisodeRunner
 from scenarios.core.types import Decision, Stop
 from scenarios.core.goal import Outcome
-from scenarios.tasks.routes import RouteSpec
+from scenarios.tasks.taskspec import TaskSpec
 from scenarios.core.geometry import pose_in_frame
 from scenarios.core.scene import generate_scene
 from scenarios.render.sensors import CameraRig
@@ -116,7 +116,7 @@ class E2EParkingEnv(gym.Env):
             self.rig = CameraRig(self.world)
             self._scene_key = key
         self.world.set_condition(condition)  # RGB only: the scene's geometry stays
-        task = RouteSpec("env", "env", "test", scene_seed, target, weather, "flexible",
+        task = TaskSpec("env", "env", "test", scene_seed, target, weather, "flexible",
                          lot.start_pose(target, offset),
                          speed_limit_kmh=self.config.speed_limit_kmh, condition=condition,
                          agents=agents)

@@ -23,13 +23,13 @@ from __future__ import annotations
 from pathlib import Path
 
 from collector.dataset.rerender import render_route
-from collector.loop import LoopConfig
+from collector.pacing import PacingConfig
 from collector.session import RouteEnd, RouteResult, RouteRules, RouteSession
 from collector.status import Requests, StatusBoard
 from controls.expert.driver import ExpertDriver
 from scenarios.core import lot
 from scenarios.core.clock import CONTROL_HZ, PHYSICS_HZ
-from scenarios.tasks.routes import RouteSpec
+from scenarios.tasks.taskspec import TaskSpec
 from scenarios.core.scene import generate_scene
 
 SMALL_SIZE = (64, 48)  # px of every camera: small and fast; the schema allows any H x W
@@ -53,7 +53,7 @@ def record_route(path: Path, seed: int = 1, slot_id: str = "2-4", offset: float 
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    spec = RouteSpec(f"{preset}-{seed}-{slot_id}", preset, split, seed, slot_id, weather,
+    spec = TaskSpec(f"{preset}-{seed}-{slot_id}", preset, split, seed, slot_id, weather,
                      "flexible", lot.start_pose(slot_id, offset), agents=agents)
     if max_frames is None:
         rules = RouteRules(max_attempts=1)
@@ -64,7 +64,7 @@ def record_route(path: Path, seed: int = 1, slot_id: str = "2-4", offset: float 
             "driver_name": "auto", "image_size": "x".join(map(str, image_size)),
             "shard": "1/1"}
     session = RouteSession(spec, generate_scene(seed, slot_id, weather), path, ExpertDriver(),
-                           rules=rules, loop=LoopConfig(PHYSICS_HZ, paced=False),
+                           rules=rules, loop=PacingConfig(PHYSICS_HZ, paced=False),
                            board=StatusBoard(), requests=Requests(), meta=meta,
                            renderer=renderer)
     result: RouteResult = session.run()

@@ -1,6 +1,6 @@
 """Moving agents: scripted per task (deterministic, in a fresh process too), contacts judged
 by the standing rule in the real pybullet world, recorded per frame in the route file and
-read back by verify and inspect, asked for by TOML blocks, recipes and the dynamic
+read back by verify and inspect, asked for by TOML blocks, presets and the dynamic
 protocol; the paper's tasks stay agent-free."""
 
 from __future__ import annotations
@@ -192,9 +192,9 @@ train = ["near-left"]
     assert spec["agents"] == 2 and [d["kind"] for d in dicts] == ["pedestrian", "pedestrian"]
     assert poses.shape == (n, 2, 4) and np.isfinite(poses).all()
     # the recorded poses are the script's at each frame's time
-    from scenarios.tasks.routes import RouteSpec
+    from scenarios.tasks.taskspec import TaskSpec
 
-    script = ag.for_task(RouteSpec.from_dict(spec), generate_scene(1, "2-4"))
+    script = ag.for_task(TaskSpec.from_dict(spec), generate_scene(1, "2-4"))
     for k in (0, n // 2, n - 1):
         assert np.allclose(poses[k], ag.poses_at(script, t[k]), atol=1e-9)
     assert validate_route_file(path) == []

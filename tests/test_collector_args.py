@@ -28,7 +28,7 @@ def test_run_settings_follow_the_driver():
 
     dcfg, run = run_settings(CollectConfig(scenario="gen1a", driver="expert", headless=True,
                                            shard="2/3", image_size="64x48"), "expert", None)
-    # the expert's kind is "expert"; route files keep recording it as "auto" (RECORDED_KINDS)
+    # the expert's kind is "expert"; route files keep recording it as "auto" (RECORDED_DRIVER_KINDS)
     assert (dcfg.kind, dcfg.takeover, run.driver_name) == ("expert", None, "auto")
     assert (run.rules.max_attempts, run.rules.review_s, run.paced) == (3, 0.0, False)
     assert (run.shard, run.image_size, run.rules.keep_failed) == ((2, 3), (64, 48), False)

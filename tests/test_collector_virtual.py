@@ -10,7 +10,7 @@ import pytest
 
 from collector.cli import main
 from controls.drivers import DriverConfig, make_driver
-from collector.loop import LoopConfig
+from collector.pacing import PacingConfig
 from collector.dataset.routefile import RouteFile, list_routes
 from collector.dataset.schemacheck import validate_route_file
 from collector.session import RouteEnd, RouteRules, RouteSession
@@ -104,7 +104,7 @@ def session(spec, scene, path, script_text, tmp_path, requests=None, frames=None
     driver.connect()
     board = StatusBoard()
     s = RouteSession(spec, scene, path, driver, rules=RouteRules(time_limit_s=40, max_attempts=1),
-                     loop=LoopConfig(30.0, paced=False), board=board,
+                     loop=PacingConfig(30.0, paced=False), board=board,
                      requests=requests or Requests(), meta={"route_id": spec.route_id,
                                                             "preset": "tiny", "split": "train",
                                                             "driver": "virtual"},

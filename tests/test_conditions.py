@@ -1,4 +1,4 @@
-"""Light and weather conditions (scenarios/core/conditions.py) in the GL renderer, on real worlds:
+"""Light and sky conditions (scenarios/core/conditions.py) in the GL renderer, on real worlds:
 RGB changes with the condition, depth and classes do not, same seed and pose = same pixels,
 a night is dark outside the streetlights' pools."""
 

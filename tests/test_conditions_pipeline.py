@@ -1,5 +1,5 @@
 """Conditions through the pipeline: a TOML block names one, parking-collect records it (the
-HDF5 attribute, the scene and route specs, the manifest), parking-data inspect counts routes
+HDF5 attribute, the scene and task specs, the manifest), parking-data inspect counts routes
 by it, --condition sets it for a whole run; an unknown name is one line and exit 2."""
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from collector.dataset.inspect import inspect_dataset
 from collector.dataset.routefile import RouteFile, list_routes
 from scenarios.tasks.presets import ScheduleError, get_schedule
 from scenarios.tasks.custom import parse_custom_schedule
-from scenarios.tasks.routes import RouteSpec, with_condition
+from scenarios.tasks.taskspec import TaskSpec, with_condition
 
 os.environ.setdefault("EGL_PLATFORM", "surfaceless")
 
@@ -120,7 +120,7 @@ def test_routes_under_a_condition_keep_their_scene_and_pose():
         counts[r.condition] = counts.get(r.condition, 0) + 1
         base = with_condition(r, "noon")
         assert base.route_id in by_id and by_id[base.route_id].start_pose == r.start_pose
-        assert RouteSpec.from_json(r.to_json()) == r
+        assert TaskSpec.from_json(r.to_json()) == r
     assert set(counts) == {"noon", "dusk", "night", "overcast", "rain"}
     assert min(counts.values()) >= 50
     assert "condition" not in noon.routes[0].to_dict()  # noon routes serialise as before

@@ -133,10 +133,10 @@ def test_run_dashboard_reraises_the_workers_exception():
 
 def paced_worker(requests: Requests, ticks: list):
     """A drive loop as the collector runs it: real-time ticks until the stop event."""
-    from collector.loop import LoopConfig, run_fixed_rate
+    from collector.pacing import PacingConfig, run_fixed_rate
 
     def work():
-        return run_fixed_rate(lambda k: ticks.append(k) is None, LoopConfig(100.0),
+        return run_fixed_rate(lambda k: ticks.append(k) is None, PacingConfig(100.0),
                               stop=requests.stopped)
     return work
 

@@ -11,7 +11,7 @@ import sys
 import numpy as np
 import pytest
 
-from collector.loop import LoopConfig
+from collector.pacing import PacingConfig
 from collector.session import RouteRules, RouteSession
 from collector.status import Requests, StatusBoard
 from controls.drivers import ReplayDriver
@@ -24,15 +24,15 @@ from scenarios.sim.episode import EpisodeRules, EpisodeRunner
 from scenarios.core.types import Stop
 from scenarios.core.goal import Outcome
 from scenarios.sim.kinematic import KinematicWorld
-from scenarios.tasks.routes import RouteSpec
+from scenarios.tasks.taskspec import TaskSpec
 from scenarios.core.scene import generate_scene
 from trainer.evaluation.episode import run_episode
 
 SEED, TARGET, OFFSET = 0, "2-4", -4.8  # 2-3 and 2-5 are free in this scene
 
 
-def task(target=TARGET) -> RouteSpec:
-    return RouteSpec(f"t-{target}", "test", "test", SEED, target, 0, "middle-left",
+def task(target=TARGET) -> TaskSpec:
+    return TaskSpec(f"t-{target}", "test", "test", SEED, target, 0, "middle-left",
                      lot.start_pose(TARGET, OFFSET))
 
 
@@ -72,7 +72,7 @@ def via_collector(commands, tmp_path) -> str:
     session = RouteSession(spec, generate_scene(SEED, TARGET, 0), tmp_path / "r.h5",
                            ReplayDriver(commands), rules=RouteRules(time_limit_s=30.0,
                                                                     max_attempts=1),
-                           loop=LoopConfig(PHYSICS_HZ, paced=False), board=StatusBoard(),
+                           loop=PacingConfig(PHYSICS_HZ, paced=False), board=StatusBoard(),
                            requests=Requests(),
                            meta=dict(route_id=spec.route_id, preset="test", split="test",
                                      driver="replay"))

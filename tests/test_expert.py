@@ -18,7 +18,7 @@ from controls.expert.planner import build_legs, drive, plan_route, rear_axle
 from controls.expert.styles import GEN1, GEN2, TurnShape
 from controls.expert.tracker import Speeds, Tracker
 from scenarios.core import lot
-from scenarios.tasks import routes
+from scenarios.tasks import taskspec
 from scenarios.core.geometry import boxes_overlap_many
 from scenarios.core.goal import Outcome
 from scenarios.core.scene import generate_scene, obstacle_boxes, obstacles
@@ -184,7 +184,7 @@ def test_shadow_slots_both_headings(style, slot_id, weather, offset):
 @pytest.mark.parametrize("style", ["gen1", "gen2"])
 @pytest.mark.parametrize("slot_id", ["2-2", "3-2"])
 def test_edge_slots_from_the_edge_start(style, slot_id):
-    _, start = routes.resolve_start("edge", slot_id, style, f"edge-{slot_id}")
+    _, start = taskspec.resolve_start("edge", slot_id, style, f"edge-{slot_id}")
     spec = generate_scene(1 if slot_id == "2-2" else 9, slot_id, 0)
     _check(simulate_route(spec, slot_id, start, style), style)
 

@@ -108,7 +108,7 @@ def test_each_dagger_round_draws_its_own_seeds(tmp_path):
 
 def test_failed_nose_in_and_parallel_tasks_keep_their_manoeuvre_and_kind(tmp_path):
     nose = result(0, 0, "2-1", 0, "far-left", "CR")
-    nose["route_id"] += "-nose-in"  # scenarios.tasks.routes.make_route_id's nose-in tail
+    nose["route_id"] += "-nose-in"  # scenarios.tasks.taskspec.make_route_id's nose-in tail
     rev = result(0, 0, "2-1", 0, "far-left", "TR")  # the same slot and start, reverse-in
     par = result(0, 2, "P-3", 0, "ahead", "TR")
     text = failure_schedule([nose, rev, par])

@@ -36,7 +36,7 @@ FAST = ["--driver", "expert", "--headless", "--no-tui", "--image-size", "48x36",
 @pytest.fixture(scope="module")
 def routes(tmp_path_factory):
     """DATA/gen2b: the first train and the first val route of gen2b; DATA/dynamic: the
-    first route of the dynamic recipe (six moving agents). Recorded by parking-collect."""
+    first route of the dynamic preset (six moving agents). Recorded by parking-collect."""
     data = tmp_path_factory.mktemp("interop") / "data"
     for extra in (["--scenario", "gen2b", "--limit", "1"],
                   ["--scenario", "gen2b", "--split", "val", "--limit", "1"],

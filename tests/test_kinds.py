@@ -17,7 +17,7 @@ from controls.expert.driver import ExpertDriver
 from scenarios.core import goal, lot
 from scenarios.tasks.presets import PROTOCOLS, ScheduleError, protocol_schedule
 from scenarios.tasks.custom import parse_custom_schedule
-from scenarios.tasks.routes import RouteSpec
+from scenarios.tasks.taskspec import TaskSpec
 from scenarios.core.scene import generate_scene, obstacles
 from trainer.evaluation.episode import make_world, run_episode
 from trainer.evaluation.evaluate import main as eval_main
@@ -74,7 +74,7 @@ def test_a_parking_kind_is_one_value_checked_once():
     spec = protocol_schedule("nose-in").routes[0]
     d = json.loads(spec.to_json())
     assert d["manoeuvre"] == "nose-in" and "parking" not in d
-    assert RouteSpec.from_dict(d).parking is K.NOSE_IN and spec.kind == "perpendicular nose-in"
+    assert TaskSpec.from_dict(d).parking is K.NOSE_IN and spec.kind == "perpendicular nose-in"
 
 
 def test_only_a_parallel_targets_scene_has_the_bays():
@@ -171,7 +171,7 @@ def test_schedules_take_a_kind_and_a_manoeuvre_per_block():
         {"slots": ["2-4"], "seeds": [1], "train": ["near-left"]},
         {"slots": ["2-4"], "seeds": [1], "train": ["near-left"], "manoeuvre": "nose-in"},
         {"kind": "parallel", "seeds": [2, 3], "train": ["behind"], "val": ["ahead"]}]})
-    assert s.counts_per_kind() == {"perpendicular reverse-in": 1,
+    assert s.counts_per_parking_kind() == {"perpendicular reverse-in": 1,
                                    "perpendicular nose-in": 1, "parallel reverse-in": 4}
     assert {r.target_slot for r in s if r.slot_kind == "parallel"} <= set(
         lot.PARALLEL_TRAIN_SLOTS)
@@ -181,10 +181,10 @@ def test_schedules_take_a_kind_and_a_manoeuvre_per_block():
     with pytest.raises(ScheduleError, match="parallel slot's"):
         parse_custom_schedule({"block": [{"kind": "parallel", "seeds": [1],
                                           "train": ["near-left"]}]})
-    # an old route spec (no manoeuvre) reads as a reverse-in
+    # an old task spec (no manoeuvre) reads as a reverse-in
     d = s.routes[0].to_dict()
     del d["manoeuvre"]
-    assert RouteSpec.from_dict(d).manoeuvre == "reverse-in"
+    assert TaskSpec.from_dict(d).manoeuvre == "reverse-in"
 
 
 def test_the_protocols_slots_starts_and_seeds():

@@ -9,7 +9,7 @@ import pytest
 from collector.dataset.routefile import RouteFile
 from collector.dataset.verify import validate_route_file
 from collector.labels import BesideLabels, InlineLabels
-from collector.loop import LoopConfig
+from collector.pacing import PacingConfig
 from collector.session import RouteEnd, RouteRules, RouteSession
 from collector.status import Requests, StatusBoard
 from controls.expert import ExpertDriver
@@ -28,7 +28,7 @@ def _labels(tmp_path, spec, make_driver, beside: bool, name: str, **rules):
     pending = []
     session = RouteSession(spec, scene, tmp_path / f"{name}.h5", make_driver(),
                            rules=RouteRules(max_attempts=1, labels_beside=beside, **rules),
-                           loop=LoopConfig(30.0, paced=False), board=board,
+                           loop=PacingConfig(30.0, paced=False), board=board,
                            requests=Requests(), meta=meta,
                            on_frame=lambda f: pending.append(board.get().route.labels_pending))
     res = session.run()

@@ -220,10 +220,10 @@ def test_the_world_rooms_check_fails_on_an_import_up():
     """The check is not empty: an edge from core up to sim, and one from a room to the face,
     are both reported."""
     sources = {"scenarios.core.lot": Path(ROOT / "scenarios/core/lot.py"),
-               "scenarios.tasks.routes": Path(ROOT / "scenarios/tasks/routes.py"),
+               "scenarios.tasks.taskspec": Path(ROOT / "scenarios/tasks/taskspec.py"),
                "scenarios.render.sensors": Path(ROOT / "scenarios/render/sensors.py")}
     edges = {"scenarios.core.lot": {"scenarios.sim.world": 3},
-             "scenarios.tasks.routes": {"scenarios": 5, "scenarios.core.lot": 6},
+             "scenarios.tasks.taskspec": {"scenarios": 5, "scenarios.core.lot": 6},
              "scenarios.render.sensors": {"scenarios.sim.console": 7, "scenarios.sim.world": 8}}
     bad = _world_room_errors(edges, sources)
     assert len(bad) == 3 and "core imports scenarios.sim.world" in bad[0], bad

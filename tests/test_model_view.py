@@ -27,7 +27,7 @@ from scenarios.core import lot
 from scenarios.core.agents import for_task, poses_at
 from scenarios.core.geometry import ego_to_world, points_in_box
 from scenarios.render.profiles import FULL, get_profile, model_view, profile_of, reduce_bev
-from scenarios.tasks.routes import RouteSpec
+from scenarios.tasks.taskspec import TaskSpec
 from scenarios.core.scene import SceneSpec, generate_scene
 from scenarios.render.sensors import agent_boxes, bev_cell_centres, bev_ground_truth
 from scenarios.core.vehicle import VehicleState
@@ -129,7 +129,7 @@ def _scenes():
     for k, seed in enumerate((1, 3, 5, 8, 11)):
         target = lot.ALL_SLOTS[(seed * 7) % len(lot.ALL_SLOTS)]
         spec = generate_scene(seed, target)
-        task = RouteSpec(f"t{seed}", "x", "train", seed, target, 0, "flexible",
+        task = TaskSpec(f"t{seed}", "x", "train", seed, target, 0, "flexible",
                          lot.start_pose(target, -8.0), agents=(0, 2, 4, 8, 6)[k])
         out.append((spec, task, for_task(task, spec)))
     return out

@@ -1,5 +1,5 @@
 """Noise injection in the expert's collection (issue 24, DART): the executed command is
-perturbed, the recorded label is the expert's for the state reached, the same route spec
+perturbed, the recorded label is the expert's for the state reached, the same task spec
 gives the same noisy route, and the route file says that noise was used."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import pytest
 from collector.cli import main
 from collector.dataset.routefile import RouteFile
 from collector.dataset.schemacheck import validate_route_file
-from collector.loop import LoopConfig
+from collector.pacing import PacingConfig
 from collector.session import RouteEnd, RouteRules, RouteSession
 from collector.status import Requests, StatusBoard
 from controls.command import Command
@@ -66,7 +66,7 @@ def _noisy_session(tmp_path, name: str):
     clean = []
     session = RouteSession(spec, scene, tmp_path / f"{name}.h5", driver,
                            rules=RouteRules(time_limit_s=60, max_attempts=1),
-                           loop=LoopConfig(30.0, paced=False), board=StatusBoard(),
+                           loop=PacingConfig(30.0, paced=False), board=StatusBoard(),
                            requests=Requests(), meta=meta,
                            on_frame=lambda f: clean.append(driver.expert_command.as_tuple()))
     return spec, scene, session, clean

@@ -106,7 +106,7 @@ def test_the_recipe_end_to_end_with_one_dagger_round_stopped_and_resumed(tmp_pat
 
 
 def test_a_schedule_on_a_test_slot_is_refused_before_anything_runs(tmp_path, capsys):
-    """The paper's split: a recipe whose schedule targets a test slot (or is a test scene)
+    """The paper's split: a pipeline whose schedule targets a test slot (or is a test scene)
     is refused in one line naming the routes (first few and the count), exit 2."""
     scene = presets.test_protocol(epochs=1).routes[0]  # seed 0 on 2-1
     text = (f'name = "leak"\n[[block]]\nslots = ["{scene.target_slot}", "2-3", "2-4"]\n'
@@ -161,7 +161,7 @@ def test_the_record_survives_sigterm_mid_stage(tmp_path):
                          env=env, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
     lines = []
     try:
-        for line in p.stderr:  # the stage has begun once the recipe names its command
+        for line in p.stderr:  # the stage has begun once the pipeline names its command
             lines.append(line)
             if line.startswith("parking-pipeline: parking-collect "):
                 break
@@ -197,7 +197,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
         assert main(argv) == 2, argv
         err = capsys.readouterr().err
         assert err.startswith("parking-pipeline: ") and err.count("\n") == 1, (argv, err)
-    # a folder made by another recipe is refused
+    # a folder made by another pipeline is refused
     out = tmp_path / "b"
     out.mkdir()
     (out / "pipeline.json").write_text(json.dumps({"recipe": {"rounds": 3}, "stages": {}}))
@@ -215,7 +215,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
 
 def test_data_stats_reads_version_1_routes(tmp_path):
     """Routes recorded before schema 2 (no driver or label columns) count as expert frames:
-    the recipe adopts an existing collection without a KeyError."""
+    the pipeline adopts an existing collection without a KeyError."""
     from synthroutes import make_dataset
 
     from trainer.loop.pipeline import data_stats
@@ -235,7 +235,7 @@ def test_data_stats_reads_version_1_routes(tmp_path):
 
 
 def test_curves_from_a_points_file(tmp_path, capsys):
-    from trainer.loop.curves import main as curves
+    from trainer.loop.learning_curves import main as curves
 
     pts = tmp_path / "points.csv"
     pts.write_text("series,label,wall_s,expert_frames,TSR,tasks\n"

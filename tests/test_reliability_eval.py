@@ -159,7 +159,7 @@ def test_a_full_disk_under_out_is_one_line_and_leaves_no_temporary(tmp_path):
 
 def test_the_recipe_refuses_it_too(tmp_path):
     """A pipeline folder whose training stage left a checkpoint that would run code (a folder
-    shared by someone else): the recipe's test stage refuses it in one line."""
+    shared by someone else): the pipeline's test stage refuses it in one line."""
     marker = tmp_path / "MARKER"
     out = tmp_path / "pipe"
     (out / "run-0").mkdir(parents=True)

@@ -51,7 +51,7 @@ def test_kinds_from_markers_and_from_files(tmp_path):
     assert runfolder.folder_kind(tmp_path / "x") is None
     runfolder.mark(tmp_path / "x", "pipeline")  # the marker wins over the files
     assert runfolder.folder_kind(tmp_path / "x") == "pipeline"
-    with pytest.raises(runfolder.FolderKindError, match="holds a recipe's folder"):
+    with pytest.raises(runfolder.FolderKindError, match="holds a pipeline's folder"):
         runfolder.check(tmp_path / "x", "train")
     assert runfolder.check(tmp_path / "x", "pipeline") == "pipeline"
 

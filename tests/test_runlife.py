@@ -149,7 +149,7 @@ def test_the_recipe_is_a_checked_frozen_config(tmp_path):
 
     from scenarios.tools.cliutil import UsageError
     from trainer.loop.pipeline import build_parser
-    from trainer.loop.recipe import PipelineConfig, make_config
+    from trainer.loop.pipeline_config import PipelineConfig, make_config
 
     cfg = make_config(build_parser().parse_args(
         ["--scenario", "gen2b", "--out", str(tmp_path / "p"), "--stop-after", "train",

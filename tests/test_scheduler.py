@@ -1,4 +1,4 @@
-"""The scenario scheduler: the paper's five dataset recipes, route specs and schedules."""
+"""The scenario scheduler: the paper's five dataset presets, task specs and schedules."""
 
 import json
 import math
@@ -12,8 +12,8 @@ import pytest
 from scenarios.core import lot
 from scenarios.tasks.presets import (PRESET_NAMES, SCHEDULE_NAMES, ScheduleError, UnknownScheduleError,
                                get_schedule)
-from scenarios.tasks.routes import (FLEX_MAX, FLEX_MIN, POSITION_OFFSETS_CARLA, POSITIONS, RouteSpec,
-                              RouteSpecError, Schedule, pose_in_lot_along_aisle)
+from scenarios.tasks.taskspec import (FLEX_MAX, FLEX_MIN, POSITION_OFFSETS_CARLA, POSITIONS, TaskSpec,
+                              TaskSpecError, Schedule, pose_in_lot_along_aisle)
 from scenarios.core.vehicle import VehicleParams
 
 # The paper's table "tab:trajectories", typed in: {preset: {row: (train, val)}}.
@@ -254,20 +254,20 @@ def test_gen2b_seeds_32_to_47_layout(schedules):
 def test_json_round_trip_of_every_route(schedules):
     for s in schedules.values():
         for r in s:
-            assert RouteSpec.from_json(r.to_json()) == r
+            assert TaskSpec.from_json(r.to_json()) == r
         assert Schedule.from_dict(json.loads(json.dumps(s.to_dict()))) == s
 
 
 def test_from_dict_rejects_bad_specs(schedules):
     d = schedules["gen1a"].routes[0].to_dict()
-    with pytest.raises(RouteSpecError, match="unknown field 'colour'"):
-        RouteSpec.from_dict({**d, "colour": "red"})
-    with pytest.raises(RouteSpecError, match="lacks field 'seed'"):
-        RouteSpec.from_dict({k: v for k, v in d.items() if k != "seed"})
-    with pytest.raises(RouteSpecError, match="not valid JSON"):
-        RouteSpec.from_json("{")
-    with pytest.raises(RouteSpecError, match="start_pose"):
-        RouteSpec.from_dict({**d, "start_pose": [1, 2, 3]})
+    with pytest.raises(TaskSpecError, match="unknown field 'colour'"):
+        TaskSpec.from_dict({**d, "colour": "red"})
+    with pytest.raises(TaskSpecError, match="lacks field 'seed'"):
+        TaskSpec.from_dict({k: v for k, v in d.items() if k != "seed"})
+    with pytest.raises(TaskSpecError, match="not valid JSON"):
+        TaskSpec.from_json("{")
+    with pytest.raises(TaskSpecError, match="start_pose"):
+        TaskSpec.from_dict({**d, "start_pose": [1, 2, 3]})
 
 
 @pytest.mark.parametrize("field,value,msg", [
@@ -279,8 +279,8 @@ def test_from_dict_rejects_bad_specs(schedules):
 ])
 def test_route_spec_validation(schedules, field, value, msg):
     d = schedules["gen1a"].routes[0].to_dict()
-    with pytest.raises(RouteSpecError, match=msg):
-        RouteSpec.from_dict({**d, field: value})
+    with pytest.raises(TaskSpecError, match=msg):
+        TaskSpec.from_dict({**d, field: value})
 
 
 def test_shards_partition_the_schedule(schedules):
@@ -293,7 +293,7 @@ def test_shards_partition_the_schedule(schedules):
     assert s.shard(2, 3) == shards[1]
     assert s.shard(1, 1) == s
     for k, n in ((0, 3), (4, 3), (1, 0)):
-        with pytest.raises(RouteSpecError, match="shard"):
+        with pytest.raises(TaskSpecError, match="shard"):
             s.shard(k, n)
 
 
@@ -311,7 +311,7 @@ def test_counts_per_slot(schedules):
 
 def test_schedule_rejects_duplicate_ids(schedules):
     r = schedules["gen1a"].routes[0]
-    with pytest.raises(RouteSpecError, match="appears twice"):
+    with pytest.raises(TaskSpecError, match="appears twice"):
         Schedule("x", (r, r))
 
 

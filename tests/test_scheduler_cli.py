@@ -8,7 +8,7 @@ import pytest
 
 from collector.cli import main
 from scenarios.tasks.presets import PRESET_NAMES, SCHEDULE_NAMES, get_schedule
-from scenarios.tasks.routes import RouteSpec
+from scenarios.tasks.taskspec import TaskSpec
 from scenarios.tasks.schedule_report import compact_ints
 
 
@@ -54,7 +54,7 @@ def test_json_listing(capsys):
     d = json.loads(out)
     assert (d["scenario"], d["train"], d["val"]) == ("gen1c", 216, 72)
     assert len(d["routes"]) == 288
-    assert [RouteSpec.from_dict(r) for r in d["routes"]] == list(get_schedule("gen1c"))
+    assert [TaskSpec.from_dict(r) for r in d["routes"]] == list(get_schedule("gen1c"))
 
 
 def test_test_protocol_listing(capsys):

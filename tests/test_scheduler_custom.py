@@ -5,7 +5,7 @@ import pytest
 from scenarios.core import lot
 from scenarios.tasks.presets import ScheduleError
 from scenarios.tasks.custom import load_custom_schedule
-from scenarios.tasks.routes import FLEX_MAX, FLEX_MIN, pose_in_lot_along_aisle
+from scenarios.tasks.taskspec import FLEX_MAX, FLEX_MIN, pose_in_lot_along_aisle
 
 GOOD = """
 name = "edge-practice"
@@ -130,7 +130,7 @@ def test_a_held_out_seed_is_refused_by_parking_collect_in_one_line(tmp_path):
 
 
 def test_no_preset_draws_a_held_out_seed_and_the_test_may():
-    from scenarios.tasks.presets import PRESET_NAMES, build_schedule, get_schedule, Recipe
+    from scenarios.tasks.presets import PRESET_NAMES, build_schedule, get_schedule, Block
     from scenarios.tasks.presets import test_protocol
     from scenarios.tasks.split import HELD_OUT_SEEDS
 
@@ -140,4 +140,4 @@ def test_no_preset_draws_a_held_out_seed_and_the_test_may():
     held = test_protocol(initial_seed=HELD_OUT_SEEDS.start)  # parking-eval --initial-seed 9000
     assert {r.seed for r in held} == set(range(9000, 9016))
     with pytest.raises(ScheduleError, match="held-out range 9000-9999"):
-        build_schedule("x", (Recipe("x", "gen2", "g", (9500,), 0, ("far-left",)),))
+        build_schedule("x", (Block("x", "gen2", "g", (9500,), 0, ("far-left",)),))

@@ -7,7 +7,7 @@ import pytest
 
 from scenarios.core import lot
 from scenarios.tasks.presets import ScheduleError, get_schedule, test_protocol as make_protocol
-from scenarios.tasks.routes import GEN2_EDGE_MARGIN, POSITIONS, pose_in_lot_along_aisle
+from scenarios.tasks.taskspec import GEN2_EDGE_MARGIN, POSITIONS, pose_in_lot_along_aisle
 from scenarios.core.vehicle import VehicleParams
 
 

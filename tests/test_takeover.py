@@ -14,7 +14,7 @@ from collector.dataset.routefile import (DRIVER_CODES, TAKEOVER_END, TAKEOVER_ST
                                          list_routes)
 from collector.dataset.schemacheck import validate_route_file
 from collector.dataset.verify import verify_file as verify_path
-from collector.loop import LoopConfig
+from collector.pacing import PacingConfig
 from collector.session import RouteEnd, RouteRules, RouteSession
 from scenarios.core.goal import Outcome
 from collector.status import Requests, StatusBoard
@@ -43,7 +43,7 @@ def _session(tmp_path, driver, **rules):
     meta = {"route_id": spec.route_id, "preset": "tiny", "split": "train", "driver": "auto"}
     return RouteSession(spec, scene, tmp_path / "r.h5", driver,
                         rules=RouteRules(time_limit_s=40, max_attempts=1, **rules),
-                        loop=LoopConfig(30.0, paced=False), board=StatusBoard(),
+                        loop=PacingConfig(30.0, paced=False), board=StatusBoard(),
                         requests=Requests(), meta=meta)
 
 

@@ -60,7 +60,7 @@ def back_into_aligned_slot(xserver, tmp_path, schedule: str, out_dir, tap_first=
                            "--out", str(out_dir)])
     wid = xserver.find_window(TITLE, proc)
     # the keys wait for a rendered view (a slow first frame makes the loop run ticks flat
-    # out to catch up, collector/loop.py), then 3 s more, so they meet a paced loop
+    # out to catch up, collector/pacing.py), then 3 s more, so they meet a paced loop
     deadline = time.monotonic() + 90
     while view_pixels(xserver.screenshot(wid)).astype(float).std() < 20:
         assert time.monotonic() < deadline and proc.poll() is None, "no rendered view"

@@ -39,7 +39,7 @@ import numpy as np
 
 from collector.dataset.routefile import (DRIVER_NAMES, TAKEOVER_START, RouteFile, RouteFileError,
                                          list_routes)
-from collector.dataset.manifest import DEFAULT_KIND, route_kind
+from collector.dataset.manifest import DEFAULT_PARKING_KIND, parking_kind
 from controls.command import PAPER_GRID
 from scenarios.core import goal
 from scenarios.core.goal import Outcome
@@ -71,8 +71,8 @@ class RouteSummary:
     takeovers: int = 0  # takeover starts in the route
     labelled: int = 0  # frames with a known expert label
     label_agrees: int = 0  # labelled frames whose label equals the applied command
-    condition: str = "noon"  # light and weather it was recorded under (scenarios.core.conditions)
-    kind: str = DEFAULT_KIND  # slot kind and manoeuvre (RouteSpec.kind)
+    condition: str = "noon"  # light and sky it was recorded under (scenarios.core.conditions)
+    kind: str = DEFAULT_PARKING_KIND  # slot kind and manoeuvre (TaskSpec.kind)
     agents: dict = field(default_factory=dict)  # moving agents recorded: kind -> count
     agent_frames: int = 0  # frames with an agent pose row (all of them when it has agents)
 
@@ -106,7 +106,7 @@ def precision(pose: np.ndarray, target: np.ndarray, speed_kmh: np.ndarray,
     return dist, aoe, apt, goal.SUCCESS_WINDOW.contains(err)
 
 
-def _kind_parked(kind: str, pose: np.ndarray, target: np.ndarray) -> bool:
+def _parked_in_window(kind: str, pose: np.ndarray, target: np.ndarray) -> bool:
     """Parked in the success window of the route's slot kind (the paper's for the lot)."""
     if not len(pose):
         return False
@@ -172,9 +172,9 @@ def summarise_route(path: Path) -> tuple[RouteSummary, dict[str, np.ndarray] | N
                  standstill=standstill(fr["speed_kmh"], fr["label"]))
     ape, aoe, apt, parked = precision(fr["pose"], fr["target_world"], fr["speed_kmh"],
                                       fr["time"])
-    extra["kind"] = route_kind(a.get("route_spec"))
-    if extra["kind"] != DEFAULT_KIND:
-        parked = _kind_parked(extra["kind"], fr["pose"], fr["target_world"])
+    extra["kind"] = parking_kind(a.get("route_spec"))
+    if extra["kind"] != DEFAULT_PARKING_KIND:
+        parked = _parked_in_window(extra["kind"], fr["pose"], fr["target_world"])
     return RouteSummary(str(path), str(a.get("route_id", "")), str(a.get("split", "")),
                         str(a.get("preset", "")),
                         str(a.get("driver_name") or a.get("driver", "")),  # who drove

@@ -172,7 +172,7 @@ def _finite(v):
 def dataset_card(info: dict, plan: list[dict], records: list[dict],
                  opts: ExportOptions) -> str:
     """README.md: the Hub's YAML header (licence, task category, tags, the parquet files
-    as the default config), then the recipe, the counts and the features."""
+    as the default config), then the presets, the counts and the features."""
     c = lambda key: dict(sorted(Counter(e[key] for e in plan).items()))  # noqa: E731
     drivers: Counter = Counter()
     for r in records:
@@ -200,7 +200,7 @@ def dataset_card(info: dict, plan: list[dict], records: list[dict],
         "`parking-data export-lerobot` (LeRobot dataset format v3.0). One episode per route "
         f"at {FPS} frames/s.",
         "",
-        f"- **Recipe** (the schedules the routes come from): {c('preset')}",
+        f"- **Presets** (the schedules the routes come from): {c('preset')}",
         f"- **Episodes**: {info['total_episodes']}, **frames**: {info['total_frames']}, "
         f"**tasks**: {info['total_tasks']}",
         f"- **Splits** (episode ranges): {info['splits']}",

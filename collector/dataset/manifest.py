@@ -18,7 +18,7 @@ Format::
 ``outcome`` is "TSR" for a parked route and "CR" / "TR" for a failed model route kept for
 its labels (schema 2); those count in ``totals.failed`` as well as under their status.
 Entries of earlier manifests have no ``outcome``: they read as "TSR". ``condition`` (the
-light and weather, scenarios.core.conditions) is written only when it is not noon: an entry
+light and sky, scenarios.core.conditions) is written only when it is not noon: an entry
 without it is a noon route. A folder whose
 manifest names an earlier readable schema version is still collected into (the
 collector writes version-2 files beside the version-1 ones; every reader reads both).
@@ -48,18 +48,18 @@ class UnreadableManifest(ManifestError):
     """``manifest.json`` exists but cannot be read: rebuild it from the route files."""
 
 
-DEFAULT_KIND = "perpendicular reverse-in"  # a route file or manifest from before kinds
+DEFAULT_PARKING_KIND = "perpendicular reverse-in"  # a route file or manifest from before kinds
 
 
-def route_kind(route_spec_json) -> str:
-    """The kind of a stored route spec ("perpendicular reverse-in" when it has none)."""
+def parking_kind(route_spec_json) -> str:
+    """The kind of a stored task spec ("perpendicular reverse-in" when it has none)."""
     try:
         d = json.loads(route_spec_json)
         from scenarios.core.lot import slot_kind
 
         return f"{slot_kind(d['target_slot'])} {d.get('manoeuvre', 'reverse-in')}"
     except (TypeError, ValueError, KeyError):
-        return DEFAULT_KIND
+        return DEFAULT_PARKING_KIND
 
 
 @dataclass(frozen=True)
@@ -72,8 +72,8 @@ class RouteEntry:
     review_discards: int = 0  # of discarded_attempts: parked, then discarded at review
     driver_name: str = ""  # who drove (--driver-name; default: the driver kind)
     outcome: str = Outcome.TSR.value  # the judge's Outcome: TSR parked; else a failed route kept
-    condition: str = "noon"  # light and weather (scenarios.core.conditions); absent = noon
-    kind: str = DEFAULT_KIND  # the route's slot kind and manoeuvre (RouteSpec.kind)
+    condition: str = "noon"  # light and sky (scenarios.core.conditions); absent = noon
+    kind: str = DEFAULT_PARKING_KIND  # the route's slot kind and manoeuvre (TaskSpec.kind)
 
     def __post_init__(self) -> None:
         if self.status not in STATUSES:
@@ -201,7 +201,7 @@ def entries_from_files(files) -> dict[str, RouteEntry]:
                                                  int(a.get("review_discards", 0)),
                                                  str(a.get("driver_name", a["driver"])),
                                                  rf.outcome, rf.condition,
-                                                 route_kind(a.get("route_spec")))
+                                                 parking_kind(a.get("route_spec")))
     return out
 
 

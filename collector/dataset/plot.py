@@ -21,7 +21,7 @@ import numpy as np
 from collector.dataset.routefile import CAMERA_NAMES, RouteFile, list_routes
 from scenarios.core import lot
 from scenarios.render.lotmap import route_agents
-from scenarios.render.plot import (draw_agent_tracks, draw_agents, draw_box, draw_lot, draw_trajectory,
+from scenarios.render.lotfigure import (draw_agent_tracks, draw_agents, draw_box, draw_lot, draw_trajectory,
                             finish, pyplot)
 
 BEV_COLOURS = np.array([[40, 40, 40], [0, 0, 142], [0, 220, 60]], np.uint8)

@@ -195,7 +195,7 @@ class RouteFile:
 
     @property
     def condition(self) -> str:
-        """The light and weather it was recorded under (scenarios.core.conditions); files from
+        """The light and sky it was recorded under (scenarios.core.conditions); files from
         before conditions have no such attribute and are noon."""
         v = self.h5.attrs.get("condition")
         if v is None:

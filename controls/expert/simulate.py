@@ -123,7 +123,7 @@ def simulate_route(scene_spec: SceneSpec, target_slot: str, start_pose: lot.Pose
 
 @dataclass(frozen=True)
 class _Task:
-    """The fields of a route spec the runner and the expert's driver read."""
+    """The fields of a task spec the runner and the expert's driver read."""
 
     target_slot: str
     start_pose: lot.Pose2D

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from scenarios.tasks.routes import STYLES as STYLE_NAMES  # the one list of style names
+from scenarios.tasks.taskspec import STYLES as STYLE_NAMES  # the one list of style names
 
 STEER_LOCK = 0.7  # the paper grid's largest |steer| (49 deg of wheel)
 
@@ -85,8 +85,8 @@ GEN2 = ExpertStyle(
 )
 
 STYLES = {s.name: s for s in (GEN1, GEN2)}
-if tuple(STYLES) != STYLE_NAMES:  # a style named in scenarios.tasks.routes must be defined here
-    raise ImportError(f"expert styles {tuple(STYLES)} differ from scenarios.tasks.routes.STYLES "
+if tuple(STYLES) != STYLE_NAMES:  # a style named in scenarios.tasks.taskspec must be defined here
+    raise ImportError(f"expert styles {tuple(STYLES)} differ from scenarios.tasks.taskspec.STYLES "
                       f"{STYLE_NAMES}")
 
 

@@ -1,6 +1,6 @@
 """Moving people and cars in the lot: scripted per task, the same task gives the same motion.
 
-A task that asks for agents (``RouteSpec.agents`` = N, 0..8) gets N of them, drawn by
+A task that asks for agents (``TaskSpec.agents`` = N, 0..8) gets N of them, drawn by
 :func:`for_task` from one ``random.Random`` keyed by the task's scene seed, target slot,
 start pose and N (so the same task always moves them the same way, whoever drives). The
 mix, in this order (the first N): a pedestrian crossing the aisle, a pedestrian who stops
@@ -128,7 +128,7 @@ def roles_for(n: int) -> tuple[str, ...]:
 
 # --------------------------------------------------------------------------- scripts
 def for_task(task, spec) -> tuple[Agent, ...]:
-    """The agents of ``task`` (a RouteSpec with ``agents``) in the scene ``spec``.
+    """The agents of ``task`` (a TaskSpec with ``agents``) in the scene ``spec``.
 
     Draws up to 60 candidate scripts from the task's own RNG and keeps the first with all
     N agents (else the fullest) in which no two agents touch, none touches a parked car, a

@@ -1,6 +1,6 @@
-"""Light and weather conditions of a scene: noon, dusk, night, overcast, rain and fog.
+"""Light and sky conditions of a scene: noon, dusk, night, overcast, rain and fog.
 
-A condition is a second axis next to the sun presets of :mod:`scenarios.core.weather`: the weather
+A condition is a second axis next to the weathers of :mod:`scenarios.core.weather`: the weather
 keeps placing the streetlights' geometry shadows (the paper's protocol, under ``noon``), the
 condition says how the GL camera renderer (:mod:`scenarios.render.gl`) lights and shades the
 scene. It changes RGB only: depth and the semantic classes are the scene's geometry and do

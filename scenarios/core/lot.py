@@ -18,7 +18,7 @@ size); a route's goal pose is its slot's centre with the heading its manoeuvre a
 
 The slot's kind and the manoeuvre together are one value, a :class:`ParkingKind`
 (perpendicular reverse-in, perpendicular nose-in, parallel reverse-in), checked once here
-and read by the judge, the recipes, the routes and the expert.
+and read by the judge, the presets, the routes and the expert.
 """
 
 from __future__ import annotations
@@ -374,7 +374,7 @@ class Streetlight:
 
 
 # The one whose shadow the paper studies stands in the median behind row 3, level with
-# column 9; the sun presets move its shadow onto 3-9 / 3-10 / 3-8. The others stand in the
+# column 9; the weathers move its shadow onto 3-9 / 3-10 / 3-8. The others stand in the
 # median between rows 1 and 2 and along the long lot edges, where their shadows fall on
 # rows that only hold parked cars or on the edge lane.
 MEDIAN_34_X = (ROW_X[3] - SLOT_LENGTH / 2 + ROW_X[4] + SLOT_LENGTH / 2) / 2  # 276.25

@@ -85,7 +85,7 @@ class SceneSpec:
     weather: int
     target_slot: str
     parked: tuple[ParkedCar, ...] = field(default_factory=tuple)
-    condition: str = DEFAULT_CONDITION  # light and weather (scenarios.core.conditions)
+    condition: str = DEFAULT_CONDITION  # light and sky (scenarios.core.conditions)
 
     def __post_init__(self) -> None:
         lot.parse_slot_id(self.target_slot)

@@ -1,4 +1,4 @@
-"""Weather presets: the sun's position, the light direction and the streetlights' shadows.
+"""Weather settings: the sun's position, the light direction and the streetlights' shadows.
 
 Sun azimuth is measured in the world frame, clockwise seen from above, from the world -x
 axis to the sun; altitude is the sun's angle above the horizon. With this convention the

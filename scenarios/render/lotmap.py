@@ -1,7 +1,7 @@
 """The lot's top-view map: one projection and one list of what is drawn on it.
 
 Three top views show the same lot: the collector's window (pygame), ``parking-data render``'s
-video (OpenCV) and the matplotlib plots (scenarios/render/plot.py, the expert's). They used to
+video (OpenCV) and the matplotlib plots (scenarios/render/lotfigure.py, the expert's). They used to
 each know where the road, the asphalt, the slot paint, the kerbs, the target and the parked
 cars are and in which order they go; :func:`lot_shapes` says it once, in the world frame, and
 each one only turns a :class:`Shape` into its own pixels. :func:`world_to_map` is the map

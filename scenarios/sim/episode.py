@@ -110,7 +110,7 @@ def _boosted(cmd):
 
 
 class EpisodeRunner:
-    """Drives one episode of ``task`` (a :class:`scenarios.tasks.routes.RouteSpec`) in ``world``.
+    """Drives one episode of ``task`` (a :class:`scenarios.tasks.taskspec.TaskSpec`) in ``world``.
 
     ``world`` is a :class:`scenarios.core.types.World`: the pybullet
     :class:`scenarios.sim.world.ParkingWorld` or the kinematic world of

@@ -318,7 +318,7 @@ class ParkingWorld:
                                            pb.getQuaternionFromEuler([0, 0, yaw]))
 
     def set_condition(self, name: str) -> None:
-        """Light and weather of the cameras from now on (scenarios.core.conditions); RGB only."""
+        """Light and sky of the cameras from now on (scenarios.core.conditions); RGB only."""
         from scenarios.core.conditions import check
 
         self.condition = check(name)

@@ -1,8 +1,8 @@
-"""Custom TOML schedules: a user's file of ``[[block]]`` tables -> the same recipes as a preset.
+"""Custom TOML schedules: a user's file of ``[[block]]`` tables -> the same blocks as a preset.
 
 The format is in docs/scenarios.md ("Custom schedules"). Every bad field is one line naming
 the file, the field and the value (:class:`~scenarios.tasks.presets.ScheduleError`); the
-blocks become :class:`~scenarios.tasks.presets.Recipe` rows and one
+blocks become :class:`~scenarios.tasks.presets.Block` rows and one
 :func:`~scenarios.tasks.presets.build_schedule` expands them, as it expands the presets.
 
     >>> from scenarios.tasks.custom import parse_custom_schedule
@@ -23,10 +23,10 @@ from scenarios.core.conditions import DEFAULT as DEFAULT_CONDITION
 from scenarios.core.conditions import NAMES as CONDITION_NAMES
 from scenarios.core.conditions import known as known_conditions
 from scenarios.core.weather import WEATHERS
-from scenarios.tasks.presets import (SCHEDULE_NAMES, Recipe, ScheduleError, build_schedule,
+from scenarios.tasks.presets import (SCHEDULE_NAMES, Block, ScheduleError, build_schedule,
                                      held_out_message)
-from scenarios.tasks.routes import (DEFAULT_SPEED_LIMIT_KMH, START_TOKENS, STYLES,
-                                    RouteSpecError, Schedule)
+from scenarios.tasks.taskspec import (DEFAULT_SPEED_LIMIT_KMH, START_TOKENS, STYLES,
+                                    TaskSpecError, Schedule)
 from scenarios.tasks.split import HELD_OUT_SEEDS
 
 try:  # Python 3.11+
@@ -85,24 +85,24 @@ def parse_custom_schedule(doc: dict, where: str = "schedule",
         limit = None
     elif isinstance(limit, bool) or not isinstance(limit, (int, float)) or not limit > 0:
         fail("speed_limit_kmh", f"{limit!r} must be a positive number (km/h) or false")
-    blocks = doc.get("block")
-    if not isinstance(blocks, list) or not blocks:
+    tables = doc.get("block")
+    if not isinstance(tables, list) or not tables:
         fail("block", "add at least one [[block]] table")
 
-    recipes = []
-    for i, b in enumerate(blocks):
-        recipes += _parse_block(b, i, name, style, limit, fail)
+    blocks = []
+    for i, b in enumerate(tables):
+        blocks += _parse_block(b, i, name, style, limit, fail)
     try:
-        return build_schedule(name, tuple(recipes), speed_limit_kmh=limit)
-    except RouteSpecError as e:
+        return build_schedule(name, tuple(blocks), speed_limit_kmh=limit)
+    except TaskSpecError as e:
         if "appears twice" in str(e):
             raise ScheduleError(f"{where}: block: {e} (two blocks ask for the same route)") \
                 from None
         raise ScheduleError(f"{where}: {e}") from None
 
 
-def _parse_block(b, i: int, name: str, style: str, limit, fail) -> list[Recipe]:
-    """One ``[[block]]`` table -> its recipes (one per condition and weather)."""
+def _parse_block(b, i: int, name: str, style: str, limit, fail) -> list[Block]:
+    """One ``[[block]]`` table -> its blocks (one per condition and weather)."""
     at = f"block[{i}]"
     if not isinstance(b, dict):
         fail(at, "must be a table")
@@ -113,7 +113,7 @@ def _parse_block(b, i: int, name: str, style: str, limit, fail) -> list[Recipe]:
     if b_style not in STYLES:
         fail(f"{at}.style", f"{b_style!r} unknown: use one of {', '.join(STYLES)}")
     seed_list = _parse_seeds(b.get("seeds"), f"{at}.seeds", fail)
-    parking = _parse_kind(b, at, fail)
+    parking = _parse_parking_kind(b, at, fail)
     slots = b.get("slots")
     if slots is not None:
         if not isinstance(slots, list) or not slots:
@@ -138,23 +138,23 @@ def _parse_block(b, i: int, name: str, style: str, limit, fail) -> list[Recipe]:
         fail(f"{at}.group", "must be a string")
     names = _parse_conditions(b.get("condition", DEFAULT_CONDITION), f"{at}.condition", fail)
     n_agents = _parse_agents(b.get("agents", 0), f"{at}.agents", fail)
-    recipes = []
+    blocks = []
     for c in names:
         for w in weathers:
             try:
-                recipes.append(Recipe(name, b_style, group, seed_list, w, train, val,
+                blocks.append(Block(name, b_style, group, seed_list, w, train, val,
                                       slots=slots, condition=c, parking=parking,
                                       agents=n_agents))
             except ScheduleError as e:
                 fail(at, str(e))
             try:  # the block's own routes: a start its slots cannot take names the block
-                build_schedule(name, (recipes[-1],), speed_limit_kmh=limit)
-            except RouteSpecError as e:
+                build_schedule(name, (blocks[-1],), speed_limit_kmh=limit)
+            except TaskSpecError as e:
                 fail(at, str(e))
-    return recipes
+    return blocks
 
 
-def _parse_kind(b: dict, at: str, fail) -> lot.ParkingKind:
+def _parse_parking_kind(b: dict, at: str, fail) -> lot.ParkingKind:
     """A block's parking kind: its ``kind`` (default: its slots', else perpendicular) and
     its ``manoeuvre`` (default reverse-in)."""
     kind = b.get("kind")

@@ -1,8 +1,8 @@
-"""The paper's five dataset recipes, the ones beyond it and the closed-loop test protocols.
+"""The paper's five dataset presets, the ones beyond it and the closed-loop test protocols.
 
-Presets are data: each is a tuple of :class:`Recipe` rows (Python constants below), and one
-builder turns any tuple of recipes into a :class:`~scenarios.tasks.routes.Schedule`. Custom TOML
-schedules (:mod:`scenarios.tasks.custom`) parse into the same recipes. docs/scenarios.md
+Presets are data: each is a tuple of :class:`Block` rows (Python constants below), and one
+builder turns any tuple of blocks into a :class:`~scenarios.tasks.taskspec.Schedule`. Custom TOML
+schedules (:mod:`scenarios.tasks.custom`) parse into the same blocks. docs/scenarios.md
 explains every row and how it maps onto the paper's tables ("tab:trajectories",
 "tab:weather_settings").
 
@@ -23,9 +23,9 @@ from scenarios.core.agents import check_count as check_agents
 from scenarios.core.conditions import DEFAULT as DEFAULT_CONDITION
 from scenarios.core.conditions import check as check_condition
 from scenarios.core.weather import weather as get_weather
-from scenarios.tasks.routes import (DEFAULT_SPEED_LIMIT_KMH, PARALLEL_POSITIONS,
+from scenarios.tasks.taskspec import (DEFAULT_SPEED_LIMIT_KMH, PARALLEL_POSITIONS,
                                     POSITION_OFFSETS_CARLA, POSITIONS, START_TOKENS, STYLES,
-                                    RouteSpec, Schedule, make_route_id, parallel_start,
+                                    TaskSpec, Schedule, make_route_id, parallel_start,
                                     resolve_start, whole_car_offset_limits)
 from scenarios.tasks.split import HELD_OUT_SEEDS, HELD_OUT_TEXT
 
@@ -39,8 +39,8 @@ class UnknownScheduleError(ScheduleError):
 
 
 @dataclass(frozen=True)
-class Recipe:
-    """One row of a recipe: every seed, on its slot, under one weather, one route per start.
+class Block:
+    """One block of a schedule: every seed, on its slot, under one weather, one route per start.
 
     ``slots`` None binds seed s to ``TRAIN_SLOTS[s % 16]`` (the paper's rule); otherwise
     each seed is used on each listed slot. ``edge`` lists (seed, position) pairs whose start
@@ -56,7 +56,7 @@ class Recipe:
     val: tuple[str, ...] = ()
     slots: tuple[str, ...] | None = None
     edge: tuple[tuple[int, str], ...] = ()
-    condition: str = DEFAULT_CONDITION  # light and weather (scenarios.core.conditions)
+    condition: str = DEFAULT_CONDITION  # light and sky (scenarios.core.conditions)
     parking: lot.ParkingKind = lot.ParkingKind.REVERSE_IN  # its slot kind binds ``slots`` None
     agents: int = 0  # moving people and cars per route (scenarios.core.agents)
 
@@ -94,14 +94,14 @@ def seeds(first: int, last: int) -> tuple[int, ...]:
     return tuple(range(first, last + 1))
 
 
-def build_schedule(name: str, recipes: tuple[Recipe, ...],
+def build_schedule(name: str, blocks: tuple[Block, ...],
                    speed_limit_kmh: float | None = DEFAULT_SPEED_LIMIT_KMH) -> Schedule:
-    """Expand recipes in order: per recipe, per seed, per slot, train starts then val starts.
+    """Expand blocks in order: per block, per seed, per slot, train starts then val starts.
 
     A seed of the held-out range (scenarios.tasks.split.HELD_OUT_SEEDS) is refused: those scenes
     are kept for the test (``parking-eval --initial-seed 9000``), never for collection."""
-    routes: list[RouteSpec] = []
-    for rec in recipes:
+    routes: list[TaskSpec] = []
+    for rec in blocks:
         held = [s for s in rec.seeds if s in HELD_OUT_SEEDS]
         if held:
             raise ScheduleError(f"{name}: {rec.group}: {held_out_message(held)}")
@@ -123,7 +123,7 @@ def build_schedule(name: str, recipes: tuple[Recipe, ...],
                                                  rec.agents)
                         start, pose = resolve_start("edge" if is_edge else token, slot_id,
                                                     rec.style, key=key)
-                        routes.append(RouteSpec(
+                        routes.append(TaskSpec(
                             route_id=route_id, preset=name, split=split, seed=seed,
                             target_slot=slot_id, weather=rec.weather, start=start,
                             start_pose=pose, style=rec.style, speed_limit_kmh=speed_limit_kmh,
@@ -133,7 +133,7 @@ def build_schedule(name: str, recipes: tuple[Recipe, ...],
     return Schedule(name, tuple(routes))
 
 
-# --- the paper's recipes (docs/original-pipeline.md, "Dataset recipes") -------------------
+# --- the paper's presets (docs/original-pipeline.md, "Dataset recipes") -------------------
 SIX = POSITIONS  # the training layout: far-left .. far-right
 FLEX2 = ("flexible-left", "flexible-right")  # the validation pair: one per half
 
@@ -145,33 +145,33 @@ _GEN1A_EDGE = tuple((s, p) for s in (0, 8) for p in ("far-left", "middle-left", 
 _GEN1B_EDGE = tuple((s, p) for s in (16, 24) for p in ("far-left", "middle-left"))
 
 GEN1A = (
-    Recipe("gen1a", "gen1", "seeds 0-15", seeds(0, 15), 0, SIX, FLEX2, edge=_GEN1A_EDGE),
+    Block("gen1a", "gen1", "seeds 0-15", seeds(0, 15), 0, SIX, FLEX2, edge=_GEN1A_EDGE),
 )
 GEN1B = GEN1A + (
-    Recipe("gen1b", "gen1", "seeds 16-31", seeds(16, 31), 0, SIX, FLEX2, edge=_GEN1B_EDGE),
+    Block("gen1b", "gen1", "seeds 16-31", seeds(16, 31), 0, SIX, FLEX2, edge=_GEN1B_EDGE),
 )
 GEN1C = GEN1B + (
-    Recipe("gen1c", "gen1", "shadow 3-8", (11, 27), 2, SIX, FLEX2, slots=("3-8",)),
-    Recipe("gen1c", "gen1", "shadow 3-10", (12, 28), 1, SIX, FLEX2, slots=("3-10",)),
+    Block("gen1c", "gen1", "shadow 3-8", (11, 27), 2, SIX, FLEX2, slots=("3-8",)),
+    Block("gen1c", "gen1", "shadow 3-10", (12, 28), 1, SIX, FLEX2, slots=("3-10",)),
 )
 
 # Gen 2A, paper table "tab:weather_settings": one route per seed 16..143.
 _G2A = "seeds 16-143"
-GEN2A_BASE = Recipe("gen2a", "gen2", "seeds 0-15", seeds(0, 15), 0, SIX, FLEX2,
+GEN2A_BASE = Block("gen2a", "gen2", "seeds 0-15", seeds(0, 15), 0, SIX, FLEX2,
                     edge=((0, "far-left"), (8, "far-left")))
-GEN2A_W1_FAR_LEFT = Recipe("gen2a", "gen2", _G2A, seeds(16, 31), 1, ("far-left",),
+GEN2A_W1_FAR_LEFT = Block("gen2a", "gen2", _G2A, seeds(16, 31), 1, ("far-left",),
                            edge=((16, "far-left"), (24, "far-left")))
-GEN2A_W1_MIDDLE_LEFT = Recipe("gen2a", "gen2", _G2A, seeds(32, 47), 1, ("middle-left",))
+GEN2A_W1_MIDDLE_LEFT = Block("gen2a", "gen2", _G2A, seeds(32, 47), 1, ("middle-left",))
 GEN2A = (
     GEN2A_BASE,
     GEN2A_W1_FAR_LEFT,
     GEN2A_W1_MIDDLE_LEFT,
-    Recipe("gen2a", "gen2", _G2A, seeds(48, 63), 1, ("near-left",)),
-    Recipe("gen2a", "gen2", _G2A, seeds(64, 79), 1, (), ("flexible",)),
-    Recipe("gen2a", "gen2", _G2A, seeds(80, 95), 2, ("near-right",)),
-    Recipe("gen2a", "gen2", _G2A, seeds(96, 111), 2, ("middle-right",)),
-    Recipe("gen2a", "gen2", _G2A, seeds(112, 127), 2, ("far-right",)),
-    Recipe("gen2a", "gen2", _G2A, seeds(128, 143), 2, (), ("flexible",)),
+    Block("gen2a", "gen2", _G2A, seeds(48, 63), 1, ("near-left",)),
+    Block("gen2a", "gen2", _G2A, seeds(64, 79), 1, (), ("flexible",)),
+    Block("gen2a", "gen2", _G2A, seeds(80, 95), 2, ("near-right",)),
+    Block("gen2a", "gen2", _G2A, seeds(96, 111), 2, ("middle-right",)),
+    Block("gen2a", "gen2", _G2A, seeds(112, 127), 2, ("far-right",)),
+    Block("gen2a", "gen2", _G2A, seeds(128, 143), 2, (), ("flexible",)),
 )
 
 # Gen 2B keeps 160 gen2a routes (same ids and poses): all of seeds 0-15, the far-left routes
@@ -180,12 +180,12 @@ GEN2A = (
 GEN2B = (
     GEN2A_BASE,
     replace(GEN2A_W1_FAR_LEFT, group="seeds 16-31"),
-    Recipe("gen2b", "gen2", "seeds 16-31", seeds(16, 31), 0, SIX[1:], FLEX2),
+    Block("gen2b", "gen2", "seeds 16-31", seeds(16, 31), 0, SIX[1:], FLEX2),
     replace(GEN2A_W1_MIDDLE_LEFT, group="seeds 32-47", train=(), val=("middle-left",)),
-    Recipe("gen2b", "gen2", "seeds 32-47", seeds(32, 47), 0, ("far-left", "far-right"),
+    Block("gen2b", "gen2", "seeds 32-47", seeds(32, 47), 0, ("far-left", "far-right"),
            ("middle-right",), edge=((32, "far-left"), (40, "far-left"))),
-    Recipe("gen2b", "gen2", "shadow 3-8", (11, 27), 2, SIX, FLEX2, slots=("3-8",)),
-    Recipe("gen2b", "gen2", "shadow 3-10", (12, 28), 1, SIX, FLEX2, slots=("3-10",)),
+    Block("gen2b", "gen2", "shadow 3-8", (11, 27), 2, SIX, FLEX2, slots=("3-8",)),
+    Block("gen2b", "gen2", "shadow 3-10", (12, 28), 1, SIX, FLEX2, slots=("3-10",)),
 )
 
 # Beyond the paper: gen2b's slots, seeds and starts spread over five conditions
@@ -195,11 +195,11 @@ GEN2B = (
 SPREAD_CONDITIONS = ("noon", "dusk", "night", "overcast", "rain")
 
 
-def spread_over_conditions(recipes: tuple[Recipe, ...], names=SPREAD_CONDITIONS
-                           ) -> tuple[Recipe, ...]:
-    """Each recipe row split by seed over ``names`` (seed s under names[s % len(names)])."""
+def spread_over_conditions(blocks: tuple[Block, ...], names=SPREAD_CONDITIONS
+                           ) -> tuple[Block, ...]:
+    """Each block split by seed over ``names`` (seed s under names[s % len(names)])."""
     out = []
-    for rec in recipes:
+    for rec in blocks:
         for k, name in enumerate(names):
             mine = tuple(s for s in rec.seeds if s % len(names) == k)
             if mine:
@@ -215,13 +215,13 @@ GEN2B_CONDITIONS = spread_over_conditions(GEN2B)
 # from the six aisle starts, and the parallel training bays (P-2, P-4, P-6, P-8) from the
 # four road-lane starts; seed s on slot s mod 16 (mod 4), validation on seeds of its own.
 NOSE_IN = (
-    Recipe("nose-in", "gen2", "seeds 0-31", seeds(0, 31), 0, SIX, FLEX2,
+    Block("nose-in", "gen2", "seeds 0-31", seeds(0, 31), 0, SIX, FLEX2,
            parking=lot.ParkingKind.NOSE_IN),
 )
 PARALLEL = (
-    Recipe("parallel", "gen2", "seeds 0-23", seeds(0, 23), 0, PARALLEL_POSITIONS,
+    Block("parallel", "gen2", "seeds 0-23", seeds(0, 23), 0, PARALLEL_POSITIONS,
            parking=lot.ParkingKind.PARALLEL),
-    Recipe("parallel", "gen2", "seeds 24-31", seeds(24, 31), 0, (), PARALLEL_POSITIONS,
+    Block("parallel", "gen2", "seeds 24-31", seeds(24, 31), 0, (), PARALLEL_POSITIONS,
            parking=lot.ParkingKind.PARALLEL),
 )
 
@@ -230,16 +230,16 @@ PARALLEL = (
 DYNAMIC_AGENTS = 6
 DYNAMIC = tuple(replace(rec, agents=DYNAMIC_AGENTS) for rec in GEN2B)
 
-PRESETS: dict[str, tuple[Recipe, ...]] = {
+PRESETS: dict[str, tuple[Block, ...]] = {
     "gen1a": GEN1A, "gen1b": GEN1B, "gen1c": GEN1C, "gen2a": GEN2A, "gen2b": GEN2B,
 }
-PRESET_NAMES = tuple(PRESETS)  # the paper's recipes
-# recipes beyond the paper's (built and listed like them)
-EXTRA_RECIPES: dict[str, tuple[Recipe, ...]] = {"gen2b-conditions": GEN2B_CONDITIONS,
+PRESET_NAMES = tuple(PRESETS)  # the paper's presets
+# presets beyond the paper's (built and listed like them)
+EXTRA_PRESETS: dict[str, tuple[Block, ...]] = {"gen2b-conditions": GEN2B_CONDITIONS,
                                                  "nose-in": NOSE_IN, "parallel": PARALLEL,
                                                  "dynamic": DYNAMIC}
 TEST_NAME = "test"
-SCHEDULE_NAMES = PRESET_NAMES + tuple(EXTRA_RECIPES) + (TEST_NAME,)
+SCHEDULE_NAMES = PRESET_NAMES + tuple(EXTRA_PRESETS) + (TEST_NAME,)
 
 
 # --- the closed-loop test protocol (docs/original-pipeline.md, "Closed-loop test") --------
@@ -295,7 +295,7 @@ def test_protocol(epochs: int = 1, initial_seed: int = 0, slots=None, starts=6, 
                 tag = "" if condition == DEFAULT_CONDITION else f"-{condition}"
                 tail = "" if parking is lot.ParkingKind.REVERSE_IN else f"-{manoeuvre}"
                 tail += f"-a{agents}" if agents else ""
-                routes.append(RouteSpec(
+                routes.append(TaskSpec(
                     route_id=f"test-e{epoch}-s{seed:03d}-{slot_id}-w{weather}{tag}-{pos}{tail}",
                     preset=TEST_NAME, split="test", seed=seed, target_slot=slot_id,
                     weather=weather, start=pos, start_pose=pose, style=style,
@@ -337,7 +337,7 @@ def parallel_protocol(epochs: int = 1, initial_seed: int = 0, slots=None, starts
         for k, slot_id in enumerate(slot_ids):
             seed = initial_seed + k
             for pos in positions:
-                routes.append(RouteSpec(
+                routes.append(TaskSpec(
                     route_id=f"test-e{epoch}-s{seed:03d}-{slot_id}-w{weather}{tag}-{pos}",
                     preset=TEST_NAME, split="test", seed=seed, target_slot=slot_id,
                     weather=weather, start=pos, start_pose=parallel_start(slot_id, pos),
@@ -386,8 +386,8 @@ def get_schedule(name: str, **opts) -> Schedule:
             return test_protocol(**opts)
         except TypeError as e:
             raise ScheduleError(f"test protocol: {e}") from None
-    recipes = PRESETS.get(key) or EXTRA_RECIPES.get(key)
-    if recipes is None:
+    blocks = PRESETS.get(key) or EXTRA_PRESETS.get(key)
+    if blocks is None:
         raise UnknownScheduleError(
             f"unknown scenario {name!r}: known scenarios are {', '.join(SCHEDULE_NAMES)}")
     unknown = sorted(set(opts) - {"speed_limit_kmh"})
@@ -396,7 +396,7 @@ def get_schedule(name: str, **opts) -> Schedule:
     limit = opts.get("speed_limit_kmh", DEFAULT_SPEED_LIMIT_KMH)
     if limit is not None and not (isinstance(limit, (int, float)) and limit > 0):
         raise ScheduleError(f"speed_limit_kmh must be a positive number or None, got {limit!r}")
-    return build_schedule(key, recipes, speed_limit_kmh=limit)
+    return build_schedule(key, blocks, speed_limit_kmh=limit)
 
 
 def held_out_message(held: list[int]) -> str:

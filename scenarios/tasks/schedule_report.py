@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from collections import Counter
 
-from scenarios.tasks.routes import SPLITS, Schedule
+from scenarios.tasks.taskspec import SPLITS, Schedule
 
 
 def compact_ints(values, min_run: int = 3) -> str:
@@ -67,8 +67,8 @@ def schedule_table(schedule: Schedule) -> str:
     if len(groups) > 1:
         g_rows = [[g or "-", *(str(c[s]) for s in splits)] for g, c in groups.items()]
         lines += ["", *_render(["group", *splits], g_rows, right=set(range(1, 1 + n)))]
-    kinds = schedule.counts_per_kind()
-    if set(kinds) - {"perpendicular reverse-in"}:  # the paper's recipes: one kind, no line
+    kinds = schedule.counts_per_parking_kind()
+    if set(kinds) - {"perpendicular reverse-in"}:  # the paper's presets: one kind, no line
         lines += ["", "kinds: " + ", ".join(f"{k} {n}" for k, n in kinds.items())]
     lines += ["", totals_line(schedule)]
     conds = Counter(r.condition for r in schedule.routes)
@@ -91,6 +91,6 @@ def schedule_json(schedule: Schedule) -> dict:
         "test": t["test"],
         "groups": schedule.counts_per_group(),
         "slots": schedule.counts_per_slot(),
-        "kinds": schedule.counts_per_kind(),
+        "kinds": schedule.counts_per_parking_kind(),
         "routes": [r.to_dict() for r in schedule.routes],
     }

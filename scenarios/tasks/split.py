@@ -2,7 +2,7 @@
 
 **The split.** The paper trains only on the even slots of rows 2 and 3 (``lot.TRAIN_SLOTS``,
 2-2 ... 3-16) and tests only on the odd ones (``lot.TEST_SLOTS``). A route that targets a
-test slot teaches the model the test's slot positions, so the recipe refuses a dataset
+test slot teaches the model the test's slot positions, so the pipeline refuses a dataset
 with one (``trainer/loop/pipeline.py``), ``parking-train`` counts them, and the failures of
 a test become routes on the training slots beside them (:func:`training_targets`).
 

@@ -3,7 +3,7 @@ folder's kind, the refusal of a folder of another kind, ``--overwrite`` and ``--
 against what is there, the signals that end a run, and the state its record says.
 
 **A folder says what made it.** ``parking-collect`` (a dataset), ``parking-train`` (a
-training run), ``parking-eval`` (a closed-loop test), ``parking-pipeline`` (a recipe),
+training run), ``parking-eval`` (a closed-loop test), ``parking-pipeline`` (the pipeline: collect, train, test),
 ``parking-data render --out`` (a dataset) and ``parking-data export-carla`` (a CARLA
 export) leave ``.parking-kind.json`` in the folder they write (``{"kind": ..., "program":
 ...}``) and, before they write anything, :func:`claim` the folder:
@@ -48,7 +48,7 @@ KINDS = {
     "dataset": ("parking-collect", "a dataset (route files)"),
     "train": ("parking-train", "a training run"),
     "eval": ("parking-eval", "a closed-loop test"),
-    "pipeline": ("parking-pipeline", "a recipe's folder"),
+    "pipeline": ("parking-pipeline", "a pipeline's folder"),
     "carla-export": ("parking-data export-carla", "a CARLA export"),
     "lerobot-export": ("parking-data export-lerobot", "a LeRobot export"),
 }
@@ -74,7 +74,7 @@ def _json(path: Path):
 
 def _has_routes(folder: Path) -> bool:
     """Route files or a manifest in ``folder`` or one level below (a dataset root holds a
-    folder per recipe)."""
+    folder per pipeline)."""
     for d in (folder, *(p for p in folder.iterdir() if p.is_dir())):
         try:
             names = os.listdir(d)
@@ -116,7 +116,7 @@ def infer_kind(folder: Path) -> str | None:
 
 
 def _pipeline_part(path: Path) -> bool:
-    """A folder a recipe makes, holding its own kind: OUT/data (a dataset), OUT/run-K (a
+    """A folder a pipeline makes, holding its own kind: OUT/data (a dataset), OUT/run-K (a
     training run), OUT/eval-K and OUT/held-out (tests)."""
     name = path.name
     want = ("dataset" if name == "data" else "train" if name.startswith("run-")

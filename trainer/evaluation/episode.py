@@ -25,7 +25,7 @@ from scenarios.core.clock import TICKS_PER_CONTROL
 from scenarios.sim.episode import TEST_PROTOCOL, EpisodeRunner, Trajectory
 from scenarios.core.types import Decision, Observation
 from scenarios.core.geometry import pose_in_frame
-from scenarios.tasks.routes import RouteSpec
+from scenarios.tasks.taskspec import TaskSpec
 from scenarios.core.scene import generate_scene
 from scenarios.core.vehicle import VehicleParams
 from scenarios.sim.world import ParkingWorld
@@ -234,7 +234,7 @@ def ensemble_step(chunks: list[np.ndarray], m: float) -> np.ndarray:
     return out
 
 
-def run_episode(task: RouteSpec, driver, world: ParkingWorld | None = None,
+def run_episode(task: TaskSpec, driver, world: ParkingWorld | None = None,
                 time_limit_s: float = goal.EPISODE_TIME_LIMIT_S) -> TaskRecord:
     """Drive one task to its verdict. ``world`` is reused when it holds the task's scene."""
     own = world is None
@@ -272,7 +272,7 @@ def _agent_fields(rec: TaskRecord, driver, world, runner) -> None:
     rec.excused = [[round(float(t), 3), name] for t, name in runner.judge.excused]
 
 
-def make_world(task: RouteSpec, renderer: str = "auto") -> ParkingWorld:
+def make_world(task: TaskSpec, renderer: str = "auto") -> ParkingWorld:
     spec = generate_scene(task.seed, task.target_slot, task.weather, task.condition)
     return ParkingWorld(spec, VehicleParams(speed_limit_kmh=task.speed_limit_kmh),
                         renderer=renderer)

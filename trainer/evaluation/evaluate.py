@@ -68,7 +68,7 @@ class EvalConfig:
     time_limit_s: float = 30.0
     style: str = "gen2"  # expert parking style
     weather: int = 0  # the scenes' weather (scenarios/core/weather.py); the paper tests under 0
-    condition: str = "noon"  # light and weather (scenarios/core/conditions.py); the paper's: noon
+    condition: str = "noon"  # light and sky (scenarios/core/conditions.py); the paper's: noon
     renderer: str = "auto"  # the cameras' renderer (the world's option)
     view: str = "model"  # model: render the model view ("agent": the crop at its own
     #                      size; "full": whole cameras)
@@ -150,10 +150,10 @@ def _make_driver(cfg: EvalConfig):
 
 def _iter_group(cfg: EvalConfig, tasks_json: list[str]):
     """All tasks of one scene (one slot and epoch), reusing the world; yields each result."""
-    from scenarios.tasks.routes import RouteSpec
+    from scenarios.tasks.taskspec import TaskSpec
     from trainer.evaluation.episode import make_world, run_episode
 
-    tasks = [RouteSpec.from_json(t) for t in tasks_json]
+    tasks = [TaskSpec.from_json(t) for t in tasks_json]
     driver = _make_driver(cfg)
     world = make_world(tasks[0], cfg.renderer)
     try:
@@ -195,7 +195,7 @@ def schedule_for(cfg: EvalConfig):
 
     if cfg.protocol != "paper":
         from scenarios.tasks.presets import protocol_schedule
-        from scenarios.tasks.routes import PARALLEL_POSITIONS
+        from scenarios.tasks.taskspec import PARALLEL_POSITIONS
 
         starts = cfg.starts if cfg.protocol != "parallel" else min(cfg.starts,
                                                                     len(PARALLEL_POSITIONS))
@@ -318,7 +318,7 @@ def parse_config(argv=None) -> EvalConfig:
                     help="the scenes' weather: 0 (default, the paper's test), 1 or 2 "
                          "(the sun moved: shadows on other slots)")
     ap.add_argument("--condition", default="noon", metavar="NAME",
-                    help="light and weather of the scenes: noon (default, the paper's test), "
+                    help="light and sky of the scenes: noon (default, the paper's test), "
                          "dusk, night, overcast, rain or fog (the GL cameras)")
     ap.add_argument("--time-limit", type=float, default=30.0, dest="time_limit_s",
                     help="s per episode before a timeout (TR); the paper's is 30")
@@ -465,7 +465,7 @@ def _checked(cfg: EvalConfig) -> int | None:
 
 def _all_starts(protocol: str) -> int:
     """How many starts per slot a protocol has (what ``--starts`` defaults to)."""
-    from scenarios.tasks.routes import PARALLEL_POSITIONS
+    from scenarios.tasks.taskspec import PARALLEL_POSITIONS
 
     return len(PARALLEL_POSITIONS) if protocol == "parallel" else 6
 
@@ -474,7 +474,7 @@ def _protocol_problem(cfg: EvalConfig) -> str | None:
     """What is wrong with the test's starts, slots or schedule (None: nothing)."""
     from scenarios.core.lot import PARALLEL, slot
     from scenarios.tasks.presets import ScheduleError
-    from scenarios.tasks.routes import PARALLEL_POSITIONS
+    from scenarios.tasks.taskspec import PARALLEL_POSITIONS
 
     if cfg.protocol == "parallel" and cfg.starts > len(PARALLEL_POSITIONS):
         return (f"--starts {cfg.starts}: the parallel protocol has {len(PARALLEL_POSITIONS)} "

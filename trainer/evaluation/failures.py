@@ -41,7 +41,7 @@ def _condition_of(route_id: str) -> str:
 
 def manoeuvre_of(result: dict) -> str:
     """A task's manoeuvre: its record's, else the tail its route id carries (nose-in routes
-    end in "-nose-in", scenarios.tasks.routes.make_route_id), else reverse-in."""
+    end in "-nose-in", scenarios.tasks.taskspec.make_route_id), else reverse-in."""
     from scenarios.core import lot
 
     m = result.get("manoeuvre")

@@ -112,7 +112,7 @@ def plot_trajectories(results: list[dict], path: Path) -> None:
     from matplotlib.lines import Line2D
 
     from scenarios.core import lot
-    from scenarios.render.plot import draw_lot, draw_trajectory, finish, pyplot
+    from scenarios.render.lotfigure import draw_lot, draw_trajectory, finish, pyplot
 
     fig, ax = pyplot().subplots(figsize=(8, 11))
     draw_lot(ax, bays=any(lot.has_bays(r["slot"]) for r in results))

@@ -1,4 +1,4 @@
-"""parking-pipeline: the recipe that closes the loop in one ``--out`` folder: expert
+"""parking-pipeline: the pipeline that closes the loop in one ``--out`` folder: expert
 collection, training, the closed-loop test, DAgger rounds and a report; every stage timed
 and resumable.
 
@@ -45,7 +45,7 @@ from pathlib import Path
 from scenarios.tools import runfolder
 from scenarios.tools.cliutil import (Parser, UsageError, add_image_size_option,
                                add_renderer_option, atomic_write)
-from trainer.loop.recipe import (HELD_OUT_STAGE, PipelineConfig, PipelineError, make_config,
+from trainer.loop.pipeline_config import (HELD_OUT_STAGE, PipelineConfig, PipelineError, make_config,
                                  schedule_problems, split_message, stage_names, test_scenes)
 
 PROG = "parking-pipeline"
@@ -102,7 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "stage held-out, OUT/held-out)")
     from scenarios.tools.rayutil import add_ray_option
 
-    add_ray_option(ap, "recipe's rollouts and tests (parking-collect --ray, parking-eval "
+    add_ray_option(ap, "pipeline's rollouts and tests (parking-collect --ray, parking-eval "
                        "--ray; training stays here, or under torchrun)")
     d = ap.add_argument_group("dagger")
     d.add_argument("--rounds", type=int, default=0, help="DAgger rounds (default 0)")
@@ -128,7 +128,7 @@ def _check_record(data) -> None:
     is written, so that a damaged record is refused as it is)."""
     if not isinstance(data, dict) or not isinstance(data.get("recipe", {}), dict) \
             or not isinstance(data.get("stages", {}), dict):
-        raise ValueError("not a recipe record")
+        raise ValueError("not a pipeline record")
     for rec in data.get("stages", {}).values():
         if not isinstance(rec, dict) or rec.get("status") not in STAGE_STATUSES \
                 or not isinstance(rec.get("wall_s"), (int, float)) \
@@ -138,7 +138,7 @@ def _check_record(data) -> None:
 
 
 class State:
-    """OUT/pipeline.json: the recipe's options and each stage's status and wall time."""
+    """OUT/pipeline.json: the pipeline's options and each stage's status and wall time."""
 
     def __init__(self, out: Path, recipe: dict) -> None:
         self.path = out / STATE_NAME
@@ -147,8 +147,8 @@ class State:
                 self.data = json.loads(self.path.read_text())
                 _check_record(self.data)
             except (ValueError, UnicodeDecodeError):
-                raise UsageError(f"{self.path} is damaged (cut short or not a recipe's "
-                                 "record): move it aside to start the recipe again there, "
+                raise UsageError(f"{self.path} is damaged (cut short or not a pipeline's "
+                                 "record): move it aside to start the pipeline again there, "
                                  "or use another --out") from None
             old = self.data.get("recipe", {})
             # a key the record lacks came after it was made: not compared
@@ -184,8 +184,8 @@ def _fields(cfg) -> str:
 
 
 def _call(what: str, run, make_cfg, *args) -> None:
-    """Build the command's config (a bad one is the recipe's error) and run it: its exit
-    code 0 goes on, 130 / 143 (the command stopped on a signal itself) stop the recipe as
+    """Build the command's config (a bad one is the pipeline's error) and run it: its exit
+    code 0 goes on, 130 / 143 (the command stopped on a signal itself) stop the pipeline as
     that signal would, anything else is a PipelineError."""
     try:
         cfg = make_cfg()
@@ -248,7 +248,7 @@ def _schedule_kw(cfg: PipelineConfig) -> dict:
 
 
 def collect_options(cfg: PipelineConfig) -> dict:
-    """Extra CollectConfig fields of the recipe's collections (expert and DAgger): ``ray``
+    """Extra CollectConfig fields of the pipeline's collections (expert and DAgger): ``ray``
     (``--noise`` is the expert collection's alone: see run_collect)."""
     return {"ray": cfg.ray} if cfg.ray is not None else {}
 
@@ -368,7 +368,7 @@ def run_eval(cfg: PipelineConfig, out: Path, k: int, rec: dict) -> None:
 
 def run_held_out(cfg: PipelineConfig, out: Path, rec: dict) -> None:
     """The last policy on the held-out scenes: the same slots and starts, on seeds from 9000
-    (parking-eval --initial-seed 9000), which no schedule of the recipe may draw."""
+    (parking-eval --initial-seed 9000), which no schedule of the pipeline may draw."""
     from scenarios.tasks.split import HELD_OUT_SEEDS
     from trainer.evaluation.evaluate import run
 
@@ -414,7 +414,7 @@ def run_report(cfg: PipelineConfig, out: Path, state: State) -> dict:
     atomic_write(out / "report.json", json.dumps(report, indent=2))
     fmt = lambda v: "-" if v is None else (f"{v:.2f}" if isinstance(v, float) else str(v))
     md = ["# parking-pipeline report", "",
-          f"Recipe: {json.dumps(state.data['recipe'])}", "",
+          f"Pipeline: {json.dumps(state.data['recipe'])}", "",
           "| round | TSR % | CR % | test tasks | routes | expert frames used | wall s so far |",
           "|---|---|---|---|---|---|---|"]
     md += [f"| {r['round']} | {fmt(r['TSR'])} | {fmt(r['CR'])} | {r['tasks']} | "
@@ -428,7 +428,7 @@ def run_report(cfg: PipelineConfig, out: Path, state: State) -> dict:
     md += [f"| {t['stage']} | {t['wall_s']:.1f} | {t['cumulative_s']:.1f} |" for t in timeline]
     md += ["", "![TSR against compute and expert frames](report.png)"]
     atomic_write(out / "report.md", "\n".join(md) + "\n")
-    from trainer.loop.curves import plot_curves
+    from trainer.loop.learning_curves import plot_curves
 
     plot_curves([{"series": f"parking-pipeline ({cfg.dagger_mode})", "label": f"round {r['round']}",
                   "wall_s": r["compute_s_to_here"], "expert_frames": r["expert_frames_used"] or 0,

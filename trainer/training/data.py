@@ -61,7 +61,7 @@ def split_routes(data_dir: str | os.PathLike, include_failed: bool = False,
 
 
 def route_target(path) -> tuple[int | None, str | None]:
-    """(scene seed, target slot) of a route file, from its route spec or else its scene
+    """(scene seed, target slot) of a route file, from its task spec or else its scene
     spec (an imported CARLA route has a slot and no seed); None where it records none."""
     with RouteFile(path) as rf:
         specs = [rf.route_spec, rf.scene_spec]

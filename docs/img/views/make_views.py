@@ -26,7 +26,7 @@ from controls.drivers import DriverConfig, make_driver
 from scenarios.core import lot
 from scenarios.sim.episode import EpisodeRules, EpisodeRunner, Trajectory
 from scenarios.tasks.presets import get_schedule
-from scenarios.tasks.routes import with_condition
+from scenarios.tasks.taskspec import with_condition
 from scenarios.core.scene import generate_scene
 from scenarios.core.vehicle import VehicleParams
 from scenarios.sim.world import ParkingWorld

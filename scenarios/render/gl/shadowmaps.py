@@ -2,7 +2,7 @@
 (noon's made with the scene, a condition's own sun's on first use, the poles casting too),
 and one 512 x 512 map around the ego per render, sampled with 2 x 2 percentage-closer
 filtering. Under noon's sun the streetlights' shadows are the geometry boxes of
-:func:`scenarios.core.weather.shadow_boxes` instead (the weather presets' specification).
+:func:`scenarios.core.weather.shadow_boxes` instead (the weather settings' specification).
 """
 
 from __future__ import annotations

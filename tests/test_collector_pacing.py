@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from collector.loop import LoopConfig, run_fixed_rate
+from collector.pacing import PacingConfig, run_fixed_rate
 from collector.dataset.manifest import Manifest, ManifestError, RouteEntry, check_compatible
 from collector.dataset.routefile import SCHEMA_VERSION
 
@@ -30,7 +30,7 @@ def test_paced_loop_sleeps_to_each_deadline():
         clk.t += 0.01  # 10 ms of work in a 33 ms period
         return k < 29
 
-    st = run_fixed_rate(tick, LoopConfig(30.0, True), clock=clk, sleep=clk.sleep)
+    st = run_fixed_rate(tick, PacingConfig(30.0, True), clock=clk, sleep=clk.sleep)
     assert st.ticks == 30 and st.overruns == 0
     assert clk.t == pytest.approx(29 / 30 + 0.01)  # last tick does not sleep
     assert all(s == pytest.approx(1 / 30 - 0.01) for s in clk.sleeps)
@@ -44,7 +44,7 @@ def test_late_ticks_are_counted_and_never_skipped():
         clk.t += work.get(k, 0.001)
         return k < 19
 
-    st = run_fixed_rate(tick, LoopConfig(30.0, True), clock=clk, sleep=clk.sleep)
+    st = run_fixed_rate(tick, PacingConfig(30.0, True), clock=clk, sleep=clk.sleep)
     assert st.ticks == 20  # every tick ran
     assert st.overruns >= 1 and st.max_lag_s == pytest.approx(0.1 + 5 / 30 - 6 / 30 + 0.005,
                                                               abs=0.01)
@@ -54,7 +54,7 @@ def test_late_ticks_are_counted_and_never_skipped():
 
 def test_unpaced_loop_never_sleeps():
     clk = FakeClock()
-    st = run_fixed_rate(lambda k: k < 99, LoopConfig(30.0, False), clock=clk, sleep=clk.sleep)
+    st = run_fixed_rate(lambda k: k < 99, PacingConfig(30.0, False), clock=clk, sleep=clk.sleep)
     assert st.ticks == 100 and clk.sleeps == [] and st.overruns == 0
 
 
@@ -67,7 +67,7 @@ def test_loop_reports_even_when_the_tick_raises():
         return True
 
     with pytest.raises(RuntimeError):
-        run_fixed_rate(tick, LoopConfig(30.0, False), clock=clk, sleep=clk.sleep)
+        run_fixed_rate(tick, PacingConfig(30.0, False), clock=clk, sleep=clk.sleep)
 
 
 def test_manifest_round_trip_and_atomic_save(tmp_path):

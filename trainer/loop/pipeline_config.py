@@ -1,4 +1,4 @@
-"""parking-pipeline's recipe: its options as a config dataclass (:class:`PipelineConfig`),
+"""parking-pipeline's options as a config dataclass (:class:`PipelineConfig`),
 checked before anything runs (:func:`make_config`), its stages, and the honest test's
 checks on the schedules it trains on (scenarios/tasks/split.py). The stages themselves run in
 trainer/loop/pipeline.py."""
@@ -27,10 +27,10 @@ def stage_names(rounds: int, held_out: bool = False) -> list[str]:
 
 @dataclasses.dataclass(frozen=True)
 class PipelineConfig:
-    """The recipe, as parking-pipeline's options give it (made by :func:`make_config`,
+    """The pipeline's options, as parking-pipeline's command line gives them (made by :func:`make_config`,
     which checks it and makes its paths absolute)."""
 
-    out: str  # the recipe's folder
+    out: str  # the pipeline's folder
     scenario: str | None = None  # a built-in scenario, or
     schedule: str | None = None  # a custom TOML schedule (absolute once checked)
     stop_after: str | None = None  # the last stage to run (None: all)
@@ -64,7 +64,7 @@ class PipelineConfig:
 
 
 def make_config(ns: argparse.Namespace) -> PipelineConfig:
-    """The checked recipe of parsed options: a mistake is a UsageError (exit 2), a Ray
+    """The checked config of parsed options: a mistake is a UsageError (exit 2), a Ray
     address that does not answer a PipelineError (exit 1), before anything runs."""
     cfg = PipelineConfig(**{**vars(ns), "extra": tuple(ns.extra)})
     if (cfg.scenario is None) == (cfg.schedule is None):
@@ -141,7 +141,7 @@ def _eval_slots(cfg: PipelineConfig) -> str | None:
 
 
 def _check_schedule(cfg: PipelineConfig) -> None:
-    """The recipe's schedule reads (a held-out seed is refused there) and keeps the split."""
+    """The pipeline's schedule reads (a held-out seed is refused there) and keeps the split."""
     from scenarios.tasks.presets import ScheduleError, get_schedule
     from scenarios.tasks.custom import load_custom_schedule
 
@@ -164,7 +164,7 @@ def _resolved(cfg: PipelineConfig) -> PipelineConfig:
     if stop is not None:
         stop = {"train": "train-0", "eval": "eval-0"}.get(stop, stop)
         if stop not in stage_names(cfg.rounds, cfg.held_out):
-            raise UsageError(f"--stop-after {stop}: not a stage of this recipe "
+            raise UsageError(f"--stop-after {stop}: not a stage of this pipeline "
                              f"({', '.join(stage_names(cfg.rounds, cfg.held_out))})")
     config = cfg.config
     if config.endswith(".toml"):
@@ -181,7 +181,7 @@ def _resolved(cfg: PipelineConfig) -> PipelineConfig:
 
 
 def sensors_name(cfg: PipelineConfig) -> str:
-    """The profile the recipe's collections record (``model``: the config's own view; no
+    """The profile the pipeline's collections record (``model``: the config's own view; no
     --sensors: model at the default --image-size, else full)."""
     from scenarios.render.profiles import ProfileError, get_profile
 
@@ -209,7 +209,7 @@ def sensors_name(cfg: PipelineConfig) -> str:
 # the honest test: the split and the held-out scenes (scenarios/tasks/split.py)
 # --------------------------------------------------------------------------------------
 def test_scenes(cfg: PipelineConfig) -> set[tuple[int, str]]:
-    """The (seed, target slot) scenes of the test protocol (and of this recipe's test)."""
+    """The (seed, target slot) scenes of the test protocol (and of this pipeline's test)."""
     from scenarios.tasks.presets import test_protocol
 
     scenes = {(r.seed, r.target_slot) for r in test_protocol(epochs=1).routes}

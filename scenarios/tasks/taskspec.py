@@ -1,6 +1,7 @@
-"""Route specs: one route a driver must collect (or one closed-loop test task), and schedules.
+"""Task specs: one task a driver must drive (a route to collect, or one closed-loop test task),
+and schedules of them.
 
-A route is a scene (seed bound to a target slot, under a weather) plus a start pose on the
+A task is a scene (seed bound to a target slot, under a weather) plus a start pose on the
 main aisle, a parking style and a speed limit. The start layout of the paper, seen from
 above along the aisle (docs/original-pipeline.md, "Parking lot", "Closed-loop test"
 and "Dataset recipes"), in CARLA-y offsets from the goal:
@@ -50,7 +51,7 @@ POSITION_OFFSETS_CARLA = dict(zip(POSITIONS, lot.START_OFFSETS_CARLA))
 PARALLEL_POSITIONS = ("far-behind", "behind", "alongside", "ahead")
 PARALLEL_OFFSETS = dict(zip(PARALLEL_POSITIONS, (14.0, 9.0, 0.0, -6.5)))
 START_NAMES = POSITIONS + ("flexible", "edge", "aligned") + PARALLEL_POSITIONS
-# Tokens a recipe may ask for: the names above, and a flexible start pinned to one half.
+# Tokens a block may ask for: the names above, and a flexible start pinned to one half.
 START_TOKENS = (POSITIONS + ("flexible", "flexible-left", "flexible-right", "edge", "aligned")
                 + PARALLEL_POSITIONS)
 ALIGNED_DISTANCE_M = 3.5  # m from the goal along the slot's axis, towards the aisle
@@ -66,18 +67,18 @@ GEN2_EDGE_MARGIN = 0.2  # m between the rear bumper and the lot edge, Gen 2 edge
 FLEX_DECIMALS = 3  # flexible offsets rounded to the millimetre, so listings read cleanly
 
 
-class RouteSpecError(ValueError):
-    """A route spec field has a bad value, or a serialised spec is malformed."""
+class TaskSpecError(ValueError):
+    """A task spec field has a bad value, or a serialised spec is malformed."""
 
 
 @dataclass(frozen=True)
-class RouteSpec:
+class TaskSpec:
     route_id: str  # stable, unique within a schedule
     preset: str  # the schedule this spec belongs to ("gen2b", "test", a custom name)
     split: str  # "train" | "val" | "test"
     seed: int  # scene seed (parked cars)
     target_slot: str  # slot id "R-C"
-    weather: int  # weather preset id (scenarios.core.weather.WEATHERS)
+    weather: int  # weather setting id (scenarios.core.weather.WEATHERS)
     start: str  # one of START_NAMES
     start_pose: lot.Pose2D  # world frame: m, m, rad
     style: str = "gen2"  # parking style, "gen1" | "gen2"
@@ -86,49 +87,49 @@ class RouteSpec:
     origin: str = ""  # the preset that first records this route ("" = same as preset)
     group: str = ""  # the row of the paper's table (or custom block) it counts under
     epoch: int = 0  # closed-loop test epoch; 0 for collection routes
-    condition: str = DEFAULT_CONDITION  # light and weather (scenarios.core.conditions)
+    condition: str = DEFAULT_CONDITION  # light and sky (scenarios.core.conditions)
     manoeuvre: str = lot.REVERSE_IN  # "reverse-in" | "nose-in" (files without it: reverse-in)
     agents: int = 0  # moving people and cars (scenarios.core.agents), 0..8; files without it: 0
 
     def __post_init__(self) -> None:
         if not isinstance(self.route_id, str) or not self.route_id:
-            raise RouteSpecError("route_id must be a non-empty string")
+            raise TaskSpecError("route_id must be a non-empty string")
         if self.split not in SPLITS:
-            raise RouteSpecError(f"split {self.split!r} unknown: use one of {', '.join(SPLITS)}")
+            raise TaskSpecError(f"split {self.split!r} unknown: use one of {', '.join(SPLITS)}")
         if self.style not in STYLES:
-            raise RouteSpecError(f"style {self.style!r} unknown: use one of {', '.join(STYLES)}")
+            raise TaskSpecError(f"style {self.style!r} unknown: use one of {', '.join(STYLES)}")
         if self.start not in START_NAMES:
-            raise RouteSpecError(
+            raise TaskSpecError(
                 f"start {self.start!r} unknown: use one of {', '.join(START_NAMES)}")
         if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
-            raise RouteSpecError(f"seed must be a non-negative integer, got {self.seed!r}")
+            raise TaskSpecError(f"seed must be a non-negative integer, got {self.seed!r}")
         try:
             lot.slot(self.target_slot)
             get_weather(self.weather)
         except ValueError as e:
-            raise RouteSpecError(str(e)) from None
+            raise TaskSpecError(str(e)) from None
         if self.speed_limit_kmh is not None and not self.speed_limit_kmh > 0:
-            raise RouteSpecError("speed_limit_kmh must be positive or None")
+            raise TaskSpecError("speed_limit_kmh must be positive or None")
         for name in ("index", "epoch"):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 0:
-                raise RouteSpecError(f"{name} must be a non-negative integer, got {v!r}")
+                raise TaskSpecError(f"{name} must be a non-negative integer, got {v!r}")
         if isinstance(self.weather, bool):
-            raise RouteSpecError(f"weather must be an integer id, got {self.weather!r}")
+            raise TaskSpecError(f"weather must be an integer id, got {self.weather!r}")
         try:
             check_condition(self.condition)
         except ValueError as e:
-            raise RouteSpecError(str(e)) from None
+            raise TaskSpecError(str(e)) from None
         if not isinstance(self.start_pose, lot.Pose2D):
-            raise RouteSpecError("start_pose must be a scenarios.core.lot.Pose2D")
+            raise TaskSpecError("start_pose must be a scenarios.core.lot.Pose2D")
         try:
             lot.ParkingKind.for_slot(self.target_slot, self.manoeuvre)
         except ValueError as e:
-            raise RouteSpecError(str(e)) from None
+            raise TaskSpecError(str(e)) from None
         try:
             check_agents(self.agents)
         except ValueError as e:
-            raise RouteSpecError(str(e)) from None
+            raise TaskSpecError(str(e)) from None
 
     @property
     def slot(self) -> lot.Slot:
@@ -174,30 +175,30 @@ class RouteSpec:
         return json.dumps(self.to_dict(), sort_keys=True)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "RouteSpec":
+    def from_dict(cls, d: dict) -> "TaskSpec":
         if not isinstance(d, dict):
-            raise RouteSpecError("a route spec must be a JSON object")
+            raise TaskSpecError("a task spec must be a JSON object")
         names = {f for f in cls.__dataclass_fields__}
         unknown = sorted(set(d) - names)
         if unknown:
-            raise RouteSpecError(f"route spec has unknown field {unknown[0]!r}")
+            raise TaskSpecError(f"task spec has unknown field {unknown[0]!r}")
         missing = [f for f in ("route_id", "preset", "split", "seed", "target_slot",
                                "weather", "start", "start_pose") if f not in d]
         if missing:
-            raise RouteSpecError(f"route spec lacks field {missing[0]!r}")
+            raise TaskSpecError(f"task spec lacks field {missing[0]!r}")
         p = d["start_pose"]
         try:
             pose = lot.Pose2D(float(p["x"]), float(p["y"]), float(p["yaw"]))
         except (TypeError, KeyError, ValueError):
-            raise RouteSpecError("start_pose must be {x, y, yaw} numbers") from None
+            raise TaskSpecError("start_pose must be {x, y, yaw} numbers") from None
         return cls(**{**d, "start_pose": pose})
 
     @classmethod
-    def from_json(cls, s: str) -> "RouteSpec":
+    def from_json(cls, s: str) -> "TaskSpec":
         try:
             d = json.loads(s)
         except json.JSONDecodeError as e:
-            raise RouteSpecError(f"route spec is not valid JSON: {e}") from None
+            raise TaskSpecError(f"task spec is not valid JSON: {e}") from None
         return cls.from_dict(d)
 
 
@@ -212,7 +213,7 @@ def flexible_offset(key: str, side: str | None = None) -> float:
     if side is None:
         side = rng.choice(("left", "right"))
     if side not in ("left", "right"):
-        raise RouteSpecError(f"flexible side {side!r} must be left or right")
+        raise TaskSpecError(f"flexible side {side!r} must be left or right")
     magnitude = round(rng.uniform(FLEX_MIN, FLEX_MAX), FLEX_DECIMALS)
     return -magnitude if side == "left" else magnitude
 
@@ -235,7 +236,7 @@ def edge_offset(slot_id: str, style: str) -> float:
         return lot.LOT_Y_MIN_CARLA + lot.slot(slot_id).y
     if style == "gen2":
         return whole_car_offset_limits(slot_id)[0]
-    raise RouteSpecError(f"style {style!r} unknown: use one of {', '.join(STYLES)}")
+    raise TaskSpecError(f"style {style!r} unknown: use one of {', '.join(STYLES)}")
 
 
 def parallel_start(slot_id: str, position: str) -> lot.Pose2D:
@@ -243,7 +244,7 @@ def parallel_start(slot_id: str, position: str) -> lot.Pose2D:
     along +x from the slot, clamped so the whole car stays on the road."""
     s = lot.slot(slot_id)
     if s.kind != lot.PARALLEL:
-        raise RouteSpecError(f"start {position!r} is a parallel slot's; {slot_id} is not one")
+        raise TaskSpecError(f"start {position!r} is a parallel slot's; {slot_id} is not one")
     half = VehicleParams().length / 2 + GEN2_EDGE_MARGIN
     x = min(max(s.x + PARALLEL_OFFSETS[position], lot.ROAD_X_MIN + half), lot.ROAD_X_MAX - half)
     return lot.Pose2D(x, lot.PARALLEL_LANE_Y, math.pi)
@@ -254,7 +255,7 @@ def resolve_start(token: str, slot_id: str, style: str, key: str) -> tuple[str, 
     if token in PARALLEL_OFFSETS:
         return token, parallel_start(slot_id, token)
     if lot.slot(slot_id).kind == lot.PARALLEL and token != "aligned":
-        raise RouteSpecError(f"start {token!r} is not a parallel slot's: use one of "
+        raise TaskSpecError(f"start {token!r} is not a parallel slot's: use one of "
                              + ", ".join(PARALLEL_POSITIONS) + " or aligned")
     if token in POSITION_OFFSETS_CARLA:
         return token, lot.start_pose(slot_id, POSITION_OFFSETS_CARLA[token], edge_rule=True)
@@ -267,7 +268,7 @@ def resolve_start(token: str, slot_id: str, style: str, key: str) -> tuple[str, 
         g = lot.slot(slot_id).goal
         d = ALIGNED_DISTANCE_M
         return "aligned", lot.Pose2D(g.x + d * math.cos(g.yaw), g.y + d * math.sin(g.yaw), g.yaw)
-    raise RouteSpecError(f"start {token!r} unknown: use one of {', '.join(START_TOKENS)}")
+    raise TaskSpecError(f"start {token!r} unknown: use one of {', '.join(START_TOKENS)}")
 
 
 def make_route_id(origin: str, seed: int, slot_id: str, weather: int, token: str,
@@ -282,7 +283,7 @@ def make_route_id(origin: str, seed: int, slot_id: str, weather: int, token: str
     return f"{origin}-s{seed:03d}-{slot_id}-w{weather}{tag}-{token}{tail}"
 
 
-def with_condition(route: RouteSpec, condition: str) -> RouteSpec:
+def with_condition(route: TaskSpec, condition: str) -> TaskSpec:
     """``route`` under another condition: the same scene and start pose, its id re-tagged
     (``-w<weather>-`` then the condition, none for noon) so both can share a dataset."""
     check_condition(condition)
@@ -315,14 +316,14 @@ class Schedule:
     """An ordered list of routes with a name; ``routes[i].index == i`` for a full schedule."""
 
     name: str
-    routes: tuple[RouteSpec, ...] = field(default_factory=tuple)
+    routes: tuple[TaskSpec, ...] = field(default_factory=tuple)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "routes", tuple(self.routes))
         ids = Counter(r.route_id for r in self.routes)
         dup = [i for i, n in ids.items() if n > 1]
         if dup:
-            raise RouteSpecError(f"schedule {self.name!r}: route id {dup[0]!r} appears twice")
+            raise TaskSpecError(f"schedule {self.name!r}: route id {dup[0]!r} appears twice")
 
     def __len__(self) -> int:
         return len(self.routes)
@@ -330,24 +331,24 @@ class Schedule:
     def __iter__(self):
         return iter(self.routes)
 
-    def split(self, name: str) -> tuple[RouteSpec, ...]:
+    def split(self, name: str) -> tuple[TaskSpec, ...]:
         if name not in SPLITS:
-            raise RouteSpecError(f"split {name!r} unknown: use one of {', '.join(SPLITS)}")
+            raise TaskSpecError(f"split {name!r} unknown: use one of {', '.join(SPLITS)}")
         return tuple(r for r in self.routes if r.split == name)
 
     @property
-    def train(self) -> tuple[RouteSpec, ...]:
+    def train(self) -> tuple[TaskSpec, ...]:
         return self.split("train")
 
     @property
-    def val(self) -> tuple[RouteSpec, ...]:
+    def val(self) -> tuple[TaskSpec, ...]:
         return self.split("val")
 
     @property
-    def test(self) -> tuple[RouteSpec, ...]:
+    def test(self) -> tuple[TaskSpec, ...]:
         return self.split("test")
 
-    def by_id(self, route_id: str) -> RouteSpec:
+    def by_id(self, route_id: str) -> TaskSpec:
         for r in self.routes:
             if r.route_id == route_id:
                 return r
@@ -360,7 +361,7 @@ class Schedule:
         can collect one preset in parallel and the files still name their place.
         """
         if not (isinstance(n, int) and isinstance(k, int) and n >= 1 and 1 <= k <= n):
-            raise RouteSpecError(f"shard {k}/{n}: need integers with 1 <= k <= n")
+            raise TaskSpecError(f"shard {k}/{n}: need integers with 1 <= k <= n")
         return Schedule(self.name, tuple(r for i, r in enumerate(self.routes) if i % n == k - 1))
 
     def counts_per_slot(self) -> dict[str, dict[str, int]]:
@@ -380,7 +381,7 @@ class Schedule:
             c[r.split] += 1
         return out
 
-    def counts_per_kind(self) -> dict[str, int]:
+    def counts_per_parking_kind(self) -> dict[str, int]:
         """{route kind: routes} ("perpendicular reverse-in", ...), in order of appearance."""
         return dict(Counter(r.kind for r in self.routes))
 
@@ -397,6 +398,6 @@ class Schedule:
     @classmethod
     def from_dict(cls, d: dict) -> "Schedule":
         try:
-            return cls(str(d["name"]), tuple(RouteSpec.from_dict(r) for r in d["routes"]))
+            return cls(str(d["name"]), tuple(TaskSpec.from_dict(r) for r in d["routes"]))
         except (KeyError, TypeError):
-            raise RouteSpecError("a schedule must be {name, routes: [...]}") from None
+            raise TaskSpecError("a schedule must be {name, routes: [...]}") from None

@@ -4,7 +4,7 @@ Paced, each tick has a deadline ``start + (k + 1) / hz``; the loop sleeps until 
 tick that ends past its deadline is an *overrun*. A late loop never skips ticks (the
 simulation and the recording follow ticks, not the wall clock): it runs the next ones
 without sleeping until it has caught up, so the data is the same paced or not and a slow
-tick only shows as lag. ``LoopStats`` reports the overruns and the worst lag.
+tick only shows as lag. ``PacingStats`` reports the overruns and the worst lag.
 
 A ``stop`` event (:attr:`collector.status.Requests.stopped`: Ctrl-C, SIGTERM, the
 dashboard closed) ends the loop before its next tick, and a paced loop waits on it
@@ -26,17 +26,17 @@ from scenarios.core.clock import PHYSICS_HZ
 
 
 @dataclass(frozen=True)
-class LoopConfig:
+class PacingConfig:
     hz: float = PHYSICS_HZ  # ticks per second (scenarios.core.clock)
     paced: bool = True  # sleep to real time (human drivers) or run flat out (expert)
 
     def __post_init__(self) -> None:
         if not self.hz > 0:
-            raise ValueError("LoopConfig.hz must be positive")
+            raise ValueError("PacingConfig.hz must be positive")
 
 
 @dataclass
-class LoopStats:
+class PacingStats:
     ticks: int = 0
     overruns: int = 0  # paced ticks that ended after their deadline
     max_lag_s: float = 0.0  # worst lateness of a tick's end behind its deadline
@@ -48,7 +48,7 @@ class LoopStats:
     def ticks_per_s(self) -> float:
         return self.ticks / self.wall_s if self.wall_s > 0 else 0.0
 
-    def merge(self, other: "LoopStats") -> None:
+    def merge(self, other: "PacingStats") -> None:
         self.ticks += other.ticks
         self.overruns += other.overruns
         self.max_lag_s = max(self.max_lag_s, other.max_lag_s)
@@ -56,17 +56,17 @@ class LoopStats:
         self.wall_s += other.wall_s
 
 
-def run_fixed_rate(tick: Callable[[int], bool], config: LoopConfig, *,
+def run_fixed_rate(tick: Callable[[int], bool], config: PacingConfig, *,
                    clock: Callable[[], float] = time.perf_counter,
                    sleep: Callable[[float], None] = time.sleep,
                    max_ticks: int | None = None,
-                   stop: threading.Event | None = None) -> LoopStats:
+                   stop: threading.Event | None = None) -> PacingStats:
     """Call ``tick(k)`` for k = 0, 1, ... until it returns False (or ``max_ticks``, or
-    ``stop`` is set: ``LoopStats.stopped``)."""
+    ``stop`` is set: ``PacingStats.stopped``)."""
     if stop is not None and sleep is time.sleep:
         sleep = stop.wait  # a paced loop wakes at once when stopped
     period = 1.0 / config.hz
-    stats = LoopStats()
+    stats = PacingStats()
     start = clock()
     k = 0
     try:

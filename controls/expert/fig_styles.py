@@ -1,6 +1,6 @@
 """Top view of the expert's trajectories, one per style, for one slot (docs/expert.md).
 
-    python -m controls.expert.plot docs/img/expert_styles.png --slot 2-7 --offset -8
+    python -m controls.expert.fig_styles docs/img/expert_styles.png --slot 2-7 --offset -8
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from controls.expert.simulate import simulate_route
 from scenarios.core import lot
 from scenarios.core.geometry import box_corners
 from scenarios.render.lotmap import target_box
-from scenarios.render.plot import draw_lot, draw_outline, draw_trajectory, finish, pyplot
+from scenarios.render.lotfigure import draw_lot, draw_outline, draw_trajectory, finish, pyplot
 from scenarios.core.scene import generate_scene, obstacles
 from scenarios.core.vehicle import VehicleParams
 

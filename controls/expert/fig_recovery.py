@@ -1,6 +1,6 @@
 """Top view of a recovery: the expert re-plans from a pose and parks (docs/expert.md).
 
-    python -m controls.expert.plot_recovery docs/img/expert_multipoint.png \
+    python -m controls.expert.fig_recovery docs/img/expert_multipoint.png \
         --slot 2-5 --dx 0 --dy 3 --yaw 180
 
 The start is given relative to the slot centre along the aisle (``--dy``, m, world y) and
@@ -16,11 +16,11 @@ import sys
 import numpy as np
 
 from controls.expert.driver import Expert
-from controls.expert.plot import draw_obstacles_and_target
+from controls.expert.fig_styles import draw_obstacles_and_target
 from controls.expert.recovery import simulate_from_state
 from scenarios.core import lot
 from scenarios.core.geometry import box_corners
-from scenarios.render.plot import draw_lot
+from scenarios.render.lotfigure import draw_lot
 from scenarios.core.scene import generate_scene
 from scenarios.core.vehicle import VehicleParams, VehicleState
 

@@ -1,7 +1,7 @@
 """Top view of the expert's two manoeuvres beyond the paper's (docs/expert.md): a parallel
 bay reversed into from the road lane, and a perpendicular slot parked nose-in.
 
-    python -m controls.expert.plot_kinds docs/img/expert_kinds.png
+    python -m controls.expert.fig_manoeuvres docs/img/expert_kinds.png
 """
 
 from __future__ import annotations
@@ -11,11 +11,11 @@ import sys
 
 import numpy as np
 
-from controls.expert.plot import draw_obstacles_and_target
+from controls.expert.fig_styles import draw_obstacles_and_target
 from controls.expert.simulate import simulate_route
 from scenarios.core import lot
-from scenarios.render.plot import draw_lot, draw_outline, draw_trajectory, pyplot
-from scenarios.tasks.routes import parallel_start
+from scenarios.render.lotfigure import draw_lot, draw_outline, draw_trajectory, pyplot
+from scenarios.tasks.taskspec import parallel_start
 from scenarios.core.scene import generate_scene
 from scenarios.core.vehicle import VehicleParams
 
@@ -51,7 +51,7 @@ def _panel(ax, spec, s, start, manoeuvre: str, title: str, xlim, ylim):
     return res
 
 
-def plot_kinds(path: str, parallel_slot: str = "P-3", parallel_seed: int = 1,
+def plot_manoeuvres(path: str, parallel_slot: str = "P-3", parallel_seed: int = 1,
                parallel_position: str = "behind", nose_slot: str = "2-7",
                nose_offset: float = -8.0) -> dict:
     plt = pyplot()
@@ -84,9 +84,9 @@ def main(argv=None) -> int:
     ap.add_argument("out", help="PNG path")
     a = ap.parse_args(argv)
     try:
-        res = plot_kinds(a.out)
+        res = plot_manoeuvres(a.out)
     except ValueError as e:
-        print(f"plot_kinds: {e}", file=sys.stderr)
+        print(f"plot_manoeuvres: {e}", file=sys.stderr)
         return 2
     for k, r in res.items():
         print(k, r.summary())

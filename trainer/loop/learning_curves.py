@@ -7,7 +7,7 @@ e.g. ``e012``), ``wall_s`` (compute spent to make it: collection + training + DA
 ``tasks``. ``parking-pipeline``'s report draws its rounds this way; a CSV of points from
 several runs is drawn with::
 
-    python -m trainer.loop.curves docs/runs/closed-loop/points.csv docs/img/closed_loop_tsr.png
+    python -m trainer.loop.learning_curves docs/runs/closed-loop/points.csv docs/img/closed_loop_tsr.png
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ def plot_curves(points: list[dict], path: str | Path, title: str = "",
                 target: float | None = 90.0) -> Path:
     """Two panels (TSR vs wall hours, TSR vs expert frames), a line per series in the
     order of first appearance; each point labelled."""
-    from scenarios.render.plot import pyplot
+    from scenarios.render.lotfigure import pyplot
 
     plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
@@ -80,7 +80,7 @@ def plot_curves(points: list[dict], path: str | Path, title: str = "",
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m trainer.loop.curves", description=__doc__,
+    ap = argparse.ArgumentParser(prog="python -m trainer.loop.learning_curves", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("points", help="CSV with the columns " + ", ".join(FIELDS))
     ap.add_argument("out", help="the figure (.png)")
