@@ -63,7 +63,10 @@ def worker(out: Path, routes: list[str], n_frames: int, replay: bool, n_timed: i
 
     from scenarios.core.agents import for_task
     from scenarios.core.scene import SceneSpec
-    from scenarios.tasks.taskspec import TaskSpec
+    try:
+        from scenarios.tasks.taskspec import TaskSpec
+    except ImportError:  # a tree from before the words' renames (RouteSpec, routes.py)
+        from scenarios.tasks.routes import RouteSpec as TaskSpec
     from scenarios.core.vehicle import VehicleState
     from scenarios.render.cameras import CAMERAS
     from scenarios.render.sensors import CameraRig, bev_ground_truth
