@@ -427,7 +427,10 @@ class RouteSession:
                 going = runner.tick()
                 if labels is not None and labels.beside and k % TICKS_PER_CONTROL == 0:
                     self._store_labels(writer, labels.ready())
-                if k % TICKS_PER_CONTROL == 0 or not going:
+                # the window draws on the tick after the control tick (the driver's act,
+                # the frame written, the label sent): neither tick holds both, so a draw
+                # never pushes the control tick past its deadline
+                if k % TICKS_PER_CONTROL == 1 or not going:
                     self._show(world, runner, writer.n_frames)
                 return going
 
